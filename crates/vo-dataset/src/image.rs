@@ -1,0 +1,139 @@
+use std::io::BufWriter;
+use std::path::Path;
+
+use crate::DatasetError;
+
+/// An 8-bit grayscale image, row-major, `width × height` bytes.
+#[derive(Clone, PartialEq, Eq)]
+pub struct GrayImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+impl std::fmt::Debug for GrayImage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "GrayImage({}x{})", self.width, self.height)
+    }
+}
+
+impl GrayImage {
+    /// An image of one value.
+    pub fn filled(width: u32, height: u32, value: u8) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![value; width as usize * height as usize],
+        }
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    pub fn get(&self, x: u32, y: u32) -> u8 {
+        self.data[y as usize * self.width as usize + x as usize]
+    }
+}
+
+/// ITU-R BT.601 luma, the weights OpenCV's `cvtColor(…, COLOR_RGB2GRAY)` uses.
+fn luma(r: u8, g: u8, b: u8) -> u8 {
+    (0.299 * f64::from(r) + 0.587 * f64::from(g) + 0.114 * f64::from(b)).round() as u8
+}
+
+/// Reads a PNG (gray, gray+alpha, RGB, RGBA, palette; 8 or 16 bit) as 8-bit grayscale.
+/// Colour images are converted with BT.601 luma; 16-bit samples keep their high byte.
+pub fn load_gray_png(path: &Path) -> Result<GrayImage, DatasetError> {
+    let file = std::fs::File::open(path).map_err(|e| DatasetError::io(path, e))?;
+    let image_error = |reason: String| DatasetError::Image {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    decoder.set_transformations(png::Transformations::normalize_to_color8());
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| image_error(format!("not a readable PNG ({e})")))?;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| image_error(format!("truncated or corrupt PNG data ({e})")))?;
+    buf.truncate(info.buffer_size());
+    let (width, height) = (info.width, info.height);
+    let pixels = width as usize * height as usize;
+    let data = match info.color_type {
+        png::ColorType::Grayscale => buf,
+        png::ColorType::GrayscaleAlpha => buf.chunks_exact(2).map(|p| p[0]).collect(),
+        png::ColorType::Rgb => buf
+            .chunks_exact(3)
+            .map(|p| luma(p[0], p[1], p[2]))
+            .collect(),
+        png::ColorType::Rgba => buf
+            .chunks_exact(4)
+            .map(|p| luma(p[0], p[1], p[2]))
+            .collect(),
+        png::ColorType::Indexed => {
+            return Err(image_error("palette image was not expanded".into()));
+        }
+    };
+    if data.len() != pixels {
+        return Err(image_error(format!(
+            "decoded {} pixels for a {width}x{height} image",
+            data.len()
+        )));
+    }
+    Ok(GrayImage {
+        width,
+        height,
+        data,
+    })
+}
+
+/// Writes an 8-bit grayscale PNG atomically (temporary file, then rename).
+pub fn save_gray_png(path: &Path, image: &GrayImage) -> Result<(), DatasetError> {
+    let mut bytes = Vec::with_capacity(image.data.len() / 2);
+    {
+        let mut encoder = png::Encoder::new(BufWriter::new(&mut bytes), image.width, image.height);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(png::BitDepth::Eight);
+        // Fast compression: synthetic sequences write thousands of frames.
+        encoder.set_compression(png::Compression::Fast);
+        let encode_error = |e: png::EncodingError| DatasetError::Image {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        };
+        let mut writer = encoder.write_header().map_err(encode_error)?;
+        writer.write_image_data(&image.data).map_err(encode_error)?;
+    }
+    crate::write_atomic(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn png_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.png");
+        let mut img = GrayImage::filled(7, 3, 9);
+        img.data[5] = 200;
+        save_gray_png(&path, &img).unwrap();
+        assert_eq!(load_gray_png(&path).unwrap(), img);
+    }
+
+    #[test]
+    fn rgb_png_becomes_luma() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rgb.png");
+        let file = std::fs::File::create(&path).unwrap();
+        let mut enc = png::Encoder::new(file, 2, 1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().unwrap();
+        w.write_image_data(&[255, 0, 0, 0, 0, 255]).unwrap();
+        drop(w);
+        let img = load_gray_png(&path).unwrap();
+        assert_eq!(img.data, vec![76, 29]);
+    }
+}

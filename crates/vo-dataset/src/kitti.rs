@@ -1,0 +1,345 @@
+//! The KITTI odometry layout, as users download it:
+//!
+//! ```text
+//! ROOT/sequences/NN/image_0/000000.png …   left grayscale   (image_2: left colour)
+//! ROOT/sequences/NN/image_1/000000.png …   right grayscale  (image_3: right colour)
+//! ROOT/sequences/NN/calib.txt               P0 … P3, optional Tr
+//! ROOT/sequences/NN/times.txt               optional, seconds per frame
+//! ROOT/poses/NN.txt                         optional ground truth (camera-0 poses)
+//! ```
+//!
+//! `ROOT` may also be the folder that contains `dataset/`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vo_geometry::{Pose, StereoRig};
+
+use crate::{
+    load_gray_png, read_times, DatasetError, GrayImage, KittiCalib, Trajectory,
+    KITTI_DEFAULT_FRAME_INTERVAL_S,
+};
+
+/// Which of KITTI's two stereo pairs to read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraPair {
+    /// Cameras 0 (left) and 1 (right), grayscale.
+    #[default]
+    Gray,
+    /// Cameras 2 (left) and 3 (right), colour (read as grayscale).
+    Colour,
+}
+
+impl CameraPair {
+    pub fn camera_indices(self) -> (usize, usize) {
+        match self {
+            Self::Gray => (0, 1),
+            Self::Colour => (2, 3),
+        }
+    }
+}
+
+impl std::str::FromStr for CameraPair {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "gray" | "grey" | "01" => Ok(Self::Gray),
+            "colour" | "color" | "23" => Ok(Self::Colour),
+            _ => Err(format!("unknown camera pair {s:?} (gray or colour)")),
+        }
+    }
+}
+
+/// Which frames of a sequence to use: frame numbers `first ..= last`, every `step`-th.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrameSelection {
+    pub first: usize,
+    /// `None`: up to the last frame of the sequence.
+    pub last: Option<usize>,
+    pub step: usize,
+}
+
+impl Default for FrameSelection {
+    fn default() -> Self {
+        Self {
+            first: 0,
+            last: None,
+            step: 1,
+        }
+    }
+}
+
+/// One stereo pair, loaded on demand.
+#[derive(Debug, Clone)]
+pub struct StereoFrame {
+    /// The frame number in the sequence (the image file's number).
+    pub frame: usize,
+    pub timestamp: f64,
+    pub left: GrayImage,
+    pub right: GrayImage,
+}
+
+/// A rectified stereo sequence read one frame at a time (the one interface every reader offers).
+pub trait StereoDataset: Send + Sync {
+    /// A short label, e.g. `kitti/06`.
+    fn name(&self) -> String;
+    fn rig(&self) -> &StereoRig;
+    /// Number of selected frames.
+    fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The sequence frame number of the `i`-th selected frame.
+    fn frame_number(&self, i: usize) -> usize;
+    fn timestamp(&self, i: usize) -> f64;
+    /// Loads the `i`-th selected frame from disk.
+    fn load(&self, i: usize) -> Result<StereoFrame, DatasetError>;
+    /// Camera-0 ground-truth poses of the selected frames, when the dataset has them.
+    fn ground_truth(&self) -> Option<&[Pose]>;
+    /// Things a user should be told about how the data was read (defaults that were assumed).
+    fn notes(&self) -> &[String];
+}
+
+/// A KITTI odometry sequence.
+#[derive(Debug, Clone)]
+pub struct KittiSequence {
+    pub root: PathBuf,
+    pub sequence: String,
+    pub pair: CameraPair,
+    pub calib: KittiCalib,
+    rig: StereoRig,
+    /// (frame number, left path, right path) of the selected frames.
+    frames: Vec<(usize, PathBuf, PathBuf)>,
+    timestamps: Vec<f64>,
+    ground_truth: Option<Vec<Pose>>,
+    ground_truth_path: Option<PathBuf>,
+    notes: Vec<String>,
+}
+
+impl KittiSequence {
+    /// Opens a sequence: checks the layout, the calibration and that every selected left image
+    /// has its right image; reads no image but the first.
+    pub fn open(
+        root: &Path,
+        sequence: &str,
+        pair: CameraPair,
+        selection: FrameSelection,
+    ) -> Result<Self, DatasetError> {
+        let (root, sequence) = resolve_root(root, sequence)?;
+        let seq_dir = root.join("sequences").join(&sequence);
+        let (li, ri) = pair.camera_indices();
+        let left_dir = seq_dir.join(format!("image_{li}"));
+        let right_dir = seq_dir.join(format!("image_{ri}"));
+        let mut numbered = list_numbered_pngs(&left_dir)?;
+        if numbered.is_empty() {
+            return Err(DatasetError::NoFrames { path: left_dir });
+        }
+        numbered.sort_by_key(|(n, _)| *n);
+        let last_available = numbered.last().map(|(n, _)| *n).unwrap_or(0);
+        if selection.step == 0 {
+            return Err(DatasetError::Selection("step must be at least 1".into()));
+        }
+        if let Some(last) = selection.last {
+            if last < selection.first {
+                return Err(DatasetError::Selection(format!(
+                    "last frame {last} is before first frame {}",
+                    selection.first
+                )));
+            }
+        }
+        let last = selection.last.unwrap_or(last_available);
+        let mut frames = Vec::new();
+        for (n, left) in numbered {
+            if n < selection.first || n > last || (n - selection.first) % selection.step != 0 {
+                continue;
+            }
+            let right = right_dir.join(left.file_name().unwrap_or_default());
+            if !right.is_file() {
+                return Err(DatasetError::MissingRightImage { left, right });
+            }
+            frames.push((n, left, right));
+        }
+        if frames.is_empty() {
+            return Err(DatasetError::Selection(format!(
+                "no frames between {} and {last} in {} (its frames run to {last_available})",
+                selection.first,
+                left_dir.display()
+            )));
+        }
+        let calib = KittiCalib::read(&seq_dir.join("calib.txt"))?;
+        let (first_left, first_right) = {
+            let (_, l, r) = &frames[0];
+            (load_gray_png(l)?, load_gray_png(r)?)
+        };
+        if first_left.size() != first_right.size() {
+            return Err(DatasetError::SizeMismatch {
+                left: frames[0].1.clone(),
+                right: frames[0].2.clone(),
+                left_size: first_left.size(),
+                right_size: first_right.size(),
+            });
+        }
+        let rig = calib.stereo_rig(pair, first_left.width, first_left.height)?;
+        let max_frame = frames.last().map(|f| f.0).unwrap_or(0);
+
+        let mut notes = Vec::new();
+        let times_path = seq_dir.join("times.txt");
+        let timestamps = if times_path.is_file() {
+            let times = read_times(&times_path)?;
+            if times.len() <= max_frame {
+                return Err(DatasetError::Invalid {
+                    path: times_path,
+                    message: format!("{} timestamps, but frame {max_frame} is used", times.len()),
+                });
+            }
+            frames.iter().map(|f| times[f.0]).collect()
+        } else {
+            notes.push(format!(
+                "{} not found: frames are taken to be {KITTI_DEFAULT_FRAME_INTERVAL_S} s apart",
+                times_path.display()
+            ));
+            frames
+                .iter()
+                .map(|f| f.0 as f64 * KITTI_DEFAULT_FRAME_INTERVAL_S)
+                .collect()
+        };
+
+        let gt_path = root.join("poses").join(format!("{sequence}.txt"));
+        let (ground_truth, ground_truth_path) = if gt_path.is_file() {
+            let traj = Trajectory::read(&gt_path, Some(crate::TrajectoryFormat::Kitti))?;
+            traj.require_len(&gt_path, max_frame + 1)?;
+            (
+                Some(frames.iter().map(|f| traj.poses[f.0]).collect()),
+                Some(gt_path),
+            )
+        } else {
+            notes.push(format!(
+                "{} not found: no ground truth, so no accuracy metrics",
+                gt_path.display()
+            ));
+            (None, None)
+        };
+
+        Ok(Self {
+            root,
+            sequence,
+            pair,
+            calib,
+            rig,
+            frames,
+            timestamps,
+            ground_truth,
+            ground_truth_path,
+            notes,
+        })
+    }
+
+    pub fn ground_truth_path(&self) -> Option<&Path> {
+        self.ground_truth_path.as_deref()
+    }
+
+    /// Paths of the `i`-th selected frame's left and right image.
+    pub fn image_paths(&self, i: usize) -> (&Path, &Path) {
+        let (_, l, r) = &self.frames[i];
+        (l, r)
+    }
+}
+
+impl StereoDataset for KittiSequence {
+    fn name(&self) -> String {
+        format!("kitti/{}", self.sequence)
+    }
+
+    fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    fn frame_number(&self, i: usize) -> usize {
+        self.frames[i].0
+    }
+
+    fn timestamp(&self, i: usize) -> f64 {
+        self.timestamps[i]
+    }
+
+    fn load(&self, i: usize) -> Result<StereoFrame, DatasetError> {
+        let (frame, left_path, right_path) = &self.frames[i];
+        let left = load_gray_png(left_path)?;
+        let right = load_gray_png(right_path)?;
+        let expected = (self.rig.width, self.rig.height);
+        if left.size() != expected {
+            return Err(DatasetError::FrameSizeChanged {
+                path: left_path.clone(),
+                found: left.size(),
+                expected,
+            });
+        }
+        if right.size() != left.size() {
+            return Err(DatasetError::SizeMismatch {
+                left: left_path.clone(),
+                right: right_path.clone(),
+                left_size: left.size(),
+                right_size: right.size(),
+            });
+        }
+        Ok(StereoFrame {
+            frame: *frame,
+            timestamp: self.timestamps[i],
+            left,
+            right,
+        })
+    }
+
+    fn ground_truth(&self) -> Option<&[Pose]> {
+        self.ground_truth.as_deref()
+    }
+
+    fn notes(&self) -> &[String] {
+        &self.notes
+    }
+}
+
+/// Finds `ROOT/sequences/NN`, accepting `ROOT/dataset/sequences/NN` and `6` for `06`.
+fn resolve_root(root: &Path, sequence: &str) -> Result<(PathBuf, String), DatasetError> {
+    let mut names = vec![sequence.to_string()];
+    if let Ok(n) = sequence.parse::<u32>() {
+        names.push(format!("{n:02}"));
+    }
+    for base in [root.to_path_buf(), root.join("dataset")] {
+        for name in &names {
+            if base.join("sequences").join(name).is_dir() {
+                return Ok((base, name.clone()));
+            }
+        }
+    }
+    Err(DatasetError::MissingSequence {
+        path: root.join("sequences").join(sequence),
+    })
+}
+
+/// The PNG files of a folder whose stem is a frame number (`000042.png`).
+fn list_numbered_pngs(dir: &Path) -> Result<Vec<(usize, PathBuf)>, DatasetError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| DatasetError::io(dir, e))?;
+    let mut out = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| DatasetError::io(dir, e))?;
+        let path = entry.path();
+        if path.extension().and_then(|e| e.to_str()) != Some("png") {
+            continue;
+        }
+        let Some(n) = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .and_then(|s| s.parse::<usize>().ok())
+        else {
+            continue;
+        };
+        out.push((n, path));
+    }
+    Ok(out)
+}

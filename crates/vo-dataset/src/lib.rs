@@ -1,0 +1,28 @@
+//! Datasets and file formats, in plain Rust.
+//!
+//! - [`KittiSequence`]: the KITTI odometry layout (`sequences/NN/image_{0,1,2,3}`, `calib.txt`,
+//!   `times.txt`, `poses/NN.txt`), loaded lazily one frame at a time.
+//! - [`trajectory`]: KITTI, 13-column KITTI and TUM pose files, read and written.
+//! - [`GrayImage`]: an 8-bit grayscale image decoded from PNG without OpenCV.
+//!
+//! Every error names the file, and the line where there is one.
+
+mod atomic;
+pub mod calib;
+mod error;
+mod image;
+mod kitti;
+pub mod testdata;
+mod times;
+pub mod trajectory;
+
+pub use atomic::write_atomic;
+pub use calib::KittiCalib;
+pub use error::DatasetError;
+pub use image::{load_gray_png, save_gray_png, GrayImage};
+pub use kitti::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
+pub use times::read_times;
+pub use trajectory::{Trajectory, TrajectoryFormat};
+
+/// KITTI records at about 10 Hz; frames without `times.txt` are spaced by this (seconds).
+pub const KITTI_DEFAULT_FRAME_INTERVAL_S: f64 = 0.1;

@@ -1,0 +1,18 @@
+//! Paths of the real data the project carries and of the shared data beside the checkout.
+
+use std::path::PathBuf;
+
+/// The KITTI 06 excerpt committed with the project (frames 0–10): a KITTI root folder.
+pub fn carried_kitti_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("testdata/kitti")
+}
+
+/// The sequence number of the carried excerpt.
+pub const CARRIED_KITTI_SEQUENCE: &str = "06";
+
+/// `../shared/data` beside the project checkout, when it is there (tests read it if present).
+pub fn shared_data_dir() -> Option<PathBuf> {
+    let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = workspace.join("../shared/data");
+    dir.is_dir().then(|| dir.canonicalize().unwrap_or(dir))
+}

@@ -1,0 +1,382 @@
+//! Trajectory files: KITTI (12 numbers a line, row-major 3×4 `[R | t]`), the 13-column variant
+//! with a leading frame index, and TUM (`t tx ty tz qx qy qz qw`).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+use vo_geometry::{pose_from_row_major_3x4, pose_to_row_major_3x4, Pose};
+
+use crate::DatasetError;
+
+/// A quaternion whose norm is further than this from 1 is not a rotation (TUM files).
+const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrajectoryFormat {
+    /// 12 numbers a line: a row-major 3×4 pose.
+    Kitti,
+    /// A frame index, then the 12 KITTI numbers.
+    Kitti13,
+    /// `timestamp tx ty tz qx qy qz qw`; lines starting with `#` are comments.
+    Tum,
+}
+
+impl TrajectoryFormat {
+    pub fn columns(self) -> usize {
+        match self {
+            Self::Kitti => 12,
+            Self::Kitti13 => 13,
+            Self::Tum => 8,
+        }
+    }
+
+    /// The format with this many numbers per line.
+    pub fn from_columns(n: usize) -> Option<Self> {
+        [Self::Kitti, Self::Kitti13, Self::Tum]
+            .into_iter()
+            .find(|f| f.columns() == n)
+    }
+}
+
+impl std::str::FromStr for TrajectoryFormat {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "kitti" => Ok(Self::Kitti),
+            "kitti13" => Ok(Self::Kitti13),
+            "tum" => Ok(Self::Tum),
+            _ => Err(format!(
+                "unknown trajectory format {s:?} (kitti, kitti13 or tum)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for TrajectoryFormat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Kitti => "kitti",
+            Self::Kitti13 => "kitti13",
+            Self::Tum => "tum",
+        })
+    }
+}
+
+/// A sequence of camera poses `T_w_c`, with a stamp per pose where the file carries one
+/// (TUM: seconds; 13-column KITTI: the frame index).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub poses: Vec<Pose>,
+    pub stamps: Option<Vec<f64>>,
+}
+
+impl Trajectory {
+    pub fn new(poses: Vec<Pose>) -> Self {
+        Self {
+            poses,
+            stamps: None,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.poses.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.poses.is_empty()
+    }
+
+    /// Reads a trajectory file; `format = None` detects it from the first data line's columns.
+    pub fn read(path: &Path, format: Option<TrajectoryFormat>) -> Result<Self, DatasetError> {
+        let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+        Self::parse(&text, path, format)
+    }
+
+    /// Parses trajectory text; `path` only names the source in errors.
+    pub fn parse(
+        text: &str,
+        path: &Path,
+        format: Option<TrajectoryFormat>,
+    ) -> Result<Self, DatasetError> {
+        let mut format = format;
+        let mut poses = Vec::new();
+        let mut stamps = Vec::new();
+        let mut numbers = Vec::with_capacity(13);
+        for (i, line) in text.lines().enumerate() {
+            let line_no = i + 1;
+            let trimmed = line.trim();
+            if trimmed.is_empty() || trimmed.starts_with('#') {
+                continue;
+            }
+            numbers.clear();
+            for token in trimmed.split(|c: char| c.is_whitespace() || c == ',') {
+                if token.is_empty() {
+                    continue;
+                }
+                let v: f64 = token.parse().map_err(|_| {
+                    DatasetError::parse(path, line_no, format!("not a number: {token:?}"))
+                })?;
+                if !v.is_finite() {
+                    return Err(DatasetError::parse(
+                        path,
+                        line_no,
+                        format!("non-finite number {token:?}"),
+                    ));
+                }
+                numbers.push(v);
+                if numbers.len() > 13 {
+                    break;
+                }
+            }
+            let fmt = match format {
+                Some(f) => f,
+                None => {
+                    let detected = TrajectoryFormat::from_columns(numbers.len()).ok_or_else(|| {
+                        DatasetError::parse(
+                            path,
+                            line_no,
+                            format!(
+                                "{} numbers: not a known trajectory format (12 kitti, 13 kitti13, 8 tum)",
+                                numbers.len()
+                            ),
+                        )
+                    })?;
+                    format = Some(detected);
+                    detected
+                }
+            };
+            if numbers.len() != fmt.columns() {
+                return Err(DatasetError::parse(
+                    path,
+                    line_no,
+                    format!(
+                        "expected {} numbers ({fmt} format), found {}",
+                        fmt.columns(),
+                        if numbers.len() > 13 {
+                            "more than 13".to_string()
+                        } else {
+                            numbers.len().to_string()
+                        }
+                    ),
+                ));
+            }
+            let (stamp, pose) = match fmt {
+                TrajectoryFormat::Kitti | TrajectoryFormat::Kitti13 => {
+                    let offset = fmt.columns() - 12;
+                    let mut m = [0.0; 12];
+                    m.copy_from_slice(&numbers[offset..]);
+                    let pose = pose_from_row_major_3x4(&m).ok_or_else(|| {
+                        DatasetError::parse(
+                            path,
+                            line_no,
+                            "rotation block is not a rotation matrix",
+                        )
+                    })?;
+                    ((offset == 1).then(|| numbers[0]), pose)
+                }
+                TrajectoryFormat::Tum => {
+                    let q = Quaternion::new(numbers[7], numbers[4], numbers[5], numbers[6]);
+                    if (q.norm() - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+                        return Err(DatasetError::parse(
+                            path,
+                            line_no,
+                            format!("quaternion norm {} is not 1", q.norm()),
+                        ));
+                    }
+                    let pose = Pose::from_parts(
+                        Translation3::new(numbers[1], numbers[2], numbers[3]),
+                        UnitQuaternion::from_quaternion(q),
+                    );
+                    (Some(numbers[0]), pose)
+                }
+            };
+            if let Some(s) = stamp {
+                if let Some(&prev) = stamps.last() {
+                    if s < prev {
+                        return Err(DatasetError::parse(
+                            path,
+                            line_no,
+                            format!("stamp {s} is before the previous one ({prev})"),
+                        ));
+                    }
+                }
+                stamps.push(s);
+            }
+            poses.push(pose);
+        }
+        Ok(Self {
+            stamps: (!stamps.is_empty()).then_some(stamps),
+            poses,
+        })
+    }
+
+    /// Checks that a pose file has (at least) one pose per frame of a sequence.
+    pub fn require_len(&self, path: &Path, frames: usize) -> Result<(), DatasetError> {
+        if self.poses.len() < frames {
+            return Err(DatasetError::TooFewPoses {
+                path: PathBuf::from(path),
+                found: self.poses.len(),
+                expected: frames,
+            });
+        }
+        Ok(())
+    }
+
+    /// The file text: exactly one line per pose. Without stamps, kitti13 numbers the lines from
+    /// 0 and TUM spaces them by `default_interval_s`.
+    pub fn to_text(&self, format: TrajectoryFormat, default_interval_s: f64) -> String {
+        let mut out = String::with_capacity(self.poses.len() * 130);
+        for (i, pose) in self.poses.iter().enumerate() {
+            let stamp = self.stamps.as_ref().map(|s| s[i]);
+            match format {
+                TrajectoryFormat::Kitti | TrajectoryFormat::Kitti13 => {
+                    if format == TrajectoryFormat::Kitti13 {
+                        let index = stamp.unwrap_or(i as f64);
+                        let _ = write!(out, "{index} ");
+                    }
+                    let m = pose_to_row_major_3x4(pose);
+                    for (k, v) in m.iter().enumerate() {
+                        let sep = if k == 11 { "\n" } else { " " };
+                        let _ = write!(out, "{v:.9e}{sep}");
+                    }
+                }
+                TrajectoryFormat::Tum => {
+                    let t = pose.translation.vector;
+                    let q = pose.rotation.coords; // (i, j, k, w)
+                    let stamp = stamp.unwrap_or(i as f64 * default_interval_s);
+                    let _ = writeln!(
+                        out,
+                        "{stamp:.6} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e}",
+                        t.x, t.y, t.z, q[0], q[1], q[2], q[3]
+                    );
+                }
+            }
+        }
+        out
+    }
+
+    /// Writes the trajectory atomically.
+    pub fn write(
+        &self,
+        path: &Path,
+        format: TrajectoryFormat,
+        default_interval_s: f64,
+    ) -> Result<(), DatasetError> {
+        if let Some(s) = &self.stamps {
+            if s.len() != self.poses.len() {
+                return Err(DatasetError::Invalid {
+                    path: path.to_path_buf(),
+                    message: format!("{} stamps for {} poses", s.len(), self.poses.len()),
+                });
+            }
+        }
+        crate::write_atomic(path, self.to_text(format, default_interval_s).as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn sample() -> Trajectory {
+        Trajectory::new(
+            (0..5)
+                .map(|i| {
+                    let f = f64::from(i);
+                    Pose::new(
+                        Vector3::new(0.1 * f, -0.02 * f, 1.5 * f),
+                        Vector3::new(0.01 * f, 0.03 * f, -0.02 * f),
+                    )
+                })
+                .collect(),
+        )
+    }
+
+    fn assert_close(a: &Trajectory, b: &Trajectory) {
+        assert_eq!(a.len(), b.len());
+        for (p, q) in a.poses.iter().zip(&b.poses) {
+            assert!((p.to_homogeneous() - q.to_homogeneous()).norm() < 1e-8);
+        }
+    }
+
+    #[test]
+    fn every_format_round_trips_with_one_line_per_pose() {
+        let traj = sample();
+        for format in [
+            TrajectoryFormat::Kitti,
+            TrajectoryFormat::Kitti13,
+            TrajectoryFormat::Tum,
+        ] {
+            let text = traj.to_text(format, 0.1);
+            assert_eq!(text.lines().count(), traj.len(), "{format}");
+            let back = Trajectory::parse(&text, Path::new("t.txt"), None).unwrap();
+            assert_close(&traj, &back);
+            match format {
+                TrajectoryFormat::Kitti => assert!(back.stamps.is_none()),
+                TrajectoryFormat::Kitti13 => {
+                    assert_eq!(back.stamps.unwrap(), vec![0.0, 1.0, 2.0, 3.0, 4.0])
+                }
+                TrajectoryFormat::Tum => assert!((back.stamps.unwrap()[3] - 0.3).abs() < 1e-9),
+            }
+        }
+    }
+
+    #[test]
+    fn malformed_lines_name_file_and_line() {
+        let good = sample().to_text(TrajectoryFormat::Kitti, 0.1);
+        let mut lines: Vec<String> = good.lines().map(String::from).collect();
+        lines[2] = lines[2].replacen(' ', " abc ", 1);
+        let err = Trajectory::parse(&lines.join("\n"), Path::new("p.txt"), None).unwrap_err();
+        assert!(err.to_string().starts_with("p.txt:3:"), "{err}");
+
+        let mut lines: Vec<String> = good.lines().map(String::from).collect();
+        lines[1] = lines[1]
+            .replacen(' ', " nan ", 1)
+            .rsplit_once(' ')
+            .unwrap()
+            .0
+            .to_string();
+        let err = Trajectory::parse(&lines.join("\n"), Path::new("p.txt"), None).unwrap_err();
+        assert!(
+            err.to_string().contains("p.txt:2") && err.to_string().contains("non-finite"),
+            "{err}"
+        );
+
+        let err = Trajectory::parse("1 2 3\n", Path::new("p.txt"), None).unwrap_err();
+        assert!(err.to_string().contains("p.txt:1"), "{err}");
+        // A line of the wrong width in the middle of a file.
+        let text = format!("{good}1 0 0 0 0 1 0 0 0 0 1\n");
+        let err = Trajectory::parse(&text, Path::new("p.txt"), None).unwrap_err();
+        assert!(
+            err.to_string().contains("p.txt:6") && err.to_string().contains("expected 12"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn too_few_poses_for_the_frames() {
+        let traj = sample();
+        assert!(traj.require_len(Path::new("gt.txt"), 5).is_ok());
+        let err = traj
+            .require_len(Path::new("gt.txt"), 6)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(err, "gt.txt: 5 poses for 6 frames");
+    }
+
+    #[test]
+    fn tum_rejects_bad_quaternion_and_accepts_comments() {
+        let text = "# timestamp tx ty tz qx qy qz qw\n0.0 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 2\n";
+        let err = Trajectory::parse(text, Path::new("t.tum"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("t.tum:3") && err.contains("quaternion"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,2 @@
+//! OpenCV-backed vision.
+pub use opencv;

@@ -1,0 +1,38 @@
+//! `vobench`: the command-line front of the stereo VO detector benchmark.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+mod dataset_args;
+mod exit;
+
+#[derive(Parser)]
+#[command(
+    name = "vobench",
+    version,
+    about = "Stereo visual odometry detector benchmark (Budzan et al., Sensors 2025)",
+    long_about = None
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Describe a KITTI sequence: frames, stereo rig, timestamps, ground truth.
+    Info(commands::info::Args),
+    /// Convert a trajectory file between KITTI, 13-column KITTI and TUM formats.
+    Convert(commands::convert::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(args) => commands::info::run(args),
+        Command::Convert(args) => commands::convert::run(args),
+    };
+    exit::report(result)
+}
