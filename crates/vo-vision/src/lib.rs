@@ -1,2 +1,29 @@
-//! OpenCV-backed vision.
-pub use opencv;
+//! The stereo odometry of Budzan et al. (Sensors 2025, Section 2.1), on OpenCV:
+//! rectify, detect in the left image, describe and match in the right image and triangulate,
+//! match in time where the motion prior predicts, estimate motion with PnP + RANSAC.
+//!
+//! OpenCV is used for what it is good at — detectors, descriptors, `solvePnPRansac`,
+//! rectification — and is converted at the edge ([`convert`]). Matching, sub-pixel disparity,
+//! bucketing and the stereo pose refinement are plain Rust on the crate's own types.
+
+pub mod convert;
+mod error;
+pub mod features;
+pub mod matching;
+pub mod odometry;
+pub mod pnp;
+pub mod rectify;
+pub mod refine;
+pub mod runner;
+pub mod subpixel;
+
+pub use error::VisionError;
+pub use features::{Descriptors, FeatureExtractor, Keypoint};
+pub use odometry::{FrameRecord, FrameStatus, StageTimings, StereoOdometry};
+
+/// Sets OpenCV's own thread count (call once, before any parallel sweep: one OpenCV thread per
+/// rayon worker).
+pub fn set_opencv_threads(n: i32) -> Result<(), VisionError> {
+    opencv::core::set_num_threads(n)?;
+    Ok(())
+}

@@ -1,0 +1,487 @@
+//! Detector and descriptor choices, with the parameters of the paper's Table 1 as defaults
+//! (Budzan et al., Sensors 2025, 25, 6129, Table 1: "Selected parameter of detector and
+//! detector plus descriptor methods"); parameters Table 1 does not list take OpenCV 4.6's
+//! defaults, as the paper states it did.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Validate, Validator};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DetectorKind {
+    Fast,
+    Gftt,
+    Orb,
+    Brisk,
+    Kaze,
+    Akaze,
+    Sift,
+}
+
+impl DetectorKind {
+    /// The paper's five detectors, in its table order.
+    pub const PAPER: [DetectorKind; 5] =
+        [Self::Fast, Self::Gftt, Self::Orb, Self::Brisk, Self::Kaze];
+    pub const ALL: [DetectorKind; 7] = [
+        Self::Fast,
+        Self::Gftt,
+        Self::Orb,
+        Self::Brisk,
+        Self::Kaze,
+        Self::Akaze,
+        Self::Sift,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fast => "fast",
+            Self::Gftt => "gftt",
+            Self::Orb => "orb",
+            Self::Brisk => "brisk",
+            Self::Kaze => "kaze",
+            Self::Akaze => "akaze",
+            Self::Sift => "sift",
+        }
+    }
+
+    /// The descriptor used when none is chosen: the detector's own, or ORB for detectors without
+    /// one (FAST, GFTT), as in the paper.
+    pub fn default_descriptor(self) -> DescriptorKind {
+        match self {
+            Self::Fast | Self::Gftt | Self::Orb => DescriptorKind::Orb,
+            Self::Brisk => DescriptorKind::Brisk,
+            Self::Kaze => DescriptorKind::Kaze,
+            Self::Akaze => DescriptorKind::Akaze,
+            Self::Sift => DescriptorKind::Sift,
+        }
+    }
+}
+
+impl std::fmt::Display for DetectorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for DetectorKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let lower = s.to_ascii_lowercase();
+        Self::ALL
+            .into_iter()
+            .find(|d| d.name() == lower)
+            .ok_or_else(|| {
+                format!("unknown detector {s:?} (fast, gftt, orb, brisk, kaze, akaze, sift)")
+            })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DescriptorKind {
+    Orb,
+    Brisk,
+    Kaze,
+    Akaze,
+    Sift,
+}
+
+impl DescriptorKind {
+    pub const ALL: [DescriptorKind; 5] =
+        [Self::Orb, Self::Brisk, Self::Kaze, Self::Akaze, Self::Sift];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Orb => "orb",
+            Self::Brisk => "brisk",
+            Self::Kaze => "kaze",
+            Self::Akaze => "akaze",
+            Self::Sift => "sift",
+        }
+    }
+
+    /// Binary descriptors compare by Hamming distance, the others by L2.
+    pub fn is_binary(self) -> bool {
+        matches!(self, Self::Orb | Self::Brisk | Self::Akaze)
+    }
+}
+
+impl std::fmt::Display for DescriptorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for DescriptorKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let lower = s.to_ascii_lowercase();
+        Self::ALL
+            .into_iter()
+            .find(|d| d.name() == lower)
+            .ok_or_else(|| format!("unknown descriptor {s:?} (orb, brisk, kaze, akaze, sift)"))
+    }
+}
+
+/// FAST's segment-test neighbourhoods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FastType {
+    #[serde(rename = "TYPE_5_8")]
+    Type5_8,
+    #[serde(rename = "TYPE_7_12")]
+    Type7_12,
+    #[serde(rename = "TYPE_9_16")]
+    Type9_16,
+}
+
+/// Table 1: FAST threshold 10.
+pub const PAPER_FAST_THRESHOLD: i32 = 10;
+/// Table 1: FAST nonmaxSuppression true.
+pub const PAPER_FAST_NONMAX_SUPPRESSION: bool = true;
+/// Table 1: FAST type TYPE_9_16.
+pub const PAPER_FAST_TYPE: FastType = FastType::Type9_16;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FastParams {
+    pub threshold: i32,
+    pub nonmax_suppression: bool,
+    #[serde(rename = "type")]
+    pub kind: FastType,
+}
+
+impl Default for FastParams {
+    fn default() -> Self {
+        Self {
+            threshold: PAPER_FAST_THRESHOLD,
+            nonmax_suppression: PAPER_FAST_NONMAX_SUPPRESSION,
+            kind: PAPER_FAST_TYPE,
+        }
+    }
+}
+
+/// Table 1: GFTT qualityLevel 0.01.
+pub const PAPER_GFTT_QUALITY_LEVEL: f64 = 0.01;
+/// Table 1: GFTT minDistance 1.
+pub const PAPER_GFTT_MIN_DISTANCE: f64 = 1.0;
+/// Table 1: GFTT maxCorners 10,000.
+pub const PAPER_GFTT_MAX_CORNERS: i32 = 10_000;
+/// Table 1: GFTT useHarrisDetector false.
+pub const PAPER_GFTT_USE_HARRIS: bool = false;
+/// OpenCV 4.6 default (not in Table 1).
+pub const OPENCV_GFTT_BLOCK_SIZE: i32 = 3;
+/// OpenCV 4.6 default (not in Table 1).
+pub const OPENCV_GFTT_HARRIS_K: f64 = 0.04;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GfttParams {
+    pub max_corners: i32,
+    pub quality_level: f64,
+    pub min_distance: f64,
+    pub block_size: i32,
+    pub use_harris_detector: bool,
+    pub k: f64,
+}
+
+impl Default for GfttParams {
+    fn default() -> Self {
+        Self {
+            max_corners: PAPER_GFTT_MAX_CORNERS,
+            quality_level: PAPER_GFTT_QUALITY_LEVEL,
+            min_distance: PAPER_GFTT_MIN_DISTANCE,
+            block_size: OPENCV_GFTT_BLOCK_SIZE,
+            use_harris_detector: PAPER_GFTT_USE_HARRIS,
+            k: OPENCV_GFTT_HARRIS_K,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum OrbScore {
+    #[serde(rename = "HARRIS_SCORE")]
+    Harris,
+    #[serde(rename = "FAST_SCORE")]
+    Fast,
+}
+
+/// Table 1: ORB nfeatures 10,000.
+pub const PAPER_ORB_NFEATURES: i32 = 10_000;
+/// Table 1: ORB scaleFactor 1.2.
+pub const PAPER_ORB_SCALE_FACTOR: f32 = 1.2;
+/// Table 1: ORB nlevels 8.
+pub const PAPER_ORB_NLEVELS: i32 = 8;
+/// Table 1: ORB edgeThreshold 31.
+pub const PAPER_ORB_EDGE_THRESHOLD: i32 = 31;
+/// Table 1: ORB fastThreshold 20.
+pub const PAPER_ORB_FAST_THRESHOLD: i32 = 20;
+/// Section 2.2 (text under Table 1): ORB score type HARRIS_SCORE.
+pub const PAPER_ORB_SCORE: OrbScore = OrbScore::Harris;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OrbParams {
+    pub nfeatures: i32,
+    pub scale_factor: f32,
+    pub nlevels: i32,
+    pub edge_threshold: i32,
+    pub first_level: i32,
+    pub wta_k: i32,
+    pub score_type: OrbScore,
+    pub patch_size: i32,
+    pub fast_threshold: i32,
+}
+
+impl Default for OrbParams {
+    fn default() -> Self {
+        Self {
+            nfeatures: PAPER_ORB_NFEATURES,
+            scale_factor: PAPER_ORB_SCALE_FACTOR,
+            nlevels: PAPER_ORB_NLEVELS,
+            edge_threshold: PAPER_ORB_EDGE_THRESHOLD,
+            first_level: 0, // OpenCV default
+            wta_k: 2,       // OpenCV default
+            score_type: PAPER_ORB_SCORE,
+            patch_size: 31, // OpenCV default
+            fast_threshold: PAPER_ORB_FAST_THRESHOLD,
+        }
+    }
+}
+
+/// Table 1: BRISK thresh 30.
+pub const PAPER_BRISK_THRESH: i32 = 30;
+/// Table 1: BRISK octaves 3.
+pub const PAPER_BRISK_OCTAVES: i32 = 3;
+/// Table 1: BRISK patternScale 1.0.
+pub const PAPER_BRISK_PATTERN_SCALE: f32 = 1.0;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BriskParams {
+    pub thresh: i32,
+    pub octaves: i32,
+    pub pattern_scale: f32,
+}
+
+impl Default for BriskParams {
+    fn default() -> Self {
+        Self {
+            thresh: PAPER_BRISK_THRESH,
+            octaves: PAPER_BRISK_OCTAVES,
+            pattern_scale: PAPER_BRISK_PATTERN_SCALE,
+        }
+    }
+}
+
+/// Nonlinear diffusion functions of KAZE/AKAZE.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Diffusivity {
+    #[serde(rename = "DIFF_PM_G1")]
+    PmG1,
+    #[serde(rename = "DIFF_PM_G2")]
+    PmG2,
+    #[serde(rename = "DIFF_WEICKERT")]
+    Weickert,
+    #[serde(rename = "DIFF_CHARBONNIER")]
+    Charbonnier,
+}
+
+/// Table 1: KAZE threshold 0.001.
+pub const PAPER_KAZE_THRESHOLD: f32 = 0.001;
+/// Table 1: KAZE nOctaves 4.
+pub const PAPER_KAZE_N_OCTAVES: i32 = 4;
+/// Table 1: KAZE nOctaveLayers 4.
+pub const PAPER_KAZE_N_OCTAVE_LAYERS: i32 = 4;
+/// Table 1: KAZE diffusivity DIFF_PM_G2.
+pub const PAPER_KAZE_DIFFUSIVITY: Diffusivity = Diffusivity::PmG2;
+/// Section 2.2 (text under Table 1): KAZE upright false.
+pub const PAPER_KAZE_UPRIGHT: bool = false;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KazeParams {
+    pub extended: bool,
+    pub upright: bool,
+    pub threshold: f32,
+    pub n_octaves: i32,
+    pub n_octave_layers: i32,
+    pub diffusivity: Diffusivity,
+}
+
+impl Default for KazeParams {
+    fn default() -> Self {
+        Self {
+            extended: false, // OpenCV default: 64-float descriptors
+            upright: PAPER_KAZE_UPRIGHT,
+            threshold: PAPER_KAZE_THRESHOLD,
+            n_octaves: PAPER_KAZE_N_OCTAVES,
+            n_octave_layers: PAPER_KAZE_N_OCTAVE_LAYERS,
+            diffusivity: PAPER_KAZE_DIFFUSIVITY,
+        }
+    }
+}
+
+/// AKAZE is not in the paper; OpenCV 4.6's defaults (MLDB descriptor, full size, 3 channels).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AkazeParams {
+    pub descriptor_size: i32,
+    pub descriptor_channels: i32,
+    pub threshold: f32,
+    pub n_octaves: i32,
+    pub n_octave_layers: i32,
+    pub diffusivity: Diffusivity,
+}
+
+impl Default for AkazeParams {
+    fn default() -> Self {
+        Self {
+            descriptor_size: 0,
+            descriptor_channels: 3,
+            threshold: 0.001,
+            n_octaves: 4,
+            n_octave_layers: 4,
+            diffusivity: Diffusivity::PmG2,
+        }
+    }
+}
+
+/// SIFT is not in the paper's stereo study (the monocular pipeline uses it); OpenCV 4.6's
+/// defaults (Lowe 2004: 3 layers per octave, contrast 0.04, edge 10, σ 1.6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SiftParams {
+    /// 0 keeps every keypoint.
+    pub nfeatures: i32,
+    pub n_octave_layers: i32,
+    pub contrast_threshold: f64,
+    pub edge_threshold: f64,
+    pub sigma: f64,
+}
+
+impl Default for SiftParams {
+    fn default() -> Self {
+        Self {
+            nfeatures: 0,
+            n_octave_layers: 3,
+            contrast_threshold: 0.04,
+            edge_threshold: 10.0,
+            sigma: 1.6,
+        }
+    }
+}
+
+/// Parameters of every detector; each detector reads its own block.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorParams {
+    pub fast: FastParams,
+    pub gftt: GfttParams,
+    pub orb: OrbParams,
+    pub brisk: BriskParams,
+    pub kaze: KazeParams,
+    pub akaze: AkazeParams,
+    pub sift: SiftParams,
+    /// Debug knob for the timing-regression check: repeat detection this many times per call,
+    /// an artificial slowdown without a code edit. 1 in any real run.
+    pub debug_repeat_detection: u32,
+}
+
+impl Default for DetectorParams {
+    fn default() -> Self {
+        Self {
+            fast: FastParams::default(),
+            gftt: GfttParams::default(),
+            orb: OrbParams::default(),
+            brisk: BriskParams::default(),
+            kaze: KazeParams::default(),
+            akaze: AkazeParams::default(),
+            sift: SiftParams::default(),
+            debug_repeat_detection: 1,
+        }
+    }
+}
+
+impl Validate for DetectorParams {
+    fn validate(&self, v: &mut Validator) {
+        v.nested("fast", &self.fast);
+        v.nested("gftt", &self.gftt);
+        v.nested("orb", &self.orb);
+        v.nested("brisk", &self.brisk);
+        v.nested("kaze", &self.kaze);
+        v.nested("akaze", &self.akaze);
+        v.nested("sift", &self.sift);
+        v.range(
+            "debug_repeat_detection",
+            self.debug_repeat_detection,
+            1,
+            100,
+        );
+    }
+}
+
+impl Validate for FastParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("threshold", self.threshold, 1, 255);
+    }
+}
+
+impl Validate for GfttParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("max_corners", self.max_corners, 0, 10_000_000);
+        v.range("quality_level", self.quality_level, 1e-6, 1.0);
+        v.range("min_distance", self.min_distance, 0.0, 1000.0);
+        v.range("block_size", self.block_size, 1, 31);
+        v.range("k", self.k, 0.0, 1.0);
+    }
+}
+
+impl Validate for OrbParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("nfeatures", self.nfeatures, 1, 10_000_000);
+        v.range("scale_factor", self.scale_factor, 1.001, 4.0);
+        v.range("nlevels", self.nlevels, 1, 32);
+        v.range("edge_threshold", self.edge_threshold, 0, 255);
+        v.range("first_level", self.first_level, 0, self.nlevels.max(1) - 1);
+        v.range("wta_k", self.wta_k, 2, 4);
+        v.range("patch_size", self.patch_size, 2, 255);
+        v.range("fast_threshold", self.fast_threshold, 1, 255);
+    }
+}
+
+impl Validate for BriskParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("thresh", self.thresh, 1, 255);
+        v.range("octaves", self.octaves, 0, 8);
+        v.range("pattern_scale", self.pattern_scale, 0.1, 10.0);
+    }
+}
+
+impl Validate for KazeParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("threshold", self.threshold, 1e-7, 1.0);
+        v.range("n_octaves", self.n_octaves, 1, 8);
+        v.range("n_octave_layers", self.n_octave_layers, 1, 8);
+    }
+}
+
+impl Validate for AkazeParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("descriptor_size", self.descriptor_size, 0, 486);
+        v.range("descriptor_channels", self.descriptor_channels, 1, 3);
+        v.range("threshold", self.threshold, 1e-7, 1.0);
+        v.range("n_octaves", self.n_octaves, 1, 8);
+        v.range("n_octave_layers", self.n_octave_layers, 1, 8);
+    }
+}
+
+impl Validate for SiftParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("nfeatures", self.nfeatures, 0, 10_000_000);
+        v.range("n_octave_layers", self.n_octave_layers, 1, 16);
+        v.range("contrast_threshold", self.contrast_threshold, 0.0, 1.0);
+        v.range("edge_threshold", self.edge_threshold, 0.0, 1000.0);
+        v.range("sigma", self.sigma, 0.1, 10.0);
+    }
+}

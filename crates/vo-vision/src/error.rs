@@ -1,0 +1,9 @@
+#[derive(Debug, thiserror::Error)]
+pub enum VisionError {
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+    #[error("{0}")]
+    Unsupported(String),
+    #[error("{0}")]
+    Input(String),
+}

@@ -1,0 +1,325 @@
+//! Detectors and descriptors (OpenCV), configured from [`vo_config::DetectorParams`].
+
+use opencv::core::{KeyPoint, Mat, Ptr, Vector, CV_32F, CV_8U};
+use opencv::features2d::{
+    AKAZE_DescriptorType, FastFeatureDetector, FastFeatureDetector_DetectorType, Feature2D,
+    GFTTDetector, KAZE_DiffusivityType, ORB_ScoreType, AKAZE, BRISK, KAZE, ORB, SIFT,
+};
+use opencv::prelude::*;
+use vo_config::{DescriptorKind, DetectorKind, DetectorParams, Diffusivity, FastType, OrbScore};
+use vo_dataset::GrayImage;
+
+use crate::convert::gray_as_mat;
+use crate::VisionError;
+
+/// A keypoint in plain Rust: position (px), scale and orientation as the detector gave them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keypoint {
+    pub x: f32,
+    pub y: f32,
+    pub size: f32,
+    pub angle: f32,
+    pub response: f32,
+    pub octave: i32,
+    pub class_id: i32,
+}
+
+impl Keypoint {
+    fn from_cv(k: &KeyPoint) -> Self {
+        let pt = k.pt();
+        Self {
+            x: pt.x,
+            y: pt.y,
+            size: k.size(),
+            angle: k.angle(),
+            response: k.response(),
+            octave: k.octave(),
+            class_id: k.class_id(),
+        }
+    }
+
+    fn to_cv(self) -> Result<KeyPoint, VisionError> {
+        Ok(KeyPoint::new_coords(
+            self.x,
+            self.y,
+            self.size,
+            self.angle,
+            self.response,
+            self.octave,
+            self.class_id,
+        )?)
+    }
+}
+
+/// Descriptors, one row per keypoint: bytes compared by Hamming distance, or floats by L2.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Descriptors {
+    Binary { data: Vec<u8>, bytes_per_row: usize },
+    Float { data: Vec<f32>, dims: usize },
+}
+
+impl Descriptors {
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Binary {
+                data,
+                bytes_per_row,
+            } => data.len() / (*bytes_per_row).max(1),
+            Self::Float { data, dims } => data.len() / (*dims).max(1),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// An empty set of the same kind and width.
+    pub fn empty_like(&self) -> Self {
+        match self {
+            Self::Binary { bytes_per_row, .. } => Self::Binary {
+                data: Vec::new(),
+                bytes_per_row: *bytes_per_row,
+            },
+            Self::Float { dims, .. } => Self::Float {
+                data: Vec::new(),
+                dims: *dims,
+            },
+        }
+    }
+
+    /// The rows at `indices`, in that order.
+    pub fn select(&self, indices: &[usize]) -> Self {
+        match self {
+            Self::Binary {
+                data,
+                bytes_per_row,
+            } => {
+                let w = *bytes_per_row;
+                let mut out = Vec::with_capacity(indices.len() * w);
+                for &i in indices {
+                    out.extend_from_slice(&data[i * w..(i + 1) * w]);
+                }
+                Self::Binary {
+                    data: out,
+                    bytes_per_row: w,
+                }
+            }
+            Self::Float { data, dims } => {
+                let w = *dims;
+                let mut out = Vec::with_capacity(indices.len() * w);
+                for &i in indices {
+                    out.extend_from_slice(&data[i * w..(i + 1) * w]);
+                }
+                Self::Float { data: out, dims: w }
+            }
+        }
+    }
+
+    fn from_mat(mat: &Mat, descriptor: DescriptorKind) -> Result<Self, VisionError> {
+        let rows = mat.rows().max(0) as usize;
+        if rows == 0 {
+            return Ok(if descriptor.is_binary() {
+                Self::Binary {
+                    data: Vec::new(),
+                    bytes_per_row: 32,
+                }
+            } else {
+                Self::Float {
+                    data: Vec::new(),
+                    dims: 64,
+                }
+            });
+        }
+        let cols = mat.cols() as usize;
+        let mat = if mat.is_continuous() {
+            mat.clone()
+        } else {
+            mat.try_clone()?
+        };
+        match mat.depth() {
+            CV_8U => Ok(Self::Binary {
+                data: mat.data_bytes()?.to_vec(),
+                bytes_per_row: cols,
+            }),
+            CV_32F => Ok(Self::Float {
+                data: mat.data_typed::<f32>()?.to_vec(),
+                dims: cols,
+            }),
+            d => Err(VisionError::Unsupported(format!(
+                "descriptor Mat of depth {d}"
+            ))),
+        }
+    }
+}
+
+/// Detects keypoints with one detector and describes them with one descriptor.
+pub struct FeatureExtractor {
+    detector_kind: DetectorKind,
+    descriptor_kind: DescriptorKind,
+    detector: Ptr<Feature2D>,
+    /// `None` when the descriptor is the detector's own algorithm (same object).
+    descriptor: Option<Ptr<Feature2D>>,
+    repeat_detection: u32,
+}
+
+impl FeatureExtractor {
+    pub fn new(
+        detector: DetectorKind,
+        descriptor: DescriptorKind,
+        params: &DetectorParams,
+    ) -> Result<Self, VisionError> {
+        let same_algorithm = detector.name() == descriptor.name();
+        let detector_ptr = create(detector, params)?;
+        let descriptor_ptr = if same_algorithm {
+            None
+        } else {
+            Some(create(descriptor_as_detector(descriptor), params)?)
+        };
+        Ok(Self {
+            detector_kind: detector,
+            descriptor_kind: descriptor,
+            detector: detector_ptr,
+            descriptor: descriptor_ptr,
+            repeat_detection: params.debug_repeat_detection.max(1),
+        })
+    }
+
+    pub fn detector_kind(&self) -> DetectorKind {
+        self.detector_kind
+    }
+
+    pub fn descriptor_kind(&self) -> DescriptorKind {
+        self.descriptor_kind
+    }
+
+    /// Detects keypoints in a grayscale image.
+    pub fn detect(&mut self, image: &GrayImage) -> Result<Vec<Keypoint>, VisionError> {
+        let mat = gray_as_mat(image)?;
+        let mut kps = Vector::<KeyPoint>::new();
+        for _ in 0..self.repeat_detection {
+            kps.clear();
+            self.detector
+                .detect(&mat, &mut kps, &opencv::core::no_array())?;
+        }
+        Ok(kps.iter().map(|k| Keypoint::from_cv(&k)).collect())
+    }
+
+    /// Describes keypoints. The descriptor may drop keypoints it cannot describe (near the
+    /// border); the keypoints returned are the ones the descriptor rows belong to.
+    pub fn describe(
+        &mut self,
+        image: &GrayImage,
+        keypoints: &[Keypoint],
+    ) -> Result<(Vec<Keypoint>, Descriptors), VisionError> {
+        let mat = gray_as_mat(image)?;
+        let mut kps = Vector::<KeyPoint>::with_capacity(keypoints.len());
+        for k in keypoints {
+            kps.push(k.to_cv()?);
+        }
+        let mut desc = Mat::default();
+        let extractor = self.descriptor.as_mut().unwrap_or(&mut self.detector);
+        if !kps.is_empty() {
+            extractor.compute(&mat, &mut kps, &mut desc)?;
+        }
+        let kept: Vec<Keypoint> = kps.iter().map(|k| Keypoint::from_cv(&k)).collect();
+        let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
+        if descriptors.len() != kept.len() {
+            return Err(VisionError::Unsupported(format!(
+                "{} descriptor returned {} rows for {} keypoints",
+                self.descriptor_kind,
+                descriptors.len(),
+                kept.len()
+            )));
+        }
+        Ok((kept, descriptors))
+    }
+}
+
+fn descriptor_as_detector(d: DescriptorKind) -> DetectorKind {
+    match d {
+        DescriptorKind::Orb => DetectorKind::Orb,
+        DescriptorKind::Brisk => DetectorKind::Brisk,
+        DescriptorKind::Kaze => DetectorKind::Kaze,
+        DescriptorKind::Akaze => DetectorKind::Akaze,
+        DescriptorKind::Sift => DetectorKind::Sift,
+    }
+}
+
+fn diffusivity(d: Diffusivity) -> KAZE_DiffusivityType {
+    match d {
+        Diffusivity::PmG1 => KAZE_DiffusivityType::DIFF_PM_G1,
+        Diffusivity::PmG2 => KAZE_DiffusivityType::DIFF_PM_G2,
+        Diffusivity::Weickert => KAZE_DiffusivityType::DIFF_WEICKERT,
+        Diffusivity::Charbonnier => KAZE_DiffusivityType::DIFF_CHARBONNIER,
+    }
+}
+
+fn create(kind: DetectorKind, p: &DetectorParams) -> Result<Ptr<Feature2D>, VisionError> {
+    Ok(match kind {
+        DetectorKind::Fast => {
+            let typ = match p.fast.kind {
+                FastType::Type5_8 => FastFeatureDetector_DetectorType::TYPE_5_8,
+                FastType::Type7_12 => FastFeatureDetector_DetectorType::TYPE_7_12,
+                FastType::Type9_16 => FastFeatureDetector_DetectorType::TYPE_9_16,
+            };
+            FastFeatureDetector::create(p.fast.threshold, p.fast.nonmax_suppression, typ)?.into()
+        }
+        DetectorKind::Gftt => GFTTDetector::create(
+            p.gftt.max_corners,
+            p.gftt.quality_level,
+            p.gftt.min_distance,
+            p.gftt.block_size,
+            p.gftt.use_harris_detector,
+            p.gftt.k,
+        )?
+        .into(),
+        DetectorKind::Orb => {
+            let score = match p.orb.score_type {
+                OrbScore::Harris => ORB_ScoreType::HARRIS_SCORE,
+                OrbScore::Fast => ORB_ScoreType::FAST_SCORE,
+            };
+            ORB::create(
+                p.orb.nfeatures,
+                p.orb.scale_factor,
+                p.orb.nlevels,
+                p.orb.edge_threshold,
+                p.orb.first_level,
+                p.orb.wta_k,
+                score,
+                p.orb.patch_size,
+                p.orb.fast_threshold,
+            )?
+            .into()
+        }
+        DetectorKind::Brisk => {
+            BRISK::create(p.brisk.thresh, p.brisk.octaves, p.brisk.pattern_scale)?.into()
+        }
+        DetectorKind::Kaze => KAZE::create(
+            p.kaze.extended,
+            p.kaze.upright,
+            p.kaze.threshold,
+            p.kaze.n_octaves,
+            p.kaze.n_octave_layers,
+            diffusivity(p.kaze.diffusivity),
+        )?
+        .into(),
+        DetectorKind::Akaze => AKAZE::create(
+            AKAZE_DescriptorType::DESCRIPTOR_MLDB,
+            p.akaze.descriptor_size,
+            p.akaze.descriptor_channels,
+            p.akaze.threshold,
+            p.akaze.n_octaves,
+            p.akaze.n_octave_layers,
+            diffusivity(p.akaze.diffusivity),
+        )?
+        .into(),
+        DetectorKind::Sift => SIFT::create(
+            p.sift.nfeatures,
+            p.sift.n_octave_layers,
+            p.sift.contrast_threshold,
+            p.sift.edge_threshold,
+            p.sift.sigma,
+        )?
+        .into(),
+    })
+}

@@ -1,0 +1,555 @@
+//! The stereo odometry, frame by frame (Budzan et al., Sensors 2025, Section 2.1).
+
+use std::time::Instant;
+
+use nalgebra::{Point2, Point3};
+use serde::{Deserialize, Serialize};
+use vo_config::OdometryConfig;
+use vo_dataset::{GrayImage, StereoFrame};
+use vo_geometry::{Pose, StereoRig};
+
+use crate::matching::{radius_match, stereo_match, KeypointGrid};
+use crate::pnp::{refine_lm, solve_pnp_ransac};
+use crate::refine::{refine_stereo_pose, residuals, StereoObservation};
+use crate::subpixel::refine_disparity;
+use crate::{Descriptors, FeatureExtractor, Keypoint, VisionError};
+
+/// A frame-to-frame translation above this (m) is a failed estimate, not motion: 10 m in
+/// 0.1 s is 360 km/h.
+pub const MAX_TRANSLATION_PER_FRAME_M: f64 = 10.0;
+/// After the stereo refinement, correspondences are re-selected with this reprojection bound
+/// (px) and the pose refined once more on them.
+pub const REFINED_INLIER_THRESHOLD_PX: f64 = 2.0;
+
+/// Wall time of each stage of one frame, milliseconds, from a monotonic clock.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimings {
+    pub load_ms: f64,
+    pub detect_ms: f64,
+    pub describe_ms: f64,
+    pub stereo_match_ms: f64,
+    pub temporal_match_ms: f64,
+    pub pnp_ms: f64,
+    /// Everything after loading, bookkeeping included.
+    pub total_ms: f64,
+}
+
+/// Whether the frame was tracked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum FrameStatus {
+    /// The first frame: the origin of the trajectory.
+    Initial,
+    Ok,
+    /// Tracking failed; the pose came from `fallback` and tracking restarts.
+    Lost {
+        reason: String,
+        fallback: String,
+    },
+}
+
+impl FrameStatus {
+    pub fn is_lost(&self) -> bool {
+        matches!(self, Self::Lost { .. })
+    }
+}
+
+/// What happened in one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    pub frame: usize,
+    pub timestamp: f64,
+    pub keypoints_left: usize,
+    pub keypoints_right: usize,
+    /// Stereo matches (after the ratio test, left–right check and sub-pixel refinement).
+    pub stereo_matches: usize,
+    /// `stereo_matches / keypoints_left`.
+    pub stereo_match_ratio: f64,
+    /// Stereo features kept (after bucketing) as the next frame's reference.
+    pub reference_features: usize,
+    pub temporal_matches: usize,
+    pub pnp_inliers: usize,
+    pub pnp_outliers: usize,
+    #[serde(flatten)]
+    pub status: FrameStatus,
+    pub timings: StageTimings,
+}
+
+/// The previous frame's triangulated features: where tracking continues from.
+struct Reference {
+    frame: usize,
+    /// World pose of the reference left camera.
+    pose: Pose,
+    points: Vec<Point3<f64>>,
+    descriptors: Descriptors,
+}
+
+/// Features of the current frame.
+struct StereoFeatures {
+    left: Vec<Keypoint>,
+    left_desc: Descriptors,
+    keypoints_right: usize,
+    /// For each left keypoint: its right-image column, where stereo-matched.
+    right_x: Vec<Option<f64>>,
+    /// Indices (into `left`) of the stereo features kept as the next reference.
+    kept: Vec<usize>,
+    points: Vec<Point3<f64>>,
+    stereo_matches: usize,
+}
+
+/// Stereo visual odometry: feed frames in order, get the left camera's world pose for each.
+pub struct StereoOdometry {
+    config: OdometryConfig,
+    rig: StereoRig,
+    extractor: FeatureExtractor,
+    reference: Option<Reference>,
+    /// `T_cur_prev` of the last tracked frame pair: the constant-velocity prior.
+    velocity: Option<Pose>,
+    last_frame: Option<usize>,
+    last_image_hash: Option<u64>,
+    pose: Pose,
+}
+
+impl StereoOdometry {
+    pub fn new(config: OdometryConfig, rig: StereoRig) -> Result<Self, VisionError> {
+        let extractor = FeatureExtractor::new(
+            config.detector,
+            config.descriptor(),
+            &config.detector_params,
+        )?;
+        Ok(Self {
+            config,
+            rig,
+            extractor,
+            reference: None,
+            velocity: None,
+            last_frame: None,
+            last_image_hash: None,
+            pose: Pose::identity(),
+        })
+    }
+
+    pub fn config(&self) -> &OdometryConfig {
+        &self.config
+    }
+
+    pub fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    /// Processes the next frame: returns the world pose of its left camera (world = the first
+    /// frame's left camera) and the frame's record. Never fails on image content: an OpenCV
+    /// error is reported as a lost frame.
+    pub fn process(&mut self, frame: &StereoFrame) -> (Pose, FrameRecord) {
+        let start = Instant::now();
+        let mut timings = StageTimings::default();
+        let hash = image_hash(&frame.left);
+        let duplicate = self.last_image_hash == Some(hash);
+        self.last_image_hash = Some(hash);
+
+        let features = if duplicate {
+            Err("the left image repeats the previous frame's".to_string())
+        } else {
+            self.extract(frame, &mut timings)
+                .map_err(|e| format!("feature extraction failed: {e}"))
+        };
+
+        let mut record = FrameRecord {
+            frame: frame.frame,
+            timestamp: frame.timestamp,
+            keypoints_left: 0,
+            keypoints_right: 0,
+            stereo_matches: 0,
+            stereo_match_ratio: 0.0,
+            reference_features: 0,
+            temporal_matches: 0,
+            pnp_inliers: 0,
+            pnp_outliers: 0,
+            status: FrameStatus::Ok,
+            timings,
+        };
+        let gap = self
+            .last_frame
+            .map(|f| frame.frame.saturating_sub(f).max(1))
+            .unwrap_or(1);
+        self.last_frame = Some(frame.frame);
+
+        let outcome = match &features {
+            Err(reason) => Err(reason.clone()),
+            Ok(f) => {
+                record.keypoints_left = f.left.len();
+                record.keypoints_right = f.keypoints_right;
+                record.stereo_matches = f.stereo_matches;
+                record.stereo_match_ratio = if f.left.is_empty() {
+                    0.0
+                } else {
+                    f.stereo_matches as f64 / f.left.len() as f64
+                };
+                record.reference_features = f.kept.len();
+                match &self.reference {
+                    None => Ok(None),
+                    Some(reference) => self
+                        .track(reference, f, &mut record, &mut timings)
+                        .map(Some),
+                }
+            }
+        };
+
+        match outcome {
+            Ok(None) => {
+                // No reference yet: this frame is the origin (or tracking restarts here).
+                record.status = if self.reference.is_none()
+                    && self.velocity.is_none()
+                    && frame_is_first(&self.pose)
+                {
+                    FrameStatus::Initial
+                } else {
+                    FrameStatus::Lost {
+                        reason: "no reference features to track from".into(),
+                        fallback: self.fallback_name().into(),
+                    }
+                };
+                if record.status.is_lost() {
+                    self.pose *= self.predicted_motion(gap).inverse();
+                }
+            }
+            Ok(Some((t_cur_ref, ref_pose, ref_frame))) => {
+                self.pose = ref_pose * t_cur_ref.inverse();
+                let frames = frame.frame.saturating_sub(ref_frame).max(1);
+                self.velocity = Some(if frames == 1 {
+                    t_cur_ref
+                } else {
+                    scale_motion(&t_cur_ref, 1.0 / frames as f64)
+                });
+                record.status = FrameStatus::Ok;
+            }
+            Err(reason) => {
+                record.status = FrameStatus::Lost {
+                    reason,
+                    fallback: self.fallback_name().into(),
+                };
+                self.pose *= self.predicted_motion(gap).inverse();
+            }
+        }
+
+        // The current frame becomes the reference when it has features to track from; a blank
+        // or repeated frame keeps the older reference so the next frame can still match it.
+        if let Ok(f) = features {
+            if f.kept.len() >= self.config.pnp.min_inliers {
+                self.reference = Some(Reference {
+                    frame: frame.frame,
+                    pose: self.pose,
+                    descriptors: f.left_desc.select(&f.kept),
+                    points: f.points,
+                });
+            }
+        }
+        timings.total_ms = ms_since(start);
+        record.timings = timings;
+        (self.pose, record)
+    }
+
+    /// Gives a pose to a frame that could not be read (a missing or corrupt image): the motion
+    /// prior carries the trajectory over it, and the record says why.
+    pub fn skip_frame(
+        &mut self,
+        frame: usize,
+        timestamp: f64,
+        reason: String,
+    ) -> (Pose, FrameRecord) {
+        let gap = self
+            .last_frame
+            .map(|f| frame.saturating_sub(f).max(1))
+            .unwrap_or(1);
+        self.last_frame = Some(frame);
+        let fallback = self.fallback_name().to_string();
+        self.pose *= self.predicted_motion(gap).inverse();
+        let record = FrameRecord {
+            frame,
+            timestamp,
+            keypoints_left: 0,
+            keypoints_right: 0,
+            stereo_matches: 0,
+            stereo_match_ratio: 0.0,
+            reference_features: 0,
+            temporal_matches: 0,
+            pnp_inliers: 0,
+            pnp_outliers: 0,
+            status: FrameStatus::Lost { reason, fallback },
+            timings: StageTimings::default(),
+        };
+        (self.pose, record)
+    }
+
+    fn fallback_name(&self) -> &'static str {
+        if self.velocity.is_some() {
+            "constant_velocity"
+        } else {
+            "identity"
+        }
+    }
+
+    /// `T_cur_prev` predicted for a frame `gap` frames after the last one.
+    fn predicted_motion(&self, gap: usize) -> Pose {
+        match self.velocity {
+            Some(v) => scale_motion(&v, gap as f64),
+            None => Pose::identity(),
+        }
+    }
+
+    fn extract(
+        &mut self,
+        frame: &StereoFrame,
+        timings: &mut StageTimings,
+    ) -> Result<StereoFeatures, VisionError> {
+        let t = Instant::now();
+        let left_kps = self.extractor.detect(&frame.left)?;
+        let right_kps = self.extractor.detect(&frame.right)?;
+        timings.detect_ms = ms_since(t);
+
+        let t = Instant::now();
+        let (left, left_desc) = self.extractor.describe(&frame.left, &left_kps)?;
+        let (right, right_desc) = self.extractor.describe(&frame.right, &right_kps)?;
+        timings.describe_ms = ms_since(t);
+
+        let t = Instant::now();
+        let params = &self.config.stereo;
+        let matches = stereo_match(&left, &left_desc, &right, &right_desc, params);
+        let mut right_x = vec![None; left.len()];
+        let mut candidates = Vec::with_capacity(matches.len());
+        for m in &matches {
+            let (kl, kr) = (&left[m.left], &right[m.right]);
+            let coarse = kl.x - kr.x;
+            let disparity = if params.subpixel {
+                match refine_disparity(&frame.left, &frame.right, kl.x, kl.y, coarse) {
+                    Some(d) => d,
+                    None => continue,
+                }
+            } else {
+                coarse
+            };
+            if f64::from(disparity) < params.min_disparity_px
+                || f64::from(disparity) > params.max_disparity_px
+            {
+                continue;
+            }
+            let pixel = Point2::new(f64::from(kl.x), f64::from(kl.y));
+            let Some(point) = self.rig.triangulate(&pixel, f64::from(disparity)) else {
+                continue;
+            };
+            right_x[m.left] = Some(f64::from(kl.x - disparity));
+            candidates.push((m.left, point));
+        }
+        let stereo_matches = candidates.len();
+        let kept = if self.config.bucketing.enabled {
+            self.bucket(&left, &candidates)
+        } else {
+            (0..candidates.len()).collect()
+        };
+        let (kept, points): (Vec<usize>, Vec<Point3<f64>>) =
+            kept.iter().map(|&c| candidates[c]).unzip();
+        timings.stereo_match_ms = ms_since(t);
+        Ok(StereoFeatures {
+            keypoints_right: right.len(),
+            left,
+            left_desc,
+            right_x,
+            kept,
+            points,
+            stereo_matches,
+        })
+    }
+
+    /// Keeps at most `max_per_cell` of the strongest candidates in each grid cell.
+    fn bucket(&self, left: &[Keypoint], candidates: &[(usize, Point3<f64>)]) -> Vec<usize> {
+        let b = &self.config.bucketing;
+        let cols = self.rig.width.div_ceil(b.cell_width_px) as usize;
+        let rows = self.rig.height.div_ceil(b.cell_height_px) as usize;
+        let mut cells: Vec<Vec<usize>> = vec![Vec::new(); cols * rows];
+        for (c, (i, _)) in candidates.iter().enumerate() {
+            let k = &left[*i];
+            let cx = ((k.x.max(0.0) as u32) / b.cell_width_px) as usize;
+            let cy = ((k.y.max(0.0) as u32) / b.cell_height_px) as usize;
+            if cx < cols && cy < rows {
+                cells[cy * cols + cx].push(c);
+            }
+        }
+        let mut kept = Vec::new();
+        for cell in &mut cells {
+            cell.sort_by(|&a, &b| {
+                left[candidates[b].0]
+                    .response
+                    .total_cmp(&left[candidates[a].0].response)
+            });
+            kept.extend(cell.iter().take(b.max_per_cell));
+        }
+        kept.sort_unstable();
+        kept
+    }
+
+    /// Matches the reference into the current frame and estimates `T_cur_ref`.
+    fn track(
+        &self,
+        reference: &Reference,
+        current: &StereoFeatures,
+        record: &mut FrameRecord,
+        timings: &mut StageTimings,
+    ) -> Result<(Pose, Pose, usize), String> {
+        let t = Instant::now();
+        let frames_since = current_frame_gap(record.frame, reference.frame);
+        let (prior, radius) = match self.velocity {
+            Some(v) if frames_since == 1 => (v, self.config.temporal.search_radius_px),
+            Some(v) => (
+                scale_motion(&v, frames_since as f64),
+                self.config.temporal.search_radius_without_prior_px,
+            ),
+            None => (
+                Pose::identity(),
+                self.config.temporal.search_radius_without_prior_px,
+            ),
+        };
+        let predicted: Vec<Option<(f32, f32)>> = reference
+            .points
+            .iter()
+            .map(|p| {
+                self.rig
+                    .camera
+                    .project(&(prior * p))
+                    .map(|px| (px.x as f32, px.y as f32))
+            })
+            .collect();
+        let positions: Vec<(f32, f32)> = current.left.iter().map(|k| (k.x, k.y)).collect();
+        let grid = KeypointGrid::new(&positions, self.rig.width, self.rig.height, radius as f32);
+        let matches = radius_match(
+            &predicted,
+            &reference.descriptors,
+            &current.left,
+            &current.left_desc,
+            &grid,
+            radius as f32,
+            self.config.temporal.ratio,
+        );
+        timings.temporal_match_ms = ms_since(t);
+        record.temporal_matches = matches.len();
+
+        let t = Instant::now();
+        let result = self.estimate_motion(reference, current, &matches, record);
+        timings.pnp_ms = ms_since(t);
+        result.map(|pose| (pose, reference.pose, reference.frame))
+    }
+
+    fn estimate_motion(
+        &self,
+        reference: &Reference,
+        current: &StereoFeatures,
+        matches: &[crate::matching::RadiusMatch],
+        record: &mut FrameRecord,
+    ) -> Result<Pose, String> {
+        let min_inliers = self.config.pnp.min_inliers;
+        if matches.len() < min_inliers {
+            return Err(format!(
+                "{} temporal matches, fewer than {min_inliers}",
+                matches.len()
+            ));
+        }
+        let points: Vec<Point3<f64>> = matches.iter().map(|m| reference.points[m.query]).collect();
+        let pixels: Vec<Point2<f64>> = matches
+            .iter()
+            .map(|m| {
+                Point2::new(
+                    f64::from(current.left[m.target].x),
+                    f64::from(current.left[m.target].y),
+                )
+            })
+            .collect();
+        let solution = solve_pnp_ransac(&points, &pixels, &self.rig.camera, &self.config.pnp, None)
+            .map_err(|e| format!("PnP failed: {e}"))?
+            .ok_or_else(|| "PnP RANSAC found no solution".to_string())?;
+        record.pnp_inliers = solution.inliers.len();
+        record.pnp_outliers = matches.len() - solution.inliers.len();
+        if solution.inliers.len() < min_inliers {
+            return Err(format!(
+                "{} PnP inliers, fewer than {min_inliers}",
+                solution.inliers.len()
+            ));
+        }
+        let pose = if self.config.pnp.stereo_refinement {
+            let observations: Vec<StereoObservation> = matches
+                .iter()
+                .zip(&points)
+                .zip(&pixels)
+                .map(|((m, p), px)| StereoObservation {
+                    point: *p,
+                    left: *px,
+                    right_x: current.right_x[m.target],
+                })
+                .collect();
+            let inlier_obs: Vec<StereoObservation> =
+                solution.inliers.iter().map(|&i| observations[i]).collect();
+            let first = refine_stereo_pose(&solution.pose, &inlier_obs, &self.rig);
+            // Re-select inliers under the refined pose (RANSAC's set was chosen on the left image
+            // only), then refine once more.
+            let reselected: Vec<StereoObservation> = observations
+                .iter()
+                .filter(|o| {
+                    residuals(&first, o, &self.rig).is_some_and(|(r, _)| {
+                        r.x.hypot(r.y) < REFINED_INLIER_THRESHOLD_PX
+                            && r.z.abs() < REFINED_INLIER_THRESHOLD_PX
+                    })
+                })
+                .copied()
+                .collect();
+            if reselected.len() >= min_inliers {
+                record.pnp_inliers = reselected.len();
+                record.pnp_outliers = matches.len() - reselected.len();
+                refine_stereo_pose(&first, &reselected, &self.rig)
+            } else {
+                first
+            }
+        } else {
+            let pts: Vec<Point3<f64>> = solution.inliers.iter().map(|&i| points[i]).collect();
+            let pxs: Vec<Point2<f64>> = solution.inliers.iter().map(|&i| pixels[i]).collect();
+            refine_lm(&pts, &pxs, &self.rig.camera, &solution.pose)
+                .map_err(|e| format!("LM refinement failed: {e}"))?
+                .unwrap_or(solution.pose)
+        };
+        let t = pose.translation.vector.norm();
+        if !t.is_finite() || t > MAX_TRANSLATION_PER_FRAME_M {
+            return Err(format!("implausible motion of {t:.1} m in one frame"));
+        }
+        Ok(pose)
+    }
+}
+
+fn current_frame_gap(current: usize, reference: usize) -> usize {
+    current.saturating_sub(reference).max(1)
+}
+
+fn frame_is_first(pose: &Pose) -> bool {
+    *pose == Pose::identity()
+}
+
+/// The motion `s` times as far along the same screw (s = 2: twice; 0.5: half).
+fn scale_motion(motion: &Pose, s: f64) -> Pose {
+    let rotation = nalgebra::UnitQuaternion::from_scaled_axis(motion.rotation.scaled_axis() * s);
+    Pose::from_parts(
+        nalgebra::Translation3::from(motion.translation.vector * s),
+        rotation,
+    )
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// FNV-1a over a sparse sample of the image: equal images have equal hashes, and a sample of
+/// 4096 pixels tells a repeated frame from a new one (sensor noise changes many of them).
+fn image_hash(image: &GrayImage) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let step = (image.data.len() / 4096).max(1);
+    for &b in image.data.iter().step_by(step) {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h ^ (u64::from(image.width) << 32 | u64::from(image.height))
+}

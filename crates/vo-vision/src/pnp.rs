@@ -1,0 +1,149 @@
+//! Motion from 3D–2D correspondences with OpenCV's `solvePnPRansac` and `solvePnPRefineLM`.
+
+use nalgebra::{Point2, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use opencv::calib3d;
+use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
+use opencv::prelude::*;
+use vo_config::{PnpMethod, PnpParams};
+use vo_geometry::{PinholeCamera, Pose};
+
+use crate::VisionError;
+
+/// Fewer correspondences than this and no PnP solver is run (EPnP needs 4, RANSAC samples 5).
+pub const MIN_PNP_CORRESPONDENCES: usize = 6;
+
+/// The motion `T_cur_ref` that maps reference-frame points into the current camera, and the
+/// indices of the correspondences RANSAC kept.
+#[derive(Debug, Clone)]
+pub struct PnpSolution {
+    pub pose: Pose,
+    pub inliers: Vec<usize>,
+}
+
+fn flag(method: PnpMethod) -> i32 {
+    match method {
+        PnpMethod::Iterative => calib3d::SOLVEPNP_ITERATIVE,
+        PnpMethod::Epnp => calib3d::SOLVEPNP_EPNP,
+        PnpMethod::P3p => calib3d::SOLVEPNP_P3P,
+        PnpMethod::Ap3p => calib3d::SOLVEPNP_AP3P,
+        PnpMethod::Sqpnp => calib3d::SOLVEPNP_SQPNP,
+    }
+}
+
+pub fn camera_matrix(camera: &PinholeCamera) -> Result<Mat, VisionError> {
+    Ok(Mat::from_slice_2d(&[
+        [camera.fx, 0.0, camera.cx],
+        [0.0, camera.fy, camera.cy],
+        [0.0, 0.0, 1.0],
+    ])?)
+}
+
+fn pose_to_rvec_tvec(pose: &Pose) -> Result<(Mat, Mat), VisionError> {
+    let r = pose.rotation.scaled_axis();
+    let t = pose.translation.vector;
+    Ok((
+        Mat::from_slice_2d(&[[r.x], [r.y], [r.z]])?,
+        Mat::from_slice_2d(&[[t.x], [t.y], [t.z]])?,
+    ))
+}
+
+fn rvec_tvec_to_pose(rvec: &Mat, tvec: &Mat) -> Result<Option<Pose>, VisionError> {
+    let r = Vector3::new(
+        *rvec.at::<f64>(0)?,
+        *rvec.at::<f64>(1)?,
+        *rvec.at::<f64>(2)?,
+    );
+    let t = Vector3::new(
+        *tvec.at::<f64>(0)?,
+        *tvec.at::<f64>(1)?,
+        *tvec.at::<f64>(2)?,
+    );
+    if !(r.iter().chain(t.iter()).all(|v| v.is_finite())) {
+        return Ok(None);
+    }
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::new(r));
+    Ok(Some(Pose::from_parts(Translation3::from(t), rotation)))
+}
+
+/// RANSAC PnP from `points` (reference camera frame) to `pixels` (current image), optionally
+/// started from `guess`. `Ok(None)` when there are too few correspondences or no solution.
+pub fn solve_pnp_ransac(
+    points: &[Point3<f64>],
+    pixels: &[Point2<f64>],
+    camera: &PinholeCamera,
+    params: &PnpParams,
+    guess: Option<&Pose>,
+) -> Result<Option<PnpSolution>, VisionError> {
+    if points.len() != pixels.len() {
+        return Err(VisionError::Input(format!(
+            "{} points for {} pixels",
+            points.len(),
+            pixels.len()
+        )));
+    }
+    if points.len() < MIN_PNP_CORRESPONDENCES {
+        return Ok(None);
+    }
+    let object: Vector<Point3d> = points.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
+    let image: Vector<Point2d> = pixels.iter().map(|p| Point2d::new(p.x, p.y)).collect();
+    let k = camera_matrix(camera)?;
+    let (mut rvec, mut tvec) = pose_to_rvec_tvec(&guess.copied().unwrap_or_else(Pose::identity))?;
+    let mut inliers = Vector::<i32>::new();
+    let found = calib3d::solve_pnp_ransac(
+        &object,
+        &image,
+        &k,
+        &Mat::default(),
+        &mut rvec,
+        &mut tvec,
+        guess.is_some(),
+        params.iterations,
+        params.reprojection_threshold_px as f32,
+        params.confidence,
+        &mut inliers,
+        flag(params.method),
+    )?;
+    if !found || inliers.len() < 4 {
+        return Ok(None);
+    }
+    let Some(pose) = rvec_tvec_to_pose(&rvec, &tvec)? else {
+        return Ok(None);
+    };
+    let inliers = inliers
+        .iter()
+        .filter_map(|i| usize::try_from(i).ok())
+        .filter(|&i| i < points.len())
+        .collect();
+    Ok(Some(PnpSolution { pose, inliers }))
+}
+
+/// OpenCV's Levenberg–Marquardt refinement of a pose on the given correspondences.
+pub fn refine_lm(
+    points: &[Point3<f64>],
+    pixels: &[Point2<f64>],
+    camera: &PinholeCamera,
+    initial: &Pose,
+) -> Result<Option<Pose>, VisionError> {
+    if points.len() < MIN_PNP_CORRESPONDENCES {
+        return Ok(Some(*initial));
+    }
+    let object: Vector<Point3d> = points.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
+    let image: Vector<Point2d> = pixels.iter().map(|p| Point2d::new(p.x, p.y)).collect();
+    let (mut rvec, mut tvec) = pose_to_rvec_tvec(initial)?;
+    // OpenCV's default criteria for solvePnPRefineLM: 20 iterations or ε = DBL_EPSILON.
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::EPS as i32 + TermCriteria_Type::COUNT as i32,
+        20,
+        f64::EPSILON,
+    )?;
+    calib3d::solve_pnp_refine_lm(
+        &object,
+        &image,
+        &camera_matrix(camera)?,
+        &Mat::default(),
+        &mut rvec,
+        &mut tvec,
+        criteria,
+    )?;
+    rvec_tvec_to_pose(&rvec, &tvec)
+}
