@@ -1,0 +1,208 @@
+//! The KITTI odometry devkit's segment errors (`evaluate_odometry.cpp`).
+
+use serde::Serialize;
+use vo_geometry::{relative_pose, Pose};
+
+use crate::{angle_rad, MetricsError};
+
+/// The devkit's segment lengths (m).
+pub const SEGMENT_LENGTHS_M: [f64; 8] = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0];
+/// The devkit starts a segment at every 10th frame.
+pub const SEGMENT_START_STEP: usize = 10;
+
+/// The errors of one segment length.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LengthErrors {
+    pub length_m: f64,
+    pub segments: usize,
+    /// Absent when no segment of this length fits in the trajectory.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t_rel_percent: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r_rel_deg_per_100m: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum KittiErrors {
+    /// Averages over all segments of all lengths pooled, as the devkit's summary.
+    Segments {
+        t_rel_percent: f64,
+        r_rel_deg_per_100m: f64,
+        segments: usize,
+        per_length: Vec<LengthErrors>,
+    },
+    /// The ground-truth path is shorter than the shortest segment (100 m): no error is defined.
+    NoSegment { path_length_m: f64 },
+}
+
+impl KittiErrors {
+    pub fn t_rel_percent(&self) -> Option<f64> {
+        match self {
+            Self::Segments { t_rel_percent, .. } => Some(*t_rel_percent),
+            Self::NoSegment { .. } => None,
+        }
+    }
+
+    pub fn r_rel_deg_per_100m(&self) -> Option<f64> {
+        match self {
+            Self::Segments {
+                r_rel_deg_per_100m, ..
+            } => Some(*r_rel_deg_per_100m),
+            Self::NoSegment { .. } => None,
+        }
+    }
+}
+
+/// The ground truth's accumulated path length at each pose (m).
+pub fn path_distances(poses: &[Pose]) -> Vec<f64> {
+    let mut dist = Vec::with_capacity(poses.len());
+    let mut total = 0.0;
+    for (i, p) in poses.iter().enumerate() {
+        if i > 0 {
+            total += (p.translation.vector - poses[i - 1].translation.vector).norm();
+        }
+        dist.push(total);
+    }
+    dist
+}
+
+/// Segment errors as the devkit computes them: for each start frame (every 10th) and length,
+/// the end frame is the first whose ground-truth path distance from the start reaches the length
+/// (the issue's definition; the devkit writes `dist[i] > dist[first] + len`, which differs only
+/// on exact ties, as in synthetic data with whole-metre steps); the error pose is
+/// E = (P_s⁻¹·P_e)⁻¹·(G_s⁻¹·G_e), t_err = ‖t_E‖/len and r_err = angle(R_E)/len, averaged over all
+/// segments pooled (t in %, r in deg per 100 m).
+pub fn kitti_segment_errors(gt: &[Pose], est: &[Pose]) -> Result<KittiErrors, MetricsError> {
+    if gt.len() != est.len() {
+        return Err(MetricsError::CountMismatch {
+            gt: gt.len(),
+            est: est.len(),
+        });
+    }
+    let dist = path_distances(gt);
+    let mut per_length: Vec<(usize, f64, f64)> = vec![(0, 0.0, 0.0); SEGMENT_LENGTHS_M.len()];
+    for first in (0..gt.len()).step_by(SEGMENT_START_STEP) {
+        for (k, &len) in SEGMENT_LENGTHS_M.iter().enumerate() {
+            // Distances only grow, so a binary search finds the first frame reaching the length.
+            let target = dist[first] + len;
+            let last = first + dist[first..].partition_point(|&d| d < target);
+            if last >= gt.len() {
+                continue;
+            }
+            let error = relative_pose(
+                &relative_pose(&est[first], &est[last]),
+                &relative_pose(&gt[first], &gt[last]),
+            );
+            let entry = &mut per_length[k];
+            entry.0 += 1;
+            entry.1 += error.translation.vector.norm() / len;
+            entry.2 += angle_rad(&error.rotation) / len;
+        }
+    }
+    let segments: usize = per_length.iter().map(|e| e.0).sum();
+    if segments == 0 {
+        return Ok(KittiErrors::NoSegment {
+            path_length_m: dist.last().copied().unwrap_or(0.0),
+        });
+    }
+    let to_percent = |t_per_m: f64| t_per_m * 100.0;
+    let to_deg_per_100m = |r_rad_per_m: f64| r_rad_per_m.to_degrees() * 100.0;
+    let (t_sum, r_sum) = per_length
+        .iter()
+        .fold((0.0, 0.0), |(t, r), e| (t + e.1, r + e.2));
+    let n = segments as f64;
+    Ok(KittiErrors::Segments {
+        t_rel_percent: to_percent(t_sum / n),
+        r_rel_deg_per_100m: to_deg_per_100m(r_sum / n),
+        segments,
+        per_length: SEGMENT_LENGTHS_M
+            .iter()
+            .zip(&per_length)
+            .map(|(&length_m, &(count, t, r))| LengthErrors {
+                length_m,
+                segments: count,
+                t_rel_percent: (count > 0).then(|| to_percent(t / count as f64)),
+                r_rel_deg_per_100m: (count > 0).then(|| to_deg_per_100m(r / count as f64)),
+            })
+            .collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn line(n: usize, step: f64) -> Vec<Pose> {
+        (0..n)
+            .map(|i| Pose::translation(0.0, 0.0, step * i as f64))
+            .collect()
+    }
+
+    #[test]
+    fn straight_line_with_scale_error() {
+        // 1000 m in 1 m steps; the estimate is 3 % too long: every segment's error is 3 % of its
+        // length, whatever the start, and there is no rotation error.
+        let gt = line(1001, 1.0);
+        for s in [1.03, 0.9] {
+            let est = line(1001, s);
+            let KittiErrors::Segments {
+                t_rel_percent,
+                r_rel_deg_per_100m,
+                segments,
+                per_length,
+            } = kitti_segment_errors(&gt, &est).unwrap()
+            else {
+                panic!("1000 m has segments");
+            };
+            assert!(
+                (t_rel_percent - (s - 1.0f64).abs() * 100.0).abs() < 1e-9,
+                "{t_rel_percent}"
+            );
+            assert_eq!(r_rel_deg_per_100m, 0.0);
+            // Starts 0, 10, …: a 100 m segment ends at start + 100, so it fits for starts
+            // 0..=900 (91 starts); an 800 m one for starts 0..=200 (21).
+            assert_eq!(per_length[0].segments, 91);
+            assert_eq!(per_length[7].segments, 21);
+            assert_eq!(segments, (1..=8).map(|k| 101 - 10 * k).sum::<usize>());
+        }
+    }
+
+    #[test]
+    fn known_rotation_error_per_length() {
+        // Same positions, but the estimate's heading turns by ω per frame: a segment from s to
+        // e = s + len has the rotation error len·ω, so r_rel = ω per metre.
+        let gt = line(300, 1.0);
+        let omega_deg = 0.001;
+        let est: Vec<Pose> = gt
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p * Pose::rotation(Vector3::y() * (omega_deg * i as f64).to_radians()))
+            .collect();
+        let r = kitti_segment_errors(&gt, &est).unwrap();
+        let KittiErrors::Segments { per_length, .. } = &r else {
+            panic!("300 m has segments");
+        };
+        let expected = omega_deg * 100.0;
+        let got = per_length[0].r_rel_deg_per_100m.unwrap();
+        assert!((got - expected).abs() < 1e-9, "{got} vs {expected}");
+        assert_eq!(per_length[3].segments, 0);
+        assert_eq!(per_length[3].r_rel_deg_per_100m, None);
+    }
+
+    #[test]
+    fn shorter_than_100_m_has_no_segment() {
+        let gt = line(60, 1.0);
+        let r = kitti_segment_errors(&gt, &line(60, 1.2)).unwrap();
+        assert_eq!(
+            r,
+            KittiErrors::NoSegment {
+                path_length_m: 59.0
+            }
+        );
+        assert_eq!(r.t_rel_percent(), None);
+        let json = serde_json::to_string(&r).unwrap();
+        assert_eq!(json, r#"{"status":"no_segment","path_length_m":59.0}"#);
+    }
+}

@@ -1,0 +1,289 @@
+//! Trajectory metrics, in plain Rust on nalgebra (no OpenCV).
+//!
+//! - [`align`]: Umeyama's closed form for SE(3), Sim(3) or scale only, on all poses or the first N.
+//! - [`ape`], [`rpe`]: absolute and relative pose errors with evo's definitions
+//!   (cross-checked against evo in `tests/evo_crosscheck.rs`).
+//! - [`kitti_segment_errors`]: the KITTI devkit's t_rel (%) and r_rel (deg/100 m).
+//! - [`paper_drift`]: the drift D(N) of Budzan et al. (Sensors 2025) and, separately named,
+//!   [`cumulative_position_error`].
+//! - [`evaluate`]: all of it at once, as a serialisable [`EvalReport`].
+//!
+//! Poses are `T_w_c` (camera to world), KITTI camera convention: x right, y down, z forward.
+
+mod align;
+mod ape;
+mod drift;
+mod error;
+mod kitti;
+mod pairing;
+mod rpe;
+mod stats;
+
+pub use align::{align, check_finite, AlignMode, Alignment, SIM3_MIN_POSES};
+pub use ape::{ape, ApeResult};
+pub use drift::{cumulative_position_error, paper_drift};
+pub use error::MetricsError;
+pub use kitti::{
+    kitti_segment_errors, path_distances, KittiErrors, LengthErrors, SEGMENT_LENGTHS_M,
+    SEGMENT_START_STEP,
+};
+pub use pairing::{
+    pair_by_index, pair_by_timestamp, PairedPoses, Pairing, DEFAULT_STAMP_TOLERANCE_S,
+};
+pub use rpe::{delta_pairs, rpe, Delta, RpeResult};
+pub use stats::Stats;
+
+use nalgebra::UnitQuaternion;
+use serde::Serialize;
+use vo_dataset::Trajectory;
+use vo_geometry::Pose;
+
+/// The rotation angle in [0, π] radians, computed as 2·atan2(‖v‖, |w|): unlike 2·acos(|w|) it
+/// keeps full relative precision for the small angles that errors are made of.
+pub fn angle_rad(q: &UnitQuaternion<f64>) -> f64 {
+    let c = q.coords; // (i, j, k, w)
+    2.0 * c.xyz().norm().atan2(c.w.abs())
+}
+
+/// [`angle_rad`] in degrees.
+pub fn angle_deg(q: &UnitQuaternion<f64>) -> f64 {
+    angle_rad(q).to_degrees()
+}
+
+/// What [`evaluate`] computes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalOptions {
+    pub align: AlignMode,
+    /// Align on the first N paired poses only.
+    pub align_first_n: Option<usize>,
+    pub delta: Delta,
+    /// Pairing tolerance when both trajectories carry timestamps (seconds).
+    pub stamp_tolerance_s: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            align: AlignMode::None,
+            align_first_n: None,
+            delta: Delta::Frames(1),
+            stamp_tolerance_s: DEFAULT_STAMP_TOLERANCE_S,
+        }
+    }
+}
+
+/// The drift figures: the paper's D(N) and the cumulative position error C(N), per frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DriftResult {
+    pub reading: &'static str,
+    pub final_drift_m: f64,
+    pub final_cumulative_position_error_m: f64,
+    pub paper_drift_m: Vec<f64>,
+    pub cumulative_position_error_m: Vec<f64>,
+}
+
+/// The reading of the paper's garbled drift formula, stated in every report.
+pub const DRIFT_READING: &str = "D(N) = sum over i=1..N of |(p_i - p_(i-1)) - (g_i - g_(i-1))|, p and g the (x, z) ground-plane positions of the estimate (after the chosen alignment) and the ground truth";
+
+/// Every metric of one estimate against its ground truth.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalReport {
+    pub pairing: Pairing,
+    pub gt_poses: usize,
+    pub est_poses: usize,
+    pub pairs: usize,
+    pub gt_path_length_m: f64,
+    pub alignment: Alignment,
+    pub ape: ApeResult,
+    pub rpe: RpeResult,
+    pub kitti: KittiErrors,
+    pub drift: DriftResult,
+    /// Fallbacks and notes: degenerate alignment, unpaired poses, no RPE pair.
+    pub warnings: Vec<String>,
+    /// The paired ground truth and the aligned estimate (for plots; not serialised).
+    #[serde(skip)]
+    pub gt: Vec<Pose>,
+    #[serde(skip)]
+    pub est_aligned: Vec<Pose>,
+}
+
+/// Pairs by timestamp when both trajectories have stamps, by index otherwise.
+pub fn pair(
+    gt: &Trajectory,
+    est: &Trajectory,
+    stamp_tolerance_s: f64,
+) -> Result<PairedPoses, MetricsError> {
+    if gt.stamps.is_some() && est.stamps.is_some() {
+        pair_by_timestamp(gt, est, stamp_tolerance_s)
+    } else {
+        pair_by_index(gt, est)
+    }
+}
+
+/// Pairs, aligns and computes APE, RPE, the KITTI segment errors and the drift. Every metric is
+/// computed on the aligned estimate (with `AlignMode::None`, the estimate as given).
+pub fn evaluate(
+    gt: &Trajectory,
+    est: &Trajectory,
+    options: &EvalOptions,
+) -> Result<EvalReport, MetricsError> {
+    check_finite(&gt.poses, "the ground truth")?;
+    check_finite(&est.poses, "the estimate")?;
+    let paired = pair(gt, est, options.stamp_tolerance_s)?;
+    let mut warnings = Vec::new();
+    if gt.stamps.is_some() != est.stamps.is_some() {
+        warnings.push(format!(
+            "only the {} has timestamps: poses paired by index",
+            if gt.stamps.is_some() {
+                "ground truth"
+            } else {
+                "estimate"
+            }
+        ));
+    }
+    if paired.len() < gt.len().max(est.len()) {
+        warnings.push(format!(
+            "{} of {} ground-truth and {} estimated poses paired by timestamp",
+            paired.len(),
+            gt.len(),
+            est.len()
+        ));
+    }
+    let alignment = align(
+        &paired.est,
+        &paired.gt,
+        options.align,
+        options.align_first_n,
+    )?;
+    warnings.extend(alignment.warnings.iter().cloned());
+    let est_aligned = alignment.apply(&paired.est);
+    let ape = ape(&paired.gt, &est_aligned)?;
+    let rpe = rpe(&paired.gt, &est_aligned, options.delta)?;
+    if rpe.pairs.is_empty() {
+        warnings.push(format!(
+            "RPE: no pair of poses {:?} apart in the ground truth",
+            options.delta
+        ));
+    }
+    let kitti = kitti_segment_errors(&paired.gt, &est_aligned)?;
+    let paper_drift_m = paper_drift(&paired.gt, &est_aligned)?;
+    let cumulative_position_error_m = cumulative_position_error(&paired.gt, &est_aligned)?;
+    Ok(EvalReport {
+        pairing: paired.pairing,
+        gt_poses: gt.len(),
+        est_poses: est.len(),
+        pairs: paired.len(),
+        gt_path_length_m: path_distances(&paired.gt).last().copied().unwrap_or(0.0),
+        alignment,
+        ape,
+        rpe,
+        kitti,
+        drift: DriftResult {
+            reading: DRIFT_READING,
+            final_drift_m: paper_drift_m.last().copied().unwrap_or(0.0),
+            final_cumulative_position_error_m: cumulative_position_error_m
+                .last()
+                .copied()
+                .unwrap_or(0.0),
+            paper_drift_m,
+            cumulative_position_error_m,
+        },
+        warnings,
+        gt: paired.gt,
+        est_aligned,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn square_route(n: usize) -> Vec<Pose> {
+        (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.05;
+                Pose::new(
+                    Vector3::new(60.0 * t.sin(), 0.5 * t, 60.0 * (1.0 - t.cos())),
+                    Vector3::new(0.0, t, 0.0),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn evaluate_bundles_everything_without_nan() {
+        let gt = Trajectory::new(square_route(200));
+        let est = Trajectory::new(
+            gt.poses
+                .iter()
+                .map(|p| {
+                    let mut q = *p;
+                    q.translation.vector *= 1.02;
+                    q
+                })
+                .collect(),
+        );
+        for mode in [
+            AlignMode::None,
+            AlignMode::Se3,
+            AlignMode::Sim3,
+            AlignMode::Scale,
+        ] {
+            let options = EvalOptions {
+                align: mode,
+                ..EvalOptions::default()
+            };
+            let r = evaluate(&gt, &est, &options).unwrap();
+            assert_eq!(r.pairs, 200);
+            assert!(r.kitti.t_rel_percent().is_some());
+            let json = serde_json::to_string(&r).unwrap();
+            assert!(!json.contains("NaN") && !json.contains("null"), "{mode:?}");
+            if matches!(mode, AlignMode::Sim3 | AlignMode::Scale) {
+                assert!((r.alignment.scale - 1.0 / 1.02).abs() < 1e-9);
+                assert!(r.ape.translation_m.max < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_and_short_trajectories_give_stated_fallbacks() {
+        let constant = Trajectory::new(vec![Pose::translation(1.0, 2.0, 3.0); 5]);
+        let r = evaluate(
+            &constant,
+            &constant,
+            &EvalOptions {
+                align: AlignMode::Sim3,
+                delta: Delta::Metres(10.0),
+                ..EvalOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(matches!(r.kitti, KittiErrors::NoSegment { .. }));
+        assert!(r.rpe.translation_m.is_none());
+        assert_eq!(r.warnings.len(), 2, "{:?}", r.warnings);
+        let json = serde_json::to_string(&r).unwrap();
+        assert!(!json.contains("NaN") && !json.contains("null"), "{json}");
+
+        let two = Trajectory::new(square_route(2));
+        let err = evaluate(
+            &two,
+            &two,
+            &EvalOptions {
+                align: AlignMode::Sim3,
+                ..EvalOptions::default()
+            },
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("at least 3 poses"), "{err}");
+        let err = evaluate(
+            &two,
+            &Trajectory::new(square_route(3)),
+            &EvalOptions::default(),
+        );
+        assert!(matches!(
+            err,
+            Err(MetricsError::CountMismatch { gt: 2, est: 3 })
+        ));
+    }
+}
