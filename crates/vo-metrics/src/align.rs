@@ -177,19 +177,10 @@ pub fn align(
 
     let with_scale = mode != AlignMode::Se3;
     let mut warnings = Vec::new();
-    let svd = cov.svd(true, true);
-    let (u, v_t) = match (svd.u, svd.v_t) {
-        (Some(u), Some(v_t)) => (u, v_t),
-        _ => {
-            return Err(MetricsError::Parameter(
-                "the SVD of the cross-covariance did not converge".into(),
-            ))
-        }
-    };
-    let d = svd.singular_values;
-    // nalgebra sorts singular values in decreasing order; find the order anyway, cheaply.
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| d[b].total_cmp(&d[a]));
+    let (u, d, v) = svd3(&cov);
+    let v_t = v.transpose();
+    // svd3 sorts the singular values in decreasing order.
+    let order = [0usize, 1, 2];
     let (rotation, scale) = if sigma_x <= CONSTANT_SPREAD_M2 || d[order[0]] <= 0.0 {
         warnings.push(format!(
             "{} alignment: the estimate's aligned positions are all the same point; rotation set to identity{}",
@@ -246,6 +237,75 @@ pub fn align(
         ));
     }
     Ok(alignment)
+}
+
+/// Sweeps of the Jacobi SVD before giving up on convergence (3×3 converges in a handful).
+const JACOBI_MAX_SWEEPS: usize = 60;
+
+/// The SVD `m = U·diag(d)·Vᵀ` of a 3×3 matrix by one-sided (Hestenes) Jacobi rotations, with `d`
+/// in decreasing order. Jacobi is accurate to rounding in each singular vector's direction,
+/// which matters here: when the points are nearly collinear the rotation about the line hangs
+/// on the small singular values, and nalgebra's bidiagonal SVD is about 100× less accurate.
+fn svd3(m: &Matrix3<f64>) -> (Matrix3<f64>, [f64; 3], Matrix3<f64>) {
+    let mut a = *m;
+    let mut v = Matrix3::identity();
+    for _ in 0..JACOBI_MAX_SWEEPS {
+        let mut rotated = false;
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            let alpha = a.column(p).norm_squared();
+            let beta = a.column(q).norm_squared();
+            let gamma = a.column(p).dot(&a.column(q));
+            if gamma == 0.0 || gamma.abs() <= f64::EPSILON * (alpha * beta).sqrt() {
+                continue;
+            }
+            rotated = true;
+            let zeta = (beta - alpha) / (2.0 * gamma);
+            let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+            let c = 1.0 / (1.0 + t * t).sqrt();
+            let s = c * t;
+            for mat in [&mut a, &mut v] {
+                let (cp, cq) = (mat.column(p).into_owned(), mat.column(q).into_owned());
+                mat.set_column(p, &(cp * c - cq * s));
+                mat.set_column(q, &(cp * s + cq * c));
+            }
+        }
+        if !rotated {
+            break;
+        }
+    }
+    let mut order = [0usize, 1, 2];
+    let norms: [f64; 3] = std::array::from_fn(|i| a.column(i).norm());
+    order.sort_by(|&i, &j| norms[j].total_cmp(&norms[i]));
+    let d = order.map(|i| norms[i]);
+    let mut u = Matrix3::zeros();
+    let mut v_sorted = Matrix3::zeros();
+    for (k, &i) in order.iter().enumerate() {
+        v_sorted.set_column(k, &v.column(i));
+        if norms[i] > 0.0 {
+            u.set_column(k, &(a.column(i) / norms[i]));
+        }
+    }
+    // Columns of U for zero singular values: complete an orthonormal basis.
+    if d[1] <= 0.0 {
+        let u0 = if d[0] > 0.0 {
+            u.column(0).into_owned()
+        } else {
+            Vector3::x()
+        };
+        let helper = if u0.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let u1 = u0.cross(&helper).normalize();
+        u.set_column(0, &u0);
+        u.set_column(1, &u1);
+    }
+    if d[2] <= 0.0 {
+        let u2 = u.column(0).cross(&u.column(1));
+        u.set_column(2, &u2);
+    }
+    (u, d, v_sorted)
 }
 
 /// The smallest rotation taking unit vector `from` to unit vector `to` (a half turn about a
@@ -320,6 +380,25 @@ mod tests {
         let sc = align(&est, &gt, AlignMode::Scale, None).unwrap();
         assert!((sc.scale - 2.5).abs() < 1e-12);
         assert_eq!(sc.rotation, Matrix3::identity());
+    }
+
+    #[test]
+    fn jacobi_svd_reconstructs_to_rounding() {
+        let m = Matrix3::new(1149.0, 3.0, -0.2, 2.5, 0.06, 1e-4, -0.3, 1e-3, 1.5e-7);
+        let (u, d, v) = svd3(&m);
+        let back = u * Matrix3::from_diagonal(&Vector3::from(d)) * v.transpose();
+        assert!((back - m).norm() < 1e-12, "{}", (back - m).norm());
+        assert!((u.transpose() * u - Matrix3::identity()).norm() < 1e-14);
+        assert!((v.transpose() * v - Matrix3::identity()).norm() < 1e-14);
+        assert!(d[0] >= d[1] && d[1] >= d[2]);
+        // Rank 1 and zero: U is still orthonormal.
+        let (u, d, _) =
+            svd3(&(Vector3::new(1.0, 2.0, 2.0) * Vector3::new(0.0, 3.0, 4.0).transpose()));
+        assert!((d[0] - 15.0).abs() < 1e-12 && d[1] < 1e-12);
+        assert!((u.transpose() * u - Matrix3::identity()).norm() < 1e-12);
+        let (u, d, _) = svd3(&Matrix3::zeros());
+        assert_eq!(d, [0.0; 3]);
+        assert!((u.determinant().abs() - 1.0).abs() < 1e-12);
     }
 
     #[test]

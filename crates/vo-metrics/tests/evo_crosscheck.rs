@@ -1,0 +1,507 @@
+//! Cross-check against evo (PyPI `evo`, installed into `<workspace>/.venv` by scripts/setup.sh):
+//! APE and RPE statistics, alignment and timestamp pairing must agree to 1e-9 relative.
+//!
+//! Inputs: KITTI ground truth from `../shared/data/kitti-gt-poses` (skipped with a note when
+//! absent), a route generated here (always), and copies perturbed here with a fixed seed
+//! (noise, scale, a slow yaw drift). Files are written at full precision (`{:e}` prints the
+//! shortest text that reads back to the same double), so both tools read identical numbers.
+//!
+//! Without python3 the test skips loudly; with python3 but without the venv it fails, since the
+//! comparison would otherwise silently never run.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use vo_dataset::Trajectory;
+use vo_geometry::{pose_to_row_major_3x4, Pose};
+use vo_metrics::{align, ape, pair, rpe, AlignMode, Delta, Stats};
+
+/// The agreement required between our statistics and evo's.
+const RELATIVE_TOLERANCE: f64 = 1e-9;
+/// Values smaller than this are compared absolutely (a relative difference of zeros is noise).
+const ABSOLUTE_FLOOR: f64 = 1e-12;
+const SEED: u64 = 0x5eed_2025;
+
+const EVO_SCRIPT: &str = r#"
+import copy, json, sys
+from evo.tools import file_interface
+from evo.core import metrics, sync
+from evo.core.metrics import PoseRelation, Unit
+
+jobs = json.load(open(sys.argv[1]))
+out = []
+for job in jobs:
+    if job["format"] == "tum":
+        ref = file_interface.read_tum_trajectory_file(job["ref"])
+        est = file_interface.read_tum_trajectory_file(job["est"])
+        ref, est = sync.associate_trajectories(ref, est, max_diff=job["tol"])
+    else:
+        ref = file_interface.read_kitti_poses_file(job["ref"])
+        est = file_interface.read_kitti_poses_file(job["est"])
+    est = copy.deepcopy(est)
+    n = job["n"]
+    scale = 1.0
+    if job["align"] == "se3":
+        _, _, scale = est.align(ref, correct_scale=False, n=n)
+    elif job["align"] == "sim3":
+        _, _, scale = est.align(ref, correct_scale=True, n=n)
+    elif job["align"] == "scale":
+        _, _, scale = est.align(ref, correct_only_scale=True, n=n)
+    res = {"pairs": ref.num_poses, "scale": float(scale)}
+    for name, rel in [("ape_t", PoseRelation.translation_part), ("ape_r", PoseRelation.rotation_angle_deg)]:
+        m = metrics.APE(rel)
+        m.process_data((ref, est))
+        res[name] = {k: float(v) for k, v in m.get_all_statistics().items()}
+    res["rpe"] = []
+    for delta, unit in job["rpe"]:
+        r = {}
+        for name, rel in [("t", PoseRelation.translation_part), ("r", PoseRelation.rotation_angle_deg)]:
+            m = metrics.RPE(rel, delta, Unit.frames if unit == "f" else Unit.meters,
+                            all_pairs=False, pairs_from_reference=True)
+            m.process_data((ref, est))
+            r[name] = {k: float(v) for k, v in m.get_all_statistics().items()}
+            r["pairs"] = len(m.error)
+        res["rpe"].append(r)
+    out.append(res)
+print(json.dumps(out))
+"#;
+
+/// splitmix64: a tiny deterministic generator, so perturbations need no dependency and no file.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A standard normal sample (Box–Muller).
+    fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(f64::MIN_POSITIVE);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    fn vector(&mut self, sigma: f64) -> Vector3<f64> {
+        Vector3::new(self.normal(), self.normal(), self.normal()) * sigma
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Perturbation {
+    /// Position noise σ (m) and rotation noise σ (rad) on every pose.
+    Noise { pos: f64, rot: f64 },
+    /// A scale error on positions, plus noise.
+    Scale(f64),
+    /// A world-frame yaw growing by this many radians per frame, plus noise.
+    YawDrift(f64),
+}
+
+fn perturb(gt: &[Pose], p: Perturbation, rng: &mut SplitMix64) -> Vec<Pose> {
+    gt.iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let noise = Pose::new(rng.vector(0.05), rng.vector(0.002));
+            match p {
+                Perturbation::Noise { pos, rot } => {
+                    Pose::new(g.translation.vector + rng.vector(pos), Vector3::zeros())
+                        * Pose::from_parts(Default::default(), g.rotation)
+                        * Pose::rotation(rng.vector(rot))
+                }
+                Perturbation::Scale(s) => {
+                    let mut q = *g * noise;
+                    q.translation.vector *= s;
+                    q
+                }
+                Perturbation::YawDrift(w) => {
+                    Pose::rotation(Vector3::y() * (w * i as f64)) * g * noise
+                }
+            }
+        })
+        .collect()
+}
+
+fn kitti_text(poses: &[Pose]) -> String {
+    let mut s = String::new();
+    for p in poses {
+        let m = pose_to_row_major_3x4(p);
+        let line: Vec<String> = m.iter().map(|v| format!("{v:e}")).collect();
+        let _ = writeln!(s, "{}", line.join(" "));
+    }
+    s
+}
+
+fn tum_text(poses: &[Pose], stamps: &[f64]) -> String {
+    let mut s = String::new();
+    for (p, t) in poses.iter().zip(stamps) {
+        let v = p.translation.vector;
+        let q = p.rotation.coords;
+        let _ = writeln!(
+            s,
+            "{t:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
+            v.x, v.y, v.z, q[0], q[1], q[2], q[3]
+        );
+    }
+    s
+}
+
+/// A generated 3D route (about 900 m, turns, some climb), so the check runs without shared data.
+fn generated_route() -> Vec<Pose> {
+    (0..900)
+        .map(|i| {
+            let t = i as f64;
+            let yaw = 0.004 * t + 0.6 * (0.01 * t).sin();
+            let pos = Vector3::new(
+                80.0 * (0.006 * t).sin() + 0.3 * t,
+                -2.0 * (0.003 * t).sin(),
+                0.9 * t,
+            );
+            Pose::from_parts(
+                pos.into(),
+                UnitQuaternion::from_euler_angles(0.01 * (0.05 * t).sin(), yaw, 0.0),
+            )
+        })
+        .collect()
+}
+
+struct Job {
+    label: String,
+    reference: PathBuf,
+    estimate: PathBuf,
+    tum_tolerance: Option<f64>,
+    align: AlignMode,
+    first_n: Option<usize>,
+    deltas: Vec<Delta>,
+    /// Compare the rotation statistics too (not for the raw KITTI file, whose 7-digit rotation
+    /// blocks evo uses as they are while we project them onto SO(3)).
+    rotations: bool,
+}
+
+fn align_name(m: AlignMode) -> &'static str {
+    match m {
+        AlignMode::None => "none",
+        AlignMode::Se3 => "se3",
+        AlignMode::Sim3 => "sim3",
+        AlignMode::Scale => "scale",
+    }
+}
+
+fn workspace() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The venv's python, or None (with a loud note) where python3 is absent.
+fn evo_python() -> Option<PathBuf> {
+    let venv_python = workspace().join(".venv/bin/python");
+    let has_python3 = Command::new("python3")
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !has_python3 && !venv_python.exists() {
+        let note =
+            "SKIP evo cross-check: python3 is not installed on this machine, so evo cannot run; \
+                    the metrics are NOT cross-checked against evo here";
+        eprintln!("\n!!!!!!!! {note} !!!!!!!!\n");
+        println!("{note}");
+        return None;
+    }
+    let ok = Command::new(&venv_python)
+        .args(["-c", "import evo"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok,
+        "evo is not installed in {}: run scripts/setup.sh",
+        venv_python.display()
+    );
+    Some(venv_python)
+}
+
+fn run_evo(python: &Path, dir: &Path, jobs: &[Job]) -> serde_json::Value {
+    let spec: Vec<serde_json::Value> = jobs
+        .iter()
+        .map(|j| {
+            serde_json::json!({
+                "ref": j.reference, "est": j.estimate,
+                "format": if j.tum_tolerance.is_some() { "tum" } else { "kitti" },
+                "tol": j.tum_tolerance.unwrap_or(0.0),
+                "align": align_name(j.align),
+                "n": j.first_n.map_or(-1, |n| n as i64),
+                "rpe": j.deltas.iter().map(|d| match d {
+                    Delta::Frames(n) => serde_json::json!([n, "f"]),
+                    Delta::Metres(m) => serde_json::json!([m, "m"]),
+                }).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let jobs_path = dir.join("jobs.json");
+    let script_path = dir.join("evo_stats.py");
+    std::fs::write(&jobs_path, serde_json::to_string(&spec).unwrap()).unwrap();
+    std::fs::write(&script_path, EVO_SCRIPT).unwrap();
+    let out = Command::new(python)
+        .arg(&script_path)
+        .arg(&jobs_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "evo failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Tracks the largest relative difference seen, and every one over the tolerance.
+#[derive(Default)]
+struct Agreement {
+    max_relative: f64,
+    compared: usize,
+    failures: Vec<String>,
+}
+
+impl Agreement {
+    fn check(&mut self, what: &str, ours: f64, evo: f64) {
+        let scale = ours.abs().max(evo.abs());
+        let diff = (ours - evo).abs();
+        let relative = if scale > ABSOLUTE_FLOOR {
+            diff / scale
+        } else {
+            0.0
+        };
+        self.compared += 1;
+        self.max_relative = self.max_relative.max(relative);
+        if relative > RELATIVE_TOLERANCE && diff > ABSOLUTE_FLOOR {
+            self.failures.push(format!(
+                "{what}: ours {ours:e}, evo {evo:e} (relative {relative:e})"
+            ));
+        }
+    }
+
+    fn stats(&mut self, what: &str, ours: &Stats, evo: &serde_json::Value) {
+        for (name, v) in [
+            ("rmse", ours.rmse),
+            ("mean", ours.mean),
+            ("median", ours.median),
+            ("std", ours.std),
+            ("min", ours.min),
+            ("max", ours.max),
+            ("sse", ours.sse),
+        ] {
+            let e = evo[name]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{what}: evo has no {name}"));
+            self.check(&format!("{what} {name}"), v, e);
+        }
+    }
+}
+
+fn compare(jobs: &[Job], evo: &serde_json::Value) -> Agreement {
+    let mut agreement = Agreement::default();
+    for (job, e) in jobs.iter().zip(evo.as_array().unwrap()) {
+        let gt = Trajectory::read(&job.reference, None).unwrap();
+        let est = Trajectory::read(&job.estimate, None).unwrap();
+        let paired = pair(&gt, &est, job.tum_tolerance.unwrap_or(0.0)).unwrap();
+        assert_eq!(
+            paired.len() as u64,
+            e["pairs"].as_u64().unwrap(),
+            "{}: pair count",
+            job.label
+        );
+        let a = align(&paired.est, &paired.gt, job.align, job.first_n).unwrap();
+        assert!(a.warnings.is_empty(), "{}: {:?}", job.label, a.warnings);
+        agreement.check(
+            &format!("{} scale", job.label),
+            a.scale,
+            e["scale"].as_f64().unwrap(),
+        );
+        let aligned = a.apply(&paired.est);
+        let r = ape(&paired.gt, &aligned).unwrap();
+        agreement.stats(
+            &format!("{} APE t", job.label),
+            &r.translation_m,
+            &e["ape_t"],
+        );
+        if job.rotations {
+            agreement.stats(
+                &format!("{} APE r", job.label),
+                &r.rotation_deg,
+                &e["ape_r"],
+            );
+        }
+        for (delta, er) in job.deltas.iter().zip(e["rpe"].as_array().unwrap()) {
+            let r = rpe(&paired.gt, &aligned, *delta).unwrap();
+            let label = format!("{} RPE {delta:?}", job.label);
+            assert_eq!(
+                r.pairs.len() as u64,
+                er["pairs"].as_u64().unwrap(),
+                "{label}: pair count"
+            );
+            agreement.stats(&format!("{label} t"), &r.translation_m.unwrap(), &er["t"]);
+            if job.rotations {
+                agreement.stats(&format!("{label} r"), &r.rotation_deg.unwrap(), &er["r"]);
+            }
+        }
+    }
+    agreement
+}
+
+/// Jobs for one ground truth: perturbed copies under every alignment mode.
+fn jobs_for(
+    name: &str,
+    gt: &[Pose],
+    raw_reference: Option<&Path>,
+    dir: &Path,
+    rng: &mut SplitMix64,
+) -> Vec<Job> {
+    let reference = dir.join(format!("{name}_gt.txt"));
+    std::fs::write(&reference, kitti_text(gt)).unwrap();
+    let deltas = vec![Delta::Frames(1), Delta::Frames(10), Delta::Metres(100.0)];
+    let mut jobs = Vec::new();
+    for (tag, p, modes) in [
+        (
+            "noise",
+            Perturbation::Noise {
+                pos: 0.5,
+                rot: 0.01,
+            },
+            vec![AlignMode::None, AlignMode::Se3],
+        ),
+        (
+            "scale",
+            Perturbation::Scale(1.04),
+            vec![AlignMode::Sim3, AlignMode::Scale],
+        ),
+        (
+            "yaw",
+            Perturbation::YawDrift(2e-5),
+            vec![AlignMode::None, AlignMode::Se3, AlignMode::Sim3],
+        ),
+    ] {
+        let estimate = dir.join(format!("{name}_{tag}.txt"));
+        std::fs::write(&estimate, kitti_text(&perturb(gt, p, rng))).unwrap();
+        for &mode in &modes {
+            for first_n in [None, Some(300)] {
+                if first_n.is_some() && mode == AlignMode::None {
+                    continue;
+                }
+                jobs.push(Job {
+                    label: format!("{name}/{tag}/{}/{first_n:?}", align_name(mode)),
+                    reference: reference.clone(),
+                    estimate: estimate.clone(),
+                    tum_tolerance: None,
+                    align: mode,
+                    first_n,
+                    deltas: deltas.clone(),
+                    rotations: true,
+                });
+            }
+        }
+        if let Some(raw) = raw_reference {
+            jobs.push(Job {
+                label: format!("{name}/{tag}/raw file/sim3"),
+                reference: raw.to_path_buf(),
+                estimate: estimate.clone(),
+                tum_tolerance: None,
+                align: AlignMode::Sim3,
+                first_n: None,
+                deltas: Vec::new(),
+                rotations: false,
+            });
+        }
+    }
+    jobs
+}
+
+fn report(agreement: &Agreement, what: &str) {
+    println!(
+        "evo cross-check ({what}): {} values compared, max relative difference {:e}",
+        agreement.compared, agreement.max_relative
+    );
+    assert!(
+        agreement.failures.is_empty(),
+        "{} values differ from evo by more than {RELATIVE_TOLERANCE:e}:\n{}",
+        agreement.failures.len(),
+        agreement.failures.join("\n")
+    );
+}
+
+#[test]
+fn generated_route_and_tum_pairing_agree_with_evo() {
+    let Some(python) = evo_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let dir = dir.path();
+    let mut rng = SplitMix64(SEED);
+    let gt = generated_route();
+    let mut jobs = jobs_for("generated", &gt, None, dir, &mut rng);
+
+    // TUM files: 10 Hz ground truth; the estimate misses every 7th stamp and the others jitter
+    // by up to ±6 ms, with a few beyond evo's default 10 ms tolerance.
+    let gt_stamps: Vec<f64> = (0..gt.len()).map(|i| 1000.0 + 0.1 * i as f64).collect();
+    let noisy = perturb(&gt, Perturbation::Scale(0.97), &mut rng);
+    let (mut est_poses, mut est_stamps) = (Vec::new(), Vec::new());
+    for (i, (p, s)) in noisy.iter().zip(&gt_stamps).enumerate() {
+        if i % 7 == 3 {
+            continue;
+        }
+        let jitter = if i % 50 == 0 {
+            0.02
+        } else {
+            0.012 * (rng.uniform() - 0.5)
+        };
+        est_poses.push(*p);
+        est_stamps.push(s + jitter);
+    }
+    let gt_tum = dir.join("gt.tum");
+    let est_tum = dir.join("est.tum");
+    std::fs::write(&gt_tum, tum_text(&gt, &gt_stamps)).unwrap();
+    std::fs::write(&est_tum, tum_text(&est_poses, &est_stamps)).unwrap();
+    for mode in [AlignMode::Se3, AlignMode::Sim3] {
+        jobs.push(Job {
+            label: format!("tum/{}", align_name(mode)),
+            reference: gt_tum.clone(),
+            estimate: est_tum.clone(),
+            tum_tolerance: Some(vo_metrics::DEFAULT_STAMP_TOLERANCE_S),
+            align: mode,
+            first_n: None,
+            deltas: vec![Delta::Frames(1), Delta::Metres(50.0)],
+            rotations: true,
+        });
+    }
+    let evo = run_evo(&python, dir, &jobs);
+    let agreement = compare(&jobs, &evo);
+    report(&agreement, "generated route, TUM pairing");
+}
+
+#[test]
+fn kitti_ground_truth_agrees_with_evo() {
+    let Some(python) = evo_python() else { return };
+    let Some(shared) = vo_dataset::testdata::shared_data_dir() else {
+        println!(
+            "note: ../shared/data is absent; the KITTI part of the evo cross-check is skipped"
+        );
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = SplitMix64(SEED ^ 0xa11);
+    let mut jobs = Vec::new();
+    // 00: the long route (4541 poses, 3.7 km); 04: a short straight one (271 poses, ~400 m).
+    for seq in ["00", "04"] {
+        let raw = shared.join(format!("kitti-gt-poses/{seq}.txt"));
+        let gt = Trajectory::read(&raw, None).unwrap();
+        jobs.extend(jobs_for(seq, &gt.poses, Some(&raw), dir.path(), &mut rng));
+    }
+    let evo = run_evo(&python, dir.path(), &jobs);
+    let agreement = compare(&jobs, &evo);
+    report(&agreement, "KITTI 00 and 04");
+}
