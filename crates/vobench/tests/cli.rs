@@ -19,7 +19,7 @@ fn run(args: &[&str]) -> (i32, String, String) {
 fn help_lists_the_subcommands() {
     let (code, stdout, _) = run(&["--help"]);
     assert_eq!(code, 0);
-    for sub in ["info", "convert"] {
+    for sub in ["info", "convert", "eval"] {
         assert!(stdout.contains(sub), "{sub} missing from:\n{stdout}");
     }
 }
@@ -89,4 +89,143 @@ fn convert_kitti_to_tum_and_back() {
     ]);
     assert_eq!(code, 3);
     assert!(stderr.contains("bad.txt:1"), "{stderr}");
+}
+
+/// A curved 400 m route in 1 m steps as KITTI text, with positions scaled by `scale`.
+fn route_text(n: usize, scale: f64) -> String {
+    let mut text = String::new();
+    for i in 0..n {
+        let t = i as f64;
+        let yaw = 0.004 * t;
+        let (s, c) = yaw.sin_cos();
+        let (x, z) = (scale * 100.0 * (1.0 - yaw.cos()), scale * 250.0 * yaw.sin());
+        text += &format!("{c:e} 0 {s:e} {x:e} 0 1 0 0 {:e} 0 {c:e} {z:e}\n", -s);
+    }
+    text
+}
+
+#[test]
+fn eval_writes_summary_json_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let gt = dir.path().join("gt.txt");
+    let est = dir.path().join("est.txt");
+    std::fs::write(&gt, route_text(400, 1.0)).unwrap();
+    std::fs::write(&est, route_text(400, 1.05)).unwrap();
+    let json = dir.path().join("report.json");
+    let plots = dir.path().join("plots");
+    let (code, stdout, stderr) = run(&[
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--est",
+        est.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--plot",
+        plots.to_str().unwrap(),
+        "--delta",
+        "50",
+        "--delta-unit",
+        "m",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    for line in [
+        "APE t (m)",
+        "RPE t (m)",
+        "KITTI        t_rel",
+        "drift        D(N)",
+    ] {
+        assert!(stdout.contains(line), "{line} missing from:\n{stdout}");
+    }
+    let text = std::fs::read_to_string(&json).unwrap();
+    assert!(!text.contains("NaN") && !text.contains("null"), "{text}");
+    let report: serde_json::Value = serde_json::from_str(&text).unwrap();
+    // Unaligned, a 5 % scale error is 5 % of each segment's chord, a bit less than its length.
+    let t_rel = report["kitti"]["t_rel_percent"].as_f64().unwrap();
+    assert!(t_rel > 4.8 && t_rel < 5.0, "{t_rel}");
+    assert_eq!(report["pairs"], 400);
+    assert_eq!(
+        report["drift"]["paper_drift_m"].as_array().unwrap().len(),
+        400
+    );
+    for stem in ["trajectory", "ape", "drift"] {
+        let png = std::fs::read(plots.join(format!("{stem}.png"))).unwrap();
+        assert!(
+            png.starts_with(b"\x89PNG") && png.len() > 10_000,
+            "{stem}.png"
+        );
+        let svg = std::fs::read_to_string(plots.join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.contains("(m)"), "{stem}.svg has no unit label");
+    }
+
+    // Sim(3) alignment removes the scale error.
+    let (code, stdout, stderr) = run(&[
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--est",
+        est.to_str().unwrap(),
+        "--align",
+        "sim3",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("scale 0.952381"), "{stdout}");
+    assert!(stdout.contains("t_rel 0.000 %"), "{stdout}");
+}
+
+#[test]
+fn eval_short_trajectory_has_no_kitti_segment() {
+    let gt = vo_dataset::testdata::carried_kitti_root().join("poses/06.txt");
+    let (code, stdout, stderr) = run(&[
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--est",
+        gt.to_str().unwrap(),
+        "--align",
+        "se3",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("KITTI        no segment"), "{stdout}");
+    assert!(stdout.contains("rmse 0.0000"), "{stdout}");
+}
+
+#[test]
+fn eval_bad_input_exits_3_naming_the_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let gt = dir.path().join("gt.txt");
+    let short = dir.path().join("short.txt");
+    let two = dir.path().join("two.txt");
+    let bad = dir.path().join("bad.txt");
+    std::fs::write(&gt, route_text(20, 1.0)).unwrap();
+    std::fs::write(&short, route_text(19, 1.0)).unwrap();
+    std::fs::write(&two, route_text(2, 1.0)).unwrap();
+    std::fs::write(&bad, "1 2 3\n").unwrap();
+    let eval = |a: &std::path::Path, b: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--gt",
+            a.to_str().unwrap(),
+            "--est",
+            b.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let (code, _, stderr) = eval(&gt, &short, &[]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("gt.txt has 20 poses") && stderr.contains("short.txt has 19"),
+        "{stderr}"
+    );
+    let (code, _, stderr) = eval(&gt, &bad, &[]);
+    assert_eq!(code, 3);
+    assert!(stderr.contains("bad.txt:1"), "{stderr}");
+    let (code, _, stderr) = eval(&two, &two, &["--align", "sim3"]);
+    assert_eq!(code, 3);
+    assert!(stderr.contains("at least 3 poses"), "{stderr}");
+    let (code, _, stderr) = eval(&gt, &gt, &["--delta", "1.5"]);
+    assert_eq!(code, 3, "{stderr}");
+    let (code, _, _) = eval(&gt, &gt, &["--align", "affine"]);
+    assert_eq!(code, 2);
 }

@@ -1,2 +1,3 @@
 pub mod convert;
+pub mod eval;
 pub mod info;
