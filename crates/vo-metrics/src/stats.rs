@@ -31,7 +31,7 @@ impl Stats {
         let mut sorted = values.to_vec();
         sorted.sort_by(f64::total_cmp);
         let mid = sorted.len() / 2;
-        let median = if sorted.len() % 2 == 0 {
+        let median = if 2 * mid == sorted.len() {
             0.5 * (sorted[mid - 1] + sorted[mid])
         } else {
             sorted[mid]
