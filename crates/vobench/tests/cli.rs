@@ -104,6 +104,18 @@ fn route_text(n: usize, scale: f64) -> String {
     text
 }
 
+fn run_eval(gt: &std::path::Path, est: &std::path::Path, extra: &[&str]) -> (i32, String, String) {
+    let mut args = vec![
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--est",
+        est.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
 #[test]
 fn eval_writes_summary_json_and_plots() {
     let dir = tempfile::tempdir().unwrap();
@@ -113,21 +125,20 @@ fn eval_writes_summary_json_and_plots() {
     std::fs::write(&est, route_text(400, 1.05)).unwrap();
     let json = dir.path().join("report.json");
     let plots = dir.path().join("plots");
-    let (code, stdout, stderr) = run(&[
-        "eval",
-        "--gt",
-        gt.to_str().unwrap(),
-        "--est",
-        est.to_str().unwrap(),
-        "--json",
-        json.to_str().unwrap(),
-        "--plot",
-        plots.to_str().unwrap(),
-        "--delta",
-        "50",
-        "--delta-unit",
-        "m",
-    ]);
+    let (code, stdout, stderr) = run_eval(
+        &gt,
+        &est,
+        &[
+            "--json",
+            json.to_str().unwrap(),
+            "--plot",
+            plots.to_str().unwrap(),
+            "--delta",
+            "50",
+            "--delta-unit",
+            "m",
+        ],
+    );
     assert_eq!(code, 0, "{stderr}");
     for line in [
         "APE t (m)",
@@ -159,15 +170,7 @@ fn eval_writes_summary_json_and_plots() {
     }
 
     // Sim(3) alignment removes the scale error.
-    let (code, stdout, stderr) = run(&[
-        "eval",
-        "--gt",
-        gt.to_str().unwrap(),
-        "--est",
-        est.to_str().unwrap(),
-        "--align",
-        "sim3",
-    ]);
+    let (code, stdout, stderr) = run_eval(&gt, &est, &["--align", "sim3"]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("scale 0.952381"), "{stdout}");
     assert!(stdout.contains("t_rel 0.000 %"), "{stdout}");
@@ -176,15 +179,7 @@ fn eval_writes_summary_json_and_plots() {
 #[test]
 fn eval_short_trajectory_has_no_kitti_segment() {
     let gt = vo_dataset::testdata::carried_kitti_root().join("poses/06.txt");
-    let (code, stdout, stderr) = run(&[
-        "eval",
-        "--gt",
-        gt.to_str().unwrap(),
-        "--est",
-        gt.to_str().unwrap(),
-        "--align",
-        "se3",
-    ]);
+    let (code, stdout, stderr) = run_eval(&gt, &gt, &["--align", "se3"]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("KITTI        no segment"), "{stdout}");
     assert!(stdout.contains("rmse 0.0000"), "{stdout}");
@@ -201,31 +196,20 @@ fn eval_bad_input_exits_3_naming_the_files() {
     std::fs::write(&short, route_text(19, 1.0)).unwrap();
     std::fs::write(&two, route_text(2, 1.0)).unwrap();
     std::fs::write(&bad, "1 2 3\n").unwrap();
-    let eval = |a: &std::path::Path, b: &std::path::Path, extra: &[&str]| {
-        let mut args = vec![
-            "eval",
-            "--gt",
-            a.to_str().unwrap(),
-            "--est",
-            b.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        run(&args)
-    };
-    let (code, _, stderr) = eval(&gt, &short, &[]);
+    let (code, _, stderr) = run_eval(&gt, &short, &[]);
     assert_eq!(code, 3, "{stderr}");
     assert!(
         stderr.contains("gt.txt has 20 poses") && stderr.contains("short.txt has 19"),
         "{stderr}"
     );
-    let (code, _, stderr) = eval(&gt, &bad, &[]);
+    let (code, _, stderr) = run_eval(&gt, &bad, &[]);
     assert_eq!(code, 3);
     assert!(stderr.contains("bad.txt:1"), "{stderr}");
-    let (code, _, stderr) = eval(&two, &two, &["--align", "sim3"]);
+    let (code, _, stderr) = run_eval(&two, &two, &["--align", "sim3"]);
     assert_eq!(code, 3);
     assert!(stderr.contains("at least 3 poses"), "{stderr}");
-    let (code, _, stderr) = eval(&gt, &gt, &["--delta", "1.5"]);
+    let (code, _, stderr) = run_eval(&gt, &gt, &["--delta", "1.5"]);
     assert_eq!(code, 3, "{stderr}");
-    let (code, _, _) = eval(&gt, &gt, &["--align", "affine"]);
+    let (code, _, _) = run_eval(&gt, &gt, &["--align", "affine"]);
     assert_eq!(code, 2);
 }
