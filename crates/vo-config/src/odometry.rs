@@ -9,6 +9,9 @@ use crate::{DescriptorKind, DetectorKind, DetectorParams, Validate, Validator};
 /// losing under 5 % of correct ones).
 pub const DEFAULT_RATIO: f64 = 0.8;
 
+/// The temporal matcher's ratio threshold (see [`TemporalMatchParams::ratio`]).
+pub const TEMPORAL_RATIO: f64 = 0.9;
+
 /// Stereo matching: the right-image candidates of a left keypoint lie in a band about its row,
 /// at a positive disparity below a maximum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,21 +67,28 @@ impl Validate for StereoMatchParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TemporalMatchParams {
+    /// Looser than the stereo ratio: the small search window already excludes most
+    /// look-alikes, and RANSAC removes the rest (0.9 kept 20 % more inliers on KITTI 06 and
+    /// lowered the per-frame error).
     pub ratio: f64,
     /// Search radius about the position the motion prior predicts (px). A constant-velocity
-    /// prior at 10 Hz is off by a few pixels in a car; turns add tens.
+    /// prior at 10 Hz is off by a few pixels in a car; 20 px beat 15 and 40 on KITTI 06 (a
+    /// wider window admits more look-alikes that fail the ratio test).
     pub search_radius_px: f64,
     /// Search radius when there is no prior (first frame, after a loss): one frame of KITTI
     /// driving moves near points by up to about 150 px.
     pub search_radius_without_prior_px: f64,
+    /// Refine each match's current position to sub-pixel with KLT from the reference image.
+    pub subpixel: bool,
 }
 
 impl Default for TemporalMatchParams {
     fn default() -> Self {
         Self {
-            ratio: DEFAULT_RATIO,
-            search_radius_px: 40.0,
+            ratio: TEMPORAL_RATIO,
+            search_radius_px: 20.0,
             search_radius_without_prior_px: 200.0,
+            subpixel: true,
         }
     }
 }
@@ -156,6 +166,7 @@ impl Validate for PnpParams {
 
 /// Feature bucketing: at most `max_per_cell` of the strongest stereo matches in each cell of a
 /// grid, so the motion is constrained by the whole image rather than the most textured patch.
+/// 64 px cells with 40 features each cap a KITTI frame at about 4800 references.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BucketingParams {
@@ -171,7 +182,7 @@ impl Default for BucketingParams {
             enabled: true,
             cell_width_px: 64,
             cell_height_px: 64,
-            max_per_cell: 20,
+            max_per_cell: 40,
         }
     }
 }

@@ -18,7 +18,11 @@ fn main() {
     )
     .unwrap();
     let gt = seq.ground_truth().unwrap().to_vec();
-    for d in DetectorKind::PAPER {
+    let detectors: Vec<DetectorKind> = match std::env::var("TUNE_DETECTORS") {
+        Ok(list) => list.split(',').map(|s| s.parse().unwrap()).collect(),
+        Err(_) => DetectorKind::PAPER.to_vec(),
+    };
+    for d in detectors {
         let mut cfg: OdometryConfig = from_json_str(&json, "TUNE_CONFIG").unwrap();
         cfg.detector = d;
         let out = run_sequence(&seq, &cfg, |_, _| {}).unwrap();
@@ -56,7 +60,18 @@ fn main() {
                 );
             }
         }
-        println!("  path est/gt = {:.4}", est_len / len);
+        let mut bias = nalgebra::Vector3::zeros();
+        for i in 0..n {
+            let e = (gt[i].inverse() * gt[i + 1]).inverse() * (est[i].inverse() * est[i + 1]);
+            bias += e.translation.vector / n as f64;
+        }
+        println!(
+            "  path est/gt = {:.4}  mean error vector (cm) {:+.2} {:+.2} {:+.2}",
+            est_len / len,
+            bias.x * 100.0,
+            bias.y * 100.0,
+            bias.z * 100.0
+        );
         println!(
             "{d:>5}: rel t {:.2} cm  rel r {:.4} deg  end {:.2} %  lost {}  kp {:.0} stereo {:.0} temporal {:.0} inl {:.0}  {:.1} ms",
             100.0 * ts / n as f64, rs / n as f64, 100.0 * end / len, s.lost_frames, s.mean_keypoints_left, s.mean_stereo_matches, s.mean_temporal_matches, s.mean_pnp_inliers, s.median_frame_ms

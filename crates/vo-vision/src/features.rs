@@ -204,6 +204,46 @@ impl FeatureExtractor {
         Ok(kps.iter().map(|k| Keypoint::from_cv(&k)).collect())
     }
 
+    /// Whether the descriptor is the detector's own algorithm (ORB, BRISK, KAZE, AKAZE, SIFT
+    /// with their native descriptors).
+    pub fn is_native(&self) -> bool {
+        self.descriptor.is_none()
+    }
+
+    /// Detects and describes in one OpenCV call when the descriptor is the detector's own:
+    /// KAZE and AKAZE build their nonlinear scale space once instead of twice. Otherwise
+    /// detection, then description.
+    pub fn detect_and_describe(
+        &mut self,
+        image: &GrayImage,
+    ) -> Result<(Vec<Keypoint>, Descriptors), VisionError> {
+        if self.descriptor.is_some() || self.repeat_detection > 1 {
+            let kps = self.detect(image)?;
+            return self.describe(image, &kps);
+        }
+        let mat = gray_as_mat(image)?;
+        let mut kps = Vector::<KeyPoint>::new();
+        let mut desc = Mat::default();
+        self.detector.detect_and_compute(
+            &mat,
+            &opencv::core::no_array(),
+            &mut kps,
+            &mut desc,
+            false,
+        )?;
+        let kept: Vec<Keypoint> = kps.iter().map(|k| Keypoint::from_cv(&k)).collect();
+        let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
+        if descriptors.len() != kept.len() {
+            return Err(VisionError::Unsupported(format!(
+                "{} returned {} descriptors for {} keypoints",
+                self.descriptor_kind,
+                descriptors.len(),
+                kept.len()
+            )));
+        }
+        Ok((kept, descriptors))
+    }
+
     /// Describes keypoints. The descriptor may drop keypoints it cannot describe (near the
     /// border); the keypoints returned are the ones the descriptor rows belong to.
     pub fn describe(

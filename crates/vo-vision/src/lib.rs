@@ -9,6 +9,7 @@
 pub mod convert;
 mod error;
 pub mod features;
+pub mod klt;
 pub mod matching;
 pub mod odometry;
 pub mod pnp;

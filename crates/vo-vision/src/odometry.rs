@@ -8,9 +8,10 @@ use vo_config::OdometryConfig;
 use vo_dataset::{GrayImage, StereoFrame};
 use vo_geometry::{Pose, StereoRig};
 
-use crate::matching::{radius_match, stereo_match, KeypointGrid};
+use crate::klt::refine_matches;
+use crate::matching::{radius_match, stereo_match, KeypointGrid, RadiusMatch};
 use crate::pnp::{refine_lm, solve_pnp_ransac};
-use crate::refine::{refine_stereo_pose, residuals, StereoObservation};
+use crate::refine::{refine_two_frame, residuals, StereoObservation, TwoFrameObservation};
 use crate::subpixel::refine_disparity;
 use crate::{Descriptors, FeatureExtractor, Keypoint, VisionError};
 
@@ -25,6 +26,8 @@ pub const REFINED_INLIER_THRESHOLD_PX: f64 = 2.0;
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimings {
     pub load_ms: f64,
+    /// Detection in both images; for detectors with their native descriptor (one OpenCV
+    /// `detectAndCompute` call per image) description is included here and `describe_ms` is 0.
     pub detect_ms: f64,
     pub describe_ms: f64,
     pub stereo_match_ms: f64,
@@ -81,7 +84,11 @@ struct Reference {
     /// World pose of the reference left camera.
     pose: Pose,
     points: Vec<Point3<f64>>,
+    /// Left pixel and right column of each point in the reference pair.
+    observations: Vec<(Point2<f64>, f64)>,
     descriptors: Descriptors,
+    /// The reference left image, for sub-pixel refinement of the matches (KLT).
+    image: GrayImage,
 }
 
 /// Features of the current frame.
@@ -189,7 +196,7 @@ impl StereoOdometry {
                 match &self.reference {
                     None => Ok(None),
                     Some(reference) => self
-                        .track(reference, f, &mut record, &mut timings)
+                        .track(reference, f, &frame.left, &mut record, &mut timings)
                         .map(Some),
                 }
             }
@@ -236,11 +243,23 @@ impl StereoOdometry {
         // or repeated frame keeps the older reference so the next frame can still match it.
         if let Ok(f) = features {
             if f.kept.len() >= self.config.pnp.min_inliers {
+                let observations = f
+                    .kept
+                    .iter()
+                    .map(|&i| {
+                        (
+                            Point2::new(f64::from(f.left[i].x), f64::from(f.left[i].y)),
+                            f.right_x[i].unwrap_or(f64::NAN),
+                        )
+                    })
+                    .collect();
                 self.reference = Some(Reference {
                     frame: frame.frame,
                     pose: self.pose,
                     descriptors: f.left_desc.select(&f.kept),
                     points: f.points,
+                    observations,
+                    image: frame.left.clone(),
                 });
             }
         }
@@ -303,14 +322,22 @@ impl StereoOdometry {
         timings: &mut StageTimings,
     ) -> Result<StereoFeatures, VisionError> {
         let t = Instant::now();
-        let left_kps = self.extractor.detect(&frame.left)?;
-        let right_kps = self.extractor.detect(&frame.right)?;
-        timings.detect_ms = ms_since(t);
-
-        let t = Instant::now();
-        let (left, left_desc) = self.extractor.describe(&frame.left, &left_kps)?;
-        let (right, right_desc) = self.extractor.describe(&frame.right, &right_kps)?;
-        timings.describe_ms = ms_since(t);
+        let ((left, left_desc), (right, right_desc)) = if self.extractor.is_native() {
+            // One call per image; the time is reported as detection (`describe_ms` stays 0).
+            let l = self.extractor.detect_and_describe(&frame.left)?;
+            let r = self.extractor.detect_and_describe(&frame.right)?;
+            timings.detect_ms = ms_since(t);
+            (l, r)
+        } else {
+            let left_kps = self.extractor.detect(&frame.left)?;
+            let right_kps = self.extractor.detect(&frame.right)?;
+            timings.detect_ms = ms_since(t);
+            let t = Instant::now();
+            let l = self.extractor.describe(&frame.left, &left_kps)?;
+            let r = self.extractor.describe(&frame.right, &right_kps)?;
+            timings.describe_ms = ms_since(t);
+            (l, r)
+        };
 
         let t = Instant::now();
         let params = &self.config.stereo;
@@ -392,6 +419,7 @@ impl StereoOdometry {
         &self,
         reference: &Reference,
         current: &StereoFeatures,
+        frame_left: &GrayImage,
         record: &mut FrameRecord,
         timings: &mut StageTimings,
     ) -> Result<(Pose, Pose, usize), String> {
@@ -429,20 +457,58 @@ impl StereoOdometry {
             radius as f32,
             self.config.temporal.ratio,
         );
+        let (matches, refined) = if self.config.temporal.subpixel {
+            self.refine_temporal(reference, current, &matches, frame_left)
+        } else {
+            let px = matches
+                .iter()
+                .map(|m| keypoint_pixel(&current.left[m.target]))
+                .collect();
+            (matches, px)
+        };
         timings.temporal_match_ms = ms_since(t);
         record.temporal_matches = matches.len();
 
         let t = Instant::now();
-        let result = self.estimate_motion(reference, current, &matches, record);
+        let result = self.estimate_motion(reference, current, &matches, &refined, record);
         timings.pnp_ms = ms_since(t);
         result.map(|pose| (pose, reference.pose, reference.frame))
+    }
+
+    /// Refines each match's current position with KLT from the reference image; drops matches
+    /// KLT rejects.
+    fn refine_temporal(
+        &self,
+        reference: &Reference,
+        current: &StereoFeatures,
+        matches: &[RadiusMatch],
+        current_left: &GrayImage,
+    ) -> (Vec<RadiusMatch>, Vec<Point2<f64>>) {
+        let ref_pts: Vec<Point2<f64>> = matches
+            .iter()
+            .map(|m| reference.observations[m.query].0)
+            .collect();
+        let guesses: Vec<Point2<f64>> = matches
+            .iter()
+            .map(|m| keypoint_pixel(&current.left[m.target]))
+            .collect();
+        match refine_matches(&reference.image, current_left, &ref_pts, &guesses) {
+            Ok(refined) => matches
+                .iter()
+                .zip(refined)
+                .filter_map(|(m, r)| r.map(|p| (*m, p)))
+                .unzip(),
+            // KLT is a refinement: without it the detector positions still serve.
+            Err(_) => (matches.to_vec(), guesses),
+        }
     }
 
     fn estimate_motion(
         &self,
         reference: &Reference,
         current: &StereoFeatures,
-        matches: &[crate::matching::RadiusMatch],
+        matches: &[RadiusMatch],
+        pixels: &[Point2<f64>],
         record: &mut FrameRecord,
     ) -> Result<Pose, String> {
         let min_inliers = self.config.pnp.min_inliers;
@@ -453,15 +519,6 @@ impl StereoOdometry {
             ));
         }
         let points: Vec<Point3<f64>> = matches.iter().map(|m| reference.points[m.query]).collect();
-        let pixels: Vec<Point2<f64>> = matches
-            .iter()
-            .map(|m| {
-                Point2::new(
-                    f64::from(current.left[m.target].x),
-                    f64::from(current.left[m.target].y),
-                )
-            })
-            .collect();
         let solution = solve_pnp_ransac(&points, &pixels, &self.rig.camera, &self.config.pnp, None)
             .map_err(|e| format!("PnP failed: {e}"))?
             .ok_or_else(|| "PnP RANSAC found no solution".to_string())?;
@@ -474,25 +531,36 @@ impl StereoOdometry {
             ));
         }
         let pose = if self.config.pnp.stereo_refinement {
-            let observations: Vec<StereoObservation> = matches
+            let observations: Vec<TwoFrameObservation> = matches
                 .iter()
-                .zip(&points)
-                .zip(&pixels)
-                .map(|((m, p), px)| StereoObservation {
-                    point: *p,
-                    left: *px,
-                    right_x: current.right_x[m.target],
+                .zip(pixels)
+                .map(|(m, px)| {
+                    let (ref_left, ref_right_x) = reference.observations[m.query];
+                    TwoFrameObservation {
+                        point: reference.points[m.query],
+                        ref_left,
+                        ref_right_x,
+                        cur_left: *px,
+                        // The right column moves with the KLT correction of the left one.
+                        cur_right_x: current.right_x[m.target]
+                            .map(|xr| xr + (px.x - f64::from(current.left[m.target].x))),
+                    }
                 })
                 .collect();
-            let inlier_obs: Vec<StereoObservation> =
+            let inlier_obs: Vec<TwoFrameObservation> =
                 solution.inliers.iter().map(|&i| observations[i]).collect();
-            let first = refine_stereo_pose(&solution.pose, &inlier_obs, &self.rig);
-            // Re-select inliers under the refined pose (RANSAC's set was chosen on the left image
-            // only), then refine once more.
-            let reselected: Vec<StereoObservation> = observations
+            let first = refine_two_frame(&solution.pose, &inlier_obs, &self.rig);
+            // Re-select inliers under the refined pose (RANSAC chose them on the left image
+            // only, against unrefined points), then refine once more.
+            let reselected: Vec<TwoFrameObservation> = observations
                 .iter()
                 .filter(|o| {
-                    residuals(&first, o, &self.rig).is_some_and(|(r, _)| {
+                    let s = StereoObservation {
+                        point: o.point,
+                        left: o.cur_left,
+                        right_x: o.cur_right_x,
+                    };
+                    residuals(&first, &s, &self.rig).is_some_and(|(r, _)| {
                         r.x.hypot(r.y) < REFINED_INLIER_THRESHOLD_PX
                             && r.z.abs() < REFINED_INLIER_THRESHOLD_PX
                     })
@@ -502,7 +570,7 @@ impl StereoOdometry {
             if reselected.len() >= min_inliers {
                 record.pnp_inliers = reselected.len();
                 record.pnp_outliers = matches.len() - reselected.len();
-                refine_stereo_pose(&first, &reselected, &self.rig)
+                refine_two_frame(&first, &reselected, &self.rig)
             } else {
                 first
             }
@@ -519,6 +587,10 @@ impl StereoOdometry {
         }
         Ok(pose)
     }
+}
+
+fn keypoint_pixel(k: &Keypoint) -> Point2<f64> {
+    Point2::new(f64::from(k.x), f64::from(k.y))
 }
 
 fn current_frame_gap(current: usize, reference: usize) -> usize {

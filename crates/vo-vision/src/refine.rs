@@ -130,6 +130,154 @@ pub fn refine_stereo_pose(
     pose
 }
 
+/// One feature seen in both frames: in the reference pair (always stereo) and now.
+#[derive(Debug, Clone, Copy)]
+pub struct TwoFrameObservation {
+    /// Triangulated in the reference left camera frame: the starting value.
+    pub point: Point3<f64>,
+    pub ref_left: Point2<f64>,
+    pub ref_right_x: f64,
+    pub cur_left: Point2<f64>,
+    pub cur_right_x: Option<f64>,
+}
+
+/// Damping added to each point's 3×3 block so far points (weakly constrained in depth) stay
+/// well conditioned.
+const POINT_DAMPING: f64 = 1e-6;
+
+/// Two-frame bundle adjustment: refines the motion `T_cur_ref` and every point together, on
+/// the reprojection errors in all four images (reference left/right, current left/right).
+/// Treating the reference triangulation as exact (plain PnP) carries its depth noise, which is
+/// biased (E[1/d] > 1/E[d]), into the translation; estimating the points removes it. Points
+/// are eliminated per iteration by the Schur complement, so the cost is linear in their count.
+pub fn refine_two_frame(
+    initial: &Pose,
+    observations: &[TwoFrameObservation],
+    rig: &StereoRig,
+) -> Pose {
+    use nalgebra::{Matrix3, Matrix3x6, Matrix6x3};
+    let c = rig.camera;
+    let b = rig.baseline;
+    let mut pose = *initial;
+    let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
+    // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
+    let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, [f64; 3], [f64; 3]) {
+        let iz = 1.0 / p.z;
+        let x = p.x - shift;
+        let u = c.fx * x * iz + c.cx;
+        let v = c.fy * p.y * iz + c.cy;
+        (
+            u,
+            v,
+            [c.fx * iz, 0.0, -c.fx * x * iz * iz],
+            [0.0, c.fy * iz, -c.fy * p.y * iz * iz],
+        )
+    };
+    for _ in 0..MAX_ITERATIONS {
+        let mut s = Matrix6::<f64>::zeros();
+        let mut rhs = Vector6::<f64>::zeros();
+        let mut blocks = Vec::with_capacity(points.len());
+        let rot = pose.rotation.to_rotation_matrix().into_inner();
+        for (o, x) in observations.iter().zip(&points) {
+            let y = pose * x;
+            if x.z <= 1e-6 || y.z <= 1e-6 {
+                blocks.push(None);
+                continue;
+            }
+            let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
+            let mut htx = Matrix6x3::<f64>::zeros();
+            let mut gx = Vector3::<f64>::zeros();
+            let mut add = |r: f64,
+                           jx: Vector3<f64>,
+                           jt: Option<Vector6<f64>>,
+                           s: &mut Matrix6<f64>,
+                           rhs: &mut Vector6<f64>| {
+                let w = huber_weight(r);
+                hxx += w * jx * jx.transpose();
+                gx += w * r * jx;
+                if let Some(jt) = jt {
+                    htx += w * jt * jx.transpose();
+                    *s += w * jt * jt.transpose();
+                    *rhs += w * r * jt;
+                }
+            };
+            // Reference images: depend on the point only.
+            let (u, v, du, dv) = proj(x, 0.0);
+            add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
+            add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
+            let (ur, _, dur, _) = proj(x, b);
+            add(
+                ur - o.ref_right_x,
+                Vector3::from(dur),
+                None,
+                &mut s,
+                &mut rhs,
+            );
+            // Current images: Y = R·X + t; dY/dX = R, dY/dδ = [−[Y]× | I].
+            let dy_dt = Matrix3x6::new(
+                0.0, y.z, -y.y, 1.0, 0.0, 0.0, -y.z, 0.0, y.x, 0.0, 1.0, 0.0, y.y, -y.x, 0.0, 0.0,
+                0.0, 1.0,
+            );
+            let (u, v, du, dv) = proj(&y, 0.0);
+            let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
+            add(
+                u - o.cur_left.x,
+                (du * rot).transpose(),
+                Some((du * dy_dt).transpose()),
+                &mut s,
+                &mut rhs,
+            );
+            add(
+                v - o.cur_left.y,
+                (dv * rot).transpose(),
+                Some((dv * dy_dt).transpose()),
+                &mut s,
+                &mut rhs,
+            );
+            if let Some(xr) = o.cur_right_x {
+                let (ur, _, dur, _) = proj(&y, b);
+                let dur = Vector3::from(dur).transpose();
+                add(
+                    ur - xr,
+                    (dur * rot).transpose(),
+                    Some((dur * dy_dt).transpose()),
+                    &mut s,
+                    &mut rhs,
+                );
+            }
+            let Some(hxx_inv) = hxx.try_inverse() else {
+                blocks.push(None);
+                continue;
+            };
+            let k = htx * hxx_inv;
+            s -= k * htx.transpose();
+            rhs -= k * gx;
+            blocks.push(Some((hxx_inv, htx, gx)));
+        }
+        if blocks.iter().filter(|b| b.is_some()).count() < 3 {
+            return *initial;
+        }
+        let Some(step) = s.cholesky().map(|ch| -ch.solve(&rhs)) else {
+            return pose;
+        };
+        if !step.iter().all(|v| v.is_finite()) {
+            return pose;
+        }
+        for (x, block) in points.iter_mut().zip(&blocks) {
+            if let Some((hxx_inv, htx, gx)) = block {
+                let dx = -(hxx_inv * (gx + htx.transpose() * step));
+                *x += dx;
+            }
+        }
+        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
+        pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * pose;
+        if step.norm() < CONVERGED_STEP {
+            break;
+        }
+    }
+    pose
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -183,6 +331,47 @@ mod tests {
             err.translation.vector.norm()
         );
         assert!(err.rotation.angle() < 1e-9);
+    }
+
+    #[test]
+    fn two_frame_adjustment_removes_reference_depth_errors() {
+        let rig = rig();
+        let truth = Pose::new(
+            Vector3::new(0.03, -0.01, -1.2),
+            Vector3::new(0.001, 0.008, 0.0),
+        );
+        let mut obs = Vec::new();
+        for i in 0..80 {
+            let f = f64::from(i);
+            let p = Point3::new(
+                (f * 0.37).sin() * 8.0,
+                (f * 0.53).cos() * 2.0,
+                6.0 + (f * 0.71).sin().abs() * 40.0,
+            );
+            let y = truth * p;
+            let ref_left = rig.camera.project(&p).unwrap();
+            let ref_right_x = rig.camera.fx * (p.x - rig.baseline) / p.z + rig.camera.cx;
+            let cur_left = rig.camera.project(&y).unwrap();
+            let cur_right_x = rig.camera.fx * (y.x - rig.baseline) / y.z + rig.camera.cx;
+            // The starting points are 5 % too deep, as if every disparity were underestimated:
+            // plain PnP on them would overestimate the motion.
+            let start_point = Point3::from(p.coords * 1.05);
+            obs.push(TwoFrameObservation {
+                point: start_point,
+                ref_left,
+                ref_right_x,
+                cur_left,
+                cur_right_x: Some(cur_right_x),
+            });
+        }
+        let refined = refine_two_frame(&Pose::identity(), &obs, &rig);
+        let err = refined.inverse() * truth;
+        assert!(
+            err.translation.vector.norm() < 1e-6,
+            "{}",
+            err.translation.vector.norm()
+        );
+        assert!(err.rotation.angle() < 1e-8);
     }
 
     #[test]

@@ -12,31 +12,14 @@ pub const PATCH_RADIUS: i32 = 3;
 /// Integer disparity offsets searched about the descriptor match's disparity.
 pub const SEARCH_RADIUS: i32 = 2;
 
-fn bilinear(img: &GrayImage, x: f32, y: f32) -> f32 {
-    let (x0, y0) = (x.floor(), y.floor());
-    let (fx, fy) = (x - x0, y - y0);
-    let (x0, y0) = (x0 as usize, y0 as usize);
-    let w = img.width as usize;
-    let p = |xx: usize, yy: usize| f32::from(img.data[yy * w + xx]);
-    let top = p(x0, y0) * (1.0 - fx) + p(x0 + 1, y0) * fx;
-    let bottom = p(x0, y0 + 1) * (1.0 - fx) + p(x0 + 1, y0 + 1) * fx;
-    top * (1.0 - fy) + bottom * fy
-}
-
-/// True when a patch about (x, y), shifted by up to `extra` px left, lies inside the image with
-/// a pixel to spare for interpolation.
-fn patch_inside(img: &GrayImage, x: f32, y: f32, extra: f32) -> bool {
-    let r = PATCH_RADIUS as f32 + 1.0;
-    x - r - extra >= 0.0
-        && y - r >= 0.0
-        && x + r < img.width as f32 - 1.0
-        && y + r < img.height as f32 - 1.0
-}
-
 /// Refines the disparity of a left point (x, y) whose descriptor match gave `disparity`.
-/// Returns `None` when the patch leaves the image, the SAD minimum lies at the edge of the
-/// search window (the descriptor match was more than two pixels off: likely wrong), or the
-/// patch is flat.
+///
+/// Patches are compared at whole-pixel positions (the left patch about the nearest pixel, right
+/// patches at whole-pixel shifts): interpolating one side only would smooth it and pull the
+/// minimum towards whole disparities. The returned disparity is relative to `x` itself.
+/// `None` when the patch leaves the image, the SAD minimum lies at the edge of the search
+/// window (the descriptor match was more than two pixels off: likely wrong), or the patch is
+/// flat.
 pub fn refine_disparity(
     left: &GrayImage,
     right: &GrayImage,
@@ -44,39 +27,53 @@ pub fn refine_disparity(
     y: f32,
     disparity: f32,
 ) -> Option<f32> {
-    let span = (SEARCH_RADIUS + 1) as f32;
-    if !patch_inside(left, x, y, 0.0)
-        || !patch_inside(right, x - disparity, y, span)
-        || x - disparity + span >= right.width as f32 - PATCH_RADIUS as f32 - 2.0
+    let (x0, y0) = (x.round() as i64, y.round() as i64);
+    let d0 = disparity.round() as i64;
+    let r = i64::from(PATCH_RADIUS);
+    let s = i64::from(SEARCH_RADIUS);
+    let (w, h) = (i64::from(left.width), i64::from(left.height));
+    if x0 - r < 0 || y0 - r < 0 || x0 + r >= w || y0 + r >= h {
+        return None;
+    }
+    if x0 - d0 - s - r < 0
+        || x0 - d0 + s + r >= i64::from(right.width)
+        || i64::from(right.height) != h
     {
         return None;
     }
-    let n = (2 * PATCH_RADIUS + 1) as usize;
-    let mut patch = Vec::with_capacity(n * n);
-    for j in -PATCH_RADIUS..=PATCH_RADIUS {
-        for i in -PATCH_RADIUS..=PATCH_RADIUS {
-            patch.push(bilinear(left, x + i as f32, y + j as f32));
+    let wu = left.width as usize;
+    let at =
+        |img: &GrayImage, xx: i64, yy: i64| i32::from(img.data[yy as usize * wu + xx as usize]);
+    let mut sum = 0i64;
+    let mut count = 0i64;
+    for j in -r..=r {
+        for i in -r..=r {
+            sum += i64::from(at(left, x0 + i, y0 + j));
+            count += 1;
         }
     }
-    let mean = patch.iter().sum::<f32>() / patch.len() as f32;
-    let spread = patch.iter().map(|v| (v - mean).abs()).sum::<f32>() / patch.len() as f32;
+    let mean = sum as f32 / count as f32;
+    let mut spread = 0f32;
+    for j in -r..=r {
+        for i in -r..=r {
+            spread += (at(left, x0 + i, y0 + j) as f32 - mean).abs();
+        }
+    }
     // A patch flatter than this (mean absolute deviation, grey levels) has no disparity signal.
     const MIN_PATCH_TEXTURE: f32 = 2.0;
-    if spread < MIN_PATCH_TEXTURE {
+    if spread / (count as f32) < MIN_PATCH_TEXTURE {
         return None;
     }
     let mut costs = [0f32; (2 * SEARCH_RADIUS + 1) as usize];
     for (k, cost) in costs.iter_mut().enumerate() {
-        let d = disparity + (k as i32 - SEARCH_RADIUS) as f32;
-        let mut sad = 0.0;
-        let mut idx = 0;
-        for j in -PATCH_RADIUS..=PATCH_RADIUS {
-            for i in -PATCH_RADIUS..=PATCH_RADIUS {
-                sad += (patch[idx] - bilinear(right, x - d + i as f32, y + j as f32)).abs();
-                idx += 1;
+        let d = d0 + k as i64 - s;
+        let mut sad = 0i32;
+        for j in -r..=r {
+            for i in -r..=r {
+                sad += (at(left, x0 + i, y0 + j) - at(right, x0 - d + i, y0 + j)).abs();
             }
         }
-        *cost = sad;
+        *cost = sad as f32;
     }
     let (best, _) = costs.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
     if best == 0 || best == costs.len() - 1 {
@@ -84,14 +81,16 @@ pub fn refine_disparity(
     }
     let (c0, c1, c2) = (costs[best - 1], costs[best], costs[best + 1]);
     // SAD is V-shaped about its minimum, so fit a symmetric V (equiangular line fitting): a
-    // parabola through SAD costs is biased towards the integer disparity.
+    // parabola through SAD costs is biased towards the whole-pixel disparity.
     let rise = c0.max(c2) - c1;
     let offset = if rise > 0.0 {
         0.5 * (c0 - c2) / rise
     } else {
         0.0
     };
-    Some(disparity + (best as i32 - SEARCH_RADIUS) as f32 + offset.clamp(-0.5, 0.5))
+    let disparity_at_x0 = (d0 + best as i64 - s) as f32 + offset.clamp(-0.5, 0.5);
+    // Right column of the match: x0 − d; relative to the keypoint's own column x.
+    Some(x - (x0 as f32 - disparity_at_x0))
 }
 
 #[cfg(test)]
