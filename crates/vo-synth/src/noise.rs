@@ -1,0 +1,201 @@
+//! Hash-based procedural noise. Every value is a pure function of its integer inputs and the
+//! seed, so renders do not depend on thread order and the same command writes the same bytes.
+
+/// A 64-bit avalanche mix (splitmix64's finaliser): nearby inputs give unrelated outputs.
+#[inline]
+pub fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Hash of a seed and up to three integers: one avalanche mix of a linear combination (enough
+/// for textures and noise, and cheap enough to call per pixel).
+#[inline]
+pub fn hash3(seed: u64, a: i64, b: i64, c: i64) -> u64 {
+    mix64(
+        seed.wrapping_mul(0xd6e8_feb8_6659_fd93)
+            ^ (a as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            ^ (b as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
+            ^ (c as u64).wrapping_mul(0x1656_67b1_9e37_79f9),
+    )
+}
+
+/// `x.floor()` without a library call (the baseline x86-64 target has no rounding
+/// instruction); exact for |x| < 2⁶³.
+#[inline]
+pub fn floor(x: f64) -> f64 {
+    let i = x as i64 as f64;
+    if i > x {
+        i - 1.0
+    } else {
+        i
+    }
+}
+
+/// A uniform number in [0, 1) from a hash.
+#[inline]
+pub fn unit(h: u64) -> f64 {
+    (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// A uniform number in [lo, hi) from a seed and integers.
+#[inline]
+pub fn uniform(seed: u64, a: i64, b: i64, lo: f64, hi: f64) -> f64 {
+    lo + (hi - lo) * unit(hash3(seed, a, b, 0))
+}
+
+/// An approximately standard-normal number from one hash: the sum of four 16-bit uniforms,
+/// centred and scaled to unit variance (Irwin–Hall, tails bounded at ±3.46 σ). Four times
+/// cheaper than Box–Muller, and sensor noise needs no far tails.
+#[inline]
+pub fn gaussian(h: u64) -> f64 {
+    let sum = (h & 0xffff) + ((h >> 16) & 0xffff) + ((h >> 32) & 0xffff) + (h >> 48);
+    // Each term is uniform on [0, 65535]: mean 32767.5, variance 65536²/12.
+    const MEAN: f64 = 4.0 * 32767.5;
+    const SCALE: f64 = 1.0 / (65536.0 * 0.577_350_269_189_625_8); // 1 / sqrt(4 · 65536² / 12)
+    (sum as f64 - MEAN) * SCALE
+}
+
+#[inline]
+fn smooth(t: f64) -> f64 {
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// 2D value noise in [0, 1]: hashed values on the integer lattice, smoothly interpolated.
+/// Lattice coordinates wrap at 2³² cells, far beyond any route. The four corner hashes are
+/// computed side by side (32-bit lanes) so the compiler can vectorise them: value noise is
+/// most of a frame's cost.
+#[inline]
+pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
+    let seed = (seed ^ (seed >> 32)) as u32;
+    let (fx, fy) = (floor(x), floor(y));
+    let (ix, iy) = (fx as i64 as u32, fy as i64 as u32);
+    let (tx, ty) = (smooth(x - fx), smooth(y - fy));
+    let xs = [ix, ix.wrapping_add(1), ix, ix.wrapping_add(1)];
+    let ys = [iy, iy, iy.wrapping_add(1), iy.wrapping_add(1)];
+    let mut h = [0u32; 4];
+    for k in 0..4 {
+        let mut v = seed ^ xs[k].wrapping_mul(0x27d4_eb2d) ^ ys[k].wrapping_mul(0x1656_67b1);
+        v ^= v >> 15;
+        v = v.wrapping_mul(0x2c1b_3c6d);
+        v ^= v >> 12;
+        v = v.wrapping_mul(0x297a_2d39);
+        v ^= v >> 15;
+        h[k] = v >> 8;
+    }
+    const SCALE: f64 = 1.0 / 16_777_216.0;
+    let [v00, v10, v01, v11] = h.map(|v| f64::from(v) * SCALE);
+    let a = v00 + (v10 - v00) * tx;
+    let b = v01 + (v11 - v01) * tx;
+    a + (b - a) * ty
+}
+
+/// Fractal value noise in [0, 1], filtered by the pixel footprint: an octave whose cells are
+/// smaller than about two pixels would alias, so it fades to its mean (0.5) instead. This is
+/// the texture half of anti-aliasing; supersampling handles geometric edges.
+///
+/// `wavelength`: cell size of the coarsest octave (metres); each octave halves it.
+/// `footprint`: the size of one pixel on the surface (metres).
+#[inline]
+pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: f64) -> f64 {
+    let mut sum = 0.0;
+    let mut norm = 0.0;
+    let mut amp = 1.0;
+    // Lattice cells per metre, and pixels per cell (over 1.5: the fade's lower end).
+    let mut freq = 1.0 / wavelength;
+    let mut cells_per_pixel_inv = wavelength / footprint / 1.5;
+    for o in 0..octaves {
+        // Fully on at ≥ 3 pixels per cell, off at ≤ 1.5: past that, finer octaves are off too.
+        let fade = (cells_per_pixel_inv - 1.0).clamp(0.0, 1.0);
+        if fade <= 0.0 {
+            // This and every finer octave sit at their mean.
+            let mut rest = 0.0;
+            for _ in o..octaves {
+                rest += amp;
+                amp *= 0.55;
+            }
+            sum += 0.5 * rest;
+            norm += rest;
+            break;
+        }
+        let n = value2(seed.wrapping_add(u64::from(o)), x * freq, y * freq);
+        sum += amp * (0.5 + (n - 0.5) * fade);
+        norm += amp;
+        amp *= 0.55;
+        freq *= 2.0;
+        cells_per_pixel_inv *= 0.5;
+    }
+    sum / norm
+}
+
+/// A box-filtered step: 0 below `edge`, 1 above, linear over one footprint `w` around it.
+#[inline]
+pub fn aa_step(edge: f64, x: f64, w: f64) -> f64 {
+    ((x - edge) / w + 0.5).clamp(0.0, 1.0)
+}
+
+/// A box-filtered indicator of `a ≤ x ≤ b`.
+#[inline]
+pub fn aa_band(a: f64, b: f64, x: f64, w: f64) -> f64 {
+    (aa_step(a, x, w) - aa_step(b, x, w)).max(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    #[ignore = "timing, run by hand"]
+    fn value_noise_speed() {
+        let t = std::time::Instant::now();
+        let mut acc = 0.0;
+        for i in 0..10_000_000 {
+            acc += value2(5, i as f64 * 0.37, i as f64 * 0.011);
+        }
+        eprintln!(
+            "{:.1} ns per value2 ({acc})",
+            t.elapsed().as_secs_f64() * 100.0
+        );
+    }
+
+    #[test]
+    fn gaussian_has_unit_variance() {
+        let n = 200_000;
+        let (mut s, mut s2) = (0.0, 0.0);
+        for i in 0..n {
+            let g = gaussian(hash3(7, i, 0, 0));
+            s += g;
+            s2 += g * g;
+        }
+        let mean = s / n as f64;
+        let var = s2 / n as f64 - mean * mean;
+        assert!(mean.abs() < 0.01, "{mean}");
+        assert!((var - 1.0).abs() < 0.02, "{var}");
+    }
+
+    #[test]
+    fn value_noise_is_continuous_and_bounded() {
+        for i in 0..1000 {
+            let x = i as f64 * 0.0137;
+            let a = value2(3, x, 1.3);
+            let b = value2(3, x + 1e-6, 1.3);
+            assert!((0.0..=1.0).contains(&a));
+            assert!((a - b).abs() < 1e-4);
+        }
+        // Far apart, values are unrelated (not one repeated tile).
+        let differs = (0..100)
+            .filter(|&i| {
+                (value2(3, 0.5, 0.5) - value2(3, 0.5 + 64.0 * f64::from(i + 1), 0.5)).abs() > 1e-3
+            })
+            .count();
+        assert!(differs > 95);
+    }
+
+    #[test]
+    fn fbm_fades_to_mean_when_footprint_is_large() {
+        assert!((fbm(1, 3.3, 4.4, 1.0, 4, 10.0) - 0.5).abs() < 1e-12);
+        let sharp = fbm(1, 3.3, 4.4, 1.0, 4, 0.001);
+        assert!((0.0..=1.0).contains(&sharp));
+    }
+}

@@ -1,0 +1,693 @@
+//! The renderer: a ray caster for level cameras over a flat ground with upright boxes.
+//!
+//! A level camera (rotation about the vertical only) sees one horizontal direction per image
+//! column, so each column casts one 2D ray against the box footprints, and each pixel of the
+//! column only walks the few boxes that ray crosses. Textures are procedural and anchored to
+//! the world (façade, car and ground coordinates in metres), so a 3D point looks the same in
+//! both cameras and in every frame.
+
+use rayon::prelude::*;
+use vo_dataset::GrayImage;
+
+use crate::noise::{aa_band, fbm, floor, gaussian, hash3, unit, value2};
+use crate::route::GroundPose;
+use crate::world::{
+    Material, RoadGeom, RoadGrid, SceneBox, CURB_WIDTH_M, LANE_EDGE_M, ROAD_HALF_WIDTH_M,
+    SIDEWALK_WIDTH_M,
+};
+
+/// Boxes and roads further than this from the camera are not drawn (metres). At KITTI's focal
+/// length a 10 m façade at this range is 29 pixels tall, small enough to appear without fuss.
+pub const VIEW_RANGE_M: f64 = 250.0;
+/// Nothing nearer than this is drawn (metres), so a box that reaches the camera is skipped.
+const NEAR_M: f64 = 0.3;
+/// Vertical faces are lit by a low sun from this horizontal direction (a heading) …
+const SUN_HEADING: f64 = 2.3;
+/// … with this much ambient light and this much direct light (faces away get only ambient),
+/// so the faces of a box differ in brightness as in daylight.
+const AMBIENT: f64 = 0.62;
+const DIRECT: f64 = 0.38;
+
+/// What a renderer needs of the camera.
+#[derive(Debug, Clone, Copy)]
+pub struct Intrinsics {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    /// Camera height above the road (metres).
+    pub height_above_road: f64,
+}
+
+/// How a frame is finished after shading.
+#[derive(Debug, Clone, Copy)]
+pub struct Finish {
+    /// Samples per pixel along each axis (1: one sample at the pixel centre).
+    pub supersampling: u32,
+    /// Exposure gain (1: nominal).
+    pub gain: f64,
+    /// Sensor noise, standard deviation in gray levels (0: none).
+    pub noise_sigma: f64,
+    /// Seeds the sensor noise (differs per frame and camera).
+    pub noise_seed: u64,
+}
+
+/// The boxes and roads near one camera position.
+pub struct Surroundings<'a> {
+    pub boxes: Vec<Prepared<'a>>,
+    pub roads: &'a [RoadGeom],
+    pub grid: &'a RoadGrid,
+    pub seed: u64,
+}
+
+impl<'a> Surroundings<'a> {
+    pub fn near(
+        x: f64,
+        z: f64,
+        boxes: impl Iterator<Item = &'a SceneBox>,
+        roads: &'a [RoadGeom],
+        grid: &'a RoadGrid,
+        seed: u64,
+    ) -> Self {
+        let range = VIEW_RANGE_M;
+        let boxes = boxes
+            .filter(|b| {
+                let r = b.half_length.hypot(b.half_width);
+                (b.centre_x - x).hypot(b.centre_z - z) < range + r
+            })
+            .map(|b| Prepared { b, axes: b.axes() })
+            .collect();
+        Self {
+            boxes,
+            roads,
+            grid,
+            seed,
+        }
+    }
+}
+
+/// A box with its axes worked out once per frame (they cost a sine and a cosine).
+pub struct Prepared<'a> {
+    pub b: &'a SceneBox,
+    pub axes: ((f64, f64), (f64, f64)),
+}
+
+/// One ray–box crossing of a column.
+#[derive(Debug, Clone, Copy)]
+struct Crossing {
+    /// Depths (camera z) where the column's ray enters and leaves the footprint.
+    enter: f64,
+    exit: f64,
+    /// Index into the surroundings' boxes.
+    index: u32,
+    /// Which side face the ray enters (0/1: across the length axis, 2/3: along it).
+    face: u8,
+    /// Position on that face, metres from its left end seen from outside.
+    along: f64,
+}
+
+/// The 2D rays of all (sub)columns of one camera and the boxes each one crosses.
+struct Columns {
+    /// Per subcolumn: horizontal world direction for unit camera depth, the x slope and the
+    /// azimuth.
+    dir: Vec<(f64, f64, f64, f64)>,
+    ranges: Vec<(u32, u32)>,
+    crossings: Vec<Crossing>,
+}
+
+fn cast_columns(
+    eye: &GroundPose,
+    cam: &Intrinsics,
+    ss: u32,
+    surroundings: &Surroundings<'_>,
+) -> Columns {
+    let n = cam.width as usize * ss as usize;
+    let (sh, ch) = eye.heading.sin_cos();
+    let dir: Vec<(f64, f64, f64, f64)> = (0..n)
+        .map(|sc| {
+            let u = (sc as f64 + 0.5) / f64::from(ss) - 0.5;
+            let a = (u - cam.cx) / cam.fx;
+            // R_y(heading) · (a, 0, 1).
+            let (dx, dz) = (a * ch + sh, -a * sh + ch);
+            (dx, dz, a, dx.atan2(dz))
+        })
+        .collect();
+    let mut per_column: Vec<Vec<Crossing>> = vec![Vec::new(); n];
+    for (i, p) in surroundings.boxes.iter().enumerate() {
+        let ((ux, uz), (vx, vz)) = p.axes;
+        let b = p.b;
+        let (px, pz) = (eye.x - b.centre_x, eye.z - b.centre_z);
+        let (ou, ov) = (px * ux + pz * uz, px * vx + pz * vz);
+        // The subcolumns the footprint can cover: project its corners (all of them when a
+        // corner is beside or behind the camera).
+        let mut range = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut behind = 0;
+        let mut straddles = false;
+        for (l, w) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+            let (x, z) = (
+                b.centre_x + l * b.half_length * ux + w * b.half_width * vx - eye.x,
+                b.centre_z + l * b.half_length * uz + w * b.half_width * vz - eye.z,
+            );
+            let (xc, zc) = (x * ch - z * sh, x * sh + z * ch);
+            if zc <= NEAR_M {
+                behind += 1;
+                straddles = true;
+                continue;
+            }
+            let u = cam.cx + cam.fx * xc / zc;
+            range = (range.0.min(u), range.1.max(u));
+        }
+        if behind == 4 {
+            continue;
+        }
+        let (first, last) = if straddles {
+            (0, n - 1)
+        } else {
+            let to_sc = |u: f64| (u + 0.5) * f64::from(ss) - 0.5;
+            let lo = floor(to_sc(range.0)) - 1.0;
+            let hi = floor(to_sc(range.1)) + 2.0;
+            if hi < 0.0 || lo > (n - 1) as f64 {
+                continue;
+            }
+            (lo.max(0.0) as usize, (hi as usize).min(n - 1))
+        };
+        for sc in first..=last {
+            let (dx, dz, _, _) = dir[sc];
+            let (du, dv) = (dx * ux + dz * uz, dx * vx + dz * vz);
+            if let Some(c) = slab2(ou, ov, du, dv, b.half_length, b.half_width) {
+                if c.enter > NEAR_M {
+                    per_column[sc].push(Crossing {
+                        index: i as u32,
+                        ..c
+                    });
+                }
+            }
+        }
+    }
+    let mut columns = Columns {
+        dir,
+        ranges: Vec::with_capacity(n),
+        crossings: Vec::new(),
+    };
+    for mut hits in per_column {
+        hits.sort_by(|p, q| p.enter.total_cmp(&q.enter));
+        let start = columns.crossings.len() as u32;
+        columns.crossings.extend_from_slice(&hits);
+        columns.ranges.push((start, hits.len() as u32));
+    }
+    columns
+}
+
+/// Offset of subsample `i` of `n` from the pixel centre (pixel centres at integers, as in
+/// `PinholeCamera::project`): a regular grid over the pixel.
+#[inline]
+fn sub_offset(i: u32, n: u32) -> f64 {
+    (f64::from(i) + 0.5) / f64::from(n) - 0.5
+}
+
+/// Ray–rectangle crossing in the box frame: origin (ou, ov), direction (du, dv).
+#[inline]
+fn slab2(ou: f64, ov: f64, du: f64, dv: f64, hu: f64, hv: f64) -> Option<Crossing> {
+    let axis = |o: f64, d: f64, h: f64| -> Option<(f64, f64)> {
+        if d.abs() < 1e-12 {
+            (o.abs() <= h).then_some((f64::NEG_INFINITY, f64::INFINITY))
+        } else {
+            let (t0, t1) = ((-h - o) / d, (h - o) / d);
+            Some(if t0 < t1 { (t0, t1) } else { (t1, t0) })
+        }
+    };
+    let (u0, u1) = axis(ou, du, hu)?;
+    let (v0, v1) = axis(ov, dv, hv)?;
+    let enter = u0.max(v0);
+    let exit = u1.min(v1);
+    if enter >= exit || exit <= 0.0 {
+        return None;
+    }
+    // Face coordinates run along the face, measured from a fixed corner of the box.
+    let (face, along) = if u0 >= v0 {
+        let f = if du > 0.0 { 1 } else { 0 };
+        (f, ov + dv * enter + hv)
+    } else {
+        let f = if dv > 0.0 { 3 } else { 2 };
+        (f, ou + du * enter + hu)
+    };
+    Some(Crossing {
+        enter,
+        exit,
+        index: 0,
+        face,
+        along,
+    })
+}
+
+/// A rendered image with the mask of pixels that saw a moving object.
+pub struct RenderedImage {
+    pub image: GrayImage,
+    pub moving: Vec<bool>,
+}
+
+/// Renders one camera.
+pub fn render_camera(
+    eye: &GroundPose,
+    cam: &Intrinsics,
+    surroundings: &Surroundings<'_>,
+    finish: &Finish,
+) -> RenderedImage {
+    let ss = finish.supersampling.max(1);
+    let columns = cast_columns(eye, cam, ss, surroundings);
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let mut data = vec![0u8; w * h];
+    let mut moving = vec![false; w * h];
+    let sky_seed = surroundings.seed ^ 0x5c1e;
+    let inv_samples = 1.0 / f64::from(ss * ss);
+    data.par_chunks_mut(w)
+        .zip(moving.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(row, (out, out_moving))| {
+            for (col, (px, pm)) in out.iter_mut().zip(out_moving.iter_mut()).enumerate() {
+                let mut sum = 0.0;
+                let mut saw_moving = false;
+                for j in 0..ss {
+                    let s = (row as f64 + sub_offset(j, ss) - cam.cy) / cam.fy;
+                    for i in 0..ss {
+                        let sc = col * ss as usize + i as usize;
+                        let (value, is_moving) =
+                            shade_sample(&columns, sc, s, eye, cam, surroundings, sky_seed);
+                        sum += value;
+                        saw_moving |= is_moving;
+                    }
+                }
+                let radiance = sum * inv_samples;
+                let mut level = radiance * 255.0 * finish.gain;
+                if finish.noise_sigma > 0.0 {
+                    let k = (row * w + col) as i64;
+                    level += finish.noise_sigma * gaussian(hash3(finish.noise_seed, k, 0, 0));
+                }
+                *px = floor(level + 0.5).clamp(0.0, 255.0) as u8;
+                *pm = saw_moving;
+            }
+        });
+    RenderedImage {
+        image: GrayImage {
+            width: cam.width,
+            height: cam.height,
+            data,
+        },
+        moving,
+    }
+}
+
+/// Radiance (0 … 1 before exposure) of one sample, and whether it is on a moving object.
+#[inline]
+fn shade_sample(
+    columns: &Columns,
+    sc: usize,
+    s: f64,
+    eye: &GroundPose,
+    cam: &Intrinsics,
+    surroundings: &Surroundings<'_>,
+    sky_seed: u64,
+) -> (f64, bool) {
+    let (dx, dz, a, azimuth) = columns.dir[sc];
+    let (start, len) = columns.ranges[sc];
+    let ground_y = cam.height_above_road;
+    // Nearest surface: (depth, crossing, kind) with kind 0 side face, 1 top, 2 bottom.
+    let mut best = f64::INFINITY;
+    let mut best_hit: Option<(Crossing, u8)> = None;
+    for c in &columns.crossings[start as usize..(start + len) as usize] {
+        if c.enter >= best {
+            break;
+        }
+        let b = surroundings.boxes[c.index as usize].b;
+        // World y (down) of the box's top and bottom.
+        let (y_top, y_bottom) = (ground_y - b.top, ground_y - b.bottom);
+        let y_in = s * c.enter;
+        let (depth, kind) = if y_in >= y_top && y_in <= y_bottom {
+            (c.enter, 0)
+        } else if s > 0.0 && y_in < y_top {
+            (y_top / s, 1)
+        } else if s < 0.0 && y_in > y_bottom {
+            (y_bottom / s, 2)
+        } else {
+            continue;
+        };
+        if depth <= c.exit && depth < best {
+            best = depth;
+            best_hit = Some((*c, kind));
+        }
+    }
+    let ray_len = (a * a + s * s + 1.0).sqrt();
+    // The size of a pixel at unit depth, facing the camera.
+    let pixel = ray_len / cam.fx;
+    if s > 0.0 {
+        let ground_depth = ground_y / s;
+        if ground_depth < best {
+            let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
+            // Grazing rays see a longer footprint: divide by the cosine of incidence.
+            let footprint = ground_depth * pixel * ray_len / s;
+            return (ground(x, z, footprint, surroundings), false);
+        }
+    }
+    let Some((c, kind)) = best_hit else {
+        return (sky(azimuth, s, sky_seed), false);
+    };
+    let prepared = &surroundings.boxes[c.index as usize];
+    let b = prepared.b;
+    let ((ux, uz), (vx, vz)) = prepared.axes;
+    let height = ground_y - s * best;
+    let value = match kind {
+        0 => {
+            let (nx, nz, face_len) = match c.face {
+                0 => (ux, uz, 2.0 * b.half_width),
+                1 => (-ux, -uz, 2.0 * b.half_width),
+                2 => (vx, vz, 2.0 * b.half_length),
+                _ => (-vx, -vz, 2.0 * b.half_length),
+            };
+            let cos = ((nx * dx + nz * dz) / ray_len).abs().max(0.05);
+            let fp_v = best * pixel;
+            let fp_along = fp_v / cos;
+            let light =
+                AMBIENT + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0);
+            side_albedo(b, c.face, c.along, face_len, height, fp_along, fp_v) * light
+        }
+        _ => {
+            let (x, z) = (eye.x + dx * best, eye.z + dz * best);
+            let (px, pz) = (x - b.centre_x, z - b.centre_z);
+            let cos = (s / ray_len).abs().max(0.05);
+            let footprint = best * pixel / cos;
+            cap_albedo(
+                b,
+                px * ux + pz * uz,
+                px * vx + pz * vz,
+                kind == 1,
+                footprint,
+            )
+        }
+    };
+    (value, b.moving)
+}
+
+/// The sky: bright and smooth, brightest near the horizon (KITTI's sky is nearly saturated),
+/// with faint large clouds anchored to directions.
+fn sky(azimuth: f64, s: f64, seed: u64) -> f64 {
+    let elevation = (-s).max(0.0);
+    let clouds = value2(seed, azimuth * 6.0, elevation * 12.0);
+    (0.97 - 0.22 * elevation.min(1.0) + 0.05 * (clouds - 0.5)).clamp(0.0, 1.0)
+}
+
+/// The ground at (x, z): asphalt with markings and manholes, curbs, paved sidewalks, and
+/// rough verges beyond.
+fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f64 {
+    let seed = surroundings.seed;
+    // The nearest road and whether a second one is near (an intersection: no markings).
+    let mut nearest = (f64::INFINITY, 0.0);
+    let mut second = f64::INFINITY;
+    for &k in surroundings.grid.near(x, z) {
+        let c = surroundings.roads[k as usize].coord(x, z);
+        if c.distance < nearest.0 {
+            second = nearest.0;
+            nearest = (c.distance, c.along);
+        } else if c.distance < second {
+            second = c.distance;
+        }
+    }
+    let (d, along) = nearest;
+    let fp = footprint;
+    if d < ROAD_HALF_WIDTH_M {
+        // Asphalt: large patches, aggregate grain, repaired rectangles.
+        let coarse = fbm(seed ^ 0xa5, x, z, 9.0, 2, fp);
+        let grain = fbm(seed ^ 0xa6, x, z, 0.3, 3, fp);
+        let mut v = 0.20 + 0.14 * (coarse - 0.5) + 0.16 * (grain - 0.5);
+        v = repair_patches(seed, x, z, fp, v);
+        v = manhole(seed, x, z, fp, v);
+        if second > ROAD_HALF_WIDTH_M + 2.0 {
+            // Dashed centre line (3 m dashes, 6 m gaps) and solid lane edges, worn in places.
+            let wear = 0.55 + 0.45 * value2(seed ^ 0x3e, x * 0.7, z * 0.7);
+            let dash_phase = along.rem_euclid(9.0);
+            let centre = aa_band(-0.07, 0.07, d, fp) * aa_band(0.0, 3.0, dash_phase, fp);
+            let edge = aa_band(LANE_EDGE_M - 0.07, LANE_EDGE_M + 0.07, d, fp);
+            let paint = (centre + edge).min(1.0) * wear;
+            v += (0.78 - v) * paint;
+        }
+        v
+    } else if d < ROAD_HALF_WIDTH_M + CURB_WIDTH_M {
+        0.52 + 0.1 * (fbm(seed ^ 0xc0, x, z, 0.5, 3, fp) - 0.5)
+    } else if d < ROAD_HALF_WIDTH_M + CURB_WIDTH_M + SIDEWALK_WIDTH_M {
+        // Paving slabs of 0.6 m × 0.5 m in road-aligned coordinates, each its own shade.
+        let lateral = d - ROAD_HALF_WIDTH_M - CURB_WIDTH_M;
+        let (i, j) = (floor(along / 0.6), floor(lateral / 0.5));
+        let shade = unit(hash3(seed ^ 0x51ab, i as i64, j as i64, 0));
+        let joint_u =
+            aa_band(-0.02, 0.02, along - i * 0.6, fp).max(aa_band(0.58, 0.62, along - i * 0.6, fp));
+        let joint_v = aa_band(-0.02, 0.02, lateral - j * 0.5, fp).max(aa_band(
+            0.48,
+            0.52,
+            lateral - j * 0.5,
+            fp,
+        ));
+        let joint = joint_u.max(joint_v);
+        let stain = fbm(seed ^ 0x52, x, z, 3.0, 3, fp);
+        let v = (0.36 + 0.10 * (shade - 0.5)) * (0.8 + 0.4 * stain);
+        v * (1.0 - 0.45 * joint)
+    } else {
+        // Verge: grass and dirt with blobs at several scales.
+        let n = fbm(seed ^ 0x6a, x, z, 4.0, 5, fp);
+        (0.26 + 0.45 * (n - 0.5)).clamp(0.02, 0.9)
+    }
+}
+
+/// Rectangular asphalt repairs on a 7 m grid, one in three cells: sharp corners at road level.
+fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
+    const CELL: f64 = 7.0;
+    let (i, j) = (floor(x / CELL), floor(z / CELL));
+    let h = hash3(seed ^ 0x7e9a, i as i64, j as i64, 0);
+    if unit(h) > 0.33 {
+        return v;
+    }
+    let (lx, lz) = (x - i * CELL, z - j * CELL);
+    let r = |k: u32| unit(crate::noise::mix64(h.wrapping_add(u64::from(k))));
+    let (x0, z0) = (r(1) * 4.0, r(2) * 4.0);
+    let (x1, z1) = (x0 + 0.8 + r(3) * 2.0, z0 + 0.8 + r(4) * 2.5);
+    let cover = aa_band(x0, x1, lx, fp) * aa_band(z0, z1, lz, fp);
+    let tone = if r(5) < 0.5 { 0.12 } else { 0.30 };
+    v + (tone - v) * cover
+}
+
+/// Manhole covers: round dark plates with a bright rim, one per 25 m cell at most (blobs).
+fn manhole(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
+    const CELL: f64 = 25.0;
+    let (i, j) = (floor(x / CELL), floor(z / CELL));
+    let h = hash3(seed ^ 0x3a41, i as i64, j as i64, 0);
+    if unit(h) > 0.5 {
+        return v;
+    }
+    let r = |k: u32| unit(crate::noise::mix64(h.wrapping_add(u64::from(k))));
+    let (cx, cz) = (i * CELL + r(1) * CELL, j * CELL + r(2) * CELL);
+    let d2 = (x - cx) * (x - cx) + (z - cz) * (z - cz);
+    if d2 > 0.25 {
+        return v;
+    }
+    let dist = d2.sqrt();
+    let plate = aa_band(-1.0, 0.32, dist, fp);
+    let rim = aa_band(0.32, 0.38, dist, fp);
+    let v = v + (0.08 - v) * plate;
+    v + (0.45 - v) * rim
+}
+
+/// Albedo of a box's side face at `along` metres on a face `face_len` long, `height` above
+/// the road; `fp_along`, `fp_v`: pixel footprint along the face and vertically.
+fn side_albedo(
+    b: &SceneBox,
+    face: u8,
+    along: f64,
+    face_len: f64,
+    height: f64,
+    fp_along: f64,
+    fp_v: f64,
+) -> f64 {
+    match b.material {
+        Material::Flat(v) => v,
+        Material::Facade => facade(b, face, along, face_len, height, fp_along, fp_v),
+        Material::Car => car_side(b, face, along, face_len, height, fp_along, fp_v),
+        Material::Pole => 0.42 + 0.2 * (fbm(b.id, along, height, 1.5, 3, fp_along.max(fp_v)) - 0.5),
+        Material::Trunk => {
+            0.16 + 0.12 * (fbm(b.id, along * 3.0, height, 0.5, 3, fp_along.max(fp_v)) - 0.5)
+        }
+        Material::Crown => crown(b.id ^ u64::from(face), along, height, fp_along.max(fp_v)),
+    }
+}
+
+/// Albedo of a box's top (or bottom) at box coordinates (u, v).
+fn cap_albedo(b: &SceneBox, u: f64, v: f64, top: bool, fp: f64) -> f64 {
+    match b.material {
+        Material::Flat(value) => value,
+        Material::Car => {
+            let base = car_colour(b.id);
+            // Roof with a darker windscreen strip at the front.
+            let screen = aa_band(b.half_length - 1.6, b.half_length - 1.0, u, fp);
+            base * (0.95 + 0.1 * fbm(b.id, u, v, 1.0, 2, fp)) * (1.0 - 0.7 * screen)
+        }
+        Material::Crown => crown(b.id ^ 7, u, v, fp) * if top { 1.1 } else { 0.6 },
+        _ => {
+            let n = fbm(b.id ^ 0x70, u, v, 3.0, 3, fp);
+            (0.35 + 0.2 * (n - 0.5)) * if top { 1.0 } else { 0.5 }
+        }
+    }
+}
+
+/// Foliage: high-contrast blobs at several scales.
+fn crown(seed: u64, x: f64, y: f64, fp: f64) -> f64 {
+    let n = fbm(seed, x, y, 1.6, 4, fp);
+    (0.17 + 0.55 * (n - 0.5) * 2.0).clamp(0.03, 0.6)
+}
+
+/// Building façades: a wall with stains at several scales, floors of windows (each its own
+/// glass shade), a ground floor of shop windows, doors and signs, a parapet and dirt at the
+/// base. Layout parameters come from the building's id, so no two buildings repeat.
+fn facade(
+    b: &SceneBox,
+    face: u8,
+    along: f64,
+    face_len: f64,
+    height: f64,
+    fp_along: f64,
+    fp_v: f64,
+) -> f64 {
+    let id = b.id;
+    let p = |k: u64| unit(crate::noise::mix64(id.wrapping_add(k)));
+    let base = 0.28 + 0.5 * p(1);
+    let floor_h = 2.8 + 0.8 * p(2);
+    let spacing = 2.0 + 1.8 * p(3);
+    let win_w = spacing * (0.35 + 0.3 * p(4));
+    let win_h = floor_h * (0.4 + 0.25 * p(5));
+    let ground_h = 3.2 + 1.0 * p(6);
+    let fp = fp_along.max(fp_v);
+    let face_seed = id ^ (u64::from(face) << 40);
+    let stain = fbm(face_seed, along, height, 4.0, 4, fp);
+    let mut v = base * (0.72 + 0.56 * stain);
+    let top = b.top;
+    if height > ground_h && height < top - 0.7 {
+        let y = height - ground_h;
+        let row = floor(y / floor_h);
+        let hy = y - row * floor_h;
+        let n_cols = floor((face_len - 1.0) / spacing).max(0.0);
+        let margin = (face_len - n_cols * spacing) / 2.0;
+        let x = along - margin;
+        let col = floor(x / spacing);
+        if col >= 0.0 && col < n_cols {
+            let tx = x - col * spacing;
+            let (wx0, wy0) = ((spacing - win_w) / 2.0, floor_h * 0.3);
+            let frame = aa_band(wx0 - 0.12, wx0 + win_w + 0.12, tx, fp_along)
+                * aa_band(wy0 - 0.12, wy0 + win_h + 0.12, hy, fp_v);
+            let glass_cover =
+                aa_band(wx0, wx0 + win_w, tx, fp_along) * aa_band(wy0, wy0 + win_h, hy, fp_v);
+            let wh = hash3(id, i64::from(face), row as i64, col as i64);
+            let g = unit(wh);
+            // Mostly dark glass; some windows lit or reflecting the sky; some with blinds.
+            let mut glass = 0.05 + 0.25 * g * g + 0.06 * (hy - wy0) / win_h;
+            if g > 0.9 {
+                glass = 0.75;
+            } else if g > 0.75 {
+                let blind = aa_band(wy0, wy0 + win_h * unit(wh >> 7), hy, fp_v);
+                glass += (0.55 - glass) * blind;
+            }
+            let frame_tone = (base * 1.35).min(0.92);
+            v += (frame_tone - v) * frame;
+            v += (glass - v) * glass_cover;
+        }
+        // A thin cornice at every floor.
+        v *= 1.0 - 0.22 * aa_band(0.0, 0.15, hy, fp_v);
+    } else if height <= ground_h {
+        let cell_w = 3.0 + 2.5 * p(7);
+        let cell = floor(along / cell_w);
+        let tx = along - cell * cell_w;
+        let kind = hash3(id, i64::from(face), cell as i64, 99);
+        let (kx0, kx1, ky0, ky1, tone) = match kind % 4 {
+            0 => (
+                0.3,
+                cell_w - 0.3,
+                0.5,
+                ground_h - 0.9,
+                0.06 + 0.2 * unit(kind >> 8),
+            ),
+            1 => (cell_w / 2.0 - 0.6, cell_w / 2.0 + 0.6, 0.0, 2.2, 0.12),
+            2 => (
+                0.2,
+                cell_w - 0.2,
+                ground_h - 0.75,
+                ground_h - 0.2,
+                unit(kind >> 16),
+            ),
+            _ => (0.0, 0.0, 0.0, 0.0, v),
+        };
+        let cover = aa_band(kx0, kx1, tx, fp_along) * aa_band(ky0, ky1, height, fp_v);
+        v += (tone - v) * cover;
+    } else {
+        // Parapet.
+        v = (base * 1.15).min(0.9);
+    }
+    // Dirt and shadow at the base.
+    v * (0.7 + 0.3 * (height / 0.6).min(1.0))
+}
+
+fn car_colour(id: u64) -> f64 {
+    let c = unit(crate::noise::mix64(id ^ 0xca7));
+    // Many cars are white, silver or black.
+    0.06 + 0.8 * c
+}
+
+/// Car sides: body colour, a dark window band, wheels on the long sides, lights at the ends.
+fn car_side(
+    b: &SceneBox,
+    face: u8,
+    along: f64,
+    face_len: f64,
+    height: f64,
+    fp_along: f64,
+    fp_v: f64,
+) -> f64 {
+    let base = car_colour(b.id);
+    let fp = fp_along.max(fp_v);
+    let mut v = base * (0.9 + 0.2 * fbm(b.id, along, height, 1.0, 2, fp));
+    let window =
+        aa_band(0.95, 1.35, height, fp_v) * aa_band(0.35, face_len - 0.35, along, fp_along);
+    v += (0.07 - v) * window;
+    // Bumper line.
+    v *= 1.0 - 0.3 * aa_band(0.35, 0.42, height, fp_v);
+    if face >= 2 {
+        // Long side: two wheels.
+        for wx in [0.85, face_len - 0.85] {
+            let r = (along - wx).hypot(height - 0.32);
+            let tyre = aa_band(-1.0, 0.32, r, fp);
+            let hub = aa_band(-1.0, 0.16, r, fp);
+            v += (0.04 - v) * tyre;
+            v += (0.45 - v) * hub;
+        }
+    } else {
+        // Front or back: two lights.
+        for lx in [0.25, face_len - 0.25] {
+            let light =
+                aa_band(lx - 0.15, lx + 0.15, along, fp_along) * aa_band(0.6, 0.78, height, fp_v);
+            v += (0.85 - v) * light;
+        }
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slab_enters_the_facing_side() {
+        // A 2 × 1 box at the origin seen from (0, −5) looking +v.
+        let c = slab2(0.3, -5.0, 0.0, 1.0, 1.0, 0.5).unwrap();
+        assert!((c.enter - 4.5).abs() < 1e-12 && (c.exit - 5.5).abs() < 1e-12);
+        assert_eq!(c.face, 3);
+        assert!((c.along - 1.3).abs() < 1e-12);
+        assert!(slab2(3.0, -5.0, 0.0, 1.0, 1.0, 0.5).is_none());
+        assert!(slab2(0.3, -5.0, 0.0, -1.0, 1.0, 0.5).is_none());
+    }
+}
