@@ -63,70 +63,66 @@ fn smooth(t: f64) -> f64 {
 }
 
 /// 2D value noise in [0, 1]: hashed values on the integer lattice, smoothly interpolated.
-/// Lattice coordinates wrap at 2³² cells, far beyond any route. The four corner hashes are
-/// computed side by side (32-bit lanes) so the compiler can vectorise them: value noise is
-/// most of a frame's cost.
+/// Lattice coordinates wrap at 2³² cells, far beyond any route. Each row of the lattice is
+/// hashed once and each corner costs one more multiply: value noise is most of a frame's cost.
 #[inline]
 pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
     let seed = (seed ^ (seed >> 32)) as u32;
     let (fx, fy) = (floor(x), floor(y));
     let (ix, iy) = (fx as i64 as u32, fy as i64 as u32);
     let (tx, ty) = (smooth(x - fx), smooth(y - fy));
-    let xs = [ix, ix.wrapping_add(1), ix, ix.wrapping_add(1)];
-    let ys = [iy, iy, iy.wrapping_add(1), iy.wrapping_add(1)];
-    let mut h = [0u32; 4];
-    for k in 0..4 {
-        let mut v = seed ^ xs[k].wrapping_mul(0x27d4_eb2d) ^ ys[k].wrapping_mul(0x1656_67b1);
+    let row = |y: u32| {
+        let r = (y ^ seed).wrapping_mul(0x9e37_79b9);
+        r ^ (r >> 16)
+    };
+    let corner = |r: u32, x: u32| {
+        let mut v = (r ^ x.wrapping_mul(0x2c1b_3c6d)).wrapping_mul(0x85eb_ca6b);
         v ^= v >> 15;
-        v = v.wrapping_mul(0x2c1b_3c6d);
-        v ^= v >> 12;
-        v = v.wrapping_mul(0x297a_2d39);
-        v ^= v >> 15;
-        h[k] = v >> 8;
-    }
-    const SCALE: f64 = 1.0 / 16_777_216.0;
-    let [v00, v10, v01, v11] = h.map(|v| f64::from(v) * SCALE);
+        f64::from(v >> 8) * (1.0 / 16_777_216.0)
+    };
+    let (r0, r1) = (row(iy), row(iy.wrapping_add(1)));
+    let ix1 = ix.wrapping_add(1);
+    let (v00, v10, v01, v11) = (
+        corner(r0, ix),
+        corner(r0, ix1),
+        corner(r1, ix),
+        corner(r1, ix1),
+    );
     let a = v00 + (v10 - v00) * tx;
     let b = v01 + (v11 - v01) * tx;
     a + (b - a) * ty
 }
 
+/// Amplitude ratio between successive octaves.
+const PERSISTENCE: f64 = 0.55;
+
 /// Fractal value noise in [0, 1], filtered by the pixel footprint: an octave whose cells are
-/// smaller than about two pixels would alias, so it fades to its mean (0.5) instead. This is
-/// the texture half of anti-aliasing; supersampling handles geometric edges.
+/// smaller than about two pixels would alias, so it fades to its mean (0.5) instead (and finer
+/// ones are skipped). This is the texture half of anti-aliasing; supersampling handles
+/// geometric edges.
 ///
 /// `wavelength`: cell size of the coarsest octave (metres); each octave halves it.
 /// `footprint`: the size of one pixel on the surface (metres).
 #[inline]
 pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: f64) -> f64 {
-    let mut sum = 0.0;
+    let mut deviation = 0.0;
     let mut norm = 0.0;
     let mut amp = 1.0;
-    // Lattice cells per metre, and pixels per cell (over 1.5: the fade's lower end).
     let mut freq = 1.0 / wavelength;
-    let mut cells_per_pixel_inv = wavelength / footprint / 1.5;
+    // Pixels per cell over 1.5: fully on at ≥ 3 pixels per cell, off at ≤ 1.5.
+    let mut pixels_per_cell = wavelength / (1.5 * footprint);
     for o in 0..octaves {
-        // Fully on at ≥ 3 pixels per cell, off at ≤ 1.5: past that, finer octaves are off too.
-        let fade = (cells_per_pixel_inv - 1.0).clamp(0.0, 1.0);
-        if fade <= 0.0 {
-            // This and every finer octave sit at their mean.
-            let mut rest = 0.0;
-            for _ in o..octaves {
-                rest += amp;
-                amp *= 0.55;
-            }
-            sum += 0.5 * rest;
-            norm += rest;
-            break;
-        }
-        let n = value2(seed.wrapping_add(u64::from(o)), x * freq, y * freq);
-        sum += amp * (0.5 + (n - 0.5) * fade);
         norm += amp;
-        amp *= 0.55;
+        let fade = (pixels_per_cell - 1.0).clamp(0.0, 1.0);
+        if fade > 0.0 {
+            let n = value2(seed.wrapping_add(u64::from(o)), x * freq, y * freq);
+            deviation += amp * (n - 0.5) * fade;
+        }
+        amp *= PERSISTENCE;
         freq *= 2.0;
-        cells_per_pixel_inv *= 0.5;
+        pixels_per_cell *= 0.5;
     }
-    sum / norm
+    0.5 + deviation / norm
 }
 
 /// A box-filtered step: 0 below `edge`, 1 above, linear over one footprint `w` around it.

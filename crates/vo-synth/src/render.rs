@@ -260,21 +260,23 @@ pub fn render_camera(
     let (w, h) = (cam.width as usize, cam.height as usize);
     let mut data = vec![0u8; w * h];
     let mut moving = vec![false; w * h];
-    let sky_seed = surroundings.seed ^ 0x5c1e;
     let inv_samples = 1.0 / f64::from(ss * ss);
     data.par_chunks_mut(w)
         .zip(moving.par_chunks_mut(w))
         .enumerate()
         .for_each(|(row, (out, out_moving))| {
+            // Vertical slope of each subrow's rays.
+            let slopes: Vec<f64> = (0..ss)
+                .map(|j| (row as f64 + sub_offset(j, ss) - cam.cy) / cam.fy)
+                .collect();
             for (col, (px, pm)) in out.iter_mut().zip(out_moving.iter_mut()).enumerate() {
                 let mut sum = 0.0;
                 let mut saw_moving = false;
-                for j in 0..ss {
-                    let s = (row as f64 + sub_offset(j, ss) - cam.cy) / cam.fy;
+                for &s in &slopes {
                     for i in 0..ss {
                         let sc = col * ss as usize + i as usize;
                         let (value, is_moving) =
-                            shade_sample(&columns, sc, s, eye, cam, surroundings, sky_seed);
+                            shade_sample(&columns, sc, s, eye, cam, surroundings);
                         sum += value;
                         saw_moving |= is_moving;
                     }
@@ -308,7 +310,6 @@ fn shade_sample(
     eye: &GroundPose,
     cam: &Intrinsics,
     surroundings: &Surroundings<'_>,
-    sky_seed: u64,
 ) -> (f64, bool) {
     let (dx, dz, a, azimuth) = columns.dir[sc];
     let (start, len) = columns.ranges[sc];
@@ -351,7 +352,7 @@ fn shade_sample(
         }
     }
     let Some((c, kind)) = best_hit else {
-        return (sky(azimuth, s, sky_seed), false);
+        return (sky(azimuth, s), false);
     };
     let prepared = &surroundings.boxes[c.index as usize];
     let b = prepared.b;
@@ -390,11 +391,11 @@ fn shade_sample(
 }
 
 /// The sky: bright and smooth, brightest near the horizon (KITTI's sky is nearly saturated),
-/// with faint large clouds anchored to directions.
-fn sky(azimuth: f64, s: f64, seed: u64) -> f64 {
+/// brighter towards the sun.
+fn sky(azimuth: f64, s: f64) -> f64 {
     let elevation = (-s).max(0.0);
-    let clouds = value2(seed, azimuth * 6.0, elevation * 12.0);
-    (0.97 - 0.22 * elevation.min(1.0) + 0.05 * (clouds - 0.5)).clamp(0.0, 1.0)
+    // The sun's side of the sky is a little brighter; no texture, as in KITTI.
+    (0.95 - 0.22 * elevation.min(1.0) + 0.03 * (azimuth - SUN_HEADING).cos()).clamp(0.0, 1.0)
 }
 
 /// The ground at (x, z): asphalt with markings and manholes, curbs, paved sidewalks, and
@@ -417,23 +418,25 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
     let fp = footprint;
     if d < ROAD_HALF_WIDTH_M {
         // Asphalt: large patches, aggregate grain, repaired rectangles.
-        let coarse = fbm(seed ^ 0xa5, x, z, 9.0, 2, fp);
-        let grain = fbm(seed ^ 0xa6, x, z, 0.3, 3, fp);
+        let coarse = fbm(seed ^ 0xa5, x, z, 8.0, 1, fp);
+        let grain = fbm(seed ^ 0xa6, x, z, 0.25, 2, fp);
         let mut v = 0.20 + 0.14 * (coarse - 0.5) + 0.16 * (grain - 0.5);
         v = repair_patches(seed, x, z, fp, v);
         v = manhole(seed, x, z, fp, v);
         if second > ROAD_HALF_WIDTH_M + 2.0 {
             // Dashed centre line (3 m dashes, 6 m gaps) and solid lane edges, worn in places.
-            let wear = 0.55 + 0.45 * value2(seed ^ 0x3e, x * 0.7, z * 0.7);
             let dash_phase = along.rem_euclid(9.0);
             let centre = aa_band(-0.07, 0.07, d, fp) * aa_band(0.0, 3.0, dash_phase, fp);
             let edge = aa_band(LANE_EDGE_M - 0.07, LANE_EDGE_M + 0.07, d, fp);
-            let paint = (centre + edge).min(1.0) * wear;
-            v += (0.78 - v) * paint;
+            let paint = (centre + edge).min(1.0);
+            if paint > 0.0 {
+                let wear = 0.55 + 0.45 * value2(seed ^ 0x3e, x * 0.7, z * 0.7);
+                v += (0.78 - v) * paint * wear;
+            }
         }
         v
     } else if d < ROAD_HALF_WIDTH_M + CURB_WIDTH_M {
-        0.52 + 0.1 * (fbm(seed ^ 0xc0, x, z, 0.5, 3, fp) - 0.5)
+        0.52 + 0.1 * (fbm(seed ^ 0xc0, x, z, 0.5, 2, fp) - 0.5)
     } else if d < ROAD_HALF_WIDTH_M + CURB_WIDTH_M + SIDEWALK_WIDTH_M {
         // Paving slabs of 0.6 m × 0.5 m in road-aligned coordinates, each its own shade.
         let lateral = d - ROAD_HALF_WIDTH_M - CURB_WIDTH_M;
@@ -448,12 +451,12 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
             fp,
         ));
         let joint = joint_u.max(joint_v);
-        let stain = fbm(seed ^ 0x52, x, z, 3.0, 3, fp);
+        let stain = fbm(seed ^ 0x52, x, z, 2.0, 2, fp);
         let v = (0.36 + 0.10 * (shade - 0.5)) * (0.8 + 0.4 * stain);
         v * (1.0 - 0.45 * joint)
     } else {
         // Verge: grass and dirt with blobs at several scales.
-        let n = fbm(seed ^ 0x6a, x, z, 4.0, 5, fp);
+        let n = fbm(seed ^ 0x6a, x, z, 3.0, 3, fp);
         (0.26 + 0.45 * (n - 0.5)).clamp(0.02, 0.9)
     }
 }
@@ -511,9 +514,9 @@ fn side_albedo(
         Material::Flat(v) => v,
         Material::Facade => facade(b, face, along, face_len, height, fp_along, fp_v),
         Material::Car => car_side(b, face, along, face_len, height, fp_along, fp_v),
-        Material::Pole => 0.42 + 0.2 * (fbm(b.id, along, height, 1.5, 3, fp_along.max(fp_v)) - 0.5),
+        Material::Pole => 0.42 + 0.2 * (fbm(b.id, along, height, 1.5, 2, fp_along.max(fp_v)) - 0.5),
         Material::Trunk => {
-            0.16 + 0.12 * (fbm(b.id, along * 3.0, height, 0.5, 3, fp_along.max(fp_v)) - 0.5)
+            0.16 + 0.12 * (fbm(b.id, along * 3.0, height, 0.5, 2, fp_along.max(fp_v)) - 0.5)
         }
         Material::Crown => crown(b.id ^ u64::from(face), along, height, fp_along.max(fp_v)),
     }
@@ -539,7 +542,7 @@ fn cap_albedo(b: &SceneBox, u: f64, v: f64, top: bool, fp: f64) -> f64 {
 
 /// Foliage: high-contrast blobs at several scales.
 fn crown(seed: u64, x: f64, y: f64, fp: f64) -> f64 {
-    let n = fbm(seed, x, y, 1.6, 4, fp);
+    let n = fbm(seed, x, y, 1.2, 3, fp);
     (0.17 + 0.55 * (n - 0.5) * 2.0).clamp(0.03, 0.6)
 }
 
@@ -565,7 +568,7 @@ fn facade(
     let ground_h = 3.2 + 1.0 * p(6);
     let fp = fp_along.max(fp_v);
     let face_seed = id ^ (u64::from(face) << 40);
-    let stain = fbm(face_seed, along, height, 4.0, 4, fp);
+    let stain = fbm(face_seed, along, height, 4.0, 3, fp);
     let mut v = base * (0.72 + 0.56 * stain);
     let top = b.top;
     if height > ground_h && height < top - 0.7 {
@@ -650,7 +653,7 @@ fn car_side(
 ) -> f64 {
     let base = car_colour(b.id);
     let fp = fp_along.max(fp_v);
-    let mut v = base * (0.9 + 0.2 * fbm(b.id, along, height, 1.0, 2, fp));
+    let mut v = base * (0.9 + 0.2 * fbm(b.id, along, height, 1.0, 1, fp));
     let window =
         aa_band(0.95, 1.35, height, fp_v) * aa_band(0.35, face_len - 0.35, along, fp_along);
     v += (0.07 - v) * window;

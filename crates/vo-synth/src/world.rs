@@ -288,8 +288,8 @@ impl RoadGrid {
     /// Indices of the roads that may be within reach of (x, z).
     #[inline]
     pub fn near(&self, x: f64, z: f64) -> &[u32] {
-        let i = ((x - self.x0) / ROAD_GRID_CELL_M).floor();
-        let j = ((z - self.z0) / ROAD_GRID_CELL_M).floor();
+        let i = crate::noise::floor((x - self.x0) * (1.0 / ROAD_GRID_CELL_M));
+        let j = crate::noise::floor((z - self.z0) * (1.0 / ROAD_GRID_CELL_M));
         if i < 0.0 || j < 0.0 || i >= self.nx as f64 || j >= self.nz as f64 {
             return &[];
         }
