@@ -117,6 +117,7 @@ struct Columns {
     crossings: Vec<Crossing>,
 }
 
+/// `ss`: subcolumns per pixel.
 fn cast_columns(
     eye: &GroundPose,
     cam: &Intrinsics,
@@ -255,31 +256,35 @@ pub fn render_camera(
     surroundings: &Surroundings<'_>,
     finish: &Finish,
 ) -> RenderedImage {
-    let ss = finish.supersampling.max(1);
-    let columns = cast_columns(eye, cam, ss, surroundings);
+    // n × n samples per pixel on an "n-rooks" pattern: n² distinct column offsets and n²
+    // distinct row offsets, so a straight edge is resolved to 1/n² of a pixel, not 1/n (the
+    // rotated-grid idea). Sample k sits at column offset k and row offset (k mod n)·n + k / n.
+    let ss = finish.supersampling.max(1) as usize;
+    let spp = ss * ss;
+    let columns = cast_columns(eye, cam, spp as u32, surroundings);
     let (w, h) = (cam.width as usize, cam.height as usize);
     let mut data = vec![0u8; w * h];
     let mut moving = vec![false; w * h];
-    let inv_samples = 1.0 / f64::from(ss * ss);
+    let inv_samples = 1.0 / spp as f64;
     data.par_chunks_mut(w)
         .zip(moving.par_chunks_mut(w))
         .enumerate()
         .for_each(|(row, (out, out_moving))| {
             // Vertical slope of each subrow's rays.
-            let slopes: Vec<f64> = (0..ss)
-                .map(|j| (row as f64 + sub_offset(j, ss) - cam.cy) / cam.fy)
+            let slopes: Vec<f64> = (0..spp)
+                .map(|k| {
+                    let row_index = (k % ss) * ss + k / ss;
+                    (row as f64 + sub_offset(row_index as u32, spp as u32) - cam.cy) / cam.fy
+                })
                 .collect();
             for (col, (px, pm)) in out.iter_mut().zip(out_moving.iter_mut()).enumerate() {
                 let mut sum = 0.0;
                 let mut saw_moving = false;
-                for &s in &slopes {
-                    for i in 0..ss {
-                        let sc = col * ss as usize + i as usize;
-                        let (value, is_moving) =
-                            shade_sample(&columns, sc, s, eye, cam, surroundings);
-                        sum += value;
-                        saw_moving |= is_moving;
-                    }
+                for (k, &s) in slopes.iter().enumerate() {
+                    let (value, is_moving) =
+                        shade_sample(&columns, col * spp + k, s, eye, cam, surroundings);
+                    sum += value;
+                    saw_moving |= is_moving;
                 }
                 let radiance = sum * inv_samples;
                 let mut level = radiance * 255.0 * finish.gain;
