@@ -26,6 +26,8 @@ enum Command {
     Info(commands::info::Args),
     /// Convert a trajectory file between KITTI, 13-column KITTI and TUM formats.
     Convert(commands::convert::Args),
+    /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
+    Synth(commands::synth::Args),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +35,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(args) => commands::info::run(args),
         Command::Convert(args) => commands::convert::run(args),
+        Command::Synth(args) => commands::synth::run(args),
     };
     exit::report(result)
 }

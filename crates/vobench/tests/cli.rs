@@ -19,7 +19,7 @@ fn run(args: &[&str]) -> (i32, String, String) {
 fn help_lists_the_subcommands() {
     let (code, stdout, _) = run(&["--help"]);
     assert_eq!(code, 0);
-    for sub in ["info", "convert"] {
+    for sub in ["info", "convert", "synth"] {
         assert!(stdout.contains(sub), "{sub} missing from:\n{stdout}");
     }
 }
@@ -89,4 +89,38 @@ fn convert_kitti_to_tum_and_back() {
     ]);
     assert_eq!(code, 3);
     assert!(stderr.contains("bad.txt:1"), "{stderr}");
+}
+
+#[test]
+fn synth_writes_a_sequence_that_info_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, stdout, stderr) = run(&["synth", "--out", out, "--frames", "5", "--seed", "2"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("synth 5 frames"), "{stdout}");
+    assert!(stdout.contains("pairs/s"), "{stdout}");
+    let seq = vo_dataset::KittiSequence::open(
+        dir.path(),
+        "00",
+        vo_dataset::CameraPair::Gray,
+        vo_dataset::FrameSelection::default(),
+    )
+    .unwrap();
+    use vo_dataset::StereoDataset;
+    assert_eq!(seq.len(), 5);
+    assert_eq!((seq.rig().width, seq.rig().height), (1241, 376));
+    assert!((seq.rig().baseline - 0.5372).abs() < 1e-9);
+    assert_eq!(seq.ground_truth().unwrap().len(), 5);
+    let (code, stdout, stderr) =
+        run(&["info", "--kitti", out, "--sequence", "00", "--check-images"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("frames     5"), "{stdout}");
+    // A route too short for the frames asked is the user's input, exit 3.
+    let (code, _, stderr) = run(&[
+        "synth", "--out", out, "--route", "turn", "--frames", "100000",
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("turn"), "{stderr}");
+    let (code, _, _) = run(&["synth", "--out", out, "--route", "nowhere"]);
+    assert_eq!(code, 2);
 }
