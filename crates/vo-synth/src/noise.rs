@@ -97,8 +97,8 @@ pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
 const PERSISTENCE: f64 = 0.55;
 
 /// Fractal value noise in [0, 1], filtered by the pixel footprint: an octave whose cells are
-/// smaller than about two pixels would alias, so it fades to its mean (0.5) instead (and finer
-/// ones are skipped). This is the texture half of anti-aliasing; supersampling handles
+/// smaller than about three pixels would alias, so it fades to its mean (0.5) instead (and
+/// finer ones are skipped). This is the texture half of anti-aliasing; supersampling handles
 /// geometric edges.
 ///
 /// `wavelength`: cell size of the coarsest octave (metres); each octave halves it.
@@ -109,8 +109,9 @@ pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: 
     let mut norm = 0.0;
     let mut amp = 1.0;
     let mut freq = 1.0 / wavelength;
-    // Pixels per cell over 1.5: fully on at ≥ 3 pixels per cell, off at ≤ 1.5.
-    let mut pixels_per_cell = wavelength / (1.5 * footprint);
+    // Pixels per cell over 2: fully on at ≥ 4 pixels per cell, off at ≤ 2 (finer cells
+    // would alias, and cost time for detail no pixel shows).
+    let mut pixels_per_cell = wavelength / (2.0 * footprint);
     for o in 0..octaves {
         norm += amp;
         let fade = (pixels_per_cell - 1.0).clamp(0.0, 1.0);
@@ -125,16 +126,12 @@ pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: 
     0.5 + deviation / norm
 }
 
-/// A box-filtered step: 0 below `edge`, 1 above, linear over one footprint `w` around it.
-#[inline]
-pub fn aa_step(edge: f64, x: f64, w: f64) -> f64 {
-    ((x - edge) / w + 0.5).clamp(0.0, 1.0)
-}
-
-/// A box-filtered indicator of `a ≤ x ≤ b`.
+/// A box-filtered indicator of `a ≤ x ≤ b` (one division: shading calls this a lot).
 #[inline]
 pub fn aa_band(a: f64, b: f64, x: f64, w: f64) -> f64 {
-    (aa_step(a, x, w) - aa_step(b, x, w)).max(0.0)
+    let inv = 1.0 / w;
+    let step = |edge: f64| ((x - edge) * inv + 0.5).clamp(0.0, 1.0);
+    (step(a) - step(b)).max(0.0)
 }
 
 #[cfg(test)]

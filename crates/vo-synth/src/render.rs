@@ -425,7 +425,7 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
         // Asphalt: large patches, aggregate grain, repaired rectangles.
         let coarse = fbm(seed ^ 0xa5, x, z, 8.0, 1, fp);
         let grain = fbm(seed ^ 0xa6, x, z, 0.25, 2, fp);
-        let mut v = 0.20 + 0.14 * (coarse - 0.5) + 0.16 * (grain - 0.5);
+        let mut v = 0.20 + 0.14 * (coarse - 0.5) + 0.28 * (grain - 0.5);
         v = repair_patches(seed, x, z, fp, v);
         v = manhole(seed, x, z, fp, v);
         if second > ROAD_HALF_WIDTH_M + 2.0 {
@@ -461,7 +461,7 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
         v * (1.0 - 0.45 * joint)
     } else {
         // Verge: grass and dirt with blobs at several scales.
-        let n = fbm(seed ^ 0x6a, x, z, 3.0, 3, fp);
+        let n = fbm(seed ^ 0x6a, x, z, 2.5, 2, fp);
         (0.26 + 0.45 * (n - 0.5)).clamp(0.02, 0.9)
     }
 }
@@ -547,7 +547,7 @@ fn cap_albedo(b: &SceneBox, u: f64, v: f64, top: bool, fp: f64) -> f64 {
 
 /// Foliage: high-contrast blobs at several scales.
 fn crown(seed: u64, x: f64, y: f64, fp: f64) -> f64 {
-    let n = fbm(seed, x, y, 1.2, 3, fp);
+    let n = fbm(seed, x, y, 1.2, 2, fp);
     (0.17 + 0.55 * (n - 0.5) * 2.0).clamp(0.03, 0.6)
 }
 
