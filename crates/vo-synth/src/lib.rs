@@ -30,7 +30,7 @@ pub use route::{Drive, DrivingLimits, GroundPose, Route};
 pub use world::{Material, SceneBox, World};
 
 use noise::{hash3, unit};
-use render::{render_camera, Finish, Intrinsics, Surroundings};
+use render::{render_camera, Finish, Surroundings};
 use world::{car_box, LANE_OFFSET_M};
 
 /// KITTI odometry's grayscale rig (sequences 00–02, `calib.txt` P0/P1): image size, focal
@@ -102,18 +102,6 @@ impl CameraConfig {
             width: self.width,
             height: self.height,
             left_offset_in_cam0: [0.0; 3],
-        }
-    }
-
-    fn intrinsics(&self) -> Intrinsics {
-        Intrinsics {
-            width: self.width,
-            height: self.height,
-            fx: self.fx,
-            fy: self.fy,
-            cx: self.cx,
-            cy: self.cy,
-            height_above_road: self.height_above_road,
         }
     }
 }
@@ -506,7 +494,6 @@ pub fn render_view(scene: &Scene, eye: &GroundPose, time: f64, frame: usize) -> 
         config.seed,
     );
     let gain = scene.exposure_gain(time);
-    let intrinsics = config.camera.intrinsics();
     let finish = |camera: i64| Finish {
         supersampling: config.supersampling,
         gain,
@@ -519,8 +506,8 @@ pub fn render_view(scene: &Scene, eye: &GroundPose, time: f64, frame: usize) -> 
         heading: eye.heading,
     };
     let (left, right) = rayon::join(
-        || render_camera(eye, &intrinsics, &surroundings, &finish(0)),
-        || render_camera(&right_eye, &intrinsics, &surroundings, &finish(1)),
+        || render_camera(eye, &config.camera, &surroundings, &finish(0)),
+        || render_camera(&right_eye, &config.camera, &surroundings, &finish(1)),
     );
     RenderedPair {
         left: left.image,

@@ -15,6 +15,7 @@ use crate::world::{
     Material, RoadGeom, RoadGrid, SceneBox, CURB_WIDTH_M, LANE_EDGE_M, ROAD_HALF_WIDTH_M,
     SIDEWALK_WIDTH_M,
 };
+use crate::CameraConfig;
 
 /// Boxes and roads further than this from the camera are not drawn (metres). At KITTI's focal
 /// length a 10 m façade at this range is 29 pixels tall, small enough to appear without fuss.
@@ -27,19 +28,6 @@ const SUN_HEADING: f64 = 2.3;
 /// so the faces of a box differ in brightness as in daylight.
 const AMBIENT: f64 = 0.62;
 const DIRECT: f64 = 0.38;
-
-/// What a renderer needs of the camera.
-#[derive(Debug, Clone, Copy)]
-pub struct Intrinsics {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    /// Camera height above the road (metres).
-    pub height_above_road: f64,
-}
 
 /// How a frame is finished after shading.
 #[derive(Debug, Clone, Copy)]
@@ -120,7 +108,7 @@ struct Columns {
 /// `ss`: subcolumns per pixel.
 fn cast_columns(
     eye: &GroundPose,
-    cam: &Intrinsics,
+    cam: &CameraConfig,
     ss: u32,
     surroundings: &Surroundings<'_>,
 ) -> Columns {
@@ -252,7 +240,7 @@ pub struct RenderedImage {
 /// Renders one camera.
 pub fn render_camera(
     eye: &GroundPose,
-    cam: &Intrinsics,
+    cam: &CameraConfig,
     surroundings: &Surroundings<'_>,
     finish: &Finish,
 ) -> RenderedImage {
@@ -313,7 +301,7 @@ fn shade_sample(
     sc: usize,
     s: f64,
     eye: &GroundPose,
-    cam: &Intrinsics,
+    cam: &CameraConfig,
     surroundings: &Surroundings<'_>,
 ) -> (f64, bool) {
     let (dx, dz, a, azimuth) = columns.dir[sc];
@@ -376,7 +364,15 @@ fn shade_sample(
             let fp_along = fp_v / cos;
             let light =
                 AMBIENT + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0);
-            side_albedo(b, c.face, c.along, face_len, height, fp_along, fp_v) * light
+            let sample = FaceSample {
+                face: c.face,
+                face_len,
+                along: c.along,
+                height,
+                fp_along,
+                fp_v,
+            };
+            side_albedo(b, &sample) * light
         }
         _ => {
             let (x, z) = (eye.x + dx * best, eye.z + dz * best);
@@ -504,21 +500,33 @@ fn manhole(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
     v + (0.45 - v) * rim
 }
 
-/// Albedo of a box's side face at `along` metres on a face `face_len` long, `height` above
-/// the road; `fp_along`, `fp_v`: pixel footprint along the face and vertically.
-fn side_albedo(
-    b: &SceneBox,
+/// Where a ray meets a box's side face.
+struct FaceSample {
+    /// Which face (see `Crossing::face`), how long it is and where on it (metres).
     face: u8,
-    along: f64,
     face_len: f64,
+    along: f64,
+    /// Height above the road (metres).
     height: f64,
+    /// Pixel footprint along the face and vertically (metres).
     fp_along: f64,
     fp_v: f64,
-) -> f64 {
+}
+
+/// Albedo of a box's side face.
+fn side_albedo(b: &SceneBox, f: &FaceSample) -> f64 {
+    let FaceSample {
+        face,
+        along,
+        height,
+        fp_along,
+        fp_v,
+        ..
+    } = *f;
     match b.material {
         Material::Flat(v) => v,
-        Material::Facade => facade(b, face, along, face_len, height, fp_along, fp_v),
-        Material::Car => car_side(b, face, along, face_len, height, fp_along, fp_v),
+        Material::Facade => facade(b, f),
+        Material::Car => car_side(b, f),
         Material::Pole => 0.42 + 0.2 * (fbm(b.id, along, height, 1.5, 2, fp_along.max(fp_v)) - 0.5),
         Material::Trunk => {
             0.16 + 0.12 * (fbm(b.id, along * 3.0, height, 0.5, 2, fp_along.max(fp_v)) - 0.5)
@@ -554,15 +562,15 @@ fn crown(seed: u64, x: f64, y: f64, fp: f64) -> f64 {
 /// Building façades: a wall with stains at several scales, floors of windows (each its own
 /// glass shade), a ground floor of shop windows, doors and signs, a parapet and dirt at the
 /// base. Layout parameters come from the building's id, so no two buildings repeat.
-fn facade(
-    b: &SceneBox,
-    face: u8,
-    along: f64,
-    face_len: f64,
-    height: f64,
-    fp_along: f64,
-    fp_v: f64,
-) -> f64 {
+fn facade(b: &SceneBox, f: &FaceSample) -> f64 {
+    let FaceSample {
+        face,
+        face_len,
+        along,
+        height,
+        fp_along,
+        fp_v,
+    } = *f;
     let id = b.id;
     let p = |k: u64| unit(crate::noise::mix64(id.wrapping_add(k)));
     let base = 0.28 + 0.5 * p(1);
@@ -647,15 +655,15 @@ fn car_colour(id: u64) -> f64 {
 }
 
 /// Car sides: body colour, a dark window band, wheels on the long sides, lights at the ends.
-fn car_side(
-    b: &SceneBox,
-    face: u8,
-    along: f64,
-    face_len: f64,
-    height: f64,
-    fp_along: f64,
-    fp_v: f64,
-) -> f64 {
+fn car_side(b: &SceneBox, f: &FaceSample) -> f64 {
+    let FaceSample {
+        face,
+        face_len,
+        along,
+        height,
+        fp_along,
+        fp_v,
+    } = *f;
     let base = car_colour(b.id);
     let fp = fp_along.max(fp_v);
     let mut v = base * (0.9 + 0.2 * fbm(b.id, along, height, 1.0, 1, fp));
