@@ -28,6 +28,8 @@ enum Command {
     Convert(commands::convert::Args),
     /// Evaluate an estimated trajectory against ground truth: APE, RPE, KITTI errors, drift.
     Eval(commands::eval::Args),
+    /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
+    Synth(commands::synth::Args),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +38,7 @@ fn main() -> ExitCode {
         Command::Info(args) => commands::info::run(args),
         Command::Convert(args) => commands::convert::run(args),
         Command::Eval(args) => commands::eval::run(args),
+        Command::Synth(args) => commands::synth::run(args),
     };
     exit::report(result)
 }
