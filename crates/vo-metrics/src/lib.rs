@@ -10,6 +10,7 @@
 //!
 //! Poses are `T_w_c` (camera to world), KITTI camera convention: x right, y down, z forward.
 
+mod accuracy;
 mod align;
 mod ape;
 mod drift;
@@ -19,6 +20,7 @@ mod pairing;
 mod rpe;
 mod stats;
 
+pub use accuracy::RunAccuracy;
 pub use align::{align, check_finite, AlignMode, Alignment, SIM3_MIN_POSES};
 pub use ape::{ape, ApeResult};
 pub use drift::{cumulative_position_error, paper_drift};

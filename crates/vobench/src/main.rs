@@ -26,6 +26,8 @@ enum Command {
     Info(commands::info::Args),
     /// Convert a trajectory file between KITTI, 13-column KITTI and TUM formats.
     Convert(commands::convert::Args),
+    /// Run the stereo odometry on a sequence: trajectory, per-frame records, accuracy.
+    Run(commands::run::Args),
     /// Evaluate an estimated trajectory against ground truth: APE, RPE, KITTI errors, drift.
     Eval(commands::eval::Args),
     /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(args) => commands::info::run(args),
         Command::Convert(args) => commands::convert::run(args),
+        Command::Run(args) => commands::run::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
     };

@@ -211,6 +211,9 @@ fn eval_bad_input_exits_3_naming_the_files() {
     let (code, _, stderr) = run_eval(&gt, &gt, &["--delta", "1.5"]);
     assert_eq!(code, 3, "{stderr}");
     let (code, _, _) = run_eval(&gt, &gt, &["--align", "affine"]);
+    assert_eq!(code, 2);
+}
+
 #[test]
 fn synth_writes_a_sequence_that_info_reads_back() {
     let dir = tempfile::tempdir().unwrap();
@@ -243,4 +246,53 @@ fn synth_writes_a_sequence_that_info_reads_back() {
     assert!(stderr.contains("turn"), "{stderr}");
     let (code, _, _) = run(&["synth", "--out", out, "--route", "nowhere"]);
     assert_eq!(code, 2);
+}
+
+#[test]
+fn run_writes_one_pose_per_frame_and_stats() {
+    let dir = tempfile::tempdir().unwrap();
+    let traj = dir.path().join("traj.txt");
+    let stats = dir.path().join("stats.json");
+    let (code, stdout, stderr) = run(&[
+        "run",
+        "--detector",
+        "fast",
+        "--out",
+        traj.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("frames     11 (0 lost"), "{stdout}");
+    assert!(stdout.contains("accuracy   per frame"), "{stdout}");
+    let poses = vo_dataset::Trajectory::read(&traj, None).unwrap();
+    assert_eq!(poses.len(), 11);
+    // The car drives forward (+z) about 12 m in these frames.
+    let z = poses.poses[10].translation.z;
+    assert!((11.0..13.0).contains(&z), "{z}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(json["frames"].as_array().unwrap().len(), 11);
+    assert_eq!(json["frames"][0]["status"], "initial");
+    assert_eq!(json["frames"][5]["status"], "ok");
+    assert!(json["frames"][5]["timings"]["detect_ms"].as_f64().unwrap() > 0.0);
+    assert!(json["accuracy"]["rpe_translation_mean_m"].as_f64().unwrap() < 0.02);
+}
+
+#[test]
+fn run_rejects_a_bad_config_with_its_key_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("odo.json");
+    std::fs::write(&cfg, r#"{"pnp": {"reprojection_threshold_px": -1}}"#).unwrap();
+    let traj = dir.path().join("traj.txt");
+    let (code, _, stderr) = run(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        traj.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("pnp.reprojection_threshold_px"), "{stderr}");
+    assert!(!traj.exists());
 }

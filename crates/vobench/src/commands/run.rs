@@ -1,0 +1,182 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde::Serialize;
+use vo_config::{DescriptorKind, DetectorKind, OdometryConfig};
+use vo_dataset::{StereoDataset, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
+use vo_metrics::RunAccuracy;
+use vo_vision::runner::{run_sequence, RunSummary};
+use vo_vision::FrameRecord;
+
+use crate::dataset_args::DatasetArgs;
+use crate::exit::bad_input;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Detector: fast, gftt, orb, brisk, kaze, akaze or sift.
+    #[arg(long, default_value = "orb")]
+    pub detector: DetectorKind,
+    /// Descriptor: orb, brisk, kaze, akaze or sift. Default: the detector's own, ORB for FAST
+    /// and GFTT.
+    #[arg(long)]
+    pub descriptor: Option<DescriptorKind>,
+    /// Odometry configuration (JSON; overrides only the keys it names). --detector and
+    /// --descriptor take precedence over the file.
+    #[arg(long, value_name = "JSON")]
+    pub config: Option<PathBuf>,
+    /// Trajectory output: camera-0 poses, one line per frame (KITTI format).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Per-frame records, summary and accuracy (JSON).
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// OpenCV's thread count (1: timings free of OpenCV's own parallelism).
+    #[arg(long, default_value_t = 1)]
+    pub opencv_threads: i32,
+}
+
+#[derive(Serialize)]
+struct Stats<'a> {
+    dataset: String,
+    config: &'a OdometryConfig,
+    summary: &'a RunSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    accuracy: Option<&'a RunAccuracy>,
+    notes: &'a [String],
+    frames: &'a [FrameRecord],
+}
+
+pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<OdometryConfig> {
+    match path {
+        None => Ok(OdometryConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading {}", p.display()))
+                .map_err(bad_input)?;
+            vo_config::from_json_str(&text, &p.display().to_string()).map_err(bad_input)
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut config = load_config(args.config.as_ref())?;
+    config.detector = args.detector;
+    if args.descriptor.is_some() {
+        config.descriptor = args.descriptor;
+    }
+    if args.opencv_threads < 0 {
+        return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
+    }
+    vo_vision::set_opencv_threads(args.opencv_threads)?;
+    let seq = args.dataset.open()?;
+    for note in seq.notes() {
+        eprintln!("note: {note}");
+    }
+    let bar = indicatif::ProgressBar::new(seq.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!(
+        "{} {}+{}",
+        seq.name(),
+        config.detector,
+        config.descriptor()
+    ));
+    let output = run_sequence(&seq, &config, |_, record| {
+        if let vo_vision::FrameStatus::Lost { reason, fallback } = &record.status {
+            bar.println(format!(
+                "frame {}: lost ({reason}); pose by {fallback}",
+                record.frame
+            ));
+        }
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+
+    Trajectory::new(output.poses_cam0.clone())
+        .write(
+            &args.out,
+            TrajectoryFormat::Kitti,
+            KITTI_DEFAULT_FRAME_INTERVAL_S,
+        )
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let summary = RunSummary::from_records(&output.records);
+    let accuracy = match seq.ground_truth() {
+        Some(gt) => Some(RunAccuracy::compute(gt, &output.poses_cam0)?),
+        None => None,
+    };
+    if let Some(path) = &args.stats {
+        let stats = Stats {
+            dataset: seq.name(),
+            config: &config,
+            summary: &summary,
+            accuracy: accuracy.as_ref(),
+            notes: seq.notes(),
+            frames: &output.records,
+        };
+        let json = serde_json::to_vec_pretty(&stats)?;
+        vo_dataset::write_atomic(path, &json)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    print_summary(&seq.name(), &config, &summary, accuracy.as_ref());
+    println!("trajectory {}", args.out.display());
+    if let Some(p) = &args.stats {
+        println!("stats      {}", p.display());
+    }
+    Ok(())
+}
+
+fn print_summary(
+    name: &str,
+    config: &OdometryConfig,
+    s: &RunSummary,
+    accuracy: Option<&RunAccuracy>,
+) {
+    println!(
+        "run        {name}, {} detector, {} descriptor",
+        config.detector,
+        config.descriptor()
+    );
+    println!(
+        "frames     {} ({} lost, {} unreadable)",
+        s.frames, s.lost_frames, s.unreadable_frames
+    );
+    println!(
+        "features   {:.0} keypoints left, {:.0} stereo matches, {:.0} temporal matches, {:.0} PnP inliers (means)",
+        s.mean_keypoints_left, s.mean_stereo_matches, s.mean_temporal_matches, s.mean_pnp_inliers
+    );
+    println!(
+        "time (ms)  frame {:.1} | load {:.1} detect {:.1} describe {:.1} stereo {:.1} temporal {:.1} pnp {:.1} (medians)",
+        s.median_frame_ms,
+        s.median_load_ms,
+        s.median_detect_ms,
+        s.median_describe_ms,
+        s.median_stereo_match_ms,
+        s.median_temporal_match_ms,
+        s.median_pnp_ms
+    );
+    match accuracy {
+        None => println!("accuracy   no ground truth"),
+        Some(a) => {
+            println!(
+                "accuracy   per frame {:.2} cm, {:.4} deg | end point {:.2} % of {:.1} m | APE (SE3) rmse {:.3} m | drift {:.2} m",
+                a.rpe_translation_mean_m * 100.0,
+                a.rpe_rotation_mean_deg,
+                a.end_point_error_percent,
+                a.gt_path_length_m,
+                a.ape_se3_rmse_m,
+                a.final_drift_m
+            );
+            match (a.kitti.t_rel_percent(), a.kitti.r_rel_deg_per_100m()) {
+                (Some(t), Some(r)) => println!("KITTI      t_rel {t:.2} %, r_rel {r:.3} deg/100 m"),
+                _ => println!("KITTI      no segment (path shorter than 100 m)"),
+            }
+        }
+    }
+}
