@@ -1,1 +1,639 @@
-pub fn placeholder() {}
+//! Epipolar rectification of a raw stereo rig (issue 3, step 1).
+//!
+//! KITTI images are already rectified and pass through untouched. A raw rig, given as
+//! [`RawStereoCalibration`] (K1, D1, K2, D2, R, T in OpenCV's conventions), is rectified with
+//! OpenCV's `stereoRectify` + `initUndistortRectifyMap` + `remap`: a [`Rectifier`] computes the
+//! maps once per sequence and then remaps every pair. [`calibrate_stereo`] estimates the raw rig
+//! from chessboard pairs with `findChessboardCorners` + `cornerSubPix` + `calibrateCamera` +
+//! `stereoCalibrate`.
+//!
+//! The rectified left camera is the raw left camera rotated by R1 (same centre), so poses
+//! estimated on rectified images are in that rotated frame.
+
+use std::path::Path;
+
+use opencv::calib3d;
+use opencv::core::{
+    Mat, Point2f, Point3f, Scalar, Size, TermCriteria, TermCriteria_Type, Vector, BORDER_CONSTANT,
+    CV_32FC1,
+};
+use opencv::imgcodecs;
+use opencv::imgproc;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+use vo_dataset::GrayImage;
+use vo_geometry::{PinholeCamera, StereoRig};
+
+use crate::convert::{gray_as_mat, mat_to_gray};
+use crate::VisionError;
+
+/// The distortion-vector lengths OpenCV accepts: none, (k1 k2 p1 p2), + k3, + k4–k6 (rational),
+/// + s1–s4 (thin prism), + τx τy (tilted sensor).
+const DISTORTION_LENGTHS: [usize; 6] = [0, 4, 5, 8, 12, 14];
+
+/// Fewer views than this and a camera's intrinsics are not determined: Zhang's plane-based
+/// calibration needs at least 3 views of the board for a general K.
+pub const MIN_CALIBRATION_PAIRS: usize = 3;
+
+/// `cornerSubPix` half window (pixels): OpenCV's `stereo_calib.cpp` value for these 640×480
+/// sample boards, whose squares are ≥ 25 px, so the 23×23 window holds one corner only.
+const SUBPIX_HALF_WINDOW: i32 = 11;
+/// `cornerSubPix` stops after this many iterations …
+const SUBPIX_MAX_ITERATIONS: i32 = 30;
+/// … or when a corner moves by less than this (pixels): OpenCV's sample criteria.
+const SUBPIX_EPSILON_PX: f64 = 0.01;
+
+/// `calibrateCamera` / `stereoCalibrate` iteration cap and relative-change threshold, the values
+/// of OpenCV's `stereo_calib.cpp` (its defaults of 30 iterations stop early on 13 views).
+const CALIB_MAX_ITERATIONS: i32 = 100;
+const CALIB_EPSILON: f64 = 1e-5;
+
+/// Flags of both the per-camera and the joint calibration: the 5-coefficient model with k3 held
+/// at 0 — with about a dozen views of a board that does not reach the image corners, k3 is not
+/// constrained and tends to blow up where there are no corners.
+const CALIB_MODEL_FLAGS: i32 = calib3d::CALIB_FIX_K3;
+
+/// `stereoRectify`'s free-scaling parameter. 0 zooms in until every rectified pixel comes from
+/// inside both raw images: no black borders, whose straight edges would otherwise give the
+/// detectors strong, meaningless corners and the matcher spurious stereo matches.
+const RECTIFY_ALPHA: f64 = 0.0;
+
+/// A raw (unrectified) stereo rig in OpenCV's conventions: `X_right = R · X_left + T`, with the
+/// pinhole matrices K and distortion vectors D of the left (1) and right (2) camera. Plain Rust
+/// types, so a user can give it as JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RawStereoCalibration {
+    pub k1: [[f64; 3]; 3],
+    /// (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [τx τy]]]]), 0, 4, 5, 8, 12 or 14 values.
+    pub d1: Vec<f64>,
+    pub k2: [[f64; 3]; 3],
+    pub d2: Vec<f64>,
+    pub r: [[f64; 3]; 3],
+    /// In the unit the baseline is wanted in (metres for odometry).
+    pub t: [f64; 3],
+    pub width: u32,
+    pub height: u32,
+}
+
+impl RawStereoCalibration {
+    /// Parses the JSON form (the struct's fields).
+    pub fn from_json_str(json: &str) -> Result<Self, VisionError> {
+        serde_json::from_str(json)
+            .map_err(|e| VisionError::Input(format!("stereo calibration JSON: {e}")))
+    }
+
+    /// Reads the JSON form from a file.
+    pub fn from_json_file(path: &Path) -> Result<Self, VisionError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| VisionError::Input(format!("{}: {e}", path.display())))?;
+        Self::from_json_str(&text)
+            .map_err(|e| VisionError::Input(format!("{}: {e}", path.display())))
+    }
+
+    fn validate(&self) -> Result<(), VisionError> {
+        if self.width == 0 || self.height == 0 {
+            return Err(VisionError::Input(format!(
+                "calibration image size {}x{}",
+                self.width, self.height
+            )));
+        }
+        for (name, d) in [("d1", &self.d1), ("d2", &self.d2)] {
+            if !DISTORTION_LENGTHS.contains(&d.len()) {
+                return Err(VisionError::Input(format!(
+                    "{name} has {} coefficients; OpenCV takes one of {DISTORTION_LENGTHS:?}",
+                    d.len()
+                )));
+            }
+        }
+        let all = self
+            .k1
+            .iter()
+            .chain(&self.k2)
+            .chain(&self.r)
+            .flatten()
+            .chain(&self.t)
+            .chain(&self.d1)
+            .chain(&self.d2);
+        if !all.into_iter().all(|v| v.is_finite()) {
+            return Err(VisionError::Input(
+                "stereo calibration has a non-finite value".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    fn size(&self) -> Size {
+        Size::new(self.width as i32, self.height as i32)
+    }
+}
+
+/// Which camera of the rig.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    Left,
+    Right,
+}
+
+/// Rectification maps of one rig, computed once per sequence.
+pub struct Rectifier {
+    calibration: RawStereoCalibration,
+    left_map: (Mat, Mat),
+    right_map: (Mat, Mat),
+    r1: Mat,
+    r2: Mat,
+    p1: Mat,
+    p2: Mat,
+    rig: StereoRig,
+}
+
+fn mat3(m: &[[f64; 3]; 3]) -> Result<Mat, VisionError> {
+    Ok(Mat::from_slice_2d(m)?)
+}
+
+fn dist(d: &[f64]) -> Result<Mat, VisionError> {
+    if d.is_empty() {
+        return Ok(Mat::default());
+    }
+    Ok(Mat::from_slice_2d(&[d])?)
+}
+
+fn read3x3(m: &Mat) -> Result<[[f64; 3]; 3], VisionError> {
+    let mut out = [[0.0; 3]; 3];
+    for (r, row) in out.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = *m.at_2d::<f64>(r as i32, c as i32)?;
+        }
+    }
+    Ok(out)
+}
+
+fn read_vec(m: &Mat) -> Result<Vec<f64>, VisionError> {
+    let n = m.total();
+    (0..n as i32)
+        .map(|i| Ok(*m.at::<f64>(i)?))
+        .collect::<Result<Vec<f64>, VisionError>>()
+}
+
+impl Rectifier {
+    /// `stereoRectify` (CALIB_ZERO_DISPARITY, alpha 0) and the undistort-rectify maps of both
+    /// cameras. CALIB_ZERO_DISPARITY gives both rectified cameras the same principal point, so
+    /// disparity is `x_left − x_right` and depth `f·B/d` with the one camera of [`StereoRig`].
+    pub fn new(calibration: &RawStereoCalibration) -> Result<Self, VisionError> {
+        calibration.validate()?;
+        let size = calibration.size();
+        let (k1, d1) = (mat3(&calibration.k1)?, dist(&calibration.d1)?);
+        let (k2, d2) = (mat3(&calibration.k2)?, dist(&calibration.d2)?);
+        let r = mat3(&calibration.r)?;
+        let t = Mat::from_slice_2d(&[[calibration.t[0]], [calibration.t[1]], [calibration.t[2]]])?;
+        let (mut r1, mut r2, mut p1, mut p2, mut q) = (
+            Mat::default(),
+            Mat::default(),
+            Mat::default(),
+            Mat::default(),
+            Mat::default(),
+        );
+        calib3d::stereo_rectify(
+            &k1,
+            &d1,
+            &k2,
+            &d2,
+            size,
+            &r,
+            &t,
+            &mut r1,
+            &mut r2,
+            &mut p1,
+            &mut p2,
+            &mut q,
+            calib3d::CALIB_ZERO_DISPARITY,
+            RECTIFY_ALPHA,
+            size,
+            None,
+            None,
+        )?;
+        let p =
+            |m: &Mat, r: i32, c: i32| -> Result<f64, VisionError> { Ok(*m.at_2d::<f64>(r, c)?) };
+        let (fx, fy, cx, cy) = (p(&p1, 0, 0)?, p(&p1, 1, 1)?, p(&p1, 0, 2)?, p(&p1, 1, 2)?);
+        let (p2_tx, p2_ty) = (p(&p2, 0, 3)?, p(&p2, 1, 3)?);
+        if p2_ty.abs() > p2_tx.abs() {
+            return Err(VisionError::Unsupported(
+                "vertical stereo rig: the odometry assumes a horizontal baseline".into(),
+            ));
+        }
+        let baseline = -p2_tx / p(&p2, 0, 0)?;
+        if !(baseline > 0.0 && baseline.is_finite() && fx > 0.0 && fy > 0.0) {
+            return Err(VisionError::Input(format!(
+                "rectified rig has baseline {baseline} and focal lengths {fx}, {fy}: \
+                 is the right camera on the left (T should point to −x)?"
+            )));
+        }
+        let map = |k: &Mat, d: &Mat, r: &Mat, p: &Mat| -> Result<(Mat, Mat), VisionError> {
+            let (mut m1, mut m2) = (Mat::default(), Mat::default());
+            // Float maps: exact coordinates (CV_16SC2 quantises them to 1/32 px).
+            calib3d::init_undistort_rectify_map(k, d, r, p, size, CV_32FC1, &mut m1, &mut m2)?;
+            Ok((m1, m2))
+        };
+        let left_map = map(&k1, &d1, &r1, &p1)?;
+        let right_map = map(&k2, &d2, &r2, &p2)?;
+        let rig = StereoRig {
+            camera: PinholeCamera { fx, fy, cx, cy },
+            baseline,
+            width: calibration.width,
+            height: calibration.height,
+            left_offset_in_cam0: [0.0; 3],
+        };
+        Ok(Self {
+            calibration: calibration.clone(),
+            left_map,
+            right_map,
+            r1,
+            r2,
+            p1,
+            p2,
+            rig,
+        })
+    }
+
+    /// The rectified rig: fx, fy, cx, cy of P1, baseline `−P2[0][3] / P2[0][0]` (unit of T).
+    pub fn rig(&self) -> StereoRig {
+        self.rig
+    }
+
+    /// The raw calibration the maps were computed from.
+    pub fn calibration(&self) -> &RawStereoCalibration {
+        &self.calibration
+    }
+
+    fn remap_one(&self, image: &GrayImage, map: &(Mat, Mat)) -> Result<GrayImage, VisionError> {
+        if image.size() != (self.calibration.width, self.calibration.height) {
+            return Err(VisionError::Input(format!(
+                "{}x{} image for a rig calibrated at {}x{}",
+                image.width, image.height, self.calibration.width, self.calibration.height
+            )));
+        }
+        let src = gray_as_mat(image)?;
+        let mut dst = Mat::default();
+        imgproc::remap(
+            &src,
+            &mut dst,
+            &map.0,
+            &map.1,
+            imgproc::INTER_LINEAR,
+            BORDER_CONSTANT,
+            Scalar::default(),
+        )?;
+        mat_to_gray(&dst)
+    }
+
+    /// Remaps a raw pair (bilinear) into the rectified pair.
+    pub fn rectify(
+        &self,
+        left: &GrayImage,
+        right: &GrayImage,
+    ) -> Result<(GrayImage, GrayImage), VisionError> {
+        Ok((
+            self.remap_one(left, &self.left_map)?,
+            self.remap_one(right, &self.right_map)?,
+        ))
+    }
+
+    /// Raw pixel positions of one camera mapped to the rectified image (`undistortPoints` with
+    /// R1/P1 or R2/P2).
+    pub fn rectify_points(
+        &self,
+        side: Side,
+        points: &[[f64; 2]],
+    ) -> Result<Vec<[f64; 2]>, VisionError> {
+        if points.is_empty() {
+            return Ok(Vec::new());
+        }
+        let c = &self.calibration;
+        let (k, d, r, p) = match side {
+            Side::Left => (mat3(&c.k1)?, dist(&c.d1)?, &self.r1, &self.p1),
+            Side::Right => (mat3(&c.k2)?, dist(&c.d2)?, &self.r2, &self.p2),
+        };
+        let src: Vector<Point2f> = points
+            .iter()
+            .map(|q| Point2f::new(q[0] as f32, q[1] as f32))
+            .collect();
+        let mut dst = Vector::<Point2f>::new();
+        calib3d::undistort_points(&src, &mut dst, &k, &d, r, p)?;
+        Ok(dst
+            .iter()
+            .map(|q| [f64::from(q.x), f64::from(q.y)])
+            .collect())
+    }
+}
+
+/// Reads an image file as 8-bit gray through OpenCV's codecs (JPEG, PNG, …).
+pub fn read_gray(path: &Path) -> Result<GrayImage, VisionError> {
+    let mat = imgcodecs::imread(path, imgcodecs::IMREAD_GRAYSCALE)?;
+    if mat.empty() {
+        return Err(VisionError::Input(format!(
+            "{}: missing or not a readable image",
+            path.display()
+        )));
+    }
+    mat_to_gray(&mat)
+}
+
+/// Writes an 8-bit gray image; the format follows the file extension.
+pub fn write_gray(path: &Path, image: &GrayImage) -> Result<(), VisionError> {
+    let mat = gray_as_mat(image)?;
+    if !imgcodecs::imwrite(path, &mat, &Vector::new())? {
+        return Err(VisionError::Input(format!(
+            "{}: OpenCV could not write the image",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
+/// End to end, for the CLI: reads a raw calibration (JSON) and a raw pair, writes the rectified
+/// pair, and returns the rectified rig.
+pub fn rectify_pair_files(
+    calibration_json: &Path,
+    left_in: &Path,
+    right_in: &Path,
+    left_out: &Path,
+    right_out: &Path,
+) -> Result<StereoRig, VisionError> {
+    let rectifier = Rectifier::new(&RawStereoCalibration::from_json_file(calibration_json)?)?;
+    let (left, right) = rectifier.rectify(&read_gray(left_in)?, &read_gray(right_in)?)?;
+    write_gray(left_out, &left)?;
+    write_gray(right_out, &right)?;
+    Ok(rectifier.rig())
+}
+
+fn find_corners(
+    image: &GrayImage,
+    board: (i32, i32),
+) -> Result<Option<Vector<Point2f>>, VisionError> {
+    let mat = gray_as_mat(image)?;
+    let mut corners = Vector::<Point2f>::new();
+    let found = calib3d::find_chessboard_corners(
+        &mat,
+        Size::new(board.0, board.1),
+        &mut corners,
+        calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE,
+    )?;
+    if !found || corners.len() != (board.0 * board.1) as usize {
+        return Ok(None);
+    }
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        SUBPIX_MAX_ITERATIONS,
+        SUBPIX_EPSILON_PX,
+    )?;
+    imgproc::corner_sub_pix(
+        &mat,
+        &mut corners,
+        Size::new(SUBPIX_HALF_WINDOW, SUBPIX_HALF_WINDOW),
+        Size::new(-1, -1),
+        criteria,
+    )?;
+    Ok(Some(corners))
+}
+
+/// The inner corners of a chessboard of `board` = (columns, rows) inner corners, refined to
+/// sub-pixel, row by row; `None` when the whole board is not found.
+pub fn find_chessboard(
+    image: &GrayImage,
+    board: (i32, i32),
+) -> Result<Option<Vec<[f64; 2]>>, VisionError> {
+    Ok(find_corners(image, board)?
+        .map(|c| c.iter().map(|p| [f64::from(p.x), f64::from(p.y)]).collect()))
+}
+
+/// A stereo calibration with its bookkeeping.
+#[derive(Debug, Clone)]
+pub struct StereoCalibrationResult {
+    pub calibration: RawStereoCalibration,
+    /// `stereoCalibrate`'s RMS reprojection error over both cameras (pixels).
+    pub rms_px: f64,
+    pub pairs_used: usize,
+    /// Pairs where the board was not found in both images.
+    pub pairs_skipped: usize,
+}
+
+/// Calibrates a raw rig from chessboard pairs: see [`calibrate_stereo_detailed`]. Returns the
+/// calibration and the RMS reprojection error (pixels).
+pub fn calibrate_stereo(
+    pairs: &[(GrayImage, GrayImage)],
+    board: (i32, i32),
+    square_m: f64,
+) -> Result<(RawStereoCalibration, f64), VisionError> {
+    let result = calibrate_stereo_detailed(pairs, board, square_m)?;
+    Ok((result.calibration, result.rms_px))
+}
+
+/// `findChessboardCorners` + `cornerSubPix` on each image of each pair (pairs where the board is
+/// not found in both are skipped), `calibrateCamera` per camera for the initial intrinsics, then
+/// `stereoCalibrate` refining everything jointly. `board` = (columns, rows) inner corners,
+/// `square_m` the square side (the unit of T).
+pub fn calibrate_stereo_detailed(
+    pairs: &[(GrayImage, GrayImage)],
+    board: (i32, i32),
+    square_m: f64,
+) -> Result<StereoCalibrationResult, VisionError> {
+    if board.0 < 2 || board.1 < 2 || !(square_m > 0.0 && square_m.is_finite()) {
+        return Err(VisionError::Input(format!(
+            "board {board:?} with squares of {square_m}"
+        )));
+    }
+    let Some((first, _)) = pairs.first() else {
+        return Err(VisionError::Input("no calibration pairs".into()));
+    };
+    let (width, height) = first.size();
+    let board_points: Vector<Point3f> = (0..board.1)
+        .flat_map(|y| {
+            (0..board.0).map(move |x| {
+                Point3f::new(
+                    (f64::from(x) * square_m) as f32,
+                    (f64::from(y) * square_m) as f32,
+                    0.0,
+                )
+            })
+        })
+        .collect();
+    let mut object = Vector::<Vector<Point3f>>::new();
+    let mut left_points = Vector::<Vector<Point2f>>::new();
+    let mut right_points = Vector::<Vector<Point2f>>::new();
+    let mut skipped = 0;
+    for (left, right) in pairs {
+        if left.size() != (width, height) || right.size() != (width, height) {
+            return Err(VisionError::Input(format!(
+                "calibration pair of {}x{} and {}x{}, first image {width}x{height}",
+                left.width, left.height, right.width, right.height
+            )));
+        }
+        match (find_corners(left, board)?, find_corners(right, board)?) {
+            (Some(l), Some(r)) => {
+                object.push(board_points.clone());
+                left_points.push(l);
+                right_points.push(r);
+            }
+            _ => skipped += 1,
+        }
+    }
+    let used = object.len();
+    if used < MIN_CALIBRATION_PAIRS {
+        return Err(VisionError::Input(format!(
+            "the board was found in both images of {used} pairs, {MIN_CALIBRATION_PAIRS} needed"
+        )));
+    }
+    let size = Size::new(width as i32, height as i32);
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        CALIB_MAX_ITERATIONS,
+        CALIB_EPSILON,
+    )?;
+    let intrinsics = |points: &Vector<Vector<Point2f>>| -> Result<(Mat, Mat), VisionError> {
+        let (mut k, mut d) = (Mat::default(), Mat::default());
+        let (mut rvecs, mut tvecs) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+        calib3d::calibrate_camera(
+            &object,
+            points,
+            size,
+            &mut k,
+            &mut d,
+            &mut rvecs,
+            &mut tvecs,
+            CALIB_MODEL_FLAGS,
+            criteria,
+        )?;
+        Ok((k, d))
+    };
+    let (mut k1, mut d1) = intrinsics(&left_points)?;
+    let (mut k2, mut d2) = intrinsics(&right_points)?;
+    let (mut r, mut t, mut e, mut f) = (
+        Mat::default(),
+        Mat::default(),
+        Mat::default(),
+        Mat::default(),
+    );
+    let rms_px = calib3d::stereo_calibrate(
+        &object,
+        &left_points,
+        &right_points,
+        &mut k1,
+        &mut d1,
+        &mut k2,
+        &mut d2,
+        size,
+        &mut r,
+        &mut t,
+        &mut e,
+        &mut f,
+        calib3d::CALIB_USE_INTRINSIC_GUESS | CALIB_MODEL_FLAGS,
+        criteria,
+    )?;
+    let t = read_vec(&t)?;
+    let calibration = RawStereoCalibration {
+        k1: read3x3(&k1)?,
+        d1: read_vec(&d1)?,
+        k2: read3x3(&k2)?,
+        d2: read_vec(&d2)?,
+        r: read3x3(&r)?,
+        t: [t[0], t[1], t[2]],
+        width,
+        height,
+    };
+    calibration.validate()?;
+    Ok(StereoCalibrationResult {
+        calibration,
+        rms_px,
+        pairs_used: used,
+        pairs_skipped: skipped,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ideal_rig() -> RawStereoCalibration {
+        let k = [[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]];
+        RawStereoCalibration {
+            k1: k,
+            d1: vec![],
+            k2: k,
+            d2: vec![0.0; 5],
+            r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            t: [-0.1, 0.0, 0.0],
+            width: 640,
+            height: 480,
+        }
+    }
+
+    #[test]
+    fn an_already_rectified_rig_is_left_alone() {
+        let rectifier = Rectifier::new(&ideal_rig()).unwrap();
+        let rig = rectifier.rig();
+        assert!((rig.camera.fx - 500.0).abs() < 1e-6, "{rig:?}");
+        assert!((rig.camera.fy - 500.0).abs() < 1e-6, "{rig:?}");
+        assert!((rig.camera.cx - 320.0).abs() < 1e-6, "{rig:?}");
+        assert!((rig.camera.cy - 240.0).abs() < 1e-6, "{rig:?}");
+        assert!((rig.baseline - 0.1).abs() < 1e-12, "{rig:?}");
+        assert_eq!((rig.width, rig.height), (640, 480));
+
+        let mut image = GrayImage::filled(640, 480, 0);
+        for (i, v) in image.data.iter_mut().enumerate() {
+            let (x, y) = (i % 640, i / 640);
+            *v = ((x * 7 + y * 13) % 251) as u8;
+        }
+        let (left, right) = rectifier.rectify(&image, &image).unwrap();
+        for out in [&left, &right] {
+            for y in 1..479 {
+                for x in 1..639 {
+                    let d = i32::from(out.get(x, y)) - i32::from(image.get(x, y));
+                    assert!(d.abs() <= 1, "pixel ({x}, {y}) changed by {d}");
+                }
+            }
+        }
+        let moved = rectifier
+            .rectify_points(Side::Right, &[[100.0, 50.0], [600.5, 400.25]])
+            .unwrap();
+        for (a, b) in moved.iter().zip([[100.0, 50.0], [600.5, 400.25]]) {
+            assert!(
+                (a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3,
+                "{a:?}"
+            );
+        }
+        assert!(rectifier
+            .rectify(&GrayImage::filled(10, 10, 0), &image)
+            .is_err());
+    }
+
+    #[test]
+    fn bad_calibrations_are_refused() {
+        let mut bad = ideal_rig();
+        bad.d1 = vec![0.0; 3];
+        assert!(Rectifier::new(&bad).is_err());
+        let mut swapped = ideal_rig();
+        swapped.t = [0.1, 0.0, 0.0];
+        assert!(Rectifier::new(&swapped).is_err());
+        let mut vertical = ideal_rig();
+        vertical.t = [0.0, -0.1, 0.0];
+        assert!(matches!(
+            Rectifier::new(&vertical),
+            Err(VisionError::Unsupported(_))
+        ));
+    }
+
+    #[test]
+    fn the_calibration_round_trips_through_json() {
+        let rig = ideal_rig();
+        let json = serde_json::to_string(&rig).unwrap();
+        assert_eq!(RawStereoCalibration::from_json_str(&json).unwrap(), rig);
+        assert!(RawStereoCalibration::from_json_str("{\"k1\": 3}").is_err());
+    }
+
+    #[test]
+    fn calibration_needs_boards() {
+        let blank = GrayImage::filled(64, 48, 128);
+        let pairs = vec![(blank.clone(), blank.clone()); 3];
+        assert!(calibrate_stereo(&pairs, (9, 6), 1.0).is_err());
+        assert!(calibrate_stereo(&[], (9, 6), 1.0).is_err());
+    }
+}
