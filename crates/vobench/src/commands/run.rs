@@ -70,6 +70,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
     }
     vo_vision::set_opencv_threads(args.opencv_threads)?;
+    // Check the output folders before the work, not after it.
+    for path in std::iter::once(&args.out).chain(args.stats.as_ref()) {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+    }
     let seq = args.dataset.open()?;
     for note in seq.notes() {
         eprintln!("note: {note}");
