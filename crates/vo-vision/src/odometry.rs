@@ -112,6 +112,9 @@ pub struct StereoOdometry {
     reference: Option<Reference>,
     /// `T_cur_prev` of the last tracked frame pair: the constant-velocity prior.
     velocity: Option<Pose>,
+    /// Whether the last frame was tracked: after a loss the prior is stale (it did not see the
+    /// motion that lost the track), so the next frame searches the wide window.
+    last_tracked: bool,
     last_frame: Option<usize>,
     last_image_hash: Option<u64>,
     pose: Pose,
@@ -130,6 +133,7 @@ impl StereoOdometry {
             extractor,
             reference: None,
             velocity: None,
+            last_tracked: false,
             last_frame: None,
             last_image_hash: None,
             pose: Pose::identity(),
@@ -239,6 +243,8 @@ impl StereoOdometry {
             }
         }
 
+        self.last_tracked = !record.status.is_lost();
+
         // The current frame becomes the reference when it has features to track from; a blank
         // or repeated frame keeps the older reference so the next frame can still match it.
         if let Ok(f) = features {
@@ -283,6 +289,7 @@ impl StereoOdometry {
         self.last_frame = Some(frame);
         let fallback = self.fallback_name().to_string();
         self.pose *= self.predicted_motion(gap).inverse();
+        self.last_tracked = false;
         let record = FrameRecord {
             frame,
             timestamp,
@@ -426,7 +433,9 @@ impl StereoOdometry {
         let t = Instant::now();
         let frames_since = current_frame_gap(record.frame, reference.frame);
         let (prior, radius) = match self.velocity {
-            Some(v) if frames_since == 1 => (v, self.config.temporal.search_radius_px),
+            Some(v) if frames_since == 1 && self.last_tracked => {
+                (v, self.config.temporal.search_radius_px)
+            }
             Some(v) => (
                 scale_motion(&v, frames_since as f64),
                 self.config.temporal.search_radius_without_prior_px,
