@@ -22,6 +22,15 @@ pub const MAX_TRANSLATION_PER_FRAME_M: f64 = 10.0;
 /// (px) and the pose refined once more on them.
 pub const REFINED_INLIER_THRESHOLD_PX: f64 = 2.0;
 
+/// When tracking fails with the prior's search window, it is retried once in a window this many
+/// times larger (20 px → 60 px: a yaw step of 5°/frame at the image centre).
+pub const RETRY_RADIUS_FACTOR: f64 = 3.0;
+
+/// A motion supported by fewer inliers than this fraction of the reference's features is
+/// suspect (tracked frames keep 30–60 % on KITTI and on synthetic streets) and is checked by a
+/// wider search.
+pub const WEAK_TRACKING_FRACTION: f64 = 0.1;
+
 /// Wall time of each stage of one frame, milliseconds, from a monotonic clock.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimings {
@@ -430,21 +439,62 @@ impl StereoOdometry {
         record: &mut FrameRecord,
         timings: &mut StageTimings,
     ) -> Result<(Pose, Pose, usize), String> {
-        let t = Instant::now();
         let frames_since = current_frame_gap(record.frame, reference.frame);
+        let wide = self.config.temporal.search_radius_without_prior_px;
         let (prior, radius) = match self.velocity {
             Some(v) if frames_since == 1 && self.last_tracked => {
                 (v, self.config.temporal.search_radius_px)
             }
-            Some(v) => (
-                scale_motion(&v, frames_since as f64),
-                self.config.temporal.search_radius_without_prior_px,
-            ),
-            None => (
-                Pose::identity(),
-                self.config.temporal.search_radius_without_prior_px,
-            ),
+            Some(v) => (scale_motion(&v, frames_since as f64), wide),
+            None => (Pose::identity(), wide),
         };
+        let attempt = |radius: f64, record: &mut FrameRecord, timings: &mut StageTimings| {
+            let t = Instant::now();
+            let (matches, refined) =
+                self.match_in_time(reference, current, frame_left, &prior, radius);
+            timings.temporal_match_ms += ms_since(t);
+            record.temporal_matches = matches.len();
+            let t = Instant::now();
+            let result = self.estimate_motion(reference, current, &matches, &refined, record);
+            timings.pnp_ms += ms_since(t);
+            result
+        };
+        // The prior can be wrong without tracking being lost (a turn begins or ends, the road
+        // jolts): the window then holds few true matches, and RANSAC fails or settles on a
+        // handful of look-alikes. Either way, search once more in a window RETRY_RADIUS_FACTOR
+        // times larger and keep the better-supported motion. Not the wide window at once: with
+        // hundreds of candidates per feature the ratio test passes more look-alikes.
+        let result = attempt(radius, record, timings);
+        let weak_below = (WEAK_TRACKING_FRACTION * reference.points.len() as f64) as usize;
+        let weak = result.is_err() || record.pnp_inliers < weak_below;
+        let result = if weak && radius < wide {
+            let first = (result, record.clone());
+            let second = attempt((radius * RETRY_RADIUS_FACTOR).min(wide), record, timings);
+            let first_ok = first.0.is_ok();
+            if second.is_ok() && (!first_ok || record.pnp_inliers > first.1.pnp_inliers) {
+                second
+            } else {
+                let timings_now = record.timings;
+                *record = first.1;
+                record.timings = timings_now;
+                first.0
+            }
+        } else {
+            result
+        };
+        result.map(|pose| (pose, reference.pose, reference.frame))
+    }
+
+    /// Matches the reference's features, predicted into the current image by `prior`, within
+    /// `radius` px; returns the matches and their (sub-pixel) current positions.
+    fn match_in_time(
+        &self,
+        reference: &Reference,
+        current: &StereoFeatures,
+        frame_left: &GrayImage,
+        prior: &Pose,
+        radius: f64,
+    ) -> (Vec<RadiusMatch>, Vec<Point2<f64>>) {
         let predicted: Vec<Option<(f32, f32)>> = reference
             .points
             .iter()
@@ -466,7 +516,7 @@ impl StereoOdometry {
             radius as f32,
             self.config.temporal.ratio,
         );
-        let (matches, refined) = if self.config.temporal.subpixel {
+        if self.config.temporal.subpixel {
             self.refine_temporal(reference, current, &matches, frame_left)
         } else {
             let px = matches
@@ -474,14 +524,7 @@ impl StereoOdometry {
                 .map(|m| keypoint_pixel(&current.left[m.target]))
                 .collect();
             (matches, px)
-        };
-        timings.temporal_match_ms = ms_since(t);
-        record.temporal_matches = matches.len();
-
-        let t = Instant::now();
-        let result = self.estimate_motion(reference, current, &matches, &refined, record);
-        timings.pnp_ms = ms_since(t);
-        result.map(|pose| (pose, reference.pose, reference.frame))
+        }
     }
 
     /// Refines each match's current position with KLT from the reference image; drops matches

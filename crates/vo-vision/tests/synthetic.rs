@@ -2,16 +2,16 @@
 //! left turn of 10 m radius, 200 m straight) rendered by `vo-synth`, its exact ground truth, and
 //! the project's own metrics (`vo-metrics`).
 //!
-//! Two deliberate departures from the defaults, both because of how the route is generated, not
-//! to make the odometry look better:
+//! One deliberate departure, because of how the route is generated, not to make the odometry
+//! look better:
 //! - 280 of the route's 302 frames: the synthetic world ends with the route, so the last ~20
 //!   frames look into empty ground (PnP inliers fall from ~250 at frame 270 to 0 at frame 299 and
 //!   the last one or two frames are lost with every detector). That is the generator's edge,
 //!   not odometry.
-//! - A 40 px temporal search window instead of 20: the route's arcs join the straights without
-//!   a transition curve, so the yaw rate steps from 0 to 2.56°/frame within one frame (≈ 32 px
-//!   at the image centre, beyond the 20 px window tuned on KITTI, where steering builds up over
-//!   several frames); with 20 px the first frame of the turn (103) is lost with every detector.
+//!
+//! The route's arcs join the straights without a transition curve, so the yaw rate steps from 0
+//! to 2.56°/frame within one frame (≈ 32 px at the image centre, beyond the 20 px window):
+//! the odometry's retry in the wide window is what keeps frame 103 tracked, with the defaults.
 
 use std::time::Instant;
 
@@ -66,9 +66,7 @@ fn run(root: &std::path::Path, detector: DetectorKind, label: &str) -> Measured 
     let seq = KittiSequence::open(root, "00", CameraPair::Gray, FrameSelection::default()).unwrap();
     let gt = seq.ground_truth().unwrap().to_vec();
     assert_eq!(gt.len(), FRAMES);
-    let mut config = OdometryConfig::with_detector(detector);
-    // See the module comment: the synthetic turn's instantaneous steering step.
-    config.temporal.search_radius_px = 40.0;
+    let config = OdometryConfig::with_detector(detector);
     let t = Instant::now();
     let out = run_sequence(&seq, &config, |_, _| {}).unwrap();
     let seconds = t.elapsed().as_secs_f64();
