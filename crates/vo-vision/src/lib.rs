@@ -17,6 +17,7 @@ pub mod rectify;
 pub mod refine;
 pub mod runner;
 pub mod subpixel;
+pub mod timing;
 
 pub use error::VisionError;
 pub use features::{Descriptors, FeatureExtractor, Keypoint};

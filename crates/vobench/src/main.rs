@@ -28,6 +28,9 @@ enum Command {
     Convert(commands::convert::Args),
     /// Run the stereo odometry on a sequence: trajectory, per-frame records, accuracy.
     Run(commands::run::Args),
+    /// Check detector and VO timings against the committed baseline (normalised by a reference
+    /// workload); exit 1 on a regression, 5 when too noisy to judge.
+    CheckTimings(commands::check_timings::Args),
     /// Evaluate an estimated trajectory against ground truth: APE, RPE, KITTI errors, drift.
     Eval(commands::eval::Args),
     /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
@@ -40,6 +43,7 @@ fn main() -> ExitCode {
         Command::Info(args) => commands::info::run(args),
         Command::Convert(args) => commands::convert::run(args),
         Command::Run(args) => commands::run::run(args),
+        Command::CheckTimings(args) => commands::check_timings::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
     };

@@ -296,3 +296,63 @@ fn run_rejects_a_bad_config_with_its_key_path() {
     assert!(stderr.contains("pnp.reprojection_threshold_px"), "{stderr}");
     assert!(!traj.exists());
 }
+
+#[test]
+fn check_timings_catches_an_artificial_detection_slowdown() {
+    let dir = tempfile::tempdir().unwrap();
+    let baseline = dir.path().join("timings.json");
+    let common = [
+        "check-timings",
+        "--detectors",
+        "fast",
+        "--repeats",
+        "3",
+        "--frames",
+        "3",
+        "--baseline",
+        baseline.to_str().unwrap(),
+    ];
+    let (code, _, stderr) = run(&[&common[..], &["--update"]].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&baseline).unwrap()).unwrap();
+    assert!(
+        json["figures"]["fast/detect"]["normalized"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    // Detection repeated 4 times through the debug knob (no code edit); the spread bound is
+    // lifted so a busy test machine cannot turn the verdict into "too noisy".
+    let slow = dir.path().join("slow.json");
+    std::fs::write(
+        &slow,
+        r#"{"detector_params": {"debug_repeat_detection": 4}}"#,
+    )
+    .unwrap();
+    let (code, stdout, stderr) = run(&[
+        &common[..],
+        &["--config", slow.to_str().unwrap(), "--max-spread", "100"],
+    ]
+    .concat());
+    assert_eq!(code, 1, "{stdout}{stderr}");
+    let row = stdout
+        .lines()
+        .find(|l| l.starts_with("fast/detect"))
+        .unwrap();
+    assert!(row.ends_with("REGRESSION"), "{row}");
+    // No baseline: bad input.
+    let (code, _, stderr) = run(&[
+        "check-timings",
+        "--detectors",
+        "fast",
+        "--repeats",
+        "3",
+        "--frames",
+        "2",
+        "--baseline",
+        "/nonexistent/t.json",
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("/nonexistent/t.json"), "{stderr}");
+}
