@@ -87,6 +87,26 @@ pub struct FrameRecord {
     pub timings: StageTimings,
 }
 
+impl FrameRecord {
+    /// A record with no features counted yet.
+    pub fn empty(frame: usize, timestamp: f64, status: FrameStatus) -> Self {
+        Self {
+            frame,
+            timestamp,
+            keypoints_left: 0,
+            keypoints_right: 0,
+            stereo_matches: 0,
+            stereo_match_ratio: 0.0,
+            reference_features: 0,
+            temporal_matches: 0,
+            pnp_inliers: 0,
+            pnp_outliers: 0,
+            status,
+            timings: StageTimings::default(),
+        }
+    }
+}
+
 /// The previous frame's triangulated features: where tracking continues from.
 struct Reference {
     frame: usize,
@@ -174,25 +194,8 @@ impl StereoOdometry {
                 .map_err(|e| format!("feature extraction failed: {e}"))
         };
 
-        let mut record = FrameRecord {
-            frame: frame.frame,
-            timestamp: frame.timestamp,
-            keypoints_left: 0,
-            keypoints_right: 0,
-            stereo_matches: 0,
-            stereo_match_ratio: 0.0,
-            reference_features: 0,
-            temporal_matches: 0,
-            pnp_inliers: 0,
-            pnp_outliers: 0,
-            status: FrameStatus::Ok,
-            timings,
-        };
-        let gap = self
-            .last_frame
-            .map(|f| frame.frame.saturating_sub(f).max(1))
-            .unwrap_or(1);
-        self.last_frame = Some(frame.frame);
+        let mut record = FrameRecord::empty(frame.frame, frame.timestamp, FrameStatus::Ok);
+        let gap = self.advance_to(frame.frame);
 
         let outcome = match &features {
             Err(reason) => Err(reason.clone()),
@@ -291,29 +294,22 @@ impl StereoOdometry {
         timestamp: f64,
         reason: String,
     ) -> (Pose, FrameRecord) {
+        let gap = self.advance_to(frame);
+        let fallback = self.fallback_name().to_string();
+        self.pose *= self.predicted_motion(gap).inverse();
+        self.last_tracked = false;
+        let record = FrameRecord::empty(frame, timestamp, FrameStatus::Lost { reason, fallback });
+        (self.pose, record)
+    }
+
+    /// Moves on to frame number `frame`; returns how many frames it is after the last one.
+    fn advance_to(&mut self, frame: usize) -> usize {
         let gap = self
             .last_frame
             .map(|f| frame.saturating_sub(f).max(1))
             .unwrap_or(1);
         self.last_frame = Some(frame);
-        let fallback = self.fallback_name().to_string();
-        self.pose *= self.predicted_motion(gap).inverse();
-        self.last_tracked = false;
-        let record = FrameRecord {
-            frame,
-            timestamp,
-            keypoints_left: 0,
-            keypoints_right: 0,
-            stereo_matches: 0,
-            stereo_match_ratio: 0.0,
-            reference_features: 0,
-            temporal_matches: 0,
-            pnp_inliers: 0,
-            pnp_outliers: 0,
-            status: FrameStatus::Lost { reason, fallback },
-            timings: StageTimings::default(),
-        };
-        (self.pose, record)
+        gap
     }
 
     fn fallback_name(&self) -> &'static str {
