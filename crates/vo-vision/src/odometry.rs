@@ -195,6 +195,7 @@ impl StereoOdometry {
         };
 
         let mut record = FrameRecord::empty(frame.frame, frame.timestamp, FrameStatus::Ok);
+        let first_frame = self.last_frame.is_none();
         let gap = self.advance_to(frame.frame);
 
         let outcome = match &features {
@@ -221,10 +222,7 @@ impl StereoOdometry {
         match outcome {
             Ok(None) => {
                 // No reference yet: this frame is the origin (or tracking restarts here).
-                record.status = if self.reference.is_none()
-                    && self.velocity.is_none()
-                    && frame_is_first(&self.pose)
-                {
+                record.status = if first_frame {
                     FrameStatus::Initial
                 } else {
                     FrameStatus::Lost {
@@ -643,10 +641,6 @@ fn keypoint_pixel(k: &Keypoint) -> Point2<f64> {
 
 fn current_frame_gap(current: usize, reference: usize) -> usize {
     current.saturating_sub(reference).max(1)
-}
-
-fn frame_is_first(pose: &Pose) -> bool {
-    *pose == Pose::identity()
 }
 
 /// The motion `s` times as far along the same screw (s = 2: twice; 0.5: half).
