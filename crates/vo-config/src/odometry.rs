@@ -29,6 +29,12 @@ pub struct StereoMatchParams {
     pub left_right_check: bool,
     /// Refine each disparity to sub-pixel precision by block matching along the row.
     pub subpixel: bool,
+    /// Added to every measured disparity (px): a calibration correction for a rig whose
+    /// rectification leaves a constant disparity error. 0 trusts the calibration.
+    pub disparity_offset_px: f64,
+    /// Learn a further constant disparity offset from the sequence itself, jointly with the
+    /// motion (two-frame bundle adjustment), and correct depths by it.
+    pub estimate_disparity_offset: bool,
 }
 
 impl Default for StereoMatchParams {
@@ -40,6 +46,8 @@ impl Default for StereoMatchParams {
             max_disparity_px: 250.0,
             left_right_check: true,
             subpixel: true,
+            disparity_offset_px: 0.0,
+            estimate_disparity_offset: true,
         }
     }
 }

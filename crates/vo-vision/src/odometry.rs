@@ -11,7 +11,9 @@ use vo_geometry::{Pose, StereoRig};
 use crate::klt::refine_matches;
 use crate::matching::{radius_match, stereo_match, KeypointGrid, RadiusMatch};
 use crate::pnp::{refine_lm, solve_pnp_ransac};
-use crate::refine::{refine_two_frame, residuals, StereoObservation, TwoFrameObservation};
+use crate::refine::{
+    refine_two_frame, residuals, DisparityOffsetPrior, StereoObservation, TwoFrameObservation,
+};
 use crate::subpixel::refine_disparity;
 use crate::{Descriptors, FeatureExtractor, Keypoint, VisionError};
 
@@ -82,9 +84,79 @@ pub struct FrameRecord {
     pub temporal_matches: usize,
     pub pnp_inliers: usize,
     pub pnp_outliers: usize,
+    /// The learnt disparity offset this frame's depths were corrected by (px, beyond the
+    /// configured `stereo.disparity_offset_px`).
+    pub disparity_offset_px: f64,
     #[serde(flatten)]
     pub status: FrameStatus,
     pub timings: StageTimings,
+}
+
+/// The disparity offset learnt along the sequence: the information-weighted mean of the
+/// frames' estimates and a prior at the configured value, older frames fading out.
+#[derive(Debug, Clone)]
+struct OffsetEstimate {
+    enabled: bool,
+    weighted_sum: f64,
+    information: f64,
+}
+
+/// Prior on the learnt disparity offset: centred on the configured correction, σ = 0.2 px (a
+/// rectification off by more would show as visible row errors).
+const OFFSET_PRIOR_SIGMA_PX: f64 = 0.2;
+/// Each frame's estimate is regularised towards the running one with this σ (px): weak, so the
+/// frame's data decides.
+const OFFSET_FRAME_SIGMA_PX: f64 = 0.5;
+/// σ (px) that holds the offset at the running value while a pose is estimated.
+const OFFSET_FIXED_SIGMA_PX: f64 = 1e-4;
+/// Per-frame decay of the accumulated evidence: a window of about 100 frames, so a slowly
+/// changing offset (temperature) is followed.
+const OFFSET_FORGETTING: f64 = 0.99;
+
+impl OffsetEstimate {
+    fn new(params: &vo_config::StereoMatchParams) -> Self {
+        let prior_information = 1.0 / (OFFSET_PRIOR_SIGMA_PX * OFFSET_PRIOR_SIGMA_PX);
+        Self {
+            enabled: params.estimate_disparity_offset,
+            weighted_sum: 0.0,
+            information: prior_information,
+        }
+    }
+
+    /// The offset to add to measured disparities, beyond the configured one (px).
+    fn value(&self) -> f64 {
+        if self.enabled {
+            self.weighted_sum / self.information
+        } else {
+            0.0
+        }
+    }
+
+    /// The running offset as a (practically) fixed value for a pose estimate.
+    fn fixed(&self) -> Option<DisparityOffsetPrior> {
+        self.enabled.then(|| DisparityOffsetPrior {
+            mean_px: self.value(),
+            sigma_px: OFFSET_FIXED_SIGMA_PX,
+        })
+    }
+
+    fn prior(&self) -> Option<DisparityOffsetPrior> {
+        self.enabled.then(|| DisparityOffsetPrior {
+            mean_px: self.value(),
+            sigma_px: OFFSET_FRAME_SIGMA_PX,
+        })
+    }
+
+    fn add(&mut self, offset: f64, information: f64) {
+        if !(offset.is_finite() && information.is_finite() && information > 0.0) {
+            return;
+        }
+        let prior_information = 1.0 / (OFFSET_PRIOR_SIGMA_PX * OFFSET_PRIOR_SIGMA_PX);
+        // Decay the data's share, never the prior's.
+        let data = (self.information - prior_information) * OFFSET_FORGETTING;
+        self.weighted_sum = self.weighted_sum * OFFSET_FORGETTING + offset * information;
+        self.information = prior_information + data + information;
+    }
 }
 
 impl FrameRecord {
@@ -101,6 +173,7 @@ impl FrameRecord {
             temporal_matches: 0,
             pnp_inliers: 0,
             pnp_outliers: 0,
+            disparity_offset_px: 0.0,
             status,
             timings: StageTimings::default(),
         }
@@ -144,6 +217,11 @@ pub struct StereoOdometry {
     /// Whether the last frame was tracked: after a loss the prior is stale (it did not see the
     /// motion that lost the track), so the next frame searches the wide window.
     last_tracked: bool,
+    /// The disparity offset learnt from the sequence so far.
+    disparity_offset: OffsetEstimate,
+    /// The offset the last motion estimate supported, with its information (set by
+    /// `estimate_motion`, which only borrows `self`).
+    frame_offset: std::cell::Cell<Option<(f64, f64)>>,
     last_frame: Option<usize>,
     last_image_hash: Option<u64>,
     pose: Pose,
@@ -156,6 +234,7 @@ impl StereoOdometry {
             config.descriptor(),
             &config.detector_params,
         )?;
+        let disparity_offset = OffsetEstimate::new(&config.stereo);
         Ok(Self {
             config,
             rig,
@@ -163,6 +242,8 @@ impl StereoOdometry {
             reference: None,
             velocity: None,
             last_tracked: false,
+            disparity_offset,
+            frame_offset: std::cell::Cell::new(None),
             last_frame: None,
             last_image_hash: None,
             pose: Pose::identity(),
@@ -195,6 +276,7 @@ impl StereoOdometry {
         };
 
         let mut record = FrameRecord::empty(frame.frame, frame.timestamp, FrameStatus::Ok);
+        record.disparity_offset_px = self.disparity_offset.value();
         let first_frame = self.last_frame.is_none();
         let gap = self.advance_to(frame.frame);
 
@@ -235,6 +317,9 @@ impl StereoOdometry {
                 }
             }
             Ok(Some((t_cur_ref, ref_pose, ref_frame))) => {
+                if let Some((offset, information)) = self.frame_offset.take() {
+                    self.disparity_offset.add(offset, information);
+                }
                 self.pose = ref_pose * t_cur_ref.inverse();
                 let frames = frame.frame.saturating_sub(ref_frame).max(1);
                 self.velocity = Some(if frames == 1 {
@@ -357,7 +442,7 @@ impl StereoOdometry {
         for m in &matches {
             let (kl, kr) = (&left[m.left], &right[m.right]);
             let coarse = kl.x - kr.x;
-            let disparity = if params.subpixel {
+            let measured = if params.subpixel {
                 match refine_disparity(&frame.left, &frame.right, kl.x, kl.y, coarse) {
                     Some(d) => d,
                     None => continue,
@@ -365,6 +450,10 @@ impl StereoOdometry {
             } else {
                 coarse
             };
+            // The observed right column keeps the configured correction only; the triangulated
+            // depth also takes the offset learnt from the sequence.
+            let observed = measured + params.disparity_offset_px as f32;
+            let disparity = observed + self.disparity_offset.value() as f32;
             if f64::from(disparity) < params.min_disparity_px
                 || f64::from(disparity) > params.max_disparity_px
             {
@@ -374,7 +463,7 @@ impl StereoOdometry {
             let Some(point) = self.rig.triangulate(&pixel, f64::from(disparity)) else {
                 continue;
             };
-            right_x[m.left] = Some(f64::from(kl.x - disparity));
+            right_x[m.left] = Some(f64::from(kl.x - observed));
             candidates.push((m.left, point));
         }
         let stereo_matches = candidates.len();
@@ -595,7 +684,12 @@ impl StereoOdometry {
                 .collect();
             let inlier_obs: Vec<TwoFrameObservation> =
                 solution.inliers.iter().map(|&i| observations[i]).collect();
-            let first = refine_two_frame(&solution.pose, &inlier_obs, &self.rig);
+            // The pose uses the sequence's offset as it stands (a frame's own estimate is
+            // noisier than the running one); a third, δ-free adjustment then only teaches the
+            // running estimate.
+            let fixed = self.disparity_offset.fixed();
+            let offset = fixed.map(|p| p.mean_px).unwrap_or(0.0);
+            let first = refine_two_frame(&solution.pose, &inlier_obs, &self.rig, fixed).pose;
             // Re-select inliers under the refined pose (RANSAC chose them on the left image
             // only, against unrefined points), then refine once more.
             let reselected: Vec<TwoFrameObservation> = observations
@@ -604,7 +698,7 @@ impl StereoOdometry {
                     let s = StereoObservation {
                         point: o.point,
                         left: o.cur_left,
-                        right_x: o.cur_right_x,
+                        right_x: o.cur_right_x.map(|x| x - offset),
                     };
                     residuals(&first, &s, &self.rig).is_some_and(|(r, _)| {
                         r.x.hypot(r.y) < REFINED_INLIER_THRESHOLD_PX
@@ -616,7 +710,15 @@ impl StereoOdometry {
             if reselected.len() >= min_inliers {
                 record.pnp_inliers = reselected.len();
                 record.pnp_outliers = matches.len() - reselected.len();
-                refine_two_frame(&first, &reselected, &self.rig)
+                let pose = refine_two_frame(&first, &reselected, &self.rig, fixed).pose;
+                if let Some(prior) = self.disparity_offset.prior() {
+                    let learnt = refine_two_frame(&pose, &reselected, &self.rig, Some(prior));
+                    self.frame_offset.set(Some((
+                        learnt.disparity_offset_px,
+                        learnt.disparity_offset_information,
+                    )));
+                }
+                pose
             } else {
                 first
             }

@@ -145,20 +145,53 @@ pub struct TwoFrameObservation {
 /// well conditioned.
 const POINT_DAMPING: f64 = 1e-6;
 
+/// A Gaussian prior on the disparity offset estimated with the motion: its mean (px) and its
+/// standard deviation (px).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisparityOffsetPrior {
+    pub mean_px: f64,
+    pub sigma_px: f64,
+}
+
+/// The result of [`refine_two_frame`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwoFrameSolution {
+    pub pose: Pose,
+    /// The disparity offset this frame pair supports (px; equals the prior's mean when not
+    /// estimated) and its information (1/px², from the frame's data alone: 0 when not estimated).
+    pub disparity_offset_px: f64,
+    pub disparity_offset_information: f64,
+}
+
 /// Two-frame bundle adjustment: refines the motion `T_cur_ref` and every point together, on
 /// the reprojection errors in all four images (reference left/right, current left/right).
 /// Treating the reference triangulation as exact (plain PnP) carries its depth noise, which is
 /// biased (E[1/d] > 1/E[d]), into the translation; estimating the points removes it. Points
 /// are eliminated per iteration by the Schur complement, so the cost is linear in their count.
+///
+/// With `offset_prior`, a disparity offset δ shared by every right-image observation
+/// (x_right,observed = x_right,true + δ) is estimated too. It is observable because the left
+/// image's flow measures t/Z and the disparity f·B/Z: points at different depths agree on the
+/// motion only with the right δ. A rectification that leaves a constant disparity error
+/// otherwise shows up as a scale error growing with depth.
 pub fn refine_two_frame(
     initial: &Pose,
     observations: &[TwoFrameObservation],
     rig: &StereoRig,
-) -> Pose {
-    use nalgebra::{Matrix3, Matrix3x6, Matrix6x3};
+    offset_prior: Option<DisparityOffsetPrior>,
+) -> TwoFrameSolution {
+    use nalgebra::{Matrix3, Matrix3x6, SMatrix, SVector};
+    type Global = SVector<f64, 7>;
     let c = rig.camera;
     let b = rig.baseline;
     let mut pose = *initial;
+    let mut offset = offset_prior.map(|p| p.mean_px).unwrap_or(0.0);
+    let unchanged = TwoFrameSolution {
+        pose: *initial,
+        disparity_offset_px: offset,
+        disparity_offset_information: 0.0,
+    };
+    let mut information = 0.0;
     let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
     // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
     let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, [f64; 3], [f64; 3]) {
@@ -173,9 +206,22 @@ pub fn refine_two_frame(
             [0.0, c.fy * iz, -c.fy * p.y * iz * iz],
         )
     };
+    // The Jacobian of a right-image residual with respect to δ (0 when δ is fixed).
+    let d_offset = if offset_prior.is_some() { 1.0 } else { 0.0 };
+    let global = |jt: Option<SVector<f64, 6>>, right: bool| -> Global {
+        let mut g = Global::zeros();
+        if let Some(jt) = jt {
+            g.fixed_rows_mut::<6>(0).copy_from(&jt);
+        }
+        if right {
+            g[6] = d_offset;
+        }
+        g
+    };
     for _ in 0..MAX_ITERATIONS {
-        let mut s = Matrix6::<f64>::zeros();
-        let mut rhs = Vector6::<f64>::zeros();
+        let mut s = SMatrix::<f64, 7, 7>::zeros();
+        let mut rhs = Global::zeros();
+        let mut data_offset_information = 0.0;
         let mut blocks = Vec::with_capacity(points.len());
         let rot = pose.rotation.to_rotation_matrix().into_inner();
         for (o, x) in observations.iter().zip(&points) {
@@ -185,52 +231,64 @@ pub fn refine_two_frame(
                 continue;
             }
             let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
-            let mut htx = Matrix6x3::<f64>::zeros();
+            let mut hgx = SMatrix::<f64, 7, 3>::zeros();
             let mut gx = Vector3::<f64>::zeros();
             let mut add = |r: f64,
                            jx: Vector3<f64>,
-                           jt: Option<Vector6<f64>>,
-                           s: &mut Matrix6<f64>,
-                           rhs: &mut Vector6<f64>| {
+                           jg: Global,
+                           s: &mut SMatrix<f64, 7, 7>,
+                           rhs: &mut Global| {
                 let w = huber_weight(r);
                 hxx += w * jx * jx.transpose();
                 gx += w * r * jx;
-                if let Some(jt) = jt {
-                    htx += w * jt * jx.transpose();
-                    *s += w * jt * jt.transpose();
-                    *rhs += w * r * jt;
-                }
+                hgx += w * jg * jx.transpose();
+                *s += w * jg * jg.transpose();
+                *rhs += w * r * jg;
             };
-            // Reference images: depend on the point only.
+            // Reference images: the point, and δ for the right image.
             let (u, v, du, dv) = proj(x, 0.0);
-            add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
-            add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
-            let (ur, _, dur, _) = proj(x, b);
             add(
-                ur - o.ref_right_x,
-                Vector3::from(dur),
-                None,
+                u - o.ref_left.x,
+                Vector3::from(du),
+                global(None, false),
                 &mut s,
                 &mut rhs,
             );
-            // Current images: Y = R·X + t; dY/dX = R, dY/dδ = [−[Y]× | I].
+            add(
+                v - o.ref_left.y,
+                Vector3::from(dv),
+                global(None, false),
+                &mut s,
+                &mut rhs,
+            );
+            let (ur, _, dur, _) = proj(x, b);
+            add(
+                ur + offset * d_offset - o.ref_right_x,
+                Vector3::from(dur),
+                global(None, true),
+                &mut s,
+                &mut rhs,
+            );
+            // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I].
+            #[rustfmt::skip]
             let dy_dt = Matrix3x6::new(
-                0.0, y.z, -y.y, 1.0, 0.0, 0.0, -y.z, 0.0, y.x, 0.0, 1.0, 0.0, y.y, -y.x, 0.0, 0.0,
-                0.0, 1.0,
+                0.0, y.z, -y.y, 1.0, 0.0, 0.0,
+                -y.z, 0.0, y.x, 0.0, 1.0, 0.0,
+                y.y, -y.x, 0.0, 0.0, 0.0, 1.0,
             );
             let (u, v, du, dv) = proj(&y, 0.0);
             let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
             add(
                 u - o.cur_left.x,
                 (du * rot).transpose(),
-                Some((du * dy_dt).transpose()),
+                global(Some((du * dy_dt).transpose()), false),
                 &mut s,
                 &mut rhs,
             );
             add(
                 v - o.cur_left.y,
                 (dv * rot).transpose(),
-                Some((dv * dy_dt).transpose()),
+                global(Some((dv * dy_dt).transpose()), false),
                 &mut s,
                 &mut rhs,
             );
@@ -238,9 +296,9 @@ pub fn refine_two_frame(
                 let (ur, _, dur, _) = proj(&y, b);
                 let dur = Vector3::from(dur).transpose();
                 add(
-                    ur - xr,
+                    ur + offset * d_offset - xr,
                     (dur * rot).transpose(),
-                    Some((dur * dy_dt).transpose()),
+                    global(Some((dur * dy_dt).transpose()), true),
                     &mut s,
                     &mut rhs,
                 );
@@ -249,33 +307,63 @@ pub fn refine_two_frame(
                 blocks.push(None);
                 continue;
             };
-            let k = htx * hxx_inv;
-            s -= k * htx.transpose();
+            let k = hgx * hxx_inv;
+            s -= k * hgx.transpose();
             rhs -= k * gx;
-            blocks.push(Some((hxx_inv, htx, gx)));
+            blocks.push(Some((hxx_inv, hgx, gx)));
         }
         if blocks.iter().filter(|b| b.is_some()).count() < 3 {
-            return *initial;
+            return unchanged;
+        }
+        match offset_prior {
+            Some(prior) => {
+                // The frame's own information on δ, with the motion eliminated too.
+                let s_tt = s.fixed_view::<6, 6>(0, 0).into_owned();
+                let s_td = s.fixed_view::<6, 1>(0, 6).into_owned();
+                if let Some(inv) = s_tt.try_inverse() {
+                    data_offset_information =
+                        (s[(6, 6)] - (s_td.transpose() * inv * s_td)[(0, 0)]).max(0.0);
+                }
+                let w = 1.0 / (prior.sigma_px * prior.sigma_px);
+                s[(6, 6)] += w;
+                rhs[6] += w * (offset - prior.mean_px);
+            }
+            // δ fixed: keep the system regular.
+            None => s[(6, 6)] = 1.0,
         }
         let Some(step) = s.cholesky().map(|ch| -ch.solve(&rhs)) else {
-            return pose;
+            return TwoFrameSolution {
+                pose,
+                disparity_offset_px: offset,
+                disparity_offset_information: information,
+            };
         };
         if !step.iter().all(|v| v.is_finite()) {
-            return pose;
+            return TwoFrameSolution {
+                pose,
+                disparity_offset_px: offset,
+                disparity_offset_information: information,
+            };
         }
         for (x, block) in points.iter_mut().zip(&blocks) {
-            if let Some((hxx_inv, htx, gx)) = block {
-                let dx = -(hxx_inv * (gx + htx.transpose() * step));
+            if let Some((hxx_inv, hgx, gx)) = block {
+                let dx = -(hxx_inv * (gx + hgx.transpose() * step));
                 *x += dx;
             }
         }
         let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
         pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * pose;
+        offset += step[6] * d_offset;
+        information = data_offset_information;
         if step.norm() < CONVERGED_STEP {
             break;
         }
     }
-    pose
+    TwoFrameSolution {
+        pose,
+        disparity_offset_px: offset,
+        disparity_offset_information: information,
+    }
 }
 
 #[cfg(test)]
@@ -364,7 +452,7 @@ mod tests {
                 cur_right_x: Some(cur_right_x),
             });
         }
-        let refined = refine_two_frame(&Pose::identity(), &obs, &rig);
+        let refined = refine_two_frame(&Pose::identity(), &obs, &rig, None).pose;
         let err = refined.inverse() * truth;
         assert!(
             err.translation.vector.norm() < 1e-6,

@@ -1,14 +1,10 @@
 //! Accuracy of the stereo odometry on real KITTI frames, measured with the project's metrics.
 //!
-//! Issue 3's bar on KITTI 06 frames 0–50: per-frame relative translation error ≤ 1.2 cm,
-//! rotation ≤ 0.05°, end-point error ≤ 1.0 % of the path, APE RMSE (SE(3)) ≤ 0.10 m. Measured
-//! with the defaults (see the issue's closing note): rotation and end point meet it for every
-//! detector; translation meets it for FAST (1.14 cm) and BRISK (1.20 cm) but not GFTT (1.23),
-//! ORB (1.22) or KAZE (1.31); APE is 0.11–0.13 m. About 1.05 cm of each frame's error is one
-//! constant vector, (−0.55, +0.35, +0.8) cm, the same for all five detectors, which points at the
-//! ground truth's camera alignment and scale rather than at detection. The bounds below are the
-//! bar where it is met (with headroom for BRISK at 1.20 cm) and otherwise the measured value
-//! with ~5 % headroom, so a regression fails.
+//! Issue 3's bar on KITTI 06 frames 0–50, asserted for every paper detector with the defaults:
+//! per-frame relative translation error ≤ 1.2 cm, rotation ≤ 0.05°, end-point error ≤ 1.0 % of
+//! the path, APE RMSE after SE(3) alignment ≤ 0.10 m. Measured (see README): 0.89–1.08 cm,
+//! 0.040–0.041°, 0.67–0.74 %, 0.022–0.056 m. Without the learnt disparity offset the scale is
+//! 0.7 % long and the APE 0.11–0.13 m.
 
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::{carried_kitti_root, shared_data_dir};
@@ -71,11 +67,7 @@ fn shared_51_frames_accuracy() {
     };
     for d in DetectorKind::PAPER {
         let acc = run(&data.join("kitti"), d);
-        let (t_bound, ape_bound) = match d {
-            DetectorKind::Fast | DetectorKind::Brisk => (0.0125, 0.12),
-            DetectorKind::Gftt | DetectorKind::Orb => (0.0130, 0.135),
-            _ => (0.0138, 0.135),
-        };
+        let (t_bound, ape_bound) = (0.012, 0.10);
         assert!(
             acc.rpe_translation_mean_m <= t_bound,
             "{d}: {:.4} m",
@@ -87,7 +79,7 @@ fn shared_51_frames_accuracy() {
             acc.rpe_rotation_mean_deg
         );
         assert!(
-            acc.end_point_error_percent <= 1.02,
+            acc.end_point_error_percent <= 1.0,
             "{d}: {:.3} %",
             acc.end_point_error_percent
         );
