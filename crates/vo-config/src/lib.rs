@@ -5,10 +5,12 @@
 //! path (`odometry.stereo.ratio`) of the first value out of range.
 
 mod detector;
+mod mono;
 mod odometry;
 mod validate;
 
 pub use detector::*;
+pub use mono::*;
 pub use odometry::*;
 pub use validate::{ConfigError, Validate, Validator};
 

@@ -1,0 +1,126 @@
+//! Runs the monocular pipeline over a sequence, one image in memory at a time.
+
+use std::time::Instant;
+
+use serde::Serialize;
+use vo_config::MonoConfig;
+use vo_geometry::Pose;
+use vo_vision::VisionError;
+
+use crate::{MonoFrameRecord, MonoOdometry, MonoSequence, MonoStatus, ScaleSource};
+
+/// Prefix of the reason recorded for a frame whose image could not be read.
+pub const UNREADABLE_REASON: &str = "image unreadable";
+
+/// One pose per frame (`w_from_c`, the first frame the world) and the per-frame records.
+#[derive(Debug, Clone)]
+pub struct MonoRunOutput {
+    pub poses: Vec<Pose>,
+    pub records: Vec<MonoFrameRecord>,
+    /// Successful bootstraps (1: never re-bootstrapped).
+    pub bootstraps: usize,
+}
+
+/// Summary figures of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MonoSummary {
+    pub frames: usize,
+    pub lost_frames: usize,
+    pub bootstraps: usize,
+    pub detection_interval: usize,
+    /// Whether bootstrap baselines took their length from the ground truth.
+    pub gt_scale: bool,
+    pub mean_tracked_landmarks: f64,
+    pub mean_pnp_inliers: f64,
+    pub mean_candidates: f64,
+    /// Mean wall time per frame after loading (ms), every frame counted.
+    pub mean_frame_ms: f64,
+    pub mean_detect_ms: f64,
+    pub mean_klt_ms: f64,
+    pub mean_pnp_ms: f64,
+}
+
+/// Runs the pipeline on every frame. `gt_scale`: bootstrap baselines from the ground truth
+/// (an error when the sequence has none).
+pub fn run_mono(
+    seq: &MonoSequence,
+    config: &MonoConfig,
+    gt_scale: bool,
+    mut on_frame: impl FnMut(usize, &MonoFrameRecord),
+) -> Result<MonoRunOutput, VisionError> {
+    let scale = if gt_scale {
+        match seq.ground_truth() {
+            Some(gt) => ScaleSource::GroundTruth(gt.to_vec()),
+            None => {
+                return Err(VisionError::Input(format!(
+                    "{}: ground-truth scale asked for, but the sequence has no ground truth",
+                    seq.name
+                )))
+            }
+        }
+    } else {
+        ScaleSource::Unit
+    };
+    let mut vo = MonoOdometry::new(
+        config.clone(),
+        seq.camera,
+        seq.layout.report_bootstrap_baseline(),
+        scale,
+    )?;
+    let mut records = Vec::with_capacity(seq.len());
+    for i in 0..seq.len() {
+        let t = Instant::now();
+        let mut record = match seq.load(i) {
+            Ok(image) => {
+                let load_ms = t.elapsed().as_secs_f64() * 1e3;
+                let mut r = vo.process(seq.frame_number(i), seq.timestamp(i), &image)?;
+                r.timings.load_ms = load_ms;
+                r
+            }
+            Err(e) => vo.skip_frame(
+                seq.frame_number(i),
+                seq.timestamp(i),
+                format!("{UNREADABLE_REASON}: {e}"),
+            ),
+        };
+        record.frame = seq.frame_number(i);
+        on_frame(i, &record);
+        records.push(record);
+    }
+    let bootstraps = vo.bootstraps();
+    Ok(MonoRunOutput {
+        poses: vo.into_poses(),
+        records,
+        bootstraps,
+    })
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f64
+    }
+}
+
+impl MonoSummary {
+    pub fn new(out: &MonoRunOutput, config: &MonoConfig, gt_scale: bool) -> Self {
+        let r = &out.records;
+        let ok = || r.iter().filter(|r| r.status == MonoStatus::Ok);
+        Self {
+            frames: r.len(),
+            lost_frames: r.iter().filter(|r| r.status.is_lost()).count(),
+            bootstraps: out.bootstraps,
+            detection_interval: config.candidates.detection_interval,
+            gt_scale,
+            mean_tracked_landmarks: mean(ok().map(|r| r.tracked_landmarks as f64)),
+            mean_pnp_inliers: mean(ok().map(|r| r.pnp_inliers as f64)),
+            mean_candidates: mean(ok().map(|r| r.candidates as f64)),
+            mean_frame_ms: mean(r.iter().map(|r| r.timings.total_ms)),
+            mean_detect_ms: mean(r.iter().map(|r| r.timings.detect_ms)),
+            mean_klt_ms: mean(r.iter().map(|r| r.timings.klt_ms)),
+            mean_pnp_ms: mean(r.iter().map(|r| r.timings.pnp_ms)),
+        }
+    }
+}

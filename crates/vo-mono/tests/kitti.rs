@@ -1,0 +1,80 @@
+//! The monocular pipeline on real KITTI frames: the carried 11-frame excerpt (always) and the
+//! 51-frame excerpt in `../shared/data/kitti` (the bar; skipped with a note if absent).
+
+use vo_config::MonoConfig;
+use vo_dataset::testdata::{carried_kitti_root, shared_data_dir, CARRIED_KITTI_SEQUENCE};
+use vo_dataset::FrameSelection;
+use vo_metrics::{align, ape, rpe, AlignMode, Delta};
+use vo_mono::{run_mono, MonoSequence, MonoSummary};
+
+struct Figures {
+    ape_sim3_m: f64,
+    ape_se3_m: f64,
+    rot_deg: f64,
+    ms: f64,
+    bootstraps: usize,
+    lost: usize,
+}
+
+fn measure(root: &std::path::Path, interval: usize, gt_scale: bool) -> Figures {
+    let seq = MonoSequence::kitti(root, CARRIED_KITTI_SEQUENCE, FrameSelection::default()).unwrap();
+    let mut config = MonoConfig::default();
+    config.candidates.detection_interval = interval;
+    vo_vision::set_opencv_threads(1).unwrap();
+    let out = run_mono(&seq, &config, gt_scale, |_, _| {}).unwrap();
+    let gt = seq.ground_truth().unwrap();
+    assert_eq!(out.poses.len(), gt.len(), "every frame gets a pose");
+    let a = align(&out.poses, gt, AlignMode::Sim3, None).unwrap();
+    let ape_sim3_m = ape(gt, &a.apply(&out.poses)).unwrap().translation_m.rmse;
+    let a = align(&out.poses, gt, AlignMode::Se3, None).unwrap();
+    let ape_se3_m = ape(gt, &a.apply(&out.poses)).unwrap().translation_m.rmse;
+    let rot_deg = rpe(gt, &out.poses, Delta::Frames(1))
+        .unwrap()
+        .rotation_deg
+        .map_or(f64::NAN, |s| s.mean);
+    let s = MonoSummary::new(&out, &config, gt_scale);
+    Figures {
+        ape_sim3_m,
+        ape_se3_m,
+        rot_deg,
+        ms: s.mean_frame_ms,
+        bootstraps: out.bootstraps,
+        lost: s.lost_frames,
+    }
+}
+
+#[test]
+fn carried_excerpt_bootstraps_and_tracks() {
+    let f = measure(&carried_kitti_root(), 1, false);
+    println!(
+        "carried 06 0-10: APE Sim(3) {:.3} m, rot {:.4} deg/frame, {:.0} ms/frame, {} bootstraps",
+        f.ape_sim3_m, f.rot_deg, f.ms, f.bootstraps
+    );
+    assert_eq!(f.bootstraps, 1);
+    assert_eq!(f.lost, 0);
+    assert!(f.ape_sim3_m < 0.1, "APE Sim(3) {} m", f.ape_sim3_m);
+}
+
+#[test]
+fn shared_kitti_bar_and_detection_intervals() {
+    let Some(shared) = shared_data_dir()
+        .map(|d| d.join("kitti"))
+        .filter(|d| d.is_dir())
+    else {
+        eprintln!("NOTE: ../shared/data/kitti absent; the 51-frame bar was not checked");
+        return;
+    };
+    for gt_scale in [false, true] {
+        for interval in [1, 3, 5] {
+            let f = measure(&shared, interval, gt_scale);
+            println!(
+                "shared 06 0-50, interval {interval}, gt_scale {gt_scale}: APE Sim(3) {:.3} m, APE SE(3) {:.3} m, rot {:.4} deg/frame, {:.0} ms/frame, {} bootstraps, {} lost",
+                f.ape_sim3_m, f.ape_se3_m, f.rot_deg, f.ms, f.bootstraps, f.lost
+            );
+            if interval == 1 {
+                assert_eq!(f.bootstraps, 1, "no re-bootstrap");
+                assert!(f.ape_sim3_m <= 0.3, "APE Sim(3) {} m", f.ape_sim3_m);
+            }
+        }
+    }
+}
