@@ -17,8 +17,14 @@ pub const REPORT_BOOTSTRAP_BASELINE_PARKING: usize = 4;
 pub const REPORT_MATCH_RATIO: f64 = 0.8;
 /// §2.1.2: RANSAC confidence of the 5-point essential matrix.
 pub const REPORT_ESSENTIAL_CONFIDENCE: f64 = 0.999;
-/// The essential-matrix inlier threshold (px) is not in the report; OpenCV's default of 1 px.
-pub const OPENCV_ESSENTIAL_THRESHOLD_PX: f64 = 1.0;
+/// The essential-matrix inlier threshold (px) is not in the report. The report finds the
+/// bootstrap the most influential part (§3.1); on KITTI 06 0–50 a 0.5 px threshold (SIFT is
+/// sub-pixel) measured APE Sim(3) 0.39 m with OpenCV's 1 px, 0.075 m with 0.5 px.
+pub const ESSENTIAL_THRESHOLD_PX: f64 = 0.5;
+/// A new landmark must reproject within this (px) in its first and current view. Not in the
+/// report; tighter than the PnP threshold because a landmark triangulated at α ≈ 1° has a
+/// depth that is very sensitive to pixel error, and it biases the scale of later frames.
+pub const NEW_LANDMARK_MAX_REPROJECTION_PX: f64 = 1.0;
 /// §2.3: reprojection threshold (px) of `solvePnPRansac` ("we had to keep it at 2").
 pub const REPORT_PNP_THRESHOLD_PX: f64 = 2.0;
 /// §2.3: RANSAC confidence of the continuous pose estimation.
@@ -54,7 +60,7 @@ impl Default for BootstrapParams {
             baseline_frames: None,
             ratio: REPORT_MATCH_RATIO,
             essential_confidence: REPORT_ESSENTIAL_CONFIDENCE,
-            essential_threshold_px: OPENCV_ESSENTIAL_THRESHOLD_PX,
+            essential_threshold_px: ESSENTIAL_THRESHOLD_PX,
             max_reprojection_px: REPORT_PNP_THRESHOLD_PX,
             // Not in the report: 50 correspondences keep a P3P pose well-conditioned.
             min_inliers: 50,
@@ -172,7 +178,7 @@ impl Default for CandidateParams {
     fn default() -> Self {
         Self {
             triangulation_angle_deg: REPORT_TRIANGULATION_ANGLE_DEG,
-            max_reprojection_px: REPORT_PNP_THRESHOLD_PX,
+            max_reprojection_px: NEW_LANDMARK_MAX_REPROJECTION_PX,
             detection_interval: REPORT_DETECTION_INTERVAL,
             min_distance_px: 5.0,
             max_candidates: 3000,

@@ -52,7 +52,7 @@ fn carried_excerpt_bootstraps_and_tracks() {
     );
     assert_eq!(f.bootstraps, 1);
     assert_eq!(f.lost, 0);
-    assert!(f.ape_sim3_m < 0.1, "APE Sim(3) {} m", f.ape_sim3_m);
+    assert!(f.ape_sim3_m < 0.05, "APE Sim(3) {} m", f.ape_sim3_m);
 }
 
 #[test]

@@ -28,6 +28,8 @@ enum Command {
     Convert(commands::convert::Args),
     /// Run the stereo odometry on a sequence: trajectory, per-frame records, accuracy.
     Run(commands::run::Args),
+    /// Run the monocular odometry (the VAMR report's pipeline) on a sequence's left camera.
+    Mono(commands::mono::Args),
     /// Evaluate an estimated trajectory against ground truth: APE, RPE, KITTI errors, drift.
     Eval(commands::eval::Args),
     /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
@@ -40,6 +42,7 @@ fn main() -> ExitCode {
         Command::Info(args) => commands::info::run(args),
         Command::Convert(args) => commands::convert::run(args),
         Command::Run(args) => commands::run::run(args),
+        Command::Mono(args) => commands::mono::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
     };

@@ -296,3 +296,41 @@ fn run_rejects_a_bad_config_with_its_key_path() {
     assert!(stderr.contains("pnp.reprojection_threshold_px"), "{stderr}");
     assert!(!traj.exists());
 }
+
+#[test]
+fn mono_runs_on_the_carried_excerpt() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("mono/traj.txt");
+    let stats = dir.path().join("mono/stats.json");
+    let (code, stdout, stderr) = run(&[
+        "mono",
+        "--out",
+        out.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+        "--detection-interval",
+        "3",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("APE Sim(3) rmse"), "{stdout}");
+    let traj = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(traj.lines().count(), 11, "one pose per frame");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(json["frames"].as_array().unwrap().len(), 11);
+    assert_eq!(json["frames"][0]["status"], "bootstrap");
+    assert_eq!(json["summary"]["detection_interval"], 3);
+    assert!(json["accuracy"]["ape_sim3_rmse_m"].as_f64().unwrap() < 0.2);
+    // Ground-truth scale is labelled; the parking reader rejects a folder without images.
+    let (code, stdout, stderr) = run(&["mono", "--gt-scale", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("FROM GROUND TRUTH"), "{stdout}");
+    let (code, _, stderr) = run(&[
+        "mono",
+        "--parking",
+        dir.path().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+}

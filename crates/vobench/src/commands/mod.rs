@@ -1,5 +1,6 @@
 pub mod convert;
 pub mod eval;
 pub mod info;
+pub mod mono;
 pub mod run;
 pub mod synth;

@@ -1,0 +1,224 @@
+//! `vobench mono`: the monocular pipeline on a sequence (KITTI left camera, parking or MALAGA).
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde::Serialize;
+use vo_config::MonoConfig;
+use vo_dataset::{FrameSelection, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
+use vo_metrics::{align, ape, rpe, AlignMode, Delta};
+use vo_mono::{run_mono, MonoFrameRecord, MonoSequence, MonoStatus, MonoSummary};
+
+use crate::dataset_args::DatasetArgs;
+use crate::exit::bad_input;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// KITTI options (the left grayscale camera is used; --pair is ignored).
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Read the parking layout (DIR/images/img_00000.png, DIR/K.txt, DIR/poses.txt) instead.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["kitti", "malaga"])]
+    pub parking: Option<PathBuf>,
+    /// Read the MALAGA extract 07 layout (rectified left JPGs) instead.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["kitti", "parking"])]
+    pub malaga: Option<PathBuf>,
+    /// Monocular configuration (JSON; overrides only the keys it names).
+    #[arg(long, value_name = "JSON")]
+    pub config: Option<PathBuf>,
+    /// Run SIFT for new candidates every N frames (the report: 1).
+    #[arg(long, value_name = "N")]
+    pub detection_interval: Option<usize>,
+    /// NOT MONOCULAR: take each bootstrap baseline's length from the ground truth, so the
+    /// trajectory is in metres. Without it the first baseline is 1 and only Sim(3)-aligned
+    /// figures are meaningful.
+    #[arg(long)]
+    pub gt_scale: bool,
+    /// Trajectory output: one camera pose per frame (KITTI format).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Per-frame records, summary and accuracy (JSON).
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// OpenCV's thread count (1: timings free of OpenCV's own parallelism).
+    #[arg(long, default_value_t = 1)]
+    pub opencv_threads: i32,
+}
+
+/// Accuracy against ground truth.
+#[derive(Serialize)]
+struct MonoAccuracy {
+    /// APE translation RMSE after Sim(3) Umeyama alignment on all poses (m).
+    ape_sim3_rmse_m: f64,
+    sim3_scale: f64,
+    /// APE translation RMSE after SE(3) alignment: meaningful only with --gt-scale.
+    ape_se3_rmse_m: f64,
+    /// Mean per-frame rotation error, RPE Δ = 1 frame (degrees); scale-free.
+    rpe_rotation_mean_deg: f64,
+    gt_scale: bool,
+}
+
+#[derive(Serialize)]
+struct Stats<'a> {
+    dataset: String,
+    config: &'a MonoConfig,
+    summary: &'a MonoSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    accuracy: Option<&'a MonoAccuracy>,
+    notes: &'a [String],
+    frames: &'a [MonoFrameRecord],
+}
+
+fn load_config(path: Option<&PathBuf>) -> anyhow::Result<MonoConfig> {
+    match path {
+        None => Ok(MonoConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading {}", p.display()))
+                .map_err(bad_input)?;
+            vo_config::from_json_str(&text, &p.display().to_string()).map_err(bad_input)
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut config = load_config(args.config.as_ref())?;
+    if let Some(n) = args.detection_interval {
+        if n == 0 {
+            return Err(bad_input(anyhow::anyhow!(
+                "--detection-interval must be ≥ 1"
+            )));
+        }
+        config.candidates.detection_interval = n;
+    }
+    if args.opencv_threads < 0 {
+        return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
+    }
+    vo_vision::set_opencv_threads(args.opencv_threads)?;
+    for path in std::iter::once(&args.out).chain(args.stats.as_ref()) {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+    }
+    let d = &args.dataset;
+    let selection = FrameSelection {
+        first: d.first,
+        last: d.last,
+        step: d.step,
+    };
+    let seq = if let Some(dir) = &args.parking {
+        MonoSequence::parking(dir, selection)
+    } else if let Some(dir) = &args.malaga {
+        MonoSequence::malaga(dir, selection)
+    } else {
+        MonoSequence::kitti(&d.root(), &d.sequence, selection)
+    }
+    .map_err(bad_input)?;
+    if args.gt_scale && seq.ground_truth().is_none() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--gt-scale needs ground truth, and {} has none",
+            seq.name
+        )));
+    }
+    for note in seq.notes() {
+        eprintln!("note: {note}");
+    }
+    let bar = indicatif::ProgressBar::new(seq.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:30}] {pos}/{len} frames, {per_sec}, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!("{} mono", seq.name));
+    let output = run_mono(&seq, &config, args.gt_scale, |_, record| {
+        if let MonoStatus::Lost { reason, fallback } = &record.status {
+            bar.println(format!(
+                "frame {}: lost ({reason}); pose by {fallback}",
+                record.frame
+            ));
+        }
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+
+    Trajectory::new(output.poses.clone())
+        .write(
+            &args.out,
+            TrajectoryFormat::Kitti,
+            KITTI_DEFAULT_FRAME_INTERVAL_S,
+        )
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let summary = MonoSummary::new(&output, &config, args.gt_scale);
+    let accuracy = match seq.ground_truth() {
+        Some(gt) => {
+            let sim3 = align(&output.poses, gt, AlignMode::Sim3, None)?;
+            let se3 = align(&output.poses, gt, AlignMode::Se3, None)?;
+            Some(MonoAccuracy {
+                ape_sim3_rmse_m: ape(gt, &sim3.apply(&output.poses))?.translation_m.rmse,
+                sim3_scale: sim3.scale,
+                ape_se3_rmse_m: ape(gt, &se3.apply(&output.poses))?.translation_m.rmse,
+                rpe_rotation_mean_deg: rpe(gt, &output.poses, Delta::Frames(1))?
+                    .rotation_deg
+                    .map_or(0.0, |s| s.mean),
+                gt_scale: args.gt_scale,
+            })
+        }
+        None => None,
+    };
+    if let Some(path) = &args.stats {
+        let stats = Stats {
+            dataset: seq.name.clone(),
+            config: &config,
+            summary: &summary,
+            accuracy: accuracy.as_ref(),
+            notes: seq.notes(),
+            frames: &output.records,
+        };
+        let json = serde_json::to_vec_pretty(&stats)?;
+        vo_dataset::write_atomic(path, &json)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    let s = &summary;
+    println!(
+        "mono       {}, SIFT every {} frame(s){}",
+        seq.name,
+        s.detection_interval,
+        if args.gt_scale {
+            ", bootstrap scale FROM GROUND TRUTH"
+        } else {
+            ""
+        }
+    );
+    println!(
+        "frames     {} ({} lost, {} bootstrap(s))",
+        s.frames, s.lost_frames, s.bootstraps
+    );
+    println!(
+        "state      {:.0} tracked landmarks, {:.0} PnP inliers, {:.0} candidates (means)",
+        s.mean_tracked_landmarks, s.mean_pnp_inliers, s.mean_candidates
+    );
+    println!(
+        "time (ms)  frame {:.1} | detect {:.1} klt {:.1} pnp {:.1} (means)",
+        s.mean_frame_ms, s.mean_detect_ms, s.mean_klt_ms, s.mean_pnp_ms
+    );
+    match &accuracy {
+        None => println!("accuracy   no ground truth"),
+        Some(a) => {
+            print!(
+                "accuracy   APE Sim(3) rmse {:.3} m (scale {:.3}) | per-frame rotation {:.4} deg",
+                a.ape_sim3_rmse_m, a.sim3_scale, a.rpe_rotation_mean_deg
+            );
+            if a.gt_scale {
+                print!(" | APE SE(3) rmse {:.3} m (gt scale)", a.ape_se3_rmse_m);
+            }
+            println!();
+        }
+    }
+    println!("trajectory {}", args.out.display());
+    if let Some(p) = &args.stats {
+        println!("stats      {}", p.display());
+    }
+    Ok(())
+}
