@@ -78,3 +78,28 @@ fn shared_kitti_bar_and_detection_intervals() {
         }
     }
 }
+
+#[test]
+fn forced_losses_rebootstrap_and_every_frame_gets_a_pose() {
+    // An impossible landmark threshold: every tracked frame is lost and bootstraps again.
+    let seq = MonoSequence::kitti(
+        &carried_kitti_root(),
+        CARRIED_KITTI_SEQUENCE,
+        FrameSelection::default(),
+    )
+    .unwrap();
+    let mut config = MonoConfig::default();
+    config.recovery.min_landmarks = 1_000_000;
+    config.bootstrap.baseline_frames = Some(2);
+    let out = run_mono(&seq, &config, false, |_, _| {}).unwrap();
+    assert_eq!(out.poses.len(), seq.len());
+    assert!(out
+        .poses
+        .iter()
+        .all(|p| p.translation.vector.iter().all(|v| v.is_finite())));
+    assert!(out.bootstraps >= 2, "{} bootstraps", out.bootstraps);
+    assert!(out.records.iter().any(|r| r.status.is_lost()));
+    // The re-bootstrap keeps the scale of the last motion: the path keeps moving forward.
+    let z: Vec<f64> = out.poses.iter().map(|p| p.translation.vector.z).collect();
+    assert!(z.last().unwrap() > &z[2], "{z:?}");
+}
