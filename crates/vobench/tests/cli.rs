@@ -333,4 +333,9 @@ fn mono_runs_on_the_carried_excerpt() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(code, 3, "{stderr}");
+    // `vobench run --pipeline mono` is the same pipeline.
+    let (code, stdout, stderr) =
+        run(&["run", "--pipeline", "mono", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("mono       kitti/06"), "{stdout}");
 }

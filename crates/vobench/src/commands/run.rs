@@ -35,6 +35,16 @@ pub struct Args {
     /// OpenCV's thread count (1: timings free of OpenCV's own parallelism).
     #[arg(long, default_value_t = 1)]
     pub opencv_threads: i32,
+    /// stereo, or mono: the monocular pipeline on the left camera, as `vobench mono` with its
+    /// defaults (--config is then a monocular configuration; --detector is ignored).
+    #[arg(long, value_enum, default_value_t = Pipeline::Stereo)]
+    pub pipeline: Pipeline,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pipeline {
+    Stereo,
+    Mono,
 }
 
 #[derive(Serialize)]
@@ -61,6 +71,19 @@ pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<OdometryConfig> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.pipeline == Pipeline::Mono {
+        return super::mono::run(super::mono::Args {
+            dataset: args.dataset,
+            parking: None,
+            malaga: None,
+            config: args.config,
+            detection_interval: None,
+            gt_scale: false,
+            out: args.out,
+            stats: args.stats,
+            opencv_threads: args.opencv_threads,
+        });
+    }
     let mut config = load_config(args.config.as_ref())?;
     config.detector = args.detector;
     if args.descriptor.is_some() {
