@@ -474,6 +474,22 @@ impl MonoOdometry {
         if landmarks.len() < params.min_inliers {
             return Ok(None);
         }
+        // Without parallax (the camera stood still or only turned) the essential matrix's
+        // translation is noise: wait for more motion (the caller widens the baseline).
+        let mut parallax: Vec<f64> = motion
+            .inliers
+            .iter()
+            .map(|&i| {
+                let a = world_bearing(&self.camera, &w_from_c0, &pts0[i]);
+                let b = world_bearing(&self.camera, &w_from_c1, &pts1[i]);
+                a.dot(&b).clamp(-1.0, 1.0).acos()
+            })
+            .collect();
+        parallax.sort_by(f64::total_cmp);
+        let median = parallax.get(parallax.len() / 2).copied().unwrap_or(0.0);
+        if median < self.config.candidates.triangulation_angle_deg.to_radians() {
+            return Ok(None);
+        }
         self.landmarks = landmarks;
         // The second frame's other features start as candidates (§2.4).
         self.candidates.clear();

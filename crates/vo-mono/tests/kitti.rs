@@ -103,3 +103,41 @@ fn forced_losses_rebootstrap_and_every_frame_gets_a_pose() {
     let z: Vec<f64> = out.poses.iter().map(|p| p.translation.vector.z).collect();
     assert!(z.last().unwrap() > &z[2], "{z:?}");
 }
+
+#[test]
+fn a_standing_start_waits_for_parallax() {
+    // The carried frames with frame 0 repeated three times in front: the car stands still.
+    let src = carried_kitti_root()
+        .join("sequences")
+        .join(CARRIED_KITTI_SEQUENCE);
+    let dir = tempfile::tempdir().unwrap();
+    let dst = dir.path().join("sequences/06");
+    for cam in ["image_0", "image_1"] {
+        std::fs::create_dir_all(dst.join(cam)).unwrap();
+        let sources = [0, 0, 0].into_iter().chain(0..11);
+        for (i, s) in sources.enumerate() {
+            std::fs::copy(
+                src.join(format!("{cam}/{s:06}.png")),
+                dst.join(format!("{cam}/{i:06}.png")),
+            )
+            .unwrap();
+        }
+    }
+    std::fs::copy(src.join("calib.txt"), dst.join("calib.txt")).unwrap();
+    let seq = MonoSequence::kitti(dir.path(), "06", FrameSelection::default()).unwrap();
+    let mut config = MonoConfig::default();
+    // The pair (0, 2) is two copies of one image: no parallax, so the bootstrap must wait.
+    config.bootstrap.baseline_frames = Some(2);
+    let out = run_mono(&seq, &config, false, |_, _| {}).unwrap();
+    assert_eq!(out.poses.len(), 14);
+    assert_eq!(out.bootstraps, 1);
+    let done = out
+        .records
+        .iter()
+        .position(|r| matches!(&r.status, vo_mono::MonoStatus::Bootstrap { stage, .. } if stage == "done"))
+        .unwrap();
+    assert!(done >= 4, "bootstrapped at {done} without parallax");
+    assert!(out.records.iter().all(|r| !r.status.is_lost()));
+    // The path moves forward after the wait.
+    assert!(out.poses[13].translation.vector.z > out.poses[done].translation.vector.z);
+}
