@@ -228,7 +228,7 @@ impl Validate for RecoveryParams {
 }
 
 /// Everything the monocular pipeline reads.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MonoConfig {
     /// §2.1.1: SIFT detector and descriptor (OpenCV defaults).
@@ -238,19 +238,6 @@ pub struct MonoConfig {
     pub pnp: MonoPnpParams,
     pub candidates: CandidateParams,
     pub recovery: RecoveryParams,
-}
-
-impl Default for MonoConfig {
-    fn default() -> Self {
-        Self {
-            sift: SiftParams::default(),
-            bootstrap: BootstrapParams::default(),
-            klt: KltParams::default(),
-            pnp: MonoPnpParams::default(),
-            candidates: CandidateParams::default(),
-            recovery: RecoveryParams::default(),
-        }
-    }
 }
 
 impl Validate for MonoConfig {

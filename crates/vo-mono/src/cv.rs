@@ -54,10 +54,8 @@ pub fn relative_motion(
         &mut mask,
     )?;
     // Several solutions come stacked (3k × 3); a degenerate sample gives none.
-    if e.rows() != 3 || e.cols() != 3 {
-        if e.rows() < 3 {
-            return Ok(None);
-        }
+    if e.rows() < 3 || e.cols() != 3 {
+        return Ok(None);
     }
     let e = e.row_range(&opencv::core::Range::new(0, 3)?)?.try_clone()?;
     let mut r = Mat::default();

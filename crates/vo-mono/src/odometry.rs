@@ -675,16 +675,13 @@ impl MonoOdometry {
                         reprojection_error(&self.camera, p, x, q).is_some_and(|e| e <= max_err)
                     })
             });
-            match good {
-                Some(x) => {
-                    landmarks.push(Landmark {
-                        pixel: c.pixel,
-                        world: x,
-                    });
-                    new_landmarks += 1;
-                }
-                // Past α but inconsistent: a bad track, dropped.
-                None => {}
+            // Past α but inconsistent: a bad track, dropped.
+            if let Some(x) = good {
+                landmarks.push(Landmark {
+                    pixel: c.pixel,
+                    world: x,
+                });
+                new_landmarks += 1;
             }
         }
         self.landmarks = landmarks;
