@@ -31,6 +31,8 @@ enum Command {
     /// Check detector and VO timings against the committed baseline (normalised by a reference
     /// workload); exit 1 on a regression, 5 when too noisy to judge.
     CheckTimings(commands::check_timings::Args),
+    /// Run the monocular odometry (the VAMR report's pipeline) on a sequence's left camera.
+    Mono(commands::mono::Args),
     /// Evaluate an estimated trajectory against ground truth: APE, RPE, KITTI errors, drift.
     Eval(commands::eval::Args),
     /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
@@ -44,6 +46,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => commands::convert::run(args),
         Command::Run(args) => commands::run::run(args),
         Command::CheckTimings(args) => commands::check_timings::run(args),
+        Command::Mono(args) => commands::mono::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
     };
