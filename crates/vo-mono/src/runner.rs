@@ -5,6 +5,7 @@ use std::time::Instant;
 use serde::Serialize;
 use vo_config::MonoConfig;
 use vo_geometry::Pose;
+use vo_vision::runner::mean;
 use vo_vision::VisionError;
 
 use crate::{MonoFrameRecord, MonoOdometry, MonoSequence, MonoStatus, ScaleSource};
@@ -93,15 +94,6 @@ pub fn run_mono(
         records,
         bootstraps,
     })
-}
-
-fn mean(values: impl Iterator<Item = f64>) -> f64 {
-    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
-    if n == 0 {
-        0.0
-    } else {
-        sum / n as f64
-    }
 }
 
 impl MonoSummary {

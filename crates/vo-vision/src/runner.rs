@@ -76,7 +76,8 @@ pub fn run_sequence(
     })
 }
 
-fn mean(values: impl Iterator<Item = f64>) -> f64 {
+/// The mean of a set of numbers (0 when empty).
+pub fn mean(values: impl Iterator<Item = f64>) -> f64 {
     let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
     if n == 0 {
         0.0
