@@ -23,20 +23,52 @@ pub fn hash3(seed: u64, a: i64, b: i64, c: i64) -> u64 {
 
 /// `x.floor()` without a library call (the baseline x86-64 target has no rounding
 /// instruction); exact for |x| < 2⁶³.
-#[inline]
+#[inline(always)]
 pub fn floor(x: f64) -> f64 {
-    let i = x as i64 as f64;
-    if i > x {
-        i - 1.0
+    floor_i(x).0
+}
+
+/// 2⁵²: from here on every f64 is an integer.
+const EXACT_INT: f64 = 4_503_599_627_370_496.0;
+
+/// Truncation towards zero for |x| < 2⁵² (no saturation or NaN checks: the caller has
+/// checked the range, so this is one `cvttsd2si`).
+#[inline(always)]
+fn trunc_small(x: f64) -> i64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: SSE2 is part of the x86-64 baseline.
+        unsafe { std::arch::x86_64::_mm_cvttsd_si64(std::arch::x86_64::_mm_set_sd(x)) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        x as i64
+    }
+}
+
+/// `floor(x)` and the same value as an integer (`floor(x) as i64`), branch-free in the common
+/// case; bit-identical to the plain `x as i64 as f64` version for every input (NaN and huge
+/// values take that path).
+#[inline(always)]
+pub fn floor_i(x: f64) -> (f64, i64) {
+    if x.abs() < EXACT_INT {
+        let t = trunc_small(x);
+        let above = (t as f64 > x) as i64;
+        let i = t - above;
+        (i as f64, i)
     } else {
-        i
+        let i = x as i64 as f64;
+        let f = if i > x { i - 1.0 } else { i };
+        (f, f as i64)
     }
 }
 
 /// A uniform number in [0, 1) from a hash.
 #[inline]
 pub fn unit(h: u64) -> f64 {
-    (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    // Via i64: the value is below 2⁵³, so this is exact and one signed conversion (u64 → f64
+    // costs a branch and several instructions on x86-64).
+    (h >> 11) as i64 as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 /// A uniform number in [lo, hi) from a seed and integers.
@@ -54,7 +86,7 @@ pub fn gaussian(h: u64) -> f64 {
     // Each term is uniform on [0, 65535]: mean 32767.5, variance 65536²/12.
     const MEAN: f64 = 4.0 * 32767.5;
     const SCALE: f64 = 1.0 / (65536.0 * 0.577_350_269_189_625_8); // 1 / sqrt(4 · 65536² / 12)
-    (sum as f64 - MEAN) * SCALE
+    (sum as i64 as f64 - MEAN) * SCALE
 }
 
 #[inline]
@@ -65,11 +97,11 @@ fn smooth(t: f64) -> f64 {
 /// 2D value noise in [0, 1]: hashed values on the integer lattice, smoothly interpolated.
 /// Lattice coordinates wrap at 2³² cells, far beyond any route. Each row of the lattice is
 /// hashed once and each corner costs one more multiply: value noise is most of a frame's cost.
-#[inline]
+#[inline(always)]
 pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
     let seed = (seed ^ (seed >> 32)) as u32;
-    let (fx, fy) = (floor(x), floor(y));
-    let (ix, iy) = (fx as i64 as u32, fy as i64 as u32);
+    let ((fx, ix), (fy, iy)) = (floor_i(x), floor_i(y));
+    let (ix, iy) = (ix as u32, iy as u32);
     let (tx, ty) = (smooth(x - fx), smooth(y - fy));
     let row = |y: u32| {
         let r = (y ^ seed).wrapping_mul(0x9e37_79b9);
@@ -103,7 +135,7 @@ const PERSISTENCE: f64 = 0.55;
 ///
 /// `wavelength`: cell size of the coarsest octave (metres); each octave halves it.
 /// `footprint`: the size of one pixel on the surface (metres).
-#[inline]
+#[inline(always)]
 pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: f64) -> f64 {
     let mut deviation = 0.0;
     let mut norm = 0.0;
@@ -118,6 +150,15 @@ pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: 
         if fade > 0.0 {
             let n = value2(seed.wrapping_add(u64::from(o)), x * freq, y * freq);
             deviation += amp * (n - 0.5) * fade;
+        } else {
+            // Finer octaves are off too; only their weights are left to add up (in the same
+            // order, so the sum is bit-identical).
+            amp *= PERSISTENCE;
+            for _ in o + 1..octaves {
+                norm += amp;
+                amp *= PERSISTENCE;
+            }
+            break;
         }
         amp *= PERSISTENCE;
         freq *= 2.0;
