@@ -4,10 +4,12 @@
 //! keys it names, and a misspelt key is an error. [`Validate`] checks ranges and names the key
 //! path (`odometry.stereo.ratio`) of the first value out of range.
 
+mod bench;
 mod detector;
 mod odometry;
 mod validate;
 
+pub use bench::*;
 pub use detector::*;
 pub use odometry::*;
 pub use validate::{ConfigError, Validate, Validator};

@@ -1,0 +1,663 @@
+//! Benchmark sweep configuration (`bench-configs/*.json`), plain serde + [`Validate`].
+//!
+//! Relative paths (`datasets[].kitti_root`, `output`) are resolved against the folder of the
+//! config file by the sweep, so a config runs from any working directory.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{DescriptorKind, DetectorKind, DetectorParams, StereoMatchParams, Validate, Validator};
+
+/// Salt-and-pepper noise: fraction of pixels replaced (Budzan et al. 2025, Section 3.1.3:
+/// "Additive impulsive salt and pepper noise, 30%").
+pub const PAPER_SALT_PEPPER_FRACTION: f64 = 0.30;
+/// Gaussian blur σ (px). The paper (Section 3.1.3) names blurring without a strength; its
+/// Table 5 shows blur removing almost all FAST/ORB/BRISK keypoints, which takes a strong blur.
+pub const DEFAULT_BLUR_SIGMA: f64 = 3.0;
+/// Barrel distortion coefficients on the radius normalised by the half diagonal (the paper
+/// gives none).
+pub const DEFAULT_BARREL_K1: f64 = 0.2;
+pub const DEFAULT_BARREL_K2: f64 = 0.05;
+/// Contrast gain about the image mean for "brightened" (contrast up) and "darkened"
+/// (contrast down), Section 3.1.3 "contrast enhancement and reduction".
+pub const DEFAULT_CONTRAST_UP_GAIN: f64 = 1.5;
+pub const DEFAULT_CONTRAST_DOWN_GAIN: f64 = 0.5;
+/// The paper's Table 4 resolutions (width, height).
+pub const PAPER_RESOLUTIONS: [(u32, u32); 6] = [
+    (3840, 2160),
+    (2560, 1440),
+    (1920, 1080),
+    (1280, 720),
+    (800, 600),
+    (640, 480),
+];
+/// The paper's six scene names (Section 3.1.1, Tables 2–3).
+pub const PAPER_SCENES: [&str; 6] = [
+    "crossroad",
+    "traffic",
+    "straight road",
+    "buildings",
+    "empty road",
+    "houses",
+];
+
+/// A named scene: labelled frame numbers of a dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SceneSpec {
+    pub label: String,
+    pub frames: Vec<usize>,
+}
+
+impl Default for SceneSpec {
+    fn default() -> Self {
+        Self {
+            label: "scene".into(),
+            frames: vec![0],
+        }
+    }
+}
+
+/// A KITTI sequence and the frames to measure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DatasetSpec {
+    /// Name in records; default "kitti<sequence>".
+    pub name: Option<String>,
+    /// KITTI root (relative: to the config file's folder).
+    pub kitti_root: String,
+    pub sequence: String,
+    /// Frame range for the VO runs and, without scenes, for the per-image measurements.
+    pub first: usize,
+    pub last: Option<usize>,
+    pub step: usize,
+    /// Per-image measurements run on the scenes' frames; without scenes on every frame of the
+    /// range (scene label "all").
+    pub scenes: Vec<SceneSpec>,
+}
+
+impl Default for DatasetSpec {
+    fn default() -> Self {
+        Self {
+            name: None,
+            kitti_root: "../crates/vo-dataset/testdata/kitti".into(),
+            sequence: "06".into(),
+            first: 0,
+            last: None,
+            step: 1,
+            scenes: Vec::new(),
+        }
+    }
+}
+
+impl DatasetSpec {
+    pub fn display_name(&self) -> String {
+        self.name
+            .clone()
+            .unwrap_or_else(|| format!("kitti{}", self.sequence))
+    }
+}
+
+/// A detector, its parameter overrides and the descriptors to pair it with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorSpec {
+    pub detector: DetectorKind,
+    /// Empty: the detector's default descriptor (ORB for FAST and GFTT, native otherwise).
+    pub descriptors: Vec<DescriptorKind>,
+    /// Overrides of the paper's Table 1 parameters (only the keys named).
+    pub params: DetectorParams,
+}
+
+impl Default for DetectorSpec {
+    fn default() -> Self {
+        Self {
+            detector: DetectorKind::Orb,
+            descriptors: Vec::new(),
+            params: DetectorParams::default(),
+        }
+    }
+}
+
+impl DetectorSpec {
+    pub fn descriptor_list(&self) -> Vec<DescriptorKind> {
+        if self.descriptors.is_empty() {
+            vec![self.detector.default_descriptor()]
+        } else {
+            self.descriptors.clone()
+        }
+    }
+}
+
+/// An image size: `"native"` or `"WIDTHxHEIGHT"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Resolution {
+    Native,
+    Size { width: u32, height: u32 },
+}
+
+impl Resolution {
+    pub fn label(&self) -> String {
+        match self {
+            Self::Native => "native".into(),
+            Self::Size { width, height } => format!("{width}x{height}"),
+        }
+    }
+
+    /// The size for an image of `native` size.
+    pub fn size_for(&self, native: (u32, u32)) -> (u32, u32) {
+        match *self {
+            Self::Native => native,
+            Self::Size { width, height } => (width, height),
+        }
+    }
+}
+
+impl std::str::FromStr for Resolution {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "native" {
+            return Ok(Self::Native);
+        }
+        let parse = || -> Option<Self> {
+            let (w, h) = s.split_once('x')?;
+            Some(Self::Size {
+                width: w.trim().parse().ok()?,
+                height: h.trim().parse().ok()?,
+            })
+        };
+        parse().ok_or_else(|| format!("resolution {s:?}: expected \"native\" or \"WxH\""))
+    }
+}
+
+impl Serialize for Resolution {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.label())
+    }
+}
+
+impl<'de> Deserialize<'de> for Resolution {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// Resampling filter of the resize (OpenCV `INTER_*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    Nearest,
+    Linear,
+    Cubic,
+    #[default]
+    Area,
+    Lanczos4,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SaltPepperParams {
+    /// Fraction of pixels replaced, half by 0 (pepper), half by 255 (salt).
+    pub fraction: f64,
+}
+
+impl Default for SaltPepperParams {
+    fn default() -> Self {
+        Self {
+            fraction: PAPER_SALT_PEPPER_FRACTION,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BlurParams {
+    pub sigma: f64,
+    /// Odd kernel width; 0: 2·⌈3σ⌉ + 1.
+    pub kernel_size: u32,
+}
+
+impl Default for BlurParams {
+    fn default() -> Self {
+        Self {
+            sigma: DEFAULT_BLUR_SIGMA,
+            kernel_size: 0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BarrelParams {
+    /// r_src = r·(1 + k1·r² + k2·r⁴), r normalised by the half diagonal, about the centre.
+    pub k1: f64,
+    pub k2: f64,
+}
+
+impl Default for BarrelParams {
+    fn default() -> Self {
+        Self {
+            k1: DEFAULT_BARREL_K1,
+            k2: DEFAULT_BARREL_K2,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContrastParams {
+    /// v' = mean + gain·(v − mean) + offset, clamped to [0, 255]; mean = the image's mean.
+    #[serde(default)]
+    pub gain: Option<f64>,
+    #[serde(default)]
+    pub offset: f64,
+}
+
+/// An image degradation (paper Section 3.1.3), applied with the same parameters and seed to the
+/// left and the right image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Degradation {
+    /// The original image ("Original" in Table 5).
+    None,
+    SaltPepper(SaltPepperParams),
+    Blur(BlurParams),
+    Barrel(BarrelParams),
+    /// "Brightened": contrast enhanced (default gain 1.5 about the mean).
+    ContrastUp(ContrastParams),
+    /// "Darkened": contrast reduced (default gain 0.5 about the mean).
+    ContrastDown(ContrastParams),
+}
+
+impl Degradation {
+    /// The paper's Table 5 column name.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Self::None => "original",
+            Self::SaltPepper(_) => "noisy",
+            Self::Blur(_) => "blurred",
+            Self::Barrel(_) => "distorted",
+            Self::ContrastUp(_) => "brightened",
+            Self::ContrastDown(_) => "darkened",
+        }
+    }
+
+    /// The contrast gain in effect (the variant's default when not given).
+    pub fn contrast_gain(&self) -> Option<f64> {
+        match self {
+            Self::ContrastUp(p) => Some(p.gain.unwrap_or(DEFAULT_CONTRAST_UP_GAIN)),
+            Self::ContrastDown(p) => Some(p.gain.unwrap_or(DEFAULT_CONTRAST_DOWN_GAIN)),
+            _ => None,
+        }
+    }
+
+    /// The original plus the five degradations of Section 3.1.3 with the defaults above.
+    pub fn paper_set() -> Vec<Degradation> {
+        vec![
+            Self::None,
+            Self::SaltPepper(SaltPepperParams::default()),
+            Self::Blur(BlurParams::default()),
+            Self::Barrel(BarrelParams::default()),
+            Self::ContrastUp(ContrastParams {
+                gain: None,
+                offset: 0.0,
+            }),
+            Self::ContrastDown(ContrastParams {
+                gain: None,
+                offset: 0.0,
+            }),
+        ]
+    }
+}
+
+/// Stereo-match quality model of the per-image measurements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StereoEvalParams {
+    /// The stereo matcher (candidates in the epipolar band, ratio test, left–right check).
+    pub matching: StereoMatchParams,
+    /// Inlier: |y_l − y_r| ≤ this (px) …
+    pub inlier_row_tolerance_px: f64,
+    /// … and the SAD block-matching disparity within this of the keypoint disparity (px).
+    pub inlier_disparity_tolerance_px: f64,
+}
+
+impl Default for StereoEvalParams {
+    fn default() -> Self {
+        Self {
+            matching: StereoMatchParams::default(),
+            inlier_row_tolerance_px: 1.0,
+            inlier_disparity_tolerance_px: 1.0,
+        }
+    }
+}
+
+/// Full odometry runs per detector × descriptor × resolution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VoRunSpec {
+    pub enabled: bool,
+    pub resolutions: Vec<Resolution>,
+}
+
+impl Default for VoRunSpec {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            resolutions: vec![Resolution::Native],
+        }
+    }
+}
+
+/// A benchmark sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BenchConfig {
+    /// Run name: the results go to `<output>` (default `../results/<name>`, relative to the
+    /// config file's folder).
+    pub name: String,
+    pub output: Option<String>,
+    pub seed: u64,
+    pub repeats: u32,
+    pub datasets: Vec<DatasetSpec>,
+    pub detectors: Vec<DetectorSpec>,
+    pub resolutions: Vec<Resolution>,
+    pub interpolation: Interpolation,
+    pub degradations: Vec<Degradation>,
+    pub stereo: StereoEvalParams,
+    pub vo: VoRunSpec,
+}
+
+impl Default for BenchConfig {
+    /// Runs on the KITTI 06 excerpt the project carries: the paper's five detectors, native and
+    /// 640×480, all degradations, two scenes, and VO runs.
+    fn default() -> Self {
+        Self {
+            name: "default".into(),
+            output: None,
+            seed: 1,
+            repeats: 1,
+            datasets: vec![DatasetSpec {
+                scenes: vec![
+                    SceneSpec {
+                        label: "straight road".into(),
+                        frames: vec![0],
+                    },
+                    SceneSpec {
+                        label: "houses".into(),
+                        frames: vec![8],
+                    },
+                ],
+                ..DatasetSpec::default()
+            }],
+            detectors: DetectorKind::PAPER
+                .iter()
+                .map(|&d| DetectorSpec {
+                    detector: d,
+                    ..DetectorSpec::default()
+                })
+                .collect(),
+            resolutions: vec![
+                Resolution::Native,
+                Resolution::Size {
+                    width: 640,
+                    height: 480,
+                },
+            ],
+            interpolation: Interpolation::Area,
+            degradations: Degradation::paper_set(),
+            stereo: StereoEvalParams::default(),
+            vo: VoRunSpec::default(),
+        }
+    }
+}
+
+fn validate_resolution(v: &mut Validator, key: &str, r: &Resolution) {
+    if let Resolution::Size { width, height } = *r {
+        if !(16..=16384).contains(&width) || !(16..=16384).contains(&height) {
+            v.error(
+                key,
+                format!("{width}x{height}: sides must lie in [16, 16384]"),
+            );
+        }
+    }
+}
+
+impl Validate for BenchConfig {
+    fn validate(&self, v: &mut Validator) {
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        {
+            v.error(
+                "name",
+                "must be non-empty, of letters, digits, '-', '_', '.'",
+            );
+        }
+        v.range("repeats", self.repeats, 1, 1000);
+        if self.datasets.is_empty() {
+            v.error("datasets", "at least one dataset");
+        }
+        for (i, d) in self.datasets.iter().enumerate() {
+            v.nested(&format!("datasets[{i}]"), d);
+        }
+        if self.detectors.is_empty() {
+            v.error("detectors", "at least one detector");
+        }
+        for (i, d) in self.detectors.iter().enumerate() {
+            v.nested(&format!("detectors[{i}]"), d);
+        }
+        if self.resolutions.is_empty() {
+            v.error("resolutions", "at least one resolution");
+        }
+        for (i, r) in self.resolutions.iter().enumerate() {
+            validate_resolution(v, &format!("resolutions[{i}]"), r);
+        }
+        if self.degradations.is_empty() {
+            v.error(
+                "degradations",
+                "at least one degradation (\"none\" for the original)",
+            );
+        }
+        for (i, d) in self.degradations.iter().enumerate() {
+            v.nested(&format!("degradations[{i}]"), d);
+        }
+        v.nested("stereo", &self.stereo);
+        for (i, r) in self.vo.resolutions.iter().enumerate() {
+            validate_resolution(v, &format!("vo.resolutions[{i}]"), r);
+        }
+    }
+}
+
+impl Validate for DatasetSpec {
+    fn validate(&self, v: &mut Validator) {
+        if self.kitti_root.is_empty() {
+            v.error("kitti_root", "must not be empty");
+        }
+        v.range("step", self.step, 1, 100_000);
+        if let Some(last) = self.last {
+            if last < self.first {
+                v.error("last", format!("{last} is before first ({})", self.first));
+            }
+        }
+        for (i, s) in self.scenes.iter().enumerate() {
+            if s.frames.is_empty() {
+                v.error(&format!("scenes[{i}].frames"), "at least one frame");
+            }
+            if s.label.is_empty() {
+                v.error(&format!("scenes[{i}].label"), "must not be empty");
+            }
+        }
+    }
+}
+
+impl Validate for DetectorSpec {
+    fn validate(&self, v: &mut Validator) {
+        v.nested("params", &self.params);
+    }
+}
+
+impl Validate for Degradation {
+    fn validate(&self, v: &mut Validator) {
+        match self {
+            Self::None => {}
+            Self::SaltPepper(p) => v.range("fraction", p.fraction, 0.0, 1.0),
+            Self::Blur(p) => {
+                v.range("sigma", p.sigma, 0.05, 100.0);
+                if p.kernel_size != 0 && (p.kernel_size % 2 == 0 || p.kernel_size > 601) {
+                    v.error(
+                        "kernel_size",
+                        format!("{} must be 0 or odd ≤ 601", p.kernel_size),
+                    );
+                }
+            }
+            Self::Barrel(p) => {
+                v.range("k1", p.k1, -0.5, 2.0);
+                v.range("k2", p.k2, -0.5, 2.0);
+                // r(1 + k1 r² + k2 r⁴) must grow with r on [0, 1] to be invertible.
+                let monotone = (0..=100).all(|i| {
+                    let r = f64::from(i) / 100.0;
+                    1.0 + 3.0 * p.k1 * r * r + 5.0 * p.k2 * r.powi(4) > 0.0
+                });
+                if !monotone {
+                    v.error(
+                        "k1",
+                        "the radial map is not monotone on [0, 1] with this k1, k2",
+                    );
+                }
+            }
+            Self::ContrastUp(p) => {
+                if let Some(g) = p.gain {
+                    v.range("gain", g, 1.0, 20.0);
+                }
+                v.range("offset", p.offset, -255.0, 255.0);
+            }
+            Self::ContrastDown(p) => {
+                if let Some(g) = p.gain {
+                    v.range("gain", g, 0.0, 1.0);
+                }
+                v.range("offset", p.offset, -255.0, 255.0);
+            }
+        }
+    }
+}
+
+impl Validate for StereoEvalParams {
+    fn validate(&self, v: &mut Validator) {
+        v.nested("matching", &self.matching);
+        v.range(
+            "inlier_row_tolerance_px",
+            self.inlier_row_tolerance_px,
+            0.0,
+            100.0,
+        );
+        v.range(
+            "inlier_disparity_tolerance_px",
+            self.inlier_disparity_tolerance_px,
+            0.0,
+            100.0,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::from_json_str;
+
+    #[test]
+    fn default_validates_and_round_trips() {
+        let c = BenchConfig::default();
+        let json = serde_json::to_string_pretty(&c).unwrap();
+        let back: BenchConfig = from_json_str(&json, "d.json").unwrap();
+        assert_eq!(back, c);
+        assert_eq!(c.detectors.len(), 5);
+        assert_eq!(c.degradations.len(), 6);
+        let empty: BenchConfig = from_json_str("{}", "e.json").unwrap();
+        assert_eq!(empty, c);
+    }
+
+    #[test]
+    fn parses_degradations_resolutions_and_overrides() {
+        let c: BenchConfig = from_json_str(
+            r#"{"name": "t", "resolutions": ["native", "1280x720"], "interpolation": "lanczos4",
+                "degradations": [{"kind": "none"}, {"kind": "salt_pepper"}, {"kind": "blur", "sigma": 1.5},
+                                 {"kind": "barrel", "k1": 0.1}, {"kind": "contrast_down", "gain": 0.7}],
+                "detectors": [{"detector": "fast", "params": {"fast": {"threshold": 30}}, "descriptors": ["orb", "brisk"]}]}"#,
+            "t.json",
+        )
+        .unwrap();
+        assert_eq!(
+            c.resolutions[1],
+            Resolution::Size {
+                width: 1280,
+                height: 720
+            }
+        );
+        assert_eq!(c.interpolation, Interpolation::Lanczos4);
+        assert_eq!(
+            c.degradations[1],
+            Degradation::SaltPepper(SaltPepperParams { fraction: 0.30 })
+        );
+        assert_eq!(
+            c.degradations[3],
+            Degradation::Barrel(BarrelParams { k1: 0.1, k2: 0.05 })
+        );
+        assert_eq!(c.degradations[4].contrast_gain(), Some(0.7));
+        assert_eq!(c.detectors[0].params.fast.threshold, 30);
+        assert_eq!(c.detectors[0].descriptor_list().len(), 2);
+    }
+
+    #[test]
+    fn errors_name_the_key_path() {
+        let e = from_json_str::<BenchConfig>(r#"{"repeats": 0}"#, "b.json").unwrap_err();
+        assert_eq!(e.path, "b.json: repeats", "{e}");
+        let e = from_json_str::<BenchConfig>(r#"{"seeed": 1}"#, "b.json").unwrap_err();
+        assert!(e.to_string().contains("seeed"), "{e}");
+        let e = from_json_str::<BenchConfig>(
+            r#"{"degradations": [{"kind": "salt_pepper", "fraction": 1.5}]}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert_eq!(e.path, "b.json: degradations[0].fraction", "{e}");
+        let e = from_json_str::<BenchConfig>(
+            r#"{"degradations": [{"kind": "blur", "sigmaa": 1.5}]}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("degradations[0]") && e.to_string().contains("sigmaa"),
+            "{e}"
+        );
+        let e = from_json_str::<BenchConfig>(
+            r#"{"detectors": [{"detector": "fast", "params": {"fast": {"threshold": "x"}}}]}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("detectors[0].params.fast.threshold"),
+            "{e}"
+        );
+        let e = from_json_str::<BenchConfig>(
+            r#"{"detectors": [{"detector": "fast", "params": {"fast": {"threshold": 0}}}]}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert_eq!(e.path, "b.json: detectors[0].params.fast.threshold", "{e}");
+        let e = from_json_str::<BenchConfig>(r#"{"resolutions": ["12x"]}"#, "b.json").unwrap_err();
+        assert!(e.to_string().contains("resolutions[0]"), "{e}");
+        let e = from_json_str::<BenchConfig>(r#"{"resolutions": ["8x8"]}"#, "b.json").unwrap_err();
+        assert_eq!(e.path, "b.json: resolutions[0]", "{e}");
+        let e =
+            from_json_str::<BenchConfig>(r#"{"interpolation": "bilinear"}"#, "b.json").unwrap_err();
+        assert!(e.to_string().contains("interpolation"), "{e}");
+        let e = from_json_str::<BenchConfig>(
+            r#"{"datasets": [{"scenes": [{"label": "x", "frames": []}]}]}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert_eq!(e.path, "b.json: datasets[0].scenes[0].frames", "{e}");
+    }
+}
