@@ -1,0 +1,318 @@
+//! Image degradations of the paper's Section 3.1.3, in plain Rust on [`GrayImage`] (no OpenCV),
+//! deterministic under the seed.
+//!
+//! "Applied identically to left and right": both images get the same degradation with the same
+//! parameters; the salt-and-pepper pattern is drawn from the same seed but a stream keyed on
+//! (seed, frame, repeat, side), so the two cameras get equally strong, independent noise (as
+//! sensor noise is). An identical pattern in both images would create false zero-disparity
+//! "matches" of the noise itself.
+
+use vo_config::Degradation;
+use vo_dataset::GrayImage;
+
+/// One step of the splitmix64 generator (Steele, Lea, Flood 2014).
+pub fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Which image of the pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    Left = 0,
+    Right = 1,
+}
+
+/// The noise stream key of one image.
+pub fn noise_key(seed: u64, frame: usize, repeat: u32, side: Side) -> u64 {
+    let mut s = seed;
+    let mut k = splitmix64(&mut s);
+    for v in [frame as u64, u64::from(repeat), side as u64] {
+        let mut t = k ^ v;
+        k = splitmix64(&mut t);
+    }
+    k
+}
+
+/// Replaces `fraction` of the pixels (in expectation), half by 0 and half by 255.
+pub fn salt_pepper(image: &GrayImage, fraction: f64, key: u64) -> GrayImage {
+    let mut out = image.clone();
+    let mut state = key;
+    // Compare against the top 53 bits as a uniform number in [0, 1).
+    let threshold = (fraction.clamp(0.0, 1.0) * (1u64 << 53) as f64) as u64;
+    for v in &mut out.data {
+        let r = splitmix64(&mut state);
+        if (r >> 11) < threshold {
+            *v = if r & 1 == 0 { 0 } else { 255 };
+        }
+    }
+    out
+}
+
+/// Kernel width for σ when not given: 2·⌈3σ⌉ + 1.
+pub fn blur_kernel_size(sigma: f64, kernel_size: u32) -> usize {
+    if kernel_size > 0 {
+        kernel_size as usize
+    } else {
+        2 * (3.0 * sigma).ceil().max(1.0) as usize + 1
+    }
+}
+
+/// Separable Gaussian blur; borders replicate the edge pixel.
+pub fn gaussian_blur(image: &GrayImage, sigma: f64, kernel_size: u32) -> GrayImage {
+    let (w, h) = (image.width as usize, image.height as usize);
+    if w == 0 || h == 0 || sigma <= 0.0 {
+        return image.clone();
+    }
+    let size = blur_kernel_size(sigma, kernel_size);
+    let r = (size / 2) as isize;
+    let mut kernel: Vec<f32> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32)
+        .collect();
+    let sum: f32 = kernel.iter().sum();
+    kernel.iter_mut().for_each(|k| *k /= sum);
+    let clampi = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
+    let mut tmp = vec![0f32; w * h];
+    for y in 0..h {
+        let row = &image.data[y * w..(y + 1) * w];
+        for x in 0..w {
+            let mut acc = 0f32;
+            for (k, &kv) in kernel.iter().enumerate() {
+                acc += kv * f32::from(row[clampi(x as isize + k as isize - r, w)]);
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    let mut out = GrayImage::filled(image.width, image.height, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0f32;
+            for (k, &kv) in kernel.iter().enumerate() {
+                acc += kv * tmp[clampi(y as isize + k as isize - r, h) * w + x];
+            }
+            out.data[y * w + x] = acc.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}
+
+/// The barrel-distortion model about the image centre: a pixel at normalised radius r of the
+/// distorted image shows the clean image at radius r·(1 + k1·r² + k2·r⁴); r is the distance
+/// from the centre ((w−1)/2, (h−1)/2) divided by the half diagonal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BarrelModel {
+    pub cx: f64,
+    pub cy: f64,
+    pub norm: f64,
+    pub k1: f64,
+    pub k2: f64,
+}
+
+impl BarrelModel {
+    pub fn new(width: u32, height: u32, k1: f64, k2: f64) -> Self {
+        let cx = (f64::from(width) - 1.0) / 2.0;
+        let cy = (f64::from(height) - 1.0) / 2.0;
+        Self {
+            cx,
+            cy,
+            norm: (cx * cx + cy * cy).sqrt().max(1.0),
+            k1,
+            k2,
+        }
+    }
+
+    fn factor(&self, r: f64) -> f64 {
+        let r2 = r * r;
+        1.0 + self.k1 * r2 + self.k2 * r2 * r2
+    }
+
+    /// Where a distorted-image pixel samples the clean image (the remap).
+    pub fn clean_of_distorted(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = ((x - self.cx) / self.norm, (y - self.cy) / self.norm);
+        let f = self.factor((dx * dx + dy * dy).sqrt());
+        (self.cx + dx * f * self.norm, self.cy + dy * f * self.norm)
+    }
+
+    /// Where a clean-image point appears in the distorted image (Newton on the radius).
+    pub fn distorted_of_clean(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = ((x - self.cx) / self.norm, (y - self.cy) / self.norm);
+        let ru = (dx * dx + dy * dy).sqrt();
+        if ru < 1e-12 {
+            return (x, y);
+        }
+        let mut rd = ru;
+        for _ in 0..30 {
+            let f = rd * self.factor(rd) - ru;
+            let df = 1.0 + 3.0 * self.k1 * rd * rd + 5.0 * self.k2 * rd.powi(4);
+            if df.abs() < 1e-12 {
+                break;
+            }
+            let step = f / df;
+            rd -= step;
+            if step.abs() < 1e-13 {
+                break;
+            }
+        }
+        let s = rd / ru;
+        (self.cx + dx * s * self.norm, self.cy + dy * s * self.norm)
+    }
+}
+
+/// Bilinear sample; `None` outside the image.
+fn bilinear(image: &GrayImage, x: f64, y: f64) -> Option<f64> {
+    let (w, h) = (image.width as usize, image.height as usize);
+    if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {
+        return None;
+    }
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+    let p = |xx: usize, yy: usize| f64::from(image.data[yy * w + xx]);
+    Some(
+        (1.0 - fy) * ((1.0 - fx) * p(x0, y0) + fx * p(x1, y0))
+            + fy * ((1.0 - fx) * p(x0, y1) + fx * p(x1, y1)),
+    )
+}
+
+/// Barrel distortion by inverse mapping with bilinear interpolation; pixels that sample outside
+/// the clean image are black.
+pub fn barrel(image: &GrayImage, k1: f64, k2: f64) -> GrayImage {
+    let model = BarrelModel::new(image.width, image.height, k1, k2);
+    let mut out = GrayImage::filled(image.width, image.height, 0);
+    if image.data.is_empty() {
+        return out;
+    }
+    let w = image.width as usize;
+    for (i, v) in out.data.iter_mut().enumerate() {
+        let (sx, sy) = model.clean_of_distorted((i % w) as f64, (i / w) as f64);
+        *v = bilinear(image, sx, sy).map_or(0, |s| s.round().clamp(0.0, 255.0) as u8);
+    }
+    out
+}
+
+/// The mean gray level.
+pub fn mean_level(image: &GrayImage) -> f64 {
+    if image.data.is_empty() {
+        return 0.0;
+    }
+    image.data.iter().map(|&v| f64::from(v)).sum::<f64>() / image.data.len() as f64
+}
+
+/// v' = mean + gain·(v − mean) + offset, clamped: gain > 1 enhances contrast ("brightened" in
+/// the paper's Table 5: the bright parts saturate), gain < 1 reduces it ("darkened").
+pub fn contrast(image: &GrayImage, gain: f64, offset: f64) -> GrayImage {
+    let mean = mean_level(image);
+    let lut: Vec<u8> = (0..256)
+        .map(|v| {
+            (mean + gain * (f64::from(v) - mean) + offset)
+                .round()
+                .clamp(0.0, 255.0) as u8
+        })
+        .collect();
+    GrayImage {
+        width: image.width,
+        height: image.height,
+        data: image.data.iter().map(|&v| lut[v as usize]).collect(),
+    }
+}
+
+/// Applies a configured degradation; `key` seeds the noise ([`noise_key`]).
+pub fn apply(image: &GrayImage, degradation: &Degradation, key: u64) -> GrayImage {
+    match degradation {
+        Degradation::None => image.clone(),
+        Degradation::SaltPepper(p) => salt_pepper(image, p.fraction, key),
+        Degradation::Blur(p) => gaussian_blur(image, p.sigma, p.kernel_size),
+        Degradation::Barrel(p) => barrel(image, p.k1, p.k2),
+        Degradation::ContrastUp(p) | Degradation::ContrastDown(p) => {
+            contrast(image, degradation.contrast_gain().unwrap_or(1.0), p.offset)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(w: u32, h: u32) -> GrayImage {
+        let mut img = GrayImage::filled(w, h, 0);
+        for y in 0..h {
+            for x in 0..w {
+                img.data[(y * w + x) as usize] = ((x * 7 + y * 3) % 200 + 20) as u8;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn salt_pepper_fraction_and_determinism() {
+        let img = GrayImage::filled(200, 100, 128);
+        let key = noise_key(1, 3, 0, Side::Left);
+        let a = salt_pepper(&img, 0.30, key);
+        let b = salt_pepper(&img, 0.30, key);
+        assert_eq!(a, b);
+        let changed = a.data.iter().filter(|&&v| v != 128).count() as f64 / 20_000.0;
+        assert!((changed - 0.30).abs() < 0.015, "{changed}");
+        let salt = a.data.iter().filter(|&&v| v == 255).count() as f64 / 20_000.0;
+        assert!((salt - 0.15).abs() < 0.015, "{salt}");
+        let right = salt_pepper(&img, 0.30, noise_key(1, 3, 0, Side::Right));
+        assert_ne!(a, right);
+        assert_ne!(key, noise_key(2, 3, 0, Side::Left));
+    }
+
+    #[test]
+    fn blur_keeps_constant_and_smooths_an_impulse() {
+        let flat = GrayImage::filled(30, 20, 90);
+        assert_eq!(gaussian_blur(&flat, 2.0, 0), flat);
+        let mut imp = GrayImage::filled(41, 41, 0);
+        imp.data[20 * 41 + 20] = 255;
+        let b = gaussian_blur(&imp, 1.0, 0);
+        assert_eq!(blur_kernel_size(1.0, 0), 7);
+        // Peak 255/(2πσ²) ≈ 40.6.
+        assert!(
+            (i32::from(b.get(20, 20)) - 41).abs() <= 1,
+            "{}",
+            b.get(20, 20)
+        );
+        assert_eq!(b.get(21, 20), b.get(19, 20));
+        assert_eq!(b.get(20, 21), b.get(21, 20));
+    }
+
+    #[test]
+    fn barrel_model_inverts_and_keeps_the_centre() {
+        let m = BarrelModel::new(1241, 376, 0.2, 0.05);
+        for &(x, y) in &[(0.0, 0.0), (100.0, 50.0), (1240.0, 375.0), (620.0, 187.5)] {
+            let (u, v) = m.clean_of_distorted(x, y);
+            let (bx, by) = m.distorted_of_clean(u, v);
+            assert!((bx - x).abs() < 1e-6 && (by - y).abs() < 1e-6, "{x},{y}");
+        }
+        // Corner samples from further out: r(1 + k1 + k2) = 1.25 at the corner.
+        let (u, _) = m.clean_of_distorted(0.0, 0.0);
+        assert!((u - (620.0 - 1.25 * 620.0)).abs() < 1e-6);
+        let img = ramp(64, 48);
+        let d = barrel(&img, 0.0, 0.0);
+        assert_eq!(d, img);
+        let d = barrel(&img, 0.3, 0.0);
+        assert_ne!(d, img);
+    }
+
+    #[test]
+    fn contrast_up_and_down_about_the_mean() {
+        let img = ramp(50, 40);
+        let m = mean_level(&img);
+        let up = contrast(&img, 1.5, 0.0);
+        let down = contrast(&img, 0.5, 0.0);
+        let spread = |i: &GrayImage| {
+            let mu = mean_level(i);
+            i.data
+                .iter()
+                .map(|&v| (f64::from(v) - mu).abs())
+                .sum::<f64>()
+        };
+        assert!(spread(&up) > spread(&img) && spread(&down) < spread(&img));
+        assert!((mean_level(&down) - m).abs() < 1.0);
+        assert_eq!(contrast(&img, 1.0, 0.0), img);
+    }
+}
