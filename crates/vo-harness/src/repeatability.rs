@@ -5,8 +5,10 @@
 //! 1. A keypoint is the circle of radius size/2; it is carried to the other image by the
 //!    mapping's local affine approximation (the Jacobian at the keypoint, numerically), which
 //!    turns it into an ellipse.
-//! 2. Keypoints whose mapped centre falls outside the other image are dropped (both ways);
-//!    n = min(kept in image 1, kept in image 2).
+//! 2. As OpenCV: image-1 keypoints whose region's bounding box is not strictly inside image 1,
+//!    and image-2 keypoints whose region mapped into image 1 is not inside image 1, are dropped;
+//!    n = min(kept image-1, kept image-2 keypoints). (OpenCV's filter of the image-1 keypoints
+//!    mapped into image 2 does not reach its count, so neither does it here.)
 //! 3. In image 1, both regions are scaled so that the image-1 region has radius 30 px (centres
 //!    not scaled, as OpenCV); the overlap |A∩B| / |A∪B| is counted on a grid of about 50×50
 //!    samples. A pair with overlap ≥ 0.6 (overlap error < 0.4) is a candidate.
@@ -197,6 +199,16 @@ impl Ellipse {
         })
     }
 
+    /// Whether the bounding box lies strictly inside an image (OpenCV's
+    /// `filterEllipticKeyPointsByImageSize`).
+    fn inside(&self, size: (u32, u32)) -> bool {
+        let (bw, bh) = self.bbox();
+        self.x + bw < f64::from(size.0)
+            && self.x - bw > 0.0
+            && self.y + bh < f64::from(size.1)
+            && self.y - bh > 0.0
+    }
+
     fn scaled(&self, fac: f64) -> Self {
         Self {
             a: self.a * fac,
@@ -289,15 +301,11 @@ pub struct Evaluation {
     /// correspondences / min(visible1, visible2); `None` when either set is empty.
     pub repeatability: Option<f64>,
     pub correspondences: usize,
-    /// Image-1 keypoints whose mapped centre lies inside image 2, and vice versa.
+    /// Image-1 keypoints inside image 1, image-2 keypoints inside image 1 once mapped.
     pub visible1: usize,
     pub visible2: usize,
     /// Candidate pairs (overlap ≥ 0.6): (index in kps1, index in kps2, overlap).
     pub candidates: Vec<(usize, usize, f64)>,
-}
-
-fn inside(x: f64, y: f64, size: (u32, u32)) -> bool {
-    x >= 0.0 && y >= 0.0 && x < f64::from(size.0) && y < f64::from(size.1)
 }
 
 /// Repeatability of `kps2` (image 2, of `size2`) with respect to `kps1` (image 1, of `size1`)
@@ -315,8 +323,8 @@ pub fn evaluate(
         .enumerate()
         .filter_map(|(i, k)| {
             let e = Ellipse::from_region(k);
-            let t = e.project(|x, y| map.forward(x, y))?;
-            inside(t.x, t.y, size2).then_some((i, e))
+            e.project(|x, y| map.forward(x, y))?;
+            e.inside(size1).then_some((i, e))
         })
         .collect();
     let e2t: Vec<(usize, Ellipse)> = kps2
@@ -324,7 +332,7 @@ pub fn evaluate(
         .enumerate()
         .filter_map(|(i, k)| {
             let t = Ellipse::from_region(k).project(|x, y| map.backward(x, y))?;
-            inside(t.x, t.y, size1).then_some((i, t))
+            t.inside(size1).then_some((i, t))
         })
         .collect();
     let n = e1.len().min(e2t.len());
