@@ -5,4 +5,7 @@
 //! and the resize in [`measure`].
 
 pub mod degrade;
+pub mod measure;
 pub mod repeatability;
+pub mod sweep;
+pub mod sysstat;

@@ -18,9 +18,14 @@
 //! Matching score (Mikolajczyk & Schmid 2005): mutual nearest-neighbour descriptor matches
 //! between the kept keypoints whose regions overlap ≥ 0.6, divided by n.
 //!
-//! Pairs are skipped without sampling when an upper bound of their overlap (the lens of the
-//! circumscribed circles over the larger ellipse's area) is under the threshold: the result is
-//! the same, thousands of keypoints take milliseconds.
+//! Pairs are skipped without sampling when an upper bound of their overlap (from the lens of the
+//! circumscribed circles) is under the threshold, and two circles (identity maps) get the exact
+//! overlap instead of the sampled one: tens of thousands of keypoints take milliseconds.
+//!
+//! A property of the protocol as OpenCV implements it: regions are normalised to radius 30 but
+//! centre offsets are not, so a small keypoint (FAST: size 7) corresponds to any keypoint within
+//! about 10 px. Dense keypoints (salt-and-pepper noise makes 10⁵) then repeat almost fully by
+//! chance; the matching score, which needs the descriptors to agree, does not.
 
 /// Overlap error bound of the protocol (OpenCV: `1 - 0.4`).
 pub const MAX_OVERLAP_ERROR: f64 = 0.4;
@@ -209,6 +214,11 @@ impl Ellipse {
             && self.y - bh > 0.0
     }
 
+    fn is_circle(&self) -> bool {
+        let scale = self.a.abs().max(self.c.abs());
+        (self.a - self.c).abs() <= 1e-9 * scale && self.b.abs() <= 1e-9 * scale
+    }
+
     fn scaled(&self, fac: f64) -> Self {
         Self {
             a: self.a * fac,
@@ -257,9 +267,17 @@ fn overlap(k1: &Ellipse, k2t: &Ellipse, min_overlap: f64) -> Option<f64> {
     // Upper bound: lens of the circumscribed circles over the larger area.
     let (m1, n1) = e1.axes();
     let (m2, n2) = e2.axes();
-    let area_max = std::f64::consts::PI * (m1 * n1).max(m2 * n2);
-    if lens_area(n1, n2, dist) / area_max < min_overlap - 1e-3 {
+    let pi = std::f64::consts::PI;
+    let (area1, area2) = (pi * m1 * n1, pi * m2 * n2);
+    let lens_ub = lens_area(n1, n2, dist).min(area1).min(area2);
+    if lens_ub / (area1 + area2 - lens_ub) < min_overlap - 0.02 {
         return None;
+    }
+    // Two circles: the exact overlap (OpenCV samples it on a grid, to about 1 %).
+    if e1.is_circle() && e2.is_circle() {
+        let inter = lens_area(n1, n2, dist);
+        let ov = inter / (area1 + area2 - inter);
+        return (ov >= min_overlap).then_some(ov);
     }
     let (bw1, bh1) = e1.bbox();
     let (bw2, bh2) = e2.bbox();
@@ -306,6 +324,10 @@ pub struct Evaluation {
     pub visible2: usize,
     /// Candidate pairs (overlap ≥ 0.6): (index in kps1, index in kps2, overlap).
     pub candidates: Vec<(usize, usize, f64)>,
+    /// Kept image-1 keypoints (index, position) and kept image-2 keypoints (index, position
+    /// mapped into image 1).
+    pub kept1: Vec<(usize, (f64, f64))>,
+    pub kept2: Vec<(usize, (f64, f64))>,
 }
 
 /// Repeatability of `kps2` (image 2, of `size2`) with respect to `kps1` (image 1, of `size1`)
@@ -314,7 +336,7 @@ pub fn evaluate(
     kps1: &[KeyRegion],
     size1: (u32, u32),
     kps2: &[KeyRegion],
-    size2: (u32, u32),
+    _size2: (u32, u32),
     map: &dyn PointMap,
 ) -> Evaluation {
     let min_overlap = 1.0 - MAX_OVERLAP_ERROR;
@@ -383,28 +405,52 @@ pub fn evaluate(
         visible1: e1.len(),
         visible2: e2t.len(),
         candidates,
+        kept1: e1.iter().map(|(i, e)| (*i, (e.x, e.y))).collect(),
+        kept2: e2t.iter().map(|(i, e)| (*i, (e.x, e.y))).collect(),
     }
 }
 
-/// Matching score: mutual nearest-neighbour matches (by `distance(i1, i2)`) among the visible
-/// keypoints whose regions overlap (a candidate pair of `eval`), over min(visible1, visible2).
-/// Returns (score, correct matches, all mutual matches).
+/// Descriptor nearest neighbours are searched among the keypoints within this distance (px,
+/// in image 1) of the ground-truth position: an exhaustive search is O(n₁·n₂), and noise makes
+/// 10⁵ keypoints.
+pub const MATCH_SEARCH_RADIUS_PX: f64 = 64.0;
+
+/// Matching score: mutual nearest-neighbour descriptor matches (by `distance(i1, i2)`, over the
+/// kept keypoints within [`MATCH_SEARCH_RADIUS_PX`] of each other) whose regions overlap (a
+/// candidate pair of `eval`), over min(visible1, visible2). Returns (score, correct, mutual).
 pub fn matching_score(
     eval: &Evaluation,
-    n1: usize,
-    n2: usize,
     distance: impl Fn(usize, usize) -> f32,
 ) -> (Option<f64>, usize, usize) {
-    let mut best1 = vec![(f32::INFINITY, usize::MAX); n1];
-    let mut best2 = vec![(f32::INFINITY, usize::MAX); n2];
-    for (i, b1) in best1.iter_mut().enumerate() {
-        for (j, b2) in best2.iter_mut().enumerate() {
-            let d = distance(i, j);
-            if d < b1.0 {
-                *b1 = (d, j);
-            }
-            if d < b2.0 {
-                *b2 = (d, i);
+    let cell = MATCH_SEARCH_RADIUS_PX;
+    let key = |p: (f64, f64)| ((p.0 / cell).floor() as i64, (p.1 / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
+    for (j, (_, p)) in eval.kept2.iter().enumerate() {
+        grid.entry(key(*p)).or_default().push(j);
+    }
+    let r2 = MATCH_SEARCH_RADIUS_PX * MATCH_SEARCH_RADIUS_PX;
+    let mut best1 = vec![(f32::INFINITY, usize::MAX); eval.kept1.len()];
+    let mut best2 = vec![(f32::INFINITY, usize::MAX); eval.kept2.len()];
+    for (a, (i1, p)) in eval.kept1.iter().enumerate() {
+        let (gx, gy) = key(*p);
+        for cx in gx - 1..=gx + 1 {
+            for cy in gy - 1..=gy + 1 {
+                let Some(list) = grid.get(&(cx, cy)) else {
+                    continue;
+                };
+                for &b in list {
+                    let (i2, q) = eval.kept2[b];
+                    if (q.0 - p.0).powi(2) + (q.1 - p.1).powi(2) > r2 {
+                        continue;
+                    }
+                    let d = distance(*i1, i2);
+                    if d < best1[a].0 {
+                        best1[a] = (d, b);
+                    }
+                    if d < best2[b].0 {
+                        best2[b] = (d, a);
+                    }
+                }
             }
         }
     }
@@ -412,10 +458,10 @@ pub fn matching_score(
         eval.candidates.iter().map(|&(a, b, _)| (a, b)).collect();
     let mut mutual = 0;
     let mut correct = 0;
-    for (i, &(_, j)) in best1.iter().enumerate() {
-        if j != usize::MAX && best2[j].1 == i {
+    for (a, &(_, b)) in best1.iter().enumerate() {
+        if b != usize::MAX && best2[b].1 == a {
             mutual += 1;
-            if overlapping.contains(&(i, j)) {
+            if overlapping.contains(&(eval.kept1[a].0, eval.kept2[b].0)) {
                 correct += 1;
             }
         }

@@ -32,6 +32,8 @@ enum Command {
     Eval(commands::eval::Args),
     /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
     Synth(commands::synth::Args),
+    /// Run a benchmark sweep (bench-configs/NAME.json): per-image measurements and VO runs.
+    Sweep(commands::sweep::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Run(args) => commands::run::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
+        Command::Sweep(args) => commands::sweep::run(args),
     };
     exit::report(result)
 }

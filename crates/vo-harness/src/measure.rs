@@ -1,0 +1,441 @@
+//! The measurements of one job: per-image (keypoints, timings, stereo matching, repeatability)
+//! and full VO runs. OpenCV enters only through `vo-vision` and the resize.
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use vo_config::{
+    BenchConfig, DescriptorKind, DetectorKind, DetectorParams, Interpolation, OdometryConfig,
+    Resolution,
+};
+use vo_dataset::{DatasetError, GrayImage, StereoDataset, StereoFrame};
+use vo_geometry::{Pose, StereoRig};
+use vo_vision::convert::{gray_as_mat, mat_to_gray};
+use vo_vision::matching::{descriptor_distance, stereo_match};
+use vo_vision::subpixel::refine_disparity;
+use vo_vision::{FeatureExtractor, Keypoint, StageTimings, VisionError};
+
+use crate::degrade::{self, noise_key, BarrelModel, Side};
+use crate::repeatability::{evaluate, matching_score, Identity, KeyRegion, PointMap, Scale, Then};
+use crate::sysstat::ResourceMeter;
+
+/// Resizes with OpenCV's `resize` and the named filter; the same size is a copy.
+pub fn resize(
+    image: &GrayImage,
+    width: u32,
+    height: u32,
+    interpolation: Interpolation,
+) -> Result<GrayImage, VisionError> {
+    if (width, height) == image.size() {
+        return Ok(image.clone());
+    }
+    let flag = match interpolation {
+        Interpolation::Nearest => opencv::imgproc::INTER_NEAREST,
+        Interpolation::Linear => opencv::imgproc::INTER_LINEAR,
+        Interpolation::Cubic => opencv::imgproc::INTER_CUBIC,
+        Interpolation::Area => opencv::imgproc::INTER_AREA,
+        Interpolation::Lanczos4 => opencv::imgproc::INTER_LANCZOS4,
+    };
+    let src = gray_as_mat(image)?;
+    let mut dst = opencv::core::Mat::default();
+    opencv::imgproc::resize(
+        &src,
+        &mut dst,
+        opencv::core::Size::new(width as i32, height as i32),
+        0.0,
+        0.0,
+        flag,
+    )?;
+    mat_to_gray(&dst)
+}
+
+/// A dataset whose images (and rig) are resampled to another size, so VO runs at any
+/// resolution: the intrinsics scale with the image (`StereoRig::scaled_to`), the baseline not.
+pub struct ResizedDataset<'a> {
+    pub inner: &'a dyn StereoDataset,
+    pub width: u32,
+    pub height: u32,
+    pub interpolation: Interpolation,
+    rig: StereoRig,
+}
+
+impl<'a> ResizedDataset<'a> {
+    pub fn new(
+        inner: &'a dyn StereoDataset,
+        width: u32,
+        height: u32,
+        interpolation: Interpolation,
+    ) -> Self {
+        Self {
+            inner,
+            width,
+            height,
+            interpolation,
+            rig: inner.rig().scaled_to(width, height),
+        }
+    }
+}
+
+impl StereoDataset for ResizedDataset<'_> {
+    fn name(&self) -> String {
+        format!("{} at {}x{}", self.inner.name(), self.width, self.height)
+    }
+    fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+    fn len(&self) -> usize {
+        self.inner.len()
+    }
+    fn frame_number(&self, i: usize) -> usize {
+        self.inner.frame_number(i)
+    }
+    fn timestamp(&self, i: usize) -> f64 {
+        self.inner.timestamp(i)
+    }
+    fn load(&self, i: usize) -> Result<StereoFrame, DatasetError> {
+        let mut f = self.inner.load(i)?;
+        let rs = |img: &GrayImage| {
+            resize(img, self.width, self.height, self.interpolation).map_err(|e| {
+                DatasetError::Invalid {
+                    path: std::path::PathBuf::from(self.inner.name()),
+                    message: format!("resize: {e}"),
+                }
+            })
+        };
+        f.left = rs(&f.left)?;
+        f.right = rs(&f.right)?;
+        Ok(f)
+    }
+    fn ground_truth(&self) -> Option<&[Pose]> {
+        self.inner.ground_truth()
+    }
+    fn notes(&self) -> &[String] {
+        self.inner.notes()
+    }
+}
+
+/// How a record's timings were taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Timing {
+    /// One timed measurement at a time (`--exclusive-timing`).
+    Exclusive,
+    /// Timed while other jobs ran on the other workers.
+    Concurrent,
+}
+
+/// What one per-image job identifies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageJob {
+    pub dataset: String,
+    pub scene: String,
+    pub frame: usize,
+    pub detector: DetectorKind,
+    pub descriptor: DescriptorKind,
+    pub resolution: Resolution,
+    /// Index into the config's degradations, and its label.
+    pub degradation_index: usize,
+    pub degradation: String,
+    pub repeat: u32,
+}
+
+/// The measurements of one frame × detector × descriptor × resolution × degradation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageMeasurement {
+    pub width: u32,
+    pub height: u32,
+    pub keypoints_left: usize,
+    pub keypoints_right: usize,
+    /// Detection in both images (ms).
+    pub detect_ms: f64,
+    /// Description in both images (ms; a separate call even for native descriptors).
+    pub describe_ms: f64,
+    /// Stereo matching (ms).
+    pub match_ms: f64,
+    pub described_left: usize,
+    pub described_right: usize,
+    pub stereo_matches: usize,
+    /// matches / left keypoints detected (the odometry's ratio).
+    pub matched_ratio_detected_left: f64,
+    /// matches / right keypoints detected (the paper's Table 6 "% Matched Keypoints": its
+    /// values are the matches over the right image's count, here the smaller one).
+    pub matched_ratio_detected_right: f64,
+    /// matches / min(left, right) keypoints detected.
+    pub matched_ratio_min: f64,
+    /// Stereo matches consistent with the rectified model: |Δy| ≤ tolerance, and the SAD
+    /// block-matching disparity within tolerance of the keypoint disparity.
+    pub stereo_inliers: usize,
+    pub stereo_outliers: usize,
+    /// inliers / matches.
+    pub precision: f64,
+    /// Repeatability of the degraded left image's keypoints w.r.t. the clean native left image's
+    /// (Mikolajczyk–Schmid, as OpenCV's evaluateFeatureDetector), under the ground-truth map.
+    pub repeatability: Option<f64>,
+    pub correspondences: usize,
+    pub matching_score: Option<f64>,
+    pub correct_matches: usize,
+    /// CPU time (user + system, this thread) / wall time × 100 over detection, description and
+    /// matching.
+    pub cpu_percent: f64,
+    /// Peak resident memory of the whole process so far (VmHWM, MB): process-wide.
+    pub peak_memory_mb: Option<f64>,
+}
+
+fn regions(kps: &[Keypoint]) -> Vec<KeyRegion> {
+    kps.iter()
+        .map(|k| KeyRegion {
+            x: f64::from(k.x),
+            y: f64::from(k.y),
+            size: f64::from(k.size),
+        })
+        .collect()
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Measures one per-image job on `frame`. `timed` wraps the timed section (a lock for
+/// exclusive timing).
+pub fn measure_image(
+    config: &BenchConfig,
+    job: &ImageJob,
+    params: &DetectorParams,
+    frame: &StereoFrame,
+    timed: &dyn Fn(&mut dyn FnMut()),
+) -> Result<ImageMeasurement, VisionError> {
+    let degradation = config
+        .degradations
+        .get(job.degradation_index)
+        .ok_or_else(|| VisionError::Input("degradation index out of range".into()))?;
+    let native = frame.left.size();
+    let (w, h) = job.resolution.size_for(native);
+    let prepare = |img: &GrayImage, side: Side| -> Result<GrayImage, VisionError> {
+        let r = resize(img, w, h, config.interpolation)?;
+        Ok(degrade::apply(
+            &r,
+            degradation,
+            noise_key(config.seed, job.frame, job.repeat, side),
+        ))
+    };
+    let left = prepare(&frame.left, Side::Left)?;
+    let right = prepare(&frame.right, Side::Right)?;
+
+    let mut fx = FeatureExtractor::new(job.detector, job.descriptor, params)?;
+    let mut result: Option<Result<_, VisionError>> = None;
+    let mut meter = ResourceMeter::default();
+    timed(&mut || {
+        meter = ResourceMeter::start();
+        let run = (|| {
+            let t = Instant::now();
+            let kl = fx.detect(&left)?;
+            let kr = fx.detect(&right)?;
+            let detect_ms = ms(t);
+            let t = Instant::now();
+            let (dl_kps, dl) = fx.describe(&left, &kl)?;
+            let (dr_kps, dr) = fx.describe(&right, &kr)?;
+            let describe_ms = ms(t);
+            let t = Instant::now();
+            let matches = stereo_match(&dl_kps, &dl, &dr_kps, &dr, &config.stereo.matching);
+            let match_ms = ms(t);
+            Ok((
+                kl,
+                kr,
+                dl_kps,
+                dl,
+                dr_kps,
+                dr,
+                matches,
+                detect_ms,
+                describe_ms,
+                match_ms,
+            ))
+        })();
+        meter.stop();
+        result = Some(run);
+    });
+    let (kl, kr, dl_kps, dl, dr_kps, _dr, matches, detect_ms, describe_ms, match_ms) =
+        result.unwrap_or_else(|| Err(VisionError::Input("timed section did not run".into())))?;
+
+    let tol_y = config.stereo.inlier_row_tolerance_px as f32;
+    let tol_d = config.stereo.inlier_disparity_tolerance_px as f32;
+    let stereo_inliers = matches
+        .iter()
+        .filter(|m| {
+            let (a, b) = (&dl_kps[m.left], &dr_kps[m.right]);
+            let d = a.x - b.x;
+            (a.y - b.y).abs() <= tol_y
+                && refine_disparity(&left, &right, a.x, a.y, d)
+                    .is_some_and(|r| (r - d).abs() <= tol_d)
+        })
+        .count();
+    let n_m = matches.len();
+    let ratio = |d: usize| if d == 0 { 0.0 } else { n_m as f64 / d as f64 };
+
+    // Repeatability: clean native left image → degraded (resized) left image.
+    let (c_kps, c_desc) = fx.detect_and_describe(&frame.left)?;
+    let c_detected = fx.detect(&frame.left)?;
+    let scale = Scale {
+        sx: f64::from(w) / f64::from(native.0),
+        sy: f64::from(h) / f64::from(native.1),
+    };
+    let map: Box<dyn PointMap> = match degradation {
+        vo_config::Degradation::Barrel(p) => {
+            Box::new(Then(scale, BarrelModel::new(w, h, p.k1, p.k2)))
+        }
+        _ if (w, h) == native => Box::new(Identity),
+        _ => Box::new(scale),
+    };
+    let rep = evaluate(
+        &regions(&c_detected),
+        native,
+        &regions(&kl),
+        (w, h),
+        map.as_ref(),
+    );
+    let rep_desc = evaluate(
+        &regions(&c_kps),
+        native,
+        &regions(&dl_kps),
+        (w, h),
+        map.as_ref(),
+    );
+    let (ms_score, correct, _) =
+        matching_score(&rep_desc, |i, j| descriptor_distance(&c_desc, i, &dl, j));
+
+    Ok(ImageMeasurement {
+        width: w,
+        height: h,
+        keypoints_left: kl.len(),
+        keypoints_right: kr.len(),
+        detect_ms,
+        describe_ms,
+        match_ms,
+        described_left: dl_kps.len(),
+        described_right: dr_kps.len(),
+        stereo_matches: n_m,
+        matched_ratio_detected_left: ratio(kl.len()),
+        matched_ratio_detected_right: ratio(kr.len()),
+        matched_ratio_min: ratio(kl.len().min(kr.len())),
+        stereo_inliers,
+        stereo_outliers: n_m - stereo_inliers,
+        precision: if n_m == 0 {
+            0.0
+        } else {
+            stereo_inliers as f64 / n_m as f64
+        },
+        repeatability: rep.repeatability,
+        correspondences: rep.correspondences,
+        matching_score: ms_score,
+        correct_matches: correct,
+        cpu_percent: meter.cpu_percent(),
+        peak_memory_mb: crate::sysstat::peak_memory_mb(),
+    })
+}
+
+/// What one VO job identifies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VoJob {
+    pub dataset: String,
+    pub detector: DetectorKind,
+    pub descriptor: DescriptorKind,
+    pub resolution: Resolution,
+    pub repeat: u32,
+}
+
+/// The trajectory metrics of a VO run (camera-0 poses vs the ground truth).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VoAccuracy {
+    pub rpe_translation_mean_m: f64,
+    pub rpe_rotation_mean_deg: f64,
+    pub end_point_error_percent: f64,
+    pub ape_se3_rmse_m: f64,
+    pub kitti_t_rel_percent: Option<f64>,
+    pub kitti_r_rel_deg_per_100m: Option<f64>,
+    /// The paper's drift D(N) at the last frame (m).
+    pub final_drift_m: f64,
+    pub gt_path_length_m: f64,
+}
+
+/// A full VO run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VoMeasurement {
+    pub width: u32,
+    pub height: u32,
+    pub frames: usize,
+    pub lost_frames: usize,
+    pub mean_keypoints_left: f64,
+    pub mean_stereo_matches: f64,
+    pub mean_pnp_inliers: f64,
+    pub accuracy: Option<VoAccuracy>,
+    pub median_frame_ms: f64,
+    pub cpu_percent: f64,
+    pub peak_memory_mb: Option<f64>,
+    /// Stage timings of every frame (ms).
+    pub frame_timings: Vec<StageTimings>,
+}
+
+/// Runs the odometry over `dataset` at the job's resolution.
+pub fn measure_vo(
+    config: &BenchConfig,
+    job: &VoJob,
+    params: &DetectorParams,
+    dataset: &dyn StereoDataset,
+    timed: &dyn Fn(&mut dyn FnMut()),
+) -> Result<VoMeasurement, VisionError> {
+    let rig = dataset.rig();
+    let (w, h) = job.resolution.size_for((rig.width, rig.height));
+    let resized = ResizedDataset::new(dataset, w, h, config.interpolation);
+    let ds: &dyn StereoDataset = if (w, h) == (rig.width, rig.height) {
+        dataset
+    } else {
+        &resized
+    };
+    let odo = OdometryConfig {
+        detector: job.detector,
+        descriptor: Some(job.descriptor),
+        detector_params: params.clone(),
+        ..OdometryConfig::default()
+    };
+    let mut out = None;
+    let mut meter = ResourceMeter::default();
+    timed(&mut || {
+        meter = ResourceMeter::start();
+        out = Some(vo_vision::runner::run_sequence(ds, &odo, |_, _| {}));
+        meter.stop();
+    });
+    let output =
+        out.unwrap_or_else(|| Err(VisionError::Input("timed section did not run".into())))?;
+    let summary = vo_vision::runner::RunSummary::from_records(&output.records);
+    let accuracy = match dataset.ground_truth() {
+        Some(gt) if gt.len() == output.poses_cam0.len() => {
+            vo_metrics::RunAccuracy::compute(gt, &output.poses_cam0)
+                .ok()
+                .map(|a| VoAccuracy {
+                    rpe_translation_mean_m: a.rpe_translation_mean_m,
+                    rpe_rotation_mean_deg: a.rpe_rotation_mean_deg,
+                    end_point_error_percent: a.end_point_error_percent,
+                    ape_se3_rmse_m: a.ape_se3_rmse_m,
+                    kitti_t_rel_percent: a.kitti.t_rel_percent(),
+                    kitti_r_rel_deg_per_100m: a.kitti.r_rel_deg_per_100m(),
+                    final_drift_m: a.final_drift_m,
+                    gt_path_length_m: a.gt_path_length_m,
+                })
+        }
+        _ => None,
+    };
+    Ok(VoMeasurement {
+        width: w,
+        height: h,
+        frames: summary.frames,
+        lost_frames: summary.lost_frames,
+        mean_keypoints_left: summary.mean_keypoints_left,
+        mean_stereo_matches: summary.mean_stereo_matches,
+        mean_pnp_inliers: summary.mean_pnp_inliers,
+        accuracy,
+        median_frame_ms: summary.median_frame_ms,
+        cpu_percent: meter.cpu_percent(),
+        peak_memory_mb: crate::sysstat::peak_memory_mb(),
+        frame_timings: output.records.iter().map(|r| r.timings).collect(),
+    })
+}

@@ -1,0 +1,624 @@
+//! A sweep: plan the jobs of a [`BenchConfig`], run them on a rayon pool, stream the records,
+//! resume after a kill, aggregate.
+//!
+//! Files in the run folder:
+//! - `jobs/<id>.json`: one record per finished job, written atomically (write, then rename):
+//!   the source of truth. `<id>` is a hash of everything the job's result depends on.
+//! - `records.jsonl`: one JSON object per measurement. Lines are appended as jobs finish (a
+//!   stream to follow), and the file is rewritten atomically from `jobs/` at the start of a
+//!   resumed run and at the end, in plan order, so a kill at any point leaves no torn state.
+//! - `summary.json`, `summary.csv`: means per group, computed from the records only.
+//! - `config.json`: the effective configuration.
+//!
+//! `--resume` skips the jobs whose record exists; the aggregates of a resumed run equal those
+//! of an uninterrupted run in every non-timing field (timings differ between any two runs).
+
+use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use vo_config::{BenchConfig, DetectorParams};
+use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
+
+use crate::measure::{
+    measure_image, measure_vo, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
+};
+
+#[derive(Debug, thiserror::Error)]
+pub enum HarnessError {
+    /// The configuration or the data is wrong (exit code 3 in the CLI).
+    #[error("{0}")]
+    Input(String),
+    #[error("{0}")]
+    Failure(String),
+}
+
+fn fail(e: impl std::fmt::Display) -> HarnessError {
+    HarnessError::Failure(e.to_string())
+}
+
+/// One job of the plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum JobSpec {
+    Image(ImageJob),
+    Vo(VoJob),
+}
+
+/// A job with its id and what it needs.
+#[derive(Debug, Clone)]
+pub struct PlannedJob {
+    pub id: String,
+    pub spec: JobSpec,
+    pub params: DetectorParams,
+    pub dataset_index: usize,
+    /// Index of the frame in the dataset's full sequence (image jobs).
+    pub frame_index: usize,
+}
+
+/// One measurement as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Record {
+    Image {
+        job_id: String,
+        timing: Timing,
+        job: ImageJob,
+        measurement: ImageMeasurement,
+    },
+    Vo {
+        job_id: String,
+        timing: Timing,
+        job: VoJob,
+        measurement: VoMeasurement,
+    },
+}
+
+impl Record {
+    pub fn job_id(&self) -> &str {
+        match self {
+            Self::Image { job_id, .. } | Self::Vo { job_id, .. } => job_id,
+        }
+    }
+}
+
+/// FNV-1a 64, for stable job ids.
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+struct Datasets {
+    /// Every frame (per-image jobs), and the configured range (VO runs).
+    full: Vec<KittiSequence>,
+    range: Vec<KittiSequence>,
+    names: Vec<String>,
+}
+
+fn resolve(base: &Path, p: &str) -> PathBuf {
+    let path = PathBuf::from(p);
+    if path.is_absolute() {
+        path
+    } else {
+        base.join(path)
+    }
+}
+
+fn open_datasets(config: &BenchConfig, config_dir: &Path) -> Result<Datasets, HarnessError> {
+    let mut d = Datasets {
+        full: Vec::new(),
+        range: Vec::new(),
+        names: Vec::new(),
+    };
+    for (i, spec) in config.datasets.iter().enumerate() {
+        let root = resolve(config_dir, &spec.kitti_root);
+        let open = |sel| {
+            KittiSequence::open(&root, &spec.sequence, CameraPair::Gray, sel)
+                .map_err(|e| HarnessError::Input(format!("datasets[{i}]: {e}")))
+        };
+        d.full.push(open(FrameSelection::default())?);
+        d.range.push(open(FrameSelection {
+            first: spec.first,
+            last: spec.last,
+            step: spec.step,
+        })?);
+        d.names.push(spec.display_name());
+    }
+    Ok(d)
+}
+
+/// The jobs of a configuration, in a fixed order: VO runs first (the longest), then the
+/// per-image jobs.
+fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, HarnessError> {
+    let mut jobs = Vec::new();
+    let id_of = |spec: &JobSpec, params: &DetectorParams| -> Result<String, HarnessError> {
+        let key = serde_json::to_string(&(
+            spec,
+            params,
+            config.seed,
+            &config.degradations,
+            config.interpolation,
+            &config.stereo,
+            &config.datasets,
+        ))
+        .map_err(fail)?;
+        Ok(format!("{:016x}", fnv1a64(key.as_bytes())))
+    };
+    for repeat in 0..config.repeats {
+        for (di, spec) in config.datasets.iter().enumerate() {
+            if !config.vo.enabled {
+                break;
+            }
+            for det in &config.detectors {
+                for descriptor in det.descriptor_list() {
+                    for &resolution in &config.vo.resolutions {
+                        let s = JobSpec::Vo(VoJob {
+                            dataset: ds.names[di].clone(),
+                            detector: det.detector,
+                            descriptor,
+                            resolution,
+                            repeat,
+                        });
+                        jobs.push(PlannedJob {
+                            id: id_of(&s, &det.params)?,
+                            spec: s,
+                            params: det.params.clone(),
+                            dataset_index: di,
+                            frame_index: 0,
+                        });
+                    }
+                }
+            }
+            let _ = spec;
+        }
+    }
+    for repeat in 0..config.repeats {
+        for (di, spec) in config.datasets.iter().enumerate() {
+            let full = &ds.full[di];
+            let frames: Vec<(String, usize)> = if spec.scenes.is_empty() {
+                let range = &ds.range[di];
+                (0..range.len())
+                    .map(|i| ("all".to_string(), range.frame_number(i)))
+                    .collect()
+            } else {
+                spec.scenes
+                    .iter()
+                    .flat_map(|s| s.frames.iter().map(|&f| (s.label.clone(), f)))
+                    .collect()
+            };
+            for (scene, frame) in frames {
+                let frame_index = (0..full.len())
+                    .find(|&i| full.frame_number(i) == frame)
+                    .ok_or_else(|| {
+                        HarnessError::Input(format!(
+                            "datasets[{di}]: scene {scene:?} frame {frame} is not in {}",
+                            full.name()
+                        ))
+                    })?;
+                for det in &config.detectors {
+                    for descriptor in det.descriptor_list() {
+                        for &resolution in &config.resolutions {
+                            for (gi, g) in config.degradations.iter().enumerate() {
+                                let s = JobSpec::Image(ImageJob {
+                                    dataset: ds.names[di].clone(),
+                                    scene: scene.clone(),
+                                    frame,
+                                    detector: det.detector,
+                                    descriptor,
+                                    resolution,
+                                    degradation_index: gi,
+                                    degradation: g.label().to_string(),
+                                    repeat,
+                                });
+                                jobs.push(PlannedJob {
+                                    id: id_of(&s, &det.params)?,
+                                    spec: s,
+                                    params: det.params.clone(),
+                                    dataset_index: di,
+                                    frame_index,
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut seen = HashSet::new();
+    jobs.retain(|j| seen.insert(j.id.clone()));
+    Ok(jobs)
+}
+
+/// How to run a sweep.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// rayon workers (OpenCV at one thread each).
+    pub jobs: usize,
+    pub resume: bool,
+    /// Timed sections one at a time.
+    pub exclusive_timing: bool,
+    /// The run folder; default from the config (`output`, or `../results/<name>` relative to
+    /// the config file's folder).
+    pub out_dir: Option<PathBuf>,
+    pub progress: bool,
+}
+
+/// What a sweep did.
+#[derive(Debug, Clone)]
+pub struct SweepOutcome {
+    pub out_dir: PathBuf,
+    pub planned: usize,
+    pub skipped: usize,
+    pub ran: usize,
+    pub failed: Vec<(String, String)>,
+    pub wall_s: f64,
+}
+
+fn read_records(jobs_dir: &Path, plan: &[PlannedJob]) -> BTreeMap<String, Record> {
+    let mut out = BTreeMap::new();
+    for j in plan {
+        let path = jobs_dir.join(format!("{}.json", j.id));
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            // A record that does not parse (an older format) is redone.
+            if let Ok(r) = serde_json::from_str::<Record>(&text) {
+                if r.job_id() == j.id {
+                    out.insert(j.id.clone(), r);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn write_jsonl(
+    path: &Path,
+    plan: &[PlannedJob],
+    records: &BTreeMap<String, Record>,
+) -> Result<(), HarnessError> {
+    let mut text = String::new();
+    for j in plan {
+        if let Some(r) = records.get(&j.id) {
+            text.push_str(&serde_json::to_string(r).map_err(fail)?);
+            text.push('\n');
+        }
+    }
+    write_atomic(path, text.as_bytes()).map_err(fail)
+}
+
+/// The run folder for a config.
+pub fn default_out_dir(config: &BenchConfig, config_dir: &Path) -> PathBuf {
+    match &config.output {
+        Some(o) => resolve(config_dir, o),
+        None => config_dir.join("../results").join(&config.name),
+    }
+}
+
+/// Runs (or resumes) a sweep. `config_dir` anchors the config's relative paths.
+pub fn run_sweep(
+    config: &BenchConfig,
+    config_dir: &Path,
+    options: &SweepOptions,
+) -> Result<SweepOutcome, HarnessError> {
+    let start = std::time::Instant::now();
+    let out_dir = options
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| default_out_dir(config, config_dir));
+    let jobs_dir = out_dir.join("jobs");
+    let has_jobs = std::fs::read_dir(&jobs_dir)
+        .map(|mut d| d.next().is_some())
+        .unwrap_or(false);
+    if has_jobs && !options.resume {
+        return Err(HarnessError::Input(format!(
+            "{} already holds a run: pass --resume to continue it, or remove it",
+            out_dir.display()
+        )));
+    }
+    std::fs::create_dir_all(&jobs_dir)
+        .map_err(|e| fail(format!("creating {}: {e}", jobs_dir.display())))?;
+    let ds = open_datasets(config, config_dir)?;
+    let plan = plan_jobs(config, &ds)?;
+    write_atomic(
+        &out_dir.join("config.json"),
+        &serde_json::to_vec_pretty(config).map_err(fail)?,
+    )
+    .map_err(fail)?;
+
+    let done = read_records(&jobs_dir, &plan);
+    let records_path = out_dir.join("records.jsonl");
+    write_jsonl(&records_path, &plan, &done)?;
+    let todo: Vec<&PlannedJob> = plan.iter().filter(|j| !done.contains_key(&j.id)).collect();
+
+    vo_vision::set_opencv_threads(1).map_err(fail)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.jobs.max(1))
+        .build()
+        .map_err(fail)?;
+    let bar = if options.progress {
+        indicatif::ProgressBar::new(todo.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "sweep {msg} [{bar:30}] {pos}/{len} jobs, elapsed {elapsed}, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(config.name.clone());
+    let timing_lock = Mutex::new(());
+    let timing = if options.exclusive_timing {
+        Timing::Exclusive
+    } else {
+        Timing::Concurrent
+    };
+    let timed = |f: &mut dyn FnMut()| {
+        if options.exclusive_timing {
+            let _guard = timing_lock.lock().unwrap_or_else(|p| p.into_inner());
+            f();
+        } else {
+            f();
+        }
+    };
+    let stream = Mutex::new(
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&records_path)
+            .map_err(|e| fail(format!("opening {}: {e}", records_path.display())))?,
+    );
+    let failed = Mutex::new(Vec::new());
+    pool.install(|| {
+        todo.par_iter().with_max_len(1).for_each(|job| {
+            let result = run_job(config, &ds, job, timing, &timed);
+            let outcome = result.and_then(|record| {
+                let json = serde_json::to_string(&record).map_err(fail)?;
+                write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
+                    .map_err(fail)?;
+                let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
+                f.write_all(format!("{json}\n").as_bytes()).map_err(fail)?;
+                Ok(())
+            });
+            if let Err(e) = outcome {
+                bar.println(format!("job {} failed: {e}", job.id));
+                failed
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push((job.id.clone(), e.to_string()));
+            }
+            bar.inc(1);
+        })
+    });
+    bar.finish_and_clear();
+    let failed = failed.into_inner().unwrap_or_else(|p| p.into_inner());
+
+    let all = read_records(&jobs_dir, &plan);
+    write_jsonl(&records_path, &plan, &all)?;
+    let ordered: Vec<&Record> = plan.iter().filter_map(|j| all.get(&j.id)).collect();
+    let summary = summarize(&config.name, &ordered);
+    write_atomic(
+        &out_dir.join("summary.json"),
+        &serde_json::to_vec_pretty(&summary).map_err(fail)?,
+    )
+    .map_err(fail)?;
+    write_atomic(
+        &out_dir.join("summary.csv"),
+        summary_csv(&summary).as_bytes(),
+    )
+    .map_err(fail)?;
+    Ok(SweepOutcome {
+        out_dir,
+        planned: plan.len(),
+        skipped: done.len(),
+        ran: todo.len() - failed.len(),
+        failed,
+        wall_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn run_job(
+    config: &BenchConfig,
+    ds: &Datasets,
+    job: &PlannedJob,
+    timing: Timing,
+    timed: &(dyn Fn(&mut dyn FnMut()) + Sync),
+) -> Result<Record, HarnessError> {
+    match &job.spec {
+        JobSpec::Image(j) => {
+            let frame = ds.full[job.dataset_index]
+                .load(job.frame_index)
+                .map_err(|e| HarnessError::Input(e.to_string()))?;
+            let m = measure_image(config, j, &job.params, &frame, timed).map_err(fail)?;
+            Ok(Record::Image {
+                job_id: job.id.clone(),
+                timing,
+                job: j.clone(),
+                measurement: m,
+            })
+        }
+        JobSpec::Vo(j) => {
+            let m = measure_vo(config, j, &job.params, &ds.range[job.dataset_index], timed)
+                .map_err(fail)?;
+            Ok(Record::Vo {
+                job_id: job.id.clone(),
+                timing,
+                job: j.clone(),
+                measurement: m,
+            })
+        }
+    }
+}
+
+/// Means of one group of records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Group {
+    /// type, dataset, scene ("*" = all scenes), detector, descriptor, resolution, degradation.
+    pub key: BTreeMap<String, String>,
+    pub count: usize,
+    /// Mean of every numeric field over the group's records that have it (nested fields as
+    /// `accuracy.ape_se3_rmse_m`).
+    pub means: BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub run: String,
+    pub records: usize,
+    pub groups: Vec<Group>,
+}
+
+/// Fields that hold timings or resource use: they differ between runs.
+pub fn is_timing_field(name: &str) -> bool {
+    name.ends_with("_ms") || name.ends_with("cpu_percent") || name.ends_with("peak_memory_mb")
+}
+
+fn numeric_fields(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
+    match v {
+        serde_json::Value::Number(n) => {
+            if let Some(x) = n.as_f64() {
+                out.push((prefix.to_string(), x));
+            }
+        }
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                let name = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                numeric_fields(&name, v, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Aggregates records (in the given order) into group means.
+pub fn summarize(run: &str, records: &[&Record]) -> Summary {
+    let mut groups: BTreeMap<Vec<(String, String)>, (usize, BTreeMap<String, (f64, usize)>)> =
+        BTreeMap::new();
+    for r in records {
+        let (keys, measurement) = match r {
+            Record::Image {
+                job, measurement, ..
+            } => {
+                let base = |scene: &str| {
+                    vec![
+                        ("type".to_string(), "image".to_string()),
+                        ("dataset".into(), job.dataset.clone()),
+                        ("scene".into(), scene.to_string()),
+                        ("detector".into(), job.detector.to_string()),
+                        ("descriptor".into(), job.descriptor.to_string()),
+                        ("resolution".into(), job.resolution.label()),
+                        ("degradation".into(), job.degradation.clone()),
+                    ]
+                };
+                (
+                    vec![base(&job.scene), base("*")],
+                    serde_json::to_value(measurement).unwrap_or_default(),
+                )
+            }
+            Record::Vo {
+                job, measurement, ..
+            } => (
+                vec![vec![
+                    ("type".to_string(), "vo".to_string()),
+                    ("dataset".into(), job.dataset.clone()),
+                    ("scene".into(), "*".into()),
+                    ("detector".into(), job.detector.to_string()),
+                    ("descriptor".into(), job.descriptor.to_string()),
+                    ("resolution".into(), job.resolution.label()),
+                    ("degradation".into(), "original".into()),
+                ]],
+                serde_json::to_value(measurement).unwrap_or_default(),
+            ),
+        };
+        let mut fields = Vec::new();
+        numeric_fields("", &measurement, &mut fields);
+        let mut seen_keys = BTreeSet::new();
+        for key in keys {
+            if !seen_keys.insert(key.clone()) {
+                continue;
+            }
+            let g = groups.entry(key).or_default();
+            g.0 += 1;
+            for (name, x) in &fields {
+                let e = g.1.entry(name.clone()).or_insert((0.0, 0));
+                e.0 += x;
+                e.1 += 1;
+            }
+        }
+    }
+    Summary {
+        run: run.to_string(),
+        records: records.len(),
+        groups: groups
+            .into_iter()
+            .map(|(key, (count, sums))| Group {
+                key: key.into_iter().collect(),
+                count,
+                means: sums
+                    .into_iter()
+                    .map(|(k, (s, n))| (k, s / n as f64))
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+const KEY_COLUMNS: [&str; 7] = [
+    "type",
+    "dataset",
+    "scene",
+    "detector",
+    "descriptor",
+    "resolution",
+    "degradation",
+];
+
+/// The summary as CSV: the key columns, the count, then one column per mean.
+pub fn summary_csv(summary: &Summary) -> String {
+    let fields: BTreeSet<&String> = summary.groups.iter().flat_map(|g| g.means.keys()).collect();
+    let quote = |s: &str| {
+        if s.contains([',', '"', '\n']) {
+            format!("\"{}\"", s.replace('"', "\"\""))
+        } else {
+            s.to_string()
+        }
+    };
+    let mut out = String::new();
+    let mut header: Vec<String> = KEY_COLUMNS.iter().map(|s| s.to_string()).collect();
+    header.push("count".into());
+    header.extend(fields.iter().map(|s| s.to_string()));
+    out.push_str(&header.join(","));
+    out.push('\n');
+    for g in &summary.groups {
+        let mut row: Vec<String> = KEY_COLUMNS
+            .iter()
+            .map(|k| quote(g.key.get(*k).map(String::as_str).unwrap_or("")))
+            .collect();
+        row.push(g.count.to_string());
+        for f in &fields {
+            row.push(g.means.get(*f).map(|v| format!("{v}")).unwrap_or_default());
+        }
+        out.push_str(&row.join(","));
+        out.push('\n');
+    }
+    out
+}
+
+/// The summary with the timing fields removed: what a resumed run must reproduce exactly.
+pub fn without_timings(summary: &Summary) -> Summary {
+    let mut s = summary.clone();
+    for g in &mut s.groups {
+        g.means.retain(|k, _| !is_timing_field(k));
+    }
+    s
+}

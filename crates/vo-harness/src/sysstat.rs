@@ -1,0 +1,79 @@
+//! CPU usage and peak memory of a measurement (the paper's Table 7 rows).
+//!
+//! CPU: user + system time of the calling thread (`getrusage(RUSAGE_THREAD)`; OpenCV runs at
+//! one thread per worker, so a measurement's work is on that thread) over the wall time, in %.
+//! 100 % = one core busy. Memory: `VmHWM` of `/proc/self/status`, the peak resident set of the
+//! whole process (all workers), in MB — process-wide, not per measurement.
+
+use std::time::Instant;
+
+fn thread_cpu_seconds() -> Option<f64> {
+    // SAFETY: getrusage only writes the struct we pass.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut usage) };
+    (rc == 0).then(|| {
+        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        tv(usage.ru_utime) + tv(usage.ru_stime)
+    })
+}
+
+/// Measures CPU time and wall time between `start` and `stop` on one thread.
+#[derive(Debug, Clone, Default)]
+pub struct ResourceMeter {
+    start: Option<(Instant, f64)>,
+    wall_s: f64,
+    cpu_s: f64,
+}
+
+impl ResourceMeter {
+    pub fn start() -> Self {
+        Self {
+            start: thread_cpu_seconds().map(|c| (Instant::now(), c)),
+            ..Self::default()
+        }
+    }
+
+    pub fn stop(&mut self) {
+        if let (Some((t, c0)), Some(c1)) = (self.start, thread_cpu_seconds()) {
+            self.wall_s = t.elapsed().as_secs_f64();
+            self.cpu_s = (c1 - c0).max(0.0);
+        }
+    }
+
+    /// CPU time / wall time × 100 (0 when nothing was measured).
+    pub fn cpu_percent(&self) -> f64 {
+        if self.wall_s > 0.0 {
+            100.0 * self.cpu_s / self.wall_s
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Peak resident memory of the process (MB), from `/proc/self/status` `VmHWM`.
+pub fn peak_memory_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn busy_loop_is_near_one_core_and_memory_is_known() {
+        let mut m = ResourceMeter::start();
+        let t = Instant::now();
+        let mut x = 0u64;
+        while t.elapsed().as_millis() < 60 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        }
+        std::hint::black_box(x);
+        m.stop();
+        let p = m.cpu_percent();
+        assert!(p > 30.0 && p < 110.0, "{p}");
+        assert!(peak_memory_mb().unwrap() > 1.0);
+    }
+}

@@ -1,0 +1,88 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+use vo_config::BenchConfig;
+use vo_harness::sweep::{run_sweep, HarnessError, SweepOptions};
+
+use crate::exit::bad_input;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Benchmark configuration (JSON, e.g. bench-configs/default.json). Relative paths in it
+    /// are resolved against the file's folder.
+    pub config: PathBuf,
+    /// Parallel jobs (rayon workers, OpenCV at one thread each). Default: the number of cores.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Skip the jobs whose records exist in the run folder.
+    #[arg(long)]
+    pub resume: bool,
+    /// Time measurements one at a time, so concurrency does not inflate them.
+    #[arg(long)]
+    pub exclusive_timing: bool,
+    /// Run folder (default: the config's `output`, or ../results/NAME beside the config).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&args.config)
+        .with_context(|| format!("reading {}", args.config.display()))
+        .map_err(bad_input)?;
+    let config: BenchConfig =
+        vo_config::from_json_str(&text, &args.config.display().to_string()).map_err(bad_input)?;
+    let config_dir = args
+        .config
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
+    if args.jobs == Some(0) {
+        return Err(bad_input(anyhow::anyhow!("--jobs must be at least 1")));
+    }
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let options = SweepOptions {
+        jobs,
+        resume: args.resume,
+        exclusive_timing: args.exclusive_timing,
+        out_dir: args.out.clone(),
+        progress: true,
+    };
+    let outcome = run_sweep(&config, &config_dir, &options).map_err(|e| match e {
+        HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
+        HarnessError::Failure(m) => anyhow::anyhow!(m),
+    })?;
+    println!(
+        "sweep      {}: {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s), {} timing",
+        config.name,
+        outcome.planned,
+        outcome.skipped,
+        outcome.ran,
+        outcome.failed.len(),
+        outcome.wall_s,
+        if args.exclusive_timing { "exclusive" } else { "concurrent" }
+    );
+    println!(
+        "records    {}",
+        outcome.out_dir.join("records.jsonl").display()
+    );
+    println!(
+        "summary    {}",
+        outcome.out_dir.join("summary.json").display()
+    );
+    println!(
+        "csv        {}",
+        outcome.out_dir.join("summary.csv").display()
+    );
+    if let Some((id, e)) = outcome.failed.first() {
+        anyhow::bail!(
+            "{} job(s) failed (first: {id}: {e}); --resume retries them",
+            outcome.failed.len()
+        );
+    }
+    Ok(())
+}
