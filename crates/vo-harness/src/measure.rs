@@ -16,7 +16,10 @@ use vo_vision::subpixel::refine_disparity;
 use vo_vision::{FeatureExtractor, Keypoint, StageTimings, VisionError};
 
 use crate::degrade::{self, noise_key, BarrelModel, Side};
-use crate::repeatability::{evaluate, matching_score, Identity, KeyRegion, PointMap, Scale, Then};
+use crate::repeatability::{
+    evaluate_with_grid, matching_score, Identity, KeyRegion, PointMap, Scale, Then,
+    FAST_GRID_SAMPLES,
+};
 use crate::sysstat::ResourceMeter;
 
 /// Resizes with OpenCV's `resize` and the named filter; the same size is a copy.
@@ -286,19 +289,21 @@ pub fn measure_image(
         _ if (w, h) == native => Box::new(Identity),
         _ => Box::new(scale),
     };
-    let rep = evaluate(
+    let rep = evaluate_with_grid(
         &regions(&c_detected),
         native,
         &regions(&kl),
         (w, h),
         map.as_ref(),
+        FAST_GRID_SAMPLES,
     );
-    let rep_desc = evaluate(
+    let rep_desc = evaluate_with_grid(
         &regions(&c_kps),
         native,
         &regions(&dl_kps),
         (w, h),
         map.as_ref(),
+        FAST_GRID_SAMPLES,
     );
     let (ms_score, correct, _) =
         matching_score(&rep_desc, |i, j| descriptor_distance(&c_desc, i, &dl, j));

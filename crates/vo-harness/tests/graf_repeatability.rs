@@ -5,7 +5,9 @@
 use opencv::core::{KeyPoint, Mat, Vector};
 use vo_config::{DetectorKind, DetectorParams};
 use vo_dataset::{load_gray_png, testdata::shared_data_dir};
-use vo_harness::repeatability::{evaluate, parse_opencv_matrix_xml, Homography, KeyRegion};
+use vo_harness::repeatability::{
+    evaluate, evaluate_with_grid, parse_opencv_matrix_xml, Homography, KeyRegion, FAST_GRID_SAMPLES,
+};
 use vo_vision::convert::gray_as_mat;
 use vo_vision::{FeatureExtractor, Keypoint};
 
@@ -61,6 +63,21 @@ fn graf1_graf3_repeatability_matches_opencv() {
         eprintln!(
             "{det}: ours repeatability {r:.4} ({} correspondences, visible {}/{}), OpenCV {rep:.4} ({count})",
             ours.correspondences, ours.visible1, ours.visible2
+        );
+        let fast = evaluate_with_grid(
+            &regions(&k1),
+            img1.size(),
+            &regions(&k3),
+            img3.size(),
+            &hom,
+            FAST_GRID_SAMPLES,
+        )
+        .repeatability
+        .unwrap();
+        eprintln!("{det}: ours with the sweep's coarser grid {fast:.4}");
+        assert!(
+            (fast - f64::from(rep)).abs() < 0.01,
+            "{det}: {fast} vs {rep}"
         );
         assert!(
             (r - f64::from(rep)).abs() < 0.01,
