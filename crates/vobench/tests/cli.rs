@@ -296,3 +296,162 @@ fn run_rejects_a_bad_config_with_its_key_path() {
     assert!(stderr.contains("pnp.reprojection_threshold_px"), "{stderr}");
     assert!(!traj.exists());
 }
+
+fn sweep_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let kitti =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../vo-dataset/testdata/kitti");
+    let config = serde_json::json!({
+        "name": "kill-test",
+        "seed": 3,
+        "datasets": [{
+            "kitti_root": kitti.to_string_lossy(),
+            "sequence": "06",
+            "first": 0,
+            "last": 2,
+            "scenes": [{"label": "straight road", "frames": [0, 4]}, {"label": "houses", "frames": [8]}]
+        }],
+        "detectors": [{"detector": "fast"}, {"detector": "gftt"}],
+        "resolutions": ["native", "640x480"],
+        "degradations": [{"kind": "none"}, {"kind": "salt_pepper"}, {"kind": "barrel"}],
+        "vo": {"enabled": true, "resolutions": ["native"]}
+    });
+    let path = dir.join("kill.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&config).unwrap()).unwrap();
+    path
+}
+
+fn summary_without_timings(dir: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for g in v["groups"].as_array_mut().unwrap() {
+        let means = g["means"].as_object_mut().unwrap();
+        means.retain(|k, _| {
+            !(k.ends_with("_ms") || k.ends_with("cpu_percent") || k.ends_with("peak_memory_mb"))
+        });
+    }
+    v
+}
+
+fn sorted_job_ids(dir: &std::path::Path) -> Vec<String> {
+    let mut ids: Vec<String> = std::fs::read_to_string(dir.join("records.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["job_id"].as_str().unwrap().to_string()
+        })
+        .collect();
+    ids.sort();
+    ids
+}
+
+#[test]
+fn sweep_killed_and_resumed_gives_the_same_aggregates() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = sweep_config(tmp.path());
+    let config = config.to_str().unwrap();
+    let full = tmp.path().join("full");
+    let (code, stdout, stderr) = run(&[
+        "sweep",
+        config,
+        "--jobs",
+        "2",
+        "--out",
+        full.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("38 jobs (0 resumed, 38 run, 0 failed)"),
+        "{stdout}"
+    );
+
+    // Kill a second run with SIGKILL once a few jobs have finished.
+    let part = tmp.path().join("part");
+    let mut child = vobench()
+        .args([
+            "sweep",
+            config,
+            "--jobs",
+            "2",
+            "--out",
+            part.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let jobs = part.join("jobs");
+    let t0 = std::time::Instant::now();
+    loop {
+        let n = std::fs::read_dir(&jobs).map(|d| d.count()).unwrap_or(0);
+        if n >= 4 || t0.elapsed().as_secs() > 120 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let finished = std::fs::read_dir(&jobs)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".json")
+        })
+        .count();
+    assert!(
+        (4..38).contains(&finished),
+        "{finished} jobs finished before the kill"
+    );
+
+    // Without --resume the folder is refused; with it the finished jobs are skipped.
+    let (code, _, stderr) = run(&["sweep", config, "--out", part.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("--resume"), "{stderr}");
+    let (code, stdout, stderr) = run(&[
+        "sweep",
+        config,
+        "--jobs",
+        "2",
+        "--resume",
+        "--exclusive-timing",
+        "--out",
+        part.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains(&format!(
+            "38 jobs ({finished} resumed, {} run",
+            38 - finished
+        )),
+        "{stdout}"
+    );
+    assert_eq!(
+        summary_without_timings(&full),
+        summary_without_timings(&part)
+    );
+    assert_eq!(sorted_job_ids(&full), sorted_job_ids(&part));
+    let csv = std::fs::read_to_string(part.join("summary.csv")).unwrap();
+    assert!(csv.starts_with("type,dataset,scene,detector,descriptor,resolution,degradation,count"));
+    let records = std::fs::read_to_string(part.join("records.jsonl")).unwrap();
+    assert!(
+        records.contains("\"timing\":\"exclusive\"")
+            && records.contains("\"timing\":\"concurrent\"")
+    );
+}
+
+#[test]
+fn sweep_rejects_a_bad_config_with_its_key_path() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("bad.json");
+    std::fs::write(
+        &path,
+        r#"{"degradations": [{"kind": "salt_pepper", "fraction": 2}]}"#,
+    )
+    .unwrap();
+    let (code, _, stderr) = run(&["sweep", path.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("degradations[0].fraction"), "{stderr}");
+}
