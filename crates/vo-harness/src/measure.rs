@@ -184,6 +184,17 @@ pub struct ImageMeasurement {
     pub peak_memory_mb: Option<f64>,
 }
 
+/// The clean native left image's features of one frame × detector × descriptor.
+pub struct CleanFeatures {
+    pub detected: Vec<Keypoint>,
+    pub described: Vec<Keypoint>,
+    pub descriptors: vo_vision::Descriptors,
+}
+
+/// Clean features shared by the jobs of a sweep.
+pub type CleanCache =
+    std::sync::Mutex<std::collections::HashMap<String, std::sync::Arc<CleanFeatures>>>;
+
 fn regions(kps: &[Keypoint]) -> Vec<KeyRegion> {
     kps.iter()
         .map(|k| KeyRegion {
@@ -205,6 +216,7 @@ pub fn measure_image(
     job: &ImageJob,
     params: &DetectorParams,
     frame: &StereoFrame,
+    cache: &CleanCache,
     timed: &dyn Fn(&mut dyn FnMut()),
 ) -> Result<ImageMeasurement, VisionError> {
     let degradation = config
@@ -275,9 +287,39 @@ pub fn measure_image(
     let n_m = matches.len();
     let ratio = |d: usize| if d == 0 { 0.0 } else { n_m as f64 / d as f64 };
 
-    // Repeatability: clean native left image → degraded (resized) left image.
-    let (c_kps, c_desc) = fx.detect_and_describe(&frame.left)?;
-    let c_detected = fx.detect(&frame.left)?;
+    // Repeatability: clean native left image → degraded (resized) left image. The clean
+    // features are the same for every degradation and resolution: computed once per frame.
+    let clean_key = format!(
+        "{}/{}/{}/{}/{}",
+        job.dataset,
+        job.frame,
+        job.detector,
+        job.descriptor,
+        serde_json::to_string(params).unwrap_or_default()
+    );
+    let cached = cache
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .get(&clean_key)
+        .cloned();
+    let clean = match cached {
+        Some(c) => c,
+        None => {
+            let detected = fx.detect(&frame.left)?;
+            let (described, descriptors) = fx.describe(&frame.left, &detected)?;
+            let c = std::sync::Arc::new(CleanFeatures {
+                detected,
+                described,
+                descriptors,
+            });
+            cache
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .insert(clean_key, c.clone());
+            c
+        }
+    };
+    let (c_detected, c_kps, c_desc) = (&clean.detected, &clean.described, &clean.descriptors);
     let scale = Scale {
         sx: f64::from(w) / f64::from(native.0),
         sy: f64::from(h) / f64::from(native.1),
@@ -290,7 +332,7 @@ pub fn measure_image(
         _ => Box::new(scale),
     };
     let rep = evaluate_with_grid(
-        &regions(&c_detected),
+        &regions(c_detected),
         native,
         &regions(&kl),
         (w, h),
@@ -298,7 +340,7 @@ pub fn measure_image(
         FAST_GRID_SAMPLES,
     );
     let rep_desc = evaluate_with_grid(
-        &regions(&c_kps),
+        &regions(c_kps),
         native,
         &regions(&dl_kps),
         (w, h),
@@ -306,7 +348,7 @@ pub fn measure_image(
         FAST_GRID_SAMPLES,
     );
     let (ms_score, correct, _) =
-        matching_score(&rep_desc, |i, j| descriptor_distance(&c_desc, i, &dl, j));
+        matching_score(&rep_desc, |i, j| descriptor_distance(c_desc, i, &dl, j));
 
     Ok(ImageMeasurement {
         width: w,

@@ -24,7 +24,7 @@ use vo_config::{BenchConfig, DetectorParams};
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 
 use crate::measure::{
-    measure_image, measure_vo, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
+    measure_image, measure_vo, CleanCache, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
 };
 
 #[derive(Debug, thiserror::Error)]
@@ -375,9 +375,10 @@ pub fn run_sweep(
             .map_err(|e| fail(format!("opening {}: {e}", records_path.display())))?,
     );
     let failed = Mutex::new(Vec::new());
+    let cache = CleanCache::default();
     pool.install(|| {
         todo.par_iter().with_max_len(1).for_each(|job| {
-            let result = run_job(config, &ds, job, timing, &timed);
+            let result = run_job(config, &ds, job, timing, &cache, &timed);
             let outcome = result.and_then(|record| {
                 let json = serde_json::to_string(&record).map_err(fail)?;
                 write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
@@ -428,6 +429,7 @@ fn run_job(
     ds: &Datasets,
     job: &PlannedJob,
     timing: Timing,
+    cache: &CleanCache,
     timed: &(dyn Fn(&mut dyn FnMut()) + Sync),
 ) -> Result<Record, HarnessError> {
     match &job.spec {
@@ -435,7 +437,7 @@ fn run_job(
             let frame = ds.full[job.dataset_index]
                 .load(job.frame_index)
                 .map_err(|e| HarnessError::Input(e.to_string()))?;
-            let m = measure_image(config, j, &job.params, &frame, timed).map_err(fail)?;
+            let m = measure_image(config, j, &job.params, &frame, cache, timed).map_err(fail)?;
             Ok(Record::Image {
                 job_id: job.id.clone(),
                 timing,
