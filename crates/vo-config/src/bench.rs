@@ -299,11 +299,11 @@ impl Degradation {
             Self::Blur(BlurParams::default()),
             Self::Barrel(BarrelParams::default()),
             Self::ContrastUp(ContrastParams {
-                gain: None,
+                gain: Some(DEFAULT_CONTRAST_UP_GAIN),
                 offset: 0.0,
             }),
             Self::ContrastDown(ContrastParams {
-                gain: None,
+                gain: Some(DEFAULT_CONTRAST_DOWN_GAIN),
                 offset: 0.0,
             }),
         ]
@@ -378,6 +378,8 @@ impl Default for BenchConfig {
             seed: 1,
             repeats: 1,
             datasets: vec![DatasetSpec {
+                // The carried excerpt's frames 0–10.
+                last: Some(10),
                 scenes: vec![
                     SceneSpec {
                         label: "straight road".into(),

@@ -152,7 +152,7 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
         Ok(format!("{:016x}", fnv1a64(key.as_bytes())))
     };
     for repeat in 0..config.repeats {
-        for (di, spec) in config.datasets.iter().enumerate() {
+        for di in 0..config.datasets.len() {
             if !config.vo.enabled {
                 break;
             }
@@ -176,7 +176,6 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
                     }
                 }
             }
-            let _ = spec;
         }
     }
     for repeat in 0..config.repeats {
