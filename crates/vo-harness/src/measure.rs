@@ -195,6 +195,17 @@ pub struct CleanFeatures {
 pub type CleanCache =
     std::sync::Mutex<std::collections::HashMap<String, std::sync::Arc<CleanFeatures>>>;
 
+/// The index among `all` of each keypoint of `sub` (same position and size), if every one is
+/// found.
+fn subset_indices(all: &[Keypoint], sub: &[Keypoint]) -> Option<Vec<usize>> {
+    let key = |k: &Keypoint| (k.x.to_bits(), k.y.to_bits(), k.size.to_bits());
+    let mut index = std::collections::HashMap::with_capacity(all.len());
+    for (i, k) in all.iter().enumerate() {
+        index.entry(key(k)).or_insert(i);
+    }
+    sub.iter().map(|k| index.get(&key(k)).copied()).collect()
+}
+
 fn regions(kps: &[Keypoint]) -> Vec<KeyRegion> {
     kps.iter()
         .map(|k| KeyRegion {
@@ -339,14 +350,22 @@ pub fn measure_image(
         map.as_ref(),
         FAST_GRID_SAMPLES,
     );
-    let rep_desc = evaluate_with_grid(
-        &regions(c_kps),
-        native,
-        &regions(&dl_kps),
-        (w, h),
-        map.as_ref(),
-        FAST_GRID_SAMPLES,
-    );
+    // The described keypoints are a subset of the detected ones (the descriptor drops some
+    // near the border): restrict the evaluation rather than redo it.
+    let rep_desc = match (
+        subset_indices(c_detected, c_kps),
+        subset_indices(&kl, &dl_kps),
+    ) {
+        (Some(s1), Some(s2)) => rep.restrict(&s1, &s2),
+        _ => evaluate_with_grid(
+            &regions(c_kps),
+            native,
+            &regions(&dl_kps),
+            (w, h),
+            map.as_ref(),
+            FAST_GRID_SAMPLES,
+        ),
+    };
     let (ms_score, correct, _) =
         matching_score(&rep_desc, |i, j| descriptor_distance(c_desc, i, &dl, j));
 

@@ -412,8 +412,21 @@ pub fn evaluate_with_grid(
             }
         }
     }
-    // One to one, greedily from the largest overlap (ties by indices: deterministic).
-    let mut sorted = candidates.clone();
+    let correspondences = one_to_one(&candidates);
+    Evaluation {
+        repeatability: (n > 0).then(|| correspondences as f64 / n as f64),
+        correspondences,
+        visible1: e1.len(),
+        visible2: e2t.len(),
+        candidates,
+        kept1: e1.iter().map(|(i, e)| (*i, (e.x, e.y))).collect(),
+        kept2: e2t.iter().map(|(i, e)| (*i, (e.x, e.y))).collect(),
+    }
+}
+
+/// One to one, greedily from the largest overlap (ties by indices: deterministic).
+fn one_to_one(candidates: &[(usize, usize, f64)]) -> usize {
+    let mut sorted = candidates.to_vec();
     sorted.sort_by(|a, b| b.2.total_cmp(&a.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
     let mut used1 = std::collections::HashSet::new();
     let mut used2 = std::collections::HashSet::new();
@@ -426,14 +439,45 @@ pub fn evaluate_with_grid(
         used2.insert(*i2);
         correspondences += 1;
     }
-    Evaluation {
-        repeatability: (n > 0).then(|| correspondences as f64 / n as f64),
-        correspondences,
-        visible1: e1.len(),
-        visible2: e2t.len(),
-        candidates,
-        kept1: e1.iter().map(|(i, e)| (*i, (e.x, e.y))).collect(),
-        kept2: e2t.iter().map(|(i, e)| (*i, (e.x, e.y))).collect(),
+    correspondences
+}
+
+impl Evaluation {
+    /// The evaluation of subsets of the two keypoint sets: `sub1[k]` is the index in the
+    /// original image-1 set of the subset's k-th keypoint (likewise `sub2`). Equal to evaluating
+    /// the subsets afresh (visibility and overlaps are per keypoint and per pair), without the
+    /// overlap computations.
+    pub fn restrict(&self, sub1: &[usize], sub2: &[usize]) -> Evaluation {
+        let inverse = |sub: &[usize]| -> std::collections::HashMap<usize, usize> {
+            sub.iter().enumerate().map(|(k, &i)| (i, k)).collect()
+        };
+        let (inv1, inv2) = (inverse(sub1), inverse(sub2));
+        let kept1: Vec<(usize, (f64, f64))> = self
+            .kept1
+            .iter()
+            .filter_map(|(i, p)| inv1.get(i).map(|&k| (k, *p)))
+            .collect();
+        let kept2: Vec<(usize, (f64, f64))> = self
+            .kept2
+            .iter()
+            .filter_map(|(i, p)| inv2.get(i).map(|&k| (k, *p)))
+            .collect();
+        let candidates: Vec<(usize, usize, f64)> = self
+            .candidates
+            .iter()
+            .filter_map(|&(a, b, ov)| Some((*inv1.get(&a)?, *inv2.get(&b)?, ov)))
+            .collect();
+        let correspondences = one_to_one(&candidates);
+        let n = kept1.len().min(kept2.len());
+        Evaluation {
+            repeatability: (n > 0).then(|| correspondences as f64 / n as f64),
+            correspondences,
+            visible1: kept1.len(),
+            visible2: kept2.len(),
+            candidates,
+            kept1,
+            kept2,
+        }
     }
 }
 
@@ -611,6 +655,45 @@ mod tests {
         let (u, v) = h.forward(100.0, 200.0);
         let (x, y) = h.backward(u, v);
         assert!((x - 100.0).abs() < 1e-9 && (y - 200.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn restricting_equals_evaluating_the_subsets() {
+        let k1 = grid_points(8, 9.0);
+        let k2: Vec<KeyRegion> = k1
+            .iter()
+            .enumerate()
+            .map(|(i, p)| KeyRegion {
+                x: p.x + (i % 5) as f64 * 1.7,
+                y: p.y - (i % 3) as f64 * 2.1,
+                size: 9.0 + (i % 4) as f64,
+            })
+            .collect();
+        let s = Scale { sx: 1.1, sy: 0.9 };
+        let k2s: Vec<KeyRegion> = k2
+            .iter()
+            .map(|p| {
+                let (x, y) = s.forward(p.x, p.y);
+                KeyRegion { x, y, ..*p }
+            })
+            .collect();
+        let full = evaluate(&k1, (400, 400), &k2s, (440, 360), &s);
+        let sub1: Vec<usize> = (0..k1.len()).filter(|i| i % 3 != 0).collect();
+        let sub2: Vec<usize> = (0..k2s.len()).filter(|i| i % 4 != 1).collect();
+        let pick = |k: &[KeyRegion], sub: &[usize]| sub.iter().map(|&i| k[i]).collect::<Vec<_>>();
+        let direct = evaluate(
+            &pick(&k1, &sub1),
+            (400, 400),
+            &pick(&k2s, &sub2),
+            (440, 360),
+            &s,
+        );
+        let restricted = full.restrict(&sub1, &sub2);
+        assert_eq!(restricted.correspondences, direct.correspondences);
+        assert_eq!(restricted.repeatability, direct.repeatability);
+        assert_eq!(restricted.visible1, direct.visible1);
+        assert_eq!(restricted.candidates.len(), direct.candidates.len());
+        assert!(direct.correspondences > 10);
     }
 
     #[test]
