@@ -196,14 +196,20 @@ pub type CleanCache =
     std::sync::Mutex<std::collections::HashMap<String, std::sync::Arc<CleanFeatures>>>;
 
 /// The index among `all` of each keypoint of `sub` (same position and size), if every one is
-/// found.
+/// found once and `all` has no duplicates.
 fn subset_indices(all: &[Keypoint], sub: &[Keypoint]) -> Option<Vec<usize>> {
     let key = |k: &Keypoint| (k.x.to_bits(), k.y.to_bits(), k.size.to_bits());
     let mut index = std::collections::HashMap::with_capacity(all.len());
     for (i, k) in all.iter().enumerate() {
         index.entry(key(k)).or_insert(i);
     }
-    sub.iter().map(|k| index.get(&key(k)).copied()).collect()
+    let found: Vec<usize> = sub
+        .iter()
+        .map(|k| index.get(&key(k)).copied())
+        .collect::<Option<_>>()?;
+    // Duplicate keypoints (BRISK gives some) would collapse: evaluate afresh then.
+    let distinct: std::collections::HashSet<usize> = found.iter().copied().collect();
+    (distinct.len() == found.len() && index.len() == all.len()).then_some(found)
 }
 
 fn regions(kps: &[Keypoint]) -> Vec<KeyRegion> {
