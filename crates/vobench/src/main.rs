@@ -37,6 +37,8 @@ enum Command {
     Eval(commands::eval::Args),
     /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
     Synth(commands::synth::Args),
+    /// Run a benchmark sweep (bench-configs/NAME.json): per-image measurements and VO runs.
+    Sweep(commands::sweep::Args),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Mono(args) => commands::mono::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
+        Command::Sweep(args) => commands::sweep::run(args),
     };
     exit::report(result)
 }

@@ -4,4 +4,5 @@ pub mod eval;
 pub mod info;
 pub mod mono;
 pub mod run;
+pub mod sweep;
 pub mod synth;
