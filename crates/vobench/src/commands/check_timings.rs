@@ -75,9 +75,8 @@ fn machine_description() -> String {
 }
 
 fn default_baseline() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(DEFAULT_BASELINE)
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    root.canonicalize().unwrap_or(root).join(DEFAULT_BASELINE)
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
