@@ -301,10 +301,25 @@ fn svd3(m: &Matrix3<f64>) -> (Matrix3<f64>, [f64; 3], Matrix3<f64>) {
         u.set_column(0, &u0);
         u.set_column(1, &u1);
     }
-    if d[2] <= 0.0 {
-        let u2 = u.column(0).cross(&u.column(1));
-        u.set_column(2, &u2);
+    // The third column is fixed by the first two up to sign; computing it from a·v₂/d₂ instead
+    // fails when d₂ is rounding noise (planar positions: all heights equal), where that
+    // direction is garbage and U stops being orthonormal. Keep the sign a·v₂ suggests.
+    let u0 = u.column(0).into_owned();
+    let u1 = {
+        let raw = u.column(1).into_owned();
+        let ortho = raw - u0 * u0.dot(&raw);
+        if ortho.norm() > 0.0 {
+            ortho.normalize()
+        } else {
+            raw
+        }
+    };
+    let mut u2 = u0.cross(&u1);
+    if d[2] > 0.0 && a.column(order[2]).dot(&u2) < 0.0 {
+        u2 = -u2;
     }
+    u.set_column(1, &u1);
+    u.set_column(2, &u2);
     (u, d, v_sorted)
 }
 
@@ -399,6 +414,41 @@ mod tests {
         let (u, d, _) = svd3(&Matrix3::zeros());
         assert_eq!(d, [0.0; 3]);
         assert!((u.determinant().abs() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn planar_positions_give_an_orthonormal_rotation() {
+        // Ground truth exactly in the y = 0 plane (a synthetic road), the estimate with tiny
+        // height noise: the third singular value is rounding noise.
+        let gt: Vec<Pose> = (0..200)
+            .map(|i| {
+                let t = f64::from(i) * 0.05;
+                let yaw = if t > 5.0 { (t - 5.0) * 0.3 } else { 0.0 };
+                Pose::new(
+                    Vector3::new(t.sin() * 3.0 + t * 2.0, 0.0, t * 10.0),
+                    Vector3::new(0.0, yaw, 0.0),
+                )
+            })
+            .collect();
+        let est: Vec<Pose> = gt
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut q = *p;
+                q.translation.vector.y += 1e-9 * ((i * 7919) % 13) as f64;
+                q
+            })
+            .collect();
+        let a = align(&est, &gt, AlignMode::Se3, None).unwrap();
+        let r = a.rotation;
+        assert!(
+            (r.transpose() * r - Matrix3::identity()).norm() < 1e-9,
+            "{r}"
+        );
+        assert!((r.determinant() - 1.0).abs() < 1e-9);
+        let aligned = a.apply(&est);
+        let rot = crate::ape(&gt, &aligned).unwrap().rotation_deg.max;
+        assert!(rot < 1e-6, "{rot}");
     }
 
     #[test]

@@ -19,7 +19,16 @@ fn run(args: &[&str]) -> (i32, String, String) {
 fn help_lists_the_subcommands() {
     let (code, stdout, _) = run(&["--help"]);
     assert_eq!(code, 0);
-    for sub in ["info", "convert", "run", "mono", "eval", "synth", "sweep", "check-timings"] {
+    for sub in [
+        "info",
+        "convert",
+        "run",
+        "mono",
+        "eval",
+        "synth",
+        "sweep",
+        "check-timings",
+    ] {
         assert!(stdout.contains(sub), "{sub} missing from:\n{stdout}");
     }
 }
