@@ -16,3 +16,18 @@ pub fn shared_data_dir() -> Option<PathBuf> {
     let dir = workspace.join("../shared/data");
     dir.is_dir().then(|| dir.canonicalize().unwrap_or(dir))
 }
+
+/// Copies a folder tree (for tests that damage a copy of the carried data).
+pub fn copy_tree(from: &std::path::Path, to: &std::path::Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for entry in std::fs::read_dir(from)? {
+        let entry = entry?;
+        let target = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            copy_tree(&entry.path(), &target)?;
+        } else {
+            std::fs::copy(entry.path(), &target)?;
+        }
+    }
+    Ok(())
+}

@@ -212,7 +212,8 @@ fn subset_indices(all: &[Keypoint], sub: &[Keypoint]) -> Option<Vec<usize>> {
     (distinct.len() == found.len() && index.len() == all.len()).then_some(found)
 }
 
-fn regions(kps: &[Keypoint]) -> Vec<KeyRegion> {
+/// The keypoints as the repeatability protocol's regions.
+pub fn regions(kps: &[Keypoint]) -> Vec<KeyRegion> {
     kps.iter()
         .map(|k| KeyRegion {
             x: f64::from(k.x),

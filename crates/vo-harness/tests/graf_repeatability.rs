@@ -5,8 +5,9 @@
 use opencv::core::{KeyPoint, Mat, Vector};
 use vo_config::{DetectorKind, DetectorParams};
 use vo_dataset::{load_gray_png, testdata::shared_data_dir};
+use vo_harness::measure::regions;
 use vo_harness::repeatability::{
-    evaluate, evaluate_with_grid, parse_opencv_matrix_xml, Homography, KeyRegion, FAST_GRID_SAMPLES,
+    evaluate, evaluate_with_grid, parse_opencv_matrix_xml, Homography, FAST_GRID_SAMPLES,
 };
 use vo_vision::convert::gray_as_mat;
 use vo_vision::{FeatureExtractor, Keypoint};
@@ -14,16 +15,6 @@ use vo_vision::{FeatureExtractor, Keypoint};
 fn to_cv(kps: &[Keypoint]) -> Vector<KeyPoint> {
     kps.iter()
         .map(|k| KeyPoint::new_coords_def(k.x, k.y, k.size).unwrap())
-        .collect()
-}
-
-fn regions(kps: &[Keypoint]) -> Vec<KeyRegion> {
-    kps.iter()
-        .map(|k| KeyRegion {
-            x: f64::from(k.x),
-            y: f64::from(k.y),
-            size: f64::from(k.size),
-        })
         .collect()
 }
 

@@ -13,16 +13,7 @@ use vo_vision::runner::{run_sequence, RunSummary};
 use vo_vision::FrameStatus;
 
 fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), &target).unwrap();
-        }
-    }
+    vo_dataset::testdata::copy_tree(from, to).unwrap();
 }
 
 #[test]
