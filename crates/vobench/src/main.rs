@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod commands;
 mod dataset_args;
 mod exit;
+mod run_setup;
 
 #[derive(Parser)]
 #[command(

@@ -10,9 +10,9 @@ use vo_timing::{
 };
 use vo_vision::timing::{measure_stages, reference_workload_ms};
 
-use crate::commands::run::load_config;
 use crate::dataset_args::DatasetArgs;
 use crate::exit::{bad_input, Finished, EXIT_REGRESSION, EXIT_TOO_NOISY};
+use crate::run_setup::load_config;
 
 /// The committed baseline, relative to the workspace root.
 const DEFAULT_BASELINE: &str = "results/baselines/timings.json";
@@ -90,7 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Err(bad_input(anyhow::anyhow!("--repeats must be ≥ 3 and --frames ≥ 2 (a spread needs repeats; timing needs a tracked frame)")));
     }
     let baseline_path = args.baseline.clone().unwrap_or_else(default_baseline);
-    let base_config = load_config(args.config.as_ref())?;
+    let base_config: vo_config::OdometryConfig = load_config(args.config.as_ref())?;
     vo_vision::set_opencv_threads(1)?;
     let seq = args.dataset.open()?;
     let n = args.frames.min(seq.len());

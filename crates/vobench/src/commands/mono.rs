@@ -11,6 +11,7 @@ use vo_mono::{run_mono, MonoFrameRecord, MonoSequence, MonoStatus, MonoSummary};
 
 use crate::dataset_args::DatasetArgs;
 use crate::exit::bad_input;
+use crate::run_setup::{load_config, prepare_outputs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -69,20 +70,8 @@ struct Stats<'a> {
     frames: &'a [MonoFrameRecord],
 }
 
-fn load_config(path: Option<&PathBuf>) -> anyhow::Result<MonoConfig> {
-    match path {
-        None => Ok(MonoConfig::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading {}", p.display()))
-                .map_err(bad_input)?;
-            vo_config::from_json_str(&text, &p.display().to_string()).map_err(bad_input)
-        }
-    }
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut config = load_config(args.config.as_ref())?;
+    let mut config: MonoConfig = load_config(args.config.as_ref())?;
     if let Some(n) = args.detection_interval {
         if n == 0 {
             return Err(bad_input(anyhow::anyhow!(
@@ -91,15 +80,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         config.candidates.detection_interval = n;
     }
-    if args.opencv_threads < 0 {
-        return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
-    }
-    vo_vision::set_opencv_threads(args.opencv_threads)?;
-    for path in std::iter::once(&args.out).chain(args.stats.as_ref()) {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-    }
+    prepare_outputs(
+        args.opencv_threads,
+        &[Some(&args.out), args.stats.as_deref()],
+    )?;
     let d = &args.dataset;
     let selection = FrameSelection {
         first: d.first,

@@ -9,7 +9,7 @@ use vo_vision::runner::{run_sequence, RunSummary};
 use vo_vision::FrameRecord;
 
 use crate::dataset_args::DatasetArgs;
-use crate::exit::bad_input;
+use crate::run_setup::{load_config, prepare_outputs};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -58,18 +58,6 @@ struct Stats<'a> {
     frames: &'a [FrameRecord],
 }
 
-pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<OdometryConfig> {
-    match path {
-        None => Ok(OdometryConfig::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading {}", p.display()))
-                .map_err(bad_input)?;
-            vo_config::from_json_str(&text, &p.display().to_string()).map_err(bad_input)
-        }
-    }
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.pipeline == Pipeline::Mono {
         return super::mono::run(super::mono::Args {
@@ -84,21 +72,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             opencv_threads: args.opencv_threads,
         });
     }
-    let mut config = load_config(args.config.as_ref())?;
+    let mut config: OdometryConfig = load_config(args.config.as_ref())?;
     config.detector = args.detector;
     if args.descriptor.is_some() {
         config.descriptor = args.descriptor;
     }
-    if args.opencv_threads < 0 {
-        return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
-    }
-    vo_vision::set_opencv_threads(args.opencv_threads)?;
-    // Check the output folders before the work, not after it.
-    for path in std::iter::once(&args.out).chain(args.stats.as_ref()) {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-    }
+    prepare_outputs(
+        args.opencv_threads,
+        &[Some(&args.out), args.stats.as_deref()],
+    )?;
     let seq = args.dataset.open()?;
     for note in seq.notes() {
         eprintln!("note: {note}");

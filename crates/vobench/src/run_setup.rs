@@ -1,0 +1,39 @@
+//! What `run` and `mono` share before the work starts: their config file, OpenCV's thread count
+//! and the output folders.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::exit::bad_input;
+
+/// Reads a JSON config that overrides the keys it names; no file gives the defaults.
+pub fn load_config<T>(path: Option<&PathBuf>) -> anyhow::Result<T>
+where
+    T: serde::de::DeserializeOwned + vo_config::Validate + Default,
+{
+    match path {
+        None => Ok(T::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading {}", p.display()))
+                .map_err(bad_input)?;
+            vo_config::from_json_str(&text, &p.display().to_string()).map_err(bad_input)
+        }
+    }
+}
+
+/// Sets OpenCV's thread count and creates the output folders, so a bad flag or an unwritable
+/// folder is reported before the work, not after it.
+pub fn prepare_outputs(opencv_threads: i32, outputs: &[Option<&Path>]) -> anyhow::Result<()> {
+    if opencv_threads < 0 {
+        return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
+    }
+    vo_vision::set_opencv_threads(opencv_threads)?;
+    for path in outputs.iter().flatten() {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+    }
+    Ok(())
+}
