@@ -215,6 +215,9 @@ pub struct OdometryConfig {
     pub temporal: TemporalMatchParams,
     pub pnp: PnpParams,
     pub bucketing: BucketingParams,
+    /// Detect and describe the left and right image on two threads at once (the pair's two
+    /// extractions are independent). Off by default: a sweep already runs one job per core.
+    pub parallel_extraction: bool,
 }
 
 impl Default for OdometryConfig {
@@ -227,6 +230,7 @@ impl Default for OdometryConfig {
             temporal: TemporalMatchParams::default(),
             pnp: PnpParams::default(),
             bucketing: BucketingParams::default(),
+            parallel_extraction: false,
         }
     }
 }

@@ -19,6 +19,12 @@ pub const KLT_WINDOW_PX: i32 = 15;
 /// locked onto something else; the match is dropped.
 pub const KLT_MAX_CORRECTION_PX: f64 = 2.0;
 
+/// Lucas–Kanade stops after this many iterations or when a step is below KLT_CONVERGED_PX.
+/// (10 iterations cut KLT's instructions by only 7 % and moved FAST's APE from 0.022 to
+/// 0.024 m on KITTI 06: most points converge early, the rest need the iterations.)
+pub const KLT_MAX_ITERATIONS: i32 = 20;
+pub const KLT_CONVERGED_PX: f64 = 0.01;
+
 /// Refines `guesses` (current image) of the points `reference_points` (reference image).
 /// `None` where Lucas–Kanade failed or moved the point implausibly far.
 pub fn refine_matches(
@@ -44,8 +50,8 @@ pub fn refine_matches(
     let mut err = Vector::<f32>::new();
     let criteria = TermCriteria::new(
         TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        20,
-        0.01,
+        KLT_MAX_ITERATIONS,
+        KLT_CONVERGED_PX,
     )?;
     video::calc_optical_flow_pyr_lk(
         &prev,

@@ -6,6 +6,7 @@
 //! rectification — and is converted at the edge ([`convert`]). Matching, sub-pixel disparity,
 //! bucketing and the stereo pose refinement are plain Rust on the crate's own types.
 
+pub mod bench;
 pub mod convert;
 mod error;
 pub mod features;
@@ -28,4 +29,9 @@ pub use odometry::{FrameRecord, FrameStatus, StageTimings, StereoOdometry};
 pub fn set_opencv_threads(n: i32) -> Result<(), VisionError> {
     opencv::core::set_num_threads(n)?;
     Ok(())
+}
+
+/// The OpenCV version the bindings run against, e.g. "4.6.0".
+pub fn opencv_version() -> String {
+    opencv::core::get_version_string().unwrap_or_else(|_| "unknown".into())
 }

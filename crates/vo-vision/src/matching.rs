@@ -62,6 +62,92 @@ pub fn compatible(a: &Descriptors, b: &Descriptors) -> bool {
     }
 }
 
+/// Distances between the rows of two descriptor sets, prepared once per matching call so the
+/// inner loops see fixed-width rows: a binary row is compared as `N` 64-bit words (one
+/// `popcnt` each), not byte by byte.
+trait Distance {
+    fn distance(&self, i: usize, j: usize) -> f32;
+}
+
+/// Binary rows of exactly `N` words (ORB: 4, BRISK: 8).
+struct Words<const N: usize> {
+    a: Vec<[u64; N]>,
+    b: Vec<[u64; N]>,
+}
+
+impl<const N: usize> Words<N> {
+    fn new(a: &[u8], b: &[u8], bytes_per_row: usize) -> Self {
+        let rows = |data: &[u8]| {
+            data.chunks_exact(bytes_per_row)
+                .map(|row| {
+                    let mut words = [0u64; N];
+                    for (w, chunk) in words.iter_mut().zip(row.chunks(8)) {
+                        let mut bytes = [0u8; 8];
+                        bytes[..chunk.len()].copy_from_slice(chunk);
+                        *w = u64::from_le_bytes(bytes);
+                    }
+                    words
+                })
+                .collect()
+        };
+        Self {
+            a: rows(a),
+            b: rows(b),
+        }
+    }
+}
+
+impl<const N: usize> Distance for Words<N> {
+    #[inline]
+    fn distance(&self, i: usize, j: usize) -> f32 {
+        let (x, y) = (&self.a[i], &self.b[j]);
+        let mut bits = 0;
+        for k in 0..N {
+            bits += (x[k] ^ y[k]).count_ones();
+        }
+        bits as f32
+    }
+}
+
+/// Rows of any other width (either kind), compared by [`descriptor_distance`].
+struct AnyRows<'a> {
+    a: &'a Descriptors,
+    b: &'a Descriptors,
+}
+
+impl Distance for AnyRows<'_> {
+    #[inline]
+    fn distance(&self, i: usize, j: usize) -> f32 {
+        descriptor_distance(self.a, i, self.b, j)
+    }
+}
+
+/// Work that needs a [`Distance`], run with the fastest one for the descriptors' kind and width.
+trait WithDistance {
+    type Output;
+    fn run<D: Distance>(self, distance: &D) -> Self::Output;
+}
+
+fn with_distance<W: WithDistance>(a: &Descriptors, b: &Descriptors, work: W) -> W::Output {
+    match (a, b) {
+        (
+            Descriptors::Binary {
+                data: da,
+                bytes_per_row: 32,
+            },
+            Descriptors::Binary { data: db, .. },
+        ) => work.run(&Words::<4>::new(da, db, 32)),
+        (
+            Descriptors::Binary {
+                data: da,
+                bytes_per_row: w,
+            },
+            Descriptors::Binary { data: db, .. },
+        ) if *w > 32 && *w <= 64 => work.run(&Words::<8>::new(da, db, *w)),
+        _ => work.run(&AnyRows { a, b }),
+    }
+}
+
 /// The best and second-best candidate of a query.
 #[derive(Debug, Clone, Copy)]
 struct TwoNearest {
@@ -118,46 +204,130 @@ pub fn stereo_match(
     if left.is_empty() || right.is_empty() || !compatible(left_desc, right_desc) {
         return Vec::new();
     }
-    // Right keypoints sorted by row, so a band is a contiguous slice.
-    let mut by_row: Vec<usize> = (0..right.len()).collect();
-    by_row.sort_by(|&a, &b| right[a].y.total_cmp(&right[b].y));
-    let rows: Vec<f32> = by_row.iter().map(|&j| right[j].y).collect();
-    let band = params.max_row_difference_px as f32;
-    let (dmin, dmax) = (
-        params.min_disparity_px as f32,
-        params.max_disparity_px as f32,
-    );
+    with_distance(
+        left_desc,
+        right_desc,
+        StereoJob {
+            left,
+            right,
+            params,
+        },
+    )
+}
 
-    let mut best_for_right = vec![(f32::INFINITY, usize::MAX); right.len()];
-    let mut best_for_left = Vec::with_capacity(left.len());
-    for (i, kl) in left.iter().enumerate() {
-        let lo = rows.partition_point(|&y| y < kl.y - band);
-        let hi = rows.partition_point(|&y| y <= kl.y + band);
-        let mut nn = TwoNearest::new();
-        for &j in &by_row[lo..hi] {
-            let d = kl.x - right[j].x;
-            if d < dmin || d > dmax {
-                continue;
-            }
-            let dist = descriptor_distance(left_desc, i, right_desc, j);
-            nn.offer(j, dist);
-            if dist < best_for_right[j].0 {
-                best_for_right[j] = (dist, i);
+struct StereoJob<'a> {
+    left: &'a [Keypoint],
+    right: &'a [Keypoint],
+    params: &'a StereoMatchParams,
+}
+
+impl WithDistance for StereoJob<'_> {
+    type Output = Vec<StereoMatch>;
+
+    fn run<D: Distance>(self, distance: &D) -> Vec<StereoMatch> {
+        let StereoJob {
+            left,
+            right,
+            params,
+        } = self;
+        let band = params.max_row_difference_px as f32;
+        let (dmin, dmax) = (
+            params.min_disparity_px as f32,
+            params.max_disparity_px as f32,
+        );
+        // Right keypoints in rows one pixel high, each row sorted by column: a left keypoint's
+        // candidates are, in each row of its band, one contiguous run of columns (its
+        // disparity range), found by binary search.
+        let rows = ImageRows::new(right);
+        let mut best_for_right = vec![(f32::INFINITY, usize::MAX); right.len()];
+        let mut best_for_left = Vec::with_capacity(left.len());
+        for (i, kl) in left.iter().enumerate() {
+            let mut nn = TwoNearest::new();
+            rows.for_each_in(kl.y - band, kl.y + band, kl.x - dmax, kl.x - dmin, |j| {
+                let dist = distance.distance(i, j);
+                nn.offer(j, dist);
+                if dist < best_for_right[j].0 {
+                    best_for_right[j] = (dist, i);
+                }
+            });
+            best_for_left.push(nn);
+        }
+        best_for_left
+            .iter()
+            .enumerate()
+            .filter(|(_, nn)| nn.passes(params.ratio))
+            .filter(|(i, nn)| !params.left_right_check || best_for_right[nn.best].1 == *i)
+            .map(|(i, nn)| StereoMatch {
+                left: i,
+                right: nn.best,
+                distance: nn.best_distance,
+            })
+            .collect()
+    }
+}
+
+/// Keypoints binned by integer row, each row's entries sorted by column.
+struct ImageRows {
+    /// `starts[r]..starts[r + 1]` indexes the entries of row `r` in `entries`.
+    starts: Vec<usize>,
+    /// (column, row, keypoint index).
+    entries: Vec<(f32, f32, usize)>,
+}
+
+impl ImageRows {
+    fn new(points: &[Keypoint]) -> Self {
+        let row_of = |y: f32| y.max(0.0) as usize;
+        let rows = points
+            .iter()
+            .filter(|k| k.x.is_finite() && k.y.is_finite())
+            .map(|k| row_of(k.y) + 1)
+            .max()
+            .unwrap_or(0);
+        let mut entries: Vec<(f32, f32, usize)> = points
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| k.x.is_finite() && k.y.is_finite())
+            .map(|(j, k)| (k.x, k.y, j))
+            .collect();
+        entries.sort_by(|a, b| {
+            row_of(a.1)
+                .cmp(&row_of(b.1))
+                .then(a.0.total_cmp(&b.0))
+                .then(a.2.cmp(&b.2))
+        });
+        let mut starts = vec![0usize; rows + 1];
+        for e in &entries {
+            starts[row_of(e.1) + 1] += 1;
+        }
+        for r in 0..rows {
+            starts[r + 1] += starts[r];
+        }
+        Self { starts, entries }
+    }
+
+    /// Calls `f` with every keypoint index with y in `[y0, y1]` and x in `[x0, x1]`, in
+    /// increasing row, then column order.
+    #[inline]
+    fn for_each_in(&self, y0: f32, y1: f32, x0: f32, x1: f32, mut f: impl FnMut(usize)) {
+        let rows = self.starts.len() - 1;
+        if y0.is_nan() || y1.is_nan() || y0 > y1 || rows == 0 || y1 < 0.0 {
+            return;
+        }
+        let first = y0.max(0.0) as usize;
+        let last = (y1 as usize).min(rows - 1);
+        for r in first..=last {
+            let row = &self.entries[self.starts[r]..self.starts[r + 1]];
+            let lo = row.partition_point(|e| e.0 < x0);
+            for &(x, y, j) in &row[lo..] {
+                if x > x1 {
+                    break;
+                }
+                if y >= y0 && y <= y1 {
+                    f(j);
+                }
             }
         }
-        best_for_left.push(nn);
     }
-    best_for_left
-        .iter()
-        .enumerate()
-        .filter(|(_, nn)| nn.passes(params.ratio))
-        .filter(|(i, nn)| !params.left_right_check || best_for_right[nn.best].1 == *i)
-        .map(|(i, nn)| StereoMatch {
-            left: i,
-            right: nn.best,
-            distance: nn.best_distance,
-        })
-        .collect()
 }
 
 /// A uniform grid over keypoint positions for radius queries.
@@ -236,33 +406,66 @@ pub fn radius_match(
     if !compatible(query_desc, target_desc) {
         return Vec::new();
     }
-    let r2 = radius * radius;
-    let mut best_for_target: Vec<Option<RadiusMatch>> = vec![None; targets.len()];
-    for (q, pos) in predicted.iter().enumerate() {
-        let Some((px, py)) = *pos else { continue };
-        let mut nn = TwoNearest::new();
-        grid.for_each_near(px, py, radius, |t| {
-            let (dx, dy) = (targets[t].x - px, targets[t].y - py);
-            if dx * dx + dy * dy <= r2 {
-                nn.offer(t, descriptor_distance(query_desc, q, target_desc, t));
+    with_distance(
+        query_desc,
+        target_desc,
+        RadiusJob {
+            predicted,
+            targets,
+            grid,
+            radius,
+            ratio,
+        },
+    )
+}
+
+struct RadiusJob<'a> {
+    predicted: &'a [Option<(f32, f32)>],
+    targets: &'a [Keypoint],
+    grid: &'a KeypointGrid,
+    radius: f32,
+    ratio: f64,
+}
+
+impl WithDistance for RadiusJob<'_> {
+    type Output = Vec<RadiusMatch>;
+
+    fn run<D: Distance>(self, distance: &D) -> Vec<RadiusMatch> {
+        let RadiusJob {
+            predicted,
+            targets,
+            grid,
+            radius,
+            ratio,
+        } = self;
+        let r2 = radius * radius;
+        let mut best_for_target: Vec<Option<RadiusMatch>> = vec![None; targets.len()];
+        for (q, pos) in predicted.iter().enumerate() {
+            let Some((px, py)) = *pos else { continue };
+            let mut nn = TwoNearest::new();
+            grid.for_each_near(px, py, radius, |t| {
+                let (dx, dy) = (targets[t].x - px, targets[t].y - py);
+                if dx * dx + dy * dy <= r2 {
+                    nn.offer(t, distance.distance(q, t));
+                }
+            });
+            if !nn.passes(ratio) {
+                continue;
             }
-        });
-        if !nn.passes(ratio) {
-            continue;
+            let candidate = RadiusMatch {
+                query: q,
+                target: nn.best,
+                distance: nn.best_distance,
+            };
+            let slot = &mut best_for_target[nn.best];
+            if slot.is_none_or(|m| candidate.distance < m.distance) {
+                *slot = Some(candidate);
+            }
         }
-        let candidate = RadiusMatch {
-            query: q,
-            target: nn.best,
-            distance: nn.best_distance,
-        };
-        let slot = &mut best_for_target[nn.best];
-        if slot.is_none_or(|m| candidate.distance < m.distance) {
-            *slot = Some(candidate);
-        }
+        let mut out: Vec<RadiusMatch> = best_for_target.into_iter().flatten().collect();
+        out.sort_by_key(|m| m.query);
+        out
     }
-    let mut out: Vec<RadiusMatch> = best_for_target.into_iter().flatten().collect();
-    out.sort_by_key(|m| m.query);
-    out
 }
 
 #[cfg(test)]
@@ -285,6 +488,101 @@ mod tests {
         Descriptors::Binary {
             data: rows.iter().flatten().copied().collect(),
             bytes_per_row: 8,
+        }
+    }
+
+    #[test]
+    fn word_rows_agree_with_the_byte_distance() {
+        // 32-byte (ORB), 64-byte (BRISK) and 61-byte (AKAZE) rows: the word-wise distance must
+        // equal the byte-wise one, including a partial last word.
+        for width in [32usize, 61, 64] {
+            let row = |seed: u64| -> Vec<u8> {
+                let mut s = seed;
+                (0..width)
+                    .map(|_| {
+                        s = s
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        (s >> 56) as u8
+                    })
+                    .collect()
+            };
+            let a = Descriptors::Binary {
+                data: [row(1), row(2)].concat(),
+                bytes_per_row: width,
+            };
+            let b = Descriptors::Binary {
+                data: [row(3), row(4), row(5)].concat(),
+                bytes_per_row: width,
+            };
+            struct Table;
+            impl WithDistance for Table {
+                type Output = Vec<f32>;
+                fn run<D: Distance>(self, d: &D) -> Vec<f32> {
+                    (0..2)
+                        .flat_map(|i| (0..3).map(move |j| (i, j)))
+                        .map(|(i, j)| d.distance(i, j))
+                        .collect()
+                }
+            }
+            let fast = with_distance(&a, &b, Table);
+            let slow: Vec<f32> = (0..2)
+                .flat_map(|i| (0..3).map(move |j| (i, j)))
+                .map(|(i, j)| descriptor_distance(&a, i, &b, j))
+                .collect();
+            assert_eq!(fast, slow, "width {width}");
+            assert!(slow.iter().all(|&d| d > 0.0));
+        }
+    }
+
+    #[test]
+    fn stereo_candidates_span_the_band_rows_and_the_disparity_range() {
+        // One left keypoint; right keypoints on both band edges, just outside them, and at
+        // both disparity limits: exactly the inside ones are candidates (all equal descriptors
+        // would tie, so give each a distinct distance and check which is chosen).
+        let params = StereoMatchParams {
+            ratio: 1.0,
+            left_right_check: false,
+            ..StereoMatchParams::default()
+        };
+        let band = params.max_row_difference_px as f32;
+        let (dmin, dmax) = (
+            params.min_disparity_px as f32,
+            params.max_disparity_px as f32,
+        );
+        let (x, y) = (400.0f32, 100.0f32);
+        let right = vec![
+            kp(x - dmin - 0.01, y),        // inside, smallest disparity
+            kp(x - dmax + 0.01, y + band), // inside, largest disparity, band edge
+            kp(x - 10.0, y - band - 0.01), // outside the band
+            kp(x - dmax - 1.0, y),         // beyond the largest disparity
+            kp(x + 1.0, y),                // negative disparity
+        ];
+        let query = [0u8; 8];
+        for inside in [0usize, 1] {
+            // The candidate under test is the nearest descriptor: 1 bit; others 2..6 bits,
+            // except the outside ones, which are the nearest of all (0 bits) yet must not win.
+            let rows: Vec<[u8; 8]> = (0..right.len())
+                .map(|j| {
+                    let bits: u8 = if j == inside {
+                        1
+                    } else if j < 2 {
+                        3
+                    } else {
+                        0
+                    };
+                    [(1u16 << bits).wrapping_sub(1) as u8, 0, 0, 0, 0, 0, 0, 0]
+                })
+                .collect();
+            let m = stereo_match(
+                &[kp(x, y)],
+                &binary(&[query]),
+                &right,
+                &binary(&rows),
+                &params,
+            );
+            assert_eq!(m.len(), 1);
+            assert_eq!(m[0].right, inside);
         }
     }
 

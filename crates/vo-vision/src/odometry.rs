@@ -211,6 +211,9 @@ pub struct StereoOdometry {
     config: OdometryConfig,
     rig: StereoRig,
     extractor: FeatureExtractor,
+    /// The right image's own extractor when the two images are processed in parallel
+    /// (`parallel_extraction`): an OpenCV detector object is not shared between threads.
+    right_extractor: Option<FeatureExtractor>,
     reference: Option<Reference>,
     /// `T_cur_prev` of the last tracked frame pair: the constant-velocity prior.
     velocity: Option<Pose>,
@@ -234,11 +237,21 @@ impl StereoOdometry {
             config.descriptor(),
             &config.detector_params,
         )?;
+        let right_extractor = if config.parallel_extraction {
+            Some(FeatureExtractor::new(
+                config.detector,
+                config.descriptor(),
+                &config.detector_params,
+            )?)
+        } else {
+            None
+        };
         let disparity_offset = OffsetEstimate::new(&config.stereo);
         Ok(Self {
             config,
             rig,
             extractor,
+            right_extractor,
             reference: None,
             velocity: None,
             last_tracked: false,
@@ -417,22 +430,36 @@ impl StereoOdometry {
         timings: &mut StageTimings,
     ) -> Result<StereoFeatures, VisionError> {
         let t = Instant::now();
-        let ((left, left_desc), (right, right_desc)) = if self.extractor.is_native() {
-            // One call per image; the time is reported as detection (`describe_ms` stays 0).
-            let l = self.extractor.detect_and_describe(&frame.left)?;
-            let r = self.extractor.detect_and_describe(&frame.right)?;
-            timings.detect_ms = ms_since(t);
-            (l, r)
-        } else {
-            let left_kps = self.extractor.detect(&frame.left)?;
-            let right_kps = self.extractor.detect(&frame.right)?;
-            timings.detect_ms = ms_since(t);
-            let t = Instant::now();
-            let l = self.extractor.describe(&frame.left, &left_kps)?;
-            let r = self.extractor.describe(&frame.right, &right_kps)?;
-            timings.describe_ms = ms_since(t);
-            (l, r)
-        };
+        let ((left, left_desc), (right, right_desc)) =
+            if let Some(right_extractor) = self.right_extractor.as_mut() {
+                // Both images at once; the wall time of the pair is reported as detection.
+                let left_extractor = &mut self.extractor;
+                let (l, r) = std::thread::scope(|scope| {
+                    let right = scope.spawn(|| right_extractor.detect_and_describe(&frame.right));
+                    let left = left_extractor.detect_and_describe(&frame.left);
+                    (left, right.join())
+                });
+                let r = r.map_err(|_| {
+                    VisionError::Unsupported("the right image's extraction thread panicked".into())
+                })?;
+                timings.detect_ms = ms_since(t);
+                (l?, r?)
+            } else if self.extractor.is_native() {
+                // One call per image; the time is reported as detection (`describe_ms` stays 0).
+                let l = self.extractor.detect_and_describe(&frame.left)?;
+                let r = self.extractor.detect_and_describe(&frame.right)?;
+                timings.detect_ms = ms_since(t);
+                (l, r)
+            } else {
+                let left_kps = self.extractor.detect(&frame.left)?;
+                let right_kps = self.extractor.detect(&frame.right)?;
+                timings.detect_ms = ms_since(t);
+                let t = Instant::now();
+                let l = self.extractor.describe(&frame.left, &left_kps)?;
+                let r = self.extractor.describe(&frame.right, &right_kps)?;
+                timings.describe_ms = ms_since(t);
+                (l, r)
+            };
 
         let t = Instant::now();
         let params = &self.config.stereo;

@@ -14,8 +14,11 @@ use vo_geometry::{Pose, StereoRig};
 pub const HUBER_THRESHOLD_PX: f64 = 1.0;
 /// Gauss–Newton iterations; the PnP start is close, so a few suffice.
 pub const MAX_ITERATIONS: usize = 10;
-/// Stop when the update is below this (radians / metres).
-const CONVERGED_STEP: f64 = 1e-10;
+/// Stop when the update is below this (radians / metres / px): a micrometre per frame is four
+/// orders of magnitude below the per-frame error on KITTI (about a centimetre). The Huber
+/// reweighting converges linearly, so a tighter bound ran all MAX_ITERATIONS every time for
+/// nothing (steps of 1e-7..1e-9 after the fourth iteration).
+const CONVERGED_STEP: f64 = 1e-6;
 
 /// One correspondence: a reference-frame 3D point and where it is seen now.
 #[derive(Debug, Clone, Copy)]
@@ -233,39 +236,32 @@ pub fn refine_two_frame(
             let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
             let mut hgx = SMatrix::<f64, 7, 3>::zeros();
             let mut gx = Vector3::<f64>::zeros();
+            // Rank-one updates in place (`ger`): the normal equations of one residual r with
+            // Jacobians jx (point) and jg (motion, δ), weighted by Huber.
             let mut add = |r: f64,
                            jx: Vector3<f64>,
-                           jg: Global,
+                           jg: Option<&Global>,
                            s: &mut SMatrix<f64, 7, 7>,
                            rhs: &mut Global| {
                 let w = huber_weight(r);
-                hxx += w * jx * jx.transpose();
-                gx += w * r * jx;
-                hgx += w * jg * jx.transpose();
-                *s += w * jg * jg.transpose();
-                *rhs += w * r * jg;
+                hxx.ger(w, &jx, &jx, 1.0);
+                gx.axpy(w * r, &jx, 1.0);
+                if let Some(jg) = jg {
+                    hgx.ger(w, jg, &jx, 1.0);
+                    s.ger(w, jg, jg, 1.0);
+                    rhs.axpy(w * r, jg, 1.0);
+                }
             };
+            let offset_only = global(None, true);
             // Reference images: the point, and δ for the right image.
             let (u, v, du, dv) = proj(x, 0.0);
-            add(
-                u - o.ref_left.x,
-                Vector3::from(du),
-                global(None, false),
-                &mut s,
-                &mut rhs,
-            );
-            add(
-                v - o.ref_left.y,
-                Vector3::from(dv),
-                global(None, false),
-                &mut s,
-                &mut rhs,
-            );
+            add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
+            add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
             let (ur, _, dur, _) = proj(x, b);
             add(
                 ur + offset * d_offset - o.ref_right_x,
                 Vector3::from(dur),
-                global(None, true),
+                (d_offset != 0.0).then_some(&offset_only),
                 &mut s,
                 &mut rhs,
             );
@@ -281,14 +277,14 @@ pub fn refine_two_frame(
             add(
                 u - o.cur_left.x,
                 (du * rot).transpose(),
-                global(Some((du * dy_dt).transpose()), false),
+                Some(&global(Some((du * dy_dt).transpose()), false)),
                 &mut s,
                 &mut rhs,
             );
             add(
                 v - o.cur_left.y,
                 (dv * rot).transpose(),
-                global(Some((dv * dy_dt).transpose()), false),
+                Some(&global(Some((dv * dy_dt).transpose()), false)),
                 &mut s,
                 &mut rhs,
             );
@@ -298,7 +294,7 @@ pub fn refine_two_frame(
                 add(
                     ur + offset * d_offset - xr,
                     (dur * rot).transpose(),
-                    global(Some((dur * dy_dt).transpose()), true),
+                    Some(&global(Some((dur * dy_dt).transpose()), true)),
                     &mut s,
                     &mut rhs,
                 );

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod commands;
 mod dataset_args;
 mod exit;
+mod machine;
 mod run_setup;
 
 #[derive(Parser)]
@@ -40,6 +41,9 @@ enum Command {
     Synth(commands::synth::Args),
     /// Run a benchmark sweep (bench-configs/NAME.json): per-image measurements and VO runs.
     Sweep(commands::sweep::Args),
+    /// Time the stereo odometry per frame against OpenCV's detect + describe floor, per
+    /// detector (results/bench/); optionally a sweep's scaling from 1 to 2 workers.
+    Bench(commands::bench::Args),
 }
 
 fn main() -> ExitCode {
@@ -53,6 +57,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
         Command::Sweep(args) => commands::sweep::run(args),
+        Command::Bench(args) => commands::bench::run(args),
     };
     exit::report(result)
 }

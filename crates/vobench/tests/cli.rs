@@ -28,6 +28,7 @@ fn help_lists_the_subcommands() {
         "synth",
         "sweep",
         "check-timings",
+        "bench",
     ] {
         assert!(stdout.contains(sub), "{sub} missing from:\n{stdout}");
     }
@@ -566,4 +567,69 @@ fn sweep_rejects_a_bad_config_with_its_key_path() {
     let (code, _, stderr) = run(&["sweep", path.to_str().unwrap()]);
     assert_eq!(code, 3, "{stderr}");
     assert!(stderr.contains("degradations[0].fraction"), "{stderr}");
+}
+
+#[test]
+fn bench_writes_a_row_per_detector_and_mode() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let (code, stdout, stderr) = run(&[
+        "bench",
+        "--detectors",
+        "fast,orb",
+        "--frames",
+        "3",
+        "--repeats",
+        "1",
+        "--parallel",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let rows = json["detectors"].as_array().unwrap();
+    let keys: Vec<(String, bool)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r["detector"].as_str().unwrap().to_string(),
+                r["parallel_extraction"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    let want = [
+        ("fast", false),
+        ("fast", true),
+        ("orb", false),
+        ("orb", true),
+    ];
+    assert_eq!(
+        keys,
+        want.iter()
+            .map(|(d, p)| (d.to_string(), *p))
+            .collect::<Vec<_>>()
+    );
+    for r in rows {
+        let (frame, floor, ratio) = (
+            r["frame_ms"].as_f64().unwrap(),
+            r["floor_ms"].as_f64().unwrap(),
+            r["ratio"].as_f64().unwrap(),
+        );
+        assert!(frame > 0.0 && floor > 0.0 && ratio > 0.0, "{r}");
+        assert_eq!(r["timed_frames"], 2);
+    }
+    assert!(json["load_ms"].as_f64().unwrap() > 0.0);
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    assert_eq!(
+        md.lines()
+            .filter(|l| l.starts_with("| fast |") || l.starts_with("| orb |"))
+            .count(),
+        4
+    );
+    assert!(stdout.contains("frame / floor"));
+
+    let (code, _, stderr) = run(&["bench", "--frames", "1", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("at least 2 frames"), "{stderr}");
 }

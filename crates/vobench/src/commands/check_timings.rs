@@ -12,6 +12,7 @@ use vo_vision::timing::{measure_stages, reference_workload_ms};
 
 use crate::dataset_args::DatasetArgs;
 use crate::exit::{bad_input, Finished, EXIT_REGRESSION, EXIT_TOO_NOISY};
+use crate::machine::machine_description;
 use crate::run_setup::load_config;
 
 /// The committed baseline, relative to the workspace root.
@@ -46,32 +47,6 @@ pub struct Args {
     /// Rewrite the baseline with this run's figures.
     #[arg(long)]
     pub update: bool,
-}
-
-fn machine_description() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let os = std::fs::read_to_string("/etc/os-release")
-        .ok()
-        .and_then(|t| {
-            t.lines().find(|l| l.starts_with("PRETTY_NAME=")).map(|l| {
-                l.trim_start_matches("PRETTY_NAME=")
-                    .trim_matches('"')
-                    .to_string()
-            })
-        })
-        .unwrap_or_else(|| std::env::consts::OS.into());
-    format!("{cpu}, {cores} cores, {os}")
 }
 
 fn default_baseline() -> PathBuf {

@@ -1,3 +1,4 @@
+pub mod bench;
 pub mod check_timings;
 pub mod convert;
 pub mod eval;

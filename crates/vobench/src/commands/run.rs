@@ -55,6 +55,8 @@ struct Stats<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     accuracy: Option<&'a RunAccuracy>,
     notes: &'a [String],
+    /// Peak resident memory of the whole run (MB, `VmHWM`).
+    peak_memory_mb: Option<f64>,
     frames: &'a [FrameRecord],
 }
 
@@ -129,6 +131,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             summary: &summary,
             accuracy: accuracy.as_ref(),
             notes: seq.notes(),
+            peak_memory_mb: vo_harness::sysstat::peak_memory_mb(),
             frames: &output.records,
         };
         let json = serde_json::to_vec_pretty(&stats)?;
@@ -136,6 +139,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     print_summary(&seq.name(), &config, &summary, accuracy.as_ref());
+    if let Some(mb) = vo_harness::sysstat::peak_memory_mb() {
+        println!("memory     peak RSS {mb:.0} MB");
+    }
     println!("trajectory {}", args.out.display());
     if let Some(p) = &args.stats {
         println!("stats      {}", p.display());

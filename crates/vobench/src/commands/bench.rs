@@ -1,0 +1,353 @@
+//! `vobench bench`: the stereo odometry's time per frame against the floor of OpenCV's own
+//! detect + describe, per detector, with OpenCV at one thread; and, on request, a sweep's
+//! scaling from one worker to two.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use serde::Serialize;
+use vo_config::{BenchConfig, DetectorKind, OdometryConfig};
+use vo_dataset::StereoDataset;
+use vo_harness::sweep::{run_sweep, HarnessError, SweepOptions};
+use vo_vision::bench::{bench_odometry, BenchResult, RepeatTimes};
+use vo_vision::runner::median;
+
+use crate::dataset_args::DatasetArgs;
+use crate::exit::bad_input;
+use crate::machine::{load_average, machine_description};
+use crate::run_setup::load_config;
+
+/// Where results go by default, relative to the workspace root.
+const DEFAULT_OUT: &str = "results/bench";
+/// The paper's real-time budget per stereo pair (Budzan et al. 2025, Section 3.2.2: 2.5 Hz).
+const PAPER_REAL_TIME_BUDGET_MS: f64 = 400.0;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+    /// Frames per repeat (from the first selected frame; the first of them only starts the
+    /// track and is not timed). Default: all selected frames.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Repeats per detector and mode; medians over repeats are reported.
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    /// Detectors (comma-separated). Default: the paper's five.
+    #[arg(long, value_delimiter = ',')]
+    pub detectors: Option<Vec<DetectorKind>>,
+    /// Also time each detector with the left and right extraction on two threads
+    /// (`parallel_extraction`).
+    #[arg(long)]
+    pub parallel: bool,
+    /// Odometry configuration (JSON) the detectors are applied to.
+    #[arg(long, value_name = "JSON")]
+    pub config: Option<PathBuf>,
+    /// Also run this sweep config with 1 and then 2 workers and report the speed-up.
+    #[arg(long, value_name = "BENCH_JSON")]
+    pub sweep: Option<PathBuf>,
+    /// Output folder for bench.json and bench.md (default: results/bench in the workspace).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the JSON here instead of OUT/bench.json.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Serialize)]
+struct DetectorRow {
+    detector: DetectorKind,
+    descriptor: String,
+    parallel_extraction: bool,
+    /// Medians over repeats.
+    frame_ms: f64,
+    floor_ms: f64,
+    ratio: f64,
+    detect_ms: f64,
+    describe_ms: f64,
+    stereo_match_ms: f64,
+    temporal_match_ms: f64,
+    pnp_ms: f64,
+    other_ms: f64,
+    repeats: Vec<RepeatTimes>,
+    timed_frames: usize,
+}
+
+#[derive(Debug, Serialize)]
+struct SweepScaling {
+    config: String,
+    jobs: usize,
+    one_worker_s: f64,
+    two_workers_s: f64,
+    speedup: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct BenchReport {
+    machine: String,
+    opencv: String,
+    commit: Option<String>,
+    load_average_before: Option<[f64; 3]>,
+    load_average_after: Option<[f64; 3]>,
+    dataset: String,
+    frames: usize,
+    image_size: (u32, u32),
+    /// Median decode time of a stereo pair (both PNGs), outside every other figure.
+    load_ms: f64,
+    repeats: usize,
+    detectors: Vec<DetectorRow>,
+    sweep_scaling: Option<SweepScaling>,
+}
+
+fn workspace_root() -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    root.canonicalize().unwrap_or(root)
+}
+
+fn git_commit() -> Option<String> {
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .current_dir(workspace_root())
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.repeats == 0 {
+        return Err(bad_input(anyhow::anyhow!("--repeats must be at least 1")));
+    }
+    let base: OdometryConfig = load_config(args.config.as_ref())?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| workspace_root().join(DEFAULT_OUT));
+    let json_path = args
+        .json
+        .clone()
+        .unwrap_or_else(|| out_dir.join("bench.json"));
+    for dir in [Some(out_dir.as_path()), json_path.parent()]
+        .into_iter()
+        .flatten()
+    {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    vo_vision::set_opencv_threads(1)?;
+    let load_before = load_average();
+
+    let seq = args.dataset.open()?;
+    let n = args.frames.unwrap_or(seq.len()).min(seq.len());
+    if n < 2 {
+        return Err(bad_input(anyhow::anyhow!(
+            "the benchmark needs at least 2 frames (the first only starts the track), got {n}"
+        )));
+    }
+    let mut load_times = Vec::with_capacity(n);
+    let mut frames = Vec::with_capacity(n);
+    for i in 0..n {
+        let t = Instant::now();
+        frames.push(seq.load(i).map_err(bad_input)?);
+        load_times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let detectors = args
+        .detectors
+        .clone()
+        .unwrap_or_else(|| DetectorKind::PAPER.to_vec());
+    let modes: &[bool] = if args.parallel {
+        &[false, true]
+    } else {
+        &[false]
+    };
+
+    let bar = indicatif::ProgressBar::new((detectors.len() * modes.len()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("bench {msg} [{bar:30}] {pos}/{len}, ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut rows = Vec::new();
+    for &d in &detectors {
+        for &parallel in modes {
+            bar.set_message(format!("{d}{}", if parallel { " (parallel)" } else { "" }));
+            let mut config = base.clone();
+            config.detector = d;
+            config.parallel_extraction = parallel;
+            let result = bench_odometry(&frames, seq.rig(), &config, args.repeats)?;
+            rows.push(row(d, &config, parallel, result));
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+
+    let sweep_scaling = match &args.sweep {
+        Some(path) => Some(sweep_scaling(path, &out_dir)?),
+        None => None,
+    };
+
+    let report = BenchReport {
+        machine: machine_description(),
+        opencv: vo_vision::opencv_version(),
+        commit: git_commit(),
+        load_average_before: load_before,
+        load_average_after: load_average(),
+        dataset: format!(
+            "{} sequence {} frames {}..",
+            args.dataset.root().display(),
+            args.dataset.sequence,
+            args.dataset.first
+        ),
+        frames: n,
+        image_size: (seq.rig().width, seq.rig().height),
+        load_ms: median(load_times),
+        repeats: args.repeats,
+        detectors: rows,
+        sweep_scaling,
+    };
+    let markdown = render_markdown(&report);
+    print!("{markdown}");
+    vo_dataset::write_atomic(&json_path, &serde_json::to_vec_pretty(&report)?)
+        .with_context(|| format!("writing {}", json_path.display()))?;
+    let md_path = out_dir.join("bench.md");
+    vo_dataset::write_atomic(&md_path, markdown.as_bytes())
+        .with_context(|| format!("writing {}", md_path.display()))?;
+    println!(
+        "\njson       {}\nmarkdown   {}",
+        json_path.display(),
+        md_path.display()
+    );
+    Ok(())
+}
+
+fn row(d: DetectorKind, config: &OdometryConfig, parallel: bool, r: BenchResult) -> DetectorRow {
+    DetectorRow {
+        detector: d,
+        descriptor: config.descriptor().to_string(),
+        parallel_extraction: parallel,
+        frame_ms: r.median_of(|t| t.frame_ms),
+        floor_ms: r.median_of(|t| t.floor_ms),
+        ratio: r.median_of(|t| t.ratio),
+        detect_ms: r.median_of(|t| t.detect_ms),
+        describe_ms: r.median_of(|t| t.describe_ms),
+        stereo_match_ms: r.median_of(|t| t.stereo_match_ms),
+        temporal_match_ms: r.median_of(|t| t.temporal_match_ms),
+        pnp_ms: r.median_of(|t| t.pnp_ms),
+        other_ms: r.median_of(|t| t.other_ms),
+        timed_frames: r.timed_frames,
+        repeats: r.repeats,
+    }
+}
+
+/// Runs the sweep twice into fresh folders under `out_dir`, with 1 and 2 workers.
+fn sweep_scaling(config_path: &Path, out_dir: &Path) -> anyhow::Result<SweepScaling> {
+    let text = std::fs::read_to_string(config_path)
+        .with_context(|| format!("reading {}", config_path.display()))
+        .map_err(bad_input)?;
+    let config: BenchConfig =
+        vo_config::from_json_str(&text, &config_path.display().to_string()).map_err(bad_input)?;
+    let config_dir = config_path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let mut times = Vec::new();
+    let mut planned = 0;
+    for workers in [1usize, 2] {
+        let run_dir = out_dir.join(format!("sweep-{workers}-worker"));
+        if run_dir.exists() {
+            std::fs::remove_dir_all(&run_dir)
+                .with_context(|| format!("removing the old {}", run_dir.display()))?;
+        }
+        let options = SweepOptions {
+            jobs: workers,
+            resume: false,
+            exclusive_timing: false,
+            out_dir: Some(run_dir),
+            progress: true,
+        };
+        let outcome = run_sweep(&config, &config_dir, &options).map_err(|e| match e {
+            HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
+            HarnessError::Failure(m) => anyhow::anyhow!(m),
+        })?;
+        planned = outcome.planned;
+        times.push(outcome.wall_s);
+    }
+    Ok(SweepScaling {
+        config: config_path.display().to_string(),
+        jobs: planned,
+        one_worker_s: times[0],
+        two_workers_s: times[1],
+        speedup: times[0] / times[1],
+    })
+}
+
+fn render_markdown(r: &BenchReport) -> String {
+    let mut s = String::new();
+    let load = |l: Option<[f64; 3]>| {
+        l.map(|[a, b, c]| format!("{a:.2} {b:.2} {c:.2}"))
+            .unwrap_or_else(|| "unknown".into())
+    };
+    let _ = writeln!(s, "# vobench bench\n");
+    let _ = writeln!(
+        s,
+        "{} · OpenCV {} at 1 thread · commit {} · load average {} before, {} after\n",
+        r.machine,
+        r.opencv,
+        r.commit.as_deref().unwrap_or("unknown"),
+        load(r.load_average_before),
+        load(r.load_average_after)
+    );
+    let _ = writeln!(
+        s,
+        "Data: {} ({} frames, {}×{}); medians over {} repeats of the per-frame medians over {} \
+         tracked frames. Image decode (both PNGs, not in any figure below): {:.1} ms per pair.\n",
+        r.dataset,
+        r.frames,
+        r.image_size.0,
+        r.image_size.1,
+        r.repeats,
+        r.frames.saturating_sub(1),
+        r.load_ms
+    );
+    let _ = writeln!(
+        s,
+        "| detector | descriptor | extraction | VO frame (ms) | floor (ms) | frame / floor | detect | describe | stereo match | temporal match | PnP + refinement | other | within {PAPER_REAL_TIME_BUDGET_MS:.0} ms |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for d in &r.detectors {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
+            d.detector,
+            d.descriptor,
+            if d.parallel_extraction { "2 threads" } else { "1 thread" },
+            d.frame_ms,
+            d.floor_ms,
+            d.ratio,
+            d.detect_ms,
+            d.describe_ms,
+            d.stereo_match_ms,
+            d.temporal_match_ms,
+            d.pnp_ms,
+            d.other_ms,
+            if d.frame_ms <= PAPER_REAL_TIME_BUDGET_MS { "yes" } else { "no" }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nThe floor is detect + describe of the left and right image alone (a separate extractor, \
+         timed just before the odometry step on the same frame). With 2-thread extraction the \
+         detect column holds the wall time of both images' detect + describe."
+    );
+    if let Some(w) = &r.sweep_scaling {
+        let _ = writeln!(
+            s,
+            "\nSweep `{}` ({} jobs): {:.1} s with 1 worker, {:.1} s with 2 workers: {:.2}× faster.",
+            w.config, w.jobs, w.one_worker_s, w.two_workers_s, w.speedup
+        );
+    }
+    s
+}
