@@ -9,6 +9,7 @@ use vo_dataset::GrayImage;
 
 /// Half-size of the matched patch: 7×7 px.
 pub const PATCH_RADIUS: i32 = 3;
+const PATCH_SIDE: usize = (2 * PATCH_RADIUS + 1) as usize;
 /// Integer disparity offsets searched about the descriptor match's disparity.
 pub const SEARCH_RADIUS: i32 = 2;
 
@@ -41,37 +42,41 @@ pub fn refine_disparity(
     {
         return None;
     }
-    let wu = left.width as usize;
-    let at =
-        |img: &GrayImage, xx: i64, yy: i64| i32::from(img.data[yy as usize * wu + xx as usize]);
-    let mut sum = 0i64;
-    let mut count = 0i64;
-    for j in -r..=r {
-        for i in -r..=r {
-            sum += i64::from(at(left, x0 + i, y0 + j));
-            count += 1;
-        }
-    }
-    let mean = sum as f32 / count as f32;
-    let mut spread = 0f32;
-    for j in -r..=r {
-        for i in -r..=r {
-            spread += (at(left, x0 + i, y0 + j) as f32 - mean).abs();
-        }
-    }
+    // Row slices of the patch (bounds checked above once, not per pixel).
+    let (wu, side) = (left.width as usize, (2 * r + 1) as usize);
+    let (px0, py0) = ((x0 - r) as usize, (y0 - r) as usize);
+    let left_rows: [&[u8]; PATCH_SIDE] =
+        std::array::from_fn(|j| &left.data[(py0 + j) * wu + px0..][..side]);
+    let count = (side * side) as f32;
+    let sum: u32 = left_rows
+        .iter()
+        .flat_map(|row| row.iter())
+        .map(|&v| u32::from(v))
+        .sum();
+    let mean = sum as f32 / count;
+    let spread: f32 = left_rows
+        .iter()
+        .flat_map(|row| row.iter())
+        .map(|&v| (f32::from(v) - mean).abs())
+        .sum();
     // A patch flatter than this (mean absolute deviation, grey levels) has no disparity signal.
     const MIN_PATCH_TEXTURE: f32 = 2.0;
-    if spread / (count as f32) < MIN_PATCH_TEXTURE {
+    if spread / count < MIN_PATCH_TEXTURE {
         return None;
     }
+    let rw = right.width as usize;
     let mut costs = [0f32; (2 * SEARCH_RADIUS + 1) as usize];
     for (k, cost) in costs.iter_mut().enumerate() {
         let d = d0 + k as i64 - s;
-        let mut sad = 0i32;
-        for j in -r..=r {
-            for i in -r..=r {
-                sad += (at(left, x0 + i, y0 + j) - at(right, x0 - d + i, y0 + j)).abs();
-            }
+        let rx0 = (x0 - d - r) as usize;
+        let mut sad = 0u32;
+        for (j, lrow) in left_rows.iter().enumerate() {
+            let rrow = &right.data[(py0 + j) * rw + rx0..][..side];
+            sad += lrow
+                .iter()
+                .zip(rrow)
+                .map(|(&a, &b)| u32::from(a.abs_diff(b)))
+                .sum::<u32>();
         }
         *cost = sad as f32;
     }
