@@ -13,6 +13,10 @@ pub enum DatasetError {
     MissingSequence { path: PathBuf },
     #[error("{path}: no images in this folder")]
     NoFrames { path: PathBuf },
+    #[error("{path}: image missing (frames before and after it exist)")]
+    MissingImage { path: PathBuf },
+    #[error("{path}: empty file (0 bytes), not an image")]
+    EmptyImage { path: PathBuf },
     #[error("{left}: left image has no right image {right}")]
     MissingRightImage { left: PathBuf, right: PathBuf },
     #[error("{left} is {left_size:?} but {right} is {right_size:?}: left and right images must have the same size")]

@@ -44,12 +44,23 @@ fn luma(r: u8, g: u8, b: u8) -> u8 {
 /// Reads a PNG (gray, gray+alpha, RGB, RGBA, palette; 8 or 16 bit) as 8-bit grayscale.
 /// Colour images are converted with BT.601 luma; 16-bit samples keep their high byte.
 pub fn load_gray_png(path: &Path) -> Result<GrayImage, DatasetError> {
-    let file = std::fs::File::open(path).map_err(|e| DatasetError::io(path, e))?;
+    let bytes = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
+    decode_gray_png(&bytes, path)
+}
+
+/// Decodes PNG bytes as [`load_gray_png`] does; `path` only names the source in errors. The
+/// png crate's default limit (64 MiB of decoded data) refuses a header that claims a huge image.
+pub fn decode_gray_png(bytes: &[u8], path: &Path) -> Result<GrayImage, DatasetError> {
     let image_error = |reason: String| DatasetError::Image {
         path: path.to_path_buf(),
         reason,
     };
-    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    if bytes.is_empty() {
+        return Err(DatasetError::EmptyImage {
+            path: path.to_path_buf(),
+        });
+    }
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::normalize_to_color8());
     let mut reader = decoder
         .read_info()

@@ -70,6 +70,11 @@ impl Default for FrameSelection {
     }
 }
 
+/// A sequence may miss at most this many frame numbers per image it has (and as many more):
+/// beyond that the numbering is not a sequence with holes, and filling it would list frames
+/// without bound (a stray `999999999.png`).
+const MAX_HOLES_PER_IMAGE: usize = 2;
+
 /// One stereo pair, loaded on demand.
 #[derive(Debug, Clone)]
 pub struct StereoFrame {
@@ -149,14 +154,58 @@ impl KittiSequence {
             }
         }
         let last = selection.last.unwrap_or(last_available);
+        // A frame number missing between the first and the last image is a hole in the
+        // sequence, not the end of it: the frame stays in the list, so the run gives it a pose
+        // and a record (loading it fails with `MissingImage`). A missing right image is also
+        // reported on load, except for the first frame, which the rig is read from.
+        let first_available = numbered.first().map(|(n, _)| *n).unwrap_or(0);
+        let name_width = numbered
+            .first()
+            .and_then(|(_, p)| p.file_stem())
+            .map(|s| s.len())
+            .unwrap_or(6);
+        let start = first_available.max(selection.first);
+        let end = last.min(last_available);
+        let present = numbered
+            .iter()
+            .filter(|(n, _)| (start..=end).contains(n))
+            .count();
+        let span = end.saturating_sub(start) + 1;
+        if span > MAX_HOLES_PER_IMAGE * present + MAX_HOLES_PER_IMAGE {
+            return Err(DatasetError::Invalid {
+                path: left_dir,
+                message: format!(
+                    "frame numbers run from {start} to {end} but only {present} images exist: \
+                     too many missing frames to be a sequence with holes"
+                ),
+            });
+        }
+        let mut listed = numbered.into_iter().peekable();
         let mut frames = Vec::new();
-        for (n, left) in numbered {
-            if n < selection.first || n > last || (n - selection.first) % selection.step != 0 {
+        let mut missing_left = Vec::new();
+        let mut missing_right = 0usize;
+        for n in start..=end {
+            while listed.peek().is_some_and(|(m, _)| *m < n) {
+                listed.next();
+            }
+            let left = match listed.peek() {
+                Some((m, path)) if *m == n => path.clone(),
+                _ => {
+                    if (n - selection.first) % selection.step == 0 {
+                        missing_left.push(n);
+                    }
+                    left_dir.join(format!("{n:0name_width$}.png"))
+                }
+            };
+            if (n - selection.first) % selection.step != 0 {
                 continue;
             }
             let right = right_dir.join(left.file_name().unwrap_or_default());
             if !right.is_file() {
-                return Err(DatasetError::MissingRightImage { left, right });
+                if frames.is_empty() {
+                    return Err(DatasetError::MissingRightImage { left, right });
+                }
+                missing_right += 1;
             }
             frames.push((n, left, right));
         }
@@ -184,6 +233,19 @@ impl KittiSequence {
         let max_frame = frames.last().map(|f| f.0).unwrap_or(0);
 
         let mut notes = Vec::new();
+        if let Some(first_missing) = missing_left.first() {
+            notes.push(format!(
+                "{} frame(s) have no left image in {} (the first: frame {first_missing}); they get the motion prior's pose",
+                missing_left.len(),
+                left_dir.display()
+            ));
+        }
+        if missing_right > 0 {
+            notes.push(format!(
+                "{missing_right} frame(s) have no right image in {}; they get the motion prior's pose",
+                right_dir.display()
+            ));
+        }
         let times_path = seq_dir.join("times.txt");
         let timestamps = if times_path.is_file() {
             let times = read_times(&times_path)?;
@@ -269,6 +331,17 @@ impl StereoDataset for KittiSequence {
 
     fn load(&self, i: usize) -> Result<StereoFrame, DatasetError> {
         let (frame, left_path, right_path) = &self.frames[i];
+        if !left_path.is_file() {
+            return Err(DatasetError::MissingImage {
+                path: left_path.clone(),
+            });
+        }
+        if !right_path.is_file() {
+            return Err(DatasetError::MissingRightImage {
+                left: left_path.clone(),
+                right: right_path.clone(),
+            });
+        }
         let left = load_gray_png(left_path)?;
         let right = load_gray_png(right_path)?;
         let expected = (self.rig.width, self.rig.height);

@@ -19,9 +19,9 @@ pub mod trajectory;
 pub use atomic::write_atomic;
 pub use calib::KittiCalib;
 pub use error::DatasetError;
-pub use image::{load_gray_png, save_gray_png, GrayImage};
+pub use image::{decode_gray_png, load_gray_png, save_gray_png, GrayImage};
 pub use kitti::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
-pub use times::read_times;
+pub use times::{parse_times, read_times};
 pub use trajectory::{Trajectory, TrajectoryFormat};
 
 /// KITTI records at about 10 Hz; frames without `times.txt` are spaced by this (seconds).

@@ -5,6 +5,11 @@ use crate::DatasetError;
 /// Reads a KITTI `times.txt`: one timestamp in seconds per line, non-decreasing.
 pub fn read_times(path: &Path) -> Result<Vec<f64>, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+    parse_times(&text, path)
+}
+
+/// Parses `times.txt` text; `path` only names the source in errors.
+pub fn parse_times(text: &str, path: &Path) -> Result<Vec<f64>, DatasetError> {
     let mut times = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line_no = i + 1;

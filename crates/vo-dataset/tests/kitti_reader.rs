@@ -141,14 +141,69 @@ fn missing_sequence_folder_is_named() {
 #[test]
 fn left_image_without_right_image_is_named() {
     let (_dir, root) = copy_of_carried();
+    // Mid-sequence the frame stays listed (it gets a pose in a run) and loading it fails; at
+    // the first frame, which the rig is read from, the sequence refuses to open.
     std::fs::remove_file(seq_dir(&root).join("image_1/000004.png")).unwrap();
-    let err = open(&root, FrameSelection::default()).unwrap_err();
+    let seq = open(&root, FrameSelection::default()).unwrap();
+    assert_eq!(seq.len(), 11);
+    assert!(seq.notes().iter().any(|n| n.contains("1 frame(s) have no right image")));
+    let err = seq.load(4).unwrap_err();
     let msg = err.to_string();
     assert!(matches!(err, DatasetError::MissingRightImage { .. }));
     assert!(
         msg.contains("image_0/000004.png") && msg.contains("image_1/000004.png"),
         "{msg}"
     );
+    std::fs::remove_file(seq_dir(&root).join("image_1/000000.png")).unwrap();
+    let err = open(&root, FrameSelection::default()).unwrap_err();
+    assert!(matches!(err, DatasetError::MissingRightImage { .. }), "{err}");
+}
+
+#[test]
+fn missing_left_images_are_holes_kept_in_the_frame_list() {
+    let (_dir, root) = copy_of_carried();
+    std::fs::remove_file(seq_dir(&root).join("image_0/000005.png")).unwrap();
+    std::fs::remove_file(seq_dir(&root).join("image_0/000006.png")).unwrap();
+    std::fs::remove_file(seq_dir(&root).join("image_1/000006.png")).unwrap();
+    let seq = open(&root, FrameSelection::default()).unwrap();
+    assert_eq!(seq.len(), 11);
+    assert_eq!(seq.frame_number(5), 5);
+    assert!(
+        seq.notes()
+            .iter()
+            .any(|n| n.contains("2 frame(s) have no left image") && n.contains("frame 5")),
+        "{:?}",
+        seq.notes()
+    );
+    for i in [5, 6] {
+        let err = seq.load(i).unwrap_err();
+        assert!(matches!(err, DatasetError::MissingImage { .. }), "{err}");
+        assert!(err.to_string().contains(&format!("image_0/00000{i}.png")), "{err}");
+    }
+    assert!(seq.load(7).is_ok());
+    assert_eq!(seq.ground_truth().unwrap().len(), 11);
+    // With a step, only the selected holes are listed.
+    let stepped = open(&root, FrameSelection { first: 0, last: None, step: 2 }).unwrap();
+    let numbers: Vec<usize> = (0..stepped.len()).map(|i| stepped.frame_number(i)).collect();
+    assert_eq!(numbers, vec![0, 2, 4, 6, 8, 10]);
+}
+
+#[test]
+fn a_stray_huge_frame_number_is_refused_not_filled() {
+    let (_dir, root) = copy_of_carried();
+    for side in ["image_0", "image_1"] {
+        std::fs::copy(
+            seq_dir(&root).join(side).join("000001.png"),
+            seq_dir(&root).join(side).join("999999999.png"),
+        )
+        .unwrap();
+    }
+    let err = open(&root, FrameSelection::default()).unwrap_err();
+    assert!(err.to_string().contains("too many missing frames"), "{err}");
+    assert!(err.to_string().contains("image_0"), "{err}");
+    // An explicit range that stays within the real frames still opens.
+    let seq = open(&root, FrameSelection { first: 0, last: Some(10), step: 1 }).unwrap();
+    assert_eq!(seq.len(), 11);
 }
 
 #[test]
@@ -213,7 +268,11 @@ fn truncated_zero_byte_and_garbage_pngs_are_named_on_load() {
         (8, "image_0/000008.png"),
     ] {
         let err = seq.load(i).unwrap_err();
-        assert!(matches!(err, DatasetError::Image { .. }), "{err}");
+        if i == 5 {
+            assert!(matches!(err, DatasetError::EmptyImage { .. }), "{err}");
+        } else {
+            assert!(matches!(err, DatasetError::Image { .. }), "{err}");
+        }
         assert!(err.to_string().contains(name), "{err}");
     }
     assert!(seq.load(4).is_ok());
