@@ -36,6 +36,10 @@ impl GrayImage {
     }
 }
 
+/// The largest image accepted (pixels): 8192 × 8192, eight times the paper's largest resolution
+/// (3840 × 2160, Table 4). The decoder's RGBA buffer then stays within 256 MiB.
+pub const MAX_IMAGE_PIXELS: u64 = 8192 * 8192;
+
 /// ITU-R BT.601 luma, the weights OpenCV's `cvtColor(…, COLOR_RGB2GRAY)` uses.
 fn luma(r: u8, g: u8, b: u8) -> u8 {
     (0.299 * f64::from(r) + 0.587 * f64::from(g) + 0.114 * f64::from(b)).round() as u8
@@ -65,6 +69,15 @@ pub fn decode_gray_png(bytes: &[u8], path: &Path) -> Result<GrayImage, DatasetEr
     let mut reader = decoder
         .read_info()
         .map_err(|e| image_error(format!("not a readable PNG ({e})")))?;
+    // The header's size is checked before the output buffer is allocated: the png crate's
+    // memory limit does not cover that buffer, so a 100-byte file could claim gigabytes.
+    let (width, height) = (reader.info().width, reader.info().height);
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels > MAX_IMAGE_PIXELS {
+        return Err(image_error(format!(
+            "the header claims {width}x{height} pixels, more than the {MAX_IMAGE_PIXELS} accepted"
+        )));
+    }
     let mut buf = vec![0; reader.output_buffer_size()];
     let info = reader
         .next_frame(&mut buf)
@@ -131,6 +144,21 @@ mod tests {
         img.data[5] = 200;
         save_gray_png(&path, &img).unwrap();
         assert_eq!(load_gray_png(&path).unwrap(), img);
+    }
+
+    /// Found by the `png` fuzz target: a 600-byte file whose header claims 32 × 3 019 964 424
+    /// 16-bit pixels made the decoder allocate a 96 GB buffer and abort.
+    #[test]
+    fn huge_header_dimensions_are_refused_before_allocating() {
+        let bytes = include_bytes!("../testdata/fuzz-regressions/png-header-claims-96-gb.png");
+        let err = decode_gray_png(bytes, Path::new("f.png")).unwrap_err().to_string();
+        assert!(err.contains("f.png") && err.contains("header claims 32x3019964424"), "{err}");
+    }
+
+    #[test]
+    fn empty_file_is_named_as_such() {
+        let err = decode_gray_png(b"", Path::new("e.png")).unwrap_err();
+        assert!(matches!(err, DatasetError::EmptyImage { .. }), "{err}");
     }
 
     #[test]
