@@ -21,7 +21,7 @@ pub mod timing;
 
 pub use error::VisionError;
 pub use features::{Descriptors, FeatureExtractor, Keypoint};
-pub use odometry::{FrameRecord, FrameStatus, StageTimings, StereoOdometry};
+pub use odometry::{FrameRecord, FrameStatus, LossCause, StageTimings, StereoOdometry};
 
 /// Sets OpenCV's own thread count (call once, before any parallel sweep: one OpenCV thread per
 /// rayon worker).

@@ -57,10 +57,94 @@ pub enum FrameStatus {
     Ok,
     /// Tracking failed; the pose came from `fallback` and tracking restarts.
     Lost {
+        /// What kind of failure, for counting in the run's summary.
+        cause: LossCause,
+        /// The failure in words (file names, counts).
         reason: String,
         fallback: String,
     },
 }
+
+/// Why a frame was lost: the categories a run's summary counts frames by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LossCause {
+    /// An image file of the frame does not exist.
+    MissingImage,
+    /// An image file has 0 bytes.
+    EmptyImage,
+    /// An image file is not a readable PNG (truncated, corrupt, not a PNG).
+    CorruptImage,
+    /// The frame's images are not the sequence's size (or left and right differ).
+    WrongImageSize,
+    /// Any other failure to read the frame.
+    UnreadableImage,
+    /// An image has one value in every pixel (all black, saturated, a blank frame).
+    UniformImage,
+    /// The left image is the previous frame's again (no motion can be seen).
+    RepeatedImage,
+    /// No earlier frame has features to track from.
+    NoReference,
+    /// Too few temporal matches to estimate the motion.
+    TooFewMatches,
+    /// PnP found no motion, or one supported by too few inliers.
+    TooFewInliers,
+    /// The estimated motion is not finite or implausibly large.
+    ImplausibleMotion,
+    /// OpenCV failed (feature extraction, PnP or refinement).
+    #[serde(rename = "opencv_error")]
+    OpenCvError,
+}
+
+impl LossCause {
+    /// The cause of a frame that could not be loaded.
+    pub fn of_load_error(error: &vo_dataset::DatasetError) -> Self {
+        use vo_dataset::DatasetError as E;
+        match error {
+            E::MissingImage { .. } | E::MissingRightImage { .. } => Self::MissingImage,
+            E::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+                Self::MissingImage
+            }
+            E::EmptyImage { .. } => Self::EmptyImage,
+            E::Image { .. } => Self::CorruptImage,
+            E::SizeMismatch { .. } | E::FrameSizeChanged { .. } => Self::WrongImageSize,
+            _ => Self::UnreadableImage,
+        }
+    }
+
+    /// The name used in records and summaries (`missing_image`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MissingImage => "missing_image",
+            Self::EmptyImage => "empty_image",
+            Self::CorruptImage => "corrupt_image",
+            Self::WrongImageSize => "wrong_image_size",
+            Self::UnreadableImage => "unreadable_image",
+            Self::UniformImage => "uniform_image",
+            Self::RepeatedImage => "repeated_image",
+            Self::NoReference => "no_reference",
+            Self::TooFewMatches => "too_few_matches",
+            Self::TooFewInliers => "too_few_inliers",
+            Self::ImplausibleMotion => "implausible_motion",
+            Self::OpenCvError => "opencv_error",
+        }
+    }
+
+    /// Whether the frame's images could not be read (as opposed to read but not tracked).
+    pub fn is_unreadable(self) -> bool {
+        matches!(
+            self,
+            Self::MissingImage
+                | Self::EmptyImage
+                | Self::CorruptImage
+                | Self::WrongImageSize
+                | Self::UnreadableImage
+        )
+    }
+}
+
+/// A lost frame's cause and reason, as tracking reports it.
+type Loss = (LossCause, String);
 
 impl FrameStatus {
     pub fn is_lost(&self) -> bool {
@@ -268,11 +352,26 @@ impl StereoOdometry {
         let duplicate = self.last_image_hash == Some(hash);
         self.last_image_hash = Some(hash);
 
-        let features = if duplicate {
-            Err("the left image repeats the previous frame's".to_string())
+        let uniform = uniform_value(&frame.left)
+            .map(|v| ("left", v))
+            .or_else(|| uniform_value(&frame.right).map(|v| ("right", v)));
+        let features: Result<StereoFeatures, Loss> = if let Some((side, value)) = uniform {
+            Err((
+                LossCause::UniformImage,
+                format!("the {side} image is uniform (every pixel {value})"),
+            ))
+        } else if duplicate {
+            Err((
+                LossCause::RepeatedImage,
+                "the left image repeats the previous frame's".to_string(),
+            ))
         } else {
-            self.extract(frame, &mut timings)
-                .map_err(|e| format!("feature extraction failed: {e}"))
+            self.extract(frame, &mut timings).map_err(|e| {
+                (
+                    LossCause::OpenCvError,
+                    format!("feature extraction failed: {e}"),
+                )
+            })
         };
 
         let mut record = FrameRecord::empty(frame.frame, frame.timestamp, FrameStatus::Ok);
@@ -308,6 +407,7 @@ impl StereoOdometry {
                     FrameStatus::Initial
                 } else {
                     FrameStatus::Lost {
+                        cause: LossCause::NoReference,
                         reason: "no reference features to track from".into(),
                         fallback: self.fallback_name().into(),
                     }
@@ -329,8 +429,9 @@ impl StereoOdometry {
                 });
                 record.status = FrameStatus::Ok;
             }
-            Err(reason) => {
+            Err((cause, reason)) => {
                 record.status = FrameStatus::Lost {
+                    cause,
                     reason,
                     fallback: self.fallback_name().into(),
                 };
@@ -375,13 +476,22 @@ impl StereoOdometry {
         &mut self,
         frame: usize,
         timestamp: f64,
+        cause: LossCause,
         reason: String,
     ) -> (Pose, FrameRecord) {
         let gap = self.advance_to(frame);
         let fallback = self.fallback_name().to_string();
         self.pose *= self.predicted_motion(gap).inverse();
         self.last_tracked = false;
-        let record = FrameRecord::empty(frame, timestamp, FrameStatus::Lost { reason, fallback });
+        let record = FrameRecord::empty(
+            frame,
+            timestamp,
+            FrameStatus::Lost {
+                cause,
+                reason,
+                fallback,
+            },
+        );
         (self.pose, record)
     }
 
@@ -521,7 +631,7 @@ impl StereoOdometry {
         frame_left: &GrayImage,
         record: &mut FrameRecord,
         timings: &mut StageTimings,
-    ) -> Result<(Pose, Pose, usize), String> {
+    ) -> Result<(Pose, Pose, usize), Loss> {
         let frames_since = current_frame_gap(record.frame, reference.frame);
         let wide = self.config.temporal.search_radius_without_prior_px;
         let (prior, radius) = match self.velocity {
@@ -645,24 +755,32 @@ impl StereoOdometry {
         matches: &[RadiusMatch],
         pixels: &[Point2<f64>],
         record: &mut FrameRecord,
-    ) -> Result<Pose, String> {
+    ) -> Result<Pose, Loss> {
         let min_inliers = self.config.pnp.min_inliers;
         if matches.len() < min_inliers {
-            return Err(format!(
-                "{} temporal matches, fewer than {min_inliers}",
-                matches.len()
+            return Err((
+                LossCause::TooFewMatches,
+                format!("{} temporal matches, fewer than {min_inliers}", matches.len()),
             ));
         }
         let points: Vec<Point3<f64>> = matches.iter().map(|m| reference.points[m.query]).collect();
         let solution = solve_pnp_ransac(&points, &pixels, &self.rig.camera, &self.config.pnp, None)
-            .map_err(|e| format!("PnP failed: {e}"))?
-            .ok_or_else(|| "PnP RANSAC found no solution".to_string())?;
+            .map_err(|e| (LossCause::OpenCvError, format!("PnP failed: {e}")))?
+            .ok_or_else(|| {
+                (
+                    LossCause::TooFewInliers,
+                    "PnP RANSAC found no solution".to_string(),
+                )
+            })?;
         record.pnp_inliers = solution.inliers.len();
         record.pnp_outliers = matches.len() - solution.inliers.len();
         if solution.inliers.len() < min_inliers {
-            return Err(format!(
-                "{} PnP inliers, fewer than {min_inliers}",
-                solution.inliers.len()
+            return Err((
+                LossCause::TooFewInliers,
+                format!(
+                    "{} PnP inliers, fewer than {min_inliers}",
+                    solution.inliers.len()
+                ),
             ));
         }
         let pose = if self.config.pnp.stereo_refinement {
@@ -726,12 +844,15 @@ impl StereoOdometry {
             let pts: Vec<Point3<f64>> = solution.inliers.iter().map(|&i| points[i]).collect();
             let pxs: Vec<Point2<f64>> = solution.inliers.iter().map(|&i| pixels[i]).collect();
             refine_lm(&pts, &pxs, &self.rig.camera, &solution.pose)
-                .map_err(|e| format!("LM refinement failed: {e}"))?
+                .map_err(|e| (LossCause::OpenCvError, format!("LM refinement failed: {e}")))?
                 .unwrap_or(solution.pose)
         };
         let t = pose.translation.vector.norm();
         if !t.is_finite() || t > MAX_TRANSLATION_PER_FRAME_M {
-            return Err(format!("implausible motion of {t:.1} m in one frame"));
+            return Err((
+                LossCause::ImplausibleMotion,
+                format!("implausible motion of {t:.1} m in one frame"),
+            ));
         }
         Ok(pose)
     }
@@ -760,6 +881,12 @@ fn ms_since(t: Instant) -> f64 {
 
 /// FNV-1a over a sparse sample of the image: equal images have equal hashes, and a sample of
 /// 4096 pixels tells a repeated frame from a new one (sensor noise changes many of them).
+/// The value of an image whose pixels all have one value (black, saturated, blank).
+fn uniform_value(image: &GrayImage) -> Option<u8> {
+    let first = *image.data.first()?;
+    image.data.iter().all(|&v| v == first).then_some(first)
+}
+
 fn image_hash(image: &GrayImage) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     let step = (image.data.len() / 4096).max(1);
@@ -768,4 +895,33 @@ fn image_hash(image: &GrayImage) -> u64 {
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
     h ^ (u64::from(image.width) << 32 | u64::from(image.height))
+}
+
+#[cfg(test)]
+mod loss_cause_tests {
+    use super::*;
+
+    #[test]
+    fn names_are_the_serialised_names() {
+        use LossCause::*;
+        for cause in [
+            MissingImage,
+            EmptyImage,
+            CorruptImage,
+            WrongImageSize,
+            UnreadableImage,
+            UniformImage,
+            RepeatedImage,
+            NoReference,
+            TooFewMatches,
+            TooFewInliers,
+            ImplausibleMotion,
+            OpenCvError,
+        ] {
+            assert_eq!(
+                serde_json::to_value(cause).unwrap(),
+                serde_json::Value::String(cause.name().into())
+            );
+        }
+    }
 }

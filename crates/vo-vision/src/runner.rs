@@ -1,5 +1,6 @@
 //! Runs the stereo odometry over a whole dataset, one frame in memory at a time.
 
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -7,7 +8,7 @@ use vo_config::OdometryConfig;
 use vo_dataset::StereoDataset;
 use vo_geometry::Pose;
 
-use crate::{FrameRecord, StereoOdometry, VisionError};
+use crate::{FrameRecord, FrameStatus, LossCause, StereoOdometry, VisionError};
 
 /// The outcome of a run: camera-0 poses (one per frame, comparable with KITTI ground truth)
 /// and the per-frame records.
@@ -22,7 +23,10 @@ pub struct RunOutput {
 pub struct RunSummary {
     pub frames: usize,
     pub lost_frames: usize,
+    /// Lost frames whose images could not be read (missing, empty, corrupt, wrong size).
     pub unreadable_frames: usize,
+    /// Lost frames counted by cause (only the causes that occurred).
+    pub lost_by_cause: BTreeMap<LossCause, usize>,
     pub mean_keypoints_left: f64,
     pub mean_stereo_matches: f64,
     pub mean_temporal_matches: f64,
@@ -62,6 +66,7 @@ pub fn run_sequence(
             Err(e) => odometry.skip_frame(
                 dataset.frame_number(i),
                 dataset.timestamp(i),
+                LossCause::of_load_error(&e),
                 format!("{UNREADABLE_REASON}: {e}"),
             ),
         };
@@ -110,8 +115,14 @@ impl RunSummary {
             lost_frames: records.iter().filter(|r| r.status.is_lost()).count(),
             unreadable_frames: records
                 .iter()
-                .filter(|r| matches!(&r.status, crate::FrameStatus::Lost { reason, .. } if reason.starts_with(UNREADABLE_REASON)))
+                .filter(|r| matches!(&r.status, FrameStatus::Lost { cause, .. } if cause.is_unreadable()))
                 .count(),
+            lost_by_cause: records.iter().fold(BTreeMap::new(), |mut counts, r| {
+                if let FrameStatus::Lost { cause, .. } = &r.status {
+                    *counts.entry(*cause).or_insert(0) += 1;
+                }
+                counts
+            }),
             mean_keypoints_left: mean(tracked().map(|r| r.keypoints_left as f64)),
             mean_stereo_matches: mean(tracked().map(|r| r.stereo_matches as f64)),
             mean_temporal_matches: mean(tracked().map(|r| r.temporal_matches as f64)),

@@ -100,7 +100,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.descriptor()
     ));
     let output = run_sequence(&seq, &config, |_, record| {
-        if let vo_vision::FrameStatus::Lost { reason, fallback } = &record.status {
+        if let vo_vision::FrameStatus::Lost {
+            reason, fallback, ..
+        } = &record.status
+        {
             bar.println(format!(
                 "frame {}: lost ({reason}); pose by {fallback}",
                 record.frame
@@ -158,6 +161,14 @@ fn print_summary(
         "frames     {} ({} lost, {} unreadable)",
         s.frames, s.lost_frames, s.unreadable_frames
     );
+    if !s.lost_by_cause.is_empty() {
+        let counts: Vec<String> = s
+            .lost_by_cause
+            .iter()
+            .map(|(cause, n)| format!("{n} {}", cause.name()))
+            .collect();
+        println!("lost by    {}", counts.join(", "));
+    }
     println!(
         "features   {:.0} keypoints left, {:.0} stereo matches, {:.0} temporal matches, {:.0} PnP inliers (means)",
         s.mean_keypoints_left, s.mean_stereo_matches, s.mean_temporal_matches, s.mean_pnp_inliers
