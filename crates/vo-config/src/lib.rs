@@ -39,3 +39,20 @@ pub fn from_json_str<T: serde::de::DeserializeOwned + Validate>(
     v.finish(source)?;
     Ok(value)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by the `mono_config` fuzz target: a number with 94 decimals parsed 1 ulp away from
+    /// its correctly rounded value, so the config written back read as another config.
+    #[test]
+    fn a_long_decimal_reads_back_as_the_same_config() {
+        let text = include_str!("../testdata/fuzz-regressions/mono-config-long-decimal.json");
+        let config: MonoConfig = from_json_str(text, "m.json").unwrap();
+        let written = serde_json::to_string(&config).unwrap();
+        let back: MonoConfig = from_json_str(&written, "w.json").unwrap();
+        assert_eq!(back, config);
+        assert_eq!(config.pnp.confidence, 0.9999988888888889);
+    }
+}
