@@ -178,7 +178,7 @@ pub struct FrameRecord {
 
 /// The disparity offset learnt along the sequence: the information-weighted mean of the
 /// frames' estimates and a prior at the configured value, older frames fading out.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct OffsetEstimate {
     enabled: bool,
     weighted_sum: f64,
@@ -290,6 +290,47 @@ struct StereoFeatures {
     stereo_matches: usize,
 }
 
+/// Everything [`StereoOdometry`] carries from one frame to the next except the reference image,
+/// which is re-read from the dataset (its frame number is here). Serialised exactly (shortest
+/// round-trip floats; float descriptors as bits), a restored odometry continues bit for bit as
+/// the original would have.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OdometryCheckpoint {
+    reference: Option<ReferenceCheckpoint>,
+    velocity: Option<Pose>,
+    last_tracked: bool,
+    disparity_offset: OffsetEstimate,
+    frame_offset: Option<(f64, f64)>,
+    last_frame: Option<usize>,
+    last_image_hash: Option<u64>,
+    pose: Pose,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct ReferenceCheckpoint {
+    frame: usize,
+    pose: Pose,
+    points: Vec<Point3<f64>>,
+    /// Left pixel and right column (`None` for NaN, which JSON cannot hold).
+    observations: Vec<(Point2<f64>, Option<f64>)>,
+    descriptors: DescriptorsCheckpoint,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum DescriptorsCheckpoint {
+    Binary { data: Vec<u8>, bytes_per_row: usize },
+    /// `f32::to_bits` of each value: exact without relying on decimal round trips of f32.
+    Float { bits: Vec<u32>, dims: usize },
+}
+
+impl OdometryCheckpoint {
+    /// The frame number whose left image the restored odometry needs (its tracking reference).
+    pub fn reference_frame(&self) -> Option<usize> {
+        self.reference.as_ref().map(|r| r.frame)
+    }
+}
+
 /// Stereo visual odometry: feed frames in order, get the left camera's world pose for each.
 pub struct StereoOdometry {
     config: OdometryConfig,
@@ -336,6 +377,101 @@ impl StereoOdometry {
 
     pub fn config(&self) -> &OdometryConfig {
         &self.config
+    }
+
+    /// The state carried between frames, to continue later with [`StereoOdometry::restore`].
+    pub fn checkpoint(&self) -> OdometryCheckpoint {
+        OdometryCheckpoint {
+            reference: self.reference.as_ref().map(|r| ReferenceCheckpoint {
+                frame: r.frame,
+                pose: r.pose,
+                points: r.points.clone(),
+                observations: r
+                    .observations
+                    .iter()
+                    .map(|&(px, x)| (px, (!x.is_nan()).then_some(x)))
+                    .collect(),
+                descriptors: match &r.descriptors {
+                    Descriptors::Binary {
+                        data,
+                        bytes_per_row,
+                    } => DescriptorsCheckpoint::Binary {
+                        data: data.clone(),
+                        bytes_per_row: *bytes_per_row,
+                    },
+                    Descriptors::Float { data, dims } => DescriptorsCheckpoint::Float {
+                        bits: data.iter().map(|v| v.to_bits()).collect(),
+                        dims: *dims,
+                    },
+                },
+            }),
+            velocity: self.velocity,
+            last_tracked: self.last_tracked,
+            disparity_offset: self.disparity_offset,
+            frame_offset: self.frame_offset.get(),
+            last_frame: self.last_frame,
+            last_image_hash: self.last_image_hash,
+            pose: self.pose,
+        }
+    }
+
+    /// An odometry in the state `checkpoint` recorded; `reference_image` is the left image of
+    /// `checkpoint.reference_frame()` (required when that is `Some`).
+    pub fn restore(
+        config: OdometryConfig,
+        rig: StereoRig,
+        checkpoint: OdometryCheckpoint,
+        reference_image: Option<GrayImage>,
+    ) -> Result<Self, VisionError> {
+        let mut odometry = Self::new(config, rig)?;
+        odometry.reference = match checkpoint.reference {
+            None => None,
+            Some(r) => {
+                let image = reference_image.ok_or_else(|| {
+                    VisionError::Input(format!(
+                        "restoring the odometry needs frame {}'s left image",
+                        r.frame
+                    ))
+                })?;
+                if r.points.len() != r.observations.len() {
+                    return Err(VisionError::Input(
+                        "checkpoint: points and observations differ in number".into(),
+                    ));
+                }
+                Some(Reference {
+                    frame: r.frame,
+                    pose: r.pose,
+                    points: r.points,
+                    observations: r
+                        .observations
+                        .into_iter()
+                        .map(|(px, x)| (px, x.unwrap_or(f64::NAN)))
+                        .collect(),
+                    descriptors: match r.descriptors {
+                        DescriptorsCheckpoint::Binary {
+                            data,
+                            bytes_per_row,
+                        } => Descriptors::Binary {
+                            data,
+                            bytes_per_row,
+                        },
+                        DescriptorsCheckpoint::Float { bits, dims } => Descriptors::Float {
+                            data: bits.into_iter().map(f32::from_bits).collect(),
+                            dims,
+                        },
+                    },
+                    image,
+                })
+            }
+        };
+        odometry.velocity = checkpoint.velocity;
+        odometry.last_tracked = checkpoint.last_tracked;
+        odometry.disparity_offset = checkpoint.disparity_offset;
+        odometry.frame_offset.set(checkpoint.frame_offset);
+        odometry.last_frame = checkpoint.last_frame;
+        odometry.last_image_hash = checkpoint.last_image_hash;
+        odometry.pose = checkpoint.pose;
+        Ok(odometry)
     }
 
     pub fn rig(&self) -> &StereoRig {

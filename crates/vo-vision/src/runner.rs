@@ -8,6 +8,7 @@ use vo_config::OdometryConfig;
 use vo_dataset::StereoDataset;
 use vo_geometry::Pose;
 
+use crate::odometry::OdometryCheckpoint;
 use crate::{FrameRecord, FrameStatus, LossCause, StereoOdometry, VisionError};
 
 /// The outcome of a run: camera-0 poses (one per frame, comparable with KITTI ground truth)
@@ -48,13 +49,102 @@ pub const UNREADABLE_REASON: &str = "image unreadable";
 pub fn run_sequence(
     dataset: &dyn StereoDataset,
     config: &OdometryConfig,
+    on_frame: impl FnMut(usize, &FrameRecord),
+) -> Result<RunOutput, VisionError> {
+    run_sequence_checkpointed(dataset, config, None, 0, on_frame, |_| Ok(()))
+}
+
+/// A run interrupted after `next_index` frames: what it had produced and the odometry's state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunCheckpoint {
+    /// What the run was: a checkpoint only continues the same run.
+    pub dataset: String,
+    pub frames: Vec<usize>,
+    pub config: OdometryConfig,
+    /// Index (into the dataset's selected frames) of the next frame to process.
+    pub next_index: usize,
+    pub left_poses: Vec<Pose>,
+    pub records: Vec<FrameRecord>,
+    pub odometry: OdometryCheckpoint,
+}
+
+impl RunCheckpoint {
+    /// Why this checkpoint cannot continue a run of `config` on `dataset`, if it cannot.
+    pub fn mismatch(&self, dataset: &dyn StereoDataset, config: &OdometryConfig) -> Option<String> {
+        let frames: Vec<usize> = (0..dataset.len()).map(|i| dataset.frame_number(i)).collect();
+        if self.dataset != dataset.name() || self.frames != frames {
+            Some(format!(
+                "it was made on {} ({} frames), not on {} ({} frames)",
+                self.dataset,
+                self.frames.len(),
+                dataset.name(),
+                frames.len()
+            ))
+        } else if &self.config != config {
+            Some("it was made with another configuration".into())
+        } else if self.next_index > frames.len()
+            || self.left_poses.len() != self.next_index
+            || self.records.len() != self.next_index
+        {
+            Some(format!(
+                "it is inconsistent ({} poses and {} records for {} frames)",
+                self.left_poses.len(),
+                self.records.len(),
+                self.next_index
+            ))
+        } else {
+            None
+        }
+    }
+}
+
+/// [`run_sequence`] that starts from `resume` when given (a checkpoint of the same run, see
+/// [`RunCheckpoint::mismatch`]) and hands `on_checkpoint` a checkpoint after every
+/// `checkpoint_every` frames (0: never). The frames after a restored checkpoint are processed
+/// exactly as in an uninterrupted run, so the poses and records (timings aside) are identical.
+pub fn run_sequence_checkpointed(
+    dataset: &dyn StereoDataset,
+    config: &OdometryConfig,
+    resume: Option<RunCheckpoint>,
+    checkpoint_every: usize,
     mut on_frame: impl FnMut(usize, &FrameRecord),
+    mut on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
 ) -> Result<RunOutput, VisionError> {
     let rig = *dataset.rig();
-    let mut odometry = StereoOdometry::new(config.clone(), rig)?;
-    let mut left_poses = Vec::with_capacity(dataset.len());
-    let mut records = Vec::with_capacity(dataset.len());
-    for i in 0..dataset.len() {
+    let frames: Vec<usize> = (0..dataset.len()).map(|i| dataset.frame_number(i)).collect();
+    let (mut odometry, mut left_poses, mut records, start) = match resume {
+        None => (
+            StereoOdometry::new(config.clone(), rig)?,
+            Vec::with_capacity(dataset.len()),
+            Vec::with_capacity(dataset.len()),
+            0,
+        ),
+        Some(c) => {
+            if let Some(why) = c.mismatch(dataset, config) {
+                return Err(VisionError::Input(format!(
+                    "the checkpoint does not continue this run: {why}"
+                )));
+            }
+            let reference_image = match c.odometry.reference_frame() {
+                None => None,
+                Some(frame) => {
+                    let index = frames.iter().position(|&f| f == frame).ok_or_else(|| {
+                        VisionError::Input(format!(
+                            "the checkpoint's reference frame {frame} is not in the sequence"
+                        ))
+                    })?;
+                    let image = dataset.load(index).map_err(|e| {
+                        VisionError::Input(format!("re-reading the reference frame: {e}"))
+                    })?;
+                    Some(image.left)
+                }
+            };
+            let odometry =
+                StereoOdometry::restore(config.clone(), rig, c.odometry, reference_image)?;
+            (odometry, c.left_poses, c.records, c.next_index)
+        }
+    };
+    for i in start..dataset.len() {
         let t = Instant::now();
         let (pose, mut record) = match dataset.load(i) {
             Ok(frame) => {
@@ -74,6 +164,18 @@ pub fn run_sequence(
         on_frame(i, &record);
         left_poses.push(pose);
         records.push(record);
+        let done = i + 1;
+        if checkpoint_every > 0 && done % checkpoint_every == 0 && done < dataset.len() {
+            on_checkpoint(&RunCheckpoint {
+                dataset: dataset.name(),
+                frames: frames.clone(),
+                config: config.clone(),
+                next_index: done,
+                left_poses: left_poses.clone(),
+                records: records.clone(),
+                odometry: odometry.checkpoint(),
+            })?;
+        }
     }
     Ok(RunOutput {
         poses_cam0: rig.left_trajectory_to_cam0(&left_poses),
