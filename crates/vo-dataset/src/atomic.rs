@@ -32,6 +32,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
     Ok(())
 }
 
+/// Bytes written by [`check_writable`]: a file system block, so a full disk fails the check.
+const WRITE_PROBE_BYTES: usize = 4096;
+
+/// Checks that files can be written in `dir` before the work that will write them starts: a
+/// read-only folder or file system, a full disk, or missing permissions fail here, with the
+/// folder named, instead of after hours of work. Writes, syncs and removes a probe file.
+pub fn check_writable(dir: &Path) -> Result<(), DatasetError> {
+    let probe = dir.join(format!(".vobench-write-probe.tmp{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&probe)?;
+        f.write_all(&[0u8; WRITE_PROBE_BYTES])?;
+        f.sync_all()
+    })();
+    let _ = std::fs::remove_file(&probe);
+    result.map_err(|e| DatasetError::Io {
+        path: dir.to_path_buf(),
+        source: std::io::Error::new(e.kind(), format!("cannot write output here: {e}")),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -44,6 +64,20 @@ mod tests {
         write_atomic(&path, b"second").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"second");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn writable_folder_passes_and_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        check_writable(dir.path()).unwrap();
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        let err = check_writable(&dir.path().join("missing"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("missing") && err.contains("cannot write output here"),
+            "{err}"
+        );
     }
 
     #[test]

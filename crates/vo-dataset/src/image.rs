@@ -151,8 +151,13 @@ mod tests {
     #[test]
     fn huge_header_dimensions_are_refused_before_allocating() {
         let bytes = include_bytes!("../testdata/fuzz-regressions/png-header-claims-96-gb.png");
-        let err = decode_gray_png(bytes, Path::new("f.png")).unwrap_err().to_string();
-        assert!(err.contains("f.png") && err.contains("header claims 32x3019964424"), "{err}");
+        let err = decode_gray_png(bytes, Path::new("f.png"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("f.png") && err.contains("header claims 32x3019964424"),
+            "{err}"
+        );
     }
 
     #[test]

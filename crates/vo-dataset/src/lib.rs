@@ -16,7 +16,7 @@ pub mod testdata;
 mod times;
 pub mod trajectory;
 
-pub use atomic::write_atomic;
+pub use atomic::{check_writable, write_atomic};
 pub use calib::KittiCalib;
 pub use error::DatasetError;
 pub use image::{decode_gray_png, load_gray_png, save_gray_png, GrayImage};

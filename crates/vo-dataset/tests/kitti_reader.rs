@@ -146,7 +146,10 @@ fn left_image_without_right_image_is_named() {
     std::fs::remove_file(seq_dir(&root).join("image_1/000004.png")).unwrap();
     let seq = open(&root, FrameSelection::default()).unwrap();
     assert_eq!(seq.len(), 11);
-    assert!(seq.notes().iter().any(|n| n.contains("1 frame(s) have no right image")));
+    assert!(seq
+        .notes()
+        .iter()
+        .any(|n| n.contains("1 frame(s) have no right image")));
     let err = seq.load(4).unwrap_err();
     let msg = err.to_string();
     assert!(matches!(err, DatasetError::MissingRightImage { .. }));
@@ -156,7 +159,10 @@ fn left_image_without_right_image_is_named() {
     );
     std::fs::remove_file(seq_dir(&root).join("image_1/000000.png")).unwrap();
     let err = open(&root, FrameSelection::default()).unwrap_err();
-    assert!(matches!(err, DatasetError::MissingRightImage { .. }), "{err}");
+    assert!(
+        matches!(err, DatasetError::MissingRightImage { .. }),
+        "{err}"
+    );
 }
 
 #[test]
@@ -178,13 +184,26 @@ fn missing_left_images_are_holes_kept_in_the_frame_list() {
     for i in [5, 6] {
         let err = seq.load(i).unwrap_err();
         assert!(matches!(err, DatasetError::MissingImage { .. }), "{err}");
-        assert!(err.to_string().contains(&format!("image_0/00000{i}.png")), "{err}");
+        assert!(
+            err.to_string().contains(&format!("image_0/00000{i}.png")),
+            "{err}"
+        );
     }
     assert!(seq.load(7).is_ok());
     assert_eq!(seq.ground_truth().unwrap().len(), 11);
     // With a step, only the selected holes are listed.
-    let stepped = open(&root, FrameSelection { first: 0, last: None, step: 2 }).unwrap();
-    let numbers: Vec<usize> = (0..stepped.len()).map(|i| stepped.frame_number(i)).collect();
+    let stepped = open(
+        &root,
+        FrameSelection {
+            first: 0,
+            last: None,
+            step: 2,
+        },
+    )
+    .unwrap();
+    let numbers: Vec<usize> = (0..stepped.len())
+        .map(|i| stepped.frame_number(i))
+        .collect();
     assert_eq!(numbers, vec![0, 2, 4, 6, 8, 10]);
 }
 
@@ -202,7 +221,15 @@ fn a_stray_huge_frame_number_is_refused_not_filled() {
     assert!(err.to_string().contains("too many missing frames"), "{err}");
     assert!(err.to_string().contains("image_0"), "{err}");
     // An explicit range that stays within the real frames still opens.
-    let seq = open(&root, FrameSelection { first: 0, last: Some(10), step: 1 }).unwrap();
+    let seq = open(
+        &root,
+        FrameSelection {
+            first: 0,
+            last: Some(10),
+            step: 1,
+        },
+    )
+    .unwrap();
     assert_eq!(seq.len(), 11);
 }
 

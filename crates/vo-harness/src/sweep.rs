@@ -322,6 +322,7 @@ pub fn run_sweep(
     }
     std::fs::create_dir_all(&jobs_dir)
         .map_err(|e| fail(format!("creating {}: {e}", jobs_dir.display())))?;
+    vo_dataset::check_writable(&jobs_dir).map_err(fail)?;
     let ds = open_datasets(config, config_dir)?;
     let plan = plan_jobs(config, &ds)?;
     write_atomic(
@@ -374,16 +375,36 @@ pub fn run_sweep(
             .map_err(|e| fail(format!("opening {}: {e}", records_path.display())))?,
     );
     let failed = Mutex::new(Vec::new());
+    // The first failed write (a full disk, a folder gone read-only) stops the sweep: the jobs
+    // after it could not be saved either. Jobs already written stay for --resume.
+    let write_error: Mutex<Option<String>> = Mutex::new(None);
     let cache = CleanCache::default();
     pool.install(|| {
         todo.par_iter().with_max_len(1).for_each(|job| {
+            if write_error
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .is_some()
+            {
+                return;
+            }
             let result = run_job(config, &ds, job, timing, &cache, &timed);
             let outcome = result.and_then(|record| {
                 let json = serde_json::to_string(&record).map_err(fail)?;
-                write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
-                    .map_err(fail)?;
-                let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
-                f.write_all(format!("{json}\n").as_bytes()).map_err(fail)?;
+                let saved =
+                    write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
+                        .map_err(|e| e.to_string())
+                        .and_then(|()| {
+                            let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
+                            f.write_all(format!("{json}\n").as_bytes())
+                                .map_err(|e| format!("{}: {e}", records_path.display()))
+                        });
+                if let Err(e) = saved {
+                    write_error
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .get_or_insert(e);
+                }
                 Ok(())
             });
             if let Err(e) = outcome {
@@ -397,6 +418,11 @@ pub fn run_sweep(
         })
     });
     bar.finish_and_clear();
+    if let Some(e) = write_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(fail(format!(
+            "writing results failed, so the sweep stopped: {e} (the jobs saved before it are kept; --resume continues)"
+        )));
+    }
     let failed = failed.into_inner().unwrap_or_else(|p| p.into_inner());
 
     let all = read_records(&jobs_dir, &plan);

@@ -319,9 +319,15 @@ struct ReferenceCheckpoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 enum DescriptorsCheckpoint {
-    Binary { data: Vec<u8>, bytes_per_row: usize },
+    Binary {
+        data: Vec<u8>,
+        bytes_per_row: usize,
+    },
     /// `f32::to_bits` of each value: exact without relying on decimal round trips of f32.
-    Float { bits: Vec<u32>, dims: usize },
+    Float {
+        bits: Vec<u32>,
+        dims: usize,
+    },
 }
 
 impl OdometryCheckpoint {
@@ -896,7 +902,10 @@ impl StereoOdometry {
         if matches.len() < min_inliers {
             return Err((
                 LossCause::TooFewMatches,
-                format!("{} temporal matches, fewer than {min_inliers}", matches.len()),
+                format!(
+                    "{} temporal matches, fewer than {min_inliers}",
+                    matches.len()
+                ),
             ));
         }
         let points: Vec<Point3<f64>> = matches.iter().map(|m| reference.points[m.query]).collect();

@@ -71,7 +71,9 @@ pub struct RunCheckpoint {
 impl RunCheckpoint {
     /// Why this checkpoint cannot continue a run of `config` on `dataset`, if it cannot.
     pub fn mismatch(&self, dataset: &dyn StereoDataset, config: &OdometryConfig) -> Option<String> {
-        let frames: Vec<usize> = (0..dataset.len()).map(|i| dataset.frame_number(i)).collect();
+        let frames: Vec<usize> = (0..dataset.len())
+            .map(|i| dataset.frame_number(i))
+            .collect();
         if self.dataset != dataset.name() || self.frames != frames {
             Some(format!(
                 "it was made on {} ({} frames), not on {} ({} frames)",
@@ -111,7 +113,9 @@ pub fn run_sequence_checkpointed(
     mut on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
 ) -> Result<RunOutput, VisionError> {
     let rig = *dataset.rig();
-    let frames: Vec<usize> = (0..dataset.len()).map(|i| dataset.frame_number(i)).collect();
+    let frames: Vec<usize> = (0..dataset.len())
+        .map(|i| dataset.frame_number(i))
+        .collect();
     let (mut odometry, mut left_poses, mut records, start) = match resume {
         None => (
             StereoOdometry::new(config.clone(), rig)?,

@@ -53,7 +53,10 @@ fn assert_finite_outputs(out: &RunOutput, what: &str) {
     let records = serde_json::to_string(&out.records).unwrap();
     let summary = serde_json::to_string(&RunSummary::from_records(&out.records)).unwrap();
     for json in [records, summary] {
-        assert!(!json.contains("null") && !json.contains("NaN"), "{what}: {json}");
+        assert!(
+            !json.contains("null") && !json.contains("NaN"),
+            "{what}: {json}"
+        );
     }
 }
 
@@ -87,10 +90,16 @@ fn smooth_images_without_keypoints() {
         assert_finite_outputs(&out, d.name());
         assert!(out.records.iter().all(|r| r.reference_features == 0), "{d}");
         for i in 1..4 {
-            assert_eq!(cause(&out, i), Some(LossCause::NoReference), "{d} frame {i}");
+            assert_eq!(
+                cause(&out, i),
+                Some(LossCause::NoReference),
+                "{d} frame {i}"
+            );
         }
         assert!(
-            out.poses_cam0.iter().all(|p| p.translation.vector.norm() == 0.0),
+            out.poses_cam0
+                .iter()
+                .all(|p| p.translation.vector.norm() == 0.0),
             "{d}: no motion was ever measured, so none may be predicted"
         );
     }
@@ -118,8 +127,15 @@ fn identical_left_and_right_images_put_every_point_at_infinity() {
             // hundreds of metres a frame, which the plausibility check refuses, and the
             // fallback (no velocity was ever measured) keeps the camera still.
             for i in 1..=5 {
-                assert_eq!(cause(&out, i), Some(LossCause::ImplausibleMotion), "{label} {i}");
-                assert!(out.poses_cam0[i].translation.vector.norm() < 1e-9, "{label} {i}");
+                assert_eq!(
+                    cause(&out, i),
+                    Some(LossCause::ImplausibleMotion),
+                    "{label} {i}"
+                );
+                assert!(
+                    out.poses_cam0[i].translation.vector.norm() < 1e-9,
+                    "{label} {i}"
+                );
             }
             continue;
         }
@@ -127,9 +143,18 @@ fn identical_left_and_right_images_put_every_point_at_infinity() {
             // The true matches lie at zero disparity; only look-alikes elsewhere on the row
             // survive the ratio test and the left–right check, a small fraction of the
             // intact pair's matches.
-            let (now, before) = (out.records[i].stereo_matches, intact.records[i].stereo_matches);
-            assert!(5 * now < before, "{label} frame {i}: {now} stereo matches, intact {before}");
-            for side in [out.records[i].reference_features, out.records[i].pnp_inliers] {
+            let (now, before) = (
+                out.records[i].stereo_matches,
+                intact.records[i].stereo_matches,
+            );
+            assert!(
+                5 * now < before,
+                "{label} frame {i}: {now} stereo matches, intact {before}"
+            );
+            for side in [
+                out.records[i].reference_features,
+                out.records[i].pnp_inliers,
+            ] {
                 assert!(side < before, "{label} frame {i}");
             }
         }
@@ -147,7 +172,8 @@ fn temporal_matches_that_are_all_outliers() {
         let (w, h) = (img.width as usize, img.height as usize);
         let mut flipped = img.clone();
         for y in 0..h {
-            flipped.data[y * w..(y + 1) * w].copy_from_slice(&img.data[(h - 1 - y) * w..(h - y) * w]);
+            flipped.data[y * w..(y + 1) * w]
+                .copy_from_slice(&img.data[(h - 1 - y) * w..(h - y) * w]);
         }
         save_gray_png(&png(&root, side, 2), &flipped).unwrap();
     }
@@ -172,7 +198,10 @@ fn temporal_matches_that_are_all_outliers() {
         // The fallback carried the trajectory over the two lost frames.
         let gt = seq.ground_truth().unwrap();
         let err = (out.poses_cam0[6].translation.vector - gt[6].translation.vector).norm();
-        assert!(err < 0.5, "{d}: {err:.3} m from the ground truth at frame 6");
+        assert!(
+            err < 0.5,
+            "{d}: {err:.3} m from the ground truth at frame 6"
+        );
     }
 }
 
@@ -214,7 +243,8 @@ fn pure_rotation_is_measured_as_rotation() {
     let left0 = load_gray_png(&png(&root, "image_0", 0)).unwrap();
     let right0 = load_gray_png(&png(&root, "image_1", 0)).unwrap();
     for frame in 1..=4 {
-        let r = Rotation3::from_axis_angle(&Vector3::y_axis(), (step_deg * frame as f64).to_radians());
+        let r =
+            Rotation3::from_axis_angle(&Vector3::y_axis(), (step_deg * frame as f64).to_radians());
         save_gray_png(&png(&root, "image_0", frame), &rotate_view(&left0, &k, &r)).unwrap();
         save_gray_png(&png(&root, "image_1", frame), &rotate_view(&right0, &k, &r)).unwrap();
     }
@@ -223,14 +253,28 @@ fn pure_rotation_is_measured_as_rotation() {
         let out = run_sequence(&seq, &OdometryConfig::with_detector(d), |_, _| {}).unwrap();
         assert_finite_outputs(&out, d.name());
         for i in 1..=4 {
-            assert_eq!(out.records[i].status, FrameStatus::Ok, "{d} frame {i}: {:?}", out.records[i]);
-            let truth = Rotation3::from_axis_angle(&Vector3::y_axis(), (step_deg * i as f64).to_radians());
+            assert_eq!(
+                out.records[i].status,
+                FrameStatus::Ok,
+                "{d} frame {i}: {:?}",
+                out.records[i]
+            );
+            let truth =
+                Rotation3::from_axis_angle(&Vector3::y_axis(), (step_deg * i as f64).to_radians());
             let pose: &Pose = &out.poses_cam0[i];
             // The world pose of the camera is the inverse of the view rotation.
-            let error_deg = (pose.rotation.to_rotation_matrix() * truth).angle().to_degrees();
+            let error_deg = (pose.rotation.to_rotation_matrix() * truth)
+                .angle()
+                .to_degrees();
             let moved = pose.translation.vector.norm();
-            assert!(error_deg < 0.05, "{d} frame {i}: rotation off by {error_deg:.4}°");
-            assert!(moved < 0.03, "{d} frame {i}: a pure rotation moved the camera {moved:.3} m");
+            assert!(
+                error_deg < 0.05,
+                "{d} frame {i}: rotation off by {error_deg:.4}°"
+            );
+            assert!(
+                moved < 0.03,
+                "{d} frame {i}: a pure rotation moved the camera {moved:.3} m"
+            );
         }
     }
 }

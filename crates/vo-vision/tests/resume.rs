@@ -29,10 +29,17 @@ fn assert_same_run(a: &RunOutput, b: &RunOutput, what: &str) {
 fn resumed_from_every_checkpoint(seq: &KittiSequence, config: &OdometryConfig, every: usize) {
     let full = run_sequence(seq, config, |_, _| {}).unwrap();
     let mut checkpoints = Vec::new();
-    let again = run_sequence_checkpointed(seq, config, None, every, |_, _| {}, |c| {
-        checkpoints.push(serde_json::to_string(c).unwrap());
-        Ok(())
-    })
+    let again = run_sequence_checkpointed(
+        seq,
+        config,
+        None,
+        every,
+        |_, _| {},
+        |c| {
+            checkpoints.push(serde_json::to_string(c).unwrap());
+            Ok(())
+        },
+    )
     .unwrap();
     assert_same_run(&full, &again, "with checkpoints");
     assert_eq!(checkpoints.len(), (seq_len(seq) - 1) / every);
@@ -65,7 +72,11 @@ fn resumed_runs_equal_the_uninterrupted_run() {
         &carried_kitti_root(),
         "06",
         CameraPair::Gray,
-        FrameSelection { first: 0, last: Some(5), step: 1 },
+        FrameSelection {
+            first: 0,
+            last: Some(5),
+            step: 1,
+        },
     )
     .unwrap();
     resumed_from_every_checkpoint(&few, &OdometryConfig::with_detector(DetectorKind::Sift), 2);
@@ -98,26 +109,54 @@ fn a_checkpoint_of_another_run_is_refused() {
     .unwrap();
     let config = OdometryConfig::with_detector(DetectorKind::Fast);
     let mut first = None;
-    run_sequence_checkpointed(&seq, &config, None, 4, |_, _| {}, |c| {
-        first.get_or_insert_with(|| c.clone());
-        Ok(())
-    })
+    run_sequence_checkpointed(
+        &seq,
+        &config,
+        None,
+        4,
+        |_, _| {},
+        |c| {
+            first.get_or_insert_with(|| c.clone());
+            Ok(())
+        },
+    )
     .unwrap();
     let checkpoint = first.unwrap();
     let other = OdometryConfig::with_detector(DetectorKind::Orb);
-    let err = run_sequence_checkpointed(&seq, &other, Some(checkpoint.clone()), 0, |_, _| {}, |_| Ok(()))
-        .unwrap_err()
-        .to_string();
+    let err = run_sequence_checkpointed(
+        &seq,
+        &other,
+        Some(checkpoint.clone()),
+        0,
+        |_, _| {},
+        |_| Ok(()),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("another configuration"), "{err}");
     let shorter = KittiSequence::open(
         &carried_kitti_root(),
         "06",
         CameraPair::Gray,
-        FrameSelection { first: 0, last: Some(8), step: 1 },
+        FrameSelection {
+            first: 0,
+            last: Some(8),
+            step: 1,
+        },
     )
     .unwrap();
-    let err = run_sequence_checkpointed(&shorter, &config, Some(checkpoint), 0, |_, _| {}, |_| Ok(()))
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("11 frames") && err.contains("9 frames"), "{err}");
+    let err = run_sequence_checkpointed(
+        &shorter,
+        &config,
+        Some(checkpoint),
+        0,
+        |_, _| {},
+        |_| Ok(()),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("11 frames") && err.contains("9 frames"),
+        "{err}"
+    );
 }

@@ -59,15 +59,17 @@ fn black_repeated_and_unreadable_frames_get_poses_and_reasons() {
         .filter_map(|r| match &r.status {
             FrameStatus::Lost {
                 reason, fallback, ..
-            } => {
-                Some((r.frame, reason.clone(), fallback.clone()))
-            }
+            } => Some((r.frame, reason.clone(), fallback.clone())),
             _ => None,
         })
         .collect();
     let frames: Vec<usize> = lost.iter().map(|l| l.0).collect();
     assert_eq!(frames, vec![3, 6, 8], "{lost:?}");
-    assert!(lost[0].1.contains("uniform (every pixel 0)"), "{:?}", lost[0]);
+    assert!(
+        lost[0].1.contains("uniform (every pixel 0)"),
+        "{:?}",
+        lost[0]
+    );
     assert!(
         lost[1].1.contains("repeats the previous frame"),
         "{:?}",

@@ -31,9 +31,12 @@ pub fn prepare_outputs(opencv_threads: i32, outputs: &[Option<&Path>]) -> anyhow
     }
     vo_vision::set_opencv_threads(opencv_threads)?;
     for path in outputs.iter().flatten() {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        vo_dataset::check_writable(dir)?;
     }
     Ok(())
 }

@@ -5,10 +5,11 @@ use serde::Serialize;
 use vo_config::{DescriptorKind, DetectorKind, OdometryConfig};
 use vo_dataset::{StereoDataset, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
 use vo_metrics::RunAccuracy;
-use vo_vision::runner::{run_sequence, RunSummary};
+use vo_vision::runner::{run_sequence_checkpointed, RunCheckpoint, RunSummary};
 use vo_vision::FrameRecord;
 
 use crate::dataset_args::DatasetArgs;
+use crate::exit::bad_input;
 use crate::run_setup::{load_config, prepare_outputs};
 
 #[derive(clap::Args)]
@@ -32,6 +33,13 @@ pub struct Args {
     /// Per-frame records, summary and accuracy (JSON).
     #[arg(long)]
     pub stats: Option<PathBuf>,
+    /// Continue the run that was interrupted with these arguments, from its checkpoint
+    /// (OUT.checkpoint.json); the result is the uninterrupted run's.
+    #[arg(long)]
+    pub resume: bool,
+    /// Write the checkpoint every N frames (atomically; 0: never).
+    #[arg(long, default_value_t = DEFAULT_CHECKPOINT_EVERY)]
+    pub checkpoint_every: usize,
     /// OpenCV's thread count (1: timings free of OpenCV's own parallelism).
     #[arg(long, default_value_t = 1)]
     pub opencv_threads: i32,
@@ -40,6 +48,10 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = Pipeline::Stereo)]
     pub pipeline: Pipeline,
 }
+
+/// Frames between checkpoints: a checkpoint holds every record so far, so writing it each frame
+/// would cost quadratic time on long runs; at 50 frames a kill loses a few seconds of work.
+pub const DEFAULT_CHECKPOINT_EVERY: usize = 50;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pipeline {
@@ -60,6 +72,11 @@ struct Stats<'a> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.pipeline == Pipeline::Mono {
+        if args.resume {
+            return Err(bad_input(anyhow::anyhow!(
+                "--resume is for the stereo pipeline; the monocular one runs from the start"
+            )));
+        }
         return super::mono::run(super::mono::Args {
             dataset: args.dataset,
             parking: None,
@@ -99,18 +116,47 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.detector,
         config.descriptor()
     ));
-    let output = run_sequence(&seq, &config, |_, record| {
-        if let vo_vision::FrameStatus::Lost {
-            reason, fallback, ..
-        } = &record.status
-        {
-            bar.println(format!(
-                "frame {}: lost ({reason}); pose by {fallback}",
-                record.frame
-            ));
+    let checkpoint_path = checkpoint_path(&args.out);
+    let resume = read_checkpoint(&checkpoint_path, args.resume)?;
+    if let Some(c) = &resume {
+        if let Some(why) = c.mismatch(&seq, &config) {
+            return Err(bad_input(anyhow::anyhow!(
+                "{}: cannot resume: {why}",
+                checkpoint_path.display()
+            )));
         }
-        bar.inc(1);
-    })?;
+        bar.println(format!(
+            "resuming   at frame {} of {} from {}",
+            c.next_index,
+            seq.len(),
+            checkpoint_path.display()
+        ));
+        bar.set_position(c.next_index as u64);
+    }
+    let output = run_sequence_checkpointed(
+        &seq,
+        &config,
+        resume,
+        args.checkpoint_every,
+        |_, record| {
+            if let vo_vision::FrameStatus::Lost {
+                reason, fallback, ..
+            } = &record.status
+            {
+                bar.println(format!(
+                    "frame {}: lost ({reason}); pose by {fallback}",
+                    record.frame
+                ));
+            }
+            bar.inc(1);
+        },
+        |checkpoint| {
+            let json = serde_json::to_vec(checkpoint)
+                .map_err(|e| vo_vision::VisionError::Input(e.to_string()))?;
+            vo_dataset::write_atomic(&checkpoint_path, &json)
+                .map_err(|e| vo_vision::VisionError::Input(format!("writing the checkpoint: {e}")))
+        },
+    )?;
     bar.finish_and_clear();
 
     Trajectory::new(output.poses_cam0.clone())
@@ -138,12 +184,50 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         vo_dataset::write_atomic(path, &json)
             .with_context(|| format!("writing {}", path.display()))?;
     }
+    if checkpoint_path.exists() {
+        std::fs::remove_file(&checkpoint_path)
+            .with_context(|| format!("removing {}", checkpoint_path.display()))?;
+    }
     print_summary(&seq.name(), &config, &summary, accuracy.as_ref());
     println!("trajectory {}", args.out.display());
     if let Some(p) = &args.stats {
         println!("stats      {}", p.display());
     }
     Ok(())
+}
+
+/// Where a run writing its trajectory to `out` keeps its checkpoint.
+fn checkpoint_path(out: &std::path::Path) -> PathBuf {
+    let mut name = out.file_name().unwrap_or_default().to_os_string();
+    name.push(".checkpoint.json");
+    out.with_file_name(name)
+}
+
+/// The checkpoint to resume from: with `--resume` the one present (none: start afresh);
+/// without it a checkpoint present is refused, since starting over would overwrite it.
+fn read_checkpoint(path: &std::path::Path, resume: bool) -> anyhow::Result<Option<RunCheckpoint>> {
+    if !path.exists() {
+        if resume {
+            eprintln!(
+                "note: {} not found: nothing to resume, starting from the first frame",
+                path.display()
+            );
+        }
+        return Ok(None);
+    }
+    if !resume {
+        return Err(bad_input(anyhow::anyhow!(
+            "{} holds an interrupted run: pass --resume to continue it, or remove it",
+            path.display()
+        )));
+    }
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading {}", path.display()))
+        .map_err(bad_input)?;
+    let checkpoint = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a run checkpoint", path.display()))
+        .map_err(bad_input)?;
+    Ok(Some(checkpoint))
 }
 
 fn print_summary(
