@@ -36,6 +36,10 @@ else
 fi
 
 export RUSTC_BOOTSTRAP=1
+# libfuzzer-sys compiles libFuzzer (C++); setup.sh installs clang, which serves where no c++ is.
+if ! command -v c++ >/dev/null 2>&1 && command -v clang++ >/dev/null 2>&1; then
+    export CXX=clang++
+fi
 # One build for all targets, so the per-target time is fuzzing only.
 cargo fuzz build --fuzz-dir "$FUZZ_DIR" -s none -O
 
