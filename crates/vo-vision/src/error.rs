@@ -6,4 +6,7 @@ pub enum VisionError {
     Unsupported(String),
     #[error("{0}")]
     Input(String),
+    /// Saving progress failed (a checkpoint could not be written).
+    #[error("{0}")]
+    Output(String),
 }

@@ -152,9 +152,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         |checkpoint| {
             let json = serde_json::to_vec(checkpoint)
-                .map_err(|e| vo_vision::VisionError::Input(e.to_string()))?;
+                .map_err(|e| vo_vision::VisionError::Output(e.to_string()))?;
             vo_dataset::write_atomic(&checkpoint_path, &json)
-                .map_err(|e| vo_vision::VisionError::Input(format!("writing the checkpoint: {e}")))
+                .map_err(|e| vo_vision::VisionError::Output(format!("writing the checkpoint: {e}")))
         },
     )?;
     bar.finish_and_clear();
