@@ -136,7 +136,54 @@ fn open_datasets(config: &BenchConfig, config_dir: &Path) -> Result<Datasets, Ha
 
 /// The jobs of a configuration, in a fixed order: VO runs first (the longest), then the
 /// per-image jobs.
+/// A sweep plans at most this many jobs. The paper's full sweep (6 scenes × 5 detectors × 6
+/// resolutions × 6 degradations) is about a thousand per repeat; a config whose lists multiply
+/// to far more is a mistake, and planning it would allocate without bound from a few lines.
+pub const MAX_PLANNED_JOBS: u64 = 1_000_000;
+
+/// The number of jobs `plan_jobs` would plan (before duplicates are dropped), saturating.
+fn planned_job_count(config: &BenchConfig, ds: &Datasets) -> u64 {
+    let n = |len: usize| len as u64;
+    let pairings: u64 = config
+        .detectors
+        .iter()
+        .map(|d| n(d.descriptor_list().len()))
+        .fold(0, u64::saturating_add);
+    let vo = if config.vo.enabled {
+        n(config.datasets.len())
+            .saturating_mul(pairings)
+            .saturating_mul(n(config.vo.resolutions.len()))
+    } else {
+        0
+    };
+    let frames: u64 = config
+        .datasets
+        .iter()
+        .enumerate()
+        .map(|(di, spec)| {
+            if spec.scenes.is_empty() {
+                n(ds.range[di].len())
+            } else {
+                spec.scenes.iter().map(|s| n(s.frames.len())).sum()
+            }
+        })
+        .fold(0, u64::saturating_add);
+    let image = frames
+        .saturating_mul(pairings)
+        .saturating_mul(n(config.resolutions.len()))
+        .saturating_mul(n(config.degradations.len()));
+    vo.saturating_add(image)
+        .saturating_mul(u64::from(config.repeats))
+}
+
 fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, HarnessError> {
+    let count = planned_job_count(config, ds);
+    if count > MAX_PLANNED_JOBS {
+        return Err(HarnessError::Input(format!(
+            "the config plans {count} jobs (frames × detector/descriptor pairs × resolutions × \
+             degradations × repeats, plus VO runs), more than the {MAX_PLANNED_JOBS} accepted"
+        )));
+    }
     let mut jobs = Vec::new();
     let id_of = |spec: &JobSpec, params: &DetectorParams| -> Result<String, HarnessError> {
         let key = serde_json::to_string(&(

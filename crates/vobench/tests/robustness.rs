@@ -472,3 +472,42 @@ fn sweep_into_a_read_only_or_full_file_system_fails_clearly_keeping_earlier_resu
         assert_eq!(files_in(&kept.join("jobs")), jobs_before, "{case}");
     }
 }
+
+#[test]
+fn a_sweep_config_that_multiplies_to_billions_of_jobs_is_refused_before_planning() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 4 KiB file: 200 frames × 7 detectors × 20 resolutions × 20 degradations × 1000 repeats
+    // = 560 million jobs, which planning would hold in memory (tens of GB).
+    let resolutions: Vec<String> = (0..20).map(|i| format!("{}x480", 640 + i)).collect();
+    let degradations: Vec<serde_json::Value> = (0..20)
+        .map(|i| serde_json::json!({"kind": "salt_pepper", "fraction": f64::from(i) / 100.0}))
+        .collect();
+    let detectors: Vec<serde_json::Value> =
+        ["fast", "gftt", "orb", "brisk", "kaze", "akaze", "sift"]
+            .map(|d| serde_json::json!({"detector": d}))
+            .to_vec();
+    let config = serde_json::json!({
+        "name": "huge",
+        "output": dir.path().join("out").to_string_lossy(),
+        "repeats": 1000,
+        "datasets": [{
+            "kitti_root": carried_kitti_root().to_string_lossy(),
+            "sequence": "06",
+            "scenes": [{"label": "s", "frames": vec![0; 200]}]
+        }],
+        "detectors": detectors,
+        "resolutions": resolutions,
+        "degradations": degradations,
+        "vo": {"enabled": false}
+    });
+    let path = dir.path().join("huge.json");
+    std::fs::write(&path, serde_json::to_string(&config).unwrap()).unwrap();
+    let t = Instant::now();
+    let (code, _, stderr) = run(&["sweep", s(&path)]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("plans 560000000 jobs") && stderr.contains("more than the 1000000"),
+        "{stderr}"
+    );
+    assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
+}
