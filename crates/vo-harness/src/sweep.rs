@@ -443,8 +443,15 @@ pub fn run_sweep(
                         .map_err(|e| e.to_string())
                         .and_then(|()| {
                             let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
-                            f.write_all(format!("{json}\n").as_bytes())
-                                .map_err(|e| format!("{}: {e}", records_path.display()))
+                            // A short write (disk full) is cut back off, so the stream never
+                            // ends in half a record.
+                            let before = f.metadata().map(|m| m.len()).ok();
+                            f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
+                                if let Some(len) = before {
+                                    let _ = f.set_len(len);
+                                }
+                                format!("{}: {e}", records_path.display())
+                            })
                         });
                 if let Err(e) = saved {
                     write_error

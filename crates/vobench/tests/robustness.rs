@@ -470,6 +470,21 @@ fn sweep_into_a_read_only_or_full_file_system_fails_clearly_keeping_earlier_resu
             assert_eq!(&std::fs::read(kept.join(name)).unwrap(), bytes, "{case}: {name} changed");
         }
         assert_eq!(files_in(&kept.join("jobs")), jobs_before, "{case}");
+        // What the failed sweep did write is whole: every job file and every line of the
+        // record stream parses.
+        let failed_run = after.join("run2");
+        if let Ok(text) = std::fs::read_to_string(failed_run.join("records.jsonl")) {
+            for line in text.lines() {
+                serde_json::from_str::<serde_json::Value>(line)
+                    .unwrap_or_else(|e| panic!("{case}: torn line in records.jsonl: {e}: {line}"));
+            }
+        }
+        if let Ok(jobs) = std::fs::read_dir(failed_run.join("jobs")) {
+            for job in jobs {
+                let text = std::fs::read_to_string(job.unwrap().path()).unwrap();
+                serde_json::from_str::<serde_json::Value>(&text).unwrap();
+            }
+        }
     }
 }
 
