@@ -136,7 +136,54 @@ fn open_datasets(config: &BenchConfig, config_dir: &Path) -> Result<Datasets, Ha
 
 /// The jobs of a configuration, in a fixed order: VO runs first (the longest), then the
 /// per-image jobs.
+/// A sweep plans at most this many jobs. The paper's full sweep (6 scenes × 5 detectors × 6
+/// resolutions × 6 degradations) is about a thousand per repeat; a config whose lists multiply
+/// to far more is a mistake, and planning it would allocate without bound from a few lines.
+pub const MAX_PLANNED_JOBS: u64 = 1_000_000;
+
+/// The number of jobs `plan_jobs` would plan (before duplicates are dropped), saturating.
+fn planned_job_count(config: &BenchConfig, ds: &Datasets) -> u64 {
+    let n = |len: usize| len as u64;
+    let pairings: u64 = config
+        .detectors
+        .iter()
+        .map(|d| n(d.descriptor_list().len()))
+        .fold(0, u64::saturating_add);
+    let vo = if config.vo.enabled {
+        n(config.datasets.len())
+            .saturating_mul(pairings)
+            .saturating_mul(n(config.vo.resolutions.len()))
+    } else {
+        0
+    };
+    let frames: u64 = config
+        .datasets
+        .iter()
+        .enumerate()
+        .map(|(di, spec)| {
+            if spec.scenes.is_empty() {
+                n(ds.range[di].len())
+            } else {
+                spec.scenes.iter().map(|s| n(s.frames.len())).sum()
+            }
+        })
+        .fold(0, u64::saturating_add);
+    let image = frames
+        .saturating_mul(pairings)
+        .saturating_mul(n(config.resolutions.len()))
+        .saturating_mul(n(config.degradations.len()));
+    vo.saturating_add(image)
+        .saturating_mul(u64::from(config.repeats))
+}
+
 fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, HarnessError> {
+    let count = planned_job_count(config, ds);
+    if count > MAX_PLANNED_JOBS {
+        return Err(HarnessError::Input(format!(
+            "the config plans {count} jobs (frames × detector/descriptor pairs × resolutions × \
+             degradations × repeats, plus VO runs), more than the {MAX_PLANNED_JOBS} accepted"
+        )));
+    }
     let mut jobs = Vec::new();
     let id_of = |spec: &JobSpec, params: &DetectorParams| -> Result<String, HarnessError> {
         let key = serde_json::to_string(&(
@@ -322,6 +369,7 @@ pub fn run_sweep(
     }
     std::fs::create_dir_all(&jobs_dir)
         .map_err(|e| fail(format!("creating {}: {e}", jobs_dir.display())))?;
+    vo_dataset::check_writable(&jobs_dir).map_err(fail)?;
     let ds = open_datasets(config, config_dir)?;
     let plan = plan_jobs(config, &ds)?;
     write_atomic(
@@ -374,16 +422,43 @@ pub fn run_sweep(
             .map_err(|e| fail(format!("opening {}: {e}", records_path.display())))?,
     );
     let failed = Mutex::new(Vec::new());
+    // The first failed write (a full disk, a folder gone read-only) stops the sweep: the jobs
+    // after it could not be saved either. Jobs already written stay for --resume.
+    let write_error: Mutex<Option<String>> = Mutex::new(None);
     let cache = CleanCache::default();
     pool.install(|| {
         todo.par_iter().with_max_len(1).for_each(|job| {
+            if write_error
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .is_some()
+            {
+                return;
+            }
             let result = run_job(config, &ds, job, timing, &cache, &timed);
             let outcome = result.and_then(|record| {
                 let json = serde_json::to_string(&record).map_err(fail)?;
-                write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
-                    .map_err(fail)?;
-                let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
-                f.write_all(format!("{json}\n").as_bytes()).map_err(fail)?;
+                let saved =
+                    write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
+                        .map_err(|e| e.to_string())
+                        .and_then(|()| {
+                            let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
+                            // A short write (disk full) is cut back off, so the stream never
+                            // ends in half a record.
+                            let before = f.metadata().map(|m| m.len()).ok();
+                            f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
+                                if let Some(len) = before {
+                                    let _ = f.set_len(len);
+                                }
+                                format!("{}: {e}", records_path.display())
+                            })
+                        });
+                if let Err(e) = saved {
+                    write_error
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .get_or_insert(e);
+                }
                 Ok(())
             });
             if let Err(e) = outcome {
@@ -397,6 +472,11 @@ pub fn run_sweep(
         })
     });
     bar.finish_and_clear();
+    if let Some(e) = write_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(fail(format!(
+            "writing results failed, so the sweep stopped: {e} (the jobs saved before it are kept; --resume continues)"
+        )));
+    }
     let failed = failed.into_inner().unwrap_or_else(|p| p.into_inner());
 
     let all = read_records(&jobs_dir, &plan);

@@ -1,5 +1,6 @@
 //! Runs the stereo odometry over a whole dataset, one frame in memory at a time.
 
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -7,7 +8,8 @@ use vo_config::OdometryConfig;
 use vo_dataset::StereoDataset;
 use vo_geometry::Pose;
 
-use crate::{FrameRecord, StereoOdometry, VisionError};
+use crate::odometry::OdometryCheckpoint;
+use crate::{FrameRecord, FrameStatus, LossCause, StereoOdometry, VisionError};
 
 /// The outcome of a run: camera-0 poses (one per frame, comparable with KITTI ground truth)
 /// and the per-frame records.
@@ -22,7 +24,10 @@ pub struct RunOutput {
 pub struct RunSummary {
     pub frames: usize,
     pub lost_frames: usize,
+    /// Lost frames whose images could not be read (missing, empty, corrupt, wrong size).
     pub unreadable_frames: usize,
+    /// Lost frames counted by cause (only the causes that occurred).
+    pub lost_by_cause: BTreeMap<LossCause, usize>,
     pub mean_keypoints_left: f64,
     pub mean_stereo_matches: f64,
     pub mean_temporal_matches: f64,
@@ -44,13 +49,106 @@ pub const UNREADABLE_REASON: &str = "image unreadable";
 pub fn run_sequence(
     dataset: &dyn StereoDataset,
     config: &OdometryConfig,
+    on_frame: impl FnMut(usize, &FrameRecord),
+) -> Result<RunOutput, VisionError> {
+    run_sequence_checkpointed(dataset, config, None, 0, on_frame, |_| Ok(()))
+}
+
+/// A run interrupted after `next_index` frames: what it had produced and the odometry's state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunCheckpoint {
+    /// What the run was: a checkpoint only continues the same run.
+    pub dataset: String,
+    pub frames: Vec<usize>,
+    pub config: OdometryConfig,
+    /// Index (into the dataset's selected frames) of the next frame to process.
+    pub next_index: usize,
+    pub left_poses: Vec<Pose>,
+    pub records: Vec<FrameRecord>,
+    pub odometry: OdometryCheckpoint,
+}
+
+impl RunCheckpoint {
+    /// Why this checkpoint cannot continue a run of `config` on `dataset`, if it cannot.
+    pub fn mismatch(&self, dataset: &dyn StereoDataset, config: &OdometryConfig) -> Option<String> {
+        let frames: Vec<usize> = (0..dataset.len())
+            .map(|i| dataset.frame_number(i))
+            .collect();
+        if self.dataset != dataset.name() || self.frames != frames {
+            Some(format!(
+                "it was made on {} ({} frames), not on {} ({} frames)",
+                self.dataset,
+                self.frames.len(),
+                dataset.name(),
+                frames.len()
+            ))
+        } else if &self.config != config {
+            Some("it was made with another configuration".into())
+        } else if self.next_index > frames.len()
+            || self.left_poses.len() != self.next_index
+            || self.records.len() != self.next_index
+        {
+            Some(format!(
+                "it is inconsistent ({} poses and {} records for {} frames)",
+                self.left_poses.len(),
+                self.records.len(),
+                self.next_index
+            ))
+        } else {
+            None
+        }
+    }
+}
+
+/// [`run_sequence`] that starts from `resume` when given (a checkpoint of the same run, see
+/// [`RunCheckpoint::mismatch`]) and hands `on_checkpoint` a checkpoint after every
+/// `checkpoint_every` frames (0: never). The frames after a restored checkpoint are processed
+/// exactly as in an uninterrupted run, so the poses and records (timings aside) are identical.
+pub fn run_sequence_checkpointed(
+    dataset: &dyn StereoDataset,
+    config: &OdometryConfig,
+    resume: Option<RunCheckpoint>,
+    checkpoint_every: usize,
     mut on_frame: impl FnMut(usize, &FrameRecord),
+    mut on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
 ) -> Result<RunOutput, VisionError> {
     let rig = *dataset.rig();
-    let mut odometry = StereoOdometry::new(config.clone(), rig)?;
-    let mut left_poses = Vec::with_capacity(dataset.len());
-    let mut records = Vec::with_capacity(dataset.len());
-    for i in 0..dataset.len() {
+    let frames: Vec<usize> = (0..dataset.len())
+        .map(|i| dataset.frame_number(i))
+        .collect();
+    let (mut odometry, mut left_poses, mut records, start) = match resume {
+        None => (
+            StereoOdometry::new(config.clone(), rig)?,
+            Vec::with_capacity(dataset.len()),
+            Vec::with_capacity(dataset.len()),
+            0,
+        ),
+        Some(c) => {
+            if let Some(why) = c.mismatch(dataset, config) {
+                return Err(VisionError::Input(format!(
+                    "the checkpoint does not continue this run: {why}"
+                )));
+            }
+            let reference_image = match c.odometry.reference_frame() {
+                None => None,
+                Some(frame) => {
+                    let index = frames.iter().position(|&f| f == frame).ok_or_else(|| {
+                        VisionError::Input(format!(
+                            "the checkpoint's reference frame {frame} is not in the sequence"
+                        ))
+                    })?;
+                    let image = dataset.load(index).map_err(|e| {
+                        VisionError::Input(format!("re-reading the reference frame: {e}"))
+                    })?;
+                    Some(image.left)
+                }
+            };
+            let odometry =
+                StereoOdometry::restore(config.clone(), rig, c.odometry, reference_image)?;
+            (odometry, c.left_poses, c.records, c.next_index)
+        }
+    };
+    for i in start..dataset.len() {
         let t = Instant::now();
         let (pose, mut record) = match dataset.load(i) {
             Ok(frame) => {
@@ -62,6 +160,7 @@ pub fn run_sequence(
             Err(e) => odometry.skip_frame(
                 dataset.frame_number(i),
                 dataset.timestamp(i),
+                LossCause::of_load_error(&e),
                 format!("{UNREADABLE_REASON}: {e}"),
             ),
         };
@@ -69,6 +168,18 @@ pub fn run_sequence(
         on_frame(i, &record);
         left_poses.push(pose);
         records.push(record);
+        let done = i + 1;
+        if checkpoint_every > 0 && done % checkpoint_every == 0 && done < dataset.len() {
+            on_checkpoint(&RunCheckpoint {
+                dataset: dataset.name(),
+                frames: frames.clone(),
+                config: config.clone(),
+                next_index: done,
+                left_poses: left_poses.clone(),
+                records: records.clone(),
+                odometry: odometry.checkpoint(),
+            })?;
+        }
     }
     Ok(RunOutput {
         poses_cam0: rig.left_trajectory_to_cam0(&left_poses),
@@ -110,8 +221,14 @@ impl RunSummary {
             lost_frames: records.iter().filter(|r| r.status.is_lost()).count(),
             unreadable_frames: records
                 .iter()
-                .filter(|r| matches!(&r.status, crate::FrameStatus::Lost { reason, .. } if reason.starts_with(UNREADABLE_REASON)))
+                .filter(|r| matches!(&r.status, FrameStatus::Lost { cause, .. } if cause.is_unreadable()))
                 .count(),
+            lost_by_cause: records.iter().fold(BTreeMap::new(), |mut counts, r| {
+                if let FrameStatus::Lost { cause, .. } = &r.status {
+                    *counts.entry(*cause).or_insert(0) += 1;
+                }
+                counts
+            }),
             mean_keypoints_left: mean(tracked().map(|r| r.keypoints_left as f64)),
             mean_stereo_matches: mean(tracked().map(|r| r.stereo_matches as f64)),
             mean_temporal_matches: mean(tracked().map(|r| r.temporal_matches as f64)),
