@@ -65,7 +65,11 @@ impl<'a> Surroundings<'a> {
                 let r = b.half_length.hypot(b.half_width);
                 (b.centre_x - x).hypot(b.centre_z - z) < range + r
             })
-            .map(|b| Prepared { b, axes: b.axes() })
+            .map(|b| Prepared {
+                b,
+                axes: b.axes(),
+                facade: FacadeLayout::of(b.id),
+            })
             .collect();
         Self {
             boxes,
@@ -80,6 +84,9 @@ impl<'a> Surroundings<'a> {
 pub struct Prepared<'a> {
     pub b: &'a SceneBox,
     pub axes: ((f64, f64), (f64, f64)),
+    /// Used by façades only; computed for every box because it costs seven hashes, once per
+    /// frame instead of once per pixel (it was a sixth of a façade pixel's cost).
+    facade: FacadeLayout,
 }
 
 /// One ray–box crossing of a column.
@@ -372,7 +379,7 @@ fn shade_sample(
                 fp_along,
                 fp_v,
             };
-            side_albedo(b, &sample) * light
+            side_albedo(prepared, &sample) * light
         }
         _ => {
             let (x, z) = (eye.x + dx * best, eye.z + dz * best);
@@ -426,7 +433,9 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
         v = manhole(seed, x, z, fp, v);
         if second > ROAD_HALF_WIDTH_M + 2.0 {
             // Dashed centre line (3 m dashes, 6 m gaps) and solid lane edges, worn in places.
-            let dash_phase = along.rem_euclid(9.0);
+            // `rem_euclid` is a libm `fmod` call: a tenth of a ground sample's cost.
+            const DASH_PERIOD_M: f64 = 9.0;
+            let dash_phase = along - DASH_PERIOD_M * floor(along * (1.0 / DASH_PERIOD_M));
             let centre = aa_band(-0.07, 0.07, d, fp) * aa_band(0.0, 3.0, dash_phase, fp);
             let edge = aa_band(LANE_EDGE_M - 0.07, LANE_EDGE_M + 0.07, d, fp);
             let paint = (centre + edge).min(1.0);
@@ -514,7 +523,8 @@ struct FaceSample {
 }
 
 /// Albedo of a box's side face.
-fn side_albedo(b: &SceneBox, f: &FaceSample) -> f64 {
+fn side_albedo(prepared: &Prepared<'_>, f: &FaceSample) -> f64 {
+    let b = prepared.b;
     let FaceSample {
         face,
         along,
@@ -525,7 +535,7 @@ fn side_albedo(b: &SceneBox, f: &FaceSample) -> f64 {
     } = *f;
     match b.material {
         Material::Flat(v) => v,
-        Material::Facade => facade(b, f),
+        Material::Facade => facade(b, &prepared.facade, f),
         Material::Car => car_side(b, f),
         Material::Pole => 0.42 + 0.2 * (fbm(b.id, along, height, 1.5, 2, fp_along.max(fp_v)) - 0.5),
         Material::Trunk => {
@@ -559,10 +569,40 @@ fn crown(seed: u64, x: f64, y: f64, fp: f64) -> f64 {
     (0.17 + 0.55 * (n - 0.5) * 2.0).clamp(0.03, 0.6)
 }
 
+/// A building's layout: its wall tone and the sizes of its floors, windows and shops (metres).
+/// They come from the building's id, so no two buildings repeat.
+#[derive(Debug, Clone, Copy)]
+struct FacadeLayout {
+    base: f64,
+    floor_h: f64,
+    spacing: f64,
+    win_w: f64,
+    win_h: f64,
+    ground_h: f64,
+    cell_w: f64,
+}
+
+impl FacadeLayout {
+    fn of(id: u64) -> Self {
+        let p = |k: u64| unit(crate::noise::mix64(id.wrapping_add(k)));
+        let floor_h = 2.8 + 0.8 * p(2);
+        let spacing = 2.0 + 1.8 * p(3);
+        Self {
+            base: 0.28 + 0.5 * p(1),
+            floor_h,
+            spacing,
+            win_w: spacing * (0.35 + 0.3 * p(4)),
+            win_h: floor_h * (0.4 + 0.25 * p(5)),
+            ground_h: 3.2 + 1.0 * p(6),
+            cell_w: 3.0 + 2.5 * p(7),
+        }
+    }
+}
+
 /// Building façades: a wall with stains at several scales, floors of windows (each its own
 /// glass shade), a ground floor of shop windows, doors and signs, a parapet and dirt at the
-/// base. Layout parameters come from the building's id, so no two buildings repeat.
-fn facade(b: &SceneBox, f: &FaceSample) -> f64 {
+/// base.
+fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
     let FaceSample {
         face,
         face_len,
@@ -572,13 +612,15 @@ fn facade(b: &SceneBox, f: &FaceSample) -> f64 {
         fp_v,
     } = *f;
     let id = b.id;
-    let p = |k: u64| unit(crate::noise::mix64(id.wrapping_add(k)));
-    let base = 0.28 + 0.5 * p(1);
-    let floor_h = 2.8 + 0.8 * p(2);
-    let spacing = 2.0 + 1.8 * p(3);
-    let win_w = spacing * (0.35 + 0.3 * p(4));
-    let win_h = floor_h * (0.4 + 0.25 * p(5));
-    let ground_h = 3.2 + 1.0 * p(6);
+    let FacadeLayout {
+        base,
+        floor_h,
+        spacing,
+        win_w,
+        win_h,
+        ground_h,
+        cell_w,
+    } = *layout;
     let fp = fp_along.max(fp_v);
     let face_seed = id ^ (u64::from(face) << 40);
     let stain = fbm(face_seed, along, height, 4.0, 3, fp);
@@ -616,7 +658,6 @@ fn facade(b: &SceneBox, f: &FaceSample) -> f64 {
         // A thin cornice at every floor.
         v *= 1.0 - 0.22 * aa_band(0.0, 0.15, hy, fp_v);
     } else if height <= ground_h {
-        let cell_w = 3.0 + 2.5 * p(7);
         let cell = floor(along / cell_w);
         let tx = along - cell * cell_w;
         let kind = hash3(id, i64::from(face), cell as i64, 99);
