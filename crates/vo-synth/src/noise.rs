@@ -89,20 +89,37 @@ pub fn gaussian(h: u64) -> f64 {
     (sum as i64 as f64 - MEAN) * SCALE
 }
 
-#[inline]
+#[inline(always)]
 fn smooth(t: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
-/// 2D value noise in [0, 1]: hashed values on the integer lattice, smoothly interpolated.
-/// Lattice coordinates wrap at 2³² cells, far beyond any route. Each row of the lattice is
-/// hashed once and each corner costs one more multiply: value noise is most of a frame's cost.
+/// Shifts lattice coordinates positive so that truncation is the floor (no range check or
+/// rounding fix-up): coordinates stay within ±2³¹ cells, far beyond any route.
+const LATTICE_OFFSET: i64 = 1 << 31;
+
+/// The cell of a lattice coordinate and the position in it (in [0, 1) up to one ulp of
+/// 2³¹ when `x + 2³¹` rounds up to the next integer, which noise interpolation tolerates).
 #[inline(always)]
-pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
-    let seed = (seed ^ (seed >> 32)) as u32;
-    let ((fx, ix), (fy, iy)) = (floor_i(x), floor_i(y));
+fn cell(x: f64) -> (i64, f64) {
+    let i = trunc_small(x + LATTICE_OFFSET as f64) - LATTICE_OFFSET;
+    (i, x - i as f64)
+}
+
+/// The seed as value noise hashes it (32 bits).
+#[inline(always)]
+fn seed32(seed: u64) -> u32 {
+    (seed ^ (seed >> 32)) as u32
+}
+
+/// Value noise in the cell (ix, iy) at offsets (fx, fy): hashed values on the integer
+/// lattice, smoothly interpolated. Lattice coordinates wrap at 2³² cells. Each row of the
+/// lattice is hashed once and each corner costs one more multiply; the corners stay integers
+/// until one final scale.
+#[inline(always)]
+fn value2_cell(seed: u32, ix: i64, iy: i64, fx: f64, fy: f64) -> f64 {
     let (ix, iy) = (ix as u32, iy as u32);
-    let (tx, ty) = (smooth(x - fx), smooth(y - fy));
+    let (tx, ty) = (smooth(fx), smooth(fy));
     let row = |y: u32| {
         let r = (y ^ seed).wrapping_mul(0x9e37_79b9);
         r ^ (r >> 16)
@@ -110,7 +127,7 @@ pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
     let corner = |r: u32, x: u32| {
         let mut v = (r ^ x.wrapping_mul(0x2c1b_3c6d)).wrapping_mul(0x85eb_ca6b);
         v ^= v >> 15;
-        f64::from(v >> 8) * (1.0 / 16_777_216.0)
+        f64::from(v >> 8)
     };
     let (r0, r1) = (row(iy), row(iy.wrapping_add(1)));
     let ix1 = ix.wrapping_add(1);
@@ -122,7 +139,15 @@ pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
     );
     let a = v00 + (v10 - v00) * tx;
     let b = v01 + (v11 - v01) * tx;
-    a + (b - a) * ty
+    (a + (b - a) * ty) * (1.0 / 16_777_216.0)
+}
+
+/// 2D value noise in [0, 1]: hashed values on the integer lattice, smoothly interpolated.
+/// Value noise is most of a frame's cost.
+#[inline(always)]
+pub fn value2(seed: u64, x: f64, y: f64) -> f64 {
+    let ((ix, fx), (iy, fy)) = (cell(x), cell(y));
+    value2_cell(seed32(seed), ix, iy, fx, fy)
 }
 
 /// Amplitude ratio between successive octaves.
@@ -137,32 +162,51 @@ const PERSISTENCE: f64 = 0.55;
 /// `footprint`: the size of one pixel on the surface (metres).
 #[inline(always)]
 pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: f64) -> f64 {
-    let mut deviation = 0.0;
-    let mut norm = 0.0;
-    let mut amp = 1.0;
-    let mut freq = 1.0 / wavelength;
     // Pixels per cell over 2: fully on at ≥ 4 pixels per cell, off at ≤ 2 (finer cells
     // would alias, and cost time for detail no pixel shows).
-    let mut pixels_per_cell = wavelength / (2.0 * footprint);
-    for o in 0..octaves {
+    let pixels_per_cell = wavelength / (2.0 * footprint);
+    let mut norm = 0.0;
+    let mut amp = 1.0;
+    let mut active: u32 = 0;
+    let mut p = pixels_per_cell;
+    for _ in 0..octaves {
         norm += amp;
-        let fade = (pixels_per_cell - 1.0).clamp(0.0, 1.0);
-        if fade > 0.0 {
-            let n = value2(seed.wrapping_add(u64::from(o)), x * freq, y * freq);
-            deviation += amp * (n - 0.5) * fade;
-        } else {
-            // Finer octaves are off too; only their weights are left to add up (in the same
-            // order, so the sum is bit-identical).
-            amp *= PERSISTENCE;
-            for _ in o + 1..octaves {
-                norm += amp;
-                amp *= PERSISTENCE;
-            }
-            break;
-        }
         amp *= PERSISTENCE;
-        freq *= 2.0;
-        pixels_per_cell *= 0.5;
+        if p > 1.0 {
+            active += 1;
+        }
+        p *= 0.5;
+    }
+    if active == 0 {
+        return 0.5;
+    }
+    // Each octave's cell index is the finest active one's shifted right (floor(x / 2) =
+    // floor(floor(x) / 2), and scaling by powers of two is exact), so the lattice is located
+    // once per axis instead of once per octave.
+    let finest = active - 1;
+    let scale = (1u64 << finest) as i64 as f64;
+    let freq = scale / wavelength;
+    let (xf, yf) = (x * freq, y * freq);
+    let ((ixf, _), (iyf, _)) = (cell(xf), cell(yf));
+    let mut deviation = 0.0;
+    let mut amp = 1.0;
+    let mut p = pixels_per_cell;
+    let mut coarsen = 1.0 / scale;
+    for o in 0..active {
+        let shift = finest - o;
+        let (ix, iy) = (ixf >> shift, iyf >> shift);
+        let (xo, yo) = (xf * coarsen, yf * coarsen);
+        let n = value2_cell(
+            seed32(seed.wrapping_add(u64::from(o))),
+            ix,
+            iy,
+            xo - ix as f64,
+            yo - iy as f64,
+        );
+        deviation += amp * (n - 0.5) * (p - 1.0).min(1.0);
+        amp *= PERSISTENCE;
+        p *= 0.5;
+        coarsen *= 2.0;
     }
     0.5 + deviation / norm
 }
