@@ -91,6 +91,14 @@ pub fn load_gray_png(path: &Path) -> Result<GrayImage, DatasetError> {
 
 /// Writes an 8-bit grayscale PNG atomically (temporary file, then rename).
 pub fn save_gray_png(path: &Path, image: &GrayImage) -> Result<(), DatasetError> {
+    let bytes = encode_gray_png(path, image)?;
+    crate::write_atomic(path, &bytes)
+}
+
+/// The bytes of an 8-bit grayscale PNG of `image`, to be written to `path` (which names
+/// errors): encoding and writing apart, so a writer of many images can encode on several
+/// threads and wait for the disk on another.
+pub fn encode_gray_png(path: &Path, image: &GrayImage) -> Result<Vec<u8>, DatasetError> {
     let mut bytes = Vec::with_capacity(image.data.len() / 2);
     {
         let mut encoder = png::Encoder::new(BufWriter::new(&mut bytes), image.width, image.height);
@@ -105,7 +113,7 @@ pub fn save_gray_png(path: &Path, image: &GrayImage) -> Result<(), DatasetError>
         let mut writer = encoder.write_header().map_err(encode_error)?;
         writer.write_image_data(&image.data).map_err(encode_error)?;
     }
-    crate::write_atomic(path, &bytes)
+    Ok(bytes)
 }
 
 #[cfg(test)]

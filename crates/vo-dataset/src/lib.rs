@@ -19,7 +19,7 @@ pub mod trajectory;
 pub use atomic::write_atomic;
 pub use calib::KittiCalib;
 pub use error::DatasetError;
-pub use image::{load_gray_png, save_gray_png, GrayImage};
+pub use image::{encode_gray_png, load_gray_png, save_gray_png, GrayImage};
 pub use kitti::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
 pub use times::read_times;
 pub use trajectory::{Trajectory, TrajectoryFormat};

@@ -21,8 +21,7 @@ pub mod world;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use rayon::prelude::*;
-use vo_dataset::{save_gray_png, write_atomic, DatasetError, GrayImage};
+use vo_dataset::{encode_gray_png, write_atomic, DatasetError, GrayImage};
 use vo_geometry::{pose_to_row_major_3x4, PinholeCamera, Pose, StereoRig};
 
 pub use render::VIEW_RANGE_M;
@@ -581,24 +580,7 @@ pub fn write_sequence_with_progress(
         calib_text(&config.camera).as_bytes(),
     )?;
     let total = scene.frames();
-    // A few frames per thread in flight: enough to keep the cores busy, little memory.
-    let batch = 2 * rayon::current_num_threads().max(1);
-    let mut done = 0;
-    progress(0, total);
-    while done < total {
-        let end = (done + batch).min(total);
-        (done..end).into_par_iter().try_for_each(|k| {
-            let pair = render_frame(&scene, k);
-            let name = format!("{k:06}.png");
-            let (a, b) = rayon::join(
-                || save_gray_png(&dirs[0].join(&name), &pair.left),
-                || save_gray_png(&dirs[1].join(&name), &pair.right),
-            );
-            a.and(b)
-        })?;
-        done = end;
-        progress(done, total);
-    }
+    write_frames(&scene, [&dirs[0], &dirs[1]], progress)?;
     let times: String = (0..total)
         .map(|k| format!("{:.6e}\n", scene.time(k)))
         .collect();
@@ -615,6 +597,121 @@ pub fn write_sequence_with_progress(
         sequence_dir: seq_dir,
         poses_path,
     })
+}
+
+/// One encoded stereo pair on its way to the disk.
+struct EncodedPair {
+    frame: usize,
+    left: Vec<u8>,
+    right: Vec<u8>,
+}
+
+/// Renders and PNG-encodes one frame; the encoded left and right images.
+fn encode_frame(scene: &Scene, k: usize, dirs: [&Path; 2]) -> Result<EncodedPair, DatasetError> {
+    let pair = render_frame(scene, k);
+    let (left, right) = rayon::join(
+        || encode_gray_png(&dirs[0].join(frame_file_name(k)), &pair.left),
+        || encode_gray_png(&dirs[1].join(frame_file_name(k)), &pair.right),
+    );
+    Ok(EncodedPair {
+        frame: k,
+        left: left?,
+        right: right?,
+    })
+}
+
+fn frame_file_name(k: usize) -> String {
+    format!("{k:06}.png")
+}
+
+fn write_pair(pair: &EncodedPair, dirs: [&Path; 2]) -> Result<(), DatasetError> {
+    let name = frame_file_name(pair.frame);
+    write_atomic(&dirs[0].join(&name), &pair.left)?;
+    write_atomic(&dirs[1].join(&name), &pair.right)
+}
+
+/// Renders and PNG-encodes every frame on the rayon pool while the calling thread writes the
+/// files and reports progress. Each file write waits for an fsync (milliseconds): on the
+/// render threads that idled a core; here it overlaps the rendering. Workers take frames in
+/// order, one at a time, so memory stays bounded and the files appear roughly in order;
+/// a bounded queue holds the few encoded pairs waiting for the disk.
+fn write_frames(
+    scene: &Scene,
+    dirs: [&Path; 2],
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<(), SynthError> {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::{mpsc, Mutex};
+
+    let total = scene.frames();
+    progress(0, total);
+    if rayon::current_thread_index().is_some() {
+        // Called on a pool's worker (e.g. inside `ThreadPool::install`): blocked on the disk
+        // queue it could starve the renderers, so one frame at a time (each in parallel).
+        for k in 0..total {
+            write_pair(&encode_frame(scene, k, dirs)?, dirs)?;
+            progress(k + 1, total);
+        }
+        return Ok(());
+    }
+    let workers = rayon::current_num_threads().max(1);
+    let next_frame = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let render_error: Mutex<Option<DatasetError>> = Mutex::new(None);
+    let (sender, receiver) = mpsc::sync_channel::<EncodedPair>(2 * workers);
+    let render_worker = |sender: mpsc::SyncSender<EncodedPair>| loop {
+        let k = next_frame.fetch_add(1, Ordering::Relaxed);
+        if k >= total || stop.load(Ordering::Relaxed) {
+            return;
+        }
+        let encoded = match encode_frame(scene, k, dirs) {
+            Ok(encoded) => encoded,
+            Err(e) => {
+                stop.store(true, Ordering::Relaxed);
+                render_error
+                    .lock()
+                    .unwrap_or_else(|poisoned| poisoned.into_inner())
+                    .get_or_insert(e);
+                return;
+            }
+        };
+        // The receiver is gone only when writing failed; that error is reported.
+        if sender.send(encoded).is_err() {
+            return;
+        }
+    };
+    let write_result = std::thread::scope(|threads| {
+        threads.spawn(|| {
+            rayon::scope(|workers_scope| {
+                for _ in 0..workers {
+                    let sender = sender.clone();
+                    workers_scope.spawn(|_| render_worker(sender));
+                }
+            });
+            // The last sender goes here, so the writer's loop ends once every pair is in.
+            drop(sender);
+        });
+        // Owned here, so that returning early drops it and unblocks waiting workers.
+        let receiver = receiver;
+        let mut done = 0;
+        for pair in receiver.iter() {
+            if let Err(e) = write_pair(&pair, dirs) {
+                stop.store(true, Ordering::Relaxed);
+                return Err(e);
+            }
+            done += 1;
+            progress(done, total);
+        }
+        Ok(())
+    });
+    write_result?;
+    match render_error
+        .into_inner()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+    {
+        Some(e) => Err(e.into()),
+        None => Ok(()),
+    }
 }
 
 /// `calib.txt` as KITTI writes it: P0 = K [I | 0], P1 = K [I | (−b, 0, 0)], so that

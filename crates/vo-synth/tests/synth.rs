@@ -251,6 +251,35 @@ fn same_config_writes_the_same_bytes() {
     assert!(differing >= 8, "{differing} files differ between seeds");
 }
 
+/// Frames are rendered on the pool and written by the calling thread, or one at a time when
+/// the caller is itself a pool worker: both write the same files, with progress for each.
+#[test]
+fn a_pool_worker_writes_the_same_bytes_and_a_failed_write_names_its_file() {
+    let config = SynthConfig {
+        seed: 3,
+        ..small_config(Route::Turn, 5)
+    };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let mut reported = Vec::new();
+    vo_synth::write_sequence_with_progress(&config, a.path(), "00", &mut |done, total| {
+        reported.push((done, total))
+    })
+    .unwrap();
+    assert_eq!(reported, (0..=5).map(|k| (k, 5)).collect::<Vec<_>>());
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    pool.install(|| write_sequence(&config, b.path(), "00")).unwrap();
+    assert!(all_files(a.path()) == all_files(b.path()), "pool worker wrote other files");
+
+    // A directory where frame 3's left image goes: the rename onto it fails, the error names
+    // the file and the other frames' workers stop instead of waiting forever.
+    let c = tempfile::tempdir().unwrap();
+    let blocked = c.path().join("sequences/00/image_0/000003.png");
+    std::fs::create_dir_all(blocked.join("occupied")).unwrap();
+    let err = write_sequence(&config, c.path(), "00").unwrap_err();
+    assert!(matches!(err, SynthError::Write(_)), "{err}");
+    assert!(err.to_string().contains("000003.png"), "{err}");
+}
+
 #[test]
 fn routes_have_the_promised_turns_lengths_and_speeds() {
     let config = SynthConfig::default();
