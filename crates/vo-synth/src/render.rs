@@ -65,10 +65,16 @@ impl<'a> Surroundings<'a> {
                 let r = b.half_length.hypot(b.half_width);
                 (b.centre_x - x).hypot(b.centre_z - z) < range + r
             })
-            .map(|b| Prepared {
-                b,
-                axes: b.axes(),
-                facade: FacadeLayout::of(b.id),
+            .map(|b| {
+                let axes = b.axes();
+                Prepared {
+                    b,
+                    axes,
+                    light: face_normals(axes).map(|(nx, nz)| {
+                        AMBIENT + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0)
+                    }),
+                    facade: FacadeLayout::of(b.id),
+                }
             })
             .collect();
         Self {
@@ -84,9 +90,17 @@ impl<'a> Surroundings<'a> {
 pub struct Prepared<'a> {
     pub b: &'a SceneBox,
     pub axes: ((f64, f64), (f64, f64)),
+    /// Light on each side face (see `Crossing::face`): a sine and a cosine per pixel before.
+    light: [f64; 4],
     /// Used by façades only; computed for every box because it costs seven hashes, once per
     /// frame instead of once per pixel (it was a sixth of a façade pixel's cost).
     facade: FacadeLayout,
+}
+
+/// Outward normals of a box's side faces, in `Crossing::face` order.
+#[inline]
+fn face_normals(((ux, uz), (vx, vz)): ((f64, f64), (f64, f64))) -> [(f64, f64); 4] {
+    [(ux, uz), (-ux, -uz), (vx, vz), (-vx, -vz)]
 }
 
 /// One ray–box crossing of a column.
@@ -106,7 +120,7 @@ struct Crossing {
 /// The 2D rays of all (sub)columns of one camera and the boxes each one crosses.
 struct Columns {
     /// Per subcolumn: horizontal world direction for unit camera depth, the x slope and the
-    /// azimuth.
+    /// sky's brightening towards the sun (it depends on the azimuth only).
     dir: Vec<(f64, f64, f64, f64)>,
     ranges: Vec<(u32, u32)>,
     crossings: Vec<Crossing>,
@@ -127,7 +141,7 @@ fn cast_columns(
             let a = (u - cam.cx) / cam.fx;
             // R_y(heading) · (a, 0, 1).
             let (dx, dz) = (a * ch + sh, -a * sh + ch);
-            (dx, dz, a, dx.atan2(dz))
+            (dx, dz, a, sun_glow(dx.atan2(dz)))
         })
         .collect();
     let mut per_column: Vec<Vec<Crossing>> = vec![Vec::new(); n];
@@ -311,14 +325,22 @@ fn shade_sample(
     cam: &CameraConfig,
     surroundings: &Surroundings<'_>,
 ) -> (f64, bool) {
-    let (dx, dz, a, azimuth) = columns.dir[sc];
+    let (dx, dz, a, glow) = columns.dir[sc];
     let (start, len) = columns.ranges[sc];
     let ground_y = cam.height_above_road;
     // Nearest surface: (depth, crossing, kind) with kind 0 side face, 1 top, 2 bottom.
     let mut best = f64::INFINITY;
     let mut best_hit: Option<(Crossing, u8)> = None;
+    // A ray that meets the ground meets nothing beyond it: boxes stand on the ground, so a
+    // crossing entered further away can only be hit further away (most ground pixels stopped
+    // walking their column's crossings here).
+    let ground_depth = if s > 0.0 {
+        ground_y / s
+    } else {
+        f64::INFINITY
+    };
     for c in &columns.crossings[start as usize..(start + len) as usize] {
-        if c.enter >= best {
+        if c.enter >= best || c.enter > ground_depth {
             break;
         }
         let b = surroundings.boxes[c.index as usize].b;
@@ -343,7 +365,6 @@ fn shade_sample(
     // The size of a pixel at unit depth, facing the camera.
     let pixel = ray_len / cam.fx;
     if s > 0.0 {
-        let ground_depth = ground_y / s;
         if ground_depth < best {
             let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
             // Grazing rays see a longer footprint: divide by the cosine of incidence.
@@ -352,7 +373,7 @@ fn shade_sample(
         }
     }
     let Some((c, kind)) = best_hit else {
-        return (sky(azimuth, s), false);
+        return (sky(glow, s), false);
     };
     let prepared = &surroundings.boxes[c.index as usize];
     let b = prepared.b;
@@ -360,17 +381,13 @@ fn shade_sample(
     let height = ground_y - s * best;
     let value = match kind {
         0 => {
-            let (nx, nz, face_len) = match c.face {
-                0 => (ux, uz, 2.0 * b.half_width),
-                1 => (-ux, -uz, 2.0 * b.half_width),
-                2 => (vx, vz, 2.0 * b.half_length),
-                _ => (-vx, -vz, 2.0 * b.half_length),
-            };
+            let face = usize::from(c.face & 3);
+            let (nx, nz) = face_normals(prepared.axes)[face];
+            let face_len = 2.0 * if face < 2 { b.half_width } else { b.half_length };
             let cos = ((nx * dx + nz * dz) / ray_len).abs().max(0.05);
             let fp_v = best * pixel;
             let fp_along = fp_v / cos;
-            let light =
-                AMBIENT + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0);
+            let light = prepared.light[face];
             let sample = FaceSample {
                 face: c.face,
                 face_len,
@@ -399,11 +416,15 @@ fn shade_sample(
 }
 
 /// The sky: bright and smooth, brightest near the horizon (KITTI's sky is nearly saturated),
-/// brighter towards the sun.
-fn sky(azimuth: f64, s: f64) -> f64 {
+/// brighter towards the sun (`glow`, from [`sun_glow`]).
+fn sky(glow: f64, s: f64) -> f64 {
     let elevation = (-s).max(0.0);
-    // The sun's side of the sky is a little brighter; no texture, as in KITTI.
-    (0.95 - 0.22 * elevation.min(1.0) + 0.03 * (azimuth - SUN_HEADING).cos()).clamp(0.0, 1.0)
+    (0.95 - 0.22 * elevation.min(1.0) + glow).clamp(0.0, 1.0)
+}
+
+/// The sun's side of the sky is a little brighter; no texture, as in KITTI.
+fn sun_glow(azimuth: f64) -> f64 {
+    0.03 * (azimuth - SUN_HEADING).cos()
 }
 
 /// The ground at (x, z): asphalt with markings and manholes, curbs, paved sidewalks, and
@@ -716,7 +737,9 @@ fn car_side(b: &SceneBox, f: &FaceSample) -> f64 {
     if face >= 2 {
         // Long side: two wheels.
         for wx in [0.85, face_len - 0.85] {
-            let r = (along - wx).hypot(height - 0.32);
+            // sqrt, not hypot: libm's hypot was a tenth of a car pixel's cost.
+            let (du, dv) = (along - wx, height - 0.32);
+            let r = (du * du + dv * dv).sqrt();
             let tyre = aa_band(-1.0, 0.32, r, fp);
             let hub = aa_band(-1.0, 0.16, r, fp);
             v += (0.04 - v) * tyre;
