@@ -164,7 +164,9 @@ const PERSISTENCE: f64 = 0.55;
 pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: f64) -> f64 {
     // Pixels per cell over 2: fully on at ≥ 4 pixels per cell, off at ≤ 2 (finer cells
     // would alias, and cost time for detail no pixel shows).
-    let pixels_per_cell = wavelength / (2.0 * footprint);
+    // Multiplications by reciprocals the caller's other calls share (a division costs a
+    // dozen multiplications' time; the compiler reuses `0.5 / footprint` and folds the rest).
+    let pixels_per_cell = wavelength * (0.5 / footprint);
     let mut norm = 0.0;
     let mut amp = 1.0;
     let mut active: u32 = 0;
@@ -185,13 +187,14 @@ pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: 
     // once per axis instead of once per octave.
     let finest = active - 1;
     let scale = (1u64 << finest) as i64 as f64;
-    let freq = scale / wavelength;
+    let freq = scale * (1.0 / wavelength);
     let (xf, yf) = (x * freq, y * freq);
     let ((ixf, _), (iyf, _)) = (cell(xf), cell(yf));
     let mut deviation = 0.0;
     let mut amp = 1.0;
     let mut p = pixels_per_cell;
-    let mut coarsen = 1.0 / scale;
+    // 2^-finest, exactly, without a division.
+    let mut coarsen = f64::from_bits((1023 - u64::from(finest)) << 52);
     for o in 0..active {
         let shift = finest - o;
         let (ix, iy) = (ixf >> shift, iyf >> shift);
@@ -208,7 +211,7 @@ pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, footprint: 
         p *= 0.5;
         coarsen *= 2.0;
     }
-    0.5 + deviation / norm
+    0.5 + deviation * (1.0 / norm)
 }
 
 /// A box-filtered indicator of `a ≤ x ≤ b` (one division: shading calls this a lot).

@@ -73,7 +73,7 @@ impl<'a> Surroundings<'a> {
                     light: face_normals(axes).map(|(nx, nz)| {
                         AMBIENT + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0)
                     }),
-                    facade: FacadeLayout::of(b.id),
+                    facade: FacadeLayout::of(b),
                 }
             })
             .collect();
@@ -591,7 +591,8 @@ fn crown(seed: u64, x: f64, y: f64, fp: f64) -> f64 {
 }
 
 /// A building's layout: its wall tone and the sizes of its floors, windows and shops (metres).
-/// They come from the building's id, so no two buildings repeat.
+/// They come from the building's id, so no two buildings repeat. Reciprocals too, since
+/// divisions per pixel cost more than the rest of the layout.
 #[derive(Debug, Clone, Copy)]
 struct FacadeLayout {
     base: f64,
@@ -601,21 +602,39 @@ struct FacadeLayout {
     win_h: f64,
     ground_h: f64,
     cell_w: f64,
+    inv_floor_h: f64,
+    inv_spacing: f64,
+    inv_win_h: f64,
+    inv_cell_w: f64,
+    /// Windows per floor and the margin at each end, on the short faces (0, 1) and on the
+    /// long ones (2, 3).
+    window_columns: [(f64, f64); 2],
 }
 
 impl FacadeLayout {
-    fn of(id: u64) -> Self {
-        let p = |k: u64| unit(crate::noise::mix64(id.wrapping_add(k)));
+    fn of(b: &SceneBox) -> Self {
+        let p = |k: u64| unit(crate::noise::mix64(b.id.wrapping_add(k)));
         let floor_h = 2.8 + 0.8 * p(2);
         let spacing = 2.0 + 1.8 * p(3);
+        let win_h = floor_h * (0.4 + 0.25 * p(5));
+        let cell_w = 3.0 + 2.5 * p(7);
+        let columns = |face_len: f64| {
+            let n_cols = floor((face_len - 1.0) / spacing).max(0.0);
+            (n_cols, (face_len - n_cols * spacing) / 2.0)
+        };
         Self {
             base: 0.28 + 0.5 * p(1),
             floor_h,
             spacing,
             win_w: spacing * (0.35 + 0.3 * p(4)),
-            win_h: floor_h * (0.4 + 0.25 * p(5)),
+            win_h,
             ground_h: 3.2 + 1.0 * p(6),
-            cell_w: 3.0 + 2.5 * p(7),
+            cell_w,
+            inv_floor_h: 1.0 / floor_h,
+            inv_spacing: 1.0 / spacing,
+            inv_win_h: 1.0 / win_h,
+            inv_cell_w: 1.0 / cell_w,
+            window_columns: [columns(2.0 * b.half_width), columns(2.0 * b.half_length)],
         }
     }
 }
@@ -626,11 +645,11 @@ impl FacadeLayout {
 fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
     let FaceSample {
         face,
-        face_len,
         along,
         height,
         fp_along,
         fp_v,
+        ..
     } = *f;
     let id = b.id;
     let FacadeLayout {
@@ -641,6 +660,11 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
         win_h,
         ground_h,
         cell_w,
+        inv_floor_h,
+        inv_spacing,
+        inv_win_h,
+        inv_cell_w,
+        window_columns,
     } = *layout;
     let fp = fp_along.max(fp_v);
     let face_seed = id ^ (u64::from(face) << 40);
@@ -649,12 +673,11 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
     let top = b.top;
     if height > ground_h && height < top - 0.7 {
         let y = height - ground_h;
-        let row = floor(y / floor_h);
+        let row = floor(y * inv_floor_h);
         let hy = y - row * floor_h;
-        let n_cols = floor((face_len - 1.0) / spacing).max(0.0);
-        let margin = (face_len - n_cols * spacing) / 2.0;
+        let (n_cols, margin) = window_columns[usize::from(face >= 2)];
         let x = along - margin;
-        let col = floor(x / spacing);
+        let col = floor(x * inv_spacing);
         if col >= 0.0 && col < n_cols {
             let tx = x - col * spacing;
             let (wx0, wy0) = ((spacing - win_w) / 2.0, floor_h * 0.3);
@@ -665,7 +688,7 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
             let wh = hash3(id, i64::from(face), row as i64, col as i64);
             let g = unit(wh);
             // Mostly dark glass; some windows lit or reflecting the sky; some with blinds.
-            let mut glass = 0.05 + 0.25 * g * g + 0.06 * (hy - wy0) / win_h;
+            let mut glass = 0.05 + 0.25 * g * g + 0.06 * (hy - wy0) * inv_win_h;
             if g > 0.9 {
                 glass = 0.75;
             } else if g > 0.75 {
@@ -679,7 +702,7 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
         // A thin cornice at every floor.
         v *= 1.0 - 0.22 * aa_band(0.0, 0.15, hy, fp_v);
     } else if height <= ground_h {
-        let cell = floor(along / cell_w);
+        let cell = floor(along * inv_cell_w);
         let tx = along - cell * cell_w;
         let kind = hash3(id, i64::from(face), cell as i64, 99);
         let (kx0, kx1, ky0, ky1, tone) = match kind % 4 {
@@ -707,7 +730,7 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
         v = (base * 1.15).min(0.9);
     }
     // Dirt and shadow at the base.
-    v * (0.7 + 0.3 * (height / 0.6).min(1.0))
+    v * (0.7 + 0.3 * (height * (1.0 / 0.6)).min(1.0))
 }
 
 fn car_colour(id: u64) -> f64 {

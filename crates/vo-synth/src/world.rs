@@ -113,6 +113,9 @@ pub enum RoadGeom {
         r0x: f64,
         r0z: f64,
         sweep: f64,
+        /// Radial unit vector at the end (the start's turned by the sweep).
+        r1x: f64,
+        r1z: f64,
         /// Heading at the start.
         heading: f64,
     },
@@ -169,14 +172,21 @@ impl RoadGeom {
                 r0x,
                 r0z,
                 sweep,
+                r1x,
+                r1z,
                 ..
             } => {
                 let (px, pz) = (x - cx, z - cz);
                 let r = (px * px + pz * pz).sqrt();
-                // The angle from the start radial vector to the point, in the sweep's sense.
+                // The angle from the start radial vector to the point, in the sweep's sense
+                // (negative ones need no atan2: libm's was a tenth of a ground pixel's cost).
                 let cross = (px * r0z - pz * r0x) * sweep.signum();
                 let dot = r0x * px + r0z * pz;
-                let phi = cross.atan2(dot);
+                let phi = if cross < 0.0 {
+                    -1.0
+                } else {
+                    cross.atan2(dot)
+                };
                 if (0.0..=sweep.abs()).contains(&phi) {
                     RoadCoord {
                         distance: (r - radius).abs(),
@@ -184,9 +194,9 @@ impl RoadGeom {
                     }
                 } else {
                     // Beyond the arc's ends: distance to the nearer end point.
-                    let (r1x, r1z) = rotate((r0x, r0z), sweep);
-                    let d0 = (px - radius * r0x).hypot(pz - radius * r0z);
-                    let d1 = (px - radius * r1x).hypot(pz - radius * r1z);
+                    let distance = |ex: f64, ez: f64| (ex * ex + ez * ez).sqrt();
+                    let d0 = distance(px - radius * r0x, pz - radius * r0z);
+                    let d1 = distance(px - radius * r1x, pz - radius * r1z);
                     RoadCoord {
                         distance: d0.min(d1),
                         along: if d0 < d1 { 0.0 } else { sweep.abs() * radius },
@@ -288,12 +298,17 @@ impl RoadGrid {
     /// Indices of the roads that may be within reach of (x, z).
     #[inline]
     pub fn near(&self, x: f64, z: f64) -> &[u32] {
-        let i = crate::noise::floor((x - self.x0) * (1.0 / ROAD_GRID_CELL_M));
-        let j = crate::noise::floor((z - self.z0) * (1.0 / ROAD_GRID_CELL_M));
-        if i < 0.0 || j < 0.0 || i >= self.nx as f64 || j >= self.nz as f64 {
+        // Integer cell indices: float-to-usize casts and usize-to-float compares cost more than
+        // the lookup itself.
+        let i = crate::noise::floor_i((x - self.x0) * (1.0 / ROAD_GRID_CELL_M)).1;
+        let j = crate::noise::floor_i((z - self.z0) * (1.0 / ROAD_GRID_CELL_M)).1;
+        let (Ok(i), Ok(j)) = (usize::try_from(i), usize::try_from(j)) else {
+            return &[];
+        };
+        if i >= self.nx || j >= self.nz {
             return &[];
         }
-        let (start, len) = self.cells[j as usize * self.nx + i as usize];
+        let (start, len) = self.cells[j * self.nx + i];
         &self.items[start as usize..(start + len) as usize]
     }
 }
@@ -377,6 +392,7 @@ impl World {
                     };
                     let (cx, cz) = road_start.offset(road_radius * sign);
                     let (r0x, r0z) = ((start.0 - cx) / road_radius, (start.1 - cz) / road_radius);
+                    let (r1x, r1z) = rotate((r0x, r0z), angle);
                     route_roads.push(RoadGeom::Arc {
                         cx,
                         cz,
@@ -384,6 +400,8 @@ impl World {
                         r0x,
                         r0z,
                         sweep: angle,
+                        r1x,
+                        r1z,
                         heading: g.heading,
                     });
                     if radius < INTERSECTION_MAX_RADIUS_M {
@@ -629,6 +647,7 @@ fn road_pose(road: &RoadGeom, at: f64) -> GroundPose {
             r0z,
             sweep,
             heading,
+            ..
         } => {
             // The radial vector turns with the heading.
             let turned = sweep.signum() * at / radius;
