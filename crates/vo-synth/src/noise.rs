@@ -22,17 +22,14 @@ pub fn hash3(seed: u64, a: i64, b: i64, c: i64) -> u64 {
 }
 
 /// `x.floor()` without a library call (the baseline x86-64 target has no rounding
-/// instruction); exact for |x| < 2⁶³.
+/// instruction); see [`floor_i`] for its range and precision.
 #[inline(always)]
 pub fn floor(x: f64) -> f64 {
     floor_i(x).0
 }
 
-/// 2⁵²: from here on every f64 is an integer.
-const EXACT_INT: f64 = 4_503_599_627_370_496.0;
-
-/// Truncation towards zero for |x| < 2⁵² (no saturation or NaN checks: the caller has
-/// checked the range, so this is one `cvttsd2si`).
+/// Truncation towards zero (no saturation or NaN checks, so this is one `cvttsd2si`; out of
+/// range it gives `i64::MIN`).
 #[inline(always)]
 fn trunc_small(x: f64) -> i64 {
     #[cfg(target_arch = "x86_64")]
@@ -46,21 +43,17 @@ fn trunc_small(x: f64) -> i64 {
     }
 }
 
-/// `floor(x)` and the same value as an integer (`floor(x) as i64`), branch-free in the common
-/// case; bit-identical to the plain `x as i64 as f64` version for every input (NaN and huge
-/// values take that path).
+/// Shifts arguments of [`floor_i`] positive, so that truncation is the floor.
+const FLOOR_OFFSET: i64 = 1 << 31;
+
+/// `floor(x)` and the same value as an integer, for |x| < 2³¹ (world metres, lattice cells
+/// and pixel indices are far inside): one truncation of `x + 2³¹`, no branch. Within 2⁻²²
+/// below an integer it may give that integer (the sum rounds up), a step no texture shows;
+/// out of range the result is meaningless but deterministic.
 #[inline(always)]
 pub fn floor_i(x: f64) -> (f64, i64) {
-    if x.abs() < EXACT_INT {
-        let t = trunc_small(x);
-        let above = (t as f64 > x) as i64;
-        let i = t - above;
-        (i as f64, i)
-    } else {
-        let i = x as i64 as f64;
-        let f = if i > x { i - 1.0 } else { i };
-        (f, f as i64)
-    }
+    let i = trunc_small(x + FLOOR_OFFSET as f64).wrapping_sub(FLOOR_OFFSET);
+    (i as f64, i)
 }
 
 /// A uniform number in [0, 1) from a hash.
@@ -94,16 +87,13 @@ fn smooth(t: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
-/// Shifts lattice coordinates positive so that truncation is the floor (no range check or
-/// rounding fix-up): coordinates stay within ±2³¹ cells, far beyond any route.
-const LATTICE_OFFSET: i64 = 1 << 31;
-
-/// The cell of a lattice coordinate and the position in it (in [0, 1) up to one ulp of
-/// 2³¹ when `x + 2³¹` rounds up to the next integer, which noise interpolation tolerates).
+/// The cell of a lattice coordinate and the position in it (in [0, 1), or a hair below 0 where
+/// [`floor_i`] rounds up, which noise interpolation tolerates). Coordinates stay within ±2³¹
+/// cells, far beyond any route.
 #[inline(always)]
 fn cell(x: f64) -> (i64, f64) {
-    let i = trunc_small(x + LATTICE_OFFSET as f64) - LATTICE_OFFSET;
-    (i, x - i as f64)
+    let (f, i) = floor_i(x);
+    (i, x - f)
 }
 
 /// The seed as value noise hashes it (32 bits).

@@ -301,7 +301,8 @@ pub fn render_camera(
                     let k = (row * w + col) as i64;
                     level += finish.noise_sigma * gaussian(hash3(finish.noise_seed, k, 0, 0));
                 }
-                *px = floor(level + 0.5).clamp(0.0, 255.0) as u8;
+                // Truncation is the floor once clamped to [0, 255].
+                *px = (level + 0.5).clamp(0.0, 255.0) as u8;
                 *pm = saw_moving;
             }
         });
