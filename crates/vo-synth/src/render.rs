@@ -109,6 +109,10 @@ struct Crossing {
     /// Depths (camera z) where the column's ray enters and leaves the footprint.
     enter: f64,
     exit: f64,
+    /// Camera-frame y (down) of the box's top and bottom: here, not behind `index`, because
+    /// every sample tests them for every crossing it walks.
+    y_top: f64,
+    y_bottom: f64,
     /// Index into the surroundings' boxes.
     index: u32,
     /// Which side face the ray enters (0/1: across the length axis, 2/3: along it).
@@ -190,6 +194,8 @@ fn cast_columns(
                 if c.enter > NEAR_M {
                     per_column[sc].push(Crossing {
                         index: i as u32,
+                        y_top: cam.height_above_road - b.top,
+                        y_bottom: cam.height_above_road - b.bottom,
                         ..c
                     });
                 }
@@ -246,6 +252,8 @@ fn slab2(ou: f64, ov: f64, du: f64, dv: f64, hu: f64, hv: f64) -> Option<Crossin
     Some(Crossing {
         enter,
         exit,
+        y_top: 0.0,
+        y_bottom: 0.0,
         index: 0,
         face,
         along,
@@ -279,11 +287,19 @@ pub fn render_camera(
         .zip(moving.par_chunks_mut(w))
         .enumerate()
         .for_each(|(row, (out, out_moving))| {
-            // Vertical slope of each subrow's rays.
-            let slopes: Vec<f64> = (0..spp)
+            // Vertical slope of each subrow's rays, and the depth where they meet the ground
+            // (infinite above the horizon).
+            let slopes: Vec<(f64, f64)> = (0..spp)
                 .map(|k| {
                     let row_index = (k % ss) * ss + k / ss;
-                    (row as f64 + sub_offset(row_index as u32, spp as u32) - cam.cy) / cam.fy
+                    let s =
+                        (row as f64 + sub_offset(row_index as u32, spp as u32) - cam.cy) / cam.fy;
+                    let ground_depth = if s > 0.0 {
+                        cam.height_above_road / s
+                    } else {
+                        f64::INFINITY
+                    };
+                    (s, ground_depth)
                 })
                 .collect();
             for (col, (px, pm)) in out.iter_mut().zip(out_moving.iter_mut()).enumerate() {
@@ -321,7 +337,7 @@ pub fn render_camera(
 fn shade_sample(
     columns: &Columns,
     sc: usize,
-    s: f64,
+    (s, ground_depth): (f64, f64),
     eye: &GroundPose,
     cam: &CameraConfig,
     surroundings: &Surroundings<'_>,
@@ -335,18 +351,11 @@ fn shade_sample(
     // A ray that meets the ground meets nothing beyond it: boxes stand on the ground, so a
     // crossing entered further away can only be hit further away (most ground pixels stopped
     // walking their column's crossings here).
-    let ground_depth = if s > 0.0 {
-        ground_y / s
-    } else {
-        f64::INFINITY
-    };
     for c in &columns.crossings[start as usize..(start + len) as usize] {
         if c.enter >= best || c.enter > ground_depth {
             break;
         }
-        let b = surroundings.boxes[c.index as usize].b;
-        // World y (down) of the box's top and bottom.
-        let (y_top, y_bottom) = (ground_y - b.top, ground_y - b.bottom);
+        let (y_top, y_bottom) = (c.y_top, c.y_bottom);
         let y_in = s * c.enter;
         let (depth, kind) = if y_in >= y_top && y_in <= y_bottom {
             (c.enter, 0)
@@ -669,8 +678,10 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
     } = *layout;
     let fp = fp_along.max(fp_v);
     let face_seed = id ^ (u64::from(face) << 40);
-    let stain = fbm(face_seed, along, height, 4.0, 3, fp);
-    let mut v = base * (0.72 + 0.56 * stain);
+    // The stained wall, evaluated only where something shows it: under whole window panes,
+    // shop fronts and the parapet its three noise octaves were a third of a façade pixel.
+    let wall = || base * (0.72 + 0.56 * fbm(face_seed, along, height, 4.0, 3, fp));
+    let mut v;
     let top = b.top;
     if height > ground_h && height < top - 0.7 {
         let y = height - ground_h;
@@ -679,7 +690,7 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
         let (n_cols, margin) = window_columns[usize::from(face >= 2)];
         let x = along - margin;
         let col = floor(x * inv_spacing);
-        if col >= 0.0 && col < n_cols {
+        v = if col >= 0.0 && col < n_cols {
             let tx = x - col * spacing;
             let (wx0, wy0) = ((spacing - win_w) / 2.0, floor_h * 0.3);
             let frame = aa_band(wx0 - 0.12, wx0 + win_w + 0.12, tx, fp_along)
@@ -696,36 +707,55 @@ fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
                 let blind = aa_band(wy0, wy0 + win_h * unit(wh >> 7), hy, fp_v);
                 glass += (0.55 - glass) * blind;
             }
-            let frame_tone = (base * 1.35).min(0.92);
-            v += (frame_tone - v) * frame;
-            v += (glass - v) * glass_cover;
-        }
+            if glass_cover >= 1.0 {
+                // The frame band holds the pane's, so it is whole too.
+                glass
+            } else {
+                let mut v = wall();
+                let frame_tone = (base * 1.35).min(0.92);
+                v += (frame_tone - v) * frame;
+                v + (glass - v) * glass_cover
+            }
+        } else {
+            wall()
+        };
         // A thin cornice at every floor.
         v *= 1.0 - 0.22 * aa_band(0.0, 0.15, hy, fp_v);
     } else if height <= ground_h {
         let cell = floor(along * inv_cell_w);
         let tx = along - cell * cell_w;
         let kind = hash3(id, i64::from(face), cell as i64, 99);
-        let (kx0, kx1, ky0, ky1, tone) = match kind % 4 {
-            0 => (
+        // Shop window, door, sign, or plain wall: the rectangle and its tone.
+        let shop = match kind % 4 {
+            0 => Some((
                 0.3,
                 cell_w - 0.3,
                 0.5,
                 ground_h - 0.9,
                 0.06 + 0.2 * unit(kind >> 8),
-            ),
-            1 => (cell_w / 2.0 - 0.6, cell_w / 2.0 + 0.6, 0.0, 2.2, 0.12),
-            2 => (
+            )),
+            1 => Some((cell_w / 2.0 - 0.6, cell_w / 2.0 + 0.6, 0.0, 2.2, 0.12)),
+            2 => Some((
                 0.2,
                 cell_w - 0.2,
                 ground_h - 0.75,
                 ground_h - 0.2,
                 unit(kind >> 16),
-            ),
-            _ => (0.0, 0.0, 0.0, 0.0, v),
+            )),
+            _ => None,
         };
-        let cover = aa_band(kx0, kx1, tx, fp_along) * aa_band(ky0, ky1, height, fp_v);
-        v += (tone - v) * cover;
+        v = match shop {
+            Some((kx0, kx1, ky0, ky1, tone)) => {
+                let cover = aa_band(kx0, kx1, tx, fp_along) * aa_band(ky0, ky1, height, fp_v);
+                if cover >= 1.0 {
+                    tone
+                } else {
+                    let wall = wall();
+                    wall + (tone - wall) * cover
+                }
+            }
+            None => wall(),
+        };
     } else {
         // Parapet.
         v = (base * 1.15).min(0.9);
