@@ -31,7 +31,7 @@ pub fn floor(x: f64) -> f64 {
 /// Truncation towards zero (no saturation or NaN checks, so this is one `cvttsd2si`; out of
 /// range it gives `i64::MIN`).
 #[inline(always)]
-fn trunc_small(x: f64) -> i64 {
+pub fn trunc_small(x: f64) -> i64 {
     #[cfg(target_arch = "x86_64")]
     {
         // SAFETY: SSE2 is part of the x86-64 baseline.

@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 use vo_dataset::GrayImage;
 
-use crate::noise::{aa_band, fbm, floor, gaussian, hash3, unit, value2};
+use crate::noise::{aa_band, fbm, floor, gaussian, hash3, trunc_small, unit, value2};
 use crate::route::GroundPose;
 use crate::world::{
     Material, RoadGeom, RoadGrid, SceneBox, CURB_WIDTH_M, LANE_EDGE_M, ROAD_HALF_WIDTH_M,
@@ -317,8 +317,9 @@ pub fn render_camera(
                     let k = (row * w + col) as i64;
                     level += finish.noise_sigma * gaussian(hash3(finish.noise_seed, k, 0, 0));
                 }
-                // Truncation is the floor once clamped to [0, 255].
-                *px = (level + 0.5).clamp(0.0, 255.0) as u8;
+                // Truncation is the floor once clamped to [0, 255] (and NaN gives 0, as a
+                // saturating cast would, which costs a few instructions more).
+                *px = trunc_small((level + 0.5).clamp(0.0, 255.0)) as u8;
                 *pm = saw_moving;
             }
         });
