@@ -71,7 +71,8 @@ impl<'a> Surroundings<'a> {
                     b,
                     axes,
                     light: face_normals(axes).map(|(nx, nz)| {
-                        AMBIENT + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0)
+                        AMBIENT
+                            + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0)
                     }),
                     facade: FacadeLayout::of(b),
                 }
@@ -375,13 +376,12 @@ fn shade_sample(
     let ray_len = (a * a + s * s + 1.0).sqrt();
     // The size of a pixel at unit depth, facing the camera.
     let pixel = ray_len / cam.fx;
-    if s > 0.0 {
-        if ground_depth < best {
-            let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
-            // Grazing rays see a longer footprint: divide by the cosine of incidence.
-            let footprint = ground_depth * pixel * ray_len / s;
-            return (ground(x, z, footprint, surroundings), false);
-        }
+    // (The ground depth is infinite for rays at or above the horizon.)
+    if s > 0.0 && ground_depth < best {
+        let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
+        // Grazing rays see a longer footprint: divide by the cosine of incidence.
+        let footprint = ground_depth * pixel * ray_len / s;
+        return (ground(x, z, footprint, surroundings), false);
     }
     let Some((c, kind)) = best_hit else {
         return (sky(glow, s), false);
@@ -394,7 +394,12 @@ fn shade_sample(
         0 => {
             let face = usize::from(c.face & 3);
             let (nx, nz) = face_normals(prepared.axes)[face];
-            let face_len = 2.0 * if face < 2 { b.half_width } else { b.half_length };
+            let half_len = if face < 2 {
+                b.half_width
+            } else {
+                b.half_length
+            };
+            let face_len = 2.0 * half_len;
             let cos = ((nx * dx + nz * dz) / ray_len).abs().max(0.05);
             let fp_v = best * pixel;
             let fp_along = fp_v / cos;

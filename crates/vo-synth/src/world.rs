@@ -182,11 +182,7 @@ impl RoadGeom {
                 // (negative ones need no atan2: libm's was a tenth of a ground pixel's cost).
                 let cross = (px * r0z - pz * r0x) * sweep.signum();
                 let dot = r0x * px + r0z * pz;
-                let phi = if cross < 0.0 {
-                    -1.0
-                } else {
-                    cross.atan2(dot)
-                };
+                let phi = if cross < 0.0 { -1.0 } else { cross.atan2(dot) };
                 if (0.0..=sweep.abs()).contains(&phi) {
                     RoadCoord {
                         distance: (r - radius).abs(),

@@ -266,9 +266,16 @@ fn a_pool_worker_writes_the_same_bytes_and_a_failed_write_names_its_file() {
     })
     .unwrap();
     assert_eq!(reported, (0..=5).map(|k| (k, 5)).collect::<Vec<_>>());
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    pool.install(|| write_sequence(&config, b.path(), "00")).unwrap();
-    assert!(all_files(a.path()) == all_files(b.path()), "pool worker wrote other files");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    pool.install(|| write_sequence(&config, b.path(), "00"))
+        .unwrap();
+    assert!(
+        all_files(a.path()) == all_files(b.path()),
+        "pool worker wrote other files"
+    );
 
     // A directory where frame 3's left image goes: the rename onto it fails, the error names
     // the file and the other frames' workers stop instead of waiting forever.
