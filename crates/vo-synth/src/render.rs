@@ -129,6 +129,9 @@ struct Columns {
     dir: Vec<(f64, f64, f64, f64)>,
     ranges: Vec<(u32, u32)>,
     crossings: Vec<Crossing>,
+    /// 1 / fx: every sample needs its pixel's size, and a division costs a dozen
+    /// multiplications' time.
+    inv_fx: f64,
 }
 
 /// `ss`: subcolumns per pixel.
@@ -204,6 +207,7 @@ fn cast_columns(
         }
     }
     let mut columns = Columns {
+        inv_fx: 1.0 / cam.fx,
         dir,
         ranges: Vec::with_capacity(n),
         crossings: Vec::new(),
@@ -375,7 +379,7 @@ fn shade_sample(
     }
     let ray_len = (a * a + s * s + 1.0).sqrt();
     // The size of a pixel at unit depth, facing the camera.
-    let pixel = ray_len / cam.fx;
+    let pixel = ray_len * columns.inv_fx;
     // (The ground depth is infinite for rays at or above the horizon.)
     if s > 0.0 && ground_depth < best {
         let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
@@ -400,7 +404,7 @@ fn shade_sample(
                 b.half_length
             };
             let face_len = 2.0 * half_len;
-            let cos = ((nx * dx + nz * dz) / ray_len).abs().max(0.05);
+            let cos = ((nx * dx + nz * dz) * (1.0 / ray_len)).abs().max(0.05);
             let fp_v = best * pixel;
             let fp_along = fp_v / cos;
             let light = prepared.light[face];
@@ -487,7 +491,7 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
     } else if d < ROAD_HALF_WIDTH_M + CURB_WIDTH_M + SIDEWALK_WIDTH_M {
         // Paving slabs of 0.6 m × 0.5 m in road-aligned coordinates, each its own shade.
         let lateral = d - ROAD_HALF_WIDTH_M - CURB_WIDTH_M;
-        let (i, j) = (floor(along / 0.6), floor(lateral / 0.5));
+        let (i, j) = (floor(along * (1.0 / 0.6)), floor(lateral * 2.0));
         let shade = unit(hash3(seed ^ 0x51ab, i as i64, j as i64, 0));
         let joint_u =
             aa_band(-0.02, 0.02, along - i * 0.6, fp).max(aa_band(0.58, 0.62, along - i * 0.6, fp));
@@ -511,7 +515,7 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
 /// Rectangular asphalt repairs on a 7 m grid, one in three cells: sharp corners at road level.
 fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
     const CELL: f64 = 7.0;
-    let (i, j) = (floor(x / CELL), floor(z / CELL));
+    let (i, j) = (floor(x * (1.0 / CELL)), floor(z * (1.0 / CELL)));
     let h = hash3(seed ^ 0x7e9a, i as i64, j as i64, 0);
     if unit(h) > 0.33 {
         return v;
@@ -528,7 +532,7 @@ fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
 /// Manhole covers: round dark plates with a bright rim, one per 25 m cell at most (blobs).
 fn manhole(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
     const CELL: f64 = 25.0;
-    let (i, j) = (floor(x / CELL), floor(z / CELL));
+    let (i, j) = (floor(x * (1.0 / CELL)), floor(z * (1.0 / CELL)));
     let h = hash3(seed ^ 0x3a41, i as i64, j as i64, 0);
     if unit(h) > 0.5 {
         return v;
