@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 use vo_dataset::GrayImage;
 
-use crate::noise::{aa_band, fbm, floor, gaussian, hash3, unit, value2};
+use crate::noise::{aa_band, fbm, floor, gaussian, hash3, trunc_small, unit, value2};
 use crate::route::GroundPose;
 use crate::world::{
     Material, RoadGeom, RoadGrid, SceneBox, CURB_WIDTH_M, LANE_EDGE_M, ROAD_HALF_WIDTH_M,
@@ -65,7 +65,18 @@ impl<'a> Surroundings<'a> {
                 let r = b.half_length.hypot(b.half_width);
                 (b.centre_x - x).hypot(b.centre_z - z) < range + r
             })
-            .map(|b| Prepared { b, axes: b.axes() })
+            .map(|b| {
+                let axes = b.axes();
+                Prepared {
+                    b,
+                    axes,
+                    light: face_normals(axes).map(|(nx, nz)| {
+                        AMBIENT
+                            + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0)
+                    }),
+                    facade: FacadeLayout::of(b),
+                }
+            })
             .collect();
         Self {
             boxes,
@@ -80,6 +91,17 @@ impl<'a> Surroundings<'a> {
 pub struct Prepared<'a> {
     pub b: &'a SceneBox,
     pub axes: ((f64, f64), (f64, f64)),
+    /// Light on each side face (see `Crossing::face`): a sine and a cosine per pixel before.
+    light: [f64; 4],
+    /// Used by façades only; computed for every box because it costs seven hashes, once per
+    /// frame instead of once per pixel (it was a sixth of a façade pixel's cost).
+    facade: FacadeLayout,
+}
+
+/// Outward normals of a box's side faces, in `Crossing::face` order.
+#[inline]
+fn face_normals(((ux, uz), (vx, vz)): ((f64, f64), (f64, f64))) -> [(f64, f64); 4] {
+    [(ux, uz), (-ux, -uz), (vx, vz), (-vx, -vz)]
 }
 
 /// One ray–box crossing of a column.
@@ -88,6 +110,10 @@ struct Crossing {
     /// Depths (camera z) where the column's ray enters and leaves the footprint.
     enter: f64,
     exit: f64,
+    /// Camera-frame y (down) of the box's top and bottom: here, not behind `index`, because
+    /// every sample tests them for every crossing it walks.
+    y_top: f64,
+    y_bottom: f64,
     /// Index into the surroundings' boxes.
     index: u32,
     /// Which side face the ray enters (0/1: across the length axis, 2/3: along it).
@@ -99,10 +125,13 @@ struct Crossing {
 /// The 2D rays of all (sub)columns of one camera and the boxes each one crosses.
 struct Columns {
     /// Per subcolumn: horizontal world direction for unit camera depth, the x slope and the
-    /// azimuth.
+    /// sky's brightening towards the sun (it depends on the azimuth only).
     dir: Vec<(f64, f64, f64, f64)>,
     ranges: Vec<(u32, u32)>,
     crossings: Vec<Crossing>,
+    /// 1 / fx: every sample needs its pixel's size, and a division costs a dozen
+    /// multiplications' time.
+    inv_fx: f64,
 }
 
 /// `ss`: subcolumns per pixel.
@@ -120,7 +149,7 @@ fn cast_columns(
             let a = (u - cam.cx) / cam.fx;
             // R_y(heading) · (a, 0, 1).
             let (dx, dz) = (a * ch + sh, -a * sh + ch);
-            (dx, dz, a, dx.atan2(dz))
+            (dx, dz, a, sun_glow(dx.atan2(dz)))
         })
         .collect();
     let mut per_column: Vec<Vec<Crossing>> = vec![Vec::new(); n];
@@ -169,6 +198,8 @@ fn cast_columns(
                 if c.enter > NEAR_M {
                     per_column[sc].push(Crossing {
                         index: i as u32,
+                        y_top: cam.height_above_road - b.top,
+                        y_bottom: cam.height_above_road - b.bottom,
                         ..c
                     });
                 }
@@ -176,6 +207,7 @@ fn cast_columns(
         }
     }
     let mut columns = Columns {
+        inv_fx: 1.0 / cam.fx,
         dir,
         ranges: Vec::with_capacity(n),
         crossings: Vec::new(),
@@ -225,6 +257,8 @@ fn slab2(ou: f64, ov: f64, du: f64, dv: f64, hu: f64, hv: f64) -> Option<Crossin
     Some(Crossing {
         enter,
         exit,
+        y_top: 0.0,
+        y_bottom: 0.0,
         index: 0,
         face,
         along,
@@ -258,11 +292,19 @@ pub fn render_camera(
         .zip(moving.par_chunks_mut(w))
         .enumerate()
         .for_each(|(row, (out, out_moving))| {
-            // Vertical slope of each subrow's rays.
-            let slopes: Vec<f64> = (0..spp)
+            // Vertical slope of each subrow's rays, and the depth where they meet the ground
+            // (infinite above the horizon).
+            let slopes: Vec<(f64, f64)> = (0..spp)
                 .map(|k| {
                     let row_index = (k % ss) * ss + k / ss;
-                    (row as f64 + sub_offset(row_index as u32, spp as u32) - cam.cy) / cam.fy
+                    let s =
+                        (row as f64 + sub_offset(row_index as u32, spp as u32) - cam.cy) / cam.fy;
+                    let ground_depth = if s > 0.0 {
+                        cam.height_above_road / s
+                    } else {
+                        f64::INFINITY
+                    };
+                    (s, ground_depth)
                 })
                 .collect();
             for (col, (px, pm)) in out.iter_mut().zip(out_moving.iter_mut()).enumerate() {
@@ -280,7 +322,9 @@ pub fn render_camera(
                     let k = (row * w + col) as i64;
                     level += finish.noise_sigma * gaussian(hash3(finish.noise_seed, k, 0, 0));
                 }
-                *px = floor(level + 0.5).clamp(0.0, 255.0) as u8;
+                // Truncation is the floor once clamped to [0, 255] (and NaN gives 0, as a
+                // saturating cast would, which costs a few instructions more).
+                *px = trunc_small((level + 0.5).clamp(0.0, 255.0)) as u8;
                 *pm = saw_moving;
             }
         });
@@ -299,24 +343,25 @@ pub fn render_camera(
 fn shade_sample(
     columns: &Columns,
     sc: usize,
-    s: f64,
+    (s, ground_depth): (f64, f64),
     eye: &GroundPose,
     cam: &CameraConfig,
     surroundings: &Surroundings<'_>,
 ) -> (f64, bool) {
-    let (dx, dz, a, azimuth) = columns.dir[sc];
+    let (dx, dz, a, glow) = columns.dir[sc];
     let (start, len) = columns.ranges[sc];
     let ground_y = cam.height_above_road;
     // Nearest surface: (depth, crossing, kind) with kind 0 side face, 1 top, 2 bottom.
     let mut best = f64::INFINITY;
     let mut best_hit: Option<(Crossing, u8)> = None;
+    // A ray that meets the ground meets nothing beyond it: boxes stand on the ground, so a
+    // crossing entered further away can only be hit further away (most ground pixels stopped
+    // walking their column's crossings here).
     for c in &columns.crossings[start as usize..(start + len) as usize] {
-        if c.enter >= best {
+        if c.enter >= best || c.enter > ground_depth {
             break;
         }
-        let b = surroundings.boxes[c.index as usize].b;
-        // World y (down) of the box's top and bottom.
-        let (y_top, y_bottom) = (ground_y - b.top, ground_y - b.bottom);
+        let (y_top, y_bottom) = (c.y_top, c.y_bottom);
         let y_in = s * c.enter;
         let (depth, kind) = if y_in >= y_top && y_in <= y_bottom {
             (c.enter, 0)
@@ -334,18 +379,16 @@ fn shade_sample(
     }
     let ray_len = (a * a + s * s + 1.0).sqrt();
     // The size of a pixel at unit depth, facing the camera.
-    let pixel = ray_len / cam.fx;
-    if s > 0.0 {
-        let ground_depth = ground_y / s;
-        if ground_depth < best {
-            let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
-            // Grazing rays see a longer footprint: divide by the cosine of incidence.
-            let footprint = ground_depth * pixel * ray_len / s;
-            return (ground(x, z, footprint, surroundings), false);
-        }
+    let pixel = ray_len * columns.inv_fx;
+    // (The ground depth is infinite for rays at or above the horizon.)
+    if s > 0.0 && ground_depth < best {
+        let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
+        // Grazing rays see a longer footprint: divide by the cosine of incidence.
+        let footprint = ground_depth * pixel * ray_len / s;
+        return (ground(x, z, footprint, surroundings), false);
     }
     let Some((c, kind)) = best_hit else {
-        return (sky(azimuth, s), false);
+        return (sky(glow, s), false);
     };
     let prepared = &surroundings.boxes[c.index as usize];
     let b = prepared.b;
@@ -353,17 +396,18 @@ fn shade_sample(
     let height = ground_y - s * best;
     let value = match kind {
         0 => {
-            let (nx, nz, face_len) = match c.face {
-                0 => (ux, uz, 2.0 * b.half_width),
-                1 => (-ux, -uz, 2.0 * b.half_width),
-                2 => (vx, vz, 2.0 * b.half_length),
-                _ => (-vx, -vz, 2.0 * b.half_length),
+            let face = usize::from(c.face & 3);
+            let (nx, nz) = face_normals(prepared.axes)[face];
+            let half_len = if face < 2 {
+                b.half_width
+            } else {
+                b.half_length
             };
-            let cos = ((nx * dx + nz * dz) / ray_len).abs().max(0.05);
+            let face_len = 2.0 * half_len;
+            let cos = ((nx * dx + nz * dz) * (1.0 / ray_len)).abs().max(0.05);
             let fp_v = best * pixel;
             let fp_along = fp_v / cos;
-            let light =
-                AMBIENT + DIRECT * (nx * SUN_HEADING.sin() + nz * SUN_HEADING.cos()).max(0.0);
+            let light = prepared.light[face];
             let sample = FaceSample {
                 face: c.face,
                 face_len,
@@ -372,7 +416,7 @@ fn shade_sample(
                 fp_along,
                 fp_v,
             };
-            side_albedo(b, &sample) * light
+            side_albedo(prepared, &sample) * light
         }
         _ => {
             let (x, z) = (eye.x + dx * best, eye.z + dz * best);
@@ -392,11 +436,15 @@ fn shade_sample(
 }
 
 /// The sky: bright and smooth, brightest near the horizon (KITTI's sky is nearly saturated),
-/// brighter towards the sun.
-fn sky(azimuth: f64, s: f64) -> f64 {
+/// brighter towards the sun (`glow`, from [`sun_glow`]).
+fn sky(glow: f64, s: f64) -> f64 {
     let elevation = (-s).max(0.0);
-    // The sun's side of the sky is a little brighter; no texture, as in KITTI.
-    (0.95 - 0.22 * elevation.min(1.0) + 0.03 * (azimuth - SUN_HEADING).cos()).clamp(0.0, 1.0)
+    (0.95 - 0.22 * elevation.min(1.0) + glow).clamp(0.0, 1.0)
+}
+
+/// The sun's side of the sky is a little brighter; no texture, as in KITTI.
+fn sun_glow(azimuth: f64) -> f64 {
+    0.03 * (azimuth - SUN_HEADING).cos()
 }
 
 /// The ground at (x, z): asphalt with markings and manholes, curbs, paved sidewalks, and
@@ -426,7 +474,9 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
         v = manhole(seed, x, z, fp, v);
         if second > ROAD_HALF_WIDTH_M + 2.0 {
             // Dashed centre line (3 m dashes, 6 m gaps) and solid lane edges, worn in places.
-            let dash_phase = along.rem_euclid(9.0);
+            // `rem_euclid` is a libm `fmod` call: a tenth of a ground sample's cost.
+            const DASH_PERIOD_M: f64 = 9.0;
+            let dash_phase = along - DASH_PERIOD_M * floor(along * (1.0 / DASH_PERIOD_M));
             let centre = aa_band(-0.07, 0.07, d, fp) * aa_band(0.0, 3.0, dash_phase, fp);
             let edge = aa_band(LANE_EDGE_M - 0.07, LANE_EDGE_M + 0.07, d, fp);
             let paint = (centre + edge).min(1.0);
@@ -441,7 +491,7 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
     } else if d < ROAD_HALF_WIDTH_M + CURB_WIDTH_M + SIDEWALK_WIDTH_M {
         // Paving slabs of 0.6 m × 0.5 m in road-aligned coordinates, each its own shade.
         let lateral = d - ROAD_HALF_WIDTH_M - CURB_WIDTH_M;
-        let (i, j) = (floor(along / 0.6), floor(lateral / 0.5));
+        let (i, j) = (floor(along * (1.0 / 0.6)), floor(lateral * 2.0));
         let shade = unit(hash3(seed ^ 0x51ab, i as i64, j as i64, 0));
         let joint_u =
             aa_band(-0.02, 0.02, along - i * 0.6, fp).max(aa_band(0.58, 0.62, along - i * 0.6, fp));
@@ -465,7 +515,7 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
 /// Rectangular asphalt repairs on a 7 m grid, one in three cells: sharp corners at road level.
 fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
     const CELL: f64 = 7.0;
-    let (i, j) = (floor(x / CELL), floor(z / CELL));
+    let (i, j) = (floor(x * (1.0 / CELL)), floor(z * (1.0 / CELL)));
     let h = hash3(seed ^ 0x7e9a, i as i64, j as i64, 0);
     if unit(h) > 0.33 {
         return v;
@@ -482,7 +532,7 @@ fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
 /// Manhole covers: round dark plates with a bright rim, one per 25 m cell at most (blobs).
 fn manhole(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
     const CELL: f64 = 25.0;
-    let (i, j) = (floor(x / CELL), floor(z / CELL));
+    let (i, j) = (floor(x * (1.0 / CELL)), floor(z * (1.0 / CELL)));
     let h = hash3(seed ^ 0x3a41, i as i64, j as i64, 0);
     if unit(h) > 0.5 {
         return v;
@@ -514,7 +564,8 @@ struct FaceSample {
 }
 
 /// Albedo of a box's side face.
-fn side_albedo(b: &SceneBox, f: &FaceSample) -> f64 {
+fn side_albedo(prepared: &Prepared<'_>, f: &FaceSample) -> f64 {
+    let b = prepared.b;
     let FaceSample {
         face,
         along,
@@ -525,7 +576,7 @@ fn side_albedo(b: &SceneBox, f: &FaceSample) -> f64 {
     } = *f;
     match b.material {
         Material::Flat(v) => v,
-        Material::Facade => facade(b, f),
+        Material::Facade => facade(b, &prepared.facade, f),
         Material::Car => car_side(b, f),
         Material::Pole => 0.42 + 0.2 * (fbm(b.id, along, height, 1.5, 2, fp_along.max(fp_v)) - 0.5),
         Material::Trunk => {
@@ -559,40 +610,97 @@ fn crown(seed: u64, x: f64, y: f64, fp: f64) -> f64 {
     (0.17 + 0.55 * (n - 0.5) * 2.0).clamp(0.03, 0.6)
 }
 
+/// A building's layout: its wall tone and the sizes of its floors, windows and shops (metres).
+/// They come from the building's id, so no two buildings repeat. Reciprocals too, since
+/// divisions per pixel cost more than the rest of the layout.
+#[derive(Debug, Clone, Copy)]
+struct FacadeLayout {
+    base: f64,
+    floor_h: f64,
+    spacing: f64,
+    win_w: f64,
+    win_h: f64,
+    ground_h: f64,
+    cell_w: f64,
+    inv_floor_h: f64,
+    inv_spacing: f64,
+    inv_win_h: f64,
+    inv_cell_w: f64,
+    /// Windows per floor and the margin at each end, on the short faces (0, 1) and on the
+    /// long ones (2, 3).
+    window_columns: [(f64, f64); 2],
+}
+
+impl FacadeLayout {
+    fn of(b: &SceneBox) -> Self {
+        let p = |k: u64| unit(crate::noise::mix64(b.id.wrapping_add(k)));
+        let floor_h = 2.8 + 0.8 * p(2);
+        let spacing = 2.0 + 1.8 * p(3);
+        let win_h = floor_h * (0.4 + 0.25 * p(5));
+        let cell_w = 3.0 + 2.5 * p(7);
+        let columns = |face_len: f64| {
+            let n_cols = floor((face_len - 1.0) / spacing).max(0.0);
+            (n_cols, (face_len - n_cols * spacing) / 2.0)
+        };
+        Self {
+            base: 0.28 + 0.5 * p(1),
+            floor_h,
+            spacing,
+            win_w: spacing * (0.35 + 0.3 * p(4)),
+            win_h,
+            ground_h: 3.2 + 1.0 * p(6),
+            cell_w,
+            inv_floor_h: 1.0 / floor_h,
+            inv_spacing: 1.0 / spacing,
+            inv_win_h: 1.0 / win_h,
+            inv_cell_w: 1.0 / cell_w,
+            window_columns: [columns(2.0 * b.half_width), columns(2.0 * b.half_length)],
+        }
+    }
+}
+
 /// Building façades: a wall with stains at several scales, floors of windows (each its own
 /// glass shade), a ground floor of shop windows, doors and signs, a parapet and dirt at the
-/// base. Layout parameters come from the building's id, so no two buildings repeat.
-fn facade(b: &SceneBox, f: &FaceSample) -> f64 {
+/// base.
+fn facade(b: &SceneBox, layout: &FacadeLayout, f: &FaceSample) -> f64 {
     let FaceSample {
         face,
-        face_len,
         along,
         height,
         fp_along,
         fp_v,
+        ..
     } = *f;
     let id = b.id;
-    let p = |k: u64| unit(crate::noise::mix64(id.wrapping_add(k)));
-    let base = 0.28 + 0.5 * p(1);
-    let floor_h = 2.8 + 0.8 * p(2);
-    let spacing = 2.0 + 1.8 * p(3);
-    let win_w = spacing * (0.35 + 0.3 * p(4));
-    let win_h = floor_h * (0.4 + 0.25 * p(5));
-    let ground_h = 3.2 + 1.0 * p(6);
+    let FacadeLayout {
+        base,
+        floor_h,
+        spacing,
+        win_w,
+        win_h,
+        ground_h,
+        cell_w,
+        inv_floor_h,
+        inv_spacing,
+        inv_win_h,
+        inv_cell_w,
+        window_columns,
+    } = *layout;
     let fp = fp_along.max(fp_v);
     let face_seed = id ^ (u64::from(face) << 40);
-    let stain = fbm(face_seed, along, height, 4.0, 3, fp);
-    let mut v = base * (0.72 + 0.56 * stain);
+    // The stained wall, evaluated only where something shows it: under whole window panes,
+    // shop fronts and the parapet its three noise octaves were a third of a façade pixel.
+    let wall = || base * (0.72 + 0.56 * fbm(face_seed, along, height, 4.0, 3, fp));
+    let mut v;
     let top = b.top;
     if height > ground_h && height < top - 0.7 {
         let y = height - ground_h;
-        let row = floor(y / floor_h);
+        let row = floor(y * inv_floor_h);
         let hy = y - row * floor_h;
-        let n_cols = floor((face_len - 1.0) / spacing).max(0.0);
-        let margin = (face_len - n_cols * spacing) / 2.0;
+        let (n_cols, margin) = window_columns[usize::from(face >= 2)];
         let x = along - margin;
-        let col = floor(x / spacing);
-        if col >= 0.0 && col < n_cols {
+        let col = floor(x * inv_spacing);
+        v = if col >= 0.0 && col < n_cols {
             let tx = x - col * spacing;
             let (wx0, wy0) = ((spacing - win_w) / 2.0, floor_h * 0.3);
             let frame = aa_band(wx0 - 0.12, wx0 + win_w + 0.12, tx, fp_along)
@@ -602,50 +710,68 @@ fn facade(b: &SceneBox, f: &FaceSample) -> f64 {
             let wh = hash3(id, i64::from(face), row as i64, col as i64);
             let g = unit(wh);
             // Mostly dark glass; some windows lit or reflecting the sky; some with blinds.
-            let mut glass = 0.05 + 0.25 * g * g + 0.06 * (hy - wy0) / win_h;
+            let mut glass = 0.05 + 0.25 * g * g + 0.06 * (hy - wy0) * inv_win_h;
             if g > 0.9 {
                 glass = 0.75;
             } else if g > 0.75 {
                 let blind = aa_band(wy0, wy0 + win_h * unit(wh >> 7), hy, fp_v);
                 glass += (0.55 - glass) * blind;
             }
-            let frame_tone = (base * 1.35).min(0.92);
-            v += (frame_tone - v) * frame;
-            v += (glass - v) * glass_cover;
-        }
+            if glass_cover >= 1.0 {
+                // The frame band holds the pane's, so it is whole too.
+                glass
+            } else {
+                let mut v = wall();
+                let frame_tone = (base * 1.35).min(0.92);
+                v += (frame_tone - v) * frame;
+                v + (glass - v) * glass_cover
+            }
+        } else {
+            wall()
+        };
         // A thin cornice at every floor.
         v *= 1.0 - 0.22 * aa_band(0.0, 0.15, hy, fp_v);
     } else if height <= ground_h {
-        let cell_w = 3.0 + 2.5 * p(7);
-        let cell = floor(along / cell_w);
+        let cell = floor(along * inv_cell_w);
         let tx = along - cell * cell_w;
         let kind = hash3(id, i64::from(face), cell as i64, 99);
-        let (kx0, kx1, ky0, ky1, tone) = match kind % 4 {
-            0 => (
+        // Shop window, door, sign, or plain wall: the rectangle and its tone.
+        let shop = match kind % 4 {
+            0 => Some((
                 0.3,
                 cell_w - 0.3,
                 0.5,
                 ground_h - 0.9,
                 0.06 + 0.2 * unit(kind >> 8),
-            ),
-            1 => (cell_w / 2.0 - 0.6, cell_w / 2.0 + 0.6, 0.0, 2.2, 0.12),
-            2 => (
+            )),
+            1 => Some((cell_w / 2.0 - 0.6, cell_w / 2.0 + 0.6, 0.0, 2.2, 0.12)),
+            2 => Some((
                 0.2,
                 cell_w - 0.2,
                 ground_h - 0.75,
                 ground_h - 0.2,
                 unit(kind >> 16),
-            ),
-            _ => (0.0, 0.0, 0.0, 0.0, v),
+            )),
+            _ => None,
         };
-        let cover = aa_band(kx0, kx1, tx, fp_along) * aa_band(ky0, ky1, height, fp_v);
-        v += (tone - v) * cover;
+        v = match shop {
+            Some((kx0, kx1, ky0, ky1, tone)) => {
+                let cover = aa_band(kx0, kx1, tx, fp_along) * aa_band(ky0, ky1, height, fp_v);
+                if cover >= 1.0 {
+                    tone
+                } else {
+                    let wall = wall();
+                    wall + (tone - wall) * cover
+                }
+            }
+            None => wall(),
+        };
     } else {
         // Parapet.
         v = (base * 1.15).min(0.9);
     }
     // Dirt and shadow at the base.
-    v * (0.7 + 0.3 * (height / 0.6).min(1.0))
+    v * (0.7 + 0.3 * (height * (1.0 / 0.6)).min(1.0))
 }
 
 fn car_colour(id: u64) -> f64 {
@@ -675,7 +801,9 @@ fn car_side(b: &SceneBox, f: &FaceSample) -> f64 {
     if face >= 2 {
         // Long side: two wheels.
         for wx in [0.85, face_len - 0.85] {
-            let r = (along - wx).hypot(height - 0.32);
+            // sqrt, not hypot: libm's hypot was a tenth of a car pixel's cost.
+            let (du, dv) = (along - wx, height - 0.32);
+            let r = (du * du + dv * dv).sqrt();
             let tyre = aa_band(-1.0, 0.32, r, fp);
             let hub = aa_band(-1.0, 0.16, r, fp);
             v += (0.04 - v) * tyre;
