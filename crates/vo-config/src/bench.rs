@@ -73,6 +73,39 @@ pub struct DatasetSpec {
     /// Per-image measurements run on the scenes' frames; without scenes on every frame of the
     /// range (scene label "all").
     pub scenes: Vec<SceneSpec>,
+    /// A generated sequence instead of a recorded one: the sweep renders it (vo-synth) into
+    /// `kitti_root` unless an identical rendering is there already.
+    pub synthetic: Option<SyntheticSpec>,
+}
+
+/// The routes of the synthetic street world (vo-synth).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SynthRoute {
+    Loop,
+    Turn,
+    Straight,
+}
+
+/// A synthetic sequence with exact ground truth, rendered with vo-synth's defaults otherwise
+/// (KITTI rig, noise, exposure drift, no moving objects).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SyntheticSpec {
+    pub route: SynthRoute,
+    /// Frames to render; `None`: the route once.
+    pub frames: Option<usize>,
+    pub seed: u64,
+}
+
+impl Default for SyntheticSpec {
+    fn default() -> Self {
+        Self {
+            route: SynthRoute::Turn,
+            frames: None,
+            seed: 0,
+        }
+    }
 }
 
 impl Default for DatasetSpec {
@@ -85,6 +118,7 @@ impl Default for DatasetSpec {
             last: None,
             step: 1,
             scenes: Vec::new(),
+            synthetic: None,
         }
     }
 }
@@ -349,6 +383,48 @@ impl Default for VoRunSpec {
     }
 }
 
+/// One experiment of a sweep: a slice of the datasets × scenes × detectors × descriptors ×
+/// resolutions × degradations product (an empty list means every configured value). With
+/// experiments, a sweep runs their union (a job shared by two runs once); without, the whole
+/// product.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExperimentSpec {
+    /// What it reproduces (e.g. "Table 4"); for people and progress messages.
+    pub name: String,
+    /// Dataset names (`datasets[].name`, default "kitti<sequence>").
+    pub datasets: Vec<String>,
+    /// Scene labels of those datasets.
+    pub scenes: Vec<String>,
+    pub detectors: Vec<DetectorKind>,
+    /// Descriptors for every detector; empty: each detector's configured list.
+    pub descriptors: Vec<DescriptorKind>,
+    pub resolutions: Vec<Resolution>,
+    /// Degradation labels (Table 5's: original, noisy, blurred, distorted, brightened,
+    /// darkened) of the configured degradations.
+    pub degradations: Vec<String>,
+    /// Per-image measurements of the slice.
+    pub per_image: bool,
+    /// Full VO runs of the slice's datasets × detectors × descriptors at `vo.resolutions`.
+    pub vo: bool,
+}
+
+impl Default for ExperimentSpec {
+    fn default() -> Self {
+        Self {
+            name: "experiment".into(),
+            datasets: Vec::new(),
+            scenes: Vec::new(),
+            detectors: Vec::new(),
+            descriptors: Vec::new(),
+            resolutions: Vec::new(),
+            degradations: Vec::new(),
+            per_image: true,
+            vo: false,
+        }
+    }
+}
+
 /// A benchmark sweep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -366,6 +442,8 @@ pub struct BenchConfig {
     pub degradations: Vec<Degradation>,
     pub stereo: StereoEvalParams,
     pub vo: VoRunSpec,
+    /// Slices of the product to run (see [`ExperimentSpec`]); empty: the whole product.
+    pub experiments: Vec<ExperimentSpec>,
 }
 
 impl Default for BenchConfig {
@@ -410,6 +488,7 @@ impl Default for BenchConfig {
             degradations: Degradation::paper_set(),
             stereo: StereoEvalParams::default(),
             vo: VoRunSpec::default(),
+            experiments: Vec::new(),
         }
     }
 }
@@ -470,6 +549,76 @@ impl Validate for BenchConfig {
         for (i, r) in self.vo.resolutions.iter().enumerate() {
             validate_resolution(v, &format!("vo.resolutions[{i}]"), r);
         }
+        let mut names = std::collections::HashSet::new();
+        for (i, d) in self.datasets.iter().enumerate() {
+            if !names.insert(d.display_name()) {
+                v.error(
+                    &format!("datasets[{i}].name"),
+                    format!("{:?} names two datasets", d.display_name()),
+                );
+            }
+        }
+        for (i, e) in self.experiments.iter().enumerate() {
+            self.validate_experiment(v, &format!("experiments[{i}]"), e);
+        }
+    }
+}
+
+impl BenchConfig {
+    /// An experiment may only name datasets, scenes, detectors and degradations the config has.
+    fn validate_experiment(&self, v: &mut Validator, key: &str, e: &ExperimentSpec) {
+        if !e.per_image && !e.vo {
+            v.error(
+                &format!("{key}.per_image"),
+                "per_image and vo are both false",
+            );
+        }
+        let datasets: Vec<&DatasetSpec> = if e.datasets.is_empty() {
+            self.datasets.iter().collect()
+        } else {
+            self.datasets
+                .iter()
+                .filter(|d| e.datasets.contains(&d.display_name()))
+                .collect()
+        };
+        for (j, name) in e.datasets.iter().enumerate() {
+            if !self.datasets.iter().any(|d| &d.display_name() == name) {
+                v.error(
+                    &format!("{key}.datasets[{j}]"),
+                    format!("no dataset is named {name:?}"),
+                );
+            }
+        }
+        for (j, label) in e.scenes.iter().enumerate() {
+            if !datasets
+                .iter()
+                .any(|d| d.scenes.iter().any(|s| &s.label == label))
+            {
+                v.error(
+                    &format!("{key}.scenes[{j}]"),
+                    format!("no scene {label:?} in the experiment's datasets"),
+                );
+            }
+        }
+        for (j, d) in e.detectors.iter().enumerate() {
+            if !self.detectors.iter().any(|s| s.detector == *d) {
+                v.error(
+                    &format!("{key}.detectors[{j}]"),
+                    format!("{d} is not among the configured detectors"),
+                );
+            }
+        }
+        for (j, r) in e.resolutions.iter().enumerate() {
+            validate_resolution(v, &format!("{key}.resolutions[{j}]"), r);
+        }
+        for (j, label) in e.degradations.iter().enumerate() {
+            if !self.degradations.iter().any(|g| g.label() == label) {
+                v.error(
+                    &format!("{key}.degradations[{j}]"),
+                    format!("no configured degradation is labelled {label:?}"),
+                );
+            }
+        }
     }
 }
 
@@ -482,6 +631,11 @@ impl Validate for DatasetSpec {
         if let Some(last) = self.last {
             if last < self.first {
                 v.error("last", format!("{last} is before first ({})", self.first));
+            }
+        }
+        if let Some(synth) = &self.synthetic {
+            if let Some(frames) = synth.frames {
+                v.range("synthetic.frames", frames, 2, 1_000_000);
             }
         }
         for (i, s) in self.scenes.iter().enumerate() {
@@ -661,5 +815,50 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e.path, "b.json: datasets[0].scenes[0].frames", "{e}");
+    }
+
+    #[test]
+    fn experiments_and_synthetic_datasets_parse_and_name_bad_keys() {
+        let c: BenchConfig = from_json_str(
+            r#"{"datasets": [{"scenes": [{"label": "houses", "frames": [8]}]},
+                             {"name": "synth", "kitti_root": "cache", "sequence": "00",
+                              "synthetic": {"route": "turn", "frames": 40}}],
+                "experiments": [{"name": "Table 5", "datasets": ["kitti06"], "scenes": ["houses"],
+                                 "degradations": ["original", "noisy"]},
+                                {"name": "drift", "datasets": ["synth"], "per_image": false, "vo": true}]}"#,
+            "p.json",
+        )
+        .unwrap();
+        assert_eq!(c.experiments.len(), 2);
+        assert!(c.experiments[0].per_image && !c.experiments[0].vo);
+        assert_eq!(
+            c.datasets[1].synthetic,
+            Some(SyntheticSpec {
+                route: SynthRoute::Turn,
+                frames: Some(40),
+                seed: 0
+            })
+        );
+        let bad = |json: &str| from_json_str::<BenchConfig>(json, "p.json").unwrap_err();
+        let e = bad(r#"{"experiments": [{"scenes": ["crossroad"]}]}"#);
+        assert_eq!(e.path, "p.json: experiments[0].scenes[0]", "{e}");
+        let e = bad(r#"{"experiments": [{}, {"degradations": ["fuzzy"]}]}"#);
+        assert_eq!(e.path, "p.json: experiments[1].degradations[0]", "{e}");
+        let e = bad(r#"{"experiments": [{"datasets": ["kitti00"]}]}"#);
+        assert_eq!(e.path, "p.json: experiments[0].datasets[0]", "{e}");
+        let e = bad(
+            r#"{"detectors": [{"detector": "fast"}], "experiments": [{"detectors": ["kaze"]}]}"#,
+        );
+        assert_eq!(e.path, "p.json: experiments[0].detectors[0]", "{e}");
+        let e = bad(r#"{"experiments": [{"per_image": false}]}"#);
+        assert_eq!(e.path, "p.json: experiments[0].per_image", "{e}");
+        let e = bad(r#"{"experiments": [{"per_imag": false}]}"#);
+        assert!(e.to_string().contains("per_imag"), "{e}");
+        let e = bad(r#"{"datasets": [{"synthetic": {"route": "spiral"}}]}"#);
+        assert!(e.to_string().contains("datasets[0].synthetic.route"), "{e}");
+        let e = bad(r#"{"datasets": [{"synthetic": {"frames": 1}}]}"#);
+        assert_eq!(e.path, "p.json: datasets[0].synthetic.frames", "{e}");
+        let e = bad(r#"{"datasets": [{}, {}]}"#);
+        assert_eq!(e.path, "p.json: datasets[1].name", "{e}");
     }
 }

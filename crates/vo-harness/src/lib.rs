@@ -8,4 +8,5 @@ pub mod degrade;
 pub mod measure;
 pub mod repeatability;
 pub mod sweep;
+pub mod synthetic;
 pub mod sysstat;

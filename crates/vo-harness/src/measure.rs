@@ -446,6 +446,41 @@ pub struct VoMeasurement {
     pub peak_memory_mb: Option<f64>,
     /// Stage timings of every frame (ms).
     pub frame_timings: Vec<StageTimings>,
+    /// Per-frame trajectory series for the paper's Figures 11–14 (with ground truth).
+    #[serde(default)]
+    pub series: Option<VoSeries>,
+}
+
+/// Per-frame series of a VO run against its ground truth, in the ground plane (x, z of the
+/// camera-0 frame; y points down).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VoSeries {
+    /// Estimated camera-0 positions (x, z), unaligned, as the paper plots them (Fig. 11).
+    pub estimate_xz_m: Vec<[f64; 2]>,
+    pub ground_truth_xz_m: Vec<[f64; 2]>,
+    /// The paper's drift D(N) per frame (Fig. 12; its change per frame is Fig. 13).
+    pub drift_m: Vec<f64>,
+    /// Translational APE per frame after SE(3) Umeyama alignment (Fig. 14).
+    pub ape_se3_m: Vec<f64>,
+}
+
+impl VoSeries {
+    pub fn compute(gt: &[Pose], est: &[Pose]) -> Result<Self, vo_metrics::MetricsError> {
+        let xz = |poses: &[Pose]| {
+            poses
+                .iter()
+                .map(|p| [p.translation.vector.x, p.translation.vector.z])
+                .collect()
+        };
+        let alignment = vo_metrics::align(est, gt, vo_metrics::AlignMode::Se3, None)?;
+        let ape = vo_metrics::ape(gt, &alignment.apply(est))?;
+        Ok(Self {
+            estimate_xz_m: xz(est),
+            ground_truth_xz_m: xz(gt),
+            drift_m: vo_metrics::paper_drift(gt, est)?,
+            ape_se3_m: ape.per_frame_translation_m,
+        })
+    }
 }
 
 /// Runs the odometry over `dataset` at the job's resolution.
@@ -480,6 +515,12 @@ pub fn measure_vo(
     let output =
         out.unwrap_or_else(|| Err(VisionError::Input("timed section did not run".into())))?;
     let summary = vo_vision::runner::RunSummary::from_records(&output.records);
+    let series = match dataset.ground_truth() {
+        Some(gt) if gt.len() == output.poses_cam0.len() => {
+            VoSeries::compute(gt, &output.poses_cam0).ok()
+        }
+        _ => None,
+    };
     let accuracy = match dataset.ground_truth() {
         Some(gt) if gt.len() == output.poses_cam0.len() => {
             vo_metrics::RunAccuracy::compute(gt, &output.poses_cam0)
@@ -510,5 +551,6 @@ pub fn measure_vo(
         cpu_percent: meter.cpu_percent(),
         peak_memory_mb: crate::sysstat::peak_memory_mb(),
         frame_timings: output.records.iter().map(|r| r.timings).collect(),
+        series,
     })
 }

@@ -20,7 +20,7 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use vo_config::{BenchConfig, DetectorParams};
+use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec};
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 
 use crate::measure::{
@@ -111,7 +111,18 @@ fn resolve(base: &Path, p: &str) -> PathBuf {
     }
 }
 
-fn open_datasets(config: &BenchConfig, config_dir: &Path) -> Result<Datasets, HarnessError> {
+fn open_datasets(
+    config: &BenchConfig,
+    config_dir: &Path,
+    progress: bool,
+) -> Result<Datasets, HarnessError> {
+    for (i, spec) in config.datasets.iter().enumerate() {
+        if let Some(synth) = &spec.synthetic {
+            let root = resolve(config_dir, &spec.kitti_root);
+            crate::synthetic::ensure_rendered(synth, &root, &spec.sequence, progress)
+                .map_err(|e| HarnessError::Input(format!("datasets[{i}]: {e}")))?;
+        }
+    }
     let mut d = Datasets {
         full: Vec::new(),
         range: Vec::new(),
@@ -134,8 +145,21 @@ fn open_datasets(config: &BenchConfig, config_dir: &Path) -> Result<Datasets, Ha
     Ok(d)
 }
 
+/// The slices of the product a sweep runs: the experiments, or the whole product.
+fn experiments_of(config: &BenchConfig) -> Vec<ExperimentSpec> {
+    if config.experiments.is_empty() {
+        vec![ExperimentSpec {
+            name: "all".into(),
+            vo: config.vo.enabled,
+            ..ExperimentSpec::default()
+        }]
+    } else {
+        config.experiments.clone()
+    }
+}
+
 /// The jobs of a configuration, in a fixed order: VO runs first (the longest), then the
-/// per-image jobs.
+/// per-image jobs, experiment by experiment; a job two experiments share is planned once.
 fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, HarnessError> {
     let mut jobs = Vec::new();
     let id_of = |spec: &JobSpec, params: &DetectorParams| -> Result<String, HarnessError> {
@@ -151,78 +175,112 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
         .map_err(fail)?;
         Ok(format!("{:016x}", fnv1a64(key.as_bytes())))
     };
+    let experiments = experiments_of(config);
+    let in_list = |list: &[String], name: &str| list.is_empty() || list.iter().any(|n| n == name);
+    let detectors_of =
+        |e: &ExperimentSpec| -> Vec<(&vo_config::DetectorSpec, Vec<DescriptorKind>)> {
+            config
+                .detectors
+                .iter()
+                .filter(|d| e.detectors.is_empty() || e.detectors.contains(&d.detector))
+                .map(|d| {
+                    let descriptors = if e.descriptors.is_empty() {
+                        d.descriptor_list()
+                    } else {
+                        e.descriptors.clone()
+                    };
+                    (d, descriptors)
+                })
+                .collect()
+        };
     for repeat in 0..config.repeats {
-        for di in 0..config.datasets.len() {
-            if !config.vo.enabled {
-                break;
-            }
-            for det in &config.detectors {
-                for descriptor in det.descriptor_list() {
-                    for &resolution in &config.vo.resolutions {
-                        let s = JobSpec::Vo(VoJob {
-                            dataset: ds.names[di].clone(),
-                            detector: det.detector,
-                            descriptor,
-                            resolution,
-                            repeat,
-                        });
-                        jobs.push(PlannedJob {
-                            id: id_of(&s, &det.params)?,
-                            spec: s,
-                            params: det.params.clone(),
-                            dataset_index: di,
-                            frame_index: 0,
-                        });
+        for e in experiments.iter().filter(|e| e.vo) {
+            for di in 0..config.datasets.len() {
+                if !in_list(&e.datasets, &ds.names[di]) {
+                    continue;
+                }
+                for (det, descriptors) in detectors_of(e) {
+                    for descriptor in descriptors {
+                        for &resolution in &config.vo.resolutions {
+                            let s = JobSpec::Vo(VoJob {
+                                dataset: ds.names[di].clone(),
+                                detector: det.detector,
+                                descriptor,
+                                resolution,
+                                repeat,
+                            });
+                            jobs.push(PlannedJob {
+                                id: id_of(&s, &det.params)?,
+                                spec: s,
+                                params: det.params.clone(),
+                                dataset_index: di,
+                                frame_index: 0,
+                            });
+                        }
                     }
                 }
             }
         }
     }
     for repeat in 0..config.repeats {
-        for (di, spec) in config.datasets.iter().enumerate() {
-            let full = &ds.full[di];
-            let frames: Vec<(String, usize)> = if spec.scenes.is_empty() {
-                let range = &ds.range[di];
-                (0..range.len())
-                    .map(|i| ("all".to_string(), range.frame_number(i)))
-                    .collect()
+        for e in experiments.iter().filter(|e| e.per_image) {
+            let resolutions = if e.resolutions.is_empty() {
+                &config.resolutions
             } else {
-                spec.scenes
-                    .iter()
-                    .flat_map(|s| s.frames.iter().map(|&f| (s.label.clone(), f)))
-                    .collect()
+                &e.resolutions
             };
-            for (scene, frame) in frames {
-                let frame_index = (0..full.len())
-                    .find(|&i| full.frame_number(i) == frame)
-                    .ok_or_else(|| {
-                        HarnessError::Input(format!(
-                            "datasets[{di}]: scene {scene:?} frame {frame} is not in {}",
-                            full.name()
-                        ))
-                    })?;
-                for det in &config.detectors {
-                    for descriptor in det.descriptor_list() {
-                        for &resolution in &config.resolutions {
-                            for (gi, g) in config.degradations.iter().enumerate() {
-                                let s = JobSpec::Image(ImageJob {
-                                    dataset: ds.names[di].clone(),
-                                    scene: scene.clone(),
-                                    frame,
-                                    detector: det.detector,
-                                    descriptor,
-                                    resolution,
-                                    degradation_index: gi,
-                                    degradation: g.label().to_string(),
-                                    repeat,
-                                });
-                                jobs.push(PlannedJob {
-                                    id: id_of(&s, &det.params)?,
-                                    spec: s,
-                                    params: det.params.clone(),
-                                    dataset_index: di,
-                                    frame_index,
-                                });
+            for (di, spec) in config.datasets.iter().enumerate() {
+                if !in_list(&e.datasets, &ds.names[di]) {
+                    continue;
+                }
+                let full = &ds.full[di];
+                let frames: Vec<(String, usize)> = if spec.scenes.is_empty() {
+                    let range = &ds.range[di];
+                    (0..range.len())
+                        .map(|i| ("all".to_string(), range.frame_number(i)))
+                        .collect()
+                } else {
+                    spec.scenes
+                        .iter()
+                        .filter(|s| in_list(&e.scenes, &s.label))
+                        .flat_map(|s| s.frames.iter().map(|&f| (s.label.clone(), f)))
+                        .collect()
+                };
+                for (scene, frame) in frames {
+                    let frame_index = (0..full.len())
+                        .find(|&i| full.frame_number(i) == frame)
+                        .ok_or_else(|| {
+                            HarnessError::Input(format!(
+                                "datasets[{di}]: scene {scene:?} frame {frame} is not in {}",
+                                full.name()
+                            ))
+                        })?;
+                    for (det, descriptors) in detectors_of(e) {
+                        for descriptor in descriptors {
+                            for &resolution in resolutions {
+                                for (gi, g) in config.degradations.iter().enumerate() {
+                                    if !in_list(&e.degradations, g.label()) {
+                                        continue;
+                                    }
+                                    let s = JobSpec::Image(ImageJob {
+                                        dataset: ds.names[di].clone(),
+                                        scene: scene.clone(),
+                                        frame,
+                                        detector: det.detector,
+                                        descriptor,
+                                        resolution,
+                                        degradation_index: gi,
+                                        degradation: g.label().to_string(),
+                                        repeat,
+                                    });
+                                    jobs.push(PlannedJob {
+                                        id: id_of(&s, &det.params)?,
+                                        spec: s,
+                                        params: det.params.clone(),
+                                        dataset_index: di,
+                                        frame_index,
+                                    });
+                                }
                             }
                         }
                     }
@@ -322,7 +380,7 @@ pub fn run_sweep(
     }
     std::fs::create_dir_all(&jobs_dir)
         .map_err(|e| fail(format!("creating {}: {e}", jobs_dir.display())))?;
-    let ds = open_datasets(config, config_dir)?;
+    let ds = open_datasets(config, config_dir, options.progress)?;
     let plan = plan_jobs(config, &ds)?;
     write_atomic(
         &out_dir.join("config.json"),

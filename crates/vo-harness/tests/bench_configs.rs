@@ -16,7 +16,8 @@ fn committed_configs_parse_and_validate() {
         let text = std::fs::read_to_string(&path).unwrap();
         let c: BenchConfig = vo_config::from_json_str(&text, &path.display().to_string())
             .unwrap_or_else(|e| panic!("{e}"));
-        for d in &c.datasets {
+        // Synthetic datasets are rendered into their root by the sweep.
+        for d in c.datasets.iter().filter(|d| d.synthetic.is_none()) {
             assert!(
                 dir.join(&d.kitti_root)
                     .join("sequences")

@@ -29,3 +29,8 @@ pub fn set_opencv_threads(n: i32) -> Result<(), VisionError> {
     opencv::core::set_num_threads(n)?;
     Ok(())
 }
+
+/// The OpenCV library version the pipeline runs on (e.g. "4.6.0"), for reports.
+pub fn opencv_version() -> String {
+    opencv::core::get_version_string().unwrap_or_else(|_| "unknown".into())
+}

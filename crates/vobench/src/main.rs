@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod commands;
 mod dataset_args;
 mod exit;
+mod paper;
 mod run_setup;
 
 #[derive(Parser)]
@@ -40,6 +41,9 @@ enum Command {
     Synth(commands::synth::Args),
     /// Run a benchmark sweep (bench-configs/NAME.json): per-image measurements and VO runs.
     Sweep(commands::sweep::Args),
+    /// Reproduce the paper: its Tables 2–7, drift study, figures and a side-by-side report
+    /// (results/paper/).
+    Reproduce(commands::reproduce::Args),
 }
 
 fn main() -> ExitCode {
@@ -53,6 +57,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
         Command::Sweep(args) => commands::sweep::run(args),
+        Command::Reproduce(args) => commands::reproduce::run(args),
     };
     exit::report(result)
 }

@@ -28,6 +28,7 @@ fn help_lists_the_subcommands() {
         "synth",
         "sweep",
         "check-timings",
+        "reproduce",
     ] {
         assert!(stdout.contains(sub), "{sub} missing from:\n{stdout}");
     }
@@ -566,4 +567,172 @@ fn sweep_rejects_a_bad_config_with_its_key_path() {
     let (code, _, stderr) = run(&["sweep", path.to_str().unwrap()]);
     assert_eq!(code, 3, "{stderr}");
     assert!(stderr.contains("degradations[0].fraction"), "{stderr}");
+}
+
+/// A reduced paper config (two detectors, two scenes, one resize, one degradation, a 6-frame
+/// synthetic route): the whole reproduce pipeline in seconds.
+fn reduced_paper_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let text = format!(
+        r#"{{
+  "name": "reduced",
+  "datasets": [
+    {{ "name": "kitti", "kitti_root": "{}", "sequence": "06", "first": 0, "last": 2,
+      "scenes": [ {{ "label": "straight road", "frames": [0] }}, {{ "label": "houses", "frames": [2] }} ] }},
+    {{ "name": "synthetic", "kitti_root": "cache/synthetic-turn-6", "sequence": "00",
+      "synthetic": {{ "route": "turn", "frames": 6 }} }}
+  ],
+  "detectors": [ {{ "detector": "fast" }}, {{ "detector": "gftt" }} ],
+  "resolutions": ["native"],
+  "degradations": [ {{ "kind": "none" }}, {{ "kind": "salt_pepper" }} ],
+  "experiments": [
+    {{ "name": "scenes", "datasets": ["kitti"], "descriptors": ["orb", "brisk"], "degradations": ["original"] }},
+    {{ "name": "resolution", "datasets": ["kitti"], "scenes": ["straight road"], "resolutions": ["640x480"], "degradations": ["original"] }},
+    {{ "name": "degradations", "datasets": ["kitti"], "scenes": ["straight road"] }},
+    {{ "name": "drift", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true }}
+  ]
+}}"#,
+        kitti.display()
+    );
+    let path = dir.join("reduced.json");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn assert_csv_is_rectangular(path: &std::path::Path) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let widths: Vec<usize> = text.lines().map(|l| l.split(',').count()).collect();
+    assert!(widths.len() >= 2, "{}: no rows", path.display());
+    assert!(
+        widths.iter().all(|w| *w == widths[0]),
+        "{}: ragged rows {widths:?}",
+        path.display()
+    );
+}
+
+#[test]
+fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = reduced_paper_config(dir.path());
+    let out = dir.path().join("paper");
+    let args = [
+        "reproduce",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ];
+    let (code, stdout, stderr) = run(&args);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+
+    let tables = [
+        "table2_left_keypoints",
+        "table3_right_keypoints",
+        "table4_keypoints_vs_resolution",
+        "table5_keypoints_vs_degradation",
+        "table6_stereo_matching_orb",
+        "table6_stereo_matching_brisk",
+        "table7_timings",
+        "table_drift",
+    ];
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for t in tables {
+        assert_csv_is_rectangular(&out.join("tables").join(format!("{t}.csv")));
+        let md = std::fs::read_to_string(out.join("tables").join(format!("{t}.md"))).unwrap();
+        let title = md.lines().next().unwrap().trim_matches('*');
+        assert!(report.contains(title), "report lacks {title}");
+    }
+    for needle in [
+        "OpenCV 4.",
+        "CPU:",
+        "ours / paper",
+        "not compared",
+        "## Reading",
+    ] {
+        assert!(report.contains(needle), "report lacks {needle:?}");
+    }
+    let mut figures = vec![
+        "fig05_keypoints_vs_resolution".to_string(),
+        "fig08_keypoints_vs_degradation".into(),
+        "fig09_matches_per_scene_orb".into(),
+        "fig10_matches_per_scene_brisk".into(),
+    ];
+    for ds in ["synthetic", "kitti"] {
+        for f in [
+            "fig11_trajectories",
+            "fig12_drift",
+            "fig13_drift_change",
+            "fig14_ape",
+            "fig15_frame_time",
+        ] {
+            figures.push(format!("{f}_{ds}"));
+        }
+    }
+    let decode = |p: &std::path::Path| {
+        let file = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let reader = png::Decoder::new(file).read_info().unwrap();
+        (reader.info().width, reader.info().height)
+    };
+    for f in &figures {
+        let stem = out.join("figures").join(f);
+        let (w, h) = decode(&stem.with_extension("png"));
+        assert!(w > 100 && h > 100, "{f}: {w}x{h}");
+        let svg = std::fs::read_to_string(stem.with_extension("svg")).unwrap();
+        assert!(svg.contains("<svg"), "{f}.svg");
+        assert!(report.contains(f.as_str()), "report does not list {f}");
+    }
+    for o in [
+        "fig02_fast",
+        "fig02_gftt",
+        "fig07_gftt_original",
+        "fig07_gftt_noisy",
+    ] {
+        let (w, h) = decode(&out.join("overlays").join(format!("{o}.png")));
+        assert_eq!((w, h), (1226, 370), "{o}");
+        assert!(report.contains(o), "report does not list {o}");
+    }
+    // The sweep's records parse, and the synthetic route was rendered into the cache.
+    let records = std::fs::read_to_string(out.join("sweep/records.jsonl")).unwrap();
+    for l in records.lines() {
+        serde_json::from_str::<serde_json::Value>(l).unwrap();
+    }
+    let first_image = out.join("cache/synthetic-turn-6/sequences/00/image_0/000000.png");
+    let rendered_at = std::fs::metadata(&first_image).unwrap().modified().unwrap();
+
+    // A second run needs --resume; with it, nothing is redone and the cache is reused.
+    let (code, _, stderr) = run(&args);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("--resume"), "{stderr}");
+    let mut resumed = args.to_vec();
+    resumed.push("--resume");
+    let (code, stdout, stderr) = run(&resumed);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(stdout.contains(" 0 run"), "{stdout}");
+    assert_eq!(
+        std::fs::metadata(&first_image).unwrap().modified().unwrap(),
+        rendered_at,
+        "the identical synthetic rendering was reused"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("sweep/records.jsonl")).unwrap(),
+        records
+    );
+}
+
+#[test]
+fn reproduce_rejects_a_bad_experiment_with_its_key_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.json");
+    std::fs::write(&path, r#"{"experiments": [{"scenes": ["crossroad"]}]}"#).unwrap();
+    let (code, _, stderr) = run(&[
+        "reproduce",
+        "--config",
+        path.to_str().unwrap(),
+        "--out",
+        dir.path().join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("experiments[0].scenes[0]"), "{stderr}");
 }

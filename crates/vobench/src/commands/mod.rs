@@ -3,6 +3,7 @@ pub mod convert;
 pub mod eval;
 pub mod info;
 pub mod mono;
+pub mod reproduce;
 pub mod run;
 pub mod sweep;
 pub mod synth;

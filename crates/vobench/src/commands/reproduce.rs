@@ -1,0 +1,292 @@
+//! `vobench reproduce`: the paper's experiments (`bench-configs/paper.json`) as one sweep, then
+//! its tables, figures, keypoint overlays and a side-by-side report.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use vo_config::BenchConfig;
+use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
+use vo_harness::sweep::{run_sweep, HarnessError, Record, SweepOptions};
+
+use crate::exit::bad_input;
+use crate::paper::{figures, overlay, report, tables};
+
+/// The committed `bench-configs/paper.json`, built in so the command runs from any folder.
+pub const PAPER_CONFIG: &str = include_str!("../../../../bench-configs/paper.json");
+/// The name of the recorded dataset in paper.json (the one `--kitti` replaces).
+pub const KITTI_DATASET: &str = "kitti";
+/// The default sequence with `--kitti`: 05 (2206 m) is the KITTI sequence with ground truth
+/// closest in length to the paper's 2299 m drift route.
+pub const DEFAULT_FULL_SEQUENCE: &str = "05";
+/// Frames of a full sequence used as scenes: evenly spaced (our choice; the paper gives no
+/// frame numbers).
+pub const FULL_SEQUENCE_SCENES: usize = 6;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A full KITTI odometry root (holding sequences/ and poses/): the drift study runs on the
+    /// whole sequence and the scenes are six evenly spaced frames of it. Default: the carried
+    /// excerpt (KITTI 06, frames 0–10) and a synthetic route for the drift study.
+    #[arg(long, value_name = "ROOT")]
+    pub kitti: Option<PathBuf>,
+    /// Sequence with --kitti (default 05, the closest in length to the paper's route).
+    #[arg(long, value_name = "NN", requires = "kitti")]
+    pub sequence: Option<String>,
+    /// Output folder.
+    #[arg(long, default_value = "results/paper")]
+    pub out: PathBuf,
+    /// Parallel jobs (rayon workers, OpenCV at one thread each). Default: the number of cores.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Continue a run in --out: skip the jobs whose records exist.
+    #[arg(long)]
+    pub resume: bool,
+    /// Time measurements one at a time, so concurrency does not inflate them.
+    #[arg(long)]
+    pub exclusive_timing: bool,
+    /// Another experiment file of the paper.json shape (default: the built-in paper.json).
+    /// Relative dataset paths resolve against its folder.
+    #[arg(long, value_name = "JSON")]
+    pub config: Option<PathBuf>,
+}
+
+/// The configuration with the data of this run: the carried excerpt (or `--kitti`), the
+/// synthetic cache under `out/cache/`, the sweep in `out/sweep/`.
+fn effective_config(args: &Args) -> anyhow::Result<(BenchConfig, PathBuf)> {
+    let (text, source, config_dir) = match &args.config {
+        Some(p) => (
+            std::fs::read_to_string(p)
+                .with_context(|| format!("reading {}", p.display()))
+                .map_err(bad_input)?,
+            p.display().to_string(),
+            p.parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .map(PathBuf::from)
+                .unwrap_or_else(|| PathBuf::from(".")),
+        ),
+        None => (
+            PAPER_CONFIG.to_string(),
+            "paper.json (built in)".to_string(),
+            std::env::current_dir()?,
+        ),
+    };
+    let mut config: BenchConfig = vo_config::from_json_str(&text, &source).map_err(bad_input)?;
+    for d in &mut config.datasets {
+        if d.synthetic.is_some() {
+            let leaf = Path::new(&d.kitti_root)
+                .file_name()
+                .map(PathBuf::from)
+                .unwrap_or_else(|| PathBuf::from("synthetic"));
+            d.kitti_root = args.out.join("cache").join(leaf).display().to_string();
+        } else if d.display_name() == KITTI_DATASET && args.config.is_none() {
+            d.kitti_root = vo_dataset::testdata::carried_kitti_root()
+                .display()
+                .to_string();
+        }
+    }
+    if let Some(root) = &args.kitti {
+        let sequence = args
+            .sequence
+            .clone()
+            .unwrap_or_else(|| DEFAULT_FULL_SEQUENCE.to_string());
+        let seq = KittiSequence::open(root, &sequence, CameraPair::Gray, FrameSelection::default())
+            .map_err(bad_input)?;
+        if seq.ground_truth().is_none() {
+            return Err(bad_input(anyhow::anyhow!(
+                "{}: sequence {sequence} has no ground truth (poses/{sequence}.txt); the drift \
+                 study needs it",
+                root.display()
+            )));
+        }
+        let n = seq.len();
+        let Some(d) = config
+            .datasets
+            .iter_mut()
+            .find(|d| d.display_name() == KITTI_DATASET)
+        else {
+            return Err(bad_input(anyhow::anyhow!(
+                "{source}: no dataset named {KITTI_DATASET:?} for --kitti to replace"
+            )));
+        };
+        d.kitti_root = std::path::absolute(root)?.display().to_string();
+        d.sequence = sequence;
+        d.first = 0;
+        d.last = None;
+        d.step = 1;
+        let old_labels: Vec<String> = d.scenes.iter().map(|s| s.label.clone()).collect();
+        d.scenes = (0..FULL_SEQUENCE_SCENES)
+            .map(|k| {
+                let frame = seq.frame_number(k * (n - 1) / (FULL_SEQUENCE_SCENES - 1).max(1));
+                vo_config::SceneSpec {
+                    label: format!("frame {frame:06}"),
+                    frames: vec![frame],
+                }
+            })
+            .collect();
+        let first_scene = d.scenes[0].label.clone();
+        // The full sequence is the drift route: the synthetic one is not needed.
+        let synthetic: Vec<String> = config
+            .datasets
+            .iter()
+            .filter(|d| d.synthetic.is_some())
+            .map(|d| d.display_name())
+            .collect();
+        config.datasets.retain(|d| d.synthetic.is_none());
+        for e in &mut config.experiments {
+            e.datasets.retain(|n| !synthetic.contains(n));
+            // Experiments on one named scene move to the first chosen frame.
+            if !e.scenes.is_empty() && e.scenes.iter().all(|s| old_labels.contains(s)) {
+                e.scenes = vec![first_scene.clone()];
+            }
+        }
+    }
+    config.output = Some(args.out.join("sweep").display().to_string());
+    let mut v = vo_config::Validator::new();
+    vo_config::Validate::validate(&config, &mut v);
+    v.finish(&source).map_err(bad_input)?;
+    Ok((config, config_dir))
+}
+
+fn read_records(path: &Path) -> anyhow::Result<Vec<Record>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .with_context(|| format!("{}: line {}: not a sweep record", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// Writes the tables (Markdown and CSV) into `dir`.
+pub fn write_tables(set: &tables::TableSet, dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for (g, _) in &set.pairs {
+        vo_dataset::write_atomic(
+            &dir.join(format!("{}.md", g.id)),
+            g.to_markdown().as_bytes(),
+        )?;
+        vo_dataset::write_atomic(&dir.join(format!("{}.csv", g.id)), g.to_csv().as_bytes())?;
+    }
+    Ok(())
+}
+
+/// The tables of a run folder, rebuilt from its `sweep/records.jsonl`.
+pub fn tables_from_run(out: &Path) -> anyhow::Result<tables::TableSet> {
+    let records = read_records(&out.join("sweep").join("records.jsonl"))?;
+    Ok(tables::build_all(&records))
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.jobs == Some(0) {
+        return Err(bad_input(anyhow::anyhow!("--jobs must be at least 1")));
+    }
+    let started = std::time::Instant::now();
+    let (config, config_dir) = effective_config(&args)?;
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let options = SweepOptions {
+        jobs,
+        resume: args.resume,
+        exclusive_timing: args.exclusive_timing,
+        out_dir: None,
+        progress: true,
+    };
+    let outcome = run_sweep(&config, &config_dir, &options).map_err(|e| match e {
+        HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
+        HarnessError::Failure(m) => anyhow::anyhow!(m),
+    })?;
+    println!(
+        "sweep      {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s)",
+        outcome.planned,
+        outcome.skipped,
+        outcome.ran,
+        outcome.failed.len(),
+        outcome.wall_s
+    );
+    if let Some((id, e)) = outcome.failed.first() {
+        anyhow::bail!(
+            "{} job(s) failed (first: {id}: {e}); --resume retries them",
+            outcome.failed.len()
+        );
+    }
+    let records = read_records(&outcome.out_dir.join("records.jsonl"))?;
+    let set = tables::build_all(&records);
+    write_tables(&set, &args.out.join("tables"))?;
+    let figure_paths = figures::write_all(&records, &set, &args.out.join("figures"))?;
+    let overlay_list = overlay::write_all(&config, &config_dir, &args.out.join("overlays"), jobs)?;
+
+    let rel = |p: &Path| p.strip_prefix(&args.out).unwrap_or(p).display().to_string();
+    let data =
+        config
+            .datasets
+            .iter()
+            .map(|d| match &d.synthetic {
+                Some(s) => format!(
+                "`{}`: synthetic {:?} route (vo-synth, seed {}), {} frames, exact ground truth; \
+                 rendered into `{}` (reused while identical).",
+                d.display_name(),
+                s.route,
+                s.seed,
+                s.frames.map(|f| f.to_string()).unwrap_or_else(|| "all".into()),
+                rel(Path::new(&d.kitti_root))
+            ),
+                None => format!(
+                    "`{}`: KITTI sequence {} frames {}–{}, scenes {}.",
+                    d.display_name(),
+                    d.sequence,
+                    d.first,
+                    d.last
+                        .map(|l| l.to_string())
+                        .unwrap_or_else(|| "last".into()),
+                    d.scenes
+                        .iter()
+                        .map(|s| format!("{} = frame {:?}", s.label, s.frames))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            })
+            .collect();
+    let mut command = String::from("vobench reproduce");
+    if let Some(k) = &args.kitti {
+        command.push_str(&format!(" --kitti {}", k.display()));
+    }
+    if let Some(s) = &args.sequence {
+        command.push_str(&format!(" --sequence {s}"));
+    }
+    let ctx = report::RunContext {
+        cpu: report::cpu_model(),
+        cores: std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+        opencv: vo_vision::opencv_version(),
+        commit: report::git_commit(),
+        data,
+        timing: format!(
+            "{} worker(s), {} timing",
+            jobs,
+            if args.exclusive_timing {
+                "exclusive (one timed section at a time)"
+            } else {
+                "concurrent (timed while other jobs ran)"
+            }
+        ),
+        command,
+        figures: figure_paths.iter().map(|p| rel(p)).collect(),
+        overlays: overlay_list,
+    };
+    let md = report::render(&set, &ctx);
+    let report_path = args.out.join("report.md");
+    vo_dataset::write_atomic(&report_path, md.as_bytes())?;
+    println!("tables     {}", args.out.join("tables").display());
+    println!("figures    {}", args.out.join("figures").display());
+    println!("overlays   {}", args.out.join("overlays").display());
+    println!("report     {}", report_path.display());
+    println!("done in {:.1} s", started.elapsed().as_secs_f64());
+    Ok(())
+}

@@ -1,0 +1,311 @@
+//! Keypoint overlays (the paper's Figs. 2–4 and 7): keypoints drawn as circles on an RGB copy
+//! of the grayscale image, in plain Rust, saved as PNG.
+
+use std::io::BufWriter;
+use std::path::Path;
+
+use vo_dataset::GrayImage;
+
+/// An 8-bit RGB image, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+impl RgbImage {
+    pub fn from_gray(g: &GrayImage) -> Self {
+        Self {
+            width: g.width,
+            height: g.height,
+            data: g.data.iter().flat_map(|&v| [v, v, v]).collect(),
+        }
+    }
+
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = 3 * (y as usize * self.width as usize + x as usize);
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+
+    fn put(&mut self, x: i64, y: i64, colour: [u8; 3]) {
+        if x < 0 || y < 0 || x >= i64::from(self.width) || y >= i64::from(self.height) {
+            return;
+        }
+        let i = 3 * (y as usize * self.width as usize + x as usize);
+        self.data[i..i + 3].copy_from_slice(&colour);
+    }
+
+    /// A circle outline (midpoint algorithm), clipped to the image.
+    pub fn circle(&mut self, cx: f64, cy: f64, radius: f64, colour: [u8; 3]) {
+        let (cx, cy) = (cx.round() as i64, cy.round() as i64);
+        let r = radius.round().max(1.0) as i64;
+        let (mut x, mut y, mut err) = (r, 0i64, 1 - r);
+        while x >= y {
+            for (dx, dy) in [
+                (x, y),
+                (y, x),
+                (-y, x),
+                (-x, y),
+                (-x, -y),
+                (-y, -x),
+                (y, -x),
+                (x, -y),
+            ] {
+                self.put(cx + dx, cy + dy, colour);
+            }
+            y += 1;
+            if err < 0 {
+                err += 2 * y + 1;
+            } else {
+                x -= 1;
+                err += 2 * (y - x) + 1;
+            }
+        }
+    }
+
+    pub fn save_png(&self, path: &Path) -> anyhow::Result<()> {
+        let mut bytes = Vec::new();
+        {
+            let mut encoder =
+                png::Encoder::new(BufWriter::new(&mut bytes), self.width, self.height);
+            encoder.set_color(png::ColorType::Rgb);
+            encoder.set_depth(png::BitDepth::Eight);
+            let mut writer = encoder.write_header()?;
+            writer.write_image_data(&self.data)?;
+        }
+        vo_dataset::write_atomic(path, &bytes)
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+    }
+}
+
+/// Smallest and largest drawn radius (px): FAST's 7 px keypoints stay visible, KAZE's large
+/// scales do not cover the image.
+const MIN_RADIUS_PX: f64 = 2.0;
+const MAX_RADIUS_PX: f64 = 12.0;
+
+/// A colour per detector, as in the paper's figures (one hue per method).
+pub fn detector_colour(detector: vo_config::DetectorKind) -> [u8; 3] {
+    use vo_config::DetectorKind::*;
+    match detector {
+        Fast => [214, 39, 40],
+        Gftt => [44, 160, 44],
+        Orb => [31, 119, 180],
+        Brisk => [148, 103, 189],
+        Kaze => [255, 127, 14],
+        _ => [255, 215, 0],
+    }
+}
+
+/// Draws keypoints `(x, y, size)` on `image`, scaled by `scale` (display / detection size).
+pub fn draw_keypoints(
+    image: &GrayImage,
+    keypoints: &[(f32, f32, f32)],
+    scale: f64,
+    colour: [u8; 3],
+) -> RgbImage {
+    let mut out = RgbImage::from_gray(image);
+    for &(x, y, size) in keypoints {
+        let r = (f64::from(size) / 2.0 * scale).clamp(MIN_RADIUS_PX, MAX_RADIUS_PX);
+        out.circle(f64::from(x) * scale, f64::from(y) * scale, r, colour);
+    }
+    out
+}
+
+/// Widest overlay written (px): larger resolutions are shown scaled down to it, their
+/// keypoints scaled alike, so the committed PNGs stay small.
+pub const MAX_DISPLAY_WIDTH: u32 = 1241;
+
+struct OverlayJob {
+    file: String,
+    detector: vo_config::DetectorKind,
+    resolution: vo_config::Resolution,
+    degradation: usize,
+}
+
+/// Writes the overlays of the paper's Figs. 2, 3, 4 and 7 into `dir`, for the first scene of
+/// the first recorded dataset: every detector at native size (Fig. 2), ORB and KAZE at every
+/// resolution the experiments use (Figs. 3–4), GFTT under every degradation (Fig. 7). The
+/// images are resized and degraded exactly as in the sweep. Returns one line per file.
+pub fn write_all(
+    config: &vo_config::BenchConfig,
+    config_dir: &Path,
+    dir: &Path,
+    threads: usize,
+) -> anyhow::Result<Vec<String>> {
+    use rayon::prelude::*;
+    use vo_config::{DetectorKind, Resolution};
+    use vo_dataset::StereoDataset;
+
+    let Some(spec) = config.datasets.iter().find(|d| d.synthetic.is_none()) else {
+        return Ok(Vec::new());
+    };
+    let Some(scene) = spec.scenes.first() else {
+        return Ok(Vec::new());
+    };
+    let frame_number = scene.frames[0];
+    let root = {
+        let p = std::path::PathBuf::from(&spec.kitti_root);
+        if p.is_absolute() {
+            p
+        } else {
+            config_dir.join(p)
+        }
+    };
+    let seq = vo_dataset::KittiSequence::open(
+        &root,
+        &spec.sequence,
+        vo_dataset::CameraPair::Gray,
+        vo_dataset::FrameSelection::default(),
+    )?;
+    let index = (0..seq.len())
+        .find(|&i| seq.frame_number(i) == frame_number)
+        .ok_or_else(|| anyhow::anyhow!("frame {frame_number} is not in {}", seq.name()))?;
+    let frame = seq.load(index)?;
+    std::fs::create_dir_all(dir)?;
+
+    let configured = |d: DetectorKind| config.detectors.iter().find(|s| s.detector == d);
+    let original = config
+        .degradations
+        .iter()
+        .position(|g| g.label() == "original");
+    let mut jobs = Vec::new();
+    for spec in &config.detectors {
+        if let Some(o) = original {
+            jobs.push(OverlayJob {
+                file: format!("fig02_{}.png", spec.detector),
+                detector: spec.detector,
+                resolution: Resolution::Native,
+                degradation: o,
+            });
+        }
+    }
+    let mut resolutions: Vec<Resolution> = config
+        .experiments
+        .iter()
+        .flat_map(|e| e.resolutions.iter().copied())
+        .chain(config.resolutions.iter().copied())
+        .filter(|r| *r != Resolution::Native)
+        .collect();
+    resolutions.dedup();
+    let mut seen = std::collections::HashSet::new();
+    resolutions.retain(|r| seen.insert(*r));
+    for (fig, det) in [(3, DetectorKind::Orb), (4, DetectorKind::Kaze)] {
+        if configured(det).is_none() {
+            continue;
+        }
+        for r in &resolutions {
+            if let Some(o) = original {
+                jobs.push(OverlayJob {
+                    file: format!("fig{fig:02}_{det}_{}.png", r.label()),
+                    detector: det,
+                    resolution: *r,
+                    degradation: o,
+                });
+            }
+        }
+    }
+    if configured(DetectorKind::Gftt).is_some() {
+        for (i, g) in config.degradations.iter().enumerate() {
+            jobs.push(OverlayJob {
+                file: format!("fig07_gftt_{}.png", g.label()),
+                detector: DetectorKind::Gftt,
+                resolution: Resolution::Native,
+                degradation: i,
+            });
+        }
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()?;
+    let lines: Vec<anyhow::Result<String>> = pool.install(|| {
+        jobs.par_iter()
+            .with_max_len(1)
+            .map(|job| -> anyhow::Result<String> {
+                let params = configured(job.detector)
+                    .map(|s| s.params.clone())
+                    .unwrap_or_default();
+                let (w, h) = job.resolution.size_for(frame.left.size());
+                let resized = vo_harness::measure::resize(&frame.left, w, h, config.interpolation)?;
+                let degradation = &config.degradations[job.degradation];
+                let image = vo_harness::degrade::apply(
+                    &resized,
+                    degradation,
+                    vo_harness::degrade::noise_key(
+                        config.seed,
+                        frame_number,
+                        0,
+                        vo_harness::degrade::Side::Left,
+                    ),
+                );
+                let mut fx = vo_vision::FeatureExtractor::new(
+                    job.detector,
+                    job.detector.default_descriptor(),
+                    &params,
+                )?;
+                let kps = fx.detect(&image)?;
+                let scale = (f64::from(MAX_DISPLAY_WIDTH) / f64::from(w)).min(1.0);
+                let shown = if scale < 1.0 {
+                    let dw = (f64::from(w) * scale).round() as u32;
+                    let dh = (f64::from(h) * scale).round() as u32;
+                    vo_harness::measure::resize(&image, dw, dh, vo_config::Interpolation::Area)?
+                } else {
+                    image.clone()
+                };
+                let points: Vec<(f32, f32, f32)> = kps.iter().map(|k| (k.x, k.y, k.size)).collect();
+                draw_keypoints(&shown, &points, scale, detector_colour(job.detector))
+                    .save_png(&dir.join(&job.file))?;
+                Ok(format!(
+                    "[overlays/{f}](overlays/{f}): {det} on frame {frame_number} ({label}), {w}x{h}, {deg}: {n} keypoints{shown}",
+                    f = job.file,
+                    det = job.detector.to_string().to_uppercase(),
+                    label = scene.label,
+                    deg = degradation.label(),
+                    n = kps.len(),
+                    shown = if scale < 1.0 { format!(" (shown at {}x{})", shown.width, shown.height) } else { String::new() },
+                ))
+            })
+            .collect()
+    });
+    lines.into_iter().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn circle_is_drawn_at_its_radius_and_clipped() {
+        let g = GrayImage::filled(40, 30, 100);
+        let img = draw_keypoints(
+            &g,
+            &[(20.0, 15.0, 10.0), (0.0, 0.0, 10.0)],
+            1.0,
+            [255, 0, 0],
+        );
+        // Radius 5: the points at distance 5 along the axes are red, the centre is not.
+        for (x, y) in [(25, 15), (15, 15), (20, 20), (20, 10)] {
+            assert_eq!(img.pixel(x, y), [255, 0, 0], "({x}, {y})");
+        }
+        assert_eq!(img.pixel(20, 15), [100, 100, 100]);
+        assert_eq!(img.pixel(23, 15), [100, 100, 100]);
+        // The clipped circle at the corner drew inside the image only.
+        assert_eq!(img.pixel(5, 0), [255, 0, 0]);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("o.png");
+        img.save_png(&p).unwrap();
+        let decoder = png::Decoder::new(std::fs::File::open(&p).unwrap());
+        let reader = decoder.read_info().unwrap();
+        assert_eq!((reader.info().width, reader.info().height), (40, 30));
+        assert_eq!(reader.info().color_type, png::ColorType::Rgb);
+    }
+
+    #[test]
+    fn keypoints_scale_with_the_display() {
+        let g = GrayImage::filled(100, 50, 0);
+        let img = draw_keypoints(&g, &[(100.0, 40.0, 8.0)], 0.5, [0, 255, 0]);
+        // Centre (50, 20), radius max(2, 8/2·0.5) = 2.
+        assert_eq!(img.pixel(52, 20), [0, 255, 0]);
+        assert_eq!(img.pixel(50, 20), [0, 0, 0]);
+    }
+}

@@ -1,0 +1,220 @@
+//! `report.md`: every table beside the paper's, the ratios, the machine and data, and a short
+//! reading of the differences (its figures computed from the tables, so it stays true when the
+//! pipeline's numbers change).
+
+use super::published as paper;
+use super::tables::{Grid, TableSet};
+
+/// What the run ran on.
+pub struct RunContext {
+    pub cpu: String,
+    pub cores: usize,
+    pub opencv: String,
+    pub commit: String,
+    /// One line per dataset.
+    pub data: Vec<String>,
+    pub timing: String,
+    pub command: String,
+    /// Relative paths of the figures and overlays, for the index.
+    pub figures: Vec<String>,
+    pub overlays: Vec<String>,
+}
+
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into())
+}
+
+/// `git rev-parse --short HEAD` (+ "-dirty" with uncommitted changes), or "unknown".
+pub fn git_commit() -> String {
+    let run = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    match run(&["rev-parse", "--short", "HEAD"]) {
+        Some(c) => {
+            let dirty = run(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            if dirty {
+                format!("{c}-dirty")
+            } else {
+                c
+            }
+        }
+        None => "unknown".into(),
+    }
+}
+
+/// min … max of the finite ratios of a row set, as "a–b×".
+fn ratio_range(ratio: &Grid, rows: &[&str], columns: &[&str]) -> Option<String> {
+    let v: Vec<f64> = ratio
+        .rows
+        .iter()
+        .filter(|(r, _)| rows.is_empty() || rows.contains(&r.as_str()))
+        .flat_map(|(_, cells)| {
+            cells
+                .iter()
+                .zip(&ratio.columns)
+                .filter(|(_, c)| columns.is_empty() || columns.contains(&c.as_str()))
+                .filter_map(|(v, _)| *v)
+        })
+        .filter(|v| v.is_finite())
+        .collect();
+    if v.is_empty() {
+        return None;
+    }
+    let lo = v.iter().cloned().fold(f64::MAX, f64::min);
+    let hi = v.iter().cloned().fold(f64::MIN, f64::max);
+    Some(format!("{lo:.2}–{hi:.2}×"))
+}
+
+fn find<'a>(tables: &'a TableSet, id: &str) -> Option<&'a (Grid, Option<Grid>)> {
+    tables.pairs.iter().find(|(g, _)| g.id == id)
+}
+
+fn reading(tables: &TableSet) -> Vec<String> {
+    let mut out = Vec::new();
+    let range = |id: &str, rows: &[&str], cols: &[&str]| {
+        find(tables, id)
+            .and_then(|(ours, p)| p.as_ref().map(|p| ours.ratio_to(p)))
+            .and_then(|r| ratio_range(&r, rows, cols))
+            .unwrap_or_else(|| "—".into())
+    };
+    let (labelled, ours_total) = find(tables, "table2_left_keypoints")
+        .map(|(g, _)| {
+            let scenes: Vec<&String> = g
+                .rows
+                .iter()
+                .map(|(r, _)| r)
+                .filter(|r| r.as_str() != "mean over scenes")
+                .collect();
+            let labelled = scenes
+                .iter()
+                .filter(|r| {
+                    paper::TABLE2_LEFT_KEYPOINTS
+                        .iter()
+                        .any(|(p, _)| *p == r.as_str())
+                })
+                .count();
+            (labelled, scenes.len())
+        })
+        .unwrap_or((0, 0));
+    out.push(format!(
+        "- **Scene counts (Tables 2–3).** Over the scenes we have, our left-image counts are {} \
+         the paper's (mean row: {}). The scenes are not the same frames: the paper gives no \
+         frame numbers. {labelled} of our {ours_total} scenes carry one of the paper's six \
+         labels, and that labelling is ours (the carried excerpt is one residential street; \
+         with `--kitti` the scenes are evenly spaced frames named by number); the mean rows \
+         average different scene sets. Same detectors and Table 1 parameters, so the ratios \
+         say how alike the images are as much as how alike the implementations are.",
+        range("table2_left_keypoints", &[], &[]),
+        range("table2_left_keypoints", &["mean over scenes"], &[]),
+    ));
+    out.push(format!(
+        "- **Resolution (Table 4).** Ours / paper: {}. The paper resized its own images \
+         (Section 3.1.2 says so), we resize a KITTI frame (upsampled to the larger sizes, with \
+         a changed aspect ratio), so only the trend is comparable: counts fall with \
+         the pixel count for every detector, KAZE least steeply in absolute terms.",
+        range("table4_keypoints_vs_resolution", &[], &[]),
+    ));
+    out.push(format!(
+        "- **Degradations (Table 5).** Ours / paper: {}. The paper's image is its own and much \
+         larger (145 k FAST keypoints in the original) and it does not give the blur, \
+         distortion or contrast parameters; ours are in `bench-configs/paper.json` (σ = 3 px \
+         blur, k1 = 0.2, k2 = 0.05 barrel, contrast gain 1.5 / 0.5 about the mean). Compare \
+         each row's pattern across the columns (noise multiplies FAST/BRISK counts, blur removes \
+         them, GFTT is the steadiest), not the magnitudes.",
+        range("table5_keypoints_vs_degradation", &[], &[]),
+    ));
+    out.push(format!(
+        "- **Stereo matching (Table 6).** Matches / paper: {}; % matched / paper: {}. Our \
+         matcher is the odometry's (epipolar band, ratio test, left–right check), which is \
+         stricter than plain kNN matching. The paper's precision column is undefined there and \
+         does not follow from its inliers and matches (KAZE: 375 / 675 with precision 1.0), so \
+         we print our own defined precision and do not compare it.",
+        range("table6_stereo_matching_orb", &[], &["matches"]),
+        range("table6_stereo_matching_orb", &[], &["% matched"]),
+    ));
+    out.push(format!(
+        "- **Timings (Table 7).** Detection time / paper: {}; total / paper: {}. Different \
+         hardware (paper: {}), OpenCV version and load: our sweep timed jobs while others ran on \
+         the other core unless the records say exclusive. Its memory row is process-wide here.",
+        range("table7_timings", &["detection time (ms)"], &[]),
+        range("table7_timings", &["total time (ms)"], &[]),
+        paper::MACHINE,
+    ));
+    out.push(format!(
+        "- **Drift.** Drift as a percentage of the route, ours / paper: {}. The paper's route is \
+         2299 m of KITTI with GPS ground truth; ours are the routes in the drift table (without \
+         `--kitti`, a short synthetic route with exact ground truth and the carried KITTI \
+         frames), so the percentage, not the metres, is the comparable figure; a full KITTI \
+         sequence (`--kitti ROOT --sequence NN`) gives the long-route figure.",
+        range("table_drift", &[], &["drift (% of route)"]),
+    ));
+    out
+}
+
+pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
+    let mut md = String::new();
+    md.push_str(
+        "# Reproduction of Budzan et al., Sensors 2025 (25, 6129): keypoint detectors for \
+         stereo visual odometry\n\n",
+    );
+    md.push_str(&format!("Produced by `{}`.\n\n", ctx.command));
+    md.push_str("## Machine and data\n\n");
+    md.push_str(&format!(
+        "- CPU: {} ({} cores available); OpenCV {}, one OpenCV thread per worker; commit {}.\n",
+        ctx.cpu, ctx.cores, ctx.opencv, ctx.commit
+    ));
+    md.push_str(&format!("- Timings: {}.\n", ctx.timing));
+    md.push_str(&format!("- The paper's machine: {}.\n", paper::MACHINE));
+    for d in &ctx.data {
+        md.push_str(&format!("- Data: {d}\n"));
+    }
+    md.push_str("\n## Reading\n\n");
+    for r in reading(tables) {
+        md.push_str(&r);
+        md.push('\n');
+    }
+    md.push_str(
+        "\nEach table below is ours, then the paper's in the same shape, then ours / paper \
+         cell by cell (— where either is missing). The same tables are in `tables/` as \
+         Markdown and CSV.\n",
+    );
+    for (ours, theirs) in &tables.pairs {
+        md.push_str(&format!("\n## {}\n\n", ours.title));
+        md.push_str(&ours.to_markdown_body());
+        match theirs {
+            Some(p) => {
+                md.push('\n');
+                md.push_str(&p.to_markdown());
+                md.push('\n');
+                md.push_str(&ours.ratio_to(p).to_markdown());
+            }
+            None => md.push_str(
+                "\nThe paper gives these numbers only as a figure (Fig. 10), not as a table: \
+                 nothing to compare cell by cell.\n",
+            ),
+        }
+    }
+    md.push_str("\n## Figures\n\n");
+    for f in &ctx.figures {
+        md.push_str(&format!("- [{f}]({f}.png) ([SVG]({f}.svg))\n"));
+    }
+    md.push_str("\n## Keypoint overlays\n\n");
+    for o in &ctx.overlays {
+        md.push_str(&format!("- {o}\n"));
+    }
+    md
+}
