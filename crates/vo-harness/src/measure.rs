@@ -258,6 +258,7 @@ pub fn measure_image(
     let mut result: Option<Result<_, VisionError>> = None;
     let mut meter = ResourceMeter::default();
     timed(&mut || {
+        crate::sysstat::reset_peak_memory();
         meter = ResourceMeter::start();
         let run = (|| {
             let t = Instant::now();
@@ -508,6 +509,7 @@ pub fn measure_vo(
     let mut out = None;
     let mut meter = ResourceMeter::default();
     timed(&mut || {
+        crate::sysstat::reset_peak_memory();
         meter = ResourceMeter::start();
         out = Some(vo_vision::runner::run_sequence(ds, &odo, |_, _| {}));
         meter.stop();

@@ -3,7 +3,10 @@
 //! CPU: user + system time of the calling thread (`getrusage(RUSAGE_THREAD)`; OpenCV runs at
 //! one thread per worker, so a measurement's work is on that thread) over the wall time, in %.
 //! 100 % = one core busy. Memory: `VmHWM` of `/proc/self/status`, the peak resident set of the
-//! whole process (all workers), in MB — process-wide, not per measurement.
+//! whole process (all workers), in MB — process-wide, not per measurement. A measurement
+//! resets the peak to the current resident set when it starts ([`reset_peak_memory`]), so its
+//! figure is the peak during it (plus whatever concurrent jobs hold), not a peak left by an
+//! earlier job (a 3840×2160 KAZE detection holds gigabytes).
 
 use std::time::Instant;
 
@@ -50,6 +53,12 @@ impl ResourceMeter {
     }
 }
 
+/// Resets the process's peak resident size (`VmHWM`) to its current resident size
+/// (Linux ≥ 4.0: writing 5 to `/proc/self/clear_refs`). Returns whether it could.
+pub fn reset_peak_memory() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
 /// Peak resident memory of the process (MB), from `/proc/self/status` `VmHWM`.
 pub fn peak_memory_mb() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -75,5 +84,21 @@ mod tests {
         let p = m.cpu_percent();
         assert!(p > 30.0 && p < 110.0, "{p}");
         assert!(peak_memory_mb().unwrap() > 1.0);
+    }
+
+    #[test]
+    fn peak_memory_resets_to_the_current_size() {
+        if !reset_peak_memory() {
+            eprintln!("NOTE: /proc/self/clear_refs is not writable here; reset not tested");
+            return;
+        }
+        // Touch 200 MB, free it, reset: the peak falls back below what it was.
+        let big = vec![1u8; 200 << 20];
+        std::hint::black_box(&big);
+        let with_big = peak_memory_mb().unwrap();
+        drop(big);
+        assert!(reset_peak_memory());
+        let after = peak_memory_mb().unwrap();
+        assert!(after < with_big - 100.0, "{after} vs {with_big}");
     }
 }

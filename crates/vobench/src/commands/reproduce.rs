@@ -174,6 +174,7 @@ pub fn write_tables(set: &tables::TableSet, dir: &Path) -> anyhow::Result<()> {
 }
 
 /// The tables of a run folder, rebuilt from its `sweep/records.jsonl`.
+#[cfg(test)]
 pub fn tables_from_run(out: &Path) -> anyhow::Result<tables::TableSet> {
     let records = read_records(&out.join("sweep").join("records.jsonl"))?;
     Ok(tables::build_all(&records))
@@ -289,4 +290,101 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("report     {}", report_path.display());
     println!("done in {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn committed() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../results/paper")
+    }
+
+    /// The committed tables and report are what the committed records give: regenerating them
+    /// costs milliseconds where a rerun costs minutes.
+    #[test]
+    fn committed_tables_and_report_follow_from_the_committed_records() {
+        let out = committed();
+        let set = tables_from_run(&out).unwrap();
+        let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+        for (g, paper) in &set.pairs {
+            for (ext, text) in [("csv", g.to_csv()), ("md", g.to_markdown())] {
+                let path = out.join("tables").join(format!("{}.{ext}", g.id));
+                let committed = std::fs::read_to_string(&path)
+                    .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                assert_eq!(
+                    committed,
+                    text,
+                    "{} differs from its records",
+                    path.display()
+                );
+            }
+            assert!(
+                report.contains(&g.to_markdown_body()),
+                "report.md: {}",
+                g.id
+            );
+            if let Some(p) = paper {
+                assert!(
+                    report.contains(&g.ratio_to(p).to_markdown_body()),
+                    "report.md: ratios of {}",
+                    g.id
+                );
+            }
+        }
+    }
+
+    /// Two deterministic keypoint counts re-measured on the carried images agree with the
+    /// committed records (the records are this code's, not stale).
+    #[test]
+    fn committed_keypoint_counts_are_re_measured() {
+        let records = read_records(&committed().join("sweep/records.jsonl")).unwrap();
+        let seq = KittiSequence::open(
+            &vo_dataset::testdata::carried_kitti_root(),
+            vo_dataset::testdata::CARRIED_KITTI_SEQUENCE,
+            CameraPair::Gray,
+            FrameSelection::default(),
+        )
+        .unwrap();
+        let mut checked = 0;
+        for detector in [vo_config::DetectorKind::Fast, vo_config::DetectorKind::Orb] {
+            let (job, m) = records
+                .iter()
+                .find_map(|r| match r {
+                    Record::Image {
+                        job, measurement, ..
+                    } if job.dataset == KITTI_DATASET
+                        && job.detector == detector
+                        && job.resolution == vo_config::Resolution::Native
+                        && job.degradation == "original" =>
+                    {
+                        Some((job, measurement))
+                    }
+                    _ => None,
+                })
+                .unwrap_or_else(|| panic!("no native original record of {detector}"));
+            let index = (0..seq.len())
+                .find(|&i| seq.frame_number(i) == job.frame)
+                .unwrap();
+            let frame = seq.load(index).unwrap();
+            let mut fx = vo_vision::FeatureExtractor::new(
+                detector,
+                detector.default_descriptor(),
+                &vo_config::DetectorParams::default(),
+            )
+            .unwrap();
+            assert_eq!(
+                fx.detect(&frame.left).unwrap().len(),
+                m.keypoints_left,
+                "{detector}"
+            );
+            assert_eq!(
+                fx.detect(&frame.right).unwrap().len(),
+                m.keypoints_right,
+                "{detector}"
+            );
+            checked += 1;
+        }
+        assert_eq!(checked, 2);
+    }
 }

@@ -237,13 +237,10 @@ pub fn keypoints_per_scene(records: &Records, right: bool) -> Grid {
             .iter()
             .map(|d| {
                 let det = detector_of(d)?;
+                // Detection does not depend on the descriptor: every descriptor's record of
+                // the scene counts the same keypoints.
                 records.mean_image(
-                    |j| {
-                        j.scene == scene
-                            && j.detector == det
-                            && is_native_original(j)
-                            && default_descriptor(j)
-                    },
+                    |j| j.scene == scene && j.detector == det && is_native_original(j),
                     value,
                 )
             })
