@@ -736,3 +736,56 @@ fn reproduce_rejects_a_bad_experiment_with_its_key_path() {
     assert_eq!(code, 3, "{stderr}");
     assert!(stderr.contains("experiments[0].scenes[0]"), "{stderr}");
 }
+
+#[test]
+fn reproduce_with_kitti_uses_the_whole_sequence_and_evenly_spaced_scenes() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = reduced_paper_config(dir.path());
+    let out = dir.path().join("paper");
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let (code, stdout, stderr) = run(&[
+        "reproduce",
+        "--config",
+        config.to_str().unwrap(),
+        "--kitti",
+        kitti.to_str().unwrap(),
+        "--sequence",
+        "06",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    // The carried sequence has frames 0–10: six scenes at 0, 2, 4, 6, 8, 10, named by number.
+    let t2 = std::fs::read_to_string(out.join("tables/table2_left_keypoints.csv")).unwrap();
+    let scenes: Vec<&str> = t2
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(
+        scenes,
+        [
+            "frame 000000",
+            "frame 000002",
+            "frame 000004",
+            "frame 000006",
+            "frame 000008",
+            "frame 000010",
+            "mean over scenes"
+        ]
+    );
+    // The drift study ran on the whole sequence, and no synthetic route was needed.
+    let drift = std::fs::read_to_string(out.join("tables/table_drift.csv")).unwrap();
+    let rows: Vec<&str> = drift.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{drift}");
+    assert!(
+        rows.iter()
+            .all(|r| r.starts_with("kitti / ") && r.split(',').nth(1) == Some("11")),
+        "{drift}"
+    );
+    assert!(!out.join("cache").exists());
+    // Tables 4 and 5 moved to the first chosen frame.
+    let t5 =
+        std::fs::read_to_string(out.join("tables/table5_keypoints_vs_degradation.md")).unwrap();
+    assert!(t5.contains("Scene(s): frame 000000"), "{t5}");
+}

@@ -72,6 +72,10 @@ impl RgbImage {
                 png::Encoder::new(BufWriter::new(&mut bytes), self.width, self.height);
             encoder.set_color(png::ColorType::Rgb);
             encoder.set_depth(png::BitDepth::Eight);
+            // The overlays are committed: smallest files over encoding speed.
+            encoder.set_compression(png::Compression::Best);
+            encoder.set_filter(png::FilterType::Paeth);
+            encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
             let mut writer = encoder.write_header()?;
             writer.write_image_data(&self.data)?;
         }

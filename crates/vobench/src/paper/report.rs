@@ -121,22 +121,66 @@ fn reading(tables: &TableSet) -> Vec<String> {
         range("table2_left_keypoints", &[], &[]),
         range("table2_left_keypoints", &["mean over scenes"], &[]),
     ));
+    // Rows whose counts never rise as the image shrinks (the columns go from large to small).
+    let falling = |g: &Grid| {
+        let rows: Vec<&Vec<Option<f64>>> = g
+            .rows
+            .iter()
+            .map(|(_, c)| c)
+            .filter(|c| c.iter().filter(|v| v.is_some()).count() >= 2)
+            .collect();
+        let ok = rows
+            .iter()
+            .filter(|c| {
+                let v: Vec<f64> = c.iter().flatten().copied().collect();
+                v.windows(2).all(|w| w[1] <= w[0])
+            })
+            .count();
+        (ok, rows.len())
+    };
+    let (ours_falling, ours_rows) = find(tables, "table4_keypoints_vs_resolution")
+        .map(|(g, _)| falling(g))
+        .unwrap_or((0, 0));
     out.push(format!(
         "- **Resolution (Table 4).** Ours / paper: {}. The paper resized its own images \
          (Section 3.1.2 says so), we resize a KITTI frame (upsampled to the larger sizes, with \
-         a changed aspect ratio), so only the trend is comparable: counts fall with \
-         the pixel count for every detector, KAZE least steeply in absolute terms.",
+         a changed aspect ratio), so only the trend is comparable: our counts fall \
+         monotonically with the size for {ours_falling} of {ours_rows} detectors (the paper's: \
+         5 of 5).",
         range("table4_keypoints_vs_resolution", &[], &[]),
     ));
-    out.push(format!(
-        "- **Degradations (Table 5).** Ours / paper: {}. The paper's image is its own and much \
-         larger (145 k FAST keypoints in the original) and it does not give the blur, \
-         distortion or contrast parameters; ours are in `bench-configs/paper.json` (σ = 3 px \
-         blur, k1 = 0.2, k2 = 0.05 barrel, contrast gain 1.5 / 0.5 about the mean). Compare \
-         each row's pattern across the columns (noise multiplies FAST/BRISK counts, blur removes \
-         them, GFTT is the steadiest), not the magnitudes.",
-        range("table5_keypoints_vs_degradation", &[], &[]),
-    ));
+    // Each degradation's count relative to the original, ours and the paper's.
+    let relative = |g: &Grid, column: &str| -> String {
+        g.rows
+            .iter()
+            .filter_map(|(d, _)| {
+                let o = g.cell(d, "original")?;
+                let v = g.cell(d, column)?;
+                (o > 0.0).then(|| format!("{d} {:.2}", v / o))
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if let Some((ours, Some(theirs))) = find(tables, "table5_keypoints_vs_degradation") {
+        out.push(format!(
+            "- **Degradations (Table 5).** Ours / paper: {}. The paper's image is its own and \
+             much larger (145 k FAST keypoints in the original), and it gives no blur, \
+             distortion or contrast parameters (ours are in `bench-configs/paper.json`: σ = 3 px \
+             blur, k1 = 0.2, k2 = 0.05 barrel, contrast gain 1.5 / 0.5 about the mean), so \
+             compare each detector's count relative to its original: noisy / original, ours \
+             {}; paper {}. Blurred / original, ours {}; paper {}. Our GFTT and ORB counts \
+             stop at Table 1's caps (GFTT maxCorners = {}, ORB nfeatures = {}), whereas the \
+             paper's Tables 4–5 report up to 293 581 GFTT and 179 624 ORB keypoints: those \
+             experiments cannot have used its own Table 1 caps.",
+            range("table5_keypoints_vs_degradation", &[], &[]),
+            relative(ours, "noisy"),
+            relative(theirs, "noisy"),
+            relative(ours, "blurred"),
+            relative(theirs, "blurred"),
+            vo_config::PAPER_GFTT_MAX_CORNERS,
+            vo_config::PAPER_ORB_NFEATURES,
+        ));
+    }
     out.push(format!(
         "- **Stereo matching (Table 6).** Matches / paper: {}; % matched / paper: {}. Our \
          matcher is the odometry's (epipolar band, ratio test, left–right check), which is \
