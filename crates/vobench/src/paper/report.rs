@@ -193,7 +193,7 @@ fn reading(tables: &TableSet) -> Vec<String> {
     out.push(format!(
         "- **Timings (Table 7).** Detection time / paper: {}; total / paper: {}. Different \
          hardware (paper: {}), OpenCV version and load: our sweep timed jobs while others ran on \
-         the other core unless the records say exclusive. Its memory row is process-wide here.",
+         the other core unless the records say exclusive. Its memory row is the process's peak during each measurement, so jobs running beside it add to it.",
         range("table7_timings", &["detection time (ms)"], &[]),
         range("table7_timings", &["total time (ms)"], &[]),
         paper::MACHINE,

@@ -564,8 +564,8 @@ pub fn timings(records: &Records) -> Grid {
          matching, so description must be in one of them; it does not say which); keypoints = \
          the right image's count (as the paper's, whose Table 7 keypoints equal Table 6's right \
          column). CPU % = thread CPU time / wall time × 100 over the measurement; memory = the \
-         process's peak resident size (VmHWM) when the measurement ended — process-wide, so it \
-         reflects everything the sweep held by then, not the detector alone. Timings were taken \
+         process's peak resident size during the measurement (VmHWM, reset when it starts) — \
+         process-wide, so jobs running beside it add to it. Timings were taken \
          with other jobs running unless the records say \"exclusive\"."
             .into(),
     );
