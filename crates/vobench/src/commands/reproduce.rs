@@ -266,7 +266,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map(|n| n.get())
             .unwrap_or(1),
         opencv: vo_vision::opencv_version(),
-        commit: report::git_commit(),
+        commit: report::git_commit(&args.out),
         data,
         timing: format!(
             "{} worker(s), {} timing",

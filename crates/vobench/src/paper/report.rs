@@ -32,8 +32,9 @@ pub fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown CPU".into())
 }
 
-/// `git rev-parse --short HEAD` (+ "-dirty" with uncommitted changes), or "unknown".
-pub fn git_commit() -> String {
+/// `git rev-parse --short HEAD` (+ "-dirty" with uncommitted changes outside `out`, whose
+/// files the run itself rewrites), or "unknown".
+pub fn git_commit(out: &std::path::Path) -> String {
     let run = |args: &[&str]| {
         std::process::Command::new("git")
             .args(args)
@@ -44,8 +45,18 @@ pub fn git_commit() -> String {
     };
     match run(&["rev-parse", "--short", "HEAD"]) {
         Some(c) => {
-            let dirty = run(&["status", "--porcelain", "--untracked-files=no"])
-                .is_some_and(|s| !s.is_empty());
+            let exclude = format!(":(exclude){}", out.display());
+            // An `out` outside the repository is not a valid pathspec: plain status then.
+            let dirty = run(&[
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ".",
+                &exclude,
+            ])
+            .or_else(|| run(&["status", "--porcelain", "--untracked-files=no"]))
+            .is_some_and(|s| !s.is_empty());
             if dirty {
                 format!("{c}-dirty")
             } else {
