@@ -100,6 +100,9 @@ struct Datasets {
     full: Vec<KittiSequence>,
     range: Vec<KittiSequence>,
     names: Vec<String>,
+    /// The rendering stamps of the synthetic datasets (in job ids: a changed renderer makes
+    /// new jobs, so `--resume` never reuses records of other images).
+    synthetic_stamps: Vec<String>,
 }
 
 fn resolve(base: &Path, p: &str) -> PathBuf {
@@ -116,17 +119,21 @@ fn open_datasets(
     config_dir: &Path,
     progress: bool,
 ) -> Result<Datasets, HarnessError> {
+    let mut synthetic_stamps = Vec::new();
     for (i, spec) in config.datasets.iter().enumerate() {
         if let Some(synth) = &spec.synthetic {
             let root = resolve(config_dir, &spec.kitti_root);
-            crate::synthetic::ensure_rendered(synth, &root, &spec.sequence, progress)
-                .map_err(|e| HarnessError::Input(format!("datasets[{i}]: {e}")))?;
+            let (_, stamp) =
+                crate::synthetic::ensure_rendered(synth, &root, &spec.sequence, progress)
+                    .map_err(|e| HarnessError::Input(format!("datasets[{i}]: {e}")))?;
+            synthetic_stamps.push(stamp);
         }
     }
     let mut d = Datasets {
         full: Vec::new(),
         range: Vec::new(),
         names: Vec::new(),
+        synthetic_stamps,
     };
     for (i, spec) in config.datasets.iter().enumerate() {
         let root = resolve(config_dir, &spec.kitti_root);
@@ -171,6 +178,7 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
             config.interpolation,
             &config.stereo,
             &config.datasets,
+            &ds.synthetic_stamps,
         ))
         .map_err(fail)?;
         Ok(format!("{:016x}", fnv1a64(key.as_bytes())))

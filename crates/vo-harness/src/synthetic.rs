@@ -48,18 +48,18 @@ pub fn stamp(config: &SynthConfig) -> Result<String, vo_synth::SynthError> {
 }
 
 /// Renders the sequence into `root` (KITTI layout, sequence `sequence`) unless the stamp there
-/// says it holds this rendering already. Returns whether it rendered.
+/// says it holds this rendering already. Returns whether it rendered, and the stamp.
 pub fn ensure_rendered(
     spec: &SyntheticSpec,
     root: &Path,
     sequence: &str,
     progress: bool,
-) -> Result<bool, String> {
+) -> Result<(bool, String), String> {
     let config = synth_config(spec);
     let want = stamp(&config).map_err(|e| e.to_string())?;
     let stamp_path = root.join(STAMP_FILE);
     if std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(want.as_str()) {
-        return Ok(false);
+        return Ok((false, want));
     }
     // A stale or partial rendering: its stamp goes first, so a kill leaves no valid stamp.
     let _ = std::fs::remove_file(&stamp_path);
@@ -83,5 +83,5 @@ pub fn ensure_rendered(
     .map_err(|e| format!("rendering {}: {e}", root.display()))?;
     bar.finish_and_clear();
     write_atomic(&stamp_path, want.as_bytes()).map_err(|e| e.to_string())?;
-    Ok(true)
+    Ok((true, want))
 }

@@ -85,20 +85,4 @@ mod tests {
         assert!(p > 30.0 && p < 110.0, "{p}");
         assert!(peak_memory_mb().unwrap() > 1.0);
     }
-
-    #[test]
-    fn peak_memory_resets_to_the_current_size() {
-        if !reset_peak_memory() {
-            eprintln!("NOTE: /proc/self/clear_refs is not writable here; reset not tested");
-            return;
-        }
-        // Touch 200 MB, free it, reset: the peak falls back below what it was.
-        let big = vec![1u8; 200 << 20];
-        std::hint::black_box(&big);
-        let with_big = peak_memory_mb().unwrap();
-        drop(big);
-        assert!(reset_peak_memory());
-        let after = peak_memory_mb().unwrap();
-        assert!(after < with_big - 100.0, "{after} vs {with_big}");
-    }
 }

@@ -496,7 +496,16 @@ fn sweep_killed_and_resumed_gives_the_same_aggregates() {
     let jobs = part.join("jobs");
     let t0 = std::time::Instant::now();
     loop {
-        let n = std::fs::read_dir(&jobs).map(|d| d.count()).unwrap_or(0);
+        // Only finished records: a job's temporary file (renamed when complete) does not count.
+        let n = std::fs::read_dir(&jobs)
+            .map(|d| {
+                d.filter(|e| {
+                    e.as_ref()
+                        .is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".json"))
+                })
+                .count()
+            })
+            .unwrap_or(0);
         if n >= 4 || t0.elapsed().as_secs() > 120 {
             break;
         }

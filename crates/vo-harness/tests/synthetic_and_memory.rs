@@ -1,0 +1,49 @@
+//! Resources of a sweep that other tests in the library's binary must not compete with for
+//! CPU (the busy-loop CPU test): the synthetic-dataset cache and the peak-memory reset.
+
+use vo_config::{SynthRoute, SyntheticSpec};
+use vo_harness::synthetic::{ensure_rendered, STAMP_FILE};
+use vo_harness::sysstat::{peak_memory_mb, reset_peak_memory};
+
+#[test]
+fn renders_once_and_re_renders_when_the_stamp_differs() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = SyntheticSpec {
+        route: SynthRoute::Straight,
+        frames: Some(2),
+        seed: 3,
+    };
+    let (rendered, stamp) = ensure_rendered(&spec, dir.path(), "00", false).unwrap();
+    assert!(rendered);
+    assert!(stamp.contains("frame 0 fnv1a64"), "{stamp}");
+    let poses = std::fs::read_to_string(dir.path().join("poses/00.txt")).unwrap();
+    assert_eq!(poses.lines().count(), 2);
+    assert_eq!(
+        ensure_rendered(&spec, dir.path(), "00", false).unwrap(),
+        (false, stamp.clone())
+    );
+    // Another seed is another rendering: the stamp changes and the images are redone.
+    let other = SyntheticSpec { seed: 4, ..spec };
+    let (rendered, other_stamp) = ensure_rendered(&other, dir.path(), "00", false).unwrap();
+    assert!(rendered);
+    assert_ne!(other_stamp, stamp);
+    // A stale stamp (e.g. written by another renderer) is not trusted.
+    std::fs::write(dir.path().join(STAMP_FILE), "old renderer").unwrap();
+    assert!(ensure_rendered(&other, dir.path(), "00", false).unwrap().0);
+}
+
+#[test]
+fn peak_memory_resets_to_the_current_size() {
+    if !reset_peak_memory() {
+        eprintln!("NOTE: /proc/self/clear_refs is not writable here; reset not tested");
+        return;
+    }
+    // Touch 200 MB, free it, reset: the peak falls back below what it was.
+    let big = vec![1u8; 200 << 20];
+    std::hint::black_box(&big);
+    let with_big = peak_memory_mb().unwrap();
+    drop(big);
+    assert!(reset_peak_memory());
+    let after = peak_memory_mb().unwrap();
+    assert!(after < with_big - 100.0, "{after} vs {with_big}");
+}
