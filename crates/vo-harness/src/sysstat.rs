@@ -3,7 +3,10 @@
 //! CPU: user + system time of the calling thread (`getrusage(RUSAGE_THREAD)`; OpenCV runs at
 //! one thread per worker, so a measurement's work is on that thread) over the wall time, in %.
 //! 100 % = one core busy. Memory: `VmHWM` of `/proc/self/status`, the peak resident set of the
-//! whole process (all workers), in MB — process-wide, not per measurement.
+//! whole process (all workers), in MB — process-wide, not per measurement. A measurement
+//! resets the peak to the current resident set when it starts ([`reset_peak_memory`]), so its
+//! figure is the peak during it (plus whatever concurrent jobs hold), not a peak left by an
+//! earlier job (a 3840×2160 KAZE detection holds gigabytes).
 
 use std::time::Instant;
 
@@ -48,6 +51,12 @@ impl ResourceMeter {
             0.0
         }
     }
+}
+
+/// Resets the process's peak resident size (`VmHWM`) to its current resident size
+/// (Linux ≥ 4.0: writing 5 to `/proc/self/clear_refs`). Returns whether it could.
+pub fn reset_peak_memory() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
 /// Peak resident memory of the process (MB), from `/proc/self/status` `VmHWM`.

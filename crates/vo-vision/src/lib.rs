@@ -31,7 +31,7 @@ pub fn set_opencv_threads(n: i32) -> Result<(), VisionError> {
     Ok(())
 }
 
-/// The OpenCV version the bindings run against, e.g. "4.6.0".
+/// The OpenCV library version the pipeline runs on (e.g. "4.6.0"), for reports.
 pub fn opencv_version() -> String {
     opencv::core::get_version_string().unwrap_or_else(|_| "unknown".into())
 }

@@ -8,6 +8,7 @@ mod commands;
 mod dataset_args;
 mod exit;
 mod machine;
+mod paper;
 mod run_setup;
 
 #[derive(Parser)]
@@ -44,6 +45,9 @@ enum Command {
     /// Time the stereo odometry per frame against OpenCV's detect + describe floor, per
     /// detector (results/bench/); optionally a sweep's scaling from 1 to 2 workers.
     Bench(commands::bench::Args),
+    /// Reproduce the paper: its Tables 2–7, drift study, figures and a side-by-side report
+    /// (results/paper/).
+    Reproduce(commands::reproduce::Args),
 }
 
 fn main() -> ExitCode {
@@ -58,6 +62,7 @@ fn main() -> ExitCode {
         Command::Synth(args) => commands::synth::run(args),
         Command::Sweep(args) => commands::sweep::run(args),
         Command::Bench(args) => commands::bench::run(args),
+        Command::Reproduce(args) => commands::reproduce::run(args),
     };
     exit::report(result)
 }
