@@ -88,7 +88,7 @@ struct SweepScaling {
 struct BenchReport {
     machine: String,
     opencv: String,
-    commit: Option<String>,
+    commit: String,
     load_average_before: Option<[f64; 3]>,
     load_average_after: Option<[f64; 3]>,
     dataset: String,
@@ -104,17 +104,6 @@ struct BenchReport {
 fn workspace_root() -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     root.canonicalize().unwrap_or(root)
-}
-
-fn git_commit() -> Option<String> {
-    let out = std::process::Command::new("git")
-        .args(["rev-parse", "--short", "HEAD"])
-        .current_dir(workspace_root())
-        .output()
-        .ok()?;
-    out.status
-        .success()
-        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -191,7 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report = BenchReport {
         machine: machine_description(),
         opencv: vo_vision::opencv_version(),
-        commit: git_commit(),
+        commit: crate::machine::git_commit(&out_dir),
         load_average_before: load_before,
         load_average_after: load_average(),
         dataset: format!(
@@ -296,7 +285,7 @@ fn render_markdown(r: &BenchReport) -> String {
         "{} · OpenCV {} at 1 thread · commit {} · load average {} before, {} after\n",
         r.machine,
         r.opencv,
-        r.commit.as_deref().unwrap_or("unknown"),
+        r.commit,
         load(r.load_average_before),
         load(r.load_average_after)
     );

@@ -261,12 +261,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         command.push_str(&format!(" --sequence {s}"));
     }
     let ctx = report::RunContext {
-        cpu: report::cpu_model(),
+        cpu: crate::machine::cpu_model(),
         cores: std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1),
         opencv: vo_vision::opencv_version(),
-        commit: report::git_commit(&args.out),
+        commit: crate::machine::git_commit(&args.out),
         data,
         timing: format!(
             "{} worker(s), {} timing",

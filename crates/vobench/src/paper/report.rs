@@ -20,53 +20,6 @@ pub struct RunContext {
     pub overlays: Vec<String>,
 }
 
-pub fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into())
-}
-
-/// `git rev-parse --short HEAD` (+ "-dirty" with uncommitted changes outside `out`, whose
-/// files the run itself rewrites), or "unknown".
-pub fn git_commit(out: &std::path::Path) -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match run(&["rev-parse", "--short", "HEAD"]) {
-        Some(c) => {
-            let exclude = format!(":(exclude){}", out.display());
-            // An `out` outside the repository is not a valid pathspec: plain status then.
-            let dirty = run(&[
-                "status",
-                "--porcelain",
-                "--untracked-files=no",
-                "--",
-                ".",
-                &exclude,
-            ])
-            .or_else(|| run(&["status", "--porcelain", "--untracked-files=no"]))
-            .is_some_and(|s| !s.is_empty());
-            if dirty {
-                format!("{c}-dirty")
-            } else {
-                c
-            }
-        }
-        None => "unknown".into(),
-    }
-}
-
 /// min … max of the finite ratios of a row set, as "a–b×".
 fn ratio_range(ratio: &Grid, rows: &[&str], columns: &[&str]) -> Option<String> {
     let v: Vec<f64> = ratio
