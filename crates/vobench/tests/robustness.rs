@@ -40,6 +40,8 @@ fn stats_without_timings(path: &Path) -> serde_json::Value {
         .as_object_mut()
         .unwrap()
         .retain(|k, _| !k.ends_with("_ms"));
+    // A measurement of the process, like the timings: a resumed run is another process.
+    v.as_object_mut().unwrap().remove("peak_memory_mb");
     v
 }
 
