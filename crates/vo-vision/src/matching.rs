@@ -274,19 +274,24 @@ struct ImageRows {
     entries: Vec<(f32, f32, usize)>,
 }
 
+/// Rows beyond this are not image rows (a keypoint there is malformed and never a candidate):
+/// the bound keeps the row table small whatever the input.
+const MAX_IMAGE_ROWS: f32 = 1_048_576.0;
+
 impl ImageRows {
     fn new(points: &[Keypoint]) -> Self {
         let row_of = |y: f32| y.max(0.0) as usize;
+        let usable = |k: &Keypoint| k.x.is_finite() && k.y.is_finite() && k.y < MAX_IMAGE_ROWS;
         let rows = points
             .iter()
-            .filter(|k| k.x.is_finite() && k.y.is_finite())
+            .filter(|k| usable(k))
             .map(|k| row_of(k.y) + 1)
             .max()
             .unwrap_or(0);
         let mut entries: Vec<(f32, f32, usize)> = points
             .iter()
             .enumerate()
-            .filter(|(_, k)| k.x.is_finite() && k.y.is_finite())
+            .filter(|(_, k)| usable(k))
             .map(|(j, k)| (k.x, k.y, j))
             .collect();
         entries.sort_by(|a, b| {
@@ -583,6 +588,24 @@ mod tests {
             );
             assert_eq!(m.len(), 1);
             assert_eq!(m[0].right, inside);
+        }
+    }
+
+    #[test]
+    fn malformed_keypoint_rows_are_never_candidates() {
+        let left = vec![kp(100.0, 50.0)];
+        let a = [0x5au8; 8];
+        for y in [f32::NAN, f32::INFINITY, 1e30, -1e30] {
+            let right = vec![kp(90.0, y), kp(90.0, 50.0)];
+            let m = stereo_match(
+                &left,
+                &binary(&[a]),
+                &right,
+                &binary(&[a, a]),
+                &StereoMatchParams::default(),
+            );
+            assert_eq!(m.len(), 1, "y = {y}");
+            assert_eq!(m[0].right, 1, "y = {y}");
         }
     }
 
