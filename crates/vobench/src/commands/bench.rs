@@ -8,9 +8,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 use serde::Serialize;
-use vo_config::{BenchConfig, DetectorKind, OdometryConfig};
+use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::StereoDataset;
-use vo_harness::sweep::{run_sweep, HarnessError, SweepOptions};
+use vo_harness::sweep::SweepOptions;
 use vo_vision::bench::{bench_odometry, BenchResult, RepeatTimes};
 use vo_vision::runner::median;
 
@@ -232,16 +232,7 @@ fn row(d: DetectorKind, config: &OdometryConfig, parallel: bool, r: BenchResult)
 
 /// Runs the sweep twice into fresh folders under `out_dir`, with 1 and 2 workers.
 fn sweep_scaling(config_path: &Path, out_dir: &Path) -> anyhow::Result<SweepScaling> {
-    let text = std::fs::read_to_string(config_path)
-        .with_context(|| format!("reading {}", config_path.display()))
-        .map_err(bad_input)?;
-    let config: BenchConfig =
-        vo_config::from_json_str(&text, &config_path.display().to_string()).map_err(bad_input)?;
-    let config_dir = config_path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("."));
+    let (config, config_dir) = super::sweep::load_bench_config(config_path)?;
     let mut times = Vec::new();
     let mut planned = 0;
     for workers in [1usize, 2] {
@@ -257,10 +248,7 @@ fn sweep_scaling(config_path: &Path, out_dir: &Path) -> anyhow::Result<SweepScal
             out_dir: Some(run_dir),
             progress: true,
         };
-        let outcome = run_sweep(&config, &config_dir, &options).map_err(|e| match e {
-            HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
-            HarnessError::Failure(m) => anyhow::anyhow!(m),
-        })?;
+        let outcome = super::sweep::run_sweep_reporting(&config, &config_dir, &options)?;
         planned = outcome.planned;
         times.push(outcome.wall_s);
     }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use vo_config::BenchConfig;
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
-use vo_harness::sweep::{run_sweep, HarnessError, Record, SweepOptions};
+use vo_harness::sweep::{Record, SweepOptions};
 
 use crate::exit::bad_input;
 use crate::paper::{figures, overlay, report, tables};
@@ -59,10 +59,7 @@ fn effective_config(args: &Args) -> anyhow::Result<(BenchConfig, PathBuf)> {
                 .with_context(|| format!("reading {}", p.display()))
                 .map_err(bad_input)?,
             p.display().to_string(),
-            p.parent()
-                .filter(|d| !d.as_os_str().is_empty())
-                .map(PathBuf::from)
-                .unwrap_or_else(|| PathBuf::from(".")),
+            super::sweep::config_folder(p),
         ),
         None => (
             PAPER_CONFIG.to_string(),
@@ -181,16 +178,9 @@ pub fn tables_from_run(out: &Path) -> anyhow::Result<tables::TableSet> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.jobs == Some(0) {
-        return Err(bad_input(anyhow::anyhow!("--jobs must be at least 1")));
-    }
+    let jobs = super::sweep::worker_count(args.jobs)?;
     let started = std::time::Instant::now();
     let (config, config_dir) = effective_config(&args)?;
-    let jobs = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
     let options = SweepOptions {
         jobs,
         resume: args.resume,
@@ -198,10 +188,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out_dir: None,
         progress: true,
     };
-    let outcome = run_sweep(&config, &config_dir, &options).map_err(|e| match e {
-        HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
-        HarnessError::Failure(m) => anyhow::anyhow!(m),
-    })?;
+    let outcome = super::sweep::run_sweep_reporting(&config, &config_dir, &options)?;
     println!(
         "sweep      {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s)",
         outcome.planned,

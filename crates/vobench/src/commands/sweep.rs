@@ -1,8 +1,8 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use vo_config::BenchConfig;
-use vo_harness::sweep::{run_sweep, HarnessError, SweepOptions};
+use vo_harness::sweep::{run_sweep, HarnessError, SweepOptions, SweepOutcome};
 
 use crate::exit::bad_input;
 
@@ -25,26 +25,51 @@ pub struct Args {
     pub out: Option<PathBuf>,
 }
 
-pub fn run(args: Args) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.config)
-        .with_context(|| format!("reading {}", args.config.display()))
+/// Reads and validates a bench config file; returns it with the folder its relative paths
+/// are resolved against.
+pub fn load_bench_config(path: &Path) -> anyhow::Result<(BenchConfig, PathBuf)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading {}", path.display()))
         .map_err(bad_input)?;
     let config: BenchConfig =
-        vo_config::from_json_str(&text, &args.config.display().to_string()).map_err(bad_input)?;
-    let config_dir = args
-        .config
-        .parent()
+        vo_config::from_json_str(&text, &path.display().to_string()).map_err(bad_input)?;
+    Ok((config, config_folder(path)))
+}
+
+/// The folder of a config file ("." for a bare file name).
+pub fn config_folder(path: &Path) -> PathBuf {
+    path.parent()
         .filter(|p| !p.as_os_str().is_empty())
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("."));
-    if args.jobs == Some(0) {
-        return Err(bad_input(anyhow::anyhow!("--jobs must be at least 1")));
-    }
-    let jobs = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// `--jobs`: at least 1; default the number of cores.
+pub fn worker_count(jobs: Option<usize>) -> anyhow::Result<usize> {
+    match jobs {
+        Some(0) => Err(bad_input(anyhow::anyhow!("--jobs must be at least 1"))),
+        Some(n) => Ok(n),
+        None => Ok(std::thread::available_parallelism()
             .map(|n| n.get())
-            .unwrap_or(1)
-    });
+            .unwrap_or(1)),
+    }
+}
+
+/// Runs a sweep, a bad config or dataset reported as bad input (exit 3).
+pub fn run_sweep_reporting(
+    config: &BenchConfig,
+    config_dir: &Path,
+    options: &SweepOptions,
+) -> anyhow::Result<SweepOutcome> {
+    run_sweep(config, config_dir, options).map_err(|e| match e {
+        HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
+        HarnessError::Failure(m) => anyhow::anyhow!(m),
+    })
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (config, config_dir) = load_bench_config(&args.config)?;
+    let jobs = worker_count(args.jobs)?;
     let options = SweepOptions {
         jobs,
         resume: args.resume,
@@ -52,10 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out_dir: args.out.clone(),
         progress: true,
     };
-    let outcome = run_sweep(&config, &config_dir, &options).map_err(|e| match e {
-        HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
-        HarnessError::Failure(m) => anyhow::anyhow!(m),
-    })?;
+    let outcome = run_sweep_reporting(&config, &config_dir, &options)?;
     println!(
         "sweep      {}: {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s), {} timing",
         config.name,
