@@ -335,14 +335,20 @@ pub fn keypoints_vs_resolution(records: &Records) -> Grid {
 }
 
 pub fn paper_keypoints_vs_resolution() -> Grid {
-    let columns: Vec<String> = paper::TABLE4_RESOLUTIONS
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    let mut g = Grid::new("table4_paper", "paper", "Method", columns, 0);
-    for (d, values) in paper::DETECTORS.iter().zip(paper::TABLE4_KEYPOINTS) {
+    paper_detector_rows(
+        "table4_paper",
+        &paper::TABLE4_RESOLUTIONS,
+        &paper::TABLE4_KEYPOINTS,
+    )
+}
+
+/// A published table with one row per paper detector (Tables 4 and 5).
+fn paper_detector_rows(name: &str, columns: &[&str; 6], values: &[[f64; 6]; 5]) -> Grid {
+    let columns: Vec<String> = columns.iter().map(|s| s.to_string()).collect();
+    let mut g = Grid::new(name, "paper", "Method", columns, 0);
+    for (d, row) in paper::DETECTORS.iter().zip(values) {
         g.rows
-            .push((d.to_string(), values.iter().map(|v| Some(*v)).collect()));
+            .push((d.to_string(), row.iter().map(|v| Some(*v)).collect()));
     }
     g
 }
@@ -388,16 +394,11 @@ pub fn keypoints_vs_degradation(records: &Records) -> Grid {
 }
 
 pub fn paper_keypoints_vs_degradation() -> Grid {
-    let columns: Vec<String> = paper::TABLE5_DEGRADATIONS
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    let mut g = Grid::new("table5_paper", "paper", "Method", columns, 0);
-    for (d, values) in paper::DETECTORS.iter().zip(paper::TABLE5_KEYPOINTS) {
-        g.rows
-            .push((d.to_string(), values.iter().map(|v| Some(*v)).collect()));
-    }
-    g
+    paper_detector_rows(
+        "table5_paper",
+        &paper::TABLE5_DEGRADATIONS,
+        &paper::TABLE5_KEYPOINTS,
+    )
 }
 
 const TABLE6_COLUMNS: [&str; 7] = [
