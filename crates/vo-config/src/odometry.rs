@@ -129,8 +129,11 @@ pub enum PnpMethod {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PnpParams {
-    /// EPnP on 5-point samples, then Levenberg–Marquardt on the inliers (OpenCV's ITERATIVE):
-    /// more stable under pixel noise than the 4-point P3P solvers.
+    /// The solver OpenCV fits to all RANSAC inliers at the end (its samples are solved by
+    /// EPnP on 5 points unless P3P/AP3P is chosen). SQPnP (globally optimal, linear in the
+    /// inliers) by default rather than OpenCV's default ITERATIVE (Levenberg–Marquardt): the
+    /// stereo refinement re-fits the motion anyway, and on KITTI 06 frames 0–50 SQPnP took
+    /// RANSAC from 1.8 to 0.6 ms per frame (FAST) with the same per-frame errors and APE.
     pub method: PnpMethod,
     /// Upper bound; OpenCV stops earlier once `confidence` is reached. 300 covers an inlier
     /// ratio of 30 % with 5-point samples at 0.999.
@@ -148,7 +151,7 @@ pub struct PnpParams {
 impl Default for PnpParams {
     fn default() -> Self {
         Self {
-            method: PnpMethod::Iterative,
+            method: PnpMethod::Sqpnp,
             iterations: 300,
             reprojection_threshold_px: 2.0,
             confidence: 0.999,

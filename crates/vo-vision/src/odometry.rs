@@ -12,7 +12,8 @@ use crate::klt::refine_matches;
 use crate::matching::{radius_match, stereo_match, KeypointGrid, RadiusMatch};
 use crate::pnp::{refine_lm, solve_pnp_ransac};
 use crate::refine::{
-    refine_two_frame, residuals, DisparityOffsetPrior, StereoObservation, TwoFrameObservation,
+    refine_two_frame_with, residuals, DisparityOffsetPrior, StereoObservation, TwoFrameObservation,
+    TwoFrameOptions,
 };
 use crate::subpixel::refine_disparity;
 use crate::{Descriptors, FeatureExtractor, Keypoint, VisionError};
@@ -23,6 +24,11 @@ pub const MAX_TRANSLATION_PER_FRAME_M: f64 = 10.0;
 /// After the stereo refinement, correspondences are re-selected with this reprojection bound
 /// (px) and the pose refined once more on them.
 pub const REFINED_INLIER_THRESHOLD_PX: f64 = 2.0;
+/// Gauss–Newton iterations of the adjustment whose pose only re-selects the inliers: 2 instead
+/// of running to convergence (about 6) left KITTI 06 frames 0–50 unchanged to the printed
+/// digits for FAST, GFTT, ORB and BRISK (per-frame error, end point, APE) and cut that
+/// adjustment from 1.9 to 0.5 ms per frame (FAST).
+pub const RESELECTION_ITERATIONS: usize = 2;
 
 /// When tracking fails with the prior's search window, it is retried once in a window this many
 /// times larger (20 px → 60 px: a yaw step of 5°/frame at the image centre).
@@ -975,11 +981,21 @@ impl StereoOdometry {
             let inlier_obs: Vec<TwoFrameObservation> =
                 solution.inliers.iter().map(|&i| observations[i]).collect();
             // The pose uses the sequence's offset as it stands (a frame's own estimate is
-            // noisier than the running one); a third, δ-free adjustment then only teaches the
-            // running estimate.
+            // noisier than the running one); one more Gauss–Newton step with δ free, at the
+            // converged pose and points, only teaches the running estimate.
             let fixed = self.disparity_offset.fixed();
             let offset = fixed.map(|p| p.mean_px).unwrap_or(0.0);
-            let first = refine_two_frame(&solution.pose, &inlier_obs, &self.rig, fixed).pose;
+            let first = refine_two_frame_with(
+                &solution.pose,
+                &inlier_obs,
+                &self.rig,
+                &TwoFrameOptions {
+                    offset_prior: fixed,
+                    max_iterations: RESELECTION_ITERATIONS,
+                    learn_offset: None,
+                },
+            )
+            .pose;
             // Re-select inliers under the refined pose (RANSAC chose them on the left image
             // only, against unrefined points), then refine once more.
             let reselected: Vec<TwoFrameObservation> = observations
@@ -1000,12 +1016,21 @@ impl StereoOdometry {
             if reselected.len() >= min_inliers {
                 record.pnp_inliers = reselected.len();
                 record.pnp_outliers = matches.len() - reselected.len();
-                let pose = refine_two_frame(&first, &reselected, &self.rig, fixed).pose;
-                if let Some(prior) = self.disparity_offset.prior() {
-                    let learnt = refine_two_frame(&pose, &reselected, &self.rig, Some(prior));
+                let refined = refine_two_frame_with(
+                    &first,
+                    &reselected,
+                    &self.rig,
+                    &TwoFrameOptions {
+                        offset_prior: fixed,
+                        max_iterations: crate::refine::MAX_ITERATIONS,
+                        learn_offset: self.disparity_offset.prior(),
+                    },
+                );
+                let pose = refined.pose;
+                if self.disparity_offset.enabled {
                     self.frame_offset.set(Some((
-                        learnt.disparity_offset_px,
-                        learnt.disparity_offset_information,
+                        refined.disparity_offset_px,
+                        refined.disparity_offset_information,
                     )));
                 }
                 pose

@@ -183,19 +183,62 @@ pub fn refine_two_frame(
     rig: &StereoRig,
     offset_prior: Option<DisparityOffsetPrior>,
 ) -> TwoFrameSolution {
+    refine_two_frame_with(
+        initial,
+        observations,
+        rig,
+        &TwoFrameOptions {
+            offset_prior,
+            max_iterations: MAX_ITERATIONS,
+            learn_offset: None,
+        },
+    )
+}
+
+/// How [`refine_two_frame_with`] runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwoFrameOptions {
+    /// The prior δ is held to while the motion is refined (`None`: δ = 0, not estimated).
+    pub offset_prior: Option<DisparityOffsetPrior>,
+    /// Gauss–Newton iterations at most (the adjustment also stops on convergence).
+    pub max_iterations: usize,
+    /// After convergence, one more Gauss–Newton step with δ free under this prior gives the
+    /// offset the frame pair supports and its information, instead of a second adjustment
+    /// from the start: at the converged motion and points the step is δ's marginal estimate
+    /// (first order; δ enters the residuals linearly). The returned pose stays the refined one.
+    pub learn_offset: Option<DisparityOffsetPrior>,
+}
+
+/// The reduced normal equations of one linearisation: the 7×7 system in (motion, δ) with the
+/// points eliminated, and per point what its update needs (`None`: the point is unusable).
+struct Linearization {
+    s: nalgebra::SMatrix<f64, 7, 7>,
+    rhs: nalgebra::SVector<f64, 7>,
+    blocks: Vec<Option<PointBlock>>,
+    usable: usize,
+}
+
+/// A point's inverse 3×3 information, its coupling to (motion, δ) and its gradient.
+type PointBlock = (
+    nalgebra::Matrix3<f64>,
+    nalgebra::SMatrix<f64, 7, 3>,
+    nalgebra::Vector3<f64>,
+);
+
+/// Linearises the two-frame problem at (`pose`, `points`, `offset`); with `estimate_offset`
+/// the right-image residuals depend on δ (the 7th unknown), else δ's row and column stay 0.
+fn linearize(
+    pose: &Pose,
+    observations: &[TwoFrameObservation],
+    points: &[Point3<f64>],
+    offset: f64,
+    estimate_offset: bool,
+    rig: &StereoRig,
+) -> Linearization {
     use nalgebra::{Matrix3, Matrix3x6, SMatrix, SVector};
     type Global = SVector<f64, 7>;
     let c = rig.camera;
     let b = rig.baseline;
-    let mut pose = *initial;
-    let mut offset = offset_prior.map(|p| p.mean_px).unwrap_or(0.0);
-    let unchanged = TwoFrameSolution {
-        pose: *initial,
-        disparity_offset_px: offset,
-        disparity_offset_information: 0.0,
-    };
-    let mut information = 0.0;
-    let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
     // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
     let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, [f64; 3], [f64; 3]) {
         let iz = 1.0 / p.z;
@@ -210,7 +253,7 @@ pub fn refine_two_frame(
         )
     };
     // The Jacobian of a right-image residual with respect to δ (0 when δ is fixed).
-    let d_offset = if offset_prior.is_some() { 1.0 } else { 0.0 };
+    let d_offset = if estimate_offset { 1.0 } else { 0.0 };
     let global = |jt: Option<SVector<f64, 6>>, right: bool| -> Global {
         let mut g = Global::zeros();
         if let Some(jt) = jt {
@@ -221,144 +264,211 @@ pub fn refine_two_frame(
         }
         g
     };
-    for _ in 0..MAX_ITERATIONS {
-        let mut s = SMatrix::<f64, 7, 7>::zeros();
-        let mut rhs = Global::zeros();
-        let mut data_offset_information = 0.0;
-        let mut blocks = Vec::with_capacity(points.len());
-        let rot = pose.rotation.to_rotation_matrix().into_inner();
-        for (o, x) in observations.iter().zip(&points) {
-            let y = pose * x;
-            if x.z <= 1e-6 || y.z <= 1e-6 {
-                blocks.push(None);
-                continue;
-            }
-            let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
-            let mut hgx = SMatrix::<f64, 7, 3>::zeros();
-            let mut gx = Vector3::<f64>::zeros();
-            // Rank-one updates in place (`ger`): the normal equations of one residual r with
-            // Jacobians jx (point) and jg (motion, δ), weighted by Huber.
-            let mut add = |r: f64,
-                           jx: Vector3<f64>,
-                           jg: Option<&Global>,
-                           s: &mut SMatrix<f64, 7, 7>,
-                           rhs: &mut Global| {
-                let w = huber_weight(r);
-                hxx.ger(w, &jx, &jx, 1.0);
-                gx.axpy(w * r, &jx, 1.0);
-                if let Some(jg) = jg {
-                    hgx.ger(w, jg, &jx, 1.0);
-                    s.ger(w, jg, jg, 1.0);
-                    rhs.axpy(w * r, jg, 1.0);
-                }
-            };
-            let offset_only = global(None, true);
-            // Reference images: the point, and δ for the right image.
-            let (u, v, du, dv) = proj(x, 0.0);
-            add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
-            add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
-            let (ur, _, dur, _) = proj(x, b);
-            add(
-                ur + offset * d_offset - o.ref_right_x,
-                Vector3::from(dur),
-                (d_offset != 0.0).then_some(&offset_only),
-                &mut s,
-                &mut rhs,
-            );
-            // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I].
-            #[rustfmt::skip]
-            let dy_dt = Matrix3x6::new(
-                0.0, y.z, -y.y, 1.0, 0.0, 0.0,
-                -y.z, 0.0, y.x, 0.0, 1.0, 0.0,
-                y.y, -y.x, 0.0, 0.0, 0.0, 1.0,
-            );
-            let (u, v, du, dv) = proj(&y, 0.0);
-            let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
-            add(
-                u - o.cur_left.x,
-                (du * rot).transpose(),
-                Some(&global(Some((du * dy_dt).transpose()), false)),
-                &mut s,
-                &mut rhs,
-            );
-            add(
-                v - o.cur_left.y,
-                (dv * rot).transpose(),
-                Some(&global(Some((dv * dy_dt).transpose()), false)),
-                &mut s,
-                &mut rhs,
-            );
-            if let Some(xr) = o.cur_right_x {
-                let (ur, _, dur, _) = proj(&y, b);
-                let dur = Vector3::from(dur).transpose();
-                add(
-                    ur + offset * d_offset - xr,
-                    (dur * rot).transpose(),
-                    Some(&global(Some((dur * dy_dt).transpose()), true)),
-                    &mut s,
-                    &mut rhs,
-                );
-            }
-            let Some(hxx_inv) = hxx.try_inverse() else {
-                blocks.push(None);
-                continue;
-            };
-            let k = hgx * hxx_inv;
-            s -= k * hgx.transpose();
-            rhs -= k * gx;
-            blocks.push(Some((hxx_inv, hgx, gx)));
+    let mut s = SMatrix::<f64, 7, 7>::zeros();
+    let mut rhs = Global::zeros();
+    let mut blocks = Vec::with_capacity(points.len());
+    let mut usable = 0;
+    let rot = pose.rotation.to_rotation_matrix().into_inner();
+    for (o, x) in observations.iter().zip(points) {
+        let y = pose * x;
+        if x.z <= 1e-6 || y.z <= 1e-6 {
+            blocks.push(None);
+            continue;
         }
-        if blocks.iter().filter(|b| b.is_some()).count() < 3 {
-            return unchanged;
+        let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
+        let mut hgx = SMatrix::<f64, 7, 3>::zeros();
+        let mut gx = Vector3::<f64>::zeros();
+        // Rank-one updates in place (`ger`): the normal equations of one residual r with
+        // Jacobians jx (point) and jg (motion, δ), weighted by Huber.
+        let mut add = |r: f64,
+                       jx: Vector3<f64>,
+                       jg: Option<&Global>,
+                       s: &mut SMatrix<f64, 7, 7>,
+                       rhs: &mut Global| {
+            let w = huber_weight(r);
+            hxx.ger(w, &jx, &jx, 1.0);
+            gx.axpy(w * r, &jx, 1.0);
+            if let Some(jg) = jg {
+                hgx.ger(w, jg, &jx, 1.0);
+                s.ger(w, jg, jg, 1.0);
+                rhs.axpy(w * r, jg, 1.0);
+            }
+        };
+        let offset_only = global(None, true);
+        // Reference images: the point, and δ for the right image.
+        let (u, v, du, dv) = proj(x, 0.0);
+        add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
+        add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
+        let (ur, _, dur, _) = proj(x, b);
+        add(
+            ur + offset * d_offset - o.ref_right_x,
+            Vector3::from(dur),
+            estimate_offset.then_some(&offset_only),
+            &mut s,
+            &mut rhs,
+        );
+        // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I].
+        #[rustfmt::skip]
+        let dy_dt = Matrix3x6::new(
+            0.0, y.z, -y.y, 1.0, 0.0, 0.0,
+            -y.z, 0.0, y.x, 0.0, 1.0, 0.0,
+            y.y, -y.x, 0.0, 0.0, 0.0, 1.0,
+        );
+        let (u, v, du, dv) = proj(&y, 0.0);
+        let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
+        add(
+            u - o.cur_left.x,
+            (du * rot).transpose(),
+            Some(&global(Some((du * dy_dt).transpose()), false)),
+            &mut s,
+            &mut rhs,
+        );
+        add(
+            v - o.cur_left.y,
+            (dv * rot).transpose(),
+            Some(&global(Some((dv * dy_dt).transpose()), false)),
+            &mut s,
+            &mut rhs,
+        );
+        if let Some(xr) = o.cur_right_x {
+            let (ur, _, dur, _) = proj(&y, b);
+            let dur = Vector3::from(dur).transpose();
+            add(
+                ur + offset * d_offset - xr,
+                (dur * rot).transpose(),
+                Some(&global(Some((dur * dy_dt).transpose()), true)),
+                &mut s,
+                &mut rhs,
+            );
         }
-        match offset_prior {
+        let Some(hxx_inv) = hxx.try_inverse() else {
+            blocks.push(None);
+            continue;
+        };
+        let k = hgx * hxx_inv;
+        s -= k * hgx.transpose();
+        rhs -= k * gx;
+        blocks.push(Some((hxx_inv, hgx, gx)));
+        usable += 1;
+    }
+    Linearization {
+        s,
+        rhs,
+        blocks,
+        usable,
+    }
+}
+
+/// δ's information from the frame's data alone, the motion eliminated too (1/px²).
+fn marginal_offset_information(s: &nalgebra::SMatrix<f64, 7, 7>) -> f64 {
+    let s_tt = s.fixed_view::<6, 6>(0, 0).into_owned();
+    let s_td = s.fixed_view::<6, 1>(0, 6).into_owned();
+    s_tt.try_inverse()
+        .map(|inv| (s[(6, 6)] - (s_td.transpose() * inv * s_td)[(0, 0)]).max(0.0))
+        .unwrap_or(0.0)
+}
+
+/// Adds a Gaussian prior on δ to reduced normal equations linearised at `offset`.
+fn add_offset_prior(lin: &mut Linearization, prior: &DisparityOffsetPrior, offset: f64) {
+    let w = 1.0 / (prior.sigma_px * prior.sigma_px);
+    lin.s[(6, 6)] += w;
+    lin.rhs[6] += w * (offset - prior.mean_px);
+}
+
+/// The Gauss–Newton step of reduced normal equations (`None`: singular or not finite).
+fn solve_step(lin: &Linearization) -> Option<nalgebra::SVector<f64, 7>> {
+    let step = lin.s.cholesky().map(|ch| -ch.solve(&lin.rhs))?;
+    step.iter().all(|v| v.is_finite()).then_some(step)
+}
+
+/// [`refine_two_frame`] with the iteration bound and the offset learning of `options`.
+pub fn refine_two_frame_with(
+    initial: &Pose,
+    observations: &[TwoFrameObservation],
+    rig: &StereoRig,
+    options: &TwoFrameOptions,
+) -> TwoFrameSolution {
+    let offset_prior = options.offset_prior;
+    let estimate_offset = offset_prior.is_some();
+    let mut pose = *initial;
+    let mut offset = offset_prior.map(|p| p.mean_px).unwrap_or(0.0);
+    let mut information = 0.0;
+    let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
+    for _ in 0..options.max_iterations {
+        let mut lin = linearize(&pose, observations, &points, offset, estimate_offset, rig);
+        if lin.usable < 3 {
+            return TwoFrameSolution {
+                pose: *initial,
+                disparity_offset_px: offset_prior.map(|p| p.mean_px).unwrap_or(0.0),
+                disparity_offset_information: 0.0,
+            };
+        }
+        let data_offset_information = match offset_prior {
             Some(prior) => {
-                // The frame's own information on δ, with the motion eliminated too.
-                let s_tt = s.fixed_view::<6, 6>(0, 0).into_owned();
-                let s_td = s.fixed_view::<6, 1>(0, 6).into_owned();
-                if let Some(inv) = s_tt.try_inverse() {
-                    data_offset_information =
-                        (s[(6, 6)] - (s_td.transpose() * inv * s_td)[(0, 0)]).max(0.0);
-                }
-                let w = 1.0 / (prior.sigma_px * prior.sigma_px);
-                s[(6, 6)] += w;
-                rhs[6] += w * (offset - prior.mean_px);
+                let info = marginal_offset_information(&lin.s);
+                add_offset_prior(&mut lin, &prior, offset);
+                info
             }
             // δ fixed: keep the system regular.
-            None => s[(6, 6)] = 1.0,
-        }
-        let Some(step) = s.cholesky().map(|ch| -ch.solve(&rhs)) else {
-            return TwoFrameSolution {
-                pose,
-                disparity_offset_px: offset,
-                disparity_offset_information: information,
-            };
-        };
-        if !step.iter().all(|v| v.is_finite()) {
-            return TwoFrameSolution {
-                pose,
-                disparity_offset_px: offset,
-                disparity_offset_information: information,
-            };
-        }
-        for (x, block) in points.iter_mut().zip(&blocks) {
-            if let Some((hxx_inv, hgx, gx)) = block {
-                let dx = -(hxx_inv * (gx + hgx.transpose() * step));
-                *x += dx;
+            None => {
+                lin.s[(6, 6)] = 1.0;
+                0.0
             }
-        }
-        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
-        pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * pose;
-        offset += step[6] * d_offset;
+        };
+        let Some(step) = solve_step(&lin) else {
+            break;
+        };
+        apply_step(
+            &mut pose,
+            &mut points,
+            &mut offset,
+            &lin.blocks,
+            &step,
+            estimate_offset,
+        );
         information = data_offset_information;
         if step.norm() < CONVERGED_STEP {
             break;
         }
     }
-    TwoFrameSolution {
+    let mut solution = TwoFrameSolution {
         pose,
         disparity_offset_px: offset,
         disparity_offset_information: information,
+    };
+    if let Some(learn) = options.learn_offset {
+        let mut lin = linearize(&pose, observations, &points, offset, true, rig);
+        if lin.usable >= 3 {
+            let data_information = marginal_offset_information(&lin.s);
+            add_offset_prior(&mut lin, &learn, offset);
+            if let Some(step) = solve_step(&lin) {
+                solution.disparity_offset_px = offset + step[6];
+                solution.disparity_offset_information = data_information;
+            }
+        }
+    }
+    solution
+}
+
+/// Moves the motion, the points and (when estimated) δ by a Gauss–Newton step.
+fn apply_step(
+    pose: &mut Pose,
+    points: &mut [Point3<f64>],
+    offset: &mut f64,
+    blocks: &[Option<PointBlock>],
+    step: &nalgebra::SVector<f64, 7>,
+    estimate_offset: bool,
+) {
+    for (x, block) in points.iter_mut().zip(blocks) {
+        if let Some((hxx_inv, hgx, gx)) = block {
+            let dx = -(hxx_inv * (gx + hgx.transpose() * step));
+            *x += dx;
+        }
+    }
+    let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
+    *pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * *pose;
+    if estimate_offset {
+        *offset += step[6];
     }
 }
 
@@ -456,6 +566,112 @@ mod tests {
             err.translation.vector.norm()
         );
         assert!(err.rotation.angle() < 1e-8);
+    }
+
+    /// Observations of 80 points seen with a disparity offset `true_offset` in every
+    /// right-image column, the motion `truth`, exact otherwise.
+    fn offset_scene(truth: &Pose, true_offset: f64) -> Vec<TwoFrameObservation> {
+        let rig = rig();
+        (0..80)
+            .map(|i| {
+                let f = f64::from(i);
+                let p = Point3::new(
+                    (f * 0.37).sin() * 8.0,
+                    (f * 0.53).cos() * 2.0,
+                    4.0 + (f * 0.71).sin().abs() * 40.0,
+                );
+                let y = truth * p;
+                let right = |q: &Point3<f64>| {
+                    rig.camera.fx * (q.x - rig.baseline) / q.z + rig.camera.cx + true_offset
+                };
+                TwoFrameObservation {
+                    point: p,
+                    ref_left: rig.camera.project(&p).unwrap(),
+                    ref_right_x: right(&p),
+                    cur_left: rig.camera.project(&y).unwrap(),
+                    cur_right_x: Some(right(&y)),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn one_step_offset_learning_agrees_with_a_full_adjustment() {
+        let rig = rig();
+        let truth = Pose::new(
+            Vector3::new(0.03, -0.01, -1.2),
+            Vector3::new(0.001, 0.008, 0.0),
+        );
+        let obs = offset_scene(&truth, 0.3);
+        let held = DisparityOffsetPrior {
+            mean_px: 0.0,
+            sigma_px: 1e-4,
+        };
+        let learn = DisparityOffsetPrior {
+            mean_px: 0.0,
+            sigma_px: 0.5,
+        };
+        let full = refine_two_frame(&Pose::identity(), &obs, &rig, Some(learn));
+        let one_step = refine_two_frame_with(
+            &Pose::identity(),
+            &obs,
+            &rig,
+            &TwoFrameOptions {
+                offset_prior: Some(held),
+                max_iterations: MAX_ITERATIONS,
+                learn_offset: Some(learn),
+            },
+        );
+        // Both see the 0.3 px (the prior pulls towards 0: 80 points are little evidence) and
+        // agree.
+        assert!(
+            full.disparity_offset_px > 0.1,
+            "{}",
+            full.disparity_offset_px
+        );
+        assert!(
+            (one_step.disparity_offset_px - full.disparity_offset_px).abs() < 0.01,
+            "one step {} vs full {}",
+            one_step.disparity_offset_px,
+            full.disparity_offset_px
+        );
+        let info_ratio = one_step.disparity_offset_information / full.disparity_offset_information;
+        assert!((info_ratio - 1.0).abs() < 0.05, "{info_ratio}");
+        // The returned pose is the one refined with δ held at 0, not the learning step's.
+        let held_only = refine_two_frame(&Pose::identity(), &obs, &rig, Some(held));
+        assert_eq!(one_step.pose, held_only.pose);
+    }
+
+    #[test]
+    fn the_iteration_bound_is_respected() {
+        let rig = rig();
+        let truth = Pose::new(
+            Vector3::new(0.03, -0.01, -1.2),
+            Vector3::new(0.001, 0.008, 0.0),
+        );
+        let obs = offset_scene(&truth, 0.0);
+        let with = |max_iterations| {
+            refine_two_frame_with(
+                &Pose::identity(),
+                &obs,
+                &rig,
+                &TwoFrameOptions {
+                    offset_prior: None,
+                    max_iterations,
+                    learn_offset: None,
+                },
+            )
+            .pose
+        };
+        let error = |p: Pose| (p.inverse() * truth).translation.vector.norm();
+        assert_eq!(with(0), Pose::identity());
+        // From 1.2 m away one Gauss–Newton step is not yet the answer; ten are.
+        assert!(error(with(1)) > 1e-6, "{}", error(with(1)));
+        assert!(
+            error(with(MAX_ITERATIONS)) < 1e-6,
+            "{}",
+            error(with(MAX_ITERATIONS))
+        );
     }
 
     #[test]
