@@ -177,7 +177,12 @@ impl Validate for PnpParams {
 
 /// Feature bucketing: at most `max_per_cell` of the strongest stereo matches in each cell of a
 /// grid, so the motion is constrained by the whole image rather than the most textured patch.
-/// 64 px cells with 40 features each cap a KITTI frame at about 4800 references.
+/// 64 px cells with 20 features each cap a KITTI frame at about 2400 references. The cap only
+/// bites in densely textured cells (a low-texture cell keeps all it has): 20 instead of 40
+/// left KITTI 06 frames 0–50 as accurate (per-frame error FAST 0.89 cm / 0.0395° both ways,
+/// APE 0.021 → 0.024 m; GFTT 0.93 → 0.91 cm, APE 0.032 → 0.025 m; ORB 0.93 cm both, APE
+/// 0.040 → 0.037 m; BRISK 0.95 → 0.96 cm) with 37 % fewer temporal matches to refine (FAST
+/// 1315 → 830 a frame), which KLT, RANSAC and the stereo refinement pay for per match.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BucketingParams {
@@ -193,7 +198,7 @@ impl Default for BucketingParams {
             enabled: true,
             cell_width_px: 64,
             cell_height_px: 64,
-            max_per_cell: 40,
+            max_per_cell: 20,
         }
     }
 }
