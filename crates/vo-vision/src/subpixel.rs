@@ -42,21 +42,25 @@ pub fn refine_disparity(
     {
         return None;
     }
-    // Row slices of the patch (bounds checked above once, not per pixel).
-    let (wu, side) = (left.width as usize, (2 * r + 1) as usize);
+    // The left patch and the right rows it is compared with, copied into fixed-size arrays
+    // (bounds checked above once, not per pixel) so the loops below unroll.
+    const SEARCH_WIDTH: usize = PATCH_SIDE + 2 * SEARCH_RADIUS as usize;
+    let (wu, rw) = (left.width as usize, right.width as usize);
     let (px0, py0) = ((x0 - r) as usize, (y0 - r) as usize);
-    let left_rows: [&[u8]; PATCH_SIDE] =
-        std::array::from_fn(|j| &left.data[(py0 + j) * wu + px0..][..side]);
-    let count = (side * side) as f32;
-    let sum: u32 = left_rows
-        .iter()
-        .flat_map(|row| row.iter())
-        .map(|&v| u32::from(v))
-        .sum();
+    // Right columns from the largest disparity's patch start to the smallest's end.
+    let rx0 = (x0 - (d0 + s) - r) as usize;
+    let mut patch = [[0u8; PATCH_SIDE]; PATCH_SIDE];
+    let mut band = [[0u8; SEARCH_WIDTH]; PATCH_SIDE];
+    for j in 0..PATCH_SIDE {
+        patch[j].copy_from_slice(&left.data[(py0 + j) * wu + px0..][..PATCH_SIDE]);
+        band[j].copy_from_slice(&right.data[(py0 + j) * rw + rx0..][..SEARCH_WIDTH]);
+    }
+    let count = (PATCH_SIDE * PATCH_SIDE) as f32;
+    let sum: u32 = patch.iter().flatten().map(|&v| u32::from(v)).sum();
     let mean = sum as f32 / count;
-    let spread: f32 = left_rows
+    let spread: f32 = patch
         .iter()
-        .flat_map(|row| row.iter())
+        .flatten()
         .map(|&v| (f32::from(v) - mean).abs())
         .sum();
     // A patch flatter than this (mean absolute deviation, grey levels) has no disparity signal.
@@ -64,22 +68,19 @@ pub fn refine_disparity(
     if spread / count < MIN_PATCH_TEXTURE {
         return None;
     }
-    let rw = right.width as usize;
-    let mut costs = [0f32; (2 * SEARCH_RADIUS + 1) as usize];
-    for (k, cost) in costs.iter_mut().enumerate() {
-        let d = d0 + k as i64 - s;
-        let rx0 = (x0 - d - r) as usize;
-        let mut sad = 0u32;
-        for (j, lrow) in left_rows.iter().enumerate() {
-            let rrow = &right.data[(py0 + j) * rw + rx0..][..side];
-            sad += lrow
+    // costs[k] is the SAD at disparity d0 + k − s, whose patch starts at band column 2s − k.
+    let mut sads = [0u32; (2 * SEARCH_RADIUS + 1) as usize];
+    for (lrow, rrow) in patch.iter().zip(&band) {
+        for (k, sad) in sads.iter_mut().enumerate() {
+            let start = 2 * SEARCH_RADIUS as usize - k;
+            *sad += lrow
                 .iter()
-                .zip(rrow)
+                .zip(&rrow[start..start + PATCH_SIDE])
                 .map(|(&a, &b)| u32::from(a.abs_diff(b)))
                 .sum::<u32>();
         }
-        *cost = sad as f32;
     }
+    let costs = sads.map(|c| c as f32);
     let (best, _) = costs.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
     if best == 0 || best == costs.len() - 1 {
         return None;
