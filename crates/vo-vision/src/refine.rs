@@ -292,7 +292,8 @@ fn linearize(
             gx.axpy(w * r, &jx, 1.0);
             if let Some(jg) = jg {
                 hgx.ger(w, jg, &jx, 1.0);
-                s.ger(w, jg, jg, 1.0);
+                // Lower triangle only: `s` is symmetric, the upper half is filled once at the end.
+                s.syger(w, jg, jg, 1.0);
                 rhs.axpy(w * r, jg, 1.0);
             }
         };
@@ -348,11 +349,18 @@ fn linearize(
             continue;
         };
         let k = hgx * hxx_inv;
-        s -= k * hgx.transpose();
+        // s −= k·hgxᵀ (symmetric, as hxx⁻¹ is), on the lower triangle.
+        for j in 0..7 {
+            for i in j..7 {
+                s[(i, j)] -=
+                    k[(i, 0)] * hgx[(j, 0)] + k[(i, 1)] * hgx[(j, 1)] + k[(i, 2)] * hgx[(j, 2)];
+            }
+        }
         rhs -= k * gx;
         blocks.push(Some((hxx_inv, hgx, gx)));
         usable += 1;
     }
+    s.fill_upper_triangle_with_lower_triangle();
     Linearization {
         s,
         rhs,
