@@ -72,17 +72,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn busy_loop_is_near_one_core_and_memory_is_known() {
-        let mut m = ResourceMeter::start();
-        let t = Instant::now();
+    fn busy_work_counts_as_cpu_and_sleep_does_not() {
+        // Spin until the thread itself has used 50 ms of CPU (not 50 ms of wall time: on a
+        // loaded machine the thread may get a fraction of a core, and the figure must say so).
+        let mut busy = ResourceMeter::start();
+        let c0 = thread_cpu_seconds().unwrap();
         let mut x = 0u64;
-        while t.elapsed().as_millis() < 60 {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        while thread_cpu_seconds().unwrap() - c0 < 0.05 {
+            for _ in 0..10_000 {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+            }
         }
         std::hint::black_box(x);
-        m.stop();
-        let p = m.cpu_percent();
-        assert!(p > 30.0 && p < 110.0, "{p}");
+        busy.stop();
+        assert!(busy.cpu_s >= 0.05, "{}", busy.cpu_s);
+        // One thread cannot use more than one core (10 % for clock granularity).
+        assert!(
+            busy.cpu_percent() > 0.0 && busy.cpu_percent() < 110.0,
+            "{}",
+            busy.cpu_percent()
+        );
+        let mut idle = ResourceMeter::start();
+        std::thread::sleep(std::time::Duration::from_millis(60));
+        idle.stop();
+        assert!(idle.wall_s >= 0.06);
+        assert!(idle.cpu_percent() < 20.0, "{}", idle.cpu_percent());
         assert!(peak_memory_mb().unwrap() > 1.0);
     }
 }
