@@ -2,6 +2,16 @@
 //! epipolar band at a positive disparity, temporal candidates near a predicted position. Both
 //! are k = 2 nearest neighbours with Lowe's ratio test; brute force over the whole image is
 //! never needed.
+//!
+//! Both matchers copy the target keypoints' positions and descriptor rows, once per call, into
+//! the order their searches visit them, so each search reads contiguous runs; the two nearest
+//! candidates are kept branch-free as packed `(distance key, position)` words (see
+//! [`Nearest`]). The result is the same as offering the candidates one by one in visiting
+//! order: ties for the best go to the first visited, the second distance is the second
+//! smallest of all, and a right (target) keypoint's best query is the smallest index among
+//! equals.
+
+use std::ops::Range;
 
 use vo_config::StereoMatchParams;
 
@@ -19,12 +29,7 @@ pub fn descriptor_distance(a: &Descriptors, i: usize, b: &Descriptors, j: usize)
             Descriptors::Binary { data: db, .. },
         ) => hamming(&da[i * w..(i + 1) * w], &db[j * w..(j + 1) * w]) as f32,
         (Descriptors::Float { data: da, dims: w }, Descriptors::Float { data: db, .. }) => {
-            let (x, y) = (&da[i * w..(i + 1) * w], &db[j * w..(j + 1) * w]);
-            x.iter()
-                .zip(y)
-                .map(|(p, q)| (p - q) * (p - q))
-                .sum::<f32>()
-                .sqrt()
+            euclidean(&da[i * w..(i + 1) * w], &db[j * w..(j + 1) * w])
         }
         _ => f32::INFINITY,
     }
@@ -46,6 +51,16 @@ pub fn hamming(a: &[u8], b: &[u8]) -> u32 {
     total
 }
 
+/// L2 distance, summed in order (the matchers and [`descriptor_distance`] share it, so they
+/// agree to the bit).
+fn euclidean(x: &[f32], y: &[f32]) -> f32 {
+    x.iter()
+        .zip(y)
+        .map(|(p, q)| (p - q) * (p - q))
+        .sum::<f32>()
+        .sqrt()
+}
+
 /// Whether two descriptor sets can be compared.
 pub fn compatible(a: &Descriptors, b: &Descriptors) -> bool {
     match (a, b) {
@@ -62,125 +77,285 @@ pub fn compatible(a: &Descriptors, b: &Descriptors) -> bool {
     }
 }
 
-/// Distances between the rows of two descriptor sets, prepared once per matching call so the
-/// inner loops see fixed-width rows: a binary row is compared as `N` 64-bit words (one
-/// `popcnt` each), not byte by byte.
-trait Distance {
-    fn distance(&self, i: usize, j: usize) -> f32;
+/// Whole descriptor rows in a set (a zero width has none, so it never matches).
+fn row_count(d: &Descriptors) -> usize {
+    match d {
+        Descriptors::Binary {
+            data,
+            bytes_per_row: w,
+        } => data.len().checked_div(*w).unwrap_or(0),
+        Descriptors::Float { data, dims } => data.len().checked_div(*dims).unwrap_or(0),
+    }
 }
 
-/// Binary rows of exactly `N` words (ORB: 4, BRISK: 8).
+/// Keypoint indices and search positions are packed into 32 bits (see [`Nearest`]): keypoints
+/// from this index on are never matched (no image holds that many).
+const MAX_KEYPOINTS: usize = u32::MAX as usize;
+
+/// Distance key meaning "not comparable" (a float distance that is NaN or infinite): never a
+/// candidate, as no key is smaller than a real one's.
+const NO_DISTANCE: u32 = u32::MAX;
+
+/// Distances between query rows and target rows, prepared once per matching call: query rows
+/// stay in their own order, target rows are copied into the order the search visits them
+/// (`target_rows[p]` is the descriptor row at position `p`), so a run of positions is one
+/// contiguous block. A binary row is compared as 64-bit words (one `popcnt` each).
+///
+/// Distances are handed out as `u32` keys that order as the distances do: the bit count for
+/// binary rows, the IEEE bits of the (non-negative) float distance otherwise.
+trait Metric {
+    /// A query row, fetched once per query.
+    type Query: Copy;
+    fn query(&self, i: usize) -> Self::Query;
+    /// The keys from query `q` to the targets at positions `range`, in order.
+    fn keys(&self, q: Self::Query, range: Range<usize>) -> impl Iterator<Item = u32> + '_;
+    /// The distance a key (other than [`NO_DISTANCE`]) stands for.
+    fn distance(key: u32) -> f32;
+}
+
+/// A binary row as `N` little-endian words, zero-padded (padding adds no differing bits).
+fn pack_words<const N: usize>(row: &[u8]) -> [u64; N] {
+    let mut words = [0u64; N];
+    for (w, chunk) in words.iter_mut().zip(row.chunks(8)) {
+        let mut bytes = [0u8; 8];
+        bytes[..chunk.len()].copy_from_slice(chunk);
+        *w = u64::from_le_bytes(bytes);
+    }
+    words
+}
+
+/// The row at `r` of `data` (rows of `width`), if it is whole.
+fn row_at<T>(data: &[T], width: usize, r: u32) -> Option<&[T]> {
+    let start = (r as usize).checked_mul(width)?;
+    data.get(start..start.checked_add(width)?)
+}
+
+/// Binary rows of at most `8 N` bytes (ORB: 32 bytes, `N` = 4; BRISK: 64, `N` = 8).
 struct Words<const N: usize> {
-    a: Vec<[u64; N]>,
-    b: Vec<[u64; N]>,
+    queries: Vec<[u64; N]>,
+    targets: Vec<[u64; N]>,
 }
 
 impl<const N: usize> Words<N> {
-    fn new(a: &[u8], b: &[u8], bytes_per_row: usize) -> Self {
-        let rows = |data: &[u8]| {
-            data.chunks_exact(bytes_per_row)
-                .map(|row| {
-                    let mut words = [0u64; N];
-                    for (w, chunk) in words.iter_mut().zip(row.chunks(8)) {
-                        let mut bytes = [0u8; 8];
-                        bytes[..chunk.len()].copy_from_slice(chunk);
-                        *w = u64::from_le_bytes(bytes);
-                    }
-                    words
+    fn new(queries: &[u8], targets: &[u8], width: usize, target_rows: &[u32]) -> Self {
+        Self {
+            queries: queries.chunks_exact(width).map(pack_words).collect(),
+            targets: target_rows
+                .iter()
+                .map(|&r| row_at(targets, width, r).map_or([0; N], pack_words))
+                .collect(),
+        }
+    }
+}
+
+impl<const N: usize> Metric for Words<N> {
+    type Query = [u64; N];
+
+    #[inline]
+    fn query(&self, i: usize) -> [u64; N] {
+        self.queries[i]
+    }
+
+    #[inline]
+    fn keys(&self, q: [u64; N], range: Range<usize>) -> impl Iterator<Item = u32> + '_ {
+        self.targets[range].iter().map(move |t| {
+            let mut bits = 0;
+            for k in 0..N {
+                bits += (q[k] ^ t[k]).count_ones();
+            }
+            bits
+        })
+    }
+
+    fn distance(key: u32) -> f32 {
+        key as f32
+    }
+}
+
+/// Binary rows wider than 64 bytes: `words` 64-bit words a row.
+struct ManyWords {
+    words: usize,
+    queries: Vec<u64>,
+    targets: Vec<u64>,
+}
+
+impl ManyWords {
+    fn new(queries: &[u8], targets: &[u8], width: usize, target_rows: &[u32]) -> Self {
+        let words = width.div_ceil(8);
+        let pack = |row: &[u8]| -> Vec<u64> {
+            row.chunks(8)
+                .map(|chunk| {
+                    let mut bytes = [0u8; 8];
+                    bytes[..chunk.len()].copy_from_slice(chunk);
+                    u64::from_le_bytes(bytes)
                 })
                 .collect()
         };
         Self {
-            a: rows(a),
-            b: rows(b),
+            words,
+            queries: queries.chunks_exact(width).flat_map(pack).collect(),
+            targets: target_rows
+                .iter()
+                .flat_map(|&r| row_at(targets, width, r).map_or(vec![0; words], pack))
+                .collect(),
         }
     }
 }
 
-impl<const N: usize> Distance for Words<N> {
-    #[inline]
-    fn distance(&self, i: usize, j: usize) -> f32 {
-        let (x, y) = (&self.a[i], &self.b[j]);
-        let mut bits = 0;
-        for k in 0..N {
-            bits += (x[k] ^ y[k]).count_ones();
+impl Metric for ManyWords {
+    type Query = usize;
+
+    fn query(&self, i: usize) -> usize {
+        i
+    }
+
+    fn keys(&self, q: usize, range: Range<usize>) -> impl Iterator<Item = u32> + '_ {
+        let query = &self.queries[q * self.words..(q + 1) * self.words];
+        self.targets[range.start * self.words..range.end * self.words]
+            .chunks_exact(self.words)
+            .map(move |t| query.iter().zip(t).map(|(a, b)| (a ^ b).count_ones()).sum())
+    }
+
+    fn distance(key: u32) -> f32 {
+        key as f32
+    }
+}
+
+/// Float rows (KAZE, SIFT), L2.
+struct FloatRows<'a> {
+    dims: usize,
+    queries: &'a [f32],
+    targets: Vec<f32>,
+}
+
+impl<'a> FloatRows<'a> {
+    fn new(queries: &'a [f32], targets: &[f32], dims: usize, target_rows: &[u32]) -> Self {
+        Self {
+            dims,
+            queries,
+            targets: target_rows
+                .iter()
+                .flat_map(|&r| {
+                    row_at(targets, dims, r).map_or(vec![f32::NAN; dims], <[f32]>::to_vec)
+                })
+                .collect(),
         }
-        bits as f32
     }
 }
 
-/// Rows of any other width (either kind), compared by [`descriptor_distance`].
-struct AnyRows<'a> {
-    a: &'a Descriptors,
-    b: &'a Descriptors,
-}
+impl Metric for FloatRows<'_> {
+    type Query = usize;
 
-impl Distance for AnyRows<'_> {
-    #[inline]
-    fn distance(&self, i: usize, j: usize) -> f32 {
-        descriptor_distance(self.a, i, self.b, j)
+    fn query(&self, i: usize) -> usize {
+        i
+    }
+
+    fn keys(&self, q: usize, range: Range<usize>) -> impl Iterator<Item = u32> + '_ {
+        let query = &self.queries[q * self.dims..(q + 1) * self.dims];
+        // A zero width has no rows (`row_count`), so this is never reached with `dims` = 0.
+        self.targets[range.start * self.dims..range.end * self.dims]
+            .chunks_exact(self.dims.max(1))
+            .map(move |t| {
+                let d = euclidean(query, t);
+                // Non-negative floats order as their bits; NaN and ∞ were never candidates.
+                if d < f32::INFINITY {
+                    d.to_bits()
+                } else {
+                    NO_DISTANCE
+                }
+            })
+    }
+
+    fn distance(key: u32) -> f32 {
+        f32::from_bits(key)
     }
 }
 
-/// Work that needs a [`Distance`], run with the fastest one for the descriptors' kind and width.
-trait WithDistance {
+/// Work that needs a [`Metric`], run with the fastest one for the descriptors' kind and width.
+trait WithMetric {
     type Output;
-    fn run<D: Distance>(self, distance: &D) -> Self::Output;
+    fn run<M: Metric>(self, metric: &M) -> Self::Output;
 }
 
-fn with_distance<W: WithDistance>(a: &Descriptors, b: &Descriptors, work: W) -> W::Output {
-    match (a, b) {
+/// Runs `work` with the metric between `queries` (own order) and the `target_rows` of
+/// `targets` (search order). The sets must be [`compatible`].
+fn with_metric<W: WithMetric>(
+    queries: &Descriptors,
+    targets: &Descriptors,
+    target_rows: &[u32],
+    work: W,
+) -> W::Output {
+    match (queries, targets) {
         (
             Descriptors::Binary {
-                data: da,
-                bytes_per_row: 32,
-            },
-            Descriptors::Binary { data: db, .. },
-        ) => work.run(&Words::<4>::new(da, db, 32)),
-        (
-            Descriptors::Binary {
-                data: da,
+                data: dq,
                 bytes_per_row: w,
             },
-            Descriptors::Binary { data: db, .. },
-        ) if *w > 32 && *w <= 64 => work.run(&Words::<8>::new(da, db, *w)),
-        _ => work.run(&AnyRows { a, b }),
+            Descriptors::Binary { data: dt, .. },
+        ) => match *w {
+            1..=8 => work.run(&Words::<1>::new(dq, dt, *w, target_rows)),
+            9..=16 => work.run(&Words::<2>::new(dq, dt, *w, target_rows)),
+            17..=32 => work.run(&Words::<4>::new(dq, dt, *w, target_rows)),
+            33..=64 => work.run(&Words::<8>::new(dq, dt, *w, target_rows)),
+            // Zero width: no rows, so nothing is compared.
+            _ => work.run(&ManyWords::new(dq, dt, (*w).max(1), target_rows)),
+        },
+        (Descriptors::Float { data: dq, dims }, Descriptors::Float { data: dt, .. }) => {
+            work.run(&FloatRows::new(dq, dt, *dims, target_rows))
+        }
+        // Incompatible kinds: nothing is comparable (the callers return before this).
+        _ => work.run(&Words::<1>::new(&[], &[], 1, &[])),
     }
 }
 
-/// The best and second-best candidate of a query.
+/// The two nearest candidates of a query, packed as `key << 32 | position` so that plain
+/// `min`/`max` keep them: the smallest word is the nearest, ties going to the smallest
+/// position (the first visited), and the second smallest word carries the second smallest
+/// distance (equal to the best on a tie, as when candidates are offered one by one).
 #[derive(Debug, Clone, Copy)]
-struct TwoNearest {
-    best: usize,
-    best_distance: f32,
-    second_distance: f32,
+struct Nearest {
+    best: u64,
+    second: u64,
 }
 
-impl TwoNearest {
-    fn new() -> Self {
-        Self {
-            best: usize::MAX,
-            best_distance: f32::INFINITY,
-            second_distance: f32::INFINITY,
-        }
+/// A packed word that is never a candidate.
+const NONE: u64 = u64::MAX;
+
+impl Nearest {
+    const EMPTY: Self = Self {
+        best: NONE,
+        second: NONE,
+    };
+
+    /// Offers `word`; [`NONE`] changes nothing.
+    #[inline(always)]
+    fn offer(&mut self, word: u64) {
+        self.second = self.second.min(self.best.max(word));
+        self.best = self.best.min(word);
     }
 
-    fn offer(&mut self, index: usize, distance: f32) {
-        if distance < self.best_distance {
-            self.second_distance = self.best_distance;
-            self.best_distance = distance;
-            self.best = index;
-        } else if distance < self.second_distance {
-            self.second_distance = distance;
-        }
+    /// The best position and distance key, when there is a comparable candidate.
+    fn best(&self) -> Option<(usize, u32)> {
+        let key = (self.best >> 32) as u32;
+        (key != NO_DISTANCE).then_some(((self.best & 0xffff_ffff) as usize, key))
     }
 
-    /// Lowe's ratio test; a single candidate passes (geometry already bounded the search).
-    fn passes(&self, ratio: f64) -> bool {
-        self.best != usize::MAX
-            && (self.second_distance.is_infinite()
-                || f64::from(self.best_distance) < ratio * f64::from(self.second_distance))
+    /// Lowe's ratio test on the best and second distances; a single candidate passes
+    /// (geometry already bounded the search).
+    fn passes<M: Metric>(&self, ratio: f64) -> Option<(usize, f32)> {
+        let (position, key) = self.best()?;
+        let best = M::distance(key);
+        let second_key = (self.second >> 32) as u32;
+        let passes = second_key == NO_DISTANCE
+            || f64::from(best) < ratio * f64::from(M::distance(second_key));
+        passes.then_some((position, best))
     }
+}
+
+/// `word`, or [`NONE`] when `keep` is false (branch-free).
+#[inline(always)]
+fn unless_not(keep: bool, word: u64) -> u64 {
+    word | u64::from(!keep).wrapping_neg()
 }
 
 /// A left–right correspondence.
@@ -194,6 +369,8 @@ pub struct StereoMatch {
 /// Matches left keypoints to right keypoints of a rectified pair: candidates lie within
 /// `max_row_difference_px` of the left row and at a disparity `x_l − x_r` in
 /// `[min_disparity_px, max_disparity_px]`; k = 2 ratio test, then an optional left–right check.
+/// A keypoint with a non-finite position or without a descriptor row is never matched; nor is
+/// a right keypoint beyond [`MAX_IMAGE_ROWS`].
 pub fn stereo_match(
     left: &[Keypoint],
     left_desc: &Descriptors,
@@ -204,12 +381,18 @@ pub fn stereo_match(
     if left.is_empty() || right.is_empty() || !compatible(left_desc, right_desc) {
         return Vec::new();
     }
-    with_distance(
+    let right_rows = row_count(right_desc);
+    let bins = RowBins::new(right, |j, k| {
+        j < right_rows && k.x.is_finite() && k.y.is_finite() && k.y < MAX_IMAGE_ROWS
+    });
+    with_metric(
         left_desc,
         right_desc,
+        &bins.index,
         StereoJob {
             left,
-            right,
+            left_rows: row_count(left_desc),
+            bins: &bins,
             params,
         },
     )
@@ -217,130 +400,184 @@ pub fn stereo_match(
 
 struct StereoJob<'a> {
     left: &'a [Keypoint],
-    right: &'a [Keypoint],
+    left_rows: usize,
+    bins: &'a RowBins,
     params: &'a StereoMatchParams,
 }
 
-impl WithDistance for StereoJob<'_> {
+impl WithMetric for StereoJob<'_> {
     type Output = Vec<StereoMatch>;
 
-    fn run<D: Distance>(self, distance: &D) -> Vec<StereoMatch> {
+    fn run<M: Metric>(self, metric: &M) -> Vec<StereoMatch> {
         let StereoJob {
             left,
-            right,
+            left_rows,
+            bins,
             params,
         } = self;
+        let rows = bins.rows();
+        if rows == 0 {
+            return Vec::new();
+        }
         let band = params.max_row_difference_px as f32;
         let (dmin, dmax) = (
             params.min_disparity_px as f32,
             params.max_disparity_px as f32,
         );
-        // Right keypoints in rows one pixel high, each row sorted by column: a left keypoint's
-        // candidates are, in each row of its band, one contiguous run of columns (its
-        // disparity range), found by binary search.
-        let rows = ImageRows::new(right);
-        let mut best_for_right = vec![(f32::INFINITY, usize::MAX); right.len()];
-        let mut best_for_left = Vec::with_capacity(left.len());
-        for (i, kl) in left.iter().enumerate() {
-            let mut nn = TwoNearest::new();
-            rows.for_each_in(kl.y - band, kl.y + band, kl.x - dmax, kl.x - dmin, |j| {
-                let dist = distance.distance(i, j);
-                nn.offer(j, dist);
-                if dist < best_for_right[j].0 {
-                    best_for_right[j] = (dist, i);
+        // Left keypoints grouped by row, each group by column: within a group the disparity
+        // window `[x − dmax, x − dmin]` only moves right, so each right row's run of
+        // candidates is found by two cursors that only move forward (reset per group).
+        let matchable = left.len().min(left_rows).min(MAX_KEYPOINTS);
+        let left_bins = RowBins::new(left, |i, k| {
+            i < matchable && k.x.is_finite() && k.y.is_finite()
+        });
+        let mut cursor_group = vec![usize::MAX; rows];
+        let mut cursor_lo = vec![0usize; rows];
+        let mut cursor_hi = vec![0usize; rows];
+        // Per right position: the packed (distance key, left index) of its best left keypoint.
+        let mut best_for_right = vec![NONE; bins.len()];
+        let mut nearest = vec![Nearest::EMPTY; left.len()];
+        for group in 0..left_bins.rows() {
+            for e in left_bins.row(group) {
+                let i = left_bins.index[e] as usize;
+                let (x, y) = (left_bins.xs[e], left_bins.ys[e]);
+                let (y0, y1) = (y - band, y + band);
+                let (x0, x1) = (x - dmax, x - dmin);
+                if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
+                    continue;
                 }
-            });
-            best_for_left.push(nn);
+                let first = y0.max(0.0) as usize;
+                let last = (y1 as usize).min(rows - 1);
+                let query = metric.query(i);
+                let mut nn = Nearest::EMPTY;
+                for r in first..=last {
+                    let row = bins.row(r);
+                    if cursor_group[r] != group {
+                        cursor_group[r] = group;
+                        cursor_lo[r] = row.start;
+                        cursor_hi[r] = row.start;
+                    }
+                    let mut lo = cursor_lo[r];
+                    while lo < row.end && bins.xs[lo] < x0 {
+                        lo += 1;
+                    }
+                    let mut hi = cursor_hi[r].max(lo);
+                    while hi < row.end && bins.xs[hi] <= x1 {
+                        hi += 1;
+                    }
+                    (cursor_lo[r], cursor_hi[r]) = (lo, hi);
+                    let run = lo..hi;
+                    let candidates = bins.ys[run.clone()]
+                        .iter()
+                        .zip(&mut best_for_right[run.clone()])
+                        .zip(metric.keys(query, run.clone()));
+                    for (p, ((&yr, right_best), key)) in run.zip(candidates) {
+                        let in_band = yr >= y0 && yr <= y1;
+                        let key = u64::from(key) << 32;
+                        nn.offer(unless_not(in_band, key | p as u64));
+                        *right_best = (*right_best).min(unless_not(in_band, key | i as u64));
+                    }
+                }
+                nearest[i] = nn;
+            }
         }
-        best_for_left
+        nearest
             .iter()
             .enumerate()
-            .filter(|(_, nn)| nn.passes(params.ratio))
-            .filter(|(i, nn)| !params.left_right_check || best_for_right[nn.best].1 == *i)
-            .map(|(i, nn)| StereoMatch {
-                left: i,
-                right: nn.best,
-                distance: nn.best_distance,
+            .filter_map(|(i, nn)| {
+                let (p, distance) = nn.passes::<M>(params.ratio)?;
+                let mutual = (best_for_right[p] & 0xffff_ffff) as usize == i;
+                (mutual || !params.left_right_check).then(|| StereoMatch {
+                    left: i,
+                    right: bins.index[p] as usize,
+                    distance,
+                })
             })
             .collect()
     }
 }
 
-/// Keypoints binned by integer row, each row's entries sorted by column.
-struct ImageRows {
-    /// `starts[r]..starts[r + 1]` indexes the entries of row `r` in `entries`.
+/// Keypoints binned by integer row, each row's entries sorted by column (then index), with
+/// their columns, rows and indices copied into that order.
+struct RowBins {
+    /// `starts[r]..starts[r + 1]` are the positions of row `r`.
     starts: Vec<usize>,
-    /// (column, row, keypoint index).
-    entries: Vec<(f32, f32, usize)>,
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    /// Keypoint index at each position.
+    index: Vec<u32>,
 }
 
 /// Rows beyond this are not image rows (a keypoint there is malformed and never a candidate):
 /// the bound keeps the row table small whatever the input.
 const MAX_IMAGE_ROWS: f32 = 1_048_576.0;
 
-impl ImageRows {
-    fn new(points: &[Keypoint]) -> Self {
-        let row_of = |y: f32| y.max(0.0) as usize;
-        let usable = |k: &Keypoint| k.x.is_finite() && k.y.is_finite() && k.y < MAX_IMAGE_ROWS;
-        let rows = points
+impl RowBins {
+    /// Bins the keypoints `keep` accepts (it must reject non-finite positions); rows past
+    /// [`MAX_IMAGE_ROWS`] share the last bin.
+    fn new(points: &[Keypoint], keep: impl Fn(usize, &Keypoint) -> bool) -> Self {
+        let row_of = |y: f32| (y.max(0.0) as usize).min(MAX_IMAGE_ROWS as usize);
+        let kept: Vec<u32> = points
             .iter()
-            .filter(|k| usable(k))
-            .map(|k| row_of(k.y) + 1)
+            .take(MAX_KEYPOINTS)
+            .enumerate()
+            .filter(|&(j, k)| keep(j, k))
+            .map(|(j, _)| j as u32)
+            .collect();
+        let rows = kept
+            .iter()
+            .map(|&j| row_of(points[j as usize].y) + 1)
             .max()
             .unwrap_or(0);
-        let mut entries: Vec<(f32, f32, usize)> = points
-            .iter()
-            .enumerate()
-            .filter(|(_, k)| usable(k))
-            .map(|(j, k)| (k.x, k.y, j))
-            .collect();
-        entries.sort_by(|a, b| {
-            row_of(a.1)
-                .cmp(&row_of(b.1))
-                .then(a.0.total_cmp(&b.0))
-                .then(a.2.cmp(&b.2))
-        });
+        // Counting sort by row keeps index order; the stable sort by column keeps it on ties.
         let mut starts = vec![0usize; rows + 1];
-        for e in &entries {
-            starts[row_of(e.1) + 1] += 1;
+        for &j in &kept {
+            starts[row_of(points[j as usize].y) + 1] += 1;
         }
         for r in 0..rows {
             starts[r + 1] += starts[r];
         }
-        Self { starts, entries }
+        let mut fill = starts.clone();
+        let mut index = vec![0u32; kept.len()];
+        for &j in &kept {
+            let slot = &mut fill[row_of(points[j as usize].y)];
+            index[*slot] = j;
+            *slot += 1;
+        }
+        for r in 0..rows {
+            index[starts[r]..starts[r + 1]]
+                .sort_by(|&a, &b| points[a as usize].x.total_cmp(&points[b as usize].x));
+        }
+        Self {
+            starts,
+            xs: index.iter().map(|&j| points[j as usize].x).collect(),
+            ys: index.iter().map(|&j| points[j as usize].y).collect(),
+            index,
+        }
     }
 
-    /// Calls `f` with every keypoint index with y in `[y0, y1]` and x in `[x0, x1]`, in
-    /// increasing row, then column order.
-    #[inline]
-    fn for_each_in(&self, y0: f32, y1: f32, x0: f32, x1: f32, mut f: impl FnMut(usize)) {
-        let rows = self.starts.len() - 1;
-        if y0.is_nan() || y1.is_nan() || y0 > y1 || rows == 0 || y1 < 0.0 {
-            return;
-        }
-        let first = y0.max(0.0) as usize;
-        let last = (y1 as usize).min(rows - 1);
-        for r in first..=last {
-            let row = &self.entries[self.starts[r]..self.starts[r + 1]];
-            let lo = row.partition_point(|e| e.0 < x0);
-            for &(x, y, j) in &row[lo..] {
-                if x > x1 {
-                    break;
-                }
-                if y >= y0 && y <= y1 {
-                    f(j);
-                }
-            }
-        }
+    fn rows(&self) -> usize {
+        self.starts.len() - 1
+    }
+
+    fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    fn row(&self, r: usize) -> Range<usize> {
+        self.starts[r]..self.starts[r + 1]
     }
 }
 
-/// A uniform grid over keypoint positions for radius queries.
+/// A uniform grid over keypoint positions for radius queries: one array of point indices,
+/// cell by cell (row-major), each cell's in increasing index order.
 pub struct KeypointGrid {
     cell: f32,
     cols: usize,
     rows: usize,
-    cells: Vec<Vec<usize>>,
+    /// `starts[c]..starts[c + 1]` are the positions of cell `c` in `entries`.
+    starts: Vec<usize>,
+    entries: Vec<usize>,
 }
 
 impl KeypointGrid {
@@ -348,17 +585,31 @@ impl KeypointGrid {
         let cell = cell.max(1.0);
         let cols = ((width as f32 / cell).ceil() as usize).max(1);
         let rows = ((height as f32 / cell).ceil() as usize).max(1);
-        let mut cells = vec![Vec::new(); cols * rows];
-        for (i, &(x, y)) in points.iter().enumerate() {
-            if let Some(c) = Self::cell_of(x, y, cell, cols, rows) {
-                cells[c].push(i);
+        let cells: Vec<Option<usize>> = points
+            .iter()
+            .map(|&(x, y)| Self::cell_of(x, y, cell, cols, rows))
+            .collect();
+        let mut starts = vec![0usize; cols * rows + 1];
+        for c in cells.iter().flatten() {
+            starts[c + 1] += 1;
+        }
+        for c in 0..cols * rows {
+            starts[c + 1] += starts[c];
+        }
+        let mut fill = starts.clone();
+        let mut entries = vec![0usize; starts[cols * rows]];
+        for (i, c) in cells.iter().enumerate() {
+            if let Some(c) = *c {
+                entries[fill[c]] = i;
+                fill[c] += 1;
             }
         }
         Self {
             cell,
             cols,
             rows,
-            cells,
+            starts,
+            entries,
         }
     }
 
@@ -370,22 +621,35 @@ impl KeypointGrid {
         (cx < cols && cy < rows).then_some(cy * cols + cx)
     }
 
-    /// Calls `f` with every point index whose cell overlaps the square of half-side `radius`.
+    /// Calls `f` with every point index whose cell overlaps the square of half-side `radius`,
+    /// cell row by cell row, then by cell column, then by index.
     pub fn for_each_near(&self, x: f32, y: f32, radius: f32, mut f: impl FnMut(usize)) {
-        if !(x.is_finite() && y.is_finite()) {
-            return;
-        }
-        let x0 = ((x - radius) / self.cell).floor().max(0.0) as usize;
-        let y0 = ((y - radius) / self.cell).floor().max(0.0) as usize;
-        let x1 = (((x + radius) / self.cell).floor().max(0.0) as usize).min(self.cols - 1);
-        let y1 = (((y + radius) / self.cell).floor().max(0.0) as usize).min(self.rows - 1);
-        for cy in y0..=y1 {
-            for cx in x0..=x1 {
-                for &i in &self.cells[cy * self.cols + cx] {
-                    f(i);
-                }
+        for run in self.runs_near(x, y, radius) {
+            for &i in &self.entries[run] {
+                f(i);
             }
         }
+    }
+
+    /// The positions in `entries` of the cells overlapping the square of half-side `radius`:
+    /// one run per cell row (the row's overlapping cells are adjacent), in visiting order.
+    fn runs_near(&self, x: f32, y: f32, radius: f32) -> impl Iterator<Item = Range<usize>> + '_ {
+        let mut cells = None;
+        if x.is_finite() && y.is_finite() {
+            let x0 = ((x - radius) / self.cell).floor().max(0.0) as usize;
+            let x1 = (((x + radius) / self.cell).floor().max(0.0) as usize).min(self.cols - 1);
+            let y0 = ((y - radius) / self.cell).floor().max(0.0) as usize;
+            let y1 = (((y + radius) / self.cell).floor().max(0.0) as usize).min(self.rows - 1);
+            if x0 <= x1 {
+                cells = Some((x0, x1, y0..=y1));
+            }
+        }
+        cells.into_iter().flat_map(move |(x0, x1, cell_rows)| {
+            cell_rows.map(move |cy| {
+                let row = cy * self.cols;
+                self.starts[row + x0]..self.starts[row + x1 + 1]
+            })
+        })
     }
 }
 
@@ -397,8 +661,10 @@ pub struct RadiusMatch {
     pub distance: f32,
 }
 
-/// Matches each query, at its predicted position, against the targets within `radius` px;
-/// k = 2 ratio test, and each target keeps only its best query (one-to-one).
+/// Matches each query, at its predicted position, against the targets within `radius` px that
+/// `grid` (built on the targets' positions) offers; k = 2 ratio test, and each target keeps
+/// only its best query (one-to-one). A query or target without a descriptor row, and a grid
+/// entry that is not a target, is never matched.
 pub fn radius_match(
     predicted: &[Option<(f32, f32)>],
     query_desc: &Descriptors,
@@ -411,12 +677,27 @@ pub fn radius_match(
     if !compatible(query_desc, target_desc) {
         return Vec::new();
     }
-    with_distance(
+    let target_rows = row_count(target_desc);
+    // Target positions in grid order; NaN (never within the radius) for an entry without a
+    // keypoint or descriptor row.
+    let entries = &grid.entries[..grid.entries.len().min(MAX_KEYPOINTS)];
+    let position = |t: usize| match targets.get(t) {
+        Some(k) if t < target_rows => (k.x, k.y),
+        _ => (f32::NAN, f32::NAN),
+    };
+    let rows: Vec<u32> = entries
+        .iter()
+        .map(|&t| u32::try_from(t).unwrap_or(u32::MAX))
+        .collect();
+    with_metric(
         query_desc,
         target_desc,
+        &rows,
         RadiusJob {
             predicted,
-            targets,
+            query_rows: row_count(query_desc),
+            xs: entries.iter().map(|&t| position(t).0).collect(),
+            ys: entries.iter().map(|&t| position(t).1).collect(),
             grid,
             radius,
             ratio,
@@ -426,50 +707,67 @@ pub fn radius_match(
 
 struct RadiusJob<'a> {
     predicted: &'a [Option<(f32, f32)>],
-    targets: &'a [Keypoint],
+    query_rows: usize,
+    xs: Vec<f32>,
+    ys: Vec<f32>,
     grid: &'a KeypointGrid,
     radius: f32,
     ratio: f64,
 }
 
-impl WithDistance for RadiusJob<'_> {
+impl WithMetric for RadiusJob<'_> {
     type Output = Vec<RadiusMatch>;
 
-    fn run<D: Distance>(self, distance: &D) -> Vec<RadiusMatch> {
+    fn run<M: Metric>(self, metric: &M) -> Vec<RadiusMatch> {
         let RadiusJob {
             predicted,
-            targets,
+            query_rows,
+            xs,
+            ys,
             grid,
             radius,
             ratio,
         } = self;
         let r2 = radius * radius;
-        let mut best_for_target: Vec<Option<RadiusMatch>> = vec![None; targets.len()];
-        for (q, pos) in predicted.iter().enumerate() {
+        let positions = xs.len();
+        // Per query: its passing best (target position, distance); per target position: the
+        // packed (distance key, query) of its best query.
+        let mut chosen: Vec<Option<(usize, f32)>> = vec![None; predicted.len()];
+        let mut best_for_target = vec![NONE; positions];
+        let queries = predicted.len().min(query_rows).min(MAX_KEYPOINTS);
+        for (q, pos) in predicted[..queries].iter().enumerate() {
             let Some((px, py)) = *pos else { continue };
-            let mut nn = TwoNearest::new();
-            grid.for_each_near(px, py, radius, |t| {
-                let (dx, dy) = (targets[t].x - px, targets[t].y - py);
-                if dx * dx + dy * dy <= r2 {
-                    nn.offer(t, distance.distance(q, t));
+            let query = metric.query(q);
+            let mut nn = Nearest::EMPTY;
+            for run in grid.runs_near(px, py, radius) {
+                let run = run.start.min(positions)..run.end.min(positions);
+                let candidates = xs[run.clone()]
+                    .iter()
+                    .zip(&ys[run.clone()])
+                    .zip(metric.keys(query, run.clone()));
+                for (p, ((&x, &y), key)) in run.zip(candidates) {
+                    let (dx, dy) = (x - px, y - py);
+                    let inside = dx * dx + dy * dy <= r2;
+                    nn.offer(unless_not(inside, u64::from(key) << 32 | p as u64));
                 }
-            });
-            if !nn.passes(ratio) {
-                continue;
             }
-            let candidate = RadiusMatch {
-                query: q,
-                target: nn.best,
-                distance: nn.best_distance,
-            };
-            let slot = &mut best_for_target[nn.best];
-            if slot.is_none_or(|m| candidate.distance < m.distance) {
-                *slot = Some(candidate);
+            if let Some((p, distance)) = nn.passes::<M>(ratio) {
+                chosen[q] = Some((p, distance));
+                best_for_target[p] = best_for_target[p].min(nn.best >> 32 << 32 | q as u64);
             }
         }
-        let mut out: Vec<RadiusMatch> = best_for_target.into_iter().flatten().collect();
-        out.sort_by_key(|m| m.query);
-        out
+        chosen
+            .iter()
+            .enumerate()
+            .filter_map(|(q, c)| {
+                let (p, distance) = (*c)?;
+                ((best_for_target[p] & 0xffff_ffff) as usize == q).then(|| RadiusMatch {
+                    query: q,
+                    target: grid.entries[p],
+                    distance,
+                })
+            })
+            .collect()
     }
 }
 
@@ -498,9 +796,10 @@ mod tests {
 
     #[test]
     fn word_rows_agree_with_the_byte_distance() {
-        // 32-byte (ORB), 64-byte (BRISK) and 61-byte (AKAZE) rows: the word-wise distance must
-        // equal the byte-wise one, including a partial last word.
-        for width in [32usize, 61, 64] {
+        // 8-byte, 32-byte (ORB), 64-byte (BRISK), 61-byte (AKAZE) and 80-byte rows: the
+        // word-wise distance must equal the byte-wise one, including a partial last word, with
+        // the target rows in the search's order (here reversed).
+        for width in [8usize, 32, 61, 64, 80] {
             let row = |seed: u64| -> Vec<u8> {
                 let mut s = seed;
                 (0..width)
@@ -520,24 +819,72 @@ mod tests {
                 data: [row(3), row(4), row(5)].concat(),
                 bytes_per_row: width,
             };
-            struct Table;
-            impl WithDistance for Table {
-                type Output = Vec<f32>;
-                fn run<D: Distance>(self, d: &D) -> Vec<f32> {
-                    (0..2)
-                        .flat_map(|i| (0..3).map(move |j| (i, j)))
-                        .map(|(i, j)| d.distance(i, j))
-                        .collect()
-                }
-            }
-            let fast = with_distance(&a, &b, Table);
+            let fast = with_metric(
+                &a,
+                &b,
+                &[2, 1, 0],
+                Table {
+                    queries: 2,
+                    targets: 3,
+                },
+            );
             let slow: Vec<f32> = (0..2)
-                .flat_map(|i| (0..3).map(move |j| (i, j)))
+                .flat_map(|i| (0..3).map(move |j| (i, 2 - j)))
                 .map(|(i, j)| descriptor_distance(&a, i, &b, j))
                 .collect();
             assert_eq!(fast, slow, "width {width}");
             assert!(slow.iter().all(|&d| d > 0.0));
         }
+    }
+
+    /// Every query's distances to every target position, through a [`Metric`].
+    struct Table {
+        queries: usize,
+        targets: usize,
+    }
+
+    impl WithMetric for Table {
+        type Output = Vec<f32>;
+        fn run<M: Metric>(self, m: &M) -> Vec<f32> {
+            (0..self.queries)
+                .flat_map(|i| m.keys(m.query(i), 0..self.targets).collect::<Vec<_>>())
+                .map(|key| {
+                    if key == NO_DISTANCE {
+                        f32::INFINITY
+                    } else {
+                        M::distance(key)
+                    }
+                })
+                .collect()
+        }
+    }
+
+    #[test]
+    fn float_rows_agree_with_the_plain_distance() {
+        let a = Descriptors::Float {
+            data: vec![0.0, 1.0, 2.5, -3.0, 0.25, 7.0],
+            dims: 3,
+        };
+        let b = Descriptors::Float {
+            data: vec![1.0, 1.0, 1.0, 0.0, 1.0, 2.5, f32::NAN, 0.0, 0.0],
+            dims: 3,
+        };
+        let fast = with_metric(
+            &a,
+            &b,
+            &[0, 1, 2],
+            Table {
+                queries: 2,
+                targets: 3,
+            },
+        );
+        let slow: Vec<f32> = (0..2)
+            .flat_map(|i| (0..3).map(move |j| (i, j)))
+            .map(|(i, j)| descriptor_distance(&a, i, &b, j))
+            .map(|d| if d.is_nan() { f32::INFINITY } else { d })
+            .collect();
+        assert_eq!(fast, slow);
+        assert_eq!(fast[1], 0.0);
     }
 
     #[test]
@@ -708,6 +1055,411 @@ mod tests {
             vec![RadiusMatch {
                 query: 0,
                 target: 1,
+                distance: 0.0
+            }]
+        );
+    }
+
+    /// The plain definition the matchers must reproduce: candidates offered one at a time, in
+    /// visiting order, to a branchy two-nearest; a candidate's best query by strict `<` in
+    /// query order.
+    #[derive(Clone, Copy)]
+    struct OneByOne {
+        best: usize,
+        best_distance: f32,
+        second_distance: f32,
+    }
+
+    impl OneByOne {
+        fn new() -> Self {
+            Self {
+                best: usize::MAX,
+                best_distance: f32::INFINITY,
+                second_distance: f32::INFINITY,
+            }
+        }
+
+        fn offer(&mut self, index: usize, distance: f32) {
+            if distance < self.best_distance {
+                self.second_distance = self.best_distance;
+                self.best_distance = distance;
+                self.best = index;
+            } else if distance < self.second_distance {
+                self.second_distance = distance;
+            }
+        }
+
+        fn passes(&self, ratio: f64) -> bool {
+            self.best != usize::MAX
+                && (self.second_distance.is_infinite()
+                    || f64::from(self.best_distance) < ratio * f64::from(self.second_distance))
+        }
+    }
+
+    /// Brute-force stereo matching: every right keypoint is tested against every left one;
+    /// candidates are visited by (integer row, column, index).
+    fn brute_force_stereo(
+        left: &[Keypoint],
+        left_desc: &Descriptors,
+        right: &[Keypoint],
+        right_desc: &Descriptors,
+        params: &StereoMatchParams,
+    ) -> Vec<StereoMatch> {
+        let band = params.max_row_difference_px as f32;
+        let (dmin, dmax) = (
+            params.min_disparity_px as f32,
+            params.max_disparity_px as f32,
+        );
+        let row_of = |y: f32| y.max(0.0) as usize;
+        let mut best_for_right = vec![(f32::INFINITY, usize::MAX); right.len()];
+        let mut nearest = Vec::new();
+        for (i, kl) in left.iter().enumerate() {
+            let mut candidates: Vec<usize> = (0..right.len())
+                .filter(|&j| {
+                    let kr = &right[j];
+                    kr.x.is_finite()
+                        && kr.y.is_finite()
+                        && kr.y < MAX_IMAGE_ROWS
+                        && kr.y >= kl.y - band
+                        && kr.y <= kl.y + band
+                        && kr.x >= kl.x - dmax
+                        && kr.x <= kl.x - dmin
+                })
+                .collect();
+            candidates.sort_by(|&a, &b| {
+                row_of(right[a].y)
+                    .cmp(&row_of(right[b].y))
+                    .then(right[a].x.total_cmp(&right[b].x))
+                    .then(a.cmp(&b))
+            });
+            let mut nn = OneByOne::new();
+            for j in candidates {
+                let d = descriptor_distance(left_desc, i, right_desc, j);
+                nn.offer(j, d);
+                if d < best_for_right[j].0 {
+                    best_for_right[j] = (d, i);
+                }
+            }
+            nearest.push(nn);
+        }
+        nearest
+            .iter()
+            .enumerate()
+            .filter(|(_, nn)| nn.passes(params.ratio))
+            .filter(|(i, nn)| !params.left_right_check || best_for_right[nn.best].1 == *i)
+            .map(|(i, nn)| StereoMatch {
+                left: i,
+                right: nn.best,
+                distance: nn.best_distance,
+            })
+            .collect()
+    }
+
+    /// Brute-force radius matching over a grid of `cell` px: targets in the cells overlapping
+    /// the query's square, within the circle, visited by (cell, index).
+    #[allow(clippy::too_many_arguments)]
+    fn brute_force_radius(
+        predicted: &[Option<(f32, f32)>],
+        query_desc: &Descriptors,
+        targets: &[Keypoint],
+        target_desc: &Descriptors,
+        (width, height, cell): (u32, u32, f32),
+        radius: f32,
+        ratio: f64,
+    ) -> Vec<RadiusMatch> {
+        let cell = cell.max(1.0);
+        let cols = ((width as f32 / cell).ceil() as usize).max(1);
+        let rows = ((height as f32 / cell).ceil() as usize).max(1);
+        let cell_xy = |x: f32, y: f32| -> Option<(usize, usize)> {
+            if !(x.is_finite() && y.is_finite()) || x < 0.0 || y < 0.0 {
+                return None;
+            }
+            let (cx, cy) = ((x / cell) as usize, (y / cell) as usize);
+            (cx < cols && cy < rows).then_some((cx, cy))
+        };
+        let r2 = radius * radius;
+        let mut best_for_target: Vec<Option<RadiusMatch>> = vec![None; targets.len()];
+        for (q, pos) in predicted.iter().enumerate() {
+            let Some((px, py)) = *pos else { continue };
+            if !(px.is_finite() && py.is_finite()) {
+                continue;
+            }
+            let x0 = ((px - radius) / cell).floor().max(0.0) as usize;
+            let y0 = ((py - radius) / cell).floor().max(0.0) as usize;
+            let x1 = (((px + radius) / cell).floor().max(0.0) as usize).min(cols - 1);
+            let y1 = (((py + radius) / cell).floor().max(0.0) as usize).min(rows - 1);
+            let mut candidates: Vec<(usize, usize)> = (0..targets.len())
+                .filter_map(|t| {
+                    let (cx, cy) = cell_xy(targets[t].x, targets[t].y)?;
+                    let (dx, dy) = (targets[t].x - px, targets[t].y - py);
+                    (cx >= x0 && cx <= x1 && cy >= y0 && cy <= y1 && dx * dx + dy * dy <= r2)
+                        .then_some((cy * cols + cx, t))
+                })
+                .collect();
+            candidates.sort();
+            let mut nn = OneByOne::new();
+            for (_, t) in candidates {
+                nn.offer(t, descriptor_distance(query_desc, q, target_desc, t));
+            }
+            if !nn.passes(ratio) {
+                continue;
+            }
+            let candidate = RadiusMatch {
+                query: q,
+                target: nn.best,
+                distance: nn.best_distance,
+            };
+            let slot = &mut best_for_target[nn.best];
+            if slot.is_none_or(|m| candidate.distance < m.distance) {
+                *slot = Some(candidate);
+            }
+        }
+        let mut out: Vec<RadiusMatch> = best_for_target.into_iter().flatten().collect();
+        out.sort_by_key(|m| m.query);
+        out
+    }
+
+    /// A small deterministic generator (PCG-style LCG).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn next(&mut self) -> u32 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 33) as u32
+        }
+
+        fn below(&mut self, n: u32) -> u32 {
+            self.next() % n
+        }
+
+        /// A coordinate in `[0, extent)`: whole pixels half the time (ties and band edges, as
+        /// FAST gives), else quarter pixels (as pyramid levels give).
+        fn coordinate(&mut self, extent: u32) -> f32 {
+            if self.below(2) == 0 {
+                self.below(extent) as f32
+            } else {
+                self.below(extent * 4) as f32 / 4.0
+            }
+        }
+    }
+
+    /// `n` descriptor rows drawn from a palette of `distinct` rows, so distances tie often.
+    fn palette_descriptors(rng: &mut Lcg, n: usize, distinct: u32, float: bool) -> Descriptors {
+        let pick: Vec<u32> = (0..n).map(|_| rng.below(distinct)).collect();
+        if float {
+            let dims = 5;
+            let palette: Vec<f32> = (0..distinct as usize * dims)
+                .map(|_| rng.below(3) as f32)
+                .collect();
+            Descriptors::Float {
+                data: pick
+                    .iter()
+                    .flat_map(|&p| palette[p as usize * dims..][..dims].to_vec())
+                    .collect(),
+                dims,
+            }
+        } else {
+            let width = 32;
+            // Rows a few bits apart, so the ratio test passes some and fails others.
+            let palette: Vec<u8> = (0..distinct as usize * width)
+                .map(|_| [0x00u8, 0x01, 0x03, 0x80][rng.below(4) as usize])
+                .collect();
+            Descriptors::Binary {
+                data: pick
+                    .iter()
+                    .flat_map(|&p| palette[p as usize * width..][..width].to_vec())
+                    .collect(),
+                bytes_per_row: width,
+            }
+        }
+    }
+
+    fn random_keypoints(rng: &mut Lcg, n: usize, width: u32, height: u32) -> Vec<Keypoint> {
+        (0..n)
+            .map(|_| kp(rng.coordinate(width), rng.coordinate(height)))
+            .collect()
+    }
+
+    #[test]
+    fn stereo_match_equals_brute_force_with_ties() {
+        for float in [false, true] {
+            for seed in 0..40u64 {
+                let mut rng = Lcg(seed);
+                let (width, height) = (80, 16);
+                let (n_left, n_right) = (60 + rng.below(60) as usize, 60 + rng.below(60) as usize);
+                let left = random_keypoints(&mut rng, n_left, width, height);
+                let right = random_keypoints(&mut rng, n_right, width, height);
+                let distinct = 2 + rng.below(4);
+                let left_desc = palette_descriptors(&mut rng, left.len(), distinct, float);
+                let right_desc = palette_descriptors(&mut rng, right.len(), distinct, float);
+                let params = StereoMatchParams {
+                    ratio: [0.8, 1.0][seed as usize % 2],
+                    left_right_check: seed % 3 != 0,
+                    max_row_difference_px: [0.0, 1.0, 2.0, 2.5][seed as usize % 4],
+                    min_disparity_px: 0.5,
+                    max_disparity_px: 20.0,
+                    ..StereoMatchParams::default()
+                };
+                let fast = stereo_match(&left, &left_desc, &right, &right_desc, &params);
+                let slow = brute_force_stereo(&left, &left_desc, &right, &right_desc, &params);
+                assert_eq!(fast, slow, "seed {seed}, float {float}");
+                if seed == 1 {
+                    assert!(!slow.is_empty(), "the case must match something");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn radius_match_equals_brute_force_with_ties() {
+        for float in [false, true] {
+            for seed in 0..40u64 {
+                let mut rng = Lcg(seed ^ 0x5eed);
+                let (width, height) = (100, 60);
+                let targets = random_keypoints(&mut rng, 150, width, height);
+                let predicted: Vec<Option<(f32, f32)>> = (0..120)
+                    .map(|_| {
+                        (rng.below(8) != 0).then(|| {
+                            // Some predictions off the image, as projections can be.
+                            let x = rng.coordinate(width + 40) - 20.0;
+                            let y = rng.coordinate(height + 40) - 20.0;
+                            (x, y)
+                        })
+                    })
+                    .collect();
+                let distinct = 2 + rng.below(4);
+                let query_desc = palette_descriptors(&mut rng, predicted.len(), distinct, float);
+                let target_desc = palette_descriptors(&mut rng, targets.len(), distinct, float);
+                let radius = [5.0f32, 10.0, 12.5][seed as usize % 3];
+                let ratio = [0.9, 1.0][seed as usize % 2];
+                let points: Vec<(f32, f32)> = targets.iter().map(|k| (k.x, k.y)).collect();
+                let grid = KeypointGrid::new(&points, width, height, radius);
+                let fast = radius_match(
+                    &predicted,
+                    &query_desc,
+                    &targets,
+                    &target_desc,
+                    &grid,
+                    radius,
+                    ratio,
+                );
+                let slow = brute_force_radius(
+                    &predicted,
+                    &query_desc,
+                    &targets,
+                    &target_desc,
+                    (width, height, radius),
+                    radius,
+                    ratio,
+                );
+                assert_eq!(fast, slow, "seed {seed}, float {float}");
+                if seed == 1 {
+                    assert!(!slow.is_empty(), "the case must match something");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn grid_visits_the_overlapping_cells_in_order() {
+        // for_each_near (also used by the monocular pipeline) offers every point of the cells
+        // overlapping the square, by cell row, cell column, then index.
+        let mut rng = Lcg(7);
+        let points: Vec<(f32, f32)> = (0..200)
+            .map(|_| (rng.coordinate(64), rng.coordinate(40)))
+            .collect();
+        let cell = 8.0;
+        let grid = KeypointGrid::new(&points, 64, 40, cell);
+        for (x, y, radius) in [(30.0, 20.0, 8.0), (0.0, 0.0, 5.0), (63.0, 39.0, 12.0)] {
+            let mut seen = Vec::new();
+            grid.for_each_near(x, y, radius, |i| seen.push(i));
+            let cell_of = |(px, py): (f32, f32)| ((py / cell) as usize, (px / cell) as usize);
+            let (lo, hi) = (
+                cell_of((x - radius, y - radius)),
+                cell_of((x + radius, y + radius)),
+            );
+            let lo = (
+                ((y - radius) / cell).floor().max(0.0) as usize,
+                ((x - radius) / cell).floor().max(0.0) as usize,
+            )
+                .max(lo);
+            let mut expected: Vec<((usize, usize), usize)> = points
+                .iter()
+                .enumerate()
+                .map(|(i, &p)| (cell_of(p), i))
+                .filter(|&((cy, cx), _)| cy >= lo.0 && cy <= hi.0 && cx >= lo.1 && cx <= hi.1)
+                .collect();
+            expected.sort();
+            assert_eq!(seen, expected.iter().map(|e| e.1).collect::<Vec<_>>());
+            assert!(!seen.is_empty());
+        }
+    }
+
+    #[test]
+    fn right_keypoints_past_the_image_row_bound_are_never_candidates() {
+        // A left keypoint just inside the bound with a band reaching past it: the right
+        // keypoint past MAX_IMAGE_ROWS has the identical descriptor yet is not a candidate;
+        // the one inside, one bit off, is.
+        let y = MAX_IMAGE_ROWS - 1.0;
+        let a = [0x5au8; 8];
+        let mut near_a = a;
+        near_a[0] ^= 1;
+        let params = StereoMatchParams {
+            max_row_difference_px: 4.0,
+            ..StereoMatchParams::default()
+        };
+        let left = vec![kp(100.0, y)];
+        let right = vec![kp(90.0, MAX_IMAGE_ROWS), kp(90.0, y - 1.5), kp(80.0, 3e9)];
+        let (ld, rd) = (binary(&[a]), binary(&[a, near_a, a]));
+        let m = stereo_match(&left, &ld, &right, &rd, &params);
+        assert_eq!(
+            m,
+            vec![StereoMatch {
+                left: 0,
+                right: 1,
+                distance: 1.0
+            }]
+        );
+        assert_eq!(m, brute_force_stereo(&left, &ld, &right, &rd, &params));
+    }
+
+    #[test]
+    fn keypoints_without_descriptor_rows_are_never_matched() {
+        // Fewer descriptor rows than keypoints (malformed input) must not panic: the
+        // keypoints past the rows take no part.
+        let a = [0x33u8; 8];
+        let left = vec![kp(100.0, 50.0), kp(120.0, 50.0)];
+        let right = vec![kp(90.0, 50.0), kp(110.0, 50.0)];
+        let params = StereoMatchParams::default();
+        let m = stereo_match(&left, &binary(&[a]), &right, &binary(&[a]), &params);
+        assert_eq!(
+            m,
+            vec![StereoMatch {
+                left: 0,
+                right: 0,
+                distance: 0.0
+            }]
+        );
+        let points: Vec<(f32, f32)> = right.iter().map(|k| (k.x, k.y)).collect();
+        let grid = KeypointGrid::new(&points, 200, 100, 20.0);
+        let predicted = vec![Some((111.0, 50.0)), Some((91.0, 50.0))];
+        let m = radius_match(
+            &predicted,
+            &binary(&[a, a]),
+            &right,
+            &binary(&[a]),
+            &grid,
+            20.0,
+            0.9,
+        );
+        assert_eq!(
+            m,
+            vec![RadiusMatch {
+                query: 1,
+                target: 0,
                 distance: 0.0
             }]
         );
