@@ -113,13 +113,33 @@ trait Metric {
     fn distance(key: u32) -> f32;
 }
 
-/// A binary row as `N` little-endian words, zero-padded (padding adds no differing bits).
+/// Eight bytes as a little-endian word.
+#[inline(always)]
+fn word(c: &[u8]) -> u64 {
+    u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+}
+
+/// Up to eight bytes as a little-endian word, zero-padded (padding adds no differing bits).
+fn partial_word(c: &[u8]) -> u64 {
+    let mut bytes = [0u8; 8];
+    for (b, &v) in bytes.iter_mut().zip(c) {
+        *b = v;
+    }
+    u64::from_le_bytes(bytes)
+}
+
+/// A binary row (at most `8 N` bytes) as `N` words. Whole words are read with fixed-size
+/// loads: a copy of variable length per word costs a `memcpy` call each.
 fn pack_words<const N: usize>(row: &[u8]) -> [u64; N] {
     let mut words = [0u64; N];
-    for (w, chunk) in words.iter_mut().zip(row.chunks(8)) {
-        let mut bytes = [0u8; 8];
-        bytes[..chunk.len()].copy_from_slice(chunk);
-        *w = u64::from_le_bytes(bytes);
+    let mut chunks = row.chunks_exact(8);
+    let mut k = 0;
+    for (w, c) in words.iter_mut().zip(&mut chunks) {
+        *w = word(c);
+        k += 1;
+    }
+    if let Some(w) = words.get_mut(k) {
+        *w = partial_word(chunks.remainder());
     }
     words
 }
@@ -182,15 +202,7 @@ struct ManyWords {
 impl ManyWords {
     fn new(queries: &[u8], targets: &[u8], width: usize, target_rows: &[u32]) -> Self {
         let words = width.div_ceil(8);
-        let pack = |row: &[u8]| -> Vec<u64> {
-            row.chunks(8)
-                .map(|chunk| {
-                    let mut bytes = [0u8; 8];
-                    bytes[..chunk.len()].copy_from_slice(chunk);
-                    u64::from_le_bytes(bytes)
-                })
-                .collect()
-        };
+        let pack = |row: &[u8]| -> Vec<u64> { row.chunks(8).map(partial_word).collect() };
         Self {
             words,
             queries: queries.chunks_exact(width).flat_map(pack).collect(),
@@ -424,53 +436,41 @@ impl WithMetric for StereoJob<'_> {
             params.min_disparity_px as f32,
             params.max_disparity_px as f32,
         );
-        // Left keypoints grouped by row, each group by column: within a group the disparity
-        // window `[x − dmax, x − dmin]` only moves right, so each right row's run of
-        // candidates is found by two cursors that only move forward (reset per group).
+        // Left keypoints taken row by row, so the band's right rows stay in the cache.
         let matchable = left.len().min(left_rows).min(MAX_KEYPOINTS);
         let left_bins = RowBins::new(left, |i, k| {
             i < matchable && k.x.is_finite() && k.y.is_finite()
         });
-        let mut cursor_group = vec![usize::MAX; rows];
-        let mut cursor_lo = vec![0usize; rows];
-        let mut cursor_hi = vec![0usize; rows];
         // Per right position: the packed (distance key, left index) of its best left keypoint.
         let mut best_for_right = vec![NONE; bins.len()];
         let mut nearest = vec![Nearest::EMPTY; left.len()];
-        for group in 0..left_bins.rows() {
-            for e in left_bins.row(group) {
-                let i = left_bins.index[e] as usize;
-                let (x, y) = (left_bins.xs[e], left_bins.ys[e]);
-                let (y0, y1) = (y - band, y + band);
-                let (x0, x1) = (x - dmax, x - dmin);
-                if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
-                    continue;
-                }
-                let first = y0.max(0.0) as usize;
-                let last = (y1 as usize).min(rows - 1);
-                let query = metric.query(i);
-                let mut nn = Nearest::EMPTY;
-                for r in first..=last {
-                    let row = bins.row(r);
-                    if cursor_group[r] != group {
-                        cursor_group[r] = group;
-                        cursor_lo[r] = row.start;
-                        cursor_hi[r] = row.start;
+        for e in 0..left_bins.len() {
+            let i = left_bins.index[e] as usize;
+            let (x, y) = (left_bins.xs[e], left_bins.ys[e]);
+            let (y0, y1) = (y - band, y + band);
+            let (x0, x1) = (x - dmax, x - dmin);
+            if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
+                continue;
+            }
+            let first = y0.max(0.0) as usize;
+            let last = (y1 as usize).min(rows - 1);
+            let query = metric.query(i);
+            let mut nn = Nearest::EMPTY;
+            for r in first..=last {
+                let run = bins.columns_within(r, x0, x1);
+                let candidates = bins.ys[run.clone()]
+                    .iter()
+                    .zip(&mut best_for_right[run.clone()])
+                    .zip(metric.keys(query, run.clone()));
+                // Row r ≥ 1 holds r ≤ y < r + 1: no entry needs the band test when the band
+                // covers [r, r + 1] (every row of a whole-pixel detector such as FAST).
+                if r > 0 && y0 <= r as f32 && y1 >= (r + 1) as f32 {
+                    for (p, ((_, right_best), key)) in run.zip(candidates) {
+                        let key = u64::from(key) << 32;
+                        nn.offer(key | p as u64);
+                        *right_best = (*right_best).min(key | i as u64);
                     }
-                    let mut lo = cursor_lo[r];
-                    while lo < row.end && bins.xs[lo] < x0 {
-                        lo += 1;
-                    }
-                    let mut hi = cursor_hi[r].max(lo);
-                    while hi < row.end && bins.xs[hi] <= x1 {
-                        hi += 1;
-                    }
-                    (cursor_lo[r], cursor_hi[r]) = (lo, hi);
-                    let run = lo..hi;
-                    let candidates = bins.ys[run.clone()]
-                        .iter()
-                        .zip(&mut best_for_right[run.clone()])
-                        .zip(metric.keys(query, run.clone()));
+                } else {
                     for (p, ((&yr, right_best), key)) in run.zip(candidates) {
                         let in_band = yr >= y0 && yr <= y1;
                         let key = u64::from(key) << 32;
@@ -478,8 +478,8 @@ impl WithMetric for StereoJob<'_> {
                         *right_best = (*right_best).min(unless_not(in_band, key | i as u64));
                     }
                 }
-                nearest[i] = nn;
             }
+            nearest[i] = nn;
         }
         nearest
             .iter()
@@ -566,6 +566,27 @@ impl RowBins {
 
     fn row(&self, r: usize) -> Range<usize> {
         self.starts[r]..self.starts[r + 1]
+    }
+
+    /// The positions of row `r` with a column in `[x0, x1]` (empty if either is NaN). The row
+    /// is sorted by column, so both ends are counts of a prefix: counted branch-free for a
+    /// short row (a search's unpredictable exits cost more there), binary search otherwise.
+    fn columns_within(&self, r: usize, x0: f32, x1: f32) -> Range<usize> {
+        /// Rows up to this length are counted.
+        const SHORT_ROW: usize = 64;
+        let row = self.row(r);
+        let xs = &self.xs[row.clone()];
+        let (below, up_to) = if xs.len() <= SHORT_ROW {
+            xs.iter().fold((0u32, 0u32), |(below, up_to), &x| {
+                (below + u32::from(x < x0), up_to + u32::from(x <= x1))
+            })
+        } else {
+            (
+                xs.partition_point(|&x| x < x0) as u32,
+                xs.partition_point(|&x| x <= x1) as u32,
+            )
+        };
+        row.start + below as usize..row.start + below.max(up_to) as usize
     }
 }
 
@@ -1286,10 +1307,15 @@ mod tests {
     #[test]
     fn stereo_match_equals_brute_force_with_ties() {
         for float in [false, true] {
-            for seed in 0..40u64 {
+            for seed in 0..60u64 {
                 let mut rng = Lcg(seed);
-                let (width, height) = (80, 16);
-                let (n_left, n_right) = (60 + rng.below(60) as usize, 60 + rng.below(60) as usize);
+                // Mostly short rows; every third case rows of over 64 entries (binary search).
+                let (width, height, n) = if seed % 3 == 2 {
+                    (400, 3, 200)
+                } else {
+                    (80, 16, 60)
+                };
+                let (n_left, n_right) = (n + rng.below(60) as usize, n + rng.below(60) as usize);
                 let left = random_keypoints(&mut rng, n_left, width, height);
                 let right = random_keypoints(&mut rng, n_right, width, height);
                 let distinct = 2 + rng.below(4);
