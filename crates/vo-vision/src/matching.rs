@@ -111,6 +111,103 @@ trait Metric {
     fn keys(&self, q: Self::Query, range: Range<usize>) -> impl Iterator<Item = u32> + '_;
     /// The distance a key (other than [`NO_DISTANCE`]) stands for.
     fn distance(key: u32) -> f32;
+
+    /// Offers the stereo candidates at positions `run` of one right row to `nn`, and left
+    /// keypoint `i` to each candidate's best-left slot in `best_for_right` (packed
+    /// `key << 32 | i`); a candidate counts only if its row in `ys` is within `band`
+    /// (`None`: the band covers the whole row).
+    #[allow(clippy::too_many_arguments)]
+    fn offer_stereo_run(
+        &self,
+        q: Self::Query,
+        run: Range<usize>,
+        ys: &[f32],
+        band: Option<(f32, f32)>,
+        i: usize,
+        best_for_right: &mut [u64],
+        nn: &mut Nearest,
+    ) where
+        Self: Sized,
+    {
+        scalar_stereo_run(self, q, run, ys, band, i, best_for_right, nn);
+    }
+
+    /// Offers the temporal candidates at positions `run` within `circle` to `nn`.
+    fn offer_radius_run(
+        &self,
+        q: Self::Query,
+        run: Range<usize>,
+        xs: &[f32],
+        ys: &[f32],
+        circle: Circle,
+        nn: &mut Nearest,
+    ) where
+        Self: Sized,
+    {
+        scalar_radius_run(self, q, run, xs, ys, circle, nn);
+    }
+}
+
+/// A search circle: centre and squared radius.
+#[derive(Debug, Clone, Copy)]
+struct Circle {
+    x: f32,
+    y: f32,
+    r2: f32,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn scalar_stereo_run<M: Metric>(
+    metric: &M,
+    q: M::Query,
+    run: Range<usize>,
+    ys: &[f32],
+    band: Option<(f32, f32)>,
+    i: usize,
+    best_for_right: &mut [u64],
+    nn: &mut Nearest,
+) {
+    let candidates = ys[run.clone()]
+        .iter()
+        .zip(&mut best_for_right[run.clone()])
+        .zip(metric.keys(q, run.clone()));
+    match band {
+        None => {
+            for (p, ((_, right_best), key)) in run.zip(candidates) {
+                let key = u64::from(key) << 32;
+                nn.offer(key | p as u64);
+                *right_best = (*right_best).min(key | i as u64);
+            }
+        }
+        Some((y0, y1)) => {
+            for (p, ((&yr, right_best), key)) in run.zip(candidates) {
+                let in_band = yr >= y0 && yr <= y1;
+                let key = u64::from(key) << 32;
+                nn.offer(unless_not(in_band, key | p as u64));
+                *right_best = (*right_best).min(unless_not(in_band, key | i as u64));
+            }
+        }
+    }
+}
+
+fn scalar_radius_run<M: Metric>(
+    metric: &M,
+    q: M::Query,
+    run: Range<usize>,
+    xs: &[f32],
+    ys: &[f32],
+    circle: Circle,
+    nn: &mut Nearest,
+) {
+    let candidates = xs[run.clone()]
+        .iter()
+        .zip(&ys[run.clone()])
+        .zip(metric.keys(q, run.clone()));
+    for (p, ((&x, &y), key)) in run.zip(candidates) {
+        let (dx, dy) = (x - circle.x, y - circle.y);
+        let inside = dx * dx + dy * dy <= circle.r2;
+        nn.offer(unless_not(inside, u64::from(key) << 32 | p as u64));
+    }
 }
 
 /// Eight bytes as a little-endian word.
@@ -154,16 +251,26 @@ fn row_at<T>(data: &[T], width: usize, r: u32) -> Option<&[T]> {
 struct Words<const N: usize> {
     queries: Vec<[u64; N]>,
     targets: Vec<[u64; N]>,
+    /// The targets word-major (word `k` of position `p` at `k * targets.len() + p`), eight
+    /// positions to a vector, for the AVX-512 kernels; only when the CPU has them.
+    by_word: Option<Vec<u64>>,
 }
 
 impl<const N: usize> Words<N> {
-    fn new(queries: &[u8], targets: &[u8], width: usize, target_rows: &[u32]) -> Self {
+    fn new(queries: &[u8], targets: &[u8], width: usize, target_rows: &[u32], simd: Simd) -> Self {
+        let targets: Vec<[u64; N]> = target_rows
+            .iter()
+            .map(|&r| row_at(targets, width, r).map_or([0; N], pack_words))
+            .collect();
+        let by_word = matches!(simd, Simd::Avx512).then(|| {
+            (0..N)
+                .flat_map(|k| targets.iter().map(move |t| t[k]))
+                .collect()
+        });
         Self {
             queries: queries.chunks_exact(width).map(pack_words).collect(),
-            targets: target_rows
-                .iter()
-                .map(|&r| row_at(targets, width, r).map_or([0; N], pack_words))
-                .collect(),
+            targets,
+            by_word,
         }
     }
 }
@@ -189,6 +296,241 @@ impl<const N: usize> Metric for Words<N> {
 
     fn distance(key: u32) -> f32 {
         key as f32
+    }
+
+    fn offer_stereo_run(
+        &self,
+        q: [u64; N],
+        run: Range<usize>,
+        ys: &[f32],
+        band: Option<(f32, f32)>,
+        i: usize,
+        best_for_right: &mut [u64],
+        nn: &mut Nearest,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(by_word) = &self.by_word {
+            assert!(run.end <= ys.len() && run.end <= best_for_right.len());
+            assert!(run.end <= self.targets.len() && by_word.len() == N * self.targets.len());
+            // SAFETY: `by_word` exists only when `Simd::detect` found the kernel's CPU
+            // features; the asserts are the kernel's bounds requirements.
+            unsafe {
+                avx512::stereo_run(&q, by_word, ys, run, band, i, best_for_right, nn);
+            }
+            return;
+        }
+        scalar_stereo_run(self, q, run, ys, band, i, best_for_right, nn);
+    }
+
+    fn offer_radius_run(
+        &self,
+        q: [u64; N],
+        run: Range<usize>,
+        xs: &[f32],
+        ys: &[f32],
+        circle: Circle,
+        nn: &mut Nearest,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(by_word) = &self.by_word {
+            assert!(run.end <= xs.len() && run.end <= ys.len());
+            assert!(run.end <= self.targets.len() && by_word.len() == N * self.targets.len());
+            // SAFETY: as in `offer_stereo_run`.
+            unsafe {
+                avx512::radius_run(&q, by_word, xs, ys, run, circle, nn);
+            }
+            return;
+        }
+        scalar_radius_run(self, q, run, xs, ys, circle, nn);
+    }
+}
+
+/// Which vector kernels the binary metrics may use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Simd {
+    /// Plain Rust (also the reference the kernels are tested against).
+    Scalar,
+    /// AVX-512 with VPOPCNTQ: eight candidates per step.
+    Avx512,
+}
+
+impl Simd {
+    /// The best the running CPU supports.
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if avx512::available() {
+            return Self::Avx512;
+        }
+        Self::Scalar
+    }
+}
+
+/// Eight candidates per step: Hamming distances by VPOPCNTQ on word-major target rows, the
+/// geometric test as a lane mask, and lane-wise packed two-nearest words merged at the end
+/// of the run. Same arithmetic as the scalar loops (IEEE single precision, no fused
+/// multiply-add), so the same candidates and keys.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+    use std::ops::Range;
+
+    use super::{Circle, Nearest};
+
+    pub(super) fn available() -> bool {
+        is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512vl")
+            && is_x86_feature_detected!("avx512vpopcntdq")
+    }
+
+    /// Lanes `0..n` (n ≤ 8) of a step.
+    #[inline(always)]
+    fn lanes(n: usize) -> __mmask8 {
+        ((1u32 << n) - 1) as __mmask8
+    }
+
+    /// Hamming distances from `q` to the targets at `p..p + 8` (zero-masked lanes outside
+    /// `live`).
+    ///
+    /// # Safety
+    /// The CPU has avx512f and avx512vpopcntdq; every live lane `p + l` is below
+    /// `by_word.len() / N`.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512vpopcntdq")]
+    unsafe fn distances<const N: usize>(
+        q: &[u64; N],
+        by_word: &[u64],
+        p: usize,
+        live: __mmask8,
+    ) -> __m512i {
+        let stride = by_word.len() / N;
+        let mut bits = _mm512_setzero_si512();
+        for (k, &word) in q.iter().enumerate() {
+            // SAFETY: the live lanes read `by_word[k * stride + p + l]` with `p + l < stride`;
+            // masked-off lanes are not accessed (AVX-512 masked loads suppress them).
+            let w = unsafe {
+                _mm512_maskz_loadu_epi64(live, by_word.as_ptr().add(k * stride + p).cast())
+            };
+            let x = _mm512_xor_si512(w, _mm512_set1_epi64(word as i64));
+            bits = _mm512_add_epi64(bits, _mm512_popcnt_epi64(x));
+        }
+        bits
+    }
+
+    /// Offers the two smallest of the lane-wise two-nearest words to `nn` (positions are
+    /// distinct, so the best's lane is unique).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn merge(best: __m512i, second: __m512i, nn: &mut Nearest) {
+        let none = _mm512_set1_epi64(-1);
+        let b = _mm512_reduce_min_epu64(best);
+        let others = _mm512_mask_mov_epi64(
+            best,
+            _mm512_cmpeq_epu64_mask(best, _mm512_set1_epi64(b as i64)),
+            none,
+        );
+        let s = _mm512_reduce_min_epu64(_mm512_min_epu64(second, others));
+        nn.offer(b);
+        nn.offer(s);
+    }
+
+    /// The AVX-512 [`super::Metric::offer_stereo_run`] of binary rows.
+    ///
+    /// # Safety
+    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; `run.end` is at most `ys.len()`,
+    /// `best_for_right.len()` and `by_word.len() / N`.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
+    pub(super) unsafe fn stereo_run<const N: usize>(
+        q: &[u64; N],
+        by_word: &[u64],
+        ys: &[f32],
+        run: Range<usize>,
+        band: Option<(f32, f32)>,
+        i: usize,
+        best_for_right: &mut [u64],
+        nn: &mut Nearest,
+    ) {
+        let none = _mm512_set1_epi64(-1);
+        let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+        let left = _mm512_set1_epi64(i as i64);
+        let (mut best, mut second) = (none, none);
+        let mut p = run.start;
+        while p < run.end {
+            let live = lanes((run.end - p).min(8));
+            let mut keep = live;
+            if let Some((y0, y1)) = band {
+                // SAFETY: live lanes are below `run.end` ≤ `ys.len()`; masked-off lanes are
+                // not accessed.
+                let y = unsafe { _mm256_maskz_loadu_ps(live, ys.as_ptr().add(p)) };
+                keep &= _mm256_cmp_ps_mask::<_CMP_GE_OQ>(y, _mm256_set1_ps(y0))
+                    & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(y, _mm256_set1_ps(y1));
+            }
+            // SAFETY: live lanes are below `run.end` ≤ `by_word.len() / N`.
+            let key = _mm512_slli_epi64::<32>(unsafe { distances(q, by_word, p, live) });
+            let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
+            let candidate = _mm512_mask_mov_epi64(none, keep, _mm512_or_si512(key, at));
+            second = _mm512_min_epu64(second, _mm512_max_epu64(best, candidate));
+            best = _mm512_min_epu64(best, candidate);
+            let slots = best_for_right.as_mut_ptr().wrapping_add(p).cast::<i64>();
+            // SAFETY: kept lanes are below `run.end` ≤ `best_for_right.len()`; masked-off
+            // lanes are neither read nor written.
+            unsafe {
+                let old = _mm512_maskz_loadu_epi64(keep, slots);
+                let new = _mm512_min_epu64(old, _mm512_or_si512(key, left));
+                _mm512_mask_storeu_epi64(slots, keep, new);
+            }
+            p += 8;
+        }
+        merge(best, second, nn);
+    }
+
+    /// The AVX-512 [`super::Metric::offer_radius_run`] of binary rows.
+    ///
+    /// # Safety
+    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; `run.end` is at most `xs.len()`,
+    /// `ys.len()` and `by_word.len() / N`.
+    #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
+    pub(super) unsafe fn radius_run<const N: usize>(
+        q: &[u64; N],
+        by_word: &[u64],
+        xs: &[f32],
+        ys: &[f32],
+        run: Range<usize>,
+        circle: Circle,
+        nn: &mut Nearest,
+    ) {
+        let none = _mm512_set1_epi64(-1);
+        let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+        let (cx, cy, r2) = (
+            _mm256_set1_ps(circle.x),
+            _mm256_set1_ps(circle.y),
+            _mm256_set1_ps(circle.r2),
+        );
+        let (mut best, mut second) = (none, none);
+        let mut p = run.start;
+        while p < run.end {
+            let live = lanes((run.end - p).min(8));
+            // SAFETY: live lanes are below `run.end` ≤ `xs.len()`, `ys.len()`; masked-off
+            // lanes are not accessed.
+            let (x, y) = unsafe {
+                (
+                    _mm256_maskz_loadu_ps(live, xs.as_ptr().add(p)),
+                    _mm256_maskz_loadu_ps(live, ys.as_ptr().add(p)),
+                )
+            };
+            let (dx, dy) = (_mm256_sub_ps(x, cx), _mm256_sub_ps(y, cy));
+            // Separate multiplies and add, rounded as the scalar `dx * dx + dy * dy`.
+            let d2 = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+            let keep = live & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(d2, r2);
+            // SAFETY: live lanes are below `run.end` ≤ `by_word.len() / N`.
+            let key = _mm512_slli_epi64::<32>(unsafe { distances(q, by_word, p, live) });
+            let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
+            let candidate = _mm512_mask_mov_epi64(none, keep, _mm512_or_si512(key, at));
+            second = _mm512_min_epu64(second, _mm512_max_epu64(best, candidate));
+            best = _mm512_min_epu64(best, candidate);
+            p += 8;
+        }
+        merge(best, second, nn);
     }
 }
 
@@ -295,6 +637,7 @@ fn with_metric<W: WithMetric>(
     queries: &Descriptors,
     targets: &Descriptors,
     target_rows: &[u32],
+    simd: Simd,
     work: W,
 ) -> W::Output {
     match (queries, targets) {
@@ -305,10 +648,10 @@ fn with_metric<W: WithMetric>(
             },
             Descriptors::Binary { data: dt, .. },
         ) => match *w {
-            1..=8 => work.run(&Words::<1>::new(dq, dt, *w, target_rows)),
-            9..=16 => work.run(&Words::<2>::new(dq, dt, *w, target_rows)),
-            17..=32 => work.run(&Words::<4>::new(dq, dt, *w, target_rows)),
-            33..=64 => work.run(&Words::<8>::new(dq, dt, *w, target_rows)),
+            1..=8 => work.run(&Words::<1>::new(dq, dt, *w, target_rows, simd)),
+            9..=16 => work.run(&Words::<2>::new(dq, dt, *w, target_rows, simd)),
+            17..=32 => work.run(&Words::<4>::new(dq, dt, *w, target_rows, simd)),
+            33..=64 => work.run(&Words::<8>::new(dq, dt, *w, target_rows, simd)),
             // Zero width: no rows, so nothing is compared.
             _ => work.run(&ManyWords::new(dq, dt, (*w).max(1), target_rows)),
         },
@@ -316,7 +659,7 @@ fn with_metric<W: WithMetric>(
             work.run(&FloatRows::new(dq, dt, *dims, target_rows))
         }
         // Incompatible kinds: nothing is comparable (the callers return before this).
-        _ => work.run(&Words::<1>::new(&[], &[], 1, &[])),
+        _ => work.run(&Words::<1>::new(&[], &[], 1, &[], Simd::Scalar)),
     }
 }
 
@@ -390,6 +733,17 @@ pub fn stereo_match(
     right_desc: &Descriptors,
     params: &StereoMatchParams,
 ) -> Vec<StereoMatch> {
+    stereo_match_using(left, left_desc, right, right_desc, params, Simd::detect())
+}
+
+fn stereo_match_using(
+    left: &[Keypoint],
+    left_desc: &Descriptors,
+    right: &[Keypoint],
+    right_desc: &Descriptors,
+    params: &StereoMatchParams,
+    simd: Simd,
+) -> Vec<StereoMatch> {
     if left.is_empty() || right.is_empty() || !compatible(left_desc, right_desc) {
         return Vec::new();
     }
@@ -401,6 +755,7 @@ pub fn stereo_match(
         left_desc,
         right_desc,
         &bins.index,
+        simd,
         StereoJob {
             left,
             left_rows: row_count(left_desc),
@@ -458,26 +813,19 @@ impl WithMetric for StereoJob<'_> {
             let mut nn = Nearest::EMPTY;
             for r in first..=last {
                 let run = bins.columns_within(r, x0, x1);
-                let candidates = bins.ys[run.clone()]
-                    .iter()
-                    .zip(&mut best_for_right[run.clone()])
-                    .zip(metric.keys(query, run.clone()));
                 // Row r ≥ 1 holds r ≤ y < r + 1: no entry needs the band test when the band
                 // covers [r, r + 1] (every row of a whole-pixel detector such as FAST).
-                if r > 0 && y0 <= r as f32 && y1 >= (r + 1) as f32 {
-                    for (p, ((_, right_best), key)) in run.zip(candidates) {
-                        let key = u64::from(key) << 32;
-                        nn.offer(key | p as u64);
-                        *right_best = (*right_best).min(key | i as u64);
-                    }
-                } else {
-                    for (p, ((&yr, right_best), key)) in run.zip(candidates) {
-                        let in_band = yr >= y0 && yr <= y1;
-                        let key = u64::from(key) << 32;
-                        nn.offer(unless_not(in_band, key | p as u64));
-                        *right_best = (*right_best).min(unless_not(in_band, key | i as u64));
-                    }
-                }
+                let whole_row = r > 0 && y0 <= r as f32 && y1 >= (r + 1) as f32;
+                let band = (!whole_row).then_some((y0, y1));
+                metric.offer_stereo_run(
+                    query,
+                    run,
+                    &bins.ys,
+                    band,
+                    i,
+                    &mut best_for_right,
+                    &mut nn,
+                );
             }
             nearest[i] = nn;
         }
@@ -695,6 +1043,41 @@ pub fn radius_match(
     radius: f32,
     ratio: f64,
 ) -> Vec<RadiusMatch> {
+    let search = RadiusSearch {
+        grid,
+        radius,
+        ratio,
+    };
+    radius_match_using(
+        predicted,
+        query_desc,
+        targets,
+        target_desc,
+        &search,
+        Simd::detect(),
+    )
+}
+
+/// Where and how [`radius_match`] searches.
+struct RadiusSearch<'a> {
+    grid: &'a KeypointGrid,
+    radius: f32,
+    ratio: f64,
+}
+
+fn radius_match_using(
+    predicted: &[Option<(f32, f32)>],
+    query_desc: &Descriptors,
+    targets: &[Keypoint],
+    target_desc: &Descriptors,
+    search: &RadiusSearch,
+    simd: Simd,
+) -> Vec<RadiusMatch> {
+    let RadiusSearch {
+        grid,
+        radius,
+        ratio,
+    } = *search;
     if !compatible(query_desc, target_desc) {
         return Vec::new();
     }
@@ -714,6 +1097,7 @@ pub fn radius_match(
         query_desc,
         target_desc,
         &rows,
+        simd,
         RadiusJob {
             predicted,
             query_rows: row_count(query_desc),
@@ -759,18 +1143,11 @@ impl WithMetric for RadiusJob<'_> {
         for (q, pos) in predicted[..queries].iter().enumerate() {
             let Some((px, py)) = *pos else { continue };
             let query = metric.query(q);
+            let circle = Circle { x: px, y: py, r2 };
             let mut nn = Nearest::EMPTY;
             for run in grid.runs_near(px, py, radius) {
                 let run = run.start.min(positions)..run.end.min(positions);
-                let candidates = xs[run.clone()]
-                    .iter()
-                    .zip(&ys[run.clone()])
-                    .zip(metric.keys(query, run.clone()));
-                for (p, ((&x, &y), key)) in run.zip(candidates) {
-                    let (dx, dy) = (x - px, y - py);
-                    let inside = dx * dx + dy * dy <= r2;
-                    nn.offer(unless_not(inside, u64::from(key) << 32 | p as u64));
-                }
+                metric.offer_radius_run(query, run, &xs, &ys, circle, &mut nn);
             }
             if let Some((p, distance)) = nn.passes::<M>(ratio) {
                 chosen[q] = Some((p, distance));
@@ -844,6 +1221,7 @@ mod tests {
                 &a,
                 &b,
                 &[2, 1, 0],
+                Simd::detect(),
                 Table {
                     queries: 2,
                     targets: 3,
@@ -894,6 +1272,7 @@ mod tests {
             &a,
             &b,
             &[0, 1, 2],
+            Simd::detect(),
             Table {
                 queries: 2,
                 targets: 3,
@@ -1268,7 +1647,13 @@ mod tests {
     }
 
     /// `n` descriptor rows drawn from a palette of `distinct` rows, so distances tie often.
-    fn palette_descriptors(rng: &mut Lcg, n: usize, distinct: u32, float: bool) -> Descriptors {
+    fn palette_descriptors(
+        rng: &mut Lcg,
+        n: usize,
+        distinct: u32,
+        float: bool,
+        width: usize,
+    ) -> Descriptors {
         let pick: Vec<u32> = (0..n).map(|_| rng.below(distinct)).collect();
         if float {
             let dims = 5;
@@ -1283,7 +1668,6 @@ mod tests {
                 dims,
             }
         } else {
-            let width = 32;
             // Rows a few bits apart, so the ratio test passes some and fails others.
             let palette: Vec<u8> = (0..distinct as usize * width)
                 .map(|_| [0x00u8, 0x01, 0x03, 0x80][rng.below(4) as usize])
@@ -1319,8 +1703,10 @@ mod tests {
                 let left = random_keypoints(&mut rng, n_left, width, height);
                 let right = random_keypoints(&mut rng, n_right, width, height);
                 let distinct = 2 + rng.below(4);
-                let left_desc = palette_descriptors(&mut rng, left.len(), distinct, float);
-                let right_desc = palette_descriptors(&mut rng, right.len(), distinct, float);
+                // ORB's 32 bytes mostly; also one-word, partial-word and BRISK's 64-byte rows.
+                let width = [32, 8, 32, 61, 32, 64][seed as usize % 6];
+                let left_desc = palette_descriptors(&mut rng, left.len(), distinct, float, width);
+                let right_desc = palette_descriptors(&mut rng, right.len(), distinct, float, width);
                 let params = StereoMatchParams {
                     ratio: [0.8, 1.0][seed as usize % 2],
                     left_right_check: seed % 3 != 0,
@@ -1329,9 +1715,13 @@ mod tests {
                     max_disparity_px: 20.0,
                     ..StereoMatchParams::default()
                 };
-                let fast = stereo_match(&left, &left_desc, &right, &right_desc, &params);
                 let slow = brute_force_stereo(&left, &left_desc, &right, &right_desc, &params);
-                assert_eq!(fast, slow, "seed {seed}, float {float}");
+                // The plain-Rust path and the vector kernels (where the CPU has them).
+                for simd in [Simd::Scalar, Simd::detect()] {
+                    let fast =
+                        stereo_match_using(&left, &left_desc, &right, &right_desc, &params, simd);
+                    assert_eq!(fast, slow, "seed {seed}, float {float}, {simd:?}");
+                }
                 if seed == 1 {
                     assert!(!slow.is_empty(), "the case must match something");
                 }
@@ -1357,21 +1747,20 @@ mod tests {
                     })
                     .collect();
                 let distinct = 2 + rng.below(4);
-                let query_desc = palette_descriptors(&mut rng, predicted.len(), distinct, float);
-                let target_desc = palette_descriptors(&mut rng, targets.len(), distinct, float);
+                let bytes = [32, 8, 32, 61, 32, 64][seed as usize % 6];
+                let query_desc =
+                    palette_descriptors(&mut rng, predicted.len(), distinct, float, bytes);
+                let target_desc =
+                    palette_descriptors(&mut rng, targets.len(), distinct, float, bytes);
                 let radius = [5.0f32, 10.0, 12.5][seed as usize % 3];
                 let ratio = [0.9, 1.0][seed as usize % 2];
                 let points: Vec<(f32, f32)> = targets.iter().map(|k| (k.x, k.y)).collect();
                 let grid = KeypointGrid::new(&points, width, height, radius);
-                let fast = radius_match(
-                    &predicted,
-                    &query_desc,
-                    &targets,
-                    &target_desc,
-                    &grid,
+                let search = RadiusSearch {
+                    grid: &grid,
                     radius,
                     ratio,
-                );
+                };
                 let slow = brute_force_radius(
                     &predicted,
                     &query_desc,
@@ -1381,7 +1770,17 @@ mod tests {
                     radius,
                     ratio,
                 );
-                assert_eq!(fast, slow, "seed {seed}, float {float}");
+                for simd in [Simd::Scalar, Simd::detect()] {
+                    let fast = radius_match_using(
+                        &predicted,
+                        &query_desc,
+                        &targets,
+                        &target_desc,
+                        &search,
+                        simd,
+                    );
+                    assert_eq!(fast, slow, "seed {seed}, float {float}, {simd:?}");
+                }
                 if seed == 1 {
                     assert!(!slow.is_empty(), "the case must match something");
                 }
