@@ -112,24 +112,23 @@ trait Metric {
     /// The distance a key (other than [`NO_DISTANCE`]) stands for.
     fn distance(key: u32) -> f32;
 
-    /// Offers the stereo candidates at positions `run` of one right row to `nn`, and left
-    /// keypoint `i` to each candidate's best-left slot in `best_for_right` (packed
-    /// `key << 32 | i`); a candidate counts only if its row in `ys` is within `band`
-    /// (`None`: the band covers the whole row).
-    #[allow(clippy::too_many_arguments)]
-    fn offer_stereo_run(
+    /// Offers left keypoint `i`'s stereo candidates, the positions of `runs` (one per right
+    /// row of its band), to `nn`, and `i` to each candidate's best-left slot in
+    /// `best_for_right` (packed `key << 32 | i`).
+    fn offer_stereo_runs(
         &self,
         q: Self::Query,
-        run: Range<usize>,
+        runs: &[StereoRun],
         ys: &[f32],
-        band: Option<(f32, f32)>,
         i: usize,
         best_for_right: &mut [u64],
         nn: &mut Nearest,
     ) where
         Self: Sized,
     {
-        scalar_stereo_run(self, q, run, ys, band, i, best_for_right, nn);
+        for run in runs {
+            scalar_stereo_run(self, q, run, ys, i, best_for_right, nn);
+        }
     }
 
     /// Offers the temporal candidates at positions `run` within `circle` to `nn`.
@@ -148,6 +147,14 @@ trait Metric {
     }
 }
 
+/// One right row's candidates of a left keypoint: a candidate counts only if its row in `ys`
+/// is within `band` (`None`: the band covers the whole row).
+#[derive(Debug, Clone)]
+struct StereoRun {
+    positions: Range<usize>,
+    band: Option<(f32, f32)>,
+}
+
 /// A search circle: centre and squared radius.
 #[derive(Debug, Clone, Copy)]
 struct Circle {
@@ -156,17 +163,19 @@ struct Circle {
     r2: f32,
 }
 
-#[allow(clippy::too_many_arguments)]
 fn scalar_stereo_run<M: Metric>(
     metric: &M,
     q: M::Query,
-    run: Range<usize>,
+    run: &StereoRun,
     ys: &[f32],
-    band: Option<(f32, f32)>,
     i: usize,
     best_for_right: &mut [u64],
     nn: &mut Nearest,
 ) {
+    let StereoRun {
+        positions: run,
+        band,
+    } = run.clone();
     let candidates = ys[run.clone()]
         .iter()
         .zip(&mut best_for_right[run.clone()])
@@ -298,28 +307,30 @@ impl<const N: usize> Metric for Words<N> {
         key as f32
     }
 
-    fn offer_stereo_run(
+    fn offer_stereo_runs(
         &self,
         q: [u64; N],
-        run: Range<usize>,
+        runs: &[StereoRun],
         ys: &[f32],
-        band: Option<(f32, f32)>,
         i: usize,
         best_for_right: &mut [u64],
         nn: &mut Nearest,
     ) {
         #[cfg(target_arch = "x86_64")]
         if let Some(by_word) = &self.by_word {
-            assert!(run.end <= ys.len() && run.end <= best_for_right.len());
-            assert!(run.end <= self.targets.len() && by_word.len() == N * self.targets.len());
+            let end = runs.iter().map(|r| r.positions.end).max().unwrap_or(0);
+            assert!(end <= ys.len() && end <= best_for_right.len());
+            assert!(end <= self.targets.len() && by_word.len() == N * self.targets.len());
             // SAFETY: `by_word` exists only when `Simd::detect` found the kernel's CPU
             // features; the asserts are the kernel's bounds requirements.
             unsafe {
-                avx512::stereo_run(&q, by_word, ys, run, band, i, best_for_right, nn);
+                avx512::stereo_runs(&q, by_word, ys, runs, i, best_for_right, nn);
             }
             return;
         }
-        scalar_stereo_run(self, q, run, ys, band, i, best_for_right, nn);
+        for run in runs {
+            scalar_stereo_run(self, q, run, ys, i, best_for_right, nn);
+        }
     }
 
     fn offer_radius_run(
@@ -374,7 +385,7 @@ mod avx512 {
     use std::arch::x86_64::*;
     use std::ops::Range;
 
-    use super::{Circle, Nearest};
+    use super::{Circle, Nearest, StereoRun};
 
     pub(super) fn available() -> bool {
         is_x86_feature_detected!("avx512f")
@@ -433,27 +444,67 @@ mod avx512 {
         nn.offer(s);
     }
 
-    /// The AVX-512 [`super::Metric::offer_stereo_run`] of binary rows.
+    /// The AVX-512 [`super::Metric::offer_stereo_runs`] of binary rows.
     ///
     /// # Safety
-    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; `run.end` is at most `ys.len()`,
-    /// `best_for_right.len()` and `by_word.len() / N`.
-    #[allow(clippy::too_many_arguments)]
+    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; every run ends at most at
+    /// `ys.len()`, `best_for_right.len()` and `by_word.len() / N`.
     #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
-    pub(super) unsafe fn stereo_run<const N: usize>(
+    pub(super) unsafe fn stereo_runs<const N: usize>(
         q: &[u64; N],
         by_word: &[u64],
         ys: &[f32],
-        run: Range<usize>,
-        band: Option<(f32, f32)>,
+        runs: &[StereoRun],
         i: usize,
         best_for_right: &mut [u64],
         nn: &mut Nearest,
     ) {
         let none = _mm512_set1_epi64(-1);
-        let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
         let left = _mm512_set1_epi64(i as i64);
         let (mut best, mut second) = (none, none);
+        for StereoRun {
+            positions: run,
+            band,
+        } in runs
+        {
+            // SAFETY: the caller's bounds hold for every run.
+            unsafe {
+                stereo_step(
+                    q,
+                    by_word,
+                    ys,
+                    run,
+                    *band,
+                    left,
+                    best_for_right,
+                    &mut best,
+                    &mut second,
+                )
+            };
+        }
+        merge(best, second, nn);
+    }
+
+    /// One run of [`stereo_runs`], into the lane-wise two-nearest words.
+    ///
+    /// # Safety
+    /// As [`stereo_runs`], for `run`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
+    unsafe fn stereo_step<const N: usize>(
+        q: &[u64; N],
+        by_word: &[u64],
+        ys: &[f32],
+        run: &Range<usize>,
+        band: Option<(f32, f32)>,
+        left: __m512i,
+        best_for_right: &mut [u64],
+        best: &mut __m512i,
+        second: &mut __m512i,
+    ) {
+        let none = _mm512_set1_epi64(-1);
+        let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
         let mut p = run.start;
         while p < run.end {
             let live = lanes((run.end - p).min(8));
@@ -469,8 +520,8 @@ mod avx512 {
             let key = _mm512_slli_epi64::<32>(unsafe { distances(q, by_word, p, live) });
             let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
             let candidate = _mm512_mask_mov_epi64(none, keep, _mm512_or_si512(key, at));
-            second = _mm512_min_epu64(second, _mm512_max_epu64(best, candidate));
-            best = _mm512_min_epu64(best, candidate);
+            *second = _mm512_min_epu64(*second, _mm512_max_epu64(*best, candidate));
+            *best = _mm512_min_epu64(*best, candidate);
             let slots = best_for_right.as_mut_ptr().wrapping_add(p).cast::<i64>();
             // SAFETY: kept lanes are below `run.end` ≤ `best_for_right.len()`; masked-off
             // lanes are neither read nor written.
@@ -481,7 +532,6 @@ mod avx512 {
             }
             p += 8;
         }
-        merge(best, second, nn);
     }
 
     /// The AVX-512 [`super::Metric::offer_radius_run`] of binary rows.
@@ -791,17 +841,16 @@ impl WithMetric for StereoJob<'_> {
             params.min_disparity_px as f32,
             params.max_disparity_px as f32,
         );
-        // Left keypoints taken row by row, so the band's right rows stay in the cache.
         let matchable = left.len().min(left_rows).min(MAX_KEYPOINTS);
-        let left_bins = RowBins::new(left, |i, k| {
-            i < matchable && k.x.is_finite() && k.y.is_finite()
-        });
         // Per right position: the packed (distance key, left index) of its best left keypoint.
         let mut best_for_right = vec![NONE; bins.len()];
         let mut nearest = vec![Nearest::EMPTY; left.len()];
-        for e in 0..left_bins.len() {
-            let i = left_bins.index[e] as usize;
-            let (x, y) = (left_bins.xs[e], left_bins.ys[e]);
+        let mut runs = Vec::new();
+        for (i, kl) in left[..matchable].iter().enumerate() {
+            let (x, y) = (kl.x, kl.y);
+            if !(x.is_finite() && y.is_finite()) {
+                continue;
+            }
             let (y0, y1) = (y - band, y + band);
             let (x0, x1) = (x - dmax, x - dmin);
             if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
@@ -809,24 +858,28 @@ impl WithMetric for StereoJob<'_> {
             }
             let first = y0.max(0.0) as usize;
             let last = (y1 as usize).min(rows - 1);
-            let query = metric.query(i);
-            let mut nn = Nearest::EMPTY;
+            runs.clear();
             for r in first..=last {
-                let run = bins.columns_within(r, x0, x1);
+                let positions = bins.columns_within(r, x0, x1);
                 // Row r ≥ 1 holds r ≤ y < r + 1: no entry needs the band test when the band
                 // covers [r, r + 1] (every row of a whole-pixel detector such as FAST).
                 let whole_row = r > 0 && y0 <= r as f32 && y1 >= (r + 1) as f32;
-                let band = (!whole_row).then_some((y0, y1));
-                metric.offer_stereo_run(
-                    query,
-                    run,
-                    &bins.ys,
-                    band,
-                    i,
-                    &mut best_for_right,
-                    &mut nn,
-                );
+                if !positions.is_empty() {
+                    runs.push(StereoRun {
+                        positions,
+                        band: (!whole_row).then_some((y0, y1)),
+                    });
+                }
             }
+            let mut nn = Nearest::EMPTY;
+            metric.offer_stereo_runs(
+                metric.query(i),
+                &runs,
+                &bins.ys,
+                i,
+                &mut best_for_right,
+                &mut nn,
+            );
             nearest[i] = nn;
         }
         nearest
