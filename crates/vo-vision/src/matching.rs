@@ -9,7 +9,9 @@
 //! [`Nearest`]). The result is the same as offering the candidates one by one in visiting
 //! order: ties for the best go to the first visited, the second distance is the second
 //! smallest of all, and a right (target) keypoint's best query is the smallest index among
-//! equals.
+//! equals. Binary descriptors take eight candidates a step where the CPU has AVX-512 with
+//! VPOPCNTQ (detected at run time, see [`Simd`]); the plain loops are the fallback and the
+//! reference the kernels are tested against.
 
 use std::ops::Range;
 
@@ -914,8 +916,8 @@ struct RowBins {
 const MAX_IMAGE_ROWS: f32 = 1_048_576.0;
 
 impl RowBins {
-    /// Bins the keypoints `keep` accepts (it must reject non-finite positions); rows past
-    /// [`MAX_IMAGE_ROWS`] share the last bin.
+    /// Bins the keypoints `keep` accepts (it must reject non-finite positions). Rows are
+    /// clamped to [`MAX_IMAGE_ROWS`], so the table stays small whatever `keep` lets through.
     fn new(points: &[Keypoint], keep: impl Fn(usize, &Keypoint) -> bool) -> Self {
         let row_of = |y: f32| (y.max(0.0) as usize).min(MAX_IMAGE_ROWS as usize);
         let kept: Vec<u32> = points
