@@ -207,7 +207,8 @@ pub struct TwoFrameOptions {
     /// After convergence, one more Gauss–Newton step with δ free under this prior gives the
     /// offset the frame pair supports and its information, instead of a second adjustment
     /// from the start: at the converged motion and points the step is δ's marginal estimate
-    /// (first order; δ enters the residuals linearly). The returned pose stays the refined one.
+    /// (first order; δ enters the residuals linearly). The returned pose stays the refined one;
+    /// the information is 0 when that step cannot be taken.
     pub learn_offset: Option<DisparityOffsetPrior>,
 }
 
@@ -447,6 +448,9 @@ pub fn refine_two_frame_with(
         disparity_offset_information: information,
     };
     if let Some(learn) = options.learn_offset {
+        // Without a learning step the frame teaches nothing (information 0), whatever the
+        // held prior's adjustment reported.
+        solution.disparity_offset_information = 0.0;
         let mut lin = linearize(&pose, observations, &points, offset, true, rig);
         if lin.usable >= 3 {
             let data_information = marginal_offset_information(&lin.s);
