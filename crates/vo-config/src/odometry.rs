@@ -224,7 +224,9 @@ pub struct OdometryConfig {
     pub pnp: PnpParams,
     pub bucketing: BucketingParams,
     /// Detect and describe the left and right image on two threads at once (the pair's two
-    /// extractions are independent). Off by default: a sweep already runs one job per core.
+    /// extractions are independent), then match the pair on one thread while the other
+    /// searches the previous frame's features in the left image. The results are those of
+    /// the sequential run. Off by default: a sweep already runs one job per core.
     pub parallel_extraction: bool,
 }
 

@@ -296,6 +296,23 @@ struct StereoFeatures {
     stereo_matches: usize,
 }
 
+/// The stereo part of a frame's features (see [`StereoFeatures`]).
+struct StereoMatches {
+    right_x: Vec<Option<f64>>,
+    kept: Vec<usize>,
+    points: Vec<Point3<f64>>,
+    stereo_matches: usize,
+}
+
+/// A temporal search done ahead of tracking (beside stereo matching, with two-thread
+/// extraction): its radius, matches, refined current positions and wall time (ms).
+struct TemporalSearch {
+    radius: f64,
+    matches: Vec<RadiusMatch>,
+    refined: Vec<Point2<f64>>,
+    ms: f64,
+}
+
 /// Everything [`StereoOdometry`] carries from one frame to the next except the reference image,
 /// which is re-read from the dataset (its frame number is here). Serialised exactly (shortest
 /// round-trip floats; float descriptors as bits), a restored odometry continues bit for bit as
@@ -513,6 +530,8 @@ impl StereoOdometry {
         let duplicate = self.last_image_hash == Some(hash);
         self.last_image_hash = Some(hash);
 
+        // With two-thread extraction the first temporal search runs beside stereo matching.
+        let mut first_search: Option<TemporalSearch> = None;
         let uniform = uniform_value(&frame.left)
             .map(|v| ("left", v))
             .or_else(|| uniform_value(&frame.right).map(|v| ("right", v)));
@@ -527,12 +546,13 @@ impl StereoOdometry {
                 "the left image repeats the previous frame's".to_string(),
             ))
         } else {
-            self.extract(frame, &mut timings).map_err(|e| {
-                (
-                    LossCause::OpenCvError,
-                    format!("feature extraction failed: {e}"),
-                )
-            })
+            self.extract(frame, &mut timings, &mut first_search)
+                .map_err(|e| {
+                    (
+                        LossCause::OpenCvError,
+                        format!("feature extraction failed: {e}"),
+                    )
+                })
         };
 
         let mut record = FrameRecord::empty(frame.frame, frame.timestamp, FrameStatus::Ok);
@@ -555,7 +575,14 @@ impl StereoOdometry {
                 match &self.reference {
                     None => Ok(None),
                     Some(reference) => self
-                        .track(reference, f, &frame.left, &mut record, &mut timings)
+                        .track(
+                            reference,
+                            f,
+                            &frame.left,
+                            first_search.take(),
+                            &mut record,
+                            &mut timings,
+                        )
                         .map(Some),
                 }
             }
@@ -682,11 +709,79 @@ impl StereoOdometry {
         }
     }
 
+    /// Detects and describes both images, then matches them. With two-thread extraction and
+    /// a reference to track, the first temporal search (which needs the left features only)
+    /// runs on the second thread's core beside the stereo matching and lands in `first_search`.
     fn extract(
         &mut self,
         frame: &StereoFrame,
         timings: &mut StageTimings,
+        first_search: &mut Option<TemporalSearch>,
     ) -> Result<StereoFeatures, VisionError> {
+        let (left, left_desc, right, right_desc) = self.detect_both(frame, timings)?;
+        let t = Instant::now();
+        let stereo = match (&self.right_extractor, &self.reference) {
+            (Some(_), Some(reference)) => {
+                let (prior, radius) = self.search_window(reference, frame.frame);
+                let this = &*self;
+                let (config, rig) = (&self.config, &self.rig);
+                let learnt_offset_px = self.disparity_offset.value();
+                let (stereo, search) = std::thread::scope(|scope| {
+                    let stereo = scope.spawn(|| {
+                        stereo_matches(
+                            config,
+                            rig,
+                            learnt_offset_px,
+                            frame,
+                            &left,
+                            &left_desc,
+                            &right,
+                            &right_desc,
+                        )
+                    });
+                    let t = Instant::now();
+                    let (matches, refined) = this.match_in_time(
+                        reference,
+                        &left,
+                        &left_desc,
+                        &frame.left,
+                        &prior,
+                        radius,
+                    );
+                    let search = TemporalSearch {
+                        radius,
+                        matches,
+                        refined,
+                        ms: ms_since(t),
+                    };
+                    (stereo.join(), search)
+                });
+                *first_search = Some(search);
+                stereo.map_err(|_| {
+                    VisionError::Unsupported("the stereo matching thread panicked".into())
+                })?
+            }
+            _ => self.stereo(frame, &left, &left_desc, &right, &right_desc),
+        };
+        timings.stereo_match_ms = ms_since(t);
+        Ok(StereoFeatures {
+            keypoints_right: right.len(),
+            left,
+            left_desc,
+            right_x: stereo.right_x,
+            kept: stereo.kept,
+            points: stereo.points,
+            stereo_matches: stereo.stereo_matches,
+        })
+    }
+
+    /// Keypoints and descriptors of the left and the right image.
+    #[allow(clippy::type_complexity)]
+    fn detect_both(
+        &mut self,
+        frame: &StereoFrame,
+        timings: &mut StageTimings,
+    ) -> Result<(Vec<Keypoint>, Descriptors, Vec<Keypoint>, Descriptors), VisionError> {
         let t = Instant::now();
         let ((left, left_desc), (right, right_desc)) =
             if let Some(right_extractor) = self.right_extractor.as_mut() {
@@ -718,109 +813,157 @@ impl StereoOdometry {
                 timings.describe_ms = ms_since(t);
                 (l, r)
             };
+        Ok((left, left_desc, right, right_desc))
+    }
 
-        let t = Instant::now();
-        let params = &self.config.stereo;
-        let matches = stereo_match(&left, &left_desc, &right, &right_desc, params);
-        let mut right_x = vec![None; left.len()];
-        let mut candidates = Vec::with_capacity(matches.len());
-        for m in &matches {
-            let (kl, kr) = (&left[m.left], &right[m.right]);
-            let coarse = kl.x - kr.x;
-            let measured = if params.subpixel {
-                match refine_disparity(&frame.left, &frame.right, kl.x, kl.y, coarse) {
-                    Some(d) => d,
-                    None => continue,
-                }
-            } else {
-                coarse
-            };
-            // The observed right column keeps the configured correction only; the triangulated
-            // depth also takes the offset learnt from the sequence.
-            let observed = measured + params.disparity_offset_px as f32;
-            let disparity = observed + self.disparity_offset.value() as f32;
-            if f64::from(disparity) < params.min_disparity_px
-                || f64::from(disparity) > params.max_disparity_px
-            {
-                continue;
-            }
-            let pixel = Point2::new(f64::from(kl.x), f64::from(kl.y));
-            let Some(point) = self.rig.triangulate(&pixel, f64::from(disparity)) else {
-                continue;
-            };
-            right_x[m.left] = Some(f64::from(kl.x - observed));
-            candidates.push((m.left, point));
-        }
-        let stereo_matches = candidates.len();
-        let kept = if self.config.bucketing.enabled {
-            self.bucket(&left, &candidates)
-        } else {
-            (0..candidates.len()).collect()
-        };
-        let (kept, points): (Vec<usize>, Vec<Point3<f64>>) =
-            kept.iter().map(|&c| candidates[c]).unzip();
-        timings.stereo_match_ms = ms_since(t);
-        Ok(StereoFeatures {
-            keypoints_right: right.len(),
+    /// Stereo matches of the left keypoints, refined, triangulated and bucketed.
+    fn stereo(
+        &self,
+        frame: &StereoFrame,
+        left: &[Keypoint],
+        left_desc: &Descriptors,
+        right: &[Keypoint],
+        right_desc: &Descriptors,
+    ) -> StereoMatches {
+        stereo_matches(
+            &self.config,
+            &self.rig,
+            self.disparity_offset.value(),
+            frame,
             left,
             left_desc,
-            right_x,
-            kept,
-            points,
-            stereo_matches,
-        })
+            right,
+            right_desc,
+        )
     }
+}
 
-    /// Keeps at most `max_per_cell` of the strongest candidates in each grid cell.
-    fn bucket(&self, left: &[Keypoint], candidates: &[(usize, Point3<f64>)]) -> Vec<usize> {
-        let b = &self.config.bucketing;
-        let cols = self.rig.width.div_ceil(b.cell_width_px) as usize;
-        let rows = self.rig.height.div_ceil(b.cell_height_px) as usize;
-        let mut cells: Vec<Vec<usize>> = vec![Vec::new(); cols * rows];
-        for (c, (i, _)) in candidates.iter().enumerate() {
-            let k = &left[*i];
-            let cx = ((k.x.max(0.0) as u32) / b.cell_width_px) as usize;
-            let cy = ((k.y.max(0.0) as u32) / b.cell_height_px) as usize;
-            if cx < cols && cy < rows {
-                cells[cy * cols + cx].push(c);
+/// [`StereoOdometry::stereo`] on what it reads of the odometry (which, holding OpenCV objects,
+/// cannot be shared with another thread): the configuration, the rig and the learnt offset.
+#[allow(clippy::too_many_arguments)]
+fn stereo_matches(
+    config: &OdometryConfig,
+    rig: &StereoRig,
+    learnt_offset_px: f64,
+    frame: &StereoFrame,
+    left: &[Keypoint],
+    left_desc: &Descriptors,
+    right: &[Keypoint],
+    right_desc: &Descriptors,
+) -> StereoMatches {
+    let params = &config.stereo;
+    let matches = stereo_match(left, left_desc, right, right_desc, params);
+    let mut right_x = vec![None; left.len()];
+    let mut candidates = Vec::with_capacity(matches.len());
+    for m in &matches {
+        let (kl, kr) = (&left[m.left], &right[m.right]);
+        let coarse = kl.x - kr.x;
+        let measured = if params.subpixel {
+            match refine_disparity(&frame.left, &frame.right, kl.x, kl.y, coarse) {
+                Some(d) => d,
+                None => continue,
             }
+        } else {
+            coarse
+        };
+        // The observed right column keeps the configured correction only; the triangulated
+        // depth also takes the offset learnt from the sequence.
+        let observed = measured + params.disparity_offset_px as f32;
+        let disparity = observed + learnt_offset_px as f32;
+        if f64::from(disparity) < params.min_disparity_px
+            || f64::from(disparity) > params.max_disparity_px
+        {
+            continue;
         }
-        let mut kept = Vec::new();
-        for cell in &mut cells {
-            cell.sort_by(|&a, &b| {
-                left[candidates[b].0]
-                    .response
-                    .total_cmp(&left[candidates[a].0].response)
-            });
-            kept.extend(cell.iter().take(b.max_per_cell));
-        }
-        kept.sort_unstable();
-        kept
+        let pixel = Point2::new(f64::from(kl.x), f64::from(kl.y));
+        let Some(point) = rig.triangulate(&pixel, f64::from(disparity)) else {
+            continue;
+        };
+        right_x[m.left] = Some(f64::from(kl.x - observed));
+        candidates.push((m.left, point));
     }
+    let stereo_matches = candidates.len();
+    let kept = if config.bucketing.enabled {
+        bucket(config, rig, left, &candidates)
+    } else {
+        (0..candidates.len()).collect()
+    };
+    let (kept, points): (Vec<usize>, Vec<Point3<f64>>) =
+        kept.iter().map(|&c| candidates[c]).unzip();
+    StereoMatches {
+        right_x,
+        kept,
+        points,
+        stereo_matches,
+    }
+}
 
+/// Keeps at most `max_per_cell` of the strongest candidates in each grid cell.
+fn bucket(
+    config: &OdometryConfig,
+    rig: &StereoRig,
+    left: &[Keypoint],
+    candidates: &[(usize, Point3<f64>)],
+) -> Vec<usize> {
+    let b = &config.bucketing;
+    let cols = rig.width.div_ceil(b.cell_width_px) as usize;
+    let rows = rig.height.div_ceil(b.cell_height_px) as usize;
+    let mut cells: Vec<Vec<usize>> = vec![Vec::new(); cols * rows];
+    for (c, (i, _)) in candidates.iter().enumerate() {
+        let k = &left[*i];
+        let cx = ((k.x.max(0.0) as u32) / b.cell_width_px) as usize;
+        let cy = ((k.y.max(0.0) as u32) / b.cell_height_px) as usize;
+        if cx < cols && cy < rows {
+            cells[cy * cols + cx].push(c);
+        }
+    }
+    let mut kept = Vec::new();
+    for cell in &mut cells {
+        cell.sort_by(|&a, &b| {
+            left[candidates[b].0]
+                .response
+                .total_cmp(&left[candidates[a].0].response)
+        });
+        kept.extend(cell.iter().take(b.max_per_cell));
+    }
+    kept.sort_unstable();
+    kept
+}
+
+impl StereoOdometry {
     /// Matches the reference into the current frame and estimates `T_cur_ref`.
     fn track(
         &self,
         reference: &Reference,
         current: &StereoFeatures,
         frame_left: &GrayImage,
+        first_search: Option<TemporalSearch>,
         record: &mut FrameRecord,
         timings: &mut StageTimings,
     ) -> Result<(Pose, Pose, usize), Loss> {
-        let frames_since = current_frame_gap(record.frame, reference.frame);
         let wide = self.config.temporal.search_radius_without_prior_px;
-        let (prior, radius) = match self.velocity {
-            Some(v) if frames_since == 1 && self.last_tracked => {
-                (v, self.config.temporal.search_radius_px)
-            }
-            Some(v) => (scale_motion(&v, frames_since as f64), wide),
-            None => (Pose::identity(), wide),
-        };
-        let attempt = |radius: f64, record: &mut FrameRecord, timings: &mut StageTimings| {
-            let t = Instant::now();
-            let (matches, refined) =
-                self.match_in_time(reference, current, frame_left, &prior, radius);
-            timings.temporal_match_ms += ms_since(t);
+        let (prior, radius) = self.search_window(reference, record.frame);
+        let mut first_search = first_search.filter(|s| s.radius == radius);
+        let mut attempt = |radius: f64, record: &mut FrameRecord, timings: &mut StageTimings| {
+            let (matches, refined) = match first_search.take() {
+                Some(search) => {
+                    timings.temporal_match_ms += search.ms;
+                    (search.matches, search.refined)
+                }
+                None => {
+                    let t = Instant::now();
+                    let found = self.match_in_time(
+                        reference,
+                        &current.left,
+                        &current.left_desc,
+                        frame_left,
+                        &prior,
+                        radius,
+                    );
+                    timings.temporal_match_ms += ms_since(t);
+                    found
+                }
+            };
             record.temporal_matches = matches.len();
             let t = Instant::now();
             let result = self.estimate_motion(reference, current, &matches, &refined, record);
@@ -853,12 +996,27 @@ impl StereoOdometry {
         result.map(|pose| (pose, reference.pose, reference.frame))
     }
 
+    /// The motion prior and search radius of the first temporal search of frame `frame`: the
+    /// last motion with the tracking window after a tracked frame, the wide window otherwise.
+    fn search_window(&self, reference: &Reference, frame: usize) -> (Pose, f64) {
+        let frames_since = current_frame_gap(frame, reference.frame);
+        let wide = self.config.temporal.search_radius_without_prior_px;
+        match self.velocity {
+            Some(v) if frames_since == 1 && self.last_tracked => {
+                (v, self.config.temporal.search_radius_px)
+            }
+            Some(v) => (scale_motion(&v, frames_since as f64), wide),
+            None => (Pose::identity(), wide),
+        }
+    }
+
     /// Matches the reference's features, predicted into the current image by `prior`, within
     /// `radius` px; returns the matches and their (sub-pixel) current positions.
     fn match_in_time(
         &self,
         reference: &Reference,
-        current: &StereoFeatures,
+        left: &[Keypoint],
+        left_desc: &Descriptors,
         frame_left: &GrayImage,
         prior: &Pose,
         radius: f64,
@@ -873,23 +1031,23 @@ impl StereoOdometry {
                     .map(|px| (px.x as f32, px.y as f32))
             })
             .collect();
-        let positions: Vec<(f32, f32)> = current.left.iter().map(|k| (k.x, k.y)).collect();
+        let positions: Vec<(f32, f32)> = left.iter().map(|k| (k.x, k.y)).collect();
         let grid = KeypointGrid::new(&positions, self.rig.width, self.rig.height, radius as f32);
         let matches = radius_match(
             &predicted,
             &reference.descriptors,
-            &current.left,
-            &current.left_desc,
+            left,
+            left_desc,
             &grid,
             radius as f32,
             self.config.temporal.ratio,
         );
         if self.config.temporal.subpixel {
-            self.refine_temporal(reference, current, &matches, frame_left)
+            self.refine_temporal(reference, left, &matches, frame_left)
         } else {
             let px = matches
                 .iter()
-                .map(|m| keypoint_pixel(&current.left[m.target]))
+                .map(|m| keypoint_pixel(&left[m.target]))
                 .collect();
             (matches, px)
         }
@@ -900,7 +1058,7 @@ impl StereoOdometry {
     fn refine_temporal(
         &self,
         reference: &Reference,
-        current: &StereoFeatures,
+        left: &[Keypoint],
         matches: &[RadiusMatch],
         current_left: &GrayImage,
     ) -> (Vec<RadiusMatch>, Vec<Point2<f64>>) {
@@ -910,7 +1068,7 @@ impl StereoOdometry {
             .collect();
         let guesses: Vec<Point2<f64>> = matches
             .iter()
-            .map(|m| keypoint_pixel(&current.left[m.target]))
+            .map(|m| keypoint_pixel(&left[m.target]))
             .collect();
         match refine_matches(&reference.image, current_left, &ref_pts, &guesses) {
             Ok(refined) => matches

@@ -317,7 +317,9 @@ fn render_markdown(r: &BenchReport) -> String {
         s,
         "\nThe floor is detect + describe of the left and right image alone (a separate extractor, \
          timed just before the odometry step on the same frame). With 2-thread extraction the \
-         detect column holds the wall time of both images' detect + describe."
+         detect column holds the wall time of both images' detect + describe, and the first \
+         temporal search runs beside stereo matching: the two columns overlap in time, so \
+         'other' (the frame minus the stages) can be negative."
     );
     if let Some(w) = &r.sweep_scaling {
         let _ = writeln!(
