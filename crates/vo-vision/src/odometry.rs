@@ -710,8 +710,8 @@ impl StereoOdometry {
     }
 
     /// Detects and describes both images, then matches them. With two-thread extraction and
-    /// a reference to track, the first temporal search (which needs the left features only)
-    /// runs on the second thread's core beside the stereo matching and lands in `first_search`.
+    /// a reference to track, stereo matching goes to a second thread while this one does the
+    /// first temporal search (which needs the left features only); it lands in `first_search`.
     fn extract(
         &mut self,
         frame: &StereoFrame,
