@@ -720,12 +720,14 @@ impl StereoOdometry {
     ) -> Result<StereoFeatures, VisionError> {
         let (left, left_desc, right, right_desc) = self.detect_both(frame, timings)?;
         let t = Instant::now();
+        // What stereo matching reads of the odometry, which (holding OpenCV objects) cannot be
+        // shared with another thread.
+        let (config, rig) = (&self.config, &self.rig);
+        let learnt_offset_px = self.disparity_offset.value();
         let stereo = match (&self.right_extractor, &self.reference) {
             (Some(_), Some(reference)) => {
                 let (prior, radius) = self.search_window(reference, frame.frame);
                 let this = &*self;
-                let (config, rig) = (&self.config, &self.rig);
-                let learnt_offset_px = self.disparity_offset.value();
                 let (stereo, search) = std::thread::scope(|scope| {
                     let stereo = scope.spawn(|| {
                         stereo_matches(
@@ -761,7 +763,16 @@ impl StereoOdometry {
                     VisionError::Unsupported("the stereo matching thread panicked".into())
                 })?
             }
-            _ => self.stereo(frame, &left, &left_desc, &right, &right_desc),
+            _ => stereo_matches(
+                config,
+                rig,
+                learnt_offset_px,
+                frame,
+                &left,
+                &left_desc,
+                &right,
+                &right_desc,
+            ),
         };
         timings.stereo_match_ms = ms_since(t);
         Ok(StereoFeatures {
@@ -815,122 +826,6 @@ impl StereoOdometry {
             };
         Ok((left, left_desc, right, right_desc))
     }
-
-    /// Stereo matches of the left keypoints, refined, triangulated and bucketed.
-    fn stereo(
-        &self,
-        frame: &StereoFrame,
-        left: &[Keypoint],
-        left_desc: &Descriptors,
-        right: &[Keypoint],
-        right_desc: &Descriptors,
-    ) -> StereoMatches {
-        stereo_matches(
-            &self.config,
-            &self.rig,
-            self.disparity_offset.value(),
-            frame,
-            left,
-            left_desc,
-            right,
-            right_desc,
-        )
-    }
-}
-
-/// [`StereoOdometry::stereo`] on what it reads of the odometry (which, holding OpenCV objects,
-/// cannot be shared with another thread): the configuration, the rig and the learnt offset.
-#[allow(clippy::too_many_arguments)]
-fn stereo_matches(
-    config: &OdometryConfig,
-    rig: &StereoRig,
-    learnt_offset_px: f64,
-    frame: &StereoFrame,
-    left: &[Keypoint],
-    left_desc: &Descriptors,
-    right: &[Keypoint],
-    right_desc: &Descriptors,
-) -> StereoMatches {
-    let params = &config.stereo;
-    let matches = stereo_match(left, left_desc, right, right_desc, params);
-    let mut right_x = vec![None; left.len()];
-    let mut candidates = Vec::with_capacity(matches.len());
-    for m in &matches {
-        let (kl, kr) = (&left[m.left], &right[m.right]);
-        let coarse = kl.x - kr.x;
-        let measured = if params.subpixel {
-            match refine_disparity(&frame.left, &frame.right, kl.x, kl.y, coarse) {
-                Some(d) => d,
-                None => continue,
-            }
-        } else {
-            coarse
-        };
-        // The observed right column keeps the configured correction only; the triangulated
-        // depth also takes the offset learnt from the sequence.
-        let observed = measured + params.disparity_offset_px as f32;
-        let disparity = observed + learnt_offset_px as f32;
-        if f64::from(disparity) < params.min_disparity_px
-            || f64::from(disparity) > params.max_disparity_px
-        {
-            continue;
-        }
-        let pixel = Point2::new(f64::from(kl.x), f64::from(kl.y));
-        let Some(point) = rig.triangulate(&pixel, f64::from(disparity)) else {
-            continue;
-        };
-        right_x[m.left] = Some(f64::from(kl.x - observed));
-        candidates.push((m.left, point));
-    }
-    let stereo_matches = candidates.len();
-    let kept = if config.bucketing.enabled {
-        bucket(config, rig, left, &candidates)
-    } else {
-        (0..candidates.len()).collect()
-    };
-    let (kept, points): (Vec<usize>, Vec<Point3<f64>>) =
-        kept.iter().map(|&c| candidates[c]).unzip();
-    StereoMatches {
-        right_x,
-        kept,
-        points,
-        stereo_matches,
-    }
-}
-
-/// Keeps at most `max_per_cell` of the strongest candidates in each grid cell.
-fn bucket(
-    config: &OdometryConfig,
-    rig: &StereoRig,
-    left: &[Keypoint],
-    candidates: &[(usize, Point3<f64>)],
-) -> Vec<usize> {
-    let b = &config.bucketing;
-    let cols = rig.width.div_ceil(b.cell_width_px) as usize;
-    let rows = rig.height.div_ceil(b.cell_height_px) as usize;
-    let mut cells: Vec<Vec<usize>> = vec![Vec::new(); cols * rows];
-    for (c, (i, _)) in candidates.iter().enumerate() {
-        let k = &left[*i];
-        let cx = ((k.x.max(0.0) as u32) / b.cell_width_px) as usize;
-        let cy = ((k.y.max(0.0) as u32) / b.cell_height_px) as usize;
-        if cx < cols && cy < rows {
-            cells[cy * cols + cx].push(c);
-        }
-    }
-    let mut kept = Vec::new();
-    for cell in &mut cells {
-        cell.sort_by(|&a, &b| {
-            left[candidates[b].0]
-                .response
-                .total_cmp(&left[candidates[a].0].response)
-        });
-        kept.extend(cell.iter().take(b.max_per_cell));
-    }
-    kept.sort_unstable();
-    kept
-}
-
-impl StereoOdometry {
     /// Matches the reference into the current frame and estimates `T_cur_ref`.
     fn track(
         &self,
@@ -1211,6 +1106,98 @@ impl StereoOdometry {
         }
         Ok(pose)
     }
+}
+
+/// Stereo matches of the left keypoints, refined, triangulated and bucketed, from the
+/// configuration, the rig and the offset learnt so far (px).
+#[allow(clippy::too_many_arguments)]
+fn stereo_matches(
+    config: &OdometryConfig,
+    rig: &StereoRig,
+    learnt_offset_px: f64,
+    frame: &StereoFrame,
+    left: &[Keypoint],
+    left_desc: &Descriptors,
+    right: &[Keypoint],
+    right_desc: &Descriptors,
+) -> StereoMatches {
+    let params = &config.stereo;
+    let matches = stereo_match(left, left_desc, right, right_desc, params);
+    let mut right_x = vec![None; left.len()];
+    let mut candidates = Vec::with_capacity(matches.len());
+    for m in &matches {
+        let (kl, kr) = (&left[m.left], &right[m.right]);
+        let coarse = kl.x - kr.x;
+        let measured = if params.subpixel {
+            match refine_disparity(&frame.left, &frame.right, kl.x, kl.y, coarse) {
+                Some(d) => d,
+                None => continue,
+            }
+        } else {
+            coarse
+        };
+        // The observed right column keeps the configured correction only; the triangulated
+        // depth also takes the offset learnt from the sequence.
+        let observed = measured + params.disparity_offset_px as f32;
+        let disparity = observed + learnt_offset_px as f32;
+        if f64::from(disparity) < params.min_disparity_px
+            || f64::from(disparity) > params.max_disparity_px
+        {
+            continue;
+        }
+        let pixel = Point2::new(f64::from(kl.x), f64::from(kl.y));
+        let Some(point) = rig.triangulate(&pixel, f64::from(disparity)) else {
+            continue;
+        };
+        right_x[m.left] = Some(f64::from(kl.x - observed));
+        candidates.push((m.left, point));
+    }
+    let stereo_matches = candidates.len();
+    let kept = if config.bucketing.enabled {
+        bucket(config, rig, left, &candidates)
+    } else {
+        (0..candidates.len()).collect()
+    };
+    let (kept, points): (Vec<usize>, Vec<Point3<f64>>) =
+        kept.iter().map(|&c| candidates[c]).unzip();
+    StereoMatches {
+        right_x,
+        kept,
+        points,
+        stereo_matches,
+    }
+}
+
+/// Keeps at most `max_per_cell` of the strongest candidates in each grid cell.
+fn bucket(
+    config: &OdometryConfig,
+    rig: &StereoRig,
+    left: &[Keypoint],
+    candidates: &[(usize, Point3<f64>)],
+) -> Vec<usize> {
+    let b = &config.bucketing;
+    let cols = rig.width.div_ceil(b.cell_width_px) as usize;
+    let rows = rig.height.div_ceil(b.cell_height_px) as usize;
+    let mut cells: Vec<Vec<usize>> = vec![Vec::new(); cols * rows];
+    for (c, (i, _)) in candidates.iter().enumerate() {
+        let k = &left[*i];
+        let cx = ((k.x.max(0.0) as u32) / b.cell_width_px) as usize;
+        let cy = ((k.y.max(0.0) as u32) / b.cell_height_px) as usize;
+        if cx < cols && cy < rows {
+            cells[cy * cols + cx].push(c);
+        }
+    }
+    let mut kept = Vec::new();
+    for cell in &mut cells {
+        cell.sort_by(|&a, &b| {
+            left[candidates[b].0]
+                .response
+                .total_cmp(&left[candidates[a].0].response)
+        });
+        kept.extend(cell.iter().take(b.max_per_cell));
+    }
+    kept.sort_unstable();
+    kept
 }
 
 fn keypoint_pixel(k: &Keypoint) -> Point2<f64> {
