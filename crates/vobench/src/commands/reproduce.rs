@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use vo_config::BenchConfig;
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
-use vo_harness::sweep::{Record, SweepOptions};
+use vo_harness::sweep::Record;
 
 use crate::exit::bad_input;
 use crate::paper::{figures, overlay, report, tables};
@@ -35,15 +35,8 @@ pub struct Args {
     /// Output folder.
     #[arg(long, default_value = "results/paper")]
     pub out: PathBuf,
-    /// Parallel jobs (rayon workers, OpenCV at one thread each). Default: the number of cores.
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Continue a run in --out: skip the jobs whose records exist.
-    #[arg(long)]
-    pub resume: bool,
-    /// Time measurements one at a time, so concurrency does not inflate them.
-    #[arg(long)]
-    pub exclusive_timing: bool,
+    #[command(flatten)]
+    pub control: super::sweep::RunControl,
     /// Another experiment file of the paper.json shape (default: the built-in paper.json).
     /// Relative dataset paths resolve against its folder.
     #[arg(long, value_name = "JSON")]
@@ -178,16 +171,10 @@ pub fn tables_from_run(out: &Path) -> anyhow::Result<tables::TableSet> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let jobs = super::sweep::worker_count(args.jobs)?;
+    let options = args.control.options(None)?;
+    let jobs = options.jobs;
     let started = std::time::Instant::now();
     let (config, config_dir) = effective_config(&args)?;
-    let options = SweepOptions {
-        jobs,
-        resume: args.resume,
-        exclusive_timing: args.exclusive_timing,
-        out_dir: None,
-        progress: true,
-    };
     let outcome = super::sweep::run_sweep_reporting(&config, &config_dir, &options)?;
     println!(
         "sweep      {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s)",
@@ -258,7 +245,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         timing: format!(
             "{} worker(s), {} timing",
             jobs,
-            if args.exclusive_timing {
+            if args.control.exclusive_timing {
                 "exclusive (one timed section at a time)"
             } else {
                 "concurrent (timed while other jobs ran)"

@@ -11,18 +11,38 @@ pub struct Args {
     /// Benchmark configuration (JSON, e.g. bench-configs/default.json). Relative paths in it
     /// are resolved against the file's folder.
     pub config: PathBuf,
+    #[command(flatten)]
+    pub control: RunControl,
+    /// Run folder (default: the config's `output`, or ../results/NAME beside the config).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// How a sweep is run: the flags `sweep` and `reproduce` share.
+#[derive(clap::Args)]
+pub struct RunControl {
     /// Parallel jobs (rayon workers, OpenCV at one thread each). Default: the number of cores.
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Skip the jobs whose records exist in the run folder.
+    /// Continue an interrupted run: skip the jobs whose records exist in the run folder.
     #[arg(long)]
     pub resume: bool,
     /// Time measurements one at a time, so concurrency does not inflate them.
     #[arg(long)]
     pub exclusive_timing: bool,
-    /// Run folder (default: the config's `output`, or ../results/NAME beside the config).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
+}
+
+impl RunControl {
+    /// The sweep's options (with a progress bar), writing into `out_dir` when given.
+    pub fn options(&self, out_dir: Option<PathBuf>) -> anyhow::Result<SweepOptions> {
+        Ok(SweepOptions {
+            jobs: worker_count(self.jobs)?,
+            resume: self.resume,
+            exclusive_timing: self.exclusive_timing,
+            out_dir,
+            progress: true,
+        })
+    }
 }
 
 /// Reads and validates a bench config file; returns it with the folder its relative paths
@@ -69,14 +89,8 @@ pub fn run_sweep_reporting(
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (config, config_dir) = load_bench_config(&args.config)?;
-    let jobs = worker_count(args.jobs)?;
-    let options = SweepOptions {
-        jobs,
-        resume: args.resume,
-        exclusive_timing: args.exclusive_timing,
-        out_dir: args.out.clone(),
-        progress: true,
-    };
+    let options = args.control.options(args.out.clone())?;
+    let jobs = options.jobs;
     let outcome = run_sweep_reporting(&config, &config_dir, &options)?;
     println!(
         "sweep      {}: {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s), {} timing",
@@ -86,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         outcome.ran,
         outcome.failed.len(),
         outcome.wall_s,
-        if args.exclusive_timing { "exclusive" } else { "concurrent" }
+        if args.control.exclusive_timing { "exclusive" } else { "concurrent" }
     );
     println!(
         "records    {}",
