@@ -1,11 +1,13 @@
 //! Conversions between the project's plain types and OpenCV's, at the boundary.
 
+use std::sync::OnceLock;
+
 use opencv::boxed_ref::BoxedRef;
-use opencv::core::{Mat, MatTraitConst, CV_8UC1};
+use opencv::core::{KeyPoint, Mat, MatTraitConst, Point2f, Vector, CV_8UC1};
 use opencv::prelude::*;
 use vo_dataset::GrayImage;
 
-use crate::VisionError;
+use crate::{Keypoint, VisionError};
 
 /// Wraps a grayscale image as a `Mat` without copying.
 pub fn gray_as_mat(image: &GrayImage) -> Result<BoxedRef<'_, Mat>, VisionError> {
@@ -53,9 +55,222 @@ pub fn mat_to_gray(mat: &impl MatTraitConst) -> Result<GrayImage, VisionError> {
     })
 }
 
+/// `cv::KeyPoint`'s data members in declaration order (`Point2f pt; float size, angle,
+/// response; int octave, class_id;`), a standard-layout class.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RawKeyPoint {
+    x: f32,
+    y: f32,
+    size: f32,
+    angle: f32,
+    response: f32,
+    octave: i32,
+    class_id: i32,
+}
+
+impl From<RawKeyPoint> for Keypoint {
+    fn from(k: RawKeyPoint) -> Self {
+        Self {
+            x: k.x,
+            y: k.y,
+            size: k.size,
+            angle: k.angle,
+            response: k.response,
+            octave: k.octave,
+            class_id: k.class_id,
+        }
+    }
+}
+
+impl From<&Keypoint> for RawKeyPoint {
+    fn from(k: &Keypoint) -> Self {
+        Self {
+            x: k.x,
+            y: k.y,
+            size: k.size,
+            angle: k.angle,
+            response: k.response,
+            octave: k.octave,
+            class_id: k.class_id,
+        }
+    }
+}
+
+/// One keypoint read through the bindings' accessors (one FFI call per field).
+fn keypoint_via_accessors(k: &KeyPoint) -> Keypoint {
+    let pt = k.pt();
+    Keypoint {
+        x: pt.x,
+        y: pt.y,
+        size: k.size(),
+        angle: k.angle(),
+        response: k.response(),
+        octave: k.octave(),
+        class_id: k.class_id(),
+    }
+}
+
+/// The elements of a `std::vector<cv::KeyPoint>` as a slice, when its storage can be seen
+/// directly: the bindings expose `KeyPoint`s one boxed copy at a time (a heap allocation and
+/// eight FFI calls per keypoint, about 0.5 ms for a KITTI frame's 9000 FAST corners), and no
+/// pointer to the data. `std::vector` stores `[begin, end, capacity end)` pointers first in
+/// libstdc++, libc++ and MSVC alike; the layout is trusted only if [`raw_layout_verified`]
+/// found it on a probe vector, and each vector's `end − begin` must agree with its length.
+fn raw_elements(keypoints: &Vector<KeyPoint>) -> Option<*mut RawKeyPoint> {
+    let n = keypoints.len();
+    if n == 0 || !raw_layout_verified() {
+        return None;
+    }
+    // SAFETY: `as_raw` points at a live `std::vector<cv::KeyPoint>` (the bindings' boxed
+    // object) borrowed for this call; every `std::vector` implementation starts with at
+    // least two pointers (begin, end), so reading two pointer-sized words stays inside it.
+    let (begin, end) = unsafe {
+        let words = keypoints.as_raw() as *const *mut RawKeyPoint;
+        (words.read(), words.add(1).read())
+    };
+    let bytes = (end as usize).checked_sub(begin as usize)?;
+    let aligned = (begin as usize) % std::mem::align_of::<RawKeyPoint>() == 0;
+    (!begin.is_null() && aligned && bytes == n * std::mem::size_of::<RawKeyPoint>())
+        .then_some(begin)
+}
+
+/// Whether `std::vector<cv::KeyPoint>` has the layout [`raw_elements`] assumes: checked once
+/// per process on a vector of distinct keypoints, read both ways.
+fn raw_layout_verified() -> bool {
+    static VERIFIED: OnceLock<bool> = OnceLock::new();
+    *VERIFIED.get_or_init(|| {
+        let expected: Vec<Keypoint> = (0..3)
+            .map(|i| {
+                let f = i as f32;
+                Keypoint {
+                    x: 1.5 + f,
+                    y: 2.25 + f,
+                    size: 3.0 + f,
+                    angle: 45.0 + f,
+                    response: 0.125 + f,
+                    octave: 7 + i,
+                    class_id: -3 - i,
+                }
+            })
+            .collect();
+        let mut probe = Vector::<KeyPoint>::new();
+        for k in &expected {
+            match KeyPoint::new_coords(k.x, k.y, k.size, k.angle, k.response, k.octave, k.class_id)
+            {
+                Ok(cv) => probe.push(cv),
+                Err(_) => return false,
+            }
+        }
+        // SAFETY: as in `raw_elements`; the probe's pointers are read, not yet trusted.
+        let (begin, end) = unsafe {
+            let words = probe.as_raw() as *const *const RawKeyPoint;
+            (words.read(), words.add(1).read())
+        };
+        let size = std::mem::size_of::<RawKeyPoint>();
+        if begin.is_null()
+            || (begin as usize) % std::mem::align_of::<RawKeyPoint>() != 0
+            || (end as usize).checked_sub(begin as usize) != Some(expected.len() * size)
+        {
+            return false;
+        }
+        // SAFETY: begin..end spans `expected.len()` aligned elements of the probe's storage
+        // (checked just above), alive while `probe` is.
+        let raw = unsafe { std::slice::from_raw_parts(begin, expected.len()) };
+        raw.iter().zip(&expected).all(|(r, e)| Keypoint::from(*r) == *e)
+            && probe
+                .iter()
+                .zip(&expected)
+                .all(|(k, e)| keypoint_via_accessors(&k) == *e)
+    })
+}
+
+/// Copies OpenCV keypoints into plain ones.
+pub fn keypoints_from_cv(keypoints: &Vector<KeyPoint>) -> Vec<Keypoint> {
+    match raw_elements(keypoints) {
+        Some(begin) => {
+            // SAFETY: `raw_elements` checked that begin..begin + len is the vector's aligned
+            // storage; `keypoints` is borrowed, so it is neither freed nor resized meanwhile.
+            let raw = unsafe { std::slice::from_raw_parts(begin, keypoints.len()) };
+            raw.iter().map(|&k| Keypoint::from(k)).collect()
+        }
+        None => keypoints.iter().map(|k| keypoint_via_accessors(&k)).collect(),
+    }
+}
+
+/// OpenCV keypoints of plain ones: allocated in one call (`KeyPoint::convert` from their
+/// positions), then filled in place.
+pub fn keypoints_to_cv(keypoints: &[Keypoint]) -> Result<Vector<KeyPoint>, VisionError> {
+    let positions: Vector<Point2f> = keypoints.iter().map(|k| Point2f::new(k.x, k.y)).collect();
+    let mut out = Vector::<KeyPoint>::new();
+    KeyPoint::convert_to(&positions, &mut out, 1.0, 0.0, 0, -1)?;
+    if out.len() != keypoints.len() {
+        return Err(VisionError::Unsupported(format!(
+            "KeyPoint::convert made {} keypoints of {}",
+            out.len(),
+            keypoints.len()
+        )));
+    }
+    match raw_elements(&out) {
+        Some(begin) => {
+            // SAFETY: as in `keypoints_from_cv`; `out` is owned here and not resized while
+            // the slice lives.
+            let raw = unsafe { std::slice::from_raw_parts_mut(begin, keypoints.len()) };
+            for (r, k) in raw.iter_mut().zip(keypoints) {
+                *r = RawKeyPoint::from(k);
+            }
+        }
+        None => {
+            for (i, k) in keypoints.iter().enumerate() {
+                out.set(
+                    i,
+                    KeyPoint::new_coords(k.x, k.y, k.size, k.angle, k.response, k.octave, k.class_id)?,
+                )?;
+            }
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn distinct_keypoints(n: usize) -> Vec<Keypoint> {
+        (0..n)
+            .map(|i| Keypoint {
+                x: 0.5 + i as f32,
+                y: 1000.0 - 0.25 * i as f32,
+                size: 7.0 + (i % 5) as f32,
+                angle: (i * 37 % 360) as f32,
+                response: 1e-3 * i as f32,
+                octave: (i % 8) as i32,
+                class_id: i as i32 - 50,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_raw_keypoint_layout_is_verified_on_this_platform() {
+        // The fast path must be taken here (Linux, libstdc++): the fallback is only a safety net.
+        assert!(raw_layout_verified());
+        let cv = Vector::<KeyPoint>::new();
+        assert!(raw_elements(&cv).is_none(), "empty vectors use no pointers");
+    }
+
+    #[test]
+    fn keypoints_survive_both_conversions_field_by_field() {
+        let plain = distinct_keypoints(1000);
+        let cv = keypoints_to_cv(&plain).unwrap();
+        assert_eq!(cv.len(), plain.len());
+        // Read back through the accessors (independent of the raw layout) and through the
+        // fast path.
+        let via_accessors: Vec<Keypoint> = cv.iter().map(|k| keypoint_via_accessors(&k)).collect();
+        assert_eq!(via_accessors, plain);
+        assert_eq!(keypoints_from_cv(&cv), plain);
+        assert!(keypoints_to_cv(&[]).unwrap().is_empty());
+        assert!(keypoints_from_cv(&Vector::new()).is_empty());
+    }
 
     #[test]
     fn round_trip_without_loss() {

@@ -6,10 +6,11 @@ use opencv::features2d::{
     GFTTDetector, KAZE_DiffusivityType, ORB_ScoreType, AKAZE, BRISK, KAZE, ORB, SIFT,
 };
 use opencv::prelude::*;
+use std::time::Instant;
 use vo_config::{DescriptorKind, DetectorKind, DetectorParams, Diffusivity, FastType, OrbScore};
 use vo_dataset::GrayImage;
 
-use crate::convert::gray_as_mat;
+use crate::convert::{gray_as_mat, keypoints_from_cv, keypoints_to_cv};
 use crate::VisionError;
 
 /// A keypoint in plain Rust: position (px), scale and orientation as the detector gave them.
@@ -22,33 +23,6 @@ pub struct Keypoint {
     pub response: f32,
     pub octave: i32,
     pub class_id: i32,
-}
-
-impl Keypoint {
-    fn from_cv(k: &KeyPoint) -> Self {
-        let pt = k.pt();
-        Self {
-            x: pt.x,
-            y: pt.y,
-            size: k.size(),
-            angle: k.angle(),
-            response: k.response(),
-            octave: k.octave(),
-            class_id: k.class_id(),
-        }
-    }
-
-    fn to_cv(self) -> Result<KeyPoint, VisionError> {
-        Ok(KeyPoint::new_coords(
-            self.x,
-            self.y,
-            self.size,
-            self.angle,
-            self.response,
-            self.octave,
-            self.class_id,
-        )?)
-    }
 }
 
 /// Descriptors, one row per keypoint: bytes compared by Hamming distance, or floats by L2.
@@ -152,6 +126,21 @@ impl Descriptors {
     }
 }
 
+/// One image's keypoints and descriptors, and what each step took (milliseconds).
+#[derive(Debug, Clone)]
+pub struct Extraction {
+    pub keypoints: Vec<Keypoint>,
+    pub descriptors: Descriptors,
+    /// Detection; with a native descriptor (one detect-and-compute call), both steps.
+    pub detect_ms: f64,
+    /// Description (and copying the result out); 0 with a native descriptor.
+    pub describe_ms: f64,
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
 /// Detects keypoints with one detector and describes them with one descriptor.
 pub struct FeatureExtractor {
     detector_kind: DetectorKind,
@@ -201,7 +190,7 @@ impl FeatureExtractor {
             self.detector
                 .detect(&mat, &mut kps, &opencv::core::no_array())?;
         }
-        Ok(kps.iter().map(|k| Keypoint::from_cv(&k)).collect())
+        Ok(keypoints_from_cv(&kps))
     }
 
     /// Whether the descriptor is the detector's own algorithm (ORB, BRISK, KAZE, AKAZE, SIFT
@@ -212,36 +201,60 @@ impl FeatureExtractor {
 
     /// Detects and describes in one OpenCV call when the descriptor is the detector's own:
     /// KAZE and AKAZE build their nonlinear scale space once instead of twice. Otherwise
-    /// detection, then description.
+    /// detection, then description of OpenCV's keypoints as they are (no copy in between).
     pub fn detect_and_describe(
         &mut self,
         image: &GrayImage,
     ) -> Result<(Vec<Keypoint>, Descriptors), VisionError> {
-        if self.descriptor.is_some() || self.repeat_detection > 1 {
-            let kps = self.detect(image)?;
-            return self.describe(image, &kps);
-        }
+        let e = self.extract(image)?;
+        Ok((e.keypoints, e.descriptors))
+    }
+
+    /// [`Self::detect_and_describe`] with the time of each step.
+    pub fn extract(&mut self, image: &GrayImage) -> Result<Extraction, VisionError> {
         let mat = gray_as_mat(image)?;
         let mut kps = Vector::<KeyPoint>::new();
         let mut desc = Mat::default();
-        self.detector.detect_and_compute(
-            &mat,
-            &opencv::core::no_array(),
-            &mut kps,
-            &mut desc,
-            false,
-        )?;
-        let kept: Vec<Keypoint> = kps.iter().map(|k| Keypoint::from_cv(&k)).collect();
+        let t = Instant::now();
+        let (detect_ms, describe_ms) = if self.descriptor.is_some() || self.repeat_detection > 1 {
+            for _ in 0..self.repeat_detection {
+                kps.clear();
+                self.detector
+                    .detect(&mat, &mut kps, &opencv::core::no_array())?;
+            }
+            let detect_ms = ms_since(t);
+            let t = Instant::now();
+            let extractor = self.descriptor.as_mut().unwrap_or(&mut self.detector);
+            if !kps.is_empty() {
+                extractor.compute(&mat, &mut kps, &mut desc)?;
+            }
+            (detect_ms, Some(t))
+        } else {
+            self.detector.detect_and_compute(
+                &mat,
+                &opencv::core::no_array(),
+                &mut kps,
+                &mut desc,
+                false,
+            )?;
+            (ms_since(t), None)
+        };
+        let keypoints = keypoints_from_cv(&kps);
         let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
-        if descriptors.len() != kept.len() {
+        if descriptors.len() != keypoints.len() {
             return Err(VisionError::Unsupported(format!(
                 "{} returned {} descriptors for {} keypoints",
                 self.descriptor_kind,
                 descriptors.len(),
-                kept.len()
+                keypoints.len()
             )));
         }
-        Ok((kept, descriptors))
+        Ok(Extraction {
+            keypoints,
+            descriptors,
+            detect_ms,
+            describe_ms: describe_ms.map_or(0.0, ms_since),
+        })
     }
 
     /// Describes keypoints. The descriptor may drop keypoints it cannot describe (near the
@@ -252,16 +265,13 @@ impl FeatureExtractor {
         keypoints: &[Keypoint],
     ) -> Result<(Vec<Keypoint>, Descriptors), VisionError> {
         let mat = gray_as_mat(image)?;
-        let mut kps = Vector::<KeyPoint>::with_capacity(keypoints.len());
-        for k in keypoints {
-            kps.push(k.to_cv()?);
-        }
+        let mut kps = keypoints_to_cv(keypoints)?;
         let mut desc = Mat::default();
         let extractor = self.descriptor.as_mut().unwrap_or(&mut self.detector);
         if !kps.is_empty() {
             extractor.compute(&mat, &mut kps, &mut desc)?;
         }
-        let kept: Vec<Keypoint> = kps.iter().map(|k| Keypoint::from_cv(&k)).collect();
+        let kept = keypoints_from_cv(&kps);
         let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
         if descriptors.len() != kept.len() {
             return Err(VisionError::Unsupported(format!(

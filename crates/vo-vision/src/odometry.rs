@@ -808,24 +808,18 @@ impl StereoOdometry {
                 })?;
                 timings.detect_ms = ms_since(t);
                 (l?, r?)
-            } else if self.extractor.is_native() {
-                // One call per image; the time is reported as detection (`describe_ms` stays 0).
-                let l = self.extractor.detect_and_describe(&frame.left)?;
-                let r = self.extractor.detect_and_describe(&frame.right)?;
-                timings.detect_ms = ms_since(t);
-                (l, r)
             } else {
-                let left_kps = self.extractor.detect(&frame.left)?;
-                let right_kps = self.extractor.detect(&frame.right)?;
-                timings.detect_ms = ms_since(t);
-                let t = Instant::now();
-                let l = self.extractor.describe(&frame.left, &left_kps)?;
-                let r = self.extractor.describe(&frame.right, &right_kps)?;
-                timings.describe_ms = ms_since(t);
-                (l, r)
+                // One image after the other; with a native descriptor (one OpenCV call per
+                // image) all the time is detection and `describe_ms` stays 0.
+                let l = self.extractor.extract(&frame.left)?;
+                let r = self.extractor.extract(&frame.right)?;
+                timings.detect_ms = l.detect_ms + r.detect_ms;
+                timings.describe_ms = l.describe_ms + r.describe_ms;
+                ((l.keypoints, l.descriptors), (r.keypoints, r.descriptors))
             };
         Ok((left, left_desc, right, right_desc))
     }
+
     /// Matches the reference into the current frame and estimates `T_cur_ref`.
     fn track(
         &self,
