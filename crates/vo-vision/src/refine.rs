@@ -213,11 +213,10 @@ pub struct TwoFrameOptions {
 }
 
 /// The reduced normal equations of one linearisation: the 7×7 system in (motion, δ) with the
-/// points eliminated, and per point what its update needs (`None`: the point is unusable).
+/// points eliminated (what each point's update needs goes to a separate buffer).
 struct Linearization {
     s: nalgebra::SMatrix<f64, 7, 7>,
     rhs: nalgebra::SVector<f64, 7>,
-    blocks: Vec<Option<PointBlock>>,
     usable: usize,
 }
 
@@ -228,8 +227,81 @@ type PointBlock = (
     nalgebra::Vector3<f64>,
 );
 
+/// Jacobian entries of one residual with respect to (motion, δ) that are not exactly zero:
+/// `index` ascending, `value` alongside.
+struct GlobalJacobian<const N: usize> {
+    index: [usize; N],
+    value: [f64; N],
+}
+
+/// Sums of one point's residuals: its 3×3 information (with damping), its coupling to
+/// (motion, δ) by rows of the global index, and its gradient.
+struct PointSums {
+    hxx: [[f64; 3]; 3],
+    hgx: [[f64; 3]; 7],
+    gx: [f64; 3],
+}
+
+/// The reduced system's lower triangle and right-hand side, summed over the points.
+struct GlobalSums {
+    s: [[f64; 7]; 7],
+    rhs: [f64; 7],
+}
+
+impl PointSums {
+    /// The normal equations of one residual `r` with point Jacobian `jx`, Huber-weighted.
+    ///
+    /// Each entry gets the products nalgebra's `ger`/`syger`/`axpy` formed before, in the same
+    /// order: `(w·b)·a` for a rank-one entry a·b, `(w·r)·a` for a gradient entry. The products
+    /// left out have an exact zero factor; adding ±0 to a sum never changes it (sums that start
+    /// at +0 and only add and subtract can never be −0), so the sums are the same to the bit.
+    #[inline(always)]
+    fn add<const N: usize>(
+        &mut self,
+        global: &mut GlobalSums,
+        r: f64,
+        jx: [f64; 3],
+        jg: Option<&GlobalJacobian<N>>,
+    ) {
+        let w = huber_weight(r);
+        let wr = w * r;
+        let wjx = [w * jx[0], w * jx[1], w * jx[2]];
+        for (col, &wj) in wjx.iter().enumerate() {
+            for (row, &a) in jx.iter().enumerate() {
+                self.hxx[row][col] += wj * a;
+            }
+        }
+        for (g, &a) in self.gx.iter_mut().zip(&jx) {
+            *g += wr * a;
+        }
+        let Some(jg) = jg else {
+            return;
+        };
+        for (col, &wj) in wjx.iter().enumerate() {
+            for (&i, &a) in jg.index.iter().zip(&jg.value) {
+                self.hgx[i][col] += wj * a;
+            }
+        }
+        for a in 0..N {
+            let (j, wj) = (jg.index[a], w * jg.value[a]);
+            for b in a..N {
+                global.s[jg.index[b]][j] += wj * jg.value[b];
+            }
+        }
+        for (&i, &a) in jg.index.iter().zip(&jg.value) {
+            global.rhs[i] += wr * a;
+        }
+    }
+}
+
 /// Linearises the two-frame problem at (`pose`, `points`, `offset`); with `estimate_offset`
 /// the right-image residuals depend on δ (the 7th unknown), else δ's row and column stay 0.
+/// `blocks` receives per point what its update needs (`None`: the point is unusable); it is
+/// cleared first and reused across iterations, sparing an allocation per iteration.
+///
+/// The arithmetic is the former nalgebra formulation's operation for operation (see
+/// `PointSums::add`), with the products by the Jacobians' structural zeros and ones left out:
+/// the result is the same to the bit (tested against it).
 fn linearize(
     pose: &Pose,
     observations: &[TwoFrameObservation],
@@ -237,9 +309,9 @@ fn linearize(
     offset: f64,
     estimate_offset: bool,
     rig: &StereoRig,
+    blocks: &mut Vec<Option<PointBlock>>,
 ) -> Linearization {
-    use nalgebra::{Matrix3, Matrix3x6, SMatrix, SVector};
-    type Global = SVector<f64, 7>;
+    use nalgebra::{Matrix3, SMatrix};
     let c = rig.camera;
     let b = rig.baseline;
     // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
@@ -257,115 +329,152 @@ fn linearize(
     };
     // The Jacobian of a right-image residual with respect to δ (0 when δ is fixed).
     let d_offset = if estimate_offset { 1.0 } else { 0.0 };
-    let global = |jt: Option<SVector<f64, 6>>, right: bool| -> Global {
-        let mut g = Global::zeros();
-        if let Some(jt) = jt {
-            g.fixed_rows_mut::<6>(0).copy_from(&jt);
-        }
-        if right {
-            g[6] = d_offset;
-        }
-        g
+    let mut global = GlobalSums {
+        s: [[0.0; 7]; 7],
+        rhs: [0.0; 7],
     };
-    let mut s = SMatrix::<f64, 7, 7>::zeros();
-    let mut rhs = Global::zeros();
-    let mut blocks = Vec::with_capacity(points.len());
+    blocks.clear();
     let mut usable = 0;
     let rot = pose.rotation.to_rotation_matrix().into_inner();
+    let offset_only = GlobalJacobian {
+        index: [6],
+        value: [d_offset],
+    };
     for (o, x) in observations.iter().zip(points) {
         let y = pose * x;
         if x.z <= 1e-6 || y.z <= 1e-6 {
             blocks.push(None);
             continue;
         }
-        let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
-        let mut hgx = SMatrix::<f64, 7, 3>::zeros();
-        let mut gx = Vector3::<f64>::zeros();
-        // Rank-one updates in place (`ger`): the normal equations of one residual r with
-        // Jacobians jx (point) and jg (motion, δ), weighted by Huber.
-        let mut add = |r: f64,
-                       jx: Vector3<f64>,
-                       jg: Option<&Global>,
-                       s: &mut SMatrix<f64, 7, 7>,
-                       rhs: &mut Global| {
-            let w = huber_weight(r);
-            hxx.ger(w, &jx, &jx, 1.0);
-            gx.axpy(w * r, &jx, 1.0);
-            if let Some(jg) = jg {
-                hgx.ger(w, jg, &jx, 1.0);
-                // Lower triangle only: `s` is symmetric, the upper half is filled once at the end.
-                s.syger(w, jg, jg, 1.0);
-                rhs.axpy(w * r, jg, 1.0);
-            }
+        let mut sums = PointSums {
+            hxx: [
+                [POINT_DAMPING, 0.0, 0.0],
+                [0.0, POINT_DAMPING, 0.0],
+                [0.0, 0.0, POINT_DAMPING],
+            ],
+            hgx: [[0.0; 3]; 7],
+            gx: [0.0; 3],
         };
-        let offset_only = global(None, true);
         // Reference images: the point, and δ for the right image.
         let (u, v, du, dv) = proj(x, 0.0);
-        add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
-        add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
+        sums.add::<0>(&mut global, u - o.ref_left.x, du, None);
+        sums.add::<0>(&mut global, v - o.ref_left.y, dv, None);
         let (ur, _, dur, _) = proj(x, b);
-        add(
+        sums.add(
+            &mut global,
             ur + offset * d_offset - o.ref_right_x,
-            Vector3::from(dur),
+            dur,
             estimate_offset.then_some(&offset_only),
-            &mut s,
-            &mut rhs,
         );
-        // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I].
-        #[rustfmt::skip]
-        let dy_dt = Matrix3x6::new(
-            0.0, y.z, -y.y, 1.0, 0.0, 0.0,
-            -y.z, 0.0, y.x, 0.0, 1.0, 0.0,
-            y.y, -y.x, 0.0, 0.0, 0.0, 1.0,
-        );
+        // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I]. A horizontal
+        // projection's Jacobian d = (d0, 0, d2) gives the point d·R and the motion
+        // d·[−[Y]× | I] = (d2·Y_y, d0·Y_z − d2·Y_x, −d0·Y_y, d0, 0, d2); a vertical one
+        // (0, d1, d2) gives (−d1·Y_z + d2·Y_y, −d2·Y_x, d1·Y_x, 0, d1, d2).
+        let rot_at = |i: usize, j: usize| rot[(i, j)];
+        let horizontal_jx =
+            |d: [f64; 3]| [0, 1, 2].map(|j| d[0] * rot_at(0, j) + d[2] * rot_at(2, j));
+        let horizontal_jt = |d: [f64; 3]| {
+            [
+                d[2] * y.y,
+                d[0] * y.z + d[2] * -y.x,
+                d[0] * -y.y,
+                d[0],
+                d[2],
+            ]
+        };
         let (u, v, du, dv) = proj(&y, 0.0);
-        let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
-        add(
+        let jt = horizontal_jt(du);
+        sums.add(
+            &mut global,
             u - o.cur_left.x,
-            (du * rot).transpose(),
-            Some(&global(Some((du * dy_dt).transpose()), false)),
-            &mut s,
-            &mut rhs,
+            horizontal_jx(du),
+            Some(&GlobalJacobian {
+                index: [0, 1, 2, 3, 5],
+                value: jt,
+            }),
         );
-        add(
+        sums.add(
+            &mut global,
             v - o.cur_left.y,
-            (dv * rot).transpose(),
-            Some(&global(Some((dv * dy_dt).transpose()), false)),
-            &mut s,
-            &mut rhs,
+            [0, 1, 2].map(|j| dv[1] * rot_at(1, j) + dv[2] * rot_at(2, j)),
+            Some(&GlobalJacobian {
+                index: [0, 1, 2, 4, 5],
+                value: [
+                    dv[1] * -y.z + dv[2] * y.y,
+                    dv[2] * -y.x,
+                    dv[1] * y.x,
+                    dv[1],
+                    dv[2],
+                ],
+            }),
         );
         if let Some(xr) = o.cur_right_x {
             let (ur, _, dur, _) = proj(&y, b);
-            let dur = Vector3::from(dur).transpose();
-            add(
-                ur + offset * d_offset - xr,
-                (dur * rot).transpose(),
-                Some(&global(Some((dur * dy_dt).transpose()), true)),
-                &mut s,
-                &mut rhs,
-            );
+            let [j0, j1, j2, j3, j5] = horizontal_jt(dur);
+            let residual = ur + offset * d_offset - xr;
+            let jx = horizontal_jx(dur);
+            if estimate_offset {
+                sums.add(
+                    &mut global,
+                    residual,
+                    jx,
+                    Some(&GlobalJacobian {
+                        index: [0, 1, 2, 3, 5, 6],
+                        value: [j0, j1, j2, j3, j5, d_offset],
+                    }),
+                );
+            } else {
+                sums.add(
+                    &mut global,
+                    residual,
+                    jx,
+                    Some(&GlobalJacobian {
+                        index: [0, 1, 2, 3, 5],
+                        value: [j0, j1, j2, j3, j5],
+                    }),
+                );
+            }
         }
+        let h = &sums.hxx;
+        #[rustfmt::skip]
+        let hxx = Matrix3::new(
+            h[0][0], h[0][1], h[0][2],
+            h[1][0], h[1][1], h[1][2],
+            h[2][0], h[2][1], h[2][2],
+        );
         let Some(hxx_inv) = hxx.try_inverse() else {
             blocks.push(None);
             continue;
         };
-        let k = hgx * hxx_inv;
+        let inv = |i: usize, j: usize| hxx_inv[(i, j)];
+        let (hgx, gx) = (&sums.hgx, &sums.gx);
+        // k = hgx·hxx⁻¹, summed in nalgebra's order.
+        let mut k = [[0.0; 3]; 7];
+        for (ki, hi) in k.iter_mut().zip(hgx) {
+            for (j, kij) in ki.iter_mut().enumerate() {
+                *kij = hi[0] * inv(0, j) + hi[1] * inv(1, j) + hi[2] * inv(2, j);
+            }
+        }
         // s −= k·hgxᵀ (symmetric, as hxx⁻¹ is), on the lower triangle.
         for j in 0..7 {
             for i in j..7 {
-                s[(i, j)] -=
-                    k[(i, 0)] * hgx[(j, 0)] + k[(i, 1)] * hgx[(j, 1)] + k[(i, 2)] * hgx[(j, 2)];
+                global.s[i][j] -= k[i][0] * hgx[j][0] + k[i][1] * hgx[j][1] + k[i][2] * hgx[j][2];
             }
         }
-        rhs -= k * gx;
-        blocks.push(Some((hxx_inv, hgx, gx)));
+        for (rhs, ki) in global.rhs.iter_mut().zip(&k) {
+            *rhs -= ki[0] * gx[0] + ki[1] * gx[1] + ki[2] * gx[2];
+        }
+        blocks.push(Some((
+            hxx_inv,
+            SMatrix::<f64, 7, 3>::from_fn(|i, j| hgx[i][j]),
+            Vector3::from(*gx),
+        )));
         usable += 1;
     }
-    s.fill_upper_triangle_with_lower_triangle();
+    let s = &global.s;
     Linearization {
-        s,
-        rhs,
-        blocks,
+        s: nalgebra::SMatrix::<f64, 7, 7>::from_fn(|i, j| if i >= j { s[i][j] } else { s[j][i] }),
+        rhs: nalgebra::SVector::<f64, 7>::from(global.rhs),
         usable,
     }
 }
@@ -405,8 +514,17 @@ pub fn refine_two_frame_with(
     let mut offset = offset_prior.map(|p| p.mean_px).unwrap_or(0.0);
     let mut information = 0.0;
     let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
+    let mut blocks = Vec::with_capacity(observations.len());
     for _ in 0..options.max_iterations {
-        let mut lin = linearize(&pose, observations, &points, offset, estimate_offset, rig);
+        let mut lin = linearize(
+            &pose,
+            observations,
+            &points,
+            offset,
+            estimate_offset,
+            rig,
+            &mut blocks,
+        );
         if lin.usable < 3 {
             return TwoFrameSolution {
                 pose: *initial,
@@ -433,7 +551,7 @@ pub fn refine_two_frame_with(
             &mut pose,
             &mut points,
             &mut offset,
-            &lin.blocks,
+            &blocks,
             &step,
             estimate_offset,
         );
@@ -451,7 +569,7 @@ pub fn refine_two_frame_with(
         // Without a learning step the frame teaches nothing (information 0), whatever the
         // held prior's adjustment reported.
         solution.disparity_offset_information = 0.0;
-        let mut lin = linearize(&pose, observations, &points, offset, true, rig);
+        let mut lin = linearize(&pose, observations, &points, offset, true, rig, &mut blocks);
         if lin.usable >= 3 {
             let data_information = marginal_offset_information(&lin.s);
             add_offset_prior(&mut lin, &learn, offset);
@@ -483,6 +601,247 @@ fn apply_step(
     *pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * *pose;
     if estimate_offset {
         *offset += step[6];
+    }
+}
+
+/// The implementation before the hand-unrolled `linearize` (nalgebra rank-one updates on the
+/// full Jacobians, a new block buffer per iteration): the current one must agree to the bit.
+#[cfg(test)]
+mod reference {
+    use super::{
+        apply_step, huber_weight, marginal_offset_information, DisparityOffsetPrior, PointBlock,
+        TwoFrameObservation, TwoFrameOptions, TwoFrameSolution, CONVERGED_STEP, POINT_DAMPING,
+    };
+    use nalgebra::{Point3, Vector3};
+    use vo_geometry::{Pose, StereoRig};
+
+    struct Linearization {
+        s: nalgebra::SMatrix<f64, 7, 7>,
+        rhs: nalgebra::SVector<f64, 7>,
+        blocks: Vec<Option<PointBlock>>,
+        usable: usize,
+    }
+
+    fn add_offset_prior(lin: &mut Linearization, prior: &DisparityOffsetPrior, offset: f64) {
+        let w = 1.0 / (prior.sigma_px * prior.sigma_px);
+        lin.s[(6, 6)] += w;
+        lin.rhs[6] += w * (offset - prior.mean_px);
+    }
+
+    fn solve_step(lin: &Linearization) -> Option<nalgebra::SVector<f64, 7>> {
+        let step = lin.s.cholesky().map(|ch| -ch.solve(&lin.rhs))?;
+        step.iter().all(|v| v.is_finite()).then_some(step)
+    }
+
+    fn linearize(
+        pose: &Pose,
+        observations: &[TwoFrameObservation],
+        points: &[Point3<f64>],
+        offset: f64,
+        estimate_offset: bool,
+        rig: &StereoRig,
+    ) -> Linearization {
+        use nalgebra::{Matrix3, Matrix3x6, SMatrix, SVector};
+        type Global = SVector<f64, 7>;
+        let c = rig.camera;
+        let b = rig.baseline;
+        // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
+        let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, [f64; 3], [f64; 3]) {
+            let iz = 1.0 / p.z;
+            let x = p.x - shift;
+            let u = c.fx * x * iz + c.cx;
+            let v = c.fy * p.y * iz + c.cy;
+            (
+                u,
+                v,
+                [c.fx * iz, 0.0, -c.fx * x * iz * iz],
+                [0.0, c.fy * iz, -c.fy * p.y * iz * iz],
+            )
+        };
+        // The Jacobian of a right-image residual with respect to δ (0 when δ is fixed).
+        let d_offset = if estimate_offset { 1.0 } else { 0.0 };
+        let global = |jt: Option<SVector<f64, 6>>, right: bool| -> Global {
+            let mut g = Global::zeros();
+            if let Some(jt) = jt {
+                g.fixed_rows_mut::<6>(0).copy_from(&jt);
+            }
+            if right {
+                g[6] = d_offset;
+            }
+            g
+        };
+        let mut s = SMatrix::<f64, 7, 7>::zeros();
+        let mut rhs = Global::zeros();
+        let mut blocks = Vec::with_capacity(points.len());
+        let mut usable = 0;
+        let rot = pose.rotation.to_rotation_matrix().into_inner();
+        for (o, x) in observations.iter().zip(points) {
+            let y = pose * x;
+            if x.z <= 1e-6 || y.z <= 1e-6 {
+                blocks.push(None);
+                continue;
+            }
+            let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
+            let mut hgx = SMatrix::<f64, 7, 3>::zeros();
+            let mut gx = Vector3::<f64>::zeros();
+            // Rank-one updates in place (`ger`): the normal equations of one residual r with
+            // Jacobians jx (point) and jg (motion, δ), weighted by Huber.
+            let mut add = |r: f64,
+                           jx: Vector3<f64>,
+                           jg: Option<&Global>,
+                           s: &mut SMatrix<f64, 7, 7>,
+                           rhs: &mut Global| {
+                let w = huber_weight(r);
+                hxx.ger(w, &jx, &jx, 1.0);
+                gx.axpy(w * r, &jx, 1.0);
+                if let Some(jg) = jg {
+                    hgx.ger(w, jg, &jx, 1.0);
+                    // Lower triangle only: `s` is symmetric, the upper half is filled once at the end.
+                    s.syger(w, jg, jg, 1.0);
+                    rhs.axpy(w * r, jg, 1.0);
+                }
+            };
+            let offset_only = global(None, true);
+            // Reference images: the point, and δ for the right image.
+            let (u, v, du, dv) = proj(x, 0.0);
+            add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
+            add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
+            let (ur, _, dur, _) = proj(x, b);
+            add(
+                ur + offset * d_offset - o.ref_right_x,
+                Vector3::from(dur),
+                estimate_offset.then_some(&offset_only),
+                &mut s,
+                &mut rhs,
+            );
+            // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I].
+            #[rustfmt::skip]
+            let dy_dt = Matrix3x6::new(
+                0.0, y.z, -y.y, 1.0, 0.0, 0.0,
+                -y.z, 0.0, y.x, 0.0, 1.0, 0.0,
+                y.y, -y.x, 0.0, 0.0, 0.0, 1.0,
+            );
+            let (u, v, du, dv) = proj(&y, 0.0);
+            let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
+            add(
+                u - o.cur_left.x,
+                (du * rot).transpose(),
+                Some(&global(Some((du * dy_dt).transpose()), false)),
+                &mut s,
+                &mut rhs,
+            );
+            add(
+                v - o.cur_left.y,
+                (dv * rot).transpose(),
+                Some(&global(Some((dv * dy_dt).transpose()), false)),
+                &mut s,
+                &mut rhs,
+            );
+            if let Some(xr) = o.cur_right_x {
+                let (ur, _, dur, _) = proj(&y, b);
+                let dur = Vector3::from(dur).transpose();
+                add(
+                    ur + offset * d_offset - xr,
+                    (dur * rot).transpose(),
+                    Some(&global(Some((dur * dy_dt).transpose()), true)),
+                    &mut s,
+                    &mut rhs,
+                );
+            }
+            let Some(hxx_inv) = hxx.try_inverse() else {
+                blocks.push(None);
+                continue;
+            };
+            let k = hgx * hxx_inv;
+            // s −= k·hgxᵀ (symmetric, as hxx⁻¹ is), on the lower triangle.
+            for j in 0..7 {
+                for i in j..7 {
+                    s[(i, j)] -=
+                        k[(i, 0)] * hgx[(j, 0)] + k[(i, 1)] * hgx[(j, 1)] + k[(i, 2)] * hgx[(j, 2)];
+                }
+            }
+            rhs -= k * gx;
+            blocks.push(Some((hxx_inv, hgx, gx)));
+            usable += 1;
+        }
+        s.fill_upper_triangle_with_lower_triangle();
+        Linearization {
+            s,
+            rhs,
+            blocks,
+            usable,
+        }
+    }
+
+    pub(super) fn refine_two_frame_with(
+        initial: &Pose,
+        observations: &[TwoFrameObservation],
+        rig: &StereoRig,
+        options: &TwoFrameOptions,
+    ) -> TwoFrameSolution {
+        let offset_prior = options.offset_prior;
+        let estimate_offset = offset_prior.is_some();
+        let mut pose = *initial;
+        let mut offset = offset_prior.map(|p| p.mean_px).unwrap_or(0.0);
+        let mut information = 0.0;
+        let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
+        for _ in 0..options.max_iterations {
+            let mut lin = linearize(&pose, observations, &points, offset, estimate_offset, rig);
+            if lin.usable < 3 {
+                return TwoFrameSolution {
+                    pose: *initial,
+                    disparity_offset_px: offset_prior.map(|p| p.mean_px).unwrap_or(0.0),
+                    disparity_offset_information: 0.0,
+                };
+            }
+            let data_offset_information = match offset_prior {
+                Some(prior) => {
+                    let info = marginal_offset_information(&lin.s);
+                    add_offset_prior(&mut lin, &prior, offset);
+                    info
+                }
+                // δ fixed: keep the system regular.
+                None => {
+                    lin.s[(6, 6)] = 1.0;
+                    0.0
+                }
+            };
+            let Some(step) = solve_step(&lin) else {
+                break;
+            };
+            apply_step(
+                &mut pose,
+                &mut points,
+                &mut offset,
+                &lin.blocks,
+                &step,
+                estimate_offset,
+            );
+            information = data_offset_information;
+            if step.norm() < CONVERGED_STEP {
+                break;
+            }
+        }
+        let mut solution = TwoFrameSolution {
+            pose,
+            disparity_offset_px: offset,
+            disparity_offset_information: information,
+        };
+        if let Some(learn) = options.learn_offset {
+            // Without a learning step the frame teaches nothing (information 0), whatever the
+            // held prior's adjustment reported.
+            solution.disparity_offset_information = 0.0;
+            let mut lin = linearize(&pose, observations, &points, offset, true, rig);
+            if lin.usable >= 3 {
+                let data_information = marginal_offset_information(&lin.s);
+                add_offset_prior(&mut lin, &learn, offset);
+                if let Some(step) = solve_step(&lin) {
+                    solution.disparity_offset_px = offset + step[6];
+                    solution.disparity_offset_information = data_information;
+                }
+            }
+        }
+        solution
     }
 }
 
@@ -693,5 +1052,194 @@ mod tests {
         let start = Pose::new(Vector3::new(0.0, 0.0, -1.0), Vector3::zeros());
         let refined = refine_stereo_pose(&start, &[], &rig());
         assert_eq!(refined, start);
+    }
+
+    /// xorshift64*: reproducible noise without a dependency.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+        /// Uniform in [−1, 1).
+        fn signed(&mut self) -> f64 {
+            (self.next() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    /// A KITTI-like frame pair: `n` points 4–60 m ahead, pixel noise, a tenth of them
+    /// outliers (several px off, in the Huber tail), a sixth without a current right match,
+    /// a disparity offset, and starting points triangulated from the noisy reference pair.
+    fn noisy_scene(rng: &mut Rng, n: usize, truth: &Pose) -> Vec<TwoFrameObservation> {
+        let rig = rig();
+        let c = rig.camera;
+        (0..n)
+            .map(|i| {
+                let z = 4.0 + 56.0 * (0.5 + 0.5 * rng.signed()).powi(2);
+                let p = Point3::new(rng.signed() * 0.8 * z, rng.signed() * 0.25 * z, z);
+                let y = truth * p;
+                let noise = if i % 10 == 0 { 6.0 } else { 0.4 };
+                let mut px = |q: &Point3<f64>, shift: f64| {
+                    c.fx * (q.x - shift) / q.z + c.cx + 0.3 + noise * rng.signed()
+                };
+                let ref_left = Point2::new(px(&p, 0.0), c.fy * p.y / p.z + c.cy);
+                let ref_right_x = px(&p, rig.baseline);
+                let cur_left = Point2::new(px(&y, 0.0), c.fy * y.y / y.z + c.cy + 0.2);
+                let cur_right_x = (i % 6 != 0).then(|| px(&y, rig.baseline));
+                let disparity = ref_left.x - ref_right_x;
+                let depth = if disparity > 0.5 {
+                    c.fx * rig.baseline / disparity
+                } else {
+                    z
+                };
+                TwoFrameObservation {
+                    point: Point3::new(
+                        (ref_left.x - c.cx) * depth / c.fx,
+                        (ref_left.y - c.cy) * depth / c.fy,
+                        depth,
+                    ),
+                    ref_left,
+                    ref_right_x,
+                    cur_left,
+                    cur_right_x,
+                }
+            })
+            .collect()
+    }
+
+    /// Every bit of a solution (`==` would not tell −0 from +0).
+    fn solution_bits(s: &TwoFrameSolution) -> Vec<u64> {
+        let q = s.pose.rotation.coords;
+        let t = s.pose.translation.vector;
+        [q.x, q.y, q.z, q.w, t.x, t.y, t.z]
+            .iter()
+            .chain([s.disparity_offset_px, s.disparity_offset_information].iter())
+            .map(|v| v.to_bits())
+            .collect()
+    }
+
+    /// The option sets the odometry uses (offset held or not estimated, learnt or not, the
+    /// re-selection's 2 iterations and the final adjustment's bound).
+    fn pipeline_options() -> Vec<TwoFrameOptions> {
+        let held = DisparityOffsetPrior {
+            mean_px: 0.25,
+            sigma_px: 1e-3,
+        };
+        let learn = DisparityOffsetPrior {
+            mean_px: 0.25,
+            sigma_px: 0.5,
+        };
+        let mut all = Vec::new();
+        for offset_prior in [None, Some(held), Some(learn)] {
+            for learn_offset in [None, Some(learn)] {
+                for max_iterations in [2, MAX_ITERATIONS] {
+                    all.push(TwoFrameOptions {
+                        offset_prior,
+                        max_iterations,
+                        learn_offset,
+                    });
+                }
+            }
+        }
+        all
+    }
+
+    #[test]
+    fn the_two_frame_adjustment_agrees_with_the_reference_to_the_bit() {
+        let rig = rig();
+        let mut rng = Rng(0x5EED);
+        for scene in 0..24 {
+            let truth = Pose::new(
+                Vector3::new(0.05 * rng.signed(), 0.02 * rng.signed(), -0.9 - 0.3 * rng.signed()),
+                Vector3::new(0.004 * rng.signed(), 0.01 * rng.signed(), 0.002 * rng.signed()),
+            );
+            let n = [3, 5, 40, 300][scene % 4];
+            let mut obs = noisy_scene(&mut rng, n, &truth);
+            if scene % 5 == 4 {
+                // A point behind the reference camera and one behind the current one.
+                obs[0].point.z = -3.0;
+                obs[1].point = Point3::new(0.0, 0.0, 0.5);
+            }
+            // The start: PnP-like, a few centimetres off; the identity for a few scenes.
+            let start = if scene % 3 == 0 {
+                Pose::identity()
+            } else {
+                Pose::new(
+                    truth.translation.vector + Vector3::new(0.02, -0.01, 0.03),
+                    truth.rotation.scaled_axis() + Vector3::new(0.001, 0.0, -0.001),
+                )
+            };
+            for options in pipeline_options() {
+                let new = refine_two_frame_with(&start, &obs, &rig, &options);
+                let old = reference::refine_two_frame_with(&start, &obs, &rig, &options);
+                assert_eq!(
+                    solution_bits(&new),
+                    solution_bits(&old),
+                    "scene {scene} ({n} points), {options:?}: {new:?} vs {old:?}"
+                );
+            }
+        }
+    }
+
+    /// This thread's CPU time (Linux's schedstat: ns on the CPU).
+    fn thread_cpu_ns() -> Option<u64> {
+        let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+        stat.split_whitespace().next()?.parse().ok()
+    }
+
+    /// CPU time per call of the reference and the current adjustment on an 800-point
+    /// KITTI-like frame pair with the final adjustment's options, alternately in one run:
+    /// `cargo test --release -p vo-vision refine::tests::cpu_time -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "a measurement, not a check"]
+    fn cpu_time_against_the_reference() {
+        let rig = rig();
+        let mut rng = Rng(11);
+        let truth = Pose::new(
+            Vector3::new(0.01, -0.005, -1.0),
+            Vector3::new(0.001, 0.006, 0.0),
+        );
+        let obs = noisy_scene(&mut rng, 800, &truth);
+        let start = Pose::new(
+            truth.translation.vector + Vector3::new(0.02, -0.01, 0.03),
+            truth.rotation.scaled_axis(),
+        );
+        let options = TwoFrameOptions {
+            offset_prior: Some(DisparityOffsetPrior {
+                mean_px: 0.0,
+                sigma_px: 1e-3,
+            }),
+            max_iterations: MAX_ITERATIONS,
+            learn_offset: Some(DisparityOffsetPrior {
+                mean_px: 0.0,
+                sigma_px: 0.5,
+            }),
+        };
+        type Refine =
+            fn(&Pose, &[TwoFrameObservation], &StereoRig, &TwoFrameOptions) -> TwoFrameSolution;
+        let time = |f: Refine| {
+            let start_ns = thread_cpu_ns().unwrap_or(0);
+            let mut last = None;
+            for _ in 0..40 {
+                last = Some(std::hint::black_box(f(&start, &obs, &rig, &options)));
+            }
+            let ns = thread_cpu_ns().unwrap_or(0) - start_ns;
+            (ns as f64 / 40.0 / 1e3, last)
+        };
+        let (mut old_best, mut new_best) = (f64::MAX, f64::MAX);
+        for _ in 0..5 {
+            let (old, old_solution) = time(reference::refine_two_frame_with);
+            let (new, new_solution) = time(refine_two_frame_with);
+            assert_eq!(old_solution, new_solution);
+            old_best = old_best.min(old);
+            new_best = new_best.min(new);
+        }
+        println!(
+            "refine_two_frame_with CPU per call (800 points): reference {old_best:.1} µs, \
+             new {new_best:.1} µs, {:.2}× faster",
+            old_best / new_best
+        );
     }
 }

@@ -80,15 +80,13 @@ pub fn refine_disparity(
 
 /// The `PATCH_SIDE` bytes at `offset` (`None` past the end of a malformed image).
 fn load_patch_row(data: &[u8], offset: usize) -> Option<u64> {
-    let mut word = [0u8; 8];
-    match data.get(offset..offset + 8) {
+    let bytes = data.get(offset..)?;
+    match bytes.first_chunk::<8>() {
         // One 8-byte load, the byte past the row masked off.
-        Some(bytes) => {
-            word.copy_from_slice(bytes);
-            Some(u64::from_le_bytes(word) & PATCH_ROW_MASK)
-        }
+        Some(word) => Some(u64::from_le_bytes(*word) & PATCH_ROW_MASK),
         None => {
-            word[..PATCH_SIDE].copy_from_slice(data.get(offset..offset + PATCH_SIDE)?);
+            let mut word = [0u8; 8];
+            word[..PATCH_SIDE].copy_from_slice(bytes.get(..PATCH_SIDE)?);
             Some(u64::from_le_bytes(word))
         }
     }
@@ -96,14 +94,12 @@ fn load_patch_row(data: &[u8], offset: usize) -> Option<u64> {
 
 /// The `SEARCH_WIDTH` bytes at `offset` (`None` past the end of a malformed image).
 fn load_band_row(data: &[u8], offset: usize) -> Option<u128> {
-    let mut word = [0u8; 16];
-    match data.get(offset..offset + 16) {
-        Some(bytes) => {
-            word.copy_from_slice(bytes);
-            Some(u128::from_le_bytes(word) & BAND_ROW_MASK)
-        }
+    let bytes = data.get(offset..)?;
+    match bytes.first_chunk::<16>() {
+        Some(word) => Some(u128::from_le_bytes(*word) & BAND_ROW_MASK),
         None => {
-            word[..SEARCH_WIDTH].copy_from_slice(data.get(offset..offset + SEARCH_WIDTH)?);
+            let mut word = [0u8; 16];
+            word[..SEARCH_WIDTH].copy_from_slice(bytes.get(..SEARCH_WIDTH)?);
             Some(u128::from_le_bytes(word))
         }
     }
