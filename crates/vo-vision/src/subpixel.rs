@@ -627,7 +627,7 @@ mod tests {
             .collect();
         // Raster order, as the detectors list keypoints: rows stay in cache as in the pipeline.
         let mut queries = queries;
-        queries.sort_by(|a, b| (a.1 as u32, a.0 as u32).cmp(&(b.1 as u32, b.0 as u32)));
+        queries.sort_by_key(|q| (q.1 as u32, q.0 as u32));
         type Refine = fn(&GrayImage, &GrayImage, f32, f32, f32) -> Option<f32>;
         let time = |f: Refine| {
             let start = thread_cpu_ns().unwrap_or(0);
