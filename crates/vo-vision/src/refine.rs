@@ -6,7 +6,10 @@
 //! refinement minimises the left and right reprojection errors together (the four-image
 //! formulation of libviso2), Gauss–Newton with a Huber loss.
 
-use nalgebra::{Matrix6, Point2, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Matrix3, Matrix4, Matrix6, Point2, Point3, SMatrix, SVector, Translation3, UnitQuaternion,
+    Vector3, Vector4, Vector6,
+};
 use vo_geometry::{Pose, StereoRig};
 
 /// Residuals beyond this (px) are down-weighted linearly (Huber): inlier feature noise on KITTI
@@ -220,78 +223,14 @@ struct Linearization {
     usable: usize,
 }
 
-/// A point's inverse 3×3 information, its coupling to (motion, δ) and its gradient.
-type PointBlock = (
-    nalgebra::Matrix3<f64>,
-    nalgebra::SMatrix<f64, 7, 3>,
-    nalgebra::Vector3<f64>,
-);
-
-/// Jacobian entries of one residual with respect to (motion, δ) that are not exactly zero:
-/// `index` ascending, `value` alongside.
-struct GlobalJacobian<const N: usize> {
-    index: [usize; N],
-    value: [f64; N],
-}
-
-/// Sums of one point's residuals: its 3×3 information (with damping), its coupling to
-/// (motion, δ) by rows of the global index, and its gradient.
-struct PointSums {
-    hxx: [[f64; 3]; 3],
-    hgx: [[f64; 3]; 7],
-    gx: [f64; 3],
-}
-
-/// The reduced system's lower triangle and right-hand side, summed over the points.
-struct GlobalSums {
-    s: [[f64; 7]; 7],
-    rhs: [f64; 7],
-}
-
-impl PointSums {
-    /// The normal equations of one residual `r` with point Jacobian `jx`, Huber-weighted.
-    ///
-    /// Each entry gets the products nalgebra's `ger`/`syger`/`axpy` formed before, in the same
-    /// order: `(w·b)·a` for a rank-one entry a·b, `(w·r)·a` for a gradient entry. The products
-    /// left out have an exact zero factor; adding ±0 to a sum never changes it (sums that start
-    /// at +0 and only add and subtract can never be −0), so the sums are the same to the bit.
-    #[inline(always)]
-    fn add<const N: usize>(
-        &mut self,
-        global: &mut GlobalSums,
-        r: f64,
-        jx: [f64; 3],
-        jg: Option<&GlobalJacobian<N>>,
-    ) {
-        let w = huber_weight(r);
-        let wr = w * r;
-        let wjx = [w * jx[0], w * jx[1], w * jx[2]];
-        for (col, &wj) in wjx.iter().enumerate() {
-            for (row, &a) in jx.iter().enumerate() {
-                self.hxx[row][col] += wj * a;
-            }
-        }
-        for (g, &a) in self.gx.iter_mut().zip(&jx) {
-            *g += wr * a;
-        }
-        let Some(jg) = jg else {
-            return;
-        };
-        for (col, &wj) in wjx.iter().enumerate() {
-            for (&i, &a) in jg.index.iter().zip(&jg.value) {
-                self.hgx[i][col] += wj * a;
-            }
-        }
-        for a in 0..N {
-            let (j, wj) = (jg.index[a], w * jg.value[a]);
-            for b in a..N {
-                global.s[jg.index[b]][j] += wj * jg.value[b];
-            }
-        }
-        for (&i, &a) in jg.index.iter().zip(&jg.value) {
-            global.rhs[i] += wr * a;
-        }
-    }
+/// What a point's update needs, in the current camera frame of the linearisation: its inverse
+/// information `q` (3×3), its coupling `g` (4×3) to the camera-frame motion of the point and
+/// δ, its gradient `gradient`, and the point `y` itself (for dY/dξ).
+struct PointBlock {
+    q: Matrix3<f64>,
+    g: SMatrix<f64, 4, 3>,
+    gradient: Vector3<f64>,
+    y: Vector3<f64>,
 }
 
 /// Linearises the two-frame problem at (`pose`, `points`, `offset`); with `estimate_offset`
@@ -299,9 +238,15 @@ impl PointSums {
 /// `blocks` receives per point what its update needs (`None`: the point is unusable); it is
 /// cleared first and reused across iterations, sparing an allocation per iteration.
 ///
-/// The arithmetic is the former nalgebra formulation's operation for operation (see
-/// `PointSums::add`), with the products by the Jacobians' structural zeros and ones left out:
-/// the result is the same to the bit (tested against it).
+/// The Schur complement is formed in the current camera frame. Every current-image residual
+/// depends on the motion ξ and the point X only through Y = R·X + t (and on δ): with a the
+/// projection's Jacobian in Y and ã = (a, ∂r/∂δ), its motion Jacobian is B·ã with
+/// B = diag(Mᵀ, 1), M = dY/dξ = [−[Y]× | I], and its point Jacobian aᵀ·R. So the point's
+/// share of the 7×7 system, B·(D − G·Q·Gᵀ)·Bᵀ with D = Σ w·ã·ãᵀ, G = Σ w·ã·aᵀ (plus the
+/// reference right image's δ coupling) and Q the point's inverse information in camera
+/// coordinates, takes 4×4 algebra and one expansion by B, instead of the 7×3 coupling and
+/// rank-one 7×7 updates per residual. Same normal equations; the sums are ordered
+/// differently (agreement with the former implementation is tested to 1e-9).
 fn linearize(
     pose: &Pose,
     observations: &[TwoFrameObservation],
@@ -311,11 +256,10 @@ fn linearize(
     rig: &StereoRig,
     blocks: &mut Vec<Option<PointBlock>>,
 ) -> Linearization {
-    use nalgebra::{Matrix3, SMatrix};
     let c = rig.camera;
     let b = rig.baseline;
     // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
-    let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, [f64; 3], [f64; 3]) {
+    let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, Vector3<f64>, Vector3<f64>) {
         let iz = 1.0 / p.z;
         let x = p.x - shift;
         let u = c.fx * x * iz + c.cx;
@@ -323,160 +267,221 @@ fn linearize(
         (
             u,
             v,
-            [c.fx * iz, 0.0, -c.fx * x * iz * iz],
-            [0.0, c.fy * iz, -c.fy * p.y * iz * iz],
+            Vector3::new(c.fx * iz, 0.0, -c.fx * x * iz * iz),
+            Vector3::new(0.0, c.fy * iz, -c.fy * p.y * iz * iz),
         )
     };
     // The Jacobian of a right-image residual with respect to δ (0 when δ is fixed).
     let d_offset = if estimate_offset { 1.0 } else { 0.0 };
-    let mut global = GlobalSums {
-        s: [[0.0; 7]; 7],
-        rhs: [0.0; 7],
-    };
+    let mut s = SMatrix::<f64, 7, 7>::zeros();
+    let mut rhs = SVector::<f64, 7>::zeros();
     blocks.clear();
     let mut usable = 0;
     let rot = pose.rotation.to_rotation_matrix().into_inner();
-    let offset_only = GlobalJacobian {
-        index: [6],
-        value: [d_offset],
-    };
     for (o, x) in observations.iter().zip(points) {
         let y = pose * x;
         if x.z <= 1e-6 || y.z <= 1e-6 {
             blocks.push(None);
             continue;
         }
-        let mut sums = PointSums {
-            hxx: [
-                [POINT_DAMPING, 0.0, 0.0],
-                [0.0, POINT_DAMPING, 0.0],
-                [0.0, 0.0, POINT_DAMPING],
-            ],
-            hgx: [[0.0; 3]; 7],
-            gx: [0.0; 3],
-        };
-        // Reference images: the point, and δ for the right image.
+        // Reference images (reference frame): the point's information and gradient, and
+        // the right image's coupling of the point with δ. Lower triangles only, here and in
+        // D: the projection Jacobians are (a0, 0, a2) or (0, a1, a2), so each residual
+        // touches three entries.
+        let mut h_ref = Matrix3::<f64>::zeros();
+        let mut g_ref = Vector3::<f64>::zeros();
+        let mut delta_ref = Vector3::<f64>::zeros();
+        // Current images (camera frame): D = Σ w·ã·ãᵀ and Σ w·r·ã.
+        let mut d = Matrix4::<f64>::zeros();
+        let mut g_hat = Vector4::<f64>::zeros();
         let (u, v, du, dv) = proj(x, 0.0);
-        sums.add::<0>(&mut global, u - o.ref_left.x, du, None);
-        sums.add::<0>(&mut global, v - o.ref_left.y, dv, None);
+        let w = huber_weight(u - o.ref_left.x);
+        add_projection(&mut h_ref, &mut g_ref, w, u - o.ref_left.x, &du, HORIZONTAL);
+        let w = huber_weight(v - o.ref_left.y);
+        add_projection(&mut h_ref, &mut g_ref, w, v - o.ref_left.y, &dv, VERTICAL);
         let (ur, _, dur, _) = proj(x, b);
-        sums.add(
-            &mut global,
-            ur + offset * d_offset - o.ref_right_x,
-            dur,
-            estimate_offset.then_some(&offset_only),
-        );
-        // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I]. A horizontal
-        // projection's Jacobian d = (d0, 0, d2) gives the point d·R and the motion
-        // d·[−[Y]× | I] = (d2·Y_y, d0·Y_z − d2·Y_x, −d0·Y_y, d0, 0, d2); a vertical one
-        // (0, d1, d2) gives (−d1·Y_z + d2·Y_y, −d2·Y_x, d1·Y_x, 0, d1, d2).
-        let rot_at = |i: usize, j: usize| rot[(i, j)];
-        let horizontal_jx =
-            |d: [f64; 3]| [0, 1, 2].map(|j| d[0] * rot_at(0, j) + d[2] * rot_at(2, j));
-        let horizontal_jt = |d: [f64; 3]| {
-            [
-                d[2] * y.y,
-                d[0] * y.z + d[2] * -y.x,
-                d[0] * -y.y,
-                d[0],
-                d[2],
-            ]
-        };
-        let (u, v, du, dv) = proj(&y, 0.0);
-        let jt = horizontal_jt(du);
-        sums.add(
-            &mut global,
-            u - o.cur_left.x,
-            horizontal_jx(du),
-            Some(&GlobalJacobian {
-                index: [0, 1, 2, 3, 5],
-                value: jt,
-            }),
-        );
-        sums.add(
-            &mut global,
-            v - o.cur_left.y,
-            [0, 1, 2].map(|j| dv[1] * rot_at(1, j) + dv[2] * rot_at(2, j)),
-            Some(&GlobalJacobian {
-                index: [0, 1, 2, 4, 5],
-                value: [
-                    dv[1] * -y.z + dv[2] * y.y,
-                    dv[2] * -y.x,
-                    dv[1] * y.x,
-                    dv[1],
-                    dv[2],
-                ],
-            }),
-        );
+        let r = ur + offset * d_offset - o.ref_right_x;
+        let w = huber_weight(r);
+        add_projection(&mut h_ref, &mut g_ref, w, r, &dur, HORIZONTAL);
+        if estimate_offset {
+            delta_ref[0] += w * dur[0];
+            delta_ref[2] += w * dur[2];
+            d[(3, 3)] += w;
+            g_hat[3] += w * r;
+        }
+        let yp = Point3::from(y.coords);
+        let (u, v, du, dv) = proj(&yp, 0.0);
+        let w = huber_weight(u - o.cur_left.x);
+        add_projection(&mut d, &mut g_hat, w, u - o.cur_left.x, &du, HORIZONTAL);
+        let w = huber_weight(v - o.cur_left.y);
+        add_projection(&mut d, &mut g_hat, w, v - o.cur_left.y, &dv, VERTICAL);
         if let Some(xr) = o.cur_right_x {
-            let (ur, _, dur, _) = proj(&y, b);
-            let [j0, j1, j2, j3, j5] = horizontal_jt(dur);
-            let residual = ur + offset * d_offset - xr;
-            let jx = horizontal_jx(dur);
+            let (ur, _, dur, _) = proj(&yp, b);
+            let r = ur + offset * d_offset - xr;
+            let w = huber_weight(r);
+            add_projection(&mut d, &mut g_hat, w, r, &dur, HORIZONTAL);
             if estimate_offset {
-                sums.add(
-                    &mut global,
-                    residual,
-                    jx,
-                    Some(&GlobalJacobian {
-                        index: [0, 1, 2, 3, 5, 6],
-                        value: [j0, j1, j2, j3, j5, d_offset],
-                    }),
-                );
-            } else {
-                sums.add(
-                    &mut global,
-                    residual,
-                    jx,
-                    Some(&GlobalJacobian {
-                        index: [0, 1, 2, 3, 5],
-                        value: [j0, j1, j2, j3, j5],
-                    }),
-                );
+                d[(3, 0)] += w * dur[0];
+                d[(3, 2)] += w * dur[2];
+                d[(3, 3)] += w;
+                g_hat[3] += w * r;
             }
         }
-        let h = &sums.hxx;
-        #[rustfmt::skip]
-        let hxx = Matrix3::new(
-            h[0][0], h[0][1], h[0][2],
-            h[1][0], h[1][1], h[1][2],
-            h[2][0], h[2][1], h[2][2],
-        );
-        let Some(hxx_inv) = hxx.try_inverse() else {
-            blocks.push(None);
-            continue;
+        mirror_lower(&mut h_ref);
+        mirror_lower(&mut d);
+        let h_cur = d.fixed_view::<3, 3>(0, 0).into_owned();
+        // The point's information in camera coordinates: R·H_ref·Rᵀ + H_cur + damping.
+        let rh = rot * h_ref;
+        let mut h_cam = Matrix3::<f64>::zeros();
+        for j in 0..3 {
+            for i in j..3 {
+                let rotated = rh[(i, 0)] * rot[(j, 0)]
+                    + rh[(i, 1)] * rot[(j, 1)]
+                    + rh[(i, 2)] * rot[(j, 2)];
+                h_cam[(i, j)] = rotated + h_cur[(i, j)];
+            }
+            h_cam[(j, j)] += POINT_DAMPING;
+        }
+        let gradient = rot * g_ref + g_hat.xyz();
+        let mut g = SMatrix::<f64, 4, 3>::zeros();
+        g.fixed_view_mut::<3, 3>(0, 0).copy_from(&h_cur);
+        let delta_cam = rot * delta_ref;
+        for j in 0..3 {
+            g[(3, j)] = d[(3, j)] + delta_cam[j];
+        }
+        let (e, e_rhs, block) = match symmetric_inverse(&h_cam) {
+            Some(q) => {
+                let gq = g * q;
+                // E = D − G·Q·Gᵀ, lower triangle.
+                let mut e = d;
+                for j in 0..4 {
+                    for i in j..4 {
+                        e[(i, j)] -= gq[(i, 0)] * g[(j, 0)]
+                            + gq[(i, 1)] * g[(j, 1)]
+                            + gq[(i, 2)] * g[(j, 2)];
+                    }
+                }
+                mirror_lower(&mut e);
+                let e_rhs = g_hat - gq * gradient;
+                (
+                    e,
+                    e_rhs,
+                    Some(PointBlock {
+                        q,
+                        g,
+                        gradient,
+                        y: y.coords,
+                    }),
+                )
+            }
+            // The point cannot be eliminated: its data still counts for the motion.
+            None => (d, g_hat, None),
         };
-        let inv = |i: usize, j: usize| hxx_inv[(i, j)];
-        let (hgx, gx) = (&sums.hgx, &sums.gx);
-        // k = hgx·hxx⁻¹, summed in nalgebra's order.
-        let mut k = [[0.0; 3]; 7];
-        for (ki, hi) in k.iter_mut().zip(hgx) {
-            for (j, kij) in ki.iter_mut().enumerate() {
-                *kij = hi[0] * inv(0, j) + hi[1] * inv(1, j) + hi[2] * inv(2, j);
-            }
-        }
-        // s −= k·hgxᵀ (symmetric, as hxx⁻¹ is), on the lower triangle.
-        for j in 0..7 {
-            for i in j..7 {
-                global.s[i][j] -= k[i][0] * hgx[j][0] + k[i][1] * hgx[j][1] + k[i][2] * hgx[j][2];
-            }
-        }
-        for (rhs, ki) in global.rhs.iter_mut().zip(&k) {
-            *rhs -= ki[0] * gx[0] + ki[1] * gx[1] + ki[2] * gx[2];
-        }
-        blocks.push(Some((
-            hxx_inv,
-            SMatrix::<f64, 7, 3>::from_fn(|i, j| hgx[i][j]),
-            Vector3::from(*gx),
-        )));
-        usable += 1;
+        add_expanded(&mut s, &mut rhs, &e, &e_rhs, &y.coords);
+        usable += usize::from(block.is_some());
+        blocks.push(block);
     }
-    let s = &global.s;
-    Linearization {
-        s: nalgebra::SMatrix::<f64, 7, 7>::from_fn(|i, j| if i >= j { s[i][j] } else { s[j][i] }),
-        rhs: nalgebra::SVector::<f64, 7>::from(global.rhs),
-        usable,
+    s.fill_upper_triangle_with_lower_triangle();
+    Linearization { s, rhs, usable }
+}
+
+/// Which entry of a projection Jacobian is the image coordinate's own: (a0, 0, a2) for a
+/// column, (0, a1, a2) for a row.
+const HORIZONTAL: usize = 0;
+const VERTICAL: usize = 1;
+
+/// Adds w·a·aᵀ (lower triangle) and w·r·a to the leading 3×3 block of `h` and to `g`, for a
+/// projection Jacobian a whose only entries are `own` and 2.
+#[inline(always)]
+fn add_projection<const R: usize>(
+    h: &mut SMatrix<f64, R, R>,
+    g: &mut SVector<f64, R>,
+    w: f64,
+    r: f64,
+    a: &Vector3<f64>,
+    own: usize,
+) {
+    let (wa, wz) = (w * a[own], w * a[2]);
+    h[(own, own)] += wa * a[own];
+    h[(2, own)] += wz * a[own];
+    h[(2, 2)] += wz * a[2];
+    g[own] += wa * r;
+    g[2] += wz * r;
+}
+
+/// Copies the lower triangle onto the upper.
+fn mirror_lower<const R: usize>(m: &mut SMatrix<f64, R, R>) {
+    m.fill_upper_triangle_with_lower_triangle();
+}
+
+/// The inverse of a symmetric 3×3 matrix given by its lower triangle (by cofactors: one
+/// division), `None` when singular.
+fn symmetric_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a, b, c) = (m[(0, 0)], m[(1, 0)], m[(2, 0)]);
+    let (d, e, f) = (m[(1, 1)], m[(2, 1)], m[(2, 2)]);
+    let c00 = d * f - e * e;
+    let c10 = c * e - b * f;
+    let c20 = b * e - c * d;
+    let det = a * c00 + b * c10 + c * c20;
+    if det == 0.0 {
+        return None;
     }
+    let inv_det = 1.0 / det;
+    let c11 = (a * f - c * c) * inv_det;
+    let c21 = (b * c - a * e) * inv_det;
+    let c22 = (a * d - b * b) * inv_det;
+    let (c00, c10, c20) = (c00 * inv_det, c10 * inv_det, c20 * inv_det);
+    #[rustfmt::skip]
+    let inverse = Matrix3::new(
+        c00, c10, c20,
+        c10, c11, c21,
+        c20, c21, c22,
+    );
+    Some(inverse)
+}
+
+/// Adds B·E·Bᵀ (lower triangle of s) and B·e to the (motion, δ) system, B = diag(Mᵀ, 1)
+/// with Mᵀ = [[Y]×; I]: [[Y]×; I]·E₃·[−[Y]×, I] = [[K·E₃·Kᵀ, K·E₃], [E₃·Kᵀ, E₃]], K = [Y]×,
+/// where K·v = Y × v.
+fn add_expanded(
+    s: &mut SMatrix<f64, 7, 7>,
+    rhs: &mut SVector<f64, 7>,
+    e: &Matrix4<f64>,
+    e_rhs: &Vector4<f64>,
+    y: &Vector3<f64>,
+) {
+    let e3 = e.fixed_view::<3, 3>(0, 0).into_owned();
+    // P = K·E₃, column by column.
+    let p = Matrix3::from_columns(&[
+        y.cross(&e3.column(0).into_owned()),
+        y.cross(&e3.column(1).into_owned()),
+        y.cross(&e3.column(2).into_owned()),
+    ]);
+    // K·E₃·Kᵀ = K·Pᵀ: column j is Y × (row j of P).
+    for j in 0..3 {
+        let kp = y.cross(&p.row(j).transpose());
+        for i in j..3 {
+            s[(i, j)] += kp[i];
+            s[(i + 3, j + 3)] += e3[(i, j)];
+        }
+        for i in 0..3 {
+            s[(i + 3, j)] += p[(j, i)];
+        }
+    }
+    let e4 = Vector3::new(e[(0, 3)], e[(1, 3)], e[(2, 3)]);
+    let ke4 = y.cross(&e4);
+    for j in 0..3 {
+        s[(6, j)] += ke4[j];
+        s[(6, j + 3)] += e4[j];
+    }
+    s[(6, 6)] += e[(3, 3)];
+    let r3 = e_rhs.xyz();
+    let kr = y.cross(&r3);
+    for i in 0..3 {
+        rhs[i] += kr[i];
+        rhs[i + 3] += r3[i];
+    }
+    rhs[6] += e_rhs[3];
 }
 
 /// δ's information from the frame's data alone, the motion eliminated too (1/px²).
@@ -583,17 +588,26 @@ pub fn refine_two_frame_with(
 }
 
 /// Moves the motion, the points and (when estimated) δ by a Gauss–Newton step.
+///
+/// A point moves by −hxx⁻¹·(gx + hgxᵀ·step), which in the camera frame of the linearisation
+/// (hxx⁻¹ = Rᵀ·Q·R, gx = Rᵀ·gradient, hgx = B·G·R) is −Rᵀ·Q·(gradient + Gᵀ·(M·ξ, δ)), with
+/// M·ξ = ω × Y + v.
 fn apply_step(
     pose: &mut Pose,
     points: &mut [Point3<f64>],
     offset: &mut f64,
     blocks: &[Option<PointBlock>],
-    step: &nalgebra::SVector<f64, 7>,
+    step: &SVector<f64, 7>,
     estimate_offset: bool,
 ) {
+    let rot = pose.rotation.to_rotation_matrix().into_inner();
+    let omega = Vector3::new(step[0], step[1], step[2]);
+    let v = Vector3::new(step[3], step[4], step[5]);
     for (x, block) in points.iter_mut().zip(blocks) {
-        if let Some((hxx_inv, hgx, gx)) = block {
-            let dx = -(hxx_inv * (gx + hgx.transpose() * step));
+        if let Some(b) = block {
+            let motion = omega.cross(&b.y) + v;
+            let coupled = Vector4::new(motion.x, motion.y, motion.z, step[6]);
+            let dx = -(rot.transpose() * (b.q * (b.gradient + b.g.transpose() * coupled)));
             *x += dx;
         }
     }
@@ -609,11 +623,38 @@ fn apply_step(
 #[cfg(test)]
 mod reference {
     use super::{
-        apply_step, huber_weight, marginal_offset_information, DisparityOffsetPrior, PointBlock,
-        TwoFrameObservation, TwoFrameOptions, TwoFrameSolution, CONVERGED_STEP, POINT_DAMPING,
+        huber_weight, marginal_offset_information, DisparityOffsetPrior, TwoFrameObservation,
+        TwoFrameOptions, TwoFrameSolution, CONVERGED_STEP, POINT_DAMPING,
     };
-    use nalgebra::{Point3, Vector3};
+    use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
     use vo_geometry::{Pose, StereoRig};
+
+    type PointBlock = (
+        nalgebra::Matrix3<f64>,
+        nalgebra::SMatrix<f64, 7, 3>,
+        nalgebra::Vector3<f64>,
+    );
+
+    fn apply_step(
+        pose: &mut Pose,
+        points: &mut [Point3<f64>],
+        offset: &mut f64,
+        blocks: &[Option<PointBlock>],
+        step: &nalgebra::SVector<f64, 7>,
+        estimate_offset: bool,
+    ) {
+        for (x, block) in points.iter_mut().zip(blocks) {
+            if let Some((hxx_inv, hgx, gx)) = block {
+                let dx = -(hxx_inv * (gx + hgx.transpose() * step));
+                *x += dx;
+            }
+        }
+        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
+        *pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * *pose;
+        if estimate_offset {
+            *offset += step[6];
+        }
+    }
 
     struct Linearization {
         s: nalgebra::SMatrix<f64, 7, 7>,
@@ -1109,15 +1150,17 @@ mod tests {
             .collect()
     }
 
-    /// Every bit of a solution (`==` would not tell −0 from +0).
-    fn solution_bits(s: &TwoFrameSolution) -> Vec<u64> {
-        let q = s.pose.rotation.coords;
-        let t = s.pose.translation.vector;
-        [q.x, q.y, q.z, q.w, t.x, t.y, t.z]
-            .iter()
-            .chain([s.disparity_offset_px, s.disparity_offset_information].iter())
-            .map(|v| v.to_bits())
-            .collect()
+    /// How far apart two solutions are: translation (m), rotation (rad), offset (px) and
+    /// information (relative).
+    fn solution_difference(a: &TwoFrameSolution, b: &TwoFrameSolution) -> [f64; 4] {
+        let d = a.pose.inverse() * b.pose;
+        let info_scale = a.disparity_offset_information.abs().max(1e-300);
+        [
+            d.translation.vector.norm(),
+            d.rotation.angle(),
+            (a.disparity_offset_px - b.disparity_offset_px).abs(),
+            (a.disparity_offset_information - b.disparity_offset_information).abs() / info_scale,
+        ]
     }
 
     /// The option sets the odometry uses (offset held or not estimated, learnt or not, the
@@ -1147,7 +1190,7 @@ mod tests {
     }
 
     #[test]
-    fn the_two_frame_adjustment_agrees_with_the_reference_to_the_bit() {
+    fn the_two_frame_adjustment_agrees_with_the_reference() {
         let rig = rig();
         let mut rng = Rng(0x5EED);
         for scene in 0..24 {
@@ -1174,10 +1217,14 @@ mod tests {
             for options in pipeline_options() {
                 let new = refine_two_frame_with(&start, &obs, &rig, &options);
                 let old = reference::refine_two_frame_with(&start, &obs, &rig, &options);
-                assert_eq!(
-                    solution_bits(&new),
-                    solution_bits(&old),
-                    "scene {scene} ({n} points), {options:?}: {new:?} vs {old:?}"
+                // Rounding only: the sums are ordered differently. A wrong term in the
+                // normal equations moves the solution by far more (the scenes' noise is
+                // 0.4 px, their motion a metre).
+                let [t, r, offset, information] = solution_difference(&new, &old);
+                assert!(
+                    t < 1e-9 && r < 1e-10 && offset < 1e-9 && information < 1e-6,
+                    "scene {scene} ({n} points), {options:?}: {t:e} m {r:e} rad {offset:e} px \
+                     {information:e}: {new:?} vs {old:?}"
                 );
             }
         }
@@ -1232,7 +1279,8 @@ mod tests {
         for _ in 0..5 {
             let (old, old_solution) = time(reference::refine_two_frame_with);
             let (new, new_solution) = time(refine_two_frame_with);
-            assert_eq!(old_solution, new_solution);
+            let (old_solution, new_solution) = (old_solution.unwrap(), new_solution.unwrap());
+            assert!(solution_difference(&old_solution, &new_solution)[0] < 1e-9);
             old_best = old_best.min(old);
             new_best = new_best.min(new);
         }
