@@ -6,7 +6,10 @@
 //! refinement minimises the left and right reprojection errors together (the four-image
 //! formulation of libviso2), Gauss–Newton with a Huber loss.
 
-use nalgebra::{Matrix6, Point2, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Matrix3, Matrix4, Matrix6, Point2, Point3, SMatrix, SVector, Translation3, UnitQuaternion,
+    Vector3, Vector4, Vector6,
+};
 use vo_geometry::{Pose, StereoRig};
 
 /// Residuals beyond this (px) are down-weighted linearly (Huber): inlier feature noise on KITTI
@@ -213,23 +216,37 @@ pub struct TwoFrameOptions {
 }
 
 /// The reduced normal equations of one linearisation: the 7×7 system in (motion, δ) with the
-/// points eliminated, and per point what its update needs (`None`: the point is unusable).
+/// points eliminated (what each point's update needs goes to a separate buffer).
 struct Linearization {
     s: nalgebra::SMatrix<f64, 7, 7>,
     rhs: nalgebra::SVector<f64, 7>,
-    blocks: Vec<Option<PointBlock>>,
     usable: usize,
 }
 
-/// A point's inverse 3×3 information, its coupling to (motion, δ) and its gradient.
-type PointBlock = (
-    nalgebra::Matrix3<f64>,
-    nalgebra::SMatrix<f64, 7, 3>,
-    nalgebra::Vector3<f64>,
-);
+/// What a point's update needs, in the current camera frame of the linearisation: its inverse
+/// information `q` (3×3), its coupling `g` (4×3) to the camera-frame motion of the point and
+/// δ, its gradient `gradient`, and the point `y` itself (for dY/dξ).
+struct PointBlock {
+    q: Matrix3<f64>,
+    g: SMatrix<f64, 4, 3>,
+    gradient: Vector3<f64>,
+    y: Vector3<f64>,
+}
 
 /// Linearises the two-frame problem at (`pose`, `points`, `offset`); with `estimate_offset`
 /// the right-image residuals depend on δ (the 7th unknown), else δ's row and column stay 0.
+/// `blocks` receives per point what its update needs (`None`: the point is unusable); it is
+/// cleared first and reused across iterations, sparing an allocation per iteration.
+///
+/// The Schur complement is formed in the current camera frame. Every current-image residual
+/// depends on the motion ξ and the point X only through Y = R·X + t (and on δ): with a the
+/// projection's Jacobian in Y and ã = (a, ∂r/∂δ), its motion Jacobian is B·ã with
+/// B = diag(Mᵀ, 1), M = dY/dξ = [−[Y]× | I], and its point Jacobian aᵀ·R. So the point's
+/// share of the 7×7 system, B·(D − G·Q·Gᵀ)·Bᵀ with D = Σ w·ã·ãᵀ, G = Σ w·ã·aᵀ (plus the
+/// reference right image's δ coupling) and Q the point's inverse information in camera
+/// coordinates, takes 4×4 algebra and one expansion by B, instead of the 7×3 coupling and
+/// rank-one 7×7 updates per residual. Same normal equations; the sums are ordered
+/// differently (agreement with the former implementation is tested to 1e-9).
 fn linearize(
     pose: &Pose,
     observations: &[TwoFrameObservation],
@@ -237,13 +254,12 @@ fn linearize(
     offset: f64,
     estimate_offset: bool,
     rig: &StereoRig,
+    blocks: &mut Vec<Option<PointBlock>>,
 ) -> Linearization {
-    use nalgebra::{Matrix3, Matrix3x6, SMatrix, SVector};
-    type Global = SVector<f64, 7>;
     let c = rig.camera;
     let b = rig.baseline;
     // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
-    let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, [f64; 3], [f64; 3]) {
+    let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, Vector3<f64>, Vector3<f64>) {
         let iz = 1.0 / p.z;
         let x = p.x - shift;
         let u = c.fx * x * iz + c.cx;
@@ -251,25 +267,15 @@ fn linearize(
         (
             u,
             v,
-            [c.fx * iz, 0.0, -c.fx * x * iz * iz],
-            [0.0, c.fy * iz, -c.fy * p.y * iz * iz],
+            Vector3::new(c.fx * iz, 0.0, -c.fx * x * iz * iz),
+            Vector3::new(0.0, c.fy * iz, -c.fy * p.y * iz * iz),
         )
     };
     // The Jacobian of a right-image residual with respect to δ (0 when δ is fixed).
     let d_offset = if estimate_offset { 1.0 } else { 0.0 };
-    let global = |jt: Option<SVector<f64, 6>>, right: bool| -> Global {
-        let mut g = Global::zeros();
-        if let Some(jt) = jt {
-            g.fixed_rows_mut::<6>(0).copy_from(&jt);
-        }
-        if right {
-            g[6] = d_offset;
-        }
-        g
-    };
     let mut s = SMatrix::<f64, 7, 7>::zeros();
-    let mut rhs = Global::zeros();
-    let mut blocks = Vec::with_capacity(points.len());
+    let mut rhs = SVector::<f64, 7>::zeros();
+    blocks.clear();
     let mut usable = 0;
     let rot = pose.rotation.to_rotation_matrix().into_inner();
     for (o, x) in observations.iter().zip(points) {
@@ -278,96 +284,204 @@ fn linearize(
             blocks.push(None);
             continue;
         }
-        let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
-        let mut hgx = SMatrix::<f64, 7, 3>::zeros();
-        let mut gx = Vector3::<f64>::zeros();
-        // Rank-one updates in place (`ger`): the normal equations of one residual r with
-        // Jacobians jx (point) and jg (motion, δ), weighted by Huber.
-        let mut add = |r: f64,
-                       jx: Vector3<f64>,
-                       jg: Option<&Global>,
-                       s: &mut SMatrix<f64, 7, 7>,
-                       rhs: &mut Global| {
-            let w = huber_weight(r);
-            hxx.ger(w, &jx, &jx, 1.0);
-            gx.axpy(w * r, &jx, 1.0);
-            if let Some(jg) = jg {
-                hgx.ger(w, jg, &jx, 1.0);
-                // Lower triangle only: `s` is symmetric, the upper half is filled once at the end.
-                s.syger(w, jg, jg, 1.0);
-                rhs.axpy(w * r, jg, 1.0);
-            }
-        };
-        let offset_only = global(None, true);
-        // Reference images: the point, and δ for the right image.
+        // Reference images (reference frame): the point's information and gradient, and
+        // the right image's coupling of the point with δ. Lower triangles only, here and in
+        // D: the projection Jacobians are (a0, 0, a2) or (0, a1, a2), so each residual
+        // touches three entries.
+        let mut h_ref = Matrix3::<f64>::zeros();
+        let mut g_ref = Vector3::<f64>::zeros();
+        let mut delta_ref = Vector3::<f64>::zeros();
+        // Current images (camera frame): D = Σ w·ã·ãᵀ and Σ w·r·ã.
+        let mut d = Matrix4::<f64>::zeros();
+        let mut g_hat = Vector4::<f64>::zeros();
         let (u, v, du, dv) = proj(x, 0.0);
-        add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
-        add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
+        let w = huber_weight(u - o.ref_left.x);
+        add_projection(&mut h_ref, &mut g_ref, w, u - o.ref_left.x, &du, HORIZONTAL);
+        let w = huber_weight(v - o.ref_left.y);
+        add_projection(&mut h_ref, &mut g_ref, w, v - o.ref_left.y, &dv, VERTICAL);
         let (ur, _, dur, _) = proj(x, b);
-        add(
-            ur + offset * d_offset - o.ref_right_x,
-            Vector3::from(dur),
-            estimate_offset.then_some(&offset_only),
-            &mut s,
-            &mut rhs,
-        );
-        // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I].
-        #[rustfmt::skip]
-        let dy_dt = Matrix3x6::new(
-            0.0, y.z, -y.y, 1.0, 0.0, 0.0,
-            -y.z, 0.0, y.x, 0.0, 1.0, 0.0,
-            y.y, -y.x, 0.0, 0.0, 0.0, 1.0,
-        );
-        let (u, v, du, dv) = proj(&y, 0.0);
-        let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
-        add(
-            u - o.cur_left.x,
-            (du * rot).transpose(),
-            Some(&global(Some((du * dy_dt).transpose()), false)),
-            &mut s,
-            &mut rhs,
-        );
-        add(
-            v - o.cur_left.y,
-            (dv * rot).transpose(),
-            Some(&global(Some((dv * dy_dt).transpose()), false)),
-            &mut s,
-            &mut rhs,
-        );
-        if let Some(xr) = o.cur_right_x {
-            let (ur, _, dur, _) = proj(&y, b);
-            let dur = Vector3::from(dur).transpose();
-            add(
-                ur + offset * d_offset - xr,
-                (dur * rot).transpose(),
-                Some(&global(Some((dur * dy_dt).transpose()), true)),
-                &mut s,
-                &mut rhs,
-            );
+        let r = ur + offset * d_offset - o.ref_right_x;
+        let w = huber_weight(r);
+        add_projection(&mut h_ref, &mut g_ref, w, r, &dur, HORIZONTAL);
+        if estimate_offset {
+            delta_ref[0] += w * dur[0];
+            delta_ref[2] += w * dur[2];
+            d[(3, 3)] += w;
+            g_hat[3] += w * r;
         }
-        let Some(hxx_inv) = hxx.try_inverse() else {
-            blocks.push(None);
-            continue;
-        };
-        let k = hgx * hxx_inv;
-        // s −= k·hgxᵀ (symmetric, as hxx⁻¹ is), on the lower triangle.
-        for j in 0..7 {
-            for i in j..7 {
-                s[(i, j)] -=
-                    k[(i, 0)] * hgx[(j, 0)] + k[(i, 1)] * hgx[(j, 1)] + k[(i, 2)] * hgx[(j, 2)];
+        let yp = Point3::from(y.coords);
+        let (u, v, du, dv) = proj(&yp, 0.0);
+        let w = huber_weight(u - o.cur_left.x);
+        add_projection(&mut d, &mut g_hat, w, u - o.cur_left.x, &du, HORIZONTAL);
+        let w = huber_weight(v - o.cur_left.y);
+        add_projection(&mut d, &mut g_hat, w, v - o.cur_left.y, &dv, VERTICAL);
+        if let Some(xr) = o.cur_right_x {
+            let (ur, _, dur, _) = proj(&yp, b);
+            let r = ur + offset * d_offset - xr;
+            let w = huber_weight(r);
+            add_projection(&mut d, &mut g_hat, w, r, &dur, HORIZONTAL);
+            if estimate_offset {
+                d[(3, 0)] += w * dur[0];
+                d[(3, 2)] += w * dur[2];
+                d[(3, 3)] += w;
+                g_hat[3] += w * r;
             }
         }
-        rhs -= k * gx;
-        blocks.push(Some((hxx_inv, hgx, gx)));
-        usable += 1;
+        mirror_lower(&mut h_ref);
+        mirror_lower(&mut d);
+        let h_cur = d.fixed_view::<3, 3>(0, 0).into_owned();
+        // The point's information in camera coordinates: R·H_ref·Rᵀ + H_cur + damping.
+        let rh = rot * h_ref;
+        let mut h_cam = Matrix3::<f64>::zeros();
+        for j in 0..3 {
+            for i in j..3 {
+                let rotated = rh[(i, 0)] * rot[(j, 0)]
+                    + rh[(i, 1)] * rot[(j, 1)]
+                    + rh[(i, 2)] * rot[(j, 2)];
+                h_cam[(i, j)] = rotated + h_cur[(i, j)];
+            }
+            h_cam[(j, j)] += POINT_DAMPING;
+        }
+        let gradient = rot * g_ref + g_hat.xyz();
+        let mut g = SMatrix::<f64, 4, 3>::zeros();
+        g.fixed_view_mut::<3, 3>(0, 0).copy_from(&h_cur);
+        let delta_cam = rot * delta_ref;
+        for j in 0..3 {
+            g[(3, j)] = d[(3, j)] + delta_cam[j];
+        }
+        let (e, e_rhs, block) = match symmetric_inverse(&h_cam) {
+            Some(q) => {
+                let gq = g * q;
+                // E = D − G·Q·Gᵀ, lower triangle.
+                let mut e = d;
+                for j in 0..4 {
+                    for i in j..4 {
+                        e[(i, j)] -= gq[(i, 0)] * g[(j, 0)]
+                            + gq[(i, 1)] * g[(j, 1)]
+                            + gq[(i, 2)] * g[(j, 2)];
+                    }
+                }
+                mirror_lower(&mut e);
+                let e_rhs = g_hat - gq * gradient;
+                (
+                    e,
+                    e_rhs,
+                    Some(PointBlock {
+                        q,
+                        g,
+                        gradient,
+                        y: y.coords,
+                    }),
+                )
+            }
+            // The point cannot be eliminated: its data still counts for the motion.
+            None => (d, g_hat, None),
+        };
+        add_expanded(&mut s, &mut rhs, &e, &e_rhs, &y.coords);
+        usable += usize::from(block.is_some());
+        blocks.push(block);
     }
     s.fill_upper_triangle_with_lower_triangle();
-    Linearization {
-        s,
-        rhs,
-        blocks,
-        usable,
+    Linearization { s, rhs, usable }
+}
+
+/// Which entry of a projection Jacobian is the image coordinate's own: (a0, 0, a2) for a
+/// column, (0, a1, a2) for a row.
+const HORIZONTAL: usize = 0;
+const VERTICAL: usize = 1;
+
+/// Adds w·a·aᵀ (lower triangle) and w·r·a to the leading 3×3 block of `h` and to `g`, for a
+/// projection Jacobian a whose only entries are `own` and 2.
+#[inline(always)]
+fn add_projection<const R: usize>(
+    h: &mut SMatrix<f64, R, R>,
+    g: &mut SVector<f64, R>,
+    w: f64,
+    r: f64,
+    a: &Vector3<f64>,
+    own: usize,
+) {
+    let (wa, wz) = (w * a[own], w * a[2]);
+    h[(own, own)] += wa * a[own];
+    h[(2, own)] += wz * a[own];
+    h[(2, 2)] += wz * a[2];
+    g[own] += wa * r;
+    g[2] += wz * r;
+}
+
+/// Copies the lower triangle onto the upper.
+fn mirror_lower<const R: usize>(m: &mut SMatrix<f64, R, R>) {
+    m.fill_upper_triangle_with_lower_triangle();
+}
+
+/// The inverse of a symmetric 3×3 matrix given by its lower triangle (by cofactors: one
+/// division), `None` when singular.
+fn symmetric_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a, b, c) = (m[(0, 0)], m[(1, 0)], m[(2, 0)]);
+    let (d, e, f) = (m[(1, 1)], m[(2, 1)], m[(2, 2)]);
+    let c00 = d * f - e * e;
+    let c10 = c * e - b * f;
+    let c20 = b * e - c * d;
+    let det = a * c00 + b * c10 + c * c20;
+    if det == 0.0 {
+        return None;
     }
+    let inv_det = 1.0 / det;
+    let c11 = (a * f - c * c) * inv_det;
+    let c21 = (b * c - a * e) * inv_det;
+    let c22 = (a * d - b * b) * inv_det;
+    let (c00, c10, c20) = (c00 * inv_det, c10 * inv_det, c20 * inv_det);
+    #[rustfmt::skip]
+    let inverse = Matrix3::new(
+        c00, c10, c20,
+        c10, c11, c21,
+        c20, c21, c22,
+    );
+    Some(inverse)
+}
+
+/// Adds B·E·Bᵀ (lower triangle of s) and B·e to the (motion, δ) system, B = diag(Mᵀ, 1)
+/// with Mᵀ = [[Y]×; I]: [[Y]×; I]·E₃·[−[Y]×, I] = [[K·E₃·Kᵀ, K·E₃], [E₃·Kᵀ, E₃]], K = [Y]×,
+/// where K·v = Y × v.
+fn add_expanded(
+    s: &mut SMatrix<f64, 7, 7>,
+    rhs: &mut SVector<f64, 7>,
+    e: &Matrix4<f64>,
+    e_rhs: &Vector4<f64>,
+    y: &Vector3<f64>,
+) {
+    let e3 = e.fixed_view::<3, 3>(0, 0).into_owned();
+    // P = K·E₃, column by column.
+    let p = Matrix3::from_columns(&[
+        y.cross(&e3.column(0).into_owned()),
+        y.cross(&e3.column(1).into_owned()),
+        y.cross(&e3.column(2).into_owned()),
+    ]);
+    // K·E₃·Kᵀ = K·Pᵀ: column j is Y × (row j of P).
+    for j in 0..3 {
+        let kp = y.cross(&p.row(j).transpose());
+        for i in j..3 {
+            s[(i, j)] += kp[i];
+            s[(i + 3, j + 3)] += e3[(i, j)];
+        }
+        for i in 0..3 {
+            s[(i + 3, j)] += p[(j, i)];
+        }
+    }
+    let e4 = Vector3::new(e[(0, 3)], e[(1, 3)], e[(2, 3)]);
+    let ke4 = y.cross(&e4);
+    for j in 0..3 {
+        s[(6, j)] += ke4[j];
+        s[(6, j + 3)] += e4[j];
+    }
+    s[(6, 6)] += e[(3, 3)];
+    let r3 = e_rhs.xyz();
+    let kr = y.cross(&r3);
+    for i in 0..3 {
+        rhs[i] += kr[i];
+        rhs[i + 3] += r3[i];
+    }
+    rhs[6] += e_rhs[3];
 }
 
 /// δ's information from the frame's data alone, the motion eliminated too (1/px²).
@@ -405,8 +519,17 @@ pub fn refine_two_frame_with(
     let mut offset = offset_prior.map(|p| p.mean_px).unwrap_or(0.0);
     let mut information = 0.0;
     let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
+    let mut blocks = Vec::with_capacity(observations.len());
     for _ in 0..options.max_iterations {
-        let mut lin = linearize(&pose, observations, &points, offset, estimate_offset, rig);
+        let mut lin = linearize(
+            &pose,
+            observations,
+            &points,
+            offset,
+            estimate_offset,
+            rig,
+            &mut blocks,
+        );
         if lin.usable < 3 {
             return TwoFrameSolution {
                 pose: *initial,
@@ -433,7 +556,7 @@ pub fn refine_two_frame_with(
             &mut pose,
             &mut points,
             &mut offset,
-            &lin.blocks,
+            &blocks,
             &step,
             estimate_offset,
         );
@@ -451,7 +574,7 @@ pub fn refine_two_frame_with(
         // Without a learning step the frame teaches nothing (information 0), whatever the
         // held prior's adjustment reported.
         solution.disparity_offset_information = 0.0;
-        let mut lin = linearize(&pose, observations, &points, offset, true, rig);
+        let mut lin = linearize(&pose, observations, &points, offset, true, rig, &mut blocks);
         if lin.usable >= 3 {
             let data_information = marginal_offset_information(&lin.s);
             add_offset_prior(&mut lin, &learn, offset);
@@ -465,17 +588,26 @@ pub fn refine_two_frame_with(
 }
 
 /// Moves the motion, the points and (when estimated) δ by a Gauss–Newton step.
+///
+/// A point moves by −hxx⁻¹·(gx + hgxᵀ·step), which in the camera frame of the linearisation
+/// (hxx⁻¹ = Rᵀ·Q·R, gx = Rᵀ·gradient, hgx = B·G·R) is −Rᵀ·Q·(gradient + Gᵀ·(M·ξ, δ)), with
+/// M·ξ = ω × Y + v.
 fn apply_step(
     pose: &mut Pose,
     points: &mut [Point3<f64>],
     offset: &mut f64,
     blocks: &[Option<PointBlock>],
-    step: &nalgebra::SVector<f64, 7>,
+    step: &SVector<f64, 7>,
     estimate_offset: bool,
 ) {
+    let rot = pose.rotation.to_rotation_matrix().into_inner();
+    let omega = Vector3::new(step[0], step[1], step[2]);
+    let v = Vector3::new(step[3], step[4], step[5]);
     for (x, block) in points.iter_mut().zip(blocks) {
-        if let Some((hxx_inv, hgx, gx)) = block {
-            let dx = -(hxx_inv * (gx + hgx.transpose() * step));
+        if let Some(b) = block {
+            let motion = omega.cross(&b.y) + v;
+            let coupled = Vector4::new(motion.x, motion.y, motion.z, step[6]);
+            let dx = -(rot.transpose() * (b.q * (b.gradient + b.g.transpose() * coupled)));
             *x += dx;
         }
     }
@@ -483,6 +615,274 @@ fn apply_step(
     *pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * *pose;
     if estimate_offset {
         *offset += step[6];
+    }
+}
+
+/// The implementation before the hand-unrolled `linearize` (nalgebra rank-one updates on the
+/// full Jacobians, a new block buffer per iteration): the current one must agree to the bit.
+#[cfg(test)]
+mod reference {
+    use super::{
+        huber_weight, marginal_offset_information, DisparityOffsetPrior, TwoFrameObservation,
+        TwoFrameOptions, TwoFrameSolution, CONVERGED_STEP, POINT_DAMPING,
+    };
+    use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+    use vo_geometry::{Pose, StereoRig};
+
+    type PointBlock = (
+        nalgebra::Matrix3<f64>,
+        nalgebra::SMatrix<f64, 7, 3>,
+        nalgebra::Vector3<f64>,
+    );
+
+    fn apply_step(
+        pose: &mut Pose,
+        points: &mut [Point3<f64>],
+        offset: &mut f64,
+        blocks: &[Option<PointBlock>],
+        step: &nalgebra::SVector<f64, 7>,
+        estimate_offset: bool,
+    ) {
+        for (x, block) in points.iter_mut().zip(blocks) {
+            if let Some((hxx_inv, hgx, gx)) = block {
+                let dx = -(hxx_inv * (gx + hgx.transpose() * step));
+                *x += dx;
+            }
+        }
+        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
+        *pose = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation) * *pose;
+        if estimate_offset {
+            *offset += step[6];
+        }
+    }
+
+    struct Linearization {
+        s: nalgebra::SMatrix<f64, 7, 7>,
+        rhs: nalgebra::SVector<f64, 7>,
+        blocks: Vec<Option<PointBlock>>,
+        usable: usize,
+    }
+
+    fn add_offset_prior(lin: &mut Linearization, prior: &DisparityOffsetPrior, offset: f64) {
+        let w = 1.0 / (prior.sigma_px * prior.sigma_px);
+        lin.s[(6, 6)] += w;
+        lin.rhs[6] += w * (offset - prior.mean_px);
+    }
+
+    fn solve_step(lin: &Linearization) -> Option<nalgebra::SVector<f64, 7>> {
+        let step = lin.s.cholesky().map(|ch| -ch.solve(&lin.rhs))?;
+        step.iter().all(|v| v.is_finite()).then_some(step)
+    }
+
+    fn linearize(
+        pose: &Pose,
+        observations: &[TwoFrameObservation],
+        points: &[Point3<f64>],
+        offset: f64,
+        estimate_offset: bool,
+        rig: &StereoRig,
+    ) -> Linearization {
+        use nalgebra::{Matrix3, Matrix3x6, SMatrix, SVector};
+        type Global = SVector<f64, 7>;
+        let c = rig.camera;
+        let b = rig.baseline;
+        // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
+        let proj = |p: &Point3<f64>, shift: f64| -> (f64, f64, [f64; 3], [f64; 3]) {
+            let iz = 1.0 / p.z;
+            let x = p.x - shift;
+            let u = c.fx * x * iz + c.cx;
+            let v = c.fy * p.y * iz + c.cy;
+            (
+                u,
+                v,
+                [c.fx * iz, 0.0, -c.fx * x * iz * iz],
+                [0.0, c.fy * iz, -c.fy * p.y * iz * iz],
+            )
+        };
+        // The Jacobian of a right-image residual with respect to δ (0 when δ is fixed).
+        let d_offset = if estimate_offset { 1.0 } else { 0.0 };
+        let global = |jt: Option<SVector<f64, 6>>, right: bool| -> Global {
+            let mut g = Global::zeros();
+            if let Some(jt) = jt {
+                g.fixed_rows_mut::<6>(0).copy_from(&jt);
+            }
+            if right {
+                g[6] = d_offset;
+            }
+            g
+        };
+        let mut s = SMatrix::<f64, 7, 7>::zeros();
+        let mut rhs = Global::zeros();
+        let mut blocks = Vec::with_capacity(points.len());
+        let mut usable = 0;
+        let rot = pose.rotation.to_rotation_matrix().into_inner();
+        for (o, x) in observations.iter().zip(points) {
+            let y = pose * x;
+            if x.z <= 1e-6 || y.z <= 1e-6 {
+                blocks.push(None);
+                continue;
+            }
+            let mut hxx = Matrix3::<f64>::identity() * POINT_DAMPING;
+            let mut hgx = SMatrix::<f64, 7, 3>::zeros();
+            let mut gx = Vector3::<f64>::zeros();
+            // Rank-one updates in place (`ger`): the normal equations of one residual r with
+            // Jacobians jx (point) and jg (motion, δ), weighted by Huber.
+            let mut add = |r: f64,
+                           jx: Vector3<f64>,
+                           jg: Option<&Global>,
+                           s: &mut SMatrix<f64, 7, 7>,
+                           rhs: &mut Global| {
+                let w = huber_weight(r);
+                hxx.ger(w, &jx, &jx, 1.0);
+                gx.axpy(w * r, &jx, 1.0);
+                if let Some(jg) = jg {
+                    hgx.ger(w, jg, &jx, 1.0);
+                    // Lower triangle only: `s` is symmetric, the upper half is filled once at the end.
+                    s.syger(w, jg, jg, 1.0);
+                    rhs.axpy(w * r, jg, 1.0);
+                }
+            };
+            let offset_only = global(None, true);
+            // Reference images: the point, and δ for the right image.
+            let (u, v, du, dv) = proj(x, 0.0);
+            add(u - o.ref_left.x, Vector3::from(du), None, &mut s, &mut rhs);
+            add(v - o.ref_left.y, Vector3::from(dv), None, &mut s, &mut rhs);
+            let (ur, _, dur, _) = proj(x, b);
+            add(
+                ur + offset * d_offset - o.ref_right_x,
+                Vector3::from(dur),
+                estimate_offset.then_some(&offset_only),
+                &mut s,
+                &mut rhs,
+            );
+            // Current images: Y = R·X + t; dY/dX = R, dY/dξ = [−[Y]× | I].
+            #[rustfmt::skip]
+            let dy_dt = Matrix3x6::new(
+                0.0, y.z, -y.y, 1.0, 0.0, 0.0,
+                -y.z, 0.0, y.x, 0.0, 1.0, 0.0,
+                y.y, -y.x, 0.0, 0.0, 0.0, 1.0,
+            );
+            let (u, v, du, dv) = proj(&y, 0.0);
+            let (du, dv) = (Vector3::from(du).transpose(), Vector3::from(dv).transpose());
+            add(
+                u - o.cur_left.x,
+                (du * rot).transpose(),
+                Some(&global(Some((du * dy_dt).transpose()), false)),
+                &mut s,
+                &mut rhs,
+            );
+            add(
+                v - o.cur_left.y,
+                (dv * rot).transpose(),
+                Some(&global(Some((dv * dy_dt).transpose()), false)),
+                &mut s,
+                &mut rhs,
+            );
+            if let Some(xr) = o.cur_right_x {
+                let (ur, _, dur, _) = proj(&y, b);
+                let dur = Vector3::from(dur).transpose();
+                add(
+                    ur + offset * d_offset - xr,
+                    (dur * rot).transpose(),
+                    Some(&global(Some((dur * dy_dt).transpose()), true)),
+                    &mut s,
+                    &mut rhs,
+                );
+            }
+            let Some(hxx_inv) = hxx.try_inverse() else {
+                blocks.push(None);
+                continue;
+            };
+            let k = hgx * hxx_inv;
+            // s −= k·hgxᵀ (symmetric, as hxx⁻¹ is), on the lower triangle.
+            for j in 0..7 {
+                for i in j..7 {
+                    s[(i, j)] -=
+                        k[(i, 0)] * hgx[(j, 0)] + k[(i, 1)] * hgx[(j, 1)] + k[(i, 2)] * hgx[(j, 2)];
+                }
+            }
+            rhs -= k * gx;
+            blocks.push(Some((hxx_inv, hgx, gx)));
+            usable += 1;
+        }
+        s.fill_upper_triangle_with_lower_triangle();
+        Linearization {
+            s,
+            rhs,
+            blocks,
+            usable,
+        }
+    }
+
+    pub(super) fn refine_two_frame_with(
+        initial: &Pose,
+        observations: &[TwoFrameObservation],
+        rig: &StereoRig,
+        options: &TwoFrameOptions,
+    ) -> TwoFrameSolution {
+        let offset_prior = options.offset_prior;
+        let estimate_offset = offset_prior.is_some();
+        let mut pose = *initial;
+        let mut offset = offset_prior.map(|p| p.mean_px).unwrap_or(0.0);
+        let mut information = 0.0;
+        let mut points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
+        for _ in 0..options.max_iterations {
+            let mut lin = linearize(&pose, observations, &points, offset, estimate_offset, rig);
+            if lin.usable < 3 {
+                return TwoFrameSolution {
+                    pose: *initial,
+                    disparity_offset_px: offset_prior.map(|p| p.mean_px).unwrap_or(0.0),
+                    disparity_offset_information: 0.0,
+                };
+            }
+            let data_offset_information = match offset_prior {
+                Some(prior) => {
+                    let info = marginal_offset_information(&lin.s);
+                    add_offset_prior(&mut lin, &prior, offset);
+                    info
+                }
+                // δ fixed: keep the system regular.
+                None => {
+                    lin.s[(6, 6)] = 1.0;
+                    0.0
+                }
+            };
+            let Some(step) = solve_step(&lin) else {
+                break;
+            };
+            apply_step(
+                &mut pose,
+                &mut points,
+                &mut offset,
+                &lin.blocks,
+                &step,
+                estimate_offset,
+            );
+            information = data_offset_information;
+            if step.norm() < CONVERGED_STEP {
+                break;
+            }
+        }
+        let mut solution = TwoFrameSolution {
+            pose,
+            disparity_offset_px: offset,
+            disparity_offset_information: information,
+        };
+        if let Some(learn) = options.learn_offset {
+            // Without a learning step the frame teaches nothing (information 0), whatever the
+            // held prior's adjustment reported.
+            solution.disparity_offset_information = 0.0;
+            let mut lin = linearize(&pose, observations, &points, offset, true, rig);
+            if lin.usable >= 3 {
+                let data_information = marginal_offset_information(&lin.s);
+                add_offset_prior(&mut lin, &learn, offset);
+                if let Some(step) = solve_step(&lin) {
+                    solution.disparity_offset_px = offset + step[6];
+                    solution.disparity_offset_information = data_information;
+                }
+            }
+        }
+        solution
     }
 }
 
@@ -693,5 +1093,201 @@ mod tests {
         let start = Pose::new(Vector3::new(0.0, 0.0, -1.0), Vector3::zeros());
         let refined = refine_stereo_pose(&start, &[], &rig());
         assert_eq!(refined, start);
+    }
+
+    /// xorshift64*: reproducible noise without a dependency.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+        /// Uniform in [−1, 1).
+        fn signed(&mut self) -> f64 {
+            (self.next() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    /// A KITTI-like frame pair: `n` points 4–60 m ahead, pixel noise, a tenth of them
+    /// outliers (several px off, in the Huber tail), a sixth without a current right match,
+    /// a disparity offset, and starting points triangulated from the noisy reference pair.
+    fn noisy_scene(rng: &mut Rng, n: usize, truth: &Pose) -> Vec<TwoFrameObservation> {
+        let rig = rig();
+        let c = rig.camera;
+        (0..n)
+            .map(|i| {
+                let z = 4.0 + 56.0 * (0.5 + 0.5 * rng.signed()).powi(2);
+                let p = Point3::new(rng.signed() * 0.8 * z, rng.signed() * 0.25 * z, z);
+                let y = truth * p;
+                let noise = if i % 10 == 0 { 6.0 } else { 0.4 };
+                let mut px = |q: &Point3<f64>, shift: f64| {
+                    c.fx * (q.x - shift) / q.z + c.cx + 0.3 + noise * rng.signed()
+                };
+                let ref_left = Point2::new(px(&p, 0.0), c.fy * p.y / p.z + c.cy);
+                let ref_right_x = px(&p, rig.baseline);
+                let cur_left = Point2::new(px(&y, 0.0), c.fy * y.y / y.z + c.cy + 0.2);
+                let cur_right_x = (i % 6 != 0).then(|| px(&y, rig.baseline));
+                let disparity = ref_left.x - ref_right_x;
+                let depth = if disparity > 0.5 {
+                    c.fx * rig.baseline / disparity
+                } else {
+                    z
+                };
+                TwoFrameObservation {
+                    point: Point3::new(
+                        (ref_left.x - c.cx) * depth / c.fx,
+                        (ref_left.y - c.cy) * depth / c.fy,
+                        depth,
+                    ),
+                    ref_left,
+                    ref_right_x,
+                    cur_left,
+                    cur_right_x,
+                }
+            })
+            .collect()
+    }
+
+    /// How far apart two solutions are: translation (m), rotation (rad), offset (px) and
+    /// information (relative).
+    fn solution_difference(a: &TwoFrameSolution, b: &TwoFrameSolution) -> [f64; 4] {
+        let d = a.pose.inverse() * b.pose;
+        let info_scale = a.disparity_offset_information.abs().max(1e-300);
+        [
+            d.translation.vector.norm(),
+            d.rotation.angle(),
+            (a.disparity_offset_px - b.disparity_offset_px).abs(),
+            (a.disparity_offset_information - b.disparity_offset_information).abs() / info_scale,
+        ]
+    }
+
+    /// The option sets the odometry uses (offset held or not estimated, learnt or not, the
+    /// re-selection's 2 iterations and the final adjustment's bound).
+    fn pipeline_options() -> Vec<TwoFrameOptions> {
+        let held = DisparityOffsetPrior {
+            mean_px: 0.25,
+            sigma_px: 1e-3,
+        };
+        let learn = DisparityOffsetPrior {
+            mean_px: 0.25,
+            sigma_px: 0.5,
+        };
+        let mut all = Vec::new();
+        for offset_prior in [None, Some(held), Some(learn)] {
+            for learn_offset in [None, Some(learn)] {
+                for max_iterations in [2, MAX_ITERATIONS] {
+                    all.push(TwoFrameOptions {
+                        offset_prior,
+                        max_iterations,
+                        learn_offset,
+                    });
+                }
+            }
+        }
+        all
+    }
+
+    #[test]
+    fn the_two_frame_adjustment_agrees_with_the_reference() {
+        let rig = rig();
+        let mut rng = Rng(0x5EED);
+        for scene in 0..24 {
+            let truth = Pose::new(
+                Vector3::new(0.05 * rng.signed(), 0.02 * rng.signed(), -0.9 - 0.3 * rng.signed()),
+                Vector3::new(0.004 * rng.signed(), 0.01 * rng.signed(), 0.002 * rng.signed()),
+            );
+            let n = [3, 5, 40, 300][scene % 4];
+            let mut obs = noisy_scene(&mut rng, n, &truth);
+            if scene % 5 == 4 {
+                // A point behind the reference camera and one behind the current one.
+                obs[0].point.z = -3.0;
+                obs[1].point = Point3::new(0.0, 0.0, 0.5);
+            }
+            // The start: PnP-like, a few centimetres off; the identity for a few scenes.
+            let start = if scene % 3 == 0 {
+                Pose::identity()
+            } else {
+                Pose::new(
+                    truth.translation.vector + Vector3::new(0.02, -0.01, 0.03),
+                    truth.rotation.scaled_axis() + Vector3::new(0.001, 0.0, -0.001),
+                )
+            };
+            for options in pipeline_options() {
+                let new = refine_two_frame_with(&start, &obs, &rig, &options);
+                let old = reference::refine_two_frame_with(&start, &obs, &rig, &options);
+                // Rounding only: the sums are ordered differently. A wrong term in the
+                // normal equations moves the solution by far more (the scenes' noise is
+                // 0.4 px, their motion a metre).
+                let [t, r, offset, information] = solution_difference(&new, &old);
+                assert!(
+                    t < 1e-9 && r < 1e-10 && offset < 1e-9 && information < 1e-6,
+                    "scene {scene} ({n} points), {options:?}: {t:e} m {r:e} rad {offset:e} px \
+                     {information:e}: {new:?} vs {old:?}"
+                );
+            }
+        }
+    }
+
+    /// This thread's CPU time (Linux's schedstat: ns on the CPU).
+    fn thread_cpu_ns() -> Option<u64> {
+        let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+        stat.split_whitespace().next()?.parse().ok()
+    }
+
+    /// CPU time per call of the reference and the current adjustment on an 800-point
+    /// KITTI-like frame pair with the final adjustment's options, alternately in one run:
+    /// `cargo test --release -p vo-vision refine::tests::cpu_time -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "a measurement, not a check"]
+    fn cpu_time_against_the_reference() {
+        let rig = rig();
+        let mut rng = Rng(11);
+        let truth = Pose::new(
+            Vector3::new(0.01, -0.005, -1.0),
+            Vector3::new(0.001, 0.006, 0.0),
+        );
+        let obs = noisy_scene(&mut rng, 800, &truth);
+        let start = Pose::new(
+            truth.translation.vector + Vector3::new(0.02, -0.01, 0.03),
+            truth.rotation.scaled_axis(),
+        );
+        let options = TwoFrameOptions {
+            offset_prior: Some(DisparityOffsetPrior {
+                mean_px: 0.0,
+                sigma_px: 1e-3,
+            }),
+            max_iterations: MAX_ITERATIONS,
+            learn_offset: Some(DisparityOffsetPrior {
+                mean_px: 0.0,
+                sigma_px: 0.5,
+            }),
+        };
+        type Refine =
+            fn(&Pose, &[TwoFrameObservation], &StereoRig, &TwoFrameOptions) -> TwoFrameSolution;
+        let time = |f: Refine| {
+            let start_ns = thread_cpu_ns().unwrap_or(0);
+            let mut last = None;
+            for _ in 0..40 {
+                last = Some(std::hint::black_box(f(&start, &obs, &rig, &options)));
+            }
+            let ns = thread_cpu_ns().unwrap_or(0) - start_ns;
+            (ns as f64 / 40.0 / 1e3, last)
+        };
+        let (mut old_best, mut new_best) = (f64::MAX, f64::MAX);
+        for _ in 0..5 {
+            let (old, old_solution) = time(reference::refine_two_frame_with);
+            let (new, new_solution) = time(refine_two_frame_with);
+            let (old_solution, new_solution) = (old_solution.unwrap(), new_solution.unwrap());
+            assert!(solution_difference(&old_solution, &new_solution)[0] < 1e-9);
+            old_best = old_best.min(old);
+            new_best = new_best.min(new);
+        }
+        println!(
+            "refine_two_frame_with CPU per call (800 points): reference {old_best:.1} µs, \
+             new {new_best:.1} µs, {:.2}× faster",
+            old_best / new_best
+        );
     }
 }
