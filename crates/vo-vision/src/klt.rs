@@ -44,32 +44,78 @@ const OSCILLATION_PX: f32 = 0.01;
 
 const SIDE: usize = KLT_WINDOW_PX as usize;
 const HALF: f32 = (KLT_WINDOW_PX / 2) as f32;
-/// Window rows are padded to this many columns (zero gradients beyond SIDE): fixed-width rows
-/// with one accumulator per column let the compiler use vector registers; a plain sum over the
-/// window is a chain of dependent additions it may not reorder.
-const LANES: usize = 16;
-type Row = [f32; LANES];
 
-/// The reference patch: intensities and Scharr gradients (grey levels per px) at the window's
-/// pixels, and the inverse of the gradients' 2×2 matrix.
+// OpenCV's fixed-point scheme (`LKTrackerInvoker` in modules/video/src/lkpyramid.cpp), so that
+// the arithmetic is exact integer arithmetic up to the 2×2 solve: intensities are scaled by
+// 2^5 and stored as i16, Scharr derivatives are the raw filter responses (32 × grey levels per
+// px) as i16, and bilinear weights are 14-bit integers.
+/// Bilinear weights sum to 2^WEIGHT_BITS (OpenCV's `W_BITS`).
+const WEIGHT_BITS: i32 = 14;
+/// Interpolated intensities keep 5 fractional bits: shifted right by WEIGHT_BITS − 5.
+const VALUE_SHIFT: i32 = WEIGHT_BITS - 5;
+/// Products of two of the above (32 × 32 times OpenCV's units) to grey levels² / 1024, the
+/// units OpenCV compares `minEigThreshold` and `FLT_EPSILON` in (OpenCV's `FLT_SCALE`).
+const PRODUCT_SCALE: f32 = 1.0 / (1u32 << 20) as f32;
+/// KLT_MIN_EIGENVALUE_PER_PIXEL in PRODUCT_SCALE units.
+const MIN_EIGENVALUE_PER_PIXEL_FIXED: f32 = KLT_MIN_EIGENVALUE_PER_PIXEL / 1024.0;
+
+/// The window's rows are held in 16 lanes of i16 (one AVX2 register), 11 of them used.
+const LANES: usize = 16;
+type Row = [i16; LANES];
+/// The image column (within the window) each lane holds. The AVX2 kernel interpolates a row as
+/// two halves of 8 columns in 32-bit lanes and packs them to 16-bit with `_mm256_packs_epi32`,
+/// which interleaves 128-bit halves: lanes 0–3 hold columns 0–3, lanes 4–7 columns 8–11, and
+/// so on. The template is stored in that order so the kernel never shuffles it back. Lanes
+/// of columns SIDE and beyond are padding with zero gradients.
+const LANE_COLUMN: [usize; LANES] = [0, 1, 2, 3, 8, 9, 10, 11, 4, 5, 6, 7, 12, 13, 14, 15];
+
+/// The reference patch in OpenCV's fixed-point units, lanes in LANE_COLUMN order: intensities
+/// × 32 and raw Scharr gradients at the window's pixels (zero in the padding lanes), and the
+/// gradients' 2×2 matrix in PRODUCT_SCALE units.
+#[derive(Clone)]
 struct Template {
     values: [Row; SIDE],
     gx: [Row; SIDE],
     gy: [Row; SIDE],
-    /// Inverse gradient matrix: [[a22, −a12], [−a12, a11]] / det.
-    inverse: [f32; 3],
+    a11: f32,
+    a12: f32,
+    a22: f32,
+    /// 1 / det of [[a11, a12], [a12, a22]].
+    inverse_det: f32,
 }
 
-/// The sum of a row of per-column accumulators.
-#[inline]
-fn total(lanes: &Row) -> f32 {
-    lanes.iter().sum()
+/// Which implementation of the inner loops runs (the results are identical).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Kernel {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl Kernel {
+    fn detect() -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Kernel::Avx2;
+        }
+        Kernel::Portable
+    }
 }
 
 /// Refines `guesses` (current image) of the points `reference_points` (reference image).
 /// `None` where Lucas–Kanade failed (no texture, the window left the image) or moved the point
 /// implausibly far.
 pub fn refine_matches(
+    reference: &GrayImage,
+    current: &GrayImage,
+    reference_points: &[Point2<f64>],
+    guesses: &[Point2<f64>],
+) -> Result<Vec<Option<Point2<f64>>>, VisionError> {
+    refine_matches_with(Kernel::detect(), reference, current, reference_points, guesses)
+}
+
+fn refine_matches_with(
+    kernel: Kernel,
     reference: &GrayImage,
     current: &GrayImage,
     reference_points: &[Point2<f64>],
@@ -88,34 +134,89 @@ pub fn refine_matches(
             "KLT: image data does not match its size".into(),
         ));
     }
-    Ok(reference_points
-        .iter()
-        .zip(guesses)
-        .map(|(p, g)| {
-            let template = template(reference, p.x as f32, p.y as f32)?;
-            let refined = track(&template, current, g.x as f32, g.y as f32)?;
-            let refined = Point2::new(f64::from(refined.0), f64::from(refined.1));
-            (refined.x.is_finite()
-                && refined.y.is_finite()
-                && (refined - g).norm() <= KLT_MAX_CORRECTION_PX)
-                .then_some(refined)
-        })
-        .collect())
+    let mut refined = Vec::with_capacity(guesses.len());
+    match kernel {
+        Kernel::Portable => refine_all::<false>(reference, current, reference_points, guesses, &mut refined),
+        // SAFETY: Kernel::Avx2 is only chosen (Kernel::detect, and tests that check the same)
+        // when the CPU has AVX2, the only feature `refine_all_avx2` is compiled for.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => unsafe {
+            refine_all_avx2(reference, current, reference_points, guesses, &mut refined)
+        },
+    }
+    Ok(refined)
 }
 
-/// Bilinear weights of a fractional offset (fx, fy): top-left, top-right, bottom-left,
-/// bottom-right.
-fn bilinear_weights(fx: f32, fy: f32) -> [f32; 4] {
-    [
-        (1.0 - fx) * (1.0 - fy),
-        fx * (1.0 - fy),
-        (1.0 - fx) * fy,
-        fx * fy,
-    ]
+/// [`refine_all`] compiled for AVX2, with its inner loops in AVX2 intrinsics.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn refine_all_avx2(
+    reference: &GrayImage,
+    current: &GrayImage,
+    reference_points: &[Point2<f64>],
+    guesses: &[Point2<f64>],
+    refined: &mut Vec<Option<Point2<f64>>>,
+) {
+    refine_all::<true>(reference, current, reference_points, guesses, refined)
 }
+
+/// The per-point loop; `AVX2` selects the kernel and may only be true when the CPU has AVX2.
+#[inline(always)]
+fn refine_all<const AVX2: bool>(
+    reference: &GrayImage,
+    current: &GrayImage,
+    reference_points: &[Point2<f64>],
+    guesses: &[Point2<f64>],
+    refined: &mut Vec<Option<Point2<f64>>>,
+) {
+    refined.extend(reference_points.iter().zip(guesses).map(|(p, g)| {
+        let template = template::<AVX2>(reference, p.x as f32, p.y as f32)?;
+        let (x, y) = track::<AVX2>(&template, current, g.x as f32, g.y as f32)?;
+        let refined = Point2::new(f64::from(x), f64::from(y));
+        (refined.x.is_finite()
+            && refined.y.is_finite()
+            && (refined - g).norm() <= KLT_MAX_CORRECTION_PX)
+            .then_some(refined)
+    }));
+}
+
+/// OpenCV's 14-bit bilinear weights of a fractional offset (fx, fy): top-left, top-right,
+/// bottom-left, bottom-right, rounded to nearest (even, as `cvRound`), summing to exactly
+/// 2^WEIGHT_BITS.
+#[inline(always)]
+fn fixed_weights(fx: f32, fy: f32) -> [i32; 4] {
+    let one = (1 << WEIGHT_BITS) as f32;
+    let w00 = ((1.0 - fx) * (1.0 - fy) * one).round_ties_even() as i32;
+    let w01 = (fx * (1.0 - fy) * one).round_ties_even() as i32;
+    let w10 = ((1.0 - fx) * fy * one).round_ties_even() as i32;
+    [w00, w01, w10, (1 << WEIGHT_BITS) - w00 - w01 - w10]
+}
+
+/// Bilinear interpolation of four neighbours with fixed-point weights, rounded and shifted
+/// right by `shift` (OpenCV's `CV_DESCALE`).
+#[inline(always)]
+fn interpolate(w: &[i32; 4], top_left: i32, top_right: i32, bottom_left: i32, bottom_right: i32, shift: i32) -> i32 {
+    (top_left * w[0] + top_right * w[1] + bottom_left * w[2] + bottom_right * w[3] + (1 << (shift - 1)))
+        >> shift
+}
+
+/// Rows of the reference image a template reads: the window's SIDE + 1 rows and one above and
+/// one below them (Scharr's support).
+const TEMPLATE_ROWS: usize = SIDE + 3;
+/// Bytes a template reads from each, from the column left of the window: what the AVX2 kernel
+/// loads at column offsets −1, 0 and +1 (16 columns and their right neighbours each).
+const TEMPLATE_ROW_BYTES: usize = LANES + 3;
 
 /// The template about reference point (x, y); `None` near the border or without texture.
-fn template(image: &GrayImage, x: f32, y: f32) -> Option<Template> {
+/// `AVX2` may only be true when the CPU has AVX2.
+///
+/// Bilinear interpolation and Scharr's filter are both linear with integer coefficients, so
+/// OpenCV's interpolated Scharr response, Σ w · Scharr(I), equals Scharr of the unrounded
+/// interpolated image Σ w · I: the window is interpolated once (on its 13 × 13 pixels with
+/// Scharr's border), not once for the values and twice more for the gradients; the results are
+/// the same integers.
+#[inline(always)]
+fn template<const AVX2: bool>(image: &GrayImage, x: f32, y: f32) -> Option<Template> {
     let (left, top) = (x - HALF, y - HALF);
     if !(left.is_finite() && top.is_finite()) {
         return None;
@@ -126,102 +227,253 @@ fn template(image: &GrayImage, x: f32, y: f32) -> Option<Template> {
     if ix < 1.0 || iy < 1.0 || ix + SIDE as f32 + 2.0 > w || iy + SIDE as f32 + 2.0 > h {
         return None;
     }
+    let weights = fixed_weights(left - ix, top - iy);
     let (ix, iy) = (ix as usize, iy as usize);
     let width = image.width as usize;
-    // The block with its one-pixel border, as f32.
-    const BORDERED: usize = SIDE + 3;
-    let mut pixels = [[0f32; BORDERED]; BORDERED];
-    for (r, row) in pixels.iter_mut().enumerate() {
-        let src = &image.data[(iy - 1 + r) * width + ix - 1..][..BORDERED];
-        for (v, &p) in row.iter_mut().zip(src) {
-            *v = f32::from(p);
-        }
-    }
-    // Values and Scharr gradients on the (SIDE + 1)² block, then sampled at the window's
-    // positions. Scharr: (3, 10, 3) smoothing across, (−1, 0, 1) along; /32 for grey levels
-    // per px.
-    const BLOCK: usize = SIDE + 1;
-    let mut values = [[0f32; BLOCK]; BLOCK];
-    let mut gx = [[0f32; BLOCK]; BLOCK];
-    let mut gy = [[0f32; BLOCK]; BLOCK];
-    for r in 0..BLOCK {
-        let (up, mid, down) = (&pixels[r], &pixels[r + 1], &pixels[r + 2]);
-        for c in 0..BLOCK {
-            values[r][c] = mid[c + 1];
-            gx[r][c] = (3.0 * (up[c + 2] - up[c])
-                + 10.0 * (mid[c + 2] - mid[c])
-                + 3.0 * (down[c + 2] - down[c]))
-                / 32.0;
-            gy[r][c] = (3.0 * (down[c] - up[c])
-                + 10.0 * (down[c + 1] - up[c + 1])
-                + 3.0 * (down[c + 2] - up[c + 2]))
-                / 32.0;
-        }
-    }
-    let wts = bilinear_weights(left - ix as f32, top - iy as f32);
-    let sample = |b: &[[f32; BLOCK]; BLOCK]| -> [Row; SIDE] {
-        std::array::from_fn(|r| {
-            std::array::from_fn(|c| {
-                if c < SIDE {
-                    wts[0] * b[r][c]
-                        + wts[1] * b[r][c + 1]
-                        + wts[2] * b[r + 1][c]
-                        + wts[3] * b[r + 1][c + 1]
-                } else {
-                    0.0
-                }
-            })
-        })
+    let start = (iy - 1) * width + ix - 1;
+    let padded: [u8; TEMPLATE_ROWS * TEMPLATE_ROW_BYTES];
+    let (rows, stride) = if start + (TEMPLATE_ROWS - 1) * width + TEMPLATE_ROW_BYTES
+        <= image.data.len()
+    {
+        (&image.data[start..], width)
+    } else {
+        padded = padded_patch::<TEMPLATE_ROW_BYTES, { TEMPLATE_ROWS * TEMPLATE_ROW_BYTES }>(
+            &image.data,
+            start,
+            width,
+        );
+        (&padded[..], TEMPLATE_ROW_BYTES)
     };
-    let (values, gx, gy) = (sample(&values), sample(&gx), sample(&gy));
-    let (mut a11, mut a12, mut a22) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
-    for r in 0..SIDE {
-        for c in 0..LANES {
-            a11[c] += gx[r][c] * gx[r][c];
-            a12[c] += gx[r][c] * gy[r][c];
-            a22[c] += gy[r][c] * gy[r][c];
+    let mut t = Template {
+        values: [[0; LANES]; SIDE],
+        gx: [[0; LANES]; SIDE],
+        gy: [[0; LANES]; SIDE],
+        a11: 0.0,
+        a12: 0.0,
+        a22: 0.0,
+        inverse_det: 0.0,
+    };
+    let sums = if AVX2 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: AVX2 is only true when the CPU has AVX2 (refine_all's contract); `rows`
+        // holds TEMPLATE_ROW_BYTES from each of TEMPLATE_ROWS rows at `stride` (checked above).
+        unsafe {
+            template_avx2(&mut t, rows, stride, &weights)
         }
-    }
-    let (a11, a12, a22) = (total(&a11), total(&a12), total(&a22));
+        #[cfg(not(target_arch = "x86_64"))]
+        template_portable(&mut t, rows, stride, &weights)
+    } else {
+        template_portable(&mut t, rows, stride, &weights)
+    };
+    let [a11, a12, a22] = sums.map(|s| s as f32 * PRODUCT_SCALE);
     let det = a11 * a22 - a12 * a12;
-    let min_eigenvalue = (a11 + a22 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt()) / 2.0;
-    let pixels = (SIDE * SIDE) as f32;
+    let min_eigenvalue = (a22 + a11 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt())
+        / (2 * SIDE * SIDE) as f32;
     // Written so that NaN fails too.
-    let textured = min_eigenvalue / pixels >= KLT_MIN_EIGENVALUE_PER_PIXEL && det > f32::EPSILON;
+    let textured = min_eigenvalue >= MIN_EIGENVALUE_PER_PIXEL_FIXED && det >= f32::EPSILON;
     if !textured {
         return None;
     }
-    Some(Template {
-        values,
-        gx,
-        gy,
-        inverse: [a22 / det, -a12 / det, a11 / det],
-    })
+    t.a11 = a11;
+    t.a12 = a12;
+    t.a22 = a22;
+    t.inverse_det = 1.0 / det;
+    Some(t)
+}
+
+/// N / `BYTES` rows of `BYTES` bytes of `data` from `start`, `width` apart, copied and zero-padded where they
+/// run past the end of `data`.
+#[inline]
+fn padded_patch<const BYTES: usize, const N: usize>(
+    data: &[u8],
+    start: usize,
+    width: usize,
+) -> [u8; N] {
+    let mut patch = [0u8; N];
+    for (r, row) in patch.chunks_exact_mut(BYTES).enumerate() {
+        let available = data.get(start + r * width..).unwrap_or(&[]);
+        let n = available.len().min(BYTES);
+        row[..n].copy_from_slice(&available[..n]);
+    }
+    patch
+}
+
+/// Fills the template's values and gradients from `rows` (TEMPLATE_ROWS rows `stride` apart,
+/// from the pixel above and left of the window's top-left one); the sums Σ gx², Σ gx·gy, Σ gy².
+fn template_portable(t: &mut Template, rows: &[u8], stride: usize, weights: &[i32; 4]) -> [i64; 3] {
+    // The interpolated image, unrounded (2^WEIGHT_BITS × grey levels), on the window and a
+    // one-pixel border: v[r + 1][c + 1] is window pixel (r, c).
+    const GRID: usize = SIDE + 2;
+    let mut v = [[0i32; GRID]; GRID];
+    for (r, row) in v.iter_mut().enumerate() {
+        let (upper, lower) = (&rows[r * stride..], &rows[(r + 1) * stride..]);
+        for (c, value) in row.iter_mut().enumerate() {
+            *value = i32::from(upper[c]) * weights[0]
+                + i32::from(upper[c + 1]) * weights[1]
+                + i32::from(lower[c]) * weights[2]
+                + i32::from(lower[c + 1]) * weights[3];
+        }
+    }
+    let descale = |value: i32, shift: i32| (value + (1 << (shift - 1))) >> shift;
+    let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
+    for r in 0..SIDE {
+        for (lane, &c) in LANE_COLUMN.iter().enumerate() {
+            if c >= SIDE {
+                continue;
+            }
+            let at = |dr: usize, dc: usize| v[r + dr][c + dc];
+            // Raw Scharr responses, as OpenCV's `calcScharrDeriv`: (3, 10, 3) smoothing across,
+            // (−1, 0, 1) along.
+            let sx = 3 * (at(0, 2) + at(2, 2)) + 10 * at(1, 2) - 3 * (at(0, 0) + at(2, 0))
+                - 10 * at(1, 0);
+            let sy = 3 * (at(2, 0) - at(0, 0) + at(2, 2) - at(0, 2)) + 10 * (at(2, 1) - at(0, 1));
+            let (dx, dy) = (descale(sx, WEIGHT_BITS), descale(sy, WEIGHT_BITS));
+            // In range of i16: 255 × 32 and 16 × 255 at most.
+            t.values[r][lane] = descale(at(1, 1), VALUE_SHIFT) as i16;
+            t.gx[r][lane] = dx as i16;
+            t.gy[r][lane] = dy as i16;
+            a11 += i64::from(dx * dx);
+            a12 += i64::from(dx * dy);
+            a22 += i64::from(dy * dy);
+        }
+    }
+    [a11, a12, a22]
+}
+
+/// A lane mask of the window's columns (all ones where LANE_COLUMN < SIDE).
+const VALID_LANES: Row = {
+    let mut mask = [0i16; LANES];
+    let mut lane = 0;
+    while lane < LANES {
+        if LANE_COLUMN[lane] < SIDE {
+            mask[lane] = -1;
+        }
+        lane += 1;
+    }
+    mask
+};
+
+/// [`template_portable`] in AVX2 (identical integers).
+///
+/// # Safety
+/// The CPU must have AVX2, and `rows` must hold TEMPLATE_ROW_BYTES bytes at r · `stride` for r
+/// in 0..TEMPLATE_ROWS.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn template_avx2(t: &mut Template, rows: &[u8], stride: usize, weights: &[i32; 4]) -> [i64; 3] {
+    use std::arch::x86_64::*;
+    debug_assert!(rows.len() >= (TEMPLATE_ROWS - 1) * stride + TEMPLATE_ROW_BYTES);
+    let pair = |a: i32, b: i32| (b << 16) | (a & 0xffff);
+    let top_weights = _mm256_set1_epi32(pair(weights[0], weights[1]));
+    let bottom_weights = _mm256_set1_epi32(pair(weights[2], weights[3]));
+    // Row r of the unrounded interpolated image (window row r − 1), at column offsets −1, 0
+    // and +1 from the window's columns, each as two halves of 8 columns in 32-bit lanes.
+    let interpolated_row = |r: usize| -> [[__m256i; 2]; 3] {
+        std::array::from_fn(|offset| {
+            // SAFETY: rows r and r + 1 < TEMPLATE_ROWS have TEMPLATE_ROW_BYTES = offset + 17
+            // bytes or more (the caller's contract); AVX2 is enabled in this function.
+            let (upper, lower) = unsafe {
+                let p = rows.as_ptr().add(r * stride + offset);
+                (pixel_pairs(p), pixel_pairs(p.add(stride)))
+            };
+            [
+                interpolate_unrounded(upper.0, lower.0, top_weights, bottom_weights),
+                interpolate_unrounded(upper.1, lower.1, top_weights, bottom_weights),
+            ]
+        })
+    };
+    let times = |x: __m256i, k: i32| _mm256_mullo_epi32(x, _mm256_set1_epi32(k));
+    let value_rounding = _mm256_set1_epi32(1 << (VALUE_SHIFT - 1));
+    let gradient_rounding = _mm256_set1_epi32(1 << (WEIGHT_BITS - 1));
+    let valid = load_row(&VALID_LANES);
+    let (mut a11, mut a12, mut a22) = (
+        _mm256_setzero_si256(),
+        _mm256_setzero_si256(),
+        _mm256_setzero_si256(),
+    );
+    let (mut above, mut here) = (interpolated_row(0), interpolated_row(1));
+    for r in 0..SIDE {
+        let below = interpolated_row(r + 2);
+        let (left, centre, right) = (0, 1, 2);
+        let half = |h: usize| {
+            let value = _mm256_srai_epi32::<VALUE_SHIFT>(_mm256_add_epi32(here[centre][h], value_rounding));
+            let sx = _mm256_sub_epi32(
+                _mm256_add_epi32(
+                    times(_mm256_add_epi32(above[right][h], below[right][h]), 3),
+                    times(here[right][h], 10),
+                ),
+                _mm256_add_epi32(
+                    times(_mm256_add_epi32(above[left][h], below[left][h]), 3),
+                    times(here[left][h], 10),
+                ),
+            );
+            let sy = _mm256_add_epi32(
+                times(
+                    _mm256_add_epi32(
+                        _mm256_sub_epi32(below[left][h], above[left][h]),
+                        _mm256_sub_epi32(below[right][h], above[right][h]),
+                    ),
+                    3,
+                ),
+                times(_mm256_sub_epi32(below[centre][h], above[centre][h]), 10),
+            );
+            let descale = |s: __m256i| _mm256_srai_epi32::<WEIGHT_BITS>(_mm256_add_epi32(s, gradient_rounding));
+            (value, descale(sx), descale(sy))
+        };
+        let (lo, hi) = (half(0), half(1));
+        // Values ≤ 255 × 32 and gradients ≤ 16 × 255: packing to i16 never saturates. Lanes
+        // come out in LANE_COLUMN order; the padding lanes are cleared.
+        let values = _mm256_and_si256(_mm256_packs_epi32(lo.0, hi.0), valid);
+        let gx = _mm256_and_si256(_mm256_packs_epi32(lo.1, hi.1), valid);
+        let gy = _mm256_and_si256(_mm256_packs_epi32(lo.2, hi.2), valid);
+        store_row(&mut t.values[r], values);
+        store_row(&mut t.gx[r], gx);
+        store_row(&mut t.gy[r], gy);
+        // Two products of at most 4080² per lane and row: no overflow in SIDE rows.
+        a11 = _mm256_add_epi32(a11, _mm256_madd_epi16(gx, gx));
+        a12 = _mm256_add_epi32(a12, _mm256_madd_epi16(gx, gy));
+        a22 = _mm256_add_epi32(a22, _mm256_madd_epi16(gy, gy));
+        above = here;
+        here = below;
+    }
+    [lane_sum(a11), lane_sum(a12), lane_sum(a22)]
+}
+
+/// Eight unrounded interpolated values (2^WEIGHT_BITS × grey levels, in 32-bit lanes) from
+/// the pixel pairs of two rows.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn interpolate_unrounded(
+    upper: std::arch::x86_64::__m256i,
+    lower: std::arch::x86_64::__m256i,
+    top_weights: std::arch::x86_64::__m256i,
+    bottom_weights: std::arch::x86_64::__m256i,
+) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    _mm256_add_epi32(
+        _mm256_madd_epi16(upper, top_weights),
+        _mm256_madd_epi16(lower, bottom_weights),
+    )
+}
+
+/// Stores a register into a template row.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn store_row(row: &mut Row, v: std::arch::x86_64::__m256i) {
+    use std::arch::x86_64::*;
+    // A Row is 16 i16, 32 bytes: one unaligned store writes exactly it.
+    _mm256_storeu_si256(row.as_mut_ptr() as *mut __m256i, v);
 }
 
 /// Aligns the template with `image` from the guess (x, y); the aligned position, or `None`
-/// when the window leaves the image.
-fn track(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, the only feature `track_avx2` is compiled for.
-        return unsafe { track_avx2(t, image, x, y) };
-    }
-    track_body(t, image, x, y)
-}
-
-/// [`track_body`] compiled for AVX2: the window's rows are two 8-lane registers instead of
-/// four 4-lane ones. Lane-wise arithmetic in the same order (no FMA contraction), so the result
-/// is bit-identical to the portable build.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn track_avx2(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
-    track_body(t, image, x, y)
-}
-
+/// when the window leaves the image. `AVX2` may only be true when the CPU has AVX2.
 #[inline(always)]
-fn track_body(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
+fn track<const AVX2: bool>(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
     let (mut left, mut top) = (x - HALF, y - HALF);
+    let mut result = (x, y);
     let width = image.width as usize;
     let (w, h) = (image.width as f32, image.height as f32);
     let mut previous = (0f32, 0f32);
@@ -234,29 +486,39 @@ fn track_body(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f
         if ix < 0.0 || iy < 0.0 || ix + SIDE as f32 + 1.0 > w || iy + SIDE as f32 + 1.0 > h {
             return None;
         }
-        let (fx, fy) = (left - ix, top - iy);
+        let weights = fixed_weights(left - ix, top - iy);
         let (ix, iy) = (ix as usize, iy as usize);
-        let (mut b1, mut b2) = ([0f32; LANES], [0f32; LANES]);
-        // Bilinear interpolation done separably: along each image row once, then between
-        // consecutive rows.
-        let mut upper = interpolated_row(image, width, ix, iy, fx);
-        for r in 0..SIDE {
-            let lower = interpolated_row(image, width, ix, iy + r + 1, fx);
-            for c in 0..LANES {
-                let j = (1.0 - fy) * upper[c] + fy * lower[c];
-                let diff = j - t.values[r][c];
-                b1[c] += diff * t.gx[r][c];
-                b2[c] += diff * t.gy[r][c];
+        // The kernels read ROW_BYTES from each of the window's SIDE + 1 rows; past the image's
+        // last byte they read a zero-padded copy instead.
+        let start = iy * width + ix;
+        let padded: [u8; PATCH_BYTES];
+        let (rows, stride) = if start + SIDE * width + ROW_BYTES <= image.data.len() {
+            (&image.data[start..], width)
+        } else {
+            padded = padded_patch::<ROW_BYTES, PATCH_BYTES>(&image.data, start, width);
+            (&padded[..], ROW_BYTES)
+        };
+        let (b1, b2) = if AVX2 {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: AVX2 is only true when the CPU has AVX2 (refine_all's contract); `rows`
+            // holds ROW_BYTES from each of the SIDE + 1 rows at `stride` (checked above).
+            unsafe {
+                mismatch_avx2(t, rows, stride, &weights)
             }
-            upper = lower;
-        }
-        let (b1, b2) = (total(&b1), total(&b2));
+            #[cfg(not(target_arch = "x86_64"))]
+            mismatch_portable(t, rows, stride, &weights)
+        } else {
+            mismatch_portable(t, rows, stride, &weights)
+        };
+        let (b1, b2) = (b1 as f32 * PRODUCT_SCALE, b2 as f32 * PRODUCT_SCALE);
+        // OpenCV's expression of −A⁻¹ b.
         let step = (
-            -(t.inverse[0] * b1 + t.inverse[1] * b2),
-            -(t.inverse[1] * b1 + t.inverse[2] * b2),
+            (t.a12 * b2 - t.a22 * b1) * t.inverse_det,
+            (t.a12 * b1 - t.a11 * b2) * t.inverse_det,
         );
         left += step.0;
         top += step.1;
+        result = (left + HALF, top + HALF);
         if step.0 * step.0 + step.1 * step.1 <= eps2 {
             break;
         }
@@ -264,34 +526,141 @@ fn track_body(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f
             && (step.0 + previous.0).abs() < OSCILLATION_PX
             && (step.1 + previous.1).abs() < OSCILLATION_PX
         {
-            left -= step.0 * 0.5;
-            top -= step.1 * 0.5;
+            result.0 -= step.0 * 0.5;
+            result.1 -= step.1 * 0.5;
             break;
         }
         previous = step;
     }
-    Some((left + HALF, top + HALF))
+    Some(result)
 }
 
-/// Row `y` of `image` interpolated at columns x + fx, x + 1 + fx, … (LANES of them; the window
-/// needs the first SIDE, the caller checked that they and their right neighbours are inside
-/// the image). Columns beyond are whatever the image holds there (the template's zero
-/// gradients ignore them), or 0 past the end of the image.
-#[inline(always)]
-fn interpolated_row(image: &GrayImage, width: usize, x: usize, y: usize, fx: f32) -> Row {
-    let start = y * width + x;
-    let mut padded = [0u8; LANES + 1];
-    let pixels: &[u8] = match image.data.get(start..start + LANES + 1) {
-        Some(pixels) => pixels,
-        None => {
-            let available = &image.data[start..];
-            let n = available.len().min(LANES + 1);
-            padded[..n].copy_from_slice(&available[..n]);
-            &padded
+/// Bytes the kernels read from each image row: the window's SIDE + 1 columns, rounded up to
+/// what the AVX2 kernel loads (16 columns and their right neighbours).
+const ROW_BYTES: usize = LANES + 1;
+const PATCH_BYTES: usize = (SIDE + 1) * ROW_BYTES;
+
+/// The mismatch vector Σ (J − I)·∇I over the window (integers, 2^10 × PRODUCT_SCALE units),
+/// J interpolated from `rows` (the window's top-left pixel first, rows `stride` apart) with
+/// `weights`.
+fn mismatch_portable(t: &Template, rows: &[u8], stride: usize, weights: &[i32; 4]) -> (i64, i64) {
+    let (mut b1, mut b2) = (0i64, 0i64);
+    for r in 0..SIDE {
+        let (upper, lower) = (&rows[r * stride..], &rows[(r + 1) * stride..]);
+        for (lane, &c) in LANE_COLUMN.iter().enumerate() {
+            if c >= SIDE {
+                continue;
+            }
+            let j = interpolate(
+                weights,
+                i32::from(upper[c]),
+                i32::from(upper[c + 1]),
+                i32::from(lower[c]),
+                i32::from(lower[c + 1]),
+                VALUE_SHIFT,
+            );
+            let diff = j - i32::from(t.values[r][lane]);
+            b1 += i64::from(diff * i32::from(t.gx[r][lane]));
+            b2 += i64::from(diff * i32::from(t.gy[r][lane]));
         }
-    };
-    let (here, next) = (&pixels[..LANES], &pixels[1..LANES + 1]);
-    std::array::from_fn(|c| (1.0 - fx) * f32::from(here[c]) + fx * f32::from(next[c]))
+    }
+    (b1, b2)
+}
+
+/// [`mismatch_portable`] in AVX2 (identical integers): a window row is two `_mm256_madd_epi16`
+/// per pair of neighbouring image rows, the differences multiply-accumulate against the
+/// gradients with `_mm256_madd_epi16` too.
+///
+/// # Safety
+/// The CPU must have AVX2, and `rows` must hold ROW_BYTES bytes at r · `stride` for r in
+/// 0..=SIDE.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn mismatch_avx2(t: &Template, rows: &[u8], stride: usize, weights: &[i32; 4]) -> (i64, i64) {
+    use std::arch::x86_64::*;
+    debug_assert!(rows.len() >= SIDE * stride + ROW_BYTES);
+    // Weight pairs (top-left, top-right) and (bottom-left, bottom-right) in each 32-bit lane,
+    // matching pixel pairs (p[c], p[c + 1]); each weight ≤ 2^14 fits i16.
+    let pair = |a: i32, b: i32| (b << 16) | (a & 0xffff);
+    let top_weights = _mm256_set1_epi32(pair(weights[0], weights[1]));
+    let bottom_weights = _mm256_set1_epi32(pair(weights[2], weights[3]));
+    let rounding = _mm256_set1_epi32(1 << (VALUE_SHIFT - 1));
+    let (mut b1, mut b2) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+    // SAFETY (all `pixel_pairs` calls): rows 0..=SIDE at `stride` have ROW_BYTES bytes each
+    // (the caller's contract).
+    let mut upper = pixel_pairs(rows.as_ptr());
+    for r in 0..SIDE {
+        let lower = pixel_pairs(rows.as_ptr().add((r + 1) * stride));
+        // Interpolated values ≤ 255 × 32: packing to i16 never saturates. Lanes come out in
+        // LANE_COLUMN order.
+        let j = _mm256_packs_epi32(
+            interpolate_half(upper.0, lower.0, top_weights, bottom_weights, rounding),
+            interpolate_half(upper.1, lower.1, top_weights, bottom_weights, rounding),
+        );
+        let diff = _mm256_sub_epi16(j, load_row(&t.values[r]));
+        // Each 32-bit lane adds two products per row, |diff · g| ≤ 8160 × 4080: after SIDE
+        // rows still below 2^31.
+        b1 = _mm256_add_epi32(b1, _mm256_madd_epi16(diff, load_row(&t.gx[r])));
+        b2 = _mm256_add_epi32(b2, _mm256_madd_epi16(diff, load_row(&t.gy[r])));
+        upper = lower;
+    }
+    (lane_sum(b1), lane_sum(b2))
+}
+
+/// An image row's first 17 bytes as (p[c], p[c + 1]) pairs of i16: columns 0–7 and 8–15.
+///
+/// # Safety
+/// AVX2, and 17 readable bytes at `p`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn pixel_pairs(p: *const u8) -> (std::arch::x86_64::__m256i, std::arch::x86_64::__m256i) {
+    use std::arch::x86_64::*;
+    // Two unaligned 16-byte loads: bytes 0–15 and 1–16.
+    let here = _mm_loadu_si128(p as *const __m128i);
+    let next = _mm_loadu_si128(p.add(1) as *const __m128i);
+    (
+        _mm256_cvtepu8_epi16(_mm_unpacklo_epi8(here, next)),
+        _mm256_cvtepu8_epi16(_mm_unpackhi_epi8(here, next)),
+    )
+}
+
+/// Eight interpolated values (× 32, in 32-bit lanes) from the pixel pairs of two rows.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn interpolate_half(
+    upper: std::arch::x86_64::__m256i,
+    lower: std::arch::x86_64::__m256i,
+    top_weights: std::arch::x86_64::__m256i,
+    bottom_weights: std::arch::x86_64::__m256i,
+    rounding: std::arch::x86_64::__m256i,
+) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    let sum = interpolate_unrounded(upper, lower, top_weights, bottom_weights);
+    _mm256_srai_epi32::<VALUE_SHIFT>(_mm256_add_epi32(sum, rounding))
+}
+
+/// A template row in one register.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn load_row(row: &Row) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    // A Row is 16 i16, 32 bytes: one unaligned load reads exactly it.
+    _mm256_loadu_si256(row.as_ptr() as *const __m256i)
+}
+
+/// The sum of the eight 32-bit lanes, without overflow.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lane_sum(v: std::arch::x86_64::__m256i) -> i64 {
+    use std::arch::x86_64::*;
+    let mut lanes = [0i32; 8];
+    _mm256_storeu_si256(lanes.as_mut_ptr() as *mut __m256i, v);
+    lanes.iter().map(|&x| i64::from(x)).sum()
 }
 
 #[cfg(test)]

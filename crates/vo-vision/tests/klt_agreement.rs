@@ -162,34 +162,332 @@ fn agrees_with_opencv_on_real_frames() {
     assert!(disagree < 0.02, "{only_ours} + {only_opencv} of {both}");
 }
 
+/// CPU time of the calling thread (s): utime + stime of /proc/thread-self/stat, in clock ticks
+/// of 10 ms; robust against the other processes of a shared machine, unlike wall time.
+fn thread_cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+    // Fields after the command name (which is in parentheses and may hold spaces); utime and
+    // stime are the 14th and 15th fields of the line, the 12th and 13th after the name.
+    let after_name = &stat[stat.rfind(')').unwrap() + 2..];
+    let fields: Vec<&str> = after_name.split_whitespace().collect();
+    let ticks: u64 = fields[11].parse::<u64>().unwrap() + fields[12].parse::<u64>().unwrap();
+    ticks as f64 / 100.0
+}
+
 #[test]
 fn time_against_opencv() {
-    // Not an assertion on speed (that is `vobench bench`'s job): prints both implementations'
-    // time on the same points, alternating, for the closing notes. OpenCV at one thread, as in
-    // the odometry.
+    // Not an assertion on speed (that is `vobench bench`'s job): prints the per-point CPU time
+    // of this implementation, of the previous f32 one and of OpenCV on the same points,
+    // interleaved in rounds, for the closing notes. OpenCV at one thread, as in the odometry.
     vo_vision::set_opencv_threads(1).unwrap();
     let cases = cases();
     let points: usize = cases.iter().map(|c| c.points.len()).sum();
-    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
-    for _ in 0..5 {
-        let t = std::time::Instant::now();
-        for c in &cases {
-            std::hint::black_box(
-                refine_matches(&c.reference, &c.current, &c.points, &c.guesses).unwrap(),
-            );
+    const ROUNDS: usize = 8;
+    const PASSES: usize = 8;
+    let mut cpu = [0f64; 3];
+    for _ in 0..ROUNDS {
+        for (which, total) in cpu.iter_mut().enumerate() {
+            let start = thread_cpu_seconds();
+            for _ in 0..PASSES {
+                for c in &cases {
+                    match which {
+                        0 => drop(std::hint::black_box(
+                            refine_matches(&c.reference, &c.current, &c.points, &c.guesses)
+                                .unwrap(),
+                        )),
+                        1 => drop(std::hint::black_box(
+                            f32_reference::refine_matches(
+                                &c.reference,
+                                &c.current,
+                                &c.points,
+                                &c.guesses,
+                            )
+                            .unwrap(),
+                        )),
+                        _ => drop(std::hint::black_box(opencv_lk(
+                            &c.reference,
+                            &c.current,
+                            &c.points,
+                            &c.guesses,
+                        ))),
+                    }
+                }
+            }
+            *total += thread_cpu_seconds() - start;
         }
-        ours.push(t.elapsed().as_secs_f64());
-        let t = std::time::Instant::now();
-        for c in &cases {
-            std::hint::black_box(opencv_lk(&c.reference, &c.current, &c.points, &c.guesses));
-        }
-        theirs.push(t.elapsed().as_secs_f64());
     }
-    ours.sort_by(f64::total_cmp);
-    theirs.sort_by(f64::total_cmp);
+    let per_point = |s: f64| s * 1e6 / (ROUNDS * PASSES * points) as f64;
     eprintln!(
-        "{points} points: ours {:.2} µs/point, OpenCV {:.2} µs/point (medians of 5)",
-        ours[2] * 1e6 / points as f64,
-        theirs[2] * 1e6 / points as f64
+        "{points} points, CPU time per point: ours {:.3} µs, previous f32 version {:.3} µs \
+         ({:.2}× faster), OpenCV {:.3} µs",
+        per_point(cpu[0]),
+        per_point(cpu[1]),
+        cpu[1] / cpu[0],
+        per_point(cpu[2]),
     );
+}
+
+/// The previous implementation (f32 arithmetic, the window's rows in 16 f32 lanes), kept
+/// verbatim as the reference `time_against_opencv` measures the fixed-point one against.
+mod f32_reference {
+    use nalgebra::Point2;
+    use vo_dataset::GrayImage;
+    use vo_vision::klt::{
+        KLT_CONVERGED_PX, KLT_MAX_CORRECTION_PX, KLT_MAX_ITERATIONS, KLT_MIN_EIGENVALUE_PER_PIXEL,
+        KLT_WINDOW_PX,
+    };
+
+    /// Consecutive steps that nearly cancel (their sum below this, px) mean the estimate swings
+    /// about the optimum; OpenCV then takes half the last step and stops.
+    const OSCILLATION_PX: f32 = 0.01;
+
+    const SIDE: usize = KLT_WINDOW_PX as usize;
+    const HALF: f32 = (KLT_WINDOW_PX / 2) as f32;
+    /// Window rows are padded to this many columns (zero gradients beyond SIDE): fixed-width rows
+    /// with one accumulator per column let the compiler use vector registers; a plain sum over the
+    /// window is a chain of dependent additions it may not reorder.
+    const LANES: usize = 16;
+    type Row = [f32; LANES];
+
+    /// The reference patch: intensities and Scharr gradients (grey levels per px) at the window's
+    /// pixels, and the inverse of the gradients' 2×2 matrix.
+    struct Template {
+        values: [Row; SIDE],
+        gx: [Row; SIDE],
+        gy: [Row; SIDE],
+        /// Inverse gradient matrix: [[a22, −a12], [−a12, a11]] / det.
+        inverse: [f32; 3],
+    }
+
+    /// The sum of a row of per-column accumulators.
+    #[inline]
+    fn total(lanes: &Row) -> f32 {
+        lanes.iter().sum()
+    }
+
+    /// Refines `guesses` (current image) of the points `reference_points` (reference image).
+    /// `None` where Lucas–Kanade failed (no texture, the window left the image) or moved the point
+    /// implausibly far.
+    pub fn refine_matches(
+        reference: &GrayImage,
+        current: &GrayImage,
+        reference_points: &[Point2<f64>],
+        guesses: &[Point2<f64>],
+    ) -> Result<Vec<Option<Point2<f64>>>, String> {
+        if reference_points.len() != guesses.len() {
+            return Err(format!(
+                "KLT: {} reference points for {} guesses",
+                reference_points.len(),
+                guesses.len()
+            ));
+        }
+        let sized = |i: &GrayImage| i.data.len() == i.width as usize * i.height as usize;
+        if !sized(reference) || !sized(current) {
+            return Err("KLT: image data does not match its size".to_string());
+        }
+        Ok(reference_points
+            .iter()
+            .zip(guesses)
+            .map(|(p, g)| {
+                let template = template(reference, p.x as f32, p.y as f32)?;
+                let refined = track(&template, current, g.x as f32, g.y as f32)?;
+                let refined = Point2::new(f64::from(refined.0), f64::from(refined.1));
+                (refined.x.is_finite()
+                    && refined.y.is_finite()
+                    && (refined - g).norm() <= KLT_MAX_CORRECTION_PX)
+                    .then_some(refined)
+            })
+            .collect())
+    }
+
+    /// Bilinear weights of a fractional offset (fx, fy): top-left, top-right, bottom-left,
+    /// bottom-right.
+    fn bilinear_weights(fx: f32, fy: f32) -> [f32; 4] {
+        [
+            (1.0 - fx) * (1.0 - fy),
+            fx * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * fy,
+        ]
+    }
+
+    /// The template about reference point (x, y); `None` near the border or without texture.
+    fn template(image: &GrayImage, x: f32, y: f32) -> Option<Template> {
+        let (left, top) = (x - HALF, y - HALF);
+        if !(left.is_finite() && top.is_finite()) {
+            return None;
+        }
+        let (ix, iy) = (left.floor(), top.floor());
+        // Scharr needs one pixel about the (SIDE + 1)² block the bilinear samples read.
+        let (w, h) = (image.width as f32, image.height as f32);
+        if ix < 1.0 || iy < 1.0 || ix + SIDE as f32 + 2.0 > w || iy + SIDE as f32 + 2.0 > h {
+            return None;
+        }
+        let (ix, iy) = (ix as usize, iy as usize);
+        let width = image.width as usize;
+        // The block with its one-pixel border, as f32.
+        const BORDERED: usize = SIDE + 3;
+        let mut pixels = [[0f32; BORDERED]; BORDERED];
+        for (r, row) in pixels.iter_mut().enumerate() {
+            let src = &image.data[(iy - 1 + r) * width + ix - 1..][..BORDERED];
+            for (v, &p) in row.iter_mut().zip(src) {
+                *v = f32::from(p);
+            }
+        }
+        // Values and Scharr gradients on the (SIDE + 1)² block, then sampled at the window's
+        // positions. Scharr: (3, 10, 3) smoothing across, (−1, 0, 1) along; /32 for grey levels
+        // per px.
+        const BLOCK: usize = SIDE + 1;
+        let mut values = [[0f32; BLOCK]; BLOCK];
+        let mut gx = [[0f32; BLOCK]; BLOCK];
+        let mut gy = [[0f32; BLOCK]; BLOCK];
+        for r in 0..BLOCK {
+            let (up, mid, down) = (&pixels[r], &pixels[r + 1], &pixels[r + 2]);
+            for c in 0..BLOCK {
+                values[r][c] = mid[c + 1];
+                gx[r][c] = (3.0 * (up[c + 2] - up[c])
+                    + 10.0 * (mid[c + 2] - mid[c])
+                    + 3.0 * (down[c + 2] - down[c]))
+                    / 32.0;
+                gy[r][c] = (3.0 * (down[c] - up[c])
+                    + 10.0 * (down[c + 1] - up[c + 1])
+                    + 3.0 * (down[c + 2] - up[c + 2]))
+                    / 32.0;
+            }
+        }
+        let wts = bilinear_weights(left - ix as f32, top - iy as f32);
+        let sample = |b: &[[f32; BLOCK]; BLOCK]| -> [Row; SIDE] {
+            std::array::from_fn(|r| {
+                std::array::from_fn(|c| {
+                    if c < SIDE {
+                        wts[0] * b[r][c]
+                            + wts[1] * b[r][c + 1]
+                            + wts[2] * b[r + 1][c]
+                            + wts[3] * b[r + 1][c + 1]
+                    } else {
+                        0.0
+                    }
+                })
+            })
+        };
+        let (values, gx, gy) = (sample(&values), sample(&gx), sample(&gy));
+        let (mut a11, mut a12, mut a22) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        for r in 0..SIDE {
+            for c in 0..LANES {
+                a11[c] += gx[r][c] * gx[r][c];
+                a12[c] += gx[r][c] * gy[r][c];
+                a22[c] += gy[r][c] * gy[r][c];
+            }
+        }
+        let (a11, a12, a22) = (total(&a11), total(&a12), total(&a22));
+        let det = a11 * a22 - a12 * a12;
+        let min_eigenvalue = (a11 + a22 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt()) / 2.0;
+        let pixels = (SIDE * SIDE) as f32;
+        // Written so that NaN fails too.
+        let textured = min_eigenvalue / pixels >= KLT_MIN_EIGENVALUE_PER_PIXEL && det > f32::EPSILON;
+        if !textured {
+            return None;
+        }
+        Some(Template {
+            values,
+            gx,
+            gy,
+            inverse: [a22 / det, -a12 / det, a11 / det],
+        })
+    }
+
+    /// Aligns the template with `image` from the guess (x, y); the aligned position, or `None`
+    /// when the window leaves the image.
+    fn track(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, the only feature `track_avx2` is compiled for.
+            return unsafe { track_avx2(t, image, x, y) };
+        }
+        track_body(t, image, x, y)
+    }
+
+    /// [`track_body`] compiled for AVX2: the window's rows are two 8-lane registers instead of
+    /// four 4-lane ones. Lane-wise arithmetic in the same order (no FMA contraction), so the result
+    /// is bit-identical to the portable build.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn track_avx2(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
+        track_body(t, image, x, y)
+    }
+
+    #[inline(always)]
+    fn track_body(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
+        let (mut left, mut top) = (x - HALF, y - HALF);
+        let width = image.width as usize;
+        let (w, h) = (image.width as f32, image.height as f32);
+        let mut previous = (0f32, 0f32);
+        let eps2 = (KLT_CONVERGED_PX * KLT_CONVERGED_PX) as f32;
+        for iteration in 0..KLT_MAX_ITERATIONS {
+            if !(left.is_finite() && top.is_finite()) {
+                return None;
+            }
+            let (ix, iy) = (left.floor(), top.floor());
+            if ix < 0.0 || iy < 0.0 || ix + SIDE as f32 + 1.0 > w || iy + SIDE as f32 + 1.0 > h {
+                return None;
+            }
+            let (fx, fy) = (left - ix, top - iy);
+            let (ix, iy) = (ix as usize, iy as usize);
+            let (mut b1, mut b2) = ([0f32; LANES], [0f32; LANES]);
+            // Bilinear interpolation done separably: along each image row once, then between
+            // consecutive rows.
+            let mut upper = interpolated_row(image, width, ix, iy, fx);
+            for r in 0..SIDE {
+                let lower = interpolated_row(image, width, ix, iy + r + 1, fx);
+                for c in 0..LANES {
+                    let j = (1.0 - fy) * upper[c] + fy * lower[c];
+                    let diff = j - t.values[r][c];
+                    b1[c] += diff * t.gx[r][c];
+                    b2[c] += diff * t.gy[r][c];
+                }
+                upper = lower;
+            }
+            let (b1, b2) = (total(&b1), total(&b2));
+            let step = (
+                -(t.inverse[0] * b1 + t.inverse[1] * b2),
+                -(t.inverse[1] * b1 + t.inverse[2] * b2),
+            );
+            left += step.0;
+            top += step.1;
+            if step.0 * step.0 + step.1 * step.1 <= eps2 {
+                break;
+            }
+            if iteration > 0
+                && (step.0 + previous.0).abs() < OSCILLATION_PX
+                && (step.1 + previous.1).abs() < OSCILLATION_PX
+            {
+                left -= step.0 * 0.5;
+                top -= step.1 * 0.5;
+                break;
+            }
+            previous = step;
+        }
+        Some((left + HALF, top + HALF))
+    }
+
+    /// Row `y` of `image` interpolated at columns x + fx, x + 1 + fx, … (LANES of them; the window
+    /// needs the first SIDE, the caller checked that they and their right neighbours are inside
+    /// the image). Columns beyond are whatever the image holds there (the template's zero
+    /// gradients ignore them), or 0 past the end of the image.
+    #[inline(always)]
+    fn interpolated_row(image: &GrayImage, width: usize, x: usize, y: usize, fx: f32) -> Row {
+        let start = y * width + x;
+        let mut padded = [0u8; LANES + 1];
+        let pixels: &[u8] = match image.data.get(start..start + LANES + 1) {
+            Some(pixels) => pixels,
+            None => {
+                let available = &image.data[start..];
+                let n = available.len().min(LANES + 1);
+                padded[..n].copy_from_slice(&available[..n]);
+                &padded
+            }
+        };
+        let (here, next) = (&pixels[..LANES], &pixels[1..LANES + 1]);
+        std::array::from_fn(|c| (1.0 - fx) * f32::from(here[c]) + fx * f32::from(next[c]))
+    }
 }
