@@ -61,13 +61,18 @@ const MIN_EIGENVALUE_PER_PIXEL_FIXED: f32 = KLT_MIN_EIGENVALUE_PER_PIXEL / 1024.
 
 /// The window's rows are held in 16 lanes of i16 (one AVX2 register), 11 of them used.
 const LANES: usize = 16;
-type Row = [i16; LANES];
-/// The image column (within the window) each lane holds. The AVX2 kernel interpolates a row as
-/// two halves of 8 columns in 32-bit lanes and packs them to 16-bit with `_mm256_packs_epi32`,
-/// which interleaves 128-bit halves: lanes 0–3 hold columns 0–3, lanes 4–7 columns 8–11, and
-/// so on. The template is stored in that order so the kernel never shuffles it back. Lanes
-/// of columns SIDE and beyond are padding with zero gradients.
-const LANE_COLUMN: [usize; LANES] = [0, 1, 2, 3, 8, 9, 10, 11, 4, 5, 6, 7, 12, 13, 14, 15];
+/// A window row, aligned for whole-register loads.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Row([i16; LANES]);
+/// The image column (within the window) each lane holds. The AVX2 kernels interpolate the
+/// even and the odd columns of a row in 32-bit lanes (16 zero-extended bytes from a column
+/// are 8 pairs (p[c], p[c + 1]) for `_mm256_madd_epi16`, so no shuffles) and pack both to
+/// 16-bit with `_mm256_packs_epi32`, which interleaves 128-bit halves: lanes 0–3 hold columns
+/// 0, 2, 4, 6, lanes 4–7 columns 1, 3, 5, 7, and so on. The template is stored in that order
+/// so the kernel never shuffles it back. Lanes of columns SIDE and beyond are padding with zero
+/// gradients.
+const LANE_COLUMN: [usize; LANES] = [0, 2, 4, 6, 1, 3, 5, 7, 8, 10, 12, 14, 9, 11, 13, 15];
 
 /// The reference patch in OpenCV's fixed-point units, lanes in LANE_COLUMN order: intensities
 /// × 32 and raw Scharr gradients at the window's pixels (zero in the padding lanes), and the
@@ -169,8 +174,21 @@ fn refine_all<const AVX2: bool>(
     guesses: &[Point2<f64>],
     refined: &mut Vec<Option<Point2<f64>>>,
 ) {
+    // One template for all points, overwritten in place: a Template is 1 KB, which returning
+    // by value would copy per point.
+    let mut template = Template {
+        values: [Row([0; LANES]); SIDE],
+        gx: [Row([0; LANES]); SIDE],
+        gy: [Row([0; LANES]); SIDE],
+        a11: 0.0,
+        a12: 0.0,
+        a22: 0.0,
+        inverse_det: 0.0,
+    };
     refined.extend(reference_points.iter().zip(guesses).map(|(p, g)| {
-        let template = template::<AVX2>(reference, p.x as f32, p.y as f32)?;
+        if !fill_template::<AVX2>(&mut template, reference, p.x as f32, p.y as f32) {
+            return None;
+        }
         let (x, y) = track::<AVX2>(&template, current, g.x as f32, g.y as f32)?;
         let refined = Point2::new(f64::from(x), f64::from(y));
         (refined.x.is_finite()
@@ -207,8 +225,9 @@ const TEMPLATE_ROWS: usize = SIDE + 3;
 /// loads at column offsets −1, 0 and +1 (16 columns and their right neighbours each).
 const TEMPLATE_ROW_BYTES: usize = LANES + 3;
 
-/// The template about reference point (x, y); `None` near the border or without texture.
-/// `AVX2` may only be true when the CPU has AVX2.
+/// Makes `t` the template about reference point (x, y); false (and `t` unspecified) near the
+/// border or without texture. `AVX2` may only be true when the CPU has AVX2. The lanes beyond
+/// the window's columns must be zero in `t` and stay so.
 ///
 /// Bilinear interpolation and Scharr's filter are both linear with integer coefficients, so
 /// OpenCV's interpolated Scharr response, Σ w · Scharr(I), equals Scharr of the unrounded
@@ -216,16 +235,16 @@ const TEMPLATE_ROW_BYTES: usize = LANES + 3;
 /// Scharr's border), not once for the values and twice more for the gradients; the results are
 /// the same integers.
 #[inline(always)]
-fn template<const AVX2: bool>(image: &GrayImage, x: f32, y: f32) -> Option<Template> {
+fn fill_template<const AVX2: bool>(t: &mut Template, image: &GrayImage, x: f32, y: f32) -> bool {
     let (left, top) = (x - HALF, y - HALF);
     if !(left.is_finite() && top.is_finite()) {
-        return None;
+        return false;
     }
     let (ix, iy) = (left.floor(), top.floor());
     // Scharr needs one pixel about the (SIDE + 1)² block the bilinear samples read.
     let (w, h) = (image.width as f32, image.height as f32);
     if ix < 1.0 || iy < 1.0 || ix + SIDE as f32 + 2.0 > w || iy + SIDE as f32 + 2.0 > h {
-        return None;
+        return false;
     }
     let weights = fixed_weights(left - ix, top - iy);
     let (ix, iy) = (ix as usize, iy as usize);
@@ -244,26 +263,17 @@ fn template<const AVX2: bool>(image: &GrayImage, x: f32, y: f32) -> Option<Templ
         );
         (&padded[..], TEMPLATE_ROW_BYTES)
     };
-    let mut t = Template {
-        values: [[0; LANES]; SIDE],
-        gx: [[0; LANES]; SIDE],
-        gy: [[0; LANES]; SIDE],
-        a11: 0.0,
-        a12: 0.0,
-        a22: 0.0,
-        inverse_det: 0.0,
-    };
     let sums = if AVX2 {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: AVX2 is only true when the CPU has AVX2 (refine_all's contract); `rows`
         // holds TEMPLATE_ROW_BYTES from each of TEMPLATE_ROWS rows at `stride` (checked above).
         unsafe {
-            template_avx2(&mut t, rows, stride, &weights)
+            template_avx2(t, rows, stride, &weights)
         }
         #[cfg(not(target_arch = "x86_64"))]
-        template_portable(&mut t, rows, stride, &weights)
+        template_portable(t, rows, stride, &weights)
     } else {
-        template_portable(&mut t, rows, stride, &weights)
+        template_portable(t, rows, stride, &weights)
     };
     let [a11, a12, a22] = sums.map(|s| s as f32 * PRODUCT_SCALE);
     let det = a11 * a22 - a12 * a12;
@@ -272,13 +282,13 @@ fn template<const AVX2: bool>(image: &GrayImage, x: f32, y: f32) -> Option<Templ
     // Written so that NaN fails too.
     let textured = min_eigenvalue >= MIN_EIGENVALUE_PER_PIXEL_FIXED && det >= f32::EPSILON;
     if !textured {
-        return None;
+        return false;
     }
     t.a11 = a11;
     t.a12 = a12;
     t.a22 = a22;
     t.inverse_det = 1.0 / det;
-    Some(t)
+    true
 }
 
 /// N / `BYTES` rows of `BYTES` bytes of `data` from `start`, `width` apart, copied and zero-padded where they
@@ -329,9 +339,9 @@ fn template_portable(t: &mut Template, rows: &[u8], stride: usize, weights: &[i3
             let sy = 3 * (at(2, 0) - at(0, 0) + at(2, 2) - at(0, 2)) + 10 * (at(2, 1) - at(0, 1));
             let (dx, dy) = (descale(sx, WEIGHT_BITS), descale(sy, WEIGHT_BITS));
             // In range of i16: 255 × 32 and 16 × 255 at most.
-            t.values[r][lane] = descale(at(1, 1), VALUE_SHIFT) as i16;
-            t.gx[r][lane] = dx as i16;
-            t.gy[r][lane] = dy as i16;
+            t.values[r].0[lane] = descale(at(1, 1), VALUE_SHIFT) as i16;
+            t.gx[r].0[lane] = dx as i16;
+            t.gy[r].0[lane] = dy as i16;
             a11 += i64::from(dx * dx);
             a12 += i64::from(dx * dy);
             a22 += i64::from(dy * dy);
@@ -350,7 +360,7 @@ const VALID_LANES: Row = {
         }
         lane += 1;
     }
-    mask
+    Row(mask)
 };
 
 /// [`template_portable`] in AVX2 (identical integers).
@@ -367,22 +377,32 @@ unsafe fn template_avx2(t: &mut Template, rows: &[u8], stride: usize, weights: &
     let pair = |a: i32, b: i32| (b << 16) | (a & 0xffff);
     let top_weights = _mm256_set1_epi32(pair(weights[0], weights[1]));
     let bottom_weights = _mm256_set1_epi32(pair(weights[2], weights[3]));
-    // Row r of the unrounded interpolated image (window row r − 1), at column offsets −1, 0
-    // and +1 from the window's columns, each as two halves of 8 columns in 32-bit lanes.
-    let interpolated_row = |r: usize| -> [[__m256i; 2]; 3] {
-        std::array::from_fn(|offset| {
-            // SAFETY: rows r and r + 1 < TEMPLATE_ROWS have TEMPLATE_ROW_BYTES = offset + 17
-            // bytes or more (the caller's contract); AVX2 is enabled in this function.
-            let (upper, lower) = unsafe {
-                let p = rows.as_ptr().add(r * stride + offset);
-                (pixel_pairs(p), pixel_pairs(p.add(stride)))
-            };
-            [
-                interpolate_unrounded(upper.0, lower.0, top_weights, bottom_weights),
-                interpolate_unrounded(upper.1, lower.1, top_weights, bottom_weights),
-            ]
-        })
+    // Image row r's pixel pairs from the column left of the window, and from 1, 2 and 3
+    // columns further: interpolated, the image at columns 2k − 1, 2k, 2k + 1 and 2k + 2.
+    let pairs_of_row = |r: usize| -> [__m256i; 4] {
+        // SAFETY: row r < TEMPLATE_ROWS has TEMPLATE_ROW_BYTES = 3 + 16 bytes (the caller's
+        // contract); AVX2 is enabled here.
+        let at = |offset: usize| unsafe { zero_extended(rows.as_ptr().add(r * stride + offset)) };
+        [at(0), at(1), at(2), at(3)]
     };
+    // A row of the unrounded interpolated image from two image rows' pixel pairs, as what
+    // Scharr needs of it, for the even and the odd columns (in 32-bit lanes): the difference
+    // of the right and left neighbours, their sum, and the centre.
+    let scharr_inputs = |upper: &[__m256i; 4], lower: &[__m256i; 4]| {
+        let v: [__m256i; 4] = [0, 1, 2, 3]
+            .map(|o| interpolate_unrounded(upper[o], lower[o], top_weights, bottom_weights));
+        let inputs = |left: __m256i, centre: __m256i, right: __m256i| {
+            [
+                _mm256_sub_epi32(right, left),
+                _mm256_add_epi32(right, left),
+                centre,
+            ]
+        };
+        [inputs(v[0], v[1], v[2]), inputs(v[1], v[2], v[3])]
+    };
+    const DIFFERENCE: usize = 0;
+    const SUM: usize = 1;
+    const CENTRE: usize = 2;
     let times = |x: __m256i, k: i32| _mm256_mullo_epi32(x, _mm256_set1_epi32(k));
     let value_rounding = _mm256_set1_epi32(1 << (VALUE_SHIFT - 1));
     let gradient_rounding = _mm256_set1_epi32(1 << (WEIGHT_BITS - 1));
@@ -392,33 +412,32 @@ unsafe fn template_avx2(t: &mut Template, rows: &[u8], stride: usize, weights: &
         _mm256_setzero_si256(),
         _mm256_setzero_si256(),
     );
-    let (mut above, mut here) = (interpolated_row(0), interpolated_row(1));
+    let (mut upper, mut lower) = (pairs_of_row(0), pairs_of_row(1));
+    let above_first = scharr_inputs(&upper, &lower);
+    upper = lower;
+    lower = pairs_of_row(2);
+    let (mut above, mut here) = (above_first, scharr_inputs(&upper, &lower));
     for r in 0..SIDE {
-        let below = interpolated_row(r + 2);
-        let (left, centre, right) = (0, 1, 2);
+        upper = lower;
+        lower = pairs_of_row(r + 3);
+        let below = scharr_inputs(&upper, &lower);
+        // Raw Scharr responses, as OpenCV's `calcScharrDeriv`: (3, 10, 3) smoothing across,
+        // (−1, 0, 1) along.
         let half = |h: usize| {
-            let value = _mm256_srai_epi32::<VALUE_SHIFT>(_mm256_add_epi32(here[centre][h], value_rounding));
-            let sx = _mm256_sub_epi32(
-                _mm256_add_epi32(
-                    times(_mm256_add_epi32(above[right][h], below[right][h]), 3),
-                    times(here[right][h], 10),
-                ),
-                _mm256_add_epi32(
-                    times(_mm256_add_epi32(above[left][h], below[left][h]), 3),
-                    times(here[left][h], 10),
-                ),
+            let (a, m, b) = (&above[h], &here[h], &below[h]);
+            let value =
+                _mm256_srai_epi32::<VALUE_SHIFT>(_mm256_add_epi32(m[CENTRE], value_rounding));
+            let sx = _mm256_add_epi32(
+                times(_mm256_add_epi32(a[DIFFERENCE], b[DIFFERENCE]), 3),
+                times(m[DIFFERENCE], 10),
             );
             let sy = _mm256_add_epi32(
-                times(
-                    _mm256_add_epi32(
-                        _mm256_sub_epi32(below[left][h], above[left][h]),
-                        _mm256_sub_epi32(below[right][h], above[right][h]),
-                    ),
-                    3,
-                ),
-                times(_mm256_sub_epi32(below[centre][h], above[centre][h]), 10),
+                times(_mm256_sub_epi32(b[SUM], a[SUM]), 3),
+                times(_mm256_sub_epi32(b[CENTRE], a[CENTRE]), 10),
             );
-            let descale = |s: __m256i| _mm256_srai_epi32::<WEIGHT_BITS>(_mm256_add_epi32(s, gradient_rounding));
+            let descale = |s: __m256i| {
+                _mm256_srai_epi32::<WEIGHT_BITS>(_mm256_add_epi32(s, gradient_rounding))
+            };
             (value, descale(sx), descale(sy))
         };
         let (lo, hi) = (half(0), half(1));
@@ -464,8 +483,8 @@ unsafe fn interpolate_unrounded(
 #[inline]
 unsafe fn store_row(row: &mut Row, v: std::arch::x86_64::__m256i) {
     use std::arch::x86_64::*;
-    // A Row is 16 i16, 32 bytes: one unaligned store writes exactly it.
-    _mm256_storeu_si256(row.as_mut_ptr() as *mut __m256i, v);
+    // A Row is 16 i16, 32 bytes aligned to 32: one aligned store writes exactly it.
+    _mm256_store_si256(row.0.as_mut_ptr() as *mut __m256i, v);
 }
 
 /// Aligns the template with `image` from the guess (x, y); the aligned position, or `None`
@@ -559,17 +578,17 @@ fn mismatch_portable(t: &Template, rows: &[u8], stride: usize, weights: &[i32; 4
                 i32::from(lower[c + 1]),
                 VALUE_SHIFT,
             );
-            let diff = j - i32::from(t.values[r][lane]);
-            b1 += i64::from(diff * i32::from(t.gx[r][lane]));
-            b2 += i64::from(diff * i32::from(t.gy[r][lane]));
+            let diff = j - i32::from(t.values[r].0[lane]);
+            b1 += i64::from(diff * i32::from(t.gx[r].0[lane]));
+            b2 += i64::from(diff * i32::from(t.gy[r].0[lane]));
         }
     }
     (b1, b2)
 }
 
-/// [`mismatch_portable`] in AVX2 (identical integers): a window row is two `_mm256_madd_epi16`
-/// per pair of neighbouring image rows, the differences multiply-accumulate against the
-/// gradients with `_mm256_madd_epi16` too.
+/// [`mismatch_portable`] in AVX2 (identical integers): a window row's even and odd columns are
+/// two `_mm256_madd_epi16` each (upper and lower image row), and the differences
+/// multiply-accumulate against the gradients with `_mm256_madd_epi16` too.
 ///
 /// # Safety
 /// The CPU must have AVX2, and `rows` must hold ROW_BYTES bytes at r · `stride` for r in
@@ -608,7 +627,8 @@ unsafe fn mismatch_avx2(t: &Template, rows: &[u8], stride: usize, weights: &[i32
     (lane_sum(b1), lane_sum(b2))
 }
 
-/// An image row's first 17 bytes as (p[c], p[c + 1]) pairs of i16: columns 0–7 and 8–15.
+/// An image row's first 17 bytes as pixel pairs (p[c], p[c + 1]) of i16 in 32-bit lanes, for
+/// the even columns c = 0, 2, …, 14 and the odd ones c = 1, 3, …, 15.
 ///
 /// # Safety
 /// AVX2, and 17 readable bytes at `p`.
@@ -616,14 +636,19 @@ unsafe fn mismatch_avx2(t: &Template, rows: &[u8], stride: usize, weights: &[i32
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn pixel_pairs(p: *const u8) -> (std::arch::x86_64::__m256i, std::arch::x86_64::__m256i) {
+    (zero_extended(p), zero_extended(p.add(1)))
+}
+
+/// 16 bytes at `p`, zero-extended to i16: seen as 32-bit lanes, the pairs (p[2k], p[2k + 1]).
+///
+/// # Safety
+/// AVX2, and 16 readable bytes at `p`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn zero_extended(p: *const u8) -> std::arch::x86_64::__m256i {
     use std::arch::x86_64::*;
-    // Two unaligned 16-byte loads: bytes 0–15 and 1–16.
-    let here = _mm_loadu_si128(p as *const __m128i);
-    let next = _mm_loadu_si128(p.add(1) as *const __m128i);
-    (
-        _mm256_cvtepu8_epi16(_mm_unpacklo_epi8(here, next)),
-        _mm256_cvtepu8_epi16(_mm_unpackhi_epi8(here, next)),
-    )
+    _mm256_cvtepu8_epi16(_mm_loadu_si128(p as *const __m128i))
 }
 
 /// Eight interpolated values (× 32, in 32-bit lanes) from the pixel pairs of two rows.
@@ -648,8 +673,8 @@ unsafe fn interpolate_half(
 #[inline]
 unsafe fn load_row(row: &Row) -> std::arch::x86_64::__m256i {
     use std::arch::x86_64::*;
-    // A Row is 16 i16, 32 bytes: one unaligned load reads exactly it.
-    _mm256_loadu_si256(row.as_ptr() as *const __m256i)
+    // A Row is 16 i16, 32 bytes aligned to 32: one aligned load reads exactly it.
+    _mm256_load_si256(row.0.as_ptr() as *const __m256i)
 }
 
 /// The sum of the eight 32-bit lanes, without overflow.

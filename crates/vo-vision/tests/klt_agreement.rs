@@ -182,10 +182,13 @@ fn time_against_opencv() {
     vo_vision::set_opencv_threads(1).unwrap();
     let cases = cases();
     let points: usize = cases.iter().map(|c| c.points.len()).sum();
-    const ROUNDS: usize = 8;
+    // KLT_TIMING_ROUNDS=1 for a run under callgrind, whose instruction counts need no repeats.
+    let rounds: usize = std::env::var("KLT_TIMING_ROUNDS")
+        .map(|r| r.parse().expect("KLT_TIMING_ROUNDS: a count"))
+        .unwrap_or(8);
     const PASSES: usize = 8;
     let mut cpu = [0f64; 3];
-    for _ in 0..ROUNDS {
+    for _ in 0..rounds {
         for (which, total) in cpu.iter_mut().enumerate() {
             let start = thread_cpu_seconds();
             for _ in 0..PASSES {
@@ -216,7 +219,7 @@ fn time_against_opencv() {
             *total += thread_cpu_seconds() - start;
         }
     }
-    let per_point = |s: f64| s * 1e6 / (ROUNDS * PASSES * points) as f64;
+    let per_point = |s: f64| s * 1e6 / (rounds * PASSES * points) as f64;
     eprintln!(
         "{points} points, CPU time per point: ours {:.3} µs, previous f32 version {:.3} µs \
          ({:.2}× faster), OpenCV {:.3} µs",
