@@ -757,4 +757,214 @@ mod tests {
         assert_eq!(far, vec![None]);
         assert!(refine_matches(&a, &b, &p, &[]).is_err());
     }
+
+    /// Deterministic pseudo-random numbers (a 64-bit LCG, Knuth's MMIX constants).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> u64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            self.0 >> 33
+        }
+        /// Uniform in [0, 1).
+        fn unit(&mut self) -> f64 {
+            self.next() as f64 / (1u64 << 31) as f64
+        }
+    }
+
+    /// Image pairs that stress the fixed-point ranges: uniform noise, 0/255 noise (differences
+    /// and Scharr responses near their bounds, 8160 and 4080), a 0/255 checkerboard of 4 px
+    /// cells (the largest Scharr responses along its edges) and the smooth texture.
+    fn test_images() -> Vec<(&'static str, GrayImage, GrayImage)> {
+        let (w, h) = (97u32, 61u32);
+        let image = |f: &mut dyn FnMut(u32, u32) -> u8| {
+            let mut i = GrayImage::filled(w, h, 0);
+            for y in 0..h {
+                for x in 0..w {
+                    i.data[(y * w + x) as usize] = f(x, y);
+                }
+            }
+            i
+        };
+        let mut rng = Lcg(7);
+        let mut noise = |_: u32, _: u32| rng.next() as u8;
+        let (noise_a, noise_b) = (image(&mut noise), image(&mut noise));
+        let mut rng = Lcg(8);
+        let mut binary = |_: u32, _: u32| if rng.next() % 2 == 0 { 0 } else { 255 };
+        let (binary_a, binary_b) = (image(&mut binary), image(&mut binary));
+        let checker = image(&mut |x, y| if (x / 4 + y / 4) % 2 == 0 { 255 } else { 0 });
+        let (smooth_a, smooth_b) = shifted_pair(1.7, -0.6);
+        vec![
+            ("noise", noise_a, noise_b),
+            ("binary noise", binary_a, binary_b),
+            ("checkerboard", checker.clone(), checker),
+            ("smooth", smooth_a, smooth_b),
+        ]
+    }
+
+    /// Points over the whole image, up to and beyond its edges (so that the padded copies near
+    /// the end of the data are exercised), and guesses up to 3 px from them.
+    fn test_points(image: &GrayImage, rng: &mut Lcg) -> (Vec<Point2<f64>>, Vec<Point2<f64>>) {
+        let (w, h) = (f64::from(image.width), f64::from(image.height));
+        (0..3000)
+            .map(|_| {
+                let p = Point2::new(rng.unit() * (w + 4.0) - 2.0, rng.unit() * (h + 4.0) - 2.0);
+                let g = Point2::new(p.x + 6.0 * rng.unit() - 3.0, p.y + 6.0 * rng.unit() - 3.0);
+                (p, g)
+            })
+            .unzip()
+    }
+
+    fn zero_template() -> Template {
+        Template {
+            values: [Row([0; LANES]); SIDE],
+            gx: [Row([0; LANES]); SIDE],
+            gy: [Row([0; LANES]); SIDE],
+            a11: 0.0,
+            a12: 0.0,
+            a22: 0.0,
+            inverse_det: 0.0,
+        }
+    }
+
+    /// OpenCV's template arithmetic written out as it does it: the raw Scharr image over the
+    /// block, then the intensities and both derivatives each interpolated and rounded. Window
+    /// pixels by (row, column); `None` where the template needs pixels outside the image.
+    fn opencv_style_template(image: &GrayImage, x: f32, y: f32) -> Option<[[[i32; SIDE]; SIDE]; 3]> {
+        let (left, top) = (x - HALF, y - HALF);
+        let (ix, iy) = (left.floor(), top.floor());
+        let (w, h) = (image.width as f32, image.height as f32);
+        if ix < 1.0 || iy < 1.0 || ix + SIDE as f32 + 2.0 > w || iy + SIDE as f32 + 2.0 > h {
+            return None;
+        }
+        let wts = fixed_weights(left - ix, top - iy);
+        let (ix, iy) = (ix as i64, iy as i64);
+        let pixel = |r: i64, c: i64| {
+            i32::from(image.data[((iy + r) * i64::from(image.width) + ix + c) as usize])
+        };
+        let scharr_x = |r: i64, c: i64| {
+            let s = |c: i64| 3 * (pixel(r - 1, c) + pixel(r + 1, c)) + 10 * pixel(r, c);
+            s(c + 1) - s(c - 1)
+        };
+        let scharr_y = |r: i64, c: i64| {
+            let d = |c: i64| pixel(r + 1, c) - pixel(r - 1, c);
+            3 * (d(c - 1) + d(c + 1)) + 10 * d(c)
+        };
+        let sample = |f: &dyn Fn(i64, i64) -> i32, r: i64, c: i64, shift: i32| {
+            interpolate(&wts, f(r, c), f(r, c + 1), f(r + 1, c), f(r + 1, c + 1), shift)
+        };
+        let mut out = [[[0; SIDE]; SIDE]; 3];
+        for r in 0..SIDE {
+            for c in 0..SIDE {
+                let (ri, ci) = (r as i64, c as i64);
+                out[0][r][c] = sample(&pixel, ri, ci, VALUE_SHIFT);
+                out[1][r][c] = sample(&scharr_x, ri, ci, WEIGHT_BITS);
+                out[2][r][c] = sample(&scharr_y, ri, ci, WEIGHT_BITS);
+            }
+        }
+        Some(out)
+    }
+
+    #[test]
+    fn the_template_is_opencvs_interpolated_scharr_response() {
+        let mut rng = Lcg(5);
+        for (name, a, _) in test_images() {
+            let (points, _) = test_points(&a, &mut rng);
+            let mut t = zero_template();
+            let mut compared = 0;
+            for p in &points {
+                let (x, y) = (p.x as f32, p.y as f32);
+                let Some(expected) = opencv_style_template(&a, x, y) else {
+                    assert!(!fill_template::<false>(&mut t, &a, x, y), "{name} {p}");
+                    continue;
+                };
+                if !fill_template::<false>(&mut t, &a, x, y) {
+                    continue; // untextured
+                }
+                compared += 1;
+                for r in 0..SIDE {
+                    for (lane, &c) in LANE_COLUMN.iter().enumerate() {
+                        let got = [t.values[r].0[lane], t.gx[r].0[lane], t.gy[r].0[lane]];
+                        if c < SIDE {
+                            let want = [0, 1, 2].map(|k| expected[k][r][c] as i16);
+                            assert_eq!(got, want, "{name} {p} ({r}, {c})");
+                        } else {
+                            assert_eq!(got, [0; 3], "{name} {p}: padding lane {lane}");
+                        }
+                    }
+                }
+            }
+            assert!(compared > 1000, "{name}: {compared}");
+        }
+    }
+
+    /// [`fill_template`]'s AVX2 build, for comparing with the portable one.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn fill_template_avx2(t: &mut Template, image: &GrayImage, x: f32, y: f32) -> bool {
+        fill_template::<true>(t, image, x, y)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_and_portable_kernels_give_identical_results() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 on this CPU: only the portable kernel runs here");
+            return;
+        }
+        let mut rng = Lcg(11);
+        for (name, a, b) in test_images() {
+            let (points, guesses) = test_points(&a, &mut rng);
+            let portable =
+                refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses).unwrap();
+            let avx2 = refine_matches_with(Kernel::Avx2, &a, &b, &points, &guesses).unwrap();
+            assert_eq!(portable, avx2, "{name}");
+            let tracked = portable.iter().flatten().count();
+            assert!(tracked > 100, "{name}: {tracked} of {} tracked", points.len());
+            // The templates themselves, those refused for lack of texture too.
+            let (mut tp, mut ta) = (zero_template(), zero_template());
+            for p in &points {
+                let (x, y) = (p.x as f32, p.y as f32);
+                let accepted = fill_template::<false>(&mut tp, &a, x, y);
+                // SAFETY: the CPU has AVX2 (checked above).
+                let accepted_avx2 = unsafe { fill_template_avx2(&mut ta, &a, x, y) };
+                assert_eq!(accepted, accepted_avx2, "{name} {p}");
+                for r in 0..SIDE {
+                    assert_eq!(tp.values[r].0, ta.values[r].0, "{name} {p} row {r}");
+                    assert_eq!(tp.gx[r].0, ta.gx[r].0, "{name} {p} row {r}");
+                    assert_eq!(tp.gy[r].0, ta.gy[r].0, "{name} {p} row {r}");
+                }
+                if accepted {
+                    assert_eq!(
+                        [tp.a11, tp.a12, tp.a22, tp.inverse_det],
+                        [ta.a11, ta.a12, ta.a22, ta.inverse_det],
+                        "{name} {p}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_portable_kernel_recovers_a_subpixel_motion() {
+        let (a, b) = shifted_pair(3.3, -1.6);
+        let points: Vec<Point2<f64>> = [(40.0, 30.0), (80.0, 45.0), (120.0, 60.0)]
+            .iter()
+            .map(|&(x, y)| Point2::new(x, y))
+            .collect();
+        let guesses: Vec<Point2<f64>> = points
+            .iter()
+            .map(|p| Point2::new(p.x + 4.0, p.y - 1.0))
+            .collect();
+        let refined = refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses).unwrap();
+        for (p, r) in points.iter().zip(&refined) {
+            let r = r.expect("tracked");
+            assert!(
+                (r.x - p.x - 3.3).abs() < 0.05 && (r.y - p.y + 1.6).abs() < 0.05,
+                "{p} -> {r}"
+            );
+        }
+    }
 }
