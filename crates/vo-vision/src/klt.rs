@@ -116,7 +116,13 @@ pub fn refine_matches(
     reference_points: &[Point2<f64>],
     guesses: &[Point2<f64>],
 ) -> Result<Vec<Option<Point2<f64>>>, VisionError> {
-    refine_matches_with(Kernel::detect(), reference, current, reference_points, guesses)
+    refine_matches_with(
+        Kernel::detect(),
+        reference,
+        current,
+        reference_points,
+        guesses,
+    )
 }
 
 fn refine_matches_with(
@@ -141,7 +147,9 @@ fn refine_matches_with(
     }
     let mut refined = Vec::with_capacity(guesses.len());
     match kernel {
-        Kernel::Portable => refine_all::<false>(reference, current, reference_points, guesses, &mut refined),
+        Kernel::Portable => {
+            refine_all::<false>(reference, current, reference_points, guesses, &mut refined)
+        }
         // SAFETY: Kernel::Avx2 is only chosen (Kernel::detect, and tests that check the same)
         // when the CPU has AVX2, the only feature `refine_all_avx2` is compiled for.
         #[cfg(target_arch = "x86_64")]
@@ -213,8 +221,19 @@ fn fixed_weights(fx: f32, fy: f32) -> [i32; 4] {
 /// Bilinear interpolation of four neighbours with fixed-point weights, rounded and shifted
 /// right by `shift` (OpenCV's `CV_DESCALE`).
 #[inline(always)]
-fn interpolate(w: &[i32; 4], top_left: i32, top_right: i32, bottom_left: i32, bottom_right: i32, shift: i32) -> i32 {
-    (top_left * w[0] + top_right * w[1] + bottom_left * w[2] + bottom_right * w[3] + (1 << (shift - 1)))
+fn interpolate(
+    w: &[i32; 4],
+    top_left: i32,
+    top_right: i32,
+    bottom_left: i32,
+    bottom_right: i32,
+    shift: i32,
+) -> i32 {
+    (top_left * w[0]
+        + top_right * w[1]
+        + bottom_left * w[2]
+        + bottom_right * w[3]
+        + (1 << (shift - 1)))
         >> shift
 }
 
@@ -251,18 +270,17 @@ fn fill_template<const AVX2: bool>(t: &mut Template, image: &GrayImage, x: f32, 
     let width = image.width as usize;
     let start = (iy - 1) * width + ix - 1;
     let padded: [u8; TEMPLATE_ROWS * TEMPLATE_ROW_BYTES];
-    let (rows, stride) = if start + (TEMPLATE_ROWS - 1) * width + TEMPLATE_ROW_BYTES
-        <= image.data.len()
-    {
-        (&image.data[start..], width)
-    } else {
-        padded = padded_patch::<TEMPLATE_ROW_BYTES, { TEMPLATE_ROWS * TEMPLATE_ROW_BYTES }>(
-            &image.data,
-            start,
-            width,
-        );
-        (&padded[..], TEMPLATE_ROW_BYTES)
-    };
+    let (rows, stride) =
+        if start + (TEMPLATE_ROWS - 1) * width + TEMPLATE_ROW_BYTES <= image.data.len() {
+            (&image.data[start..], width)
+        } else {
+            padded = padded_patch::<TEMPLATE_ROW_BYTES, { TEMPLATE_ROWS * TEMPLATE_ROW_BYTES }>(
+                &image.data,
+                start,
+                width,
+            );
+            (&padded[..], TEMPLATE_ROW_BYTES)
+        };
     let sums = if AVX2 {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: AVX2 is only true when the CPU has AVX2 (refine_all's contract); `rows`
@@ -334,7 +352,8 @@ fn template_portable(t: &mut Template, rows: &[u8], stride: usize, weights: &[i3
             let at = |dr: usize, dc: usize| v[r + dr][c + dc];
             // Raw Scharr responses, as OpenCV's `calcScharrDeriv`: (3, 10, 3) smoothing across,
             // (−1, 0, 1) along.
-            let sx = 3 * (at(0, 2) + at(2, 2)) + 10 * at(1, 2) - 3 * (at(0, 0) + at(2, 0))
+            let sx = 3 * (at(0, 2) + at(2, 2)) + 10 * at(1, 2)
+                - 3 * (at(0, 0) + at(2, 0))
                 - 10 * at(1, 0);
             let sy = 3 * (at(2, 0) - at(0, 0) + at(2, 2) - at(0, 2)) + 10 * (at(2, 1) - at(0, 1));
             let (dx, dy) = (descale(sx, WEIGHT_BITS), descale(sy, WEIGHT_BITS));
@@ -371,7 +390,12 @@ const VALID_LANES: Row = {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn template_avx2(t: &mut Template, rows: &[u8], stride: usize, weights: &[i32; 4]) -> [i64; 3] {
+unsafe fn template_avx2(
+    t: &mut Template,
+    rows: &[u8],
+    stride: usize,
+    weights: &[i32; 4],
+) -> [i64; 3] {
     use std::arch::x86_64::*;
     debug_assert!(rows.len() >= (TEMPLATE_ROWS - 1) * stride + TEMPLATE_ROW_BYTES);
     let pair = |a: i32, b: i32| (b << 16) | (a & 0xffff);
@@ -596,7 +620,12 @@ fn mismatch_portable(t: &Template, rows: &[u8], stride: usize, weights: &[i32; 4
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn mismatch_avx2(t: &Template, rows: &[u8], stride: usize, weights: &[i32; 4]) -> (i64, i64) {
+unsafe fn mismatch_avx2(
+    t: &Template,
+    rows: &[u8],
+    stride: usize,
+    weights: &[i32; 4],
+) -> (i64, i64) {
     use std::arch::x86_64::*;
     debug_assert!(rows.len() >= SIDE * stride + ROW_BYTES);
     // Weight pairs (top-left, top-right) and (bottom-left, bottom-right) in each 32-bit lane,
@@ -832,7 +861,11 @@ mod tests {
     /// OpenCV's template arithmetic written out as it does it: the raw Scharr image over the
     /// block, then the intensities and both derivatives each interpolated and rounded. Window
     /// pixels by (row, column); `None` where the template needs pixels outside the image.
-    fn opencv_style_template(image: &GrayImage, x: f32, y: f32) -> Option<[[[i32; SIDE]; SIDE]; 3]> {
+    fn opencv_style_template(
+        image: &GrayImage,
+        x: f32,
+        y: f32,
+    ) -> Option<[[[i32; SIDE]; SIDE]; 3]> {
         let (left, top) = (x - HALF, y - HALF);
         let (ix, iy) = (left.floor(), top.floor());
         let (w, h) = (image.width as f32, image.height as f32);
@@ -853,7 +886,14 @@ mod tests {
             3 * (d(c - 1) + d(c + 1)) + 10 * d(c)
         };
         let sample = |f: &dyn Fn(i64, i64) -> i32, r: i64, c: i64, shift: i32| {
-            interpolate(&wts, f(r, c), f(r, c + 1), f(r + 1, c), f(r + 1, c + 1), shift)
+            interpolate(
+                &wts,
+                f(r, c),
+                f(r, c + 1),
+                f(r + 1, c),
+                f(r + 1, c + 1),
+                shift,
+            )
         };
         let mut out = [[[0; SIDE]; SIDE]; 3];
         for r in 0..SIDE {
@@ -922,7 +962,11 @@ mod tests {
             let avx2 = refine_matches_with(Kernel::Avx2, &a, &b, &points, &guesses).unwrap();
             assert_eq!(portable, avx2, "{name}");
             let tracked = portable.iter().flatten().count();
-            assert!(tracked > 100, "{name}: {tracked} of {} tracked", points.len());
+            assert!(
+                tracked > 100,
+                "{name}: {tracked} of {} tracked",
+                points.len()
+            );
             // The templates themselves, those refused for lack of texture too.
             let (mut tp, mut ta) = (zero_template(), zero_template());
             for p in &points {

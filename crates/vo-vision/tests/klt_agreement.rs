@@ -384,10 +384,12 @@ mod f32_reference {
         }
         let (a11, a12, a22) = (total(&a11), total(&a12), total(&a22));
         let det = a11 * a22 - a12 * a12;
-        let min_eigenvalue = (a11 + a22 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt()) / 2.0;
+        let min_eigenvalue =
+            (a11 + a22 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt()) / 2.0;
         let pixels = (SIDE * SIDE) as f32;
         // Written so that NaN fails too.
-        let textured = min_eigenvalue / pixels >= KLT_MIN_EIGENVALUE_PER_PIXEL && det > f32::EPSILON;
+        let textured =
+            min_eigenvalue / pixels >= KLT_MIN_EIGENVALUE_PER_PIXEL && det > f32::EPSILON;
         if !textured {
             return None;
         }
