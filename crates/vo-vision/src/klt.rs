@@ -821,7 +821,7 @@ mod tests {
         let mut noise = |_: u32, _: u32| rng.next() as u8;
         let (noise_a, noise_b) = (image(&mut noise), image(&mut noise));
         let mut rng = Lcg(8);
-        let mut binary = |_: u32, _: u32| if rng.next() % 2 == 0 { 0 } else { 255 };
+        let mut binary = |_: u32, _: u32| if rng.next().is_multiple_of(2) { 0 } else { 255 };
         let (binary_a, binary_b) = (image(&mut binary), image(&mut binary));
         let checker = image(&mut |x, y| if (x / 4 + y / 4) % 2 == 0 { 255 } else { 0 });
         let (smooth_a, smooth_b) = shifted_pair(1.7, -0.6);
@@ -860,12 +860,13 @@ mod tests {
 
     /// OpenCV's template arithmetic written out as it does it: the raw Scharr image over the
     /// block, then the intensities and both derivatives each interpolated and rounded. Window
-    /// pixels by (row, column); `None` where the template needs pixels outside the image.
+    /// pixels by (row, column): [value, gx, gy]; `None` where the template needs pixels outside
+    /// the image.
     fn opencv_style_template(
         image: &GrayImage,
         x: f32,
         y: f32,
-    ) -> Option<[[[i32; SIDE]; SIDE]; 3]> {
+    ) -> Option<[[[i32; 3]; SIDE]; SIDE]> {
         let (left, top) = (x - HALF, y - HALF);
         let (ix, iy) = (left.floor(), top.floor());
         let (w, h) = (image.width as f32, image.height as f32);
@@ -895,16 +896,16 @@ mod tests {
                 shift,
             )
         };
-        let mut out = [[[0; SIDE]; SIDE]; 3];
-        for r in 0..SIDE {
-            for c in 0..SIDE {
-                let (ri, ci) = (r as i64, c as i64);
-                out[0][r][c] = sample(&pixel, ri, ci, VALUE_SHIFT);
-                out[1][r][c] = sample(&scharr_x, ri, ci, WEIGHT_BITS);
-                out[2][r][c] = sample(&scharr_y, ri, ci, WEIGHT_BITS);
-            }
-        }
-        Some(out)
+        Some(std::array::from_fn(|r| {
+            std::array::from_fn(|c| {
+                let (r, c) = (r as i64, c as i64);
+                [
+                    sample(&pixel, r, c, VALUE_SHIFT),
+                    sample(&scharr_x, r, c, WEIGHT_BITS),
+                    sample(&scharr_y, r, c, WEIGHT_BITS),
+                ]
+            })
+        }))
     }
 
     #[test]
@@ -924,11 +925,11 @@ mod tests {
                     continue; // untextured
                 }
                 compared += 1;
-                for r in 0..SIDE {
+                for (r, expected_row) in expected.iter().enumerate() {
                     for (lane, &c) in LANE_COLUMN.iter().enumerate() {
                         let got = [t.values[r].0[lane], t.gx[r].0[lane], t.gy[r].0[lane]];
                         if c < SIDE {
-                            let want = [0, 1, 2].map(|k| expected[k][r][c] as i16);
+                            let want = expected_row[c].map(|v| v as i16);
                             assert_eq!(got, want, "{name} {p} ({r}, {c})");
                         } else {
                             assert_eq!(got, [0; 3], "{name} {p}: padding lane {lane}");
