@@ -266,7 +266,9 @@ fn fill_template<const AVX2: bool>(t: &mut Template, image: &GrayImage, x: f32, 
         return false;
     }
     let weights = fixed_weights(left - ix, top - iy);
-    let (ix, iy) = (ix as usize, iy as usize);
+    // Through i32 (in range: the bounds are checked): f32 → usize is a longer saturating
+    // sequence on x86.
+    let (ix, iy) = (ix as i32 as usize, iy as i32 as usize);
     let width = image.width as usize;
     let start = (iy - 1) * width + ix - 1;
     let padded: [u8; TEMPLATE_ROWS * TEMPLATE_ROW_BYTES];
@@ -530,7 +532,8 @@ fn track<const AVX2: bool>(t: &Template, image: &GrayImage, x: f32, y: f32) -> O
             return None;
         }
         let weights = fixed_weights(left - ix, top - iy);
-        let (ix, iy) = (ix as usize, iy as usize);
+        // Through i32 (in range: the bounds are checked), as in fill_template.
+        let (ix, iy) = (ix as i32 as usize, iy as i32 as usize);
         // The kernels read ROW_BYTES from each of the window's SIDE + 1 rows; past the image's
         // last byte they read a zero-padded copy instead.
         let start = iy * width + ix;
