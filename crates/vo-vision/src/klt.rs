@@ -6,12 +6,16 @@
 //! finds where that same image point went, to a fraction of a pixel.
 //!
 //! This is OpenCV's `calcOpticalFlowPyrLK` at one pyramid level (translational LK with the
-//! template's Scharr gradients, its stopping and oscillation rules), written for this use: the
-//! gradients are computed only about the points, not over the whole reference image (OpenCV's
-//! Scharr pass over a KITTI frame costs 0.5 ms per call), and the window's rows are interpolated
-//! in fixed-width vectors. On the carried KITTI 06 frames (6341 GFTT corners started a pixel
-//! off) it agrees with OpenCV to a median of 0.0001 px (99 %: 0.003 px) and took 1.6 µs a
-//! point against OpenCV's 2.2 µs at one thread (`tests/klt_agreement.rs`).
+//! template's Scharr gradients, its stopping and oscillation rules, and its fixed-point
+//! arithmetic: i16 intensities and gradients, 14-bit bilinear weights, integer sums), written
+//! for this use: the gradients are computed only about the points, not over the whole reference
+//! image (OpenCV's Scharr pass over a KITTI frame costs 0.5 ms per call), and with AVX2 (detected
+//! at run time; a portable build gives the same integers) a window row is one register of 16
+//! i16 lanes. On the carried KITTI 06 frames (6341 GFTT corners started a pixel off) it agrees
+//! with OpenCV exactly (median, 90 % and 99 % difference 0.0000 px; the f32 version it replaced:
+//! 0.0001 and 0.003 px) and takes 0.72–0.88 µs of CPU a point against 1.5–1.7 µs for the f32
+//! version and 2.1–2.4 µs for OpenCV at one thread, measured in the same runs on a loaded
+//! machine (`tests/klt_agreement.rs`).
 
 use nalgebra::Point2;
 use vo_dataset::GrayImage;
