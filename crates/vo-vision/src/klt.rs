@@ -81,7 +81,6 @@ const LANE_COLUMN: [usize; LANES] = [0, 2, 4, 6, 1, 3, 5, 7, 8, 10, 12, 14, 9, 1
 /// The reference patch in OpenCV's fixed-point units, lanes in LANE_COLUMN order: intensities
 /// × 32 and raw Scharr gradients at the window's pixels (zero in the padding lanes), and the
 /// gradients' 2×2 matrix in PRODUCT_SCALE units.
-#[derive(Clone)]
 struct Template {
     values: [Row; SIDE],
     gx: [Row; SIDE],
@@ -91,6 +90,21 @@ struct Template {
     a22: f32,
     /// 1 / det of [[a11, a12], [a12, a22]].
     inverse_det: f32,
+}
+
+impl Template {
+    /// All zeros, as `fill_template` needs its padding lanes.
+    fn zeroed() -> Template {
+        Template {
+            values: [Row([0; LANES]); SIDE],
+            gx: [Row([0; LANES]); SIDE],
+            gy: [Row([0; LANES]); SIDE],
+            a11: 0.0,
+            a12: 0.0,
+            a22: 0.0,
+            inverse_det: 0.0,
+        }
+    }
 }
 
 /// Which implementation of the inner loops runs (the results are identical).
@@ -188,15 +202,7 @@ fn refine_all<const AVX2: bool>(
 ) {
     // One template for all points, overwritten in place: a Template is 1 KB, which returning
     // by value would copy per point.
-    let mut template = Template {
-        values: [Row([0; LANES]); SIDE],
-        gx: [Row([0; LANES]); SIDE],
-        gy: [Row([0; LANES]); SIDE],
-        a11: 0.0,
-        a12: 0.0,
-        a22: 0.0,
-        inverse_det: 0.0,
-    };
+    let mut template = Template::zeroed();
     refined.extend(reference_points.iter().zip(guesses).map(|(p, g)| {
         if !fill_template::<AVX2>(&mut template, reference, p.x as f32, p.y as f32) {
             return None;
@@ -244,8 +250,8 @@ fn interpolate(
 /// Rows of the reference image a template reads: the window's SIDE + 1 rows and one above and
 /// one below them (Scharr's support).
 const TEMPLATE_ROWS: usize = SIDE + 3;
-/// Bytes a template reads from each, from the column left of the window: what the AVX2 kernel
-/// loads at column offsets −1, 0 and +1 (16 columns and their right neighbours each).
+/// Bytes a template reads from each, from the column left of the window: the AVX2 kernel loads
+/// 16 bytes at each of 4 successive columns.
 const TEMPLATE_ROW_BYTES: usize = LANES + 3;
 
 /// Makes `t` the template about reference point (x, y); false (and `t` unspecified) near the
@@ -315,8 +321,8 @@ fn fill_template<const AVX2: bool>(t: &mut Template, image: &GrayImage, x: f32, 
     true
 }
 
-/// N / `BYTES` rows of `BYTES` bytes of `data` from `start`, `width` apart, copied and zero-padded where they
-/// run past the end of `data`.
+/// N / `BYTES` rows of `BYTES` bytes of `data` from `start`, `width` apart, copied and
+/// zero-padded where they run past the end of `data`.
 #[inline]
 fn padded_patch<const BYTES: usize, const N: usize>(
     data: &[u8],
@@ -590,9 +596,9 @@ fn track<const AVX2: bool>(t: &Template, image: &GrayImage, x: f32, y: f32) -> O
 const ROW_BYTES: usize = LANES + 1;
 const PATCH_BYTES: usize = (SIDE + 1) * ROW_BYTES;
 
-/// The mismatch vector Σ (J − I)·∇I over the window (integers, 2^10 × PRODUCT_SCALE units),
-/// J interpolated from `rows` (the window's top-left pixel first, rows `stride` apart) with
-/// `weights`.
+/// The mismatch vector Σ (J − I)·∇I over the window (raw integers, times PRODUCT_SCALE in
+/// OpenCV's units), J interpolated from `rows` (the window's top-left pixel first, rows
+/// `stride` apart) with `weights`.
 fn mismatch_portable(t: &Template, rows: &[u8], stride: usize, weights: &[i32; 4]) -> (i64, i64) {
     let (mut b1, mut b2) = (0i64, 0i64);
     for r in 0..SIDE {
@@ -636,7 +642,7 @@ unsafe fn mismatch_avx2(
     use std::arch::x86_64::*;
     debug_assert!(rows.len() >= SIDE * stride + ROW_BYTES);
     // Weight pairs (top-left, top-right) and (bottom-left, bottom-right) in each 32-bit lane,
-    // matching pixel pairs (p[c], p[c + 1]); each weight ≤ 2^14 fits i16.
+    // matching pixel pairs (p[c], p[c + 1]); each weight, in −1..=2^14, fits i16.
     let pair = |a: i32, b: i32| (b << 16) | (a & 0xffff);
     let top_weights = _mm256_set1_epi32(pair(weights[0], weights[1]));
     let bottom_weights = _mm256_set1_epi32(pair(weights[2], weights[3]));
@@ -853,18 +859,6 @@ mod tests {
             .unzip()
     }
 
-    fn zero_template() -> Template {
-        Template {
-            values: [Row([0; LANES]); SIDE],
-            gx: [Row([0; LANES]); SIDE],
-            gy: [Row([0; LANES]); SIDE],
-            a11: 0.0,
-            a12: 0.0,
-            a22: 0.0,
-            inverse_det: 0.0,
-        }
-    }
-
     /// OpenCV's template arithmetic written out as it does it: the raw Scharr image over the
     /// block, then the intensities and both derivatives each interpolated and rounded. Window
     /// pixels by (row, column): [value, gx, gy]; `None` where the template needs pixels outside
@@ -920,7 +914,7 @@ mod tests {
         let mut rng = Lcg(5);
         for (name, a, _) in test_images() {
             let (points, _) = test_points(&a, &mut rng);
-            let mut t = zero_template();
+            let mut t = Template::zeroed();
             let mut compared = 0;
             for p in &points {
                 let (x, y) = (p.x as f32, p.y as f32);
@@ -976,7 +970,7 @@ mod tests {
                 points.len()
             );
             // The templates themselves, those refused for lack of texture too.
-            let (mut tp, mut ta) = (zero_template(), zero_template());
+            let (mut tp, mut ta) = (Template::zeroed(), Template::zeroed());
             for p in &points {
                 let (x, y) = (p.x as f32, p.y as f32);
                 let accepted = fill_template::<false>(&mut tp, &a, x, y);
