@@ -13,9 +13,9 @@
 //! at run time; a portable build gives the same integers) a window row is one register of 16
 //! i16 lanes. On the carried KITTI 06 frames (6341 GFTT corners started a pixel off) it agrees
 //! with OpenCV exactly (median, 90 % and 99 % difference 0.0000 px; the f32 version it replaced:
-//! 0.0001 and 0.003 px) and takes 0.72–0.88 µs of CPU a point against 1.5–1.7 µs for the f32
-//! version and 2.1–2.4 µs for OpenCV at one thread, measured in the same runs on a loaded
-//! machine (`tests/klt_agreement.rs`).
+//! 0.0001 and 0.003 px), and takes 1.84–2.13× less CPU time a point than the f32 version and
+//! 2.5–3.1× less than OpenCV at one thread, all three measured in the same process (six runs on
+//! a loaded machine, `tests/klt_agreement.rs`).
 
 use nalgebra::Point2;
 use vo_dataset::GrayImage;
