@@ -387,7 +387,7 @@ mod avx512 {
     use std::arch::x86_64::*;
     use std::ops::Range;
 
-    use super::{Circle, Nearest, StereoRun};
+    use super::{Circle, Nearest, RowBins, StereoRun, TileLeft};
 
     pub(super) fn available() -> bool {
         is_x86_feature_detected!("avx512f")
@@ -533,6 +533,106 @@ mod avx512 {
                 _mm512_mask_storeu_epi64(slots, keep, new);
             }
             p += 8;
+        }
+    }
+
+    /// One group of the row tiles of [`super::StereoTiles`] (`lefts`, sorted by column, their
+    /// bands starting at right row `first_row`): for each right row of their bands, each run
+    /// of up to eight positions of the row, the keypoints whose windows reach the run offer it
+    /// as candidates (the lane mask tests each one's window and band), keeping their lane-wise
+    /// two nearest in `state` and the run's best lefts in a register; each keypoint's words
+    /// are merged into `nearest` at the end.
+    ///
+    /// # Safety
+    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; `by_word.len()` is `N` times and
+    /// `best_for_right.len()` once `bins.xs.len()`; every keypoint has `last_row` below
+    /// `bins.rows()` and `index` below `nearest.len()`.
+    #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
+    pub(super) unsafe fn stereo_tile_group<const N: usize>(
+        lefts: &[TileLeft<N>],
+        first_row: usize,
+        bins: &RowBins,
+        by_word: &[u64],
+        best_for_right: &mut [u64],
+        nearest: &mut [Nearest],
+        state: &mut Vec<[__m512i; 2]>,
+    ) {
+        let none = _mm512_set1_epi64(-1);
+        let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+        let stride = bins.xs.len();
+        let (xs, ys) = (bins.xs.as_ptr(), bins.ys.as_ptr());
+        // Per keypoint: lane-wise best and second packed words.
+        state.clear();
+        state.resize(lefts.len(), [none, none]);
+        let last_row = lefts.iter().map(|l| l.last_row).max().unwrap_or(0);
+        for r in first_row..=last_row {
+            let row = bins.row(r);
+            // The keypoints `lo..hi` have windows reaching the run: `x1 ≥` its first column
+            // and `x0 ≤` its last. Runs advance along the row, so both only grow.
+            let (mut lo, mut hi) = (0, 0);
+            let mut p = row.start;
+            while p < row.end {
+                let n = (row.end - p).min(8);
+                let (c0, c1) = (bins.xs[p], bins.xs[p + n - 1]);
+                while lo < lefts.len() && lefts[lo].x1 < c0 {
+                    lo += 1;
+                }
+                while hi < lefts.len() && lefts[hi].x0 <= c1 {
+                    hi += 1;
+                }
+                if lo < hi {
+                    let live = lanes(n);
+                    // SAFETY: live lanes are below `row.end` ≤ `stride`, the length of `xs`,
+                    // `ys`, `best_for_right` and of each word block of `by_word`; masked-off
+                    // lanes are not accessed.
+                    let (x, y, slots) = unsafe {
+                        (
+                            _mm256_maskz_loadu_ps(live, xs.add(p)),
+                            _mm256_maskz_loadu_ps(live, ys.add(p)),
+                            best_for_right.as_mut_ptr().add(p).cast::<i64>(),
+                        )
+                    };
+                    let mut target = [_mm512_setzero_si512(); N];
+                    for (k, t) in target.iter_mut().enumerate() {
+                        // SAFETY: as above.
+                        *t = unsafe {
+                            _mm512_maskz_loadu_epi64(
+                                live,
+                                by_word.as_ptr().add(k * stride + p).cast(),
+                            )
+                        };
+                    }
+                    // SAFETY: as above.
+                    let mut run_best = unsafe { _mm512_maskz_loadu_epi64(live, slots) };
+                    let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
+                    for (l, s) in lefts[lo..hi].iter().zip(&mut state[lo..hi]) {
+                        let keep = live
+                            & _mm256_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm256_set1_ps(l.x0))
+                            & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(x, _mm256_set1_ps(l.x1))
+                            & _mm256_cmp_ps_mask::<_CMP_GE_OQ>(y, _mm256_set1_ps(l.y0))
+                            & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(y, _mm256_set1_ps(l.y1));
+                        let mut bits = _mm512_setzero_si512();
+                        for (t, &word) in target.iter().zip(&l.words) {
+                            let x = _mm512_xor_si512(*t, _mm512_set1_epi64(word as i64));
+                            bits = _mm512_add_epi64(bits, _mm512_popcnt_epi64(x));
+                        }
+                        let key = _mm512_slli_epi64::<32>(bits);
+                        let candidate = _mm512_mask_mov_epi64(none, keep, _mm512_or_si512(key, at));
+                        s[1] = _mm512_min_epu64(s[1], _mm512_max_epu64(s[0], candidate));
+                        s[0] = _mm512_min_epu64(s[0], candidate);
+                        let mine = _mm512_or_si512(key, _mm512_set1_epi64(l.index as i64));
+                        run_best = _mm512_mask_min_epu64(run_best, keep, run_best, mine);
+                    }
+                    // SAFETY: as above.
+                    unsafe { _mm512_mask_storeu_epi64(slots, live, run_best) };
+                }
+                p += 8;
+            }
+        }
+        for (l, s) in lefts.iter().zip(state.iter()) {
+            let mut nn = Nearest::EMPTY;
+            merge(s[0], s[1], &mut nn);
+            nearest[l.index] = nn;
         }
     }
 
@@ -803,6 +903,36 @@ fn stereo_match_using(
     let bins = RowBins::new(right, |j, k| {
         j < right_rows && k.x.is_finite() && k.y.is_finite() && k.y < MAX_IMAGE_ROWS
     });
+    #[cfg(target_arch = "x86_64")]
+    if simd == Simd::Avx512 {
+        if let (
+            Descriptors::Binary {
+                data: left_bytes,
+                bytes_per_row: width,
+            },
+            Descriptors::Binary {
+                data: right_bytes, ..
+            },
+        ) = (left_desc, right_desc)
+        {
+            let tiles = StereoTiles {
+                left,
+                left_bytes,
+                right_bytes,
+                width: *width,
+                bins: &bins,
+                params,
+            };
+            match *width {
+                1..=8 => return tiles.run::<1>(),
+                9..=16 => return tiles.run::<2>(),
+                17..=32 => return tiles.run::<4>(),
+                33..=64 => return tiles.run::<8>(),
+                // Wider rows take the general path.
+                _ => {}
+            }
+        }
+    }
     with_metric(
         left_desc,
         right_desc,
@@ -838,38 +968,24 @@ impl WithMetric for StereoJob<'_> {
         if rows == 0 {
             return Vec::new();
         }
-        let band = params.max_row_difference_px as f32;
-        let (dmin, dmax) = (
-            params.min_disparity_px as f32,
-            params.max_disparity_px as f32,
-        );
+        let window = StereoWindow::new(params, rows);
         let matchable = left.len().min(left_rows).min(MAX_KEYPOINTS);
         // Per right position: the packed (distance key, left index) of its best left keypoint.
         let mut best_for_right = vec![NONE; bins.len()];
         let mut nearest = vec![Nearest::EMPTY; left.len()];
         let mut runs = Vec::new();
         for (i, kl) in left[..matchable].iter().enumerate() {
-            let (x, y) = (kl.x, kl.y);
-            if !(x.is_finite() && y.is_finite()) {
-                continue;
-            }
-            let (y0, y1) = (y - band, y + band);
-            let (x0, x1) = (x - dmax, x - dmin);
-            if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
-                continue;
-            }
-            let first = y0.max(0.0) as usize;
-            let last = (y1 as usize).min(rows - 1);
+            let Some(w) = window.of(kl) else { continue };
             runs.clear();
-            for r in first..=last {
-                let positions = bins.columns_within(r, x0, x1);
+            for r in w.rows {
+                let positions = bins.columns_within(r, w.x0, w.x1);
                 // Row r ≥ 1 holds r ≤ y < r + 1: no entry needs the band test when the band
                 // covers [r, r + 1] (every row of a whole-pixel detector such as FAST).
-                let whole_row = r > 0 && y0 <= r as f32 && y1 >= (r + 1) as f32;
+                let whole_row = r > 0 && w.y0 <= r as f32 && w.y1 >= (r + 1) as f32;
                 if !positions.is_empty() {
                     runs.push(StereoRun {
                         positions,
-                        band: (!whole_row).then_some((y0, y1)),
+                        band: (!whole_row).then_some((w.y0, w.y1)),
                     });
                 }
             }
@@ -884,20 +1000,232 @@ impl WithMetric for StereoJob<'_> {
             );
             nearest[i] = nn;
         }
-        nearest
-            .iter()
-            .enumerate()
-            .filter_map(|(i, nn)| {
-                let (p, distance) = nn.passes::<M>(params.ratio)?;
-                let mutual = (best_for_right[p] & 0xffff_ffff) as usize == i;
-                (mutual || !params.left_right_check).then(|| StereoMatch {
-                    left: i,
-                    right: bins.index[p] as usize,
-                    distance,
-                })
-            })
-            .collect()
+        stereo_results::<M>(&nearest, &best_for_right, bins, params)
     }
+}
+
+/// Binary stereo matching by row tiles, with the AVX-512 kernel [`avx512::stereo_tiles`]:
+/// left keypoints whose bands start at the same right row form a group, and each group meets
+/// each run of eight right positions of its rows once, for all its keypoints whose disparity
+/// windows reach the run. The target words of the run, its best-left words and the group's
+/// two-nearest words stay in registers or in one small array, and no per-keypoint run set-up
+/// is needed: the left keypoints of a group are sorted by column, so the ones a run reaches
+/// are a sliding range. Same candidates and packed keys as [`StereoJob`], so the same result.
+#[cfg(target_arch = "x86_64")]
+struct StereoTiles<'a> {
+    left: &'a [Keypoint],
+    left_bytes: &'a [u8],
+    right_bytes: &'a [u8],
+    width: usize,
+    bins: &'a RowBins,
+    params: &'a StereoMatchParams,
+}
+
+/// A left keypoint as the tile kernel reads it: its candidates' window and its descriptor.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+struct TileLeft<const N: usize> {
+    x0: f32,
+    x1: f32,
+    y0: f32,
+    y1: f32,
+    /// The last right row of its band.
+    last_row: usize,
+    index: usize,
+    words: [u64; N],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl StereoTiles<'_> {
+    /// Only called when `Simd::detect` found AVX-512 with VPOPCNTQ, with rows of at most
+    /// `8 N` bytes.
+    fn run<const N: usize>(self) -> Vec<StereoMatch> {
+        let StereoTiles {
+            left,
+            left_bytes,
+            right_bytes,
+            width,
+            bins,
+            params,
+        } = self;
+        let rows = bins.rows();
+        if rows == 0 || width == 0 {
+            return Vec::new();
+        }
+        let window = StereoWindow::new(params, rows);
+        let matchable = left.len().min(left_bytes.len() / width).min(MAX_KEYPOINTS);
+        // The keypoints that may have candidates, grouped by the first right row of their
+        // band (counting sort), as (column key, index) words.
+        let first_row = |kl: &Keypoint| {
+            let c = window.of(kl)?;
+            // A NaN column bound or an empty row range admits no candidate.
+            (!c.x0.is_nan() && !c.x1.is_nan() && c.rows.start() <= c.rows.end())
+                .then(|| *c.rows.start())
+        };
+        let firsts: Vec<u32> = left[..matchable]
+            .iter()
+            .map(|kl| first_row(kl).map_or(u32::MAX, |r| r as u32))
+            .collect();
+        let mut starts = vec![0usize; rows + 1];
+        for &f in firsts.iter().filter(|&&f| f != u32::MAX) {
+            starts[f as usize + 1] += 1;
+        }
+        for r in 0..rows {
+            starts[r + 1] += starts[r];
+        }
+        let mut fill = starts.clone();
+        let mut order = vec![0u64; starts[rows]];
+        for (i, &f) in firsts.iter().enumerate() {
+            if f != u32::MAX {
+                let slot = &mut fill[f as usize];
+                order[*slot] = u64::from(column_key(left[i].x)) << 32 | i as u64;
+                *slot += 1;
+            }
+        }
+        // Word-major target rows (word `k` of position `p` at `k * len + p`).
+        let len = bins.len();
+        let mut by_word = vec![0u64; N * len];
+        for (p, &j) in bins.index.iter().enumerate() {
+            // Binned right keypoints all have a descriptor row (see `stereo_match_using`).
+            let words = row_at(right_bytes, width, j).map_or([0; N], pack_words::<N>);
+            for (k, w) in words.into_iter().enumerate() {
+                by_word[k * len + p] = w;
+            }
+        }
+        let mut best_for_right = vec![NONE; len];
+        let mut nearest = vec![Nearest::EMPTY; left.len()];
+        let mut group = Vec::new();
+        let mut state = Vec::new();
+        for first in 0..rows {
+            let keys = &mut order[starts[first]..starts[first + 1]];
+            if keys.is_empty() {
+                continue;
+            }
+            // By column: the kernel's sliding range needs `x0` and `x1` non-decreasing
+            // (rounding is monotone).
+            keys.sort_unstable();
+            group.clear();
+            group.extend(keys.iter().filter_map(|&key| {
+                let i = (key & 0xffff_ffff) as usize;
+                let c = window.of(&left[i])?;
+                Some(TileLeft {
+                    x0: c.x0,
+                    x1: c.x1,
+                    y0: c.y0,
+                    y1: c.y1,
+                    last_row: *c.rows.end(),
+                    index: i,
+                    words: row_at(left_bytes, width, i as u32).map_or([0; N], pack_words::<N>),
+                })
+            }));
+            assert!(by_word.len() == N * bins.xs.len() && best_for_right.len() == bins.xs.len());
+            assert!(group
+                .iter()
+                .all(|l| l.last_row < rows && l.index < nearest.len()));
+            // SAFETY: `StereoTiles` runs only when `Simd::detect` found the kernel's CPU
+            // features; the asserts are its bounds requirements (the bins' rows are within
+            // `xs` and `ys`).
+            unsafe {
+                avx512::stereo_tile_group(
+                    &group,
+                    first,
+                    bins,
+                    &by_word,
+                    &mut best_for_right,
+                    &mut nearest,
+                    &mut state,
+                );
+            }
+        }
+        stereo_results::<Words<N>>(&nearest, &best_for_right, bins, params)
+    }
+}
+
+/// A word that orders as the column does (finite columns; IEEE total order).
+fn column_key(x: f32) -> u32 {
+    let bits = x.to_bits();
+    if bits >> 31 == 1 {
+        !bits
+    } else {
+        bits | 1 << 31
+    }
+}
+
+/// The stereo candidates of a left keypoint: right keypoints with `x0 ≤ x ≤ x1` and
+/// `y0 ≤ y ≤ y1`, all of them in the right rows `rows`.
+#[derive(Debug, Clone)]
+struct Candidates {
+    x0: f32,
+    x1: f32,
+    y0: f32,
+    y1: f32,
+    rows: std::ops::RangeInclusive<usize>,
+}
+
+/// The band and disparity range of a matching call, in the single precision both matchers
+/// compare in.
+struct StereoWindow {
+    band: f32,
+    min_disparity: f32,
+    max_disparity: f32,
+    /// Right rows in the bins.
+    rows: usize,
+}
+
+impl StereoWindow {
+    fn new(params: &StereoMatchParams, rows: usize) -> Self {
+        Self {
+            band: params.max_row_difference_px as f32,
+            min_disparity: params.min_disparity_px as f32,
+            max_disparity: params.max_disparity_px as f32,
+            rows,
+        }
+    }
+
+    /// Where the candidates of a left keypoint lie; `None` when it has none for certain (a
+    /// non-finite position, a NaN or empty band, a band above the image).
+    fn of(&self, kl: &Keypoint) -> Option<Candidates> {
+        let (x, y) = (kl.x, kl.y);
+        if !(x.is_finite() && y.is_finite()) || self.rows == 0 {
+            return None;
+        }
+        let (y0, y1) = (y - self.band, y + self.band);
+        if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
+            return None;
+        }
+        let first = y0.max(0.0) as usize;
+        let last = (y1 as usize).min(self.rows - 1);
+        Some(Candidates {
+            x0: x - self.max_disparity,
+            x1: x - self.min_disparity,
+            y0,
+            y1,
+            rows: first..=last,
+        })
+    }
+}
+
+/// The matches from each left keypoint's two nearest (`nearest`, by left index) and each right
+/// position's best left (`best_for_right`): the ratio test, then the left–right check.
+fn stereo_results<M: Metric>(
+    nearest: &[Nearest],
+    best_for_right: &[u64],
+    bins: &RowBins,
+    params: &StereoMatchParams,
+) -> Vec<StereoMatch> {
+    nearest
+        .iter()
+        .enumerate()
+        .filter_map(|(i, nn)| {
+            let (p, distance) = nn.passes::<M>(params.ratio)?;
+            let mutual = (best_for_right[p] & 0xffff_ffff) as usize == i;
+            (mutual || !params.left_right_check).then(|| StereoMatch {
+                left: i,
+                right: bins.index[p] as usize,
+                distance,
+            })
+        })
+        .collect()
 }
 
 /// Keypoints binned by integer row, each row's entries sorted by column (then index), with
