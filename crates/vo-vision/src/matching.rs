@@ -536,6 +536,16 @@ mod avx512 {
         }
     }
 
+    /// `high << 32 | low` lane-wise, for lanes of `high` and `low` below 2^32: the low dword of
+    /// each lane of `high` moved into the high dword of `low`'s.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn with_high_dwords(low: __m512i, high: __m512i) -> __m512i {
+        // Odd dwords (mask 0xaaaa) from the even dwords below them: _MM_PERM_CAAA moves dword
+        // 0 into 1 and 2 into 3 in each 128-bit lane.
+        _mm512_mask_shuffle_epi32::<_MM_PERM_CAAA>(low, 0xaaaa, high)
+    }
+
     /// One group of the row tiles of [`super::StereoTiles`] (`lefts`, sorted by column, their
     /// bands starting at right row `first_row`): for each right row of their bands, each run
     /// of up to eight positions of the row, the keypoints whose windows reach the run offer it
@@ -565,6 +575,10 @@ mod avx512 {
         state.clear();
         state.resize(lefts.len(), [none, none]);
         let last_row = lefts.iter().map(|l| l.last_row).max().unwrap_or(0);
+        // Whole-pixel detectors (FAST, GFTT) put a group's keypoints on one row.
+        let one_band = lefts
+            .iter()
+            .all(|l| l.y0 == lefts[0].y0 && l.y1 == lefts[0].y1);
         for r in first_row..=last_row {
             let row = bins.row(r);
             // The keypoints `lo..hi` have windows reaching the run: `x1 ≥` its first column
@@ -605,22 +619,46 @@ mod avx512 {
                     // SAFETY: as above.
                     let mut run_best = unsafe { _mm512_maskz_loadu_epi64(live, slots) };
                     let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
+                    // With one band for the whole group, its test is the run's.
+                    let in_band = if one_band {
+                        let (y0, y1) = (lefts[0].y0, lefts[0].y1);
+                        _mm256_mask_cmp_ps_mask::<_CMP_LE_OQ>(
+                            _mm256_mask_cmp_ps_mask::<_CMP_GE_OQ>(live, y, _mm256_set1_ps(y0)),
+                            y,
+                            _mm256_set1_ps(y1),
+                        )
+                    } else {
+                        live
+                    };
                     for (l, s) in lefts[lo..hi].iter().zip(&mut state[lo..hi]) {
-                        let keep = live
-                            & _mm256_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm256_set1_ps(l.x0))
-                            & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(x, _mm256_set1_ps(l.x1))
-                            & _mm256_cmp_ps_mask::<_CMP_GE_OQ>(y, _mm256_set1_ps(l.y0))
-                            & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(y, _mm256_set1_ps(l.y1));
+                        // Each compare only keeps lanes the previous ones kept.
+                        let mut keep = in_band;
+                        if !one_band {
+                            keep = _mm256_mask_cmp_ps_mask::<_CMP_GE_OQ>(
+                                keep,
+                                y,
+                                _mm256_set1_ps(l.y0),
+                            );
+                            keep = _mm256_mask_cmp_ps_mask::<_CMP_LE_OQ>(
+                                keep,
+                                y,
+                                _mm256_set1_ps(l.y1),
+                            );
+                        }
+                        keep = _mm256_mask_cmp_ps_mask::<_CMP_GE_OQ>(keep, x, _mm256_set1_ps(l.x0));
+                        keep = _mm256_mask_cmp_ps_mask::<_CMP_LE_OQ>(keep, x, _mm256_set1_ps(l.x1));
                         let mut bits = _mm512_setzero_si512();
                         for (t, &word) in target.iter().zip(&l.words) {
                             let x = _mm512_xor_si512(*t, _mm512_set1_epi64(word as i64));
                             bits = _mm512_add_epi64(bits, _mm512_popcnt_epi64(x));
                         }
-                        let key = _mm512_slli_epi64::<32>(bits);
-                        let candidate = _mm512_mask_mov_epi64(none, keep, _mm512_or_si512(key, at));
+                        // The packed words `bits << 32 | at` and `bits << 32 | index`: all three
+                        // are below 2^32, so one dword shuffle each puts `bits` in the high half.
+                        let candidate =
+                            _mm512_mask_mov_epi64(none, keep, with_high_dwords(at, bits));
                         s[1] = _mm512_min_epu64(s[1], _mm512_max_epu64(s[0], candidate));
                         s[0] = _mm512_min_epu64(s[0], candidate);
-                        let mine = _mm512_or_si512(key, _mm512_set1_epi64(l.index as i64));
+                        let mine = with_high_dwords(_mm512_set1_epi64(l.index as i64), bits);
                         run_best = _mm512_mask_min_epu64(run_best, keep, run_best, mine);
                     }
                     // SAFETY: as above.
@@ -1141,7 +1179,7 @@ impl StereoTiles<'_> {
     }
 }
 
-/// A word that orders as the column does (finite columns; IEEE total order).
+/// A word that orders as the column does: the order of `f32::total_cmp`.
 fn column_key(x: f32) -> u32 {
     let bits = x.to_bits();
     if bits >> 31 == 1 {
@@ -1248,37 +1286,43 @@ impl RowBins {
     /// clamped to [`MAX_IMAGE_ROWS`], so the table stays small whatever `keep` lets through.
     fn new(points: &[Keypoint], keep: impl Fn(usize, &Keypoint) -> bool) -> Self {
         let row_of = |y: f32| (y.max(0.0) as usize).min(MAX_IMAGE_ROWS as usize);
-        let kept: Vec<u32> = points
+        // Each point's row, or `u32::MAX` when it is not binned.
+        let point_rows: Vec<u32> = points
             .iter()
             .take(MAX_KEYPOINTS)
             .enumerate()
-            .filter(|&(j, k)| keep(j, k))
-            .map(|(j, _)| j as u32)
+            .map(|(j, k)| {
+                if keep(j, k) {
+                    row_of(k.y) as u32
+                } else {
+                    u32::MAX
+                }
+            })
             .collect();
-        let rows = kept
-            .iter()
-            .map(|&j| row_of(points[j as usize].y) + 1)
-            .max()
-            .unwrap_or(0);
-        // Counting sort by row keeps index order; the stable sort by column keeps it on ties.
+        let binned = || point_rows.iter().filter(|&&r| r != u32::MAX);
+        let rows = binned().map(|&r| r as usize + 1).max().unwrap_or(0);
+        // Counting sort by row keeps index order; each row is then sorted by (column key,
+        // index) words, the order of a stable sort by column.
         let mut starts = vec![0usize; rows + 1];
-        for &j in &kept {
-            starts[row_of(points[j as usize].y) + 1] += 1;
+        for &r in binned() {
+            starts[r as usize + 1] += 1;
         }
         for r in 0..rows {
             starts[r + 1] += starts[r];
         }
         let mut fill = starts.clone();
-        let mut index = vec![0u32; kept.len()];
-        for &j in &kept {
-            let slot = &mut fill[row_of(points[j as usize].y)];
-            index[*slot] = j;
-            *slot += 1;
+        let mut keys = vec![0u64; starts[rows]];
+        for (j, &r) in point_rows.iter().enumerate() {
+            if r != u32::MAX {
+                let slot = &mut fill[r as usize];
+                keys[*slot] = u64::from(column_key(points[j].x)) << 32 | j as u64;
+                *slot += 1;
+            }
         }
         for r in 0..rows {
-            index[starts[r]..starts[r + 1]]
-                .sort_by(|&a, &b| points[a as usize].x.total_cmp(&points[b as usize].x));
+            keys[starts[r]..starts[r + 1]].sort_unstable();
         }
+        let index: Vec<u32> = keys.iter().map(|&k| k as u32).collect();
         Self {
             starts,
             xs: index.iter().map(|&j| points[j as usize].x).collect(),
