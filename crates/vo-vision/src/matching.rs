@@ -240,6 +240,13 @@ fn partial_word(c: &[u8]) -> u64 {
 /// loads: a copy of variable length per word costs a `memcpy` call each.
 fn pack_words<const N: usize>(row: &[u8]) -> [u64; N] {
     let mut words = [0u64; N];
+    if row.len() == 8 * N {
+        // Whole words only (ORB, BRISK): no remainder to pad.
+        for (w, c) in words.iter_mut().zip(row.chunks_exact(8)) {
+            *w = word(c);
+        }
+        return words;
+    }
     let mut chunks = row.chunks_exact(8);
     let mut k = 0;
     for (w, c) in words.iter_mut().zip(&mut chunks) {
@@ -1094,31 +1101,44 @@ impl StereoTiles<'_> {
         let matchable = left.len().min(left_bytes.len() / width).min(MAX_KEYPOINTS);
         // The keypoints that may have candidates, grouped by the first right row of their
         // band (counting sort), as (column key, index) words.
-        let first_row = |kl: &Keypoint| {
-            let c = window.of(kl)?;
+        // The keypoints that may have candidates, with the first right row of their band.
+        let mut firsts = Vec::with_capacity(matchable);
+        let mut entries = Vec::with_capacity(matchable);
+        for (i, kl) in left[..matchable].iter().enumerate() {
+            let Some(c) = window.of(kl) else { continue };
+            let (first, last) = (*c.rows.start(), *c.rows.end());
             // A NaN column bound or an empty row range admits no candidate.
-            (!c.x0.is_nan() && !c.x1.is_nan() && c.rows.start() <= c.rows.end())
-                .then(|| *c.rows.start())
-        };
-        let firsts: Vec<u32> = left[..matchable]
-            .iter()
-            .map(|kl| first_row(kl).map_or(u32::MAX, |r| r as u32))
-            .collect();
+            if c.x0.is_nan() || c.x1.is_nan() || first > last {
+                continue;
+            }
+            let Some(row) = row_at(left_bytes, width, i as u32) else {
+                continue;
+            };
+            firsts.push(first);
+            entries.push(TileLeft {
+                x0: c.x0,
+                x1: c.x1,
+                y0: c.y0,
+                y1: c.y1,
+                last_row: last,
+                index: i,
+                words: pack_words::<N>(row),
+            });
+        }
+        // Grouped by first row (counting sort), as (column key, entry) words.
         let mut starts = vec![0usize; rows + 1];
-        for &f in firsts.iter().filter(|&&f| f != u32::MAX) {
-            starts[f as usize + 1] += 1;
+        for &f in &firsts {
+            starts[f + 1] += 1;
         }
         for r in 0..rows {
             starts[r + 1] += starts[r];
         }
         let mut fill = starts.clone();
-        let mut order = vec![0u64; starts[rows]];
-        for (i, &f) in firsts.iter().enumerate() {
-            if f != u32::MAX {
-                let slot = &mut fill[f as usize];
-                order[*slot] = u64::from(column_key(left[i].x)) << 32 | i as u64;
-                *slot += 1;
-            }
+        let mut order = vec![0u64; entries.len()];
+        for (e, (&f, entry)) in firsts.iter().zip(&entries).enumerate() {
+            let slot = &mut fill[f];
+            order[*slot] = u64::from(column_key(left[entry.index].x)) << 32 | e as u64;
+            *slot += 1;
         }
         // Word-major target rows (word `k` of position `p` at `k * len + p`).
         let len = bins.len();
@@ -1143,19 +1163,7 @@ impl StereoTiles<'_> {
             // (rounding is monotone).
             keys.sort_unstable();
             group.clear();
-            group.extend(keys.iter().filter_map(|&key| {
-                let i = (key & 0xffff_ffff) as usize;
-                let c = window.of(&left[i])?;
-                Some(TileLeft {
-                    x0: c.x0,
-                    x1: c.x1,
-                    y0: c.y0,
-                    y1: c.y1,
-                    last_row: *c.rows.end(),
-                    index: i,
-                    words: row_at(left_bytes, width, i as u32).map_or([0; N], pack_words::<N>),
-                })
-            }));
+            group.extend(keys.iter().map(|&key| entries[(key & 0xffff_ffff) as usize]));
             assert!(by_word.len() == N * bins.xs.len() && best_for_right.len() == bins.xs.len());
             assert!(group
                 .iter()
