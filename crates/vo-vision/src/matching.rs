@@ -394,7 +394,7 @@ mod avx512 {
     use std::arch::x86_64::*;
     use std::ops::Range;
 
-    use super::{Circle, Nearest, RowBins, StereoRun, TileLeft};
+    use super::{Circle, Nearest, RowBins, StereoRun, TileBounds, TileLeft};
 
     pub(super) fn available() -> bool {
         is_x86_feature_detected!("avx512f")
@@ -573,6 +573,7 @@ mod avx512 {
         best_for_right: &mut [u64],
         nearest: &mut [Nearest],
         state: &mut Vec<[__m512i; 2]>,
+        bounds: &mut TileBounds,
     ) {
         let none = _mm512_set1_epi64(-1);
         let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
@@ -582,6 +583,16 @@ mod avx512 {
         state.clear();
         state.resize(lefts.len(), [none, none]);
         let last_row = lefts.iter().map(|l| l.last_row).max().unwrap_or(0);
+        // The keypoints' column bounds, padded to whole vectors with +∞ (never counted).
+        let padded = lefts.len().div_ceil(16) * 16;
+        let pad = |v: &mut Vec<f32>, f: fn(&TileLeft<N>) -> f32| {
+            v.clear();
+            v.extend(lefts.iter().map(f));
+            v.resize(padded, f32::INFINITY);
+        };
+        pad(&mut bounds.x0, |l| l.x0);
+        pad(&mut bounds.x1, |l| l.x1);
+        let bounds = &*bounds;
         // Whole-pixel detectors (FAST, GFTT) put a group's keypoints on one row.
         let one_band = lefts
             .iter()
@@ -589,18 +600,23 @@ mod avx512 {
         for r in first_row..=last_row {
             let row = bins.row(r);
             // The keypoints `lo..hi` have windows reaching the run: `x1 ≥` its first column
-            // and `x0 ≤` its last. Runs advance along the row, so both only grow.
-            let (mut lo, mut hi) = (0, 0);
+            // and `x0 ≤` its last.
             let mut p = row.start;
             while p < row.end {
                 let n = (row.end - p).min(8);
                 let (c0, c1) = (bins.xs[p], bins.xs[p + n - 1]);
-                while lo < lefts.len() && lefts[lo].x1 < c0 {
-                    lo += 1;
+                // Both are prefix lengths (the columns are sorted), counted branch-free: the
+                // exits of a search would be unpredictable.
+                let (mut lo, mut hi) = (0, 0);
+                for (x0, x1) in bounds.x0.chunks_exact(16).zip(bounds.x1.chunks_exact(16)) {
+                    // SAFETY: each chunk holds 16 values.
+                    let (x0, x1) = unsafe {
+                        (_mm512_loadu_ps(x0.as_ptr()), _mm512_loadu_ps(x1.as_ptr()))
+                    };
+                    lo += _mm512_cmp_ps_mask::<_CMP_LT_OQ>(x1, _mm512_set1_ps(c0)).count_ones();
+                    hi += _mm512_cmp_ps_mask::<_CMP_LE_OQ>(x0, _mm512_set1_ps(c1)).count_ones();
                 }
-                while hi < lefts.len() && lefts[hi].x0 <= c1 {
-                    hi += 1;
-                }
+                let (lo, hi) = (lo as usize, hi as usize);
                 if lo < hi {
                     let live = lanes(n);
                     // SAFETY: live lanes are below `row.end` ≤ `stride`, the length of `xs`,
@@ -1154,6 +1170,7 @@ impl StereoTiles<'_> {
         let mut nearest = vec![Nearest::EMPTY; left.len()];
         let mut group = Vec::new();
         let mut state = Vec::new();
+        let mut bounds = TileBounds::default();
         for first in 0..rows {
             let keys = &mut order[starts[first]..starts[first + 1]];
             if keys.is_empty() {
@@ -1180,11 +1197,20 @@ impl StereoTiles<'_> {
                     &mut best_for_right,
                     &mut nearest,
                     &mut state,
+                    &mut bounds,
                 );
             }
         }
         stereo_results::<Words<N>>(&nearest, &best_for_right, bins, params)
     }
+}
+
+/// Scratch for the tile kernel: a group's `x0` and `x1`, each padded to whole vectors.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Default)]
+struct TileBounds {
+    x0: Vec<f32>,
+    x1: Vec<f32>,
 }
 
 /// A word that orders as the column does: the order of `f32::total_cmp`.
