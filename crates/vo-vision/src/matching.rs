@@ -259,6 +259,22 @@ fn pack_words<const N: usize>(row: &[u8]) -> [u64; N] {
     words
 }
 
+/// Word `k` of row `row` of `data` (rows of `width` bytes), zero-padded past the row's end;
+/// 0 when the row is not whole.
+fn row_word(data: &[u8], width: usize, row: usize, k: usize) -> u64 {
+    let Some(row) = row
+        .checked_mul(width)
+        .and_then(|start| data.get(start..start.checked_add(width)?))
+    else {
+        return 0;
+    };
+    match row.get(8 * k..).map(|rest| &rest[..rest.len().min(8)]) {
+        Some(c) if c.len() == 8 => word(c),
+        Some(c) => partial_word(c),
+        None => 0,
+    }
+}
+
 /// The row at `r` of `data` (rows of `width`), if it is whole.
 fn row_at<T>(data: &[T], width: usize, r: u32) -> Option<&[T]> {
     let start = (r as usize).checked_mul(width)?;
@@ -1157,14 +1173,15 @@ impl StereoTiles<'_> {
             *slot += 1;
         }
         // Word-major target rows (word `k` of position `p` at `k * len + p`).
+        // Written word block by word block: no zero fill first, no scattered writes.
         let len = bins.len();
-        let mut by_word = vec![0u64; N * len];
-        for (p, &j) in bins.index.iter().enumerate() {
-            // Binned right keypoints all have a descriptor row (see `stereo_match_using`).
-            let words = row_at(right_bytes, width, j).map_or([0; N], pack_words::<N>);
-            for (k, w) in words.into_iter().enumerate() {
-                by_word[k * len + p] = w;
-            }
+        let mut by_word = Vec::with_capacity(N * len);
+        for k in 0..N {
+            by_word.extend(
+                bins.index
+                    .iter()
+                    .map(|&j| row_word(right_bytes, width, j as usize, k)),
+            );
         }
         let mut best_for_right = vec![NONE; len];
         let mut nearest = vec![Nearest::EMPTY; left.len()];
