@@ -1139,8 +1139,9 @@ impl StereoTiles<'_> {
         for (i, kl) in left[..matchable].iter().enumerate() {
             let Some(c) = window.of(kl) else { continue };
             let (first, last) = (*c.rows.start(), *c.rows.end());
-            // A NaN column bound or an empty row range admits no candidate.
-            if c.x0.is_nan() || c.x1.is_nan() || first > last {
+            // A NaN upper column bound or an empty row range admits no candidate; a NaN
+            // lower bound (NaN largest disparity) is none, as in `RowBins::columns_within`.
+            if c.x1.is_nan() || first > last {
                 continue;
             }
             let Some(row) = row_at(left_bytes, width, i as u32) else {
@@ -1148,7 +1149,11 @@ impl StereoTiles<'_> {
             };
             firsts.push(first);
             entries.push(TileLeft {
-                x0: c.x0,
+                x0: if c.x0.is_nan() {
+                    f32::NEG_INFINITY
+                } else {
+                    c.x0
+                },
                 x1: c.x1,
                 y0: c.y0,
                 y1: c.y1,
@@ -1394,7 +1399,8 @@ impl RowBins {
         self.starts[r]..self.starts[r + 1]
     }
 
-    /// The positions of row `r` with a column in `[x0, x1]` (empty if either is NaN). The row
+    /// The positions of row `r` with a column in `[x0, x1]` (none if `x1` is NaN; a NaN `x0`
+    /// bounds nothing). The row
     /// is sorted by column, so both ends are counts of a prefix: counted branch-free for a
     /// short row (a search's unpredictable exits cost more there), binary search otherwise.
     fn columns_within(&self, r: usize, x0: f32, x1: f32) -> Range<usize> {
@@ -2203,6 +2209,134 @@ mod tests {
                 if seed == 1 {
                     assert!(!slow.is_empty(), "the case must match something");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn stereo_tiles_equal_brute_force_on_dense_whole_pixel_rows() {
+        // FAST-like frames: whole-pixel positions, ≈ 40 keypoints a row (several runs of
+        // eight right positions a row, and groups of more than 16 left keypoints, the first
+        // group mixing three left rows), descriptors from a small palette (ties), and right
+        // keypoints exactly on the edges of left keypoints' bands and disparity ranges, and
+        // just past them.
+        let mut matched = 0;
+        for seed in 0..12u64 {
+            let mut rng = Lcg(seed ^ 0x7113);
+            let (width, height) = (160u32, 8u32);
+            let whole = |rng: &mut Lcg, n: usize| -> Vec<Keypoint> {
+                (0..n)
+                    .map(|_| kp(rng.below(width) as f32, rng.below(height) as f32))
+                    .collect()
+            };
+            let left = whole(&mut rng, 300);
+            let mut right = whole(&mut rng, 300);
+            for kl in &left[..40] {
+                right.extend([
+                    kp(kl.x - 20.0, kl.y + 2.0),
+                    kp(kl.x - 1.0, kl.y - 2.0),
+                    kp(kl.x - 20.5, kl.y),
+                    kp(kl.x - 0.5, kl.y + 2.5),
+                ]);
+            }
+            let bytes = [32, 64, 61][seed as usize % 3];
+            // Enough rows that some keypoints pass the ratio test, few enough for ties.
+            let distinct = 30 + rng.below(30);
+            let ld = palette_descriptors(&mut rng, left.len(), distinct, false, bytes);
+            let rd = palette_descriptors(&mut rng, right.len(), distinct, false, bytes);
+            let params = StereoMatchParams {
+                ratio: [0.8, 1.0][seed as usize % 2],
+                left_right_check: seed % 4 != 3,
+                max_row_difference_px: 2.0,
+                min_disparity_px: 1.0,
+                max_disparity_px: 20.0,
+                ..StereoMatchParams::default()
+            };
+            let slow = brute_force_stereo(&left, &ld, &right, &rd, &params);
+            for simd in [Simd::Scalar, Simd::detect()] {
+                let fast = stereo_match_using(&left, &ld, &right, &rd, &params, simd);
+                assert_eq!(fast, slow, "seed {seed}, {simd:?}");
+            }
+            matched += usize::from(!slow.is_empty());
+        }
+        assert!(matched >= 8, "only {matched} of 12 cases match something");
+    }
+
+    #[test]
+    fn stereo_paths_agree_on_malformed_keypoints_and_parameters() {
+        // Non-finite, negative and huge positions, descriptor rows missing on both sides,
+        // and NaN, infinite, negative or empty bands and disparity ranges: the tile path (where
+        // the CPU has it) gives what the scalar path gives.
+        let mut rng = Lcg(99);
+        let mut left = random_keypoints(&mut rng, 120, 80, 12);
+        left.extend([
+            kp(f32::NAN, 3.0),
+            kp(10.0, f32::INFINITY),
+            kp(30.0, -1.0),
+            kp(30.0, -5.0),
+            kp(40.0, 1e30),
+            kp(f32::NEG_INFINITY, 2.0),
+            kp(50.0, 5.0),
+            kp(60.0, 6.0),
+        ]);
+        let mut right = random_keypoints(&mut rng, 120, 80, 12);
+        right.extend([
+            kp(20.0, -1.0),
+            kp(25.0, -0.5),
+            kp(f32::NAN, 4.0),
+            kp(5.0, 1e30),
+            kp(45.0, 5.0),
+        ]);
+        // The last two left keypoints and the last right one have no descriptor row.
+        let ld = palette_descriptors(&mut rng, left.len() - 2, 40, false, 32);
+        let rd = palette_descriptors(&mut rng, right.len() - 1, 40, false, 32);
+        let cases = [
+            (2.0, 0.5, 20.0),
+            (f64::NAN, 0.5, 20.0),
+            (2.0, f64::NAN, 20.0),
+            (2.0, 0.5, f64::NAN),
+            (2.0, 0.5, f64::INFINITY),
+            (2.0, f64::NEG_INFINITY, 20.0),
+            (f64::INFINITY, 0.5, 20.0),
+            (-1.0, 0.5, 20.0),
+            (2.0, 5.0, 1.0),
+            (0.0, 0.5, 20.0),
+        ];
+        for (band, dmin, dmax) in cases {
+            let params = StereoMatchParams {
+                max_row_difference_px: band,
+                min_disparity_px: dmin,
+                max_disparity_px: dmax,
+                ..StereoMatchParams::default()
+            };
+            let scalar = stereo_match_using(&left, &ld, &right, &rd, &params, Simd::Scalar);
+            let detected = stereo_match_using(&left, &ld, &right, &rd, &params, Simd::detect());
+            assert_eq!(detected, scalar, "band {band}, disparity {dmin}..{dmax}");
+            if band == 2.0 && dmin == 0.5 && dmax == 20.0 {
+                assert!(!scalar.is_empty());
+            }
+        }
+    }
+
+    #[test]
+    fn column_keys_order_as_total_cmp() {
+        let xs = [
+            f32::NEG_INFINITY,
+            -1e30,
+            -2.5,
+            -1e-40,
+            -0.0,
+            0.0,
+            1e-40,
+            0.5,
+            3.0,
+            f32::INFINITY,
+            f32::NAN,
+            -f32::NAN,
+        ];
+        for a in xs {
+            for b in xs {
+                assert_eq!(column_key(a).cmp(&column_key(b)), a.total_cmp(&b), "{a} {b}");
             }
         }
     }
