@@ -11,7 +11,9 @@
 //! smallest of all, and a right (target) keypoint's best query is the smallest index among
 //! equals. Binary descriptors take eight candidates a step where the CPU has AVX-512 with
 //! VPOPCNTQ (detected at run time, see [`Simd`]); the plain loops are the fallback and the
-//! reference the kernels are tested against.
+//! reference the kernels are tested against. There, stereo matching of binary rows of at most
+//! 64 bytes is organised by row tiles instead of per left keypoint ([`StereoTiles`]): it
+//! compares the same pairs with the same packed keys, so it returns the same matches.
 
 use std::ops::Range;
 
@@ -286,7 +288,7 @@ struct Words<const N: usize> {
     queries: Vec<[u64; N]>,
     targets: Vec<[u64; N]>,
     /// The targets word-major (word `k` of position `p` at `k * targets.len() + p`), eight
-    /// positions to a vector, for the AVX-512 kernels; only when the CPU has them.
+    /// positions to a vector, for the AVX-512 radius kernel; only when the CPU has them.
     by_word: Option<Vec<u64>>,
 }
 
@@ -332,32 +334,6 @@ impl<const N: usize> Metric for Words<N> {
         key as f32
     }
 
-    fn offer_stereo_runs(
-        &self,
-        q: [u64; N],
-        runs: &[StereoRun],
-        ys: &[f32],
-        i: usize,
-        best_for_right: &mut [u64],
-        nn: &mut Nearest,
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(by_word) = &self.by_word {
-            let end = runs.iter().map(|r| r.positions.end).max().unwrap_or(0);
-            assert!(end <= ys.len() && end <= best_for_right.len());
-            assert!(end <= self.targets.len() && by_word.len() == N * self.targets.len());
-            // SAFETY: `by_word` exists only when `Simd::detect` found the kernel's CPU
-            // features; the asserts are the kernel's bounds requirements.
-            unsafe {
-                avx512::stereo_runs(&q, by_word, ys, runs, i, best_for_right, nn);
-            }
-            return;
-        }
-        for run in runs {
-            scalar_stereo_run(self, q, run, ys, i, best_for_right, nn);
-        }
-    }
-
     fn offer_radius_run(
         &self,
         q: [u64; N],
@@ -371,7 +347,8 @@ impl<const N: usize> Metric for Words<N> {
         if let Some(by_word) = &self.by_word {
             assert!(run.end <= xs.len() && run.end <= ys.len());
             assert!(run.end <= self.targets.len() && by_word.len() == N * self.targets.len());
-            // SAFETY: as in `offer_stereo_run`.
+            // SAFETY: `by_word` exists only when `Simd::detect` found the kernel's CPU
+            // features; the asserts are the kernel's bounds requirements.
             unsafe {
                 avx512::radius_run(&q, by_word, xs, ys, run, circle, nn);
             }
@@ -410,7 +387,7 @@ mod avx512 {
     use std::arch::x86_64::*;
     use std::ops::Range;
 
-    use super::{Circle, Nearest, RowBins, StereoRun, TileBounds, TileLeft};
+    use super::{Circle, Nearest, RowBins, TileBounds, TileLeft};
 
     pub(super) fn available() -> bool {
         is_x86_feature_detected!("avx512f")
@@ -469,96 +446,6 @@ mod avx512 {
         nn.offer(s);
     }
 
-    /// The AVX-512 [`super::Metric::offer_stereo_runs`] of binary rows.
-    ///
-    /// # Safety
-    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; every run ends at most at
-    /// `ys.len()`, `best_for_right.len()` and `by_word.len() / N`.
-    #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
-    pub(super) unsafe fn stereo_runs<const N: usize>(
-        q: &[u64; N],
-        by_word: &[u64],
-        ys: &[f32],
-        runs: &[StereoRun],
-        i: usize,
-        best_for_right: &mut [u64],
-        nn: &mut Nearest,
-    ) {
-        let none = _mm512_set1_epi64(-1);
-        let left = _mm512_set1_epi64(i as i64);
-        let (mut best, mut second) = (none, none);
-        for StereoRun {
-            positions: run,
-            band,
-        } in runs
-        {
-            // SAFETY: the caller's bounds hold for every run.
-            unsafe {
-                stereo_step(
-                    q,
-                    by_word,
-                    ys,
-                    run,
-                    *band,
-                    left,
-                    best_for_right,
-                    &mut best,
-                    &mut second,
-                )
-            };
-        }
-        merge(best, second, nn);
-    }
-
-    /// One run of [`stereo_runs`], into the lane-wise two-nearest words.
-    ///
-    /// # Safety
-    /// As [`stereo_runs`], for `run`.
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
-    unsafe fn stereo_step<const N: usize>(
-        q: &[u64; N],
-        by_word: &[u64],
-        ys: &[f32],
-        run: &Range<usize>,
-        band: Option<(f32, f32)>,
-        left: __m512i,
-        best_for_right: &mut [u64],
-        best: &mut __m512i,
-        second: &mut __m512i,
-    ) {
-        let none = _mm512_set1_epi64(-1);
-        let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
-        let mut p = run.start;
-        while p < run.end {
-            let live = lanes((run.end - p).min(8));
-            let mut keep = live;
-            if let Some((y0, y1)) = band {
-                // SAFETY: live lanes are below `run.end` ≤ `ys.len()`; masked-off lanes are
-                // not accessed.
-                let y = unsafe { _mm256_maskz_loadu_ps(live, ys.as_ptr().add(p)) };
-                keep &= _mm256_cmp_ps_mask::<_CMP_GE_OQ>(y, _mm256_set1_ps(y0))
-                    & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(y, _mm256_set1_ps(y1));
-            }
-            // SAFETY: live lanes are below `run.end` ≤ `by_word.len() / N`.
-            let key = _mm512_slli_epi64::<32>(unsafe { distances(q, by_word, p, live) });
-            let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
-            let candidate = _mm512_mask_mov_epi64(none, keep, _mm512_or_si512(key, at));
-            *second = _mm512_min_epu64(*second, _mm512_max_epu64(*best, candidate));
-            *best = _mm512_min_epu64(*best, candidate);
-            let slots = best_for_right.as_mut_ptr().wrapping_add(p).cast::<i64>();
-            // SAFETY: kept lanes are below `run.end` ≤ `best_for_right.len()`; masked-off
-            // lanes are neither read nor written.
-            unsafe {
-                let old = _mm512_maskz_loadu_epi64(keep, slots);
-                let new = _mm512_min_epu64(old, _mm512_or_si512(key, left));
-                _mm512_mask_storeu_epi64(slots, keep, new);
-            }
-            p += 8;
-        }
-    }
-
     /// `high << 32 | low` lane-wise, for lanes of `high` and `low` below 2^32: the low dword of
     /// each lane of `high` moved into the high dword of `low`'s.
     #[inline]
@@ -580,6 +467,7 @@ mod avx512 {
     /// The CPU has avx512f, avx512vl and avx512vpopcntdq; `by_word.len()` is `N` times and
     /// `best_for_right.len()` once `bins.xs.len()`; every keypoint has `last_row` below
     /// `bins.rows()` and `index` below `nearest.len()`.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
     pub(super) unsafe fn stereo_tile_group<const N: usize>(
         lefts: &[TileLeft<N>],
@@ -626,9 +514,8 @@ mod avx512 {
                 let (mut lo, mut hi) = (0, 0);
                 for (x0, x1) in bounds.x0.chunks_exact(16).zip(bounds.x1.chunks_exact(16)) {
                     // SAFETY: each chunk holds 16 values.
-                    let (x0, x1) = unsafe {
-                        (_mm512_loadu_ps(x0.as_ptr()), _mm512_loadu_ps(x1.as_ptr()))
-                    };
+                    let (x0, x1) =
+                        unsafe { (_mm512_loadu_ps(x0.as_ptr()), _mm512_loadu_ps(x1.as_ptr())) };
                     lo += _mm512_cmp_ps_mask::<_CMP_LT_OQ>(x1, _mm512_set1_ps(c0)).count_ones();
                     hi += _mm512_cmp_ps_mask::<_CMP_LE_OQ>(x0, _mm512_set1_ps(c1)).count_ones();
                 }
@@ -1202,7 +1089,10 @@ impl StereoTiles<'_> {
             // (rounding is monotone).
             keys.sort_unstable();
             group.clear();
-            group.extend(keys.iter().map(|&key| entries[(key & 0xffff_ffff) as usize]));
+            group.extend(
+                keys.iter()
+                    .map(|&key| entries[(key & 0xffff_ffff) as usize]),
+            );
             assert!(by_word.len() == N * bins.xs.len() && best_for_right.len() == bins.xs.len());
             assert!(group
                 .iter()
@@ -2336,7 +2226,11 @@ mod tests {
         ];
         for a in xs {
             for b in xs {
-                assert_eq!(column_key(a).cmp(&column_key(b)), a.total_cmp(&b), "{a} {b}");
+                assert_eq!(
+                    column_key(a).cmp(&column_key(b)),
+                    a.total_cmp(&b),
+                    "{a} {b}"
+                );
             }
         }
     }
