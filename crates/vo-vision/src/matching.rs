@@ -11,7 +11,9 @@
 //! smallest of all, and a right (target) keypoint's best query is the smallest index among
 //! equals. Binary descriptors take eight candidates a step where the CPU has AVX-512 with
 //! VPOPCNTQ (detected at run time, see [`Simd`]); the plain loops are the fallback and the
-//! reference the kernels are tested against.
+//! reference the kernels are tested against. There, stereo matching of binary rows of at most
+//! 64 bytes is organised by row tiles instead of per left keypoint ([`StereoTiles`]): it
+//! compares the same pairs with the same packed keys, so it returns the same matches.
 
 use std::ops::Range;
 
@@ -240,6 +242,13 @@ fn partial_word(c: &[u8]) -> u64 {
 /// loads: a copy of variable length per word costs a `memcpy` call each.
 fn pack_words<const N: usize>(row: &[u8]) -> [u64; N] {
     let mut words = [0u64; N];
+    if row.len() == 8 * N {
+        // Whole words only (ORB, BRISK): no remainder to pad.
+        for (w, c) in words.iter_mut().zip(row.chunks_exact(8)) {
+            *w = word(c);
+        }
+        return words;
+    }
     let mut chunks = row.chunks_exact(8);
     let mut k = 0;
     for (w, c) in words.iter_mut().zip(&mut chunks) {
@@ -250,6 +259,22 @@ fn pack_words<const N: usize>(row: &[u8]) -> [u64; N] {
         *w = partial_word(chunks.remainder());
     }
     words
+}
+
+/// Word `k` of row `row` of `data` (rows of `width` bytes), zero-padded past the row's end;
+/// 0 when the row is not whole.
+fn row_word(data: &[u8], width: usize, row: usize, k: usize) -> u64 {
+    let Some(row) = row
+        .checked_mul(width)
+        .and_then(|start| data.get(start..start.checked_add(width)?))
+    else {
+        return 0;
+    };
+    match row.get(8 * k..).map(|rest| &rest[..rest.len().min(8)]) {
+        Some(c) if c.len() == 8 => word(c),
+        Some(c) => partial_word(c),
+        None => 0,
+    }
 }
 
 /// The row at `r` of `data` (rows of `width`), if it is whole.
@@ -263,7 +288,7 @@ struct Words<const N: usize> {
     queries: Vec<[u64; N]>,
     targets: Vec<[u64; N]>,
     /// The targets word-major (word `k` of position `p` at `k * targets.len() + p`), eight
-    /// positions to a vector, for the AVX-512 kernels; only when the CPU has them.
+    /// positions to a vector, for the AVX-512 radius kernel; only when the CPU has them.
     by_word: Option<Vec<u64>>,
 }
 
@@ -309,32 +334,6 @@ impl<const N: usize> Metric for Words<N> {
         key as f32
     }
 
-    fn offer_stereo_runs(
-        &self,
-        q: [u64; N],
-        runs: &[StereoRun],
-        ys: &[f32],
-        i: usize,
-        best_for_right: &mut [u64],
-        nn: &mut Nearest,
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(by_word) = &self.by_word {
-            let end = runs.iter().map(|r| r.positions.end).max().unwrap_or(0);
-            assert!(end <= ys.len() && end <= best_for_right.len());
-            assert!(end <= self.targets.len() && by_word.len() == N * self.targets.len());
-            // SAFETY: `by_word` exists only when `Simd::detect` found the kernel's CPU
-            // features; the asserts are the kernel's bounds requirements.
-            unsafe {
-                avx512::stereo_runs(&q, by_word, ys, runs, i, best_for_right, nn);
-            }
-            return;
-        }
-        for run in runs {
-            scalar_stereo_run(self, q, run, ys, i, best_for_right, nn);
-        }
-    }
-
     fn offer_radius_run(
         &self,
         q: [u64; N],
@@ -348,7 +347,8 @@ impl<const N: usize> Metric for Words<N> {
         if let Some(by_word) = &self.by_word {
             assert!(run.end <= xs.len() && run.end <= ys.len());
             assert!(run.end <= self.targets.len() && by_word.len() == N * self.targets.len());
-            // SAFETY: as in `offer_stereo_run`.
+            // SAFETY: `by_word` exists only when `Simd::detect` found the kernel's CPU
+            // features; the asserts are the kernel's bounds requirements.
             unsafe {
                 avx512::radius_run(&q, by_word, xs, ys, run, circle, nn);
             }
@@ -387,7 +387,7 @@ mod avx512 {
     use std::arch::x86_64::*;
     use std::ops::Range;
 
-    use super::{Circle, Nearest, StereoRun};
+    use super::{Circle, Nearest, RowBins, TileBounds, TileLeft};
 
     pub(super) fn available() -> bool {
         is_x86_feature_detected!("avx512f")
@@ -446,93 +446,157 @@ mod avx512 {
         nn.offer(s);
     }
 
-    /// The AVX-512 [`super::Metric::offer_stereo_runs`] of binary rows.
-    ///
-    /// # Safety
-    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; every run ends at most at
-    /// `ys.len()`, `best_for_right.len()` and `by_word.len() / N`.
-    #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
-    pub(super) unsafe fn stereo_runs<const N: usize>(
-        q: &[u64; N],
-        by_word: &[u64],
-        ys: &[f32],
-        runs: &[StereoRun],
-        i: usize,
-        best_for_right: &mut [u64],
-        nn: &mut Nearest,
-    ) {
-        let none = _mm512_set1_epi64(-1);
-        let left = _mm512_set1_epi64(i as i64);
-        let (mut best, mut second) = (none, none);
-        for StereoRun {
-            positions: run,
-            band,
-        } in runs
-        {
-            // SAFETY: the caller's bounds hold for every run.
-            unsafe {
-                stereo_step(
-                    q,
-                    by_word,
-                    ys,
-                    run,
-                    *band,
-                    left,
-                    best_for_right,
-                    &mut best,
-                    &mut second,
-                )
-            };
-        }
-        merge(best, second, nn);
+    /// `high << 32 | low` lane-wise, for lanes of `high` and `low` below 2^32: the low dword of
+    /// each lane of `high` moved into the high dword of `low`'s.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn with_high_dwords(low: __m512i, high: __m512i) -> __m512i {
+        // Odd dwords (mask 0xaaaa) from the even dwords below them: _MM_PERM_CAAA moves dword
+        // 0 into 1 and 2 into 3 in each 128-bit lane.
+        _mm512_mask_shuffle_epi32::<_MM_PERM_CAAA>(low, 0xaaaa, high)
     }
 
-    /// One run of [`stereo_runs`], into the lane-wise two-nearest words.
+    /// One group of the row tiles of [`super::StereoTiles`] (`lefts`, sorted by column, their
+    /// bands starting at right row `first_row`): for each right row of their bands, each run
+    /// of up to eight positions of the row, the keypoints whose windows reach the run offer it
+    /// as candidates (the lane mask tests each one's window and band), keeping their lane-wise
+    /// two nearest in `state` and the run's best lefts in a register; each keypoint's words
+    /// are merged into `nearest` at the end.
     ///
     /// # Safety
-    /// As [`stereo_runs`], for `run`.
+    /// The CPU has avx512f, avx512vl and avx512vpopcntdq; `by_word.len()` is `N` times and
+    /// `best_for_right.len()` once `bins.xs.len()`; every keypoint has `last_row` below
+    /// `bins.rows()` and `index` below `nearest.len()`.
     #[allow(clippy::too_many_arguments)]
-    #[inline]
     #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq")]
-    unsafe fn stereo_step<const N: usize>(
-        q: &[u64; N],
+    pub(super) unsafe fn stereo_tile_group<const N: usize>(
+        lefts: &[TileLeft<N>],
+        first_row: usize,
+        bins: &RowBins,
         by_word: &[u64],
-        ys: &[f32],
-        run: &Range<usize>,
-        band: Option<(f32, f32)>,
-        left: __m512i,
         best_for_right: &mut [u64],
-        best: &mut __m512i,
-        second: &mut __m512i,
+        nearest: &mut [Nearest],
+        state: &mut Vec<[__m512i; 2]>,
+        bounds: &mut TileBounds,
     ) {
         let none = _mm512_set1_epi64(-1);
         let lane = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
-        let mut p = run.start;
-        while p < run.end {
-            let live = lanes((run.end - p).min(8));
-            let mut keep = live;
-            if let Some((y0, y1)) = band {
-                // SAFETY: live lanes are below `run.end` ≤ `ys.len()`; masked-off lanes are
-                // not accessed.
-                let y = unsafe { _mm256_maskz_loadu_ps(live, ys.as_ptr().add(p)) };
-                keep &= _mm256_cmp_ps_mask::<_CMP_GE_OQ>(y, _mm256_set1_ps(y0))
-                    & _mm256_cmp_ps_mask::<_CMP_LE_OQ>(y, _mm256_set1_ps(y1));
+        let stride = bins.xs.len();
+        let (xs, ys) = (bins.xs.as_ptr(), bins.ys.as_ptr());
+        // Per keypoint: lane-wise best and second packed words.
+        state.clear();
+        state.resize(lefts.len(), [none, none]);
+        let last_row = lefts.iter().map(|l| l.last_row).max().unwrap_or(0);
+        // The keypoints' column bounds, padded to whole vectors with +∞ (never counted).
+        let padded = lefts.len().div_ceil(16) * 16;
+        let pad = |v: &mut Vec<f32>, f: fn(&TileLeft<N>) -> f32| {
+            v.clear();
+            v.extend(lefts.iter().map(f));
+            v.resize(padded, f32::INFINITY);
+        };
+        pad(&mut bounds.x0, |l| l.x0);
+        pad(&mut bounds.x1, |l| l.x1);
+        let bounds = &*bounds;
+        // Whole-pixel detectors (FAST, GFTT) put a group's keypoints on one row.
+        let one_band = lefts
+            .iter()
+            .all(|l| l.y0 == lefts[0].y0 && l.y1 == lefts[0].y1);
+        for r in first_row..=last_row {
+            let row = bins.row(r);
+            // The keypoints `lo..hi` have windows reaching the run: `x1 ≥` its first column
+            // and `x0 ≤` its last.
+            let mut p = row.start;
+            while p < row.end {
+                let n = (row.end - p).min(8);
+                let (c0, c1) = (bins.xs[p], bins.xs[p + n - 1]);
+                // Both are prefix lengths (the columns are sorted), counted branch-free: the
+                // exits of a search would be unpredictable.
+                let (mut lo, mut hi) = (0, 0);
+                for (x0, x1) in bounds.x0.chunks_exact(16).zip(bounds.x1.chunks_exact(16)) {
+                    // SAFETY: each chunk holds 16 values.
+                    let (x0, x1) =
+                        unsafe { (_mm512_loadu_ps(x0.as_ptr()), _mm512_loadu_ps(x1.as_ptr())) };
+                    lo += _mm512_cmp_ps_mask::<_CMP_LT_OQ>(x1, _mm512_set1_ps(c0)).count_ones();
+                    hi += _mm512_cmp_ps_mask::<_CMP_LE_OQ>(x0, _mm512_set1_ps(c1)).count_ones();
+                }
+                let (lo, hi) = (lo as usize, hi as usize);
+                if lo < hi {
+                    let live = lanes(n);
+                    // SAFETY: live lanes are below `row.end` ≤ `stride`, the length of `xs`,
+                    // `ys`, `best_for_right` and of each word block of `by_word`; masked-off
+                    // lanes are not accessed.
+                    let (x, y, slots) = unsafe {
+                        (
+                            _mm256_maskz_loadu_ps(live, xs.add(p)),
+                            _mm256_maskz_loadu_ps(live, ys.add(p)),
+                            best_for_right.as_mut_ptr().add(p).cast::<i64>(),
+                        )
+                    };
+                    let mut target = [_mm512_setzero_si512(); N];
+                    for (k, t) in target.iter_mut().enumerate() {
+                        // SAFETY: as above.
+                        *t = unsafe {
+                            _mm512_maskz_loadu_epi64(
+                                live,
+                                by_word.as_ptr().add(k * stride + p).cast(),
+                            )
+                        };
+                    }
+                    // SAFETY: as above.
+                    let mut run_best = unsafe { _mm512_maskz_loadu_epi64(live, slots) };
+                    let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
+                    // With one band for the whole group, its test is the run's.
+                    let in_band = if one_band {
+                        let (y0, y1) = (lefts[0].y0, lefts[0].y1);
+                        _mm256_mask_cmp_ps_mask::<_CMP_LE_OQ>(
+                            _mm256_mask_cmp_ps_mask::<_CMP_GE_OQ>(live, y, _mm256_set1_ps(y0)),
+                            y,
+                            _mm256_set1_ps(y1),
+                        )
+                    } else {
+                        live
+                    };
+                    for (l, s) in lefts[lo..hi].iter().zip(&mut state[lo..hi]) {
+                        // Each compare only keeps lanes the previous ones kept.
+                        let mut keep = in_band;
+                        if !one_band {
+                            keep = _mm256_mask_cmp_ps_mask::<_CMP_GE_OQ>(
+                                keep,
+                                y,
+                                _mm256_set1_ps(l.y0),
+                            );
+                            keep = _mm256_mask_cmp_ps_mask::<_CMP_LE_OQ>(
+                                keep,
+                                y,
+                                _mm256_set1_ps(l.y1),
+                            );
+                        }
+                        keep = _mm256_mask_cmp_ps_mask::<_CMP_GE_OQ>(keep, x, _mm256_set1_ps(l.x0));
+                        keep = _mm256_mask_cmp_ps_mask::<_CMP_LE_OQ>(keep, x, _mm256_set1_ps(l.x1));
+                        let mut bits = _mm512_setzero_si512();
+                        for (t, &word) in target.iter().zip(&l.words) {
+                            let x = _mm512_xor_si512(*t, _mm512_set1_epi64(word as i64));
+                            bits = _mm512_add_epi64(bits, _mm512_popcnt_epi64(x));
+                        }
+                        // The packed words `bits << 32 | at` and `bits << 32 | index`: all three
+                        // are below 2^32, so one dword shuffle each puts `bits` in the high half.
+                        let candidate =
+                            _mm512_mask_mov_epi64(none, keep, with_high_dwords(at, bits));
+                        s[1] = _mm512_min_epu64(s[1], _mm512_max_epu64(s[0], candidate));
+                        s[0] = _mm512_min_epu64(s[0], candidate);
+                        let mine = with_high_dwords(_mm512_set1_epi64(l.index as i64), bits);
+                        run_best = _mm512_mask_min_epu64(run_best, keep, run_best, mine);
+                    }
+                    // SAFETY: as above.
+                    unsafe { _mm512_mask_storeu_epi64(slots, live, run_best) };
+                }
+                p += 8;
             }
-            // SAFETY: live lanes are below `run.end` ≤ `by_word.len() / N`.
-            let key = _mm512_slli_epi64::<32>(unsafe { distances(q, by_word, p, live) });
-            let at = _mm512_add_epi64(lane, _mm512_set1_epi64(p as i64));
-            let candidate = _mm512_mask_mov_epi64(none, keep, _mm512_or_si512(key, at));
-            *second = _mm512_min_epu64(*second, _mm512_max_epu64(*best, candidate));
-            *best = _mm512_min_epu64(*best, candidate);
-            let slots = best_for_right.as_mut_ptr().wrapping_add(p).cast::<i64>();
-            // SAFETY: kept lanes are below `run.end` ≤ `best_for_right.len()`; masked-off
-            // lanes are neither read nor written.
-            unsafe {
-                let old = _mm512_maskz_loadu_epi64(keep, slots);
-                let new = _mm512_min_epu64(old, _mm512_or_si512(key, left));
-                _mm512_mask_storeu_epi64(slots, keep, new);
-            }
-            p += 8;
+        }
+        for (l, s) in lefts.iter().zip(state.iter()) {
+            let mut nn = Nearest::EMPTY;
+            merge(s[0], s[1], &mut nn);
+            nearest[l.index] = nn;
         }
     }
 
@@ -803,6 +867,36 @@ fn stereo_match_using(
     let bins = RowBins::new(right, |j, k| {
         j < right_rows && k.x.is_finite() && k.y.is_finite() && k.y < MAX_IMAGE_ROWS
     });
+    #[cfg(target_arch = "x86_64")]
+    if simd == Simd::Avx512 {
+        if let (
+            Descriptors::Binary {
+                data: left_bytes,
+                bytes_per_row: width,
+            },
+            Descriptors::Binary {
+                data: right_bytes, ..
+            },
+        ) = (left_desc, right_desc)
+        {
+            let tiles = StereoTiles {
+                left,
+                left_bytes,
+                right_bytes,
+                width: *width,
+                bins: &bins,
+                params,
+            };
+            match *width {
+                1..=8 => return tiles.run::<1>(),
+                9..=16 => return tiles.run::<2>(),
+                17..=32 => return tiles.run::<4>(),
+                33..=64 => return tiles.run::<8>(),
+                // Wider rows take the general path.
+                _ => {}
+            }
+        }
+    }
     with_metric(
         left_desc,
         right_desc,
@@ -838,38 +932,24 @@ impl WithMetric for StereoJob<'_> {
         if rows == 0 {
             return Vec::new();
         }
-        let band = params.max_row_difference_px as f32;
-        let (dmin, dmax) = (
-            params.min_disparity_px as f32,
-            params.max_disparity_px as f32,
-        );
+        let window = StereoWindow::new(params, rows);
         let matchable = left.len().min(left_rows).min(MAX_KEYPOINTS);
         // Per right position: the packed (distance key, left index) of its best left keypoint.
         let mut best_for_right = vec![NONE; bins.len()];
         let mut nearest = vec![Nearest::EMPTY; left.len()];
         let mut runs = Vec::new();
         for (i, kl) in left[..matchable].iter().enumerate() {
-            let (x, y) = (kl.x, kl.y);
-            if !(x.is_finite() && y.is_finite()) {
-                continue;
-            }
-            let (y0, y1) = (y - band, y + band);
-            let (x0, x1) = (x - dmax, x - dmin);
-            if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
-                continue;
-            }
-            let first = y0.max(0.0) as usize;
-            let last = (y1 as usize).min(rows - 1);
+            let Some(w) = window.of(kl) else { continue };
             runs.clear();
-            for r in first..=last {
-                let positions = bins.columns_within(r, x0, x1);
+            for r in w.rows {
+                let positions = bins.columns_within(r, w.x0, w.x1);
                 // Row r ≥ 1 holds r ≤ y < r + 1: no entry needs the band test when the band
                 // covers [r, r + 1] (every row of a whole-pixel detector such as FAST).
-                let whole_row = r > 0 && y0 <= r as f32 && y1 >= (r + 1) as f32;
+                let whole_row = r > 0 && w.y0 <= r as f32 && w.y1 >= (r + 1) as f32;
                 if !positions.is_empty() {
                     runs.push(StereoRun {
                         positions,
-                        band: (!whole_row).then_some((y0, y1)),
+                        band: (!whole_row).then_some((w.y0, w.y1)),
                     });
                 }
             }
@@ -884,20 +964,252 @@ impl WithMetric for StereoJob<'_> {
             );
             nearest[i] = nn;
         }
-        nearest
-            .iter()
-            .enumerate()
-            .filter_map(|(i, nn)| {
-                let (p, distance) = nn.passes::<M>(params.ratio)?;
-                let mutual = (best_for_right[p] & 0xffff_ffff) as usize == i;
-                (mutual || !params.left_right_check).then(|| StereoMatch {
-                    left: i,
-                    right: bins.index[p] as usize,
-                    distance,
-                })
-            })
-            .collect()
+        stereo_results::<M>(&nearest, &best_for_right, bins, params)
     }
+}
+
+/// Binary stereo matching by row tiles, with the AVX-512 kernel [`avx512::stereo_tiles`]:
+/// left keypoints whose bands start at the same right row form a group, and each group meets
+/// each run of eight right positions of its rows once, for all its keypoints whose disparity
+/// windows reach the run. The target words of the run, its best-left words and the group's
+/// two-nearest words stay in registers or in one small array, and no per-keypoint run set-up
+/// is needed: the left keypoints of a group are sorted by column, so the ones a run reaches
+/// are a sliding range. Same candidates and packed keys as [`StereoJob`], so the same result.
+#[cfg(target_arch = "x86_64")]
+struct StereoTiles<'a> {
+    left: &'a [Keypoint],
+    left_bytes: &'a [u8],
+    right_bytes: &'a [u8],
+    width: usize,
+    bins: &'a RowBins,
+    params: &'a StereoMatchParams,
+}
+
+/// A left keypoint as the tile kernel reads it: its candidates' window and its descriptor.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+struct TileLeft<const N: usize> {
+    x0: f32,
+    x1: f32,
+    y0: f32,
+    y1: f32,
+    /// The last right row of its band.
+    last_row: usize,
+    index: usize,
+    words: [u64; N],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl StereoTiles<'_> {
+    /// Only called when `Simd::detect` found AVX-512 with VPOPCNTQ, with rows of at most
+    /// `8 N` bytes.
+    fn run<const N: usize>(self) -> Vec<StereoMatch> {
+        let StereoTiles {
+            left,
+            left_bytes,
+            right_bytes,
+            width,
+            bins,
+            params,
+        } = self;
+        let rows = bins.rows();
+        if rows == 0 || width == 0 {
+            return Vec::new();
+        }
+        let window = StereoWindow::new(params, rows);
+        let matchable = left.len().min(left_bytes.len() / width).min(MAX_KEYPOINTS);
+        // The keypoints that may have candidates, grouped by the first right row of their
+        // band (counting sort), as (column key, index) words.
+        // The keypoints that may have candidates, with the first right row of their band.
+        let mut firsts = Vec::with_capacity(matchable);
+        let mut entries = Vec::with_capacity(matchable);
+        for (i, kl) in left[..matchable].iter().enumerate() {
+            let Some(c) = window.of(kl) else { continue };
+            let (first, last) = (*c.rows.start(), *c.rows.end());
+            // A NaN upper column bound or an empty row range admits no candidate; a NaN
+            // lower bound (NaN largest disparity) is none, as in `RowBins::columns_within`.
+            if c.x1.is_nan() || first > last {
+                continue;
+            }
+            let Some(row) = row_at(left_bytes, width, i as u32) else {
+                continue;
+            };
+            firsts.push(first);
+            entries.push(TileLeft {
+                x0: if c.x0.is_nan() {
+                    f32::NEG_INFINITY
+                } else {
+                    c.x0
+                },
+                x1: c.x1,
+                y0: c.y0,
+                y1: c.y1,
+                last_row: last,
+                index: i,
+                words: pack_words::<N>(row),
+            });
+        }
+        // Grouped by first row (counting sort), as (column key, entry) words.
+        let mut starts = vec![0usize; rows + 1];
+        for &f in &firsts {
+            starts[f + 1] += 1;
+        }
+        for r in 0..rows {
+            starts[r + 1] += starts[r];
+        }
+        let mut fill = starts.clone();
+        let mut order = vec![0u64; entries.len()];
+        for (e, (&f, entry)) in firsts.iter().zip(&entries).enumerate() {
+            let slot = &mut fill[f];
+            order[*slot] = u64::from(column_key(left[entry.index].x)) << 32 | e as u64;
+            *slot += 1;
+        }
+        // Word-major target rows (word `k` of position `p` at `k * len + p`).
+        // Written word block by word block: no zero fill first, no scattered writes.
+        let len = bins.len();
+        let mut by_word = Vec::with_capacity(N * len);
+        for k in 0..N {
+            by_word.extend(
+                bins.index
+                    .iter()
+                    .map(|&j| row_word(right_bytes, width, j as usize, k)),
+            );
+        }
+        let mut best_for_right = vec![NONE; len];
+        let mut nearest = vec![Nearest::EMPTY; left.len()];
+        let mut group = Vec::new();
+        let mut state = Vec::new();
+        let mut bounds = TileBounds::default();
+        for first in 0..rows {
+            let keys = &mut order[starts[first]..starts[first + 1]];
+            if keys.is_empty() {
+                continue;
+            }
+            // By column: the kernel's sliding range needs `x0` and `x1` non-decreasing
+            // (rounding is monotone).
+            keys.sort_unstable();
+            group.clear();
+            group.extend(
+                keys.iter()
+                    .map(|&key| entries[(key & 0xffff_ffff) as usize]),
+            );
+            assert!(by_word.len() == N * bins.xs.len() && best_for_right.len() == bins.xs.len());
+            assert!(group
+                .iter()
+                .all(|l| l.last_row < rows && l.index < nearest.len()));
+            // SAFETY: `StereoTiles` runs only when `Simd::detect` found the kernel's CPU
+            // features; the asserts are its bounds requirements (the bins' rows are within
+            // `xs` and `ys`).
+            unsafe {
+                avx512::stereo_tile_group(
+                    &group,
+                    first,
+                    bins,
+                    &by_word,
+                    &mut best_for_right,
+                    &mut nearest,
+                    &mut state,
+                    &mut bounds,
+                );
+            }
+        }
+        stereo_results::<Words<N>>(&nearest, &best_for_right, bins, params)
+    }
+}
+
+/// Scratch for the tile kernel: a group's `x0` and `x1`, each padded to whole vectors.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Default)]
+struct TileBounds {
+    x0: Vec<f32>,
+    x1: Vec<f32>,
+}
+
+/// A word that orders as the column does: the order of `f32::total_cmp`.
+fn column_key(x: f32) -> u32 {
+    let bits = x.to_bits();
+    if bits >> 31 == 1 {
+        !bits
+    } else {
+        bits | 1 << 31
+    }
+}
+
+/// The stereo candidates of a left keypoint: right keypoints with `x0 ≤ x ≤ x1` and
+/// `y0 ≤ y ≤ y1`, all of them in the right rows `rows`.
+#[derive(Debug, Clone)]
+struct Candidates {
+    x0: f32,
+    x1: f32,
+    y0: f32,
+    y1: f32,
+    rows: std::ops::RangeInclusive<usize>,
+}
+
+/// The band and disparity range of a matching call, in the single precision both matchers
+/// compare in.
+struct StereoWindow {
+    band: f32,
+    min_disparity: f32,
+    max_disparity: f32,
+    /// Right rows in the bins.
+    rows: usize,
+}
+
+impl StereoWindow {
+    fn new(params: &StereoMatchParams, rows: usize) -> Self {
+        Self {
+            band: params.max_row_difference_px as f32,
+            min_disparity: params.min_disparity_px as f32,
+            max_disparity: params.max_disparity_px as f32,
+            rows,
+        }
+    }
+
+    /// Where the candidates of a left keypoint lie; `None` when it has none for certain (a
+    /// non-finite position, a NaN or empty band, a band above the image).
+    fn of(&self, kl: &Keypoint) -> Option<Candidates> {
+        let (x, y) = (kl.x, kl.y);
+        if !(x.is_finite() && y.is_finite()) || self.rows == 0 {
+            return None;
+        }
+        let (y0, y1) = (y - self.band, y + self.band);
+        if y0.is_nan() || y1.is_nan() || y0 > y1 || y1 < 0.0 {
+            return None;
+        }
+        let first = y0.max(0.0) as usize;
+        let last = (y1 as usize).min(self.rows - 1);
+        Some(Candidates {
+            x0: x - self.max_disparity,
+            x1: x - self.min_disparity,
+            y0,
+            y1,
+            rows: first..=last,
+        })
+    }
+}
+
+/// The matches from each left keypoint's two nearest (`nearest`, by left index) and each right
+/// position's best left (`best_for_right`): the ratio test, then the left–right check.
+fn stereo_results<M: Metric>(
+    nearest: &[Nearest],
+    best_for_right: &[u64],
+    bins: &RowBins,
+    params: &StereoMatchParams,
+) -> Vec<StereoMatch> {
+    nearest
+        .iter()
+        .enumerate()
+        .filter_map(|(i, nn)| {
+            let (p, distance) = nn.passes::<M>(params.ratio)?;
+            let mutual = (best_for_right[p] & 0xffff_ffff) as usize == i;
+            (mutual || !params.left_right_check).then(|| StereoMatch {
+                left: i,
+                right: bins.index[p] as usize,
+                distance,
+            })
+        })
+        .collect()
 }
 
 /// Keypoints binned by integer row, each row's entries sorted by column (then index), with
@@ -920,37 +1232,43 @@ impl RowBins {
     /// clamped to [`MAX_IMAGE_ROWS`], so the table stays small whatever `keep` lets through.
     fn new(points: &[Keypoint], keep: impl Fn(usize, &Keypoint) -> bool) -> Self {
         let row_of = |y: f32| (y.max(0.0) as usize).min(MAX_IMAGE_ROWS as usize);
-        let kept: Vec<u32> = points
+        // Each point's row, or `u32::MAX` when it is not binned.
+        let point_rows: Vec<u32> = points
             .iter()
             .take(MAX_KEYPOINTS)
             .enumerate()
-            .filter(|&(j, k)| keep(j, k))
-            .map(|(j, _)| j as u32)
+            .map(|(j, k)| {
+                if keep(j, k) {
+                    row_of(k.y) as u32
+                } else {
+                    u32::MAX
+                }
+            })
             .collect();
-        let rows = kept
-            .iter()
-            .map(|&j| row_of(points[j as usize].y) + 1)
-            .max()
-            .unwrap_or(0);
-        // Counting sort by row keeps index order; the stable sort by column keeps it on ties.
+        let binned = || point_rows.iter().filter(|&&r| r != u32::MAX);
+        let rows = binned().map(|&r| r as usize + 1).max().unwrap_or(0);
+        // Counting sort by row keeps index order; each row is then sorted by (column key,
+        // index) words, the order of a stable sort by column.
         let mut starts = vec![0usize; rows + 1];
-        for &j in &kept {
-            starts[row_of(points[j as usize].y) + 1] += 1;
+        for &r in binned() {
+            starts[r as usize + 1] += 1;
         }
         for r in 0..rows {
             starts[r + 1] += starts[r];
         }
         let mut fill = starts.clone();
-        let mut index = vec![0u32; kept.len()];
-        for &j in &kept {
-            let slot = &mut fill[row_of(points[j as usize].y)];
-            index[*slot] = j;
-            *slot += 1;
+        let mut keys = vec![0u64; starts[rows]];
+        for (j, &r) in point_rows.iter().enumerate() {
+            if r != u32::MAX {
+                let slot = &mut fill[r as usize];
+                keys[*slot] = u64::from(column_key(points[j].x)) << 32 | j as u64;
+                *slot += 1;
+            }
         }
         for r in 0..rows {
-            index[starts[r]..starts[r + 1]]
-                .sort_by(|&a, &b| points[a as usize].x.total_cmp(&points[b as usize].x));
+            keys[starts[r]..starts[r + 1]].sort_unstable();
         }
+        let index: Vec<u32> = keys.iter().map(|&k| k as u32).collect();
         Self {
             starts,
             xs: index.iter().map(|&j| points[j as usize].x).collect(),
@@ -971,7 +1289,8 @@ impl RowBins {
         self.starts[r]..self.starts[r + 1]
     }
 
-    /// The positions of row `r` with a column in `[x0, x1]` (empty if either is NaN). The row
+    /// The positions of row `r` with a column in `[x0, x1]` (none if `x1` is NaN; a NaN `x0`
+    /// bounds nothing). The row
     /// is sorted by column, so both ends are counts of a prefix: counted branch-free for a
     /// short row (a search's unpredictable exits cost more there), binary search otherwise.
     fn columns_within(&self, r: usize, x0: f32, x1: f32) -> Range<usize> {
@@ -1780,6 +2099,138 @@ mod tests {
                 if seed == 1 {
                     assert!(!slow.is_empty(), "the case must match something");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn stereo_tiles_equal_brute_force_on_dense_whole_pixel_rows() {
+        // FAST-like frames: whole-pixel positions, ≈ 40 keypoints a row (several runs of
+        // eight right positions a row, and groups of more than 16 left keypoints, the first
+        // group mixing three left rows), descriptors from a small palette (ties), and right
+        // keypoints exactly on the edges of left keypoints' bands and disparity ranges, and
+        // just past them.
+        let mut matched = 0;
+        for seed in 0..12u64 {
+            let mut rng = Lcg(seed ^ 0x7113);
+            let (width, height) = (160u32, 8u32);
+            let whole = |rng: &mut Lcg, n: usize| -> Vec<Keypoint> {
+                (0..n)
+                    .map(|_| kp(rng.below(width) as f32, rng.below(height) as f32))
+                    .collect()
+            };
+            let left = whole(&mut rng, 300);
+            let mut right = whole(&mut rng, 300);
+            for kl in &left[..40] {
+                right.extend([
+                    kp(kl.x - 20.0, kl.y + 2.0),
+                    kp(kl.x - 1.0, kl.y - 2.0),
+                    kp(kl.x - 20.5, kl.y),
+                    kp(kl.x - 0.5, kl.y + 2.5),
+                ]);
+            }
+            let bytes = [32, 64, 61][seed as usize % 3];
+            // Enough rows that some keypoints pass the ratio test, few enough for ties.
+            let distinct = 30 + rng.below(30);
+            let ld = palette_descriptors(&mut rng, left.len(), distinct, false, bytes);
+            let rd = palette_descriptors(&mut rng, right.len(), distinct, false, bytes);
+            let params = StereoMatchParams {
+                ratio: [0.8, 1.0][seed as usize % 2],
+                left_right_check: seed % 4 != 3,
+                max_row_difference_px: 2.0,
+                min_disparity_px: 1.0,
+                max_disparity_px: 20.0,
+                ..StereoMatchParams::default()
+            };
+            let slow = brute_force_stereo(&left, &ld, &right, &rd, &params);
+            for simd in [Simd::Scalar, Simd::detect()] {
+                let fast = stereo_match_using(&left, &ld, &right, &rd, &params, simd);
+                assert_eq!(fast, slow, "seed {seed}, {simd:?}");
+            }
+            matched += usize::from(!slow.is_empty());
+        }
+        assert!(matched >= 8, "only {matched} of 12 cases match something");
+    }
+
+    #[test]
+    fn stereo_paths_agree_on_malformed_keypoints_and_parameters() {
+        // Non-finite, negative and huge positions, descriptor rows missing on both sides,
+        // and NaN, infinite, negative or empty bands and disparity ranges: the tile path (where
+        // the CPU has it) gives what the scalar path gives.
+        let mut rng = Lcg(99);
+        let mut left = random_keypoints(&mut rng, 120, 80, 12);
+        left.extend([
+            kp(f32::NAN, 3.0),
+            kp(10.0, f32::INFINITY),
+            kp(30.0, -1.0),
+            kp(30.0, -5.0),
+            kp(40.0, 1e30),
+            kp(f32::NEG_INFINITY, 2.0),
+            kp(50.0, 5.0),
+            kp(60.0, 6.0),
+        ]);
+        let mut right = random_keypoints(&mut rng, 120, 80, 12);
+        right.extend([
+            kp(20.0, -1.0),
+            kp(25.0, -0.5),
+            kp(f32::NAN, 4.0),
+            kp(5.0, 1e30),
+            kp(45.0, 5.0),
+        ]);
+        // The last two left keypoints and the last right one have no descriptor row.
+        let ld = palette_descriptors(&mut rng, left.len() - 2, 40, false, 32);
+        let rd = palette_descriptors(&mut rng, right.len() - 1, 40, false, 32);
+        let cases = [
+            (2.0, 0.5, 20.0),
+            (f64::NAN, 0.5, 20.0),
+            (2.0, f64::NAN, 20.0),
+            (2.0, 0.5, f64::NAN),
+            (2.0, 0.5, f64::INFINITY),
+            (2.0, f64::NEG_INFINITY, 20.0),
+            (f64::INFINITY, 0.5, 20.0),
+            (-1.0, 0.5, 20.0),
+            (2.0, 5.0, 1.0),
+            (0.0, 0.5, 20.0),
+        ];
+        for (band, dmin, dmax) in cases {
+            let params = StereoMatchParams {
+                max_row_difference_px: band,
+                min_disparity_px: dmin,
+                max_disparity_px: dmax,
+                ..StereoMatchParams::default()
+            };
+            let scalar = stereo_match_using(&left, &ld, &right, &rd, &params, Simd::Scalar);
+            let detected = stereo_match_using(&left, &ld, &right, &rd, &params, Simd::detect());
+            assert_eq!(detected, scalar, "band {band}, disparity {dmin}..{dmax}");
+            if band == 2.0 && dmin == 0.5 && dmax == 20.0 {
+                assert!(!scalar.is_empty());
+            }
+        }
+    }
+
+    #[test]
+    fn column_keys_order_as_total_cmp() {
+        let xs = [
+            f32::NEG_INFINITY,
+            -1e30,
+            -2.5,
+            -1e-40,
+            -0.0,
+            0.0,
+            1e-40,
+            0.5,
+            3.0,
+            f32::INFINITY,
+            f32::NAN,
+            -f32::NAN,
+        ];
+        for a in xs {
+            for b in xs {
+                assert_eq!(
+                    column_key(a).cmp(&column_key(b)),
+                    a.total_cmp(&b),
+                    "{a} {b}"
+                );
             }
         }
     }
