@@ -44,6 +44,9 @@ fn main() {
             .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
             .sum();
         let s = RunSummary::from_records(&out.records);
+        let ape_m = vo_metrics::RunAccuracy::compute(&gt, est)
+            .map(|a| a.ape_se3_rmse_m)
+            .unwrap_or(f64::NAN);
         if std::env::var("TUNE_VERBOSE").is_ok() {
             for i in 0..n {
                 let g = gt[i].inverse() * gt[i + 1];
@@ -73,8 +76,8 @@ fn main() {
             bias.z * 100.0
         );
         println!(
-            "{d:>5}: rel t {:.2} cm  rel r {:.4} deg  end {:.2} %  lost {}  kp {:.0} stereo {:.0} temporal {:.0} inl {:.0}  {:.1} ms",
-            100.0 * ts / n as f64, rs / n as f64, 100.0 * end / len, s.lost_frames, s.mean_keypoints_left, s.mean_stereo_matches, s.mean_temporal_matches, s.mean_pnp_inliers, s.median_frame_ms
+            "{d:>5}: rel t {:.2} cm  rel r {:.4} deg  end {:.2} %  APE {:.3} m  lost {}  kp {:.0} stereo {:.0} temporal {:.0} inl {:.0}  {:.1} ms",
+            100.0 * ts / n as f64, rs / n as f64, 100.0 * end / len, ape_m, s.lost_frames, s.mean_keypoints_left, s.mean_stereo_matches, s.mean_temporal_matches, s.mean_pnp_inliers, s.median_frame_ms
         );
     }
 }
