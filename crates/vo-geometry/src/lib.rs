@@ -4,7 +4,9 @@
 //! maps points from the camera frame into the world frame (the first camera-0 frame).
 
 mod camera;
+pub mod p3p;
 mod pose;
+pub mod ransac;
 
 pub use camera::{PinholeCamera, StereoRig};
 pub use pose::{
