@@ -22,16 +22,26 @@ pub const SAMPLE_SIZE: usize = 3;
 /// Fewer usable correspondences than this and there is nothing to verify a P3P pose against.
 pub const MIN_RANSAC_CORRESPONDENCES: usize = SAMPLE_SIZE + 1;
 
-/// Gauss–Newton steps on the winner's inliers: from a P3P pose a few steps converge (the
-/// reprojection error is nearly quadratic within the 2 px inlier band).
-const REFINEMENT_STEPS: usize = 5;
+/// Gauss–Newton steps on the winner's inliers: from the locally optimised pose three steps
+/// converge (the reprojection error is nearly quadratic within the 2 px inlier band).
+const REFINEMENT_STEPS: usize = 3;
+
+/// Gauss–Newton steps of the local optimisation of each new best hypothesis: two take a
+/// minimal-sample pose most of the way, the final refinement does the rest.
+const LOCAL_OPTIMISATION_STEPS: usize = 2;
+
+/// At most this many of a new best hypothesis' inliers, spread over the list, enter its local
+/// optimisation: enough to constrain six parameters well (LO+ likewise caps the inner sample,
+/// Lebeda, Matas & Chum 2012), at a fraction of the cost of all ~500.
+const LOCAL_OPTIMISATION_POINTS: usize = 128;
 
 /// Rounds of "refine on the inliers, select the inliers again" after RANSAC: a second round
 /// only runs if the first changed the inlier set.
 const REFINEMENT_ROUNDS: usize = 2;
 
-/// A Gauss–Newton step shorter than this (radians and scene units) ends the refinement.
-const CONVERGED_STEP: f64 = 1e-10;
+/// A Gauss–Newton step shorter than this (radians and scene units) ends the refinement: 1e-6
+/// rad moves a KITTI pixel (f = 718 px) by 0.0007 px, far below the noise and the threshold.
+const CONVERGED_STEP: f64 = 1e-6;
 
 /// Depths at or below this (scene units) count as behind the camera.
 const MIN_DEPTH: f64 = 1e-9;
@@ -140,20 +150,26 @@ pub fn pnp_ransac(
     if usable.len() < MIN_RANSAC_CORRESPONDENCES {
         return Ok(None);
     }
-    let scorer = Scorer {
-        points,
-        pixels,
-        usable: &usable,
-        camera,
-        threshold_sq: options.threshold_px * options.threshold_px,
-    };
+    let scorer = Scorer::new(points, pixels, &usable, camera, options.threshold_px);
 
     let mut best: Option<(Pose, Score)> = None;
+    // A hypothesis better than the best so far is locally optimised (LO-RANSAC, Chum, Matas &
+    // Kittler 2003): a pose from three noisy points explains only part of the inliers, which
+    // would both lose the better model and, through the low inlier ratio, keep the adaptive
+    // count high.
     let consider = |pose: Pose, best: &mut Option<(Pose, Score)>| {
         let bound = best.as_ref().map_or(f64::INFINITY, |(_, s)| s.cost);
-        if let Some(score) = scorer.score(&pose, bound) {
-            *best = Some((pose, score));
+        let Some(score) = scorer.score(&pose, bound) else {
+            return;
+        };
+        let mut winner = (pose, score);
+        let inliers = spread_subset(scorer.inliers(&pose), LOCAL_OPTIMISATION_POINTS);
+        if let Some(optimised) = refine_on(&pose, &scorer, &inliers, LOCAL_OPTIMISATION_STEPS) {
+            if let Some(s) = scorer.score(&optimised, score.cost) {
+                winner = (optimised, s);
+            }
         }
+        *best = Some(winner);
     };
     if let Some(guess) = guess {
         consider(*guess, &mut best);
@@ -181,7 +197,7 @@ pub fn pnp_ransac(
     };
     let mut inliers = scorer.inliers(&pose);
     for _ in 0..REFINEMENT_ROUNDS {
-        let Some(refined) = refine_on(&pose, points, pixels, &inliers, camera) else {
+        let Some(refined) = refine_on(&pose, &scorer, &inliers, REFINEMENT_STEPS) else {
             break;
         };
         let reselected = scorer.inliers(&refined);
@@ -192,6 +208,8 @@ pub fn pnp_ransac(
             break;
         }
     }
+    // Indices into the caller's slices, not into the usable subset.
+    let inliers: Vec<usize> = inliers.into_iter().map(|k| usable[k]).collect();
     if inliers.len() < MIN_RANSAC_CORRESPONDENCES {
         return Ok(None);
     }
@@ -200,6 +218,14 @@ pub fn pnp_ransac(
         inliers,
         iterations,
     }))
+}
+
+/// At most `cap` elements of `items`, evenly strided (all of them if there are no more).
+fn spread_subset(items: Vec<usize>, cap: usize) -> Vec<usize> {
+    if items.len() <= cap {
+        return items;
+    }
+    (0..cap).map(|k| items[k * items.len() / cap]).collect()
 }
 
 /// Samples needed to draw one all-inlier sample of [`SAMPLE_SIZE`] with probability
@@ -230,141 +256,230 @@ struct Score {
     inliers: usize,
 }
 
-struct Scorer<'a> {
-    points: &'a [Point3<f64>],
-    pixels: &'a [Point2<f64>],
-    usable: &'a [usize],
-    camera: &'a PinholeCamera,
+/// The usable correspondences in struct-of-arrays form, so scoring runs branch-free over
+/// contiguous columns (the compiler vectorises it).
+struct Scorer {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    camera: PinholeCamera,
     threshold_sq: f64,
 }
 
-impl Scorer<'_> {
-    /// The squared reprojection error, or `None` behind the camera.
-    #[inline]
-    fn error_sq(
-        &self,
-        rotation: &Matrix3<f64>,
-        translation: &Vector3<f64>,
-        i: usize,
-    ) -> Option<f64> {
-        let p = rotation * self.points[i].coords + translation;
-        if !(p.z > MIN_DEPTH) {
-            return None;
+/// Correspondences scored between two checks of the early exit.
+const SCORE_CHUNK: usize = 64;
+
+impl Scorer {
+    fn new(
+        points: &[Point3<f64>],
+        pixels: &[Point2<f64>],
+        usable: &[usize],
+        camera: &PinholeCamera,
+        threshold_px: f64,
+    ) -> Self {
+        let column = |f: &dyn Fn(usize) -> f64| usable.iter().map(|&i| f(i)).collect::<Vec<f64>>();
+        Self {
+            x: column(&|i| points[i].x),
+            y: column(&|i| points[i].y),
+            z: column(&|i| points[i].z),
+            u: column(&|i| pixels[i].x),
+            v: column(&|i| pixels[i].y),
+            camera: *camera,
+            threshold_sq: threshold_px * threshold_px,
         }
-        let inv_z = 1.0 / p.z;
-        let du = self.camera.fx * p.x * inv_z + self.camera.cx - self.pixels[i].x;
-        let dv = self.camera.fy * p.y * inv_z + self.camera.cy - self.pixels[i].y;
-        Some(du * du + dv * dv)
     }
 
-    /// The MSAC score of `pose`, or `None` as soon as its cost reaches `bound` (the best cost
-    /// so far: the sum only grows, so the rest cannot bring it back under).
+    fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    fn point(&self, k: usize) -> Vector3<f64> {
+        Vector3::new(self.x[k], self.y[k], self.z[k])
+    }
+
+    /// Squared reprojection errors of `range` under (`r`, `t`), infinite behind the camera.
+    /// Written to `out` by a loop without reductions, so it vectorises.
+    #[inline(always)]
+    fn errors_sq(
+        &self,
+        r: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        range: std::ops::Range<usize>,
+        out: &mut [f64],
+    ) {
+        let (fx, fy, cx, cy) = (
+            self.camera.fx,
+            self.camera.fy,
+            self.camera.cx,
+            self.camera.cy,
+        );
+        let (x, y, z) = (
+            &self.x[range.clone()],
+            &self.y[range.clone()],
+            &self.z[range.clone()],
+        );
+        let (u, v) = (&self.u[range.clone()], &self.v[range.clone()]);
+        let out = &mut out[..x.len()];
+        for k in 0..out.len() {
+            let px = r[(0, 0)] * x[k] + r[(0, 1)] * y[k] + r[(0, 2)] * z[k] + t.x;
+            let py = r[(1, 0)] * x[k] + r[(1, 1)] * y[k] + r[(1, 2)] * z[k] + t.y;
+            let pz = r[(2, 0)] * x[k] + r[(2, 1)] * y[k] + r[(2, 2)] * z[k] + t.z;
+            let inv_z = 1.0 / pz;
+            let du = fx * px * inv_z + cx - u[k];
+            let dv = fy * py * inv_z + cy - v[k];
+            let e = du * du + dv * dv;
+            // NaN (a point at the centre) and negative depths both end up infinite.
+            out[k] = if pz > MIN_DEPTH { e } else { f64::INFINITY };
+        }
+    }
+
+    /// The MSAC score of `pose`, or `None` once its cost reaches `bound` (the best cost so far:
+    /// the sum only grows, so the rest cannot bring it back under).
     fn score(&self, pose: &Pose, bound: f64) -> Option<Score> {
-        let rotation = pose.rotation.to_rotation_matrix().into_inner();
-        let translation = pose.translation.vector;
+        let r = pose.rotation.to_rotation_matrix().into_inner();
+        let t = pose.translation.vector;
+        let threshold_sq = self.threshold_sq;
+        let mut errors = [0.0; SCORE_CHUNK];
         let mut cost = 0.0;
         let mut inliers = 0;
-        for &i in self.usable {
-            match self.error_sq(&rotation, &translation, i) {
-                Some(e) if e <= self.threshold_sq => {
-                    cost += e;
-                    inliers += 1;
-                }
-                _ => cost += self.threshold_sq,
+        let mut start = 0;
+        while start < self.len() {
+            let end = (start + SCORE_CHUNK).min(self.len());
+            self.errors_sq(&r, &t, start..end, &mut errors);
+            let mut lanes = [0.0; 4];
+            for (k, e) in errors[..end - start].iter().enumerate() {
+                lanes[k % 4] += e.min(threshold_sq);
+                inliers += usize::from(*e <= threshold_sq);
             }
+            cost += (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
             if cost >= bound {
                 return None;
             }
+            start = end;
         }
         Some(Score { cost, inliers })
     }
 
+    /// Positions (in the usable subset) of the correspondences within the threshold.
     fn inliers(&self, pose: &Pose) -> Vec<usize> {
-        let rotation = pose.rotation.to_rotation_matrix().into_inner();
-        let translation = pose.translation.vector;
-        self.usable
-            .iter()
-            .copied()
-            .filter(|&i| {
-                self.error_sq(&rotation, &translation, i)
-                    .is_some_and(|e| e <= self.threshold_sq)
-            })
-            .collect()
+        let r = pose.rotation.to_rotation_matrix().into_inner();
+        let t = pose.translation.vector;
+        let mut inliers = Vec::with_capacity(self.len());
+        let mut errors = [0.0; SCORE_CHUNK];
+        let mut start = 0;
+        while start < self.len() {
+            let end = (start + SCORE_CHUNK).min(self.len());
+            self.errors_sq(&r, &t, start..end, &mut errors);
+            for (k, e) in errors[..end - start].iter().enumerate() {
+                if *e <= self.threshold_sq {
+                    inliers.push(start + k);
+                }
+            }
+            start = end;
+        }
+        inliers
     }
 }
 
-/// Gauss–Newton on the reprojection errors of `inliers`, the pose perturbed on the left
-/// (`p ← exp(ω)·p + δ` in the camera frame). `None` if the normal equations are singular
-/// at the start (fewer than three well-spread points) or the cost does not decrease.
-fn refine_on(
-    start: &Pose,
-    points: &[Point3<f64>],
-    pixels: &[Point2<f64>],
+/// The reprojection cost Σ‖e‖² of `inliers` at a pose and its Gauss–Newton normal equations
+/// for the left perturbation `p ← exp(ω)·p + δ` (camera frame), unknowns (ω, δ).
+fn normal_equations(
+    pose: &Pose,
+    scorer: &Scorer,
     inliers: &[usize],
-    camera: &PinholeCamera,
-) -> Option<Pose> {
-    let cost_of = |pose: &Pose| -> f64 {
-        inliers
-            .iter()
-            .map(|&i| {
-                let p = pose * points[i];
-                match camera.project(&p) {
-                    Some(px) => (px - pixels[i]).norm_squared(),
-                    None => f64::INFINITY,
-                }
-            })
-            .sum()
-    };
-    let start_cost = cost_of(start);
-    let mut pose = *start;
-    let mut cost = start_cost;
-    for _ in 0..REFINEMENT_STEPS {
-        let mut hessian = Matrix6::<f64>::zeros();
-        let mut gradient = Vector6::<f64>::zeros();
-        for &i in inliers {
-            let p = pose * points[i];
-            if !(p.z > MIN_DEPTH) {
-                continue;
-            }
-            let inv_z = 1.0 / p.z;
-            let u = camera.fx * p.x * inv_z + camera.cx;
-            let v = camera.fy * p.y * inv_z + camera.cy;
-            let r = [u - pixels[i].x, v - pixels[i].y];
-            // d(u, v)/dp, then dp/dω = −[p]×, dp/dδ = I.
-            let du = Vector3::new(camera.fx * inv_z, 0.0, -camera.fx * p.x * inv_z * inv_z);
-            let dv = Vector3::new(0.0, camera.fy * inv_z, -camera.fy * p.y * inv_z * inv_z);
-            for (row, residual) in [du, dv].iter().zip(r) {
-                let rotation_part = p.coords.cross(row);
-                let j = Vector6::new(
-                    rotation_part.x,
-                    rotation_part.y,
-                    rotation_part.z,
-                    row.x,
-                    row.y,
-                    row.z,
-                );
-                hessian += j * j.transpose();
-                gradient += j * residual;
-            }
+) -> (f64, Matrix6<f64>, Vector6<f64>) {
+    let camera = &scorer.camera;
+    let r = pose.rotation.to_rotation_matrix().into_inner();
+    let t = pose.translation.vector;
+    // Upper triangle of JᵀJ, row by row: 21 sums instead of 36.
+    let mut upper = [0.0; 21];
+    let mut gradient = Vector6::<f64>::zeros();
+    let mut cost = 0.0;
+    for &k in inliers {
+        let p = r * scorer.point(k) + t;
+        if !(p.z > MIN_DEPTH) {
+            cost = f64::INFINITY;
+            continue;
         }
-        let step = hessian.cholesky()?.solve(&(-gradient));
+        let inv_z = 1.0 / p.z;
+        let (xn, yn) = (p.x * inv_z, p.y * inv_z);
+        let residuals = [
+            camera.fx * xn + camera.cx - scorer.u[k],
+            camera.fy * yn + camera.cy - scorer.v[k],
+        ];
+        // ∂(u, v)/∂(ω, δ) of the pinhole projection under p ← exp(ω)·p + δ, in closed form.
+        let (fx, fy) = (camera.fx, camera.fy);
+        let ju = [
+            -fx * xn * yn,
+            fx * (1.0 + xn * xn),
+            -fx * yn,
+            fx * inv_z,
+            0.0,
+            -fx * xn * inv_z,
+        ];
+        let jv = [
+            -fy * (1.0 + yn * yn),
+            fy * xn * yn,
+            fy * xn,
+            0.0,
+            fy * inv_z,
+            -fy * yn * inv_z,
+        ];
+        let mut n = 0;
+        for a in 0..6 {
+            for b in a..6 {
+                upper[n] += ju[a] * ju[b] + jv[a] * jv[b];
+                n += 1;
+            }
+            gradient[a] += ju[a] * residuals[0] + jv[a] * residuals[1];
+        }
+        cost += residuals[0] * residuals[0] + residuals[1] * residuals[1];
+    }
+    let mut hessian = Matrix6::<f64>::zeros();
+    let mut n = 0;
+    for a in 0..6 {
+        for b in a..6 {
+            hessian[(a, b)] = upper[n];
+            hessian[(b, a)] = upper[n];
+            n += 1;
+        }
+    }
+    (cost, hessian, gradient)
+}
+
+/// Gauss–Newton on the reprojection errors of `inliers` (positions in the scorer's usable
+/// subset), at most `steps` steps, each kept only if the cost does not grow. `None` if the
+/// normal equations are singular at the start (fewer than three well-spread points) or a point
+/// is behind the camera.
+fn refine_on(start: &Pose, scorer: &Scorer, inliers: &[usize], steps: usize) -> Option<Pose> {
+    let (mut cost, mut hessian, mut gradient) = normal_equations(start, scorer, inliers);
+    if !cost.is_finite() {
+        return None;
+    }
+    let mut pose = *start;
+    for taken in 0..steps {
+        let Some(cholesky) = hessian.cholesky() else {
+            return (taken > 0).then_some(pose);
+        };
+        let step = cholesky.solve(&(-gradient));
         let rotation_step =
             UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
         let mut candidate = pose;
         candidate.rotation = rotation_step * pose.rotation;
         candidate.translation.vector =
             rotation_step * pose.translation.vector + Vector3::new(step[3], step[4], step[5]);
-        let candidate_cost = cost_of(&candidate);
+        if step.norm() < CONVERGED_STEP {
+            return Some(candidate);
+        }
+        let (candidate_cost, h, g) = normal_equations(&candidate, scorer, inliers);
         if !(candidate_cost <= cost) {
             break;
         }
-        pose = candidate;
-        cost = candidate_cost;
-        if step.norm() < CONVERGED_STEP {
-            break;
-        }
+        (pose, cost, hessian, gradient) = (candidate, candidate_cost, h, g);
     }
-    (cost <= start_cost).then_some(pose)
+    Some(pose)
 }
 
 /// splitmix64 (Steele, Lea & Flood 2014): a tiny generator with good statistics, so sampling
@@ -501,8 +616,9 @@ mod tests {
             true_inliers.len()
         );
         assert!(wrong <= 1, "{wrong} outliers kept");
-        // The adaptive count stops long before the cap at 60 % inliers (~29 samples).
-        assert!(s.iterations < 100, "{} iterations", s.iterations);
+        // The adaptive count stops long before the cap at 60 % inliers (29 samples once the
+        // best hypothesis explains all inliers).
+        assert!(s.iterations <= 40, "{} iterations", s.iterations);
     }
 
     #[test]
@@ -539,9 +655,11 @@ mod tests {
         )
         .unwrap()
         .unwrap();
-        let optimum = refine_on(&f.truth, &f.points, &f.pixels, &s.inliers, &CAMERA).unwrap();
+        let all: Vec<usize> = (0..f.points.len()).collect();
+        let scorer = Scorer::new(&f.points, &f.pixels, &all, &CAMERA, 2.0);
+        let optimum = refine_on(&f.truth, &scorer, &s.inliers, 20).unwrap();
         let (r, t) = pose_error(&s.pose, &optimum);
-        assert!(r < 1e-7 && t < 1e-8, "{r} deg {t} m from the optimum");
+        assert!(r < 1e-4 && t < 1e-5, "{r} deg {t} m from the optimum");
         let (r, t) = pose_error(&s.pose, &f.truth);
         assert!(r < 0.02 && t < 0.01, "{r} deg {t} m");
     }
