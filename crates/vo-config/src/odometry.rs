@@ -114,7 +114,8 @@ impl Validate for TemporalMatchParams {
     }
 }
 
-/// The PnP solver inside RANSAC (OpenCV's `SOLVEPNP_*`).
+/// The PnP solver inside RANSAC. Serialised names: `iterative`, `epnp`, `p3p`, `ap3p`,
+/// `sqpnp` (OpenCV's `solvePnPRansac` with that `SOLVEPNP_*` flag) and `rust_p3p`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PnpMethod {
@@ -123,6 +124,11 @@ pub enum PnpMethod {
     P3p,
     Ap3p,
     Sqpnp,
+    /// Not OpenCV: `vo_geometry::ransac` (Lambda Twist P3P samples, MSAC scoring, a fixed
+    /// seed, Gauss–Newton on the winner's inliers), with the same iterations, threshold and
+    /// confidence.
+    #[serde(rename = "rust_p3p")]
+    RustP3p,
 }
 
 /// Motion estimation: `solvePnPRansac`, then refinement on the inliers.
@@ -320,6 +326,29 @@ mod tests {
         assert_eq!(c.detector_params.fast.kind, FastType::Type9_16);
         assert_eq!(c.stereo.ratio, 0.7);
         assert_eq!(c.stereo.max_disparity_px, 250.0);
+    }
+
+    #[test]
+    fn pnp_method_names_round_trip() {
+        for (name, method) in [
+            ("iterative", PnpMethod::Iterative),
+            ("epnp", PnpMethod::Epnp),
+            ("p3p", PnpMethod::P3p),
+            ("ap3p", PnpMethod::Ap3p),
+            ("sqpnp", PnpMethod::Sqpnp),
+            ("rust_p3p", PnpMethod::RustP3p),
+        ] {
+            let json = format!(r#"{{"pnp": {{"method": "{name}"}}}}"#);
+            let c: OdometryConfig = from_json_str(&json, "c.json").unwrap();
+            assert_eq!(c.pnp.method, method);
+            assert_eq!(
+                serde_json::to_string(&method).unwrap(),
+                format!("\"{name}\"")
+            );
+        }
+        let err = from_json_str::<OdometryConfig>(r#"{"pnp": {"method": "rustp3p"}}"#, "c.json")
+            .unwrap_err();
+        assert!(err.to_string().contains("pnp.method"), "{err}");
     }
 
     #[test]

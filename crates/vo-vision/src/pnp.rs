@@ -1,10 +1,12 @@
-//! Motion from 3D–2D correspondences with OpenCV's `solvePnPRansac` and `solvePnPRefineLM`.
+//! Motion from 3D–2D correspondences: OpenCV's `solvePnPRansac` or, with
+//! `PnpMethod::RustP3p`, the plain-Rust `vo_geometry::ransac`; and OpenCV's `solvePnPRefineLM`.
 
 use nalgebra::{Point2, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use opencv::calib3d;
 use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
 use vo_config::{PnpMethod, PnpParams};
+use vo_geometry::ransac::{pnp_ransac, PnpRansacOptions, DEFAULT_RANSAC_SEED};
 use vo_geometry::{PinholeCamera, Pose};
 
 use crate::VisionError;
@@ -20,13 +22,15 @@ pub struct PnpSolution {
     pub inliers: Vec<usize>,
 }
 
-fn flag(method: PnpMethod) -> i32 {
+/// OpenCV's `SOLVEPNP_*` flag, `None` for the solver that is not OpenCV's.
+fn opencv_flag(method: PnpMethod) -> Option<i32> {
     match method {
-        PnpMethod::Iterative => calib3d::SOLVEPNP_ITERATIVE,
-        PnpMethod::Epnp => calib3d::SOLVEPNP_EPNP,
-        PnpMethod::P3p => calib3d::SOLVEPNP_P3P,
-        PnpMethod::Ap3p => calib3d::SOLVEPNP_AP3P,
-        PnpMethod::Sqpnp => calib3d::SOLVEPNP_SQPNP,
+        PnpMethod::Iterative => Some(calib3d::SOLVEPNP_ITERATIVE),
+        PnpMethod::Epnp => Some(calib3d::SOLVEPNP_EPNP),
+        PnpMethod::P3p => Some(calib3d::SOLVEPNP_P3P),
+        PnpMethod::Ap3p => Some(calib3d::SOLVEPNP_AP3P),
+        PnpMethod::Sqpnp => Some(calib3d::SOLVEPNP_SQPNP),
+        PnpMethod::RustP3p => None,
     }
 }
 
@@ -84,6 +88,9 @@ pub fn solve_pnp_ransac(
     if points.len() < MIN_PNP_CORRESPONDENCES {
         return Ok(None);
     }
+    let Some(flag) = opencv_flag(params.method) else {
+        return solve_pnp_ransac_rust(points, pixels, camera, params, guess);
+    };
     let object: Vector<Point3d> = points.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
     let image: Vector<Point2d> = pixels.iter().map(|p| Point2d::new(p.x, p.y)).collect();
     let k = camera_matrix(camera)?;
@@ -101,7 +108,7 @@ pub fn solve_pnp_ransac(
         params.reprojection_threshold_px as f32,
         params.confidence,
         &mut inliers,
-        flag(params.method),
+        flag,
     )?;
     if !found || inliers.len() < 4 {
         return Ok(None);
@@ -115,6 +122,29 @@ pub fn solve_pnp_ransac(
         .filter(|&i| i < points.len())
         .collect();
     Ok(Some(PnpSolution { pose, inliers }))
+}
+
+/// `vo_geometry::ransac` with the configured iterations, threshold and confidence and a fixed
+/// seed (the same frame always gives the same motion).
+fn solve_pnp_ransac_rust(
+    points: &[Point3<f64>],
+    pixels: &[Point2<f64>],
+    camera: &PinholeCamera,
+    params: &PnpParams,
+    guess: Option<&Pose>,
+) -> Result<Option<PnpSolution>, VisionError> {
+    let options = PnpRansacOptions {
+        max_iterations: usize::try_from(params.iterations.max(1)).unwrap_or(1),
+        threshold_px: params.reprojection_threshold_px,
+        confidence: params.confidence,
+        seed: DEFAULT_RANSAC_SEED,
+    };
+    let solution = pnp_ransac(points, pixels, camera, &options, guess)
+        .map_err(|e| VisionError::Input(e.to_string()))?;
+    Ok(solution.map(|s| PnpSolution {
+        pose: s.pose,
+        inliers: s.inliers,
+    }))
 }
 
 /// OpenCV's Levenberg–Marquardt refinement of a pose on the given correspondences.
