@@ -131,18 +131,24 @@ pub enum PnpMethod {
     RustP3p,
 }
 
-/// Motion estimation: `solvePnPRansac`, then refinement on the inliers.
+/// Motion estimation: RANSAC PnP, then refinement on the inliers.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PnpParams {
-    /// The solver OpenCV fits to all RANSAC inliers at the end (its samples are solved by
-    /// EPnP on 5 points unless P3P/AP3P is chosen). SQPnP (globally optimal, linear in the
-    /// inliers) by default rather than OpenCV's default ITERATIVE (Levenberg–Marquardt): the
-    /// stereo refinement re-fits the motion anyway, and on KITTI 06 frames 0–50 SQPnP took
-    /// RANSAC from 1.8 to 0.6 ms per frame (FAST) with the same per-frame errors and APE.
+    /// `rust_p3p` by default: `vo_geometry::ransac` (Lambda Twist P3P samples, MSAC scoring,
+    /// Gauss–Newton on the inliers). On KITTI 06 frames 0–50 it left every paper detector's
+    /// per-frame errors within 0.01 cm and 0.0002°, and APE within 0.003 m, of OpenCV's SQPnP
+    /// path, at 37 µs instead of 715 µs of CPU per call on synthetic KITTI-sized frames
+    /// (830 correspondences, 93 % inliers; 120 µs instead of 4.5 ms at 65 %; the
+    /// `pnp_bench` example of vo-vision). The OpenCV names run `solvePnPRansac`, whose
+    /// samples are solved by EPnP on 5 points unless P3P/AP3P is chosen, with this solver fit
+    /// to all inliers at the end; `sqpnp` there rather than OpenCV's default ITERATIVE
+    /// (Levenberg–Marquardt) took RANSAC from 1.8 to 0.6 ms per frame (FAST): the stereo
+    /// refinement re-fits the motion anyway.
     pub method: PnpMethod,
-    /// Upper bound; OpenCV stops earlier once `confidence` is reached. 300 covers an inlier
-    /// ratio of 30 % with 5-point samples at 0.999.
+    /// Upper bound; both RANSACs stop earlier once `confidence` is reached. At 0.999, 300
+    /// covers inlier ratios down to 29 % with `rust_p3p`'s 3-point samples, 47 % with
+    /// OpenCV's 5-point ones.
     pub iterations: i32,
     /// Inlier threshold (px): feature positions on KITTI are good to about a pixel.
     pub reprojection_threshold_px: f64,
@@ -157,7 +163,7 @@ pub struct PnpParams {
 impl Default for PnpParams {
     fn default() -> Self {
         Self {
-            method: PnpMethod::Sqpnp,
+            method: PnpMethod::RustP3p,
             iterations: 300,
             reprojection_threshold_px: 2.0,
             confidence: 0.999,

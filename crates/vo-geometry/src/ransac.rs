@@ -700,6 +700,13 @@ mod tests {
         .unwrap()
         .unwrap();
         assert!(!s.inliers.iter().any(|i| [3, 7, 11].contains(i)));
+        // Inliers are indices into the caller's slices (not into the finite subset): each is
+        // within the threshold under the returned pose.
+        for &i in &s.inliers {
+            let seen = CAMERA.project(&(s.pose * f.points[i])).unwrap();
+            assert!((seen - f.pixels[i]).norm() <= 2.0, "inlier {i}");
+        }
+        assert!(s.inliers.len() > 70, "{} inliers", s.inliers.len());
         let (r, t) = pose_error(&s.pose, &f.truth);
         assert!(r < 0.02 && t < 0.01, "{r} deg {t} m");
 
