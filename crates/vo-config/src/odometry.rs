@@ -138,9 +138,9 @@ pub struct PnpParams {
     /// `rust_p3p` by default: `vo_geometry::ransac` (Lambda Twist P3P samples, MSAC scoring,
     /// Gauss–Newton on the inliers). On KITTI 06 frames 0–50 it left every paper detector's
     /// per-frame errors within 0.01 cm and 0.0002°, and APE within 0.003 m, of OpenCV's SQPnP
-    /// path, at 37 µs instead of 715 µs of CPU per call on synthetic KITTI-sized frames
-    /// (830 correspondences, 93 % inliers; 120 µs instead of 4.5 ms at 65 %; the
-    /// `pnp_bench` example of vo-vision). The OpenCV names run `solvePnPRansac`, whose
+    /// path, at 1.15 M instead of 5.97 M instructions per call (callgrind) on synthetic
+    /// KITTI-sized frames (830 correspondences, 93 % inliers; 1.51 M instead of 40.8 M at
+    /// 65 %; the `pnp_bench` example of vo-vision). The OpenCV names run `solvePnPRansac`, whose
     /// samples are solved by EPnP on 5 points unless P3P/AP3P is chosen, with this solver fit
     /// to all inliers at the end; `sqpnp` there rather than OpenCV's default ITERATIVE
     /// (Levenberg–Marquardt) took RANSAC from 1.8 to 0.6 ms per frame (FAST): the stereo

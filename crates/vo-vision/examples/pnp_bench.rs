@@ -1,6 +1,6 @@
 //! CPU time per call of the two PnP RANSACs on KITTI-sized synthetic correspondences:
-//! OpenCV's `solvePnPRansac` (the default `pnp` config: EPnP samples, SQPnP final fit) against
-//! `vo_geometry::ransac` (`pnp.method: rust_p3p`), in one process, alternating so that other
+//! OpenCV's `solvePnPRansac` (`pnp.method: sqpnp`, the default before: EPnP samples, SQPnP
+//! final fit) against `vo_geometry::ransac` (`rust_p3p`, the default), in one process, alternating so that other
 //! load on the machine hits both alike. CPU time is the thread's own run time
 //! (`/proc/thread-self/schedstat`), so waiting for a shared core does not count.
 //!
@@ -120,7 +120,10 @@ fn main() {
     let frames: Vec<Frame> = (0..FRAMES as u64)
         .map(|k| frame(n, ratio, 1000 + k))
         .collect();
-    let opencv = PnpParams::default();
+    let opencv = PnpParams {
+        method: PnpMethod::Sqpnp,
+        ..PnpParams::default()
+    };
     let rust = PnpParams {
         method: PnpMethod::RustP3p,
         ..PnpParams::default()
