@@ -177,3 +177,79 @@ pub fn refine_lm(
     )?;
     rvec_tvec_to_pose(&rvec, &tvec)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CAMERA: PinholeCamera = PinholeCamera {
+        fx: 718.856,
+        fy: 718.856,
+        cx: 607.1928,
+        cy: 185.2157,
+    };
+
+    /// 300 points 4–40 m ahead, every third pixel moved 30 px (an outlier), the rest exact.
+    fn correspondences(truth: &Pose) -> (Vec<Point3<f64>>, Vec<Point2<f64>>) {
+        let mut points = Vec::new();
+        let mut pixels = Vec::new();
+        for k in 0..300 {
+            let (a, b) = ((k * 37 % 101) as f64 / 101.0, (k * 59 % 97) as f64 / 97.0);
+            let depth = 4.0 + 36.0 * ((k * 13 % 89) as f64 / 89.0);
+            let p = Point3::from(CAMERA.unproject(&Point2::new(a * 1226.0, b * 370.0)) * depth);
+            let mut px = CAMERA.project(&(truth * p)).unwrap();
+            if k % 3 == 0 {
+                px.x += 30.0;
+            }
+            points.push(p);
+            pixels.push(px);
+        }
+        (points, pixels)
+    }
+
+    #[test]
+    fn rust_p3p_and_opencv_agree_on_pose_and_inliers() {
+        let truth = Pose::new(
+            Vector3::new(0.03, -0.01, -0.9),
+            Vector3::new(0.005, 0.02, -0.002),
+        );
+        let (points, pixels) = correspondences(&truth);
+        let expected: Vec<usize> = (0..300).filter(|k| k % 3 != 0).collect();
+        for method in [PnpMethod::RustP3p, PnpMethod::Sqpnp] {
+            let params = PnpParams {
+                method,
+                ..PnpParams::default()
+            };
+            let s = solve_pnp_ransac(&points, &pixels, &CAMERA, &params, None)
+                .unwrap()
+                .expect("a solution");
+            let e = s.pose.inverse() * truth;
+            assert!(
+                e.rotation.angle() < 1e-6 && e.translation.vector.norm() < 1e-5,
+                "{method:?}: {e:?}"
+            );
+            assert_eq!(s.inliers, expected, "{method:?}");
+        }
+    }
+
+    #[test]
+    fn rust_p3p_reports_mismatched_input_and_survives_nan() {
+        let params = PnpParams {
+            method: PnpMethod::RustP3p,
+            ..PnpParams::default()
+        };
+        let truth = Pose::identity();
+        let (mut points, pixels) = correspondences(&truth);
+        let err = solve_pnp_ransac(&points, &pixels[..10], &CAMERA, &params, None).unwrap_err();
+        assert!(err.to_string().contains("points for 10 pixels"), "{err}");
+        points[1].x = f64::NAN;
+        let s = solve_pnp_ransac(&points, &pixels, &CAMERA, &params, None)
+            .unwrap()
+            .unwrap();
+        assert!(
+            !s.inliers.contains(&1) && s.inliers.len() == 199,
+            "{}",
+            s.inliers.len()
+        );
+    }
+}
