@@ -114,7 +114,8 @@ impl Validate for TemporalMatchParams {
     }
 }
 
-/// The PnP solver inside RANSAC (OpenCV's `SOLVEPNP_*`).
+/// The PnP solver inside RANSAC. Serialised names: `iterative`, `epnp`, `p3p`, `ap3p`,
+/// `sqpnp` (OpenCV's `solvePnPRansac` with that `SOLVEPNP_*` flag) and `rust_p3p`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PnpMethod {
@@ -123,20 +124,31 @@ pub enum PnpMethod {
     P3p,
     Ap3p,
     Sqpnp,
+    /// Not OpenCV: `vo_geometry::ransac` (Lambda Twist P3P samples, MSAC scoring, a fixed
+    /// seed, Gauss–Newton on the winner's inliers), with the same iterations, threshold and
+    /// confidence.
+    #[serde(rename = "rust_p3p")]
+    RustP3p,
 }
 
-/// Motion estimation: `solvePnPRansac`, then refinement on the inliers.
+/// Motion estimation: RANSAC PnP, then refinement on the inliers.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PnpParams {
-    /// The solver OpenCV fits to all RANSAC inliers at the end (its samples are solved by
-    /// EPnP on 5 points unless P3P/AP3P is chosen). SQPnP (globally optimal, linear in the
-    /// inliers) by default rather than OpenCV's default ITERATIVE (Levenberg–Marquardt): the
-    /// stereo refinement re-fits the motion anyway, and on KITTI 06 frames 0–50 SQPnP took
-    /// RANSAC from 1.8 to 0.6 ms per frame (FAST) with the same per-frame errors and APE.
+    /// `rust_p3p` by default: `vo_geometry::ransac` (Lambda Twist P3P samples, MSAC scoring,
+    /// Gauss–Newton on the inliers). On KITTI 06 frames 0–50 it left every paper detector's
+    /// per-frame errors within 0.01 cm and 0.0002°, and APE within 0.003 m, of OpenCV's SQPnP
+    /// path, at 1.15 M instead of 5.97 M instructions per call (callgrind) on synthetic
+    /// KITTI-sized frames (830 correspondences, 93 % inliers; 1.51 M instead of 40.8 M at
+    /// 65 %; the `pnp_bench` example of vo-vision). The OpenCV names run `solvePnPRansac`, whose
+    /// samples are solved by EPnP on 5 points unless P3P/AP3P is chosen, with this solver fit
+    /// to all inliers at the end; `sqpnp` there rather than OpenCV's default ITERATIVE
+    /// (Levenberg–Marquardt) took RANSAC from 1.8 to 0.6 ms per frame (FAST): the stereo
+    /// refinement re-fits the motion anyway.
     pub method: PnpMethod,
-    /// Upper bound; OpenCV stops earlier once `confidence` is reached. 300 covers an inlier
-    /// ratio of 30 % with 5-point samples at 0.999.
+    /// Upper bound; both RANSACs stop earlier once `confidence` is reached. At 0.999, 300
+    /// covers inlier ratios down to 29 % with `rust_p3p`'s 3-point samples, 47 % with
+    /// OpenCV's 5-point ones.
     pub iterations: i32,
     /// Inlier threshold (px): feature positions on KITTI are good to about a pixel.
     pub reprojection_threshold_px: f64,
@@ -151,7 +163,7 @@ pub struct PnpParams {
 impl Default for PnpParams {
     fn default() -> Self {
         Self {
-            method: PnpMethod::Sqpnp,
+            method: PnpMethod::RustP3p,
             iterations: 300,
             reprojection_threshold_px: 2.0,
             confidence: 0.999,
@@ -320,6 +332,29 @@ mod tests {
         assert_eq!(c.detector_params.fast.kind, FastType::Type9_16);
         assert_eq!(c.stereo.ratio, 0.7);
         assert_eq!(c.stereo.max_disparity_px, 250.0);
+    }
+
+    #[test]
+    fn pnp_method_names_round_trip() {
+        for (name, method) in [
+            ("iterative", PnpMethod::Iterative),
+            ("epnp", PnpMethod::Epnp),
+            ("p3p", PnpMethod::P3p),
+            ("ap3p", PnpMethod::Ap3p),
+            ("sqpnp", PnpMethod::Sqpnp),
+            ("rust_p3p", PnpMethod::RustP3p),
+        ] {
+            let json = format!(r#"{{"pnp": {{"method": "{name}"}}}}"#);
+            let c: OdometryConfig = from_json_str(&json, "c.json").unwrap();
+            assert_eq!(c.pnp.method, method);
+            assert_eq!(
+                serde_json::to_string(&method).unwrap(),
+                format!("\"{name}\"")
+            );
+        }
+        let err = from_json_str::<OdometryConfig>(r#"{"pnp": {"method": "rustp3p"}}"#, "c.json")
+            .unwrap_err();
+        assert!(err.to_string().contains("pnp.method"), "{err}");
     }
 
     #[test]
