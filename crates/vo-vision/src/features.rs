@@ -210,25 +210,47 @@ impl FeatureExtractor {
         Ok((e.keypoints, e.descriptors))
     }
 
-    /// [`Self::detect_and_describe`] with the time of each step.
+    /// [`Self::detect_and_describe`] with the time of each step. The times include copying the
+    /// result out and releasing OpenCV's buffers (freeing KAZE's output took 16–19 ms per KITTI
+    /// image): the steps as a caller pays for them.
     pub fn extract(&mut self, image: &GrayImage) -> Result<Extraction, VisionError> {
+        let start = Instant::now();
+        let (keypoints, descriptors, detect_ms) = self.extract_untimed(image)?;
+        let total_ms = ms_since(start);
+        let (detect_ms, describe_ms) = match detect_ms {
+            Some(detect_ms) => (detect_ms, total_ms - detect_ms),
+            None => (total_ms, 0.0),
+        };
+        Ok(Extraction {
+            keypoints,
+            descriptors,
+            detect_ms,
+            describe_ms,
+        })
+    }
+
+    /// Keypoints, descriptors and, when detection and description are separate calls, the
+    /// detection's time; OpenCV's objects are released before it returns.
+    fn extract_untimed(
+        &mut self,
+        image: &GrayImage,
+    ) -> Result<(Vec<Keypoint>, Descriptors, Option<f64>), VisionError> {
+        let start = Instant::now();
         let mat = gray_as_mat(image)?;
         let mut kps = Vector::<KeyPoint>::new();
         let mut desc = Mat::default();
-        let t = Instant::now();
-        let (detect_ms, describe_ms) = if self.descriptor.is_some() || self.repeat_detection > 1 {
+        let detect_ms = if self.descriptor.is_some() || self.repeat_detection > 1 {
             for _ in 0..self.repeat_detection {
                 kps.clear();
                 self.detector
                     .detect(&mat, &mut kps, &opencv::core::no_array())?;
             }
-            let detect_ms = ms_since(t);
-            let t = Instant::now();
+            let detect_ms = ms_since(start);
             let extractor = self.descriptor.as_mut().unwrap_or(&mut self.detector);
             if !kps.is_empty() {
                 extractor.compute(&mat, &mut kps, &mut desc)?;
             }
-            (detect_ms, Some(t))
+            Some(detect_ms)
         } else {
             self.detector.detect_and_compute(
                 &mat,
@@ -237,7 +259,7 @@ impl FeatureExtractor {
                 &mut desc,
                 false,
             )?;
-            (ms_since(t), None)
+            None
         };
         let keypoints = keypoints_from_cv(&kps);
         let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
@@ -249,12 +271,7 @@ impl FeatureExtractor {
                 keypoints.len()
             )));
         }
-        Ok(Extraction {
-            keypoints,
-            descriptors,
-            detect_ms,
-            describe_ms: describe_ms.map_or(0.0, ms_since),
-        })
+        Ok((keypoints, descriptors, detect_ms))
     }
 
     /// Describes keypoints. The descriptor may drop keypoints it cannot describe (near the
