@@ -122,6 +122,12 @@ fn raw_elements(keypoints: &Vector<KeyPoint>) -> Option<*mut RawKeyPoint> {
     if n == 0 || !raw_layout_verified() {
         return None;
     }
+    storage(keypoints, n)
+}
+
+/// The `begin` pointer a `std::vector<cv::KeyPoint>` starts with, if it and the `end` pointer
+/// after it span `n` aligned elements.
+fn storage(keypoints: &Vector<KeyPoint>, n: usize) -> Option<*mut RawKeyPoint> {
     // SAFETY: `as_raw` points at a live `std::vector<cv::KeyPoint>` (the bindings' boxed
     // object) borrowed for this call; every `std::vector` implementation starts with at
     // least two pointers (begin, end), so reading two pointer-sized words stays inside it.
@@ -130,8 +136,7 @@ fn raw_elements(keypoints: &Vector<KeyPoint>) -> Option<*mut RawKeyPoint> {
         (words.read(), words.add(1).read())
     };
     let bytes = (end as usize).checked_sub(begin as usize)?;
-    let aligned = (begin as usize) % std::mem::align_of::<RawKeyPoint>() == 0;
-    (!begin.is_null() && aligned && bytes == n * std::mem::size_of::<RawKeyPoint>())
+    (!begin.is_null() && begin.is_aligned() && bytes == n * std::mem::size_of::<RawKeyPoint>())
         .then_some(begin)
 }
 
@@ -162,21 +167,13 @@ fn raw_layout_verified() -> bool {
                 Err(_) => return false,
             }
         }
-        // SAFETY: as in `raw_elements`; the probe's pointers are read, not yet trusted.
-        let (begin, end) = unsafe {
-            let words = probe.as_raw() as *const *const RawKeyPoint;
-            (words.read(), words.add(1).read())
-        };
-        let size = std::mem::size_of::<RawKeyPoint>();
-        if begin.is_null()
-            || (begin as usize) % std::mem::align_of::<RawKeyPoint>() != 0
-            || (end as usize).checked_sub(begin as usize) != Some(expected.len() * size)
-        {
+        // The probe's pointers are read, not yet trusted: checked against what was pushed.
+        let Some(begin) = storage(&probe, expected.len()) else {
             return false;
-        }
+        };
         // SAFETY: begin..end spans `expected.len()` aligned elements of the probe's storage
-        // (checked just above), alive while `probe` is.
-        let raw = unsafe { std::slice::from_raw_parts(begin, expected.len()) };
+        // (checked by `storage`), alive while `probe` is.
+        let raw = unsafe { std::slice::from_raw_parts(begin.cast_const(), expected.len()) };
         raw.iter().zip(&expected).all(|(r, e)| Keypoint::from(*r) == *e)
             && probe
                 .iter()

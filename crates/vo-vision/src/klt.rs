@@ -763,13 +763,18 @@ mod tests {
             .iter()
             .map(|p| Point2::new(p.x + 4.0, p.y - 1.0))
             .collect();
-        let refined = refine_matches(&a, &b, &points, &guesses).unwrap();
-        for (p, r) in points.iter().zip(&refined) {
-            let r = r.expect("tracked");
-            assert!(
-                (r.x - p.x - 3.3).abs() < 0.05 && (r.y - p.y + 1.6).abs() < 0.05,
-                "{p} -> {r}"
-            );
+        // The kernel this CPU runs, and the portable one.
+        for refined in [
+            refine_matches(&a, &b, &points, &guesses).unwrap(),
+            refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses).unwrap(),
+        ] {
+            for (p, r) in points.iter().zip(&refined) {
+                let r = r.expect("tracked");
+                assert!(
+                    (r.x - p.x - 3.3).abs() < 0.05 && (r.y - p.y + 1.6).abs() < 0.05,
+                    "{p} -> {r}"
+                );
+            }
         }
     }
 
@@ -990,27 +995,6 @@ mod tests {
                     );
                 }
             }
-        }
-    }
-
-    #[test]
-    fn the_portable_kernel_recovers_a_subpixel_motion() {
-        let (a, b) = shifted_pair(3.3, -1.6);
-        let points: Vec<Point2<f64>> = [(40.0, 30.0), (80.0, 45.0), (120.0, 60.0)]
-            .iter()
-            .map(|&(x, y)| Point2::new(x, y))
-            .collect();
-        let guesses: Vec<Point2<f64>> = points
-            .iter()
-            .map(|p| Point2::new(p.x + 4.0, p.y - 1.0))
-            .collect();
-        let refined = refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses).unwrap();
-        for (p, r) in points.iter().zip(&refined) {
-            let r = r.expect("tracked");
-            assert!(
-                (r.x - p.x - 3.3).abs() < 0.05 && (r.y - p.y + 1.6).abs() < 0.05,
-                "{p} -> {r}"
-            );
         }
     }
 }
