@@ -174,7 +174,9 @@ fn raw_layout_verified() -> bool {
         // SAFETY: begin..end spans `expected.len()` aligned elements of the probe's storage
         // (checked by `storage`), alive while `probe` is.
         let raw = unsafe { std::slice::from_raw_parts(begin.cast_const(), expected.len()) };
-        raw.iter().zip(&expected).all(|(r, e)| Keypoint::from(*r) == *e)
+        raw.iter()
+            .zip(&expected)
+            .all(|(r, e)| Keypoint::from(*r) == *e)
             && probe
                 .iter()
                 .zip(&expected)
@@ -191,7 +193,10 @@ pub fn keypoints_from_cv(keypoints: &Vector<KeyPoint>) -> Vec<Keypoint> {
             let raw = unsafe { std::slice::from_raw_parts(begin, keypoints.len()) };
             raw.iter().map(|&k| Keypoint::from(k)).collect()
         }
-        None => keypoints.iter().map(|k| keypoint_via_accessors(&k)).collect(),
+        None => keypoints
+            .iter()
+            .map(|k| keypoint_via_accessors(&k))
+            .collect(),
     }
 }
 
@@ -221,7 +226,9 @@ pub fn keypoints_to_cv(keypoints: &[Keypoint]) -> Result<Vector<KeyPoint>, Visio
             for (i, k) in keypoints.iter().enumerate() {
                 out.set(
                     i,
-                    KeyPoint::new_coords(k.x, k.y, k.size, k.angle, k.response, k.octave, k.class_id)?,
+                    KeyPoint::new_coords(
+                        k.x, k.y, k.size, k.angle, k.response, k.octave, k.class_id,
+                    )?,
                 )?;
             }
         }

@@ -335,9 +335,8 @@ fn linearize(
         let mut h_cam = Matrix3::<f64>::zeros();
         for j in 0..3 {
             for i in j..3 {
-                let rotated = rh[(i, 0)] * rot[(j, 0)]
-                    + rh[(i, 1)] * rot[(j, 1)]
-                    + rh[(i, 2)] * rot[(j, 2)];
+                let rotated =
+                    rh[(i, 0)] * rot[(j, 0)] + rh[(i, 1)] * rot[(j, 1)] + rh[(i, 2)] * rot[(j, 2)];
                 h_cam[(i, j)] = rotated + h_cur[(i, j)];
             }
             h_cam[(j, j)] += POINT_DAMPING;
@@ -1195,8 +1194,16 @@ mod tests {
         let mut rng = Rng(0x5EED);
         for scene in 0..24 {
             let truth = Pose::new(
-                Vector3::new(0.05 * rng.signed(), 0.02 * rng.signed(), -0.9 - 0.3 * rng.signed()),
-                Vector3::new(0.004 * rng.signed(), 0.01 * rng.signed(), 0.002 * rng.signed()),
+                Vector3::new(
+                    0.05 * rng.signed(),
+                    0.02 * rng.signed(),
+                    -0.9 - 0.3 * rng.signed(),
+                ),
+                Vector3::new(
+                    0.004 * rng.signed(),
+                    0.01 * rng.signed(),
+                    0.002 * rng.signed(),
+                ),
             );
             let n = [3, 5, 40, 300][scene % 4];
             let mut obs = noisy_scene(&mut rng, n, &truth);

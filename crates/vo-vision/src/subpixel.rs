@@ -301,7 +301,10 @@ mod sse2 {
             let s23 = _mm_sad_epu8(left[1], two(row(2), row(3)));
             let s45 = _mm_sad_epu8(left[2], two(row(4), row(5)));
             let s6 = _mm_sad_epu8(left[3], two(row(6), _mm_setzero_si128()));
-            lane_sum(_mm_add_epi64(_mm_add_epi64(s01, s23), _mm_add_epi64(s45, s6)))
+            lane_sum(_mm_add_epi64(
+                _mm_add_epi64(s01, s23),
+                _mm_add_epi64(s45, s6),
+            ))
         }
     }
 
@@ -492,11 +495,15 @@ mod tests {
             for _ in 0..250 {
                 // Positions from outside the image to past its end, on and off half pixels.
                 let margin = if rng.below(8) == 0 { 4 } else { 0 };
-                let x = rng.below(u64::from(l.width) + 2 * margin) as f32 - margin as f32
-                    + rng.unit();
-                let y = rng.below(u64::from(l.height) + 2 * margin) as f32 - margin as f32
-                    + rng.unit();
-                let x = if rng.below(4) == 0 { x.round() + 0.5 } else { x };
+                let x =
+                    rng.below(u64::from(l.width) + 2 * margin) as f32 - margin as f32 + rng.unit();
+                let y =
+                    rng.below(u64::from(l.height) + 2 * margin) as f32 - margin as f32 + rng.unit();
+                let x = if rng.below(4) == 0 {
+                    x.round() + 0.5
+                } else {
+                    x
+                };
                 // Mostly about the true shift (refined), sometimes anywhere (edge minima).
                 let disparity = if rng.below(4) == 0 {
                     rng.below(20) as f32 - 4.0 + rng.unit()
@@ -520,7 +527,10 @@ mod tests {
             }
         }
         // Both outcomes occur often enough for the comparison to mean something.
-        assert!(some > 15_000 && none > 15_000, "{some} refined, {none} rejected");
+        assert!(
+            some > 15_000 && none > 15_000,
+            "{some} refined, {none} rejected"
+        );
     }
 
     /// Random patches from flat to noisy, many of them about the texture threshold.
@@ -545,14 +555,23 @@ mod tests {
         let mut near = 0;
         for _ in 0..200_000 {
             let patch = random_patch(&mut rng);
-            assert_eq!(is_textured(&patch), !f32_texture_is_flat(&patch), "{patch:x?}");
+            assert_eq!(
+                is_textured(&patch),
+                !f32_texture_is_flat(&patch),
+                "{patch:x?}"
+            );
             let t = portable::scaled_absolute_deviation(&patch);
             // The exact integer against the f32 sum, far from the threshold too.
             let spread_f32: f32 = {
                 let mean = patch_pixels(&patch).map(u32::from).sum::<u32>() as f32 / n as f32;
-                patch_pixels(&patch).map(|v| (f32::from(v) - mean).abs()).sum()
+                patch_pixels(&patch)
+                    .map(|v| (f32::from(v) - mean).abs())
+                    .sum()
             };
-            assert!((spread_f32 - t as f32 / n as f32).abs() < 0.04, "{patch:x?}");
+            assert!(
+                (spread_f32 - t as f32 / n as f32).abs() < 0.04,
+                "{patch:x?}"
+            );
             if t.abs_diff(threshold) < n {
                 near += 1;
             }
@@ -583,7 +602,10 @@ mod tests {
         }
         let white = [PATCH_ROW_MASK; PATCH_SIDE];
         assert_eq!(sse2::scaled_absolute_deviation(&white), 0);
-        assert_eq!(sse2::sads(&white, &[0; PATCH_SIDE]), [49 * 255; SEARCH_OFFSETS]);
+        assert_eq!(
+            sse2::sads(&white, &[0; PATCH_SIDE]),
+            [49 * 255; SEARCH_OFFSETS]
+        );
     }
 
     #[test]
