@@ -75,10 +75,7 @@ fn frame(n: usize, inlier_ratio: f64, seed: u64) -> Frame {
 }
 
 fn thread_cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0)
+    vo_vision::timing::thread_cpu_ns().unwrap_or(0)
 }
 
 #[derive(Default)]

@@ -724,23 +724,24 @@ impl StereoOdometry {
         // shared with another thread.
         let (config, rig) = (&self.config, &self.rig);
         let learnt_offset_px = self.disparity_offset.value();
+        let match_in_stereo = || {
+            stereo_matches(
+                config,
+                rig,
+                learnt_offset_px,
+                frame,
+                &left,
+                &left_desc,
+                &right,
+                &right_desc,
+            )
+        };
         let stereo = match (&self.right_extractor, &self.reference) {
             (Some(_), Some(reference)) => {
                 let (prior, radius) = self.search_window(reference, frame.frame);
                 let this = &*self;
                 let (stereo, search) = std::thread::scope(|scope| {
-                    let stereo = scope.spawn(|| {
-                        stereo_matches(
-                            config,
-                            rig,
-                            learnt_offset_px,
-                            frame,
-                            &left,
-                            &left_desc,
-                            &right,
-                            &right_desc,
-                        )
-                    });
+                    let stereo = scope.spawn(match_in_stereo);
                     let t = Instant::now();
                     let (matches, refined) = this.match_in_time(
                         reference,
@@ -763,16 +764,7 @@ impl StereoOdometry {
                     VisionError::Unsupported("the stereo matching thread panicked".into())
                 })?
             }
-            _ => stereo_matches(
-                config,
-                rig,
-                learnt_offset_px,
-                frame,
-                &left,
-                &left_desc,
-                &right,
-                &right_desc,
-            ),
+            _ => match_in_stereo(),
         };
         timings.stereo_match_ms = ms_since(t);
         Ok(StereoFeatures {

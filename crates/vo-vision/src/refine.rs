@@ -1237,12 +1237,6 @@ mod tests {
         }
     }
 
-    /// This thread's CPU time (Linux's schedstat: ns on the CPU).
-    fn thread_cpu_ns() -> Option<u64> {
-        let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-        stat.split_whitespace().next()?.parse().ok()
-    }
-
     /// CPU time per call of the reference and the current adjustment on an 800-point
     /// KITTI-like frame pair with the final adjustment's options, alternately in one run:
     /// `cargo test --release -p vo-vision refine::tests::cpu_time -- --ignored --nocapture`.
@@ -1274,12 +1268,12 @@ mod tests {
         type Refine =
             fn(&Pose, &[TwoFrameObservation], &StereoRig, &TwoFrameOptions) -> TwoFrameSolution;
         let time = |f: Refine| {
-            let start_ns = thread_cpu_ns().unwrap_or(0);
+            let start_ns = crate::timing::thread_cpu_ns().unwrap_or(0);
             let mut last = None;
             for _ in 0..40 {
                 last = Some(std::hint::black_box(f(&start, &obs, &rig, &options)));
             }
-            let ns = thread_cpu_ns().unwrap_or(0) - start_ns;
+            let ns = crate::timing::thread_cpu_ns().unwrap_or(0) - start_ns;
             (ns as f64 / 40.0 / 1e3, last)
         };
         let (mut old_best, mut new_best) = (f64::MAX, f64::MAX);

@@ -615,12 +615,6 @@ mod tests {
         assert_eq!(refine_disparity(&l, &r, 60.0, 37.0, 5.0), None);
     }
 
-    /// This thread's CPU time (Linux's schedstat: ns on the CPU).
-    fn thread_cpu_ns() -> Option<u64> {
-        let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-        stat.split_whitespace().next()?.parse().ok()
-    }
-
     /// Per-call CPU time of the reference and the new implementation on KITTI-sized
     /// textured images, measured alternately in one run:
     /// `cargo test --release -p vo-vision subpixel::tests::cpu_time -- --ignored --nocapture`.
@@ -652,14 +646,14 @@ mod tests {
         queries.sort_by_key(|q| (q.1 as u32, q.0 as u32));
         type Refine = fn(&GrayImage, &GrayImage, f32, f32, f32) -> Option<f32>;
         let time = |f: Refine| {
-            let start = thread_cpu_ns().unwrap_or(0);
+            let start = crate::timing::thread_cpu_ns().unwrap_or(0);
             let mut found = 0usize;
             for _ in 0..20 {
                 for &(x, y, d) in &queries {
                     found += usize::from(std::hint::black_box(f(&l, &r, x, y, d)).is_some());
                 }
             }
-            let ns = thread_cpu_ns().unwrap_or(0) - start;
+            let ns = crate::timing::thread_cpu_ns().unwrap_or(0) - start;
             (ns as f64 / (20 * queries.len()) as f64, found)
         };
         let (mut old_best, mut new_best) = (f64::MAX, f64::MAX);

@@ -12,6 +12,15 @@ use crate::convert::gray_as_mat;
 use crate::runner::median;
 use crate::{StereoOdometry, VisionError};
 
+/// CPU time of the calling thread so far (ns on the CPU, Linux's
+/// `/proc/thread-self/schedstat`): unlike wall time, not inflated by other processes on a
+/// shared machine. `None` where the file does not exist. For measurements comparing two
+/// implementations in one run (tests marked ignored, examples).
+pub fn thread_cpu_ns() -> Option<u64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    stat.split_whitespace().next()?.parse().ok()
+}
+
 /// Gaussian blurs per reference sample: about as long as one FAST detection on KITTI.
 const REFERENCE_BLURS: usize = 8;
 /// Plain-Rust passes per reference sample.

@@ -162,16 +162,10 @@ fn agrees_with_opencv_on_real_frames() {
     assert!(disagree < 0.02, "{only_ours} + {only_opencv} of {both}");
 }
 
-/// CPU time of the calling thread (s): utime + stime of /proc/thread-self/stat, in clock ticks
-/// of 10 ms; robust against the other processes of a shared machine, unlike wall time.
+/// CPU time of the calling thread (s), robust against the other processes of a shared
+/// machine, unlike wall time.
 fn thread_cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
-    // Fields after the command name (which is in parentheses and may hold spaces); utime and
-    // stime are the 14th and 15th fields of the line, the 12th and 13th after the name.
-    let after_name = &stat[stat.rfind(')').unwrap() + 2..];
-    let fields: Vec<&str> = after_name.split_whitespace().collect();
-    let ticks: u64 = fields[11].parse::<u64>().unwrap() + fields[12].parse::<u64>().unwrap();
-    ticks as f64 / 100.0
+    vo_vision::timing::thread_cpu_ns().unwrap_or(0) as f64 * 1e-9
 }
 
 #[test]
