@@ -116,9 +116,10 @@ enum Kernel {
 }
 
 impl Kernel {
+    /// The kernel of the process's level ([`crate::simd::active`]).
     fn detect() -> Kernel {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if crate::simd::active() >= crate::simd::Level::Avx2 {
             return Kernel::Avx2;
         }
         Kernel::Portable
@@ -168,8 +169,9 @@ fn refine_matches_with(
         Kernel::Portable => {
             refine_all::<false>(reference, current, reference_points, guesses, &mut refined)
         }
-        // SAFETY: Kernel::Avx2 is only chosen (Kernel::detect, and tests that check the same)
-        // when the CPU has AVX2, the only feature `refine_all_avx2` is compiled for.
+        // SAFETY: Kernel::Avx2 is only chosen (Kernel::detect through the process's probe,
+        // and tests that check the same) when the CPU has AVX2, the only feature
+        // `refine_all_avx2` is compiled for.
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2 => unsafe {
             refine_all_avx2(reference, current, reference_points, guesses, &mut refined)
@@ -957,8 +959,11 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_and_portable_kernels_give_identical_results() {
-        if !std::arch::is_x86_feature_detected!("avx2") {
-            eprintln!("no AVX2 on this CPU: only the portable kernel runs here");
+        if !crate::simd::Level::Avx2.supported() {
+            eprintln!(
+                "NOTE: avx2_and_portable_kernels_give_identical_results: this CPU has no AVX2; \
+                 only the portable KLT kernel runs here, the AVX2 kernel was NOT tested"
+            );
             return;
         }
         let mut rng = Lcg(11);
@@ -996,5 +1001,6 @@ mod tests {
                 }
             }
         }
+        eprintln!("avx2_and_portable_kernels_give_identical_results: kernels exercised: scalar (portable), avx2");
     }
 }

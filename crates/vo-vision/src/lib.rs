@@ -17,6 +17,7 @@ pub mod pnp;
 pub mod rectify;
 pub mod refine;
 pub mod runner;
+pub mod simd;
 pub mod subpixel;
 pub mod timing;
 

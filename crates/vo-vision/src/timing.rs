@@ -12,13 +12,19 @@ use crate::convert::gray_as_mat;
 use crate::runner::median;
 use crate::{StereoOdometry, VisionError};
 
-/// CPU time of the calling thread so far (ns on the CPU, Linux's
-/// `/proc/thread-self/schedstat`): unlike wall time, not inflated by other processes on a
-/// shared machine. `None` where the file does not exist. For measurements comparing two
-/// implementations in one run (tests marked ignored, examples).
+/// CPU time of the calling thread so far (ns; `CLOCK_THREAD_CPUTIME_ID`): unlike wall time,
+/// not inflated by other processes on a shared machine. `None` where the clock is missing. For
+/// measurements comparing two implementations in one run (tests marked ignored, examples).
+/// (Linux's `/proc/thread-self/schedstat` counts in scheduler ticks on some kernels: 4 ms
+/// steps, too coarse for a call of a millisecond.)
 pub fn thread_cpu_ns() -> Option<u64> {
-    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    stat.split_whitespace().next()?.parse().ok()
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec for the call to write.
+    let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) } == 0;
+    ok.then(|| t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64)
 }
 
 /// Gaussian blurs per reference sample: about as long as one FAST detection on KITTI.
@@ -112,6 +118,21 @@ pub fn measure_stages(
         out.vo_frame.push(tracked(|t| t.total_ms));
     }
     Ok(out)
+}
+
+/// The vector kernels of ours a stage's time depends on, for timing baselines: `opencv` for
+/// detection and description (OpenCV's own dispatch), `rust` for PnP (no vector kernels),
+/// and `name=kernel` pairs joined by `+` for the matching stages and the whole frame.
+pub fn stage_kernels(config: &OdometryConfig, stage: &str) -> String {
+    let k = crate::simd::Kernels::active();
+    let matcher = k.matcher(config.descriptor().is_binary());
+    match stage {
+        "detect" | "describe" => "opencv".into(),
+        "pnp" => "rust".into(),
+        "stereo_match" => format!("match={matcher}+subpixel={}", k.subpixel()),
+        "temporal_match" => format!("match={matcher}+klt={}", k.klt()),
+        _ => format!("match={matcher}+subpixel={}+klt={}", k.subpixel(), k.klt()),
+    }
 }
 
 fn odometry_is_native(config: &OdometryConfig) -> bool {

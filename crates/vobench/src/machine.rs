@@ -33,6 +33,26 @@ pub fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown CPU".into())
 }
 
+/// The CPU's vector-related feature flags (Linux `/proc/cpuinfo`): the SSE, AVX, FMA, BMI and
+/// POPCNT families, in the kernel's order.
+pub fn cpu_features() -> Vec<String> {
+    const FAMILIES: [&str; 6] = ["sse", "ssse", "avx", "fma", "bmi", "popcnt"];
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("flags"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| {
+                    v.split_whitespace()
+                        .filter(|f| FAMILIES.iter().any(|p| f.starts_with(p)))
+                        .map(str::to_string)
+                        .collect()
+                })
+        })
+        .unwrap_or_default()
+}
+
 /// `git rev-parse --short HEAD` (+ "-dirty" with uncommitted changes outside `out`, whose
 /// files the run itself rewrites), or "unknown".
 pub fn git_commit(out: &std::path::Path) -> String {

@@ -54,6 +54,10 @@ enum Command {
 fn main() -> ExitCode {
     allocator::keep_large_blocks();
     let cli = Cli::parse();
+    // A mistyped kernel cap would silently measure the wrong kernels.
+    if let Err(e) = vo_vision::simd::check_env() {
+        return exit::report(Err(exit::bad_input(e)));
+    }
     let result = match cli.command {
         Command::Info(args) => commands::info::run(args),
         Command::Convert(args) => commands::convert::run(args),

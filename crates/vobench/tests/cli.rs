@@ -328,7 +328,7 @@ fn check_timings_catches_an_artificial_detection_slowdown() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&baseline).unwrap()).unwrap();
     assert!(
-        json["figures"]["fast/detect"]["normalized"]
+        json["sets"][0]["figures"]["fast/detect"]["normalized"]
             .as_f64()
             .unwrap()
             > 0.0
@@ -366,6 +366,153 @@ fn check_timings_catches_an_artificial_detection_slowdown() {
     ]);
     assert_eq!(code, 3, "{stderr}");
     assert!(stderr.contains("/nonexistent/t.json"), "{stderr}");
+}
+
+/// `check-timings` with `VOBENCH_SIMD` set.
+fn check_timings_at(level: &str, baseline: &std::path::Path, extra: &[&str]) -> (i32, String) {
+    let out = vobench()
+        .env("VOBENCH_SIMD", level)
+        .args([
+            "check-timings",
+            "--detectors",
+            "fast",
+            "--repeats",
+            "3",
+            "--frames",
+            "3",
+            // Only the kernel bookkeeping is under test: no busy machine may fail it.
+            "--tolerance",
+            "100",
+            "--baseline",
+            baseline.to_str().unwrap(),
+        ])
+        .args(extra)
+        .output()
+        .expect("vobench runs");
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.code().unwrap_or(-1), text)
+}
+
+#[test]
+fn timing_baselines_compare_only_figures_of_the_same_kernels() {
+    if !vo_vision::simd::Level::Avx2.supported() {
+        eprintln!(
+            "NOTE: timing_baselines_compare_only_figures_of_the_same_kernels: this CPU has no \
+             AVX2, so a second kernel set cannot be measured here; the test is SKIPPED"
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let baseline = dir.path().join("timings.json");
+    let (code, text) = check_timings_at("scalar", &baseline, &["--update"]);
+    assert_eq!(code, 0, "{text}");
+    // The AVX2 run's matching stages have no baseline of their kernels: a loud verdict of its
+    // own that does not fail; OpenCV's stages compare with the scalar set's.
+    let (code, text) = check_timings_at("avx2", &baseline, &[]);
+    assert_eq!(code, 0, "{text}");
+    let row = |text: &str, key: &str| -> String {
+        text.lines()
+            .find(|l| l.starts_with(key))
+            .unwrap_or_else(|| panic!("no {key} row in:\n{text}"))
+            .to_string()
+    };
+    for key in ["fast/stereo_match", "fast/temporal_match", "fast/vo_frame"] {
+        let r = row(&text, key);
+        assert!(r.ends_with("NO BASELINE FOR THIS KERNEL SET"), "{r}");
+        assert!(r.contains("match=avx2"), "{r}");
+    }
+    let r = row(&text, "fast/detect");
+    let fields: Vec<&str> = r.split_whitespace().collect();
+    assert_eq!(fields[5..7], ["scalar", "opencv"], "{r}");
+    assert!(
+        text.contains("NOTE: 3 figure(s) have NO BASELINE FOR THIS KERNEL SET (avx2)"),
+        "{text}"
+    );
+    // --update adds the AVX2 set beside the scalar one, and each level then compares with its
+    // own set.
+    let (code, text) = check_timings_at("avx2", &baseline, &["--update"]);
+    assert_eq!(code, 0, "{text}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&baseline).unwrap()).unwrap();
+    let levels: Vec<&str> = json["sets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["kernel_level"].as_str().unwrap())
+        .collect();
+    assert_eq!(levels, ["avx2", "scalar"]);
+    assert_eq!(
+        json["sets"][1]["figures"]["fast/stereo_match"]["kernels"],
+        "match=scalar+subpixel=sse2"
+    );
+    assert!(!json["sets"][0]["cpu"]["features"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+    for level in ["scalar", "avx2"] {
+        let (code, text) = check_timings_at(level, &baseline, &[]);
+        assert_eq!(code, 0, "{text}");
+        let r = row(&text, "fast/stereo_match");
+        let fields: Vec<&str> = r.split_whitespace().collect();
+        assert_eq!(fields[5], level, "compared with its own level's set: {r}");
+        assert_eq!(fields.last(), Some(&"ok"), "{r}");
+        assert!(!text.contains("NO BASELINE"), "{text}");
+    }
+    // A mistyped level is refused before anything runs.
+    let (code, text) = check_timings_at("avx3", &baseline, &[]);
+    assert_eq!(code, 3, "{text}");
+    assert!(text.contains("VOBENCH_SIMD=\"avx3\""), "{text}");
+}
+
+#[test]
+fn every_kernel_level_gives_the_same_trajectory_and_records() {
+    // The whole pipeline at each level this CPU runs: byte-identical trajectories, and the
+    // same per-frame records apart from the timings.
+    let levels = vo_vision::simd::runnable();
+    let dir = tempfile::tempdir().unwrap();
+    for detector in ["fast", "orb", "brisk"] {
+        let mut outputs = Vec::new();
+        for level in &levels {
+            let traj = dir.path().join(format!("{detector}-{level}.txt"));
+            let stats = dir.path().join(format!("{detector}-{level}.json"));
+            let out = vobench()
+                .env("VOBENCH_SIMD", level.name())
+                .args(["run", "--detector", detector, "--out"])
+                .arg(&traj)
+                .arg("--stats")
+                .arg(&stats)
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let mut json: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+            let frames = json["frames"].as_array_mut().unwrap();
+            assert_eq!(frames.len(), 11);
+            for f in frames.iter_mut() {
+                f.as_object_mut().unwrap().remove("timings");
+            }
+            outputs.push((std::fs::read(&traj).unwrap(), json["frames"].clone()));
+        }
+        for (level, output) in levels.iter().zip(&outputs).skip(1) {
+            assert!(
+                output.0 == outputs[0].0,
+                "{detector}: trajectory differs at {level}"
+            );
+            assert_eq!(
+                output.1, outputs[0].1,
+                "{detector}: records differ at {level}"
+            );
+        }
+    }
+    vo_vision::simd::note_kernels_tested(
+        "every_kernel_level_gives_the_same_trajectory_and_records",
+        &levels,
+    );
 }
 
 #[test]

@@ -73,6 +73,8 @@ struct DetectorRow {
     other_ms: f64,
     repeats: Vec<RepeatTimes>,
     timed_frames: usize,
+    /// The vector kernels the frame ran (see `vo_vision::timing::stage_kernels`).
+    kernels: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -87,6 +89,11 @@ struct SweepScaling {
 #[derive(Debug, Serialize)]
 struct BenchReport {
     machine: String,
+    /// The CPU's vector feature flags.
+    cpu_features: Vec<String>,
+    /// The kernel level the run used, and the best this CPU runs (`VOBENCH_SIMD` caps it).
+    kernel_level: String,
+    cpu_kernel_level: String,
     opencv: String,
     commit: String,
     load_average_before: Option<[f64; 3]>,
@@ -179,6 +186,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let report = BenchReport {
         machine: machine_description(),
+        cpu_features: crate::machine::cpu_features(),
+        kernel_level: vo_vision::simd::active().name().into(),
+        cpu_kernel_level: vo_vision::simd::cpu_level().name().into(),
         opencv: vo_vision::opencv_version(),
         commit: crate::machine::git_commit(&out_dir),
         load_average_before: load_before,
@@ -227,6 +237,7 @@ fn row(d: DetectorKind, config: &OdometryConfig, parallel: bool, r: BenchResult)
         other_ms: r.median_of(|t| t.other_ms),
         timed_frames: r.timed_frames,
         repeats: r.repeats,
+        kernels: vo_vision::timing::stage_kernels(config, "vo_frame"),
     }
 }
 
@@ -270,9 +281,11 @@ fn render_markdown(r: &BenchReport) -> String {
     let _ = writeln!(s, "# vobench bench\n");
     let _ = writeln!(
         s,
-        "{} · OpenCV {} at 1 thread · commit {} · load average {} before, {} after\n",
+        "{} · OpenCV {} at 1 thread · kernels {} (CPU: up to {}) · commit {} · load average {} before, {} after\n",
         r.machine,
         r.opencv,
+        r.kernel_level,
+        r.cpu_kernel_level,
         r.commit,
         load(r.load_average_before),
         load(r.load_average_after)
@@ -291,13 +304,16 @@ fn render_markdown(r: &BenchReport) -> String {
     );
     let _ = writeln!(
         s,
-        "| detector | descriptor | extraction | VO frame (ms) | floor (ms) | frame / floor | detect | describe | stereo match | temporal match | PnP + refinement | other | within {PAPER_REAL_TIME_BUDGET_MS:.0} ms |"
+        "| detector | descriptor | extraction | VO frame (ms) | floor (ms) | frame / floor | detect | describe | stereo match | temporal match | PnP + refinement | other | within {PAPER_REAL_TIME_BUDGET_MS:.0} ms | kernels |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for d in &r.detectors {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
+            "| {} | {} | {} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} |",
             d.detector,
             d.descriptor,
             if d.parallel_extraction { "2 threads" } else { "1 thread" },
@@ -310,7 +326,8 @@ fn render_markdown(r: &BenchReport) -> String {
             d.temporal_match_ms,
             d.pnp_ms,
             d.other_ms,
-            if d.frame_ms <= PAPER_REAL_TIME_BUDGET_MS { "yes" } else { "no" }
+            if d.frame_ms <= PAPER_REAL_TIME_BUDGET_MS { "yes" } else { "no" },
+            d.kernels
         );
     }
     let _ = writeln!(

@@ -5,14 +5,15 @@ use anyhow::Context;
 use vo_config::DetectorKind;
 use vo_dataset::StereoDataset;
 use vo_timing::{
-    judge, Figure, Outcome, RowVerdict, Samples, TimingReport, DEFAULT_MAX_SPREAD,
-    DEFAULT_TOLERANCE,
+    judge, CpuInfo, Figure, Outcome, RowVerdict, Samples, TimingBaselines, TimingReport,
+    BASELINE_FORMAT, DEFAULT_MAX_SPREAD, DEFAULT_TOLERANCE,
 };
-use vo_vision::timing::{measure_stages, reference_workload_ms};
+use vo_vision::simd;
+use vo_vision::timing::{measure_stages, reference_workload_ms, stage_kernels};
 
 use crate::dataset_args::DatasetArgs;
 use crate::exit::{bad_input, Finished, EXIT_REGRESSION, EXIT_TOO_NOISY};
-use crate::machine::machine_description;
+use crate::machine::{cpu_features, cpu_model, machine_description};
 use crate::run_setup::load_config;
 
 /// The committed baseline, relative to the workspace root.
@@ -44,7 +45,8 @@ pub struct Args {
     /// detection down on purpose, to show the check catches it.
     #[arg(long, value_name = "JSON")]
     pub config: Option<PathBuf>,
-    /// Rewrite the baseline with this run's figures.
+    /// Write this run's figures into the baseline as the set of this run's kernel level
+    /// (replacing that level's set; the other levels' sets stay).
     #[arg(long)]
     pub update: bool,
 }
@@ -89,6 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut reference = Vec::new();
     let mut normalized: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut raw: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut kernels: BTreeMap<String, String> = BTreeMap::new();
     for repeat in 0..args.repeats {
         for d in &detectors {
             bar.set_message(format!("{d} (repeat {})", repeat + 1));
@@ -107,13 +110,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ("pnp", &s.pnp),
                 ("vo_frame", &s.vo_frame),
             ] {
+                let key = format!("{d}/{stage}");
+                kernels
+                    .entry(key.clone())
+                    .or_insert_with(|| stage_kernels(&config, stage));
                 for v in values {
-                    let key = format!("{d}/{stage}");
                     normalized
                         .entry(key.clone())
                         .or_default()
                         .push(v / local_reference);
-                    raw.entry(key).or_default().push(*v);
+                    raw.entry(key.clone()).or_default().push(*v);
                 }
             }
             bar.inc(1);
@@ -139,55 +145,96 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Figure {
                 samples,
                 normalized: norm.median_ms,
+                kernels: kernels.get(key).cloned().unwrap_or_default(),
             },
         );
     }
     let now = TimingReport {
         machine: machine_description(),
+        cpu: CpuInfo {
+            model: cpu_model(),
+            features: cpu_features(),
+        },
+        kernel_level: simd::active().name().into(),
+        note: None,
         reference,
         frames: n,
         figures,
     };
-
-    if args.update {
-        if let Some(dir) = baseline_path.parent() {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        vo_dataset::write_atomic(&baseline_path, &serde_json::to_vec_pretty(&now)?)
-            .with_context(|| format!("writing {}", baseline_path.display()))?;
-        println!(
-            "baseline   {} ({} figures, reference {:.2} ms on {})",
-            baseline_path.display(),
-            now.figures.len(),
-            now.reference.median_ms,
-            now.machine
-        );
-        return Ok(());
-    }
-    let text = std::fs::read_to_string(&baseline_path)
-        .with_context(|| {
+    let read = || -> anyhow::Result<TimingBaselines> {
+        let text = std::fs::read_to_string(&baseline_path).with_context(|| {
             format!(
                 "reading the baseline {} (write one with --update)",
                 baseline_path.display()
             )
-        })
-        .map_err(bad_input)?;
-    let baseline: TimingReport = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a timing baseline", baseline_path.display()))
-        .map_err(bad_input)?;
-    let (rows, outcome) = judge(&baseline, &now, args.tolerance, args.max_spread);
+        })?;
+        TimingBaselines::parse(&text).with_context(|| format!("{}", baseline_path.display()))
+    };
+
+    if args.update {
+        // Other levels' sets stay; a file that is not a baseline is not overwritten.
+        let mut baselines = if baseline_path.exists() {
+            read().map_err(bad_input)?
+        } else {
+            TimingBaselines {
+                format: BASELINE_FORMAT,
+                sets: Vec::new(),
+            }
+        };
+        let (level, figures, reference) = (
+            now.kernel_level.clone(),
+            now.figures.len(),
+            now.reference.median_ms,
+        );
+        baselines.update(now);
+        if let Some(dir) = baseline_path.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        vo_dataset::write_atomic(&baseline_path, &serde_json::to_vec_pretty(&baselines)?)
+            .with_context(|| format!("writing {}", baseline_path.display()))?;
+        let levels: Vec<&str> = baselines
+            .sets
+            .iter()
+            .map(|s| s.kernel_level.as_str())
+            .collect();
+        println!(
+            "baseline   {}: set {level} written ({figures} figures, reference {reference:.2} ms on {}); sets now: {}",
+            baseline_path.display(),
+            machine_description(),
+            levels.join(", ")
+        );
+        return Ok(());
+    }
+    let baselines = read().map_err(bad_input)?;
+    let (rows, outcome) = judge(&baselines, &now, args.tolerance, args.max_spread);
+    println!("baseline   {}", baseline_path.display());
+    for set in &baselines.sets {
+        println!(
+            "  set {:<7} {}; reference {:.2} ms{}",
+            set.kernel_level,
+            set.machine,
+            set.reference.median_ms,
+            set.note
+                .as_deref()
+                .map(|n| format!(" ({n})"))
+                .unwrap_or_default()
+        );
+    }
     println!(
-        "baseline   {} ({})",
-        baseline_path.display(),
-        baseline.machine
+        "now        {}; reference {:.2} ms",
+        now.machine, now.reference.median_ms
     );
     println!(
-        "now        {}; reference {:.2} ms (baseline {:.2} ms)",
-        now.machine, now.reference.median_ms, baseline.reference.median_ms
+        "kernels    {} (this CPU runs up to {}{})",
+        now.kernel_level,
+        simd::cpu_level(),
+        std::env::var(simd::SIMD_ENV)
+            .map(|v| format!("; {}={v}", simd::SIMD_ENV))
+            .unwrap_or_default()
     );
     println!(
-        "{:<22} {:>9} {:>9} {:>7} {:>7}  verdict",
-        "figure", "baseline", "now", "ratio", "spread"
+        "{:<22} {:>9} {:>9} {:>7} {:>7}  {:<7} {:<34} verdict",
+        "figure", "baseline", "now", "ratio", "spread", "vs set", "kernels"
     );
     let fmt =
         |v: Option<f64>, p: usize| v.map(|x| format!("{x:.p$}")).unwrap_or_else(|| "-".into());
@@ -198,16 +245,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             RowVerdict::Regression => "REGRESSION",
             RowVerdict::Noisy => "too noisy",
             RowVerdict::New => "new",
+            RowVerdict::NoKernelBaseline => "NO BASELINE FOR THIS KERNEL SET",
             RowVerdict::Missing => "missing",
         };
         println!(
-            "{:<22} {:>9} {:>9} {:>7} {:>7}  {verdict}",
+            "{:<22} {:>9} {:>9} {:>7} {:>7}  {:<7} {:<34} {verdict}",
             r.key,
             fmt(r.baseline, 4),
             fmt(r.now, 4),
             fmt(r.ratio, 2),
-            fmt(r.spread, 2)
+            fmt(r.spread, 2),
+            r.baseline_set.as_deref().unwrap_or("-"),
+            r.kernels
         );
+    }
+    let unjudged = rows
+        .iter()
+        .filter(|r| r.verdict == RowVerdict::NoKernelBaseline)
+        .count();
+    if unjudged > 0 {
+        let note = format!(
+            "NOTE: {unjudged} figure(s) have NO BASELINE FOR THIS KERNEL SET ({}): they were not judged. \
+             `vobench check-timings --update` on this machine adds the set to {}.",
+            now.kernel_level,
+            baseline_path.display()
+        );
+        println!("{note}");
+        eprintln!("{note}");
     }
     match outcome {
         Outcome::Pass => {
