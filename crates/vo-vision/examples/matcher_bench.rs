@@ -79,7 +79,7 @@ fn main() {
         // i + 1's left (a zero-motion prediction).
         let stereo = |level: Level, i: usize| {
             let [(l, ld), (r, rd)] = &features[i];
-            stereo_match_at(level, l, ld, r, rd, &params)
+            stereo_match_at(l, ld, r, rd, &params, level)
         };
         let grids: Vec<KeypointGrid> = features
             .iter()

@@ -622,31 +622,14 @@ pub fn stereo_match(
     right_desc: &Descriptors,
     params: &StereoMatchParams,
 ) -> Vec<StereoMatch> {
-    stereo_match_using(
-        left,
-        left_desc,
-        right,
-        right_desc,
-        params,
-        crate::simd::active(),
-    )
+    let level = crate::simd::active();
+    stereo_match_at(left, left_desc, right, right_desc, params, level)
 }
 
 /// [`stereo_match`] with the kernels of `level` (capped at what the CPU runs), for
 /// benchmarks and tests that compare the kernels in one process. The result is the same at
 /// every level.
 pub fn stereo_match_at(
-    level: Level,
-    left: &[Keypoint],
-    left_desc: &Descriptors,
-    right: &[Keypoint],
-    right_desc: &Descriptors,
-    params: &StereoMatchParams,
-) -> Vec<StereoMatch> {
-    stereo_match_using(left, left_desc, right, right_desc, params, level)
-}
-
-fn stereo_match_using(
     left: &[Keypoint],
     left_desc: &Descriptors,
     right: &[Keypoint],
@@ -1278,18 +1261,16 @@ pub fn radius_match(
     radius: f32,
     ratio: f64,
 ) -> Vec<RadiusMatch> {
-    let search = RadiusSearch {
-        grid,
-        radius,
-        ratio,
-    };
-    radius_match_using(
+    let level = crate::simd::active();
+    radius_match_at(
+        level,
         predicted,
         query_desc,
         targets,
         target_desc,
-        &search,
-        crate::simd::active(),
+        grid,
+        radius,
+        ratio,
     )
 }
 

@@ -545,8 +545,7 @@ fn stereo_match_equals_brute_force_with_ties() {
             let slow = brute_force_stereo(&left, &left_desc, &right, &right_desc, &params);
             // The plain-Rust path and the vector kernels (where the CPU has them).
             for level in crate::simd::runnable() {
-                let fast =
-                    stereo_match_using(&left, &left_desc, &right, &right_desc, &params, level);
+                let fast = stereo_match_at(&left, &left_desc, &right, &right_desc, &params, level);
                 assert_eq!(fast, slow, "seed {seed}, float {float}, {level}");
             }
             if seed == 1 {
@@ -601,7 +600,7 @@ fn stereo_tiles_equal_brute_force_on_dense_whole_pixel_rows() {
         };
         let slow = brute_force_stereo(&left, &ld, &right, &rd, &params);
         for level in crate::simd::runnable() {
-            let fast = stereo_match_using(&left, &ld, &right, &rd, &params, level);
+            let fast = stereo_match_at(&left, &ld, &right, &rd, &params, level);
             assert_eq!(fast, slow, "seed {seed}, {level}");
         }
         matched += usize::from(!slow.is_empty());
@@ -660,9 +659,9 @@ fn stereo_paths_agree_on_malformed_keypoints_and_parameters() {
             max_disparity_px: dmax,
             ..StereoMatchParams::default()
         };
-        let scalar = stereo_match_using(&left, &ld, &right, &rd, &params, Level::Scalar);
+        let scalar = stereo_match_at(&left, &ld, &right, &rd, &params, Level::Scalar);
         for level in crate::simd::runnable() {
-            let vector = stereo_match_using(&left, &ld, &right, &rd, &params, level);
+            let vector = stereo_match_at(&left, &ld, &right, &rd, &params, level);
             assert_eq!(
                 vector, scalar,
                 "band {band}, disparity {dmin}..{dmax}, {level}"
@@ -919,14 +918,14 @@ fn kernels_agree_with_the_scalar_path_on_real_frames() {
             l0.len()
         );
         // Stereo, frame 0.
-        let scalar = stereo_match_using(&l0, &ld0, &r0, &rd0, &params, Level::Scalar);
+        let scalar = stereo_match_at(&l0, &ld0, &r0, &rd0, &params, Level::Scalar);
         assert!(
             scalar.len() > 200,
             "{name}: {} stereo matches",
             scalar.len()
         );
         for &level in &levels {
-            let vector = stereo_match_using(&l0, &ld0, &r0, &rd0, &params, level);
+            let vector = stereo_match_at(&l0, &ld0, &r0, &rd0, &params, level);
             assert!(vector == scalar, "{name}: stereo matches differ at {level}");
         }
         // Temporal: frame 0's left features at their own positions (a zero-motion
