@@ -28,8 +28,25 @@ impl KittiCalib {
         Self::parse(&text, path)
     }
 
+    /// Reads only the `P{camera}:` line (the other projections and `Tr` stay `None`): a
+    /// monocular run neither needs the other cameras nor fails on them.
+    pub fn read_camera(path: &Path, camera: usize) -> Result<Self, DatasetError> {
+        let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+        Self::parse_labels(&text, path, Some(camera))
+    }
+
     /// Parses calib text; `path` only names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self, DatasetError> {
+        Self::parse_labels(text, path, None)
+    }
+
+    /// Parses every known label, or with `only_camera` just that camera's `P` line.
+    fn parse_labels(
+        text: &str,
+        path: &Path,
+        only_camera: Option<usize>,
+    ) -> Result<Self, DatasetError> {
+        let wanted_label = only_camera.map(|c| format!("P{c}"));
         let mut calib = KittiCalib {
             path: path.to_path_buf(),
             projections: [None; 4],
@@ -48,6 +65,12 @@ impl KittiCalib {
                     "expected a labelled line such as `P0: <12 numbers>`",
                 ));
             };
+            if wanted_label
+                .as_deref()
+                .is_some_and(|wanted| wanted != label.trim())
+            {
+                continue;
+            }
             let slot = match label.trim() {
                 "P0" => &mut calib.projections[0],
                 "P1" => &mut calib.projections[1],
@@ -74,8 +97,38 @@ impl KittiCalib {
             .as_ref()
             .ok_or_else(|| DatasetError::Invalid {
                 path: self.path.clone(),
-                message: format!("no `P{index}:` line (needed for this camera pair)"),
+                message: format!("no `P{index}:` line (needed for camera {index})"),
             })
+    }
+
+    /// Camera `index`'s intrinsics, the inverse of its intrinsic block and its centre in the
+    /// camera-0 frame. KITTI writes `P_i = K [I | t_i]`, so the centre is `−K⁻¹ P_i[:, 3]`.
+    fn camera_and_centre(
+        &self,
+        index: usize,
+    ) -> Result<(PinholeCamera, Matrix3<f64>, Vector3<f64>), DatasetError> {
+        let p = self.projection(index)?;
+        let k: Matrix3<f64> = p.fixed_view::<3, 3>(0, 0).into_owned();
+        let invalid = |message: String| DatasetError::Invalid {
+            path: self.path.clone(),
+            message,
+        };
+        let (fx, fy, cx, cy) = (k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)]);
+        if !(fx > 0.0 && fy > 0.0) {
+            return Err(invalid(format!("P{index} has non-positive focal length")));
+        }
+        let k_inv = k
+            .try_inverse()
+            .ok_or_else(|| invalid(format!("P{index} has a singular intrinsic block")))?;
+        let centre = camera_centre(&k_inv, p);
+        Ok((PinholeCamera { fx, fy, cx, cy }, k_inv, centre))
+    }
+
+    /// One camera for a monocular run: its intrinsics and its centre in the camera-0 frame
+    /// (metres; zero for camera 0). Reads `P{index}` only.
+    pub fn mono_camera(&self, index: usize) -> Result<(PinholeCamera, [f64; 3]), DatasetError> {
+        let (camera, _, centre) = self.camera_and_centre(index)?;
+        Ok((camera, [centre.x, centre.y, centre.z]))
     }
 
     /// Derives the rectified stereo rig of a camera pair for images of `width`×`height`.
@@ -102,18 +155,8 @@ impl KittiCalib {
                 "P{li} and P{ri} have different intrinsics: not a rectified pair"
             )));
         }
-        let (fx, fy, cx, cy) = (kl[(0, 0)], kl[(1, 1)], kl[(0, 2)], kl[(1, 2)]);
-        if !(fx > 0.0 && fy > 0.0) {
-            return Err(invalid(format!("P{li} has non-positive focal length")));
-        }
-        let k_inv = kl
-            .try_inverse()
-            .ok_or_else(|| invalid(format!("P{li} has a singular intrinsic block")))?;
-        // `+ 0.0` turns −0.0 into 0.0 for display.
-        let centre =
-            |p: &Matrix3x4<f64>| -> Vector3<f64> { -(k_inv * p.column(3)).add_scalar(0.0) };
-        let left_centre = centre(pl);
-        let right_centre = centre(pr);
+        let (camera, k_inv, left_centre) = self.camera_and_centre(li)?;
+        let right_centre = camera_centre(&k_inv, pr);
         let baseline = right_centre.x - left_centre.x;
         if !(baseline > 0.0) {
             return Err(invalid(format!(
@@ -121,13 +164,19 @@ impl KittiCalib {
             )));
         }
         Ok(StereoRig {
-            camera: PinholeCamera { fx, fy, cx, cy },
+            camera,
             baseline,
             width,
             height,
             left_offset_in_cam0: [left_centre.x, left_centre.y, left_centre.z],
         })
     }
+}
+
+/// A camera's centre `−K⁻¹ P[:, 3]` in the camera-0 frame. The `+ 0.0` after the negation
+/// turns −0.0 into 0.0 for display (camera 0 printed as `-0.0000` when it came first).
+fn camera_centre(k_inv: &Matrix3<f64>, p: &Matrix3x4<f64>) -> Vector3<f64> {
+    (-(k_inv * p.column(3))).add_scalar(0.0)
 }
 
 fn parse_3x4(
@@ -206,6 +255,51 @@ Tr: 4.276802385584e-04 -9.999672484946e-01 -8.084491683471e-03 -1.198459927713e-
             .unwrap_err()
             .to_string();
         assert!(err.contains("seq/calib.txt") && err.contains("P2"), "{err}");
+    }
+
+    #[test]
+    fn one_camera_reads_only_its_own_line() {
+        // P1 and P3 are broken: reading camera 0 or 2 alone must not look at them.
+        let broken: String = FULL_CALIB
+            .lines()
+            .map(|l| match &l[..3] {
+                "P1:" | "P3:" => format!("{} not numbers", &l[..3]),
+                _ => l.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        assert!(KittiCalib::parse(&broken, Path::new("calib.txt")).is_err());
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("calib.txt");
+        std::fs::write(&path, &broken).unwrap();
+        let calib = KittiCalib::read_camera(&path, 2).unwrap();
+        assert!(calib.projections[0].is_none() && calib.projections[1].is_none());
+        let (camera, offset) = calib.mono_camera(2).unwrap();
+        assert_eq!((camera.fx, camera.cx), (718.856, 607.1928));
+        // Camera 2 sits about 6 cm left of camera 0, as in the colour rig.
+        assert!((offset[0] + 0.0599).abs() < 1e-3, "{offset:?}");
+        let (_, offset) = KittiCalib::read_camera(&path, 0)
+            .unwrap()
+            .mono_camera(0)
+            .unwrap();
+        // Positive zeros: `info` prints them as 0.0000, not -0.0000.
+        assert!(
+            offset.iter().all(|v| *v == 0.0 && v.is_sign_positive()),
+            "{offset:?}"
+        );
+    }
+
+    #[test]
+    fn missing_projection_of_one_camera_is_named() {
+        let only_p0: String = FULL_CALIB.lines().take(1).collect();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("calib.txt");
+        std::fs::write(&path, only_p0).unwrap();
+        let err = KittiCalib::read_camera(&path, 2)
+            .and_then(|c| c.mono_camera(2))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("calib.txt") && err.contains("`P2:`"), "{err}");
     }
 
     #[test]
