@@ -136,70 +136,12 @@ impl KittiSequence {
         let (li, ri) = pair.camera_indices();
         let left_dir = seq_dir.join(format!("image_{li}"));
         let right_dir = seq_dir.join(format!("image_{ri}"));
-        let mut numbered = list_numbered_pngs(&left_dir)?;
-        if numbered.is_empty() {
-            return Err(DatasetError::NoFrames { path: left_dir });
-        }
-        numbered.sort_by_key(|(n, _)| *n);
-        let last_available = numbered.last().map(|(n, _)| *n).unwrap_or(0);
-        if selection.step == 0 {
-            return Err(DatasetError::Selection("step must be at least 1".into()));
-        }
-        if let Some(last) = selection.last {
-            if last < selection.first {
-                return Err(DatasetError::Selection(format!(
-                    "last frame {last} is before first frame {}",
-                    selection.first
-                )));
-            }
-        }
-        let last = selection.last.unwrap_or(last_available);
-        // A frame number missing between the first and the last image is a hole in the
-        // sequence, not the end of it: the frame stays in the list, so the run gives it a pose
-        // and a record (loading it fails with `MissingImage`). A missing right image is also
-        // reported on load, except for the first frame, which the rig is read from.
-        let first_available = numbered.first().map(|(n, _)| *n).unwrap_or(0);
-        let name_width = numbered
-            .first()
-            .and_then(|(_, p)| p.file_stem())
-            .map(|s| s.len())
-            .unwrap_or(6);
-        let start = first_available.max(selection.first);
-        let end = last.min(last_available);
-        let present = numbered
-            .iter()
-            .filter(|(n, _)| (start..=end).contains(n))
-            .count();
-        let span = end.saturating_sub(start) + 1;
-        if span > MAX_HOLES_PER_IMAGE * present + MAX_HOLES_PER_IMAGE {
-            return Err(DatasetError::Invalid {
-                path: left_dir,
-                message: format!(
-                    "frame numbers run from {start} to {end} but only {present} images exist: \
-                     too many missing frames to be a sequence with holes"
-                ),
-            });
-        }
-        let mut listed = numbered.into_iter().peekable();
-        let mut frames = Vec::new();
-        let mut missing_left = Vec::new();
+        let listing = list_frames(&left_dir, selection)?;
+        // A missing right image is reported on load, except for the first frame, which the rig
+        // is read from.
+        let mut frames = Vec::with_capacity(listing.frames.len());
         let mut missing_right = 0usize;
-        for n in start..=end {
-            while listed.peek().is_some_and(|(m, _)| *m < n) {
-                listed.next();
-            }
-            let left = match listed.peek() {
-                Some((m, path)) if *m == n => path.clone(),
-                _ => {
-                    if (n - selection.first) % selection.step == 0 {
-                        missing_left.push(n);
-                    }
-                    left_dir.join(format!("{n:0name_width$}.png"))
-                }
-            };
-            if (n - selection.first) % selection.step != 0 {
-                continue;
-            }
+        for (n, left) in listing.frames {
             let right = right_dir.join(left.file_name().unwrap_or_default());
             if !right.is_file() {
                 if frames.is_empty() {
@@ -208,13 +150,6 @@ impl KittiSequence {
                 missing_right += 1;
             }
             frames.push((n, left, right));
-        }
-        if frames.is_empty() {
-            return Err(DatasetError::Selection(format!(
-                "no frames between {} and {last} in {} (its frames run to {last_available})",
-                selection.first,
-                left_dir.display()
-            )));
         }
         let calib = KittiCalib::read(&seq_dir.join("calib.txt"))?;
         let (first_left, first_right) = {
@@ -230,13 +165,12 @@ impl KittiSequence {
             });
         }
         let rig = calib.stereo_rig(pair, first_left.width, first_left.height)?;
-        let max_frame = frames.last().map(|f| f.0).unwrap_or(0);
 
         let mut notes = Vec::new();
-        if let Some(first_missing) = missing_left.first() {
+        if let Some(first_missing) = listing.missing.first() {
             notes.push(format!(
                 "{} frame(s) have no left image in {} (the first: frame {first_missing}); they get the motion prior's pose",
-                missing_left.len(),
+                listing.missing.len(),
                 left_dir.display()
             ));
         }
@@ -246,42 +180,10 @@ impl KittiSequence {
                 right_dir.display()
             ));
         }
-        let times_path = seq_dir.join("times.txt");
-        let timestamps = if times_path.is_file() {
-            let times = read_times(&times_path)?;
-            if times.len() <= max_frame {
-                return Err(DatasetError::Invalid {
-                    path: times_path,
-                    message: format!("{} timestamps, but frame {max_frame} is used", times.len()),
-                });
-            }
-            frames.iter().map(|f| times[f.0]).collect()
-        } else {
-            notes.push(format!(
-                "{} not found: frames are taken to be {KITTI_DEFAULT_FRAME_INTERVAL_S} s apart",
-                times_path.display()
-            ));
-            frames
-                .iter()
-                .map(|f| f.0 as f64 * KITTI_DEFAULT_FRAME_INTERVAL_S)
-                .collect()
-        };
-
-        let gt_path = root.join("poses").join(format!("{sequence}.txt"));
-        let (ground_truth, ground_truth_path) = if gt_path.is_file() {
-            let traj = Trajectory::read(&gt_path, Some(crate::TrajectoryFormat::Kitti))?;
-            traj.require_len(&gt_path, max_frame + 1)?;
-            (
-                Some(frames.iter().map(|f| traj.poses[f.0]).collect()),
-                Some(gt_path),
-            )
-        } else {
-            notes.push(format!(
-                "{} not found: no ground truth, so no accuracy metrics",
-                gt_path.display()
-            ));
-            (None, None)
-        };
+        let numbers: Vec<usize> = frames.iter().map(|f| f.0).collect();
+        let timestamps = read_timestamps(&seq_dir, &numbers, &mut notes)?;
+        let (ground_truth, ground_truth_path) =
+            read_ground_truth(&root, &sequence, &numbers, &mut notes)?;
 
         Ok(Self {
             root,
@@ -377,8 +279,151 @@ impl StereoDataset for KittiSequence {
     }
 }
 
+/// The selected frames of one camera folder, holes included.
+pub(crate) struct FrameListing {
+    /// (frame number, image path), in order; a hole's path does not exist.
+    pub frames: Vec<(usize, PathBuf)>,
+    /// The selected frame numbers that have no image.
+    pub missing: Vec<usize>,
+}
+
+/// Lists the selected frames of `image_dir` (`000000.png …`). A frame number missing between
+/// the first and the last image is a hole in the sequence, not the end of it: the frame stays
+/// in the list, so the run gives it a pose and a record (loading it fails with
+/// `MissingImage`). A numbering with too many holes is refused.
+pub(crate) fn list_frames(
+    image_dir: &Path,
+    selection: FrameSelection,
+) -> Result<FrameListing, DatasetError> {
+    let mut numbered = list_numbered_pngs(image_dir)?;
+    if numbered.is_empty() {
+        return Err(DatasetError::NoFrames {
+            path: image_dir.to_path_buf(),
+        });
+    }
+    numbered.sort_by_key(|(n, _)| *n);
+    let last_available = numbered.last().map(|(n, _)| *n).unwrap_or(0);
+    if selection.step == 0 {
+        return Err(DatasetError::Selection("step must be at least 1".into()));
+    }
+    if let Some(last) = selection.last {
+        if last < selection.first {
+            return Err(DatasetError::Selection(format!(
+                "last frame {last} is before first frame {}",
+                selection.first
+            )));
+        }
+    }
+    let last = selection.last.unwrap_or(last_available);
+    let first_available = numbered.first().map(|(n, _)| *n).unwrap_or(0);
+    let name_width = numbered
+        .first()
+        .and_then(|(_, p)| p.file_stem())
+        .map(|s| s.len())
+        .unwrap_or(6);
+    let start = first_available.max(selection.first);
+    let end = last.min(last_available);
+    let present = numbered
+        .iter()
+        .filter(|(n, _)| (start..=end).contains(n))
+        .count();
+    let span = end.saturating_sub(start) + 1;
+    if span > MAX_HOLES_PER_IMAGE * present + MAX_HOLES_PER_IMAGE {
+        return Err(DatasetError::Invalid {
+            path: image_dir.to_path_buf(),
+            message: format!(
+                "frame numbers run from {start} to {end} but only {present} images exist: \
+                 too many missing frames to be a sequence with holes"
+            ),
+        });
+    }
+    let mut listed = numbered.into_iter().peekable();
+    let mut frames = Vec::new();
+    let mut missing = Vec::new();
+    for n in start..=end {
+        if (n - selection.first) % selection.step != 0 {
+            continue;
+        }
+        while listed.peek().is_some_and(|(m, _)| *m < n) {
+            listed.next();
+        }
+        let path = match listed.peek() {
+            Some((m, path)) if *m == n => path.clone(),
+            _ => {
+                missing.push(n);
+                image_dir.join(format!("{n:0name_width$}.png"))
+            }
+        };
+        frames.push((n, path));
+    }
+    if frames.is_empty() {
+        return Err(DatasetError::Selection(format!(
+            "no frames between {} and {last} in {} (its frames run to {last_available})",
+            selection.first,
+            image_dir.display()
+        )));
+    }
+    Ok(FrameListing { frames, missing })
+}
+
+/// The timestamps of frames `numbers` from `seq_dir/times.txt`, or 0.1 s apart (with a note)
+/// when there is none.
+pub(crate) fn read_timestamps(
+    seq_dir: &Path,
+    numbers: &[usize],
+    notes: &mut Vec<String>,
+) -> Result<Vec<f64>, DatasetError> {
+    let max_frame = numbers.iter().copied().max().unwrap_or(0);
+    let times_path = seq_dir.join("times.txt");
+    if times_path.is_file() {
+        let times = read_times(&times_path)?;
+        if times.len() <= max_frame {
+            return Err(DatasetError::Invalid {
+                path: times_path,
+                message: format!("{} timestamps, but frame {max_frame} is used", times.len()),
+            });
+        }
+        Ok(numbers.iter().map(|&n| times[n]).collect())
+    } else {
+        notes.push(format!(
+            "{} not found: frames are taken to be {KITTI_DEFAULT_FRAME_INTERVAL_S} s apart",
+            times_path.display()
+        ));
+        Ok(numbers
+            .iter()
+            .map(|&n| n as f64 * KITTI_DEFAULT_FRAME_INTERVAL_S)
+            .collect())
+    }
+}
+
+/// The camera-0 ground truth of frames `numbers` from `root/poses/NN.txt` and its path, or
+/// `None` (with a note) when there is none.
+pub(crate) fn read_ground_truth(
+    root: &Path,
+    sequence: &str,
+    numbers: &[usize],
+    notes: &mut Vec<String>,
+) -> Result<(Option<Vec<Pose>>, Option<PathBuf>), DatasetError> {
+    let max_frame = numbers.iter().copied().max().unwrap_or(0);
+    let gt_path = root.join("poses").join(format!("{sequence}.txt"));
+    if gt_path.is_file() {
+        let traj = Trajectory::read(&gt_path, Some(crate::TrajectoryFormat::Kitti))?;
+        traj.require_len(&gt_path, max_frame + 1)?;
+        Ok((
+            Some(numbers.iter().map(|&n| traj.poses[n]).collect()),
+            Some(gt_path),
+        ))
+    } else {
+        notes.push(format!(
+            "{} not found: no ground truth, so no accuracy metrics",
+            gt_path.display()
+        ));
+        Ok((None, None))
+    }
+}
+
 /// Finds `ROOT/sequences/NN`, accepting `ROOT/dataset/sequences/NN` and `6` for `06`.
-fn resolve_root(root: &Path, sequence: &str) -> Result<(PathBuf, String), DatasetError> {
+pub(crate) fn resolve_root(root: &Path, sequence: &str) -> Result<(PathBuf, String), DatasetError> {
     let mut names = vec![sequence.to_string()];
     if let Ok(n) = sequence.parse::<u32>() {
         names.push(format!("{n:02}"));
