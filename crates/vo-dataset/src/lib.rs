@@ -2,6 +2,8 @@
 //!
 //! - [`KittiSequence`]: the KITTI odometry layout (`sequences/NN/image_{0,1,2,3}`, `calib.txt`,
 //!   `times.txt`, `poses/NN.txt`), loaded lazily one frame at a time.
+//! - [`KittiMonoSequence`]: one left camera of that layout (`image_0` or `image_2` and its
+//!   `P0`/`P2` line only), for monocular runs.
 //! - [`trajectory`]: KITTI, 13-column KITTI and TUM pose files, read and written.
 //! - [`GrayImage`]: an 8-bit grayscale image decoded from PNG without OpenCV.
 //!
@@ -12,6 +14,7 @@ pub mod calib;
 mod error;
 mod image;
 mod kitti;
+mod kitti_mono;
 pub mod testdata;
 mod times;
 pub mod trajectory;
@@ -21,6 +24,7 @@ pub use calib::KittiCalib;
 pub use error::DatasetError;
 pub use image::{decode_gray_png, encode_gray_png, load_gray_png, save_gray_png, GrayImage};
 pub use kitti::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
+pub use kitti_mono::{KittiMonoSequence, LeftCamera};
 pub use times::{parse_times, read_times};
 pub use trajectory::{Trajectory, TrajectoryFormat};
 
