@@ -2,7 +2,7 @@
 //! interval: `cargo run --release -p vo-mono --example mono_kitti -- ROOT [SEQ] [CONFIG.json]`.
 
 use vo_config::MonoConfig;
-use vo_dataset::FrameSelection;
+use vo_dataset::{FrameSelection, LeftCamera};
 use vo_metrics::{align, ape, rpe, AlignMode, Delta};
 use vo_mono::{run_mono, MonoSequence, MonoSummary};
 
@@ -17,7 +17,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => MonoConfig::default(),
     };
     vo_vision::set_opencv_threads(1)?;
-    let seq = MonoSequence::kitti(root.as_ref(), seq_name, FrameSelection::default())?;
+    let seq = MonoSequence::kitti(
+        root.as_ref(),
+        seq_name,
+        LeftCamera::Gray,
+        FrameSelection::default(),
+    )?;
     let gt = seq.ground_truth().ok_or("no ground truth")?;
     for gt_scale in [false, true] {
         for interval in [1, 3, 5] {

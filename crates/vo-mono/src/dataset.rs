@@ -1,7 +1,8 @@
 //! Monocular sequences in three layouts:
 //!
-//! - **KITTI**: the left grayscale camera (`image_0`) of a [`KittiSequence`], its P0
-//!   intrinsics and `poses/NN.txt`.
+//! - **KITTI**: one left camera of a [`KittiMonoSequence`], `image_0` (P0) or `image_2` (P2,
+//!   read as grayscale), and `poses/NN.txt` moved to that camera; the right cameras are not
+//!   needed.
 //! - **Parking** (the VAMR course layout): `ROOT/images/img_00000.png …`, `ROOT/K.txt` (3×3,
 //!   spaces and/or commas), optional `ROOT/poses.txt` (12 numbers a line, row-major `[R | t]`
 //!   camera-to-world as KITTI). Frames are taken 0.1 s apart (there is no times file).
@@ -22,8 +23,8 @@ use vo_config::{
     REPORT_BOOTSTRAP_BASELINE_PARKING,
 };
 use vo_dataset::{
-    load_gray_png, CameraPair, DatasetError, FrameSelection, GrayImage, KittiSequence,
-    StereoDataset, Trajectory, KITTI_DEFAULT_FRAME_INTERVAL_S,
+    load_gray_png, DatasetError, FrameSelection, GrayImage, KittiMonoSequence, LeftCamera,
+    Trajectory, KITTI_DEFAULT_FRAME_INTERVAL_S,
 };
 use vo_geometry::{PinholeCamera, Pose};
 
@@ -71,31 +72,36 @@ pub struct MonoSequence {
     timestamps: Vec<f64>,
     ground_truth: Option<Vec<Pose>>,
     notes: Vec<String>,
+    /// The KITTI reader loads its own frames: it names a hole and a frame of another size
+    /// (which would otherwise end the run in OpenCV) as the stereo reader does.
+    kitti: Option<KittiMonoSequence>,
 }
 
 impl MonoSequence {
-    /// The left grayscale camera of a KITTI sequence.
+    /// One left camera of a KITTI sequence (camera 0 or 2); the right camera is not read.
     pub fn kitti(
         root: &Path,
         sequence: &str,
+        camera: LeftCamera,
         selection: FrameSelection,
     ) -> Result<Self, DatasetError> {
-        let seq = KittiSequence::open(root, sequence, CameraPair::Gray, selection)?;
+        let seq = KittiMonoSequence::open(root, sequence, camera, selection)?;
         Ok(Self::from_kitti(&seq))
     }
 
-    pub fn from_kitti(seq: &KittiSequence) -> Self {
+    pub fn from_kitti(seq: &KittiMonoSequence) -> Self {
         let n = seq.len();
         Self {
-            name: format!("{} (left camera)", seq.name()),
+            name: format!("{} (camera {})", seq.name(), seq.camera),
             layout: MonoLayout::Kitti,
-            camera: seq.rig().camera,
+            camera: seq.intrinsics,
             frames: (0..n)
-                .map(|i| (seq.frame_number(i), seq.image_paths(i).0.to_path_buf()))
+                .map(|i| (seq.frame_number(i), seq.image_path(i).to_path_buf()))
                 .collect(),
             timestamps: (0..n).map(|i| seq.timestamp(i)).collect(),
             ground_truth: seq.ground_truth().map(<[Pose]>::to_vec),
             notes: seq.notes().to_vec(),
+            kitti: Some(seq.clone()),
         }
     }
 
@@ -149,6 +155,7 @@ impl MonoSequence {
             timestamps,
             ground_truth,
             notes,
+            kitti: None,
         })
     }
 
@@ -203,6 +210,7 @@ impl MonoSequence {
             timestamps: picked.iter().map(|&i| all[i].0).collect(),
             ground_truth: None,
             notes,
+            kitti: None,
         })
     }
 
@@ -237,6 +245,9 @@ impl MonoSequence {
 
     /// Loads the `i`-th selected image as grayscale.
     pub fn load(&self, i: usize) -> Result<GrayImage, DatasetError> {
+        if let Some(kitti) = &self.kitti {
+            return kitti.load(i);
+        }
         let path = &self.frames[i].1;
         if path
             .extension()

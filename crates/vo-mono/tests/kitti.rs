@@ -3,7 +3,7 @@
 
 use vo_config::MonoConfig;
 use vo_dataset::testdata::{carried_kitti_root, shared_data_dir, CARRIED_KITTI_SEQUENCE};
-use vo_dataset::FrameSelection;
+use vo_dataset::{FrameSelection, LeftCamera};
 use vo_metrics::{align, ape, rpe, AlignMode, Delta};
 use vo_mono::{run_mono, MonoSequence, MonoSummary};
 
@@ -17,7 +17,13 @@ struct Figures {
 }
 
 fn measure(root: &std::path::Path, interval: usize, gt_scale: bool) -> Figures {
-    let seq = MonoSequence::kitti(root, CARRIED_KITTI_SEQUENCE, FrameSelection::default()).unwrap();
+    let seq = MonoSequence::kitti(
+        root,
+        CARRIED_KITTI_SEQUENCE,
+        LeftCamera::Gray,
+        FrameSelection::default(),
+    )
+    .unwrap();
     let mut config = MonoConfig::default();
     config.candidates.detection_interval = interval;
     vo_vision::set_opencv_threads(1).unwrap();
@@ -85,6 +91,7 @@ fn forced_losses_rebootstrap_and_every_frame_gets_a_pose() {
     let seq = MonoSequence::kitti(
         &carried_kitti_root(),
         CARRIED_KITTI_SEQUENCE,
+        LeftCamera::Gray,
         FrameSelection::default(),
     )
     .unwrap();
@@ -112,7 +119,8 @@ fn a_standing_start_waits_for_parallax() {
         .join(CARRIED_KITTI_SEQUENCE);
     let dir = tempfile::tempdir().unwrap();
     let dst = dir.path().join("sequences/06");
-    for cam in ["image_0", "image_1"] {
+    // The left camera alone: a monocular run does not read image_1.
+    for cam in ["image_0"] {
         std::fs::create_dir_all(dst.join(cam)).unwrap();
         let sources = [0, 0, 0].into_iter().chain(0..11);
         for (i, s) in sources.enumerate() {
@@ -124,7 +132,13 @@ fn a_standing_start_waits_for_parallax() {
         }
     }
     std::fs::copy(src.join("calib.txt"), dst.join("calib.txt")).unwrap();
-    let seq = MonoSequence::kitti(dir.path(), "06", FrameSelection::default()).unwrap();
+    let seq = MonoSequence::kitti(
+        dir.path(),
+        "06",
+        LeftCamera::Gray,
+        FrameSelection::default(),
+    )
+    .unwrap();
     let mut config = MonoConfig::default();
     // The pair (0, 2) is two copies of one image: no parallax, so the bootstrap must wait.
     config.bootstrap.baseline_frames = Some(2);
@@ -140,4 +154,39 @@ fn a_standing_start_waits_for_parallax() {
     assert!(out.records.iter().all(|r| !r.status.is_lost()));
     // The path moves forward after the wait.
     assert!(out.poses[13].translation.vector.z > out.poses[done].translation.vector.z);
+}
+
+#[test]
+fn a_hole_and_a_frame_of_another_size_are_lost_frames_not_a_failed_run() {
+    let dir = tempfile::tempdir().unwrap();
+    vo_dataset::testdata::copy_left_only(dir.path()).unwrap();
+    let images = dir.path().join("sequences/06/image_0");
+    std::fs::remove_file(images.join("000008.png")).unwrap();
+    vo_dataset::save_gray_png(
+        &images.join("000009.png"),
+        &vo_dataset::GrayImage::filled(620, 185, 90),
+    )
+    .unwrap();
+    let seq = MonoSequence::kitti(
+        dir.path(),
+        "06",
+        LeftCamera::Gray,
+        FrameSelection::default(),
+    )
+    .unwrap();
+    let mut config = MonoConfig::default();
+    config.candidates.detection_interval = 3;
+    vo_vision::set_opencv_threads(1).unwrap();
+    let out = run_mono(&seq, &config, false, |_, _| {}).unwrap();
+    assert_eq!(out.poses.len(), 11, "every frame gets a pose");
+    for (frame, what) in [(8, "image missing"), (9, "frame is (620, 185)")] {
+        match &out.records[frame].status {
+            vo_mono::MonoStatus::Lost { reason, .. } => assert!(
+                reason.contains(&format!("{frame:06}.png")) && reason.contains(what),
+                "frame {frame}: {reason}"
+            ),
+            other => panic!("frame {frame}: {other:?}"),
+        }
+    }
+    assert!(!out.records[10].status.is_lost(), "tracking goes on");
 }

@@ -95,7 +95,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else if let Some(dir) = &args.malaga {
         MonoSequence::malaga(dir, selection)
     } else {
-        MonoSequence::kitti(&d.root(), &d.sequence, selection)
+        MonoSequence::kitti(
+            &d.root(),
+            &d.sequence,
+            vo_dataset::LeftCamera::Gray,
+            selection,
+        )
     }
     .map_err(bad_input)?;
     if args.gt_scale && seq.ground_truth().is_none() {
