@@ -1,4 +1,5 @@
-//! The dataset options every command that reads a sequence shares.
+//! The dataset options the commands that read a KITTI sequence share: [`KittiArgs`] for
+//! every one of them, [`DatasetArgs`] (with the stereo pair) for the stereo ones.
 
 use std::path::PathBuf;
 
@@ -7,8 +8,9 @@ use vo_dataset::{CameraPair, FrameSelection, KittiSequence};
 
 use crate::exit::bad_input;
 
+/// Which KITTI sequence and frames: shared by stereo and monocular commands.
 #[derive(clap::Args, Debug, Clone)]
-pub struct DatasetArgs {
+pub struct KittiArgs {
     /// KITTI odometry root (holding sequences/ and poses/, or dataset/). Default: the
     /// KITTI 06 excerpt the project carries.
     #[arg(long, value_name = "ROOT")]
@@ -16,9 +18,6 @@ pub struct DatasetArgs {
     /// Sequence number, e.g. 06.
     #[arg(long, value_name = "NN", default_value = CARRIED_KITTI_SEQUENCE)]
     pub sequence: String,
-    /// Stereo pair: gray (cameras 0/1) or colour (cameras 2/3).
-    #[arg(long, default_value = "gray")]
-    pub pair: CameraPair,
     /// First frame number.
     #[arg(long, default_value_t = 0)]
     pub first: usize,
@@ -30,17 +29,42 @@ pub struct DatasetArgs {
     pub step: usize,
 }
 
-impl DatasetArgs {
+impl KittiArgs {
     pub fn root(&self) -> PathBuf {
         self.kitti.clone().unwrap_or_else(carried_kitti_root)
     }
 
-    pub fn open(&self) -> anyhow::Result<KittiSequence> {
-        let selection = FrameSelection {
+    pub fn selection(&self) -> FrameSelection {
+        FrameSelection {
             first: self.first,
             last: self.last,
             step: self.step,
-        };
-        KittiSequence::open(&self.root(), &self.sequence, self.pair, selection).map_err(bad_input)
+        }
+    }
+}
+
+/// A stereo sequence: [`KittiArgs`] and the camera pair.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DatasetArgs {
+    #[command(flatten)]
+    pub kitti: KittiArgs,
+    /// Stereo pair: gray (cameras 0/1) or colour (cameras 2/3).
+    #[arg(long, default_value = "gray")]
+    pub pair: CameraPair,
+}
+
+impl DatasetArgs {
+    pub fn root(&self) -> PathBuf {
+        self.kitti.root()
+    }
+
+    pub fn open(&self) -> anyhow::Result<KittiSequence> {
+        KittiSequence::open(
+            &self.root(),
+            &self.kitti.sequence,
+            self.pair,
+            self.kitti.selection(),
+        )
+        .map_err(bad_input)
     }
 }

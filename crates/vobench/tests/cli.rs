@@ -411,6 +411,98 @@ fn mono_runs_on_the_carried_excerpt() {
     assert!(stdout.contains("mono       kitti/06"), "{stdout}");
 }
 
+/// Runs `vobench mono` on a KITTI root; returns the exit code, stdout, stderr and the
+/// trajectory's lines.
+fn run_mono_on(root: &std::path::Path, extra: &[&str]) -> (i32, String, String, usize) {
+    let out = root.join("mono-traj.txt");
+    let args = [
+        "mono",
+        "--kitti",
+        root.to_str().unwrap(),
+        "--detection-interval",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, stdout, stderr) = run(&[&args[..], extra].concat());
+    let lines = std::fs::read_to_string(&out).map_or(0, |t| t.lines().count());
+    (code, stdout, stderr, lines)
+}
+
+#[test]
+fn mono_runs_on_one_camera_without_the_right_images() {
+    let dir = tempfile::tempdir().unwrap();
+    // The VAMR course's download: image_0 and P0 only.
+    let left_only = dir.path().join("left-only");
+    vo_dataset::testdata::copy_left_only(&left_only).unwrap();
+    let (code, stdout, stderr, poses) = run_mono_on(&left_only, &[]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(poses, 11, "one pose per frame");
+    assert!(
+        stdout.contains("mono       kitti/06 (camera 0)"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("APE Sim(3) rmse"), "{stdout}");
+    // The stereo commands still need the right camera.
+    let (code, _, stderr) = run(&["info", "--kitti", left_only.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("image_1/000000.png"), "{stderr}");
+
+    // Camera 2 alone: image_2 and P2.
+    let colour = dir.path().join("camera-2");
+    vo_dataset::testdata::copy_as_camera_2(&colour).unwrap();
+    let (code, stdout, stderr, poses) = run_mono_on(&colour, &["--camera", "2"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(poses, 11, "one pose per frame");
+    assert!(
+        stdout.contains("mono       kitti/06 (camera 2)"),
+        "{stdout}"
+    );
+    // `run --pipeline mono --pair colour` is the same run on camera 2.
+    let out = colour.join("run-traj.txt");
+    let (code, stdout, stderr) = run(&[
+        "run",
+        "--pipeline",
+        "mono",
+        "--pair",
+        "colour",
+        "--kitti",
+        colour.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("(camera 2)"), "{stdout}");
+}
+
+#[test]
+fn mono_refuses_the_stereo_pair_and_a_camera_without_its_projection() {
+    let (code, help, _) = run(&["mono", "--help"]);
+    assert_eq!(code, 0);
+    assert!(!help.contains("--pair"), "{help}");
+    assert!(help.contains("--camera"), "{help}");
+    let (code, _, stderr) = run(&["mono", "--pair", "colour", "--out", "/tmp/unused.txt"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--pair"), "{stderr}");
+    let (code, _, stderr) = run(&["mono", "--camera", "1", "--out", "/tmp/unused.txt"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("0 (grayscale) or 2 (colour)"), "{stderr}");
+
+    // image_2 is there but calib.txt has no P2.
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("kitti");
+    vo_dataset::testdata::copy_left_only(&root).unwrap();
+    let seq = root.join("sequences/06");
+    vo_dataset::testdata::copy_tree(&seq.join("image_0"), &seq.join("image_2")).unwrap();
+    let (code, _, stderr, poses) = run_mono_on(&root, &["--camera", "2"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("sequences/06/calib.txt") && stderr.contains("`P2:`"),
+        "{stderr}"
+    );
+    assert_eq!(poses, 0, "no trajectory");
+}
+
 fn sweep_config(dir: &std::path::Path) -> std::path::PathBuf {
     let kitti =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../vo-dataset/testdata/kitti");

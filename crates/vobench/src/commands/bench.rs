@@ -186,8 +186,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         dataset: format!(
             "{} sequence {} frames {}..",
             args.dataset.root().display(),
-            args.dataset.sequence,
-            args.dataset.first
+            args.dataset.kitti.sequence,
+            args.dataset.kitti.first
         ),
         frames: n,
         image_size: (seq.rig().width, seq.rig().height),

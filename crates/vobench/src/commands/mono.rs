@@ -5,19 +5,28 @@ use std::path::PathBuf;
 use anyhow::Context;
 use serde::Serialize;
 use vo_config::MonoConfig;
-use vo_dataset::{FrameSelection, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
+use vo_dataset::{LeftCamera, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
 use vo_metrics::{align, ape, rpe, AlignMode, Delta};
 use vo_mono::{run_mono, MonoFrameRecord, MonoSequence, MonoStatus, MonoSummary};
 
-use crate::dataset_args::DatasetArgs;
+use crate::dataset_args::KittiArgs;
 use crate::exit::bad_input;
 use crate::run_setup::{load_config, prepare_outputs};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// KITTI options (the left grayscale camera is used; --pair is ignored).
+    /// The KITTI sequence and frames (--first/--last/--step select --parking and --malaga
+    /// frames too).
     #[command(flatten)]
-    pub dataset: DatasetArgs,
+    pub dataset: KittiArgs,
+    /// KITTI camera: 0 (image_0, P0; grayscale) or 2 (image_2, P2; colour, read as grayscale).
+    #[arg(
+        long,
+        value_name = "N",
+        default_value = "0",
+        conflicts_with_all = ["parking", "malaga"]
+    )]
+    pub camera: LeftCamera,
     /// Read the parking layout (DIR/images/img_00000.png, DIR/K.txt, DIR/poses.txt) instead.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["kitti", "malaga"])]
     pub parking: Option<PathBuf>,
@@ -85,22 +94,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &[Some(&args.out), args.stats.as_deref()],
     )?;
     let d = &args.dataset;
-    let selection = FrameSelection {
-        first: d.first,
-        last: d.last,
-        step: d.step,
-    };
+    let selection = d.selection();
     let seq = if let Some(dir) = &args.parking {
         MonoSequence::parking(dir, selection)
     } else if let Some(dir) = &args.malaga {
         MonoSequence::malaga(dir, selection)
     } else {
-        MonoSequence::kitti(
-            &d.root(),
-            &d.sequence,
-            vo_dataset::LeftCamera::Gray,
-            selection,
-        )
+        MonoSequence::kitti(&d.root(), &d.sequence, args.camera, selection)
     }
     .map_err(bad_input)?;
     if args.gt_scale && seq.ground_truth().is_none() {

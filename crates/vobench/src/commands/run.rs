@@ -43,8 +43,9 @@ pub struct Args {
     /// OpenCV's thread count (1: timings free of OpenCV's own parallelism).
     #[arg(long, default_value_t = 1)]
     pub opencv_threads: i32,
-    /// stereo, or mono: the monocular pipeline on the left camera, as `vobench mono` with its
-    /// defaults (--config is then a monocular configuration; --detector is ignored).
+    /// stereo, or mono: the monocular pipeline on the pair's left camera (0 or 2), as
+    /// `vobench mono` with its defaults (--config is then a monocular configuration;
+    /// --detector is ignored).
     #[arg(long, value_enum, default_value_t = Pipeline::Stereo)]
     pub pipeline: Pipeline,
 }
@@ -80,7 +81,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             )));
         }
         return super::mono::run(super::mono::Args {
-            dataset: args.dataset,
+            camera: args.dataset.pair.left_camera(),
+            dataset: args.dataset.kitti,
             parking: None,
             malaga: None,
             config: args.config,
