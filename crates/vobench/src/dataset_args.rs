@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use vo_dataset::testdata::{carried_kitti_root, CARRIED_KITTI_SEQUENCE};
+use vo_dataset::testdata::CARRIED_KITTI_SEQUENCE;
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence};
 
 use crate::exit::bad_input;
@@ -12,7 +12,8 @@ use crate::exit::bad_input;
 #[derive(clap::Args, Debug, Clone)]
 pub struct KittiArgs {
     /// KITTI odometry root (holding sequences/ and poses/, or dataset/). Default: the
-    /// KITTI 06 excerpt the project carries.
+    /// KITTI 06 excerpt the project carries, in the checkout around the current directory or
+    /// the executable.
     #[arg(long, value_name = "ROOT")]
     pub kitti: Option<PathBuf>,
     /// Sequence number, e.g. 06.
@@ -30,8 +31,12 @@ pub struct KittiArgs {
 }
 
 impl KittiArgs {
-    pub fn root(&self) -> PathBuf {
-        self.kitti.clone().unwrap_or_else(carried_kitti_root)
+    /// `--kitti`, or the carried excerpt (an error outside a checkout).
+    pub fn root(&self) -> anyhow::Result<PathBuf> {
+        match &self.kitti {
+            Some(root) => Ok(root.clone()),
+            None => crate::workspace::carried_kitti_root(),
+        }
     }
 
     pub fn selection(&self) -> FrameSelection {
@@ -54,13 +59,13 @@ pub struct DatasetArgs {
 }
 
 impl DatasetArgs {
-    pub fn root(&self) -> PathBuf {
+    pub fn root(&self) -> anyhow::Result<PathBuf> {
         self.kitti.root()
     }
 
     pub fn open(&self) -> anyhow::Result<KittiSequence> {
         KittiSequence::open(
-            &self.root(),
+            &self.root()?,
             &self.kitti.sequence,
             self.pair,
             self.kitti.selection(),

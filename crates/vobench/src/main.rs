@@ -11,6 +11,7 @@ mod exit;
 mod machine;
 mod paper;
 mod run_setup;
+mod workspace;
 
 #[derive(Parser)]
 #[command(

@@ -956,3 +956,111 @@ fn reproduce_with_kitti_uses_the_whole_sequence_and_evenly_spaced_scenes() {
         std::fs::read_to_string(out.join("tables/table5_keypoints_vs_degradation.md")).unwrap();
     assert!(t5.contains("Scene(s): frame 000000"), "{t5}");
 }
+
+/// The checkout these tests run in, as the binary sees it (canonical).
+fn this_checkout() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap()
+}
+
+/// Runs `exe` with `args` in the folder `cwd`.
+fn run_exe_in(
+    exe: &std::path::Path,
+    cwd: &std::path::Path,
+    args: &[&str],
+) -> (i32, String, String) {
+    let out = Command::new(exe)
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("vobench runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_binary_outside_any_checkout_refuses_the_defaults_naming_their_options() {
+    let tmp = tempfile::tempdir().unwrap();
+    let exe = tmp.path().join("bin/vobench");
+    std::fs::create_dir_all(exe.parent().unwrap()).unwrap();
+    std::fs::copy(env!("CARGO_BIN_EXE_vobench"), &exe).unwrap();
+    let cwd = tmp.path().join("elsewhere");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let kitti = kitti.to_str().unwrap();
+    for (args, option) in [
+        (vec!["info"], "--kitti ROOT"),
+        (vec!["mono", "--out", "traj.txt"], "--kitti ROOT"),
+        (vec!["check-timings", "--kitti", kitti], "--baseline FILE"),
+        (vec!["bench", "--kitti", kitti], "--out DIR"),
+        (vec!["reproduce"], "--out DIR"),
+        (vec!["reproduce", "--out", "paper"], "--kitti ROOT"),
+    ] {
+        let (code, stdout, stderr) = run_exe_in(&exe, &cwd, &args);
+        assert_eq!(code, 3, "{args:?}: {stdout}{stderr}");
+        assert!(
+            stderr.contains(&format!("pass {option}")) && stderr.contains("vobench checkout"),
+            "{args:?}: {stderr}"
+        );
+    }
+    assert_eq!(
+        std::fs::read_dir(&cwd).unwrap().count(),
+        0,
+        "nothing written"
+    );
+    // With the data named, the copy runs anywhere.
+    let (code, stdout, stderr) = run_exe_in(&exe, &cwd, &["info", "--kitti", kitti]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("frames     11"), "{stdout}");
+}
+
+#[test]
+fn the_binary_run_from_outside_finds_its_own_checkout() {
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_vobench"))
+        .canonicalize()
+        .unwrap();
+    if !exe.starts_with(this_checkout()) {
+        eprintln!(
+            "NOTE: {} is outside the checkout (CARGO_TARGET_DIR?); not checked",
+            exe.display()
+        );
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (code, stdout, stderr) = run_exe_in(&exe, tmp.path(), &["info"]);
+    assert_eq!(code, 0, "{stderr}");
+    let data = this_checkout().join("crates/vo-dataset/testdata/kitti");
+    assert!(
+        stdout.contains(&format!("sequence   kitti/06 ({})", data.display())),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn the_checkout_around_the_current_directory_wins_over_the_executables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fake = tmp.path().canonicalize().unwrap().join("fake-checkout");
+    let data = fake.join("crates/vo-dataset/testdata/kitti");
+    std::fs::create_dir_all(data.parent().unwrap()).unwrap();
+    std::os::unix::fs::symlink(vo_dataset::testdata::carried_kitti_root(), &data).unwrap();
+    std::fs::write(fake.join("Cargo.toml"), "[workspace]\nmembers = []\n").unwrap();
+    // Run from a folder deep inside it, past a Cargo workspace without the data.
+    let cwd = fake.join("other-workspace/sub");
+    std::fs::create_dir_all(&cwd).unwrap();
+    std::fs::write(fake.join("other-workspace/Cargo.toml"), "[workspace]\n").unwrap();
+    let (code, stdout, stderr) = run_exe_in(
+        std::path::Path::new(env!("CARGO_BIN_EXE_vobench")),
+        &cwd,
+        &["info"],
+    );
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains(&format!("sequence   kitti/06 ({})", data.display())),
+        "{stdout}"
+    );
+}

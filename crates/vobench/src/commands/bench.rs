@@ -101,20 +101,19 @@ struct BenchReport {
     sweep_scaling: Option<SweepScaling>,
 }
 
-fn workspace_root() -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    root.canonicalize().unwrap_or(root)
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.repeats == 0 {
         return Err(bad_input(anyhow::anyhow!("--repeats must be at least 1")));
     }
     let base: OdometryConfig = load_config(args.config.as_ref())?;
-    let out_dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| workspace_root().join(DEFAULT_OUT));
+    let out_dir = match &args.out {
+        Some(dir) => dir.clone(),
+        None => crate::workspace::path_in_checkout(
+            Path::new(DEFAULT_OUT),
+            "output folder",
+            "--out DIR",
+        )?,
+    };
     let json_path = args
         .json
         .clone()
@@ -128,6 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     vo_vision::set_opencv_threads(1)?;
     let load_before = load_average();
 
+    let root = args.dataset.root()?;
     let seq = args.dataset.open()?;
     let n = args.frames.unwrap_or(seq.len()).min(seq.len());
     if n < 2 {
@@ -185,7 +185,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         load_average_after: load_average(),
         dataset: format!(
             "{} sequence {} frames {}..",
-            args.dataset.root().display(),
+            root.display(),
             args.dataset.kitti.sequence,
             args.dataset.kitti.first
         ),

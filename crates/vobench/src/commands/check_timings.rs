@@ -50,8 +50,11 @@ pub struct Args {
 }
 
 fn default_baseline() -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    root.canonicalize().unwrap_or(root).join(DEFAULT_BASELINE)
+    crate::workspace::path_in_checkout_or_exit(
+        Path::new(DEFAULT_BASELINE),
+        "timing baseline",
+        "--baseline FILE",
+    )
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

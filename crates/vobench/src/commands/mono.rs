@@ -100,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else if let Some(dir) = &args.malaga {
         MonoSequence::malaga(dir, selection)
     } else {
-        MonoSequence::kitti(&d.root(), &d.sequence, args.camera, selection)
+        MonoSequence::kitti(&d.root()?, &d.sequence, args.camera, selection)
     }
     .map_err(bad_input)?;
     if args.gt_scale && seq.ground_truth().is_none() {

@@ -26,15 +26,16 @@ pub const FULL_SEQUENCE_SCENES: usize = 6;
 pub struct Args {
     /// A full KITTI odometry root (holding sequences/ and poses/): the drift study runs on the
     /// whole sequence and the scenes are six evenly spaced frames of it. Default: the carried
-    /// excerpt (KITTI 06, frames 0–10) and a synthetic route for the drift study.
+    /// excerpt (KITTI 06, frames 0–10, in the checkout) and a synthetic route for the drift
+    /// study.
     #[arg(long, value_name = "ROOT")]
     pub kitti: Option<PathBuf>,
     /// Sequence with --kitti (default 05, the closest in length to the paper's route).
     #[arg(long, value_name = "NN", requires = "kitti")]
     pub sequence: Option<String>,
-    /// Output folder.
-    #[arg(long, default_value = "results/paper")]
-    pub out: PathBuf,
+    /// Output folder. Default: results/paper in the checkout.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
     #[command(flatten)]
     pub control: super::sweep::RunControl,
     /// Another experiment file of the paper.json shape (default: the built-in paper.json).
@@ -43,9 +44,12 @@ pub struct Args {
     pub config: Option<PathBuf>,
 }
 
+/// The default output folder, relative to the checkout.
+const DEFAULT_OUT: &str = "results/paper";
+
 /// The configuration with the data of this run: the carried excerpt (or `--kitti`), the
 /// synthetic cache under `out/cache/`, the sweep in `out/sweep/`.
-fn effective_config(args: &Args) -> anyhow::Result<(BenchConfig, PathBuf)> {
+fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(BenchConfig, PathBuf)> {
     let (text, source, config_dir) = match &args.config {
         Some(p) => (
             std::fs::read_to_string(p)
@@ -67,9 +71,11 @@ fn effective_config(args: &Args) -> anyhow::Result<(BenchConfig, PathBuf)> {
                 .file_name()
                 .map(PathBuf::from)
                 .unwrap_or_else(|| PathBuf::from("synthetic"));
-            d.kitti_root = args.out.join("cache").join(leaf).display().to_string();
-        } else if d.display_name() == KITTI_DATASET && args.config.is_none() {
-            d.kitti_root = vo_dataset::testdata::carried_kitti_root()
+            d.kitti_root = out.join("cache").join(leaf).display().to_string();
+        } else if d.display_name() == KITTI_DATASET && args.config.is_none() && args.kitti.is_none()
+        {
+            // With --kitti this dataset is replaced below, so no checkout is needed.
+            d.kitti_root = crate::workspace::carried_kitti_root()?
                 .display()
                 .to_string();
         }
@@ -130,7 +136,7 @@ fn effective_config(args: &Args) -> anyhow::Result<(BenchConfig, PathBuf)> {
             }
         }
     }
-    config.output = Some(args.out.join("sweep").display().to_string());
+    config.output = Some(out.join("sweep").display().to_string());
     let mut v = vo_config::Validator::new();
     vo_config::Validate::validate(&config, &mut v);
     v.finish(&source).map_err(bad_input)?;
@@ -174,7 +180,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let options = args.control.options(None)?;
     let jobs = options.jobs;
     let started = std::time::Instant::now();
-    let (config, config_dir) = effective_config(&args)?;
+    let out = match &args.out {
+        Some(dir) => dir.clone(),
+        None => crate::workspace::path_in_checkout(
+            Path::new(DEFAULT_OUT),
+            "output folder",
+            "--out DIR",
+        )?,
+    };
+    let (config, config_dir) = effective_config(&args, &out)?;
     let outcome = super::sweep::run_sweep_reporting(&config, &config_dir, &options)?;
     println!(
         "sweep      {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s)",
@@ -192,11 +206,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let records = read_records(&outcome.out_dir.join("records.jsonl"))?;
     let set = tables::build_all(&records);
-    write_tables(&set, &args.out.join("tables"))?;
-    let figure_paths = figures::write_all(&records, &set, &args.out.join("figures"))?;
-    let overlay_list = overlay::write_all(&config, &config_dir, &args.out.join("overlays"), jobs)?;
+    write_tables(&set, &out.join("tables"))?;
+    let figure_paths = figures::write_all(&records, &set, &out.join("figures"))?;
+    let overlay_list = overlay::write_all(&config, &config_dir, &out.join("overlays"), jobs)?;
 
-    let rel = |p: &Path| p.strip_prefix(&args.out).unwrap_or(p).display().to_string();
+    let rel = |p: &Path| p.strip_prefix(&out).unwrap_or(p).display().to_string();
     let data =
         config
             .datasets
@@ -240,7 +254,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map(|n| n.get())
             .unwrap_or(1),
         opencv: vo_vision::opencv_version(),
-        commit: crate::machine::git_commit(&args.out),
+        commit: crate::machine::git_commit(&out),
         data,
         timing: format!(
             "{} worker(s), {} timing",
@@ -256,11 +270,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         overlays: overlay_list,
     };
     let md = report::render(&set, &ctx);
-    let report_path = args.out.join("report.md");
+    let report_path = out.join("report.md");
     vo_dataset::write_atomic(&report_path, md.as_bytes())?;
-    println!("tables     {}", args.out.join("tables").display());
-    println!("figures    {}", args.out.join("figures").display());
-    println!("overlays   {}", args.out.join("overlays").display());
+    println!("tables     {}", out.join("tables").display());
+    println!("figures    {}", out.join("figures").display());
+    println!("overlays   {}", out.join("overlays").display());
     println!("report     {}", report_path.display());
     println!("done in {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
