@@ -558,6 +558,98 @@ fn mono_runs_on_the_carried_excerpt() {
     assert!(stdout.contains("mono       kitti/06"), "{stdout}");
 }
 
+/// Runs `vobench mono` on a KITTI root; returns the exit code, stdout, stderr and the
+/// trajectory's lines.
+fn run_mono_on(root: &std::path::Path, extra: &[&str]) -> (i32, String, String, usize) {
+    let out = root.join("mono-traj.txt");
+    let args = [
+        "mono",
+        "--kitti",
+        root.to_str().unwrap(),
+        "--detection-interval",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, stdout, stderr) = run(&[&args[..], extra].concat());
+    let lines = std::fs::read_to_string(&out).map_or(0, |t| t.lines().count());
+    (code, stdout, stderr, lines)
+}
+
+#[test]
+fn mono_runs_on_one_camera_without_the_right_images() {
+    let dir = tempfile::tempdir().unwrap();
+    // The VAMR course's download: image_0 and P0 only.
+    let left_only = dir.path().join("left-only");
+    vo_dataset::testdata::copy_left_only(&left_only).unwrap();
+    let (code, stdout, stderr, poses) = run_mono_on(&left_only, &[]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(poses, 11, "one pose per frame");
+    assert!(
+        stdout.contains("mono       kitti/06 (camera 0)"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("APE Sim(3) rmse"), "{stdout}");
+    // The stereo commands still need the right camera.
+    let (code, _, stderr) = run(&["info", "--kitti", left_only.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("image_1/000000.png"), "{stderr}");
+
+    // Camera 2 alone: image_2 and P2.
+    let colour = dir.path().join("camera-2");
+    vo_dataset::testdata::copy_as_camera_2(&colour).unwrap();
+    let (code, stdout, stderr, poses) = run_mono_on(&colour, &["--camera", "2"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(poses, 11, "one pose per frame");
+    assert!(
+        stdout.contains("mono       kitti/06 (camera 2)"),
+        "{stdout}"
+    );
+    // `run --pipeline mono --pair colour` is the same run on camera 2.
+    let out = colour.join("run-traj.txt");
+    let (code, stdout, stderr) = run(&[
+        "run",
+        "--pipeline",
+        "mono",
+        "--pair",
+        "colour",
+        "--kitti",
+        colour.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("(camera 2)"), "{stdout}");
+}
+
+#[test]
+fn mono_refuses_the_stereo_pair_and_a_camera_without_its_projection() {
+    let (code, help, _) = run(&["mono", "--help"]);
+    assert_eq!(code, 0);
+    assert!(!help.contains("--pair"), "{help}");
+    assert!(help.contains("--camera"), "{help}");
+    let (code, _, stderr) = run(&["mono", "--pair", "colour", "--out", "/tmp/unused.txt"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--pair"), "{stderr}");
+    let (code, _, stderr) = run(&["mono", "--camera", "1", "--out", "/tmp/unused.txt"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("0 (grayscale) or 2 (colour)"), "{stderr}");
+
+    // image_2 is there but calib.txt has no P2.
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("kitti");
+    vo_dataset::testdata::copy_left_only(&root).unwrap();
+    let seq = root.join("sequences/06");
+    vo_dataset::testdata::copy_tree(&seq.join("image_0"), &seq.join("image_2")).unwrap();
+    let (code, _, stderr, poses) = run_mono_on(&root, &["--camera", "2"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("sequences/06/calib.txt") && stderr.contains("`P2:`"),
+        "{stderr}"
+    );
+    assert_eq!(poses, 0, "no trajectory");
+}
+
 fn sweep_config(dir: &std::path::Path) -> std::path::PathBuf {
     let kitti =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../vo-dataset/testdata/kitti");
@@ -1010,4 +1102,112 @@ fn reproduce_with_kitti_uses_the_whole_sequence_and_evenly_spaced_scenes() {
     let t5 =
         std::fs::read_to_string(out.join("tables/table5_keypoints_vs_degradation.md")).unwrap();
     assert!(t5.contains("Scene(s): frame 000000"), "{t5}");
+}
+
+/// The checkout these tests run in, as the binary sees it (canonical).
+fn this_checkout() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap()
+}
+
+/// Runs `exe` with `args` in the folder `cwd`.
+fn run_exe_in(
+    exe: &std::path::Path,
+    cwd: &std::path::Path,
+    args: &[&str],
+) -> (i32, String, String) {
+    let out = Command::new(exe)
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("vobench runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_binary_outside_any_checkout_refuses_the_defaults_naming_their_options() {
+    let tmp = tempfile::tempdir().unwrap();
+    let exe = tmp.path().join("bin/vobench");
+    std::fs::create_dir_all(exe.parent().unwrap()).unwrap();
+    std::fs::copy(env!("CARGO_BIN_EXE_vobench"), &exe).unwrap();
+    let cwd = tmp.path().join("elsewhere");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let kitti = kitti.to_str().unwrap();
+    for (args, option) in [
+        (vec!["info"], "--kitti ROOT"),
+        (vec!["mono", "--out", "traj.txt"], "--kitti ROOT"),
+        (vec!["check-timings", "--kitti", kitti], "--baseline FILE"),
+        (vec!["bench", "--kitti", kitti], "--out DIR"),
+        (vec!["reproduce"], "--out DIR"),
+        (vec!["reproduce", "--out", "paper"], "--kitti ROOT"),
+    ] {
+        let (code, stdout, stderr) = run_exe_in(&exe, &cwd, &args);
+        assert_eq!(code, 3, "{args:?}: {stdout}{stderr}");
+        assert!(
+            stderr.contains(&format!("pass {option}")) && stderr.contains("vobench checkout"),
+            "{args:?}: {stderr}"
+        );
+    }
+    assert_eq!(
+        std::fs::read_dir(&cwd).unwrap().count(),
+        0,
+        "nothing written"
+    );
+    // With the data named, the copy runs anywhere.
+    let (code, stdout, stderr) = run_exe_in(&exe, &cwd, &["info", "--kitti", kitti]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("frames     11"), "{stdout}");
+}
+
+#[test]
+fn the_binary_run_from_outside_finds_its_own_checkout() {
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_vobench"))
+        .canonicalize()
+        .unwrap();
+    if !exe.starts_with(this_checkout()) {
+        eprintln!(
+            "NOTE: {} is outside the checkout (CARGO_TARGET_DIR?); not checked",
+            exe.display()
+        );
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (code, stdout, stderr) = run_exe_in(&exe, tmp.path(), &["info"]);
+    assert_eq!(code, 0, "{stderr}");
+    let data = this_checkout().join("crates/vo-dataset/testdata/kitti");
+    assert!(
+        stdout.contains(&format!("sequence   kitti/06 ({})", data.display())),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn the_checkout_around_the_current_directory_wins_over_the_executables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fake = tmp.path().canonicalize().unwrap().join("fake-checkout");
+    let data = fake.join("crates/vo-dataset/testdata/kitti");
+    std::fs::create_dir_all(data.parent().unwrap()).unwrap();
+    std::os::unix::fs::symlink(vo_dataset::testdata::carried_kitti_root(), &data).unwrap();
+    std::fs::write(fake.join("Cargo.toml"), "[workspace]\nmembers = []\n").unwrap();
+    // Run from a folder deep inside it, past a Cargo workspace without the data.
+    let cwd = fake.join("other-workspace/sub");
+    std::fs::create_dir_all(&cwd).unwrap();
+    std::fs::write(fake.join("other-workspace/Cargo.toml"), "[workspace]\n").unwrap();
+    let (code, stdout, stderr) = run_exe_in(
+        std::path::Path::new(env!("CARGO_BIN_EXE_vobench")),
+        &cwd,
+        &["info"],
+    );
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains(&format!("sequence   kitti/06 ({})", data.display())),
+        "{stdout}"
+    );
 }
