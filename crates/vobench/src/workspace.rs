@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::exit::{bad_input, EXIT_BAD_INPUT};
+use crate::exit::bad_input;
 
 /// The carried KITTI 06 excerpt, relative to the checkout (a KITTI root).
 pub const CARRIED_KITTI: &str = "crates/vo-dataset/testdata/kitti";
@@ -60,20 +60,6 @@ pub fn carried_kitti_root() -> anyhow::Result<PathBuf> {
         "data (the carried KITTI excerpt)",
         "--kitti ROOT",
     )
-}
-
-/// As [`path_in_checkout`], for a default computed where no error can be returned (an
-/// `unwrap_or_else`): the error is printed as `exit::report` prints it, and the process ends
-/// with the bad-input code before any work started.
-pub fn path_in_checkout_or_exit(relative: &Path, what: &str, option: &str) -> PathBuf {
-    match path_in_checkout(relative, what, option) {
-        Ok(path) => path,
-        Err(e) => {
-            // `report` prints the message; its exit code is EXIT_BAD_INPUT for this error.
-            let _ = crate::exit::report(Err(e));
-            std::process::exit(i32::from(EXIT_BAD_INPUT))
-        }
-    }
 }
 
 fn shown(path: std::io::Result<PathBuf>) -> String {

@@ -51,14 +51,6 @@ pub struct Args {
     pub update: bool,
 }
 
-fn default_baseline() -> PathBuf {
-    crate::workspace::path_in_checkout_or_exit(
-        Path::new(DEFAULT_BASELINE),
-        "timing baseline",
-        "--baseline FILE",
-    )
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.tolerance > 0.0 && args.tolerance.is_finite()) {
         return Err(bad_input(anyhow::anyhow!(
@@ -69,7 +61,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.repeats < 3 || args.frames < 2 {
         return Err(bad_input(anyhow::anyhow!("--repeats must be ≥ 3 and --frames ≥ 2 (a spread needs repeats; timing needs a tracked frame)")));
     }
-    let baseline_path = args.baseline.clone().unwrap_or_else(default_baseline);
+    let baseline_path = match args.baseline.clone() {
+        Some(path) => path,
+        None => crate::workspace::path_in_checkout(
+            Path::new(DEFAULT_BASELINE),
+            "timing baseline",
+            "--baseline FILE",
+        )?,
+    };
     let base_config: vo_config::OdometryConfig = load_config(args.config.as_ref())?;
     vo_vision::set_opencv_threads(1)?;
     let seq = args.dataset.open()?;
