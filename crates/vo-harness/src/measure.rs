@@ -180,8 +180,14 @@ pub struct ImageMeasurement {
     /// CPU time (user + system, this thread) / wall time × 100 over detection, description and
     /// matching.
     pub cpu_percent: f64,
-    /// Peak resident memory of the whole process so far (VmHWM, MB): process-wide.
+    /// Peak resident memory of the sweep's process during the measurement (VmHWM reset when it
+    /// starts, MB): process-wide, so jobs running on the other workers add to it.
     pub peak_memory_mb: Option<f64>,
+    /// The timed section's memory measured again in a process of its own, for the jobs a sweep
+    /// isolates (`reproduce`: Table 7's); `None` in other records and in records written
+    /// before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub isolated_memory: Option<crate::isolated::IsolatedMemory>,
 }
 
 /// The clean native left image's features of one frame × detector × descriptor.
@@ -227,6 +233,85 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// The job's degradation, from the config's list.
+fn degradation_of<'c>(
+    config: &'c BenchConfig,
+    job: &ImageJob,
+) -> Result<&'c vo_config::Degradation, VisionError> {
+    config
+        .degradations
+        .get(job.degradation_index)
+        .ok_or_else(|| VisionError::Input("degradation index out of range".into()))
+}
+
+/// The job's left and right images: resized to its resolution, then degraded.
+pub(crate) fn prepare_pair(
+    config: &BenchConfig,
+    job: &ImageJob,
+    frame: &StereoFrame,
+) -> Result<(GrayImage, GrayImage), VisionError> {
+    let degradation = degradation_of(config, job)?;
+    let (w, h) = job.resolution.size_for(frame.left.size());
+    let prepare = |img: &GrayImage, side: Side| -> Result<GrayImage, VisionError> {
+        let r = resize(img, w, h, config.interpolation)?;
+        Ok(degrade::apply(
+            &r,
+            degradation,
+            noise_key(config.seed, job.frame, job.repeat, side),
+        ))
+    };
+    Ok((
+        prepare(&frame.left, Side::Left)?,
+        prepare(&frame.right, Side::Right)?,
+    ))
+}
+
+/// What the timed section of a per-image job computes: detection, description and stereo
+/// matching of one stereo pair, with the time of each stage.
+pub(crate) struct StereoSection {
+    pub kl: Vec<Keypoint>,
+    pub kr: Vec<Keypoint>,
+    pub dl_kps: Vec<Keypoint>,
+    pub dl: vo_vision::Descriptors,
+    pub dr_kps: Vec<Keypoint>,
+    pub matches: Vec<vo_vision::matching::StereoMatch>,
+    pub detect_ms: f64,
+    pub describe_ms: f64,
+    pub match_ms: f64,
+}
+
+/// The timed section: the same work whether measured in the sweep or alone in a process of
+/// its own ([`crate::isolated`]).
+pub(crate) fn stereo_section(
+    config: &BenchConfig,
+    fx: &mut FeatureExtractor,
+    left: &GrayImage,
+    right: &GrayImage,
+) -> Result<StereoSection, VisionError> {
+    let t = Instant::now();
+    let kl = fx.detect(left)?;
+    let kr = fx.detect(right)?;
+    let detect_ms = ms(t);
+    let t = Instant::now();
+    let (dl_kps, dl) = fx.describe(left, &kl)?;
+    let (dr_kps, dr) = fx.describe(right, &kr)?;
+    let describe_ms = ms(t);
+    let t = Instant::now();
+    let matches = stereo_match(&dl_kps, &dl, &dr_kps, &dr, &config.stereo.matching);
+    let match_ms = ms(t);
+    Ok(StereoSection {
+        kl,
+        kr,
+        dl_kps,
+        dl,
+        dr_kps,
+        matches,
+        detect_ms,
+        describe_ms,
+        match_ms,
+    })
+}
+
 /// Measures one per-image job on `frame`. `timed` wraps the timed section (a lock for
 /// exclusive timing).
 pub fn measure_image(
@@ -237,22 +322,10 @@ pub fn measure_image(
     cache: &CleanCache,
     timed: &dyn Fn(&mut dyn FnMut()),
 ) -> Result<ImageMeasurement, VisionError> {
-    let degradation = config
-        .degradations
-        .get(job.degradation_index)
-        .ok_or_else(|| VisionError::Input("degradation index out of range".into()))?;
+    let degradation = degradation_of(config, job)?;
     let native = frame.left.size();
     let (w, h) = job.resolution.size_for(native);
-    let prepare = |img: &GrayImage, side: Side| -> Result<GrayImage, VisionError> {
-        let r = resize(img, w, h, config.interpolation)?;
-        Ok(degrade::apply(
-            &r,
-            degradation,
-            noise_key(config.seed, job.frame, job.repeat, side),
-        ))
-    };
-    let left = prepare(&frame.left, Side::Left)?;
-    let right = prepare(&frame.right, Side::Right)?;
+    let (left, right) = prepare_pair(config, job, frame)?;
 
     let mut fx = FeatureExtractor::new(job.detector, job.descriptor, params)?;
     let mut result: Option<Result<_, VisionError>> = None;
@@ -260,36 +333,21 @@ pub fn measure_image(
     timed(&mut || {
         crate::sysstat::reset_peak_memory();
         meter = ResourceMeter::start();
-        let run = (|| {
-            let t = Instant::now();
-            let kl = fx.detect(&left)?;
-            let kr = fx.detect(&right)?;
-            let detect_ms = ms(t);
-            let t = Instant::now();
-            let (dl_kps, dl) = fx.describe(&left, &kl)?;
-            let (dr_kps, dr) = fx.describe(&right, &kr)?;
-            let describe_ms = ms(t);
-            let t = Instant::now();
-            let matches = stereo_match(&dl_kps, &dl, &dr_kps, &dr, &config.stereo.matching);
-            let match_ms = ms(t);
-            Ok((
-                kl,
-                kr,
-                dl_kps,
-                dl,
-                dr_kps,
-                dr,
-                matches,
-                detect_ms,
-                describe_ms,
-                match_ms,
-            ))
-        })();
+        let run = stereo_section(config, &mut fx, &left, &right);
         meter.stop();
         result = Some(run);
     });
-    let (kl, kr, dl_kps, dl, dr_kps, _dr, matches, detect_ms, describe_ms, match_ms) =
-        result.unwrap_or_else(|| Err(VisionError::Input("timed section did not run".into())))?;
+    let StereoSection {
+        kl,
+        kr,
+        dl_kps,
+        dl,
+        dr_kps,
+        matches,
+        detect_ms,
+        describe_ms,
+        match_ms,
+    } = result.unwrap_or_else(|| Err(VisionError::Input("timed section did not run".into())))?;
 
     let tol_y = config.stereo.inlier_row_tolerance_px as f32;
     let tol_d = config.stereo.inlier_disparity_tolerance_px as f32;
@@ -404,6 +462,7 @@ pub fn measure_image(
         correct_matches: correct,
         cpu_percent: meter.cpu_percent(),
         peak_memory_mb: crate::sysstat::peak_memory_mb(),
+        isolated_memory: None,
     })
 }
 

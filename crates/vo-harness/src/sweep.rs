@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec};
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 
+use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
 use crate::measure::{
     measure_image, measure_vo, CleanCache, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
 };
@@ -427,6 +428,31 @@ pub fn run_sweep(
     config_dir: &Path,
     options: &SweepOptions,
 ) -> Result<SweepOutcome, HarnessError> {
+    run_sweep_with(config, config_dir, options, None)
+}
+
+/// Whether a record lacks the isolated memory figure `probe` would give it.
+fn lacks_isolated_memory(record: &Record, probe: Option<&MemoryProbe>) -> bool {
+    match (record, probe) {
+        (
+            Record::Image {
+                job, measurement, ..
+            },
+            Some(p),
+        ) => (p.select)(job) && measurement.isolated_memory.is_none(),
+        _ => false,
+    }
+}
+
+/// [`run_sweep`], and the image jobs `probe` selects also measured alone in a process of their
+/// own ([`crate::isolated`]) for their `isolated_memory`. On `--resume` their records without
+/// it are redone.
+pub fn run_sweep_with(
+    config: &BenchConfig,
+    config_dir: &Path,
+    options: &SweepOptions,
+    probe: Option<&MemoryProbe>,
+) -> Result<SweepOutcome, HarnessError> {
     let start = std::time::Instant::now();
     let out_dir = options
         .out_dir
@@ -453,7 +479,8 @@ pub fn run_sweep(
     )
     .map_err(fail)?;
 
-    let done = read_records(&jobs_dir, &plan);
+    let mut done = read_records(&jobs_dir, &plan);
+    done.retain(|_, r| !lacks_isolated_memory(r, probe));
     let records_path = out_dir.join("records.jsonl");
     write_jsonl(&records_path, &plan, &done)?;
     let todo: Vec<&PlannedJob> = plan.iter().filter(|j| !done.contains_key(&j.id)).collect();
@@ -510,7 +537,8 @@ pub fn run_sweep(
             {
                 return;
             }
-            let result = run_job(config, &ds, job, timing, &cache, &timed);
+            let isolate = probe.map(|p| (p, config_dir));
+            let result = run_job(config, &ds, job, timing, &cache, &timed, isolate);
             let outcome = result.and_then(|record| {
                 let json = serde_json::to_string(&record).map_err(fail)?;
                 let saved =
@@ -578,6 +606,8 @@ pub fn run_sweep(
     })
 }
 
+/// `isolate`: the probe for memory measured alone, and the folder the config's paths are
+/// relative to.
 fn run_job(
     config: &BenchConfig,
     ds: &Datasets,
@@ -585,13 +615,19 @@ fn run_job(
     timing: Timing,
     cache: &CleanCache,
     timed: &(dyn Fn(&mut dyn FnMut()) + Sync),
+    isolate: Option<(&MemoryProbe, &Path)>,
 ) -> Result<Record, HarnessError> {
     match &job.spec {
         JobSpec::Image(j) => {
             let frame = ds.full[job.dataset_index]
                 .load(job.frame_index)
                 .map_err(|e| HarnessError::Input(e.to_string()))?;
-            let m = measure_image(config, j, &job.params, &frame, cache, timed).map_err(fail)?;
+            let mut m =
+                measure_image(config, j, &job.params, &frame, cache, timed).map_err(fail)?;
+            if let Some((p, config_dir)) = isolate.filter(|(p, _)| (p.select)(j)) {
+                m.isolated_memory =
+                    Some(measure_isolated(config, config_dir, job, j, &m, p, timed)?);
+            }
             Ok(Record::Image {
                 job_id: job.id.clone(),
                 timing,
@@ -612,6 +648,50 @@ fn run_job(
     }
 }
 
+/// The job's memory measured by `probe` in a child process. The child's CPU time goes through
+/// `timed` like a timed section: with exclusive timing it never runs beside another one.
+fn measure_isolated(
+    config: &BenchConfig,
+    config_dir: &Path,
+    job: &PlannedJob,
+    image_job: &ImageJob,
+    measured: &ImageMeasurement,
+    probe: &MemoryProbe,
+    timed: &(dyn Fn(&mut dyn FnMut()) + Sync),
+) -> Result<crate::isolated::IsolatedMemory, HarnessError> {
+    let spec = config
+        .datasets
+        .get(job.dataset_index)
+        .ok_or_else(|| fail("dataset index out of range"))?;
+    let root = resolve(config_dir, &spec.kitti_root);
+    let request = MemoryRequest {
+        config: config.clone(),
+        job: image_job.clone(),
+        params: job.params.clone(),
+        // The child may resolve relative paths elsewhere: give it the absolute one.
+        kitti_root: std::path::absolute(&root).unwrap_or(root),
+        sequence: spec.sequence.clone(),
+        frame_index: job.frame_index,
+    };
+    let mut answer = None;
+    timed(&mut || answer = Some(probe.measure(&request)));
+    let report = answer
+        .unwrap_or_else(|| Err(IsolatedError::Child("the measurement did not run".into())))
+        .map_err(|e| match e {
+            IsolatedError::Input(m) => HarnessError::Input(m),
+            e => fail(format!("memory measured alone: {e}")),
+        })?;
+    let ours = (measured.keypoints_left, measured.keypoints_right);
+    let theirs = (report.keypoints_left, report.keypoints_right);
+    if ours != theirs {
+        return Err(fail(format!(
+            "memory measured alone: the child detected {theirs:?} keypoints (left, right), \
+             the sweep {ours:?}: not the same job"
+        )));
+    }
+    Ok(report.memory)
+}
+
 /// Means of one group of records.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Group {
@@ -630,9 +710,10 @@ pub struct Summary {
     pub groups: Vec<Group>,
 }
 
-/// Fields that hold timings or resource use: they differ between runs.
+/// Fields that hold timings or resource use: they differ between runs. Every memory figure
+/// is in MB (`peak_memory_mb`, `isolated_memory.increment_mb`, …).
 pub fn is_timing_field(name: &str) -> bool {
-    name.ends_with("_ms") || name.ends_with("cpu_percent") || name.ends_with("peak_memory_mb")
+    name.ends_with("_ms") || name.ends_with("cpu_percent") || name.ends_with("_mb")
 }
 
 fn numeric_fields(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {

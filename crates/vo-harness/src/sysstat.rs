@@ -6,7 +6,9 @@
 //! whole process (all workers), in MB — process-wide, not per measurement. A measurement
 //! resets the peak to the current resident set when it starts ([`reset_peak_memory`]), so its
 //! figure is the peak during it (plus whatever concurrent jobs hold), not a peak left by an
-//! earlier job (a 3840×2160 KAZE detection holds gigabytes).
+//! earlier job (a 3840×2160 KAZE detection holds gigabytes). What one job needs alone is
+//! measured in a process of its own ([`crate::isolated`]): its resident size right before the
+//! job ([`resident_memory_mb`]) and the peak during it.
 
 use std::time::Instant;
 
@@ -59,12 +61,22 @@ pub fn reset_peak_memory() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
-/// Peak resident memory of the process (MB), from `/proc/self/status` `VmHWM`.
-pub fn peak_memory_mb() -> Option<f64> {
+/// A `/proc/self/status` size field (`VmHWM:`, `VmRSS:`; kB there) in MB.
+fn status_mb(field: &str) -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = status.lines().find(|l| l.starts_with(field))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
+}
+
+/// Peak resident memory of the process (MB), from `/proc/self/status` `VmHWM`.
+pub fn peak_memory_mb() -> Option<f64> {
+    status_mb("VmHWM:")
+}
+
+/// Current resident memory of the process (MB), from `/proc/self/status` `VmRSS`.
+pub fn resident_memory_mb() -> Option<f64> {
+    status_mb("VmRSS:")
 }
 
 #[cfg(test)]
@@ -98,5 +110,8 @@ mod tests {
         assert!(idle.wall_s >= 0.06);
         assert!(idle.cpu_percent() < 20.0, "{}", idle.cpu_percent());
         assert!(peak_memory_mb().unwrap() > 1.0);
+        // The peak is never below the current size.
+        let rss = resident_memory_mb().unwrap();
+        assert!(rss > 1.0 && rss <= peak_memory_mb().unwrap(), "{rss}");
     }
 }

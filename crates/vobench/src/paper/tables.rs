@@ -790,6 +790,7 @@ mod tests {
                 correct_matches: 0,
                 cpu_percent: 90.0,
                 peak_memory_mb: Some(120.0),
+                isolated_memory: None,
             },
         }
     }
