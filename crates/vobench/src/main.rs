@@ -49,6 +49,9 @@ enum Command {
     /// Reproduce the paper: its Tables 2–7, drift study, figures and a side-by-side report
     /// (results/paper/).
     Reproduce(commands::reproduce::Args),
+    /// Measure one sweep job's memory alone in this process (run by `reproduce` itself).
+    #[command(name = commands::measure_memory::NAME, hide = true)]
+    MeasureMemory(commands::measure_memory::Args),
 }
 
 fn main() -> ExitCode {
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => commands::sweep::run(args),
         Command::Bench(args) => commands::bench::run(args),
         Command::Reproduce(args) => commands::reproduce::run(args),
+        Command::MeasureMemory(args) => commands::measure_memory::run(args),
     };
     exit::report(result)
 }

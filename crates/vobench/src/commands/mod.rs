@@ -3,6 +3,7 @@ pub mod check_timings;
 pub mod convert;
 pub mod eval;
 pub mod info;
+pub mod measure_memory;
 pub mod mono;
 pub mod reproduce;
 pub mod run;

@@ -175,7 +175,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let jobs = options.jobs;
     let started = std::time::Instant::now();
     let (config, config_dir) = effective_config(&args)?;
-    let outcome = super::sweep::run_sweep_reporting(&config, &config_dir, &options)?;
+    // Table 7's memory: each of its jobs also run alone in a child process, so the jobs on
+    // the other workers (3840×2160 KAZE among them) do not count in it. A child per job
+    // rather than exclusive execution in this process: here the allocator keeps memory that
+    // earlier jobs freed, which would serve the job without the resident size growing.
+    let probe = super::measure_memory::probe(tables::is_table7_job)?;
+    let outcome =
+        super::sweep::run_sweep_reporting_with(&config, &config_dir, &options, Some(&probe))?;
     println!(
         "sweep      {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s)",
         outcome.planned,

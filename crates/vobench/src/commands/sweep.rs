@@ -2,7 +2,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use vo_config::BenchConfig;
-use vo_harness::sweep::{run_sweep, HarnessError, SweepOptions, SweepOutcome};
+use vo_harness::isolated::MemoryProbe;
+use vo_harness::sweep::{run_sweep_with, HarnessError, SweepOptions, SweepOutcome};
 
 use crate::exit::bad_input;
 
@@ -81,7 +82,17 @@ pub fn run_sweep_reporting(
     config_dir: &Path,
     options: &SweepOptions,
 ) -> anyhow::Result<SweepOutcome> {
-    run_sweep(config, config_dir, options).map_err(|e| match e {
+    run_sweep_reporting_with(config, config_dir, options, None)
+}
+
+/// [`run_sweep_reporting`], with the jobs `probe` selects also measured alone for memory.
+pub fn run_sweep_reporting_with(
+    config: &BenchConfig,
+    config_dir: &Path,
+    options: &SweepOptions,
+    probe: Option<&MemoryProbe>,
+) -> anyhow::Result<SweepOutcome> {
+    run_sweep_with(config, config_dir, options, probe).map_err(|e| match e {
         HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
         HarnessError::Failure(m) => anyhow::anyhow!(m),
     })

@@ -510,6 +510,12 @@ const TABLE7_ROWS: [&str; 9] = [
     "memory (MB)",
 ];
 
+/// The jobs Table 7 is built from: ORB descriptor, native resolution, original images (every
+/// detector, every scene). `reproduce` measures their memory alone, in a process of their own.
+pub fn is_table7_job(j: &ImageJob) -> bool {
+    j.descriptor == vo_config::DescriptorKind::Orb && is_native_original(j)
+}
+
 /// Table 7: per detector (columns), ORB descriptor, means over the scenes.
 pub fn timings(records: &Records) -> Grid {
     let columns: Vec<String> = paper::DETECTORS.iter().map(|s| s.to_string()).collect();
@@ -523,11 +529,7 @@ pub fn timings(records: &Records) -> Grid {
     let mut rows: Vec<Vec<Option<f64>>> = vec![Vec::new(); TABLE7_ROWS.len()];
     for d in paper::DETECTORS {
         let det = detector_of(d);
-        let pred = |j: &ImageJob| {
-            Some(j.detector) == det
-                && j.descriptor == vo_config::DescriptorKind::Orb
-                && is_native_original(j)
-        };
+        let pred = |j: &ImageJob| Some(j.detector) == det && is_table7_job(j);
         let mean = |f: &dyn Fn(&ImageMeasurement) -> f64| records.mean_image(pred, f);
         let detect = mean(&|m| m.detect_ms);
         let keypoints = mean(&|m| m.keypoints_right as f64);
