@@ -773,6 +773,36 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
     for l in records.lines() {
         serde_json::from_str::<serde_json::Value>(l).unwrap();
     }
+    // Table 7's jobs (ORB descriptor, native, original) and only they were measured alone for
+    // memory, and its memory rows hold their figures.
+    let mut alone = 0;
+    for l in records.lines() {
+        let r: serde_json::Value = serde_json::from_str(l).unwrap();
+        let job = &r["job"];
+        let table7 = r["type"] == "image"
+            && job["descriptor"] == "orb"
+            && job["resolution"] == "native"
+            && job["degradation"] == "original";
+        let m = &r["measurement"]["isolated_memory"];
+        assert_eq!(m.is_object(), table7, "{l}");
+        if table7 {
+            assert!(m["increment_mb"].as_f64().unwrap() > 0.0, "{l}");
+            alone += 1;
+        }
+    }
+    assert_eq!(alone, 4, "2 detectors × 2 scenes");
+    let t7 = std::fs::read_to_string(out.join("tables/table7_timings.csv")).unwrap();
+    for row in ["memory: job's own (MB)", "memory: process baseline (MB)"] {
+        let line = t7
+            .lines()
+            .find(|l| l.starts_with(row))
+            .unwrap_or_else(|| panic!("{t7}"));
+        let cells: Vec<&str> = line.split(',').collect();
+        // FAST and GFTT ran; the other detectors did not.
+        assert!(cells[1].parse::<f64>().unwrap() > 0.0, "{line}");
+        assert!(cells[2].parse::<f64>().unwrap() > 0.0, "{line}");
+        assert_eq!(cells[3], "", "{line}");
+    }
     let first_image = out.join("cache/synthetic-turn-6/sequences/00/image_0/000000.png");
     let rendered_at = std::fs::metadata(&first_image).unwrap().modified().unwrap();
 

@@ -257,6 +257,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "concurrent (timed while other jobs ran)"
             }
         ),
+        memory: "each Table 7 job run again alone, in a fresh vobench process (process \
+                 baseline = its resident size once the images are ready; job's own = its peak \
+                 while it builds the detector, detects, describes and matches − the baseline); \
+                 timings and CPU % are the sweep's"
+            .into(),
         command,
         figures: figure_paths.iter().map(|p| rel(p)).collect(),
         overlays: overlay_list,

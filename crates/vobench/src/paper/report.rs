@@ -3,7 +3,9 @@
 //! pipeline's numbers change).
 
 use super::published as paper;
-use super::tables::{Grid, TableSet};
+use super::tables::{
+    Grid, TableSet, TABLE7_MEMORY_BASELINE, TABLE7_MEMORY_OWN, TABLE7_MEMORY_PEAK,
+};
 
 /// What the run ran on.
 pub struct RunContext {
@@ -14,6 +16,8 @@ pub struct RunContext {
     /// One line per dataset.
     pub data: Vec<String>,
     pub timing: String,
+    /// How Table 7's memory rows were measured.
+    pub memory: String,
     pub command: String,
     /// Relative paths of the figures and overlays, for the index.
     pub figures: Vec<String>,
@@ -45,6 +49,70 @@ fn ratio_range(ratio: &Grid, rows: &[&str], columns: &[&str]) -> Option<String> 
 
 fn find<'a>(tables: &'a TableSet, id: &str) -> Option<&'a (Grid, Option<Grid>)> {
     tables.pairs.iter().find(|(g, _)| g.id == id)
+}
+
+/// min–max of a row's cells ("62–210"), with `decimals`.
+fn row_range(g: &Grid, row: &str, decimals: usize) -> Option<String> {
+    let v: Vec<f64> = g
+        .columns
+        .iter()
+        .filter_map(|c| g.cell(row, c))
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = v.iter().cloned().reduce(f64::min)?;
+    let hi = v.iter().cloned().reduce(f64::max)?;
+    Some(format!("{lo:.decimals$}–{hi:.decimals$}"))
+}
+
+/// Table 7's memory: ours per detector (own + baseline = peak) beside the paper's figure.
+fn memory_reading(tables: &TableSet) -> String {
+    let Some((ours, theirs)) = find(tables, "table7_timings") else {
+        return String::new();
+    };
+    let per_detector: Vec<String> = ours
+        .columns
+        .iter()
+        .filter_map(|d| {
+            let own = ours.cell(TABLE7_MEMORY_OWN, d)?;
+            let baseline = ours.cell(TABLE7_MEMORY_BASELINE, d)?;
+            let peak = ours.cell(TABLE7_MEMORY_PEAK, d)?;
+            let published = theirs
+                .as_ref()
+                .and_then(|p| p.cell(TABLE7_MEMORY_PEAK, d))
+                .map(|p| format!(", paper {p:.0}"))
+                .unwrap_or_default();
+            Some(format!(
+                "{d} {own:.1} own + {baseline:.1} baseline = {peak:.1}{published}"
+            ))
+        })
+        .collect();
+    let published = theirs
+        .as_ref()
+        .and_then(|p| row_range(p, TABLE7_MEMORY_PEAK, 0))
+        .unwrap_or_else(|| "—".into());
+    if per_detector.is_empty() {
+        return format!(
+            " Memory: no record has the figures measured alone (records older than them), so \
+             the memory rows are empty; the paper's are {published} MB."
+        );
+    }
+    let ratio = theirs
+        .as_ref()
+        .and_then(|p| ratio_range(&ours.ratio_to(p), &[TABLE7_MEMORY_PEAK], &[]))
+        .unwrap_or_else(|| "—".into());
+    format!(
+        " Memory: each Table 7 job was run again alone, in a fresh vobench process, so the \
+         jobs the sweep runs beside it do not count. The memory row is the job's own (that \
+         process's peak while it builds the detector, detects, describes and matches, minus \
+         its resident size just before), {own} MB; the process baseline (program, libraries, \
+         frame and images) is {baseline} MB; per detector, in MB: {}. The paper's {published} MB come without a method; read as \
+         whole-process sizes of its program they compare with our process peak (ours / paper \
+         {ratio}); they include that program's own baseline, which the paper does not give, \
+         so its detectors' own memory cannot be set against ours.",
+        per_detector.join("; "),
+        own = row_range(ours, TABLE7_MEMORY_OWN, 1).unwrap_or_else(|| "—".into()),
+        baseline = row_range(ours, TABLE7_MEMORY_BASELINE, 1).unwrap_or_else(|| "—".into()),
+    )
 }
 
 fn reading(tables: &TableSet) -> Vec<String> {
@@ -157,10 +225,11 @@ fn reading(tables: &TableSet) -> Vec<String> {
     out.push(format!(
         "- **Timings (Table 7).** Detection time / paper: {}; total / paper: {}. Different \
          hardware (paper: {}), OpenCV version and load: our sweep timed jobs while others ran on \
-         the other core unless the records say exclusive. Its memory row is the process's peak during each measurement, so jobs running beside it add to it.",
+         the other core unless the records say exclusive.{}",
         range("table7_timings", &["detection time (ms)"], &[]),
         range("table7_timings", &["total time (ms)"], &[]),
         paper::MACHINE,
+        memory_reading(tables),
     ));
     out.push(format!(
         "- **Drift.** Drift as a percentage of the route, ours / paper: {}. The paper's route is \
@@ -186,6 +255,7 @@ pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
         ctx.cpu, ctx.cores, ctx.opencv, ctx.commit
     ));
     md.push_str(&format!("- Timings: {}.\n", ctx.timing));
+    md.push_str(&format!("- Memory (Table 7): {}.\n", ctx.memory));
     md.push_str(&format!("- The paper's machine: {}.\n", paper::MACHINE));
     for d in &ctx.data {
         md.push_str(&format!("- Data: {d}\n"));
@@ -225,4 +295,53 @@ pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
         md.push_str(&format!("- {o}\n"));
     }
     md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paper::tables::{paper_timings, Records};
+    use vo_harness::sweep::Record;
+
+    fn table7(records: &[Record]) -> TableSet {
+        let t7 = super::super::tables::timings(&Records::new(records));
+        TableSet {
+            pairs: vec![(t7, Some(paper_timings()))],
+        }
+    }
+
+    #[test]
+    fn the_memory_reading_gives_own_baseline_and_peak_beside_the_papers_figure() {
+        let text = r#"{"type":"image","job_id":"a","timing":"concurrent","job":{"dataset":"kitti",
+            "scene":"houses","frame":0,"detector":"fast","descriptor":"orb","resolution":"native",
+            "degradation_index":0,"degradation":"original","repeat":0},"measurement":{"width":10,
+            "height":5,"keypoints_left":1,"keypoints_right":1,"detect_ms":1.0,"describe_ms":1.0,
+            "match_ms":1.0,"described_left":1,"described_right":1,"stereo_matches":1,
+            "matched_ratio_detected_left":1.0,"matched_ratio_detected_right":1.0,
+            "matched_ratio_min":1.0,"stereo_inliers":1,"stereo_outliers":0,"precision":1.0,
+            "repeatability":null,"correspondences":0,"matching_score":null,"correct_matches":0,
+            "cpu_percent":50.0,"peak_memory_mb":400.0}}"#;
+        let old: Record = serde_json::from_str(text).unwrap();
+        let reading = memory_reading(&table7(std::slice::from_ref(&old)));
+        assert!(reading.contains("no record has the figures"), "{reading}");
+        assert!(reading.contains("62–210 MB"), "{reading}");
+        assert!(!reading.contains("400"), "{reading}");
+
+        let mut new = old;
+        if let Record::Image { measurement, .. } = &mut new {
+            measurement.isolated_memory = Some(vo_harness::isolated::IsolatedMemory {
+                baseline_mb: 30.0,
+                peak_mb: 34.5,
+                increment_mb: 4.5,
+            });
+        }
+        let reading = memory_reading(&table7(&[new]));
+        assert!(
+            reading.contains("FAST 4.5 own + 30.0 baseline = 34.5, paper 62"),
+            "{reading}"
+        );
+        let ratio = format!("{:.2}–{:.2}×", 34.5 / 62.0, 34.5 / 62.0);
+        assert!(reading.contains(&ratio), "{reading}");
+        assert!(!reading.contains("400"), "{reading}");
+    }
 }

@@ -194,6 +194,22 @@ impl<'a> Records<'a> {
             .collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     }
+
+    /// The mean of a field some records lack: `None` unless every matching record has it (a
+    /// mean over part of the scenes would pass for one over all).
+    fn mean_image_where_all_have(
+        &self,
+        pred: impl Fn(&ImageJob) -> bool,
+        value: impl Fn(&ImageMeasurement) -> Option<f64>,
+    ) -> Option<f64> {
+        let v: Vec<f64> = self
+            .image
+            .iter()
+            .filter(|(j, _)| pred(j))
+            .map(|(_, m)| value(m))
+            .collect::<Option<_>>()?;
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    }
 }
 
 fn is_native_original(j: &ImageJob) -> bool {
@@ -498,7 +514,13 @@ pub fn paper_stereo_matching() -> Grid {
     g
 }
 
-const TABLE7_ROWS: [&str; 9] = [
+/// Table 7's memory rows: the job's own (the detector's), the process it ran in before it, and
+/// their sum, the process's peak (what a whole-process figure such as the paper's measures).
+pub const TABLE7_MEMORY_OWN: &str = "memory: job's own (MB)";
+pub const TABLE7_MEMORY_BASELINE: &str = "memory: process baseline (MB)";
+pub const TABLE7_MEMORY_PEAK: &str = "memory: process peak (MB)";
+
+const TABLE7_ROWS: [&str; 11] = [
     "detection time (ms)",
     "keypoints",
     "keypoints / detection ms",
@@ -507,7 +529,9 @@ const TABLE7_ROWS: [&str; 9] = [
     "matches / matching ms",
     "total time (ms)",
     "CPU (%)",
-    "memory (MB)",
+    TABLE7_MEMORY_OWN,
+    TABLE7_MEMORY_BASELINE,
+    TABLE7_MEMORY_PEAK,
 ];
 
 /// The jobs Table 7 is built from: ORB descriptor, native resolution, original images (every
@@ -531,6 +555,10 @@ pub fn timings(records: &Records) -> Grid {
         let det = detector_of(d);
         let pred = |j: &ImageJob| Some(j.detector) == det && is_table7_job(j);
         let mean = |f: &dyn Fn(&ImageMeasurement) -> f64| records.mean_image(pred, f);
+        // The figures measured alone (`isolated_memory`), not the sweep's process-wide peak.
+        let memory = |f: &dyn Fn(&vo_harness::isolated::IsolatedMemory) -> f64| {
+            records.mean_image_where_all_have(pred, |m| m.isolated_memory.as_ref().map(f))
+        };
         let detect = mean(&|m| m.detect_ms);
         let keypoints = mean(&|m| m.keypoints_right as f64);
         let matches = mean(&|m| m.stereo_matches as f64);
@@ -552,7 +580,9 @@ pub fn timings(records: &Records) -> Grid {
             per(matches, matching),
             total,
             mean(&|m| m.cpu_percent),
-            records.mean_image(pred, |m| m.peak_memory_mb.unwrap_or(f64::NAN)),
+            memory(&|i| i.increment_mb),
+            memory(&|i| i.baseline_mb),
+            memory(&|i| i.peak_mb),
         ];
         for (row, v) in rows.iter_mut().zip(values) {
             row.push(v);
@@ -566,10 +596,16 @@ pub fn timings(records: &Records) -> Grid {
          description of both images + stereo matching (the paper's total is detection + \
          matching, so description must be in one of them; it does not say which); keypoints = \
          the right image's count (as the paper's, whose Table 7 keypoints equal Table 6's right \
-         column). CPU % = thread CPU time / wall time × 100 over the measurement; memory = the \
-         process's peak resident size during the measurement (VmHWM, reset when it starts) — \
-         process-wide, so jobs running beside it add to it. Timings were taken \
-         with other jobs running unless the records say \"exclusive\"."
+         column). CPU % = thread CPU time / wall time × 100 over the measurement. Timings and \
+         CPU % were taken in the sweep, with other jobs running unless the records say \
+         \"exclusive\". Memory: each of these jobs was run again alone, in a fresh vobench \
+         process, so no other job adds to it: it loads the frame and prepares the images, takes \
+         its resident size (the process baseline: the program, the libraries loaded, the \
+         images), then builds the detector and descriptor, detects, describes and matches the \
+         stereo pair; job's own = its peak resident size meanwhile (VmHWM, reset at the \
+         baseline) − the baseline (building the detector counts: BRISK precomputes its \
+         sampling pattern for every scale and rotation); process peak = baseline + job's own. A memory cell is — when a \
+         record lacks these figures (records written before they existed)."
             .into(),
     );
     g
@@ -589,6 +625,9 @@ pub fn paper_timings() -> Grid {
         col(&|k| paper::TABLE7_MATCHES_PER_MS[k]),
         col(&|k| t[k].total_ms),
         col(&|k| t[k].cpu_percent),
+        // The paper gives one memory figure per detector, without saying how it measured it.
+        vec![None; 5],
+        vec![None; 5],
         col(&|k| t[k].memory_mb),
     ];
     for (label, cells) in TABLE7_ROWS.iter().zip(rows) {
@@ -596,7 +635,9 @@ pub fn paper_timings() -> Grid {
     }
     g.notes.push(
         "The paper's ratio rows are as printed; its matches/time row is not matches / matching \
-         time (FAST: 2257 / 11 = 205, printed 354.97)."
+         time (FAST: 2257 / 11 = 205, printed 354.97). Its one \"Memory Usage (MB)\" row comes \
+         without a method; a program's memory read from outside is its process's size, so it \
+         stands in our process-peak row (the paper has no baseline / own split)."
             .into(),
     );
     g
@@ -742,6 +783,7 @@ pub fn build_all(records: &[Record]) -> TableSet {
 mod tests {
     use super::*;
     use vo_config::{DescriptorKind, DetectorKind, Resolution};
+    use vo_harness::isolated::IsolatedMemory;
     use vo_harness::measure::{Timing, VoAccuracy};
 
     fn image(
@@ -979,12 +1021,63 @@ mod tests {
         assert!(paper.notes[0].contains("KAZE 1.00"));
     }
 
+    /// The record with the figures measured alone (baseline, own increment; peak = their sum).
+    fn measured_alone(mut r: Record, baseline_mb: f64, increment_mb: f64) -> Record {
+        if let Record::Image { measurement, .. } = &mut r {
+            measurement.isolated_memory = Some(IsolatedMemory {
+                baseline_mb,
+                peak_mb: baseline_mb + increment_mb,
+                increment_mb,
+            });
+        }
+        r
+    }
+
+    #[test]
+    fn table7_memory_is_the_jobs_own_increment_measured_alone() {
+        let n = Resolution::Native;
+        let fast = |scene| image(scene, Dk::Fast, Ds::Orb, n, "original", (10, 10, 5, 5));
+        let recs = vec![
+            measured_alone(fast("houses"), 30.0, 4.0),
+            measured_alone(fast("garden"), 32.0, 8.0),
+            // Not a Table 7 job (BRISK descriptor): its figures are not averaged in.
+            measured_alone(
+                image("houses", Dk::Fast, Ds::Brisk, n, "original", (1, 1, 1, 1)),
+                500.0,
+                500.0,
+            ),
+            // ORB: one scene measured alone, one older record without the figures.
+            measured_alone(
+                image("houses", Dk::Orb, Ds::Orb, n, "original", (1, 1, 1, 1)),
+                30.0,
+                9.0,
+            ),
+            image("garden", Dk::Orb, Ds::Orb, n, "original", (1, 1, 1, 1)),
+        ];
+        let t7 = timings(&Records::new(&recs));
+        // The mean increment, not the process-wide peak of the sweep (120 MB in every record).
+        assert_eq!(t7.cell(TABLE7_MEMORY_OWN, "FAST"), Some(6.0));
+        assert_eq!(t7.cell(TABLE7_MEMORY_BASELINE, "FAST"), Some(31.0));
+        assert_eq!(t7.cell(TABLE7_MEMORY_PEAK, "FAST"), Some(37.0));
+        // A mean over part of the scenes would pass for all of them: none.
+        assert_eq!(t7.cell(TABLE7_MEMORY_OWN, "ORB"), None);
+        assert_eq!(t7.cell(TABLE7_MEMORY_OWN, "GFTT"), None);
+        assert!(t7
+            .to_markdown()
+            .contains("| memory: job's own (MB) | 6.00 | — | — |"));
+        // The paper's one figure is compared with the whole-process peak only.
+        let ratio = t7.ratio_to(&paper_timings());
+        assert_eq!(ratio.cell(TABLE7_MEMORY_PEAK, "FAST"), Some(37.0 / 62.0));
+        assert_eq!(ratio.cell(TABLE7_MEMORY_OWN, "FAST"), None);
+        assert_eq!(ratio.cell(TABLE7_MEMORY_BASELINE, "FAST"), None);
+    }
+
     #[test]
     fn timing_and_drift_tables() {
         let recs = records();
         let r = Records::new(&recs);
         let t7 = timings(&r);
-        assert_eq!(t7.rows.len(), 9);
+        assert_eq!(t7.rows.len(), 11);
         assert_eq!(t7.cell("detection time (ms)", "FAST"), Some(4.0));
         assert_eq!(t7.cell("matching time (ms)", "FAST"), Some(4.0));
         assert_eq!(t7.cell("total time (ms)", "FAST"), Some(8.0));
@@ -992,9 +1085,11 @@ mod tests {
             t7.cell("keypoints / detection ms", "FAST"),
             Some(140.0 / 4.0)
         );
-        assert_eq!(t7.cell("memory (MB)", "FAST"), Some(120.0));
+        // Records without the figures measured alone: no memory, not the sweep's peak.
+        assert_eq!(t7.cell(TABLE7_MEMORY_OWN, "FAST"), None);
         let p7 = paper_timings();
         assert_eq!(p7.cell("total time (ms)", "KAZE"), Some(432.05));
+        assert_eq!(p7.cell(TABLE7_MEMORY_PEAK, "KAZE"), Some(210.0));
 
         let d = drift(&r);
         assert_eq!(d.rows.len(), 1);
