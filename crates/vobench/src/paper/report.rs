@@ -51,7 +51,7 @@ fn find<'a>(tables: &'a TableSet, id: &str) -> Option<&'a (Grid, Option<Grid>)> 
     tables.pairs.iter().find(|(g, _)| g.id == id)
 }
 
-/// min–max of a row's cells ("62–210"), with `decimals`.
+/// min–max of a row's cells ("62–210"), with `decimals`; one number when they print alike.
 fn row_range(g: &Grid, row: &str, decimals: usize) -> Option<String> {
     let v: Vec<f64> = g
         .columns
@@ -61,7 +61,8 @@ fn row_range(g: &Grid, row: &str, decimals: usize) -> Option<String> {
         .collect();
     let lo = v.iter().cloned().reduce(f64::min)?;
     let hi = v.iter().cloned().reduce(f64::max)?;
-    Some(format!("{lo:.decimals$}–{hi:.decimals$}"))
+    let (lo, hi) = (format!("{lo:.decimals$}"), format!("{hi:.decimals$}"));
+    Some(if lo == hi { lo } else { format!("{lo}–{hi}") })
 }
 
 /// Table 7's memory: ours per detector (own + baseline = peak) beside the paper's figure.
@@ -338,6 +339,12 @@ mod tests {
         let reading = memory_reading(&table7(&[new]));
         assert!(
             reading.contains("FAST 4.5 own + 30.0 baseline = 34.5, paper 62"),
+            "{reading}"
+        );
+        assert!(
+            reading.contains(
+                "the process baseline (program, libraries, frame and images) is 30.0 MB;"
+            ),
             "{reading}"
         );
         let ratio = format!("{:.2}–{:.2}×", 34.5 / 62.0, 34.5 / 62.0);
