@@ -183,9 +183,9 @@ pub struct ImageMeasurement {
     /// Peak resident memory of the sweep's process during the measurement (VmHWM reset when it
     /// starts, MB): process-wide, so jobs running on the other workers add to it.
     pub peak_memory_mb: Option<f64>,
-    /// The timed section's memory measured again in a process of its own, for the jobs a sweep
-    /// isolates (`reproduce`: Table 7's); `None` in other records and in records written
-    /// before it existed.
+    /// The job measured again alone, in a process of its own (building the extractor and the
+    /// timed section: [`crate::isolated`]), for the jobs a sweep isolates (`reproduce`: Table
+    /// 7's); `None` in other records and in records written before it existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub isolated_memory: Option<crate::isolated::IsolatedMemory>,
 }
