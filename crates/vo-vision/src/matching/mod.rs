@@ -872,7 +872,7 @@ impl StereoTiles<'_> {
                         .iter()
                         .all(|l| l.last_row < rows && l.index < nearest.len()));
                     // SAFETY: the tiles run at a vector level only when the CPU has it
-                    // (`stereo_match_using` caps the level at the CPU's); the asserts are the
+                    // (`stereo_match_at` caps the level at the CPU's); the asserts are the
                     // kernel's bounds requirements (the bins' rows are within `xs` and `ys`).
                     unsafe {
                         avx512::stereo_tile_group(
