@@ -53,6 +53,15 @@ pub fn path_in_checkout(relative: &Path, what: &str, option: &str) -> anyhow::Re
     }
 }
 
+/// An output folder: `given`, else `relative` in the checkout (named `--out DIR` when there is
+/// none).
+pub fn output_dir(given: Option<&PathBuf>, relative: &Path) -> anyhow::Result<PathBuf> {
+    match given {
+        Some(dir) => Ok(dir.clone()),
+        None => path_in_checkout(relative, "output folder", "--out DIR"),
+    }
+}
+
 /// The carried KITTI excerpt, the data of every command run without `--kitti`.
 pub fn carried_kitti_root() -> anyhow::Result<PathBuf> {
     path_in_checkout(

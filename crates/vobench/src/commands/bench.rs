@@ -113,14 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Err(bad_input(anyhow::anyhow!("--repeats must be at least 1")));
     }
     let base: OdometryConfig = load_config(args.config.as_ref())?;
-    let out_dir = match &args.out {
-        Some(dir) => dir.clone(),
-        None => crate::workspace::path_in_checkout(
-            Path::new(DEFAULT_OUT),
-            "output folder",
-            "--out DIR",
-        )?,
-    };
+    let out_dir = crate::workspace::output_dir(args.out.as_ref(), Path::new(DEFAULT_OUT))?;
     let json_path = args
         .json
         .clone()

@@ -180,14 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let options = args.control.options(None)?;
     let jobs = options.jobs;
     let started = std::time::Instant::now();
-    let out = match &args.out {
-        Some(dir) => dir.clone(),
-        None => crate::workspace::path_in_checkout(
-            Path::new(DEFAULT_OUT),
-            "output folder",
-            "--out DIR",
-        )?,
-    };
+    let out = crate::workspace::output_dir(args.out.as_ref(), Path::new(DEFAULT_OUT))?;
     let (config, config_dir) = effective_config(&args, &out)?;
     // Table 7's memory: each of its jobs also run alone in a child process, so the jobs on
     // the other workers (3840×2160 KAZE among them) do not count in it. A child per job
