@@ -18,7 +18,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
             message: "not a file path".into(),
         })?
         .to_string_lossy();
-    let tmp = dir.join(format!(".{file_name}.tmp{}", std::process::id()));
+    let tmp = dir.join(format!(".{file_name}.tmp{}", unique_suffix()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -30,6 +30,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
         return Err(DatasetError::io(path, e));
     }
     Ok(())
+}
+
+/// A suffix no other writer uses at the same time: the process id alone is not enough on a
+/// shared file system, where tasks on two hosts may have the same pid and write the same file
+/// (a cluster sweep's `config.json`), nor between threads writing the same path.
+fn unique_suffix() -> String {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    format!("{}-{nanos:09}-{n}", std::process::id())
 }
 
 /// Bytes written by [`check_writable`]: a file system block, so a full disk fails the check.

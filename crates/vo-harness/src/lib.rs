@@ -8,6 +8,8 @@ pub mod degrade;
 pub mod isolated;
 pub mod measure;
 pub mod repeatability;
+pub mod run_folder;
+pub mod shard;
 pub mod sweep;
 pub mod synthetic;
 pub mod sysstat;

@@ -511,6 +511,27 @@ pub struct VoMeasurement {
     pub series: Option<VoSeries>,
 }
 
+/// A VO run that writes a checkpoint every `c.every` frames and, when `c.path` holds one of
+/// this very run (a task killed and run again), continues from it; the result is the
+/// uninterrupted run's. A checkpoint of another run (or unreadable) is ignored: it is only a
+/// shortcut.
+fn run_checkpointed(
+    ds: &dyn StereoDataset,
+    odo: &OdometryConfig,
+    c: &crate::sweep::VoCheckpointing,
+) -> Result<vo_vision::runner::RunOutput, VisionError> {
+    let resume = std::fs::read_to_string(&c.path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<vo_vision::runner::RunCheckpoint>(&t).ok())
+        .filter(|cp| cp.mismatch(ds, odo).is_none());
+    vo_vision::runner::run_sequence_checkpointed(ds, odo, resume, c.every, |_, _| {}, |cp| {
+        let json = serde_json::to_vec(cp)
+            .map_err(|e| VisionError::Output(format!("{}: {e}", c.path.display())))?;
+        vo_dataset::write_atomic(&c.path, &json)
+            .map_err(|e| VisionError::Output(e.to_string()))
+    })
+}
+
 /// Per-frame series of a VO run against its ground truth, in the ground plane (x, z of the
 /// camera-0 frame; y points down).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -550,6 +571,7 @@ pub fn measure_vo(
     params: &DetectorParams,
     dataset: &dyn StereoDataset,
     timed: &dyn Fn(&mut dyn FnMut()),
+    checkpoint: Option<&crate::sweep::VoCheckpointing>,
 ) -> Result<VoMeasurement, VisionError> {
     let rig = dataset.rig();
     let (w, h) = job.resolution.size_for((rig.width, rig.height));
@@ -570,7 +592,10 @@ pub fn measure_vo(
     timed(&mut || {
         crate::sysstat::reset_peak_memory();
         meter = ResourceMeter::start();
-        out = Some(vo_vision::runner::run_sequence(ds, &odo, |_, _| {}));
+        out = Some(match checkpoint {
+            None => vo_vision::runner::run_sequence(ds, &odo, |_, _| {}),
+            Some(c) => run_checkpointed(ds, &odo, c),
+        });
         meter.stop();
     });
     let output =

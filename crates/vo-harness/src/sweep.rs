@@ -1,4 +1,5 @@
-//! A sweep: plan the jobs of a [`BenchConfig`], run them on a rayon pool, stream the records,
+//! A sweep: plan the jobs of a [`BenchConfig`], run them on a rayon pool (all of them, or one
+//! shard of a cluster run: [`crate::shard`]), stream the records,
 //! resume after a kill, aggregate.
 //!
 //! Files in the run folder:
@@ -8,7 +9,12 @@
 //!   stream to follow), and the file is rewritten atomically from `jobs/` at the start of a
 //!   resumed run and at the end, in plan order, so a kill at any point leaves no torn state.
 //! - `summary.json`, `summary.csv`: means per group, computed from the records only.
-//! - `config.json`: the effective configuration.
+//! - `config.json`: the effective configuration; `plan.json`: every planned job with its
+//!   predicted cost (and shard); `jobs/<id>.failed.json`: a job's failure
+//!   ([`crate::run_folder`]).
+//!
+//! A shard (one task of a cluster run) writes only `jobs/`, `config.json` and `plan.json`; the
+//! merge writes `records.jsonl` and the summaries.
 //!
 //! `--resume` skips the jobs whose record exists; the aggregates of a resumed run equal those
 //! of an uninterrupted run in every non-timing field (timings differ between any two runs).
@@ -24,6 +30,11 @@ use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec};
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 
 use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
+use crate::run_folder::{
+    check_run_folder, failure_path, plan_file, read_records, write_aggregates, write_jsonl,
+    write_run_files, FailureRecord, MissingJob, PlanFile,
+};
+use crate::shard::{CostModel, ShardSpec};
 use crate::measure::{
     measure_image, measure_vo, CleanCache, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
 };
@@ -35,9 +46,33 @@ pub enum HarnessError {
     Input(String),
     #[error("{0}")]
     Failure(String),
+    /// The run folder holds another configuration's run.
+    #[error("{}: {detail}; use another --out folder, or remove this one", dir.display())]
+    ForeignRun { dir: PathBuf, detail: String },
+    /// Planned jobs of a run folder have no record (the merge).
+    #[error("{}: {} of {planned} planned jobs have no record:\n{}", dir.display(), missing.len(), list_missing(missing))]
+    Incomplete {
+        dir: PathBuf,
+        planned: usize,
+        missing: Vec<MissingJob>,
+    },
 }
 
-fn fail(e: impl std::fmt::Display) -> HarnessError {
+/// The first jobs of a list, a line each (a cluster run may miss thousands).
+fn list_missing(missing: &[MissingJob]) -> String {
+    const SHOWN: usize = 50;
+    let mut lines: Vec<String> = missing
+        .iter()
+        .take(SHOWN)
+        .map(|m| format!("  {m}"))
+        .collect();
+    if missing.len() > SHOWN {
+        lines.push(format!("  … and {} more (vobench slurm status lists them by shard)", missing.len() - SHOWN));
+    }
+    lines.join("\n")
+}
+
+pub(crate) fn fail(e: impl std::fmt::Display) -> HarnessError {
     HarnessError::Failure(e.to_string())
 }
 
@@ -58,6 +93,10 @@ pub struct PlannedJob {
     pub dataset_index: usize,
     /// Index of the frame in the dataset's full sequence (image jobs).
     pub frame_index: usize,
+    /// Stereo pairs the job processes: 1 for an image job, the run's frames for VO.
+    pub frames: usize,
+    /// Megapixels of each image at the job's resolution (for its predicted cost).
+    pub megapixels: f64,
 }
 
 /// One measurement as stored.
@@ -67,12 +106,18 @@ pub enum Record {
     Image {
         job_id: String,
         timing: Timing,
+        /// The job's wall time, reading the images included (ms; the cost model's input).
+        /// `None` in records written before it existed.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        wall_ms: Option<f64>,
         job: ImageJob,
         measurement: ImageMeasurement,
     },
     Vo {
         job_id: String,
         timing: Timing,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        wall_ms: Option<f64>,
         job: VoJob,
         measurement: VoMeasurement,
     },
@@ -82,6 +127,12 @@ impl Record {
     pub fn job_id(&self) -> &str {
         match self {
             Self::Image { job_id, .. } | Self::Vo { job_id, .. } => job_id,
+        }
+    }
+
+    pub fn set_wall_ms(&mut self, ms: f64) {
+        match self {
+            Self::Image { wall_ms, .. } | Self::Vo { wall_ms, .. } => *wall_ms = Some(ms),
         }
     }
 }
@@ -104,6 +155,35 @@ struct Datasets {
     /// The rendering stamps of the synthetic datasets (in job ids: a changed renderer makes
     /// new jobs, so `--resume` never reuses records of other images).
     synthetic_stamps: Vec<String>,
+}
+
+/// What planning needs to know of a dataset: its name, image size and frame numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DatasetShape {
+    pub name: String,
+    /// Width and height of its images.
+    pub native_size: (u32, u32),
+    /// Frame numbers of the whole sequence (per-image scenes pick from these).
+    pub all_frames: Vec<usize>,
+    /// Frame numbers of the configured range (VO runs, and per-image jobs without scenes).
+    pub range_frames: Vec<usize>,
+}
+
+impl Datasets {
+    fn shapes(&self) -> Vec<DatasetShape> {
+        (0..self.names.len())
+            .map(|i| {
+                let frames = |s: &KittiSequence| (0..s.len()).map(|k| s.frame_number(k)).collect();
+                let rig = self.full[i].rig();
+                DatasetShape {
+                    name: self.names[i].clone(),
+                    native_size: (rig.width, rig.height),
+                    all_frames: frames(&self.full[i]),
+                    range_frames: frames(&self.range[i]),
+                }
+            })
+            .collect()
+    }
 }
 
 fn resolve(base: &Path, p: &str) -> PathBuf {
@@ -173,7 +253,7 @@ pub const MAX_PLANNED_JOBS: u64 = 1_000_000;
 
 /// An upper bound on the jobs `plan_jobs` would plan (before duplicates are dropped),
 /// saturating: the whole product once per experiment (an experiment is a slice of it).
-fn planned_job_count(config: &BenchConfig, ds: &Datasets) -> u64 {
+fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
     let n = |len: usize| len as u64;
     // An experiment may pair every detector with its own descriptor list.
     let widest_experiment = config
@@ -200,7 +280,7 @@ fn planned_job_count(config: &BenchConfig, ds: &Datasets) -> u64 {
         .enumerate()
         .map(|(di, spec)| {
             if spec.scenes.is_empty() {
-                n(ds.range[di].len())
+                n(shapes[di].range_frames.len())
             } else {
                 spec.scenes.iter().map(|s| n(s.frames.len())).sum()
             }
@@ -217,8 +297,19 @@ fn planned_job_count(config: &BenchConfig, ds: &Datasets) -> u64 {
 
 /// The jobs of a configuration, in a fixed order: VO runs first (the longest), then the
 /// per-image jobs, experiment by experiment; a job two experiments share is planned once.
-fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, HarnessError> {
-    let count = planned_job_count(config, ds);
+pub fn plan_jobs(
+    config: &BenchConfig,
+    shapes: &[DatasetShape],
+    synthetic_stamps: &[String],
+) -> Result<Vec<PlannedJob>, HarnessError> {
+    if shapes.len() != config.datasets.len() {
+        return Err(fail(format!(
+            "{} dataset shapes for the config's {} datasets",
+            shapes.len(),
+            config.datasets.len()
+        )));
+    }
+    let count = planned_job_count(config, shapes);
     if count > MAX_PLANNED_JOBS {
         return Err(HarnessError::Input(format!(
             "the config plans {count} jobs (frames × detector/descriptor pairs × resolutions × \
@@ -235,7 +326,7 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
             config.interpolation,
             &config.stereo,
             &config.datasets,
-            &ds.synthetic_stamps,
+            synthetic_stamps,
         ))
         .map_err(fail)?;
         Ok(format!("{:016x}", fnv1a64(key.as_bytes())))
@@ -260,15 +351,15 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
         };
     for repeat in 0..config.repeats {
         for e in experiments.iter().filter(|e| e.vo) {
-            for di in 0..config.datasets.len() {
-                if !in_list(&e.datasets, &ds.names[di]) {
+            for (di, shape) in shapes.iter().enumerate() {
+                if !in_list(&e.datasets, &shape.name) {
                     continue;
                 }
                 for (det, descriptors) in detectors_of(e) {
                     for descriptor in descriptors {
                         for &resolution in &config.vo.resolutions {
                             let s = JobSpec::Vo(VoJob {
-                                dataset: ds.names[di].clone(),
+                                dataset: shape.name.clone(),
                                 detector: det.detector,
                                 descriptor,
                                 resolution,
@@ -280,6 +371,8 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
                                 params: det.params.clone(),
                                 dataset_index: di,
                                 frame_index: 0,
+                                frames: shape.range_frames.len(),
+                                megapixels: megapixels(resolution, shape.native_size),
                             });
                         }
                     }
@@ -295,14 +388,15 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
                 &e.resolutions
             };
             for (di, spec) in config.datasets.iter().enumerate() {
-                if !in_list(&e.datasets, &ds.names[di]) {
+                let shape = &shapes[di];
+                if !in_list(&e.datasets, &shape.name) {
                     continue;
                 }
-                let full = &ds.full[di];
                 let frames: Vec<(String, usize)> = if spec.scenes.is_empty() {
-                    let range = &ds.range[di];
-                    (0..range.len())
-                        .map(|i| ("all".to_string(), range.frame_number(i)))
+                    shape
+                        .range_frames
+                        .iter()
+                        .map(|&f| ("all".to_string(), f))
                         .collect()
                 } else {
                     spec.scenes
@@ -312,12 +406,14 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
                         .collect()
                 };
                 for (scene, frame) in frames {
-                    let frame_index = (0..full.len())
-                        .find(|&i| full.frame_number(i) == frame)
+                    let frame_index = shape
+                        .all_frames
+                        .iter()
+                        .position(|&f| f == frame)
                         .ok_or_else(|| {
                             HarnessError::Input(format!(
                                 "datasets[{di}]: scene {scene:?} frame {frame} is not in {}",
-                                full.name()
+                                shape.name
                             ))
                         })?;
                     for (det, descriptors) in detectors_of(e) {
@@ -328,7 +424,7 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
                                         continue;
                                     }
                                     let s = JobSpec::Image(ImageJob {
-                                        dataset: ds.names[di].clone(),
+                                        dataset: shape.name.clone(),
                                         scene: scene.clone(),
                                         frame,
                                         detector: det.detector,
@@ -344,6 +440,8 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
                                         params: det.params.clone(),
                                         dataset_index: di,
                                         frame_index,
+                                        frames: 1,
+                                        megapixels: megapixels(resolution, shape.native_size),
                                     });
                                 }
                             }
@@ -358,8 +456,13 @@ fn plan_jobs(config: &BenchConfig, ds: &Datasets) -> Result<Vec<PlannedJob>, Har
     Ok(jobs)
 }
 
+fn megapixels(resolution: vo_config::Resolution, native: (u32, u32)) -> f64 {
+    let (w, h) = resolution.size_for(native);
+    f64::from(w) * f64::from(h) / 1e6
+}
+
 /// How to run a sweep.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct SweepOptions {
     /// rayon workers (OpenCV at one thread each).
     pub jobs: usize,
@@ -370,6 +473,15 @@ pub struct SweepOptions {
     /// the config file's folder).
     pub out_dir: Option<PathBuf>,
     pub progress: bool,
+    /// Run only this shard of the plan, as one task of a cluster run: it resumes (skips the
+    /// jobs that have a record) and leaves `records.jsonl` and the summary to the merge.
+    pub shard: Option<ShardSpec>,
+    /// Records of an earlier run (`records.jsonl`) to fit the cost model that balances the
+    /// shards; built-in figures without it.
+    pub costs: Option<PathBuf>,
+    /// VO jobs write a checkpoint every this many frames under `checkpoints/` and a rerun
+    /// continues from it (0: never).
+    pub checkpoint_every: usize,
 }
 
 /// What a sweep did.
@@ -377,41 +489,34 @@ pub struct SweepOptions {
 pub struct SweepOutcome {
     pub out_dir: PathBuf,
     pub planned: usize,
+    /// Jobs of this run's share of the plan (all of them without a shard).
+    pub assigned: usize,
     pub skipped: usize,
     pub ran: usize,
     pub failed: Vec<(String, String)>,
     pub wall_s: f64,
 }
 
-fn read_records(jobs_dir: &Path, plan: &[PlannedJob]) -> BTreeMap<String, Record> {
-    let mut out = BTreeMap::new();
-    for j in plan {
-        let path = jobs_dir.join(format!("{}.json", j.id));
-        if let Ok(text) = std::fs::read_to_string(&path) {
-            // A record that does not parse (an older format) is redone.
-            if let Ok(r) = serde_json::from_str::<Record>(&text) {
-                if r.job_id() == j.id {
-                    out.insert(j.id.clone(), r);
-                }
-            }
-        }
+/// The cost model of `options.costs`, or the built-in one.
+fn cost_model(costs: Option<&Path>) -> Result<CostModel, HarnessError> {
+    match costs {
+        Some(p) => CostModel::from_records_file(p).map_err(|e| HarnessError::Input(e.to_string())),
+        None => Ok(CostModel::built_in()),
     }
-    out
 }
 
-fn write_jsonl(
-    path: &Path,
-    plan: &[PlannedJob],
-    records: &BTreeMap<String, Record>,
-) -> Result<(), HarnessError> {
-    let mut text = String::new();
-    for j in plan {
-        if let Some(r) = records.get(&j.id) {
-            text.push_str(&serde_json::to_string(r).map_err(fail)?);
-            text.push('\n');
-        }
-    }
-    write_atomic(path, text.as_bytes()).map_err(fail)
+/// Plans a config without running it: opens (and renders) its datasets, lists every job with
+/// its predicted cost, split into `shards` when given.
+pub fn plan_config(
+    config: &BenchConfig,
+    config_dir: &Path,
+    costs: Option<&Path>,
+    shards: Option<usize>,
+    progress: bool,
+) -> Result<PlanFile, HarnessError> {
+    let ds = open_datasets(config, config_dir, progress)?;
+    let plan = plan_jobs(config, &ds.shapes(), &ds.synthetic_stamps)?;
+    Ok(plan_file(config, config_dir, &plan, &cost_model(costs)?, shards))
 }
 
 /// The run folder for a config.
@@ -459,10 +564,13 @@ pub fn run_sweep_with(
         .clone()
         .unwrap_or_else(|| default_out_dir(config, config_dir));
     let jobs_dir = out_dir.join("jobs");
+    check_run_folder(&out_dir, config)?;
     let has_jobs = std::fs::read_dir(&jobs_dir)
         .map(|mut d| d.next().is_some())
         .unwrap_or(false);
-    if has_jobs && !options.resume {
+    // A shard is one task of a cluster run: the folder fills with the other tasks' records,
+    // and a requeued task continues its own.
+    if has_jobs && !options.resume && options.shard.is_none() {
         return Err(HarnessError::Input(format!(
             "{} already holds a run: pass --resume to continue it, or remove it",
             out_dir.display()
@@ -471,19 +579,53 @@ pub fn run_sweep_with(
     std::fs::create_dir_all(&jobs_dir)
         .map_err(|e| fail(format!("creating {}: {e}", jobs_dir.display())))?;
     vo_dataset::check_writable(&jobs_dir).map_err(fail)?;
+    let model = cost_model(options.costs.as_deref())?;
     let ds = open_datasets(config, config_dir, options.progress)?;
-    let plan = plan_jobs(config, &ds)?;
-    write_atomic(
-        &out_dir.join("config.json"),
-        &serde_json::to_vec_pretty(config).map_err(fail)?,
-    )
-    .map_err(fail)?;
+    let plan = plan_jobs(config, &ds.shapes(), &ds.synthetic_stamps)?;
+    let listing = plan_file(
+        config,
+        config_dir,
+        &plan,
+        &model,
+        options.shard.map(|s| s.count),
+    );
+    write_run_files(&out_dir, config, &listing)?;
+    let ids: Vec<&str> = plan.iter().map(|j| j.id.as_str()).collect();
 
-    let mut done = read_records(&jobs_dir, &plan);
+    let mine: Vec<&PlannedJob> = plan
+        .iter()
+        .zip(&listing.jobs)
+        .filter(|(_, e)| options.shard.is_none_or(|s| e.shard == Some(s.index)))
+        .map(|(j, _)| j)
+        .collect();
+    let mine_ids: Vec<&str> = mine.iter().map(|j| j.id.as_str()).collect();
+    let mut done = read_records(&jobs_dir, &mine_ids);
     done.retain(|_, r| !lacks_isolated_memory(r, probe));
+    let todo: Vec<&PlannedJob> = mine
+        .iter()
+        .copied()
+        .filter(|j| !done.contains_key(&j.id))
+        .collect();
+    // Only a local run streams records.jsonl: tasks of a cluster run never append to a shared
+    // file, the merge writes it.
     let records_path = out_dir.join("records.jsonl");
-    write_jsonl(&records_path, &plan, &done)?;
-    let todo: Vec<&PlannedJob> = plan.iter().filter(|j| !done.contains_key(&j.id)).collect();
+    let stream = if options.shard.is_none() {
+        let all = read_records(&jobs_dir, &ids);
+        write_jsonl(&records_path, &ids, &all)?;
+        Some(Mutex::new(
+            std::fs::OpenOptions::new()
+                .append(true)
+                .open(&records_path)
+                .map_err(|e| fail(format!("opening {}: {e}", records_path.display())))?,
+        ))
+    } else {
+        None
+    };
+    let checkpoints_dir = out_dir.join("checkpoints");
+    if options.checkpoint_every > 0 {
+        std::fs::create_dir_all(&checkpoints_dir)
+            .map_err(|e| fail(format!("creating {}: {e}", checkpoints_dir.display())))?;
+    }
 
     vo_vision::set_opencv_threads(1).map_err(fail)?;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -502,7 +644,10 @@ pub fn run_sweep_with(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    bar.set_message(config.name.clone());
+    bar.set_message(match options.shard {
+        Some(s) => format!("{} shard {s}", config.name),
+        None => config.name.clone(),
+    });
     let timing_lock = Mutex::new(());
     let timing = if options.exclusive_timing {
         Timing::Exclusive
@@ -517,16 +662,16 @@ pub fn run_sweep_with(
             f();
         }
     };
-    let stream = Mutex::new(
-        std::fs::OpenOptions::new()
-            .append(true)
-            .open(&records_path)
-            .map_err(|e| fail(format!("opening {}: {e}", records_path.display())))?,
-    );
     let failed = Mutex::new(Vec::new());
     // The first failed write (a full disk, a folder gone read-only) stops the sweep: the jobs
     // after it could not be saved either. Jobs already written stay for --resume.
     let write_error: Mutex<Option<String>> = Mutex::new(None);
+    let note_write_error = |e: String| {
+        write_error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get_or_insert(e);
+    };
     let cache = CleanCache::default();
     pool.install(|| {
         todo.par_iter().with_max_len(1).for_each(|job| {
@@ -538,38 +683,81 @@ pub fn run_sweep_with(
                 return;
             }
             let isolate = probe.map(|p| (p, config_dir));
-            let result = run_job(config, &ds, job, timing, &cache, &timed, isolate);
-            let outcome = result.and_then(|record| {
-                let json = serde_json::to_string(&record).map_err(fail)?;
-                let saved =
-                    write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
+            let checkpoint = (options.checkpoint_every > 0).then(|| VoCheckpointing {
+                path: checkpoints_dir.join(format!("{}.json", job.id)),
+                every: options.checkpoint_every,
+            });
+            let job_start = std::time::Instant::now();
+            let result = run_job(
+                config,
+                &ds,
+                job,
+                timing,
+                &cache,
+                &timed,
+                isolate,
+                checkpoint.as_ref(),
+            );
+            let wall_ms = job_start.elapsed().as_secs_f64() * 1e3;
+            match result {
+                Ok(mut record) => {
+                    record.set_wall_ms(wall_ms);
+                    let saved = serde_json::to_string(&record)
                         .map_err(|e| e.to_string())
-                        .and_then(|()| {
-                            let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
-                            // A short write (disk full) is cut back off, so the stream never
-                            // ends in half a record.
-                            let before = f.metadata().map(|m| m.len()).ok();
-                            f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
-                                if let Some(len) = before {
-                                    let _ = f.set_len(len);
-                                }
-                                format!("{}: {e}", records_path.display())
-                            })
+                        .and_then(|json| {
+                            write_atomic(
+                                &jobs_dir.join(format!("{}.json", job.id)),
+                                json.as_bytes(),
+                            )
+                            .map_err(|e| e.to_string())?;
+                            if let Some(stream) = &stream {
+                                let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
+                                // A short write (disk full) is cut back off, so the stream
+                                // never ends in half a record.
+                                let before = f.metadata().map(|m| m.len()).ok();
+                                f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
+                                    if let Some(len) = before {
+                                        let _ = f.set_len(len);
+                                    }
+                                    format!("{}: {e}", records_path.display())
+                                })?;
+                            }
+                            Ok(())
                         });
-                if let Err(e) = saved {
-                    write_error
+                    match saved {
+                        Ok(()) => {
+                            // The record supersedes an earlier attempt's failure and the
+                            // run's checkpoint.
+                            let _ = std::fs::remove_file(failure_path(&jobs_dir, &job.id));
+                            if let Some(c) = &checkpoint {
+                                let _ = std::fs::remove_file(&c.path);
+                            }
+                        }
+                        Err(e) => note_write_error(e),
+                    }
+                }
+                Err(e) => {
+                    bar.println(format!("job {} failed: {e}", job.id));
+                    let failure = FailureRecord {
+                        job_id: job.id.clone(),
+                        shard: options.shard,
+                        bad_input: matches!(e, HarnessError::Input(_)),
+                        error: e.to_string(),
+                    };
+                    if let Err(w) = serde_json::to_vec_pretty(&failure)
+                        .map_err(|e| e.to_string())
+                        .and_then(|bytes| {
+                            write_atomic(&failure_path(&jobs_dir, &job.id), &bytes)
+                                .map_err(|e| e.to_string())
+                        })
+                    {
+                        note_write_error(w);
+                    }
+                    failed
                         .lock()
                         .unwrap_or_else(|p| p.into_inner())
-                        .get_or_insert(e);
+                        .push((job.id.clone(), e.to_string()));
                 }
-                Ok(())
-            });
-            if let Err(e) = outcome {
-                bar.println(format!("job {} failed: {e}", job.id));
-                failed
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .push((job.id.clone(), e.to_string()));
             }
             bar.inc(1);
         })
@@ -581,24 +769,14 @@ pub fn run_sweep_with(
         )));
     }
     let failed = failed.into_inner().unwrap_or_else(|p| p.into_inner());
-
-    let all = read_records(&jobs_dir, &plan);
-    write_jsonl(&records_path, &plan, &all)?;
-    let ordered: Vec<&Record> = plan.iter().filter_map(|j| all.get(&j.id)).collect();
-    let summary = summarize(&config.name, &ordered);
-    write_atomic(
-        &out_dir.join("summary.json"),
-        &serde_json::to_vec_pretty(&summary).map_err(fail)?,
-    )
-    .map_err(fail)?;
-    write_atomic(
-        &out_dir.join("summary.csv"),
-        summary_csv(&summary).as_bytes(),
-    )
-    .map_err(fail)?;
+    if options.shard.is_none() {
+        let all = read_records(&jobs_dir, &ids);
+        write_aggregates(&out_dir, &config.name, &ids, &all)?;
+    }
     Ok(SweepOutcome {
         out_dir,
         planned: plan.len(),
+        assigned: mine.len(),
         skipped: done.len(),
         ran: todo.len() - failed.len(),
         failed,
@@ -606,8 +784,16 @@ pub fn run_sweep_with(
     })
 }
 
+/// Where a VO job keeps its checkpoint, and how often it writes it.
+#[derive(Debug, Clone)]
+pub struct VoCheckpointing {
+    pub path: PathBuf,
+    pub every: usize,
+}
+
 /// `isolate`: the probe for memory measured alone, and the folder the config's paths are
-/// relative to.
+/// relative to; `checkpoint`: where a VO job keeps its checkpoint.
+#[allow(clippy::too_many_arguments)]
 fn run_job(
     config: &BenchConfig,
     ds: &Datasets,
@@ -616,6 +802,7 @@ fn run_job(
     cache: &CleanCache,
     timed: &(dyn Fn(&mut dyn FnMut()) + Sync),
     isolate: Option<(&MemoryProbe, &Path)>,
+    checkpoint: Option<&VoCheckpointing>,
 ) -> Result<Record, HarnessError> {
     match &job.spec {
         JobSpec::Image(j) => {
@@ -631,16 +818,25 @@ fn run_job(
             Ok(Record::Image {
                 job_id: job.id.clone(),
                 timing,
+                wall_ms: None,
                 job: j.clone(),
                 measurement: m,
             })
         }
         JobSpec::Vo(j) => {
-            let m = measure_vo(config, j, &job.params, &ds.range[job.dataset_index], timed)
-                .map_err(fail)?;
+            let m = measure_vo(
+                config,
+                j,
+                &job.params,
+                &ds.range[job.dataset_index],
+                timed,
+                checkpoint,
+            )
+            .map_err(fail)?;
             Ok(Record::Vo {
                 job_id: job.id.clone(),
                 timing,
+                wall_ms: None,
                 job: j.clone(),
                 measurement: m,
             })

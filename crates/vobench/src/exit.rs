@@ -1,6 +1,9 @@
 //! Exit codes, documented in README:
 //! 0 success; 1 a timing regression (`check-timings`); 2 usage error (clap); 3 bad input data;
-//! 4 internal failure; 5 timings too noisy to judge (`check-timings`).
+//! 4 internal failure; 5 timings too noisy to judge (`check-timings`); 6 a run folder with
+//! planned jobs that have no record (merge, `slurm status`); 7 a bad shard spec; 8 a run
+//! folder holding another config's run; 9 no Slurm here (`sbatch` or its configuration
+//! missing); 10 a plan with no jobs to submit.
 
 use std::process::ExitCode;
 
@@ -12,6 +15,35 @@ pub const EXIT_BAD_INPUT: u8 = 3;
 pub const EXIT_FAILURE: u8 = 4;
 /// `check-timings` could not judge: the measurement was too noisy.
 pub const EXIT_TOO_NOISY: u8 = 5;
+
+/// The merge (or `slurm status`) found planned jobs without a record.
+pub const EXIT_INCOMPLETE: u8 = 6;
+/// `--shard K/N` (or Slurm's array variables) is not a shard.
+pub const EXIT_BAD_SHARD: u8 = 7;
+/// The run folder holds another configuration's run.
+pub const EXIT_FOREIGN_RUN: u8 = 8;
+/// `sbatch` is not on PATH, or Slurm has no configuration (`SLURM_CONF` unset and no
+/// /etc/slurm/slurm.conf).
+pub const EXIT_NO_SLURM: u8 = 9;
+/// The plan has no jobs: nothing to submit.
+pub const EXIT_EMPTY_PLAN: u8 = 10;
+
+/// An error with an exit code of its own.
+#[derive(Debug)]
+pub struct Coded(pub u8, pub anyhow::Error);
+
+impl std::fmt::Display for Coded {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#}", self.1)
+    }
+}
+
+impl std::error::Error for Coded {}
+
+/// `e` reported with exit code `code`.
+pub fn coded(code: u8, e: impl Into<anyhow::Error>) -> anyhow::Error {
+    anyhow::Error::new(Coded(code, e.into()))
+}
 
 /// An error caused by the user's data rather than by the program.
 #[derive(Debug)]
@@ -51,6 +83,9 @@ pub fn report(result: anyhow::Result<()>) -> ExitCode {
                 return ExitCode::from(*code);
             }
             eprintln!("error: {e:#}");
+            if let Some(Coded(code, _)) = e.downcast_ref::<Coded>() {
+                return ExitCode::from(*code);
+            }
             if e.downcast_ref::<BadInput>().is_some() {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {

@@ -42,8 +42,13 @@ enum Command {
     Eval(commands::eval::Args),
     /// Write a synthetic stereo street sequence with exact ground truth (KITTI layout).
     Synth(commands::synth::Args),
-    /// Run a benchmark sweep (bench-configs/NAME.json): per-image measurements and VO runs.
+    /// Run a benchmark sweep (bench-configs/NAME.json): per-image measurements and VO runs;
+    /// list its plan, run one shard of it, or merge a run filled by cluster tasks.
     Sweep(commands::sweep::Args),
+    /// Merge a run folder filled by cluster tasks into records.jsonl and the summaries.
+    Merge(commands::merge::Args),
+    /// Run a sweep on a Slurm cluster as an array job (submit), and follow it (status).
+    Slurm(commands::slurm::Args),
     /// Time the stereo odometry per frame against OpenCV's detect + describe floor, per
     /// detector (results/bench/); optionally a sweep's scaling from 1 to 2 workers.
     Bench(commands::bench::Args),
@@ -71,6 +76,8 @@ fn main() -> ExitCode {
         Command::Eval(args) => commands::eval::run(args),
         Command::Synth(args) => commands::synth::run(args),
         Command::Sweep(args) => commands::sweep::run(args),
+        Command::Merge(args) => commands::merge::run(args),
+        Command::Slurm(args) => commands::slurm::run(args),
         Command::Bench(args) => commands::bench::run(args),
         Command::Reproduce(args) => commands::reproduce::run(args),
         Command::MeasureMemory(args) => commands::measure_memory::run(args),

@@ -44,6 +44,7 @@ fn options(out: &std::path::Path, resume: bool) -> SweepOptions {
         exclusive_timing: false,
         out_dir: Some(out.to_path_buf()),
         progress: false,
+        ..SweepOptions::default()
     }
 }
 

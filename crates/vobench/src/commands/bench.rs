@@ -251,6 +251,7 @@ fn sweep_scaling(config_path: &Path, out_dir: &Path) -> anyhow::Result<SweepScal
             exclusive_timing: false,
             out_dir: Some(run_dir),
             progress: true,
+            ..SweepOptions::default()
         };
         let outcome = super::sweep::run_sweep_reporting(&config, &config_dir, &options)?;
         planned = outcome.planned;

@@ -42,6 +42,16 @@ pub struct Args {
     /// Relative dataset paths resolve against its folder.
     #[arg(long, value_name = "JSON")]
     pub config: Option<PathBuf>,
+    /// Build the tables, figures and report from a sweep run folder filled by cluster tasks
+    /// (merging it first) instead of running the sweep here.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["slurm", "config", "resume", "jobs"])]
+    pub from_sweep: Option<PathBuf>,
+    /// Run the study on a Slurm cluster: an array job for the sweep, then a job that merges it
+    /// and builds the tables, figures and report (`reproduce --from-sweep`).
+    #[arg(long)]
+    pub slurm: bool,
+    #[command(flatten)]
+    pub submit: super::slurm::SubmitFlags,
 }
 
 /// The default output folder, relative to the checkout.
@@ -176,11 +186,110 @@ pub fn tables_from_run(out: &Path) -> anyhow::Result<tables::TableSet> {
     Ok(tables::build_all(&records))
 }
 
+/// The effective config with every dataset path absolute, written where the cluster tasks read
+/// it: they run in other folders.
+fn absolute_config(mut config: BenchConfig, config_dir: &Path) -> anyhow::Result<BenchConfig> {
+    for d in &mut config.datasets {
+        let p = Path::new(&d.kitti_root);
+        let p = if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            config_dir.join(p)
+        };
+        d.kitti_root = std::path::absolute(&p)?.display().to_string();
+    }
+    Ok(config)
+}
+
+/// `reproduce --slurm`: submits the sweep as an array job and `reproduce --from-sweep` after it.
+fn submit_to_slurm(args: &Args) -> anyhow::Result<()> {
+    if args.control.resume {
+        return Err(bad_input(anyhow::anyhow!(
+            "--resume is implied on a cluster: a task skips the jobs that have a record"
+        )));
+    }
+    super::slurm::check_flags(&args.submit)?;
+    let out = super::slurm::absolute(&crate::workspace::output_dir(
+        args.out.as_ref(),
+        Path::new(DEFAULT_OUT),
+    )?)?;
+    let (config, config_dir) = effective_config(args, &out)?;
+    let config = absolute_config(config, &config_dir)?;
+    let run_dir = out.join("sweep");
+    vo_harness::run_folder::check_run_folder(&run_dir, &config)
+        .map_err(super::sweep::harness_error)?;
+    let slurm_dir = out.join(super::slurm::SLURM_DIR);
+    std::fs::create_dir_all(&slurm_dir)
+        .with_context(|| format!("creating {}", slurm_dir.display()))?;
+    let config_path = slurm_dir.join("paper.json");
+    // The synthetic route is rendered here, once, into the shared cache; the tasks reuse it.
+    let plan = vo_harness::sweep::plan_config(&config, &slurm_dir, None, None, true)
+        .map_err(super::sweep::harness_error)?;
+    let tasks = super::slurm::task_count(&args.submit, &plan)?;
+    let plan = plan.split(tasks);
+    if !args.submit.dry_run {
+        vo_dataset::write_atomic(&config_path, &serde_json::to_vec_pretty(&config)?)?;
+    }
+    let program = super::slurm::this_program()?;
+    let mut task_command = vec![
+        program.clone(),
+        "sweep".into(),
+        config_path.display().to_string(),
+        "--out".into(),
+        run_dir.display().to_string(),
+        "--jobs".into(),
+        args.submit.cpus_per_task.to_string(),
+        "--isolate-table7-memory".into(),
+    ];
+    if args.control.exclusive_timing {
+        task_command.push("--exclusive-timing".into());
+    }
+    let mut final_command = vec![
+        program,
+        "reproduce".into(),
+        "--from-sweep".into(),
+        run_dir.display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    if let Some(k) = &args.kitti {
+        final_command.extend(["--kitti".into(), super::slurm::absolute(k)?.display().to_string()]);
+    }
+    if let Some(seq) = &args.sequence {
+        final_command.extend(["--sequence".into(), seq.clone()]);
+    }
+    super::slurm::submit(&super::slurm::Submission {
+        name: &config.name,
+        run_dir: &run_dir,
+        slurm_dir: &slurm_dir,
+        config: &config,
+        plan: &plan,
+        task_command,
+        final_command,
+        flags: &args.submit,
+    })
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.slurm {
+        return submit_to_slurm(&args);
+    }
     let options = args.control.options(None)?;
     let jobs = options.jobs;
     let started = std::time::Instant::now();
     let out = crate::workspace::output_dir(args.out.as_ref(), Path::new(DEFAULT_OUT))?;
+    if let Some(dir) = &args.from_sweep {
+        super::sweep::merge_and_report(dir)?;
+        let (config, plan) =
+            vo_harness::run_folder::read_run_files(dir).map_err(super::sweep::harness_error)?;
+        let records = read_records(&dir.join("records.jsonl"))?;
+        let timing = format!(
+            "a cluster run of {} task(s) (sweep in {}), each task timing its jobs on its own CPUs",
+            plan.shards.unwrap_or(1),
+            dir.display()
+        );
+        return write_outputs(&args, &out, &config, &plan.config_dir, &records, jobs, timing, started);
+    }
     let (config, config_dir) = effective_config(&args, &out)?;
     // Table 7's memory: each of its jobs also run alone in a child process, so the jobs on
     // the other workers (3840×2160 KAZE among them) do not count in it. A child per job
@@ -204,10 +313,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let records = read_records(&outcome.out_dir.join("records.jsonl"))?;
-    let set = tables::build_all(&records);
+    let timing = format!(
+        "{} worker(s), {} timing",
+        jobs,
+        if args.control.exclusive_timing {
+            "exclusive (one timed section at a time)"
+        } else {
+            "concurrent (timed while other jobs ran)"
+        }
+    );
+    write_outputs(&args, &out, &config, &config_dir, &records, jobs, timing, started)
+}
+
+/// The tables, figures, overlays and report of a finished sweep's records.
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    args: &Args,
+    out: &Path,
+    config: &BenchConfig,
+    config_dir: &Path,
+    records: &[Record],
+    jobs: usize,
+    timing: String,
+    started: std::time::Instant,
+) -> anyhow::Result<()> {
+    let out = out.to_path_buf();
+    let set = tables::build_all(records);
     write_tables(&set, &out.join("tables"))?;
-    let figure_paths = figures::write_all(&records, &set, &out.join("figures"))?;
-    let overlay_list = overlay::write_all(&config, &config_dir, &out.join("overlays"), jobs)?;
+    let figure_paths = figures::write_all(records, &set, &out.join("figures"))?;
+    let overlay_list = overlay::write_all(config, config_dir, &out.join("overlays"), jobs)?;
 
     let rel = |p: &Path| p.strip_prefix(&out).unwrap_or(p).display().to_string();
     let data =
@@ -255,15 +389,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         opencv: vo_vision::opencv_version(),
         commit: crate::machine::git_commit(&out),
         data,
-        timing: format!(
-            "{} worker(s), {} timing",
-            jobs,
-            if args.control.exclusive_timing {
-                "exclusive (one timed section at a time)"
-            } else {
-                "concurrent (timed while other jobs ran)"
-            }
-        ),
+        timing,
         memory: "each Table 7 job run again alone, in a fresh vobench process (process \
                  baseline = its resident size once the images are ready; job's own = its peak \
                  while it builds the detector, detects, describes and matches − the baseline); \

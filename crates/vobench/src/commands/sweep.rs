@@ -3,9 +3,11 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use vo_config::BenchConfig;
 use vo_harness::isolated::MemoryProbe;
-use vo_harness::sweep::{run_sweep_with, HarnessError, SweepOptions, SweepOutcome};
+use vo_harness::shard::ShardSpec;
+use vo_harness::run_folder::{check_run_folder, merge_run, PlanFile};
+use vo_harness::sweep::{plan_config, run_sweep_with, HarnessError, SweepOptions, SweepOutcome};
 
-use crate::exit::bad_input;
+use crate::exit::{bad_input, coded, EXIT_BAD_SHARD, EXIT_FOREIGN_RUN, EXIT_INCOMPLETE};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -14,9 +16,77 @@ pub struct Args {
     pub config: PathBuf,
     #[command(flatten)]
     pub control: RunControl,
+    #[command(flatten)]
+    pub sharding: ShardControl,
+    /// Also measure Table 7's jobs alone for their memory, as `reproduce` does (its cluster
+    /// tasks pass this).
+    #[arg(long, hide = true)]
+    pub isolate_table7_memory: bool,
     /// Run folder (default: the config's `output`, or ../results/NAME beside the config).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// List the planned jobs (id, kind, dataset, frames, detector, descriptor, resolution,
+    /// degradation, predicted cost) and run nothing.
+    #[arg(long, conflicts_with_all = ["merge", "shard"])]
+    pub plan: bool,
+    /// With --plan: the plan as JSON (the run folder's plan.json format).
+    #[arg(long, requires = "plan")]
+    pub json: bool,
+    /// With --plan: split it into N shards and print each shard's predicted load and the
+    /// makespan against the ideal, sum / N.
+    #[arg(long, value_name = "N", requires = "plan")]
+    pub shards: Option<usize>,
+    /// Merge a run folder filled by cluster tasks: check every planned job has a record, then
+    /// write records.jsonl and the summaries (exit 6, listing them, if any are missing).
+    #[arg(long, conflicts_with = "shard")]
+    pub merge: bool,
+}
+
+/// Which part of a plan a task runs and how its shards are balanced: the flags `sweep` and
+/// the cluster tasks share.
+#[derive(clap::Args, Clone, Default)]
+pub struct ShardControl {
+    /// Run only shard K of N (0 ≤ K < N), one task of a cluster run. Default inside a Slurm
+    /// array job: SLURM_ARRAY_TASK_ID of SLURM_ARRAY_TASK_COUNT.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Records of an earlier run (records.jsonl) to fit the cost model that balances shards.
+    #[arg(long, value_name = "RECORDS")]
+    pub costs: Option<PathBuf>,
+    /// VO jobs write a checkpoint every N frames under the run folder's checkpoints/ and
+    /// continue from it when run again (default: 100 in a shard, 0 = never otherwise).
+    #[arg(long, value_name = "N")]
+    pub checkpoint_every: Option<usize>,
+}
+
+/// Frames between a cluster task's VO checkpoints: a kill loses at most this many frames of
+/// work (a checkpoint holds every record so far, so writing it each frame costs quadratic
+/// time on a 4 541-frame sequence).
+pub const SHARD_CHECKPOINT_EVERY: usize = 100;
+
+impl ShardControl {
+    /// The shard: `--shard`, else Slurm's array variables, else none.
+    pub fn shard(&self) -> anyhow::Result<Option<ShardSpec>> {
+        match &self.shard {
+            Some(text) => text
+                .parse::<ShardSpec>()
+                .map(Some)
+                .map_err(|e| coded(EXIT_BAD_SHARD, anyhow::anyhow!("--shard: {e}"))),
+            None => ShardSpec::from_slurm_env().map_err(|e| coded(EXIT_BAD_SHARD, e)),
+        }
+    }
+
+    /// `options` with this task's shard, cost model and checkpoints.
+    pub fn apply(&self, mut options: SweepOptions) -> anyhow::Result<SweepOptions> {
+        options.shard = self.shard()?;
+        options.costs = self.costs.clone();
+        options.checkpoint_every = self.checkpoint_every.unwrap_or(if options.shard.is_some() {
+            SHARD_CHECKPOINT_EVERY
+        } else {
+            0
+        });
+        Ok(options)
+    }
 }
 
 /// How a sweep is run: the flags `sweep` and `reproduce` share.
@@ -42,6 +112,7 @@ impl RunControl {
             exclusive_timing: self.exclusive_timing,
             out_dir,
             progress: true,
+            ..SweepOptions::default()
         })
     }
 }
@@ -92,19 +163,125 @@ pub fn run_sweep_reporting_with(
     options: &SweepOptions,
     probe: Option<&MemoryProbe>,
 ) -> anyhow::Result<SweepOutcome> {
-    run_sweep_with(config, config_dir, options, probe).map_err(|e| match e {
+    run_sweep_with(config, config_dir, options, probe).map_err(harness_error)
+}
+
+/// A harness error with its exit code.
+pub fn harness_error(e: HarnessError) -> anyhow::Error {
+    match e {
         HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
         HarnessError::Failure(m) => anyhow::anyhow!(m),
-    })
+        e @ HarnessError::ForeignRun { .. } => coded(EXIT_FOREIGN_RUN, e),
+        e @ HarnessError::Incomplete { .. } => coded(EXIT_INCOMPLETE, e),
+    }
+}
+
+/// The run folder of `args`.
+fn out_dir(args: &Args, config: &BenchConfig, config_dir: &Path) -> PathBuf {
+    args.out
+        .clone()
+        .unwrap_or_else(|| vo_harness::sweep::default_out_dir(config, config_dir))
+}
+
+/// Prints a plan: a line per job, then the balance over `shards` when given.
+pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
+    println!(
+        "plan       {}: {} jobs, {:.0} s predicted in all (costs: {})",
+        plan.run,
+        plan.jobs.len(),
+        plan.jobs.iter().map(|j| j.cost_s).sum::<f64>(),
+        plan.costs
+    );
+    println!(
+        "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9} {:>5}",
+        "id", "kind", "dataset", "frames", "det", "desc", "resolution", "degradation", "cost_s", "shard"
+    );
+    for j in &plan.jobs {
+        println!(
+            "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9.3} {:>5}",
+            j.id,
+            j.kind,
+            j.dataset,
+            j.frames,
+            j.detector.to_string(),
+            j.descriptor.to_string(),
+            j.resolution,
+            j.degradation,
+            j.cost_s,
+            j.shard.map(|s| s.to_string()).unwrap_or_else(|| "-".into())
+        );
+    }
+    if let Some(n) = shards {
+        let b = plan.balance(n);
+        for (k, load) in b.loads_s.iter().enumerate() {
+            let jobs = plan.jobs.iter().filter(|j| j.shard == Some(k)).count();
+            println!("shard {k:>4}  {jobs:>6} jobs  {load:>10.1} s predicted");
+        }
+        println!(
+            "balance    {n} shards: makespan {:.1} s, ideal (sum / N) {:.1} s: {:.3}×; largest job {:.1} s, so no split beats {:.1} s: {:.3}× that",
+            b.makespan_s,
+            b.ideal_s,
+            b.ratio_to_ideal(),
+            b.largest_job_s,
+            b.bound_s,
+            b.ratio_to_bound()
+        );
+    }
+}
+
+/// `vobench merge DIR` and `sweep --merge`.
+pub fn merge_and_report(dir: &Path) -> anyhow::Result<()> {
+    let outcome = merge_run(dir).map_err(harness_error)?;
+    println!(
+        "merged     {} records into {}",
+        outcome.records,
+        dir.join("records.jsonl").display()
+    );
+    println!("summary    {}", dir.join("summary.json").display());
+    println!("csv        {}", dir.join("summary.csv").display());
+    Ok(())
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (config, config_dir) = load_bench_config(&args.config)?;
-    let options = args.control.options(args.out.clone())?;
+    if args.plan {
+        if args.shards == Some(0) {
+            return Err(coded(EXIT_BAD_SHARD, anyhow::anyhow!("--shards must be at least 1")));
+        }
+        let plan = plan_config(
+            &config,
+            &config_dir,
+            args.sharding.costs.as_deref(),
+            args.shards,
+            false,
+        )
+        .map_err(harness_error)?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&plan)?);
+        } else {
+            print_plan(&plan, args.shards);
+        }
+        return Ok(());
+    }
+    if args.merge {
+        let dir = out_dir(&args, &config, &config_dir);
+        check_run_folder(&dir, &config).map_err(harness_error)?;
+        return merge_and_report(&dir);
+    }
+    let options = args.sharding.apply(args.control.options(args.out.clone())?)?;
     let jobs = options.jobs;
-    let outcome = run_sweep_reporting(&config, &config_dir, &options)?;
+    let probe = if args.isolate_table7_memory {
+        Some(super::measure_memory::probe(crate::paper::tables::is_table7_job)?)
+    } else {
+        None
+    };
+    let outcome = run_sweep_reporting_with(&config, &config_dir, &options, probe.as_ref())?;
+    let share = match options.shard {
+        Some(s) => format!(" shard {s}: {} of the", outcome.assigned),
+        None => String::new(),
+    };
     println!(
-        "sweep      {}: {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s), {} timing",
+        "sweep      {}:{share} {} jobs ({} resumed, {} run, {} failed) in {:.1} s with {jobs} worker(s), {} timing",
         config.name,
         outcome.planned,
         outcome.skipped,
@@ -113,6 +290,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         outcome.wall_s,
         if args.control.exclusive_timing { "exclusive" } else { "concurrent" }
     );
+    if options.shard.is_some() {
+        println!(
+            "records    {} (merge them with `vobench merge {}` once every shard is done)",
+            outcome.out_dir.join("jobs").display(),
+            outcome.out_dir.display()
+        );
+        if let Some((id, e)) = outcome.failed.first() {
+            anyhow::bail!(
+                "{} job(s) failed (first: {id}: {e}); their failures are recorded beside the records, and a rerun retries them",
+                outcome.failed.len()
+            );
+        }
+        return Ok(());
+    }
     println!(
         "records    {}",
         outcome.out_dir.join("records.jsonl").display()

@@ -800,6 +800,7 @@ mod tests {
                 resolution.label()
             ),
             timing: Timing::Concurrent,
+            wall_ms: None,
             job: ImageJob {
                 dataset: "kitti".into(),
                 scene: scene.into(),
@@ -843,6 +844,7 @@ mod tests {
         Record::Vo {
             job_id: format!("vo{dataset}{detector}"),
             timing: Timing::Concurrent,
+            wall_ms: None,
             job: VoJob {
                 dataset: dataset.into(),
                 detector,

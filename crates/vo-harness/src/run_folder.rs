@@ -1,0 +1,387 @@
+//! The files of a sweep's run folder, which a local run, the tasks of a cluster run and the
+//! merge share: `config.json`, `plan.json` (every job with its cost and shard),
+//! `jobs/<id>.json` (a record) or `jobs/<id>.failed.json` (a failure), and the aggregates the
+//! merge writes (`records.jsonl`, `summary.json`, `summary.csv`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vo_config::{BenchConfig, DescriptorKind};
+use vo_dataset::write_atomic;
+
+use crate::shard::{Balance, CostModel, ShardSpec};
+use crate::sweep::{fail, summarize, summary_csv, HarnessError, JobSpec, PlannedJob, Record};
+
+/// The plan file of a run folder.
+pub const PLAN_FILE: &str = "plan.json";
+/// The effective configuration of a run folder.
+pub const CONFIG_FILE: &str = "config.json";
+/// Format of [`PlanFile`].
+pub const PLAN_FORMAT: u32 = 1;
+
+/// One planned job as listed (`sweep --plan`) and stored in `plan.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanEntry {
+    pub id: String,
+    /// `image` or `vo`.
+    pub kind: String,
+    pub dataset: String,
+    /// Image jobs: the scene and frame number.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<usize>,
+    /// Stereo pairs processed.
+    pub frames: usize,
+    pub detector: vo_config::DetectorKind,
+    pub descriptor: DescriptorKind,
+    pub resolution: String,
+    pub degradation: String,
+    pub repeat: u32,
+    /// Predicted seconds.
+    pub cost_s: f64,
+    /// The shard it is assigned to, when the plan is split.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<usize>,
+}
+
+/// A run folder's plan: every job in plan order, with its predicted cost and shard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanFile {
+    pub format: u32,
+    pub run: String,
+    /// The folder the config's relative paths resolve against.
+    pub config_dir: PathBuf,
+    /// Where the cost model's figures come from.
+    pub costs: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shards: Option<usize>,
+    pub jobs: Vec<PlanEntry>,
+}
+
+impl PlanFile {
+    /// The plan split into `shards`: the assignment every task of a cluster run computes.
+    pub fn split(mut self, shards: usize) -> Self {
+        let costs: Vec<f64> = self.jobs.iter().map(|j| j.cost_s).collect();
+        for (j, s) in self.jobs.iter_mut().zip(crate::shard::assign(&costs, shards)) {
+            j.shard = Some(s);
+        }
+        self.shards = Some(shards);
+        self
+    }
+
+    /// The predicted balance of the plan split into `shards`.
+    pub fn balance(&self, shards: usize) -> Balance {
+        let costs: Vec<f64> = self.jobs.iter().map(|j| j.cost_s).collect();
+        Balance::of(&costs, &crate::shard::assign(&costs, shards), shards)
+    }
+}
+
+/// A job that failed, kept beside the records (`jobs/<id>.failed.json`) so the merge and
+/// `slurm status` list it; a rerun retries the job and removes it on success.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailureRecord {
+    pub job_id: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<ShardSpec>,
+    /// The data or the config is wrong (a rerun fails again), rather than the machine.
+    pub bad_input: bool,
+    pub error: String,
+}
+
+/// A planned job without a record, as the merge reports it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MissingJob {
+    pub id: String,
+    pub shard: Option<usize>,
+    pub kind: String,
+    pub dataset: String,
+    pub detector: vo_config::DetectorKind,
+    /// The error of its last attempt, when it failed rather than never ran.
+    pub failure: Option<String>,
+}
+
+impl std::fmt::Display for MissingJob {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let shard = self
+            .shard
+            .map(|s| format!("shard {s}"))
+            .unwrap_or_else(|| "no shard".into());
+        write!(f, "{} ({shard}, {} {} on {})", self.id, self.kind, self.detector, self.dataset)?;
+        match &self.failure {
+            Some(e) => write!(f, ": failed: {e}"),
+            None => write!(f, ": no record"),
+        }
+    }
+}
+
+fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry {
+    match &job.spec {
+        JobSpec::Image(j) => PlanEntry {
+            id: job.id.clone(),
+            kind: "image".into(),
+            dataset: j.dataset.clone(),
+            scene: Some(j.scene.clone()),
+            frame: Some(j.frame),
+            frames: job.frames,
+            detector: j.detector,
+            descriptor: j.descriptor,
+            resolution: j.resolution.label(),
+            degradation: j.degradation.clone(),
+            repeat: j.repeat,
+            cost_s,
+            shard,
+        },
+        JobSpec::Vo(j) => PlanEntry {
+            id: job.id.clone(),
+            kind: "vo".into(),
+            dataset: j.dataset.clone(),
+            scene: None,
+            frame: None,
+            frames: job.frames,
+            detector: j.detector,
+            descriptor: j.descriptor,
+            resolution: j.resolution.label(),
+            degradation: "original".into(),
+            repeat: j.repeat,
+            cost_s,
+            shard,
+        },
+    }
+}
+
+/// The plan file of `plan` under `model`, split into `shards` when given.
+pub fn plan_file(
+    config: &BenchConfig,
+    config_dir: &Path,
+    plan: &[PlannedJob],
+    model: &CostModel,
+    shards: Option<usize>,
+) -> PlanFile {
+    let costs: Vec<f64> = plan.iter().map(|j| model.job_cost(j)).collect();
+    let assignment = shards.map(|n| crate::shard::assign(&costs, n));
+    PlanFile {
+        format: PLAN_FORMAT,
+        run: config.name.clone(),
+        config_dir: std::path::absolute(config_dir).unwrap_or_else(|_| config_dir.to_path_buf()),
+        costs: model.source.clone(),
+        shards,
+        jobs: plan
+            .iter()
+            .zip(&costs)
+            .enumerate()
+            .map(|(i, (j, &c))| plan_entry(j, c, assignment.as_ref().map(|a| a[i])))
+            .collect(),
+    }
+}
+
+pub(crate) fn read_records(jobs_dir: &Path, ids: &[&str]) -> BTreeMap<String, Record> {
+    let mut out = BTreeMap::new();
+    for id in ids {
+        let path = jobs_dir.join(format!("{id}.json"));
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            // A record that does not parse (an older format) is redone.
+            if let Ok(r) = serde_json::from_str::<Record>(&text) {
+                if r.job_id() == *id {
+                    out.insert(id.to_string(), r);
+                }
+            }
+        }
+    }
+    out
+}
+
+pub(crate) fn failure_path(jobs_dir: &Path, id: &str) -> PathBuf {
+    jobs_dir.join(format!("{id}.failed.json"))
+}
+
+pub(crate) fn read_failure(jobs_dir: &Path, id: &str) -> Option<FailureRecord> {
+    let text = std::fs::read_to_string(failure_path(jobs_dir, id)).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+pub(crate) fn write_jsonl(
+    path: &Path,
+    ids: &[&str],
+    records: &BTreeMap<String, Record>,
+) -> Result<(), HarnessError> {
+    let mut text = String::new();
+    for id in ids {
+        if let Some(r) = records.get(*id) {
+            text.push_str(&serde_json::to_string(r).map_err(fail)?);
+            text.push('\n');
+        }
+    }
+    write_atomic(path, text.as_bytes()).map_err(fail)
+}
+
+/// `records.jsonl`, `summary.json` and `summary.csv` of a run folder, from its job records in
+/// plan order: what a local run writes at its end and the merge writes for a cluster run.
+pub(crate) fn write_aggregates(
+    out_dir: &Path,
+    run: &str,
+    ids: &[&str],
+    records: &BTreeMap<String, Record>,
+) -> Result<(), HarnessError> {
+    write_jsonl(&out_dir.join("records.jsonl"), ids, records)?;
+    let ordered: Vec<&Record> = ids.iter().filter_map(|id| records.get(*id)).collect();
+    let summary = summarize(run, &ordered);
+    write_atomic(
+        &out_dir.join("summary.json"),
+        &serde_json::to_vec_pretty(&summary).map_err(fail)?,
+    )
+    .map_err(fail)?;
+    write_atomic(
+        &out_dir.join("summary.csv"),
+        summary_csv(&summary).as_bytes(),
+    )
+    .map_err(fail)
+}
+
+/// A config as a run folder compares it: its `output` says where the run is, not what it is.
+fn comparable(config: &BenchConfig) -> Result<serde_json::Value, HarnessError> {
+    let mut c = config.clone();
+    c.output = None;
+    serde_json::to_value(&c).map_err(fail)
+}
+
+/// Refuses a run folder that holds another configuration's run: tasks of two configs writing
+/// into one folder would mix their records. A folder without `config.json` is new.
+pub fn check_run_folder(out_dir: &Path, config: &BenchConfig) -> Result<(), HarnessError> {
+    let path = out_dir.join(CONFIG_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(fail(format!("reading {}: {e}", path.display()))),
+    };
+    let theirs: BenchConfig = serde_json::from_str(&text).map_err(|e| HarnessError::ForeignRun {
+        dir: out_dir.to_path_buf(),
+        detail: format!("its {CONFIG_FILE} is not a sweep config: {e}"),
+    })?;
+    if comparable(&theirs)? != comparable(config)? {
+        return Err(HarnessError::ForeignRun {
+            dir: out_dir.to_path_buf(),
+            detail: format!(
+                "its {CONFIG_FILE} is another configuration's (run {:?}; this is {:?})",
+                theirs.name, config.name
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Writes the run folder's `config.json` and `plan.json` (atomically: every task of a cluster
+/// run writes the same bytes).
+pub fn write_run_files(
+    out_dir: &Path,
+    config: &BenchConfig,
+    plan: &PlanFile,
+) -> Result<(), HarnessError> {
+    write_atomic(
+        &out_dir.join(CONFIG_FILE),
+        &serde_json::to_vec_pretty(config).map_err(fail)?,
+    )
+    .map_err(fail)?;
+    write_atomic(
+        &out_dir.join(PLAN_FILE),
+        &serde_json::to_vec_pretty(plan).map_err(fail)?,
+    )
+    .map_err(fail)
+}
+
+/// Reads a run folder's `config.json` and `plan.json`.
+pub fn read_run_files(out_dir: &Path) -> Result<(BenchConfig, PlanFile), HarnessError> {
+    let read = |name: &str| {
+        let path = out_dir.join(name);
+        std::fs::read_to_string(&path)
+            .map(|t| (t, path.clone()))
+            .map_err(|e| {
+                HarnessError::Input(format!(
+                    "{}: {e} (not a sweep run folder, or one written before plans were kept: \
+                     run the sweep again with --resume)",
+                    path.display()
+                ))
+            })
+    };
+    let (text, path) = read(CONFIG_FILE)?;
+    let config: BenchConfig = vo_config::from_json_str(&text, &path.display().to_string())
+        .map_err(|e| HarnessError::Input(e.to_string()))?;
+    let (text, path) = read(PLAN_FILE)?;
+    let plan: PlanFile = serde_json::from_str(&text)
+        .map_err(|e| HarnessError::Input(format!("{}: {e}", path.display())))?;
+    if plan.format != PLAN_FORMAT {
+        return Err(HarnessError::Input(format!(
+            "{}: plan format {} (this vobench reads {PLAN_FORMAT})",
+            path.display(),
+            plan.format
+        )));
+    }
+    Ok((config, plan))
+}
+
+/// Where a run folder stands: each planned job's record, failure, or neither.
+#[derive(Debug, Clone)]
+pub struct RunProgress {
+    pub config: BenchConfig,
+    pub plan: PlanFile,
+    pub done: BTreeMap<String, Record>,
+    /// Planned jobs without a record (in plan order), failed or not yet run.
+    pub missing: Vec<MissingJob>,
+}
+
+/// Reads a run folder's plan and records.
+pub fn run_progress(out_dir: &Path) -> Result<RunProgress, HarnessError> {
+    let (config, plan) = read_run_files(out_dir)?;
+    let jobs_dir = out_dir.join("jobs");
+    let ids: Vec<&str> = plan.jobs.iter().map(|j| j.id.as_str()).collect();
+    let done = read_records(&jobs_dir, &ids);
+    let missing = plan
+        .jobs
+        .iter()
+        .filter(|j| !done.contains_key(&j.id))
+        .map(|j| MissingJob {
+            id: j.id.clone(),
+            shard: j.shard,
+            kind: j.kind.clone(),
+            dataset: j.dataset.clone(),
+            detector: j.detector,
+            failure: read_failure(&jobs_dir, &j.id).map(|f| f.error),
+        })
+        .collect();
+    Ok(RunProgress {
+        config,
+        plan,
+        done,
+        missing,
+    })
+}
+
+/// What a merge wrote.
+#[derive(Debug, Clone)]
+pub struct MergeOutcome {
+    pub out_dir: PathBuf,
+    pub records: usize,
+}
+
+/// Merges a run folder whose jobs were run by separate tasks: checks that every planned job
+/// has a record, then writes `records.jsonl`, `summary.json` and `summary.csv` as a local run
+/// does. A planned job without a record fails the merge ([`HarnessError::Incomplete`]) and
+/// nothing is written.
+pub fn merge_run(out_dir: &Path) -> Result<MergeOutcome, HarnessError> {
+    let progress = run_progress(out_dir)?;
+    if !progress.missing.is_empty() {
+        return Err(HarnessError::Incomplete {
+            dir: out_dir.to_path_buf(),
+            planned: progress.plan.jobs.len(),
+            missing: progress.missing,
+        });
+    }
+    let ids: Vec<&str> = progress.plan.jobs.iter().map(|j| j.id.as_str()).collect();
+    write_aggregates(out_dir, &progress.config.name, &ids, &progress.done)?;
+    Ok(MergeOutcome {
+        out_dir: out_dir.to_path_buf(),
+        records: progress.done.len(),
+    })
+}
+

@@ -1,0 +1,555 @@
+//! `vobench slurm submit|status`: a sweep as a Slurm array job on a cluster with a shared file
+//! system. Slurm does the scheduling: each array task runs `vobench sweep --shard` (its shard
+//! from `SLURM_ARRAY_TASK_ID`), and a merge job that depends on the array writes the records
+//! and summaries, or lists the jobs without a record.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use vo_config::BenchConfig;
+use vo_harness::run_folder::{check_run_folder, run_progress, write_run_files, PlanFile};
+use vo_harness::sweep::plan_config;
+
+use crate::exit::{bad_input, coded, EXIT_EMPTY_PLAN, EXIT_INCOMPLETE, EXIT_NO_SLURM};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: SlurmCommand,
+}
+
+#[derive(clap::Subcommand)]
+pub enum SlurmCommand {
+    /// Write an sbatch array script for a sweep config into DIR/slurm/ and submit it, with a
+    /// merge job that runs after every task has ended.
+    Submit(SubmitArgs),
+    /// Jobs done, failed and missing per shard, from the records, and the Slurm jobs' states
+    /// from squeue/sacct where they answer. Exit 6 while jobs are missing.
+    Status(StatusArgs),
+}
+
+#[derive(clap::Args)]
+pub struct SubmitArgs {
+    /// Benchmark configuration (JSON), on the shared file system.
+    pub config: PathBuf,
+    /// Run folder, on the shared file system: every task writes its records here.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub flags: SubmitFlags,
+}
+
+/// The sbatch settings `slurm submit` and `reproduce --slurm` share.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct SubmitFlags {
+    /// Array tasks (shards). Default: the number of jobs, at most 32.
+    #[arg(long, value_name = "N")]
+    pub tasks: Option<usize>,
+    /// Tasks running at once (sbatch --array=0-(N-1)%M). Default: no limit.
+    #[arg(long, value_name = "M")]
+    pub max_running: Option<usize>,
+    /// Slurm partition (sbatch --partition).
+    #[arg(long, value_name = "P")]
+    pub partition: Option<String>,
+    /// Time limit of each task (sbatch --time), e.g. 02:00:00.
+    #[arg(long, value_name = "HH:MM:SS")]
+    pub time: Option<String>,
+    /// Memory per CPU in MB (sbatch --mem-per-cpu).
+    #[arg(long, value_name = "MB")]
+    pub mem_per_cpu: Option<u64>,
+    /// CPUs per task; each task runs as many sweep workers.
+    #[arg(long, value_name = "C", default_value_t = 1)]
+    pub cpus_per_task: usize,
+    /// Records of an earlier run (records.jsonl) to balance the shards by (copied into the run
+    /// folder, so every task reads the same figures).
+    #[arg(long, value_name = "RECORDS")]
+    pub costs: Option<PathBuf>,
+    /// Print the scripts and the sbatch calls without submitting.
+    #[arg(long)]
+    pub dry_run: bool,
+}
+
+#[derive(clap::Args)]
+pub struct StatusArgs {
+    /// The run folder.
+    pub dir: PathBuf,
+}
+
+/// Where a submission's files go, under the run folder.
+pub const SLURM_DIR: &str = "slurm";
+/// The default number of array tasks: enough to spread a sweep, few enough for a queue.
+pub const DEFAULT_MAX_TASKS: usize = 32;
+
+/// What was submitted (`DIR/slurm/submission.json`), for `slurm status`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SubmissionRecord {
+    pub array_job: String,
+    pub merge_job: String,
+    pub tasks: usize,
+    pub max_running: Option<usize>,
+    pub submitted_unix_s: u64,
+}
+
+/// A sweep to submit: the command each array task runs (its shard from Slurm's variables) and
+/// the command of the job that runs after all of them.
+pub struct Submission<'a> {
+    pub name: &'a str,
+    /// The run folder the tasks fill (absolute).
+    pub run_dir: &'a Path,
+    /// Where the scripts, logs and submission record go (absolute).
+    pub slurm_dir: &'a Path,
+    pub config: &'a BenchConfig,
+    pub plan: &'a PlanFile,
+    pub task_command: Vec<String>,
+    pub final_command: Vec<String>,
+    pub flags: &'a SubmitFlags,
+}
+
+/// Checks that Slurm can be called: `sbatch` on PATH, and a configuration (`SLURM_CONF`, or
+/// the default file a cluster's nodes carry).
+pub fn check_slurm() -> anyhow::Result<()> {
+    if find_on_path("sbatch").is_none() {
+        return Err(coded(
+            EXIT_NO_SLURM,
+            anyhow::anyhow!(
+                "sbatch not found on PATH: run this on a Slurm login node (or install \
+                 slurm-client); --dry-run prints the scripts without it"
+            ),
+        ));
+    }
+    let configured = std::env::var_os("SLURM_CONF").is_some_and(|v| !v.is_empty())
+        || ["/etc/slurm/slurm.conf", "/etc/slurm-llnl/slurm.conf"]
+            .iter()
+            .any(|p| Path::new(p).is_file());
+    if !configured {
+        return Err(coded(
+            EXIT_NO_SLURM,
+            anyhow::anyhow!(
+                "SLURM_CONF is unset and there is no /etc/slurm/slurm.conf: Slurm's commands \
+                 would not find the cluster (set SLURM_CONF to its slurm.conf)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn find_on_path(program: &str) -> Option<PathBuf> {
+    std::env::split_paths(&std::env::var_os("PATH")?)
+        .map(|dir| dir.join(program))
+        .find(|p| p.is_file())
+}
+
+/// `--time`: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or D-HH:MM:SS (sbatch's forms).
+fn check_time(time: &str) -> anyhow::Result<()> {
+    let (days, rest) = match time.split_once('-') {
+        Some((d, r)) => (Some(d), r),
+        None => (None, time),
+    };
+    let parts: Vec<&str> = rest.split(':').collect();
+    let numeric = |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_digit());
+    let ok = days.is_none_or(numeric) && parts.len() <= 3 && parts.iter().all(|p| numeric(p));
+    if ok {
+        Ok(())
+    } else {
+        Err(bad_input(anyhow::anyhow!(
+            "--time {time:?}: expected HH:MM:SS (or sbatch's MM, MM:SS, D-HH:MM:SS)"
+        )))
+    }
+}
+
+/// A word for a bash script: single-quoted unless plainly safe.
+fn shell_word(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+%@".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+fn command_line(argv: &[String]) -> String {
+    argv.iter().map(|a| shell_word(a)).collect::<Vec<_>>().join(" ")
+}
+
+fn sbatch_header(flags: &SubmitFlags, lines: &mut Vec<String>) {
+    if let Some(p) = &flags.partition {
+        lines.push(format!("#SBATCH --partition={}", shell_word(p)));
+    }
+    if let Some(t) = &flags.time {
+        lines.push(format!("#SBATCH --time={t}"));
+    }
+    if let Some(m) = flags.mem_per_cpu {
+        lines.push(format!("#SBATCH --mem-per-cpu={m}"));
+    }
+}
+
+/// The array script and the merge script.
+fn scripts(s: &Submission, tasks: usize) -> (String, String) {
+    let logs = s.slurm_dir.join("logs");
+    let throttle = s
+        .flags
+        .max_running
+        .map(|m| format!("%{m}"))
+        .unwrap_or_default();
+    let mut array = vec![
+        "#!/bin/bash".to_string(),
+        format!("#SBATCH --job-name={}", shell_word(&format!("vobench-{}", s.name))),
+        format!("#SBATCH --array=0-{}{throttle}", tasks - 1),
+        format!("#SBATCH --cpus-per-task={}", s.flags.cpus_per_task),
+        format!(
+            "#SBATCH --output={}",
+            shell_word(&logs.join("task-%A_%a.out").display().to_string())
+        ),
+        // A requeued task (preemption, scontrol requeue) appends to its log and continues:
+        // jobs with a record are skipped, a VO job resumes from its checkpoint.
+        "#SBATCH --open-mode=append".to_string(),
+        "#SBATCH --requeue".to_string(),
+    ];
+    sbatch_header(s.flags, &mut array);
+    array.extend([
+        String::new(),
+        format!(
+            "# Written by vobench slurm submit: shard $SLURM_ARRAY_TASK_ID of {tasks} of {}.",
+            s.run_dir.display()
+        ),
+        "set -eu".to_string(),
+        "echo \"vobench task $SLURM_ARRAY_TASK_ID of $SLURM_ARRAY_TASK_COUNT on $(hostname), restart ${SLURM_RESTART_COUNT:-0}, $(date -Is)\"".to_string(),
+        format!("exec {}", command_line(&s.task_command)),
+    ]);
+    let mut merge = vec![
+        "#!/bin/bash".to_string(),
+        format!(
+            "#SBATCH --job-name={}",
+            shell_word(&format!("vobench-{}-merge", s.name))
+        ),
+        "#SBATCH --cpus-per-task=1".to_string(),
+        format!(
+            "#SBATCH --output={}",
+            shell_word(&logs.join("merge-%j.out").display().to_string())
+        ),
+    ];
+    sbatch_header(s.flags, &mut merge);
+    merge.extend([
+        String::new(),
+        "# Runs after every array task has ended (afterany): lists the jobs without a record, \
+         or writes records.jsonl and the summaries."
+            .to_string(),
+        "set -eu".to_string(),
+        format!("exec {}", command_line(&s.final_command)),
+    ]);
+    (array.join("\n") + "\n", merge.join("\n") + "\n")
+}
+
+/// The job id `sbatch --parsable` printed (`id` or `id;cluster`).
+fn parse_job_id(stdout: &str) -> Option<String> {
+    let id = stdout.trim().split(';').next()?.trim();
+    (!id.is_empty() && id.chars().all(|c| c.is_ascii_digit())).then(|| id.to_string())
+}
+
+fn sbatch(args: &[String], script: &Path) -> anyhow::Result<String> {
+    let out = Command::new("sbatch")
+        .arg("--parsable")
+        .args(args)
+        .arg(script)
+        .output()
+        .context("running sbatch")?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        anyhow::bail!(
+            "sbatch {} failed ({}): {}",
+            script.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    parse_job_id(&stdout)
+        .ok_or_else(|| anyhow::anyhow!("sbatch printed no job id: {:?}", stdout.trim()))
+}
+
+/// The number of tasks a plan is split into.
+pub fn task_count(flags: &SubmitFlags, plan: &PlanFile) -> anyhow::Result<usize> {
+    match flags.tasks {
+        Some(0) => Err(bad_input(anyhow::anyhow!("--tasks must be at least 1"))),
+        Some(n) => Ok(n.min(plan.jobs.len()).max(1)),
+        None => Ok(plan.jobs.len().clamp(1, DEFAULT_MAX_TASKS)),
+    }
+}
+
+/// Checks the flags before anything is planned or submitted.
+pub fn check_flags(flags: &SubmitFlags) -> anyhow::Result<()> {
+    if flags.cpus_per_task == 0 {
+        return Err(bad_input(anyhow::anyhow!("--cpus-per-task must be at least 1")));
+    }
+    if flags.max_running == Some(0) {
+        return Err(bad_input(anyhow::anyhow!("--max-running must be at least 1")));
+    }
+    if let Some(t) = &flags.time {
+        check_time(t)?;
+    }
+    if !flags.dry_run {
+        check_slurm()?;
+    }
+    Ok(())
+}
+
+/// Writes the run folder's files and the scripts, then submits the array and the job after it
+/// (or prints them, with --dry-run).
+pub fn submit(s: &Submission) -> anyhow::Result<()> {
+    if s.plan.jobs.is_empty() {
+        return Err(coded(
+            EXIT_EMPTY_PLAN,
+            anyhow::anyhow!("the plan of {:?} has no jobs: nothing to submit", s.name),
+        ));
+    }
+    let tasks = s.plan.shards.unwrap_or(1);
+    let (array, merge) = scripts(s, tasks);
+    let array_path = s.slurm_dir.join("array.sbatch");
+    let merge_path = s.slurm_dir.join("merge.sbatch");
+    let balance = s.plan.balance(tasks);
+    // Printed once everything is submitted: a reader that closes the pipe early (`| head`)
+    // must not stop the submission between the array and its merge job.
+    let plan_line = format!(
+        "plan       {}: {} jobs in {tasks} tasks, {:.0} s predicted in all; largest task {:.1} s ({:.2}× sum / N; costs: {})",
+        s.name,
+        s.plan.jobs.len(),
+        balance.total_s,
+        balance.makespan_s,
+        balance.ratio_to_ideal(),
+        s.plan.costs
+    );
+    if s.flags.dry_run {
+        println!("{plan_line}");
+        println!("--- {} ---\n{array}", array_path.display());
+        println!("--- {} ---\n{merge}", merge_path.display());
+        println!("would run: sbatch --parsable {}", array_path.display());
+        println!(
+            "would run: sbatch --parsable --dependency=afterany:<array job> {}",
+            merge_path.display()
+        );
+        return Ok(());
+    }
+    for dir in [s.run_dir.to_path_buf(), s.slurm_dir.join("logs")] {
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    write_run_files(s.run_dir, s.config, s.plan).map_err(super::sweep::harness_error)?;
+    vo_dataset::write_atomic(&array_path, array.as_bytes())?;
+    vo_dataset::write_atomic(&merge_path, merge.as_bytes())?;
+    let array_job = sbatch(&[], &array_path)?;
+    let merge_job = sbatch(&[format!("--dependency=afterany:{array_job}")], &merge_path)
+        .with_context(|| format!("the array job {array_job} is submitted; cancel it with scancel {array_job}, or merge by hand"))?;
+    let record = SubmissionRecord {
+        array_job: array_job.clone(),
+        merge_job: merge_job.clone(),
+        tasks,
+        max_running: s.flags.max_running,
+        submitted_unix_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0),
+    };
+    vo_dataset::write_atomic(
+        &s.slurm_dir.join("submission.json"),
+        &serde_json::to_vec_pretty(&record)?,
+    )?;
+    println!("{plan_line}");
+    println!("array job  {array_job} ({tasks} tasks: {})", array_path.display());
+    println!("merge job  {merge_job} (after every task: {})", merge_path.display());
+    println!("logs       {}", s.slurm_dir.join("logs").display());
+    println!("status     vobench slurm status {}", s.run_dir.display());
+    Ok(())
+}
+
+/// The absolute form of a path (the tasks run elsewhere, from another folder).
+pub fn absolute(p: &Path) -> anyhow::Result<PathBuf> {
+    std::path::absolute(p).with_context(|| format!("resolving {}", p.display()))
+}
+
+/// This executable, which the tasks run (on a shared file system, as the run folder).
+pub fn this_program() -> anyhow::Result<String> {
+    Ok(std::env::current_exe()
+        .context("finding the vobench executable")?
+        .display()
+        .to_string())
+}
+
+fn run_submit(args: SubmitArgs) -> anyhow::Result<()> {
+    check_flags(&args.flags)?;
+    let config_path = absolute(&args.config)?;
+    let (config, config_dir) = super::sweep::load_bench_config(&config_path)?;
+    let run_dir = absolute(&args.out)?;
+    check_run_folder(&run_dir, &config).map_err(super::sweep::harness_error)?;
+    let slurm_dir = run_dir.join(SLURM_DIR);
+    let plan = plan_config(&config, &config_dir, args.flags.costs.as_deref(), None, true)
+        .map_err(super::sweep::harness_error)?;
+    if plan.jobs.is_empty() {
+        return Err(coded(
+            EXIT_EMPTY_PLAN,
+            anyhow::anyhow!("the plan of {:?} has no jobs: nothing to submit", config.name),
+        ));
+    }
+    // The cost model's records are copied in, so that every task (and a requeued one, after the
+    // original file changed) balances with the same figures.
+    let costs = match &args.flags.costs {
+        Some(c) if !args.flags.dry_run => {
+            std::fs::create_dir_all(&slurm_dir)
+                .with_context(|| format!("creating {}", slurm_dir.display()))?;
+            let copy = slurm_dir.join("costs.jsonl");
+            let bytes = std::fs::read(c)
+                .with_context(|| format!("reading {}", c.display()))
+                .map_err(bad_input)?;
+            vo_dataset::write_atomic(&copy, &bytes)?;
+            Some(copy)
+        }
+        other => other.clone(),
+    };
+    let tasks = task_count(&args.flags, &plan)?;
+    let plan = plan.split(tasks);
+    let mut task_command = vec![
+        this_program()?,
+        "sweep".into(),
+        config_path.display().to_string(),
+        "--out".into(),
+        run_dir.display().to_string(),
+        "--jobs".into(),
+        args.flags.cpus_per_task.to_string(),
+    ];
+    if let Some(c) = &costs {
+        task_command.extend(["--costs".into(), absolute(c)?.display().to_string()]);
+    }
+    let final_command = vec![this_program()?, "merge".into(), run_dir.display().to_string()];
+    submit(&Submission {
+        name: &config.name,
+        run_dir: &run_dir,
+        slurm_dir: &slurm_dir,
+        config: &config,
+        plan: &plan,
+        task_command,
+        final_command,
+        flags: &args.flags,
+    })
+}
+
+/// A Slurm command's output, or why there is none (not installed, no accounting, …).
+fn query(program: &str, args: &[&str]) -> Result<String, String> {
+    if find_on_path(program).is_none() {
+        return Err(format!("{program} not found"));
+    }
+    let out = Command::new(program)
+        .args(args)
+        .output()
+        .map_err(|e| format!("{program}: {e}"))?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(String::from_utf8_lossy(&out.stderr).trim().to_string())
+    }
+}
+
+fn run_status(args: StatusArgs) -> anyhow::Result<()> {
+    let progress = run_progress(&args.dir).map_err(super::sweep::harness_error)?;
+    let plan = &progress.plan;
+    let shards = plan.shards.unwrap_or(1);
+    println!(
+        "run        {} in {}: {} planned, {} done, {} without a record ({} failed)",
+        plan.run,
+        args.dir.display(),
+        plan.jobs.len(),
+        progress.done.len(),
+        progress.missing.len(),
+        progress.missing.iter().filter(|m| m.failure.is_some()).count()
+    );
+    println!("{:>5} {:>8} {:>8} {:>8} {:>8}", "shard", "planned", "done", "failed", "missing");
+    for k in 0..shards {
+        let of_shard = |s: Option<usize>| s.unwrap_or(0) == k;
+        let planned = plan.jobs.iter().filter(|j| of_shard(j.shard)).count();
+        let failed = progress
+            .missing
+            .iter()
+            .filter(|m| of_shard(m.shard) && m.failure.is_some())
+            .count();
+        let missing = progress.missing.iter().filter(|m| of_shard(m.shard)).count();
+        println!(
+            "{k:>5} {planned:>8} {:>8} {failed:>8} {:>8}",
+            planned - missing,
+            missing - failed
+        );
+    }
+    for m in progress.missing.iter().filter(|m| m.failure.is_some()).take(20) {
+        println!("failed     {m}");
+    }
+    let submission: Option<SubmissionRecord> =
+        std::fs::read_to_string(args.dir.join(SLURM_DIR).join("submission.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+    if let Some(s) = &submission {
+        let ids = format!("{},{}", s.array_job, s.merge_job);
+        match query("squeue", &["-h", "-j", &ids, "-o", "%i %T %M %R"]) {
+            Ok(text) if text.trim().is_empty() => {
+                println!("squeue     jobs {ids}: none queued or running")
+            }
+            Ok(text) => {
+                for line in text.lines() {
+                    println!("squeue     {line}");
+                }
+            }
+            Err(why) => println!("squeue     unavailable: {why}"),
+        }
+        match query("sacct", &["-n", "-P", "-X", "-j", &ids, "-o", "JobID,State,ExitCode"]) {
+            Ok(text) => {
+                for line in text.lines().filter(|l| !l.trim().is_empty()) {
+                    println!("sacct      {line}");
+                }
+            }
+            Err(why) => println!("sacct      unavailable: {}", why.lines().next().unwrap_or("")),
+        }
+    }
+    if progress.missing.is_empty() {
+        Ok(())
+    } else {
+        Err(coded(
+            EXIT_INCOMPLETE,
+            anyhow::anyhow!(
+                "{} of {} planned jobs have no record yet",
+                progress.missing.len(),
+                plan.jobs.len()
+            ),
+        ))
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.command {
+        SlurmCommand::Submit(a) => run_submit(a),
+        SlurmCommand::Status(a) => run_status(a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn script_words_are_quoted_where_needed() {
+        assert_eq!(shell_word("/a/b-c_d.json"), "/a/b-c_d.json");
+        assert_eq!(shell_word("my run"), "'my run'");
+        assert_eq!(shell_word("it's"), r"'it'\''s'");
+        assert_eq!(shell_word(""), "''");
+    }
+
+    #[test]
+    fn job_ids_and_times_parse_as_sbatch_prints_and_takes_them() {
+        assert_eq!(parse_job_id("1234\n").as_deref(), Some("1234"));
+        assert_eq!(parse_job_id("1234;cluster\n").as_deref(), Some("1234"));
+        assert_eq!(parse_job_id("Submitted batch job 1"), None);
+        for ok in ["30", "10:00", "02:00:00", "1-00", "2-12:00:00"] {
+            assert!(check_time(ok).is_ok(), "{ok}");
+        }
+        for bad in ["", "2h", "1:2:3:4", "x-01:00"] {
+            assert!(check_time(bad).is_err(), "{bad}");
+        }
+    }
+}
