@@ -65,12 +65,20 @@ impl std::fmt::Display for TrajectoryFormat {
     }
 }
 
-/// A sequence of camera poses `T_w_c`, with a stamp per pose where the file carries one
-/// (TUM: seconds; 13-column KITTI: the frame index).
+/// The largest frame index a 13-column file may carry: every whole number up to 2^53 is exact
+/// in an f64, so no two indices read the same.
+const MAX_FRAME_INDEX: f64 = 9_007_199_254_740_992.0;
+
+/// A sequence of camera poses `T_w_c`, with what the file says about when each was taken: a
+/// timestamp in seconds (TUM, or a 12-column KITTI file given its `times.txt`) and/or a frame
+/// index (13-column KITTI). A plain 12-column file has neither: line i is frame i.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     pub poses: Vec<Pose>,
+    /// Seconds, one per pose, non-decreasing.
     pub stamps: Option<Vec<f64>>,
+    /// Frame numbers, one per pose, strictly increasing (13-column KITTI files).
+    pub frame_indices: Option<Vec<usize>>,
 }
 
 impl Trajectory {
@@ -78,7 +86,49 @@ impl Trajectory {
         Self {
             poses,
             stamps: None,
+            frame_indices: None,
         }
+    }
+
+    /// Poses with a timestamp (seconds) each.
+    pub fn with_stamps(poses: Vec<Pose>, stamps: Vec<f64>) -> Self {
+        Self {
+            poses,
+            stamps: Some(stamps),
+            frame_indices: None,
+        }
+    }
+
+    /// The frame number of each pose: the 13-column file's index, or else the pose's position
+    /// in the file (KITTI's convention: line i of a 12-column file is frame i).
+    pub fn frame_numbers(&self) -> Vec<usize> {
+        match &self.frame_indices {
+            Some(indices) => indices.clone(),
+            None => (0..self.poses.len()).collect(),
+        }
+    }
+
+    /// Gives each pose the time of its frame from a KITTI `times.txt` (`times[frame]`, the frame
+    /// being the 13-column index or the line number). `times_path` names the file in errors.
+    pub fn set_stamps_from_times(
+        &mut self,
+        times: &[f64],
+        times_path: &Path,
+    ) -> Result<(), DatasetError> {
+        let frames = self.frame_numbers();
+        if let Some(&last) = frames.last() {
+            if last >= times.len() {
+                return Err(DatasetError::Invalid {
+                    path: times_path.to_path_buf(),
+                    message: format!(
+                        "{} timestamps, but the trajectory has a pose for frame {last}",
+                        times.len()
+                    ),
+                });
+            }
+        }
+        self.stamps = Some(frames.iter().map(|&f| times[f]).collect());
+        Ok(())
     }
 
     pub fn len(&self) -> usize {
@@ -101,9 +151,20 @@ impl Trajectory {
         path: &Path,
         format: Option<TrajectoryFormat>,
     ) -> Result<Self, DatasetError> {
+        Self::parse_detecting(text, path, format).map(|(trajectory, _)| trajectory)
+    }
+
+    /// [`Trajectory::parse`], also returning the format read (given or detected; `None` for a
+    /// file without a pose line).
+    pub fn parse_detecting(
+        text: &str,
+        path: &Path,
+        format: Option<TrajectoryFormat>,
+    ) -> Result<(Self, Option<TrajectoryFormat>), DatasetError> {
         let mut format = format;
         let mut poses = Vec::new();
         let mut stamps = Vec::new();
+        let mut frame_indices: Vec<usize> = Vec::new();
         let mut numbers = Vec::with_capacity(13);
         for (i, line) in text.lines().enumerate() {
             let line_no = i + 1;
@@ -175,7 +236,12 @@ impl Trajectory {
                             "rotation block is not a rotation matrix",
                         )
                     })?;
-                    ((offset == 1).then(|| numbers[0]), pose)
+                    if offset == 1 {
+                        let index = frame_index(numbers[0], frame_indices.last().copied())
+                            .map_err(|message| DatasetError::parse(path, line_no, message))?;
+                        frame_indices.push(index);
+                    }
+                    (None, pose)
                 }
                 TrajectoryFormat::Tum => {
                     let q = Quaternion::new(numbers[7], numbers[4], numbers[5], numbers[6]);
@@ -207,10 +273,21 @@ impl Trajectory {
             }
             poses.push(pose);
         }
-        Ok(Self {
+        let trajectory = Self {
             stamps: (!stamps.is_empty()).then_some(stamps),
+            frame_indices: (!frame_indices.is_empty()).then_some(frame_indices),
             poses,
-        })
+        };
+        Ok((trajectory, format))
+    }
+
+    /// [`Trajectory::read`], also returning the format read (given or detected).
+    pub fn read_detecting(
+        path: &Path,
+        format: Option<TrajectoryFormat>,
+    ) -> Result<(Self, Option<TrajectoryFormat>), DatasetError> {
+        let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+        Self::parse_detecting(&text, path, format)
     }
 
     /// Checks that a pose file has (at least) one pose per frame of a sequence.
@@ -225,17 +302,18 @@ impl Trajectory {
         Ok(())
     }
 
-    /// The file text: exactly one line per pose. Without stamps, kitti13 numbers the lines from
-    /// 0 and TUM spaces them by `default_interval_s`.
+    /// The file text: exactly one line per pose. kitti13 writes the frame indices, or numbers
+    /// the lines from 0 without them; TUM writes the stamps, or else spaces the frames by
+    /// `default_interval_s` (frame index × interval, so gaps between frames stay).
     pub fn to_text(&self, format: TrajectoryFormat, default_interval_s: f64) -> String {
         let mut out = String::with_capacity(self.poses.len() * 130);
         for (i, pose) in self.poses.iter().enumerate() {
             let stamp = self.stamps.as_ref().map(|s| s[i]);
+            let frame = self.frame_indices.as_ref().map_or(i, |f| f[i]);
             match format {
                 TrajectoryFormat::Kitti | TrajectoryFormat::Kitti13 => {
                     if format == TrajectoryFormat::Kitti13 {
-                        let index = stamp.unwrap_or(i as f64);
-                        let _ = write!(out, "{index} ");
+                        let _ = write!(out, "{frame} ");
                     }
                     let m = pose_to_row_major_3x4(pose);
                     for (k, v) in m.iter().enumerate() {
@@ -246,7 +324,7 @@ impl Trajectory {
                 TrajectoryFormat::Tum => {
                     let t = pose.translation.vector;
                     let q = pose.rotation.coords; // (i, j, k, w)
-                    let stamp = stamp.unwrap_or(i as f64 * default_interval_s);
+                    let stamp = stamp.unwrap_or(frame as f64 * default_interval_s);
                     let _ = writeln!(
                         out,
                         "{stamp:.6} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e}",
@@ -265,15 +343,39 @@ impl Trajectory {
         format: TrajectoryFormat,
         default_interval_s: f64,
     ) -> Result<(), DatasetError> {
-        if let Some(s) = &self.stamps {
-            if s.len() != self.poses.len() {
+        let counts = [
+            ("stamps", self.stamps.as_ref().map(Vec::len)),
+            ("frame indices", self.frame_indices.as_ref().map(Vec::len)),
+        ];
+        for (what, count) in counts {
+            if let Some(n) = count.filter(|&n| n != self.poses.len()) {
                 return Err(DatasetError::Invalid {
                     path: path.to_path_buf(),
-                    message: format!("{} stamps for {} poses", s.len(), self.poses.len()),
+                    message: format!("{n} {what} for {} poses", self.poses.len()),
                 });
             }
         }
         crate::write_atomic(path, self.to_text(format, default_interval_s).as_bytes())
+    }
+}
+
+/// A 13-column line's frame index: a whole number ≥ 0, greater than the previous line's.
+fn frame_index(value: f64, previous: Option<usize>) -> Result<usize, String> {
+    if value < 0.0 || value.fract() != 0.0 || value > MAX_FRAME_INDEX {
+        return Err(format!(
+            "frame index {value} is not a whole number from 0 to 2^53 (kitti13: the first column is the frame index)"
+        ));
+    }
+    let index = usize::try_from(value as u64)
+        .map_err(|_| format!("frame index {value} is too large for this machine"))?;
+    match previous {
+        Some(prev) if index == prev => Err(format!(
+            "frame index {index} repeats the previous pose line's: each frame may have one pose"
+        )),
+        Some(prev) if index < prev => Err(format!(
+            "frame index {index} is before the previous pose line's ({prev}): frame indices must increase"
+        )),
+        _ => Ok(index),
     }
 }
 
@@ -316,11 +418,17 @@ mod tests {
             let back = Trajectory::parse(&text, Path::new("t.txt"), None).unwrap();
             assert_close(&traj, &back);
             match format {
-                TrajectoryFormat::Kitti => assert!(back.stamps.is_none()),
-                TrajectoryFormat::Kitti13 => {
-                    assert_eq!(back.stamps.unwrap(), vec![0.0, 1.0, 2.0, 3.0, 4.0])
+                TrajectoryFormat::Kitti => {
+                    assert!(back.stamps.is_none() && back.frame_indices.is_none())
                 }
-                TrajectoryFormat::Tum => assert!((back.stamps.unwrap()[3] - 0.3).abs() < 1e-9),
+                TrajectoryFormat::Kitti13 => {
+                    assert!(back.stamps.is_none());
+                    assert_eq!(back.frame_indices.unwrap(), vec![0, 1, 2, 3, 4])
+                }
+                TrajectoryFormat::Tum => {
+                    assert!(back.frame_indices.is_none());
+                    assert!((back.stamps.unwrap()[3] - 0.3).abs() < 1e-9)
+                }
             }
         }
     }
@@ -377,6 +485,97 @@ mod tests {
         assert!(
             err.contains("t.tum:3") && err.contains("quaternion"),
             "{err}"
+        );
+    }
+
+    fn kitti13_lines(indices: &[&str]) -> String {
+        let pose = " 1 0 0 0 0 1 0 0 0 0 1 0\n";
+        indices.iter().map(|i| format!("{i}{pose}")).collect()
+    }
+
+    #[test]
+    fn kitti13_keeps_its_frame_indices_and_refuses_repeats_and_reversals() {
+        // A comment and a blank line do not count: the errors name the file's own line numbers.
+        let text = format!("# frame r00 ...\n\n{}", kitti13_lines(&["2", "3", "7.0", "8"]));
+        let (t, format) = Trajectory::parse_detecting(&text, Path::new("e.txt"), None).unwrap();
+        assert_eq!(format, Some(TrajectoryFormat::Kitti13));
+        assert_eq!(t.frame_indices.as_deref(), Some(&[2, 3, 7, 8][..]));
+        assert_eq!(t.frame_numbers(), vec![2, 3, 7, 8]);
+        assert!(t.stamps.is_none());
+
+        let duplicate = format!("# c\n{}", kitti13_lines(&["0", "1", "1", "2"]));
+        let err = Trajectory::parse(&duplicate, Path::new("e.txt"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("e.txt:4: frame index 1 repeats"),
+            "{err}"
+        );
+        let decreasing = kitti13_lines(&["0", "5", "4"]);
+        let err = Trajectory::parse(&decreasing, Path::new("e.txt"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("e.txt:3: frame index 4 is before the previous pose line's (5)"),
+            "{err}"
+        );
+        for bad in ["-1", "2.5", "1e300"] {
+            let text = kitti13_lines(&["0", bad]);
+            let err = Trajectory::parse(&text, Path::new("e.txt"), None)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.starts_with("e.txt:2: frame index") && err.contains("whole number"),
+                "{bad}: {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn frame_indices_survive_writing_and_set_tum_times() {
+        let text = kitti13_lines(&["3", "4", "9"]);
+        let t = Trajectory::parse(&text, Path::new("e.txt"), None).unwrap();
+        let back = Trajectory::parse(
+            &t.to_text(TrajectoryFormat::Kitti13, 0.1),
+            Path::new("w.txt"),
+            None,
+        )
+        .unwrap();
+        assert_eq!(back.frame_indices, t.frame_indices);
+        // TUM without times: the frame index times the interval, so the gap stays.
+        let tum = Trajectory::parse(&t.to_text(TrajectoryFormat::Tum, 0.1), Path::new("w"), None)
+            .unwrap();
+        let stamps = tum.stamps.unwrap();
+        assert!((stamps[0] - 0.3).abs() < 1e-9 && (stamps[2] - 0.9).abs() < 1e-9);
+        // A TUM file written as kitti13 is numbered by line: seconds are not frame indices.
+        let from_tum = Trajectory::parse(
+            "0.5 0 0 0 0 0 0 1\n0.5 1 0 0 0 0 0 1\n",
+            Path::new("t.tum"),
+            None,
+        )
+        .unwrap()
+        .to_text(TrajectoryFormat::Kitti13, 0.1);
+        let back = Trajectory::parse(&from_tum, Path::new("w"), None).unwrap();
+        assert_eq!(back.frame_indices.as_deref(), Some(&[0, 1][..]));
+    }
+
+    #[test]
+    fn times_give_each_frame_its_stamp() {
+        let times = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
+        let mut t = Trajectory::parse(&kitti13_lines(&["3", "4", "9"]), Path::new("e"), None)
+            .unwrap();
+        t.set_stamps_from_times(&times, Path::new("times.txt")).unwrap();
+        assert_eq!(t.stamps.as_deref(), Some(&[0.3, 0.4, 0.9][..]));
+        let mut plain = sample();
+        plain.set_stamps_from_times(&times, Path::new("times.txt")).unwrap();
+        assert_eq!(plain.stamps.as_deref(), Some(&times[..5]));
+        let err = t
+            .set_stamps_from_times(&times[..9], Path::new("times.txt"))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "times.txt: 9 timestamps, but the trajectory has a pose for frame 9"
         );
     }
 }
