@@ -496,7 +496,10 @@ mod tests {
     #[test]
     fn kitti13_keeps_its_frame_indices_and_refuses_repeats_and_reversals() {
         // A comment and a blank line do not count: the errors name the file's own line numbers.
-        let text = format!("# frame r00 ...\n\n{}", kitti13_lines(&["2", "3", "7.0", "8"]));
+        let text = format!(
+            "# frame r00 ...\n\n{}",
+            kitti13_lines(&["2", "3", "7.0", "8"])
+        );
         let (t, format) = Trajectory::parse_detecting(&text, Path::new("e.txt"), None).unwrap();
         assert_eq!(format, Some(TrajectoryFormat::Kitti13));
         assert_eq!(t.frame_indices.as_deref(), Some(&[2, 3, 7, 8][..]));
@@ -507,10 +510,7 @@ mod tests {
         let err = Trajectory::parse(&duplicate, Path::new("e.txt"), None)
             .unwrap_err()
             .to_string();
-        assert!(
-            err.starts_with("e.txt:4: frame index 1 repeats"),
-            "{err}"
-        );
+        assert!(err.starts_with("e.txt:4: frame index 1 repeats"), "{err}");
         let decreasing = kitti13_lines(&["0", "5", "4"]);
         let err = Trajectory::parse(&decreasing, Path::new("e.txt"), None)
             .unwrap_err()
@@ -562,12 +562,15 @@ mod tests {
     #[test]
     fn times_give_each_frame_its_stamp() {
         let times = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
-        let mut t = Trajectory::parse(&kitti13_lines(&["3", "4", "9"]), Path::new("e"), None)
+        let mut t =
+            Trajectory::parse(&kitti13_lines(&["3", "4", "9"]), Path::new("e"), None).unwrap();
+        t.set_stamps_from_times(&times, Path::new("times.txt"))
             .unwrap();
-        t.set_stamps_from_times(&times, Path::new("times.txt")).unwrap();
         assert_eq!(t.stamps.as_deref(), Some(&[0.3, 0.4, 0.9][..]));
         let mut plain = sample();
-        plain.set_stamps_from_times(&times, Path::new("times.txt")).unwrap();
+        plain
+            .set_stamps_from_times(&times, Path::new("times.txt"))
+            .unwrap();
         assert_eq!(plain.stamps.as_deref(), Some(&times[..5]));
         let err = t
             .set_stamps_from_times(&times[..9], Path::new("times.txt"))

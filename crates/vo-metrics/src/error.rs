@@ -8,6 +8,21 @@ pub enum MetricsError {
     Empty { what: &'static str },
     #[error("no timestamps of the estimate match the ground truth within {tolerance_s} s")]
     NoMatchingStamps { tolerance_s: f64 },
+    #[error("no frame is in both files: the ground truth has frames {gt_first}–{gt_last}, the estimate {est_first}–{est_last}")]
+    NoCommonFrames {
+        gt_first: usize,
+        gt_last: usize,
+        est_first: usize,
+        est_last: usize,
+    },
+    #[error("{what} has {indices} frame indices for {poses} poses")]
+    FrameIndexCount {
+        what: &'static str,
+        indices: usize,
+        poses: usize,
+    },
+    #[error("{what}: the frame index of pose {position} is not greater than the one before")]
+    FrameIndicesNotIncreasing { what: &'static str, position: usize },
     #[error("{what} has {stamps} timestamps for {poses} poses")]
     StampCount {
         what: &'static str,

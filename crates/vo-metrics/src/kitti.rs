@@ -30,17 +30,25 @@ pub enum KittiErrors {
         t_rel_percent: f64,
         r_rel_deg_per_100m: f64,
         segments: usize,
+        /// Segments of the ground truth left out because the estimate lacks their first or last
+        /// frame (0 for a complete estimate).
+        segments_missing_frames: usize,
         per_length: Vec<LengthErrors>,
     },
     /// The ground-truth path is shorter than the shortest segment (100 m): no error is defined.
     NoSegment { path_length_m: f64 },
+    /// The ground truth has segments, but the estimate lacks the first or last frame of each.
+    NoCompleteSegment {
+        path_length_m: f64,
+        segments_missing_frames: usize,
+    },
 }
 
 impl KittiErrors {
     pub fn t_rel_percent(&self) -> Option<f64> {
         match self {
             Self::Segments { t_rel_percent, .. } => Some(*t_rel_percent),
-            Self::NoSegment { .. } => None,
+            Self::NoSegment { .. } | Self::NoCompleteSegment { .. } => None,
         }
     }
 
@@ -49,7 +57,7 @@ impl KittiErrors {
             Self::Segments {
                 r_rel_deg_per_100m, ..
             } => Some(*r_rel_deg_per_100m),
-            Self::NoSegment { .. } => None,
+            Self::NoSegment { .. } | Self::NoCompleteSegment { .. } => None,
         }
     }
 }
@@ -72,7 +80,7 @@ pub fn path_distances(poses: &[Pose]) -> Vec<f64> {
 /// (the definition; the devkit writes `dist[i] > dist[first] + len`, which differs only
 /// on exact ties, as in synthetic data with whole-metre steps); the error pose is
 /// E = (P_s⁻¹·P_e)⁻¹·(G_s⁻¹·G_e), t_err = ‖t_E‖/len and r_err = angle(R_E)/len, averaged over all
-/// segments pooled (t in %, r in deg per 100 m).
+/// segments pooled (t in %, r in deg per 100 m). `est[i]` is the estimate of frame i.
 pub fn kitti_segment_errors(gt: &[Pose], est: &[Pose]) -> Result<KittiErrors, MetricsError> {
     if gt.len() != est.len() {
         return Err(MetricsError::CountMismatch {
@@ -80,8 +88,41 @@ pub fn kitti_segment_errors(gt: &[Pose], est: &[Pose]) -> Result<KittiErrors, Me
             est: est.len(),
         });
     }
+    let frames: Vec<usize> = (0..gt.len()).collect();
+    kitti_segment_errors_at(gt, &frames, est)
+}
+
+/// [`kitti_segment_errors`] for an estimate of some ground-truth frames only: `est[k]` is the
+/// estimate of ground-truth frame `frames[k]` (strictly increasing). The segments, and their
+/// path distances, are the full ground truth's; a segment counts only when the estimate has
+/// both its first and its last frame, the others are counted as missing frames. (The devkit
+/// refuses an estimate without a pose for every frame.)
+pub fn kitti_segment_errors_at(
+    gt: &[Pose],
+    frames: &[usize],
+    est: &[Pose],
+) -> Result<KittiErrors, MetricsError> {
+    if frames.len() != est.len() {
+        return Err(MetricsError::Parameter(format!(
+            "{} frame numbers for {} estimated poses",
+            frames.len(),
+            est.len()
+        )));
+    }
+    // The estimate of each ground-truth frame, where there is one.
+    let mut est_of_frame: Vec<Option<&Pose>> = vec![None; gt.len()];
+    for (k, (&frame, pose)) in frames.iter().zip(est).enumerate() {
+        if frame >= gt.len() || (k > 0 && frame <= frames[k - 1]) {
+            return Err(MetricsError::Parameter(format!(
+                "frame {frame} (pose {k}) is not an increasing ground-truth frame below {}",
+                gt.len()
+            )));
+        }
+        est_of_frame[frame] = Some(pose);
+    }
     let dist = path_distances(gt);
     let mut per_length: Vec<(usize, f64, f64)> = vec![(0, 0.0, 0.0); SEGMENT_LENGTHS_M.len()];
+    let mut missing = 0;
     for first in (0..gt.len()).step_by(SEGMENT_START_STEP) {
         for (k, &len) in SEGMENT_LENGTHS_M.iter().enumerate() {
             // Distances only grow, so a binary search finds the first frame reaching the length.
@@ -90,8 +131,13 @@ pub fn kitti_segment_errors(gt: &[Pose], est: &[Pose]) -> Result<KittiErrors, Me
             if last >= gt.len() {
                 continue;
             }
+            let (Some(est_first), Some(est_last)) = (est_of_frame[first], est_of_frame[last])
+            else {
+                missing += 1;
+                continue;
+            };
             let error = relative_pose(
-                &relative_pose(&est[first], &est[last]),
+                &relative_pose(est_first, est_last),
                 &relative_pose(&gt[first], &gt[last]),
             );
             let entry = &mut per_length[k];
@@ -101,9 +147,15 @@ pub fn kitti_segment_errors(gt: &[Pose], est: &[Pose]) -> Result<KittiErrors, Me
         }
     }
     let segments: usize = per_length.iter().map(|e| e.0).sum();
+    let path_length_m = dist.last().copied().unwrap_or(0.0);
     if segments == 0 {
-        return Ok(KittiErrors::NoSegment {
-            path_length_m: dist.last().copied().unwrap_or(0.0),
+        return Ok(if missing == 0 {
+            KittiErrors::NoSegment { path_length_m }
+        } else {
+            KittiErrors::NoCompleteSegment {
+                path_length_m,
+                segments_missing_frames: missing,
+            }
         });
     }
     let to_percent = |t_per_m: f64| t_per_m * 100.0;
@@ -116,6 +168,7 @@ pub fn kitti_segment_errors(gt: &[Pose], est: &[Pose]) -> Result<KittiErrors, Me
         t_rel_percent: to_percent(t_sum / n),
         r_rel_deg_per_100m: to_deg_per_100m(r_sum / n),
         segments,
+        segments_missing_frames: missing,
         per_length: SEGMENT_LENGTHS_M
             .iter()
             .zip(&per_length)
@@ -151,6 +204,7 @@ mod tests {
                 t_rel_percent,
                 r_rel_deg_per_100m,
                 segments,
+                segments_missing_frames,
                 per_length,
             } = kitti_segment_errors(&gt, &est).unwrap()
             else {
@@ -166,7 +220,69 @@ mod tests {
             assert_eq!(per_length[0].segments, 91);
             assert_eq!(per_length[7].segments, 21);
             assert_eq!(segments, (1..=8).map(|k| 101 - 10 * k).sum::<usize>());
+            assert_eq!(segments_missing_frames, 0);
         }
+    }
+
+    #[test]
+    fn partial_estimate_uses_only_segments_with_both_frames() {
+        // 1000 m in 1 m steps. The estimate has frames 25..=1000 only, and its heading turns by
+        // ω per frame from frame 0 (so a segment's rotation error is len·ω, whatever its start).
+        let gt = line(1001, 1.0);
+        let omega_deg = 0.002;
+        let frames: Vec<usize> = (25..=1000).collect();
+        let est: Vec<Pose> = frames
+            .iter()
+            .map(|&f| {
+                Pose::translation(0.0, 0.0, f as f64)
+                    * Pose::rotation(Vector3::y() * (omega_deg * f as f64).to_radians())
+            })
+            .collect();
+        let KittiErrors::Segments {
+            segments,
+            segments_missing_frames,
+            per_length,
+            r_rel_deg_per_100m,
+            ..
+        } = kitti_segment_errors_at(&gt, &frames, &est).unwrap()
+        else {
+            panic!("the estimate covers 975 m");
+        };
+        // Starts 0, 10 and 20 lack their first frame: 3 per length that fits, and the 800 m
+        // length fits from starts 0..=200 only. Their end frames (start + len) are all present.
+        assert_eq!(segments_missing_frames, 3 * 8);
+        assert_eq!(per_length[0].segments, 91 - 3);
+        assert_eq!(per_length[7].segments, 21 - 3);
+        assert_eq!(
+            segments + segments_missing_frames,
+            (1..=8).map(|k| 101 - 10 * k).sum::<usize>()
+        );
+        assert!((r_rel_deg_per_100m - omega_deg * 100.0).abs() < 1e-9);
+
+        // Frames 0..=199 only: just the segments inside them count.
+        let short: Vec<usize> = (0..200).collect();
+        let r = kitti_segment_errors_at(&gt, &short, &gt[..200]).unwrap();
+        let KittiErrors::Segments { per_length, .. } = &r else {
+            panic!("{r:?}");
+        };
+        // 100 m segments from starts 0..=90 end at ≤ 190; the start 100 ends at 200 (absent).
+        assert_eq!(per_length[0].segments, 10);
+        assert_eq!(per_length[1].segments, 0);
+        // A single frame: every segment lacks its first or its last frame.
+        let r = kitti_segment_errors_at(&gt, &[500], &gt[500..501]).unwrap();
+        assert!(
+            matches!(
+                r,
+                KittiErrors::NoCompleteSegment {
+                    segments_missing_frames: 448,
+                    ..
+                }
+            ),
+            "{r:?}"
+        );
+        // Frames out of order or past the ground truth are refused, not indexed.
+        assert!(kitti_segment_errors_at(&gt, &[3, 2], &gt[..2]).is_err());
+        assert!(kitti_segment_errors_at(&gt, &[1001], &gt[..1]).is_err());
     }
 
     #[test]

@@ -3,7 +3,9 @@
 //! - [`align`]: Umeyama's closed form for SE(3), Sim(3) or scale only, on all poses or the first N.
 //! - [`ape`], [`rpe`]: absolute and relative pose errors with evo's definitions
 //!   (cross-checked against evo in `tests/evo_crosscheck.rs`).
-//! - [`kitti_segment_errors`]: the KITTI devkit's t_rel (%) and r_rel (deg/100 m).
+//! - [`pair`]: by frame index, line by line or by timestamp, as the evaluation tools pair.
+//! - [`kitti_segment_errors`]: the KITTI devkit's t_rel (%) and r_rel (deg/100 m);
+//!   [`kitti_segment_errors_at`] for an estimate of some frames only.
 //! - [`paper_drift`]: the drift D(N) of Budzan et al. (Sensors 2025) and, separately named,
 //!   [`cumulative_position_error`].
 //! - [`evaluate`]: all of it at once, as a serialisable [`EvalReport`].
@@ -26,11 +28,12 @@ pub use ape::{ape, ApeResult};
 pub use drift::{cumulative_position_error, paper_drift};
 pub use error::MetricsError;
 pub use kitti::{
-    kitti_segment_errors, path_distances, KittiErrors, LengthErrors, SEGMENT_LENGTHS_M,
-    SEGMENT_START_STEP,
+    kitti_segment_errors, kitti_segment_errors_at, path_distances, KittiErrors, LengthErrors,
+    SEGMENT_LENGTHS_M, SEGMENT_START_STEP,
 };
 pub use pairing::{
-    pair_by_index, pair_by_timestamp, PairedPoses, Pairing, DEFAULT_STAMP_TOLERANCE_S,
+    pair_by_frame_index, pair_by_index, pair_by_timestamp, PairedPoses, Pairing,
+    DEFAULT_STAMP_TOLERANCE_S,
 };
 pub use rpe::{delta_pairs, rpe, Delta, RpeResult};
 pub use stats::Stats;
@@ -91,6 +94,9 @@ pub const DRIFT_READING: &str = "D(N) = sum over i=1..N of |(p_i - p_(i-1)) - (g
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EvalReport {
     pub pairing: Pairing,
+    /// How the poses were paired, in words: "by frame index, 1589 of 1591 ground-truth frames
+    /// (ground truth: line numbers; estimate: 13-column indices)".
+    pub pairing_statement: String,
     pub gt_poses: usize,
     pub est_poses: usize,
     pub pairs: usize,
@@ -109,7 +115,10 @@ pub struct EvalReport {
     pub est_aligned: Vec<Pose>,
 }
 
-/// Pairs by timestamp when both trajectories have stamps, by index otherwise.
+/// Pairs as the evaluation tools do: by timestamp when both trajectories have stamps (TUM, or
+/// KITTI given its `times.txt`); else by frame index when either has frame indices (13-column
+/// KITTI; a file without them counts its lines as frames); else line by line, which needs equal
+/// counts.
 pub fn pair(
     gt: &Trajectory,
     est: &Trajectory,
@@ -117,13 +126,42 @@ pub fn pair(
 ) -> Result<PairedPoses, MetricsError> {
     if gt.stamps.is_some() && est.stamps.is_some() {
         pair_by_timestamp(gt, est, stamp_tolerance_s)
+    } else if gt.frame_indices.is_some() || est.frame_indices.is_some() {
+        pair_by_frame_index(gt, est)
     } else {
         pair_by_index(gt, est)
     }
 }
 
+/// Where a trajectory's frame numbers come from, for the pairing statement.
+fn frame_source(traj: &Trajectory) -> &'static str {
+    if traj.frame_indices.is_some() {
+        "13-column indices"
+    } else {
+        "line numbers"
+    }
+}
+
+fn pairing_statement(paired: &PairedPoses, gt: &Trajectory, est: &Trajectory) -> String {
+    let (n, gt_n) = (paired.len(), gt.len());
+    match paired.pairing {
+        Pairing::Index => format!("line by line, {n} of {gt_n} ground-truth poses"),
+        Pairing::FrameIndex => format!(
+            "by frame index, {n} of {gt_n} ground-truth frames (ground truth: {}; estimate: {})",
+            frame_source(gt),
+            frame_source(est)
+        ),
+        Pairing::Timestamp { tolerance_s } => format!(
+            "by timestamp within {tolerance_s} s, {n} of {gt_n} ground-truth poses and {n} of {} estimated",
+            est.len()
+        ),
+    }
+}
+
 /// Pairs, aligns and computes APE, RPE, the KITTI segment errors and the drift. Every metric is
-/// computed on the aligned estimate (with `AlignMode::None`, the estimate as given).
+/// computed on the aligned estimate (with `AlignMode::None`, the estimate as given). Paired by
+/// frame (index or line), the KITTI segments are the ground truth's and count where the estimate
+/// has both end frames; paired by timestamp, they run over the paired poses.
 pub fn evaluate(
     gt: &Trajectory,
     est: &Trajectory,
@@ -135,21 +173,38 @@ pub fn evaluate(
     let mut warnings = Vec::new();
     if gt.stamps.is_some() != est.stamps.is_some() {
         warnings.push(format!(
-            "only the {} has timestamps: poses paired by index",
+            "only the {} has timestamps: poses paired {}",
             if gt.stamps.is_some() {
                 "ground truth"
             } else {
                 "estimate"
+            },
+            match paired.pairing {
+                Pairing::FrameIndex => "by frame index, its line numbers taken as frames",
+                _ => "line by line",
             }
         ));
     }
-    if paired.len() < gt.len().max(est.len()) {
-        warnings.push(format!(
-            "{} of {} ground-truth and {} estimated poses paired by timestamp",
-            paired.len(),
-            gt.len(),
-            est.len()
-        ));
+    let unpaired_est = est.len() - paired.len();
+    match paired.pairing {
+        Pairing::Timestamp { .. } if paired.len() < gt.len().max(est.len()) => {
+            warnings.push(format!(
+                "{} of {} ground-truth and {} estimated poses paired by timestamp",
+                paired.len(),
+                gt.len(),
+                est.len()
+            ));
+        }
+        Pairing::FrameIndex if unpaired_est > 0 => {
+            let est_frames = est.frame_numbers();
+            let first_unpaired = (0..est.len())
+                .find(|j| paired.est_indices.binary_search(j).is_err())
+                .map_or(0, |j| est_frames[j]);
+            warnings.push(format!(
+                "{unpaired_est} estimated poses are of frames the ground truth lacks (the first: frame {first_unpaired}); they are left out"
+            ));
+        }
+        _ => {}
     }
     let alignment = align(
         &paired.est,
@@ -167,11 +222,17 @@ pub fn evaluate(
             options.delta
         ));
     }
-    let kitti = kitti_segment_errors(&paired.gt, &est_aligned)?;
+    let kitti = match paired.pairing {
+        Pairing::Index | Pairing::FrameIndex => {
+            kitti_segment_errors_at(&gt.poses, &paired.gt_indices, &est_aligned)?
+        }
+        Pairing::Timestamp { .. } => kitti_segment_errors(&paired.gt, &est_aligned)?,
+    };
     let paper_drift_m = paper_drift(&paired.gt, &est_aligned)?;
     let cumulative_position_error_m = cumulative_position_error(&paired.gt, &est_aligned)?;
     Ok(EvalReport {
         pairing: paired.pairing,
+        pairing_statement: pairing_statement(&paired, gt, est),
         gt_poses: gt.len(),
         est_poses: est.len(),
         pairs: paired.len(),
@@ -287,5 +348,97 @@ mod tests {
             err,
             Err(MetricsError::CountMismatch { gt: 2, est: 3 })
         ));
+    }
+
+    #[test]
+    fn a_13_column_estimate_is_paired_by_frame_index_against_line_numbers() {
+        // 200 frames, about 600 m. The estimate is 2 % too large, lacks frames 0–2 and every 7th
+        // frame, and has two frames past the ground truth's end.
+        let gt = Trajectory::new(square_route(200));
+        let frames: Vec<usize> = (3..202).filter(|f| f % 7 != 0).collect();
+        let route = square_route(202);
+        let scaled = |f: usize| {
+            let mut p = route[f];
+            p.translation.vector *= 1.02;
+            p
+        };
+        let est = Trajectory {
+            frame_indices: Some(frames.clone()),
+            ..Trajectory::new(frames.iter().map(|&f| scaled(f)).collect())
+        };
+        let r = evaluate(&gt, &est, &EvalOptions::default()).unwrap();
+        let paired: Vec<usize> = frames.iter().copied().filter(|&f| f < 200).collect();
+        assert_eq!(r.pairing, Pairing::FrameIndex);
+        assert_eq!(r.pairs, paired.len());
+        assert_eq!(
+            r.pairing_statement,
+            format!(
+                "by frame index, {} of 200 ground-truth frames (ground truth: line numbers; estimate: 13-column indices)",
+                paired.len()
+            )
+        );
+        assert_eq!(
+            r.warnings,
+            vec![
+                "2 estimated poses are of frames the ground truth lacks (the first: frame 200); they are left out"
+                    .to_string()
+            ]
+        );
+        // Paired with the right frames, each error is 2 % of that frame's position.
+        let expected_rmse = (paired
+            .iter()
+            .map(|&f| (0.02 * gt.poses[f].translation.vector.norm()).powi(2))
+            .sum::<f64>()
+            / paired.len() as f64)
+            .sqrt();
+        assert!(
+            (r.ape.translation_m.rmse - expected_rmse).abs() < 1e-12,
+            "{} vs {expected_rmse}",
+            r.ape.translation_m.rmse
+        );
+        // The segments are the ground truth's: those of the complete estimate, less those
+        // whose first or last frame is missing.
+        let complete =
+            kitti_segment_errors(&gt.poses, &(0..200).map(scaled).collect::<Vec<_>>()).unwrap();
+        let (
+            KittiErrors::Segments {
+                segments: all_segments,
+                segments_missing_frames: 0,
+                ..
+            },
+            KittiErrors::Segments {
+                segments,
+                segments_missing_frames,
+                ..
+            },
+        ) = (&complete, &r.kitti)
+        else {
+            panic!("{complete:?} / {:?}", r.kitti);
+        };
+        assert!(*segments_missing_frames > 0);
+        assert_eq!(segments + segments_missing_frames, *all_segments);
+        let json = serde_json::to_value(&r).unwrap();
+        assert_eq!(json["pairing"]["method"], "frame_index");
+        assert_eq!(json["pairing_statement"], r.pairing_statement.as_str());
+        assert_eq!(
+            json["kitti"]["segments_missing_frames"],
+            *segments_missing_frames
+        );
+    }
+
+    #[test]
+    fn two_13_column_files_pair_on_their_common_frames() {
+        let route = square_route(60);
+        let pick = |frames: &[usize]| Trajectory {
+            frame_indices: Some(frames.to_vec()),
+            ..Trajectory::new(frames.iter().map(|&f| route[f]).collect())
+        };
+        let gt = pick(&(0..60).step_by(2).collect::<Vec<_>>());
+        let est = pick(&(0..60).step_by(3).collect::<Vec<_>>());
+        let r = evaluate(&gt, &est, &EvalOptions::default()).unwrap();
+        // Frames 0, 6, …, 54: both have them, and the poses are equal.
+        assert_eq!(r.pairs, 10);
+        assert!(r.ape.translation_m.max < 1e-12);
+        assert!(r.pairing_statement.starts_with("by frame index, 10 of 30 ground-truth frames (ground truth: 13-column indices; estimate: 13-column indices)"), "{}", r.pairing_statement);
     }
 }

@@ -1,4 +1,6 @@
-//! Pairing estimate poses with ground-truth poses: by index (KITTI files) or by timestamp (TUM).
+//! Pairing estimate poses with ground-truth poses as the evaluation tools do: by frame index
+//! (13-column KITTI files; a 12-column file's line number is its frame index), line by line
+//! (two 12-column files), or by timestamp (TUM, or KITTI with `times.txt`), as evo associates.
 
 use serde::Serialize;
 use vo_dataset::Trajectory;
@@ -13,8 +15,13 @@ pub const DEFAULT_STAMP_TOLERANCE_S: f64 = 0.01;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "method")]
 pub enum Pairing {
+    /// Line i with line i: two files without frame indices or timestamps (equal counts).
     Index,
-    Timestamp { tolerance_s: f64 },
+    /// Equal frame numbers: a 13-column file's first column, a file's line number otherwise.
+    FrameIndex,
+    Timestamp {
+        tolerance_s: f64,
+    },
 }
 
 /// Ground-truth and estimated poses of the same instants, in the same order.
@@ -58,6 +65,65 @@ pub fn pair_by_index(gt: &Trajectory, est: &Trajectory) -> Result<PairedPoses, M
         gt_indices: indices.clone(),
         est_indices: indices,
         pairing: Pairing::Index,
+    })
+}
+
+/// Pairs the poses of equal frame numbers ([`Trajectory::frame_numbers`]: the 13-column index,
+/// or the line number in a file without one), as kitti-odom-eval reads 13-column files. Frames
+/// present in one file only are left out; at least one frame must be common.
+pub fn pair_by_frame_index(gt: &Trajectory, est: &Trajectory) -> Result<PairedPoses, MetricsError> {
+    for (traj, what) in [(gt, "the ground truth"), (est, "the estimate")] {
+        if traj.is_empty() {
+            return Err(MetricsError::Empty { what });
+        }
+        if let Some(indices) = &traj.frame_indices {
+            if indices.len() != traj.len() {
+                return Err(MetricsError::FrameIndexCount {
+                    what,
+                    indices: indices.len(),
+                    poses: traj.len(),
+                });
+            }
+            // The reader guarantees this; a trajectory built in code might not.
+            if let Some(k) = indices.windows(2).position(|w| w[1] <= w[0]) {
+                return Err(MetricsError::FrameIndicesNotIncreasing {
+                    what,
+                    position: k + 1,
+                });
+            }
+        }
+    }
+    let gt_frames = gt.frame_numbers();
+    let est_frames = est.frame_numbers();
+    // Both lists increase strictly: a merge walk finds the common frames.
+    let (mut gt_indices, mut est_indices) = (Vec::new(), Vec::new());
+    let (mut i, mut j) = (0, 0);
+    while i < gt_frames.len() && j < est_frames.len() {
+        match gt_frames[i].cmp(&est_frames[j]) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => {
+                gt_indices.push(i);
+                est_indices.push(j);
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    if gt_indices.is_empty() {
+        return Err(MetricsError::NoCommonFrames {
+            gt_first: gt_frames[0],
+            gt_last: gt_frames[gt_frames.len() - 1],
+            est_first: est_frames[0],
+            est_last: est_frames[est_frames.len() - 1],
+        });
+    }
+    Ok(PairedPoses {
+        gt: gt_indices.iter().map(|&i| gt.poses[i]).collect(),
+        est: est_indices.iter().map(|&j| est.poses[j]).collect(),
+        gt_indices,
+        est_indices,
+        pairing: Pairing::FrameIndex,
     })
 }
 
@@ -164,13 +230,77 @@ mod tests {
     use nalgebra::Vector3;
 
     fn traj(stamps: &[f64]) -> Trajectory {
-        Trajectory {
-            poses: stamps
+        Trajectory::with_stamps(
+            stamps
                 .iter()
                 .map(|&s| Pose::translation(s, 0.0, 0.0))
                 .collect(),
-            stamps: Some(stamps.to_vec()),
+            stamps.to_vec(),
+        )
+    }
+
+    /// Poses at x = frame number, so a pair's poses are equal exactly when the frames match.
+    fn indexed(frames: &[usize]) -> Trajectory {
+        Trajectory {
+            frame_indices: Some(frames.to_vec()),
+            ..Trajectory::new(
+                frames
+                    .iter()
+                    .map(|&f| Pose::translation(f as f64, 0.0, 0.0))
+                    .collect(),
+            )
         }
+    }
+
+    fn plain(n: usize) -> Trajectory {
+        Trajectory::new(
+            (0..n)
+                .map(|f| Pose::translation(f as f64, 0.0, 0.0))
+                .collect(),
+        )
+    }
+
+    #[test]
+    fn frame_index_pairing_matches_indices_with_line_numbers() {
+        // A 13-column estimate that skips frames 0, 1 and 5 and runs past the ground truth's end.
+        let est = indexed(&[2, 3, 4, 6, 7, 9, 10]);
+        let gt = plain(10);
+        let p = pair_by_frame_index(&gt, &est).unwrap();
+        assert_eq!(p.pairing, Pairing::FrameIndex);
+        assert_eq!(p.gt_indices, vec![2, 3, 4, 6, 7, 9]);
+        assert_eq!(p.est_indices, vec![0, 1, 2, 3, 4, 5]);
+        assert_eq!(p.gt, p.est);
+        // Against another 13-column file: only the frames both have.
+        let gt13 = indexed(&[0, 2, 4, 6, 8, 10]);
+        let p = pair_by_frame_index(&gt13, &est).unwrap();
+        assert_eq!(p.gt_indices, vec![1, 2, 3, 5]);
+        assert_eq!(p.est_indices, vec![0, 2, 3, 6]);
+        assert_eq!(p.gt, p.est);
+        // No common frame.
+        let err = pair_by_frame_index(&plain(2), &indexed(&[5, 6])).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "no frame is in both files: the ground truth has frames 0–1, the estimate 5–6"
+        );
+        // Indices built in code are checked as the reader checks a file's.
+        let mut bad = indexed(&[1, 3, 3]);
+        let err = pair_by_frame_index(&gt, &bad).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                MetricsError::FrameIndicesNotIncreasing { position: 2, .. }
+            ),
+            "{err}"
+        );
+        bad.frame_indices = Some(vec![1]);
+        assert!(matches!(
+            pair_by_frame_index(&gt, &bad),
+            Err(MetricsError::FrameIndexCount {
+                indices: 1,
+                poses: 3,
+                ..
+            })
+        ));
     }
 
     #[test]
