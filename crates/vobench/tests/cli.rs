@@ -225,6 +225,249 @@ fn eval_bad_input_exits_3_naming_the_files() {
     assert_eq!(code, 2);
 }
 
+/// KITTI text as 13-column lines: each of `frames` with its frame index first.
+fn kitti13_text(kitti: &str, frames: impl IntoIterator<Item = usize>) -> String {
+    let lines: Vec<&str> = kitti.lines().collect();
+    frames
+        .into_iter()
+        .map(|f| format!("{f} {}\n", lines[f]))
+        .collect()
+}
+
+fn json_of(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Issue 20: a 13-column estimate that skips its first frames, against the official 12-column
+/// ground truth, pairs by frame index (formats detected, or each given), and says so.
+#[test]
+fn eval_pairs_a_13_column_estimate_skipping_its_first_frames_by_frame_index() {
+    let dir = tempfile::tempdir().unwrap();
+    let gt = dir.path().join("gt.txt");
+    let est = dir.path().join("est.txt");
+    let json = dir.path().join("report.json");
+    let route = route_text(400, 1.0);
+    std::fs::write(&gt, &route).unwrap();
+    // Frames 2..400 of the ground truth itself: paired by frame the error is 0; paired line by
+    // line (off by two frames, 2 m) it would not be.
+    std::fs::write(&est, kitti13_text(&route, 2..400)).unwrap();
+    let json_arg = json.to_str().unwrap();
+    let (code, _, stderr) = run_eval(&gt, &gt, &["--json", json_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    let complete = json_of(&json);
+    assert_eq!(complete["pairing"]["method"], "index");
+    assert_eq!(complete["kitti"]["segments_missing_frames"], 0);
+    let complete_segments = complete["kitti"]["segments"].as_u64().unwrap();
+    for formats in [
+        &[][..],
+        &["--gt-format", "kitti", "--est-format", "kitti13"][..],
+    ] {
+        let mut extra = formats.to_vec();
+        extra.extend(["--json", json_arg]);
+        let (code, stdout, stderr) = run_eval(&gt, &est, &extra);
+        assert_eq!(code, 0, "{formats:?}: {stderr}");
+        let how = if formats.is_empty() {
+            "detected"
+        } else {
+            "given"
+        };
+        for line in [
+            format!("ground truth {}: kitti ({how}), 400 poses", gt.display()),
+            format!("estimate     {}: kitti13 ({how}), 398 poses", est.display()),
+            "pairing      by frame index, 398 of 400 ground-truth frames (ground truth: line numbers; estimate: 13-column indices)".to_string(),
+            // The route is 288 m: the segments from frame 0 (100 and 200 m) lack their first
+            // frame; every other segment of the ground truth is there.
+            format!(
+                "({} segments; 2 more lack their first or last frame in the estimate)",
+                complete_segments - 2
+            ),
+        ] {
+            assert!(stdout.contains(&line), "{formats:?}: {line:?} missing from:\n{stdout}");
+        }
+        let report = json_of(&json);
+        assert_eq!(report["pairing"]["method"], "frame_index");
+        assert_eq!(
+            report["pairing_statement"],
+            "by frame index, 398 of 400 ground-truth frames (ground truth: line numbers; estimate: 13-column indices)"
+        );
+        assert_eq!(report["gt_file"]["format"], "kitti");
+        assert_eq!(report["est_file"]["format"], "kitti13");
+        assert_eq!(report["est_file"]["format_from"], how);
+        assert_eq!(report["pairs"], 398);
+        assert!(report["ape"]["translation_m"]["max"].as_f64().unwrap() < 1e-9);
+        assert_eq!(report["kitti"]["segments_missing_frames"], 2);
+        assert!(report["kitti"]["t_rel_percent"].as_f64().unwrap() < 1e-9);
+    }
+    // Against a 13-column ground truth of every other frame: the frames both files have.
+    let gt13 = dir.path().join("gt13.txt");
+    std::fs::write(&gt13, kitti13_text(&route, (0..400).step_by(2))).unwrap();
+    let (code, stdout, stderr) = run_eval(&gt13, &est, &[]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("pairing      by frame index, 199 of 200 ground-truth frames (ground truth: 13-column indices; estimate: 13-column indices)"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("APE t (m)    rmse 0.0000"), "{stdout}");
+    // --format names one format for both files: a mixed pair fails, saying what to use instead.
+    let (code, _, stderr) = run_eval(&gt, &est, &["--format", "kitti13"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("gt.txt:1: expected 13 numbers")
+            && stderr.contains("--gt-format and --est-format"),
+        "{stderr}"
+    );
+    let (code, _, _) = run_eval(&gt, &est, &["--format", "kitti", "--est-format", "kitti13"]);
+    assert_eq!(code, 2, "--format conflicts with --est-format");
+}
+
+/// The issue's own case on the real sequence 09 (1591 ground-truth poses), when the shared data
+/// is there.
+#[test]
+fn eval_pairs_a_1589_pose_13_column_estimate_with_kitti_09() {
+    let Some(shared) = vo_dataset::testdata::shared_data_dir() else {
+        eprintln!("NOTE: ../shared/data is absent; the KITTI 09 pairing check read nothing");
+        return;
+    };
+    let gt = shared.join("kitti-gt-poses/09.txt");
+    let dir = tempfile::tempdir().unwrap();
+    let est = dir.path().join("09_est13.txt");
+    std::fs::write(
+        &est,
+        kitti13_text(&std::fs::read_to_string(&gt).unwrap(), 2..1591),
+    )
+    .unwrap();
+    let (code, stdout, stderr) = run_eval(
+        &gt,
+        &est,
+        &["--gt-format", "kitti", "--est-format", "kitti13"],
+    );
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("by frame index, 1589 of 1591 ground-truth frames"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("APE t (m)    rmse 0.0000"), "{stdout}");
+}
+
+#[test]
+fn eval_refuses_repeated_or_decreasing_frame_indices_naming_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let gt = dir.path().join("gt.txt");
+    let route = route_text(20, 1.0);
+    std::fs::write(&gt, &route).unwrap();
+    let est = dir.path().join("est.txt");
+    for (frames, message) in [
+        (
+            vec![0, 1, 1, 2],
+            "est.txt:4: frame index 1 repeats the previous pose line's",
+        ),
+        (
+            vec![0, 5, 4, 6],
+            "est.txt:4: frame index 4 is before the previous pose line's (5)",
+        ),
+    ] {
+        // A comment line first: the line numbers are the file's own.
+        std::fs::write(
+            &est,
+            format!("# frame pose\n{}", kitti13_text(&route, frames)),
+        )
+        .unwrap();
+        let (code, stdout, stderr) = run_eval(&gt, &est, &[]);
+        assert_eq!(code, 3, "{stderr}");
+        assert!(
+            stderr.contains(message),
+            "{message:?} missing from {stderr}"
+        );
+        assert!(
+            stdout.is_empty() && !stderr.contains("panicked"),
+            "{stdout}{stderr}"
+        );
+        // The same file as the ground truth is refused the same way.
+        let (code, _, stderr) = run_eval(&est, &gt, &[]);
+        assert_eq!(code, 3, "{stderr}");
+        assert!(stderr.contains(message), "{stderr}");
+    }
+}
+
+/// A 12-column ground truth given its times.txt pairs by timestamp with a TUM estimate.
+#[test]
+fn eval_gives_a_kitti_ground_truth_the_stamps_of_its_times_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let gt = dir.path().join("gt.txt");
+    std::fs::write(&gt, route_text(200, 1.0)).unwrap();
+    // KITTI's times.txt: seconds since the start, about 0.1 s apart.
+    let times = dir.path().join("times.txt");
+    let time_of = |f: usize| 0.103_6 * f as f64;
+    let times_text: String = (0..200).map(|f| format!("{:e}\n", time_of(f))).collect();
+    std::fs::write(&times, times_text).unwrap();
+    // The estimate: the ground truth's poses of frames 30..170 as TUM, stamped within ±4 ms.
+    let full_tum = dir.path().join("full.tum");
+    let (code, _, stderr) = run(&[
+        "convert",
+        gt.to_str().unwrap(),
+        full_tum.to_str().unwrap(),
+        "--to",
+        "tum",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let full = std::fs::read_to_string(&full_tum).unwrap();
+    let est_text: String = full
+        .lines()
+        .enumerate()
+        .filter(|(f, _)| (30..170).contains(f))
+        .map(|(f, line)| {
+            let jitter = 0.004 * if f % 2 == 0 { 1.0 } else { -1.0 };
+            let pose = line.split_once(' ').unwrap().1;
+            format!("{:.9} {pose}\n", time_of(f) + jitter)
+        })
+        .collect();
+    let est = dir.path().join("est.tum");
+    std::fs::write(&est, est_text).unwrap();
+    let json = dir.path().join("r.json");
+    let (code, stdout, stderr) = run_eval(
+        &gt,
+        &est,
+        &[
+            "--gt-times",
+            times.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{stderr}");
+    for line in [
+        format!(
+            "ground truth {}: kitti (detected), 200 poses, timestamps from {}",
+            gt.display(),
+            times.display()
+        ),
+        "pairing      by timestamp within 0.01 s, 140 of 200 ground-truth poses and 140 of 140 estimated".to_string(),
+    ] {
+        assert!(stdout.contains(&line), "{line:?} missing from:\n{stdout}");
+    }
+    let report = json_of(&json);
+    assert_eq!(report["gt_file"]["times_from"], times.to_str().unwrap());
+    assert_eq!(report["pairing"]["method"], "timestamp");
+    // Paired with the right frames: the poses are the ground truth's (to the TUM text's digits).
+    assert!(report["ape"]["translation_m"]["max"].as_f64().unwrap() < 1e-6);
+    // Without the times, a TUM estimate against a KITTI file pairs line by line: 140 ≠ 200.
+    let (code, _, stderr) = run_eval(&gt, &est, &[]);
+    assert_eq!(code, 3, "{stderr}");
+    // A times file for a TUM file, or one too short, is refused naming the file.
+    let (code, _, stderr) = run_eval(&gt, &est, &["--est-times", times.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("est.tum is a TUM file"), "{stderr}");
+    let short = dir.path().join("short_times.txt");
+    std::fs::write(&short, "0\n0.1\n").unwrap();
+    let (code, _, stderr) = run_eval(&gt, &est, &["--gt-times", short.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr
+            .contains("short_times.txt: 2 timestamps, but the trajectory has a pose for frame 199"),
+        "{stderr}"
+    );
+}
+
 #[test]
 fn synth_writes_a_sequence_that_info_reads_back() {
     let dir = tempfile::tempdir().unwrap();

@@ -26,9 +26,23 @@ pub struct Args {
     /// Estimated trajectory file.
     #[arg(long)]
     pub est: PathBuf,
-    /// Format of both files: kitti, kitti13 or tum. Default: detected from the column count.
-    #[arg(long)]
+    /// Format of the ground truth: kitti, kitti13 or tum. Default: detected from the column
+    /// count (12 kitti, 13 kitti13, 8 tum).
+    #[arg(long, value_name = "FORMAT")]
+    pub gt_format: Option<TrajectoryFormat>,
+    /// Format of the estimate: kitti, kitti13 or tum. Default: detected from the column count.
+    #[arg(long, value_name = "FORMAT")]
+    pub est_format: Option<TrajectoryFormat>,
+    /// Shorthand for the same --gt-format and --est-format.
+    #[arg(long, value_name = "FORMAT", conflicts_with_all = ["gt_format", "est_format"])]
     pub format: Option<TrajectoryFormat>,
+    /// A KITTI times.txt giving the ground truth's frames their timestamps (a kitti or kitti13
+    /// ground truth), so that it pairs by timestamp with a timestamped estimate.
+    #[arg(long, value_name = "FILE")]
+    pub gt_times: Option<PathBuf>,
+    /// A KITTI times.txt giving the estimate's frames their timestamps (kitti or kitti13).
+    #[arg(long, value_name = "FILE")]
+    pub est_times: Option<PathBuf>,
     /// Alignment of the estimate onto the ground truth (Umeyama): none, se3, sim3 or scale.
     #[arg(long, default_value = "none")]
     pub align: AlignMode,
@@ -67,9 +81,107 @@ fn delta_of(args: &Args) -> anyhow::Result<Delta> {
     }
 }
 
+/// One input file as read: its format and where its timestamps came from.
+#[derive(serde::Serialize)]
+struct InputFile {
+    path: PathBuf,
+    format: Option<TrajectoryFormat>,
+    /// "given" (--gt-format, --est-format or --format) or "detected" (from the column count).
+    format_from: &'static str,
+    poses: usize,
+    /// The times.txt the stamps were read from (KITTI files given --gt-times/--est-times).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    times_from: Option<PathBuf>,
+}
+
+impl InputFile {
+    fn describe(&self) -> String {
+        let format = self.format.map_or("no pose line".to_string(), |f| {
+            format!("{f} ({})", self.format_from)
+        });
+        let times = self
+            .times_from
+            .as_ref()
+            .map(|t| format!(", timestamps from {}", t.display()))
+            .unwrap_or_default();
+        format!(
+            "{}: {format}, {} poses{times}",
+            self.path.display(),
+            self.poses
+        )
+    }
+}
+
+/// The JSON report: the files as read, then every figure.
+#[derive(serde::Serialize)]
+struct EvalJson<'a> {
+    gt_file: &'a InputFile,
+    est_file: &'a InputFile,
+    #[serde(flatten)]
+    report: &'a EvalReport,
+}
+
+/// Reads a trajectory in the given or detected format and, with a times file, gives its frames
+/// their timestamps.
+fn read_input(
+    path: &Path,
+    format: Option<TrajectoryFormat>,
+    times: Option<&Path>,
+    times_option: &str,
+) -> anyhow::Result<(Trajectory, InputFile)> {
+    let (mut trajectory, read_format) =
+        Trajectory::read_detecting(path, format).map_err(bad_input)?;
+    if let Some(times_path) = times {
+        if read_format == Some(TrajectoryFormat::Tum) {
+            return Err(bad_input(anyhow::anyhow!(
+                "{times_option} {}: {} is a TUM file, which has its own timestamps; a times file is for a KITTI (kitti or kitti13) file",
+                times_path.display(),
+                path.display()
+            )));
+        }
+        let stamps = vo_dataset::read_times(times_path).map_err(bad_input)?;
+        trajectory
+            .set_stamps_from_times(&stamps, times_path)
+            .map_err(|e| bad_input(anyhow::anyhow!("{e} (the times of {})", path.display())))?;
+    }
+    let info = InputFile {
+        path: path.to_path_buf(),
+        format: read_format,
+        format_from: if format.is_some() {
+            "given"
+        } else {
+            "detected"
+        },
+        poses: trajectory.len(),
+        times_from: times.map(Path::to_path_buf),
+    };
+    Ok((trajectory, info))
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let gt = Trajectory::read(&args.gt, args.format).map_err(bad_input)?;
-    let est = Trajectory::read(&args.est, args.format).map_err(bad_input)?;
+    // --format names one format for two files; say so when one of them is in another.
+    let with_format_hint = |e: anyhow::Error| {
+        match args.format {
+        Some(f) => bad_input(anyhow::anyhow!(
+            "{e:#} (--format {f} applies to both files; give each its own with --gt-format and --est-format, or leave them out to detect them)"
+        )),
+        None => e,
+    }
+    };
+    let (gt, gt_file) = read_input(
+        &args.gt,
+        args.gt_format.or(args.format),
+        args.gt_times.as_deref(),
+        "--gt-times",
+    )
+    .map_err(with_format_hint)?;
+    let (est, est_file) = read_input(
+        &args.est,
+        args.est_format.or(args.format),
+        args.est_times.as_deref(),
+        "--est-times",
+    )
+    .map_err(with_format_hint)?;
     let options = EvalOptions {
         align: args.align,
         align_first_n: args.align_first,
@@ -80,16 +192,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let files = format!("{} vs {}", args.gt.display(), args.est.display());
         match e {
             MetricsError::CountMismatch { gt, est } => bad_input(anyhow::anyhow!(
-                "{} has {gt} poses but {} has {est}: without timestamps in both files poses are paired by index, so the counts must be equal",
+                "{} has {gt} poses but {} has {est}: files without frame indices or timestamps are paired line by line, so the counts must be equal (a partial estimate pairs by frame when written as kitti13, frame index first, or by timestamp with --gt-times and --est-times)",
                 args.gt.display(),
                 args.est.display()
             )),
             other => bad_input(anyhow::anyhow!("{files}: {other}")),
         }
     })?;
-    print!("{}", summary(&report));
+    print!("{}", summary(&report, &gt_file, &est_file));
     if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&report).context("serialising the report")?;
+        let json = EvalJson {
+            gt_file: &gt_file,
+            est_file: &est_file,
+            report: &report,
+        };
+        let text = serde_json::to_string_pretty(&json).context("serialising the report")?;
         vo_dataset::write_atomic(path, text.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
         println!("json         {}", path.display());
@@ -108,15 +225,14 @@ fn stats_line(label: &str, s: &Stats) -> String {
     )
 }
 
-fn summary(r: &EvalReport) -> String {
+fn summary(r: &EvalReport, gt_file: &InputFile, est_file: &InputFile) -> String {
     let mut out = String::new();
-    let pairing = match r.pairing {
-        vo_metrics::Pairing::Index => "by index".to_string(),
-        vo_metrics::Pairing::Timestamp { tolerance_s } => format!("by timestamp, ±{tolerance_s} s"),
-    };
+    out += &format!("ground truth {}\n", gt_file.describe());
+    out += &format!("estimate     {}\n", est_file.describe());
+    out += &format!("pairing      {}\n", r.pairing_statement);
     out += &format!(
-        "pairs        {} ({pairing}; {} ground-truth, {} estimated poses; path {:.1} m)\n",
-        r.pairs, r.gt_poses, r.est_poses, r.gt_path_length_m
+        "pairs        {} (paired ground-truth path {:.1} m)\n",
+        r.pairs, r.gt_path_length_m
     );
     let a = &r.alignment;
     out += &match a.mode {
@@ -150,12 +266,28 @@ fn summary(r: &EvalReport) -> String {
             t_rel_percent,
             r_rel_deg_per_100m,
             segments,
+            segments_missing_frames,
             ..
-        } => format!(
-            "KITTI        t_rel {t_rel_percent:.3} %  r_rel {r_rel_deg_per_100m:.4} deg/100 m ({segments} segments)\n"
-        ),
+        } => {
+            let missing = if *segments_missing_frames > 0 {
+                format!(
+                    "; {segments_missing_frames} more lack their first or last frame in the estimate"
+                )
+            } else {
+                String::new()
+            };
+            format!(
+                "KITTI        t_rel {t_rel_percent:.3} %  r_rel {r_rel_deg_per_100m:.4} deg/100 m ({segments} segments{missing})\n"
+            )
+        }
         KittiErrors::NoSegment { path_length_m } => format!(
             "KITTI        no segment (the ground-truth path is {path_length_m:.1} m, under 100 m)\n"
+        ),
+        KittiErrors::NoCompleteSegment {
+            segments_missing_frames,
+            ..
+        } => format!(
+            "KITTI        no segment: the estimate lacks the first or last frame of each of the ground truth's {segments_missing_frames}\n"
         ),
     };
     out += &format!(
