@@ -505,3 +505,277 @@ fn kitti_ground_truth_agrees_with_evo() {
     let agreement = compare(&jobs, &evo);
     report(&agreement, "KITTI 00 and 04");
 }
+
+/// One run of the `evo_ape` command itself (not its library), with what we expect it to match.
+struct CliJob {
+    label: String,
+    /// `evo_ape` arguments before `--save_results`: mode, files, flags.
+    args: Vec<String>,
+    gt: PathBuf,
+    est: PathBuf,
+    align: AlignMode,
+    rotation: bool,
+}
+
+fn align_flags(mode: AlignMode) -> &'static [&'static str] {
+    match mode {
+        AlignMode::None => &[],
+        AlignMode::Se3 => &["-a"],
+        AlignMode::Sim3 => &["-as"],
+        AlignMode::Scale => &["-s"],
+    }
+}
+
+/// The zip reader for `evo_ape --save_results`: each zip's statistics and error count.
+const EVO_ZIP_READER: &str = r#"
+import io, json, sys, zipfile
+import numpy as np
+out = []
+for path in sys.argv[1:]:
+    z = zipfile.ZipFile(path)
+    errors = np.load(io.BytesIO(z.read("error_array.npy")))
+    out.append({"stats": json.loads(z.read("stats.json")), "n": int(len(errors))})
+print(json.dumps(out))
+"#;
+
+/// Runs `evo_ape` once per job (HOME in `dir`, so evo's settings file lands there), then reads
+/// every result zip in one python call.
+fn run_evo_ape(python: &Path, dir: &Path, jobs: &[CliJob]) -> Vec<serde_json::Value> {
+    let evo_ape = python.with_file_name("evo_ape");
+    let mut zips = Vec::new();
+    for (k, job) in jobs.iter().enumerate() {
+        let zip = dir.join(format!("ape_{k}.zip"));
+        let out = Command::new(&evo_ape)
+            .args(&job.args)
+            .args([
+                "-r",
+                if job.rotation {
+                    "angle_deg"
+                } else {
+                    "trans_part"
+                },
+            ])
+            .args(align_flags(job.align))
+            .arg("--save_results")
+            .arg(&zip)
+            .arg("--no_warnings")
+            .env("HOME", dir)
+            .env("MPLBACKEND", "Agg")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}: evo_ape {:?} failed:\n{}{}",
+            job.label,
+            job.args,
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        zips.push(zip);
+    }
+    let script = dir.join("read_zips.py");
+    std::fs::write(&script, EVO_ZIP_READER).unwrap();
+    let out = Command::new(python)
+        .arg(&script)
+        .args(&zips)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let parsed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    parsed.as_array().unwrap().clone()
+}
+
+/// Our `evaluate` (which pairs the files itself) against each `evo_ape` run: pair count and
+/// every APE statistic. Prints the RMSEs side by side.
+fn compare_cli(jobs: &[CliJob], evo: &[serde_json::Value]) -> Agreement {
+    let mut agreement = Agreement::default();
+    for (job, e) in jobs.iter().zip(evo) {
+        let gt = Trajectory::read(&job.gt, None).unwrap();
+        let est = Trajectory::read(&job.est, None).unwrap();
+        let options = vo_metrics::EvalOptions {
+            align: job.align,
+            ..Default::default()
+        };
+        let r = vo_metrics::evaluate(&gt, &est, &options).unwrap();
+        assert_eq!(
+            r.pairs as u64,
+            e["n"].as_u64().unwrap(),
+            "{}: pair count ({})",
+            job.label,
+            r.pairing_statement
+        );
+        let (ours, what) = if job.rotation {
+            (&r.ape.rotation_deg, "APE r (deg)")
+        } else {
+            (&r.ape.translation_m, "APE t (m)")
+        };
+        let evo_rmse = e["stats"]["rmse"].as_f64().unwrap();
+        println!(
+            "{}: {what} rmse ours {:.12} evo_ape {evo_rmse:.12} difference {:.1e} ({} pairs, {})",
+            job.label,
+            ours.rmse,
+            (ours.rmse - evo_rmse).abs(),
+            r.pairs,
+            r.pairing_statement
+        );
+        agreement.stats(&format!("{} {what}", job.label), ours, &e["stats"]);
+    }
+    agreement
+}
+
+/// The ground truths of the CLI cross-checks: the generated route always, KITTI 09 (the issue's
+/// 1591 frames) when the shared data is there. `Some(path)` is a raw KITTI file.
+fn cli_ground_truths() -> Vec<(String, Vec<Pose>, Option<PathBuf>)> {
+    let mut out = vec![("generated".to_string(), generated_route(), None)];
+    match vo_dataset::testdata::shared_data_dir() {
+        Some(shared) => {
+            let raw = shared.join("kitti-gt-poses/09.txt");
+            let gt = Trajectory::read(&raw, None).unwrap();
+            out.push(("kitti09".to_string(), gt.poses, Some(raw)));
+        }
+        None => eprintln!(
+            "NOTE: ../shared/data is absent; the evo_ape cross-check ran on the generated route and the carried KITTI 06 excerpt only"
+        ),
+    }
+    out
+}
+
+/// `evo_ape tum` on an associated pair: 10 Hz ground truth; an estimate that starts a fifth of
+/// the way in, runs 2.5 s past the ground truth's end, lacks every 9th frame, and whose stamps
+/// jitter by up to ±6 ms, every 40th by 20 ms (beyond the 10 ms tolerance).
+#[test]
+fn evo_ape_tum_agrees_on_an_associated_pair_with_partial_overlap() {
+    let Some(python) = evo_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let dir = dir.path();
+    let mut rng = SplitMix64(SEED ^ 0x7a11);
+    let mut jobs = Vec::new();
+    for (name, gt, _) in cli_ground_truths() {
+        let n = gt.len();
+        let stamp = |i: usize| 1000.0 + 0.1 * i as f64;
+        let gt_stamps: Vec<f64> = (0..n).map(stamp).collect();
+        let noisy = perturb(&gt, Perturbation::Scale(0.97), &mut rng);
+        let (mut est_poses, mut est_stamps) = (Vec::new(), Vec::new());
+        for i in (n / 5..n + 25).filter(|i| i % 9 != 4) {
+            let jitter = if i % 40 == 0 {
+                0.02
+            } else {
+                0.012 * (rng.uniform() - 0.5)
+            };
+            // Past the ground truth's end the estimate goes on at its last pose: never paired.
+            est_poses.push(noisy[i.min(n - 1)]);
+            est_stamps.push(stamp(i) + jitter);
+        }
+        let gt_path = dir.join(format!("{name}_gt.tum"));
+        let est_path = dir.join(format!("{name}_est.tum"));
+        std::fs::write(&gt_path, tum_text(&gt, &gt_stamps)).unwrap();
+        std::fs::write(&est_path, tum_text(&est_poses, &est_stamps)).unwrap();
+        for align in [AlignMode::None, AlignMode::Se3, AlignMode::Sim3] {
+            for rotation in [false, true] {
+                jobs.push(CliJob {
+                    label: format!("tum/{name}/{}", align_name(align)),
+                    args: vec![
+                        "tum".into(),
+                        gt_path.display().to_string(),
+                        est_path.display().to_string(),
+                        "--t_max_diff".into(),
+                        vo_metrics::DEFAULT_STAMP_TOLERANCE_S.to_string(),
+                    ],
+                    gt: gt_path.clone(),
+                    est: est_path.clone(),
+                    align,
+                    rotation,
+                });
+            }
+        }
+    }
+    let evo = run_evo_ape(&python, dir, &jobs);
+    let agreement = compare_cli(&jobs, &evo);
+    report(&agreement, "evo_ape tum, associated pair");
+}
+
+/// `evo_ape kitti` on a 13-column estimate paired by frame index: evo's kitti mode needs equal
+/// lengths, so it gets the ground-truth lines the estimate's indices select (raw lines of the
+/// real files) and the estimate without its index column; we evaluate the full 12-column ground
+/// truth against the 13-column file, which pairs by frame index.
+#[test]
+fn evo_ape_kitti_agrees_on_a_13_column_estimate_paired_by_frame_index() {
+    let Some(python) = evo_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let dir = dir.path();
+    let mut rng = SplitMix64(SEED ^ 0x13c0);
+    let carried = vo_dataset::testdata::carried_kitti_root().join("poses/06.txt");
+    let mut truths = cli_ground_truths();
+    truths.push((
+        "kitti06-excerpt".to_string(),
+        Trajectory::read(&carried, None).unwrap().poses,
+        Some(carried),
+    ));
+    let mut jobs = Vec::new();
+    for (name, gt, raw) in truths {
+        let n = gt.len();
+        // Frames 0–2 missing, and one in 11 after them.
+        let frames: Vec<usize> = (3..n).filter(|f| f % 11 != 5).collect();
+        let noisy = perturb(&gt, Perturbation::YawDrift(2e-5), &mut rng);
+        let est_poses: Vec<Pose> = frames.iter().map(|&f| noisy[f]).collect();
+        let est12 = kitti_text(&est_poses);
+        let est13: String = frames
+            .iter()
+            .zip(est12.lines())
+            .map(|(f, line)| format!("{f} {line}\n"))
+            .collect();
+        // The full ground truth (ours) and the lines the indices select (evo's).
+        let (gt_path, gt_text) = match &raw {
+            Some(path) => (path.clone(), std::fs::read_to_string(path).unwrap()),
+            None => {
+                let path = dir.join(format!("{name}_gt.txt"));
+                std::fs::write(&path, kitti_text(&gt)).unwrap();
+                (path, kitti_text(&gt))
+            }
+        };
+        let gt_lines: Vec<&str> = gt_text.lines().collect();
+        let selected: String = frames
+            .iter()
+            .map(|&f| format!("{}\n", gt_lines[f]))
+            .collect();
+        let paths = [
+            ("gt_selected.txt", selected),
+            ("est12.txt", est12),
+            ("est13.txt", est13),
+        ]
+        .map(|(suffix, text)| {
+            let path = dir.join(format!("{name}_{suffix}"));
+            std::fs::write(&path, text).unwrap();
+            path
+        });
+        let [selected_path, est12_path, est13_path] = paths;
+        for align in [AlignMode::None, AlignMode::Se3, AlignMode::Sim3] {
+            // Rotations only at full precision: evo uses a raw file's 7-digit rotation blocks as
+            // they are, while we project them onto SO(3).
+            for rotation in [false, true] {
+                if rotation && raw.is_some() {
+                    continue;
+                }
+                jobs.push(CliJob {
+                    label: format!("kitti13/{name}/{}", align_name(align)),
+                    args: vec![
+                        "kitti".into(),
+                        selected_path.display().to_string(),
+                        est12_path.display().to_string(),
+                    ],
+                    gt: gt_path.clone(),
+                    est: est13_path.clone(),
+                    align,
+                    rotation,
+                });
+            }
+        }
+    }
+    let evo = run_evo_ape(&python, dir, &jobs);
+    let agreement = compare_cli(&jobs, &evo);
+    report(&agreement, "evo_ape kitti, frame-index pairing");
+}
