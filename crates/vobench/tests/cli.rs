@@ -313,7 +313,7 @@ fn eval_pairs_a_13_column_estimate_skipping_its_first_frames_by_frame_index() {
     assert_eq!(code, 3, "{stderr}");
     assert!(
         stderr.contains("gt.txt:1: expected 13 numbers")
-            && stderr.contains("--gt-format and --est-format"),
+            && stderr.contains("gt.txt reads as kitti; --format kitti13 applies to both files"),
         "{stderr}"
     );
     let (code, _, _) = run_eval(&gt, &est, &["--format", "kitti", "--est-format", "kitti13"]);
@@ -450,6 +450,21 @@ fn eval_gives_a_kitti_ground_truth_the_stamps_of_its_times_file() {
     assert_eq!(report["pairing"]["method"], "timestamp");
     // Paired with the right frames: the poses are the ground truth's (to the TUM text's digits).
     assert!(report["ape"]["translation_m"]["max"].as_f64().unwrap() < 1e-6);
+    // A 12-column estimate of the first 150 frames, both files with their times: by timestamp.
+    let est12 = dir.path().join("est12.txt");
+    std::fs::write(&est12, route_text(150, 1.0)).unwrap();
+    let times_arg = times.to_str().unwrap();
+    let (code, stdout, stderr) = run_eval(
+        &gt,
+        &est12,
+        &["--gt-times", times_arg, "--est-times", times_arg],
+    );
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("pairing      by timestamp within 0.01 s, 150 of 200 ground-truth poses and 150 of 150 estimated")
+            && stdout.contains("APE t (m)    rmse 0.0000"),
+        "{stdout}"
+    );
     // Without the times, a TUM estimate against a KITTI file pairs line by line: 140 ≠ 200.
     let (code, _, stderr) = run_eval(&gt, &est, &[]);
     assert_eq!(code, 3, "{stderr}");

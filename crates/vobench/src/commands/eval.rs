@@ -122,15 +122,32 @@ struct EvalJson<'a> {
 }
 
 /// Reads a trajectory in the given or detected format and, with a times file, gives its frames
-/// their timestamps.
+/// their timestamps. `format_for_both`: the format came from --format, which names one format
+/// for both files.
 fn read_input(
     path: &Path,
     format: Option<TrajectoryFormat>,
+    format_for_both: bool,
     times: Option<&Path>,
     times_option: &str,
 ) -> anyhow::Result<(Trajectory, InputFile)> {
-    let (mut trajectory, read_format) =
-        Trajectory::read_detecting(path, format).map_err(bad_input)?;
+    let (mut trajectory, read_format) = match Trajectory::read_detecting(path, format) {
+        Ok(read) => read,
+        Err(e) => {
+            // A file of another format than --format's: say which, and what to use instead.
+            let detected = format_for_both
+                .then(|| Trajectory::read_detecting(path, None).ok())
+                .flatten()
+                .and_then(|(_, detected)| detected);
+            return Err(bad_input(match (detected, format) {
+                (Some(detected), Some(given)) if detected != given => anyhow::anyhow!(
+                    "{e} ({} reads as {detected}; --format {given} applies to both files: give each its own with --gt-format and --est-format, or leave them out to detect them)",
+                    path.display()
+                ),
+                _ => e.into(),
+            }));
+        }
+    };
     if let Some(times_path) = times {
         if read_format == Some(TrajectoryFormat::Tum) {
             return Err(bad_input(anyhow::anyhow!(
@@ -159,29 +176,20 @@ fn read_input(
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    // --format names one format for two files; say so when one of them is in another.
-    let with_format_hint = |e: anyhow::Error| {
-        match args.format {
-        Some(f) => bad_input(anyhow::anyhow!(
-            "{e:#} (--format {f} applies to both files; give each its own with --gt-format and --est-format, or leave them out to detect them)"
-        )),
-        None => e,
-    }
-    };
     let (gt, gt_file) = read_input(
         &args.gt,
         args.gt_format.or(args.format),
+        args.format.is_some(),
         args.gt_times.as_deref(),
         "--gt-times",
-    )
-    .map_err(with_format_hint)?;
+    )?;
     let (est, est_file) = read_input(
         &args.est,
         args.est_format.or(args.format),
+        args.format.is_some(),
         args.est_times.as_deref(),
         "--est-times",
-    )
-    .map_err(with_format_hint)?;
+    )?;
     let options = EvalOptions {
         align: args.align,
         align_first_n: args.align_first,
