@@ -180,7 +180,9 @@ pub fn evaluate(
                 "estimate"
             },
             match paired.pairing {
-                Pairing::FrameIndex => "by frame index, its line numbers taken as frames",
+                Pairing::FrameIndex => {
+                    "by frame index instead (a file without 13-column indices counts its lines as frames)"
+                }
                 _ => "line by line",
             }
         ));
@@ -439,6 +441,29 @@ mod tests {
         // Frames 0, 6, …, 54: both have them, and the poses are equal.
         assert_eq!(r.pairs, 10);
         assert!(r.ape.translation_m.max < 1e-12);
+        // Frames 3, 9, …, 57 are the estimate's only.
+        assert_eq!(
+            r.warnings,
+            vec!["10 estimated poses are of frames the ground truth lacks (the first: frame 3); they are left out".to_string()]
+        );
         assert!(r.pairing_statement.starts_with("by frame index, 10 of 30 ground-truth frames (ground truth: 13-column indices; estimate: 13-column indices)"), "{}", r.pairing_statement);
+    }
+
+    #[test]
+    fn a_13_column_estimate_against_tum_pairs_by_frame_and_says_so() {
+        let route = square_route(20);
+        let gt = Trajectory::with_stamps(route.clone(), (0..20).map(|i| 0.1 * i as f64).collect());
+        let est = Trajectory {
+            frame_indices: Some((5..20).collect()),
+            ..Trajectory::new(route[5..].to_vec())
+        };
+        let r = evaluate(&gt, &est, &EvalOptions::default()).unwrap();
+        assert_eq!(r.pairing, Pairing::FrameIndex);
+        assert_eq!(r.pairs, 15);
+        assert!(r.ape.translation_m.max < 1e-12);
+        assert_eq!(
+            r.warnings,
+            vec!["only the ground truth has timestamps: poses paired by frame index instead (a file without 13-column indices counts its lines as frames)".to_string()]
+        );
     }
 }
