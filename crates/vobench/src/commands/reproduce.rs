@@ -223,27 +223,27 @@ fn submit_to_slurm(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", slurm_dir.display()))?;
     let config_path = slurm_dir.join("paper.json");
     // The synthetic route is rendered here, once, into the shared cache; the tasks reuse it.
-    let plan = vo_harness::sweep::plan_config(&config, &slurm_dir, None, None, true)
-        .map_err(super::sweep::harness_error)?;
+    let plan = vo_harness::sweep::plan_config(
+        &config,
+        &slurm_dir,
+        args.submit.costs.as_deref(),
+        None,
+        true,
+    )
+    .map_err(super::sweep::harness_error)?;
     let tasks = super::slurm::task_count(&args.submit, &plan)?;
     let plan = plan.split(tasks);
     if !args.submit.dry_run {
         vo_dataset::write_atomic(&config_path, &serde_json::to_vec_pretty(&config)?)?;
     }
-    let program = super::slurm::this_program()?;
-    let mut task_command = vec![
-        program.clone(),
-        "sweep".into(),
-        config_path.display().to_string(),
-        "--out".into(),
-        run_dir.display().to_string(),
-        "--jobs".into(),
-        args.submit.cpus_per_task.to_string(),
-        "--isolate-table7-memory".into(),
-    ];
+    let costs = super::slurm::frozen_costs(&args.submit, &slurm_dir)?;
+    let mut task_command =
+        super::slurm::sweep_task_command(&config_path, &run_dir, &args.submit, costs.as_deref())?;
+    task_command.push("--isolate-table7-memory".into());
     if args.control.exclusive_timing {
         task_command.push("--exclusive-timing".into());
     }
+    let program = super::slurm::this_program()?;
     let mut final_command = vec![
         program,
         "reproduce".into(),

@@ -376,6 +376,46 @@ pub fn this_program() -> anyhow::Result<String> {
         .to_string())
 }
 
+/// The cost model's records copied into the submission's folder, so that every task (and a
+/// requeued one, after the original file changed) balances with the same figures.
+pub fn frozen_costs(flags: &SubmitFlags, slurm_dir: &Path) -> anyhow::Result<Option<PathBuf>> {
+    match &flags.costs {
+        Some(c) if !flags.dry_run => {
+            std::fs::create_dir_all(slurm_dir)
+                .with_context(|| format!("creating {}", slurm_dir.display()))?;
+            let copy = slurm_dir.join("costs.jsonl");
+            let bytes = std::fs::read(c)
+                .with_context(|| format!("reading {}", c.display()))
+                .map_err(bad_input)?;
+            vo_dataset::write_atomic(&copy, &bytes)?;
+            Ok(Some(copy))
+        }
+        other => Ok(other.clone()),
+    }
+}
+
+/// What each array task runs: its shard of the sweep (the shard from Slurm's variables).
+pub fn sweep_task_command(
+    config: &Path,
+    run_dir: &Path,
+    flags: &SubmitFlags,
+    costs: Option<&Path>,
+) -> anyhow::Result<Vec<String>> {
+    let mut command = vec![
+        this_program()?,
+        "sweep".into(),
+        config.display().to_string(),
+        "--out".into(),
+        run_dir.display().to_string(),
+        "--jobs".into(),
+        flags.cpus_per_task.to_string(),
+    ];
+    if let Some(c) = costs {
+        command.extend(["--costs".into(), absolute(c)?.display().to_string()]);
+    }
+    Ok(command)
+}
+
 fn run_submit(args: SubmitArgs) -> anyhow::Result<()> {
     check_flags(&args.flags)?;
     let config_path = absolute(&args.config)?;
@@ -391,35 +431,10 @@ fn run_submit(args: SubmitArgs) -> anyhow::Result<()> {
             anyhow::anyhow!("the plan of {:?} has no jobs: nothing to submit", config.name),
         ));
     }
-    // The cost model's records are copied in, so that every task (and a requeued one, after the
-    // original file changed) balances with the same figures.
-    let costs = match &args.flags.costs {
-        Some(c) if !args.flags.dry_run => {
-            std::fs::create_dir_all(&slurm_dir)
-                .with_context(|| format!("creating {}", slurm_dir.display()))?;
-            let copy = slurm_dir.join("costs.jsonl");
-            let bytes = std::fs::read(c)
-                .with_context(|| format!("reading {}", c.display()))
-                .map_err(bad_input)?;
-            vo_dataset::write_atomic(&copy, &bytes)?;
-            Some(copy)
-        }
-        other => other.clone(),
-    };
     let tasks = task_count(&args.flags, &plan)?;
     let plan = plan.split(tasks);
-    let mut task_command = vec![
-        this_program()?,
-        "sweep".into(),
-        config_path.display().to_string(),
-        "--out".into(),
-        run_dir.display().to_string(),
-        "--jobs".into(),
-        args.flags.cpus_per_task.to_string(),
-    ];
-    if let Some(c) = &costs {
-        task_command.extend(["--costs".into(), absolute(c)?.display().to_string()]);
-    }
+    let costs = frozen_costs(&args.flags, &slurm_dir)?;
+    let task_command = sweep_task_command(&config_path, &run_dir, &args.flags, costs.as_deref())?;
     let final_command = vec![this_program()?, "merge".into(), run_dir.display().to_string()];
     submit(&Submission {
         name: &config.name,
