@@ -169,6 +169,7 @@ impl KittiCalib {
             width,
             height,
             left_offset_in_cam0: [left_centre.x, left_centre.y, left_centre.z],
+            left_rotation_in_cam0: vo_geometry::IDENTITY_ROWS,
         })
     }
 }

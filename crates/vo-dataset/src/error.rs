@@ -11,6 +11,17 @@ pub enum DatasetError {
     },
     #[error("{path}: sequence folder not found (expected the KITTI layout ROOT/sequences/NN/image_0/000000.png)")]
     MissingSequence { path: PathBuf },
+    #[error("{path}: not found (expected {expected})")]
+    MissingLayout {
+        path: PathBuf,
+        expected: &'static str,
+    },
+    #[error("{path}: key {key}: {message}")]
+    Key {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
     #[error("{path}: no images in this folder")]
     NoFrames { path: PathBuf },
     #[error("{path}: image missing (frames before and after it exist)")]

@@ -102,6 +102,12 @@ pub trait StereoDataset: Send + Sync {
     fn load(&self, i: usize) -> Result<StereoFrame, DatasetError>;
     /// Camera-0 ground-truth poses of the selected frames, when the dataset has them.
     fn ground_truth(&self) -> Option<&[Pose]>;
+    /// Ground truth known at timestamps (raw rigs: EuRoC, Kalibr): camera-0 poses of the frames
+    /// that have one, in the frame of the first of them, stamped with the frames' timestamps
+    /// (s). Accuracy is then computed on the timestamp pairing. `None`: pair by frame.
+    fn timed_ground_truth(&self) -> Option<&Trajectory> {
+        None
+    }
     /// Things a user should be told about how the data was read (defaults that were assumed).
     fn notes(&self) -> &[String];
 }

@@ -5,6 +5,9 @@
 //! - [`KittiMonoSequence`]: one left camera of that layout (`image_0` or `image_2` and its
 //!   `P0`/`P2` line only), for monocular runs.
 //! - [`trajectory`]: KITTI, 13-column KITTI and TUM pose files, read and written.
+//! - [`euroc`], [`kalibr`]: raw (unrectified) stereo rigs, the EuRoC/ASL layout and a Kalibr
+//!   `camchain.yaml` with two image folders, read into a [`RawStereoSequence`] (rectified by
+//!   `vo-vision`).
 //! - [`GrayImage`]: an 8-bit grayscale image decoded from PNG without OpenCV.
 //!
 //! Every error names the file, and the line where there is one.
@@ -12,12 +15,16 @@
 mod atomic;
 pub mod calib;
 mod error;
+pub mod euroc;
 mod image;
+pub mod kalibr;
 mod kitti;
 mod kitti_mono;
+pub mod raw_stereo;
 pub mod testdata;
 mod times;
 pub mod trajectory;
+mod yaml;
 
 pub use atomic::{check_writable, write_atomic};
 pub use calib::KittiCalib;
@@ -25,6 +32,9 @@ pub use error::DatasetError;
 pub use image::{decode_gray_png, encode_gray_png, load_gray_png, save_gray_png, GrayImage};
 pub use kitti::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
 pub use kitti_mono::{KittiMonoSequence, LeftCamera};
+pub use raw_stereo::{
+    DistortionModel, RawCamera, RawFrame, RawGroundTruth, RawStereoRig, RawStereoSequence,
+};
 pub use times::{parse_times, read_times};
 pub use trajectory::{Trajectory, TrajectoryFormat};
 

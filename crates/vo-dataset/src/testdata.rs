@@ -13,6 +13,23 @@ pub fn carried_kitti_root() -> PathBuf {
 /// The sequence number of the carried excerpt.
 pub const CARRIED_KITTI_SEQUENCE: &str = "06";
 
+/// The EuRoC V1_01_easy excerpt committed with the project (its first 4 stereo pairs): the
+/// folder holding `mav0/`.
+pub fn carried_euroc_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("testdata/euroc/V1_01_easy-standing")
+}
+
+/// The Kalibr `camchain.yaml` written for the carried EuRoC frames (the same rig).
+pub fn carried_kalibr_camchain() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("testdata/euroc/kalibr-camchain.yaml")
+}
+
+/// The 95-pair EuRoC excerpt of `../shared/data`, when it is there.
+pub fn shared_euroc_dir() -> Option<PathBuf> {
+    let dir = shared_data_dir()?.join("euroc/V1_01_easy-standing");
+    dir.is_dir().then_some(dir)
+}
+
 /// `../shared/data` beside the project checkout, when it is there (tests read it if present).
 pub fn shared_data_dir() -> Option<PathBuf> {
     let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");

@@ -1,4 +1,4 @@
-use nalgebra::{Point2, Point3, Translation3, Vector3};
+use nalgebra::{Matrix3, Point2, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::Pose;
@@ -42,8 +42,10 @@ impl PinholeCamera {
 }
 
 /// A rectified stereo pair: both cameras share the intrinsics, the right camera sits `baseline`
-/// metres along +x of the left one, and `left_in_cam0` places the left camera in the frame of
-/// KITTI's camera 0, in which the ground truth is given (identity for the grayscale pair).
+/// metres along +x of the left one, and `left_offset_in_cam0` / `left_rotation_in_cam0` place
+/// the left camera in the frame of camera 0, in which the ground truth is given (identity for
+/// KITTI's grayscale pair; a rotation for a rectified raw rig, whose rectified left camera is
+/// the raw one turned by R1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StereoRig {
     pub camera: PinholeCamera,
@@ -52,6 +54,17 @@ pub struct StereoRig {
     pub height: u32,
     /// Position of the left camera's centre in the camera-0 frame (metres).
     pub left_offset_in_cam0: [f64; 3],
+    /// Rotation of the left camera's axes in the camera-0 frame (row-major; columns are the
+    /// left camera's axes). Identity when absent from a file written before it existed.
+    #[serde(default = "identity_rows")]
+    pub left_rotation_in_cam0: [[f64; 3]; 3],
+}
+
+/// The identity rotation, row-major.
+pub const IDENTITY_ROWS: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+fn identity_rows() -> [[f64; 3]; 3] {
+    IDENTITY_ROWS
 }
 
 impl StereoRig {
@@ -70,7 +83,15 @@ impl StereoRig {
     /// The rigid transform from the left camera frame to the camera-0 frame.
     pub fn left_to_cam0(&self) -> Pose {
         let [x, y, z] = self.left_offset_in_cam0;
-        Pose::from_parts(Translation3::new(x, y, z), Default::default())
+        let r = &self.left_rotation_in_cam0;
+        let m = Matrix3::new(
+            r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+        );
+        // Rotations read from files carry rounding: the nearest rotation keeps the pose rigid.
+        let rotation = crate::nearest_rotation(&m)
+            .map(|r| UnitQuaternion::from_rotation_matrix(&r))
+            .unwrap_or_default();
+        Pose::from_parts(Translation3::new(x, y, z), rotation)
     }
 
     /// Converts a left-camera trajectory (first pose = identity) into a camera-0 trajectory
@@ -110,6 +131,7 @@ mod tests {
             width: 1226,
             height: 370,
             left_offset_in_cam0: [0.0; 3],
+            left_rotation_in_cam0: IDENTITY_ROWS,
         }
     }
 
@@ -153,5 +175,16 @@ mod tests {
         let cam0 = rig.left_trajectory_to_cam0(&[Pose::identity(), turn]);
         assert!(cam0[0].translation.vector.norm() < 1e-12);
         assert!((cam0[1].translation.vector.norm() - 0.06 * 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_rotated_left_camera_maps_its_motion_into_cam0_axes() {
+        let mut rig = kitti_rig();
+        // The left camera's x axis is camera 0's y axis (a 90° turn about z).
+        rig.left_rotation_in_cam0 = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
+        let step_right = Pose::translation(0.5, 0.0, 0.0);
+        let cam0 = rig.left_trajectory_to_cam0(&[Pose::identity(), step_right]);
+        assert!((cam0[1].translation.vector - Vector3::new(0.0, 0.5, 0.0)).norm() < 1e-12);
+        assert!(cam0[0].translation.vector.norm() < 1e-12);
     }
 }

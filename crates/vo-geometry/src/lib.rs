@@ -8,7 +8,7 @@ pub mod p3p;
 mod pose;
 pub mod ransac;
 
-pub use camera::{PinholeCamera, StereoRig};
+pub use camera::{PinholeCamera, StereoRig, IDENTITY_ROWS};
 pub use pose::{
     nearest_rotation, pose_from_row_major_3x4, pose_to_row_major_3x4, relative_pose,
     rotation_angle, Pose,

@@ -101,6 +101,7 @@ impl CameraConfig {
             width: self.width,
             height: self.height,
             left_offset_in_cam0: [0.0; 3],
+            left_rotation_in_cam0: vo_geometry::IDENTITY_ROWS,
         }
     }
 }

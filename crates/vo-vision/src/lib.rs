@@ -14,6 +14,7 @@ pub mod klt;
 pub mod matching;
 pub mod odometry;
 pub mod pnp;
+pub mod rectified;
 pub mod rectify;
 pub mod refine;
 pub mod runner;

@@ -58,6 +58,75 @@ const CALIB_MODEL_FLAGS: i32 = calib3d::CALIB_FIX_K3;
 /// detectors strong, meaningless corners and the matcher spurious stereo matches.
 const RECTIFY_ALPHA: f64 = 0.0;
 
+/// The lens model of both raw cameras.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LensModel {
+    /// OpenCV's default model (radial-tangential and its extensions): `stereoRectify`,
+    /// `initUndistortRectifyMap`, `undistortPoints`.
+    #[default]
+    Pinhole,
+    /// The equidistant (Kannala–Brandt) model, four coefficients: `cv::fisheye::stereoRectify`,
+    /// `fisheye::initUndistortRectifyMap`, `fisheye::undistortPoints`.
+    Fisheye,
+}
+
+/// `fisheye::stereoRectify`'s balance: 0 keeps only pixels with content, as alpha 0 does for the
+/// pinhole model; and its field-of-view scale (1: as computed).
+const FISHEYE_BALANCE: f64 = 0.0;
+const FISHEYE_FOV_SCALE: f64 = 1.0;
+/// `fisheye::undistortPoints` iterations and tolerance (OpenCV's defaults are 10 and 1e-8).
+const FISHEYE_UNDISTORT_ITERATIONS: i32 = 20;
+const FISHEYE_UNDISTORT_EPSILON: f64 = 1e-10;
+
+/// The valid region of a pair of float maps (rectified pixel → raw position).
+fn valid_region(
+    left: &(Mat, Mat),
+    right: &(Mat, Mat),
+    width: u32,
+    height: u32,
+) -> Result<ValidRegion, VisionError> {
+    let (w, h) = (width as usize, height as usize);
+    let maps = [
+        left.0.data_typed::<f32>()?,
+        left.1.data_typed::<f32>()?,
+        right.0.data_typed::<f32>()?,
+        right.1.data_typed::<f32>()?,
+    ];
+    if maps.iter().any(|m| m.len() != w * h) {
+        return Err(VisionError::Input(
+            "rectification maps of the wrong size".into(),
+        ));
+    }
+    let (max_x, max_y) = ((w - 1) as f32, (h - 1) as f32);
+    let inside = |x: f32, y: f32| (0.0..=max_x).contains(&x) && (0.0..=max_y).contains(&y);
+    let (mut x0, mut y0, mut x1, mut y1, mut valid) = (w, h, 0, 0, 0usize);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if inside(maps[0][i], maps[1][i]) && inside(maps[2][i], maps[3][i]) {
+                valid += 1;
+                x0 = x0.min(x);
+                y0 = y0.min(y);
+                x1 = x1.max(x + 1);
+                y1 = y1.max(y + 1);
+            }
+        }
+    }
+    if valid == 0 {
+        return Err(VisionError::Input(
+            "no rectified pixel sees both raw images: the calibration does not describe a stereo pair".into(),
+        ));
+    }
+    Ok(ValidRegion {
+        x0: x0 as u32,
+        y0: y0 as u32,
+        x1: x1 as u32,
+        y1: y1 as u32,
+        valid_fraction: valid as f64 / (w * h) as f64,
+    })
+}
+
 /// A raw (unrectified) stereo rig in OpenCV's conventions: `X_right = R · X_left + T`, with the
 /// pinhole matrices K and distortion vectors D of the left (1) and right (2) camera. Plain Rust
 /// types, so a user can give it as JSON.
@@ -73,6 +142,9 @@ pub struct RawStereoCalibration {
     pub t: [f64; 3],
     pub width: u32,
     pub height: u32,
+    /// Absent in files written before fisheye rigs were read: pinhole.
+    #[serde(default)]
+    pub model: LensModel,
 }
 
 impl RawStereoCalibration {
@@ -98,6 +170,12 @@ impl RawStereoCalibration {
             )));
         }
         for (name, d) in [("d1", &self.d1), ("d2", &self.d2)] {
+            if self.model == LensModel::Fisheye && d.len() != 4 {
+                return Err(VisionError::Input(format!(
+                    "{name} has {} coefficients; the fisheye model takes 4 (k1 k2 k3 k4)",
+                    d.len()
+                )));
+            }
             if !DISTORTION_LENGTHS.contains(&d.len()) {
                 return Err(VisionError::Input(format!(
                     "{name} has {} coefficients; OpenCV takes one of {DISTORTION_LENGTHS:?}",
@@ -134,6 +212,18 @@ pub enum Side {
     Right,
 }
 
+/// Where the rectified images hold image content: the pixels whose source lies inside both raw
+/// images (a rectangle `x0 ≤ x < x1`, `y0 ≤ y < y1` bounding them, and their share of the image).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ValidRegion {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+    /// Valid pixels over all pixels (1 with `stereoRectify`'s alpha 0, which crops to content).
+    pub valid_fraction: f64,
+}
+
 /// Rectification maps of one rig, computed once per sequence.
 pub struct Rectifier {
     calibration: RawStereoCalibration,
@@ -144,6 +234,7 @@ pub struct Rectifier {
     p1: Mat,
     p2: Mat,
     rig: StereoRig,
+    valid_region: ValidRegion,
 }
 
 fn mat3(m: &[[f64; 3]; 3]) -> Result<Mat, VisionError> {
@@ -192,25 +283,45 @@ impl Rectifier {
             Mat::default(),
             Mat::default(),
         );
-        calib3d::stereo_rectify(
-            &k1,
-            &d1,
-            &k2,
-            &d2,
-            size,
-            &r,
-            &t,
-            &mut r1,
-            &mut r2,
-            &mut p1,
-            &mut p2,
-            &mut q,
-            calib3d::CALIB_ZERO_DISPARITY,
-            RECTIFY_ALPHA,
-            size,
-            None,
-            None,
-        )?;
+        match calibration.model {
+            LensModel::Pinhole => calib3d::stereo_rectify(
+                &k1,
+                &d1,
+                &k2,
+                &d2,
+                size,
+                &r,
+                &t,
+                &mut r1,
+                &mut r2,
+                &mut p1,
+                &mut p2,
+                &mut q,
+                calib3d::CALIB_ZERO_DISPARITY,
+                RECTIFY_ALPHA,
+                size,
+                None,
+                None,
+            )?,
+            LensModel::Fisheye => calib3d::fisheye_stereo_rectify(
+                &k1,
+                &d1,
+                &k2,
+                &d2,
+                size,
+                &r,
+                &t,
+                &mut r1,
+                &mut r2,
+                &mut p1,
+                &mut p2,
+                &mut q,
+                calib3d::CALIB_ZERO_DISPARITY,
+                size,
+                FISHEYE_BALANCE,
+                FISHEYE_FOV_SCALE,
+            )?,
+        }
         let p =
             |m: &Mat, r: i32, c: i32| -> Result<f64, VisionError> { Ok(*m.at_2d::<f64>(r, c)?) };
         let (fx, fy, cx, cy) = (p(&p1, 0, 0)?, p(&p1, 1, 1)?, p(&p1, 0, 2)?, p(&p1, 1, 2)?);
@@ -230,18 +341,37 @@ impl Rectifier {
         let map = |k: &Mat, d: &Mat, r: &Mat, p: &Mat| -> Result<(Mat, Mat), VisionError> {
             let (mut m1, mut m2) = (Mat::default(), Mat::default());
             // Float maps: exact coordinates (CV_16SC2 quantises them to 1/32 px).
-            calib3d::init_undistort_rectify_map(k, d, r, p, size, CV_32FC1, &mut m1, &mut m2)?;
+            match calibration.model {
+                LensModel::Pinhole => calib3d::init_undistort_rectify_map(
+                    k, d, r, p, size, CV_32FC1, &mut m1, &mut m2,
+                )?,
+                LensModel::Fisheye => calib3d::fisheye_init_undistort_rectify_map(
+                    k, d, r, p, size, CV_32FC1, &mut m1, &mut m2,
+                )?,
+            }
             Ok((m1, m2))
         };
         let left_map = map(&k1, &d1, &r1, &p1)?;
         let right_map = map(&k2, &d2, &r2, &p2)?;
+        // The rectified left camera is the raw left camera turned by R1 (X_rect = R1·X_raw):
+        // its axes in the raw frame are R1ᵀ.
+        let r1_rows = read3x3(&r1)?;
+        let mut left_rotation_in_cam0 = [[0.0; 3]; 3];
+        for (i, row) in left_rotation_in_cam0.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = r1_rows[j][i];
+            }
+        }
         let rig = StereoRig {
             camera: PinholeCamera { fx, fy, cx, cy },
             baseline,
             width: calibration.width,
             height: calibration.height,
             left_offset_in_cam0: [0.0; 3],
+            left_rotation_in_cam0,
         };
+        let valid_region =
+            valid_region(&left_map, &right_map, calibration.width, calibration.height)?;
         Ok(Self {
             calibration: calibration.clone(),
             left_map,
@@ -251,7 +381,13 @@ impl Rectifier {
             p1,
             p2,
             rig,
+            valid_region,
         })
+    }
+
+    /// The rectified pixels that hold image content in both cameras.
+    pub fn valid_region(&self) -> ValidRegion {
+        self.valid_region
     }
 
     /// The rectified rig: fx, fy, cx, cy of P1, baseline `−P2[0][3] / P2[0][0]` (unit of T).
@@ -317,7 +453,22 @@ impl Rectifier {
             .map(|q| Point2f::new(q[0] as f32, q[1] as f32))
             .collect();
         let mut dst = Vector::<Point2f>::new();
-        calib3d::undistort_points(&src, &mut dst, &k, &d, r, p)?;
+        match c.model {
+            LensModel::Pinhole => calib3d::undistort_points(&src, &mut dst, &k, &d, r, p)?,
+            LensModel::Fisheye => calib3d::fisheye_undistort_points(
+                &src,
+                &mut dst,
+                &k,
+                &d,
+                r,
+                p,
+                TermCriteria::new(
+                    TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+                    FISHEYE_UNDISTORT_ITERATIONS,
+                    FISHEYE_UNDISTORT_EPSILON,
+                )?,
+            )?,
+        }
         Ok(dst
             .iter()
             .map(|q| [f64::from(q.x), f64::from(q.y)])
@@ -538,6 +689,7 @@ pub fn calibrate_stereo_detailed(
         t: [t[0], t[1], t[2]],
         width,
         height,
+        model: LensModel::Pinhole,
     };
     calibration.validate()?;
     Ok(StereoCalibrationResult {
@@ -563,6 +715,7 @@ mod tests {
             t: [-0.1, 0.0, 0.0],
             width: 640,
             height: 480,
+            model: LensModel::Pinhole,
         }
     }
 

@@ -902,6 +902,7 @@ mod tests {
             width: 1226,
             height: 370,
             left_offset_in_cam0: [0.0; 3],
+            left_rotation_in_cam0: vo_geometry::IDENTITY_ROWS,
         }
     }
 
