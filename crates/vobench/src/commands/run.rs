@@ -8,7 +8,7 @@ use vo_metrics::RunAccuracy;
 use vo_vision::runner::{run_sequence_checkpointed, RunCheckpoint, RunSummary};
 use vo_vision::FrameRecord;
 
-use crate::dataset_args::DatasetArgs;
+use crate::dataset_args::{DatasetArgs, RawRigArgs, StereoInput};
 use crate::exit::bad_input;
 use crate::run_setup::{load_config, prepare_outputs};
 
@@ -16,6 +16,8 @@ use crate::run_setup::{load_config, prepare_outputs};
 pub struct Args {
     #[command(flatten)]
     pub dataset: DatasetArgs,
+    #[command(flatten)]
+    pub raw: RawRigArgs,
     /// Detector: fast, gftt, orb, brisk, kaze, akaze or sift.
     #[arg(long, default_value = "orb")]
     pub detector: DetectorKind,
@@ -30,6 +32,15 @@ pub struct Args {
     /// Trajectory output: camera-0 poses, one line per frame (KITTI format).
     #[arg(long)]
     pub out: PathBuf,
+    /// The trajectory also as TUM (timestamps in seconds). Default with --euroc or
+    /// --camchain: OUT with the extension `.tum`.
+    #[arg(long, value_name = "FILE")]
+    pub tum: Option<PathBuf>,
+    /// With --euroc or --camchain: write the camera-0 ground truth at the image times as TUM,
+    /// in the frame of the first frame that has one (as the estimate starts at the identity),
+    /// for `vobench eval` or evo.
+    #[arg(long, value_name = "FILE")]
+    pub gt_out: Option<PathBuf>,
     /// Per-frame records, summary and accuracy (JSON).
     #[arg(long)]
     pub stats: Option<PathBuf>,
@@ -67,6 +78,9 @@ struct Stats<'a> {
     summary: &'a RunSummary,
     #[serde(skip_serializing_if = "Option::is_none")]
     accuracy: Option<&'a RunAccuracy>,
+    /// How the estimate was paired with the ground truth for `accuracy`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    accuracy_pairing: Option<&'a str>,
     notes: &'a [String],
     /// Peak resident memory of the whole run (MB, `VmHWM`).
     peak_memory_mb: Option<f64>,
@@ -75,6 +89,11 @@ struct Stats<'a> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.pipeline == Pipeline::Mono {
+        if args.raw.is_given() {
+            return Err(bad_input(anyhow::anyhow!(
+                "--pipeline mono runs on KITTI here; for a raw rig use `vobench mono --euroc DIR`"
+            )));
+        }
         if args.resume {
             return Err(bad_input(anyhow::anyhow!(
                 "--resume is for the stereo pipeline; the monocular one runs from the start"
@@ -98,11 +117,37 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.descriptor.is_some() {
         config.descriptor = args.descriptor;
     }
+    let tum_path = args.tum.clone().or_else(|| {
+        args.raw
+            .is_given()
+            .then(|| args.out.with_extension("tum"))
+    });
+    if args.gt_out.is_some() && !args.raw.is_given() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--gt-out is for --euroc and --camchain (KITTI's ground truth is a file already)"
+        )));
+    }
     prepare_outputs(
         args.opencv_threads,
-        &[Some(&args.out), args.stats.as_deref()],
+        &[
+            Some(&args.out),
+            args.stats.as_deref(),
+            tum_path.as_deref(),
+            args.gt_out.as_deref(),
+        ],
     )?;
-    let seq = args.dataset.open()?;
+    let input = StereoInput::open(&args.dataset, &args.raw)?;
+    let seq = input.dataset();
+    if let Some(path) = &args.gt_out {
+        let gt = seq.timed_ground_truth().ok_or_else(|| {
+            bad_input(anyhow::anyhow!(
+                "--gt-out: {} has no ground truth at its frames",
+                seq.name()
+            ))
+        })?;
+        gt.write(path, TrajectoryFormat::Tum, KITTI_DEFAULT_FRAME_INTERVAL_S)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     for note in seq.notes() {
         eprintln!("note: {note}");
     }
@@ -123,7 +168,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let checkpoint_path = checkpoint_path(&args.out);
     let resume = read_checkpoint(&checkpoint_path, args.resume)?;
     if let Some(c) = &resume {
-        if let Some(why) = c.mismatch(&seq, &config) {
+        if let Some(why) = c.mismatch(seq, &config) {
             return Err(bad_input(anyhow::anyhow!(
                 "{}: cannot resume: {why}",
                 checkpoint_path.display()
@@ -138,7 +183,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bar.set_position(c.next_index as u64);
     }
     let output = run_sequence_checkpointed(
-        &seq,
+        seq,
         &config,
         resume,
         args.checkpoint_every,
@@ -170,10 +215,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             KITTI_DEFAULT_FRAME_INTERVAL_S,
         )
         .with_context(|| format!("writing {}", args.out.display()))?;
+    if let Some(path) = &tum_path {
+        Trajectory {
+            poses: output.poses_cam0.clone(),
+            stamps: Some((0..seq.len()).map(|i| seq.timestamp(i)).collect()),
+        }
+        .write(path, TrajectoryFormat::Tum, KITTI_DEFAULT_FRAME_INTERVAL_S)
+        .with_context(|| format!("writing {}", path.display()))?;
+    }
     let summary = RunSummary::from_records(&output.records);
-    let accuracy = match seq.ground_truth() {
-        Some(gt) => Some(RunAccuracy::compute(gt, &output.poses_cam0)?),
-        None => None,
+    let (accuracy, accuracy_pairing) = match (seq.timed_ground_truth(), seq.ground_truth()) {
+        (Some(gt), _) => {
+            let (accuracy, pairing) = accuracy_by_timestamp(seq, gt, &output.poses_cam0)?;
+            (Some(accuracy), Some(pairing))
+        }
+        (None, Some(gt)) => (
+            Some(RunAccuracy::compute(gt, &output.poses_cam0)?),
+            Some("by frame".to_string()),
+        ),
+        (None, None) => (None, None),
     };
     if let Some(path) = &args.stats {
         let stats = Stats {
@@ -181,6 +241,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             config: &config,
             summary: &summary,
             accuracy: accuracy.as_ref(),
+            accuracy_pairing: accuracy_pairing.as_deref(),
             notes: seq.notes(),
             peak_memory_mb: vo_harness::sysstat::peak_memory_mb(),
             frames: &output.records,
@@ -194,14 +255,51 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .with_context(|| format!("removing {}", checkpoint_path.display()))?;
     }
     print_summary(&seq.name(), &config, &summary, accuracy.as_ref());
+    if let Some(pairing) = &accuracy_pairing {
+        println!("paired     {pairing}");
+    }
     if let Some(mb) = vo_harness::sysstat::peak_memory_mb() {
         println!("memory     peak RSS {mb:.0} MB");
     }
     println!("trajectory {}", args.out.display());
+    if let Some(p) = &tum_path {
+        println!("tum        {}", p.display());
+    }
+    if let Some(p) = &args.gt_out {
+        println!("truth      {} (camera 0, TUM)", p.display());
+    }
     if let Some(p) = &args.stats {
         println!("stats      {}", p.display());
     }
     Ok(())
+}
+
+/// Accuracy on the timestamp pairing: each estimated pose is paired with the ground-truth pose
+/// of the same stamp (within evo's default tolerance), and both are expressed in the frame of
+/// the first pair, so an estimate that starts before the ground truth is compared from there.
+fn accuracy_by_timestamp(
+    seq: &dyn StereoDataset,
+    gt: &Trajectory,
+    poses_cam0: &[vo_geometry::Pose],
+) -> anyhow::Result<(RunAccuracy, String)> {
+    let est = Trajectory {
+        poses: poses_cam0.to_vec(),
+        stamps: Some((0..seq.len()).map(|i| seq.timestamp(i)).collect()),
+    };
+    let paired = vo_metrics::pair_by_timestamp(gt, &est, vo_metrics::DEFAULT_STAMP_TOLERANCE_S)?;
+    let (gt0, est0) = (paired.gt[0].inverse(), paired.est[0].inverse());
+    let gt_poses: Vec<_> = paired.gt.iter().map(|p| gt0 * p).collect();
+    let est_poses: Vec<_> = paired.est.iter().map(|p| est0 * p).collect();
+    let accuracy = RunAccuracy::compute(&gt_poses, &est_poses)?;
+    Ok((
+        accuracy,
+        format!(
+            "by timestamp (within {} s): {} of {} frames have ground truth",
+            vo_metrics::DEFAULT_STAMP_TOLERANCE_S,
+            paired.len(),
+            seq.len()
+        ),
+    ))
 }
 
 /// Where a run writing its trajectory to `out` keeps its checkpoint.
