@@ -76,6 +76,11 @@ pub struct DatasetSpec {
     /// A generated sequence instead of a recorded one: the sweep renders it (vo-synth) into
     /// `kitti_root` unless an identical rendering is there already.
     pub synthetic: Option<SyntheticSpec>,
+    /// A raw EuRoC/ASL sequence instead of KITTI: the `mav0/` folder or the folder holding it
+    /// (relative: to the config file's folder), rectified once; `kitti_root` and `sequence`
+    /// are then not read. `first`/`last`/`step` select stereo pairs by their index.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub euroc: Option<String>,
 }
 
 /// The routes of the synthetic street world (vo-synth).
@@ -119,15 +124,34 @@ impl Default for DatasetSpec {
             step: 1,
             scenes: Vec::new(),
             synthetic: None,
+            euroc: None,
         }
     }
 }
 
 impl DatasetSpec {
+    /// `name`, else `kitti<sequence>`, or for EuRoC `euroc-<folder>` (the folder holding
+    /// `mav0/`).
     pub fn display_name(&self) -> String {
-        self.name
-            .clone()
-            .unwrap_or_else(|| format!("kitti{}", self.sequence))
+        if let Some(name) = &self.name {
+            return name.clone();
+        }
+        match &self.euroc {
+            Some(dir) => {
+                let path = std::path::Path::new(dir);
+                let folder = if path.file_name().is_some_and(|n| n == "mav0") {
+                    path.parent().unwrap_or(path)
+                } else {
+                    path
+                };
+                let base = folder
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "sequence".into());
+                format!("euroc-{base}")
+            }
+            None => format!("kitti{}", self.sequence),
+        }
     }
 }
 
@@ -631,6 +655,14 @@ impl Validate for DatasetSpec {
         if let Some(last) = self.last {
             if last < self.first {
                 v.error("last", format!("{last} is before first ({})", self.first));
+            }
+        }
+        if let Some(dir) = &self.euroc {
+            if dir.is_empty() {
+                v.error("euroc", "must not be empty");
+            }
+            if self.synthetic.is_some() {
+                v.error("euroc", "a dataset is EuRoC or synthetic, not both");
             }
         }
         if let Some(synth) = &self.synthetic {

@@ -98,8 +98,8 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 
 struct Datasets {
     /// Every frame (per-image jobs), and the configured range (VO runs).
-    full: Vec<KittiSequence>,
-    range: Vec<KittiSequence>,
+    full: Vec<Box<dyn StereoDataset>>,
+    range: Vec<Box<dyn StereoDataset>>,
     names: Vec<String>,
     /// The rendering stamps of the synthetic datasets (in job ids: a changed renderer makes
     /// new jobs, so `--resume` never reuses records of other images).
@@ -138,9 +138,23 @@ fn open_datasets(
     };
     for (i, spec) in config.datasets.iter().enumerate() {
         let root = resolve(config_dir, &spec.kitti_root);
-        let open = |sel| {
-            KittiSequence::open(&root, &spec.sequence, CameraPair::Gray, sel)
-                .map_err(|e| HarnessError::Input(format!("datasets[{i}]: {e}")))
+        let euroc = spec.euroc.as_ref().map(|dir| resolve(config_dir, dir));
+        let open = |sel| -> Result<Box<dyn StereoDataset>, HarnessError> {
+            let input = |e: String| HarnessError::Input(format!("datasets[{i}]: {e}"));
+            match &euroc {
+                Some(dir) => {
+                    let raw = vo_dataset::euroc::open_euroc(dir, sel)
+                        .map_err(|e| input(e.to_string()))?;
+                    Ok(Box::new(
+                        vo_vision::rectified::RectifiedSequence::new(raw)
+                            .map_err(|e| input(e.to_string()))?,
+                    ))
+                }
+                None => Ok(Box::new(
+                    KittiSequence::open(&root, &spec.sequence, CameraPair::Gray, sel)
+                        .map_err(|e| input(e.to_string()))?,
+                )),
+            }
         };
         d.full.push(open(FrameSelection::default())?);
         d.range.push(open(FrameSelection {
@@ -636,8 +650,14 @@ fn run_job(
             })
         }
         JobSpec::Vo(j) => {
-            let m = measure_vo(config, j, &job.params, &ds.range[job.dataset_index], timed)
-                .map_err(fail)?;
+            let m = measure_vo(
+                config,
+                j,
+                &job.params,
+                ds.range[job.dataset_index].as_ref(),
+                timed,
+            )
+            .map_err(fail)?;
             Ok(Record::Vo {
                 job_id: job.id.clone(),
                 timing,
@@ -663,6 +683,12 @@ fn measure_isolated(
         .datasets
         .get(job.dataset_index)
         .ok_or_else(|| fail("dataset index out of range"))?;
+    if spec.euroc.is_some() {
+        return Err(HarnessError::Input(format!(
+            "datasets[{}]: memory measured alone reads KITTI datasets only, not EuRoC",
+            job.dataset_index
+        )));
+    }
     let root = resolve(config_dir, &spec.kitti_root);
     let request = MemoryRequest {
         config: config.clone(),

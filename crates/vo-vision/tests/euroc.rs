@@ -8,10 +8,10 @@ use vo_dataset::euroc::open_euroc;
 use vo_dataset::kalibr::{open_kalibr, KalibrInput};
 use vo_dataset::testdata::{carried_euroc_dir, carried_kalibr_camchain, shared_euroc_dir};
 use vo_dataset::{FrameSelection, GrayImage, StereoDataset};
+use vo_vision::convert::gray_as_mat;
 use vo_vision::rectified::RectifiedSequence;
 use vo_vision::rectify::Side;
 use vo_vision::runner::run_sequence;
-use vo_vision::convert::gray_as_mat;
 
 use opencv::boxed_ref::BoxedRef;
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
@@ -39,8 +39,18 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn match_whole_image(left: &GrayImage, right: &GrayImage) -> Vec<([f64; 2], [f64; 2])> {
     let (l, r) = (gray_as_mat(left).unwrap(), gray_as_mat(right).unwrap());
     let mut corners = Vector::<Point2f>::new();
-    imgproc::good_features_to_track(&l, &mut corners, 1000, 0.01, 10.0, &Mat::default(), 3, false, 0.04)
-        .unwrap();
+    imgproc::good_features_to_track(
+        &l,
+        &mut corners,
+        1000,
+        0.01,
+        10.0,
+        &Mat::default(),
+        3,
+        false,
+        0.04,
+    )
+    .unwrap();
     let criteria = TermCriteria::new(
         TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
         50,
@@ -71,7 +81,11 @@ fn match_whole_image(left: &GrayImage, right: &GrayImage) -> Vec<([f64; 2], [f64
     (0..corners.len())
         .filter(|&i| ok_forward.get(i).unwrap() == 1 && ok_back.get(i).unwrap() == 1)
         .filter_map(|i| {
-            let (c, f, b) = (corners.get(i).unwrap(), forward.get(i).unwrap(), back.get(i).unwrap());
+            let (c, f, b) = (
+                corners.get(i).unwrap(),
+                forward.get(i).unwrap(),
+                back.get(i).unwrap(),
+            );
             ((c.x - b.x).hypot(c.y - b.y) < 0.1).then(|| {
                 (
                     [f64::from(c.x), f64::from(c.y)],
@@ -125,8 +139,14 @@ fn rectification_puts_matched_features_on_one_row() {
             );
             assert!(n >= 50, "only {n} matches");
             assert!(raw >= MIN_RAW_MEDIAN_DY_PX, "raw {raw}");
-            assert!(moved <= MAX_RECTIFIED_MEDIAN_DY_PX, "rectified points {moved}");
-            assert!(fresh <= MAX_RECTIFIED_MEDIAN_DY_PX, "rectified images {fresh}");
+            assert!(
+                moved <= MAX_RECTIFIED_MEDIAN_DY_PX,
+                "rectified points {moved}"
+            );
+            assert!(
+                fresh <= MAX_RECTIFIED_MEDIAN_DY_PX,
+                "rectified images {fresh}"
+            );
         }
     }
 }
@@ -161,7 +181,12 @@ fn the_kalibr_rig_rectifies_as_the_euroc_one() {
 /// and the end pose's rotation error against the ground truth (degrees).
 fn standing_still(seq: &RectifiedSequence, detector: DetectorKind) -> (f64, f64, f64, f64) {
     let out = run_sequence(seq, &OdometryConfig::with_detector(detector), |_, _| {}).unwrap();
-    let lost: Vec<_> = out.records.iter().filter(|r| r.status.is_lost()).map(|r| r.frame).collect();
+    let lost: Vec<_> = out
+        .records
+        .iter()
+        .filter(|r| r.status.is_lost())
+        .map(|r| r.frame)
+        .collect();
     assert!(lost.is_empty(), "{detector}: lost frames {lost:?}");
     let last = out.poses_cam0.last().unwrap();
     let furthest = out
@@ -198,7 +223,10 @@ fn standing_still_every_detector_reports_no_motion() {
     assert_eq!(gt.len(), seq.len());
     let gt_moved = gt.poses.last().unwrap().translation.vector.norm();
     let gt_turned = gt.poses.last().unwrap().rotation.angle().to_degrees();
-    eprintln!("ground truth: end {:.2} mm, {gt_turned:.4} deg", gt_moved * 1e3);
+    eprintln!(
+        "ground truth: end {:.2} mm, {gt_turned:.4} deg",
+        gt_moved * 1e3
+    );
     for detector in [
         DetectorKind::Fast,
         DetectorKind::Gftt,
@@ -213,8 +241,14 @@ fn standing_still_every_detector_reports_no_motion() {
             furthest * 1e3,
             gt_moved * 1e3
         );
-        assert!(furthest < MAX_STANDING_TRANSLATION_M, "{detector}: {furthest} m");
+        assert!(
+            furthest < MAX_STANDING_TRANSLATION_M,
+            "{detector}: {furthest} m"
+        );
         assert!(r < MAX_STANDING_ROTATION_DEG, "{detector}: {r} deg");
-        assert!(r_error < MAX_ROTATION_ERROR_DEG, "{detector}: {r_error} deg off the ground truth");
+        assert!(
+            r_error < MAX_ROTATION_ERROR_DEG,
+            "{detector}: {r_error} deg off the ground truth"
+        );
     }
 }

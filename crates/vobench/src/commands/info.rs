@@ -1,4 +1,3 @@
-
 use crate::dataset_args::{DatasetArgs, RawRigArgs, StereoInput};
 
 #[derive(clap::Args)]

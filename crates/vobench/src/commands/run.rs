@@ -117,11 +117,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.descriptor.is_some() {
         config.descriptor = args.descriptor;
     }
-    let tum_path = args.tum.clone().or_else(|| {
-        args.raw
-            .is_given()
-            .then(|| args.out.with_extension("tum"))
-    });
+    let tum_path = args
+        .tum
+        .clone()
+        .or_else(|| args.raw.is_given().then(|| args.out.with_extension("tum")));
     if args.gt_out.is_some() && !args.raw.is_given() {
         return Err(bad_input(anyhow::anyhow!(
             "--gt-out is for --euroc and --camchain (KITTI's ground truth is a file already)"
