@@ -12,6 +12,9 @@ pub const REPORT_BOOTSTRAP_BASELINE_KITTI: usize = 6;
 pub const REPORT_BOOTSTRAP_BASELINE_MALAGA: usize = 6;
 /// §2.1: the bootstrap pair (0, 4) for the parking sequence.
 pub const REPORT_BOOTSTRAP_BASELINE_PARKING: usize = 4;
+/// Not in the report: EuRoC's rectified left camera (20 Hz, a MAV at up to ~1 m/s) takes
+/// KITTI's pair (0, 6), 0.3 s apart.
+pub const EUROC_BOOTSTRAP_BASELINE: usize = REPORT_BOOTSTRAP_BASELINE_KITTI;
 /// §2.1.1: brute-force SIFT matching with Lowe's ratio test. The report does not print the
 /// ratio; 0.8 is Lowe's (2004) value.
 pub const REPORT_MATCH_RATIO: f64 = 0.8;

@@ -19,14 +19,16 @@ use std::path::{Path, PathBuf};
 use opencv::imgcodecs;
 use opencv::prelude::*;
 use vo_config::{
-    REPORT_BOOTSTRAP_BASELINE_KITTI, REPORT_BOOTSTRAP_BASELINE_MALAGA,
+    EUROC_BOOTSTRAP_BASELINE, REPORT_BOOTSTRAP_BASELINE_KITTI, REPORT_BOOTSTRAP_BASELINE_MALAGA,
     REPORT_BOOTSTRAP_BASELINE_PARKING,
 };
+use vo_dataset::StereoDataset;
 use vo_dataset::{
     load_gray_png, DatasetError, FrameSelection, GrayImage, KittiMonoSequence, LeftCamera,
     Trajectory, KITTI_DEFAULT_FRAME_INTERVAL_S,
 };
 use vo_geometry::{PinholeCamera, Pose};
+use vo_vision::rectified::RectifiedSequence;
 
 /// The MALAGA extract's rectified 800×600 left camera (fx = fy, cx, cy), as the VAMR course
 /// code hard-codes it.
@@ -48,6 +50,8 @@ pub enum MonoLayout {
     Kitti,
     Parking,
     Malaga,
+    /// The rectified left camera of a raw EuRoC/ASL or Kalibr rig.
+    Raw,
 }
 
 impl MonoLayout {
@@ -57,6 +61,7 @@ impl MonoLayout {
             Self::Kitti => REPORT_BOOTSTRAP_BASELINE_KITTI,
             Self::Malaga => REPORT_BOOTSTRAP_BASELINE_MALAGA,
             Self::Parking => REPORT_BOOTSTRAP_BASELINE_PARKING,
+            Self::Raw => EUROC_BOOTSTRAP_BASELINE,
         }
     }
 }
@@ -75,6 +80,18 @@ pub struct MonoSequence {
     /// The KITTI reader loads its own frames: it names a hole and a frame of another size
     /// (which would otherwise end the run in OpenCV) as the stereo reader does.
     kitti: Option<KittiMonoSequence>,
+    /// A raw rig's left camera, rectified as it is loaded.
+    rectified: Option<RectifiedLeft>,
+}
+
+/// A shared rectified raw sequence whose left images a [`MonoSequence`] reads.
+#[derive(Clone)]
+struct RectifiedLeft(std::sync::Arc<RectifiedSequence>);
+
+impl std::fmt::Debug for RectifiedLeft {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "RectifiedLeft({})", self.0.raw().name)
+    }
 }
 
 impl MonoSequence {
@@ -102,6 +119,31 @@ impl MonoSequence {
             ground_truth: seq.ground_truth().map(<[Pose]>::to_vec),
             notes: seq.notes().to_vec(),
             kitti: Some(seq.clone()),
+            rectified: None,
+        }
+    }
+
+    /// The rectified left camera of a raw rig (EuRoC/ASL, Kalibr): the rectified camera's
+    /// intrinsics, and the ground truth moved from camera 0 to that camera.
+    pub fn from_rectified(seq: RectifiedSequence) -> Self {
+        let n = seq.len();
+        let rig = *seq.rig();
+        let e = rig.left_to_cam0();
+        let e_inv = e.inverse();
+        Self {
+            name: format!("{} (rectified left camera)", seq.name()),
+            layout: MonoLayout::Raw,
+            camera: rig.camera,
+            frames: (0..n)
+                .map(|i| (seq.frame_number(i), seq.raw().frames[i].left.clone()))
+                .collect(),
+            timestamps: (0..n).map(|i| seq.timestamp(i)).collect(),
+            ground_truth: seq
+                .ground_truth()
+                .map(|gt| gt.iter().map(|p| e_inv * p * e).collect()),
+            notes: seq.notes().to_vec(),
+            kitti: None,
+            rectified: Some(RectifiedLeft(std::sync::Arc::new(seq))),
         }
     }
 
@@ -156,6 +198,7 @@ impl MonoSequence {
             ground_truth,
             notes,
             kitti: None,
+            rectified: None,
         })
     }
 
@@ -211,6 +254,7 @@ impl MonoSequence {
             ground_truth: None,
             notes,
             kitti: None,
+            rectified: None,
         })
     }
 
@@ -247,6 +291,9 @@ impl MonoSequence {
     pub fn load(&self, i: usize) -> Result<GrayImage, DatasetError> {
         if let Some(kitti) = &self.kitti {
             return kitti.load(i);
+        }
+        if let Some(rectified) = &self.rectified {
+            return rectified.0.load_left(i);
         }
         let path = &self.frames[i].1;
         if path

@@ -121,6 +121,26 @@ impl RectifiedSequence {
         self.rectifier.valid_region()
     }
 
+    /// The `i`-th selected left image, rectified (the right one is not read).
+    pub fn load_left(&self, i: usize) -> Result<vo_dataset::GrayImage, DatasetError> {
+        let path = &self.raw.frames[i].left;
+        let raw = vo_dataset::load_gray_png(path)?;
+        let camera = &self.raw.rig.left;
+        if raw.size() != (camera.width, camera.height) {
+            return Err(DatasetError::FrameSizeChanged {
+                path: path.clone(),
+                found: raw.size(),
+                expected: (camera.width, camera.height),
+            });
+        }
+        self.rectifier
+            .rectify_one(crate::rectify::Side::Left, &raw)
+            .map_err(|e| DatasetError::Image {
+                path: path.clone(),
+                reason: format!("rectification: {e}"),
+            })
+    }
+
     /// Camera-0 ground truth in the ground truth's own world frame, with the frames' stamps
     /// (s): what `vobench eval` compares a TUM estimate with (after alignment).
     pub fn world_ground_truth(&self) -> Option<Trajectory> {

@@ -421,6 +421,14 @@ impl Rectifier {
         mat_to_gray(&dst)
     }
 
+    /// Remaps one raw image (bilinear) into its rectified image.
+    pub fn rectify_one(&self, side: Side, image: &GrayImage) -> Result<GrayImage, VisionError> {
+        match side {
+            Side::Left => self.remap_one(image, &self.left_map),
+            Side::Right => self.remap_one(image, &self.right_map),
+        }
+    }
+
     /// Remaps a raw pair (bilinear) into the rectified pair.
     pub fn rectify(
         &self,

@@ -222,3 +222,32 @@ fn run_and_eval_on_the_shared_95_pairs() {
     assert!(ape_t < 0.003, "{ape_t}");
     assert!(ape_r < 0.3, "{ape_r}");
 }
+
+#[test]
+fn mono_reads_the_rectified_left_camera_of_a_euroc_sequence() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("mono.txt");
+    let (code, stdout, err) = run(&["mono", "--euroc", s(&carried_euroc_dir()), "--out", s(&out)]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        stdout.contains("mono       euroc/V1_01_easy-standing (rectified left camera)"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("frames     4 (0 lost"), "{stdout}");
+    assert_eq!(
+        Trajectory::read(&out, Some(TrajectoryFormat::Kitti))
+            .unwrap()
+            .len(),
+        4
+    );
+    let (code, _, err) = run(&[
+        "mono",
+        "--euroc",
+        s(&carried_euroc_dir()),
+        "--parking",
+        s(tmp.path()),
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(code, 3, "two datasets at once: {err}");
+}

@@ -9,7 +9,7 @@ use vo_dataset::{LeftCamera, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_I
 use vo_metrics::{align, ape, rpe, AlignMode, Delta};
 use vo_mono::{run_mono, MonoFrameRecord, MonoSequence, MonoStatus, MonoSummary};
 
-use crate::dataset_args::KittiArgs;
+use crate::dataset_args::{KittiArgs, RawRigArgs};
 use crate::exit::bad_input;
 use crate::run_setup::{load_config, prepare_outputs};
 
@@ -19,6 +19,9 @@ pub struct Args {
     /// frames too).
     #[command(flatten)]
     pub dataset: KittiArgs,
+    /// The rectified left camera of a raw rig (--euroc, or --camchain with --left/--right).
+    #[command(flatten)]
+    pub raw: RawRigArgs,
     /// KITTI camera: 0 (image_0, P0; grayscale) or 2 (image_2, P2; colour, read as grayscale).
     #[arg(
         long,
@@ -95,7 +98,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     let d = &args.dataset;
     let selection = d.selection();
-    let seq = if let Some(dir) = &args.parking {
+    if args.raw.is_given() && (args.parking.is_some() || args.malaga.is_some()) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--euroc/--camchain and --parking/--malaga name two datasets: give one"
+        )));
+    }
+    let seq = if let Some(raw) = args.raw.open(selection)? {
+        Ok(MonoSequence::from_rectified(raw))
+    } else if let Some(dir) = &args.parking {
         MonoSequence::parking(dir, selection)
     } else if let Some(dir) = &args.malaga {
         MonoSequence::malaga(dir, selection)

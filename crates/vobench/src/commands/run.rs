@@ -102,6 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return super::mono::run(super::mono::Args {
             camera: args.dataset.pair.left_camera(),
             dataset: args.dataset.kitti,
+            raw: RawRigArgs::default(),
             parking: None,
             malaga: None,
             config: args.config,
