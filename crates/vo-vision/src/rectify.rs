@@ -766,6 +766,80 @@ mod tests {
             .is_err());
     }
 
+    /// Projects a point of a camera frame with the equidistant (Kannala–Brandt) model.
+    fn project_equidistant(k: &[[f64; 3]; 3], d: &[f64], p: [f64; 3]) -> [f64; 2] {
+        let (x, y) = (p[0] / p[2], p[1] / p[2]);
+        let r = x.hypot(y);
+        let theta = r.atan();
+        let t2 = theta * theta;
+        let theta_d = theta * (1.0 + d[0] * t2 + d[1] * t2 * t2 + d[2] * t2.powi(3) + d[3] * t2.powi(4));
+        let s = if r > 0.0 { theta_d / r } else { 1.0 };
+        [k[0][0] * s * x + k[0][2], k[1][1] * s * y + k[1][2]]
+    }
+
+    #[test]
+    fn a_fisheye_rig_rectifies_with_opencvs_fisheye_model() {
+        let k1 = [[300.0, 0.0, 320.0], [0.0, 301.0, 240.0], [0.0, 0.0, 1.0]];
+        let k2 = [[302.0, 0.0, 318.0], [0.0, 302.5, 243.0], [0.0, 0.0, 1.0]];
+        let d1 = vec![0.05, -0.01, 0.002, -0.0005];
+        let d2 = vec![0.04, -0.008, 0.001, -0.0003];
+        // The right camera turned by 1° about y and 1.5° about x, 10 cm to the right.
+        let rot = nalgebra::Rotation3::from_euler_angles(1.5f64.to_radians(), 1f64.to_radians(), 0.0);
+        let m = rot.matrix();
+        let r = [
+            [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+            [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+            [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+        ];
+        let t = [-0.1, 0.002, 0.001];
+        let calibration = RawStereoCalibration {
+            k1,
+            d1: d1.clone(),
+            k2,
+            d2: d2.clone(),
+            r,
+            t,
+            width: 640,
+            height: 480,
+            model: LensModel::Fisheye,
+        };
+        let rectifier = Rectifier::new(&calibration).unwrap();
+        let rig = rectifier.rig();
+        assert!((rig.baseline - 0.1002).abs() < 1e-3, "{rig:?}");
+        assert!(rectifier.valid_region().valid_fraction > 0.5);
+        let (mut left, mut right, mut raw_dy) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..60 {
+            let p = [
+                -1.0 + 0.035 * f64::from(i),
+                -0.6 + 0.02 * f64::from((i * 7) % 60),
+                2.0 + f64::from(i % 7),
+            ];
+            let q = rot * nalgebra::Vector3::from(p) + nalgebra::Vector3::from(t);
+            let (a, b) = (project_equidistant(&k1, &d1, p), project_equidistant(&k2, &d2, [q.x, q.y, q.z]));
+            raw_dy.push((a[1] - b[1]).abs());
+            left.push(a);
+            right.push(b);
+        }
+        let l = rectifier.rectify_points(Side::Left, &left).unwrap();
+        let r = rectifier.rectify_points(Side::Right, &right).unwrap();
+        let worst = l.iter().zip(&r).map(|(a, b)| (a[1] - b[1]).abs()).fold(0.0, f64::max);
+        assert!(worst < 0.01, "rectified rows differ by up to {worst} px");
+        assert!(raw_dy.iter().cloned().fold(0.0, f64::max) > 2.0, "{raw_dy:?}");
+        // Reading the same rig as radial-tangential leaves the rows apart.
+        let pinhole = Rectifier::new(&RawStereoCalibration {
+            model: LensModel::Pinhole,
+            ..calibration.clone()
+        })
+        .unwrap();
+        let l = pinhole.rectify_points(Side::Left, &left).unwrap();
+        let r = pinhole.rectify_points(Side::Right, &right).unwrap();
+        let worst = l.iter().zip(&r).map(|(a, b)| (a[1] - b[1]).abs()).fold(0.0, f64::max);
+        assert!(worst > 0.1, "the wrong model should not rectify: {worst}");
+        let mut five = calibration;
+        five.d1.push(0.0);
+        assert!(Rectifier::new(&five).is_err());
+    }
+
     #[test]
     fn bad_calibrations_are_refused() {
         let mut bad = ideal_rig();
