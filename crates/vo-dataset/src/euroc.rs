@@ -23,7 +23,7 @@ use crate::raw_stereo::{
     ground_truth_at_frames, parse_stamp, read_pose_csv, rigid_from_row_major_4x4, select_frames,
     DistortionModel, RawCamera, RawFrame, RawStereoRig, RawStereoSequence,
 };
-use crate::yaml::{read_yaml, Node};
+use crate::yaml::{parse_yaml, read_yaml, Node};
 use crate::{DatasetError, FrameSelection};
 
 /// One camera's `sensor.yaml`.
@@ -69,7 +69,13 @@ fn read_transform(node: &Node, key: &str) -> Result<Pose, DatasetError> {
 
 /// Reads a camera's `sensor.yaml` (OpenCV FileStorage style, `%YAML:1.0` first line).
 pub fn read_sensor_yaml(path: &Path) -> Result<EurocCamera, DatasetError> {
-    let doc = read_yaml(path)?;
+    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+    parse_sensor_yaml(&text, path)
+}
+
+/// [`read_sensor_yaml`] on text read already (`path` names it in errors).
+pub fn parse_sensor_yaml(text: &str, path: &Path) -> Result<EurocCamera, DatasetError> {
+    let doc = parse_yaml(text, path)?;
     let root = Node::root(path, &doc);
     if let Some(model) = root.get("camera_model") {
         let name = model.string()?;

@@ -20,7 +20,7 @@ use crate::raw_stereo::{
     ground_truth_at_frames, rigid_from_row_major_4x4, select_frames, BodyPoseSample,
     DistortionModel, RawCamera, RawFrame, RawStereoRig, RawStereoSequence,
 };
-use crate::yaml::{read_yaml, Node};
+use crate::yaml::{parse_yaml, Node};
 use crate::{read_times, DatasetError, FrameSelection, Trajectory, TrajectoryFormat};
 
 /// Frames without timestamps (sorted names, no `--times`) are taken to be this far apart (s).
@@ -32,7 +32,13 @@ const STAMP_NAME_MIN_DIGITS: usize = 10;
 
 /// Reads `cam0` and `cam1` of a Kalibr `camchain.yaml`.
 pub fn read_camchain(path: &Path) -> Result<RawStereoRig, DatasetError> {
-    let doc = read_yaml(path)?;
+    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+    parse_camchain(&text, path)
+}
+
+/// [`read_camchain`] on text read already (`path` names it in errors).
+pub fn parse_camchain(text: &str, path: &Path) -> Result<RawStereoRig, DatasetError> {
+    let doc = parse_yaml(text, path)?;
     let root = Node::root(path, &doc);
     let camera = |name: &str| -> Result<RawCamera, DatasetError> {
         let cam = root.require(name)?;

@@ -11,10 +11,15 @@ use crate::DatasetError;
 /// valid YAML directive: it is blanked (not removed, so line numbers stay the file's).
 pub(crate) fn read_yaml(path: &Path) -> Result<Value, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+    parse_yaml(&text, path)
+}
+
+/// [`read_yaml`] on text read already (`path` names it in errors).
+pub(crate) fn parse_yaml(text: &str, path: &Path) -> Result<Value, DatasetError> {
     let text = match text.split_once('\n') {
         Some((first, rest)) if first.trim_start().starts_with("%YAML:") => format!("\n{rest}"),
         None if text.trim_start().starts_with("%YAML:") => String::new(),
-        _ => text,
+        _ => text.to_string(),
     };
     let value: Value = serde_yaml_ng::from_str(&text).map_err(|e| match e.location() {
         Some(at) => DatasetError::parse(path, at.line(), format!("not valid YAML: {e}")),
