@@ -166,7 +166,8 @@ impl<'a> Node<'a> {
     /// An image size `[width, height]`.
     pub fn resolution(&self) -> Result<(u32, u32), DatasetError> {
         let v = self.numbers_exactly(2, "width, height")?;
-        let whole = |x: f64| (x >= 1.0 && x <= 65_535.0 && x.fract() == 0.0).then_some(x as u32);
+        let whole =
+            |x: f64| ((1.0..=65_535.0).contains(&x) && x.fract() == 0.0).then_some(x as u32);
         match (whole(v[0]), whole(v[1])) {
             (Some(w), Some(h)) => Ok((w, h)),
             _ => Err(self.own_error(format!(

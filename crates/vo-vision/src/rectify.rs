@@ -772,7 +772,8 @@ mod tests {
         let r = x.hypot(y);
         let theta = r.atan();
         let t2 = theta * theta;
-        let theta_d = theta * (1.0 + d[0] * t2 + d[1] * t2 * t2 + d[2] * t2.powi(3) + d[3] * t2.powi(4));
+        let theta_d =
+            theta * (1.0 + d[0] * t2 + d[1] * t2 * t2 + d[2] * t2.powi(3) + d[3] * t2.powi(4));
         let s = if r > 0.0 { theta_d / r } else { 1.0 };
         [k[0][0] * s * x + k[0][2], k[1][1] * s * y + k[1][2]]
     }
@@ -784,7 +785,8 @@ mod tests {
         let d1 = vec![0.05, -0.01, 0.002, -0.0005];
         let d2 = vec![0.04, -0.008, 0.001, -0.0003];
         // The right camera turned by 1° about y and 1.5° about x, 10 cm to the right.
-        let rot = nalgebra::Rotation3::from_euler_angles(1.5f64.to_radians(), 1f64.to_radians(), 0.0);
+        let rot =
+            nalgebra::Rotation3::from_euler_angles(1.5f64.to_radians(), 1f64.to_radians(), 0.0);
         let m = rot.matrix();
         let r = [
             [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
@@ -815,16 +817,26 @@ mod tests {
                 2.0 + f64::from(i % 7),
             ];
             let q = rot * nalgebra::Vector3::from(p) + nalgebra::Vector3::from(t);
-            let (a, b) = (project_equidistant(&k1, &d1, p), project_equidistant(&k2, &d2, [q.x, q.y, q.z]));
+            let (a, b) = (
+                project_equidistant(&k1, &d1, p),
+                project_equidistant(&k2, &d2, [q.x, q.y, q.z]),
+            );
             raw_dy.push((a[1] - b[1]).abs());
             left.push(a);
             right.push(b);
         }
         let l = rectifier.rectify_points(Side::Left, &left).unwrap();
         let r = rectifier.rectify_points(Side::Right, &right).unwrap();
-        let worst = l.iter().zip(&r).map(|(a, b)| (a[1] - b[1]).abs()).fold(0.0, f64::max);
+        let worst = l
+            .iter()
+            .zip(&r)
+            .map(|(a, b)| (a[1] - b[1]).abs())
+            .fold(0.0, f64::max);
         assert!(worst < 0.01, "rectified rows differ by up to {worst} px");
-        assert!(raw_dy.iter().cloned().fold(0.0, f64::max) > 2.0, "{raw_dy:?}");
+        assert!(
+            raw_dy.iter().cloned().fold(0.0, f64::max) > 2.0,
+            "{raw_dy:?}"
+        );
         // Reading the same rig as radial-tangential leaves the rows apart.
         let pinhole = Rectifier::new(&RawStereoCalibration {
             model: LensModel::Pinhole,
@@ -833,7 +845,11 @@ mod tests {
         .unwrap();
         let l = pinhole.rectify_points(Side::Left, &left).unwrap();
         let r = pinhole.rectify_points(Side::Right, &right).unwrap();
-        let worst = l.iter().zip(&r).map(|(a, b)| (a[1] - b[1]).abs()).fold(0.0, f64::max);
+        let worst = l
+            .iter()
+            .zip(&r)
+            .map(|(a, b)| (a[1] - b[1]).abs())
+            .fold(0.0, f64::max);
         assert!(worst > 0.1, "the wrong model should not rectify: {worst}");
         let mut five = calibration;
         five.d1.push(0.0);

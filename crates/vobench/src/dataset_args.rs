@@ -138,7 +138,7 @@ impl RawRigArgs {
 
 /// The stereo sequence a command reads: KITTI (rectified already) or a rectified raw rig.
 pub enum StereoInput {
-    Kitti(KittiSequence),
+    Kitti(Box<KittiSequence>),
     Raw(Box<vo_vision::rectified::RectifiedSequence>),
 }
 
@@ -147,13 +147,13 @@ impl StereoInput {
     pub fn open(kitti: &DatasetArgs, raw: &RawRigArgs) -> anyhow::Result<Self> {
         Ok(match raw.open(kitti.kitti.selection())? {
             Some(seq) => Self::Raw(Box::new(seq)),
-            None => Self::Kitti(kitti.open()?),
+            None => Self::Kitti(Box::new(kitti.open()?)),
         })
     }
 
     pub fn dataset(&self) -> &dyn vo_dataset::StereoDataset {
         match self {
-            Self::Kitti(s) => s,
+            Self::Kitti(s) => s.as_ref(),
             Self::Raw(s) => s.as_ref(),
         }
     }
