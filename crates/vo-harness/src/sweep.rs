@@ -149,8 +149,8 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 
 struct Datasets {
     /// Every frame (per-image jobs), and the configured range (VO runs).
-    full: Vec<KittiSequence>,
-    range: Vec<KittiSequence>,
+    full: Vec<Box<dyn StereoDataset>>,
+    range: Vec<Box<dyn StereoDataset>>,
     names: Vec<String>,
     /// The rendering stamps of the synthetic datasets (in job ids: a changed renderer makes
     /// new jobs, so `--resume` never reuses records of other images).
@@ -173,13 +173,13 @@ impl Datasets {
     fn shapes(&self) -> Vec<DatasetShape> {
         (0..self.names.len())
             .map(|i| {
-                let frames = |s: &KittiSequence| (0..s.len()).map(|k| s.frame_number(k)).collect();
+                let frames = |s: &dyn StereoDataset| (0..s.len()).map(|k| s.frame_number(k)).collect();
                 let rig = self.full[i].rig();
                 DatasetShape {
                     name: self.names[i].clone(),
                     native_size: (rig.width, rig.height),
-                    all_frames: frames(&self.full[i]),
-                    range_frames: frames(&self.range[i]),
+                    all_frames: frames(self.full[i].as_ref()),
+                    range_frames: frames(self.range[i].as_ref()),
                 }
             })
             .collect()
@@ -218,9 +218,23 @@ fn open_datasets(
     };
     for (i, spec) in config.datasets.iter().enumerate() {
         let root = resolve(config_dir, &spec.kitti_root);
-        let open = |sel| {
-            KittiSequence::open(&root, &spec.sequence, CameraPair::Gray, sel)
-                .map_err(|e| HarnessError::Input(format!("datasets[{i}]: {e}")))
+        let euroc = spec.euroc.as_ref().map(|dir| resolve(config_dir, dir));
+        let open = |sel| -> Result<Box<dyn StereoDataset>, HarnessError> {
+            let input = |e: String| HarnessError::Input(format!("datasets[{i}]: {e}"));
+            match &euroc {
+                Some(dir) => {
+                    let raw = vo_dataset::euroc::open_euroc(dir, sel)
+                        .map_err(|e| input(e.to_string()))?;
+                    Ok(Box::new(
+                        vo_vision::rectified::RectifiedSequence::new(raw)
+                            .map_err(|e| input(e.to_string()))?,
+                    ))
+                }
+                None => Ok(Box::new(
+                    KittiSequence::open(&root, &spec.sequence, CameraPair::Gray, sel)
+                        .map_err(|e| input(e.to_string()))?,
+                )),
+            }
         };
         d.full.push(open(FrameSelection::default())?);
         d.range.push(open(FrameSelection {
@@ -828,7 +842,7 @@ fn run_job(
                 config,
                 j,
                 &job.params,
-                &ds.range[job.dataset_index],
+                ds.range[job.dataset_index].as_ref(),
                 timed,
                 checkpoint,
             )
@@ -859,6 +873,12 @@ fn measure_isolated(
         .datasets
         .get(job.dataset_index)
         .ok_or_else(|| fail("dataset index out of range"))?;
+    if spec.euroc.is_some() {
+        return Err(HarnessError::Input(format!(
+            "datasets[{}]: memory measured alone reads KITTI datasets only, not EuRoC",
+            job.dataset_index
+        )));
+    }
     let root = resolve(config_dir, &spec.kitti_root);
     let request = MemoryRequest {
         config: config.clone(),
