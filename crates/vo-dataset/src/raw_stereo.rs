@@ -254,6 +254,11 @@ const QUATERNION_NORM_TOLERANCE: f64 = 1e-2;
 /// strictly increasing.
 pub fn read_pose_csv(path: &Path) -> Result<Vec<BodyPoseSample>, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
+    parse_pose_csv(&text, path)
+}
+
+/// [`read_pose_csv`] on text; `path` only names the source in errors.
+pub fn parse_pose_csv(text: &str, path: &Path) -> Result<Vec<BodyPoseSample>, DatasetError> {
     let mut samples: Vec<BodyPoseSample> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;

@@ -1,5 +1,6 @@
 //! Trajectory files: KITTI (12 numbers a line, row-major 3×4 `[R | t]`), the 13-column variant
-//! with a leading frame index, and TUM (`t tx ty tz qx qy qz qw`).
+//! with a leading frame index, TUM (`t tx ty tz qx qy qz qw`), and EuRoC's ground-truth CSV
+//! (`t [ns], px, py, pz, qw, qx, qy, qz[, …]`).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -22,14 +23,18 @@ pub enum TrajectoryFormat {
     Kitti13,
     /// `timestamp tx ty tz qx qy qz qw`; lines starting with `#` are comments.
     Tum,
+    /// EuRoC / ASL CSV (`state_groundtruth_estimate0/data.csv`): `t [ns], px, py, pz, qw, qx,
+    /// qy, qz`, then any further columns (velocity, biases), which are ignored.
+    Euroc,
 }
 
 impl TrajectoryFormat {
+    /// Numbers per line (EuRoC: at least this many).
     pub fn columns(self) -> usize {
         match self {
             Self::Kitti => 12,
             Self::Kitti13 => 13,
-            Self::Tum => 8,
+            Self::Tum | Self::Euroc => 8,
         }
     }
 
@@ -48,8 +53,9 @@ impl std::str::FromStr for TrajectoryFormat {
             "kitti" => Ok(Self::Kitti),
             "kitti13" => Ok(Self::Kitti13),
             "tum" => Ok(Self::Tum),
+            "euroc" => Ok(Self::Euroc),
             _ => Err(format!(
-                "unknown trajectory format {s:?} (kitti, kitti13 or tum)"
+                "unknown trajectory format {s:?} (kitti, kitti13, tum or euroc)"
             )),
         }
     }
@@ -61,8 +67,37 @@ impl std::fmt::Display for TrajectoryFormat {
             Self::Kitti => "kitti",
             Self::Kitti13 => "kitti13",
             Self::Tum => "tum",
+            Self::Euroc => "euroc",
         })
     }
+}
+
+/// The header line of a written EuRoC CSV, as the dataset's own files name the columns.
+const EUROC_HEADER: &str =
+    "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []\n";
+
+/// Seconds as EuRoC's whole nanoseconds.
+fn stamp_ns(seconds: f64) -> u64 {
+    (seconds * 1e9).round() as u64
+}
+
+/// Whether text reads as an EuRoC CSV: its header names EuRoC's columns, or its first data line
+/// is comma-separated, at least 8 fields, led by a whole number of nanoseconds (16 digits or
+/// more: a TUM file's seconds have a decimal point or far fewer digits).
+fn looks_like_euroc(text: &str) -> bool {
+    for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
+        if line.starts_with('#') {
+            if line.contains("p_RS_R_x") {
+                return true;
+            }
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        return fields.len() >= 8
+            && fields[0].len() >= 16
+            && fields[0].bytes().all(|b| b.is_ascii_digit());
+    }
+    false
 }
 
 /// The largest frame index a 13-column file may carry: every whole number up to 2^53 is exact
@@ -161,6 +196,14 @@ impl Trajectory {
         path: &Path,
         format: Option<TrajectoryFormat>,
     ) -> Result<(Self, Option<TrajectoryFormat>), DatasetError> {
+        if format == Some(TrajectoryFormat::Euroc) || (format.is_none() && looks_like_euroc(text)) {
+            let samples = crate::raw_stereo::parse_pose_csv(text, path)?;
+            let (stamps, poses) = samples
+                .iter()
+                .map(|s| (crate::raw_stereo::stamp_seconds(s.stamp_ns), s.pose))
+                .unzip();
+            return Ok((Self::with_stamps(poses, stamps), Some(TrajectoryFormat::Euroc)));
+        }
         let mut format = format;
         let mut poses = Vec::new();
         let mut stamps = Vec::new();
@@ -243,6 +286,10 @@ impl Trajectory {
                     }
                     (None, pose)
                 }
+                // Read as a whole above; a line-by-line reading would miss its header.
+                TrajectoryFormat::Euroc => {
+                    return Err(DatasetError::parse(path, line_no, "an EuRoC CSV line"))
+                }
                 TrajectoryFormat::Tum => {
                     let q = Quaternion::new(numbers[7], numbers[4], numbers[5], numbers[6]);
                     if (q.norm() - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
@@ -321,6 +368,26 @@ impl Trajectory {
                         let _ = write!(out, "{v:.9e}{sep}");
                     }
                 }
+                TrajectoryFormat::Euroc => {
+                    if i == 0 {
+                        out.push_str(EUROC_HEADER);
+                    }
+                    let t = pose.translation.vector;
+                    let q = pose.rotation.coords; // (i, j, k, w)
+                    let stamp = stamp.unwrap_or(frame as f64 * default_interval_s);
+                    let _ = writeln!(
+                        out,
+                        "{},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}",
+                        stamp_ns(stamp),
+                        t.x,
+                        t.y,
+                        t.z,
+                        q[3],
+                        q[0],
+                        q[1],
+                        q[2]
+                    );
+                }
                 TrajectoryFormat::Tum => {
                     let t = pose.translation.vector;
                     let q = pose.rotation.coords; // (i, j, k, w)
@@ -334,6 +401,33 @@ impl Trajectory {
             }
         }
         out
+    }
+
+    /// Why this trajectory cannot be written as `format` and read back, if it cannot: an
+    /// EuRoC CSV needs strictly increasing, non-negative nanosecond stamps.
+    pub fn unwritable_as(&self, format: TrajectoryFormat, default_interval_s: f64) -> Option<String> {
+        if format != TrajectoryFormat::Euroc {
+            return None;
+        }
+        let mut previous: Option<u64> = None;
+        for i in 0..self.poses.len() {
+            let frame = self.frame_indices.as_ref().map_or(i, |f| f[i]);
+            let stamp = self
+                .stamps
+                .as_ref()
+                .map_or(frame as f64 * default_interval_s, |s| s[i]);
+            if !(stamp >= 0.0 && stamp * 1e9 < u64::MAX as f64) {
+                return Some(format!("pose {i}: stamp {stamp} s is not a nanosecond time EuRoC's CSV can hold"));
+            }
+            let ns = stamp_ns(stamp);
+            if previous.is_some_and(|p| ns <= p) {
+                return Some(format!(
+                    "pose {i}: stamp {stamp} s is not after the previous one: EuRoC's CSV needs increasing stamps"
+                ));
+            }
+            previous = Some(ns);
+        }
+        None
     }
 
     /// Writes the trajectory atomically.
@@ -354,6 +448,12 @@ impl Trajectory {
                     message: format!("{n} {what} for {} poses", self.poses.len()),
                 });
             }
+        }
+        if let Some(message) = self.unwritable_as(format, default_interval_s) {
+            return Err(DatasetError::Invalid {
+                path: path.to_path_buf(),
+                message,
+            });
         }
         crate::write_atomic(path, self.to_text(format, default_interval_s).as_bytes())
     }
@@ -405,6 +505,37 @@ mod tests {
         }
     }
 
+    /// EuRoC's own ground-truth file is detected (header and nanosecond stamps), read as
+    /// seconds with `qw` first, and written back to the same poses and stamps.
+    #[test]
+    fn euroc_csv_is_detected_read_and_written_back() {
+        let path = crate::testdata::carried_euroc_dir()
+            .join("mav0/state_groundtruth_estimate0/data.csv");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let (gt, format) = Trajectory::parse_detecting(&text, &path, None).unwrap();
+        assert_eq!(format, Some(TrajectoryFormat::Euroc));
+        let stamps = gt.stamps.clone().unwrap();
+        // First row: 1403715273262142976 ns, p = (0.878895, 2.1834, 0.948427), q_w = 0.069433.
+        assert!((stamps[0] - 1_403_715_273.262_143).abs() < 1e-6, "{}", stamps[0]);
+        let p = gt.poses[0].translation.vector;
+        assert!((p - Vector3::new(0.878895, 2.1834, 0.948427)).norm() < 1e-12);
+        assert!((gt.poses[0].rotation.w.abs() - 0.069433).abs() < 1e-4);
+        // Without its header it is still told from TUM by its nanosecond stamps.
+        let headless: String = text.lines().skip(1).map(|l| format!("{l}\n")).collect();
+        let (_, format) = Trajectory::parse_detecting(&headless, &path, None).unwrap();
+        assert_eq!(format, Some(TrajectoryFormat::Euroc));
+        let written = gt.to_text(TrajectoryFormat::Euroc, 0.05);
+        let back = Trajectory::parse(&written, &path, None).unwrap();
+        assert_close(&gt, &back);
+        for (a, b) in stamps.iter().zip(back.stamps.unwrap()) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        // A bad row is named by its line.
+        let bad = text.replacen("0.878895", "x", 1);
+        let e = Trajectory::parse(&bad, &path, Some(TrajectoryFormat::Euroc)).unwrap_err();
+        assert!(e.to_string().contains(":2"), "{e}");
+    }
+
     #[test]
     fn every_format_round_trips_with_one_line_per_pose() {
         let traj = sample();
@@ -429,6 +560,7 @@ mod tests {
                     assert!(back.frame_indices.is_none());
                     assert!((back.stamps.unwrap()[3] - 0.3).abs() < 1e-9)
                 }
+                TrajectoryFormat::Euroc => unreachable!("not in the list"),
             }
         }
     }

@@ -1,4 +1,4 @@
-//! Pose files (KITTI, 13-column KITTI, TUM, and format detection): parsing never panics, and a
+//! Pose files (KITTI, 13-column KITTI, TUM, EuRoC CSV, and format detection): parsing never panics, and a
 //! parsed trajectory is finite and reads back from its own text with the same length.
 #![no_main]
 
@@ -16,6 +16,7 @@ fuzz_target!(|data: &[u8]| {
         Some(TrajectoryFormat::Kitti),
         Some(TrajectoryFormat::Kitti13),
         Some(TrajectoryFormat::Tum),
+        Some(TrajectoryFormat::Euroc),
     ];
     for format in formats {
         let Ok(trajectory) = Trajectory::parse(text, Path::new("poses.txt"), format) else {
@@ -27,7 +28,15 @@ fuzz_target!(|data: &[u8]| {
         if let Some(stamps) = &trajectory.stamps {
             assert_eq!(stamps.len(), trajectory.len());
         }
-        for out in [TrajectoryFormat::Kitti, TrajectoryFormat::Kitti13, TrajectoryFormat::Tum] {
+        for out in [
+            TrajectoryFormat::Kitti,
+            TrajectoryFormat::Kitti13,
+            TrajectoryFormat::Tum,
+            TrajectoryFormat::Euroc,
+        ] {
+            if trajectory.unwritable_as(out, 0.1).is_some() {
+                continue;
+            }
             let written = trajectory.to_text(out, 0.1);
             let back = Trajectory::parse(&written, Path::new("written.txt"), Some(out))
                 .expect("a written trajectory reads back");

@@ -779,3 +779,60 @@ fn evo_ape_kitti_agrees_on_a_13_column_estimate_paired_by_frame_index() {
     let agreement = compare_cli(&jobs, &evo);
     report(&agreement, "evo_ape kitti, frame-index pairing");
 }
+
+/// `evo_ape euroc` on an EuRoC ground-truth CSV (nanosecond stamps, `qw` first, extra columns)
+/// against a TUM estimate at 20 Hz that lacks every 7th frame and jitters by up to ±4 ms: the
+/// generated route written as EuRoC's CSV, and the shared V1_01 excerpt's own file when present.
+#[test]
+fn evo_ape_euroc_agrees_on_a_ground_truth_csv_paired_by_timestamp() {
+    let Some(python) = evo_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let dir = dir.path();
+    let mut rng = SplitMix64(SEED ^ 0xe0c);
+    let generated = dir.join("generated_gt.csv");
+    let route = generated_route();
+    let stamps: Vec<f64> = (0..route.len()).map(|i| 1_403_715_273.0 + 0.05 * i as f64).collect();
+    Trajectory::with_stamps(route, stamps)
+        .write(&generated, vo_dataset::TrajectoryFormat::Euroc, 0.05)
+        .unwrap();
+    let mut truths = vec![("generated".to_string(), generated)];
+    match vo_dataset::testdata::shared_data_dir() {
+        Some(shared) => truths.push((
+            "v1_01".to_string(),
+            shared.join("euroc/V1_01_easy-standing/mav0/state_groundtruth_estimate0/data.csv"),
+        )),
+        None => eprintln!("NOTE: ../shared/data is absent; evo_ape euroc ran on the generated route only"),
+    }
+    let mut jobs = Vec::new();
+    for (name, gt_path) in truths {
+        let gt = Trajectory::read(&gt_path, None).unwrap();
+        let gt_stamps = gt.stamps.clone().unwrap();
+        let noisy = perturb(&gt.poses, Perturbation::Scale(0.98), &mut rng);
+        let (mut poses, mut est_stamps) = (Vec::new(), Vec::new());
+        for i in (0..gt.len()).filter(|i| i % 7 != 3) {
+            poses.push(noisy[i]);
+            est_stamps.push(gt_stamps[i] + 0.008 * (rng.uniform() - 0.5));
+        }
+        let est_path = dir.join(format!("{name}_est.tum"));
+        std::fs::write(&est_path, tum_text(&poses, &est_stamps)).unwrap();
+        for align in [AlignMode::None, AlignMode::Se3] {
+            jobs.push(CliJob {
+                label: format!("euroc/{name}/{}", align_name(align)),
+                args: vec![
+                    "euroc".into(),
+                    gt_path.display().to_string(),
+                    est_path.display().to_string(),
+                    "--t_max_diff".into(),
+                    vo_metrics::DEFAULT_STAMP_TOLERANCE_S.to_string(),
+                ],
+                gt: gt_path.clone(),
+                est: est_path.clone(),
+                align,
+                rotation: false,
+            });
+        }
+    }
+    let evo = run_evo_ape(&python, dir, &jobs);
+    let agreement = compare_cli(&jobs, &evo);
+    report(&agreement, "evo_ape euroc, CSV ground truth");
+}

@@ -11,10 +11,10 @@ pub struct Args {
     pub input: PathBuf,
     /// Output trajectory file (written atomically).
     pub output: PathBuf,
-    /// Input format: kitti, kitti13 or tum. Default: detected from the column count.
+    /// Input format: kitti, kitti13, tum or euroc (CSV). Default: detected from the column count.
     #[arg(long = "from")]
     pub from: Option<TrajectoryFormat>,
-    /// Output format: kitti, kitti13 or tum.
+    /// Output format: kitti, kitti13, tum or euroc (CSV).
     #[arg(long = "to")]
     pub to: TrajectoryFormat,
     /// Seconds between frames when writing TUM from a file without timestamps.

@@ -26,11 +26,11 @@ pub struct Args {
     /// Estimated trajectory file.
     #[arg(long)]
     pub est: PathBuf,
-    /// Format of the ground truth: kitti, kitti13 or tum. Default: detected from the column
+    /// Format of the ground truth: kitti, kitti13, tum or euroc (CSV). Default: detected from the column
     /// count (12 kitti, 13 kitti13, 8 tum).
     #[arg(long, value_name = "FORMAT")]
     pub gt_format: Option<TrajectoryFormat>,
-    /// Format of the estimate: kitti, kitti13 or tum. Default: detected from the column count.
+    /// Format of the estimate: kitti, kitti13, tum or euroc (CSV). Default: detected from the column count.
     #[arg(long, value_name = "FORMAT")]
     pub est_format: Option<TrajectoryFormat>,
     /// Shorthand for the same --gt-format and --est-format.
