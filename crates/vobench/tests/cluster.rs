@@ -268,7 +268,13 @@ fn bad_shards_foreign_folders_missing_slurm_and_empty_plans_have_their_own_codes
     );
     assert_eq!(code, 9, "{stderr}");
     assert!(stderr.contains("sbatch not found"), "{stderr}");
-    if !Path::new("/etc/slurm/slurm.conf").exists() {
+    let defaults = [
+        "/etc/slurm/slurm.conf",
+        "/etc/slurm-llnl/slurm.conf",
+        "/run/slurm/conf/slurm.conf",
+        "/var/spool/slurmd/conf-cache/slurm.conf",
+    ];
+    if defaults.iter().all(|p| !Path::new(p).exists()) {
         let fake = tmp.path().join("bin-fake");
         std::fs::create_dir_all(&fake).unwrap();
         let sbatch = fake.join("sbatch");

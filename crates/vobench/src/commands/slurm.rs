@@ -107,6 +107,15 @@ pub struct Submission<'a> {
     pub flags: &'a SubmitFlags,
 }
 
+/// Where Slurm's commands find their configuration without `SLURM_CONF`: the packaged default
+/// (Debian's older path too), and the copy a configless cluster's daemons cache.
+const SLURM_CONF_DEFAULTS: [&str; 4] = [
+    "/etc/slurm/slurm.conf",
+    "/etc/slurm-llnl/slurm.conf",
+    "/run/slurm/conf/slurm.conf",
+    "/var/spool/slurmd/conf-cache/slurm.conf",
+];
+
 /// Checks that Slurm can be called: `sbatch` on PATH, and a configuration (`SLURM_CONF`, or
 /// the default file a cluster's nodes carry).
 pub fn check_slurm() -> anyhow::Result<()> {
@@ -120,9 +129,7 @@ pub fn check_slurm() -> anyhow::Result<()> {
         ));
     }
     let configured = std::env::var_os("SLURM_CONF").is_some_and(|v| !v.is_empty())
-        || ["/etc/slurm/slurm.conf", "/etc/slurm-llnl/slurm.conf"]
-            .iter()
-            .any(|p| Path::new(p).is_file());
+        || SLURM_CONF_DEFAULTS.iter().any(|p| Path::new(p).is_file());
     if !configured {
         return Err(coded(
             EXIT_NO_SLURM,
