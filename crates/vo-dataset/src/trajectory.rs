@@ -197,6 +197,12 @@ impl Trajectory {
         format: Option<TrajectoryFormat>,
     ) -> Result<(Self, Option<TrajectoryFormat>), DatasetError> {
         if format == Some(TrajectoryFormat::Euroc) || (format.is_none() && looks_like_euroc(text)) {
+            // A file of comments only is an empty trajectory, as in the other formats (the
+            // ground-truth reader of a dataset refuses it, which is another matter).
+            let has_rows = text.lines().map(str::trim).any(|l| !l.is_empty() && !l.starts_with('#'));
+            if !has_rows {
+                return Ok((Self::with_stamps(Vec::new(), Vec::new()), Some(TrajectoryFormat::Euroc)));
+            }
             let samples = crate::raw_stereo::parse_pose_csv(text, path)?;
             let (stamps, poses) = samples
                 .iter()
@@ -530,6 +536,13 @@ mod tests {
         for (a, b) in stamps.iter().zip(back.stamps.unwrap()) {
             assert!((a - b).abs() < 1e-6);
         }
+        // No rows: an empty trajectory, which writes and reads back.
+        let empty = Trajectory::parse("", &path, Some(TrajectoryFormat::Euroc)).unwrap();
+        assert!(empty.is_empty());
+        let header_only = empty.to_text(TrajectoryFormat::Euroc, 0.05);
+        assert!(Trajectory::parse(&header_only, &path, Some(TrajectoryFormat::Euroc))
+            .unwrap()
+            .is_empty());
         // A bad row is named by its line.
         let bad = text.replacen("0.878895", "x", 1);
         let e = Trajectory::parse(&bad, &path, Some(TrajectoryFormat::Euroc)).unwrap_err();
