@@ -199,16 +199,25 @@ impl Trajectory {
         if format == Some(TrajectoryFormat::Euroc) || (format.is_none() && looks_like_euroc(text)) {
             // A file of comments only is an empty trajectory, as in the other formats (the
             // ground-truth reader of a dataset refuses it, which is another matter).
-            let has_rows = text.lines().map(str::trim).any(|l| !l.is_empty() && !l.starts_with('#'));
+            let has_rows = text
+                .lines()
+                .map(str::trim)
+                .any(|l| !l.is_empty() && !l.starts_with('#'));
             if !has_rows {
-                return Ok((Self::with_stamps(Vec::new(), Vec::new()), Some(TrajectoryFormat::Euroc)));
+                return Ok((
+                    Self::with_stamps(Vec::new(), Vec::new()),
+                    Some(TrajectoryFormat::Euroc),
+                ));
             }
             let samples = crate::raw_stereo::parse_pose_csv(text, path)?;
             let (stamps, poses) = samples
                 .iter()
                 .map(|s| (crate::raw_stereo::stamp_seconds(s.stamp_ns), s.pose))
                 .unzip();
-            return Ok((Self::with_stamps(poses, stamps), Some(TrajectoryFormat::Euroc)));
+            return Ok((
+                Self::with_stamps(poses, stamps),
+                Some(TrajectoryFormat::Euroc),
+            ));
         }
         let mut format = format;
         let mut poses = Vec::new();
@@ -411,7 +420,11 @@ impl Trajectory {
 
     /// Why this trajectory cannot be written as `format` and read back, if it cannot: an
     /// EuRoC CSV needs strictly increasing, non-negative nanosecond stamps.
-    pub fn unwritable_as(&self, format: TrajectoryFormat, default_interval_s: f64) -> Option<String> {
+    pub fn unwritable_as(
+        &self,
+        format: TrajectoryFormat,
+        default_interval_s: f64,
+    ) -> Option<String> {
         if format != TrajectoryFormat::Euroc {
             return None;
         }
@@ -423,7 +436,9 @@ impl Trajectory {
                 .as_ref()
                 .map_or(frame as f64 * default_interval_s, |s| s[i]);
             if !(stamp >= 0.0 && stamp * 1e9 < u64::MAX as f64) {
-                return Some(format!("pose {i}: stamp {stamp} s is not a nanosecond time EuRoC's CSV can hold"));
+                return Some(format!(
+                    "pose {i}: stamp {stamp} s is not a nanosecond time EuRoC's CSV can hold"
+                ));
             }
             let ns = stamp_ns(stamp);
             if previous.is_some_and(|p| ns <= p) {
@@ -515,14 +530,18 @@ mod tests {
     /// seconds with `qw` first, and written back to the same poses and stamps.
     #[test]
     fn euroc_csv_is_detected_read_and_written_back() {
-        let path = crate::testdata::carried_euroc_dir()
-            .join("mav0/state_groundtruth_estimate0/data.csv");
+        let path =
+            crate::testdata::carried_euroc_dir().join("mav0/state_groundtruth_estimate0/data.csv");
         let text = std::fs::read_to_string(&path).unwrap();
         let (gt, format) = Trajectory::parse_detecting(&text, &path, None).unwrap();
         assert_eq!(format, Some(TrajectoryFormat::Euroc));
         let stamps = gt.stamps.clone().unwrap();
         // First row: 1403715273262142976 ns, p = (0.878895, 2.1834, 0.948427), q_w = 0.069433.
-        assert!((stamps[0] - 1_403_715_273.262_143).abs() < 1e-6, "{}", stamps[0]);
+        assert!(
+            (stamps[0] - 1_403_715_273.262_143).abs() < 1e-6,
+            "{}",
+            stamps[0]
+        );
         let p = gt.poses[0].translation.vector;
         assert!((p - Vector3::new(0.878895, 2.1834, 0.948427)).norm() < 1e-12);
         assert!((gt.poses[0].rotation.w.abs() - 0.069433).abs() < 1e-4);
@@ -540,9 +559,11 @@ mod tests {
         let empty = Trajectory::parse("", &path, Some(TrajectoryFormat::Euroc)).unwrap();
         assert!(empty.is_empty());
         let header_only = empty.to_text(TrajectoryFormat::Euroc, 0.05);
-        assert!(Trajectory::parse(&header_only, &path, Some(TrajectoryFormat::Euroc))
-            .unwrap()
-            .is_empty());
+        assert!(
+            Trajectory::parse(&header_only, &path, Some(TrajectoryFormat::Euroc))
+                .unwrap()
+                .is_empty()
+        );
         // A bad row is named by its line.
         let bad = text.replacen("0.878895", "x", 1);
         let e = Trajectory::parse(&bad, &path, Some(TrajectoryFormat::Euroc)).unwrap_err();

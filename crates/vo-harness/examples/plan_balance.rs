@@ -9,13 +9,15 @@
 use std::path::{Path, PathBuf};
 
 use vo_config::BenchConfig;
-use vo_harness::shard::CostModel;
 use vo_harness::run_folder::plan_file;
+use vo_harness::shard::CostModel;
 use vo_harness::sweep::{plan_config, plan_jobs, DatasetShape};
 
 /// Frames of KITTI odometry sequences 00–10 (the ones with ground truth; Geiger et al., CVPR
 /// 2012): 23 201 in all. Read from the ground-truth files when they are beside the checkout.
-const KITTI_FRAMES: [usize; 11] = [4541, 1101, 4661, 801, 271, 2761, 1101, 1101, 4071, 1591, 1201];
+const KITTI_FRAMES: [usize; 11] = [
+    4541, 1101, 4661, 801, 271, 2761, 1101, 1101, 4071, 1591, 1201,
+];
 /// KITTI's gray images are 1241×376 (00–02), 1242×375 (03) and 1226×370 (04–10).
 fn kitti_size(sequence: usize) -> (u32, u32) {
     match sequence {
@@ -32,7 +34,9 @@ fn root() -> PathBuf {
 }
 
 fn kitti_frames(sequence: usize) -> usize {
-    let gt = root().join(format!("../shared/data/kitti-gt-poses/poses/{sequence:02}.txt"));
+    let gt = root().join(format!(
+        "../shared/data/kitti-gt-poses/poses/{sequence:02}.txt"
+    ));
     std::fs::read_to_string(gt)
         .map(|t| t.lines().filter(|l| !l.trim().is_empty()).count())
         .unwrap_or(KITTI_FRAMES[sequence])
@@ -99,7 +103,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let paper_path = root().join("bench-configs/paper.json");
     let paper: BenchConfig =
         vo_config::from_json_str(&std::fs::read_to_string(&paper_path)?, "paper.json")?;
-    let paper_plan = plan_config(&paper, &root().join("bench-configs"), costs.as_deref(), None, true)?;
+    let paper_plan = plan_config(
+        &paper,
+        &root().join("bench-configs"),
+        costs.as_deref(),
+        None,
+        true,
+    )?;
     let (kitti, shapes) = full_kitti();
     let kitti_jobs = plan_jobs(&kitti, &shapes, &[])?;
     let kitti_plan = plan_file(&kitti, Path::new("."), &kitti_jobs, &model, None);

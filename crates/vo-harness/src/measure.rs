@@ -524,12 +524,18 @@ fn run_checkpointed(
         .ok()
         .and_then(|t| serde_json::from_str::<vo_vision::runner::RunCheckpoint>(&t).ok())
         .filter(|cp| cp.mismatch(ds, odo).is_none());
-    vo_vision::runner::run_sequence_checkpointed(ds, odo, resume, c.every, |_, _| {}, |cp| {
-        let json = serde_json::to_vec(cp)
-            .map_err(|e| VisionError::Output(format!("{}: {e}", c.path.display())))?;
-        vo_dataset::write_atomic(&c.path, &json)
-            .map_err(|e| VisionError::Output(e.to_string()))
-    })
+    vo_vision::runner::run_sequence_checkpointed(
+        ds,
+        odo,
+        resume,
+        c.every,
+        |_, _| {},
+        |cp| {
+            let json = serde_json::to_vec(cp)
+                .map_err(|e| VisionError::Output(format!("{}: {e}", c.path.display())))?;
+            vo_dataset::write_atomic(&c.path, &json).map_err(|e| VisionError::Output(e.to_string()))
+        },
+    )
 }
 
 /// Per-frame series of a VO run against its ground truth, in the ground plane (x, z of the

@@ -64,7 +64,11 @@ impl PlanFile {
     /// The plan split into `shards`: the assignment every task of a cluster run computes.
     pub fn split(mut self, shards: usize) -> Self {
         let costs: Vec<f64> = self.jobs.iter().map(|j| j.cost_s).collect();
-        for (j, s) in self.jobs.iter_mut().zip(crate::shard::assign(&costs, shards)) {
+        for (j, s) in self
+            .jobs
+            .iter_mut()
+            .zip(crate::shard::assign(&costs, shards))
+        {
             j.shard = Some(s);
         }
         self.shards = Some(shards);
@@ -108,7 +112,11 @@ impl std::fmt::Display for MissingJob {
             .shard
             .map(|s| format!("shard {s}"))
             .unwrap_or_else(|| "no shard".into());
-        write!(f, "{} ({shard}, {} {} on {})", self.id, self.kind, self.detector, self.dataset)?;
+        write!(
+            f,
+            "{} ({shard}, {} {} on {})",
+            self.id, self.kind, self.detector, self.dataset
+        )?;
         match &self.failure {
             Some(e) => write!(f, ": failed: {e}"),
             None => write!(f, ": no record"),
@@ -255,10 +263,11 @@ pub fn check_run_folder(out_dir: &Path, config: &BenchConfig) -> Result<(), Harn
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
         Err(e) => return Err(fail(format!("reading {}: {e}", path.display()))),
     };
-    let theirs: BenchConfig = serde_json::from_str(&text).map_err(|e| HarnessError::ForeignRun {
-        dir: out_dir.to_path_buf(),
-        detail: format!("its {CONFIG_FILE} is not a sweep config: {e}"),
-    })?;
+    let theirs: BenchConfig =
+        serde_json::from_str(&text).map_err(|e| HarnessError::ForeignRun {
+            dir: out_dir.to_path_buf(),
+            detail: format!("its {CONFIG_FILE} is not a sweep config: {e}"),
+        })?;
     if comparable(&theirs)? != comparable(config)? {
         return Err(HarnessError::ForeignRun {
             dir: out_dir.to_path_buf(),
@@ -384,4 +393,3 @@ pub fn merge_run(out_dir: &Path) -> Result<MergeOutcome, HarnessError> {
         records: progress.done.len(),
     })
 }
-

@@ -24,12 +24,17 @@ pub struct ShardSpec {
 pub enum ShardSpecError {
     #[error("shard {text:?}: expected K/N with 0 ≤ K < N, for example 0/4")]
     Syntax { text: String },
-    #[error("shard {index}/{count}: the index must be below the count (shards are numbered from 0)")]
+    #[error(
+        "shard {index}/{count}: the index must be below the count (shards are numbered from 0)"
+    )]
     IndexOutOfRange { index: usize, count: usize },
     #[error("shard {text:?}: the shard count must be at least 1")]
     ZeroCount { text: String },
     #[error("{variable}={value:?} is not a whole number (from Slurm's job array environment)")]
-    Environment { variable: &'static str, value: String },
+    Environment {
+        variable: &'static str,
+        value: String,
+    },
 }
 
 impl std::str::FromStr for ShardSpec {
@@ -94,10 +99,9 @@ impl ShardSpec {
             return Ok(None);
         };
         let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-        let index = id.checked_sub(min).ok_or(ShardSpecError::IndexOutOfRange {
-            index: id,
-            count,
-        })?;
+        let index = id
+            .checked_sub(min)
+            .ok_or(ShardSpecError::IndexOutOfRange { index: id, count })?;
         Self::new(index, count).map(Some)
     }
 }
@@ -475,7 +479,9 @@ mod tests {
         let mut x: u64 = 7;
         let costs: Vec<f64> = (0..500)
             .map(|_| {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 let u = (x >> 11) as f64 / (1u64 << 53) as f64;
                 0.05 + 3.0 * u * u * u
             })
@@ -490,7 +496,11 @@ mod tests {
             // optimum is at least the bound; in practice it is far tighter.
             assert!(b.ratio_to_bound() <= 4.0 / 3.0, "{shards}: {b:?}");
             if shards <= 8 {
-                assert!(b.ratio_to_ideal() < 1.01, "{shards}: {}", b.ratio_to_ideal());
+                assert!(
+                    b.ratio_to_ideal() < 1.01,
+                    "{shards}: {}",
+                    b.ratio_to_ideal()
+                );
             }
         }
         // One job larger than the ideal: the bound is that job, and it gets a shard of its own.
@@ -513,7 +523,10 @@ mod tests {
         for (key, &b) in &built_in.per_megapixel_frame_s {
             let f = fitted.per_megapixel_frame_s[key];
             eprintln!("{key}: built-in {b:.4}, committed records {f:.4} s per frame and megapixel");
-            assert!(b / f > 1.0 / 1.5 && b / f < 1.5, "{key}: built-in {b}, fitted {f}");
+            assert!(
+                b / f > 1.0 / 1.5 && b / f < 1.5,
+                "{key}: built-in {b}, fitted {f}"
+            );
         }
     }
 

@@ -30,14 +30,14 @@ use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec};
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 
 use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
+use crate::measure::{
+    measure_image, measure_vo, CleanCache, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
+};
 use crate::run_folder::{
     check_run_folder, failure_path, plan_file, read_records, write_aggregates, write_jsonl,
     write_run_files, FailureRecord, MissingJob, PlanFile,
 };
 use crate::shard::{CostModel, ShardSpec};
-use crate::measure::{
-    measure_image, measure_vo, CleanCache, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
-};
 
 #[derive(Debug, thiserror::Error)]
 pub enum HarnessError {
@@ -67,7 +67,10 @@ fn list_missing(missing: &[MissingJob]) -> String {
         .map(|m| format!("  {m}"))
         .collect();
     if missing.len() > SHOWN {
-        lines.push(format!("  … and {} more (vobench slurm status lists them by shard)", missing.len() - SHOWN));
+        lines.push(format!(
+            "  … and {} more (vobench slurm status lists them by shard)",
+            missing.len() - SHOWN
+        ));
     }
     lines.join("\n")
 }
@@ -173,7 +176,8 @@ impl Datasets {
     fn shapes(&self) -> Vec<DatasetShape> {
         (0..self.names.len())
             .map(|i| {
-                let frames = |s: &dyn StereoDataset| (0..s.len()).map(|k| s.frame_number(k)).collect();
+                let frames =
+                    |s: &dyn StereoDataset| (0..s.len()).map(|k| s.frame_number(k)).collect();
                 let rig = self.full[i].rig();
                 DatasetShape {
                     name: self.names[i].clone(),
@@ -530,7 +534,13 @@ pub fn plan_config(
 ) -> Result<PlanFile, HarnessError> {
     let ds = open_datasets(config, config_dir, progress)?;
     let plan = plan_jobs(config, &ds.shapes(), &ds.synthetic_stamps)?;
-    Ok(plan_file(config, config_dir, &plan, &cost_model(costs)?, shards))
+    Ok(plan_file(
+        config,
+        config_dir,
+        &plan,
+        &cost_model(costs)?,
+        shards,
+    ))
 }
 
 /// The run folder for a config.

@@ -4,9 +4,9 @@ use std::path::Path;
 
 use vo_config::{BenchConfig, DetectorKind, DetectorParams, OdometryConfig};
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence};
+use vo_harness::measure::VoMeasurement;
 use vo_harness::shard::ShardSpec;
 use vo_harness::sweep::{plan_config, run_sweep, Record, SweepOptions};
-use vo_harness::measure::VoMeasurement;
 
 /// VO only: FAST over the carried frames 0–10.
 fn config() -> BenchConfig {
@@ -59,7 +59,11 @@ fn checkpoint_after(frames: usize) -> vo_vision::runner::RunCheckpoint {
         &vo_dataset::testdata::carried_kitti_root(),
         "06",
         CameraPair::Gray,
-        FrameSelection { first: 0, last: Some(10), step: 1 },
+        FrameSelection {
+            first: 0,
+            last: Some(10),
+            step: 1,
+        },
     )
     .unwrap();
     let odo = OdometryConfig {
@@ -69,10 +73,17 @@ fn checkpoint_after(frames: usize) -> vo_vision::runner::RunCheckpoint {
         ..OdometryConfig::default()
     };
     let mut kept = None;
-    let stopped = vo_vision::runner::run_sequence_checkpointed(&seq, &odo, None, frames, |_, _| {}, |c| {
-        kept = Some(c.clone());
-        Err(vo_vision::VisionError::Output("killed".into()))
-    });
+    let stopped = vo_vision::runner::run_sequence_checkpointed(
+        &seq,
+        &odo,
+        None,
+        frames,
+        |_, _| {},
+        |c| {
+            kept = Some(c.clone());
+            Err(vo_vision::VisionError::Output("killed".into()))
+        },
+    );
     assert!(stopped.is_err(), "the run stops at its first checkpoint");
     let c = kept.unwrap();
     assert_eq!(c.next_index, frames);
@@ -91,7 +102,13 @@ fn a_vo_job_continues_from_its_checkpoint_and_ends_as_the_uninterrupted_run() {
     run_sweep(&config, tmp.path(), &options(&whole)).unwrap();
     let uninterrupted = vo_measurement(&whole, id);
     assert_eq!(uninterrupted.frames, 11);
-    assert!(!whole.join("checkpoints").join(format!("{id}.json")).exists(), "removed once the record is written");
+    assert!(
+        !whole
+            .join("checkpoints")
+            .join(format!("{id}.json"))
+            .exists(),
+        "removed once the record is written"
+    );
 
     // Killed after 4 frames: the rerun continues from the checkpoint to the same result.
     let resumed = tmp.path().join("resumed");
@@ -100,7 +117,10 @@ fn a_vo_job_continues_from_its_checkpoint_and_ends_as_the_uninterrupted_run() {
     let path = resumed.join("checkpoints").join(format!("{id}.json"));
     std::fs::write(&path, serde_json::to_vec(&checkpoint).unwrap()).unwrap();
     run_sweep(&config, tmp.path(), &options(&resumed)).unwrap();
-    assert_eq!(non_timing(&vo_measurement(&resumed, id)), non_timing(&uninterrupted));
+    assert_eq!(
+        non_timing(&vo_measurement(&resumed, id)),
+        non_timing(&uninterrupted)
+    );
     assert!(!path.exists());
 
     // It did continue rather than start over: frames 0–3 of a tampered checkpoint show.
@@ -136,5 +156,8 @@ fn a_vo_job_continues_from_its_checkpoint_and_ends_as_the_uninterrupted_run() {
     )
     .unwrap();
     run_sweep(&config, tmp.path(), &options(&other_dir)).unwrap();
-    assert_eq!(non_timing(&vo_measurement(&other_dir, id)), non_timing(&uninterrupted));
+    assert_eq!(
+        non_timing(&vo_measurement(&other_dir, id)),
+        non_timing(&uninterrupted)
+    );
 }

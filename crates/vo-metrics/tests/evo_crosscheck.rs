@@ -791,7 +791,9 @@ fn evo_ape_euroc_agrees_on_a_ground_truth_csv_paired_by_timestamp() {
     let mut rng = SplitMix64(SEED ^ 0xe0c);
     let generated = dir.join("generated_gt.csv");
     let route = generated_route();
-    let stamps: Vec<f64> = (0..route.len()).map(|i| 1_403_715_273.0 + 0.05 * i as f64).collect();
+    let stamps: Vec<f64> = (0..route.len())
+        .map(|i| 1_403_715_273.0 + 0.05 * i as f64)
+        .collect();
     Trajectory::with_stamps(route, stamps)
         .write(&generated, vo_dataset::TrajectoryFormat::Euroc, 0.05)
         .unwrap();
@@ -801,7 +803,9 @@ fn evo_ape_euroc_agrees_on_a_ground_truth_csv_paired_by_timestamp() {
             "v1_01".to_string(),
             shared.join("euroc/V1_01_easy-standing/mav0/state_groundtruth_estimate0/data.csv"),
         )),
-        None => eprintln!("NOTE: ../shared/data is absent; evo_ape euroc ran on the generated route only"),
+        None => eprintln!(
+            "NOTE: ../shared/data is absent; evo_ape euroc ran on the generated route only"
+        ),
     }
     let mut jobs = Vec::new();
     for (name, gt_path) in truths {

@@ -7,7 +7,11 @@ use std::process::Command;
 fn vobench() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_vobench"));
     // A test run inside a Slurm job must not take its array variables for a shard.
-    for v in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_MIN"] {
+    for v in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_MIN",
+    ] {
         c.env_remove(v);
     }
     c
@@ -38,8 +42,10 @@ fn small_config(dir: &Path, kitti: &Path, last: usize) -> PathBuf {
 
 /// [`small_config`] with these detectors.
 fn small_config_of(dir: &Path, kitti: &Path, last: usize, detectors: &[&str]) -> PathBuf {
-    let detectors: Vec<serde_json::Value> =
-        detectors.iter().map(|d| serde_json::json!({ "detector": d })).collect();
+    let detectors: Vec<serde_json::Value> = detectors
+        .iter()
+        .map(|d| serde_json::json!({ "detector": d }))
+        .collect();
     let config = serde_json::json!({
         "name": "cluster-test",
         "seed": 3,
@@ -121,14 +127,21 @@ fn plan_ids(dir: &Path) -> Vec<String> {
 /// each, no failure and no temporary file left.
 fn assert_complete(dir: &Path) {
     let plan = plan_ids(dir);
-    assert_eq!(record_ids(dir), plan, "records.jsonl is the plan's jobs, once each, in order");
+    assert_eq!(
+        record_ids(dir),
+        plan,
+        "records.jsonl is the plan's jobs, once each, in order"
+    );
     let files = job_files(dir, "");
     let expected: Vec<String> = {
         let mut v: Vec<String> = plan.iter().map(|id| format!("{id}.json")).collect();
         v.sort();
         v
     };
-    assert_eq!(files, expected, "jobs/ holds one record per planned job and nothing else");
+    assert_eq!(
+        files, expected,
+        "jobs/ holds one record per planned job and nothing else"
+    );
 }
 
 #[test]
@@ -142,10 +155,19 @@ fn a_plan_lists_every_job_with_its_cost_and_splits_it_evenly() {
     assert_eq!(jobs.len(), SMALL_JOBS);
     let vo: Vec<_> = jobs.iter().filter(|j| j["kind"] == "vo").collect();
     assert_eq!(vo.len(), 3);
-    assert!(vo.iter().all(|j| j["frames"] == 11 && j["degradation"] == "original"));
+    assert!(vo
+        .iter()
+        .all(|j| j["frames"] == 11 && j["degradation"] == "original"));
     for j in jobs {
         assert!(j["cost_s"].as_f64().unwrap() > 0.0, "{j}");
-        for key in ["id", "dataset", "detector", "descriptor", "resolution", "degradation"] {
+        for key in [
+            "id",
+            "dataset",
+            "detector",
+            "descriptor",
+            "resolution",
+            "degradation",
+        ] {
             assert!(j[key].is_string(), "{key} in {j}");
         }
     }
@@ -162,13 +184,23 @@ fn a_plan_lists_every_job_with_its_cost_and_splits_it_evenly() {
             .unwrap()
     };
     for det in ["fast", "gftt", "orb"] {
-        let (long, short) = (vo_cost(jobs, det), vo_cost(short["jobs"].as_array().unwrap(), det));
-        assert!(long > 2.0 * short, "{det}: 11 frames {long} s, 3 frames {short} s");
+        let (long, short) = (
+            vo_cost(jobs, det),
+            vo_cost(short["jobs"].as_array().unwrap(), det),
+        );
+        assert!(
+            long > 2.0 * short,
+            "{det}: 11 frames {long} s, 3 frames {short} s"
+        );
     }
 
     let (code, stdout, stderr) = run(&["sweep", s(&config), "--plan", "--shards", "4"]);
     assert_eq!(code, 0, "{stderr}");
-    assert_eq!(stdout.lines().filter(|l| l.starts_with("shard ")).count(), 4, "{stdout}");
+    assert_eq!(
+        stdout.lines().filter(|l| l.starts_with("shard ")).count(),
+        4,
+        "{stdout}"
+    );
     let balance = stdout.lines().find(|l| l.starts_with("balance")).unwrap();
     assert!(balance.contains("4 shards: makespan"), "{balance}");
 }
@@ -183,7 +215,8 @@ fn shards_run_apart_and_their_merge_equals_a_local_sweep() {
 
     let sharded = tmp.path().join("sharded");
     // Shard 0 from --shard, shard 1 from Slurm's array variables.
-    let (code, stdout, stderr) = run(&["sweep", s(&config), "--shard", "0/3", "--out", s(&sharded)]);
+    let (code, stdout, stderr) =
+        run(&["sweep", s(&config), "--shard", "0/3", "--out", s(&sharded)]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("shard 0/3"), "{stdout}");
     let (code, stdout, stderr) = output(
@@ -201,21 +234,31 @@ fn shards_run_apart_and_their_merge_equals_a_local_sweep() {
     // The merge refuses while shard 2 is missing, naming its jobs and shard, and writes nothing.
     let (code, _, stderr) = run(&["merge", s(&sharded)]);
     assert_eq!(code, 6, "{stderr}");
-    assert!(stderr.contains("shard 2") && stderr.contains("no record"), "{stderr}");
+    assert!(
+        stderr.contains("shard 2") && stderr.contains("no record"),
+        "{stderr}"
+    );
     assert!(!sharded.join("records.jsonl").exists());
 
     let (code, _, stderr) = run(&["sweep", s(&config), "--shard", "2/3", "--out", s(&sharded)]);
     assert_eq!(code, 0, "{stderr}");
     // A shard run again (a requeued task) redoes nothing.
-    let (code, stdout, stderr) = run(&["sweep", s(&config), "--shard", "1/3", "--out", s(&sharded)]);
+    let (code, stdout, stderr) =
+        run(&["sweep", s(&config), "--shard", "1/3", "--out", s(&sharded)]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("resumed, 0 run, 0 failed"), "{stdout}");
 
     let (code, stdout, stderr) = run(&["sweep", s(&config), "--out", s(&sharded), "--merge"]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stdout.contains(&format!("merged     {SMALL_JOBS} records")), "{stdout}");
+    assert!(
+        stdout.contains(&format!("merged     {SMALL_JOBS} records")),
+        "{stdout}"
+    );
     assert_complete(&sharded);
-    assert_eq!(summary_without_timings(&local), summary_without_timings(&sharded));
+    assert_eq!(
+        summary_without_timings(&local),
+        summary_without_timings(&sharded)
+    );
     assert_eq!(record_ids(&local), record_ids(&sharded));
     let csv = |d: &Path| std::fs::read_to_string(d.join("summary.csv")).unwrap();
     assert_eq!(csv(&local).lines().next(), csv(&sharded).lines().next());
@@ -245,7 +288,9 @@ fn bad_shards_foreign_folders_missing_slurm_and_empty_plans_have_their_own_codes
     let (code, _, stderr) = run(&["sweep", s(&config), "--shard", "0/2", "--out", s(&out)]);
     assert_eq!(code, 0, "{stderr}");
     let other = tmp.path().join("other.json");
-    let text = std::fs::read_to_string(&config).unwrap().replace("\"seed\": 3", "\"seed\": 4");
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("\"seed\": 3", "\"seed\": 4");
     std::fs::write(&other, text).unwrap();
     for args in [
         vec!["sweep", s(&other), "--shard", "1/2", "--out", s(&out)],
@@ -299,7 +344,14 @@ fn bad_shards_foreign_folders_missing_slurm_and_empty_plans_have_their_own_codes
     v["vo"] = serde_json::json!({"enabled": false, "resolutions": []});
     v["experiments"] = serde_json::json!([{"name": "none", "per_image": false, "vo": true}]);
     std::fs::write(&empty, v.to_string()).unwrap();
-    let (code, _, stderr) = run(&["slurm", "submit", s(&empty), "--out", s(&fresh), "--dry-run"]);
+    let (code, _, stderr) = run(&[
+        "slurm",
+        "submit",
+        s(&empty),
+        "--out",
+        s(&fresh),
+        "--dry-run",
+    ]);
     assert_eq!(code, 10, "{stderr}");
     assert!(stderr.contains("no jobs"), "{stderr}");
 }
@@ -318,18 +370,31 @@ fn a_job_that_fails_on_bad_data_leaves_a_failure_record_the_merge_lists() {
     assert!(stderr.contains("6 job(s) failed"), "{stderr}");
     let failures = job_files(&out, ".failed.json");
     assert_eq!(failures.len(), 6, "3 detectors × 2 degradations of scene b");
-    let failure: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("jobs").join(&failures[0])).unwrap())
-            .unwrap();
+    let failure: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("jobs").join(&failures[0])).unwrap(),
+    )
+    .unwrap();
     assert_eq!(failure["bad_input"], true);
-    assert!(failure["error"].as_str().unwrap().contains("000005.png"), "{failure}");
+    assert!(
+        failure["error"].as_str().unwrap().contains("000005.png"),
+        "{failure}"
+    );
     let (code, _, stderr) = run(&["merge", s(&out)]);
     assert_eq!(code, 6, "{stderr}");
-    assert!(stderr.contains("6 of 21 planned jobs have no record"), "{stderr}");
-    assert!(stderr.contains("failed:") && stderr.contains("000005.png"), "{stderr}");
+    assert!(
+        stderr.contains("6 of 21 planned jobs have no record"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("failed:") && stderr.contains("000005.png"),
+        "{stderr}"
+    );
     let (code, stdout, _) = run(&["slurm", "status", s(&out)]);
     assert_eq!(code, 6);
-    assert!(stdout.contains("15 done, 6 without a record (6 failed)"), "{stdout}");
+    assert!(
+        stdout.contains("15 done, 6 without a record (6 failed)"),
+        "{stdout}"
+    );
 }
 
 fn copy_tree(from: &Path, to: &Path) {
@@ -377,7 +442,10 @@ fn slurm(conf: &Path, program: &str, args: &[&str]) -> (i32, String, String) {
 fn wait_until(limit_s: u64, what: &str, mut done: impl FnMut() -> bool) {
     let t0 = std::time::Instant::now();
     while !done() {
-        assert!(t0.elapsed().as_secs() < limit_s, "timed out after {limit_s} s waiting for {what}");
+        assert!(
+            t0.elapsed().as_secs() < limit_s,
+            "timed out after {limit_s} s waiting for {what}"
+        );
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
 }
@@ -394,7 +462,9 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
         );
         return;
     }
-    let cluster = Cluster { state: state.clone() };
+    let cluster = Cluster {
+        state: state.clone(),
+    };
     assert_eq!(code, 0, "slurm-local start: {stdout}{stderr}");
     let conf = cluster.state.join("slurm.conf");
 
@@ -412,8 +482,23 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     let out = tmp.path().join("cluster");
     let (code, stdout, stderr) = output(
         vobench()
-            .args(["slurm", "submit", s(&config), "--out", s(&out), "--tasks", "4"])
-            .args(["--max-running", "2", "--cpus-per-task", "1", "--time", "00:10:00"])
+            .args([
+                "slurm",
+                "submit",
+                s(&config),
+                "--out",
+                s(&out),
+                "--tasks",
+                "4",
+            ])
+            .args([
+                "--max-running",
+                "2",
+                "--cpus-per-task",
+                "1",
+                "--time",
+                "00:10:00",
+            ])
             .env("SLURM_CONF", &conf),
     );
     assert_eq!(code, 0, "{stderr}");
@@ -432,8 +517,16 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     // merge cannot start yet), then requeue it.
     let mut cancelled = None;
     wait_until(60, "a running task", || {
-        let (_, text, _) = slurm(&conf, "squeue", &["-h", "-j", &array, "-t", "R", "-o", "%i"]);
-        cancelled = text.lines().map(str::trim).find(|l| l.contains('_')).map(String::from);
+        let (_, text, _) = slurm(
+            &conf,
+            "squeue",
+            &["-h", "-j", &array, "-t", "R", "-o", "%i"],
+        );
+        cancelled = text
+            .lines()
+            .map(str::trim)
+            .find(|l| l.contains('_'))
+            .map(String::from);
         cancelled.is_some()
     });
     let task = cancelled.unwrap();
@@ -449,20 +542,33 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     });
     let logs = out.join("slurm/logs");
     let merge_log = std::fs::read_to_string(logs.join(format!("merge-{merge}.out"))).unwrap();
-    assert!(merge_log.contains(&format!("merged     {CLUSTER_JOBS} records")), "{merge_log}");
+    assert!(
+        merge_log.contains(&format!("merged     {CLUSTER_JOBS} records")),
+        "{merge_log}"
+    );
     // The cancelled task ran twice: its log holds both starts.
     let shard = task.rsplit('_').next().unwrap();
-    let task_log =
-        std::fs::read_to_string(logs.join(format!("task-{array}_{shard}.out"))).unwrap();
-    assert!(task_log.contains("restart 1"), "the requeued task did not run again:\n{task_log}");
+    let task_log = std::fs::read_to_string(logs.join(format!("task-{array}_{shard}.out"))).unwrap();
+    assert!(
+        task_log.contains("restart 1"),
+        "the requeued task did not run again:\n{task_log}"
+    );
 
     assert_complete(&out);
-    assert_eq!(summary_without_timings(&local), summary_without_timings(&out));
+    assert_eq!(
+        summary_without_timings(&local),
+        summary_without_timings(&out)
+    );
     let (code, stdout, stderr) = output(
-        vobench().args(["slurm", "status", s(&out)]).env("SLURM_CONF", &conf),
+        vobench()
+            .args(["slurm", "status", s(&out)])
+            .env("SLURM_CONF", &conf),
     );
     assert_eq!(code, 0, "{stderr}");
-    assert!(stdout.contains(&format!("{CLUSTER_JOBS} done, 0 without a record")), "{stdout}");
+    assert!(
+        stdout.contains(&format!("{CLUSTER_JOBS} done, 0 without a record")),
+        "{stdout}"
+    );
 
     // The paper's study (reduced) the same way: the array, then reproduce --from-sweep.
     let study = tmp.path().join("study");
@@ -475,8 +581,22 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     );
     assert_eq!(code, 0, "{stderr}");
     let (array, after) = (
-        stdout.lines().find_map(|l| l.strip_prefix("array job  ")).unwrap().split_whitespace().next().unwrap().to_string(),
-        stdout.lines().find_map(|l| l.strip_prefix("merge job  ")).unwrap().split_whitespace().next().unwrap().to_string(),
+        stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("array job  "))
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .to_string(),
+        stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("merge job  "))
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .to_string(),
     );
     wait_until(300, "the study's jobs to end", || {
         let (_, text, _) = slurm(&conf, "squeue", &["-h", "-j", &format!("{array},{after}")]);
@@ -486,7 +606,11 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     assert!(log.contains("report     "), "{log}");
     let report = std::fs::read_to_string(study.join("report.md")).unwrap();
     assert!(report.contains("cluster run of 2 task(s)"));
-    for table in ["table2_left_keypoints.csv", "table7_timings.csv", "table_drift.csv"] {
+    for table in [
+        "table2_left_keypoints.csv",
+        "table7_timings.csv",
+        "table_drift.csv",
+    ] {
         assert!(study.join("tables").join(table).is_file(), "{table}");
     }
     drop(cluster);
@@ -525,8 +649,15 @@ fn reproduce_builds_its_tables_from_a_sharded_run_and_submits_itself_to_slurm() 
     let config = reduced_paper_config(tmp.path());
     // The study run here, for reference.
     let here = tmp.path().join("here");
-    let (code, _, stderr) =
-        run(&["reproduce", "--config", s(&config), "--out", s(&here), "--jobs", "2"]);
+    let (code, _, stderr) = run(&[
+        "reproduce",
+        "--config",
+        s(&config),
+        "--out",
+        s(&here),
+        "--jobs",
+        "2",
+    ]);
     assert_eq!(code, 0, "{stderr}");
 
     // The same sweep as two shards into one folder, then the tables from it.
@@ -550,7 +681,10 @@ fn reproduce_builds_its_tables_from_a_sharded_run_and_submits_itself_to_slurm() 
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("merged"), "{stdout}");
     let report = std::fs::read_to_string(from.join("report.md")).unwrap();
-    assert!(report.contains("cluster run of 2 task(s)"), "the report says where its sweep ran");
+    assert!(
+        report.contains("cluster run of 2 task(s)"),
+        "the report says where its sweep ran"
+    );
     // Every table that holds no timing is the same as the local study's.
     let mut compared = 0;
     for e in std::fs::read_dir(here.join("tables")).unwrap() {
@@ -562,7 +696,9 @@ fn reproduce_builds_its_tables_from_a_sharded_run_and_submits_itself_to_slurm() 
         let (a, b) = (text(&here), text(&from));
         assert_eq!(a.lines().count(), b.lines().count(), "{name}");
         let text = a.to_lowercase();
-        let timed = ["(ms)", " ms", "_ms", "cpu", "(mb)", "time"].iter().any(|w| text.contains(w));
+        let timed = ["(ms)", " ms", "_ms", "cpu", "(mb)", "time"]
+            .iter()
+            .any(|w| text.contains(w));
         if !timed {
             assert_eq!(a, b, "{name}");
             compared += 1;

@@ -253,7 +253,10 @@ fn submit_to_slurm(args: &Args) -> anyhow::Result<()> {
         out.display().to_string(),
     ];
     if let Some(k) = &args.kitti {
-        final_command.extend(["--kitti".into(), super::slurm::absolute(k)?.display().to_string()]);
+        final_command.extend([
+            "--kitti".into(),
+            super::slurm::absolute(k)?.display().to_string(),
+        ]);
     }
     if let Some(seq) = &args.sequence {
         final_command.extend(["--sequence".into(), seq.clone()]);
@@ -288,7 +291,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             plan.shards.unwrap_or(1),
             dir.display()
         );
-        return write_outputs(&args, &out, &config, &plan.config_dir, &records, jobs, timing, started);
+        return write_outputs(
+            &args,
+            &out,
+            &config,
+            &plan.config_dir,
+            &records,
+            jobs,
+            timing,
+            started,
+        );
     }
     let (config, config_dir) = effective_config(&args, &out)?;
     // Table 7's memory: each of its jobs also run alone in a child process, so the jobs on
@@ -322,7 +334,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "concurrent (timed while other jobs ran)"
         }
     );
-    write_outputs(&args, &out, &config, &config_dir, &records, jobs, timing, started)
+    write_outputs(
+        &args,
+        &out,
+        &config,
+        &config_dir,
+        &records,
+        jobs,
+        timing,
+        started,
+    )
 }
 
 /// The tables, figures, overlays and report of a finished sweep's records.

@@ -179,7 +179,10 @@ fn shell_word(s: &str) -> String {
 }
 
 fn command_line(argv: &[String]) -> String {
-    argv.iter().map(|a| shell_word(a)).collect::<Vec<_>>().join(" ")
+    argv.iter()
+        .map(|a| shell_word(a))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn sbatch_header(flags: &SubmitFlags, lines: &mut Vec<String>) {
@@ -204,7 +207,10 @@ fn scripts(s: &Submission, tasks: usize) -> (String, String) {
         .unwrap_or_default();
     let mut array = vec![
         "#!/bin/bash".to_string(),
-        format!("#SBATCH --job-name={}", shell_word(&format!("vobench-{}", s.name))),
+        format!(
+            "#SBATCH --job-name={}",
+            shell_word(&format!("vobench-{}", s.name))
+        ),
         format!("#SBATCH --array=0-{}{throttle}", tasks - 1),
         format!("#SBATCH --cpus-per-task={}", s.flags.cpus_per_task),
         format!(
@@ -289,10 +295,14 @@ pub fn task_count(flags: &SubmitFlags, plan: &PlanFile) -> anyhow::Result<usize>
 /// Checks the flags before anything is planned or submitted.
 pub fn check_flags(flags: &SubmitFlags) -> anyhow::Result<()> {
     if flags.cpus_per_task == 0 {
-        return Err(bad_input(anyhow::anyhow!("--cpus-per-task must be at least 1")));
+        return Err(bad_input(anyhow::anyhow!(
+            "--cpus-per-task must be at least 1"
+        )));
     }
     if flags.max_running == Some(0) {
-        return Err(bad_input(anyhow::anyhow!("--max-running must be at least 1")));
+        return Err(bad_input(anyhow::anyhow!(
+            "--max-running must be at least 1"
+        )));
     }
     if let Some(t) = &flags.time {
         check_time(t)?;
@@ -363,8 +373,14 @@ pub fn submit(s: &Submission) -> anyhow::Result<()> {
         &serde_json::to_vec_pretty(&record)?,
     )?;
     println!("{plan_line}");
-    println!("array job  {array_job} ({tasks} tasks: {})", array_path.display());
-    println!("merge job  {merge_job} (after every task: {})", merge_path.display());
+    println!(
+        "array job  {array_job} ({tasks} tasks: {})",
+        array_path.display()
+    );
+    println!(
+        "merge job  {merge_job} (after every task: {})",
+        merge_path.display()
+    );
     println!("logs       {}", s.slurm_dir.join("logs").display());
     println!("status     vobench slurm status {}", s.run_dir.display());
     Ok(())
@@ -430,19 +446,32 @@ fn run_submit(args: SubmitArgs) -> anyhow::Result<()> {
     let run_dir = absolute(&args.out)?;
     check_run_folder(&run_dir, &config).map_err(super::sweep::harness_error)?;
     let slurm_dir = run_dir.join(SLURM_DIR);
-    let plan = plan_config(&config, &config_dir, args.flags.costs.as_deref(), None, true)
-        .map_err(super::sweep::harness_error)?;
+    let plan = plan_config(
+        &config,
+        &config_dir,
+        args.flags.costs.as_deref(),
+        None,
+        true,
+    )
+    .map_err(super::sweep::harness_error)?;
     if plan.jobs.is_empty() {
         return Err(coded(
             EXIT_EMPTY_PLAN,
-            anyhow::anyhow!("the plan of {:?} has no jobs: nothing to submit", config.name),
+            anyhow::anyhow!(
+                "the plan of {:?} has no jobs: nothing to submit",
+                config.name
+            ),
         ));
     }
     let tasks = task_count(&args.flags, &plan)?;
     let plan = plan.split(tasks);
     let costs = frozen_costs(&args.flags, &slurm_dir)?;
     let task_command = sweep_task_command(&config_path, &run_dir, &args.flags, costs.as_deref())?;
-    let final_command = vec![this_program()?, "merge".into(), run_dir.display().to_string()];
+    let final_command = vec![
+        this_program()?,
+        "merge".into(),
+        run_dir.display().to_string(),
+    ];
     submit(&Submission {
         name: &config.name,
         run_dir: &run_dir,
@@ -482,9 +511,16 @@ fn run_status(args: StatusArgs) -> anyhow::Result<()> {
         plan.jobs.len(),
         progress.done.len(),
         progress.missing.len(),
-        progress.missing.iter().filter(|m| m.failure.is_some()).count()
+        progress
+            .missing
+            .iter()
+            .filter(|m| m.failure.is_some())
+            .count()
     );
-    println!("{:>5} {:>8} {:>8} {:>8} {:>8}", "shard", "planned", "done", "failed", "missing");
+    println!(
+        "{:>5} {:>8} {:>8} {:>8} {:>8}",
+        "shard", "planned", "done", "failed", "missing"
+    );
     for k in 0..shards {
         let of_shard = |s: Option<usize>| s.unwrap_or(0) == k;
         let planned = plan.jobs.iter().filter(|j| of_shard(j.shard)).count();
@@ -493,14 +529,23 @@ fn run_status(args: StatusArgs) -> anyhow::Result<()> {
             .iter()
             .filter(|m| of_shard(m.shard) && m.failure.is_some())
             .count();
-        let missing = progress.missing.iter().filter(|m| of_shard(m.shard)).count();
+        let missing = progress
+            .missing
+            .iter()
+            .filter(|m| of_shard(m.shard))
+            .count();
         println!(
             "{k:>5} {planned:>8} {:>8} {failed:>8} {:>8}",
             planned - missing,
             missing - failed
         );
     }
-    for m in progress.missing.iter().filter(|m| m.failure.is_some()).take(20) {
+    for m in progress
+        .missing
+        .iter()
+        .filter(|m| m.failure.is_some())
+        .take(20)
+    {
         println!("failed     {m}");
     }
     let submission: Option<SubmissionRecord> =
@@ -520,13 +565,19 @@ fn run_status(args: StatusArgs) -> anyhow::Result<()> {
             }
             Err(why) => println!("squeue     unavailable: {why}"),
         }
-        match query("sacct", &["-n", "-P", "-X", "-j", &ids, "-o", "JobID,State,ExitCode"]) {
+        match query(
+            "sacct",
+            &["-n", "-P", "-X", "-j", &ids, "-o", "JobID,State,ExitCode"],
+        ) {
             Ok(text) => {
                 for line in text.lines().filter(|l| !l.trim().is_empty()) {
                     println!("sacct      {line}");
                 }
             }
-            Err(why) => println!("sacct      unavailable: {}", why.lines().next().unwrap_or("")),
+            Err(why) => println!(
+                "sacct      unavailable: {}",
+                why.lines().next().unwrap_or("")
+            ),
         }
     }
     if progress.missing.is_empty() {

@@ -3,8 +3,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use vo_config::BenchConfig;
 use vo_harness::isolated::MemoryProbe;
-use vo_harness::shard::ShardSpec;
 use vo_harness::run_folder::{check_run_folder, merge_run, PlanFile};
+use vo_harness::shard::ShardSpec;
 use vo_harness::sweep::{plan_config, run_sweep_with, HarnessError, SweepOptions, SweepOutcome};
 
 use crate::exit::{bad_input, coded, EXIT_BAD_SHARD, EXIT_FOREIGN_RUN, EXIT_INCOMPLETE};
@@ -194,7 +194,16 @@ pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
     );
     println!(
         "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9} {:>5}",
-        "id", "kind", "dataset", "frames", "det", "desc", "resolution", "degradation", "cost_s", "shard"
+        "id",
+        "kind",
+        "dataset",
+        "frames",
+        "det",
+        "desc",
+        "resolution",
+        "degradation",
+        "cost_s",
+        "shard"
     );
     for j in &plan.jobs {
         println!(
@@ -246,7 +255,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (config, config_dir) = load_bench_config(&args.config)?;
     if args.plan {
         if args.shards == Some(0) {
-            return Err(coded(EXIT_BAD_SHARD, anyhow::anyhow!("--shards must be at least 1")));
+            return Err(coded(
+                EXIT_BAD_SHARD,
+                anyhow::anyhow!("--shards must be at least 1"),
+            ));
         }
         let plan = plan_config(
             &config,
@@ -268,10 +280,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         check_run_folder(&dir, &config).map_err(harness_error)?;
         return merge_and_report(&dir);
     }
-    let options = args.sharding.apply(args.control.options(args.out.clone())?)?;
+    let options = args
+        .sharding
+        .apply(args.control.options(args.out.clone())?)?;
     let jobs = options.jobs;
     let probe = if args.isolate_table7_memory {
-        Some(super::measure_memory::probe(crate::paper::tables::is_table7_job)?)
+        Some(super::measure_memory::probe(
+            crate::paper::tables::is_table7_job,
+        )?)
     } else {
         None
     };
