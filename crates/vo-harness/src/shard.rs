@@ -274,42 +274,26 @@ pub fn cost_key(spec: &JobSpec) -> CostKey {
 /// records with their wall time count: the timed stages of older records leave out most of an
 /// image job's time (its repeatability and matching-score evaluation above all).
 fn observed(r: &Record) -> Option<(CostKey, f64, usize, f64)> {
-    match r {
+    let (vo, detector, wall_ms, frames, (width, height)) = match r {
         Record::Image {
             job,
             measurement: m,
             wall_ms,
             ..
-        } => {
-            let ms = (*wall_ms)?;
-            Some((
-                CostKey {
-                    vo: false,
-                    detector: job.detector,
-                },
-                ms / 1e3,
-                1,
-                f64::from(m.width) * f64::from(m.height) / 1e6,
-            ))
-        }
+        } => (false, job.detector, *wall_ms, 1, (m.width, m.height)),
         Record::Vo {
             job,
             measurement: m,
             wall_ms,
             ..
-        } => {
-            let ms = (*wall_ms)?;
-            Some((
-                CostKey {
-                    vo: true,
-                    detector: job.detector,
-                },
-                ms / 1e3,
-                m.frames,
-                f64::from(m.width) * f64::from(m.height) / 1e6,
-            ))
-        }
-    }
+        } => (true, job.detector, *wall_ms, m.frames, (m.width, m.height)),
+    };
+    Some((
+        CostKey { vo, detector },
+        wall_ms? / 1e3,
+        frames,
+        f64::from(width) * f64::from(height) / 1e6,
+    ))
 }
 
 /// Assigns jobs of the given costs (in plan order) to `shards` shards: longest first, each

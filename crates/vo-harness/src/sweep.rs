@@ -634,8 +634,8 @@ pub fn run_sweep_with(
     // file, the merge writes it.
     let records_path = out_dir.join("records.jsonl");
     let stream = if options.shard.is_none() {
-        let all = read_records(&jobs_dir, &ids);
-        write_jsonl(&records_path, &ids, &all)?;
+        // Without a shard, `done` holds every planned job's record already.
+        write_jsonl(&records_path, &ids, &done)?;
         Some(Mutex::new(
             std::fs::OpenOptions::new()
                 .append(true)
