@@ -149,16 +149,13 @@ pub(crate) fn select_and_describe(
 pub(crate) fn describe_points(net: &NetOutput, points: &[(f32, f32)]) -> Vec<f32> {
     let (ch, cw) = (net.cells_h, net.cells_w);
     let plane = ch * cw;
-    let mut feats = net.feats.clone();
-    let mut column = [0.0f32; DESCRIPTOR_DIMS];
-    for cell in 0..plane {
+    // Pixel-major, so that each bicubic tap reads one contiguous descriptor.
+    let mut feats = vec![0.0f32; plane * DESCRIPTOR_DIMS];
+    for (cell, column) in feats.chunks_exact_mut(DESCRIPTOR_DIMS).enumerate() {
         for (c, v) in column.iter_mut().enumerate() {
-            *v = feats[c * plane + cell];
+            *v = net.feats[c * plane + cell];
         }
-        normalize(&mut column);
-        for (c, v) in column.iter().enumerate() {
-            feats[c * plane + cell] = *v;
-        }
+        normalize(column);
     }
     let map = Map {
         data: &feats,

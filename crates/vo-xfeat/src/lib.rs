@@ -8,6 +8,7 @@
 //! 5×5 non-maximum suppression, scores weighted by the reliability map, top-k, descriptors
 //! sampled at the keypoints and L2-normalised, and keypoints scaled back to the image.
 
+mod conv;
 mod detect;
 mod error;
 mod model;

@@ -3,6 +3,7 @@
 
 use candle_core::{Device, Tensor, D};
 
+use crate::conv::FusedConv;
 use crate::weights::{conv_tensors, Conv, Weights};
 
 /// InstanceNorm2d's default epsilon (PyTorch `nn.InstanceNorm2d(1)`), as `model.py` uses it.
@@ -44,14 +45,12 @@ impl Layer {
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let y = x
-            .conv2d(&self.weight, self.padding, self.stride, 1, 1)?
-            .broadcast_add(&self.bias)?;
-        if self.relu {
-            y.relu()
-        } else {
-            Ok(y)
-        }
+        let op = FusedConv {
+            stride: self.stride,
+            padding: self.padding,
+            relu: self.relu,
+        };
+        x.apply_op3_no_bwd(&self.weight, &self.bias, &op)
     }
 }
 
