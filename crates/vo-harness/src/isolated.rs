@@ -84,7 +84,7 @@ pub struct MemoryReport {
 /// whatever other threads allocate meanwhile.
 pub fn measure_here(request: &MemoryRequest) -> Result<MemoryReport, IsolatedError> {
     // As in the sweep: OpenCV at one thread (its pool's stacks and buffers would count).
-    vo_vision::set_opencv_threads(1)?;
+    vo_vision::set_threads(1)?;
     let seq = KittiSequence::open(
         &request.kitti_root,
         &request.sequence,

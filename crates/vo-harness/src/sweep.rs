@@ -651,7 +651,7 @@ pub fn run_sweep_with(
             .map_err(|e| fail(format!("creating {}: {e}", checkpoints_dir.display())))?;
     }
 
-    vo_vision::set_opencv_threads(1).map_err(fail)?;
+    vo_vision::set_threads(1).map_err(fail)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.jobs.max(1))
         .build()

@@ -16,7 +16,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(p) => vo_config::from_json_str(&std::fs::read_to_string(p)?, p)?,
         None => MonoConfig::default(),
     };
-    vo_vision::set_opencv_threads(1)?;
+    vo_vision::set_threads(1)?;
     let seq = MonoSequence::kitti(
         root.as_ref(),
         seq_name,

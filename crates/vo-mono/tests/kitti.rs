@@ -26,7 +26,7 @@ fn measure(root: &std::path::Path, interval: usize, gt_scale: bool) -> Figures {
     .unwrap();
     let mut config = MonoConfig::default();
     config.candidates.detection_interval = interval;
-    vo_vision::set_opencv_threads(1).unwrap();
+    vo_vision::set_threads(1).unwrap();
     let out = run_mono(&seq, &config, gt_scale, |_, _| {}).unwrap();
     let gt = seq.ground_truth().unwrap();
     assert_eq!(out.poses.len(), gt.len(), "every frame gets a pose");
@@ -176,7 +176,7 @@ fn a_hole_and_a_frame_of_another_size_are_lost_frames_not_a_failed_run() {
     .unwrap();
     let mut config = MonoConfig::default();
     config.candidates.detection_interval = 3;
-    vo_vision::set_opencv_threads(1).unwrap();
+    vo_vision::set_threads(1).unwrap();
     let out = run_mono(&seq, &config, false, |_, _| {}).unwrap();
     assert_eq!(out.poses.len(), 11, "every frame gets a pose");
     for (frame, what) in [(8, "image missing"), (9, "frame is (620, 185)")] {

@@ -2,6 +2,8 @@
 pub enum VisionError {
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
+    #[error(transparent)]
+    Xfeat(#[from] vo_xfeat::XFeatError),
     #[error("{0}")]
     Unsupported(String),
     #[error("{0}")]

@@ -1,4 +1,5 @@
-//! Detectors and descriptors (OpenCV), configured from [`vo_config::DetectorParams`].
+//! Detectors and descriptors, configured from [`vo_config::DetectorParams`]: OpenCV's, and
+//! XFeat's (the learned detector, in plain Rust: [`vo_xfeat`]).
 
 use opencv::core::{KeyPoint, Mat, Ptr, Vector, CV_32F, CV_8U};
 use opencv::features2d::{
@@ -6,6 +7,7 @@ use opencv::features2d::{
     GFTTDetector, KAZE_DiffusivityType, ORB_ScoreType, AKAZE, BRISK, KAZE, ORB, SIFT,
 };
 use opencv::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use vo_config::{DescriptorKind, DetectorKind, DetectorParams, Diffusivity, FastType, OrbScore};
 use vo_dataset::GrayImage;
@@ -141,13 +143,84 @@ fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// Threads XFeat's inference runs on (0: one per core), set with OpenCV's by
+/// [`crate::set_threads`].
+static XFEAT_THREADS: AtomicUsize = AtomicUsize::new(1);
+
+pub(crate) fn set_xfeat_threads(n: usize) {
+    XFEAT_THREADS.store(n, Ordering::Relaxed);
+}
+
+fn xfeat_threads() -> usize {
+    match XFEAT_THREADS.load(Ordering::Relaxed) {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+}
+
+/// What runs a detector or descriptor: an OpenCV algorithm, or the XFeat network.
+enum Engine {
+    OpenCv(Ptr<Feature2D>),
+    Xfeat {
+        net: vo_xfeat::XFeat,
+        params: vo_xfeat::DetectParams,
+    },
+}
+
+impl Engine {
+    fn new(kind: DetectorKind, params: &DetectorParams) -> Result<Self, VisionError> {
+        if kind != DetectorKind::Xfeat {
+            return Ok(Self::OpenCv(create(kind, params)?));
+        }
+        let p = &params.xfeat;
+        let detect = vo_xfeat::DetectParams {
+            top_k: p.top_k,
+            detection_threshold: p.detection_threshold,
+            nms_kernel: p.nms_kernel,
+        };
+        detect.check()?;
+        let weights = vo_xfeat::weights_path(p.weights.as_deref());
+        Ok(Self::Xfeat {
+            net: vo_xfeat::XFeat::load(&weights, xfeat_threads())?,
+            params: detect,
+        })
+    }
+}
+
+/// XFeat's keypoints in the crate's type: the score as the response, the 8-px cell as the size.
+fn xfeat_keypoints(features: &[vo_xfeat::Feature]) -> Vec<Keypoint> {
+    features
+        .iter()
+        .map(|f| Keypoint {
+            x: f.x,
+            y: f.y,
+            size: XFEAT_KEYPOINT_SIZE,
+            angle: -1.0,
+            response: f.score,
+            octave: 0,
+            class_id: -1,
+        })
+        .collect()
+}
+
+/// The keypoint size given to XFeat's keypoints (its detection cell is 8×8 px), which an
+/// OpenCV descriptor computed at them reads.
+const XFEAT_KEYPOINT_SIZE: f32 = 8.0;
+
+fn xfeat_descriptors(data: Vec<f32>) -> Descriptors {
+    Descriptors::Float {
+        data,
+        dims: vo_xfeat::DESCRIPTOR_DIMS,
+    }
+}
+
 /// Detects keypoints with one detector and describes them with one descriptor.
 pub struct FeatureExtractor {
     detector_kind: DetectorKind,
     descriptor_kind: DescriptorKind,
-    detector: Ptr<Feature2D>,
+    detector: Engine,
     /// `None` when the descriptor is the detector's own algorithm (same object).
-    descriptor: Option<Ptr<Feature2D>>,
+    descriptor: Option<Engine>,
     repeat_detection: u32,
 }
 
@@ -158,17 +231,17 @@ impl FeatureExtractor {
         params: &DetectorParams,
     ) -> Result<Self, VisionError> {
         let same_algorithm = detector.name() == descriptor.name();
-        let detector_ptr = create(detector, params)?;
-        let descriptor_ptr = if same_algorithm {
+        let detector_engine = Engine::new(detector, params)?;
+        let descriptor_engine = if same_algorithm {
             None
         } else {
-            Some(create(descriptor_as_detector(descriptor), params)?)
+            Some(Engine::new(descriptor_as_detector(descriptor), params)?)
         };
         Ok(Self {
             detector_kind: detector,
             descriptor_kind: descriptor,
-            detector: detector_ptr,
-            descriptor: descriptor_ptr,
+            detector: detector_engine,
+            descriptor: descriptor_engine,
             repeat_detection: params.debug_repeat_detection.max(1),
         })
     }
@@ -183,18 +256,28 @@ impl FeatureExtractor {
 
     /// Detects keypoints in a grayscale image.
     pub fn detect(&mut self, image: &GrayImage) -> Result<Vec<Keypoint>, VisionError> {
-        let mat = gray_as_mat(image)?;
-        let mut kps = Vector::<KeyPoint>::new();
-        for _ in 0..self.repeat_detection {
-            kps.clear();
-            self.detector
-                .detect(&mat, &mut kps, &opencv::core::no_array())?;
+        match &mut self.detector {
+            Engine::OpenCv(detector) => {
+                let mat = gray_as_mat(image)?;
+                let mut kps = Vector::<KeyPoint>::new();
+                for _ in 0..self.repeat_detection {
+                    kps.clear();
+                    detector.detect(&mat, &mut kps, &opencv::core::no_array())?;
+                }
+                Ok(keypoints_from_cv(&kps))
+            }
+            Engine::Xfeat { net, params } => {
+                let mut features = Vec::new();
+                for _ in 0..self.repeat_detection {
+                    features = net.detect_and_compute(image, params)?.keypoints;
+                }
+                Ok(xfeat_keypoints(&features))
+            }
         }
-        Ok(keypoints_from_cv(&kps))
     }
 
-    /// Whether the descriptor is the detector's own algorithm (ORB, BRISK, KAZE, AKAZE, SIFT
-    /// with their native descriptors).
+    /// Whether the descriptor is the detector's own algorithm (ORB, BRISK, KAZE, AKAZE, SIFT,
+    /// XFeat with their native descriptors).
     pub fn is_native(&self) -> bool {
         self.descriptor.is_none()
     }
@@ -236,33 +319,56 @@ impl FeatureExtractor {
         image: &GrayImage,
     ) -> Result<(Vec<Keypoint>, Descriptors, Option<f64>), VisionError> {
         let start = Instant::now();
-        let mat = gray_as_mat(image)?;
-        let mut kps = Vector::<KeyPoint>::new();
-        let mut desc = Mat::default();
-        let detect_ms = if self.descriptor.is_some() || self.repeat_detection > 1 {
-            for _ in 0..self.repeat_detection {
-                kps.clear();
-                self.detector
-                    .detect(&mat, &mut kps, &opencv::core::no_array())?;
+        let separate = self.descriptor.is_some() || self.repeat_detection > 1;
+        let (keypoints, descriptors, detect_ms) = match (&mut self.detector, separate) {
+            (Engine::Xfeat { net, params }, false) => {
+                let f = net.detect_and_compute(image, params)?;
+                (xfeat_keypoints(&f.keypoints), xfeat_descriptors(f.descriptors), None)
             }
-            let detect_ms = ms_since(start);
-            let extractor = self.descriptor.as_mut().unwrap_or(&mut self.detector);
-            if !kps.is_empty() {
-                extractor.compute(&mat, &mut kps, &mut desc)?;
+            (Engine::OpenCv(detector), false) => {
+                let mat = gray_as_mat(image)?;
+                let mut kps = Vector::<KeyPoint>::new();
+                let mut desc = Mat::default();
+                detector.detect_and_compute(
+                    &mat,
+                    &opencv::core::no_array(),
+                    &mut kps,
+                    &mut desc,
+                    false,
+                )?;
+                let keypoints = keypoints_from_cv(&kps);
+                (keypoints, Descriptors::from_mat(&desc, self.descriptor_kind)?, None)
             }
-            Some(detect_ms)
-        } else {
-            self.detector.detect_and_compute(
-                &mat,
-                &opencv::core::no_array(),
-                &mut kps,
-                &mut desc,
-                false,
-            )?;
-            None
+            (Engine::OpenCv(detector), true)
+                if !matches!(self.descriptor, Some(Engine::Xfeat { .. })) =>
+            {
+                // OpenCV's keypoints go from detect into compute as they are (no copy).
+                let mat = gray_as_mat(image)?;
+                let mut kps = Vector::<KeyPoint>::new();
+                let mut desc = Mat::default();
+                for _ in 0..self.repeat_detection {
+                    kps.clear();
+                    detector.detect(&mat, &mut kps, &opencv::core::no_array())?;
+                }
+                let detect_ms = ms_since(start);
+                let extractor = match &mut self.descriptor {
+                    Some(Engine::OpenCv(d)) => d,
+                    _ => detector,
+                };
+                if !kps.is_empty() {
+                    extractor.compute(&mat, &mut kps, &mut desc)?;
+                }
+                let keypoints = keypoints_from_cv(&kps);
+                let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
+                (keypoints, descriptors, Some(detect_ms))
+            }
+            (_, true) => {
+                let detected = self.detect(image)?;
+                let detect_ms = ms_since(start);
+                let (kept, descriptors) = self.describe(image, &detected)?;
+                (kept, descriptors, Some(detect_ms))
+            }
         };
-        let keypoints = keypoints_from_cv(&kps);
-        let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
         if descriptors.len() != keypoints.len() {
             return Err(VisionError::Unsupported(format!(
                 "{} returned {} descriptors for {} keypoints",
@@ -281,24 +387,37 @@ impl FeatureExtractor {
         image: &GrayImage,
         keypoints: &[Keypoint],
     ) -> Result<(Vec<Keypoint>, Descriptors), VisionError> {
-        let mat = gray_as_mat(image)?;
-        let mut kps = keypoints_to_cv(keypoints)?;
-        let mut desc = Mat::default();
-        let extractor = self.descriptor.as_mut().unwrap_or(&mut self.detector);
-        if !kps.is_empty() {
-            extractor.compute(&mat, &mut kps, &mut desc)?;
+        let engine = self.descriptor.as_mut().unwrap_or(&mut self.detector);
+        match engine {
+            Engine::Xfeat { net, .. } => {
+                let points: Vec<(f32, f32)> = keypoints.iter().map(|k| (k.x, k.y)).collect();
+                let data = if points.is_empty() {
+                    Vec::new()
+                } else {
+                    net.describe(image, &points)?
+                };
+                Ok((keypoints.to_vec(), xfeat_descriptors(data)))
+            }
+            Engine::OpenCv(extractor) => {
+                let mat = gray_as_mat(image)?;
+                let mut kps = keypoints_to_cv(keypoints)?;
+                let mut desc = Mat::default();
+                if !kps.is_empty() {
+                    extractor.compute(&mat, &mut kps, &mut desc)?;
+                }
+                let kept = keypoints_from_cv(&kps);
+                let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
+                if descriptors.len() != kept.len() {
+                    return Err(VisionError::Unsupported(format!(
+                        "{} descriptor returned {} rows for {} keypoints",
+                        self.descriptor_kind,
+                        descriptors.len(),
+                        kept.len()
+                    )));
+                }
+                Ok((kept, descriptors))
+            }
         }
-        let kept = keypoints_from_cv(&kps);
-        let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
-        if descriptors.len() != kept.len() {
-            return Err(VisionError::Unsupported(format!(
-                "{} descriptor returned {} rows for {} keypoints",
-                self.descriptor_kind,
-                descriptors.len(),
-                kept.len()
-            )));
-        }
-        Ok((kept, descriptors))
     }
 }
 
@@ -309,6 +428,7 @@ fn descriptor_as_detector(d: DescriptorKind) -> DetectorKind {
         DescriptorKind::Kaze => DetectorKind::Kaze,
         DescriptorKind::Akaze => DetectorKind::Akaze,
         DescriptorKind::Sift => DetectorKind::Sift,
+        DescriptorKind::Xfeat => DetectorKind::Xfeat,
     }
 }
 
@@ -388,5 +508,10 @@ fn create(kind: DetectorKind, p: &DetectorParams) -> Result<Ptr<Feature2D>, Visi
             p.sift.sigma,
         )?
         .into(),
+        DetectorKind::Xfeat => {
+            return Err(VisionError::Unsupported(
+                "xfeat is not an OpenCV algorithm".into(),
+            ))
+        }
     })
 }

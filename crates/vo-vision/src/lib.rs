@@ -26,10 +26,11 @@ pub use error::VisionError;
 pub use features::{Descriptors, FeatureExtractor, Keypoint};
 pub use odometry::{FrameRecord, FrameStatus, LossCause, StageTimings, StereoOdometry};
 
-/// Sets OpenCV's own thread count (call once, before any parallel sweep: one OpenCV thread per
-/// rayon worker).
-pub fn set_opencv_threads(n: i32) -> Result<(), VisionError> {
+/// Sets the thread count of OpenCV and of XFeat's inference (call once, before any parallel
+/// sweep: one thread per rayon worker). 0 gives each library its default (one per core).
+pub fn set_threads(n: i32) -> Result<(), VisionError> {
     opencv::core::set_num_threads(n)?;
+    features::set_xfeat_threads(n.max(0) as usize);
     Ok(())
 }
 

@@ -173,7 +173,7 @@ fn time_against_opencv() {
     // Not an assertion on speed (that is `vobench bench`'s job): prints the per-point CPU time
     // of this implementation, of the previous f32 one and of OpenCV on the same points,
     // interleaved in rounds, for the closing notes. OpenCV at one thread, as in the odometry.
-    vo_vision::set_opencv_threads(1).unwrap();
+    vo_vision::set_threads(1).unwrap();
     let cases = cases();
     let points: usize = cases.iter().map(|c| c.points.len()).sum();
     // KLT_TIMING_ROUNDS=1 for a run under callgrind, whose instruction counts need no repeats.

@@ -29,7 +29,7 @@ pub fn prepare_outputs(opencv_threads: i32, outputs: &[Option<&Path>]) -> anyhow
     if opencv_threads < 0 {
         return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
     }
-    vo_vision::set_opencv_threads(opencv_threads)?;
+    vo_vision::set_threads(opencv_threads)?;
     for path in outputs.iter().flatten() {
         let dir = path
             .parent()

@@ -124,7 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    vo_vision::set_opencv_threads(1)?;
+    vo_vision::set_threads(1)?;
     let load_before = load_average();
 
     let root = args.dataset.root()?;

@@ -70,7 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )?,
     };
     let base_config: vo_config::OdometryConfig = load_config(args.config.as_ref())?;
-    vo_vision::set_opencv_threads(1)?;
+    vo_vision::set_threads(1)?;
     let seq = args.dataset.open()?;
     let n = args.frames.min(seq.len());
     let frames = (0..n)
