@@ -139,7 +139,9 @@ impl std::str::FromStr for DescriptorKind {
         Self::ALL
             .into_iter()
             .find(|d| d.name() == lower)
-            .ok_or_else(|| format!("unknown descriptor {s:?} (orb, brisk, kaze, akaze, sift, xfeat)"))
+            .ok_or_else(|| {
+                format!("unknown descriptor {s:?} (orb, brisk, kaze, akaze, sift, xfeat)")
+            })
     }
 }
 
@@ -432,7 +434,10 @@ impl Validate for XfeatParams {
         }
         v.range("nms_kernel", self.nms_kernel, 1, 31);
         if self.nms_kernel % 2 == 0 {
-            v.error("nms_kernel", format!("{} is even; the window needs a centre", self.nms_kernel));
+            v.error(
+                "nms_kernel",
+                format!("{} is even; the window needs a centre", self.nms_kernel),
+            );
         }
     }
 }

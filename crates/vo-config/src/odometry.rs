@@ -380,5 +380,34 @@ mod tests {
         );
         let err = from_json_str::<OdometryConfig>(r#"{"detector": "surf"}"#, "c.json").unwrap_err();
         assert!(err.to_string().contains("detector"), "{err}");
+        for (json, key) in [
+            (r#"{"top_k": 0}"#, "top_k"),
+            (r#"{"detection_threshold": 0.0}"#, "detection_threshold"),
+            (r#"{"detection_threshold": 1.0}"#, "detection_threshold"),
+            (r#"{"nms_kernel": 4}"#, "nms_kernel"),
+        ] {
+            let text =
+                format!(r#"{{"detector": "xfeat", "detector_params": {{"xfeat": {json}}}}}"#);
+            let err = from_json_str::<OdometryConfig>(&text, "c.json").unwrap_err();
+            assert_eq!(
+                err.path,
+                format!("c.json: detector_params.xfeat.{key}"),
+                "{json}"
+            );
+        }
+    }
+
+    #[test]
+    fn xfeat_defaults_are_the_reference_implementations() {
+        let c = from_json_str::<OdometryConfig>(r#"{"detector": "xfeat"}"#, "c.json").unwrap();
+        assert_eq!(c.detector, DetectorKind::Xfeat);
+        assert_eq!(c.descriptor(), DescriptorKind::Xfeat);
+        let x = &c.detector_params.xfeat;
+        assert_eq!(
+            (x.top_k, x.detection_threshold, x.nms_kernel),
+            (4096, 0.05, 5)
+        );
+        assert!(!DescriptorKind::Xfeat.is_binary());
+        assert!(!DetectorKind::Xfeat.in_paper());
     }
 }

@@ -127,6 +127,14 @@ pub enum Record {
 }
 
 impl Record {
+    /// The detector the record measured.
+    pub fn detector(&self) -> vo_config::DetectorKind {
+        match self {
+            Self::Image { job, .. } => job.detector,
+            Self::Vo { job, .. } => job.detector,
+        }
+    }
+
     pub fn job_id(&self) -> &str {
         match self {
             Self::Image { job_id, .. } | Self::Vo { job_id, .. } => job_id,

@@ -323,7 +323,11 @@ impl FeatureExtractor {
         let (keypoints, descriptors, detect_ms) = match (&mut self.detector, separate) {
             (Engine::Xfeat { net, params }, false) => {
                 let f = net.detect_and_compute(image, params)?;
-                (xfeat_keypoints(&f.keypoints), xfeat_descriptors(f.descriptors), None)
+                (
+                    xfeat_keypoints(&f.keypoints),
+                    xfeat_descriptors(f.descriptors),
+                    None,
+                )
             }
             (Engine::OpenCv(detector), false) => {
                 let mat = gray_as_mat(image)?;
@@ -337,7 +341,11 @@ impl FeatureExtractor {
                     false,
                 )?;
                 let keypoints = keypoints_from_cv(&kps);
-                (keypoints, Descriptors::from_mat(&desc, self.descriptor_kind)?, None)
+                (
+                    keypoints,
+                    Descriptors::from_mat(&desc, self.descriptor_kind)?,
+                    None,
+                )
             }
             (Engine::OpenCv(detector), true)
                 if !matches!(self.descriptor, Some(Engine::Xfeat { .. })) =>

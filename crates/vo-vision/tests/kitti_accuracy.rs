@@ -4,13 +4,19 @@
 //! per-frame relative translation error ≤ 1.2 cm, rotation ≤ 0.05°, end-point error ≤ 1.0 % of
 //! the path, APE RMSE after SE(3) alignment ≤ 0.10 m. Measured (see README): 0.89–1.02 cm,
 //! 0.0395–0.0412°, 0.68–0.73 %, 0.024–0.039 m. Without the learnt disparity offset the scale
-//! is 0.7 % long and the APE 0.11–0.13 m.
+//! is 0.7 % long and the APE 0.11–0.13 m. XFeat, the learned detector beyond the paper, is held
+//! to the same bar.
 
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::{carried_kitti_root, shared_data_dir};
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
 use vo_metrics::RunAccuracy;
 use vo_vision::runner::{run_sequence, RunSummary};
+
+/// The paper's five and XFeat.
+fn detectors() -> impl Iterator<Item = DetectorKind> {
+    DetectorKind::PAPER.into_iter().chain([DetectorKind::Xfeat])
+}
 
 fn run(root: &std::path::Path, detector: DetectorKind) -> RunAccuracy {
     let seq = KittiSequence::open(root, "06", CameraPair::Gray, FrameSelection::default()).unwrap();
@@ -41,7 +47,7 @@ fn run(root: &std::path::Path, detector: DetectorKind) -> RunAccuracy {
 
 #[test]
 fn carried_excerpt_every_detector_tracks() {
-    for d in DetectorKind::PAPER {
+    for d in detectors() {
         let acc = run(&carried_kitti_root(), d);
         // 11 frames, 12 m: the 51-frame translation bound. The ground truth's rotation jitters
         // by 0.1–0.15° a frame over these first frames (every detector sees the same), so the
@@ -65,7 +71,7 @@ fn shared_51_frames_accuracy() {
         eprintln!("NOTE: ../shared/data absent; the 51-frame accuracy test reads nothing");
         return;
     };
-    for d in DetectorKind::PAPER {
+    for d in detectors() {
         let acc = run(&data.join("kitti"), d);
         let (t_bound, ape_bound) = (0.012, 0.10);
         assert!(

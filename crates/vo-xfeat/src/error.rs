@@ -55,3 +55,11 @@ pub enum XFeatError {
     #[error("XFeat thread pool: {0}")]
     ThreadPool(#[from] rayon::ThreadPoolBuildError),
 }
+
+impl XFeatError {
+    /// Whether the user's setup or data caused it (weights, parameters, image), rather than
+    /// the program.
+    pub fn is_input_error(&self) -> bool {
+        !matches!(self, Self::Inference(_) | Self::ThreadPool(_))
+    }
+}

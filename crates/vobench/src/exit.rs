@@ -28,6 +28,17 @@ pub const EXIT_NO_SLURM: u8 = 9;
 /// The plan has no jobs: nothing to submit.
 pub const EXIT_EMPTY_PLAN: u8 = 10;
 
+/// XFeat's weights missing or unreadable, or its parameters out of range: the user's setup.
+fn is_xfeat_input_error(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        let x = match c.downcast_ref::<vo_vision::VisionError>() {
+            Some(vo_vision::VisionError::Xfeat(x)) => Some(x),
+            _ => c.downcast_ref::<vo_xfeat::XFeatError>(),
+        };
+        x.is_some_and(|x| x.is_input_error())
+    })
+}
+
 /// An error with an exit code of its own.
 #[derive(Debug)]
 pub struct Coded(pub u8, pub anyhow::Error);
@@ -86,7 +97,7 @@ pub fn report(result: anyhow::Result<()>) -> ExitCode {
             if let Some(Coded(code, _)) = e.downcast_ref::<Coded>() {
                 return ExitCode::from(*code);
             }
-            if e.downcast_ref::<BadInput>().is_some() {
+            if e.downcast_ref::<BadInput>().is_some() || is_xfeat_input_error(&e) {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {
                 ExitCode::from(EXIT_FAILURE)

@@ -1499,3 +1499,69 @@ fn the_checkout_around_the_current_directory_wins_over_the_executables() {
         "{stdout}"
     );
 }
+
+#[test]
+fn run_with_xfeat_tracks_and_missing_weights_exit_3_naming_setup() {
+    let dir = tempfile::tempdir().unwrap();
+    let traj = dir.path().join("traj.txt");
+    let (code, stdout, stderr) = run(&[
+        "run",
+        "--detector",
+        "xfeat",
+        "--last",
+        "4",
+        "--out",
+        traj.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("xfeat detector, xfeat descriptor"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("frames     5 (0 lost"), "{stdout}");
+    let poses = vo_dataset::Trajectory::read(&traj, None).unwrap();
+    let z = poses.poses[4].translation.z;
+    assert!((3.5..5.5).contains(&z), "{z}");
+
+    let cfg = dir.path().join("odo.json");
+    std::fs::write(
+        &cfg,
+        r#"{"detector_params": {"xfeat": {"weights": "/nonexistent/xfeat.pt"}}}"#,
+    )
+    .unwrap();
+    let missing = dir.path().join("missing.txt");
+    for detector in [["--detector", "xfeat"], ["--descriptor", "xfeat"]] {
+        let (code, _, stderr) = run(&[
+            "run",
+            detector[0],
+            detector[1],
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            missing.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 3, "{stderr}");
+        assert!(
+            stderr.contains("/nonexistent/xfeat.pt") && stderr.contains("scripts/setup.sh"),
+            "{stderr}"
+        );
+        assert!(!missing.exists());
+    }
+    std::fs::write(
+        &cfg,
+        r#"{"detector_params": {"xfeat": {"detection_threshold": 1.0}}}"#,
+    )
+    .unwrap();
+    let (code, _, stderr) = run(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        missing.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("detector_params.xfeat.detection_threshold"),
+        "{stderr}"
+    );
+}

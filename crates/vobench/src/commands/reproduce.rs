@@ -52,6 +52,38 @@ pub struct Args {
     pub slurm: bool,
     #[command(flatten)]
     pub submit: super::slurm::SubmitFlags,
+    /// Only these detectors (comma-separated), e.g. the paper's five:
+    /// `--detectors fast,gftt,orb,brisk,kaze` leaves out XFeat, which is beyond the paper.
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub detectors: Option<Vec<vo_config::DetectorKind>>,
+}
+
+/// Keeps the configured detectors `--detectors` names; naming one the config lacks is an error.
+fn restrict_detectors(
+    config: &mut BenchConfig,
+    only: Option<&[vo_config::DetectorKind]>,
+    source: &str,
+) -> anyhow::Result<()> {
+    let Some(only) = only else { return Ok(()) };
+    if let Some(missing) = only
+        .iter()
+        .find(|d| !config.detectors.iter().any(|s| s.detector == **d))
+    {
+        return Err(bad_input(anyhow::anyhow!(
+            "--detectors: {source} has no detector {missing}"
+        )));
+    }
+    config.detectors.retain(|s| only.contains(&s.detector));
+    // An experiment's empty list means every detector; one that named only removed detectors
+    // goes (emptied, it would run them all).
+    config.experiments.retain_mut(|e| {
+        if e.detectors.is_empty() {
+            return true;
+        }
+        e.detectors.retain(|d| only.contains(d));
+        !e.detectors.is_empty()
+    });
+    Ok(())
 }
 
 /// The default output folder, relative to the checkout.
@@ -75,6 +107,7 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(BenchConfig, Pat
         ),
     };
     let mut config: BenchConfig = vo_config::from_json_str(&text, &source).map_err(bad_input)?;
+    restrict_detectors(&mut config, args.detectors.as_deref(), &source)?;
     for d in &mut config.datasets {
         if d.synthetic.is_some() {
             let leaf = Path::new(&d.kitti_root)
@@ -285,7 +318,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         super::sweep::merge_and_report(dir)?;
         let (config, plan) =
             vo_harness::run_folder::read_run_files(dir).map_err(super::sweep::harness_error)?;
-        let records = read_records(&dir.join("records.jsonl"))?;
+        let mut records = read_records(&dir.join("records.jsonl"))?;
+        if let Some(only) = &args.detectors {
+            records.retain(|r| only.contains(&r.detector()));
+        }
         let timing = format!(
             "a cluster run of {} task(s) (sweep in {}), each task timing its jobs on its own CPUs",
             plan.shards.unwrap_or(1),

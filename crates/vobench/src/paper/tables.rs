@@ -154,6 +154,20 @@ impl<'a> Records<'a> {
         Self { image, vo }
     }
 
+    /// Row or column labels of the detectors: the paper's five, then any other detector the
+    /// records hold (XFeat), in `DetectorKind::ALL` order.
+    pub fn detector_labels(&self) -> Vec<String> {
+        let mut labels: Vec<String> = paper::DETECTORS.iter().map(|s| s.to_string()).collect();
+        for d in vo_config::DetectorKind::ALL {
+            let present = self.image.iter().any(|(j, _)| j.detector == d)
+                || self.vo.iter().any(|(j, _)| j.detector == d);
+            if present && !d.in_paper() {
+                labels.push(detector_label(d));
+            }
+        }
+        labels
+    }
+
     /// Scenes in the paper's order first, then the others in record order.
     fn scenes(&self) -> Vec<String> {
         let mut seen: Vec<String> = Vec::new();
@@ -216,8 +230,22 @@ fn is_native_original(j: &ImageJob) -> bool {
     j.resolution == vo_config::Resolution::Native && j.degradation == "original"
 }
 
-fn detector_of(name: &str) -> Option<vo_config::DetectorKind> {
-    name.parse().ok()
+/// The label of a detector's row or column: the paper's name for its five, and for any other
+/// detector (XFeat) its name marked as beyond the paper.
+pub fn detector_label(d: vo_config::DetectorKind) -> String {
+    use vo_config::DetectorKind;
+    match d {
+        d if d.in_paper() => d.name().to_ascii_uppercase(),
+        DetectorKind::Xfeat => format!("XFeat {BEYOND_THE_PAPER}"),
+        d => format!("{} {BEYOND_THE_PAPER}", d.name().to_ascii_uppercase()),
+    }
+}
+
+/// How a detector the paper did not measure is marked in every table and figure.
+pub const BEYOND_THE_PAPER: &str = "(not in the paper)";
+
+fn detector_of(label: &str) -> Option<vo_config::DetectorKind> {
+    label.split(" (").next().unwrap_or(label).parse().ok()
 }
 
 fn default_descriptor(j: &ImageJob) -> bool {
@@ -238,8 +266,8 @@ pub fn keypoints_per_scene(records: &Records, right: bool) -> Grid {
             "Table 2: keypoints detected in the left camera's image",
         )
     };
-    let columns: Vec<String> = paper::DETECTORS.iter().map(|s| s.to_string()).collect();
-    let mut g = Grid::new(id, title, "Scene", columns, 0);
+    let columns = records.detector_labels();
+    let mut g = Grid::new(id, title, "Scene", columns.clone(), 0);
     let value = |m: &ImageMeasurement| {
         if right {
             m.keypoints_right as f64
@@ -247,9 +275,9 @@ pub fn keypoints_per_scene(records: &Records, right: bool) -> Grid {
             m.keypoints_left as f64
         }
     };
-    let mut sums = vec![(0.0, 0usize); paper::DETECTORS.len()];
+    let mut sums = vec![(0.0, 0usize); columns.len()];
     for scene in records.scenes() {
-        let cells: Vec<Option<f64>> = paper::DETECTORS
+        let cells: Vec<Option<f64>> = columns
             .iter()
             .map(|d| {
                 let det = detector_of(d)?;
@@ -324,7 +352,7 @@ pub fn keypoints_vs_resolution(records: &Records) -> Grid {
         0,
     );
     let scenes = records.scenes_where(|j| j.resolution != vo_config::Resolution::Native);
-    for d in paper::DETECTORS {
+    for d in &records.detector_labels() {
         let Some(det) = detector_of(d) else { continue };
         let cells = columns
             .iter()
@@ -383,7 +411,7 @@ pub fn keypoints_vs_degradation(records: &Records) -> Grid {
         0,
     );
     let scenes = records.scenes_where(|j| j.degradation != "original");
-    for d in paper::DETECTORS {
+    for d in &records.detector_labels() {
         let Some(det) = detector_of(d) else { continue };
         let cells = columns
             .iter()
@@ -441,7 +469,7 @@ pub fn stereo_matching(records: &Records, descriptor: vo_config::DescriptorKind)
     );
     g.decimals[3] = 1;
     g.decimals[6] = 2;
-    for d in paper::DETECTORS {
+    for d in &records.detector_labels() {
         let Some(det) = detector_of(d) else { continue };
         let pred =
             |j: &ImageJob| j.detector == det && j.descriptor == descriptor && is_native_original(j);
@@ -542,7 +570,7 @@ pub fn is_table7_job(j: &ImageJob) -> bool {
 
 /// Table 7: per detector (columns), ORB descriptor, means over the scenes.
 pub fn timings(records: &Records) -> Grid {
-    let columns: Vec<String> = paper::DETECTORS.iter().map(|s| s.to_string()).collect();
+    let columns = records.detector_labels();
     let mut g = Grid::new(
         "table7_timings",
         "Table 7: detection and matching times with the ORB descriptor (means over the scenes)",
@@ -551,7 +579,7 @@ pub fn timings(records: &Records) -> Grid {
         2,
     );
     let mut rows: Vec<Vec<Option<f64>>> = vec![Vec::new(); TABLE7_ROWS.len()];
-    for d in paper::DETECTORS {
+    for d in &g.columns {
         let det = detector_of(d);
         let pred = |j: &ImageJob| Some(j.detector) == det && is_table7_job(j);
         let mean = |f: &dyn Fn(&ImageMeasurement) -> f64| records.mean_image(pred, f);
@@ -676,8 +704,9 @@ pub fn drift(records: &Records) -> Grid {
             datasets.push(j.dataset.clone());
         }
     }
+    let labels = records.detector_labels();
     for ds in &datasets {
-        for d in paper::DETECTORS {
+        for d in &labels {
             let Some((_, m)) = records.vo.iter().find(|(j, _)| {
                 &j.dataset == ds
                     && Some(j.detector) == detector_of(d)
