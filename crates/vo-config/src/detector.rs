@@ -433,7 +433,7 @@ impl Validate for XfeatParams {
             v.error("detection_threshold", format!("{t} is outside (0, 1)"));
         }
         v.range("nms_kernel", self.nms_kernel, 1, 31);
-        if self.nms_kernel % 2 == 0 {
+        if self.nms_kernel & 1 == 0 {
             v.error(
                 "nms_kernel",
                 format!("{} is even; the window needs a centre", self.nms_kernel),

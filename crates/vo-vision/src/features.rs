@@ -162,7 +162,7 @@ fn xfeat_threads() -> usize {
 enum Engine {
     OpenCv(Ptr<Feature2D>),
     Xfeat {
-        net: vo_xfeat::XFeat,
+        net: Box<vo_xfeat::XFeat>,
         params: vo_xfeat::DetectParams,
     },
 }
@@ -181,7 +181,7 @@ impl Engine {
         detect.check()?;
         let weights = vo_xfeat::weights_path(p.weights.as_deref());
         Ok(Self::Xfeat {
-            net: vo_xfeat::XFeat::load(&weights, xfeat_threads())?,
+            net: Box::new(vo_xfeat::XFeat::load(&weights, xfeat_threads())?),
             params: detect,
         })
     }

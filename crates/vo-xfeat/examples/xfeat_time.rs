@@ -7,6 +7,13 @@ use std::time::Instant;
 use vo_xfeat::{weights_path, DetectParams, XFeat};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // The allocator settings `vobench` runs with (crates/vobench/src/allocator.rs): large
+    // blocks stay in the heap instead of being faulted in again on every image.
+    // SAFETY: mallopt only sets allocator parameters; no other thread runs yet.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 20);
+    }
     let mut threads = 1usize;
     let mut repeats = 10usize;
     let mut images = Vec::new();

@@ -5,7 +5,8 @@
 //! Here each tile of output pixels gathers its receptive fields once (im2col) and one matrix
 //! product (the `gemm` crate that candle itself uses, which picks its SIMD kernels at run time)
 //! writes the tile straight into the channels-first output, the bias preloaded; ReLU follows on
-//! the same tile while it is in cache. 1×1 convolutions need no gather at all.
+//! the same tile while it is in cache. 1×1 convolutions need no gather at all; 3×3 ones with 64
+//! channels or more run as Winograd F(2×2, 3×3); the first layer (one channel) directly.
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape};
 use rayon::prelude::*;
@@ -107,6 +108,13 @@ struct OutPtr(*mut f32);
 unsafe impl Send for OutPtr {}
 unsafe impl Sync for OutPtr {}
 
+impl OutPtr {
+    /// Through a method, so that closures capture the (Sync) wrapper, not its pointer field.
+    fn ptr(self) -> *mut f32 {
+        self.0
+    }
+}
+
 /// The convolution over all output pixels, tiles in parallel on the current rayon pool.
 pub(crate) fn conv_forward(
     x: &[f32],
@@ -117,6 +125,14 @@ pub(crate) fn conv_forward(
 ) -> Vec<f32> {
     if s.c_in == 1 && s.kernel == 3 && s.stride == 1 && s.padding == 1 && s.width >= 2 {
         return conv_single_channel_3x3(x, w, bias, s, relu);
+    }
+    if std::env::var_os("XNW").is_none()
+        && s.c_in >= WINOGRAD_MIN_CHANNELS
+        && s.kernel == 3
+        && s.stride == 1
+        && s.padding == 1
+    {
+        return conv3x3_winograd(x, w, bias, s, relu);
     }
     let (ho, wo) = (s.out_height(), s.out_width());
     let pixels = ho * wo;
@@ -137,12 +153,11 @@ pub(crate) fn conv_forward(
         .for_each_init(Vec::new, |gathered, t| {
             let start = t * tile;
             let len = tile.min(pixels - start);
-            let dst = dst;
             // SAFETY: `out` outlives the parallel loop; this tile's pixels [start, start + len)
             // of every channel lie inside it and no other tile touches them.
             unsafe {
                 for (c, &b) in bias.iter().enumerate() {
-                    let plane = dst.0.add(c * pixels + start);
+                    let plane = dst.ptr().add(c * pixels + start);
                     for i in 0..len {
                         plane.add(i).write(b);
                     }
@@ -164,7 +179,7 @@ pub(crate) fn conv_forward(
                     len,
                     s.c_out,
                     depth,
-                    dst.0.add(start),
+                    dst.ptr().add(start),
                     pixels as isize,
                     1,
                     true,
@@ -183,7 +198,8 @@ pub(crate) fn conv_forward(
                 );
                 if relu {
                     for c in 0..s.c_out {
-                        for v in std::slice::from_raw_parts_mut(dst.0.add(c * pixels + start), len)
+                        for v in
+                            std::slice::from_raw_parts_mut(dst.ptr().add(c * pixels + start), len)
                         {
                             *v = v.max(0.0);
                         }
@@ -295,6 +311,170 @@ fn gather(src: &Phases, s: &ConvShape, start: usize, len: usize, wo: usize, gath
     }
 }
 
+/// From this many input channels a 3×3 stride-1 convolution runs as Winograd F(2×2, 3×3)
+/// (Lavin and Gray, "Fast Algorithms for Convolutional Neural Networks", CVPR 2016): 16
+/// multiplications per 2×2 outputs instead of 36. With fewer channels (XFeat's 24-channel
+/// block) the transforms cost more than the products save.
+const WINOGRAD_MIN_CHANNELS: usize = 64;
+/// Output tiles (2×2 each) per block, in whole tile rows: the block's transformed input and
+/// products stay near L2's size.
+const WINOGRAD_TILES_PER_BLOCK: usize = 256;
+
+/// `G g Gᵀ` for each output/input channel pair: `[16][c_out][c_in]`.
+fn winograd_kernels(w: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
+    let mut u = vec![0.0f32; 16 * c_out * c_in];
+    for co in 0..c_out {
+        for ci in 0..c_in {
+            let g = &w[(co * c_in + ci) * 9..][..9];
+            // G g: 4 × 3.
+            let mut gg = [[0.0f32; 3]; 4];
+            for c in 0..3 {
+                let (a, b, d) = (g[c], g[3 + c], g[6 + c]);
+                gg[0][c] = a;
+                gg[1][c] = 0.5 * (a + b + d);
+                gg[2][c] = 0.5 * (a - b + d);
+                gg[3][c] = d;
+            }
+            // (G g) Gᵀ: 4 × 4.
+            for (r, row) in gg.iter().enumerate() {
+                let (a, b, d) = (row[0], row[1], row[2]);
+                let t = [a, 0.5 * (a + b + d), 0.5 * (a - b + d), d];
+                for (c, v) in t.iter().enumerate() {
+                    u[((r * 4 + c) * c_out + co) * c_in + ci] = *v;
+                }
+            }
+        }
+    }
+    u
+}
+
+/// The 3×3 stride-1 "same" convolution by Winograd F(2×2, 3×3), blocks of tile rows in
+/// parallel: input transform `Bᵀ d B`, 16 matrix products with the transformed kernels, output
+/// transform `Aᵀ m A` with the bias and ReLU.
+fn conv3x3_winograd(x: &[f32], w: &[f32], bias: &[f32], s: &ConvShape, relu: bool) -> Vec<f32> {
+    let (h, wd, ci_n, co_n) = (s.height, s.width, s.c_in, s.c_out);
+    let (ty_n, tx_n) = (h.div_ceil(2), wd.div_ceil(2));
+    // The input with a zero border: one pixel before, enough after for whole tiles.
+    let (ph, pw) = (2 * ty_n + 2, 2 * tx_n + 2);
+    let mut padded = vec![0.0f32; ci_n * ph * pw];
+    for ci in 0..ci_n {
+        for y in 0..h {
+            let src = &x[(ci * h + y) * wd..][..wd];
+            padded[(ci * ph + y + 1) * pw + 1..][..wd].copy_from_slice(src);
+        }
+    }
+    let u = winograd_kernels(w, co_n, ci_n);
+    let mut out = vec![0.0f32; co_n * h * wd];
+    let dst = OutPtr(out.as_mut_ptr());
+    let rows_per_block = (WINOGRAD_TILES_PER_BLOCK / tx_n).max(1);
+    let blocks = ty_n.div_ceil(rows_per_block);
+    (0..blocks).into_par_iter().for_each_init(
+        || (Vec::new(), Vec::new()),
+        |(v, m): &mut (Vec<f32>, Vec<f32>), b| {
+            let ty0 = b * rows_per_block;
+            let rows = rows_per_block.min(ty_n - ty0);
+            let n = rows * tx_n;
+            v.resize(16 * ci_n * n, 0.0);
+            m.resize(16 * co_n * n, 0.0);
+            // Input transform: V[ξ][ci][t], t = tile row · tx_n + tile column.
+            for ci in 0..ci_n {
+                let mut outs: Vec<&mut [f32]> =
+                    v.chunks_exact_mut(n).skip(ci).step_by(ci_n).collect();
+                for r in 0..rows {
+                    let y = 2 * (ty0 + r);
+                    let plane = &padded[ci * ph * pw..][..ph * pw];
+                    let l0 = &plane[y * pw..][..pw];
+                    let l1 = &plane[(y + 1) * pw..][..pw];
+                    let l2 = &plane[(y + 2) * pw..][..pw];
+                    let l3 = &plane[(y + 3) * pw..][..pw];
+                    for tx in 0..tx_n {
+                        let c = 2 * tx;
+                        let t = r * tx_n + tx;
+                        // Bᵀ d: column by column.
+                        let mut bd = [[0.0f32; 4]; 4];
+                        for k in 0..4 {
+                            let (d0, d1, d2, d3) = (l0[c + k], l1[c + k], l2[c + k], l3[c + k]);
+                            bd[0][k] = d0 - d2;
+                            bd[1][k] = d1 + d2;
+                            bd[2][k] = d2 - d1;
+                            bd[3][k] = d1 - d3;
+                        }
+                        // (Bᵀ d) B.
+                        for (i, row) in bd.iter().enumerate() {
+                            outs[i * 4][t] = row[0] - row[2];
+                            outs[i * 4 + 1][t] = row[1] + row[2];
+                            outs[i * 4 + 2][t] = row[2] - row[1];
+                            outs[i * 4 + 3][t] = row[1] - row[3];
+                        }
+                    }
+                }
+            }
+            // M_ξ (tile × c_out) = V_ξ (tile × c_in) · U_ξᵀ (c_in × c_out).
+            for xi in 0..16 {
+                // SAFETY: V_ξ is n × ci_n column-major at v[ξ·ci_n·n..], U_ξ is c_out rows of
+                // ci_n at u[ξ·co_n·ci_n..], M_ξ is n × co_n column-major at m[ξ·co_n·n..].
+                unsafe {
+                    gemm::gemm(
+                        n,
+                        co_n,
+                        ci_n,
+                        m.as_mut_ptr().add(xi * co_n * n),
+                        n as isize,
+                        1,
+                        false,
+                        v.as_ptr().add(xi * ci_n * n),
+                        n as isize,
+                        1,
+                        u.as_ptr().add(xi * co_n * ci_n),
+                        ci_n as isize,
+                        1,
+                        0.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            }
+            // Output transform, bias, ReLU.
+            for (co, &b) in bias.iter().enumerate().take(co_n) {
+                let e: Vec<&[f32]> = m.chunks_exact(n).skip(co).step_by(co_n).collect();
+                for r in 0..rows {
+                    let y = 2 * (ty0 + r);
+                    for tx in 0..tx_n {
+                        let t = r * tx_n + tx;
+                        let mut sr = [[0.0f32; 4]; 2];
+                        for k in 0..4 {
+                            let (m0, m1, m2, m3) =
+                                (e[k][t], e[4 + k][t], e[8 + k][t], e[12 + k][t]);
+                            sr[0][k] = m0 + m1 + m2;
+                            sr[1][k] = m1 - m2 - m3;
+                        }
+                        for (i, row) in sr.iter().enumerate() {
+                            if y + i >= h {
+                                continue;
+                            }
+                            let pair = [row[0] + row[1] + row[2], row[1] - row[2] - row[3]];
+                            for (j, val) in pair.iter().enumerate() {
+                                let xx = 2 * tx + j;
+                                if xx >= wd {
+                                    continue;
+                                }
+                                let val = if relu { (val + b).max(0.0) } else { val + b };
+                                // SAFETY: (co, y + i, xx) is inside the output and only this
+                                // block's tiles write it.
+                                unsafe { *dst.ptr().add((co * h + y + i) * wd + xx) = val };
+                            }
+                        }
+                    }
+                }
+            }
+        },
+    );
+    out
+}
+
 /// The one-input-channel 3×3 convolution (XFeat's first layer) directly: nine multiply-adds
 /// per output are too few for a matrix product to pay for its packing.
 fn conv_single_channel_3x3(
@@ -361,6 +541,9 @@ mod tests {
             (24, 24, 3, 1, 1, 40, 300), // several tiles
             (8, 24, 3, 2, 1, 91, 301),  // stride 2, odd sizes, several tiles
             (1, 4, 3, 1, 1, 2, 2),      // the direct path at its smallest
+            (64, 64, 3, 1, 1, 11, 13),  // Winograd, odd sizes (partial tiles)
+            (64, 24, 3, 1, 1, 33, 290), // Winograd, several blocks
+            (128, 128, 3, 1, 1, 1, 1),  // Winograd, a single partial tile
             (64, 65, 1, 1, 0, 11, 13),
             (128, 64, 1, 1, 0, 5, 7),
         ];

@@ -14,7 +14,7 @@ pub enum XFeatError {
     WeightsUnreadable {
         path: PathBuf,
         #[source]
-        source: candle_core::Error,
+        source: Box<candle_core::Error>,
     },
     #[error("XFeat weights {path}: tensor {key:?} is missing", path = path.display())]
     WeightMissing { path: PathBuf, key: String },
@@ -33,7 +33,7 @@ pub enum XFeatError {
         path: PathBuf,
         key: String,
         #[source]
-        source: candle_core::Error,
+        source: Box<candle_core::Error>,
     },
     #[error("XFeat needs an image of at least {min}x{min} pixels, got {width}x{height}")]
     ImageTooSmall { width: u32, height: u32, min: u32 },
@@ -51,7 +51,7 @@ pub enum XFeatError {
         why: &'static str,
     },
     #[error("XFeat inference: {0}")]
-    Inference(#[from] candle_core::Error),
+    Inference(#[source] Box<candle_core::Error>),
     #[error("XFeat thread pool: {0}")]
     ThreadPool(#[from] rayon::ThreadPoolBuildError),
 }
@@ -61,5 +61,11 @@ impl XFeatError {
     /// the program.
     pub fn is_input_error(&self) -> bool {
         !matches!(self, Self::Inference(_) | Self::ThreadPool(_))
+    }
+}
+
+impl From<candle_core::Error> for XFeatError {
+    fn from(e: candle_core::Error) -> Self {
+        Self::Inference(Box::new(e))
     }
 }

@@ -69,7 +69,7 @@ impl DetectParams {
                 why: "must lie in (0, 1): it compares with a softmax probability",
             });
         }
-        if self.nms_kernel == 0 || self.nms_kernel % 2 == 0 || self.nms_kernel > 31 {
+        if self.nms_kernel == 0 || self.nms_kernel & 1 == 0 || self.nms_kernel > 31 {
             return Err(XFeatError::Parameter {
                 key: "nms_kernel",
                 value: self.nms_kernel.to_string(),

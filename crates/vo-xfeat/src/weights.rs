@@ -151,7 +151,7 @@ impl StateDict {
         let type_error = |source| XFeatError::WeightType {
             path: self.path.clone(),
             key: key.to_string(),
-            source,
+            source: Box::new(source),
         };
         if !t.dtype().is_float() {
             return Err(type_error(candle_core::Error::Msg(format!(
@@ -234,7 +234,7 @@ impl Weights {
         let tensors = candle_core::pickle::read_all(path).map_err(|source| {
             XFeatError::WeightsUnreadable {
                 path: path.to_path_buf(),
-                source,
+                source: Box::new(source),
             }
         })?;
         let dict = StateDict {

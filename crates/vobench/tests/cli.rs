@@ -1565,3 +1565,70 @@ fn run_with_xfeat_tracks_and_missing_weights_exit_3_naming_setup() {
         "{stderr}"
     );
 }
+
+#[test]
+fn reproduce_adds_xfeat_beside_the_papers_detectors_and_detectors_restricts() {
+    let dir = tempfile::tempdir().unwrap();
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config = dir.path().join("xfeat.json");
+    std::fs::write(
+        &config,
+        format!(
+            r#"{{
+  "name": "xfeat",
+  "datasets": [
+    {{ "name": "kitti", "kitti_root": "{}", "sequence": "06", "first": 0, "last": 3,
+      "scenes": [ {{ "label": "straight road", "frames": [0] }} ] }}
+  ],
+  "detectors": [ {{ "detector": "fast" }}, {{ "detector": "xfeat" }} ],
+  "resolutions": ["native"],
+  "degradations": [ {{ "kind": "none" }}, {{ "kind": "blur", "sigma": 3.0 }} ],
+  "experiments": [
+    {{ "name": "scenes", "datasets": ["kitti"], "descriptors": ["orb", "brisk"], "degradations": ["original"] }},
+    {{ "name": "resolution", "datasets": ["kitti"], "resolutions": ["640x480"], "degradations": ["original"] }},
+    {{ "name": "degradations", "datasets": ["kitti"] }},
+    {{ "name": "drift", "datasets": ["kitti"], "per_image": false, "vo": true }}
+  ]
+}}"#,
+            kitti.display()
+        ),
+    )
+    .unwrap();
+    let reproduce = |out: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "reproduce",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let label = "XFeat (not in the paper)";
+    let out = dir.path().join("all");
+    let (code, stdout, stderr) = reproduce(&out, &[]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let t2 = std::fs::read_to_string(out.join("tables/table2_left_keypoints.csv")).unwrap();
+    let header: Vec<&str> = t2.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == label).unwrap_or_else(|| panic!("{t2}"));
+    let road = t2.lines().find(|l| l.starts_with("straight road")).unwrap();
+    let count: f64 = road.split(',').nth(col).unwrap().parse().unwrap();
+    assert_eq!(count, 4096.0, "XFeat's top_k on a KITTI frame: {road}");
+    let drift = std::fs::read_to_string(out.join("tables/table_drift.csv")).unwrap();
+    assert!(drift.contains(&format!("kitti / {label}")), "{drift}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains(label), "the report marks XFeat as beyond the paper");
+
+    // --detectors keeps the paper's detectors only; naming one the config lacks is bad input.
+    let paper_only = dir.path().join("paper-only");
+    let (code, stdout, stderr) = reproduce(&paper_only, &["--detectors", "fast"]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let t2 = std::fs::read_to_string(paper_only.join("tables/table2_left_keypoints.csv")).unwrap();
+    assert!(!t2.contains("XFeat"), "{t2}");
+    let records = std::fs::read_to_string(paper_only.join("sweep/records.jsonl")).unwrap();
+    assert!(!records.contains("\"xfeat\""), "no XFeat job ran");
+    let (code, _, stderr) = reproduce(&dir.path().join("bad"), &["--detectors", "orb"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("no detector orb"), "{stderr}");
+}
