@@ -2,6 +2,8 @@
 //! non-maximum suppression, reliability-weighted scores, top-k, and descriptors sampled at
 //! the keypoints.
 
+use rayon::prelude::*;
+
 use crate::model::{NetOutput, CELL};
 use crate::sample::{bicubic_all, bilinear, nearest, normalize, source_coordinate, Map};
 use crate::{Feature, DESCRIPTOR_DIMS};
@@ -16,26 +18,29 @@ pub(crate) fn keypoint_heatmap(net: &NetOutput) -> Vec<f32> {
     let (h, w) = (ch * CELL, cw * CELL);
     let plane = ch * cw;
     let mut heat = vec![0.0f32; h * w];
-    let mut probs = [0.0f32; CLASSES];
-    for cy in 0..ch {
-        for cx in 0..cw {
-            let cell = cy * cw + cx;
-            let mut max = f32::NEG_INFINITY;
-            for (k, p) in probs.iter_mut().enumerate() {
-                *p = net.logits[k * plane + cell];
-                max = max.max(*p);
+    // One band of 8 pixel rows per cell row, in parallel on the current pool.
+    heat.par_chunks_mut(CELL * w)
+        .enumerate()
+        .for_each(|(cy, band)| {
+            let mut probs = [0.0f32; CLASSES];
+            for cx in 0..cw {
+                let cell = cy * cw + cx;
+                let mut max = f32::NEG_INFINITY;
+                for (k, p) in probs.iter_mut().enumerate() {
+                    *p = net.logits[k * plane + cell];
+                    max = max.max(*p);
+                }
+                let mut sum = 0.0;
+                for p in probs.iter_mut() {
+                    *p = (*p - max).exp();
+                    sum += *p;
+                }
+                for (k, p) in probs.iter().take(CELL * CELL).enumerate() {
+                    let (dy, dx) = (k / CELL, k % CELL);
+                    band[dy * w + cx * CELL + dx] = p / sum;
+                }
             }
-            let mut sum = 0.0;
-            for p in probs.iter_mut() {
-                *p = (*p - max).exp();
-                sum += *p;
-            }
-            for (k, p) in probs.iter().take(CELL * CELL).enumerate() {
-                let (dy, dx) = (k / CELL, k % CELL);
-                heat[(cy * CELL + dy) * w + cx * CELL + dx] = p / sum;
-            }
-        }
-    }
+        });
     heat
 }
 
@@ -51,30 +56,36 @@ pub(crate) fn non_maximum_suppression(
     let r = kernel / 2;
     // Separable max: rows first, then columns (MaxPool2d pads with −∞, i.e. clamps).
     let mut row_max = vec![0.0f32; height * width];
-    for y in 0..height {
-        let row = &heat[y * width..(y + 1) * width];
-        for x in 0..width {
-            let (a, b) = (x.saturating_sub(r), (x + r).min(width - 1));
-            row_max[y * width + x] = row[a..=b].iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        }
-    }
-    let mut peaks = Vec::new();
-    for y in 0..height {
-        let (a, b) = (y.saturating_sub(r), (y + r).min(height - 1));
-        for x in 0..width {
-            let v = heat[y * width + x];
-            if v <= threshold {
-                continue;
+    row_max
+        .par_chunks_mut(width)
+        .zip(heat.par_chunks(width))
+        .for_each(|(out, row)| {
+            for (x, o) in out.iter_mut().enumerate() {
+                let (a, b) = (x.saturating_sub(r), (x + r).min(width - 1));
+                *o = row[a..=b].iter().copied().fold(f32::NEG_INFINITY, f32::max);
             }
-            let local_max = (a..=b)
-                .map(|yy| row_max[yy * width + x])
-                .fold(f32::NEG_INFINITY, f32::max);
-            if v == local_max {
-                peaks.push((x, y));
+        });
+    let rows: Vec<Vec<(usize, usize)>> = (0..height)
+        .into_par_iter()
+        .map(|y| {
+            let (a, b) = (y.saturating_sub(r), (y + r).min(height - 1));
+            let mut peaks = Vec::new();
+            for x in 0..width {
+                let v = heat[y * width + x];
+                if v <= threshold {
+                    continue;
+                }
+                let local_max = (a..=b)
+                    .map(|yy| row_max[yy * width + x])
+                    .fold(f32::NEG_INFINITY, f32::max);
+                if v == local_max {
+                    peaks.push((x, y));
+                }
             }
-        }
-    }
-    peaks
+            peaks
+        })
+        .collect();
+    rows.concat()
 }
 
 /// Scores, top-k and descriptors for the peaks; `scale` maps the network's input
@@ -100,7 +111,7 @@ pub(crate) fn select_and_describe(
         width: net.cells_w,
     };
     let mut scored: Vec<(f32, usize, usize)> = peaks
-        .iter()
+        .par_iter()
         .map(|&(x, y)| {
             // detectAndCompute marks its padding rows, (0, 0), with −1; a real peak at the
             // origin is dropped with them, as in the reference.
@@ -151,12 +162,15 @@ pub(crate) fn describe_points(net: &NetOutput, points: &[(f32, f32)]) -> Vec<f32
     let plane = ch * cw;
     // Pixel-major, so that each bicubic tap reads one contiguous descriptor.
     let mut feats = vec![0.0f32; plane * DESCRIPTOR_DIMS];
-    for (cell, column) in feats.chunks_exact_mut(DESCRIPTOR_DIMS).enumerate() {
-        for (c, v) in column.iter_mut().enumerate() {
-            *v = net.feats[c * plane + cell];
-        }
-        normalize(column);
-    }
+    feats
+        .par_chunks_mut(DESCRIPTOR_DIMS)
+        .enumerate()
+        .for_each(|(cell, column)| {
+            for (c, v) in column.iter_mut().enumerate() {
+                *v = net.feats[c * plane + cell];
+            }
+            normalize(column);
+        });
     let map = Map {
         data: &feats,
         channels: DESCRIPTOR_DIMS,
@@ -165,7 +179,8 @@ pub(crate) fn describe_points(net: &NetOutput, points: &[(f32, f32)]) -> Vec<f32
     };
     let (h, w) = (ch * CELL, cw * CELL);
     let mut out = vec![0.0f32; points.len() * DESCRIPTOR_DIMS];
-    for (&(x, y), d) in points.iter().zip(out.chunks_exact_mut(DESCRIPTOR_DIMS)) {
+    let pairs = points.par_iter().zip(out.par_chunks_mut(DESCRIPTOR_DIMS));
+    pairs.for_each(|(&(x, y), d)| {
         bicubic_all(
             &map,
             source_coordinate(x, w, cw),
@@ -173,7 +188,7 @@ pub(crate) fn describe_points(net: &NetOutput, points: &[(f32, f32)]) -> Vec<f32
             d,
         );
         normalize(d);
-    }
+    });
     out
 }
 

@@ -167,8 +167,18 @@ impl XFeat {
         params: &DetectParams,
     ) -> Result<Features, XFeatError> {
         params.check()?;
+        self.pool
+            .install(|| self.detect_and_compute_here(image, params))
+    }
+
+    /// [`Self::detect_and_compute`] on the current thread pool.
+    fn detect_and_compute_here(
+        &self,
+        image: &GrayImage,
+        params: &DetectParams,
+    ) -> Result<Features, XFeatError> {
         let input = prepare(image)?;
-        let net = self.run(&input)?;
+        let net = self.net.forward(&input.data, input.height, input.width)?;
         let heat = detect::keypoint_heatmap(&net);
         let peaks = detect::non_maximum_suppression(
             &heat,
