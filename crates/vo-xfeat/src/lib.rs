@@ -160,6 +160,11 @@ impl XFeat {
         &self.weights
     }
 
+    /// The threads inference runs on.
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
     /// Keypoints and descriptors of a grayscale image, as `XFeat.detectAndCompute`.
     pub fn detect_and_compute(
         &self,

@@ -128,3 +128,22 @@ fn matches_the_pytorch_reference_on_two_kitti_frames() {
         );
     }
 }
+
+/// The thread count changes the schedule, not the numbers: each output tile is computed by
+/// one thread, whatever the pool's size.
+#[test]
+fn one_and_two_threads_give_identical_features() {
+    let image = vo_dataset::load_gray_png(
+        &repo().join("crates/vo-dataset/testdata/kitti/sequences/06/image_0/000003.png"),
+    )
+    .unwrap();
+    let path = weights_path(None);
+    let one = XFeat::load(&path, 1).unwrap();
+    let two = XFeat::load(&path, 2).unwrap();
+    assert_eq!((one.threads(), two.threads()), (1, 2));
+    let params = DetectParams::default();
+    let a = one.detect_and_compute(&image, &params).unwrap();
+    let b = two.detect_and_compute(&image, &params).unwrap();
+    assert_eq!(a.keypoints, b.keypoints);
+    assert_eq!(a.descriptors, b.descriptors);
+}

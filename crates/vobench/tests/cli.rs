@@ -1611,14 +1611,20 @@ fn reproduce_adds_xfeat_beside_the_papers_detectors_and_detectors_restricts() {
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     let t2 = std::fs::read_to_string(out.join("tables/table2_left_keypoints.csv")).unwrap();
     let header: Vec<&str> = t2.lines().next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == label).unwrap_or_else(|| panic!("{t2}"));
+    let col = header
+        .iter()
+        .position(|h| *h == label)
+        .unwrap_or_else(|| panic!("{t2}"));
     let road = t2.lines().find(|l| l.starts_with("straight road")).unwrap();
     let count: f64 = road.split(',').nth(col).unwrap().parse().unwrap();
     assert_eq!(count, 4096.0, "XFeat's top_k on a KITTI frame: {road}");
     let drift = std::fs::read_to_string(out.join("tables/table_drift.csv")).unwrap();
     assert!(drift.contains(&format!("kitti / {label}")), "{drift}");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(report.contains(label), "the report marks XFeat as beyond the paper");
+    assert!(
+        report.contains(label),
+        "the report marks XFeat as beyond the paper"
+    );
 
     // --detectors keeps the paper's detectors only; naming one the config lacks is bad input.
     let paper_only = dir.path().join("paper-only");
@@ -1631,4 +1637,60 @@ fn reproduce_adds_xfeat_beside_the_papers_detectors_and_detectors_restricts() {
     let (code, _, stderr) = reproduce(&dir.path().join("bad"), &["--detectors", "orb"]);
     assert_eq!(code, 3, "{stderr}");
     assert!(stderr.contains("no detector orb"), "{stderr}");
+}
+
+#[test]
+fn bench_and_check_timings_measure_xfeat() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("bench.json");
+    let (code, stdout, stderr) = run(&[
+        "bench",
+        "--detectors",
+        "xfeat",
+        "--frames",
+        "2",
+        "--repeats",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let bench: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = bench["detectors"].as_array().unwrap();
+    assert!(!rows.is_empty());
+    for row in rows {
+        assert_eq!(row["detector"], "xfeat", "{row}");
+        assert_eq!(row["descriptor"], "xfeat", "{row}");
+    }
+    let baseline = dir.path().join("timings.json");
+    let common = [
+        "check-timings",
+        "--detectors",
+        "xfeat",
+        "--repeats",
+        "3",
+        "--frames",
+        "2",
+        "--max-spread",
+        "100",
+        "--baseline",
+        baseline.to_str().unwrap(),
+    ];
+    let (code, _, stderr) = run(&[&common[..], &["--update"]].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&baseline).unwrap()).unwrap();
+    assert!(
+        t["sets"][0]["figures"]["xfeat/detect"]["normalized"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    let (code, stdout, stderr) = run(&common);
+    assert!(code == 0 || code == 5, "{stdout}{stderr}");
+    assert!(
+        stdout.lines().any(|l| l.starts_with("xfeat/detect")),
+        "{stdout}"
+    );
 }
