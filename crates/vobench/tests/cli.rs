@@ -566,6 +566,16 @@ fn run_rejects_a_bad_config_with_its_key_path() {
     assert!(!traj.exists());
 }
 
+/// `check-timings ARGS --update`, then the baseline it wrote holds `figure`.
+fn write_timing_baseline(args: &[&str], baseline: &std::path::Path, figure: &str) {
+    let (code, _, stderr) = run(&[args, &["--update"]].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(baseline).unwrap()).unwrap();
+    let normalized = json["sets"][0]["figures"][figure]["normalized"].as_f64();
+    assert!(normalized.is_some_and(|v| v > 0.0), "{figure}: {json}");
+}
+
 #[test]
 fn check_timings_catches_an_artificial_detection_slowdown() {
     let dir = tempfile::tempdir().unwrap();
@@ -581,16 +591,7 @@ fn check_timings_catches_an_artificial_detection_slowdown() {
         "--baseline",
         baseline.to_str().unwrap(),
     ];
-    let (code, _, stderr) = run(&[&common[..], &["--update"]].concat());
-    assert_eq!(code, 0, "{stderr}");
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&baseline).unwrap()).unwrap();
-    assert!(
-        json["sets"][0]["figures"]["fast/detect"]["normalized"]
-            .as_f64()
-            .unwrap()
-            > 0.0
-    );
+    write_timing_baseline(&common, &baseline, "fast/detect");
     // Detection repeated 4 times through the debug knob (no code edit); the spread bound is
     // lifted so a busy test machine cannot turn the verdict into "too noisy".
     let slow = dir.path().join("slow.json");
@@ -1677,16 +1678,7 @@ fn bench_and_check_timings_measure_xfeat() {
         "--baseline",
         baseline.to_str().unwrap(),
     ];
-    let (code, _, stderr) = run(&[&common[..], &["--update"]].concat());
-    assert_eq!(code, 0, "{stderr}");
-    let t: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&baseline).unwrap()).unwrap();
-    assert!(
-        t["sets"][0]["figures"]["xfeat/detect"]["normalized"]
-            .as_f64()
-            .unwrap()
-            > 0.0
-    );
+    write_timing_baseline(&common, &baseline, "xfeat/detect");
     let (code, stdout, stderr) = run(&common);
     assert!(code == 0 || code == 5, "{stdout}{stderr}");
     assert!(
