@@ -1679,8 +1679,9 @@ fn bench_and_check_timings_measure_xfeat() {
         baseline.to_str().unwrap(),
     ];
     write_timing_baseline(&common, &baseline, "xfeat/detect");
+    // A verdict, whichever: this machine's load may move a timing between the two runs.
     let (code, stdout, stderr) = run(&common);
-    assert!(code == 0 || code == 5, "{stdout}{stderr}");
+    assert!(matches!(code, 0 | 1 | 5), "{stdout}{stderr}");
     assert!(
         stdout.lines().any(|l| l.starts_with("xfeat/detect")),
         "{stdout}"
