@@ -1,34 +1,24 @@
-//! Reusable plot helpers: a titled chart of named line or scatter series with axes labelled
-//! with their units and a legend, rendered with plotters and written as PNG and SVG atomically.
+//! Plot helpers on plotters, in one style for every figure: line and scatter charts, grouped
+//! bar charts and panels of charts, titled, with axes labelled with their units, a legend
+//! below the plot, each detector in its own colour and marker (`style`), written as PNG (at
+//! twice the SVG's pixel size) and SVG (with real text) atomically.
 //!
 //! Text needs fontconfig and a system font (`scripts/setup.sh` installs DejaVu).
 
 use std::path::{Path, PathBuf};
 
-use plotters::coord::Shift;
 use plotters::prelude::*;
 
-/// Pixel size of a chart unless set otherwise.
-pub const DEFAULT_SIZE: (u32, u32) = (1000, 750);
-/// Empty space added around the data on each side, as a fraction of its range.
-const RANGE_PADDING: f64 = 0.05;
-/// Half-width of the axis range used when all values along an axis are equal.
-const FLAT_RANGE_HALF_WIDTH: f64 = 1.0;
-/// Pixels reserved for the axis labels and the caption (for equal-aspect ranges).
-const X_LABEL_AREA: u32 = 50;
-const Y_LABEL_AREA: u32 = 80;
-const CAPTION_AREA: u32 = 40;
-const MARGIN: u32 = 15;
+pub mod axis;
+mod chart;
+pub mod style;
+pub mod trajectory;
 
-/// Distinguishable colours, cycled through by series index.
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(0, 0, 0),
-    RGBColor(214, 39, 40),
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-];
+pub use axis::{format_number, Axis, Scale};
+pub use chart::{
+    clip_polyline, BarChart, Chart, Figure, Panels, Reference, Series, DEFAULT_SIZE, PNG_SCALE,
+};
+pub use style::{detector_style, Dash, DetectorStyle, Marker, Rgb, SeriesStyle};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
@@ -40,195 +30,38 @@ pub enum PlotError {
     Write(#[from] vo_dataset::DatasetError),
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Style {
-    Line,
-    Points,
-}
-
-/// One named series of (x, y) points.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Series {
-    pub name: String,
-    pub points: Vec<(f64, f64)>,
-    pub style: Style,
-}
-
-/// A chart: title, axis labels (with units, e.g. "x (m)"), series, and whether one unit has the
-/// same length on both axes (maps).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Chart {
-    pub title: String,
-    pub x_label: String,
-    pub y_label: String,
-    pub series: Vec<Series>,
-    pub equal_aspect: bool,
-    pub size: (u32, u32),
-}
-
-impl Chart {
-    pub fn new(
-        title: impl Into<String>,
-        x_label: impl Into<String>,
-        y_label: impl Into<String>,
-    ) -> Self {
-        Self {
-            title: title.into(),
-            x_label: x_label.into(),
-            y_label: y_label.into(),
-            series: Vec::new(),
-            equal_aspect: false,
-            size: DEFAULT_SIZE,
-        }
-    }
-
-    pub fn line(mut self, name: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
-        self.series.push(Series {
-            name: name.into(),
-            points,
-            style: Style::Line,
-        });
-        self
-    }
-
-    pub fn points(mut self, name: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
-        self.series.push(Series {
-            name: name.into(),
-            points,
-            style: Style::Points,
-        });
-        self
-    }
-
-    pub fn equal_aspect(mut self) -> Self {
-        self.equal_aspect = true;
-        self
-    }
-
-    /// The axis ranges: the finite data, padded, widened where flat, and for equal aspect
-    /// widened along one axis so that a metre is as long on both.
-    fn ranges(&self) -> Option<((f64, f64), (f64, f64))> {
-        let mut finite = self
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter())
-            .filter(|(x, y)| x.is_finite() && y.is_finite())
-            .peekable();
-        finite.peek()?;
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for &(x, y) in finite {
-            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-        }
-        let pad = |lo: f64, hi: f64| {
-            if hi - lo <= 0.0 {
-                (lo - FLAT_RANGE_HALF_WIDTH, hi + FLAT_RANGE_HALF_WIDTH)
-            } else {
-                let p = (hi - lo) * RANGE_PADDING;
-                (lo - p, hi + p)
-            }
-        };
-        let (mut x, mut y) = (pad(x0, x1), pad(y0, y1));
-        if self.equal_aspect {
-            let w = f64::from(self.size.0.saturating_sub(Y_LABEL_AREA + 2 * MARGIN).max(1));
-            let h = f64::from(
-                self.size
-                    .1
-                    .saturating_sub(X_LABEL_AREA + CAPTION_AREA + 2 * MARGIN)
-                    .max(1),
-            );
-            let per_px = ((x.1 - x.0) / w).max((y.1 - y.0) / h);
-            let widen = |(lo, hi): (f64, f64), px: f64| {
-                let mid = 0.5 * (lo + hi);
-                (mid - 0.5 * per_px * px, mid + 0.5 * per_px * px)
-            };
-            (x, y) = (widen(x, w), widen(y, h));
-        }
-        Some((x, y))
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), PlotError>
-    where
-        DB::ErrorType: 'static,
-    {
-        let draw_err = |e: &dyn std::fmt::Display| PlotError::Draw {
-            title: self.title.clone(),
-            message: e.to_string(),
-        };
-        let ((x0, x1), (y0, y1)) = self.ranges().ok_or_else(|| PlotError::NoData {
-            title: self.title.clone(),
-        })?;
-        root.fill(&WHITE).map_err(|e| draw_err(&e))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(&self.title, ("sans-serif", 24))
-            .margin(MARGIN)
-            .x_label_area_size(X_LABEL_AREA)
-            .y_label_area_size(Y_LABEL_AREA)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| draw_err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc(&self.x_label)
-            .y_desc(&self.y_label)
-            .label_style(("sans-serif", 15))
-            .axis_desc_style(("sans-serif", 18))
-            .draw()
-            .map_err(|e| draw_err(&e))?;
-        for (k, series) in self.series.iter().enumerate() {
-            let colour = PALETTE[k % PALETTE.len()];
-            let points = series
-                .points
-                .iter()
-                .copied()
-                .filter(|(x, y)| x.is_finite() && y.is_finite());
-            let legend = move |(x, y): (i32, i32)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-            };
-            match series.style {
-                Style::Line => chart
-                    .draw_series(LineSeries::new(points, colour.stroke_width(2)))
-                    .map_err(|e| draw_err(&e))?
-                    .label(&series.name)
-                    .legend(legend),
-                Style::Points => chart
-                    .draw_series(points.map(|p| Circle::new(p, 2, colour.filled())))
-                    .map_err(|e| draw_err(&e))?
-                    .label(&series.name)
-                    .legend(legend),
-            };
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 16))
-            .draw()
-            .map_err(|e| draw_err(&e))?;
-        root.present().map_err(|e| draw_err(&e))
-    }
-
-    /// The chart as SVG text.
+impl Figure {
+    /// The figure as SVG text (logical size, text as `<text>`).
     pub fn render_svg(&self) -> Result<String, PlotError> {
         let mut svg = String::new();
-        self.draw(SVGBackend::with_string(&mut svg, self.size).into_drawing_area())?;
+        self.draw(
+            SVGBackend::with_string(&mut svg, self.size()).into_drawing_area(),
+            1.0,
+        )?;
         Ok(svg)
     }
 
-    /// The chart as PNG bytes (8-bit RGB).
+    /// The figure as PNG bytes (8-bit RGB) at [`PNG_SCALE`] times the logical size.
     pub fn render_png(&self) -> Result<Vec<u8>, PlotError> {
-        let (w, h) = self.size;
+        let (w, h) = self.size();
+        let (w, h) = (w * PNG_SCALE, h * PNG_SCALE);
         let mut rgb = vec![0u8; w as usize * h as usize * 3];
-        self.draw(BitMapBackend::with_buffer(&mut rgb, self.size).into_drawing_area())?;
+        self.draw(
+            BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area(),
+            f64::from(PNG_SCALE),
+        )?;
         let mut out = Vec::new();
         let encode = |out: &mut Vec<u8>| -> Result<(), png::EncodingError> {
             let mut encoder = png::Encoder::new(out, w, h);
             encoder.set_color(png::ColorType::Rgb);
             encoder.set_depth(png::BitDepth::Eight);
+            // Charts are mostly flat colour: the up-filter with default deflate is small and fast.
+            encoder.set_filter(png::FilterType::Up);
             let mut writer = encoder.write_header()?;
             writer.write_image_data(&rgb)
         };
         encode(&mut out).map_err(|e| PlotError::Draw {
-            title: self.title.clone(),
+            title: self.title().to_string(),
             message: format!("PNG encoding: {e}"),
         })?;
         Ok(out)
@@ -244,56 +77,196 @@ impl Chart {
     }
 }
 
+impl Chart {
+    pub fn render_svg(&self) -> Result<String, PlotError> {
+        Figure::Chart(self.clone()).render_svg()
+    }
+
+    pub fn write_png_svg(&self, stem: &Path) -> Result<[PathBuf; 2], PlotError> {
+        Figure::Chart(self.clone()).write_png_svg(stem)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn sample() -> Chart {
-        let circle: Vec<(f64, f64)> = (0..=100)
+    fn hex(c: Rgb) -> String {
+        format!("#{:02X}{:02X}{:02X}", c[0], c[1], c[2])
+    }
+
+    /// The SVG elements (one per line in plotters' output) that use `colour`.
+    fn elements_in(svg: &str, colour: Rgb, tag: &str) -> usize {
+        let h = hex(colour);
+        svg.split('<')
+            .filter(|e| e.starts_with(tag) && e.contains(&h))
+            .count()
+    }
+
+    /// The text of every `<text>` element.
+    fn texts(svg: &str) -> Vec<String> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                let body = &t[t.find('>')? + 1..t.find("</text>")?];
+                Some(body.trim().to_string())
+            })
+            .collect()
+    }
+
+    fn has_text(svg: &str, t: &str) -> bool {
+        texts(svg).iter().any(|x| x == t)
+    }
+
+    fn circle(scale: f64) -> Vec<(f64, f64)> {
+        (0..=100)
             .map(|i| {
                 let t = f64::from(i) * 0.0628;
-                (10.0 * t.cos(), 10.0 * t.sin())
+                (10.0 * scale * t.cos(), 10.0 * t.sin())
             })
-            .collect();
-        Chart::new("Trajectory", "x (m)", "z (m)")
-            .line("ground truth", circle.clone())
-            .points(
-                "estimate",
-                circle.iter().map(|(x, y)| (x * 1.1, *y)).collect(),
-            )
+            .collect()
+    }
+
+    fn sample() -> Chart {
+        Chart::new("Trajectory\nKITTI 06, frames 0–10", "x (m)", "z (m)")
+            .ground_truth(circle(1.0))
+            .detector("fast", "FAST", circle(1.1))
             .equal_aspect()
     }
 
     #[test]
-    fn writes_decodable_png_and_labelled_svg() {
+    fn writes_a_png_at_twice_the_svgs_size_and_an_svg_with_text() {
         let dir = tempfile::tempdir().unwrap();
         let [png_path, svg_path] = sample().write_png_svg(&dir.path().join("traj")).unwrap();
         let decoder = png::Decoder::new(std::fs::File::open(&png_path).unwrap());
         let mut reader = decoder.read_info().unwrap();
-        assert_eq!((reader.info().width, reader.info().height), DEFAULT_SIZE);
+        assert_eq!(
+            (reader.info().width, reader.info().height),
+            (DEFAULT_SIZE.0 * 2, DEFAULT_SIZE.1 * 2)
+        );
         let mut buf = vec![0; reader.output_buffer_size()];
         reader.next_frame(&mut buf).unwrap();
-        // Not a blank canvas: a good share of pixels are not white.
         let inked = buf.chunks(3).filter(|p| p.iter().any(|&c| c < 200)).count();
-        assert!(inked > 2000, "{inked} inked pixels");
+        assert!(inked > 8000, "{inked} inked pixels");
+        // FAST's vermillion is in the PNG too.
+        let fast = style::detector_style("fast").colour;
+        assert!(buf.chunks(3).filter(|p| *p == fast).count() > 500);
         let svg = std::fs::read_to_string(&svg_path).unwrap();
-        for text in ["Trajectory", "x (m)", "z (m)", "ground truth", "estimate"] {
-            assert!(svg.contains(text), "{text} missing from the SVG");
+        assert!(svg.contains(&format!(
+            "viewBox=\"0 0 {} {}\"",
+            DEFAULT_SIZE.0, DEFAULT_SIZE.1
+        )));
+        for text in [
+            "Trajectory",
+            "KITTI 06, frames 0–10",
+            "x (m)",
+            "z (m)",
+            "ground truth",
+            "FAST",
+        ] {
+            assert!(has_text(&svg, text), "{text} missing from the SVG");
         }
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
     }
 
     #[test]
-    fn equal_aspect_gives_equal_scales_and_flat_data_a_range() {
+    fn a_detector_has_its_colour_whatever_the_series_order_and_ground_truth_is_black_dashes() {
+        let line = |n: f64| (0..50).map(|i| (f64::from(i), n * f64::from(i))).collect();
+        let a = Chart::new("a", "frame", "m")
+            .detector("fast", "FAST", line(1.0))
+            .detector("orb", "ORB", line(2.0))
+            .render_svg()
+            .unwrap();
+        let b = Chart::new("b", "frame", "m")
+            .ground_truth(line(0.5))
+            .detector("orb", "ORB", line(2.0))
+            .detector("gftt", "GFTT", line(3.0))
+            .detector("fast", "FAST", line(1.0))
+            .render_svg()
+            .unwrap();
+        for name in ["fast", "orb"] {
+            let c = style::detector_style(name).colour;
+            assert_eq!(elements_in(&a, c, "polyline"), 2, "{name}: line and legend");
+            assert_eq!(elements_in(&b, c, "polyline"), 2, "{name}: line and legend");
+        }
+        // No colour is taken by the series order: the first series is not black in `a`.
+        assert_eq!(elements_in(&a, style::BLACK, "polyline"), 0);
+        // The ground truth's 50 points are drawn as many black dashes.
+        assert!(elements_in(&b, style::BLACK, "polyline") > 20);
+    }
+
+    #[test]
+    fn frame_axes_tick_on_integers_and_counts_get_separators() {
+        let svg = Chart::new("t", "frame", "keypoints")
+            .x_integer()
+            .detector("fast", "FAST", vec![(0.0, 1000.0), (4.0, 25000.0)])
+            .render_svg()
+            .unwrap();
+        for tick in ["0", "1", "2", "3", "4", "20,000"] {
+            assert!(has_text(&svg, tick), "{tick}: {:?}", texts(&svg));
+        }
+        assert!(
+            !texts(&svg).iter().any(|t| t.ends_with(".5")),
+            "half-frame ticks"
+        );
+    }
+
+    #[test]
+    fn a_tenfold_span_gets_a_log_axis() {
+        let wide = Chart::new("t", "resolution", "keypoints")
+            .y_scale(Scale::Auto)
+            .categories(vec!["640x480".into(), "3840x2160".into()])
+            .detector("kaze", "KAZE", vec![(0.0, 200.0), (1.0, 30000.0)]);
+        assert!(wide.y_is_log());
+        let svg = wide.render_svg().unwrap();
+        for tick in ["1,000", "10,000", "640x480", "3840x2160"] {
+            assert!(has_text(&svg, tick), "{tick}: {:?}", texts(&svg));
+        }
+        let narrow = Chart::new("t", "r", "k").y_scale(Scale::Auto).detector(
+            "kaze",
+            "KAZE",
+            vec![(0.0, 200.0), (1.0, 1900.0)],
+        );
+        assert!(!narrow.y_is_log());
+    }
+
+    #[test]
+    fn grouped_bars_draw_one_bar_per_detector_and_group() {
+        let groups: Vec<String> = ["straight road", "buildings", "houses"]
+            .map(String::from)
+            .to_vec();
+        let bars = BarChart::new("Fig. 9", "scene", "stereo matches", groups)
+            .detector("fast", "FAST", vec![Some(900.0), Some(800.0), Some(700.0)])
+            .detector("kaze", "KAZE", vec![Some(300.0), None, Some(200.0)]);
+        let svg = Figure::from(bars).render_svg().unwrap();
+        let rects = |c: Rgb| elements_in(&svg, c, "rect");
+        // Three bars and the legend's swatch; two and a swatch.
+        assert_eq!(rects(style::detector_style("fast").colour), 4);
+        assert_eq!(rects(style::detector_style("kaze").colour), 3);
+        for label in ["straight road", "buildings", "houses", "scene"] {
+            assert!(has_text(&svg, label), "{label}");
+        }
+    }
+
+    #[test]
+    fn panels_and_equal_aspect_and_empty_data() {
+        let p = Panels::new(
+            "Fig. 11 per detector",
+            2,
+            (500, 450),
+            vec![sample(), sample().window((0.0, 5.0), (0.0, 5.0))],
+        );
+        assert_eq!(p.size, (1000, 520));
+        let svg = Figure::from(p).render_svg().unwrap();
+        assert!(has_text(&svg, "Fig. 11 per detector"));
+        assert_eq!(texts(&svg).iter().filter(|t| *t == "Trajectory").count(), 2);
         let c = sample();
-        let ((x0, x1), (y0, y1)) = c.ranges().unwrap();
-        let w = f64::from(c.size.0 - Y_LABEL_AREA - 2 * MARGIN);
-        let h = f64::from(c.size.1 - X_LABEL_AREA - CAPTION_AREA - 2 * MARGIN);
-        assert!(((x1 - x0) / w - (y1 - y0) / h).abs() < 1e-12);
-        let flat = Chart::new("t", "a", "b").line("c", vec![(0.0, 5.0), (1.0, 5.0)]);
-        let (_, (y0, y1)) = flat.ranges().unwrap();
+        let ((x0, x1), (y0, y1)) = c.ranges(900.0, 600.0).unwrap();
+        assert!(((x1 - x0) / 900.0 - (y1 - y0) / 600.0).abs() < 1e-12);
+        let flat = Chart::new("t", "a", "b").detector("x", "c", vec![(0.0, 5.0), (1.0, 5.0)]);
+        let (_, (y0, y1)) = flat.ranges(100.0, 100.0).unwrap();
         assert!(y0 < 5.0 && y1 > 5.0);
-        let empty = Chart::new("t", "a", "b").line("c", vec![(f64::NAN, 1.0)]);
+        let empty = Chart::new("t", "a", "b").detector("x", "c", vec![(f64::NAN, 1.0)]);
         assert!(matches!(empty.render_svg(), Err(PlotError::NoData { .. })));
     }
 }

@@ -8,6 +8,7 @@ mod allocator;
 mod commands;
 mod dataset_args;
 mod exit;
+mod html;
 mod machine;
 mod paper;
 mod run_setup;

@@ -179,6 +179,12 @@ fn eval_writes_summary_json_and_plots() {
         let svg = std::fs::read_to_string(plots.join(format!("{stem}.svg"))).unwrap();
         assert!(svg.contains("(m)"), "{stem}.svg has no unit label");
     }
+    // The figures' page: every SVG inlined, with captions, and nothing to run or fetch.
+    let index = std::fs::read_to_string(plots.join("index.html")).unwrap();
+    assert_eq!(index.matches("<svg class=\"figure\"").count(), 3, "{index}");
+    assert_eq!(index.matches("<figcaption>").count(), 3);
+    assert!(!index.contains("<script"));
+    assert!(index.contains("est.txt vs ground truth gt.txt"));
 
     // Sim(3) alignment removes the scale error.
     let (code, stdout, stderr) = run_eval(&gt, &est, &["--align", "sim3"]);
@@ -1255,6 +1261,59 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
         assert!(svg.contains("<svg"), "{f}.svg");
         assert!(report.contains(f.as_str()), "report does not list {f}");
     }
+    // One style: FAST and GFTT have their colours (keyed by name) in every figure they are
+    // in, the ground truth is the only black line and is dashed, Figs. 9–10 are grouped bars.
+    let svg =
+        |f: &str| std::fs::read_to_string(out.join("figures").join(format!("{f}.svg"))).unwrap();
+    let uses = |svg: &str, c: [u8; 3], tag: &str| {
+        let hex = format!("#{:02X}{:02X}{:02X}", c[0], c[1], c[2]);
+        svg.split('<')
+            .filter(|e| e.starts_with(tag) && e.contains(&hex))
+            .count()
+    };
+    let fast = vo_plot::detector_style("fast").colour;
+    let gftt = vo_plot::detector_style("gftt").colour;
+    for f in &figures {
+        let text = svg(f);
+        for c in [fast, gftt] {
+            assert!(
+                uses(&text, c, "polyline") + uses(&text, c, "rect") > 0,
+                "{f}: {c:?}"
+            );
+        }
+        let black = uses(&text, [0, 0, 0], "polyline");
+        if f.starts_with("fig11") {
+            assert!(
+                black > 10,
+                "{f}: the ground truth as black dashes ({black})"
+            );
+        } else {
+            assert_eq!(black, 0, "{f}: black is the ground truth's");
+        }
+    }
+    for f in [
+        "fig09_matches_per_scene_orb",
+        "fig10_matches_per_scene_brisk",
+    ] {
+        let text = svg(f);
+        // One bar per scene (2) and a legend swatch, per detector.
+        assert_eq!(uses(&text, fast, "rect"), 3, "{f}");
+        assert_eq!(uses(&text, gftt, "rect"), 3, "{f}");
+        for scene in ["straight road", "houses"] {
+            assert!(text.contains(&format!(">\n{scene}\n<")), "{f}: {scene}");
+        }
+    }
+    let fig15 = svg("fig15_frame_time_kitti");
+    assert!(fig15.contains("real-time budget 400 ms"), "the budget line");
+    assert!(
+        fig15.contains("FAST (median "),
+        "FAST's median in the legend"
+    );
+    assert!(fig15.contains("log scale"), "Fig. 15's log axis");
+    assert!(
+        svg("fig12_drift_kitti").contains("KITTI 06, frames 0–2"),
+        "title names the data"
+    );
     for o in [
         "fig02_fast",
         "fig02_gftt",

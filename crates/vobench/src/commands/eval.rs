@@ -6,7 +6,7 @@ use vo_metrics::{
     evaluate, path_distances, AlignMode, Delta, EvalOptions, EvalReport, KittiErrors, MetricsError,
     Stats, DEFAULT_STAMP_TOLERANCE_S,
 };
-use vo_plot::Chart;
+use vo_plot::{Chart, Figure};
 
 use crate::exit::bad_input;
 
@@ -220,7 +220,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("json         {}", path.display());
     }
     if let Some(dir) = &args.plot {
-        write_plots(&report, dir)?;
+        write_plots(&report, &args, dir)?;
         println!("plots        {}", dir.display());
     }
     Ok(())
@@ -308,9 +308,9 @@ fn summary(r: &EvalReport, gt_file: &InputFile, est_file: &InputFile) -> String 
     out
 }
 
-fn write_plots(r: &EvalReport, dir: &Path) -> anyhow::Result<()> {
+fn write_plots(r: &EvalReport, args: &Args, dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let ground = |poses: &[vo_geometry::Pose]| -> Vec<(f64, f64)> {
+    let xz = |poses: &[vo_geometry::Pose]| -> Vec<(f64, f64)> {
         poses
             .iter()
             .map(|p| (p.translation.vector.x, p.translation.vector.z))
@@ -318,36 +318,64 @@ fn write_plots(r: &EvalReport, dir: &Path) -> anyhow::Result<()> {
     };
     let aligned = match r.alignment.mode {
         AlignMode::None => "estimate".to_string(),
-        _ => "estimate (aligned)".to_string(),
+        mode => format!("estimate ({} aligned)", format!("{mode:?}").to_lowercase()),
     };
+    let file = |p: &Path| {
+        p.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| p.display().to_string())
+    };
+    let subtitle = format!("{} vs ground truth {}", file(&args.est), file(&args.gt));
     let distance = path_distances(&r.gt);
-    let charts = [
+    let estimate = vo_plot::SeriesStyle::estimate();
+    let track = [vo_plot::trajectory::Track {
+        detector: None,
+        name: aligned,
+        points: xz(&r.est_aligned),
+    }];
+    let figures: Vec<(&str, Figure, String)> = vec![
         (
             "trajectory",
-            Chart::new("Trajectory (x-z plane)", "x (m)", "z (m)")
-                .line("ground truth", ground(&r.gt))
-                .line(aligned, ground(&r.est_aligned))
-                .equal_aspect(),
+            vo_plot::trajectory::overview_and_zoom(
+                &format!("Trajectory (x–z plane, from above)\n{subtitle}"),
+                ("x (m)", "z (m)"),
+                &xz(&r.gt),
+                &track,
+            ),
+            "Camera positions in the x–z plane at equal aspect; right: a zoom on the largest \
+             deviation from the ground truth (outlined on the left)."
+                .into(),
         ),
         (
             "ape",
             Chart::new(
-                "APE along the trajectory",
+                format!("APE along the trajectory\n{subtitle}"),
                 "ground-truth distance travelled (m)",
                 "APE translation (m)",
             )
-            .line(
+            .series(
                 "APE translation",
                 distance
                     .iter()
                     .copied()
                     .zip(r.ape.per_frame_translation_m.iter().copied())
                     .collect(),
-            ),
+                estimate,
+            )
+            .into(),
+            "Absolute position error of each pose against the distance travelled along the \
+             ground truth."
+                .into(),
         ),
         (
             "drift",
-            Chart::new("Drift D(N) (Budzan et al. 2025)", "frame N", "D(N) (m)").line(
+            Chart::new(
+                format!("Drift D(N) (Budzan et al. 2025)\n{subtitle}"),
+                "frame N",
+                "D(N) (m)",
+            )
+            .x_integer()
+            .series(
                 "D(N)",
                 r.drift
                     .paper_drift_m
@@ -355,13 +383,35 @@ fn write_plots(r: &EvalReport, dir: &Path) -> anyhow::Result<()> {
                     .enumerate()
                     .map(|(i, &d)| (i as f64, d))
                     .collect(),
-            ),
+                estimate,
+            )
+            .into(),
+            "The paper's drift D(N) at each frame.".into(),
         ),
     ];
-    for (stem, chart) in charts {
-        chart
+    let mut index = Vec::new();
+    for (stem, figure, note) in figures {
+        figure
             .write_png_svg(&dir.join(stem))
             .with_context(|| format!("plotting into {}", dir.display()))?;
+        index.push((
+            stem.to_string(),
+            format!("{}. {note}", figure.title().replace('\n', " — ")),
+        ));
     }
+    let meta = vec![
+        ("ground truth".to_string(), args.gt.display().to_string()),
+        ("estimate".to_string(), args.est.display().to_string()),
+        (
+            "alignment".to_string(),
+            format!("{:?}", r.alignment.mode).to_lowercase(),
+        ),
+        (
+            "APE".to_string(),
+            format!("rmse {:.4} m", r.ape.translation_m.rmse),
+        ),
+        ("commit".to_string(), crate::machine::git_commit(dir)),
+    ];
+    crate::html::write_figure_index(dir, &format!("vobench eval: {subtitle}"), &meta, &index)?;
     Ok(())
 }

@@ -346,6 +346,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
 }
 
+/// What each dataset is, for figure titles: "KITTI 06, frames 0–10", "synthetic turn route
+/// (vo-synth), 160 frames".
+fn data_titles(config: &BenchConfig) -> figures::DataTitles {
+    config
+        .datasets
+        .iter()
+        .map(|d| {
+            let title = match &d.synthetic {
+                Some(s) => format!(
+                    "synthetic {} route (vo-synth), {} frames",
+                    format!("{:?}", s.route).to_lowercase(),
+                    s.frames
+                        .map(|f| f.to_string())
+                        .unwrap_or_else(|| "all".into())
+                ),
+                None => format!(
+                    "KITTI {}, frames {}–{}",
+                    d.sequence,
+                    d.first,
+                    d.last
+                        .map(|l| l.to_string())
+                        .unwrap_or_else(|| "last".into())
+                ),
+            };
+            (d.display_name(), title)
+        })
+        .collect()
+}
+
 /// The tables, figures, overlays and report of a finished sweep's records.
 #[allow(clippy::too_many_arguments)]
 fn write_outputs(
@@ -361,7 +390,8 @@ fn write_outputs(
     let out = out.to_path_buf();
     let set = tables::build_all(records);
     write_tables(&set, &out.join("tables"))?;
-    let figure_paths = figures::write_all(records, &set, &out.join("figures"))?;
+    let figure_files =
+        figures::write_all(records, &set, &data_titles(config), &out.join("figures"))?;
     let overlay_list = overlay::write_all(config, config_dir, &out.join("overlays"), jobs)?;
 
     let rel = |p: &Path| p.strip_prefix(&out).unwrap_or(p).display().to_string();
@@ -417,7 +447,10 @@ fn write_outputs(
                  timings and CPU % are the sweep's"
             .into(),
         command,
-        figures: figure_paths.iter().map(|p| rel(p)).collect(),
+        figures: figure_files
+            .iter()
+            .map(|f| (rel(&f.stem), f.caption.clone()))
+            .collect(),
         overlays: overlay_list,
     };
     let md = report::render(&set, &ctx);

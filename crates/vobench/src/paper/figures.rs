@@ -1,108 +1,211 @@
-//! The paper's figures from the sweep records (vo-plot: PNG and SVG, titled, axes with units).
+//! The paper's figures from the sweep records, in vo-plot's one style: each detector in its
+//! own colour and marker, the ground truth black and dashed, titles naming the data.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use vo_harness::sweep::Record;
-use vo_plot::Chart;
+use vo_plot::trajectory::{self, Track};
+use vo_plot::{BarChart, Chart, Figure, Scale};
 
 use super::published as paper;
 use super::tables::{Grid, Records, TableSet};
 
-/// A chart whose x axis is categorical: the categories are numbered 1…n and named in the x
-/// label (plotters' numeric axes stay as they are).
-fn categorical_label(what: &str, categories: &[String]) -> String {
-    let names: Vec<String> = categories
-        .iter()
-        .enumerate()
-        .map(|(i, c)| format!("{} {c}", i + 1))
-        .collect();
-    format!("{what}: {}", names.join(", "))
+/// A written figure: its stem (`<stem>.png` and `<stem>.svg` exist) and its caption.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FigureFile {
+    pub stem: PathBuf,
+    pub caption: String,
 }
 
-/// Lines per grid row over the grid's columns as categories 1…n.
-fn grid_by_rows(grid: &Grid, title: &str, what: &str, y_label: &str) -> Chart {
-    let mut chart = Chart::new(title, categorical_label(what, &grid.columns), y_label);
-    for (label, cells) in &grid.rows {
-        let points: Vec<(f64, f64)> = cells
+/// What each dataset is, for titles ("KITTI 06, frames 0–10"), by dataset name.
+pub type DataTitles = BTreeMap<String, String>;
+
+fn data_title(titles: &DataTitles, dataset: &str) -> String {
+    titles
+        .get(dataset)
+        .cloned()
+        .unwrap_or_else(|| dataset.to_string())
+}
+
+/// The detectors of the records in table order (the paper's five first, others by name).
+fn detector_order(names: impl IntoIterator<Item = String>) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for n in names {
+        if !v.iter().any(|x| x.eq_ignore_ascii_case(&n)) {
+            v.push(n);
+        }
+    }
+    let rank = |n: &String| {
+        paper::DETECTORS
+            .iter()
+            .position(|d| d.eq_ignore_ascii_case(n))
+            .unwrap_or(paper::DETECTORS.len())
+    };
+    v.sort_by(|a, b| rank(a).cmp(&rank(b)).then_with(|| a.cmp(b)));
+    v
+}
+
+fn pixels(label: &str) -> Option<f64> {
+    let (w, h) = label.split_once('x')?;
+    Some(w.parse::<f64>().ok()? * h.parse::<f64>().ok()?)
+}
+
+/// Where the image experiments of a table ran: "KITTI 06, straight road (frame 0)".
+fn scene_title(
+    records: &Records,
+    titles: &DataTitles,
+    pred: impl Fn(&vo_harness::measure::ImageJob) -> bool,
+) -> String {
+    let mut places: Vec<String> = Vec::new();
+    for (j, _) in records.image.iter().filter(|(j, _)| pred(j)) {
+        let p = format!(
+            "{}, {} (frame {})",
+            data_title(titles, &j.dataset),
+            j.scene,
+            j.frame
+        );
+        if !places.contains(&p) {
+            places.push(p);
+        }
+    }
+    if places.is_empty() {
+        "no records".into()
+    } else {
+        places.join("; ")
+    }
+}
+
+/// Fig. 5: keypoints per detector over the resolutions, as labels in pixel order (smallest
+/// first); a log axis when the counts span more than 10×.
+fn keypoints_vs_resolution(t4: &Grid, subtitle: &str) -> Chart {
+    let mut order: Vec<(usize, f64)> = t4
+        .columns
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| Some((i, pixels(c)?)))
+        .collect();
+    order.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let labels: Vec<String> = order.iter().map(|(i, _)| t4.columns[*i].clone()).collect();
+    let mut chart = Chart::new(
+        format!("Fig. 5: keypoints vs image resolution\n{subtitle}"),
+        "image size (width x height, px)",
+        "keypoints in the left image (count)",
+    )
+    .categories(labels)
+    .y_scale(Scale::Auto)
+    .y_integer();
+    for (label, cells) in &t4.rows {
+        let points: Vec<(f64, f64)> = order
             .iter()
             .enumerate()
-            .filter_map(|(j, v)| v.map(|v| ((j + 1) as f64, v)))
+            .filter_map(|(k, (i, _))| Some((k as f64, cells[*i]?)))
             .collect();
         if !points.is_empty() {
-            chart = chart.line(label.clone(), points);
+            chart = chart.detector(label, label.clone(), points);
         }
     }
     chart
 }
 
-fn megapixels(label: &str) -> Option<f64> {
-    let (w, h) = label.split_once('x')?;
-    Some(w.parse::<f64>().ok()? * h.parse::<f64>().ok()? / 1e6)
+/// Grouped bars: the grid's columns as groups, its rows (detectors) as bars.
+fn bars_by_columns(grid: &Grid, title: String, what: &str, y_label: &str) -> BarChart {
+    let mut chart = BarChart::new(title, what, y_label, grid.columns.clone())
+        .y_scale(Scale::Auto)
+        .y_integer();
+    for (label, cells) in &grid.rows {
+        if cells.iter().any(|v| v.is_some()) {
+            chart = chart.detector(label, label.clone(), cells.clone());
+        }
+    }
+    chart
 }
 
-/// Writes every figure into `dir`; returns the stems written (each as .png and .svg).
+/// Writes every figure into `dir`; returns them in report order.
 pub fn write_all(
     records: &[Record],
     tables: &TableSet,
+    titles: &DataTitles,
     dir: &Path,
-) -> anyhow::Result<Vec<PathBuf>> {
+) -> anyhow::Result<Vec<FigureFile>> {
     std::fs::create_dir_all(dir)?;
-    let mut charts: Vec<(String, Chart)> = Vec::new();
+    let mut figures: Vec<(String, Figure, String)> = Vec::new();
     let find = |id: &str| tables.pairs.iter().map(|(g, _)| g).find(|g| g.id == id);
+    let r = Records::new(records);
 
     if let Some(t4) = find("table4_keypoints_vs_resolution") {
-        let mut chart = Chart::new(
-            "Fig. 5: keypoints vs image resolution",
-            "image size (megapixels)",
-            "keypoints in the left image",
-        );
-        for (label, cells) in &t4.rows {
-            let points: Vec<(f64, f64)> = t4
-                .columns
-                .iter()
-                .zip(cells)
-                .filter_map(|(c, v)| Some((megapixels(c)?, (*v)?)))
-                .collect();
-            if !points.is_empty() {
-                chart = chart.line(label.clone(), points);
-            }
-        }
-        charts.push(("fig05_keypoints_vs_resolution".into(), chart));
-    }
-    if let Some(t5) = find("table5_keypoints_vs_degradation") {
-        charts.push((
-            "fig08_keypoints_vs_degradation".into(),
-            grid_by_rows(
-                t5,
-                "Fig. 8: keypoints in the original and the degraded images",
-                "image",
-                "keypoints in the left image",
+        let place = scene_title(&r, titles, |j| {
+            j.resolution != vo_config::Resolution::Native
+        });
+        let chart = keypoints_vs_resolution(t4, &place);
+        let log = if chart.y_is_log() {
+            " Log count axis: the counts span more than 10×."
+        } else {
+            ""
+        };
+        figures.push((
+            "fig05_keypoints_vs_resolution".into(),
+            chart.into(),
+            format!(
+                "Keypoints per detector at each Table 4 size, smallest image first (Table 4 in \
+                 numbers).{log}"
             ),
         ));
     }
-    for (id, stem, title) in [
+    if let Some(t5) = find("table5_keypoints_vs_degradation") {
+        let place = scene_title(&r, titles, |j| j.degradation != "original");
+        let bars = bars_by_columns(
+            t5,
+            format!("Fig. 8: keypoints in the original and the degraded images\n{place}"),
+            "image",
+            "keypoints in the left image (count)",
+        );
+        let log = if bars.y_is_log() {
+            " Log count axis."
+        } else {
+            ""
+        };
+        figures.push((
+            "fig08_keypoints_vs_degradation".into(),
+            bars.into(),
+            format!(
+                "Keypoints per detector in the original image and each degradation (Table 5).{log}"
+            ),
+        ));
+    }
+    for (id, stem, fig, descriptor) in [
         (
             "table6_stereo_matching_orb",
             "fig09_matches_per_scene_orb",
             "Fig. 9: stereo matches per scene, ORB descriptor",
+            vo_config::DescriptorKind::Orb,
         ),
         (
             "table6_stereo_matching_brisk",
             "fig10_matches_per_scene_brisk",
             "Fig. 10: stereo matches per scene, BRISK descriptor",
+            vo_config::DescriptorKind::Brisk,
         ),
     ] {
-        let descriptor = if id.ends_with("orb") {
-            vo_config::DescriptorKind::Orb
-        } else {
-            vo_config::DescriptorKind::Brisk
-        };
         if find(id).is_some() {
-            charts.push((stem.into(), matches_per_scene(records, descriptor, title)));
+            let bars = matches_per_scene(&r, titles, descriptor, fig);
+            let log = if bars.y_is_log() {
+                " Log count axis."
+            } else {
+                ""
+            };
+            figures.push((
+                stem.into(),
+                bars.into(),
+                format!(
+                    "Stereo matches per scene and detector with the {} descriptor, native size, \
+                     original images (Table 6).{log}",
+                    descriptor.to_string().to_uppercase()
+                ),
+            ));
         }
     }
 
-    let r = Records::new(records);
     let mut datasets: Vec<String> = Vec::new();
     for (j, _) in &r.vo {
         if !datasets.contains(&j.dataset) {
@@ -110,7 +213,13 @@ pub fn write_all(
         }
     }
     for ds in &datasets {
-        let runs: Vec<_> = paper::DETECTORS
+        let place = data_title(titles, ds);
+        let detectors = detector_order(
+            r.vo.iter()
+                .filter(|(j, _)| &j.dataset == ds)
+                .map(|(j, _)| j.detector.to_string().to_uppercase()),
+        );
+        let runs: Vec<_> = detectors
             .iter()
             .filter_map(|d| {
                 r.vo.iter()
@@ -119,7 +228,7 @@ pub fn write_all(
                             && j.detector.to_string().eq_ignore_ascii_case(d)
                             && j.descriptor == j.detector.default_descriptor()
                     })
-                    .map(|(_, m)| (d.to_string(), *m))
+                    .map(|(_, m)| (d.clone(), *m))
             })
             .collect();
         let with_series: Vec<_> = runs
@@ -127,78 +236,113 @@ pub fn write_all(
             .filter_map(|(d, m)| m.series.as_ref().map(|s| (d, s)))
             .collect();
         if let Some((_, first)) = with_series.first() {
-            let mut chart = Chart::new(
-                format!("Fig. 11: estimated trajectories vs ground truth ({ds})"),
-                "x (m)",
-                "z (m)",
-            )
-            .equal_aspect()
-            .line(
-                "ground truth",
-                first
-                    .ground_truth_xz_m
-                    .iter()
-                    .map(|p| (p[0], p[1]))
-                    .collect(),
-            );
-            for (d, s) in &with_series {
-                chart = chart.line(
-                    d.as_str(),
-                    s.estimate_xz_m.iter().map(|p| (p[0], p[1])).collect(),
-                );
-            }
-            charts.push((format!("fig11_trajectories_{ds}"), chart));
+            let xz = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
+            let gt = xz(&first.ground_truth_xz_m);
+            let tracks: Vec<Track> = with_series
+                .iter()
+                .map(|(d, s)| Track {
+                    detector: Some(d.to_lowercase()),
+                    name: d.to_string(),
+                    points: xz(&s.estimate_xz_m),
+                })
+                .collect();
+            let plane = ("x (m)", "z (m)");
+            figures.push((
+                format!("fig11_trajectories_{ds}"),
+                trajectory::overview_and_zoom(
+                    &format!(
+                        "Fig. 11: estimated trajectories vs ground truth (x–z plane, from above)\n{place}"
+                    ),
+                    plane,
+                    &gt,
+                    &tracks,
+                ),
+                "Camera-0 positions in the x–z plane at equal aspect, unaligned as in the paper; \
+                 right: a zoom on the largest deviation of any detector (outlined on the left)."
+                    .into(),
+            ));
+            figures.push((
+                format!("fig11_trajectories_per_detector_{ds}"),
+                trajectory::small_multiples(
+                    &format!("Fig. 11 per detector: each estimate vs ground truth\n{place}"),
+                    plane,
+                    &gt,
+                    &tracks,
+                ),
+                "One panel per detector against the ground truth, all at the same scale, for \
+                 where the estimates overlap."
+                    .into(),
+            ));
             let per_frame =
                 |title: String, y: &str, f: &dyn Fn(&vo_harness::measure::VoSeries) -> Vec<f64>| {
-                    let mut chart = Chart::new(title, "frame", y);
+                    let mut chart = Chart::new(title, "frame", y).x_integer();
                     for (d, s) in &with_series {
                         let v = f(s);
-                        chart = chart.line(
+                        chart = chart.detector(
+                            d,
                             d.as_str(),
                             v.iter().enumerate().map(|(i, y)| (i as f64, *y)).collect(),
                         );
                     }
                     chart
                 };
-            charts.push((
+            figures.push((
                 format!("fig12_drift_{ds}"),
                 per_frame(
-                    format!("Fig. 12: drift D vs frame ({ds})"),
+                    format!("Fig. 12: drift D vs frame\n{place}"),
                     "drift D (m)",
                     &|s| s.drift_m.clone(),
-                ),
+                )
+                .into(),
+                "The paper's drift D(N) at each frame, per detector.".into(),
             ));
-            charts.push((
+            figures.push((
                 format!("fig13_drift_change_{ds}"),
                 per_frame(
-                    format!("Fig. 13: drift change per frame ({ds})"),
+                    format!("Fig. 13: drift change per frame\n{place}"),
                     "D(i) − D(i−1) (m)",
                     &|s| s.drift_m.windows(2).map(|w| w[1] - w[0]).collect(),
-                ),
+                )
+                .into(),
+                "The change of the drift from one frame to the next, per detector.".into(),
             ));
-            charts.push((
+            figures.push((
                 format!("fig14_ape_{ds}"),
                 per_frame(
-                    format!("Fig. 14: APE (translation, SE(3) Umeyama) vs frame ({ds})"),
+                    format!("Fig. 14: APE (translation, SE(3) Umeyama) vs frame\n{place}"),
                     "APE (m)",
                     &|s| s.ape_se3_m.clone(),
-                ),
+                )
+                .into(),
+                "Absolute position error of each frame after an SE(3) Umeyama alignment of the \
+                 whole estimate."
+                    .into(),
             ));
         }
         if !runs.is_empty() {
-            let frames = runs
-                .iter()
-                .map(|(_, m)| m.frame_timings.len())
-                .max()
-                .unwrap_or(0);
             let mut chart = Chart::new(
-                format!("Fig. 15: processing time per stereo pair ({ds})"),
+                format!("Fig. 15: processing time per stereo pair\n{place}"),
                 "frame",
-                "time per stereo pair (ms)",
-            );
+                "time per stereo pair (ms, log scale)",
+            )
+            .x_integer()
+            .y_scale(Scale::Log10);
             for (d, m) in &runs {
-                chart = chart.line(
-                    d.as_str(),
+                let mut times: Vec<f64> = m.frame_timings.iter().map(|t| t.total_ms).collect();
+                times.sort_by(f64::total_cmp);
+                let median = times
+                    .get(times.len() / 2)
+                    .map(|&t| {
+                        if times.len().is_multiple_of(2) && times.len() >= 2 {
+                            0.5 * (t + times[times.len() / 2 - 1])
+                        } else {
+                            t
+                        }
+                    })
+                    .unwrap_or(f64::NAN);
+                chart = chart.detector(
+                    d,
+                    format!("{d} (median {} ms)", vo_plot::format_number(median, 1)),
                     m.frame_timings
                         .iter()
                         .enumerate()
@@ -206,72 +350,133 @@ pub fn write_all(
                         .collect(),
                 );
             }
-            chart = chart.line(
+            chart = chart.reference(
                 format!(
                     "real-time budget {} ms (2.5 Hz)",
                     paper::REAL_TIME_BUDGET_MS
                 ),
-                vec![
-                    (0.0, paper::REAL_TIME_BUDGET_MS),
-                    (frames.saturating_sub(1) as f64, paper::REAL_TIME_BUDGET_MS),
-                ],
+                paper::REAL_TIME_BUDGET_MS,
             );
-            charts.push((format!("fig15_frame_time_{ds}"), chart));
+            figures.push((
+                format!("fig15_frame_time_{ds}"),
+                chart.into(),
+                "Time per stereo pair (everything after loading) at each frame on a log axis, \
+                 with the paper's 400 ms real-time budget; the legend gives each detector's \
+                 median."
+                    .into(),
+            ));
         }
     }
 
     let mut written = Vec::new();
-    for (stem, chart) in charts {
+    for (stem, figure, note) in figures {
         let path = dir.join(&stem);
-        chart
+        figure
             .write_png_svg(&path)
             .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
-        written.push(path);
+        written.push(FigureFile {
+            stem: path,
+            caption: format!("{}. {note}", figure.title().replace('\n', " — ")),
+        });
     }
     Ok(written)
 }
 
-/// Matches per scene (x: scenes) per detector with one descriptor (Figs. 9–10).
+/// Matches per scene (groups) per detector (bars) with one descriptor (Figs. 9–10).
 fn matches_per_scene(
-    records: &[Record],
+    r: &Records,
+    titles: &DataTitles,
     descriptor: vo_config::DescriptorKind,
     title: &str,
-) -> Chart {
-    let r = Records::new(records);
-    let mut scenes: Vec<String> = Vec::new();
-    for (j, _) in &r.image {
-        if j.descriptor == descriptor
+) -> BarChart {
+    let selected = |j: &vo_harness::measure::ImageJob| {
+        j.descriptor == descriptor
             && j.resolution == vo_config::Resolution::Native
             && j.degradation == "original"
-            && !scenes.contains(&j.scene)
-        {
+    };
+    let mut scenes: Vec<String> = Vec::new();
+    let mut datasets: Vec<String> = Vec::new();
+    for (j, _) in r.image.iter().filter(|(j, _)| selected(j)) {
+        if !scenes.contains(&j.scene) {
             scenes.push(j.scene.clone());
         }
+        let d = data_title(titles, &j.dataset);
+        if !datasets.contains(&d) {
+            datasets.push(d);
+        }
     }
-    let mut chart = Chart::new(title, categorical_label("scene", &scenes), "stereo matches");
-    for d in paper::DETECTORS {
-        let points: Vec<(f64, f64)> = scenes
+    let detectors = detector_order(
+        r.image
             .iter()
-            .enumerate()
-            .filter_map(|(i, s)| {
+            .filter(|(j, _)| selected(j))
+            .map(|(j, _)| j.detector.to_string().to_uppercase()),
+    );
+    let mut chart = BarChart::new(
+        format!(
+            "{title}\n{}, native size, original images",
+            datasets.join("; ")
+        ),
+        "scene",
+        "stereo matches (count)",
+        scenes.clone(),
+    )
+    .y_scale(Scale::Auto)
+    .y_integer();
+    for d in &detectors {
+        let values: Vec<Option<f64>> = scenes
+            .iter()
+            .map(|s| {
                 let v: Vec<f64> = r
                     .image
                     .iter()
                     .filter(|(j, _)| {
                         &j.scene == s
-                            && j.descriptor == descriptor
+                            && selected(j)
                             && j.detector.to_string().eq_ignore_ascii_case(d)
-                            && j.resolution == vo_config::Resolution::Native
-                            && j.degradation == "original"
                     })
                     .map(|(_, m)| m.stereo_matches as f64)
                     .collect();
-                (!v.is_empty()).then(|| ((i + 1) as f64, v.iter().sum::<f64>() / v.len() as f64))
+                (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
             })
             .collect();
-        if !points.is_empty() {
-            chart = chart.line(d, points);
+        if values.iter().any(|v| v.is_some()) {
+            chart = chart.detector(d, d.clone(), values);
         }
     }
     chart
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn detectors_keep_table_order_with_newcomers_last() {
+        let got = detector_order(["XFEAT", "KAZE", "FAST", "fast", "AKAZE"].map(String::from));
+        assert_eq!(got, ["FAST", "KAZE", "AKAZE", "XFEAT"]);
+    }
+
+    #[test]
+    fn fig5_orders_resolutions_by_pixels_and_goes_log_past_tenfold() {
+        let mut g = Grid::new(
+            "table4_keypoints_vs_resolution",
+            "t",
+            "Method",
+            vec!["3840x2160".into(), "640x480".into(), "1280x720".into()],
+            0,
+        );
+        g.rows
+            .push(("FAST".into(), vec![Some(30000.0), Some(900.0), None]));
+        g.rows
+            .push(("KAZE".into(), vec![Some(5000.0), Some(400.0), Some(1200.0)]));
+        let c = keypoints_vs_resolution(&g, "KITTI 06");
+        assert_eq!(
+            c.categories.as_deref().unwrap(),
+            ["640x480", "1280x720", "3840x2160"]
+        );
+        assert!(c.y_is_log(), "30000 / 400 > 10");
+        // FAST's 3840x2160 count sits at the last category, its missing 1280x720 is skipped.
+        assert_eq!(c.series[0].points, vec![(0.0, 900.0), (2.0, 30000.0)]);
+        assert_eq!(c.series[0].style, vo_plot::SeriesStyle::detector("fast"));
+    }
 }

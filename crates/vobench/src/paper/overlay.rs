@@ -1,5 +1,6 @@
-//! Keypoint overlays (the paper's Figs. 2–4 and 7): keypoints drawn as circles on an RGB copy
-//! of the grayscale image, in plain Rust, saved as PNG.
+//! Keypoint overlays (the paper's Figs. 2–4 and 7): each keypoint drawn as its detector's
+//! marker outline (vo-plot's style: the same colour and shape as in the figures) on an RGB
+//! copy of the grayscale image, in plain Rust, saved as PNG.
 
 use std::io::BufWriter;
 use std::path::Path;
@@ -35,6 +36,53 @@ impl RgbImage {
         }
         let i = 3 * (y as usize * self.width as usize + x as usize);
         self.data[i..i + 3].copy_from_slice(&colour);
+    }
+
+    /// A straight line (Bresenham), clipped to the image.
+    pub fn line(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), colour: [u8; 3]) {
+        let (mut x, mut y) = (x0.round() as i64, y0.round() as i64);
+        let (x1, y1) = (x1.round() as i64, y1.round() as i64);
+        let (dx, dy) = ((x1 - x).abs(), -(y1 - y).abs());
+        let (sx, sy) = (if x < x1 { 1 } else { -1 }, if y < y1 { 1 } else { -1 });
+        let mut err = dx + dy;
+        loop {
+            self.put(x, y, colour);
+            if x == x1 && y == y1 {
+                break;
+            }
+            let e2 = 2 * err;
+            if e2 >= dy {
+                err += dy;
+                x += sx;
+            }
+            if e2 <= dx {
+                err += dx;
+                y += sy;
+            }
+        }
+    }
+
+    /// A marker's outline at (cx, cy): circles as circles, the other shapes as their edges.
+    pub fn marker(
+        &mut self,
+        cx: f64,
+        cy: f64,
+        radius: f64,
+        marker: vo_plot::Marker,
+        colour: [u8; 3],
+    ) {
+        if marker == vo_plot::Marker::Circle {
+            return self.circle(cx, cy, radius, colour);
+        }
+        for part in marker.outline(radius) {
+            let closed = marker.is_area();
+            let n = part.len();
+            let edges = if closed { n } else { n - 1 };
+            for k in 0..edges {
+                let (a, b) = (part[k], part[(k + 1) % n]);
+                self.line((cx + a.0, cy + a.1), (cx + b.0, cy + b.1), colour);
+            }
+        }
     }
 
     /// A circle outline (midpoint algorithm), clipped to the image.
@@ -89,30 +137,24 @@ impl RgbImage {
 const MIN_RADIUS_PX: f64 = 2.0;
 const MAX_RADIUS_PX: f64 = 12.0;
 
-/// A colour per detector, as in the paper's figures (one hue per method).
-pub fn detector_colour(detector: vo_config::DetectorKind) -> [u8; 3] {
-    use vo_config::DetectorKind::*;
-    match detector {
-        Fast => [214, 39, 40],
-        Gftt => [44, 160, 44],
-        Orb => [31, 119, 180],
-        Brisk => [148, 103, 189],
-        Kaze => [255, 127, 14],
-        _ => [255, 215, 0],
-    }
-}
-
-/// Draws keypoints `(x, y, size)` on `image`, scaled by `scale` (display / detection size).
+/// Draws keypoints `(x, y, size)` on `image` in a detector's style, scaled by `scale`
+/// (display / detection size).
 pub fn draw_keypoints(
     image: &GrayImage,
     keypoints: &[(f32, f32, f32)],
     scale: f64,
-    colour: [u8; 3],
+    style: vo_plot::DetectorStyle,
 ) -> RgbImage {
     let mut out = RgbImage::from_gray(image);
     for &(x, y, size) in keypoints {
         let r = (f64::from(size) / 2.0 * scale).clamp(MIN_RADIUS_PX, MAX_RADIUS_PX);
-        out.circle(f64::from(x) * scale, f64::from(y) * scale, r, colour);
+        out.marker(
+            f64::from(x) * scale,
+            f64::from(y) * scale,
+            r,
+            style.marker,
+            style.colour,
+        );
     }
     out
 }
@@ -120,6 +162,13 @@ pub fn draw_keypoints(
 /// Widest overlay written (px): larger resolutions are shown scaled down to it, their
 /// keypoints scaled alike, so the committed PNGs stay small.
 pub const MAX_DISPLAY_WIDTH: u32 = 1241;
+
+/// A written overlay: its file name in the overlays folder and what it shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OverlayFile {
+    pub file: String,
+    pub caption: String,
+}
 
 struct OverlayJob {
     file: String,
@@ -131,13 +180,13 @@ struct OverlayJob {
 /// Writes the overlays of the paper's Figs. 2, 3, 4 and 7 into `dir`, for the first scene of
 /// the first recorded dataset: every detector at native size (Fig. 2), ORB and KAZE at every
 /// resolution the experiments use (Figs. 3–4), GFTT under every degradation (Fig. 7). The
-/// images are resized and degraded exactly as in the sweep. Returns one line per file.
+/// images are resized and degraded exactly as in the sweep.
 pub fn write_all(
     config: &vo_config::BenchConfig,
     config_dir: &Path,
     dir: &Path,
     threads: usize,
-) -> anyhow::Result<Vec<String>> {
+) -> anyhow::Result<Vec<OverlayFile>> {
     use rayon::prelude::*;
     use vo_config::{DetectorKind, Resolution};
     use vo_dataset::StereoDataset;
@@ -223,10 +272,10 @@ pub fn write_all(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()?;
-    let lines: Vec<anyhow::Result<String>> = pool.install(|| {
+    let lines: Vec<anyhow::Result<OverlayFile>> = pool.install(|| {
         jobs.par_iter()
             .with_max_len(1)
-            .map(|job| -> anyhow::Result<String> {
+            .map(|job| -> anyhow::Result<OverlayFile> {
                 let params = configured(job.detector)
                     .map(|s| s.params.clone())
                     .unwrap_or_default();
@@ -258,17 +307,21 @@ pub fn write_all(
                     image.clone()
                 };
                 let points: Vec<(f32, f32, f32)> = kps.iter().map(|k| (k.x, k.y, k.size)).collect();
-                draw_keypoints(&shown, &points, scale, detector_colour(job.detector))
+                draw_keypoints(
+                    &shown,
+                    &points,
+                    scale,
+                    vo_plot::detector_style(job.detector.name()),
+                )
                     .save_png(&dir.join(&job.file))?;
-                Ok(format!(
-                    "[overlays/{f}](overlays/{f}): {det} on frame {frame_number} ({label}), {w}x{h}, {deg}: {n} keypoints{shown}",
-                    f = job.file,
+                Ok(OverlayFile { file: job.file.clone(), caption: format!(
+                    "{det} on frame {frame_number} ({label}), {w}x{h}, {deg}: {n} keypoints{shown}",
                     det = job.detector.to_string().to_uppercase(),
                     label = scene.label,
                     deg = degradation.label(),
                     n = kps.len(),
                     shown = if scale < 1.0 { format!(" (shown at {}x{})", shown.width, shown.height) } else { String::new() },
-                ))
+                )})
             })
             .collect()
     });
@@ -282,12 +335,11 @@ mod tests {
     #[test]
     fn circle_is_drawn_at_its_radius_and_clipped() {
         let g = GrayImage::filled(40, 30, 100);
-        let img = draw_keypoints(
-            &g,
-            &[(20.0, 15.0, 10.0), (0.0, 0.0, 10.0)],
-            1.0,
-            [255, 0, 0],
-        );
+        let red = vo_plot::DetectorStyle {
+            colour: [255, 0, 0],
+            marker: vo_plot::Marker::Circle,
+        };
+        let img = draw_keypoints(&g, &[(20.0, 15.0, 10.0), (0.0, 0.0, 10.0)], 1.0, red);
         // Radius 5: the points at distance 5 along the axes are red, the centre is not.
         for (x, y) in [(25, 15), (15, 15), (20, 20), (20, 10)] {
             assert_eq!(img.pixel(x, y), [255, 0, 0], "({x}, {y})");
@@ -308,9 +360,30 @@ mod tests {
     #[test]
     fn keypoints_scale_with_the_display() {
         let g = GrayImage::filled(100, 50, 0);
-        let img = draw_keypoints(&g, &[(100.0, 40.0, 8.0)], 0.5, [0, 255, 0]);
+        let green = vo_plot::DetectorStyle {
+            colour: [0, 255, 0],
+            marker: vo_plot::Marker::Circle,
+        };
+        let img = draw_keypoints(&g, &[(100.0, 40.0, 8.0)], 0.5, green);
         // Centre (50, 20), radius max(2, 8/2·0.5) = 2.
         assert_eq!(img.pixel(52, 20), [0, 255, 0]);
         assert_eq!(img.pixel(50, 20), [0, 0, 0]);
+    }
+
+    #[test]
+    fn overlays_use_the_figures_colour_and_marker_of_the_detector() {
+        let g = GrayImage::filled(60, 60, 100);
+        // GFTT is a square: its corner (r·1.15 at 45°, i.e. ±r·0.81 on each axis) is inked,
+        // the circle's point on the axis at the same radius is not.
+        let gftt = vo_plot::detector_style("gftt");
+        assert_eq!(gftt.marker, vo_plot::Marker::Square);
+        let img = draw_keypoints(&g, &[(30.0, 30.0, 20.0)], 1.0, gftt);
+        let d = (10.0f64 * 1.15 * std::f64::consts::FRAC_1_SQRT_2).round() as u32;
+        assert_eq!(img.pixel(30 + d, 30 + d), gftt.colour);
+        assert_eq!(img.pixel(30 + d, 30), gftt.colour, "an edge of the square");
+        assert_eq!(img.pixel(40, 30), [100, 100, 100], "no circle at radius 10");
+        let fast = vo_plot::detector_style(vo_config::DetectorKind::Fast.name());
+        let img = draw_keypoints(&g, &[(30.0, 30.0, 20.0)], 1.0, fast);
+        assert_eq!(img.pixel(40, 30), fast.colour);
     }
 }

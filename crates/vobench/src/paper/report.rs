@@ -19,9 +19,9 @@ pub struct RunContext {
     /// How Table 7's memory rows were measured.
     pub memory: String,
     pub command: String,
-    /// Relative paths of the figures and overlays, for the index.
-    pub figures: Vec<String>,
-    pub overlays: Vec<String>,
+    /// The figures (stems relative to the output folder, captions) and the overlays.
+    pub figures: Vec<(String, String)>,
+    pub overlays: Vec<super::overlay::OverlayFile>,
 }
 
 /// min … max of the finite ratios of a row set, as "a–b×".
@@ -288,12 +288,16 @@ pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
         }
     }
     md.push_str("\n## Figures\n\n");
-    for f in &ctx.figures {
-        md.push_str(&format!("- [{f}]({f}.png) ([SVG]({f}.svg))\n"));
+    for (f, caption) in &ctx.figures {
+        md.push_str(&format!("- [{f}]({f}.png) ([SVG]({f}.svg)): {caption}\n"));
     }
     md.push_str("\n## Keypoint overlays\n\n");
     for o in &ctx.overlays {
-        md.push_str(&format!("- {o}\n"));
+        md.push_str(&format!(
+            "- [overlays/{f}](overlays/{f}): {c}\n",
+            f = o.file,
+            c = o.caption
+        ));
     }
     md
 }

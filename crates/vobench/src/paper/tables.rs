@@ -28,7 +28,13 @@ pub struct Grid {
 }
 
 impl Grid {
-    fn new(id: &str, title: &str, corner: &str, columns: Vec<String>, decimals: usize) -> Self {
+    pub(crate) fn new(
+        id: &str,
+        title: &str,
+        corner: &str,
+        columns: Vec<String>,
+        decimals: usize,
+    ) -> Self {
         let n = columns.len();
         Self {
             id: id.into(),
@@ -47,7 +53,7 @@ impl Grid {
         cells[j]
     }
 
-    fn format(&self, j: usize, v: Option<f64>) -> Option<String> {
+    pub(crate) fn format(&self, j: usize, v: Option<f64>) -> Option<String> {
         v.filter(|x| x.is_finite())
             .map(|x| format!("{:.*}", self.decimals.get(j).copied().unwrap_or(2), x))
     }
