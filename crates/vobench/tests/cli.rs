@@ -528,6 +528,7 @@ fn run_writes_one_pose_per_frame_and_stats() {
     let dir = tempfile::tempdir().unwrap();
     let traj = dir.path().join("traj.txt");
     let stats = dir.path().join("stats.json");
+    let plots = dir.path().join("plots");
     let (code, stdout, stderr) = run(&[
         "run",
         "--detector",
@@ -536,6 +537,8 @@ fn run_writes_one_pose_per_frame_and_stats() {
         traj.to_str().unwrap(),
         "--stats",
         stats.to_str().unwrap(),
+        "--plot",
+        plots.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("frames     11 (0 lost"), "{stdout}");
@@ -552,6 +555,27 @@ fn run_writes_one_pose_per_frame_and_stats() {
     assert_eq!(json["frames"][5]["status"], "ok");
     assert!(json["frames"][5]["timings"]["detect_ms"].as_f64().unwrap() > 0.0);
     assert!(json["accuracy"]["rpe_translation_mean_m"].as_f64().unwrap() < 0.02);
+    // --plot: the run's figures in FAST's colour, the ground truth black, and their page.
+    let fast = vo_plot::detector_style("fast").colour;
+    let fast = format!("#{:02X}{:02X}{:02X}", fast[0], fast[1], fast[2]);
+    let index = std::fs::read_to_string(plots.join("index.html")).unwrap();
+    for stem in ["trajectory", "drift", "ape", "frame_time", "features"] {
+        let svg = std::fs::read_to_string(plots.join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.contains(&fast), "{stem}: FAST's colour");
+        assert!(plots.join(format!("{stem}.png")).exists(), "{stem}.png");
+        assert!(
+            index.contains(&format!("href=\"{stem}.png\"")),
+            "index: {stem}"
+        );
+    }
+    let trajectory = std::fs::read_to_string(plots.join("trajectory.svg")).unwrap();
+    assert!(
+        trajectory.contains("stroke=\"#000000\""),
+        "the ground truth"
+    );
+    assert!(trajectory.contains("zoom: largest deviation, FAST"));
+    assert_eq!(index.matches("<svg class=\"figure\"").count(), 5);
+    assert!(stdout.contains("plots      "), "{stdout}");
 }
 
 #[test]
@@ -1240,6 +1264,7 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
     for ds in ["synthetic", "kitti"] {
         for f in [
             "fig11_trajectories",
+            "fig11_trajectories_per_detector",
             "fig12_drift",
             "fig13_drift_change",
             "fig14_ape",
@@ -1303,6 +1328,24 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
             assert!(text.contains(&format!(">\n{scene}\n<")), "{f}: {scene}");
         }
     }
+    // report.html: every table (ours, the paper's, the ratios), every figure inlined and every
+    // overlay, in one page without scripts.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for t in tables {
+        assert!(
+            html.contains(&format!("<table id=\"{t}\">")),
+            "report.html lacks {t}"
+        );
+    }
+    assert!(html.contains("<table id=\"table2_left_keypoints_ratio\">"));
+    let svgs = html.matches("<svg class=\"figure\"").count();
+    assert_eq!(svgs, figures.len());
+    assert_eq!(
+        html.matches("<img class=\"overlay\"").count(),
+        report.matches("](overlays/").count()
+    );
+    assert!(!html.contains("<script"));
+    assert!(stdout.contains("html       "), "{stdout}");
     let fig15 = svg("fig15_frame_time_kitti");
     assert!(fig15.contains("real-time budget 400 ms"), "the budget line");
     assert!(

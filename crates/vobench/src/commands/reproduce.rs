@@ -456,10 +456,20 @@ fn write_outputs(
     let md = report::render(&set, &ctx);
     let report_path = out.join("report.md");
     vo_dataset::write_atomic(&report_path, md.as_bytes())?;
+    let html_started = std::time::Instant::now();
+    let html = crate::paper::report_html::render(&set, &ctx, &out)?;
+    let html_path = out.join("report.html");
+    vo_dataset::write_atomic(&html_path, html.as_bytes())?;
+    let html_ms = html_started.elapsed().as_secs_f64() * 1e3;
     println!("tables     {}", out.join("tables").display());
     println!("figures    {}", out.join("figures").display());
     println!("overlays   {}", out.join("overlays").display());
     println!("report     {}", report_path.display());
+    println!(
+        "html       {} ({:.0} kB, {html_ms:.0} ms)",
+        html_path.display(),
+        html.len() as f64 / 1e3
+    );
     println!("done in {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
 }

@@ -59,6 +59,11 @@ pub struct Args {
     /// --detector is ignored).
     #[arg(long, value_enum, default_value_t = Pipeline::Stereo)]
     pub pipeline: Pipeline,
+    /// Write the run's figures (trajectory against the ground truth with a zoom on the largest
+    /// deviation, drift and APE per frame, time per stereo pair, features per frame) as PNG and
+    /// SVG into this folder, with an index.html of them.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
 }
 
 /// Frames between checkpoints: a checkpoint holds every record so far, so writing it each frame
@@ -97,6 +102,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.resume {
             return Err(bad_input(anyhow::anyhow!(
                 "--resume is for the stereo pipeline; the monocular one runs from the start"
+            )));
+        }
+        if args.plot.is_some() {
+            return Err(bad_input(anyhow::anyhow!(
+                "--plot is for the stereo pipeline"
             )));
         }
         return super::mono::run(super::mono::Args {
@@ -224,15 +234,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", path.display()))?;
     }
     let summary = RunSummary::from_records(&output.records);
+    // The ground truth and the estimate as paired for the accuracy (for the plots too).
+    let mut paired: Option<(Vec<vo_geometry::Pose>, Vec<vo_geometry::Pose>)> = None;
     let (accuracy, accuracy_pairing) = match (seq.timed_ground_truth(), seq.ground_truth()) {
         (Some(gt), _) => {
-            let (accuracy, pairing) = accuracy_by_timestamp(seq, gt, &output.poses_cam0)?;
+            let (accuracy, pairing, gt_poses, est_poses) =
+                accuracy_by_timestamp(seq, gt, &output.poses_cam0)?;
+            paired = Some((gt_poses, est_poses));
             (Some(accuracy), Some(pairing))
         }
-        (None, Some(gt)) => (
-            Some(RunAccuracy::compute(gt, &output.poses_cam0)?),
-            Some("by frame".to_string()),
-        ),
+        (None, Some(gt)) => {
+            paired = Some((gt.to_vec(), output.poses_cam0.clone()));
+            (
+                Some(RunAccuracy::compute(gt, &output.poses_cam0)?),
+                Some("by frame".to_string()),
+            )
+        }
         (None, None) => (None, None),
     };
     if let Some(path) = &args.stats {
@@ -271,17 +288,213 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(p) = &args.stats {
         println!("stats      {}", p.display());
     }
+    if let Some(dir) = &args.plot {
+        let index = write_plots(
+            dir,
+            &seq.name(),
+            &config,
+            &output.records,
+            &output.poses_cam0,
+            paired.as_ref(),
+        )?;
+        println!("plots      {}", index.display());
+    }
     Ok(())
+}
+
+/// The run's figures and their index.html in `dir`; returns the index's path.
+fn write_plots(
+    dir: &std::path::Path,
+    name: &str,
+    config: &OdometryConfig,
+    records: &[FrameRecord],
+    poses_cam0: &[vo_geometry::Pose],
+    paired: Option<&(Vec<vo_geometry::Pose>, Vec<vo_geometry::Pose>)>,
+) -> anyhow::Result<PathBuf> {
+    use vo_plot::{Chart, Figure, Scale, SeriesStyle};
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let detector = config.detector.name();
+    let label = config.detector.to_string().to_uppercase();
+    let subtitle = format!(
+        "{name}, {} frames, {label} detector, {} descriptor",
+        records.len(),
+        config.descriptor().to_string().to_uppercase()
+    );
+    let xz = |poses: &[vo_geometry::Pose]| -> Vec<(f64, f64)> {
+        poses
+            .iter()
+            .map(|p| (p.translation.vector.x, p.translation.vector.z))
+            .collect()
+    };
+    let mut figures: Vec<(&str, Figure, String)> = Vec::new();
+    let trajectory_title = format!("Trajectory (x–z plane, from above)\n{subtitle}");
+    match paired {
+        Some((gt, est)) => {
+            let track = [vo_plot::trajectory::Track {
+                detector: Some(detector.to_string()),
+                name: label.clone(),
+                points: xz(est),
+            }];
+            figures.push((
+                "trajectory",
+                vo_plot::trajectory::overview_and_zoom(
+                    &trajectory_title,
+                    ("x (m)", "z (m)"),
+                    &xz(gt),
+                    &track,
+                ),
+                "Camera-0 positions at equal aspect, unaligned; right: a zoom on the largest \
+                 deviation from the ground truth (outlined on the left)."
+                    .into(),
+            ));
+            let series = vo_harness::measure::VoSeries::compute(gt, est)?;
+            let per_frame = |v: &[f64]| -> Vec<(f64, f64)> {
+                v.iter().enumerate().map(|(i, y)| (i as f64, *y)).collect()
+            };
+            figures.push((
+                "drift",
+                Chart::new(
+                    format!("Drift D vs frame\n{subtitle}"),
+                    "frame",
+                    "drift D (m)",
+                )
+                .x_integer()
+                .detector(detector, label.clone(), per_frame(&series.drift_m))
+                .into(),
+                "The paper's drift D(N) at each paired frame.".into(),
+            ));
+            figures.push((
+                "ape",
+                Chart::new(
+                    format!("APE (translation, SE(3) Umeyama) vs frame\n{subtitle}"),
+                    "frame",
+                    "APE (m)",
+                )
+                .x_integer()
+                .detector(detector, label.clone(), per_frame(&series.ape_se3_m))
+                .into(),
+                "Absolute position error of each paired frame after an SE(3) alignment.".into(),
+            ));
+        }
+        None => figures.push((
+            "trajectory",
+            Chart::new(trajectory_title, "x (m)", "z (m)")
+                .equal_aspect()
+                .detector(detector, label.clone(), xz(poses_cam0))
+                .into(),
+            "Camera-0 positions at equal aspect (no ground truth).".into(),
+        )),
+    }
+    let mut times: Vec<f64> = records.iter().map(|r| r.timings.total_ms).collect();
+    times.sort_by(f64::total_cmp);
+    let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+    let frame_x = |f: &dyn Fn(&FrameRecord) -> f64| -> Vec<(f64, f64)> {
+        records.iter().map(|r| (r.frame as f64, f(r))).collect()
+    };
+    figures.push((
+        "frame_time",
+        Chart::new(
+            format!("Processing time per stereo pair\n{subtitle}"),
+            "frame",
+            "time per stereo pair (ms, log scale)",
+        )
+        .x_integer()
+        .y_scale(Scale::Log10)
+        .detector(
+            detector,
+            format!("{label} (median {} ms)", vo_plot::format_number(median, 1)),
+            frame_x(&|r| r.timings.total_ms),
+        )
+        .reference("real-time budget 400 ms (2.5 Hz)", 400.0)
+        .into(),
+        "Time per stereo pair (everything after loading) on a log axis, with the 400 ms \
+         real-time budget of the paper's 2.5 Hz."
+            .into(),
+    ));
+    let base = SeriesStyle::detector(detector);
+    let quantity = |k: usize| SeriesStyle {
+        dash: Some(
+            [
+                vo_plot::Dash::Solid,
+                vo_plot::Dash::Dashed,
+                vo_plot::Dash::Dotted,
+            ][k % 3],
+        ),
+        marker: Some(vo_plot::Marker::ALL[k % vo_plot::Marker::ALL.len()]),
+        ..base
+    };
+    let mut features = Chart::new(
+        format!("Features per frame\n{subtitle}"),
+        "frame",
+        "features (count)",
+    )
+    .x_integer()
+    .y_integer()
+    .y_scale(Scale::Auto);
+    let counts: [(&str, &dyn Fn(&FrameRecord) -> f64); 4] = [
+        ("keypoints (left)", &|r| r.keypoints_left as f64),
+        ("stereo matches", &|r| r.stereo_matches as f64),
+        ("temporal matches", &|r| r.temporal_matches as f64),
+        ("PnP inliers", &|r| r.pnp_inliers as f64),
+    ];
+    for (k, (what, f)) in counts.iter().enumerate() {
+        features = features.series(*what, frame_x(*f), quantity(k));
+    }
+    figures.push((
+        "features",
+        features.into(),
+        format!(
+            "Keypoints, stereo matches, temporal matches and PnP inliers at each frame, in \
+             {label}'s colour (a log axis where they span more than 10×)."
+        ),
+    ));
+    let mut index = Vec::new();
+    for (stem, figure, note) in figures {
+        figure
+            .write_png_svg(&dir.join(stem))
+            .with_context(|| format!("plotting into {}", dir.display()))?;
+        index.push((
+            stem.to_string(),
+            format!("{}. {note}", figure.title().replace('\n', " — ")),
+        ));
+    }
+    let meta = vec![
+        ("data".to_string(), name.to_string()),
+        (
+            "pipeline".to_string(),
+            format!(
+                "stereo, {label} detector, {} descriptor",
+                config.descriptor().to_string().to_uppercase()
+            ),
+        ),
+        ("frames".to_string(), records.len().to_string()),
+        (
+            "machine".to_string(),
+            format!(
+                "{}; OpenCV {}",
+                crate::machine::cpu_model(),
+                vo_vision::opencv_version()
+            ),
+        ),
+        ("commit".to_string(), crate::machine::git_commit(dir)),
+    ];
+    crate::html::write_figure_index(dir, &format!("vobench run: {subtitle}"), &meta, &index)
 }
 
 /// Accuracy on the timestamp pairing: each estimated pose is paired with the ground-truth pose
 /// of the same stamp (within evo's default tolerance), and both are expressed in the frame of
 /// the first pair, so an estimate that starts before the ground truth is compared from there.
+#[allow(clippy::type_complexity)]
 fn accuracy_by_timestamp(
     seq: &dyn StereoDataset,
     gt: &Trajectory,
     poses_cam0: &[vo_geometry::Pose],
-) -> anyhow::Result<(RunAccuracy, String)> {
+) -> anyhow::Result<(
+    RunAccuracy,
+    String,
+    Vec<vo_geometry::Pose>,
+    Vec<vo_geometry::Pose>,
+)> {
     let est = Trajectory::with_stamps(
         poses_cam0.to_vec(),
         (0..seq.len()).map(|i| seq.timestamp(i)).collect(),
@@ -299,6 +512,8 @@ fn accuracy_by_timestamp(
             paired.len(),
             seq.len()
         ),
+        gt_poses,
+        est_poses,
     ))
 }
 

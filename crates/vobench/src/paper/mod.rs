@@ -5,4 +5,5 @@ pub mod figures;
 pub mod overlay;
 pub mod published;
 pub mod report;
+pub mod report_html;
 pub mod tables;

@@ -116,7 +116,12 @@ fn memory_reading(tables: &TableSet) -> String {
     )
 }
 
-fn reading(tables: &TableSet) -> Vec<String> {
+/// The report's title, in report.md and report.html alike.
+pub const TITLE: &str = "Reproduction of Budzan et al., Sensors 2025 (25, 6129): keypoint \
+                         detectors for stereo visual odometry";
+
+/// The reading of the differences, one Markdown list item each.
+pub(crate) fn reading(tables: &TableSet) -> Vec<String> {
     let mut out = Vec::new();
     let range = |id: &str, rows: &[&str], cols: &[&str]| {
         find(tables, id)
@@ -245,10 +250,7 @@ fn reading(tables: &TableSet) -> Vec<String> {
 
 pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
     let mut md = String::new();
-    md.push_str(
-        "# Reproduction of Budzan et al., Sensors 2025 (25, 6129): keypoint detectors for \
-         stereo visual odometry\n\n",
-    );
+    md.push_str(&format!("# {TITLE}\n\n"));
     md.push_str(&format!("Produced by `{}`.\n\n", ctx.command));
     md.push_str("## Machine and data\n\n");
     md.push_str(&format!(
