@@ -431,14 +431,15 @@ fn write_plots(
     .x_integer()
     .y_integer()
     .y_scale(Scale::Auto);
-    let counts: [(&str, &dyn Fn(&FrameRecord) -> f64); 4] = [
-        ("keypoints (left)", &|r| r.keypoints_left as f64),
-        ("stereo matches", &|r| r.stereo_matches as f64),
-        ("temporal matches", &|r| r.temporal_matches as f64),
-        ("PnP inliers", &|r| r.pnp_inliers as f64),
+    type Count = (&'static str, fn(&FrameRecord) -> f64);
+    let counts: [Count; 4] = [
+        ("keypoints (left)", |r| r.keypoints_left as f64),
+        ("stereo matches", |r| r.stereo_matches as f64),
+        ("temporal matches", |r| r.temporal_matches as f64),
+        ("PnP inliers", |r| r.pnp_inliers as f64),
     ];
     for (k, (what, f)) in counts.iter().enumerate() {
-        features = features.series(*what, frame_x(*f), quantity(k));
+        features = features.series(*what, frame_x(f), quantity(k));
     }
     figures.push((
         "features",
