@@ -104,8 +104,8 @@ pub fn render(tables: &TableSet, ctx: &RunContext, out: &Path) -> anyhow::Result
         match theirs {
             Some(p) => {
                 b.push_str(&format!(
-                    "<div><p class=\"caption\">The paper's: {}</p>\n{}</div>\n</div>\n",
-                    escape(&p.title),
+                    "<div><p class=\"caption\">The paper's (Budzan et al. 2025)</p>\n{}</div>\n\
+                     </div>\n",
                     grid_table(p, false)
                 ));
                 let ratio = ours.ratio_to(p);
