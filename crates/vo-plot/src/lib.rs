@@ -55,8 +55,10 @@ impl Figure {
             let mut encoder = png::Encoder::new(out, w, h);
             encoder.set_color(png::ColorType::Rgb);
             encoder.set_depth(png::BitDepth::Eight);
-            // Charts are mostly flat colour: the up-filter with default deflate is small and fast.
-            encoder.set_filter(png::FilterType::Up);
+            // Committed figures: the smallest files (about half of the default's) for a few
+            // tens of milliseconds more per figure.
+            encoder.set_compression(png::Compression::Best);
+            encoder.set_filter(png::FilterType::Paeth);
             let mut writer = encoder.write_header()?;
             writer.write_image_data(&rgb)
         };

@@ -368,18 +368,22 @@ pub fn write_all(
         }
     }
 
-    let mut written = Vec::new();
-    for (stem, figure, note) in figures {
-        let path = dir.join(&stem);
-        figure
-            .write_png_svg(&path)
-            .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
-        written.push(FigureFile {
-            stem: path,
-            caption: format!("{}. {note}", figure.title().replace('\n', " — ")),
-        });
-    }
-    Ok(written)
+    // Rendered in parallel: the PNGs' best compression is most of the cost.
+    use rayon::prelude::*;
+    figures
+        .par_iter()
+        .with_max_len(1)
+        .map(|(stem, figure, note)| {
+            let path = dir.join(stem);
+            figure
+                .write_png_svg(&path)
+                .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
+            Ok(FigureFile {
+                stem: path,
+                caption: format!("{}. {note}", figure.title().replace('\n', " — ")),
+            })
+        })
+        .collect()
 }
 
 /// Matches per scene (groups) per detector (bars) with one descriptor (Figs. 9–10).
