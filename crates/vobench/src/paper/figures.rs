@@ -83,6 +83,8 @@ fn keypoints_vs_resolution(t4: &Grid, subtitle: &str) -> Chart {
         .columns
         .iter()
         .enumerate()
+        // Sizes no detector was measured at are left out, as they would be empty labels.
+        .filter(|(i, _)| t4.rows.iter().any(|(_, cells)| cells[*i].is_some()))
         .filter_map(|(i, c)| Some((i, pixels(c)?)))
         .collect();
     order.sort_by(|a, b| a.1.total_cmp(&b.1));
@@ -478,6 +480,10 @@ mod tests {
             c.categories.as_deref().unwrap(),
             ["640x480", "1280x720", "3840x2160"]
         );
+        let mut unmeasured = g.clone();
+        unmeasured.rows[1].1[2] = None;
+        let c2 = keypoints_vs_resolution(&unmeasured, "KITTI 06");
+        assert_eq!(c2.categories.as_deref().unwrap(), ["640x480", "3840x2160"]);
         assert!(c.y_is_log(), "30000 / 400 > 10");
         // FAST's 3840x2160 count sits at the last category, its missing 1280x720 is skipped.
         assert_eq!(c.series[0].points, vec![(0.0, 900.0), (2.0, 30000.0)]);
