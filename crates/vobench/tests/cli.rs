@@ -179,6 +179,12 @@ fn eval_writes_summary_json_and_plots() {
         let svg = std::fs::read_to_string(plots.join(format!("{stem}.svg"))).unwrap();
         assert!(svg.contains("(m)"), "{stem}.svg has no unit label");
     }
+    // The figures' page: every SVG inlined, with captions, and nothing to run or fetch.
+    let index = std::fs::read_to_string(plots.join("index.html")).unwrap();
+    assert_eq!(index.matches("<svg class=\"figure\"").count(), 3, "{index}");
+    assert_eq!(index.matches("<figcaption>").count(), 3);
+    assert!(!index.contains("<script"));
+    assert!(index.contains("est.txt vs ground truth gt.txt"));
 
     // Sim(3) alignment removes the scale error.
     let (code, stdout, stderr) = run_eval(&gt, &est, &["--align", "sim3"]);
@@ -522,6 +528,7 @@ fn run_writes_one_pose_per_frame_and_stats() {
     let dir = tempfile::tempdir().unwrap();
     let traj = dir.path().join("traj.txt");
     let stats = dir.path().join("stats.json");
+    let plots = dir.path().join("plots");
     let (code, stdout, stderr) = run(&[
         "run",
         "--detector",
@@ -530,6 +537,8 @@ fn run_writes_one_pose_per_frame_and_stats() {
         traj.to_str().unwrap(),
         "--stats",
         stats.to_str().unwrap(),
+        "--plot",
+        plots.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("frames     11 (0 lost"), "{stdout}");
@@ -546,6 +555,27 @@ fn run_writes_one_pose_per_frame_and_stats() {
     assert_eq!(json["frames"][5]["status"], "ok");
     assert!(json["frames"][5]["timings"]["detect_ms"].as_f64().unwrap() > 0.0);
     assert!(json["accuracy"]["rpe_translation_mean_m"].as_f64().unwrap() < 0.02);
+    // --plot: the run's figures in FAST's colour, the ground truth black, and their page.
+    let fast = vo_plot::detector_style("fast").colour;
+    let fast = format!("#{:02X}{:02X}{:02X}", fast[0], fast[1], fast[2]);
+    let index = std::fs::read_to_string(plots.join("index.html")).unwrap();
+    for stem in ["trajectory", "drift", "ape", "frame_time", "features"] {
+        let svg = std::fs::read_to_string(plots.join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.contains(&fast), "{stem}: FAST's colour");
+        assert!(plots.join(format!("{stem}.png")).exists(), "{stem}.png");
+        assert!(
+            index.contains(&format!("href=\"{stem}.png\"")),
+            "index: {stem}"
+        );
+    }
+    let trajectory = std::fs::read_to_string(plots.join("trajectory.svg")).unwrap();
+    assert!(
+        trajectory.contains("stroke=\"#000000\""),
+        "the ground truth"
+    );
+    assert!(trajectory.contains("zoom: largest deviation, FAST"));
+    assert_eq!(index.matches("<svg class=\"figure\"").count(), 5);
+    assert!(stdout.contains("plots      "), "{stdout}");
 }
 
 #[test]
@@ -1235,6 +1265,7 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
     for ds in ["synthetic", "kitti"] {
         for f in [
             "fig11_trajectories",
+            "fig11_trajectories_per_detector",
             "fig12_drift",
             "fig13_drift_change",
             "fig14_ape",
@@ -1256,6 +1287,77 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
         assert!(svg.contains("<svg"), "{f}.svg");
         assert!(report.contains(f.as_str()), "report does not list {f}");
     }
+    // One style: FAST and GFTT have their colours (keyed by name) in every figure they are
+    // in, the ground truth is the only black line and is dashed, Figs. 9–10 are grouped bars.
+    let svg =
+        |f: &str| std::fs::read_to_string(out.join("figures").join(format!("{f}.svg"))).unwrap();
+    let uses = |svg: &str, c: [u8; 3], tag: &str| {
+        let hex = format!("#{:02X}{:02X}{:02X}", c[0], c[1], c[2]);
+        svg.split('<')
+            .filter(|e| e.starts_with(tag) && e.contains(&hex))
+            .count()
+    };
+    let fast = vo_plot::detector_style("fast").colour;
+    let gftt = vo_plot::detector_style("gftt").colour;
+    for f in &figures {
+        let text = svg(f);
+        for c in [fast, gftt] {
+            assert!(
+                uses(&text, c, "polyline") + uses(&text, c, "rect") > 0,
+                "{f}: {c:?}"
+            );
+        }
+        let black = uses(&text, [0, 0, 0], "polyline");
+        if f.starts_with("fig11") {
+            assert!(
+                black > 10,
+                "{f}: the ground truth as black dashes ({black})"
+            );
+        } else {
+            assert_eq!(black, 0, "{f}: black is the ground truth's");
+        }
+    }
+    for f in [
+        "fig09_matches_per_scene_orb",
+        "fig10_matches_per_scene_brisk",
+    ] {
+        let text = svg(f);
+        // One bar per scene (2) and a legend swatch, per detector.
+        assert_eq!(uses(&text, fast, "rect"), 3, "{f}");
+        assert_eq!(uses(&text, gftt, "rect"), 3, "{f}");
+        for scene in ["straight road", "houses"] {
+            assert!(text.contains(&format!(">\n{scene}\n<")), "{f}: {scene}");
+        }
+    }
+    // report.html: every table (ours, the paper's, the ratios), every figure inlined and every
+    // overlay, in one page without scripts.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for t in tables {
+        assert!(
+            html.contains(&format!("<table id=\"{t}\">")),
+            "report.html lacks {t}"
+        );
+    }
+    assert!(html.contains("<table id=\"table2_left_keypoints_ratio\">"));
+    let svgs = html.matches("<svg class=\"figure\"").count();
+    assert_eq!(svgs, figures.len());
+    assert_eq!(
+        html.matches("<img class=\"overlay\"").count(),
+        report.matches("](overlays/").count()
+    );
+    assert!(!html.contains("<script"));
+    assert!(stdout.contains("html       "), "{stdout}");
+    let fig15 = svg("fig15_frame_time_kitti");
+    assert!(fig15.contains("real-time budget 400 ms"), "the budget line");
+    assert!(
+        fig15.contains("FAST (median "),
+        "FAST's median in the legend"
+    );
+    assert!(fig15.contains("log scale"), "Fig. 15's log axis");
+    assert!(
+        svg("fig12_drift_kitti").contains("KITTI 06, frames 0–2"),
+        "title names the data"
+    );
     for o in [
         "fig02_fast",
         "fig02_gftt",

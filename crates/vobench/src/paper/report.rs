@@ -19,9 +19,9 @@ pub struct RunContext {
     /// How Table 7's memory rows were measured.
     pub memory: String,
     pub command: String,
-    /// Relative paths of the figures and overlays, for the index.
-    pub figures: Vec<String>,
-    pub overlays: Vec<String>,
+    /// The figures (stems relative to the output folder, captions) and the overlays.
+    pub figures: Vec<(String, String)>,
+    pub overlays: Vec<super::overlay::OverlayFile>,
 }
 
 /// min … max of the finite ratios of a row set, as "a–b×".
@@ -116,7 +116,12 @@ fn memory_reading(tables: &TableSet) -> String {
     )
 }
 
-fn reading(tables: &TableSet) -> Vec<String> {
+/// The report's title, in report.md and report.html alike.
+pub const TITLE: &str = "Reproduction of Budzan et al., Sensors 2025 (25, 6129): keypoint \
+                         detectors for stereo visual odometry";
+
+/// The reading of the differences, one Markdown list item each.
+pub(crate) fn reading(tables: &TableSet) -> Vec<String> {
     let mut out = Vec::new();
     let range = |id: &str, rows: &[&str], cols: &[&str]| {
         find(tables, id)
@@ -245,10 +250,7 @@ fn reading(tables: &TableSet) -> Vec<String> {
 
 pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
     let mut md = String::new();
-    md.push_str(
-        "# Reproduction of Budzan et al., Sensors 2025 (25, 6129): keypoint detectors for \
-         stereo visual odometry\n\n",
-    );
+    md.push_str(&format!("# {TITLE}\n\n"));
     md.push_str(&format!("Produced by `{}`.\n\n", ctx.command));
     md.push_str("## Machine and data\n\n");
     md.push_str(&format!(
@@ -288,12 +290,16 @@ pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
         }
     }
     md.push_str("\n## Figures\n\n");
-    for f in &ctx.figures {
-        md.push_str(&format!("- [{f}]({f}.png) ([SVG]({f}.svg))\n"));
+    for (f, caption) in &ctx.figures {
+        md.push_str(&format!("- [{f}]({f}.png) ([SVG]({f}.svg)): {caption}\n"));
     }
     md.push_str("\n## Keypoint overlays\n\n");
     for o in &ctx.overlays {
-        md.push_str(&format!("- {o}\n"));
+        md.push_str(&format!(
+            "- [overlays/{f}](overlays/{f}): {c}\n",
+            f = o.file,
+            c = o.caption
+        ));
     }
     md
 }
