@@ -118,11 +118,15 @@ const fn style(colour: Rgb, marker: Marker) -> DetectorStyle {
     DetectorStyle { colour, marker }
 }
 
-/// The style of the detector called `name` (any case, surrounding blanks ignored). A name
-/// without a slot gets the fallback grey and a marker chosen by the name's bytes, so it is
-/// stable from figure to figure and run to run.
+/// The style of the detector called `name` (any case; its first word, so that a label such as
+/// "XFeat (not in the paper)" styles as "xfeat"). A name without a slot gets the fallback grey
+/// and a marker chosen by the name's bytes, so it is stable from figure to figure and run to run.
 pub fn detector_style(name: &str) -> DetectorStyle {
-    let key = name.trim().to_ascii_lowercase();
+    let key = name
+        .split_whitespace()
+        .next()
+        .unwrap_or("")
+        .to_ascii_lowercase();
     DETECTOR_STYLES
         .iter()
         .find(|(n, _)| *n == key)
@@ -231,6 +235,10 @@ mod tests {
         assert_eq!(detector_style("FAST"), detector_style("fast"));
         assert_eq!(detector_style(" Kaze "), detector_style("kaze"));
         assert_eq!(detector_style("xfeat").colour, SKY_BLUE);
+        assert_eq!(
+            detector_style("XFeat (not in the paper)"),
+            detector_style("xfeat")
+        );
         let unknown = detector_style("superpoint");
         assert_eq!(unknown.colour, FALLBACK_GREY);
         assert_eq!(unknown, detector_style("SuperPoint"));

@@ -9,7 +9,7 @@ use vo_plot::trajectory::{self, Track};
 use vo_plot::{BarChart, Chart, Figure, Scale};
 
 use super::published as paper;
-use super::tables::{Grid, Records, TableSet};
+use super::tables::{self, Grid, Records, TableSet};
 
 /// A written figure: its stem (`<stem>.png` and `<stem>.svg` exist) and its caption.
 #[derive(Debug, Clone, PartialEq)]
@@ -219,7 +219,7 @@ pub fn write_all(
         let detectors = detector_order(
             r.vo.iter()
                 .filter(|(j, _)| &j.dataset == ds)
-                .map(|(j, _)| j.detector.to_string().to_uppercase()),
+                .map(|(j, _)| tables::detector_label(j.detector)),
         );
         let runs: Vec<_> = detectors
             .iter()
@@ -227,7 +227,7 @@ pub fn write_all(
                 r.vo.iter()
                     .find(|(j, _)| {
                         &j.dataset == ds
-                            && j.detector.to_string().eq_ignore_ascii_case(d)
+                            && tables::detector_label(j.detector) == *d
                             && j.descriptor == j.detector.default_descriptor()
                     })
                     .map(|(_, m)| (d.clone(), *m))
@@ -415,7 +415,7 @@ fn matches_per_scene(
         r.image
             .iter()
             .filter(|(j, _)| selected(j))
-            .map(|(j, _)| j.detector.to_string().to_uppercase()),
+            .map(|(j, _)| tables::detector_label(j.detector)),
     );
     let mut chart = BarChart::new(
         format!(
@@ -436,9 +436,7 @@ fn matches_per_scene(
                     .image
                     .iter()
                     .filter(|(j, _)| {
-                        &j.scene == s
-                            && selected(j)
-                            && j.detector.to_string().eq_ignore_ascii_case(d)
+                        &j.scene == s && selected(j) && tables::detector_label(j.detector) == *d
                     })
                     .map(|(_, m)| m.stereo_matches as f64)
                     .collect();

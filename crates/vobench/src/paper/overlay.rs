@@ -316,7 +316,7 @@ pub fn write_all(
                     .save_png(&dir.join(&job.file))?;
                 Ok(OverlayFile { file: job.file.clone(), caption: format!(
                     "{det} on frame {frame_number} ({label}), {w}x{h}, {deg}: {n} keypoints{shown}",
-                    det = job.detector.to_string().to_uppercase(),
+                    det = super::tables::detector_label(job.detector),
                     label = scene.label,
                     deg = degradation.label(),
                     n = kps.len(),
