@@ -28,6 +28,7 @@ pub use render::VIEW_RANGE_M;
 pub use route::{Drive, DrivingLimits, GroundPose, Route};
 pub use world::{Material, SceneBox, World};
 
+
 use noise::{hash3, unit};
 use render::{render_camera, Finish, Surroundings};
 use world::{car_box, LANE_OFFSET_M};
@@ -106,6 +107,37 @@ impl CameraConfig {
     }
 }
 
+/// A rectification error of the rendered rig that the calibration written does not know of
+/// (`calib.txt` stays the nominal rig, as a real calibration file would). `Default`: none.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RigError {
+    /// The right camera's principal point is `cx + disparity_offset_px`: every right-image
+    /// column reads this much larger, so measured disparities are this much smaller than the
+    /// nominal rig's (px). The odometry's learnt offset should converge to this value.
+    pub disparity_offset_px: f64,
+    /// The right camera's principal point is `cy + vertical_misalignment_px` (px).
+    pub vertical_misalignment_px: f64,
+    /// The right camera sits at `baseline · (1 + baseline_scale_error)` (fraction).
+    pub baseline_scale_error: f64,
+}
+
+impl RigError {
+    /// Whether the rendered rig is the nominal one.
+    pub fn is_none(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// The right camera as rendered, from the nominal rig.
+    pub fn right_camera(&self, nominal: &CameraConfig) -> CameraConfig {
+        CameraConfig {
+            cx: nominal.cx + self.disparity_offset_px,
+            cy: nominal.cy + self.vertical_misalignment_px,
+            baseline: nominal.baseline * (1.0 + self.baseline_scale_error),
+            ..*nominal
+        }
+    }
+}
+
 /// Everything that determines a synthetic sequence. `Default` is KITTI-like: the KITTI rig,
 /// the ~2 km loop driven at up to 14 m/s, one sample per pixel, noise σ = 2, ±8 % exposure
 /// drift, no sudden exposure steps, no moving objects.
@@ -129,6 +161,8 @@ pub struct SynthConfig {
     pub exposure_steps: bool,
     /// Cars driving ahead, oncoming and crossing at intersections.
     pub moving_objects: bool,
+    /// A rectification error of the rendered right camera (not in `calib.txt`).
+    pub rig_error: RigError,
 }
 
 impl Default for SynthConfig {
@@ -144,6 +178,7 @@ impl Default for SynthConfig {
             exposure_variation: DEFAULT_EXPOSURE_VARIATION,
             exposure_steps: false,
             moving_objects: false,
+            rig_error: RigError::default(),
         }
     }
 }
@@ -218,6 +253,16 @@ impl SynthConfig {
         }
         if self.frames == Some(0) {
             return bad("frames must be at least 1".into());
+        }
+        let e = &self.rig_error;
+        for (name, v, limit) in [
+            ("disparity offset (px)", e.disparity_offset_px, 5.0),
+            ("vertical misalignment (px)", e.vertical_misalignment_px, 5.0),
+            ("baseline scale error", e.baseline_scale_error, 0.2),
+        ] {
+            if !(v.is_finite() && v.abs() <= limit) {
+                return bad(format!("{name} must be within ±{limit}, got {v}"));
+            }
         }
         Ok(())
     }
@@ -500,14 +545,17 @@ pub fn render_view(scene: &Scene, eye: &GroundPose, time: f64, frame: usize) -> 
         noise_sigma: config.noise_sigma,
         noise_seed: hash3(config.seed ^ 0x5e05, frame as i64, camera, 0),
     };
+    // The right camera as built, which the nominal calibration does not describe exactly.
+    let right_camera = config.rig_error.right_camera(&config.camera);
+    let (right_x, right_z) = eye.offset(right_camera.baseline);
     let right_eye = GroundPose {
-        x: eye.offset(config.camera.baseline).0,
-        z: eye.offset(config.camera.baseline).1,
+        x: right_x,
+        z: right_z,
         heading: eye.heading,
     };
     let (left, right) = rayon::join(
         || render_camera(eye, &config.camera, &surroundings, &finish(0)),
-        || render_camera(&right_eye, &config.camera, &surroundings, &finish(1)),
+        || render_camera(&right_eye, &right_camera, &surroundings, &finish(1)),
     );
     RenderedPair {
         left: left.image,

@@ -6,8 +6,8 @@ use std::path::Path;
 use nalgebra::Point3;
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset, Trajectory};
 use vo_synth::{
-    render_frame, render_view, write_sequence, CameraConfig, GroundPose, Material, Route, Scene,
-    SceneBox, SynthConfig, SynthError, World,
+    render_frame, render_view, write_sequence, CameraConfig, GroundPose, Material, RigError, Route,
+    Scene, SceneBox, SynthConfig, SynthError, World,
 };
 
 /// KITTI's rig at a third of the resolution: the same geometry, nine times fewer pixels.
@@ -54,16 +54,10 @@ fn bright_centroid(
     (sx / sw, sy / sw)
 }
 
-#[test]
-fn known_point_projects_where_it_is_rendered_in_both_images() {
-    // A bright square panel (0.3 m, unlit, untextured) in front of a dark wall, seen by a
-    // camera that is off the origin and turned, so nothing lines up by accident.
-    let config = SynthConfig {
-        supersampling: 4,
-        noise_sigma: 0.0,
-        exposure_variation: 0.0,
-        ..SynthConfig::default()
-    };
+/// A bright square panel (0.3 m, unlit, untextured) in front of a dark wall, seen by a
+/// camera that is off the origin and turned, so nothing lines up by accident: the scene, the
+/// eye and the panel face's centre (world coordinates, y down from camera height).
+fn marker_scene(config: &SynthConfig) -> (Scene, GroundPose, Point3<f64>) {
     let eye = GroundPose {
         x: 0.7,
         z: 3.0,
@@ -102,32 +96,60 @@ fn known_point_projects_where_it_is_rendered_in_both_images() {
         id: 2,
         moving: false,
     });
-    let scene = Scene::with_world(&config, world).unwrap();
-    let pair = render_view(&scene, &eye, 0.0, 0);
-    // The face towards the camera, its centre in world coordinates (y down from camera height).
+    let scene = Scene::with_world(config, world).unwrap();
     let face = Point3::new(
         marker_centre.0 - half_thickness * fx,
         config.camera.height_above_road - height,
         marker_centre.1 - half_thickness * fz,
     );
+    (scene, eye, face)
+}
+
+/// Where the marker's centre is rendered in the left and right images.
+fn marker_centroids(scene: &Scene, eye: &GroundPose, face: &Point3<f64>) -> [(f64, f64); 2] {
+    let pair = render_view(scene, eye, 0.0, 0);
     let rig = scene.rig();
     let in_left = eye.camera_pose().inverse() * face;
     let in_right = Point3::new(in_left.x - rig.baseline, in_left.y, in_left.z);
     let expected_left = rig.camera.project(&in_left).unwrap();
     let expected_right = rig.camera.project(&in_right).unwrap();
     let background = 0.1 * 255.0 + 1.0;
-    let left = bright_centroid(
-        &pair.left,
-        (expected_left.x, expected_left.y),
-        20,
-        background,
-    );
-    let right = bright_centroid(
-        &pair.right,
-        (expected_right.x, expected_right.y),
-        20,
-        background,
-    );
+    // The search windows (±20 px) hold rig errors of a few pixels.
+    [
+        bright_centroid(
+            &pair.left,
+            (expected_left.x, expected_left.y),
+            20,
+            background,
+        ),
+        bright_centroid(
+            &pair.right,
+            (expected_right.x, expected_right.y),
+            20,
+            background,
+        ),
+    ]
+}
+
+fn exact_marker_config() -> SynthConfig {
+    SynthConfig {
+        supersampling: 4,
+        noise_sigma: 0.0,
+        exposure_variation: 0.0,
+        ..SynthConfig::default()
+    }
+}
+
+#[test]
+fn known_point_projects_where_it_is_rendered_in_both_images() {
+    let config = exact_marker_config();
+    let (scene, eye, face) = marker_scene(&config);
+    let [left, right] = marker_centroids(&scene, &eye, &face);
+    let rig = scene.rig();
+    let in_left = eye.camera_pose().inverse() * face;
+    let in_right = Point3::new(in_left.x - rig.baseline, in_left.y, in_left.z);
+    let expected_left = rig.camera.project(&in_left).unwrap();
+    let expected_right = rig.camera.project(&in_right).unwrap();
     let err_left = (left.0 - expected_left.x).hypot(left.1 - expected_left.y);
     let err_right = (right.0 - expected_right.x).hypot(right.1 - expected_right.y);
     eprintln!("marker centroid error: left {err_left:.4} px, right {err_right:.4} px ({left:?} vs {expected_left:?}, {right:?} vs {expected_right:?})");
@@ -142,6 +164,87 @@ fn known_point_projects_where_it_is_rendered_in_both_images() {
         (disparity - expected).abs() < 0.05,
         "{disparity} vs {expected}"
     );
+}
+
+#[test]
+fn rig_errors_move_the_right_image_only_and_the_calibration_stays_nominal() {
+    let nominal = exact_marker_config();
+    let error = RigError {
+        disparity_offset_px: 0.3,
+        vertical_misalignment_px: -0.4,
+        baseline_scale_error: 0.02,
+    };
+    let with_error = SynthConfig {
+        rig_error: error,
+        ..nominal.clone()
+    };
+    let (scene, eye, face) = marker_scene(&nominal);
+    let (scene_err, _, _) = marker_scene(&with_error);
+    let [left, right] = marker_centroids(&scene, &eye, &face);
+    let [left_err, right_err] = marker_centroids(&scene_err, &eye, &face);
+    assert_eq!(
+        render_view(&scene, &eye, 0.0, 0).left,
+        render_view(&scene_err, &eye, 0.0, 0).left,
+        "the left camera is the reference: unchanged"
+    );
+    assert_eq!(left, left_err);
+    // The right image: shifted by the offset, the misalignment, and the parallax of the
+    // longer baseline (f·ΔB/Z, about 0.6 px here).
+    let rig = scene.rig();
+    let z = (eye.camera_pose().inverse() * face).z;
+    let expected_dx = error.disparity_offset_px
+        - rig.camera.fx * rig.baseline * error.baseline_scale_error / z;
+    let (dx, dy) = (right_err.0 - right.0, right_err.1 - right.1);
+    eprintln!("right marker moved by ({dx:.4}, {dy:.4}) px, expected ({expected_dx:.4}, -0.4)");
+    assert!((dx - expected_dx).abs() < 0.03, "{dx} vs {expected_dx}");
+    assert!((dy - error.vertical_misalignment_px).abs() < 0.03, "{dy}");
+    // The sequence on disk carries the nominal calibration.
+    let dir = tempfile::tempdir().unwrap();
+    let small = SynthConfig {
+        rig_error: error,
+        ..small_config(Route::Straight, 2)
+    };
+    write_sequence(&small, dir.path(), "00").unwrap();
+    let seq =
+        KittiSequence::open(dir.path(), "00", CameraPair::Gray, FrameSelection::default()).unwrap();
+    let read = seq.rig();
+    let expected = small.camera.rig();
+    assert!((read.camera.cx - expected.camera.cx).abs() < 1e-9);
+    assert!((read.camera.cy - expected.camera.cy).abs() < 1e-9);
+    assert!((read.baseline - expected.baseline).abs() < 1e-9);
+    // Out-of-range errors are refused, naming the knob.
+    for (bad, name) in [
+        (
+            RigError {
+                disparity_offset_px: 9.0,
+                ..RigError::default()
+            },
+            "disparity offset",
+        ),
+        (
+            RigError {
+                vertical_misalignment_px: f64::NAN,
+                ..RigError::default()
+            },
+            "vertical misalignment",
+        ),
+        (
+            RigError {
+                baseline_scale_error: -0.5,
+                ..RigError::default()
+            },
+            "baseline scale",
+        ),
+    ] {
+        let refused = Scene::new(&SynthConfig {
+            rig_error: bad,
+            ..SynthConfig::default()
+        });
+        assert!(
+            matches!(&refused, Err(SynthError::Config(m)) if m.contains(name)),
+            "{name}: {refused:?}"
+        );
+    }
 }
 
 fn read_poses(path: &Path) -> Vec<vo_geometry::Pose> {

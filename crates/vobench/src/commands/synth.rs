@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use vo_synth::{CameraConfig, Route, SynthConfig, SynthError};
+use vo_synth::{CameraConfig, RigError, Route, SynthConfig, SynthError};
 
 use crate::exit::bad_input;
 
@@ -68,6 +68,18 @@ pub struct Args {
     /// Frame rate (Hz). Default: 10.
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Rig error: the right camera's principal point moved right by PX (±5), so measured
+    /// disparities are PX smaller; calib.txt stays nominal.
+    #[arg(long, value_name = "PX", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub disparity_offset: f64,
+    /// Rig error: the right camera's principal point moved down by PX (±5); calib.txt stays
+    /// nominal.
+    #[arg(long, value_name = "PX", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub vertical_misalignment: f64,
+    /// Rig error: the right camera at baseline × (1 + FRACTION) (±0.2); calib.txt stays
+    /// nominal.
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub baseline_error: f64,
 }
 
 impl Args {
@@ -94,6 +106,11 @@ impl Args {
             exposure_variation: self.exposure,
             exposure_steps: self.exposure_steps,
             moving_objects: self.moving_objects,
+            rig_error: RigError {
+                disparity_offset_px: self.disparity_offset,
+                vertical_misalignment_px: self.vertical_misalignment,
+                baseline_scale_error: self.baseline_error,
+            },
         }
     }
 }
