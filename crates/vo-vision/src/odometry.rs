@@ -183,12 +183,24 @@ pub struct FrameRecord {
 }
 
 /// The disparity offset learnt along the sequence: the information-weighted mean of the
-/// frames' estimates and a prior at the configured value, older frames fading out.
+/// frames' estimates and a prior at the configured value, older frames fading out. The
+/// frames' information is at the noise their residuals show, so a few frames outweigh the
+/// prior; during the first [`OFFSET_WARMUP_FRAMES`] the pose is adjusted jointly with δ under
+/// the running estimate (warm start), so the first motions already use the offset their own
+/// pairs show rather than the prior's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct OffsetEstimate {
     enabled: bool,
     weighted_sum: f64,
     information: f64,
+    /// Frames whose estimate has been taken in (a checkpoint from before counts as warm).
+    #[serde(default = "warm_checkpoint_frames")]
+    frames_learnt: usize,
+}
+
+/// A checkpoint written before the warm start existed continues without one.
+fn warm_checkpoint_frames() -> usize {
+    OFFSET_WARMUP_FRAMES
 }
 
 /// Prior on the learnt disparity offset: centred on the configured correction, σ = 0.2 px (a
@@ -202,6 +214,10 @@ const OFFSET_FIXED_SIGMA_PX: f64 = 1e-4;
 /// Per-frame decay of the accumulated evidence: a window of about 100 frames, so a slowly
 /// changing offset (temperature) is followed.
 const OFFSET_FORGETTING: f64 = 0.99;
+/// Frames over which the pose is adjusted with δ free under the running estimate: by then the
+/// running σ (about 0.02 px on synthetic data) is well below a frame's own (about 0.06 px),
+/// and holding δ fixed costs the motion nothing.
+const OFFSET_WARMUP_FRAMES: usize = 10;
 
 impl OffsetEstimate {
     fn new(params: &vo_config::StereoMatchParams) -> Self {
@@ -210,6 +226,7 @@ impl OffsetEstimate {
             enabled: params.estimate_disparity_offset,
             weighted_sum: 0.0,
             information: prior_information,
+            frames_learnt: 0,
         }
     }
 
@@ -222,12 +239,21 @@ impl OffsetEstimate {
         }
     }
 
-    /// The running offset as a (practically) fixed value for a pose estimate.
-    fn fixed(&self) -> Option<DisparityOffsetPrior> {
+    /// The prior δ is held to while a pose is estimated: during the warm-up the running
+    /// estimate with its own σ (δ adjusted with the motion), then a (practically) fixed value.
+    fn held(&self) -> Option<DisparityOffsetPrior> {
         self.enabled.then(|| DisparityOffsetPrior {
             mean_px: self.value(),
-            sigma_px: OFFSET_FIXED_SIGMA_PX,
+            sigma_px: if self.warming_up() {
+                self.information.sqrt().recip()
+            } else {
+                OFFSET_FIXED_SIGMA_PX
+            },
         })
+    }
+
+    fn warming_up(&self) -> bool {
+        self.frames_learnt < OFFSET_WARMUP_FRAMES
     }
 
     fn prior(&self) -> Option<DisparityOffsetPrior> {
@@ -246,6 +272,7 @@ impl OffsetEstimate {
         let data = (self.information - prior_information) * OFFSET_FORGETTING;
         self.weighted_sum = self.weighted_sum * OFFSET_FORGETTING + offset * information;
         self.information = prior_information + data + information;
+        self.frames_learnt = self.frames_learnt.saturating_add(1);
     }
 }
 
@@ -1020,21 +1047,27 @@ impl StereoOdometry {
             let inlier_obs: Vec<TwoFrameObservation> =
                 solution.inliers.iter().map(|&i| observations[i]).collect();
             // The pose uses the sequence's offset as it stands (a frame's own estimate is
-            // noisier than the running one); one more Gauss–Newton step with δ free, at the
-            // converged pose and points, only teaches the running estimate.
-            let fixed = self.disparity_offset.fixed();
-            let offset = fixed.map(|p| p.mean_px).unwrap_or(0.0);
+            // noisier than the running one; during the warm-up δ is adjusted with it under the
+            // running estimate); one more Gauss–Newton step with δ free, at the converged pose
+            // and points, only teaches the running estimate.
+            let held = self.disparity_offset.held();
             let first = refine_two_frame_with(
                 &solution.pose,
                 &inlier_obs,
                 &self.rig,
                 &TwoFrameOptions {
-                    offset_prior: fixed,
+                    offset_prior: held,
                     max_iterations: RESELECTION_ITERATIONS,
                     learn_offset: None,
+                    scale_by_residuals: true,
                 },
-            )
-            .pose;
+            );
+            let offset = if held.is_some() {
+                first.disparity_offset_px
+            } else {
+                0.0
+            };
+            let first = first.pose;
             // Re-select inliers under the refined pose (RANSAC chose them on the left image
             // only, against unrefined points), then refine once more.
             let reselected: Vec<TwoFrameObservation> = observations
@@ -1060,9 +1093,10 @@ impl StereoOdometry {
                     &reselected,
                     &self.rig,
                     &TwoFrameOptions {
-                        offset_prior: fixed,
+                        offset_prior: held,
                         max_iterations: crate::refine::MAX_ITERATIONS,
                         learn_offset: self.disparity_offset.prior(),
+                        scale_by_residuals: true,
                     },
                 );
                 let pose = refined.pose;

@@ -196,6 +196,7 @@ pub fn refine_two_frame(
             offset_prior,
             max_iterations: MAX_ITERATIONS,
             learn_offset: None,
+            scale_by_residuals: false,
         },
     )
 }
@@ -213,7 +214,17 @@ pub struct TwoFrameOptions {
     /// (first order; δ enters the residuals linearly). The returned pose stays the refined one;
     /// the information is 0 when that step cannot be taken.
     pub learn_offset: Option<DisparityOffsetPrior>,
+    /// Weigh the offset priors against the data at the noise level the frame's residuals show
+    /// (σ² = Σ w·r² over the residuals' degrees of freedom) instead of at 1 px, so a prior in
+    /// px means what it says and the returned information is in 1/px² of the actual noise.
+    /// Matches are often far better than a pixel (a third of one on synthetic sequences): at
+    /// 1 px the frame's offset evidence was undercounted about tenfold against the prior.
+    pub scale_by_residuals: bool,
 }
+
+/// The residual variance used with [`TwoFrameOptions::scale_by_residuals`] is at least this
+/// (px²: σ = 0.1 px), so a nearly noise-free frame does not claim unbounded information.
+const MIN_RESIDUAL_VARIANCE_PX2: f64 = 0.01;
 
 /// The reduced normal equations of one linearisation: the 7×7 system in (motion, δ) with the
 /// points eliminated (what each point's update needs goes to a separate buffer).
@@ -221,6 +232,19 @@ struct Linearization {
     s: nalgebra::SMatrix<f64, 7, 7>,
     rhs: nalgebra::SVector<f64, 7>,
     usable: usize,
+    /// Σ w·r² over every residual, and the residuals counted.
+    weighted_squares: f64,
+    residuals: usize,
+}
+
+impl Linearization {
+    /// The residuals' variance per degree of freedom (px²; each usable point takes 3, the
+    /// motion and δ 7), at least [`MIN_RESIDUAL_VARIANCE_PX2`].
+    fn residual_variance(&self) -> f64 {
+        let unknowns = 3 * self.usable + 7;
+        let dof = self.residuals.saturating_sub(unknowns).max(1);
+        (self.weighted_squares / dof as f64).max(MIN_RESIDUAL_VARIANCE_PX2)
+    }
 }
 
 /// What a point's update needs, in the current camera frame of the linearisation: its inverse
@@ -277,6 +301,11 @@ fn linearize(
     let mut rhs = SVector::<f64, 7>::zeros();
     blocks.clear();
     let mut usable = 0;
+    let (mut weighted_squares, mut residuals) = (0.0, 0);
+    let mut count = |w: f64, r: f64| {
+        weighted_squares += w * r * r;
+        residuals += 1;
+    };
     let rot = pose.rotation.to_rotation_matrix().into_inner();
     for (o, x) in observations.iter().zip(points) {
         let y = pose * x;
@@ -296,12 +325,15 @@ fn linearize(
         let mut g_hat = Vector4::<f64>::zeros();
         let (u, v, du, dv) = proj(x, 0.0);
         let w = huber_weight(u - o.ref_left.x);
+        count(w, u - o.ref_left.x);
         add_projection(&mut h_ref, &mut g_ref, w, u - o.ref_left.x, &du, HORIZONTAL);
         let w = huber_weight(v - o.ref_left.y);
+        count(w, v - o.ref_left.y);
         add_projection(&mut h_ref, &mut g_ref, w, v - o.ref_left.y, &dv, VERTICAL);
         let (ur, _, dur, _) = proj(x, b);
         let r = ur + offset * d_offset - o.ref_right_x;
         let w = huber_weight(r);
+        count(w, r);
         add_projection(&mut h_ref, &mut g_ref, w, r, &dur, HORIZONTAL);
         if estimate_offset {
             delta_ref[0] += w * dur[0];
@@ -312,13 +344,16 @@ fn linearize(
         let yp = Point3::from(y.coords);
         let (u, v, du, dv) = proj(&yp, 0.0);
         let w = huber_weight(u - o.cur_left.x);
+        count(w, u - o.cur_left.x);
         add_projection(&mut d, &mut g_hat, w, u - o.cur_left.x, &du, HORIZONTAL);
         let w = huber_weight(v - o.cur_left.y);
+        count(w, v - o.cur_left.y);
         add_projection(&mut d, &mut g_hat, w, v - o.cur_left.y, &dv, VERTICAL);
         if let Some(xr) = o.cur_right_x {
             let (ur, _, dur, _) = proj(&yp, b);
             let r = ur + offset * d_offset - xr;
             let w = huber_weight(r);
+            count(w, r);
             add_projection(&mut d, &mut g_hat, w, r, &dur, HORIZONTAL);
             if estimate_offset {
                 d[(3, 0)] += w * dur[0];
@@ -381,7 +416,13 @@ fn linearize(
         blocks.push(block);
     }
     s.fill_upper_triangle_with_lower_triangle();
-    Linearization { s, rhs, usable }
+    Linearization {
+        s,
+        rhs,
+        usable,
+        weighted_squares,
+        residuals,
+    }
 }
 
 /// Which entry of a projection Jacobian is the image coordinate's own: (a0, 0, a2) for a
@@ -492,9 +533,16 @@ fn marginal_offset_information(s: &nalgebra::SMatrix<f64, 7, 7>) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// Adds a Gaussian prior on δ to reduced normal equations linearised at `offset`.
-fn add_offset_prior(lin: &mut Linearization, prior: &DisparityOffsetPrior, offset: f64) {
-    let w = 1.0 / (prior.sigma_px * prior.sigma_px);
+/// Adds a Gaussian prior on δ to reduced normal equations linearised at `offset`, whose data
+/// are weighted at unit noise; `data_variance` (px²) is the noise the data actually carry
+/// (1 for the unit weighting itself).
+fn add_offset_prior(
+    lin: &mut Linearization,
+    prior: &DisparityOffsetPrior,
+    offset: f64,
+    data_variance: f64,
+) {
+    let w = data_variance / (prior.sigma_px * prior.sigma_px);
     lin.s[(6, 6)] += w;
     lin.rhs[6] += w * (offset - prior.mean_px);
 }
@@ -538,8 +586,9 @@ pub fn refine_two_frame_with(
         }
         let data_offset_information = match offset_prior {
             Some(prior) => {
-                let info = marginal_offset_information(&lin.s);
-                add_offset_prior(&mut lin, &prior, offset);
+                let variance = data_variance(&lin, options.scale_by_residuals);
+                let info = marginal_offset_information(&lin.s) / variance;
+                add_offset_prior(&mut lin, &prior, offset, variance);
                 info
             }
             // δ fixed: keep the system regular.
@@ -575,8 +624,9 @@ pub fn refine_two_frame_with(
         solution.disparity_offset_information = 0.0;
         let mut lin = linearize(&pose, observations, &points, offset, true, rig, &mut blocks);
         if lin.usable >= 3 {
-            let data_information = marginal_offset_information(&lin.s);
-            add_offset_prior(&mut lin, &learn, offset);
+            let variance = data_variance(&lin, options.scale_by_residuals);
+            let data_information = marginal_offset_information(&lin.s) / variance;
+            add_offset_prior(&mut lin, &learn, offset, variance);
             if let Some(step) = solve_step(&lin) {
                 solution.disparity_offset_px = offset + step[6];
                 solution.disparity_offset_information = data_information;
@@ -584,6 +634,16 @@ pub fn refine_two_frame_with(
         }
     }
     solution
+}
+
+/// The noise variance the linearised data are taken to carry (px²): 1 (unit weighting), or
+/// what the residuals show.
+fn data_variance(lin: &Linearization, scale_by_residuals: bool) -> f64 {
+    if scale_by_residuals {
+        lin.residual_variance()
+    } else {
+        1.0
+    }
 }
 
 /// Moves the motion, the points and (when estimated) δ by a Gauss–Newton step.
@@ -1034,6 +1094,7 @@ mod tests {
                 offset_prior: Some(held),
                 max_iterations: MAX_ITERATIONS,
                 learn_offset: Some(learn),
+                scale_by_residuals: false,
             },
         );
         // Both see the 0.3 px (the prior pulls towards 0: 80 points are little evidence) and
@@ -1057,6 +1118,83 @@ mod tests {
     }
 
     #[test]
+    fn residual_scaling_weighs_the_offset_prior_at_the_actual_noise() {
+        let rig = rig();
+        let truth = Pose::new(
+            Vector3::new(0.03, -0.01, -1.2),
+            Vector3::new(0.001, 0.008, 0.0),
+        );
+        // The 80 points seen five times over, every image coordinate off by uniform noise of
+        // ±0.35 px (σ = 0.2 px).
+        let sigma = 0.35 / 3f64.sqrt();
+        let mut rng = Rng(0x0FF5E7);
+        let mut obs: Vec<TwoFrameObservation> =
+            (0..5).flat_map(|_| offset_scene(&truth, 0.3)).collect();
+        for o in &mut obs {
+            o.ref_left.x += 0.35 * rng.signed();
+            o.ref_left.y += 0.35 * rng.signed();
+            o.ref_right_x += 0.35 * rng.signed();
+            o.cur_left.x += 0.35 * rng.signed();
+            o.cur_left.y += 0.35 * rng.signed();
+            o.cur_right_x = o.cur_right_x.map(|x| x + 0.35 * rng.signed());
+        }
+        let held = DisparityOffsetPrior {
+            mean_px: 0.0,
+            sigma_px: 1e-4,
+        };
+        let learn = DisparityOffsetPrior {
+            mean_px: 0.0,
+            sigma_px: 0.2,
+        };
+        let solve = |scale_by_residuals| {
+            refine_two_frame_with(
+                &Pose::identity(),
+                &obs,
+                &rig,
+                &TwoFrameOptions {
+                    offset_prior: Some(held),
+                    max_iterations: MAX_ITERATIONS,
+                    learn_offset: Some(learn),
+                    scale_by_residuals,
+                },
+            )
+        };
+        let (unit, scaled) = (solve(false), solve(true));
+        // The information at the actual noise is 1/σ² of the unit-noise one (σ² estimated
+        // from the residuals, within a quarter).
+        let ratio = scaled.disparity_offset_information / unit.disparity_offset_information;
+        let expected = 1.0 / (sigma * sigma);
+        assert!(
+            (ratio / expected - 1.0).abs() < 0.25,
+            "information ratio {ratio} vs 1/σ² = {expected}"
+        );
+        // At unit noise the σ = 0.2 px prior weighs about as much as the data and holds δ
+        // near half the injected 0.3 px; at the actual noise the data decide (the prior's share
+        // is 25 of about 900 /px², the estimate's σ about 0.035 px).
+        eprintln!(
+            "unit noise: δ {:.3} px (information {:.1}); scaled: δ {:.3} px (information {:.1})",
+            unit.disparity_offset_px,
+            unit.disparity_offset_information,
+            scaled.disparity_offset_px,
+            scaled.disparity_offset_information
+        );
+        assert!(
+            unit.disparity_offset_px < 0.2,
+            "{}",
+            unit.disparity_offset_px
+        );
+        assert!(
+            (scaled.disparity_offset_px - 0.3).abs() < 0.05,
+            "{}",
+            scaled.disparity_offset_px
+        );
+        // The pose is the held-offset one either way (the 1e-4 px hold is as firm at either
+        // noise level, to a few micrometres).
+        let moved = (unit.pose.inverse() * scaled.pose).translation.vector.norm();
+        assert!(moved < 1e-5, "{moved}");
+    }
+
+    #[test]
     fn the_iteration_bound_is_respected() {
         let rig = rig();
         let truth = Pose::new(
@@ -1073,6 +1211,7 @@ mod tests {
                     offset_prior: None,
                     max_iterations,
                     learn_offset: None,
+                    scale_by_residuals: false,
                 },
             )
             .pose
@@ -1182,6 +1321,7 @@ mod tests {
                         offset_prior,
                         max_iterations,
                         learn_offset,
+                        scale_by_residuals: false,
                     });
                 }
             }
@@ -1265,6 +1405,7 @@ mod tests {
                 mean_px: 0.0,
                 sigma_px: 0.5,
             }),
+            scale_by_residuals: false,
         };
         type Refine =
             fn(&Pose, &[TwoFrameObservation], &StereoRig, &TwoFrameOptions) -> TwoFrameSolution;

@@ -518,6 +518,74 @@ fn synth_writes_a_sequence_that_info_reads_back() {
 }
 
 #[test]
+fn synth_rig_errors_keep_the_nominal_calibration_and_run_plots_the_learnt_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, stderr) = run(&[
+        "synth",
+        "--out",
+        out,
+        "--frames",
+        "4",
+        "--route",
+        "straight",
+        "--width",
+        "620",
+        "--height",
+        "188",
+        "--fx",
+        "359.428",
+        "--fy",
+        "359.428",
+        "--cx",
+        "303.35",
+        "--cy",
+        "92.36",
+        "--disparity-offset",
+        "0.3",
+        "--vertical-misalignment",
+        "-0.2",
+        "--baseline-error",
+        "0.01",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let calib = std::fs::read_to_string(dir.path().join("sequences/00/calib.txt")).unwrap();
+    let p1: Vec<f64> = calib
+        .lines()
+        .find_map(|l| l.strip_prefix("P1: "))
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    // The nominal rig: principal point and baseline as given, not as rendered.
+    assert!((p1[2] - 303.35).abs() < 1e-9 && (p1[6] - 92.36).abs() < 1e-9, "{p1:?}");
+    assert!((-p1[3] / p1[0] - 0.5372).abs() < 1e-9, "{p1:?}");
+    let plots = dir.path().join("plots");
+    let (code, stdout, stderr) = run(&[
+        "run",
+        "--kitti",
+        out,
+        "--sequence",
+        "00",
+        "--detector",
+        "fast",
+        "--out",
+        dir.path().join("traj.txt").to_str().unwrap(),
+        "--plot",
+        plots.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("plots"), "{stdout}");
+    let svg = std::fs::read_to_string(plots.join("disparity_offset.svg")).unwrap();
+    assert!(svg.contains("Learnt disparity offset"), "{svg}");
+    assert!(plots.join("disparity_offset.png").metadata().unwrap().len() > 1000);
+    // An error beyond its range is the user's input (exit 3), naming the knob.
+    let (code, _, stderr) = run(&["synth", "--out", out, "--disparity-offset", "-7"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("disparity offset"), "{stderr}");
+}
+
+#[test]
 fn run_writes_one_pose_per_frame_and_stats() {
     let dir = tempfile::tempdir().unwrap();
     let traj = dir.path().join("traj.txt");

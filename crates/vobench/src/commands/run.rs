@@ -59,6 +59,10 @@ pub struct Args {
     /// --detector is ignored).
     #[arg(long, value_enum, default_value_t = Pipeline::Stereo)]
     pub pipeline: Pipeline,
+    /// Write the run's figures (PNG and SVG) into this folder: the learnt disparity offset
+    /// per frame (`disparity_offset`), to see it converge.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
 }
 
 /// Frames between checkpoints: a checkpoint holds every record so far, so writing it each frame
@@ -97,6 +101,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.resume {
             return Err(bad_input(anyhow::anyhow!(
                 "--resume is for the stereo pipeline; the monocular one runs from the start"
+            )));
+        }
+        if args.plot.is_some() {
+            return Err(bad_input(anyhow::anyhow!(
+                "--plot draws the stereo pipeline's learnt disparity offset; the monocular one has none"
             )));
         }
         return super::mono::run(super::mono::Args {
@@ -250,6 +259,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         vo_dataset::write_atomic(path, &json)
             .with_context(|| format!("writing {}", path.display()))?;
     }
+    if let Some(dir) = &args.plot {
+        write_offset_plot(&output.records, &config, dir)?;
+    }
     if checkpoint_path.exists() {
         std::fs::remove_file(&checkpoint_path)
             .with_context(|| format!("removing {}", checkpoint_path.display()))?;
@@ -271,6 +283,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(p) = &args.stats {
         println!("stats      {}", p.display());
     }
+    if let Some(dir) = &args.plot {
+        println!("plots      {}", dir.display());
+    }
+    Ok(())
+}
+
+/// `DIR/disparity_offset.{png,svg}`: the learnt disparity offset each frame's depths used
+/// (the records' `disparity_offset_px`, plus the configured correction), against the frame.
+fn write_offset_plot(
+    records: &[FrameRecord],
+    config: &OdometryConfig,
+    dir: &std::path::Path,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let configured = config.stereo.disparity_offset_px;
+    let learnt: Vec<(f64, f64)> = records
+        .iter()
+        .map(|r| (r.frame as f64, configured + r.disparity_offset_px))
+        .collect();
+    let title = if config.stereo.estimate_disparity_offset {
+        "Learnt disparity offset"
+    } else {
+        "Disparity offset (configured, not learnt)"
+    };
+    vo_plot::Chart::new(title, "frame", "disparity offset (px)")
+        .line("offset used by the frame", learnt)
+        .write_png_svg(&dir.join("disparity_offset"))
+        .with_context(|| format!("plotting into {}", dir.display()))?;
     Ok(())
 }
 

@@ -1,0 +1,188 @@
+//! The learnt disparity offset on rigs with a known rectification error (issue 23): vo-synth
+//! renders the right camera with its principal point moved by 0.1, 0.2 and 0.3 px while
+//! `calib.txt` stays nominal, and the odometry must find the offset within 0.03 px by frame 10
+//! and track 20 frames with an APE within 1.2× of the error-free rig's (plus the spread of
+//! renderings, see [`Rigs::check`]), for all five detectors.
+//!
+//! Rendering: 2×2 supersampling. With one sample per pixel, edges are point-sampled and the
+//! disparities carry an aliasing bias of about −0.03 px (FAST) to −0.05 px (ORB) of their own
+//! (the error-free rig learns that much); at 2×2 it is below 0.01 px, so what the test measures
+//! is the estimator, not the renderer.
+
+use std::path::Path;
+use std::time::Instant;
+
+use vo_config::{DetectorKind, OdometryConfig};
+use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
+use vo_metrics::{align, ape, AlignMode};
+use vo_synth::{write_sequence, RigError, Route, SynthConfig};
+use vo_vision::runner::run_sequence;
+
+const FRAMES: usize = 20;
+/// The frame whose record must carry the recovered offset.
+const CONVERGED_BY_FRAME: usize = 10;
+const OFFSET_TOLERANCE_PX: f64 = 0.03;
+/// On the error-free rig ORB and KAZE learn about −0.04 px of their own (their measurement
+/// bias, which the injected rigs carry too; FAST, GFTT and BRISK within ±0.01 px).
+const ERROR_FREE_TOLERANCE_PX: f64 = 0.05;
+const APE_RATIO_BOUND: f64 = 1.2;
+/// Added to the APE bound: the spread of a 20-frame APE of a few millimetres between
+/// renderings of the same route (error-free rig against an injected rig with the offset known
+/// exactly: up to 3 mm). Not learning a 0.1 px offset costs 25 mm (FAST), far beyond it.
+const APE_SPREAD_M: f64 = 0.005;
+const INJECTED_PX: [f64; 3] = [0.1, 0.2, 0.3];
+
+
+/// The synthesis of one rig: the straight route at KITTI's rig and speed.
+pub fn rig_config(offset_px: f64) -> SynthConfig {
+    SynthConfig {
+        frames: Some(FRAMES),
+        route: Route::Straight,
+        supersampling: 2,
+        rig_error: RigError {
+            disparity_offset_px: offset_px,
+            ..RigError::default()
+        },
+        ..SynthConfig::default()
+    }
+}
+
+/// One run: the learnt offset each frame used, and the APE (SE(3) aligned, m).
+struct Run {
+    offsets: Vec<f64>,
+    ape_m: f64,
+}
+
+/// Runs `detector` on the sequence at `root`; with `known_offset_px`, the offset is configured
+/// (`stereo.disparity_offset_px`) and not learnt: the ideal the learnt offset is measured
+/// against.
+fn run(root: &Path, pair: CameraPair, detector: DetectorKind, known_offset_px: Option<f64>) -> Run {
+    let seq = KittiSequence::open(root, "00", pair, FrameSelection::default()).unwrap();
+    let gt = seq.ground_truth().unwrap().to_vec();
+    let mut config = OdometryConfig::with_detector(detector);
+    if let Some(offset) = known_offset_px {
+        config.stereo.disparity_offset_px = offset;
+        config.stereo.estimate_disparity_offset = false;
+    }
+    let out = run_sequence(&seq, &config, |_, _| {}).unwrap();
+    let lost: Vec<usize> = out
+        .records
+        .iter()
+        .filter(|r| r.status.is_lost())
+        .map(|r| r.frame)
+        .collect();
+    assert!(lost.is_empty(), "{detector}: lost frames {lost:?}");
+    let alignment = align(&out.poses_cam0, &gt, AlignMode::Se3, None).unwrap();
+    let ape = ape(&gt, &alignment.apply(&out.poses_cam0)).unwrap();
+    Run {
+        offsets: out.records.iter().map(|r| r.disparity_offset_px).collect(),
+        ape_m: ape.translation_m.rmse,
+    }
+}
+
+/// The four rigs of a test (error-free, then the injected offsets), rendered once per test
+/// binary and shared by the detectors' tests.
+pub struct Rigs {
+    pub pair: CameraPair,
+    pub label: &'static str,
+    dirs: Vec<(f64, tempfile::TempDir)>,
+}
+
+impl Rigs {
+    pub fn render(configure: impl Fn(f64) -> SynthConfig, pair: CameraPair, label: &'static str) -> Self {
+        let t = Instant::now();
+        let dirs = std::iter::once(0.0)
+            .chain(INJECTED_PX)
+            .map(|offset| {
+                let dir = tempfile::tempdir().unwrap();
+                write_sequence(&configure(offset), dir.path(), "00").unwrap();
+                (offset, dir)
+            })
+            .collect();
+        eprintln!(
+            "{label}: rendered 4 × {FRAMES} frames in {:.1} s",
+            t.elapsed().as_secs_f64()
+        );
+        Self { pair, label, dirs }
+    }
+
+    /// Checks one detector on every rig: the offset each injected rig shows at frame 10, the
+    /// error-free rig's (it must not learn noise), and the APE of every injected rig: at most
+    /// 1.2× the larger of the error-free rig's and the same rig's with the offset known
+    /// exactly, plus [`APE_SPREAD_M`]. The plain ratio to the error-free APE is printed; it is
+    /// not asserted at 1.2× alone because the realisation (the right image rendered 0.1 px
+    /// elsewhere, the offset known exactly) moves a 20-frame APE of a few millimetres by up
+    /// to 1.5× (README, Learnt disparity offset).
+    pub fn check(&self, detector: DetectorKind) {
+        let label = self.label;
+        let t = Instant::now();
+        let free = run(self.dirs[0].1.path(), self.pair, detector, None);
+        let mut line = format!(
+            "{label} {detector:>5}: error-free offset {:+.3} px at frame {CONVERGED_BY_FRAME}, APE {:.4} m",
+            free.offsets[CONVERGED_BY_FRAME], free.ape_m
+        );
+        let mut failures = Vec::new();
+        if free.offsets[CONVERGED_BY_FRAME].abs() > ERROR_FREE_TOLERANCE_PX {
+            failures.push(format!(
+                "error-free rig: offset {:+.3} px (offsets {:.3?})",
+                free.offsets[CONVERGED_BY_FRAME], free.offsets
+            ));
+        }
+        for (injected, dir) in &self.dirs[1..] {
+            let learnt = run(dir.path(), self.pair, detector, None);
+            let known = run(dir.path(), self.pair, detector, Some(*injected));
+            let error = learnt.offsets[CONVERGED_BY_FRAME] - injected;
+            let to_known = learnt.ape_m / known.ape_m;
+            let to_free = learnt.ape_m / free.ape_m;
+            line += &format!(
+                " | {injected:.1} px: error {error:+.3} px, APE {:.4} m ({to_free:.2}× error-free, {to_known:.2}× known offset {:.4} m)",
+                learnt.ape_m, known.ape_m
+            );
+            if error.abs() > OFFSET_TOLERANCE_PX {
+                failures.push(format!(
+                    "{injected} px: offset {:.3} px at frame {CONVERGED_BY_FRAME} (offsets {:.3?})",
+                    learnt.offsets[CONVERGED_BY_FRAME], learnt.offsets
+                ));
+            }
+            let bound = APE_RATIO_BOUND * free.ape_m.max(known.ape_m) + APE_SPREAD_M;
+            if learnt.ape_m > bound {
+                failures.push(format!(
+                    "{injected} px: APE {:.4} m is beyond {bound:.4} m (error-free {:.4} m, offset known {:.4} m)",
+                    learnt.ape_m, free.ape_m, known.ape_m
+                ));
+            }
+        }
+        eprintln!("{line} ({:.1} s)", t.elapsed().as_secs_f64());
+        assert!(failures.is_empty(), "{label} {detector}: {failures:#?}");
+    }
+}
+
+fn gray_rigs() -> &'static Rigs {
+    static RIGS: std::sync::OnceLock<Rigs> = std::sync::OnceLock::new();
+    RIGS.get_or_init(|| Rigs::render(rig_config, CameraPair::Gray, "gray"))
+}
+
+#[test]
+fn gray_rig_offsets_are_learnt_by_frame_ten_fast() {
+    gray_rigs().check(DetectorKind::Fast);
+}
+
+#[test]
+fn gray_rig_offsets_are_learnt_by_frame_ten_gftt() {
+    gray_rigs().check(DetectorKind::Gftt);
+}
+
+#[test]
+fn gray_rig_offsets_are_learnt_by_frame_ten_orb() {
+    gray_rigs().check(DetectorKind::Orb);
+}
+
+#[test]
+fn gray_rig_offsets_are_learnt_by_frame_ten_brisk() {
+    gray_rigs().check(DetectorKind::Brisk);
+}
+
+#[test]
+fn gray_rig_offsets_are_learnt_by_frame_ten_kaze() {
+    gray_rigs().check(DetectorKind::Kaze);
+}
