@@ -40,8 +40,9 @@ impl GrayImage {
 /// (3840 × 2160, Table 4). The decoder's RGBA buffer then stays within 256 MiB.
 pub const MAX_IMAGE_PIXELS: u64 = 8192 * 8192;
 
-/// ITU-R BT.601 luma, the weights OpenCV's `cvtColor(…, COLOR_RGB2GRAY)` uses.
-fn luma(r: u8, g: u8, b: u8) -> u8 {
+/// ITU-R BT.601 luma, the weights OpenCV's `cvtColor(…, COLOR_RGB2GRAY)` uses: how a colour
+/// image is read as gray.
+pub fn luma(r: u8, g: u8, b: u8) -> u8 {
     (0.299 * f64::from(r) + 0.587 * f64::from(g) + 0.114 * f64::from(b)).round() as u8
 }
 
@@ -123,10 +124,43 @@ pub fn save_gray_png(path: &Path, image: &GrayImage) -> Result<(), DatasetError>
 /// errors): encoding and writing apart, so a writer of many images can encode on several
 /// threads and wait for the disk on another.
 pub fn encode_gray_png(path: &Path, image: &GrayImage) -> Result<Vec<u8>, DatasetError> {
-    let mut bytes = Vec::with_capacity(image.data.len() / 2);
+    encode_png(
+        path,
+        image.width,
+        image.height,
+        &image.data,
+        png::ColorType::Grayscale,
+    )
+}
+
+/// The bytes of an 8-bit RGB PNG of `width`×`height` pixels, `rgb` interleaved row-major (as
+/// [`encode_gray_png`]; `path` names errors).
+pub fn encode_rgb_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+) -> Result<Vec<u8>, DatasetError> {
+    if rgb.len() != 3 * width as usize * height as usize {
+        return Err(DatasetError::Image {
+            path: path.to_path_buf(),
+            reason: format!("{} bytes for a {width}x{height} RGB image", rgb.len()),
+        });
+    }
+    encode_png(path, width, height, rgb, png::ColorType::Rgb)
+}
+
+fn encode_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    data: &[u8],
+    colour: png::ColorType,
+) -> Result<Vec<u8>, DatasetError> {
+    let mut bytes = Vec::with_capacity(data.len() / 2);
     {
-        let mut encoder = png::Encoder::new(BufWriter::new(&mut bytes), image.width, image.height);
-        encoder.set_color(png::ColorType::Grayscale);
+        let mut encoder = png::Encoder::new(BufWriter::new(&mut bytes), width, height);
+        encoder.set_color(colour);
         encoder.set_depth(png::BitDepth::Eight);
         // Fast compression: synthetic sequences write thousands of frames.
         encoder.set_compression(png::Compression::Fast);
@@ -135,7 +169,7 @@ pub fn encode_gray_png(path: &Path, image: &GrayImage) -> Result<Vec<u8>, Datase
             reason: e.to_string(),
         };
         let mut writer = encoder.write_header().map_err(encode_error)?;
-        writer.write_image_data(&image.data).map_err(encode_error)?;
+        writer.write_image_data(data).map_err(encode_error)?;
     }
     Ok(bytes)
 }
@@ -143,6 +177,19 @@ pub fn encode_gray_png(path: &Path, image: &GrayImage) -> Result<Vec<u8>, Datase
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rgb_png_reads_back_as_its_luma() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.png");
+        let rgb: Vec<u8> = (0..2 * 3 * 3).map(|i| (i * 37 % 256) as u8).collect();
+        let bytes = encode_rgb_png(&path, 3, 2, &rgb).unwrap();
+        std::fs::write(&path, bytes).unwrap();
+        let gray = load_gray_png(&path).unwrap();
+        let expected: Vec<u8> = rgb.chunks(3).map(|p| luma(p[0], p[1], p[2])).collect();
+        assert_eq!(gray.data, expected);
+        assert!(encode_rgb_png(&path, 3, 3, &rgb).is_err());
+    }
 
     #[test]
     fn png_round_trip() {

@@ -29,7 +29,9 @@ mod yaml;
 pub use atomic::{check_writable, write_atomic};
 pub use calib::KittiCalib;
 pub use error::DatasetError;
-pub use image::{decode_gray_png, encode_gray_png, load_gray_png, save_gray_png, GrayImage};
+pub use image::{
+    decode_gray_png, encode_gray_png, encode_rgb_png, load_gray_png, luma, save_gray_png, GrayImage,
+};
 pub use kitti::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
 pub use kitti_mono::{KittiMonoSequence, LeftCamera};
 pub use raw_stereo::{

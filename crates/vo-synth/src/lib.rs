@@ -21,13 +21,14 @@ pub mod world;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use vo_dataset::{encode_gray_png, write_atomic, DatasetError, GrayImage};
+use vo_dataset::{
+    encode_gray_png, encode_rgb_png, write_atomic, CameraPair, DatasetError, GrayImage,
+};
 use vo_geometry::{pose_to_row_major_3x4, PinholeCamera, Pose, StereoRig};
 
 pub use render::VIEW_RANGE_M;
 pub use route::{Drive, DrivingLimits, GroundPose, Route};
 pub use world::{Material, SceneBox, World};
-
 
 use noise::{hash3, unit};
 use render::{render_camera, Finish, Surroundings};
@@ -41,6 +42,10 @@ pub const KITTI_FOCAL_PX: f64 = 718.856;
 pub const KITTI_CX_PX: f64 = 607.1928;
 pub const KITTI_CY_PX: f64 = 185.2157;
 pub const KITTI_BASELINE_M: f64 = 0.5372;
+/// KITTI's colour pair (sequences 00–02, P2/P3): camera 2's centre is 0.0631 m left of
+/// camera 0 (P2[0][3] = 45.38 = −fx·x₂), camera 3 0.5323 m right of camera 2.
+pub const KITTI_COLOUR_LEFT_OFFSET_M: f64 = -0.0631;
+pub const KITTI_COLOUR_BASELINE_M: f64 = 0.5323;
 /// KITTI's cameras sit about 1.65 m above the road (Geiger et al., IJRR 2013, sensor setup).
 pub const KITTI_CAMERA_HEIGHT_M: f64 = 1.65;
 /// KITTI's cameras record at about 10 Hz.
@@ -163,6 +168,13 @@ pub struct SynthConfig {
     pub moving_objects: bool,
     /// A rectification error of the rendered right camera (not in `calib.txt`).
     pub rig_error: RigError,
+    /// The pair rendered. `Gray`: cameras 0 and 1 (`image_0`/`image_1`, P0/P1), gray sensors.
+    /// `Colour`: cameras 2 and 3 (`image_2`/`image_3` as RGB PNGs, P0–P3), KITTI's colour rig
+    /// ([`KITTI_COLOUR_LEFT_OFFSET_M`], [`KITTI_COLOUR_BASELINE_M`]) with the same intrinsics,
+    /// through a colour sensor: the scene in colour, an RGGB Bayer mosaic with the noise per
+    /// photosite, bilinear demosaicing; the reader's BT.601 luma makes it gray. The poses stay
+    /// camera 0's.
+    pub pair: CameraPair,
 }
 
 impl Default for SynthConfig {
@@ -179,6 +191,7 @@ impl Default for SynthConfig {
             exposure_steps: false,
             moving_objects: false,
             rig_error: RigError::default(),
+            pair: CameraPair::Gray,
         }
     }
 }
@@ -257,7 +270,11 @@ impl SynthConfig {
         let e = &self.rig_error;
         for (name, v, limit) in [
             ("disparity offset (px)", e.disparity_offset_px, 5.0),
-            ("vertical misalignment (px)", e.vertical_misalignment_px, 5.0),
+            (
+                "vertical misalignment (px)",
+                e.vertical_misalignment_px,
+                5.0,
+            ),
             ("baseline scale error", e.baseline_scale_error, 0.2),
         ] {
             if !(v.is_finite() && v.abs() <= limit) {
@@ -265,6 +282,26 @@ impl SynthConfig {
             }
         }
         Ok(())
+    }
+
+    /// The rendered pair's nominal camera: the configured one, at the colour rig's baseline
+    /// for the colour pair.
+    fn nominal_pair_camera(&self) -> CameraConfig {
+        match self.pair {
+            CameraPair::Gray => self.camera,
+            CameraPair::Colour => CameraConfig {
+                baseline: KITTI_COLOUR_BASELINE_M,
+                ..self.camera
+            },
+        }
+    }
+
+    /// Where the rendered pair's left camera sits along camera 0's x axis (metres).
+    fn pair_left_offset_m(&self) -> f64 {
+        match self.pair {
+            CameraPair::Gray => 0.0,
+            CameraPair::Colour => KITTI_COLOUR_LEFT_OFFSET_M,
+        }
     }
 
     fn limits(&self) -> DrivingLimits {
@@ -365,8 +402,13 @@ impl Scene {
         (0..self.frames).map(|k| self.pose(k)).collect()
     }
 
+    /// The nominal rig of the rendered pair, as the reader gets it from `calib.txt`.
     pub fn rig(&self) -> StereoRig {
-        self.config.camera.rig()
+        let nominal = self.config.nominal_pair_camera();
+        StereoRig {
+            left_offset_in_cam0: [self.config.pair_left_offset_m(), 0.0, 0.0],
+            ..nominal.rig()
+        }
     }
 
     /// Distance driven by a frame (metres).
@@ -512,8 +554,12 @@ impl Scene {
 /// One rendered stereo pair and the masks of the pixels that saw a moving object.
 #[derive(Debug, Clone)]
 pub struct RenderedPair {
+    /// Gray; from the colour pair, the demosaiced images as the reader makes them gray.
     pub left: GrayImage,
     pub right: GrayImage,
+    /// The colour pair's demosaiced 8-bit RGB (interleaved); `None` for the gray pair.
+    pub left_rgb: Option<Vec<u8>>,
+    pub right_rgb: Option<Vec<u8>>,
     pub left_moving: Vec<bool>,
     pub right_moving: Vec<bool>,
 }
@@ -539,27 +585,52 @@ pub fn render_view(scene: &Scene, eye: &GroundPose, time: f64, frame: usize) -> 
         config.seed,
     );
     let gain = scene.exposure_gain(time);
+    let colour = config.pair == CameraPair::Colour;
+    let (left_index, _) = config.pair.camera_indices();
     let finish = |camera: i64| Finish {
         supersampling: config.supersampling,
         gain,
         noise_sigma: config.noise_sigma,
         noise_seed: hash3(config.seed ^ 0x5e05, frame as i64, camera, 0),
+        colour,
     };
+    let beside = |lateral: f64| {
+        let (x, z) = eye.offset(lateral);
+        GroundPose {
+            x,
+            z,
+            heading: eye.heading,
+        }
+    };
+    let left_offset = config.pair_left_offset_m();
+    let left_eye = beside(left_offset);
     // The right camera as built, which the nominal calibration does not describe exactly.
-    let right_camera = config.rig_error.right_camera(&config.camera);
-    let (right_x, right_z) = eye.offset(right_camera.baseline);
-    let right_eye = GroundPose {
-        x: right_x,
-        z: right_z,
-        heading: eye.heading,
-    };
+    let nominal = config.nominal_pair_camera();
+    let right_camera = config.rig_error.right_camera(&nominal);
+    let right_eye = beside(left_offset + right_camera.baseline);
     let (left, right) = rayon::join(
-        || render_camera(eye, &config.camera, &surroundings, &finish(0)),
-        || render_camera(&right_eye, &right_camera, &surroundings, &finish(1)),
+        || {
+            render_camera(
+                &left_eye,
+                &nominal,
+                &surroundings,
+                &finish(left_index as i64),
+            )
+        },
+        || {
+            render_camera(
+                &right_eye,
+                &right_camera,
+                &surroundings,
+                &finish(left_index as i64 + 1),
+            )
+        },
     );
     RenderedPair {
         left: left.image,
         right: right.image,
+        left_rgb: left.rgb,
+        right_rgb: right.rgb,
         left_moving: left.moving,
         right_moving: right.moving,
     }
@@ -613,9 +684,10 @@ pub fn write_sequence_with_progress(
     let started = Instant::now();
     let scene = Scene::new(config)?;
     let seq_dir = out_dir.join("sequences").join(sequence);
+    let (left_index, right_index) = config.pair.camera_indices();
     let dirs = [
-        seq_dir.join("image_0"),
-        seq_dir.join("image_1"),
+        seq_dir.join(format!("image_{left_index}")),
+        seq_dir.join(format!("image_{right_index}")),
         out_dir.join("poses"),
     ];
     for dir in &dirs {
@@ -626,7 +698,7 @@ pub fn write_sequence_with_progress(
     }
     write_atomic(
         &seq_dir.join("calib.txt"),
-        calib_text(&config.camera).as_bytes(),
+        calib_text(&config.camera, config.pair).as_bytes(),
     )?;
     let total = scene.frames();
     write_frames(&scene, [&dirs[0], &dirs[1]], progress)?;
@@ -658,9 +730,16 @@ struct EncodedPair {
 /// Renders and PNG-encodes one frame; the encoded left and right images.
 fn encode_frame(scene: &Scene, k: usize, dirs: [&Path; 2]) -> Result<EncodedPair, DatasetError> {
     let pair = render_frame(scene, k);
+    let encode = |dir: &Path, gray: &GrayImage, rgb: &Option<Vec<u8>>| {
+        let path = dir.join(frame_file_name(k));
+        match rgb {
+            Some(rgb) => encode_rgb_png(&path, gray.width, gray.height, rgb),
+            None => encode_gray_png(&path, gray),
+        }
+    };
     let (left, right) = rayon::join(
-        || encode_gray_png(&dirs[0].join(frame_file_name(k)), &pair.left),
-        || encode_gray_png(&dirs[1].join(frame_file_name(k)), &pair.right),
+        || encode(dirs[0], &pair.left, &pair.left_rgb),
+        || encode(dirs[1], &pair.right, &pair.right_rgb),
     );
     Ok(EncodedPair {
         frame: k,
@@ -764,8 +843,9 @@ fn write_frames(
 }
 
 /// `calib.txt` as KITTI writes it: P0 = K [I | 0], P1 = K [I | (−b, 0, 0)], so that
-/// P1[0][3] = −fx·b.
-fn calib_text(c: &CameraConfig) -> String {
+/// P1[0][3] = −fx·b; with the colour pair also P2 and P3 (Pᵢ[0][3] = −fx·xᵢ for camera i's
+/// centre xᵢ along camera 0's x axis).
+fn calib_text(c: &CameraConfig, pair: CameraPair) -> String {
     let row = |tx: f64| {
         [
             c.fx, 0.0, c.cx, tx, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
@@ -775,7 +855,16 @@ fn calib_text(c: &CameraConfig) -> String {
         .collect::<Vec<_>>()
         .join(" ")
     };
-    format!("P0: {}\nP1: {}\n", row(0.0), row(-c.fx * c.baseline))
+    let mut text = format!("P0: {}\nP1: {}\n", row(0.0), row(-c.fx * c.baseline));
+    if pair == CameraPair::Colour {
+        let right = KITTI_COLOUR_LEFT_OFFSET_M + KITTI_COLOUR_BASELINE_M;
+        text += &format!(
+            "P2: {}\nP3: {}\n",
+            row(-c.fx * KITTI_COLOUR_LEFT_OFFSET_M),
+            row(-c.fx * right)
+        );
+    }
+    text
 }
 
 /// The KITTI pose format, 12 numbers a line, each printed with the shortest representation

@@ -40,6 +40,109 @@ pub struct Finish {
     pub noise_sigma: f64,
     /// Seeds the sensor noise (differs per frame and camera).
     pub noise_seed: u64,
+    /// A colour sensor: the scene in colour through an RGGB Bayer mosaic, the noise per
+    /// photosite, then bilinear demosaicing (see [`render_camera`]).
+    pub colour: bool,
+}
+
+/// What a sample saw: its surface decides its colour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Surface {
+    Ground,
+    Sky,
+    /// Index into `Surroundings::boxes`.
+    Box(u32),
+}
+
+/// A surface's colour as RGB factors with BT.601 luma 1, so the gray the reader makes of a
+/// colour render is the gray render's brightness (before mosaic, noise and clipping).
+fn surface_tint(surface: Surface, surroundings: &Surroundings<'_>) -> [f64; 3] {
+    let raw: (f64, f64, f64) = match surface {
+        Surface::Ground => (1.02, 1.0, 0.96),
+        Surface::Sky => (0.82, 0.97, 1.35),
+        Surface::Box(i) => {
+            let b = surroundings.boxes[i as usize].b;
+            let pick = |palette: &[(f64, f64, f64)]| {
+                palette[(hash3(b.id, 0x7197, 0, 0) % palette.len() as u64) as usize]
+            };
+            match b.material {
+                // Beige, brick, blue-grey, cream and white render.
+                Material::Facade => pick(&[
+                    (1.15, 1.0, 0.82),
+                    (1.35, 0.9, 0.75),
+                    (0.92, 1.0, 1.12),
+                    (1.1, 1.05, 0.85),
+                    (1.0, 1.0, 1.0),
+                ]),
+                // Red, blue, silver, dark green and yellow paint.
+                Material::Car => pick(&[
+                    (1.7, 0.7, 0.6),
+                    (0.7, 0.9, 1.6),
+                    (1.0, 1.0, 1.02),
+                    (0.8, 1.1, 0.85),
+                    (1.3, 1.1, 0.5),
+                ]),
+                Material::Pole | Material::Flat(_) => (1.0, 1.0, 1.0),
+                Material::Trunk => (1.3, 0.95, 0.7),
+                Material::Crown => (0.8, 1.15, 0.7),
+            }
+        }
+    };
+    let luma = 0.299 * raw.0 + 0.587 * raw.1 + 0.114 * raw.2;
+    [raw.0 / luma, raw.1 / luma, raw.2 / luma]
+}
+
+/// The colour a photosite of an RGGB mosaic records: 0 red, 1 green, 2 blue.
+#[inline]
+fn bayer_channel(row: usize, col: usize) -> usize {
+    match (row & 1, col & 1) {
+        (0, 0) => 0,
+        (1, 1) => 2,
+        _ => 1,
+    }
+}
+
+/// Bilinear demosaicing of an RGGB mosaic (`raw`, one value per photosite): each pixel's
+/// missing colours are the means of the nearest photosites of that colour (two or four),
+/// borders mirrored about the edge pixel so the mosaic's parity holds. 8-bit RGB, interleaved.
+fn demosaic_bilinear(raw: &[f32], w: usize, h: usize) -> Vec<u8> {
+    let mirror = |i: isize, n: usize| -> usize {
+        if i < 0 {
+            (-i) as usize
+        } else if i as usize >= n {
+            2 * (n - 1) - i as usize
+        } else {
+            i as usize
+        }
+        .min(n - 1)
+    };
+    let at = |r: isize, c: isize| raw[mirror(r, h) * w + mirror(c, w)];
+    let mut rgb = vec![0u8; 3 * w * h];
+    rgb.par_chunks_mut(3 * w)
+        .enumerate()
+        .for_each(|(row, out)| {
+            let r = row as isize;
+            for col in 0..w {
+                let c = col as isize;
+                let cross = 0.25 * (at(r - 1, c) + at(r + 1, c) + at(r, c - 1) + at(r, c + 1));
+                let diagonal = 0.25
+                    * (at(r - 1, c - 1) + at(r - 1, c + 1) + at(r + 1, c - 1) + at(r + 1, c + 1));
+                let across = 0.5 * (at(r, c - 1) + at(r, c + 1));
+                let along = 0.5 * (at(r - 1, c) + at(r + 1, c));
+                let own = at(r, c);
+                let [red, green, blue] = match (row & 1, col & 1) {
+                    (0, 0) => [own, cross, diagonal],
+                    (1, 1) => [diagonal, cross, own],
+                    // Green in a red row: red left and right, blue above and below.
+                    (0, _) => [across, own, along],
+                    _ => [along, own, across],
+                };
+                for (k, v) in [red, green, blue].into_iter().enumerate() {
+                    out[3 * col + k] = trunc_small(f64::from(v + 0.5).clamp(0.0, 255.0)) as u8;
+                }
+            }
+        });
+    rgb
 }
 
 /// The boxes and roads near one camera position.
@@ -267,7 +370,10 @@ fn slab2(ou: f64, ov: f64, du: f64, dv: f64, hu: f64, hv: f64) -> Option<Crossin
 
 /// A rendered image with the mask of pixels that saw a moving object.
 pub struct RenderedImage {
+    /// Gray; from a colour sensor, the demosaiced image read as gray ([`vo_dataset::luma`]).
     pub image: GrayImage,
+    /// From a colour sensor: the demosaiced 8-bit RGB, interleaved.
+    pub rgb: Option<Vec<u8>>,
     pub moving: Vec<bool>,
 }
 
@@ -287,11 +393,23 @@ pub fn render_camera(
     let (w, h) = (cam.width as usize, cam.height as usize);
     let mut data = vec![0u8; w * h];
     let mut moving = vec![false; w * h];
+    // A colour sensor's photosites before demosaicing (one colour each).
+    let mut raw = if finish.colour {
+        vec![0f32; w * h]
+    } else {
+        Vec::new()
+    };
     let inv_samples = 1.0 / spp as f64;
+    let mut raw_rows: Vec<&mut [f32]> = if finish.colour {
+        raw.chunks_mut(w).collect()
+    } else {
+        (0..h).map(|_| &mut [][..]).collect()
+    };
     data.par_chunks_mut(w)
         .zip(moving.par_chunks_mut(w))
+        .zip(raw_rows.par_iter_mut())
         .enumerate()
-        .for_each(|(row, (out, out_moving))| {
+        .for_each(|(row, ((out, out_moving), out_raw))| {
             // Vertical slope of each subrow's rays, and the depth where they meet the ground
             // (infinite above the horizon).
             let slopes: Vec<(f64, f64)> = (0..spp)
@@ -310,11 +428,18 @@ pub fn render_camera(
             for (col, (px, pm)) in out.iter_mut().zip(out_moving.iter_mut()).enumerate() {
                 let mut sum = 0.0;
                 let mut saw_moving = false;
+                let channel = bayer_channel(row, col);
                 for (k, &s) in slopes.iter().enumerate() {
-                    let (value, is_moving) =
+                    let (value, surface) =
                         shade_sample(&columns, col * spp + k, s, eye, cam, surroundings);
-                    sum += value;
-                    saw_moving |= is_moving;
+                    sum += if finish.colour {
+                        value * surface_tint(surface, surroundings)[channel]
+                    } else {
+                        value
+                    };
+                    if let Surface::Box(i) = surface {
+                        saw_moving |= surroundings.boxes[i as usize].b.moving;
+                    }
                 }
                 let radiance = sum * inv_samples;
                 let mut level = radiance * 255.0 * finish.gain;
@@ -324,21 +449,35 @@ pub fn render_camera(
                 }
                 // Truncation is the floor once clamped to [0, 255] (and NaN gives 0, as a
                 // saturating cast would, which costs a few instructions more).
-                *px = trunc_small((level + 0.5).clamp(0.0, 255.0)) as u8;
+                if finish.colour {
+                    // The photosite saturates; it is quantised only after demosaicing.
+                    out_raw[col] = level.clamp(0.0, 255.0) as f32;
+                } else {
+                    *px = trunc_small((level + 0.5).clamp(0.0, 255.0)) as u8;
+                }
                 *pm = saw_moving;
             }
         });
+    drop(raw_rows);
+    let rgb = finish.colour.then(|| {
+        let rgb = demosaic_bilinear(&raw, w, h);
+        for (px, p) in data.iter_mut().zip(rgb.chunks_exact(3)) {
+            *px = vo_dataset::luma(p[0], p[1], p[2]);
+        }
+        rgb
+    });
     RenderedImage {
         image: GrayImage {
             width: cam.width,
             height: cam.height,
             data,
         },
+        rgb,
         moving,
     }
 }
 
-/// Radiance (0 … 1 before exposure) of one sample, and whether it is on a moving object.
+/// Radiance (0 … 1 before exposure) of one sample, and the surface it saw.
 #[inline]
 fn shade_sample(
     columns: &Columns,
@@ -347,7 +486,7 @@ fn shade_sample(
     eye: &GroundPose,
     cam: &CameraConfig,
     surroundings: &Surroundings<'_>,
-) -> (f64, bool) {
+) -> (f64, Surface) {
     let (dx, dz, a, glow) = columns.dir[sc];
     let (start, len) = columns.ranges[sc];
     let ground_y = cam.height_above_road;
@@ -385,10 +524,10 @@ fn shade_sample(
         let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
         // Grazing rays see a longer footprint: divide by the cosine of incidence.
         let footprint = ground_depth * pixel * ray_len / s;
-        return (ground(x, z, footprint, surroundings), false);
+        return (ground(x, z, footprint, surroundings), Surface::Ground);
     }
     let Some((c, kind)) = best_hit else {
-        return (sky(glow, s), false);
+        return (sky(glow, s), Surface::Sky);
     };
     let prepared = &surroundings.boxes[c.index as usize];
     let b = prepared.b;
@@ -432,7 +571,7 @@ fn shade_sample(
             )
         }
     };
-    (value, b.moving)
+    (value, Surface::Box(c.index))
 }
 
 /// The sky: bright and smooth, brightest near the horizon (KITTI's sky is nearly saturated),
@@ -823,6 +962,73 @@ fn car_side(b: &SceneBox, f: &FaceSample) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The RGGB mosaic of an RGB function sampled at each photosite.
+    fn mosaic(w: usize, h: usize, rgb: impl Fn(usize, usize) -> [f32; 3]) -> Vec<f32> {
+        (0..h)
+            .flat_map(|r| (0..w).map(move |c| (r, c)))
+            .map(|(r, c)| rgb(r, c)[bayer_channel(r, c)])
+            .collect()
+    }
+
+    #[test]
+    fn bilinear_demosaicing_restores_flat_colours_and_linear_ramps() {
+        let (w, h) = (9, 7);
+        // A flat colour comes back exactly, borders included.
+        let flat = demosaic_bilinear(&mosaic(w, h, |_, _| [200.0, 120.0, 40.0]), w, h);
+        assert!(flat.chunks(3).all(|p| p == [200, 120, 40]), "{flat:?}");
+        // A ramp linear in both directions is exact in the interior (bilinear interpolation
+        // of a linear function); the mosaic's layout is RGGB: red at (0, 0).
+        let ramp = |r: usize, c: usize| {
+            let (r, c) = (r as f32, c as f32);
+            [10.0 + 8.0 * c, 20.0 + 4.0 * r, 30.0 + 3.0 * c + 5.0 * r]
+        };
+        let out = demosaic_bilinear(&mosaic(w, h, ramp), w, h);
+        for r in 1..h - 1 {
+            for c in 1..w - 1 {
+                let expected = ramp(r, c).map(|v| v.round() as u8);
+                assert_eq!(
+                    out[3 * (r * w + c)..3 * (r * w + c) + 3],
+                    expected,
+                    "({r}, {c})"
+                );
+            }
+        }
+        assert_eq!(
+            [
+                bayer_channel(0, 0),
+                bayer_channel(0, 1),
+                bayer_channel(1, 0),
+                bayer_channel(1, 1)
+            ],
+            [0, 1, 1, 2]
+        );
+    }
+
+    #[test]
+    fn tints_keep_the_gray_brightness() {
+        let world_box = SceneBox {
+            centre_x: 0.0,
+            centre_z: 0.0,
+            heading: 0.0,
+            half_length: 1.0,
+            half_width: 1.0,
+            bottom: 0.0,
+            top: 1.0,
+            material: Material::Car,
+            id: 3,
+            moving: false,
+        };
+        let grid = RoadGrid::default();
+        let boxes = [world_box];
+        let surroundings = Surroundings::near(0.0, 0.0, boxes.iter(), &[], &grid, 0);
+        for surface in [Surface::Ground, Surface::Sky, Surface::Box(0)] {
+            let [r, g, b] = surface_tint(surface, &surroundings);
+            assert!((0.299 * r + 0.587 * g + 0.114 * b - 1.0).abs() < 1e-12);
+        }
+        let [r, _, b] = surface_tint(Surface::Sky, &surroundings);
+        assert!(b > 1.2 * r, "the sky is blue");
+    }
 
     #[test]
     fn slab_enters_the_facing_side() {

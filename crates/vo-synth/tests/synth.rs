@@ -192,8 +192,8 @@ fn rig_errors_move_the_right_image_only_and_the_calibration_stays_nominal() {
     // longer baseline (f·ΔB/Z, about 0.6 px here).
     let rig = scene.rig();
     let z = (eye.camera_pose().inverse() * face).z;
-    let expected_dx = error.disparity_offset_px
-        - rig.camera.fx * rig.baseline * error.baseline_scale_error / z;
+    let expected_dx =
+        error.disparity_offset_px - rig.camera.fx * rig.baseline * error.baseline_scale_error / z;
     let (dx, dy) = (right_err.0 - right.0, right_err.1 - right.1);
     eprintln!("right marker moved by ({dx:.4}, {dy:.4}) px, expected ({expected_dx:.4}, -0.4)");
     assert!((dx - expected_dx).abs() < 0.03, "{dx} vs {expected_dx}");
@@ -205,8 +205,13 @@ fn rig_errors_move_the_right_image_only_and_the_calibration_stays_nominal() {
         ..small_config(Route::Straight, 2)
     };
     write_sequence(&small, dir.path(), "00").unwrap();
-    let seq =
-        KittiSequence::open(dir.path(), "00", CameraPair::Gray, FrameSelection::default()).unwrap();
+    let seq = KittiSequence::open(
+        dir.path(),
+        "00",
+        CameraPair::Gray,
+        FrameSelection::default(),
+    )
+    .unwrap();
     let read = seq.rig();
     let expected = small.camera.rig();
     assert!((read.camera.cx - expected.camera.cx).abs() < 1e-9);
@@ -575,4 +580,59 @@ fn bad_configs_are_refused_with_a_reason() {
     .unwrap();
     assert_eq!(laps.frames(), 5000);
     assert!(laps.distance(4999) > 2000.0 + 1000.0);
+}
+
+#[test]
+fn the_colour_pair_is_written_in_kittis_colour_layout_and_reads_as_its_luma() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = SynthConfig {
+        pair: CameraPair::Colour,
+        ..small_config(Route::Straight, 2)
+    };
+    write_sequence(&config, dir.path(), "00").unwrap();
+    let seq_dir = dir.path().join("sequences/00");
+    assert!(seq_dir.join("image_2/000001.png").exists());
+    assert!(seq_dir.join("image_3/000001.png").exists());
+    assert!(!seq_dir.join("image_0").exists());
+    // The colour rig: camera 2 left of camera 0, 0.5323 m to camera 3, the nominal intrinsics.
+    let seq = KittiSequence::open(
+        dir.path(),
+        "00",
+        CameraPair::Colour,
+        FrameSelection::default(),
+    )
+    .unwrap();
+    let rig = seq.rig();
+    assert!((rig.baseline - vo_synth::KITTI_COLOUR_BASELINE_M).abs() < 1e-9);
+    assert!((rig.left_offset_in_cam0[0] - vo_synth::KITTI_COLOUR_LEFT_OFFSET_M).abs() < 1e-9);
+    assert!((rig.camera.fx - config.camera.fx).abs() < 1e-9);
+    let scene = Scene::new(&config).unwrap();
+    assert!((scene.rig().baseline - rig.baseline).abs() < 1e-9);
+    // The files are RGB with colour in them; read as gray they are the rendered gray.
+    let pair = render_frame(&scene, 1);
+    let rgb = pair.left_rgb.as_ref().unwrap();
+    let chroma = rgb
+        .chunks(3)
+        .filter(|p| (i32::from(p[2]) - i32::from(p[0])).abs() > 20)
+        .count();
+    assert!(chroma > rgb.len() / 3 / 10, "{chroma} coloured pixels");
+    let frame = seq.load(1).unwrap();
+    assert_eq!(frame.left, pair.left);
+    assert_eq!(frame.right, pair.right);
+    let luma: Vec<u8> = rgb
+        .chunks(3)
+        .map(|p| vo_dataset::luma(p[0], p[1], p[2]))
+        .collect();
+    assert_eq!(luma, pair.left.data);
+    // The mosaic and demosaicing leave their mark: the gray sensor's render differs.
+    let gray = render_frame(
+        &Scene::new(&SynthConfig {
+            pair: CameraPair::Gray,
+            ..config.clone()
+        })
+        .unwrap(),
+        1,
+    );
+    assert!(gray.left_rgb.is_none());
+    assert_ne!(gray.left, pair.left);
 }

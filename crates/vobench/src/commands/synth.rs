@@ -70,16 +70,35 @@ pub struct Args {
     pub rate: Option<f64>,
     /// Rig error: the right camera's principal point moved right by PX (±5), so measured
     /// disparities are PX smaller; calib.txt stays nominal.
-    #[arg(long, value_name = "PX", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "PX",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub disparity_offset: f64,
     /// Rig error: the right camera's principal point moved down by PX (±5); calib.txt stays
     /// nominal.
-    #[arg(long, value_name = "PX", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "PX",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub vertical_misalignment: f64,
     /// Rig error: the right camera at baseline × (1 + FRACTION) (±0.2); calib.txt stays
     /// nominal.
-    #[arg(long, value_name = "FRACTION", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "FRACTION",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub baseline_error: f64,
+    /// The pair rendered: gray (image_0/image_1) or colour (image_2/image_3 through a Bayer
+    /// colour sensor, KITTI's colour rig, calib.txt with P0–P3; read with `--pair colour`).
+    #[arg(long, default_value = "gray")]
+    pub pair: vo_dataset::CameraPair,
 }
 
 impl Args {
@@ -111,6 +130,7 @@ impl Args {
                 vertical_misalignment_px: self.vertical_misalignment,
                 baseline_scale_error: self.baseline_error,
             },
+            pair: self.pair,
         }
     }
 }
