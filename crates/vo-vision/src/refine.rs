@@ -1190,7 +1190,10 @@ mod tests {
         );
         // The pose is the held-offset one either way (the 1e-4 px hold is as firm at either
         // noise level, to a few micrometres).
-        let moved = (unit.pose.inverse() * scaled.pose).translation.vector.norm();
+        let moved = (unit.pose.inverse() * scaled.pose)
+            .translation
+            .vector
+            .norm();
         assert!(moved < 1e-5, "{moved}");
     }
 

@@ -558,7 +558,10 @@ fn synth_rig_errors_keep_the_nominal_calibration_and_run_plots_the_learnt_offset
         .map(|v| v.parse().unwrap())
         .collect();
     // The nominal rig: principal point and baseline as given, not as rendered.
-    assert!((p1[2] - 303.35).abs() < 1e-9 && (p1[6] - 92.36).abs() < 1e-9, "{p1:?}");
+    assert!(
+        (p1[2] - 303.35).abs() < 1e-9 && (p1[6] - 92.36).abs() < 1e-9,
+        "{p1:?}"
+    );
     assert!((-p1[3] / p1[0] - 0.5372).abs() < 1e-9, "{p1:?}");
     let plots = dir.path().join("plots");
     let (code, stdout, stderr) = run(&[
