@@ -1,8 +1,8 @@
 //! The learnt disparity offset on rigs with a known rectification error (issue 23): vo-synth
 //! renders the right camera with its principal point moved by 0.1, 0.2 and 0.3 px while
 //! `calib.txt` stays nominal, and the odometry must find the offset within 0.03 px by frame 10
-//! (over what it learns on the error-free rig, its own measurement bias, which stays within
-//! ±0.06 px)
+//! (on the colour rig: over what it learns on the error-free rig, the colour sensor's own
+//! bias of up to −0.04 px; every bias and error within ±0.06 px)
 //! and track 20 frames with an APE within 1.2× of the error-free rig's (plus the spread of
 //! renderings, see [`Rigs::check`]), for all five detectors.
 //!
@@ -25,8 +25,9 @@ use vo_vision::runner::run_sequence;
 const FRAMES: usize = 20;
 /// The frame whose record must carry the recovered offset.
 const CONVERGED_BY_FRAME: usize = 10;
-/// The injected offset is what a rig's learnt value exceeds the error-free rig's by: the
-/// pipeline's own bias (below) is in both.
+/// How far frame 10's offset may be from the injected one: on the gray rig the learnt value
+/// itself, on the colour rig the learnt value over the error-free rig's (the colour sensor's
+/// own bias, below, is in both).
 const OFFSET_TOLERANCE_PX: f64 = 0.03;
 /// On the error-free rig the odometry learns its own measurement bias: ORB and KAZE about
 /// −0.04 px on the gray sensor, FAST and GFTT −0.02…−0.03 px on the colour one (the Bayer
@@ -91,6 +92,9 @@ fn run(root: &Path, pair: CameraPair, detector: DetectorKind, known_offset_px: O
 /// binary and shared by the detectors' tests.
 pub struct Rigs {
     pub pair: CameraPair,
+    /// Measure the injected offset over the error-free rig's learnt value (a sensor with a
+    /// bias of its own) instead of from zero.
+    pub over_error_free: bool,
     pub label: &'static str,
     dirs: Vec<(f64, tempfile::TempDir)>,
 }
@@ -114,7 +118,12 @@ impl Rigs {
             "{label}: rendered 4 × {FRAMES} frames in {:.1} s",
             t.elapsed().as_secs_f64()
         );
-        Self { pair, label, dirs }
+        Self {
+            pair,
+            over_error_free: pair == CameraPair::Colour,
+            label,
+            dirs,
+        }
     }
 
     /// Checks one detector on every rig: the offset each injected rig shows at frame 10, the
@@ -150,9 +159,12 @@ impl Rigs {
                 " | {injected:.1} px: error {error:+.3} px (to error-free {:+.3}), APE {:.4} m ({to_free:.2}× error-free, {to_known:.2}× known offset {:.4} m)",
                 recovered - injected, learnt.ape_m, known.ape_m
             );
-            if (recovered - injected).abs() > OFFSET_TOLERANCE_PX
-                || error.abs() > ERROR_FREE_TOLERANCE_PX
-            {
+            let measured_error = if self.over_error_free {
+                recovered - injected
+            } else {
+                error
+            };
+            if measured_error.abs() > OFFSET_TOLERANCE_PX || error.abs() > ERROR_FREE_TOLERANCE_PX {
                 failures.push(format!(
                     "{injected} px: offset {:.3} px at frame {CONVERGED_BY_FRAME}, {recovered:.3} px above the error-free rig's (offsets {:.3?})",
                     learnt.offsets[CONVERGED_BY_FRAME], learnt.offsets
