@@ -60,8 +60,8 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = Pipeline::Stereo)]
     pub pipeline: Pipeline,
     /// Write the run's figures (trajectory against the ground truth with a zoom on the largest
-    /// deviation, drift and APE per frame, time per stereo pair, features per frame) as PNG and
-    /// SVG into this folder, with an index.html of them.
+    /// deviation, drift and APE per frame, time per stereo pair, features per frame, the learnt
+    /// disparity offset per frame) as PNG and SVG into this folder, with an index.html of them.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
 }
@@ -302,6 +302,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The learnt disparity offset each frame's depths used (the records' `disparity_offset_px`,
+/// plus the configured correction), against the frame.
+fn offset_chart(
+    records: &[FrameRecord],
+    config: &OdometryConfig,
+    subtitle: &str,
+) -> vo_plot::Chart {
+    let configured = config.stereo.disparity_offset_px;
+    let learnt: Vec<(f64, f64)> = records
+        .iter()
+        .map(|r| (r.frame as f64, configured + r.disparity_offset_px))
+        .collect();
+    let title = if config.stereo.estimate_disparity_offset {
+        "Learnt disparity offset"
+    } else {
+        "Disparity offset (configured, not learnt)"
+    };
+    vo_plot::Chart::new(
+        format!("{title}\n{subtitle}"),
+        "frame",
+        "disparity offset (px)",
+    )
+    .x_integer()
+    .detector(config.detector.name(), "offset used by the frame", learnt)
+}
+
 /// The run's figures and their index.html in `dir`; returns the index's path.
 fn write_plots(
     dir: &std::path::Path,
@@ -448,6 +474,13 @@ fn write_plots(
             "Keypoints, stereo matches, temporal matches and PnP inliers at each frame, in \
              {label}'s colour (a log axis where they span more than 10×)."
         ),
+    ));
+    figures.push((
+        "disparity_offset",
+        offset_chart(records, config, &subtitle).into(),
+        "The learnt disparity offset each frame's depths used (records' disparity_offset_px, \
+         plus any configured correction), to see it converge."
+            .into(),
     ));
     let mut index = Vec::new();
     for (stem, figure, note) in figures {
