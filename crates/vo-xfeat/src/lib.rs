@@ -167,8 +167,22 @@ impl XFeat {
         params: &DetectParams,
     ) -> Result<Features, XFeatError> {
         params.check()?;
-        self.pool
-            .install(|| self.detect_and_compute_here(image, params))
+        self.on_pool(|| self.detect_and_compute_here(image, params))
+    }
+
+    /// Runs `work` on XFeat's own pool and waits for it without taking other work meanwhile.
+    /// `ThreadPool::install` called from a worker of another rayon pool (a sweep's) keeps that
+    /// worker busy with its own pool's jobs while it waits, so a 100 ms detection could return
+    /// only after another whole job; from a thread outside every pool it simply blocks.
+    fn on_pool<T: Send>(&self, work: impl FnOnce() -> T + Send) -> T {
+        if rayon::current_thread_index().is_none() {
+            return self.pool.install(work);
+        }
+        std::thread::scope(|s| {
+            s.spawn(|| self.pool.install(work))
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        })
     }
 
     /// [`Self::detect_and_compute`] on the current thread pool.
@@ -202,17 +216,13 @@ impl XFeat {
         image: &GrayImage,
         points: &[(f32, f32)],
     ) -> Result<Vec<f32>, XFeatError> {
-        let input = prepare(image)?;
-        let net = self.run(&input)?;
-        let (sx, sy) = input.scale;
-        let scaled: Vec<(f32, f32)> = points.iter().map(|&(x, y)| (x / sx, y / sy)).collect();
-        Ok(detect::describe_points(&net, &scaled))
-    }
-
-    fn run(&self, input: &NetInput) -> Result<model::NetOutput, XFeatError> {
-        Ok(self
-            .pool
-            .install(|| self.net.forward(&input.data, input.height, input.width))?)
+        self.on_pool(|| {
+            let input = prepare(image)?;
+            let net = self.net.forward(&input.data, input.height, input.width)?;
+            let (sx, sy) = input.scale;
+            let scaled: Vec<(f32, f32)> = points.iter().map(|&(x, y)| (x / sx, y / sy)).collect();
+            Ok(detect::describe_points(&net, &scaled))
+        })
     }
 }
 

@@ -147,3 +147,33 @@ fn one_and_two_threads_give_identical_features() {
     assert_eq!(a.keypoints, b.keypoints);
     assert_eq!(a.descriptors, b.descriptors);
 }
+
+/// Called from a worker of another rayon pool (as in a sweep), a detection does not run that
+/// pool's queued jobs while it waits: they would be timed as part of it.
+#[test]
+fn a_detection_inside_another_pool_does_not_run_its_queued_jobs() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let image = vo_dataset::load_gray_png(
+        &repo().join("crates/vo-dataset/testdata/kitti/sequences/06/image_0/000000.png"),
+    )
+    .unwrap();
+    let xfeat = XFeat::load(&weights_path(None), 1).unwrap();
+    let sweep = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let queued_ran = Arc::new(AtomicBool::new(false));
+    let ran_meanwhile = sweep.install(|| {
+        let flag = Arc::clone(&queued_ran);
+        rayon::spawn(move || flag.store(true, Ordering::SeqCst));
+        xfeat
+            .detect_and_compute(&image, &DetectParams::default())
+            .unwrap();
+        queued_ran.load(Ordering::SeqCst)
+    });
+    assert!(
+        !ran_meanwhile,
+        "the sweep's queued job ran inside the detection"
+    );
+}

@@ -613,7 +613,9 @@ pub fn timings(records: &Records) -> Grid {
             matching,
             per(matches, matching),
             total,
-            mean(&|m| m.cpu_percent),
+            // XFeat computes on its own pool's thread, which the measuring thread's CPU time
+            // does not include.
+            mean(&|m| m.cpu_percent).filter(|_| det != Some(vo_config::DetectorKind::Xfeat)),
             memory(&|i| i.increment_mb),
             memory(&|i| i.baseline_mb),
             memory(&|i| i.peak_mb),
@@ -630,7 +632,8 @@ pub fn timings(records: &Records) -> Grid {
          description of both images + stereo matching (the paper's total is detection + \
          matching, so description must be in one of them; it does not say which); keypoints = \
          the right image's count (as the paper's, whose Table 7 keypoints equal Table 6's right \
-         column). CPU % = thread CPU time / wall time × 100 over the measurement. Timings and \
+         column). CPU % = thread CPU time / wall time × 100 over the measurement (— for XFeat, \
+         which computes on a thread of its own that this does not see). Timings and \
          CPU % were taken in the sweep, with other jobs running unless the records say \
          \"exclusive\". Memory: each of these jobs was run again alone, in a fresh vobench \
          process, so no other job adds to it: it loads the frame and prepares the images, takes \
