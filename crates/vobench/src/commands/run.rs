@@ -51,7 +51,8 @@ pub struct Args {
     /// Write the checkpoint every N frames (atomically; 0: never).
     #[arg(long, default_value_t = DEFAULT_CHECKPOINT_EVERY)]
     pub checkpoint_every: usize,
-    /// OpenCV's thread count (1: timings free of OpenCV's own parallelism).
+    /// OpenCV's and XFeat's thread count (1: timings free of the libraries' own parallelism;
+    /// 0: one per core).
     #[arg(long, default_value_t = 1)]
     pub opencv_threads: i32,
     /// stereo, or mono: the monocular pipeline on the pair's left camera (0 or 2), as
