@@ -126,12 +126,7 @@ pub(crate) fn conv_forward(
     if s.c_in == 1 && s.kernel == 3 && s.stride == 1 && s.padding == 1 && s.width >= 2 {
         return conv_single_channel_3x3(x, w, bias, s, relu);
     }
-    if std::env::var_os("XNW").is_none()
-        && s.c_in >= WINOGRAD_MIN_CHANNELS
-        && s.kernel == 3
-        && s.stride == 1
-        && s.padding == 1
-    {
+    if s.c_in >= WINOGRAD_MIN_CHANNELS && s.kernel == 3 && s.stride == 1 && s.padding == 1 {
         return conv3x3_winograd(x, w, bias, s, relu);
     }
     let (ho, wo) = (s.out_height(), s.out_width());
