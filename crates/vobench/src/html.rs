@@ -129,6 +129,25 @@ pub fn meta_list(items: &[(String, String)]) -> String {
     out
 }
 
+/// Writes each `(stem, figure, note)` as `dir/<stem>.{png,svg}` and returns the
+/// `(stem, caption)` pairs [`write_figure_index`] takes: the figure's title, then the note.
+pub fn write_figures(
+    dir: &Path,
+    figures: Vec<(&str, vo_plot::Figure, String)>,
+) -> anyhow::Result<Vec<(String, String)>> {
+    let mut index = Vec::new();
+    for (stem, figure, note) in figures {
+        figure
+            .write_png_svg(&dir.join(stem))
+            .with_context(|| format!("plotting into {}", dir.display()))?;
+        index.push((
+            stem.to_string(),
+            format!("{}. {note}", figure.title().replace('\n', " — ")),
+        ));
+    }
+    Ok(index)
+}
+
 /// `index.html` in `dir`: a title, the (term, value) lines, and each figure (`<stem>.svg`
 /// read from `dir`, inlined) with its caption. Written atomically; returns its path.
 pub fn write_figure_index(

@@ -389,16 +389,7 @@ fn write_plots(r: &EvalReport, args: &Args, dir: &Path) -> anyhow::Result<()> {
             "The paper's drift D(N) at each frame.".into(),
         ),
     ];
-    let mut index = Vec::new();
-    for (stem, figure, note) in figures {
-        figure
-            .write_png_svg(&dir.join(stem))
-            .with_context(|| format!("plotting into {}", dir.display()))?;
-        index.push((
-            stem.to_string(),
-            format!("{}. {note}", figure.title().replace('\n', " — ")),
-        ));
-    }
+    let index = crate::html::write_figures(dir, figures)?;
     let meta = vec![
         ("ground truth".to_string(), args.gt.display().to_string()),
         ("estimate".to_string(), args.est.display().to_string()),

@@ -483,16 +483,7 @@ fn write_plots(
          plus any configured correction), to see it converge."
             .into(),
     ));
-    let mut index = Vec::new();
-    for (stem, figure, note) in figures {
-        figure
-            .write_png_svg(&dir.join(stem))
-            .with_context(|| format!("plotting into {}", dir.display()))?;
-        index.push((
-            stem.to_string(),
-            format!("{}. {note}", figure.title().replace('\n', " — ")),
-        ));
-    }
+    let index = crate::html::write_figures(dir, figures)?;
     let meta = vec![
         ("data".to_string(), name.to_string()),
         (
