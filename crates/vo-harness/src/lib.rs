@@ -5,6 +5,7 @@
 //! and the resize in [`measure`].
 
 pub mod degrade;
+mod error;
 pub mod isolated;
 pub mod measure;
 pub mod repeatability;

@@ -241,7 +241,9 @@ fn degradation_of<'c>(
     config
         .degradations
         .get(job.degradation_index)
-        .ok_or_else(|| VisionError::Input("degradation index out of range".into()))
+        .ok_or(VisionError::DegradationIndex {
+            index: job.degradation_index,
+        })
 }
 
 /// The job's left and right images: resized to its resolution, then degraded.
@@ -347,7 +349,7 @@ pub fn measure_image(
         detect_ms,
         describe_ms,
         match_ms,
-    } = result.unwrap_or_else(|| Err(VisionError::Input("timed section did not run".into())))?;
+    } = result.unwrap_or_else(|| Err(VisionError::TimedSectionDidNotRun))?;
 
     let tol_y = config.stereo.inlier_row_tolerance_px as f32;
     let tol_d = config.stereo.inlier_disparity_tolerance_px as f32;
@@ -530,11 +532,7 @@ fn run_checkpointed(
         resume,
         c.every,
         |_, _| {},
-        |cp| {
-            let json = serde_json::to_vec(cp)
-                .map_err(|e| VisionError::Output(format!("{}: {e}", c.path.display())))?;
-            vo_dataset::write_atomic(&c.path, &json).map_err(|e| VisionError::Output(e.to_string()))
-        },
+        |cp| cp.save(&c.path),
     )
 }
 
@@ -604,8 +602,7 @@ pub fn measure_vo(
         });
         meter.stop();
     });
-    let output =
-        out.unwrap_or_else(|| Err(VisionError::Input("timed section did not run".into())))?;
+    let output = out.unwrap_or_else(|| Err(VisionError::TimedSectionDidNotRun))?;
     let summary = vo_vision::runner::RunSummary::from_records(&output.records);
     let series = match dataset.ground_truth() {
         Some(gt) if gt.len() == output.poses_cam0.len() => {

@@ -11,7 +11,7 @@ use vo_config::{BenchConfig, DescriptorKind};
 use vo_dataset::write_atomic;
 
 use crate::shard::{Balance, CostModel, ShardSpec};
-use crate::sweep::{fail, summarize, summary_csv, HarnessError, JobSpec, PlannedJob, Record};
+use crate::sweep::{summarize, summary_csv, HarnessError, JobSpec, PlannedJob, Record};
 
 /// The plan file of a run folder.
 pub const PLAN_FILE: &str = "plan.json";
@@ -217,11 +217,11 @@ pub(crate) fn write_jsonl(
     let mut text = String::new();
     for id in ids {
         if let Some(r) = records.get(*id) {
-            text.push_str(&serde_json::to_string(r).map_err(fail)?);
+            text.push_str(&serde_json::to_string(r)?);
             text.push('\n');
         }
     }
-    write_atomic(path, text.as_bytes()).map_err(fail)
+    write_atomic(path, text.as_bytes()).map_err(HarnessError::Write)
 }
 
 /// `records.jsonl`, `summary.json` and `summary.csv` of a run folder, from its job records in
@@ -237,21 +237,21 @@ pub(crate) fn write_aggregates(
     let summary = summarize(run, &ordered);
     write_atomic(
         &out_dir.join("summary.json"),
-        &serde_json::to_vec_pretty(&summary).map_err(fail)?,
+        &serde_json::to_vec_pretty(&summary)?,
     )
-    .map_err(fail)?;
+    .map_err(HarnessError::Write)?;
     write_atomic(
         &out_dir.join("summary.csv"),
         summary_csv(&summary).as_bytes(),
     )
-    .map_err(fail)
+    .map_err(HarnessError::Write)
 }
 
 /// A config as a run folder compares it: its `output` says where the run is, not what it is.
 fn comparable(config: &BenchConfig) -> Result<serde_json::Value, HarnessError> {
     let mut c = config.clone();
     c.output = None;
-    serde_json::to_value(&c).map_err(fail)
+    Ok(serde_json::to_value(&c)?)
 }
 
 /// Refuses a run folder that holds another configuration's run: tasks of two configs writing
@@ -261,7 +261,13 @@ pub fn check_run_folder(out_dir: &Path, config: &BenchConfig) -> Result<(), Harn
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(fail(format!("reading {}: {e}", path.display()))),
+        Err(source) => {
+            return Err(HarnessError::Io {
+                action: "reading",
+                path,
+                source,
+            })
+        }
     };
     let theirs: BenchConfig =
         serde_json::from_str(&text).map_err(|e| HarnessError::ForeignRun {
@@ -289,14 +295,11 @@ pub fn write_run_files(
 ) -> Result<(), HarnessError> {
     write_atomic(
         &out_dir.join(CONFIG_FILE),
-        &serde_json::to_vec_pretty(config).map_err(fail)?,
+        &serde_json::to_vec_pretty(config)?,
     )
-    .map_err(fail)?;
-    write_atomic(
-        &out_dir.join(PLAN_FILE),
-        &serde_json::to_vec_pretty(plan).map_err(fail)?,
-    )
-    .map_err(fail)
+    .map_err(HarnessError::Write)?;
+    write_atomic(&out_dir.join(PLAN_FILE), &serde_json::to_vec_pretty(plan)?)
+        .map_err(HarnessError::Write)
 }
 
 /// Reads a run folder's `config.json` and `plan.json`.
@@ -305,26 +308,24 @@ pub fn read_run_files(out_dir: &Path) -> Result<(BenchConfig, PlanFile), Harness
         let path = out_dir.join(name);
         std::fs::read_to_string(&path)
             .map(|t| (t, path.clone()))
-            .map_err(|e| {
-                HarnessError::Input(format!(
-                    "{}: {e} (not a sweep run folder, or one written before plans were kept: \
-                     run the sweep again with --resume)",
-                    path.display()
-                ))
+            .map_err(|source| HarnessError::RunFileRead {
+                path: path.clone(),
+                source,
             })
     };
     let (text, path) = read(CONFIG_FILE)?;
-    let config: BenchConfig = vo_config::from_json_str(&text, &path.display().to_string())
-        .map_err(|e| HarnessError::Input(e.to_string()))?;
+    let config: BenchConfig = vo_config::from_json_str(&text, &path.display().to_string())?;
     let (text, path) = read(PLAN_FILE)?;
-    let plan: PlanFile = serde_json::from_str(&text)
-        .map_err(|e| HarnessError::Input(format!("{}: {e}", path.display())))?;
+    let plan: PlanFile = serde_json::from_str(&text).map_err(|source| HarnessError::PlanJson {
+        path: path.clone(),
+        source,
+    })?;
     if plan.format != PLAN_FORMAT {
-        return Err(HarnessError::Input(format!(
-            "{}: plan format {} (this vobench reads {PLAN_FORMAT})",
-            path.display(),
-            plan.format
-        )));
+        return Err(HarnessError::PlanFormat {
+            path,
+            found: plan.format,
+            expected: PLAN_FORMAT,
+        });
     }
     Ok((config, plan))
 }

@@ -35,49 +35,11 @@ use crate::measure::{
 };
 use crate::run_folder::{
     check_run_folder, failure_path, plan_file, read_records, write_aggregates, write_jsonl,
-    write_run_files, FailureRecord, MissingJob, PlanFile,
+    write_run_files, FailureRecord, PlanFile,
 };
 use crate::shard::{CostModel, ShardSpec};
 
-#[derive(Debug, thiserror::Error)]
-pub enum HarnessError {
-    /// The configuration or the data is wrong (exit code 3 in the CLI).
-    #[error("{0}")]
-    Input(String),
-    #[error("{0}")]
-    Failure(String),
-    /// The run folder holds another configuration's run.
-    #[error("{}: {detail}; use another --out folder, or remove this one", dir.display())]
-    ForeignRun { dir: PathBuf, detail: String },
-    /// Planned jobs of a run folder have no record (the merge).
-    #[error("{}: {} of {planned} planned jobs have no record:\n{}", dir.display(), missing.len(), list_missing(missing))]
-    Incomplete {
-        dir: PathBuf,
-        planned: usize,
-        missing: Vec<MissingJob>,
-    },
-}
-
-/// The first jobs of a list, a line each (a cluster run may miss thousands).
-fn list_missing(missing: &[MissingJob]) -> String {
-    const SHOWN: usize = 50;
-    let mut lines: Vec<String> = missing
-        .iter()
-        .take(SHOWN)
-        .map(|m| format!("  {m}"))
-        .collect();
-    if missing.len() > SHOWN {
-        lines.push(format!(
-            "  … and {} more (vobench slurm status lists them by shard)",
-            missing.len() - SHOWN
-        ));
-    }
-    lines.join("\n")
-}
-
-pub(crate) fn fail(e: impl std::fmt::Display) -> HarnessError {
-    HarnessError::Failure(e.to_string())
-}
+pub use crate::error::HarnessError;
 
 /// One job of the plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -218,7 +180,7 @@ fn open_datasets(
             let root = resolve(config_dir, &spec.kitti_root);
             let (_, stamp) =
                 crate::synthetic::ensure_rendered(synth, &root, &spec.sequence, progress)
-                    .map_err(|e| HarnessError::Input(format!("datasets[{i}]: {e}")))?;
+                    .map_err(|message| HarnessError::SyntheticRender { index: i, message })?;
             synthetic_stamps.push(stamp);
         }
     }
@@ -232,19 +194,18 @@ fn open_datasets(
         let root = resolve(config_dir, &spec.kitti_root);
         let euroc = spec.euroc.as_ref().map(|dir| resolve(config_dir, dir));
         let open = |sel| -> Result<Box<dyn StereoDataset>, HarnessError> {
-            let input = |e: String| HarnessError::Input(format!("datasets[{i}]: {e}"));
+            let open_failed = |source| HarnessError::DatasetOpen { index: i, source };
             match &euroc {
                 Some(dir) => {
-                    let raw = vo_dataset::euroc::open_euroc(dir, sel)
-                        .map_err(|e| input(e.to_string()))?;
+                    let raw = vo_dataset::euroc::open_euroc(dir, sel).map_err(open_failed)?;
                     Ok(Box::new(
                         vo_vision::rectified::RectifiedSequence::new(raw)
-                            .map_err(|e| input(e.to_string()))?,
+                            .map_err(|source| HarnessError::DatasetRectify { index: i, source })?,
                     ))
                 }
                 None => Ok(Box::new(
                     KittiSequence::open(&root, &spec.sequence, CameraPair::Gray, sel)
-                        .map_err(|e| input(e.to_string()))?,
+                        .map_err(open_failed)?,
                 )),
             }
         };
@@ -329,18 +290,17 @@ pub fn plan_jobs(
     synthetic_stamps: &[String],
 ) -> Result<Vec<PlannedJob>, HarnessError> {
     if shapes.len() != config.datasets.len() {
-        return Err(fail(format!(
-            "{} dataset shapes for the config's {} datasets",
-            shapes.len(),
-            config.datasets.len()
-        )));
+        return Err(HarnessError::ShapeCount {
+            shapes: shapes.len(),
+            datasets: config.datasets.len(),
+        });
     }
     let count = planned_job_count(config, shapes);
     if count > MAX_PLANNED_JOBS {
-        return Err(HarnessError::Input(format!(
-            "the config plans {count} jobs (frames × detector/descriptor pairs × resolutions × \
-             degradations × repeats, plus VO runs), more than the {MAX_PLANNED_JOBS} accepted"
-        )));
+        return Err(HarnessError::TooManyJobs {
+            count,
+            max: MAX_PLANNED_JOBS,
+        });
     }
     let mut jobs = Vec::new();
     let id_of = |spec: &JobSpec, params: &DetectorParams| -> Result<String, HarnessError> {
@@ -353,8 +313,7 @@ pub fn plan_jobs(
             &config.stereo,
             &config.datasets,
             synthetic_stamps,
-        ))
-        .map_err(fail)?;
+        ))?;
         Ok(format!("{:016x}", fnv1a64(key.as_bytes())))
     };
     let experiments = experiments_of(config);
@@ -436,11 +395,11 @@ pub fn plan_jobs(
                         .all_frames
                         .iter()
                         .position(|&f| f == frame)
-                        .ok_or_else(|| {
-                            HarnessError::Input(format!(
-                                "datasets[{di}]: scene {scene:?} frame {frame} is not in {}",
-                                shape.name
-                            ))
+                        .ok_or_else(|| HarnessError::SceneFrame {
+                            index: di,
+                            scene: scene.clone(),
+                            frame,
+                            sequence: shape.name.clone(),
                         })?;
                     for (det, descriptors) in detectors_of(e) {
                         for descriptor in descriptors {
@@ -526,7 +485,7 @@ pub struct SweepOutcome {
 /// The cost model of `options.costs`, or the built-in one.
 fn cost_model(costs: Option<&Path>) -> Result<CostModel, HarnessError> {
     match costs {
-        Some(p) => CostModel::from_records_file(p).map_err(|e| HarnessError::Input(e.to_string())),
+        Some(p) => Ok(CostModel::from_records_file(p)?),
         None => Ok(CostModel::built_in()),
     }
 }
@@ -603,14 +562,16 @@ pub fn run_sweep_with(
     // A shard is one task of a cluster run: the folder fills with the other tasks' records,
     // and a requeued task continues its own.
     if has_jobs && !options.resume && options.shard.is_none() {
-        return Err(HarnessError::Input(format!(
-            "{} already holds a run: pass --resume to continue it, or remove it",
-            out_dir.display()
-        )));
+        return Err(HarnessError::RunExists {
+            dir: out_dir.to_path_buf(),
+        });
     }
-    std::fs::create_dir_all(&jobs_dir)
-        .map_err(|e| fail(format!("creating {}: {e}", jobs_dir.display())))?;
-    vo_dataset::check_writable(&jobs_dir).map_err(fail)?;
+    std::fs::create_dir_all(&jobs_dir).map_err(|source| HarnessError::Io {
+        action: "creating",
+        path: jobs_dir.clone(),
+        source,
+    })?;
+    vo_dataset::check_writable(&jobs_dir).map_err(HarnessError::Write)?;
     let model = cost_model(options.costs.as_deref())?;
     let ds = open_datasets(config, config_dir, options.progress)?;
     let plan = plan_jobs(config, &ds.shapes(), &ds.synthetic_stamps)?;
@@ -648,22 +609,28 @@ pub fn run_sweep_with(
             std::fs::OpenOptions::new()
                 .append(true)
                 .open(&records_path)
-                .map_err(|e| fail(format!("opening {}: {e}", records_path.display())))?,
+                .map_err(|source| HarnessError::Io {
+                    action: "opening",
+                    path: records_path.clone(),
+                    source,
+                })?,
         ))
     } else {
         None
     };
     let checkpoints_dir = out_dir.join("checkpoints");
     if options.checkpoint_every > 0 {
-        std::fs::create_dir_all(&checkpoints_dir)
-            .map_err(|e| fail(format!("creating {}: {e}", checkpoints_dir.display())))?;
+        std::fs::create_dir_all(&checkpoints_dir).map_err(|source| HarnessError::Io {
+            action: "creating",
+            path: checkpoints_dir.clone(),
+            source,
+        })?;
     }
 
-    vo_vision::set_threads(1).map_err(fail)?;
+    vo_vision::set_threads(1)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.jobs.max(1))
-        .build()
-        .map_err(fail)?;
+        .build()?;
     let bar = if options.progress {
         indicatif::ProgressBar::new(todo.len() as u64)
     } else {
@@ -773,7 +740,7 @@ pub fn run_sweep_with(
                     let failure = FailureRecord {
                         job_id: job.id.clone(),
                         shard: options.shard,
-                        bad_input: matches!(e, HarnessError::Input(_)),
+                        bad_input: e.is_bad_input(),
                         error: e.to_string(),
                     };
                     if let Err(w) = serde_json::to_vec_pretty(&failure)
@@ -796,9 +763,7 @@ pub fn run_sweep_with(
     });
     bar.finish_and_clear();
     if let Some(e) = write_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        return Err(fail(format!(
-            "writing results failed, so the sweep stopped: {e} (the jobs saved before it are kept; --resume continues)"
-        )));
+        return Err(HarnessError::WriteStopped { message: e });
     }
     let failed = failed.into_inner().unwrap_or_else(|p| p.into_inner());
     if options.shard.is_none() {
@@ -840,9 +805,8 @@ fn run_job(
         JobSpec::Image(j) => {
             let frame = ds.full[job.dataset_index]
                 .load(job.frame_index)
-                .map_err(|e| HarnessError::Input(e.to_string()))?;
-            let mut m =
-                measure_image(config, j, &job.params, &frame, cache, timed).map_err(fail)?;
+                .map_err(HarnessError::FrameLoad)?;
+            let mut m = measure_image(config, j, &job.params, &frame, cache, timed)?;
             if let Some((p, config_dir)) = isolate.filter(|(p, _)| (p.select)(j)) {
                 m.isolated_memory =
                     Some(measure_isolated(config, config_dir, job, j, &m, p, timed)?);
@@ -863,8 +827,7 @@ fn run_job(
                 ds.range[job.dataset_index].as_ref(),
                 timed,
                 checkpoint,
-            )
-            .map_err(fail)?;
+            )?;
             Ok(Record::Vo {
                 job_id: job.id.clone(),
                 timing,
@@ -890,12 +853,13 @@ fn measure_isolated(
     let spec = config
         .datasets
         .get(job.dataset_index)
-        .ok_or_else(|| fail("dataset index out of range"))?;
+        .ok_or(HarnessError::DatasetIndex {
+            index: job.dataset_index,
+        })?;
     if spec.euroc.is_some() {
-        return Err(HarnessError::Input(format!(
-            "datasets[{}]: memory measured alone reads KITTI datasets only, not EuRoC",
-            job.dataset_index
-        )));
+        return Err(HarnessError::IsolatedEuroc {
+            index: job.dataset_index,
+        });
     }
     let root = resolve(config_dir, &spec.kitti_root);
     let request = MemoryRequest {
@@ -911,17 +875,14 @@ fn measure_isolated(
     timed(&mut || answer = Some(probe.measure(&request)));
     let report = answer
         .unwrap_or_else(|| Err(IsolatedError::Child("the measurement did not run".into())))
-        .map_err(|e| match e {
-            IsolatedError::Input(m) => HarnessError::Input(m),
-            e => fail(format!("memory measured alone: {e}")),
-        })?;
+        .map_err(HarnessError::Isolated)?;
     let ours = (measured.keypoints_left, measured.keypoints_right);
     let theirs = (report.keypoints_left, report.keypoints_right);
     if ours != theirs {
-        return Err(fail(format!(
-            "memory measured alone: the child detected {theirs:?} keypoints (left, right), \
-             the sweep {ours:?}: not the same job"
-        )));
+        return Err(HarnessError::IsolatedMismatch {
+            child: theirs,
+            sweep: ours,
+        });
     }
     Ok(report.memory)
 }

@@ -81,7 +81,10 @@ fn checkpoint_after(frames: usize) -> vo_vision::runner::RunCheckpoint {
         |_, _| {},
         |c| {
             kept = Some(c.clone());
-            Err(vo_vision::VisionError::Output("killed".into()))
+            Err(vo_vision::VisionError::CheckpointWrite {
+                path: "killed".into(),
+                source: "the test stops the run here".into(),
+            })
         },
     );
     assert!(stopped.is_err(), "the run stops at its first checkpoint");

@@ -320,7 +320,7 @@ impl MonoOdometry {
         image: &GrayImage,
     ) -> Result<MonoFrameRecord, VisionError> {
         let Some(pending) = self.pending.as_ref() else {
-            return Err(VisionError::Input("no pending bootstrap".into()));
+            return Err(VisionError::MonoState("no pending bootstrap"));
         };
         let between_status = |initial: bool| MonoStatus::Bootstrap {
             stage: "between".into(),
@@ -348,7 +348,7 @@ impl MonoOdometry {
             Some(pose) => {
                 self.bootstraps += 1;
                 let Some(pending) = self.pending.take() else {
-                    return Err(VisionError::Input("no pending bootstrap".into()));
+                    return Err(VisionError::MonoState("no pending bootstrap"));
                 };
                 if pending.initial {
                     let first = self.poses[pending.first_index];
@@ -382,7 +382,7 @@ impl MonoOdometry {
             None => {
                 // Not enough: widen the baseline by a frame, or start over from here.
                 let Some(p) = self.pending.as_mut() else {
-                    return Err(VisionError::Input("no pending bootstrap".into()));
+                    return Err(VisionError::MonoState("no pending bootstrap"));
                 };
                 let initial = p.initial;
                 let give_up = index - p.first_index >= BOOTSTRAP_RETRY_FACTOR * p.baseline_frames;
@@ -561,9 +561,7 @@ impl MonoOdometry {
     ) -> Result<MonoFrameRecord, VisionError> {
         let mut timings = MonoTimings::default();
         let Some(prev) = self.prev_image.as_ref() else {
-            return Err(VisionError::Input(
-                "tracking without a previous image".into(),
-            ));
+            return Err(VisionError::MonoState("tracking without a previous image"));
         };
         // §2.2 and §2.4: KLT of landmarks and candidates from the previous frame, in one call.
         let t = Instant::now();

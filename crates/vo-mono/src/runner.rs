@@ -53,10 +53,9 @@ pub fn run_mono(
         match seq.ground_truth() {
             Some(gt) => ScaleSource::GroundTruth(gt.to_vec()),
             None => {
-                return Err(VisionError::Input(format!(
-                    "{}: ground-truth scale asked for, but the sequence has no ground truth",
-                    seq.name
-                )))
+                return Err(VisionError::NoGroundTruth {
+                    sequence: seq.name.clone(),
+                })
             }
         }
     } else {

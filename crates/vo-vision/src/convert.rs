@@ -15,12 +15,10 @@ pub fn gray_as_mat(image: &GrayImage) -> Result<BoxedRef<'_, Mat>, VisionError> 
         || image.width == 0
         || image.height == 0
     {
-        return Err(VisionError::Input(format!(
-            "image buffer of {} bytes for {}x{}",
-            image.data.len(),
-            image.width,
-            image.height
-        )));
+        return Err(VisionError::ImageBuffer {
+            len: image.data.len(),
+            size: image.size(),
+        });
     }
     Ok(Mat::new_rows_cols_with_data(
         image.height as i32,
@@ -32,10 +30,9 @@ pub fn gray_as_mat(image: &GrayImage) -> Result<BoxedRef<'_, Mat>, VisionError> 
 /// Copies an 8-bit single-channel `Mat` into a grayscale image.
 pub fn mat_to_gray(mat: &impl MatTraitConst) -> Result<GrayImage, VisionError> {
     if mat.typ() != CV_8UC1 {
-        return Err(VisionError::Input(format!(
-            "expected an 8-bit gray Mat, got type {}",
-            mat.typ()
-        )));
+        return Err(VisionError::NotGray8 {
+            mat_type: mat.typ(),
+        });
     }
     let (rows, cols) = (mat.rows(), mat.cols());
     let mut data = Vec::with_capacity(rows as usize * cols as usize);
@@ -207,11 +204,10 @@ pub fn keypoints_to_cv(keypoints: &[Keypoint]) -> Result<Vector<KeyPoint>, Visio
     let mut out = Vector::<KeyPoint>::new();
     KeyPoint::convert_to(&positions, &mut out, 1.0, 0.0, 0, -1)?;
     if out.len() != keypoints.len() {
-        return Err(VisionError::Unsupported(format!(
-            "KeyPoint::convert made {} keypoints of {}",
-            out.len(),
-            keypoints.len()
-        )));
+        return Err(VisionError::KeypointConversion {
+            made: out.len(),
+            expected: keypoints.len(),
+        });
     }
     match raw_elements(&out) {
         Some(begin) => {

@@ -121,9 +121,7 @@ impl Descriptors {
                 data: mat.data_typed::<f32>()?.to_vec(),
                 dims: cols,
             }),
-            d => Err(VisionError::Unsupported(format!(
-                "descriptor Mat of depth {d}"
-            ))),
+            depth => Err(VisionError::DescriptorDepth { depth }),
         }
     }
 }
@@ -378,12 +376,11 @@ impl FeatureExtractor {
             }
         };
         if descriptors.len() != keypoints.len() {
-            return Err(VisionError::Unsupported(format!(
-                "{} returned {} descriptors for {} keypoints",
-                self.descriptor_kind,
-                descriptors.len(),
-                keypoints.len()
-            )));
+            return Err(VisionError::DescriptorRows {
+                descriptor: self.descriptor_kind,
+                rows: descriptors.len(),
+                keypoints: keypoints.len(),
+            });
         }
         Ok((keypoints, descriptors, detect_ms))
     }
@@ -416,12 +413,11 @@ impl FeatureExtractor {
                 let kept = keypoints_from_cv(&kps);
                 let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
                 if descriptors.len() != kept.len() {
-                    return Err(VisionError::Unsupported(format!(
-                        "{} descriptor returned {} rows for {} keypoints",
-                        self.descriptor_kind,
-                        descriptors.len(),
-                        kept.len()
-                    )));
+                    return Err(VisionError::DescriptorRows {
+                        descriptor: self.descriptor_kind,
+                        rows: descriptors.len(),
+                        keypoints: kept.len(),
+                    });
                 }
                 Ok((kept, descriptors))
             }
@@ -517,9 +513,9 @@ fn create(kind: DetectorKind, p: &DetectorParams) -> Result<Ptr<Feature2D>, Visi
         )?
         .into(),
         DetectorKind::Xfeat => {
-            return Err(VisionError::Unsupported(
-                "xfeat is not an OpenCV algorithm".into(),
-            ))
+            return Err(VisionError::NotOpenCv {
+                detector: DetectorKind::Xfeat,
+            })
         }
     })
 }

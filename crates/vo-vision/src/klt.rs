@@ -152,17 +152,14 @@ fn refine_matches_with(
     guesses: &[Point2<f64>],
 ) -> Result<Vec<Option<Point2<f64>>>, VisionError> {
     if reference_points.len() != guesses.len() {
-        return Err(VisionError::Input(format!(
-            "KLT: {} reference points for {} guesses",
-            reference_points.len(),
-            guesses.len()
-        )));
+        return Err(VisionError::KltPoints {
+            points: reference_points.len(),
+            guesses: guesses.len(),
+        });
     }
     let sized = |i: &GrayImage| i.data.len() == i.width as usize * i.height as usize;
     if !sized(reference) || !sized(current) {
-        return Err(VisionError::Input(
-            "KLT: image data does not match its size".into(),
-        ));
+        return Err(VisionError::KltImageData);
     }
     let mut refined = Vec::with_capacity(guesses.len());
     match kernel {

@@ -496,16 +496,10 @@ impl StereoOdometry {
         odometry.reference = match checkpoint.reference {
             None => None,
             Some(r) => {
-                let image = reference_image.ok_or_else(|| {
-                    VisionError::Input(format!(
-                        "restoring the odometry needs frame {}'s left image",
-                        r.frame
-                    ))
-                })?;
+                let image = reference_image
+                    .ok_or(VisionError::CheckpointImageMissing { frame: r.frame })?;
                 if r.points.len() != r.observations.len() {
-                    return Err(VisionError::Input(
-                        "checkpoint: points and observations differ in number".into(),
-                    ));
+                    return Err(VisionError::CheckpointShape);
                 }
                 Some(Reference {
                     frame: r.frame,
@@ -787,8 +781,8 @@ impl StereoOdometry {
                     (stereo.join(), search)
                 });
                 *first_search = Some(search);
-                stereo.map_err(|_| {
-                    VisionError::Unsupported("the stereo matching thread panicked".into())
+                stereo.map_err(|_| VisionError::WorkerPanicked {
+                    stage: "stereo matching",
                 })?
             }
             _ => match_in_stereo(),
@@ -822,8 +816,8 @@ impl StereoOdometry {
                     let left = left_extractor.detect_and_describe(&frame.left);
                     (left, right.join())
                 });
-                let r = r.map_err(|_| {
-                    VisionError::Unsupported("the right image's extraction thread panicked".into())
+                let r = r.map_err(|_| VisionError::WorkerPanicked {
+                    stage: "right image's extraction",
                 })?;
                 timings.detect_ms = ms_since(t);
                 (l?, r?)

@@ -79,11 +79,10 @@ pub fn solve_pnp_ransac(
     guess: Option<&Pose>,
 ) -> Result<Option<PnpSolution>, VisionError> {
     if points.len() != pixels.len() {
-        return Err(VisionError::Input(format!(
-            "{} points for {} pixels",
-            points.len(),
-            pixels.len()
-        )));
+        return Err(VisionError::PnpPoints {
+            points: points.len(),
+            pixels: pixels.len(),
+        });
     }
     if points.len() < MIN_PNP_CORRESPONDENCES {
         return Ok(None);
@@ -139,8 +138,7 @@ fn solve_pnp_ransac_rust(
         confidence: params.confidence,
         seed: DEFAULT_RANSAC_SEED,
     };
-    let solution = pnp_ransac(points, pixels, camera, &options, guess)
-        .map_err(|e| VisionError::Input(e.to_string()))?;
+    let solution = pnp_ransac(points, pixels, camera, &options, guess)?;
     Ok(solution.map(|s| PnpSolution {
         pose: s.pose,
         inliers: s.inliers,

@@ -26,22 +26,18 @@ pub struct RectifiedSequence {
 pub fn opencv_calibration(raw: &RawStereoSequence) -> Result<RawStereoCalibration, VisionError> {
     let (l, r) = (&raw.rig.left, &raw.rig.right);
     if l.distortion_model != r.distortion_model {
-        return Err(VisionError::Input(format!(
-            "{}: the left camera is {} and the right one {}: both must have the same lens model",
-            raw.source.display(),
-            l.distortion_model.name(),
-            r.distortion_model.name()
-        )));
+        return Err(VisionError::RigLensModels {
+            rig: raw.source.clone(),
+            left: l.distortion_model.name(),
+            right: r.distortion_model.name(),
+        });
     }
     if (l.width, l.height) != (r.width, r.height) {
-        return Err(VisionError::Input(format!(
-            "{}: the left camera is {}x{} and the right one {}x{}: both must have the same resolution",
-            raw.source.display(),
-            l.width,
-            l.height,
-            r.width,
-            r.height
-        )));
+        return Err(VisionError::RigResolutions {
+            rig: raw.source.clone(),
+            left: (l.width, l.height),
+            right: (r.width, r.height),
+        });
     }
     let rotation = raw.rig.right_from_left.rotation.to_rotation_matrix();
     let m = rotation.matrix();
@@ -69,8 +65,8 @@ pub fn opencv_calibration(raw: &RawStereoSequence) -> Result<RawStereoCalibratio
 impl RectifiedSequence {
     /// Builds the rectification maps (once) and the ground truth of the selected frames.
     pub fn new(raw: RawStereoSequence) -> Result<Self, VisionError> {
-        let rectifier = Rectifier::new(&opencv_calibration(&raw)?)
-            .map_err(|e| VisionError::Input(format!("{}: {e}", raw.source.display())))?;
+        let rectifier =
+            Rectifier::new(&opencv_calibration(&raw)?).map_err(|e| e.in_file(&raw.source))?;
         let rig = rectifier.rig();
         let timestamps: Vec<f64> = raw.frames.iter().map(|f| f.seconds()).collect();
         let mut notes = raw.notes.clone();

@@ -94,9 +94,7 @@ fn valid_region(
         right.1.data_typed::<f32>()?,
     ];
     if maps.iter().any(|m| m.len() != w * h) {
-        return Err(VisionError::Input(
-            "rectification maps of the wrong size".into(),
-        ));
+        return Err(VisionError::RectificationMaps);
     }
     let (max_x, max_y) = ((w - 1) as f32, (h - 1) as f32);
     let inside = |x: f32, y: f32| (0.0..=max_x).contains(&x) && (0.0..=max_y).contains(&y);
@@ -114,9 +112,7 @@ fn valid_region(
         }
     }
     if valid == 0 {
-        return Err(VisionError::Input(
-            "no rectified pixel sees both raw images: the calibration does not describe a stereo pair".into(),
-        ));
+        return Err(VisionError::NoStereoOverlap);
     }
     Ok(ValidRegion {
         x0: x0 as u32,
@@ -150,37 +146,38 @@ pub struct RawStereoCalibration {
 impl RawStereoCalibration {
     /// Parses the JSON form (the struct's fields).
     pub fn from_json_str(json: &str) -> Result<Self, VisionError> {
-        serde_json::from_str(json)
-            .map_err(|e| VisionError::Input(format!("stereo calibration JSON: {e}")))
+        serde_json::from_str(json).map_err(VisionError::CalibrationJson)
     }
 
     /// Reads the JSON form from a file.
     pub fn from_json_file(path: &Path) -> Result<Self, VisionError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| VisionError::Input(format!("{}: {e}", path.display())))?;
-        Self::from_json_str(&text)
-            .map_err(|e| VisionError::Input(format!("{}: {e}", path.display())))
+        let text =
+            std::fs::read_to_string(path).map_err(|source| VisionError::CalibrationRead {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Self::from_json_str(&text).map_err(|e| e.in_file(path))
     }
 
     fn validate(&self) -> Result<(), VisionError> {
         if self.width == 0 || self.height == 0 {
-            return Err(VisionError::Input(format!(
-                "calibration image size {}x{}",
-                self.width, self.height
-            )));
+            return Err(VisionError::CalibrationImageSize {
+                size: (self.width, self.height),
+            });
         }
         for (name, d) in [("d1", &self.d1), ("d2", &self.d2)] {
             if self.model == LensModel::Fisheye && d.len() != 4 {
-                return Err(VisionError::Input(format!(
-                    "{name} has {} coefficients; the fisheye model takes 4 (k1 k2 k3 k4)",
-                    d.len()
-                )));
+                return Err(VisionError::FisheyeCoefficients {
+                    camera: name,
+                    count: d.len(),
+                });
             }
             if !DISTORTION_LENGTHS.contains(&d.len()) {
-                return Err(VisionError::Input(format!(
-                    "{name} has {} coefficients; OpenCV takes one of {DISTORTION_LENGTHS:?}",
-                    d.len()
-                )));
+                return Err(VisionError::DistortionCoefficients {
+                    camera: name,
+                    count: d.len(),
+                    accepted: &DISTORTION_LENGTHS,
+                });
             }
         }
         let all = self
@@ -193,9 +190,7 @@ impl RawStereoCalibration {
             .chain(&self.d1)
             .chain(&self.d2);
         if !all.into_iter().all(|v| v.is_finite()) {
-            return Err(VisionError::Input(
-                "stereo calibration has a non-finite value".into(),
-            ));
+            return Err(VisionError::NonFiniteCalibration);
         }
         Ok(())
     }
@@ -327,16 +322,11 @@ impl Rectifier {
         let (fx, fy, cx, cy) = (p(&p1, 0, 0)?, p(&p1, 1, 1)?, p(&p1, 0, 2)?, p(&p1, 1, 2)?);
         let (p2_tx, p2_ty) = (p(&p2, 0, 3)?, p(&p2, 1, 3)?);
         if p2_ty.abs() > p2_tx.abs() {
-            return Err(VisionError::Unsupported(
-                "vertical stereo rig: the odometry assumes a horizontal baseline".into(),
-            ));
+            return Err(VisionError::VerticalRig);
         }
         let baseline = -p2_tx / p(&p2, 0, 0)?;
         if !(baseline > 0.0 && baseline.is_finite() && fx > 0.0 && fy > 0.0) {
-            return Err(VisionError::Input(format!(
-                "rectified rig has baseline {baseline} and focal lengths {fx}, {fy}: \
-                 is the right camera on the left (T should point to −x)?"
-            )));
+            return Err(VisionError::RectifiedRig { baseline, fx, fy });
         }
         let map = |k: &Mat, d: &Mat, r: &Mat, p: &Mat| -> Result<(Mat, Mat), VisionError> {
             let (mut m1, mut m2) = (Mat::default(), Mat::default());
@@ -402,10 +392,10 @@ impl Rectifier {
 
     fn remap_one(&self, image: &GrayImage, map: &(Mat, Mat)) -> Result<GrayImage, VisionError> {
         if image.size() != (self.calibration.width, self.calibration.height) {
-            return Err(VisionError::Input(format!(
-                "{}x{} image for a rig calibrated at {}x{}",
-                image.width, image.height, self.calibration.width, self.calibration.height
-            )));
+            return Err(VisionError::ImageSizeForRig {
+                image: image.size(),
+                rig: (self.calibration.width, self.calibration.height),
+            });
         }
         let src = gray_as_mat(image)?;
         let mut dst = Mat::default();
@@ -488,10 +478,9 @@ impl Rectifier {
 pub fn read_gray(path: &Path) -> Result<GrayImage, VisionError> {
     let mat = imgcodecs::imread(path, imgcodecs::IMREAD_GRAYSCALE)?;
     if mat.empty() {
-        return Err(VisionError::Input(format!(
-            "{}: missing or not a readable image",
-            path.display()
-        )));
+        return Err(VisionError::ImageRead {
+            path: path.to_path_buf(),
+        });
     }
     mat_to_gray(&mat)
 }
@@ -500,10 +489,9 @@ pub fn read_gray(path: &Path) -> Result<GrayImage, VisionError> {
 pub fn write_gray(path: &Path, image: &GrayImage) -> Result<(), VisionError> {
     let mat = gray_as_mat(image)?;
     if !imgcodecs::imwrite(path, &mat, &Vector::new())? {
-        return Err(VisionError::Input(format!(
-            "{}: OpenCV could not write the image",
-            path.display()
-        )));
+        return Err(VisionError::ImageWrite {
+            path: path.to_path_buf(),
+        });
     }
     Ok(())
 }
@@ -596,12 +584,10 @@ pub fn calibrate_stereo_detailed(
     square_m: f64,
 ) -> Result<StereoCalibrationResult, VisionError> {
     if board.0 < 2 || board.1 < 2 || !(square_m > 0.0 && square_m.is_finite()) {
-        return Err(VisionError::Input(format!(
-            "board {board:?} with squares of {square_m}"
-        )));
+        return Err(VisionError::CalibrationBoard { board, square_m });
     }
     let Some((first, _)) = pairs.first() else {
-        return Err(VisionError::Input("no calibration pairs".into()));
+        return Err(VisionError::NoCalibrationPairs);
     };
     let (width, height) = first.size();
     let board_points: Vector<Point3f> = (0..board.1)
@@ -621,10 +607,11 @@ pub fn calibrate_stereo_detailed(
     let mut skipped = 0;
     for (left, right) in pairs {
         if left.size() != (width, height) || right.size() != (width, height) {
-            return Err(VisionError::Input(format!(
-                "calibration pair of {}x{} and {}x{}, first image {width}x{height}",
-                left.width, left.height, right.width, right.height
-            )));
+            return Err(VisionError::CalibrationPairSize {
+                left: left.size(),
+                right: right.size(),
+                first: (width, height),
+            });
         }
         match (find_corners(left, board)?, find_corners(right, board)?) {
             (Some(l), Some(r)) => {
@@ -637,9 +624,10 @@ pub fn calibrate_stereo_detailed(
     }
     let used = object.len();
     if used < MIN_CALIBRATION_PAIRS {
-        return Err(VisionError::Input(format!(
-            "the board was found in both images of {used} pairs, {MIN_CALIBRATION_PAIRS} needed"
-        )));
+        return Err(VisionError::TooFewBoardViews {
+            used,
+            needed: MIN_CALIBRATION_PAIRS,
+        });
     }
     let size = Size::new(width as i32, height as i32);
     let criteria = TermCriteria::new(
@@ -868,7 +856,7 @@ mod tests {
         vertical.t = [0.0, -0.1, 0.0];
         assert!(matches!(
             Rectifier::new(&vertical),
-            Err(VisionError::Unsupported(_))
+            Err(VisionError::VerticalRig)
         ));
     }
 

@@ -69,6 +69,17 @@ pub struct RunCheckpoint {
 }
 
 impl RunCheckpoint {
+    /// Writes the checkpoint as JSON to `path`, atomically: a crash mid-write keeps the last one.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), VisionError> {
+        let failed =
+            |source: Box<dyn std::error::Error + Send + Sync>| VisionError::CheckpointWrite {
+                path: path.to_path_buf(),
+                source,
+            };
+        let json = serde_json::to_vec(self).map_err(|e| failed(e.into()))?;
+        vo_dataset::write_atomic(path, &json).map_err(|e| failed(e.into()))
+    }
+
     /// Why this checkpoint cannot continue a run of `config` on `dataset`, if it cannot.
     pub fn mismatch(&self, dataset: &dyn StereoDataset, config: &OdometryConfig) -> Option<String> {
         let frames: Vec<usize> = (0..dataset.len())
@@ -125,21 +136,18 @@ pub fn run_sequence_checkpointed(
         ),
         Some(c) => {
             if let Some(why) = c.mismatch(dataset, config) {
-                return Err(VisionError::Input(format!(
-                    "the checkpoint does not continue this run: {why}"
-                )));
+                return Err(VisionError::CheckpointMismatch { why });
             }
             let reference_image = match c.odometry.reference_frame() {
                 None => None,
                 Some(frame) => {
-                    let index = frames.iter().position(|&f| f == frame).ok_or_else(|| {
-                        VisionError::Input(format!(
-                            "the checkpoint's reference frame {frame} is not in the sequence"
-                        ))
-                    })?;
-                    let image = dataset.load(index).map_err(|e| {
-                        VisionError::Input(format!("re-reading the reference frame: {e}"))
-                    })?;
+                    let index = frames
+                        .iter()
+                        .position(|&f| f == frame)
+                        .ok_or(VisionError::CheckpointFrameMissing { frame })?;
+                    let image = dataset
+                        .load(index)
+                        .map_err(VisionError::CheckpointFrameRead)?;
                     Some(image.left)
                 }
             };

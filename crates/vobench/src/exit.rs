@@ -39,13 +39,31 @@ fn is_xfeat_input_error(e: &anyhow::Error) -> bool {
     })
 }
 
+/// An error and its causes, joined by ": ", each cause once. The errors here mostly quote their
+/// source already (`{path}: {source}`, as thiserror's examples do), which anyhow's `{:#}` would
+/// print a second time.
+pub fn describe(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let message = cause.to_string();
+        if text.contains(&message) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&message);
+    }
+    text
+}
+
 /// An error with an exit code of its own.
 #[derive(Debug)]
 pub struct Coded(pub u8, pub anyhow::Error);
 
 impl std::fmt::Display for Coded {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:#}", self.1)
+        f.write_str(&describe(&self.1))
     }
 }
 
@@ -62,7 +80,7 @@ pub struct BadInput(pub anyhow::Error);
 
 impl std::fmt::Display for BadInput {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:#}", self.0)
+        f.write_str(&describe(&self.0))
     }
 }
 
@@ -93,7 +111,7 @@ pub fn report(result: anyhow::Result<()>) -> ExitCode {
             if let Some(Finished(code)) = e.downcast_ref::<Finished>() {
                 return ExitCode::from(*code);
             }
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", describe(&e));
             if let Some(Coded(code, _)) = e.downcast_ref::<Coded>() {
                 return ExitCode::from(*code);
             }
@@ -103,5 +121,40 @@ pub fn report(result: anyhow::Result<()>) -> ExitCode {
                 ExitCode::from(EXIT_FAILURE)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An error whose message quotes its source, as most of the project's do.
+    fn in_file() -> anyhow::Error {
+        anyhow::Error::new(vo_dataset::DatasetError::Io {
+            path: "calib.txt".into(),
+            source: std::io::Error::other("Is a directory"),
+        })
+    }
+
+    #[test]
+    fn a_cause_its_error_already_quotes_is_printed_once() {
+        assert_eq!(describe(&in_file()), "calib.txt: Is a directory");
+        assert_eq!(
+            format!("{:#}", in_file()),
+            "calib.txt: Is a directory: Is a directory",
+            "anyhow's own form repeats it (the reason for describe)"
+        );
+        assert_eq!(
+            bad_input(in_file()).to_string(),
+            "calib.txt: Is a directory"
+        );
+    }
+
+    #[test]
+    fn a_context_and_a_cause_it_does_not_quote_are_both_kept() {
+        let e = in_file().context("opening the rig");
+        assert_eq!(describe(&e), "opening the rig: calib.txt: Is a directory");
+        let coded_error = coded(EXIT_FAILURE, anyhow::anyhow!("outer"));
+        assert_eq!(coded_error.to_string(), "outer");
     }
 }

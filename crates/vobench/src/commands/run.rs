@@ -210,12 +210,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             bar.inc(1);
         },
-        |checkpoint| {
-            let json = serde_json::to_vec(checkpoint)
-                .map_err(|e| vo_vision::VisionError::Output(e.to_string()))?;
-            vo_dataset::write_atomic(&checkpoint_path, &json)
-                .map_err(|e| vo_vision::VisionError::Output(format!("writing the checkpoint: {e}")))
-        },
+        |checkpoint| checkpoint.save(&checkpoint_path),
     )?;
     bar.finish_and_clear();
 

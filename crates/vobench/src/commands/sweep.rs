@@ -169,10 +169,10 @@ pub fn run_sweep_reporting_with(
 /// A harness error with its exit code.
 pub fn harness_error(e: HarnessError) -> anyhow::Error {
     match e {
-        HarnessError::Input(m) => bad_input(anyhow::anyhow!(m)),
-        HarnessError::Failure(m) => anyhow::anyhow!(m),
         e @ HarnessError::ForeignRun { .. } => coded(EXIT_FOREIGN_RUN, e),
         e @ HarnessError::Incomplete { .. } => coded(EXIT_INCOMPLETE, e),
+        e if e.is_bad_input() => bad_input(e),
+        e => e.into(),
     }
 }
 
