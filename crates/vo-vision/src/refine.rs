@@ -7,8 +7,8 @@
 //! formulation of libviso2), Gauss–Newton with a Huber loss.
 
 use nalgebra::{
-    Matrix3, Matrix4, Matrix6, Point2, Point3, SMatrix, SVector, Translation3, UnitQuaternion,
-    Vector3, Vector4, Vector6,
+    Matrix3, Matrix4, Point2, Point3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
+    Vector4,
 };
 use vo_geometry::{Pose, StereoRig};
 
@@ -65,79 +65,6 @@ fn huber_weight(r: f64) -> f64 {
     }
 }
 
-/// Refines `initial` (`T_cur_ref`) on `observations`. Returns the initial pose unchanged when
-/// the system is degenerate.
-pub fn refine_stereo_pose(
-    initial: &Pose,
-    observations: &[StereoObservation],
-    rig: &StereoRig,
-) -> Pose {
-    let mut pose = *initial;
-    let c = &rig.camera;
-    for _ in 0..MAX_ITERATIONS {
-        let mut h = Matrix6::<f64>::zeros();
-        let mut g = Vector6::<f64>::zeros();
-        let mut used = 0;
-        for obs in observations {
-            let y = pose * obs.point;
-            if y.z <= 1e-6 {
-                continue;
-            }
-            let Some((r, has_right)) = residuals(&pose, obs, rig) else {
-                continue;
-            };
-            let iz = 1.0 / y.z;
-            let iz2 = iz * iz;
-            // d(Y)/d(δ) for the left-multiplied update exp(δ)·T with δ = (ω, v): [−[Y]× | I].
-            let dy = |k: usize| -> Vector3<f64> {
-                match k {
-                    0 => Vector3::new(0.0, -y.z, y.y),
-                    1 => Vector3::new(y.z, 0.0, -y.x),
-                    2 => Vector3::new(-y.y, y.x, 0.0),
-                    3 => Vector3::new(1.0, 0.0, 0.0),
-                    4 => Vector3::new(0.0, 1.0, 0.0),
-                    _ => Vector3::new(0.0, 0.0, 1.0),
-                }
-            };
-            let mut ju = Vector6::zeros();
-            let mut jv = Vector6::zeros();
-            let mut jr = Vector6::zeros();
-            for k in 0..6 {
-                let d = dy(k);
-                ju[k] = c.fx * (d.x * iz - y.x * d.z * iz2);
-                jv[k] = c.fy * (d.y * iz - y.y * d.z * iz2);
-                jr[k] = c.fx * (d.x * iz - (y.x - rig.baseline) * d.z * iz2);
-            }
-            let wu = huber_weight(r.x);
-            let wv = huber_weight(r.y);
-            h += wu * ju * ju.transpose() + wv * jv * jv.transpose();
-            g += wu * r.x * ju + wv * r.y * jv;
-            if has_right {
-                let wr = huber_weight(r.z);
-                h += wr * jr * jr.transpose();
-                g += wr * r.z * jr;
-            }
-            used += 1;
-        }
-        if used < 3 {
-            return *initial;
-        }
-        let Some(step) = h.cholesky().map(|ch| -ch.solve(&g)) else {
-            return pose;
-        };
-        if !step.iter().all(|v| v.is_finite()) {
-            return pose;
-        }
-        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(step[0], step[1], step[2]));
-        let update = Pose::from_parts(Translation3::new(step[3], step[4], step[5]), rotation);
-        pose = update * pose;
-        if step.norm() < CONVERGED_STEP {
-            break;
-        }
-    }
-    pose
-}
-
 /// One feature seen in both frames: in the reference pair (always stereo) and now.
 #[derive(Debug, Clone, Copy)]
 pub struct TwoFrameObservation {
@@ -161,7 +88,7 @@ pub struct DisparityOffsetPrior {
     pub sigma_px: f64,
 }
 
-/// The result of [`refine_two_frame`].
+/// The result of [`refine_two_frame_with`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TwoFrameSolution {
     pub pose: Pose,
@@ -182,7 +109,8 @@ pub struct TwoFrameSolution {
 /// image's flow measures t/Z and the disparity f·B/Z: points at different depths agree on the
 /// motion only with the right δ. A rectification that leaves a constant disparity error
 /// otherwise shows up as a scale error growing with depth.
-pub fn refine_two_frame(
+#[cfg(test)]
+fn refine_two_frame(
     initial: &Pose,
     observations: &[TwoFrameObservation],
     rig: &StereoRig,
@@ -967,41 +895,6 @@ mod tests {
     }
 
     #[test]
-    fn converges_to_the_true_motion_from_a_perturbed_start() {
-        let rig = rig();
-        let truth = Pose::new(
-            Vector3::new(0.05, -0.02, -1.2),
-            Vector3::new(0.002, 0.01, -0.001),
-        );
-        let mut obs = Vec::new();
-        for i in 0..60 {
-            let f = f64::from(i);
-            let p = Point3::new(
-                (f * 0.37).sin() * 8.0,
-                (f * 0.53).cos() * 2.0,
-                6.0 + (f * 0.71).sin().abs() * 30.0,
-            );
-            let y = truth * p;
-            let left = rig.camera.project(&y).unwrap();
-            let right_x = rig.camera.fx * (y.x - rig.baseline) / y.z + rig.camera.cx;
-            obs.push(StereoObservation {
-                point: p,
-                left,
-                right_x: (i % 2 == 0).then_some(right_x),
-            });
-        }
-        let start = Pose::new(Vector3::new(0.0, 0.0, -1.0), Vector3::new(0.0, 0.0, 0.0));
-        let refined = refine_stereo_pose(&start, &obs, &rig);
-        let err = refined.inverse() * truth;
-        assert!(
-            err.translation.vector.norm() < 1e-8,
-            "{}",
-            err.translation.vector.norm()
-        );
-        assert!(err.rotation.angle() < 1e-9);
-    }
-
-    #[test]
     fn two_frame_adjustment_removes_reference_depth_errors() {
         let rig = rig();
         let truth = Pose::new(
@@ -1230,13 +1123,6 @@ mod tests {
         );
     }
 
-    #[test]
-    fn too_few_observations_keep_the_start() {
-        let start = Pose::new(Vector3::new(0.0, 0.0, -1.0), Vector3::zeros());
-        let refined = refine_stereo_pose(&start, &[], &rig());
-        assert_eq!(refined, start);
-    }
-
     /// xorshift64*: reproducible noise without a dependency.
     struct Rng(u64);
     impl Rng {
@@ -1290,6 +1176,201 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    /// Every residual of the two-frame problem, written from the model rather than from
+    /// `linearize`: the reference left (u, v) and right column + δ of each point X, then the
+    /// current left (u, v) and, when matched, right column + δ of Y = T·X.
+    fn model_residuals(
+        pose: &Pose,
+        points: &[Point3<f64>],
+        offset: f64,
+        observations: &[TwoFrameObservation],
+        rig: &StereoRig,
+    ) -> Vec<f64> {
+        let c = rig.camera;
+        let column = |p: &Point3<f64>, shift: f64| c.fx * (p.x - shift) / p.z + c.cx;
+        let row = |p: &Point3<f64>| c.fy * p.y / p.z + c.cy;
+        let mut r = Vec::new();
+        for (o, x) in observations.iter().zip(points) {
+            r.extend([
+                column(x, 0.0) - o.ref_left.x,
+                row(x) - o.ref_left.y,
+                column(x, rig.baseline) + offset - o.ref_right_x,
+            ]);
+            let y = pose * x;
+            r.extend([column(&y, 0.0) - o.cur_left.x, row(&y) - o.cur_left.y]);
+            if let Some(xr) = o.cur_right_x {
+                r.push(column(&y, rig.baseline) + offset - xr);
+            }
+        }
+        r
+    }
+
+    /// The residuals at parameters θ = (ξ, δ, X₁ … X_N) added to (`pose`, `offset`, `points`),
+    /// the motion moved as `apply_step` moves it: T ← exp(ξ)·T with ξ = (ω, v).
+    fn residuals_moved(
+        theta: &nalgebra::DVector<f64>,
+        pose: &Pose,
+        points: &[Point3<f64>],
+        offset: f64,
+        observations: &[TwoFrameObservation],
+        rig: &StereoRig,
+    ) -> Vec<f64> {
+        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(theta[0], theta[1], theta[2]));
+        let moved =
+            Pose::from_parts(Translation3::new(theta[3], theta[4], theta[5]), rotation) * pose;
+        let points: Vec<Point3<f64>> = points
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x + Vector3::new(theta[7 + 3 * i], theta[8 + 3 * i], theta[9 + 3 * i]))
+            .collect();
+        model_residuals(&moved, &points, offset + theta[6], observations, rig)
+    }
+
+    /// The reduced normal equations in (ξ, δ) built from a central-difference Jacobian of the
+    /// model's residuals, with `linearize`'s Huber weights and point damping.
+    struct NumericalSystem {
+        s: nalgebra::DMatrix<f64>,
+        rhs: nalgebra::DMatrix<f64>,
+        weights: nalgebra::DVector<f64>,
+        weighted_squares: f64,
+    }
+
+    fn numerical_reduced_system(
+        pose: &Pose,
+        points: &[Point3<f64>],
+        offset: f64,
+        observations: &[TwoFrameObservation],
+        rig: &StereoRig,
+    ) -> NumericalSystem {
+        use nalgebra::{DMatrix, DVector};
+        // Central differences: O(h²) truncation, round-off about 1e-16·|r|/h.
+        const STEP: f64 = 1e-6;
+        let n = 7 + 3 * points.len();
+        let at = |theta: &DVector<f64>| {
+            DVector::from_vec(residuals_moved(
+                theta,
+                pose,
+                points,
+                offset,
+                observations,
+                rig,
+            ))
+        };
+        let r0 = at(&DVector::zeros(n));
+        let mut jacobian = DMatrix::<f64>::zeros(r0.len(), n);
+        for k in 0..n {
+            let mut plus = DVector::zeros(n);
+            plus[k] = STEP;
+            let minus = -plus.clone();
+            jacobian.set_column(k, &((at(&plus) - at(&minus)) / (2.0 * STEP)));
+        }
+        let weights = DVector::from_iterator(r0.len(), r0.iter().map(|&r| huber_weight(r)));
+        let weighted = DMatrix::from_diagonal(&weights);
+        let mut h = jacobian.transpose() * &weighted * &jacobian;
+        for k in 7..n {
+            h[(k, k)] += POINT_DAMPING;
+        }
+        let g = jacobian.transpose() * &weighted * &r0;
+        let (h_aa, h_ab) = (h.view((0, 0), (7, 7)), h.view((0, 7), (7, n - 7)));
+        let h_bb_inverse = h
+            .view((7, 7), (n - 7, n - 7))
+            .clone_owned()
+            .try_inverse()
+            .expect("the damped point blocks are regular");
+        let s = h_aa - h_ab * &h_bb_inverse * h_ab.transpose();
+        let rhs = g.rows(0, 7) - h_ab * &h_bb_inverse * g.rows(7, n - 7);
+        let weighted_squares = r0.iter().zip(weights.iter()).map(|(r, w)| w * r * r).sum();
+        NumericalSystem {
+            s,
+            rhs: DMatrix::from_column_slice(7, 1, rhs.as_slice()),
+            weights,
+            weighted_squares,
+        }
+    }
+
+    /// As Basalt's `test_jacobian`: every hand-derived Jacobian of `linearize` (projection,
+    /// motion [−[Y]× | I], point R, offset 1) and its Schur elimination of the points, against
+    /// central differences of the model's residuals. The reduced system built from the
+    /// numerical Jacobian J (IRLS weights W from the same Huber function, the points damped as
+    /// `linearize` damps them) is S = H_aa − H_ab·H_bb⁻¹·H_ba and rhs = g_a − H_ab·H_bb⁻¹·g_b,
+    /// with H = JᵀWJ and g = JᵀWr; `linearize` must give the same at a perturbed pose with
+    /// outliers in the Huber tail, points without a current right match and a non-zero δ.
+    #[test]
+    fn the_two_frame_jacobians_agree_with_central_differences() {
+        use nalgebra::DMatrix;
+        let rig = rig();
+        let mut rng = Rng(0x5eed_fd01);
+        let truth = Pose::new(
+            Vector3::new(0.04, -0.01, -1.1),
+            Vector3::new(0.003, 0.012, -0.002),
+        );
+        let observations = noisy_scene(&mut rng, 24, &truth);
+        let points: Vec<Point3<f64>> = observations.iter().map(|o| o.point).collect();
+        let pose = Pose::new(
+            Vector3::new(0.01, 0.02, -0.05),
+            Vector3::new(0.0, 0.004, 0.001),
+        ) * truth;
+        let offset = 0.2;
+        let mut blocks = Vec::new();
+        let lin = linearize(
+            &pose,
+            &observations,
+            &points,
+            offset,
+            true,
+            &rig,
+            &mut blocks,
+        );
+        assert_eq!(lin.usable, observations.len(), "every point is usable");
+
+        let relative = |ours: &DMatrix<f64>, numerical: &DMatrix<f64>| {
+            (ours - numerical).norm() / numerical.norm()
+        };
+        let numerical = numerical_reduced_system(&pose, &points, offset, &observations, &rig);
+        assert!(
+            numerical.weights.iter().any(|&w| w < 1.0)
+                && numerical.weights.iter().any(|&w| w == 1.0),
+            "the scene exercises both sides of the Huber threshold"
+        );
+        let ours_s = DMatrix::from_column_slice(7, 7, lin.s.as_slice());
+        let ours_rhs = DMatrix::from_column_slice(7, 1, lin.rhs.as_slice());
+        assert!(
+            relative(&ours_s, &numerical.s) < 1e-6,
+            "S: {ours_s} vs {}",
+            numerical.s
+        );
+        assert!(
+            relative(&ours_rhs, &numerical.rhs) < 1e-6,
+            "rhs: {ours_rhs} vs {}",
+            numerical.rhs
+        );
+        assert!(
+            (lin.weighted_squares - numerical.weighted_squares).abs()
+                < 1e-9 * numerical.weighted_squares
+        );
+        assert_eq!(lin.residuals, numerical.weights.len());
+
+        // δ not estimated: the right-image residuals are taken at δ = 0, and δ's row and
+        // column stay 0.
+        let fixed = linearize(
+            &pose,
+            &observations,
+            &points,
+            offset,
+            false,
+            &rig,
+            &mut blocks,
+        );
+        let at_zero = numerical_reduced_system(&pose, &points, 0.0, &observations, &rig);
+        let motion = |m: &DMatrix<f64>, cols: usize| m.view((0, 0), (6, cols)).clone_owned();
+        let ours_fixed = DMatrix::from_column_slice(7, 7, fixed.s.as_slice());
+        let ours_fixed_rhs = DMatrix::from_column_slice(7, 1, fixed.rhs.as_slice());
+        assert!(relative(&motion(&ours_fixed, 6), &motion(&at_zero.s, 6)) < 1e-6);
+        assert!(relative(&motion(&ours_fixed_rhs, 1), &motion(&at_zero.rhs, 1)) < 1e-6);
+        assert!((0..7).all(|k| fixed.s[(6, k)] == 0.0 && fixed.s[(k, 6)] == 0.0));
+        assert_eq!(fixed.rhs[6], 0.0);
     }
 
     /// How far apart two solutions are: translation (m), rotation (rad), offset (px) and
