@@ -21,8 +21,8 @@ pub const REPORT_MATCH_RATIO: f64 = 0.8;
 /// §2.1.2: RANSAC confidence of the 5-point essential matrix.
 pub const REPORT_ESSENTIAL_CONFIDENCE: f64 = 0.999;
 /// The essential-matrix inlier threshold (px) is not in the report. The report finds the
-/// bootstrap the most influential part (§3.1); on KITTI 06 0–50 a 0.5 px threshold (SIFT is
-/// sub-pixel) measured APE Sim(3) 0.39 m with OpenCV's 1 px, 0.075 m with 0.5 px.
+/// bootstrap the most influential part (§3.1), and SIFT is sub-pixel, so the threshold is
+/// tighter than OpenCV's 1 px (the APE of both: docs/performance.md).
 pub const ESSENTIAL_THRESHOLD_PX: f64 = 0.5;
 /// A new landmark must reproject within this (px) in its first and current view. Not in the
 /// report; tighter than the PnP threshold because a landmark triangulated at α ≈ 1° has a

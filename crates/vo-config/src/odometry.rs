@@ -76,12 +76,11 @@ impl Validate for StereoMatchParams {
 #[serde(default, deny_unknown_fields)]
 pub struct TemporalMatchParams {
     /// Looser than the stereo ratio: the small search window already excludes most
-    /// look-alikes, and RANSAC removes the rest (0.9 kept 20 % more inliers on KITTI 06 and
-    /// lowered the per-frame error).
+    /// look-alikes, and RANSAC removes the rest (measured: docs/performance.md).
     pub ratio: f64,
     /// Search radius about the position the motion prior predicts (px). A constant-velocity
-    /// prior at 10 Hz is off by a few pixels in a car; 20 px beat 15 and 40 on KITTI 06 (a
-    /// wider window admits more look-alikes that fail the ratio test).
+    /// prior at 10 Hz is off by a few pixels in a car, and a wider window admits more
+    /// look-alikes that fail the ratio test (the radius chosen: docs/performance.md).
     pub search_radius_px: f64,
     /// Search radius when there is no prior (first frame, after a loss): one frame of KITTI
     /// driving moves near points by up to about 150 px.
@@ -136,15 +135,12 @@ pub enum PnpMethod {
 #[serde(default, deny_unknown_fields)]
 pub struct PnpParams {
     /// `rust_p3p` by default: `vo_geometry::ransac` (Lambda Twist P3P samples, MSAC scoring,
-    /// Gauss–Newton on the inliers). On KITTI 06 frames 0–50 it left every paper detector's
-    /// per-frame errors within 0.01 cm and 0.0002°, and APE within 0.003 m, of OpenCV's SQPnP
-    /// path, at 1.15 M instead of 5.97 M instructions per call (callgrind) on synthetic
-    /// KITTI-sized frames (830 correspondences, 93 % inliers; 1.51 M instead of 40.8 M at
-    /// 65 %; the `pnp_bench` example of vo-vision). The OpenCV names run `solvePnPRansac`, whose
-    /// samples are solved by EPnP on 5 points unless P3P/AP3P is chosen, with this solver fit
-    /// to all inliers at the end; `sqpnp` there rather than OpenCV's default ITERATIVE
-    /// (Levenberg–Marquardt) took RANSAC from 1.8 to 0.6 ms per frame (FAST): the stereo
-    /// refinement re-fits the motion anyway.
+    /// Gauss–Newton on the inliers), as accurate as OpenCV's SQPnP path at a fraction of its
+    /// cost. The OpenCV names run `solvePnPRansac`, whose samples are solved by EPnP on 5
+    /// points unless P3P/AP3P is chosen, with this solver fit to all inliers at the end;
+    /// `sqpnp` is the cheaper final fit there than OpenCV's default ITERATIVE
+    /// (Levenberg–Marquardt), since the stereo refinement re-fits the motion anyway. The
+    /// measurements: docs/performance.md.
     pub method: PnpMethod,
     /// Upper bound; both RANSACs stop earlier once `confidence` is reached. At 0.999, 300
     /// covers inlier ratios down to 29 % with `rust_p3p`'s 3-point samples, 47 % with
@@ -190,11 +186,9 @@ impl Validate for PnpParams {
 /// Feature bucketing: at most `max_per_cell` of the strongest stereo matches in each cell of a
 /// grid, so the motion is constrained by the whole image rather than the most textured patch.
 /// 64 px cells with 20 features each cap a KITTI frame at about 2400 references. The cap only
-/// bites in densely textured cells (a low-texture cell keeps all it has): 20 instead of 40
-/// left KITTI 06 frames 0–50 as accurate (per-frame error FAST 0.89 cm / 0.0395° both ways,
-/// APE 0.021 → 0.024 m; GFTT 0.93 → 0.91 cm, APE 0.032 → 0.025 m; ORB 0.93 cm both, APE
-/// 0.040 → 0.037 m; BRISK 0.95 → 0.96 cm) with 37 % fewer temporal matches to refine (FAST
-/// 1315 → 830 a frame), which KLT, RANSAC and the stereo refinement pay for per match.
+/// bites in densely textured cells (a low-texture cell keeps all it has): 20 rather than 40
+/// keeps the accuracy with fewer temporal matches to refine, which KLT, RANSAC and the stereo
+/// refinement pay for per match (measured: docs/performance.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BucketingParams {

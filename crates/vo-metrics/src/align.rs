@@ -245,7 +245,8 @@ const JACOBI_MAX_SWEEPS: usize = 60;
 /// The SVD `m = U·diag(d)·Vᵀ` of a 3×3 matrix by one-sided (Hestenes) Jacobi rotations, with `d`
 /// in decreasing order. Jacobi is accurate to rounding in each singular vector's direction,
 /// which matters here: when the points are nearly collinear the rotation about the line hangs
-/// on the small singular values, and nalgebra's bidiagonal SVD is about 100× less accurate.
+/// on the small singular values, where nalgebra's bidiagonal SVD is far less accurate
+/// (docs/metrics.md).
 fn svd3(m: &Matrix3<f64>) -> (Matrix3<f64>, [f64; 3], Matrix3<f64>) {
     let mut a = *m;
     let mut v = Matrix3::identity();

@@ -113,8 +113,7 @@ fn keypoint_via_accessors(k: &KeyPoint) -> Keypoint {
 
 /// The elements of a `std::vector<cv::KeyPoint>` as a slice, when its storage can be seen
 /// directly: the bindings expose `KeyPoint`s one boxed copy at a time (a heap allocation and
-/// eight FFI calls per keypoint, about 0.5 ms for a KITTI frame's 9000 FAST corners), and no
-/// pointer to the data. `std::vector` stores `[begin, end, capacity end)` pointers first in
+/// eight FFI calls per keypoint; its cost: docs/performance.md), and no pointer to the data. `std::vector` stores `[begin, end, capacity end)` pointers first in
 /// libstdc++, libc++ and MSVC alike; the layout is trusted only if [`raw_layout_verified`]
 /// found it on a probe vector, and each vector's `end − begin` must agree with its length.
 fn raw_elements(keypoints: &Vector<KeyPoint>) -> Option<*mut RawKeyPoint> {

@@ -294,8 +294,8 @@ impl FeatureExtractor {
     }
 
     /// [`Self::detect_and_describe`] with the time of each step. The times include copying the
-    /// result out and releasing OpenCV's buffers (freeing KAZE's output took 16–19 ms per KITTI
-    /// image): the steps as a caller pays for them.
+    /// result out and releasing OpenCV's buffers (for KAZE a large part; docs/performance.md):
+    /// the steps as a caller pays for them.
     pub fn extract(&mut self, image: &GrayImage) -> Result<Extraction, VisionError> {
         let start = Instant::now();
         let (keypoints, descriptors, detect_ms) = self.extract_untimed(image)?;

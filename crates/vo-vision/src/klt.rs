@@ -9,31 +9,26 @@
 //! template's Scharr gradients, its stopping and oscillation rules, and its fixed-point
 //! arithmetic: i16 intensities and gradients, 14-bit bilinear weights, integer sums), written
 //! for this use: the gradients are computed only about the points, not over the whole reference
-//! image (OpenCV's Scharr pass over a KITTI frame costs 0.5 ms per call), and with AVX2 (detected
-//! at run time; a portable build gives the same integers) a window row is one register of 16
-//! i16 lanes. On the carried KITTI 06 frames (6341 GFTT corners started a pixel off) it agrees
-//! with OpenCV exactly (median, 90 % and 99 % difference 0.0000 px; the f32 version it replaced:
-//! 0.0001 and 0.003 px), and takes 1.84–2.13× less CPU time a point than the f32 version and
-//! 2.5–3.1× less than OpenCV at one thread, all three measured in the same process (six runs on
-//! a loaded machine, `tests/klt_agreement.rs`).
+//! image as OpenCV's Scharr pass does, and with AVX2 (detected at run time; a portable build
+//! gives the same integers) a window row is one register of 16 i16 lanes. It agrees with
+//! OpenCV exactly on the carried KITTI 06 frames (`tests/klt_agreement.rs`); its agreement and
+//! speed against OpenCV and the f32 version it replaced are in docs/performance.md.
 
 use nalgebra::Point2;
 use vo_dataset::GrayImage;
 
 use crate::VisionError;
 
-/// Lucas–Kanade window (px): large enough for texture, small enough to stay on one surface.
-/// 11 instead of 15 halves KLT's cost; on KITTI 06 frames 0–50 the per-frame errors stay
-/// within ±0.01 cm / 0.0002° for FAST, GFTT, ORB and BRISK (APE: FAST 0.022 -> 0.021 m, ORB
-/// 0.036 -> 0.040 m).
+/// Lucas–Kanade window (px): large enough for texture, small enough to stay on one surface;
+/// 11 rather than 15 costs about half as much for the same accuracy (docs/performance.md).
 pub const KLT_WINDOW_PX: i32 = 11;
 /// A refinement that moves the point further than this (px) from the matched keypoint has
 /// locked onto something else; the match is dropped.
 pub const KLT_MAX_CORRECTION_PX: f64 = 2.0;
 
 /// Lucas–Kanade stops after this many iterations or when a step is below KLT_CONVERGED_PX.
-/// (10 iterations cut KLT's instructions by only 7 % and moved FAST's APE from 0.022 to
-/// 0.024 m on KITTI 06: most points converge early, the rest need the iterations.)
+/// Most points converge early and the rest need the iterations, so a lower cap saves little
+/// and costs accuracy (docs/performance.md).
 pub const KLT_MAX_ITERATIONS: i32 = 20;
 pub const KLT_CONVERGED_PX: f64 = 0.01;
 

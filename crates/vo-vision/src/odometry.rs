@@ -24,10 +24,9 @@ pub const MAX_TRANSLATION_PER_FRAME_M: f64 = 10.0;
 /// After the stereo refinement, correspondences are re-selected with this reprojection bound
 /// (px) and the pose refined once more on them.
 pub const REFINED_INLIER_THRESHOLD_PX: f64 = 2.0;
-/// Gauss–Newton iterations of the adjustment whose pose only re-selects the inliers: 2 instead
-/// of running to convergence (about 6) left KITTI 06 frames 0–50 unchanged to the printed
-/// digits for FAST, GFTT, ORB and BRISK (per-frame error, end point, APE) and cut that
-/// adjustment from 1.9 to 0.5 ms per frame (FAST).
+/// Gauss–Newton iterations of the adjustment whose pose only re-selects the inliers: that pose
+/// needs to be good enough to choose inliers, not converged, so 2 instead of about 6 leave the
+/// results unchanged at a fraction of the cost (measured: docs/performance.md).
 pub const RESELECTION_ITERATIONS: usize = 2;
 
 /// When tracking fails with the prior's search window, it is retried once in a window this many
@@ -35,8 +34,8 @@ pub const RESELECTION_ITERATIONS: usize = 2;
 pub const RETRY_RADIUS_FACTOR: f64 = 3.0;
 
 /// A motion supported by fewer inliers than this fraction of the reference's features is
-/// suspect (tracked frames keep 30–60 % on KITTI and on synthetic streets) and is checked by a
-/// wider search.
+/// suspect (well tracked frames keep several times as many; docs/performance.md) and is
+/// checked by a wider search.
 pub const WEAK_TRACKING_FRACTION: f64 = 0.1;
 
 /// Wall time of each stage of one frame, milliseconds, from a monotonic clock.

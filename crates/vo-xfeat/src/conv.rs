@@ -1,7 +1,8 @@
 //! The network's convolutions as one fused candle op: `relu(conv2d(x, w) + b)`.
 //!
 //! candle's own `conv2d` copies the input to channels-last with a scalar loop and runs a small
-//! matrix product per 512-pixel tile; for XFeat's shapes that is about 15× slower than PyTorch.
+//! matrix product per 512-pixel tile, far slower than PyTorch for XFeat's shapes
+//! (docs/performance.md).
 //! Here each tile of output pixels gathers its receptive fields once (im2col) and one matrix
 //! product (the `gemm` crate that candle itself uses, which picks its SIMD kernels at run time)
 //! writes the tile straight into the channels-first output, the bias preloaded; ReLU follows on

@@ -4,10 +4,9 @@
 //! a KITTI frame is 1.8 MB). glibc serves blocks above its mmap threshold with a fresh `mmap`
 //! and returns them with `munmap`, and trims the top of a thread's heap once it holds more free
 //! memory than the trim threshold: each frame then faults its temporaries in again, page by
-//! page. With the left and right images on two threads (`parallel_extraction`) that cost about
-//! 5300 page faults per frame on KITTI 06 (GFTT) and the two threads queue on the process's
-//! address-space lock; with the thresholds below the faults of a 2-thread bench run fell from
-//! 296 000 to 26 000 (51 frames, both modes), the single-thread run's count.
+//! page. With the left and right images on two threads (`parallel_extraction`) the two
+//! threads then queue on the process's address-space lock; the thresholds below bring a
+//! 2-thread run's page faults down to the single-thread run's (measured: docs/performance.md).
 
 /// Blocks below this are taken from the heap instead of `mmap`: glibc's own ceiling for its
 /// adaptive threshold (32 MiB on 64-bit), fixed here so the first frames already reuse memory.
