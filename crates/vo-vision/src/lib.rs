@@ -2,9 +2,11 @@
 //! rectify, detect in the left image, describe and match in the right image and triangulate,
 //! match in time where the motion prior predicts, estimate motion with PnP + RANSAC.
 //!
-//! OpenCV is used for what it is good at — detectors, descriptors, `solvePnPRansac`,
-//! rectification — and is converted at the edge ([`convert`]). Matching, sub-pixel disparity,
-//! bucketing and the stereo pose refinement are plain Rust on the crate's own types.
+//! OpenCV is used for what it is good at — detectors, descriptors, rectification — and is
+//! converted at the edge ([`convert`]). Matching, sub-pixel disparity, KLT, bucketing, the PnP
+//! RANSAC (by default `pnp.method: rust_p3p`, Lambda Twist P3P in `vo_geometry::ransac`; OpenCV's
+//! `solvePnPRansac` only when a config names one of its solvers) and the stereo pose refinement
+//! are plain Rust on the crate's own types. The pipeline stage by stage: docs/odometry.md.
 
 pub mod bench;
 pub mod convert;

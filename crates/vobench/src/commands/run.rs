@@ -18,11 +18,11 @@ pub struct Args {
     pub dataset: DatasetArgs,
     #[command(flatten)]
     pub raw: RawRigArgs,
-    /// Detector: fast, gftt, orb, brisk, kaze, akaze or sift.
+    /// Detector: fast, gftt, orb, brisk, kaze, akaze, sift or xfeat.
     #[arg(long, default_value = "orb")]
     pub detector: DetectorKind,
-    /// Descriptor: orb, brisk, kaze, akaze or sift. Default: the detector's own, ORB for FAST
-    /// and GFTT.
+    /// Descriptor: orb, brisk, kaze, akaze, sift or xfeat. Default: the detector's own, ORB for
+    /// FAST and GFTT.
     #[arg(long)]
     pub descriptor: Option<DescriptorKind>,
     /// Odometry configuration (JSON; overrides only the keys it names). --detector and
