@@ -1,14 +1,25 @@
 //! Prints the accuracy of every paper detector on a KITTI sequence for a config given as JSON
 //! (`TUNE_CONFIG='{"pnp": {...}}'`): a development aid for choosing defaults.
+//!
+//! `cargo run --release -p vo-vision --example tune -- KITTI_ROOT` (or `TUNE_KITTI=KITTI_ROOT`),
+//! sequence 06; e.g. `../shared/data/kitti` beside the checkout. `TUNE_DETECTORS=fast,gftt`
+//! picks detectors, `TUNE_VERBOSE=1` prints every frame.
 
 use vo_config::{from_json_str, DetectorKind, OdometryConfig};
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
 use vo_vision::runner::{run_sequence, RunSummary};
 
 fn main() {
-    let root = std::env::args()
+    let Some(root) = std::env::args()
         .nth(1)
-        .unwrap_or_else(|| "/work/shared/data/kitti".into());
+        .or_else(|| std::env::var("TUNE_KITTI").ok())
+    else {
+        eprintln!(
+            "usage: tune KITTI_ROOT (or TUNE_KITTI=KITTI_ROOT): a KITTI odometry root holding \
+             sequences/06 and poses/06.txt, e.g. ../shared/data/kitti"
+        );
+        std::process::exit(2);
+    };
     let json = std::env::var("TUNE_CONFIG").unwrap_or_else(|_| "{}".into());
     let seq = KittiSequence::open(
         std::path::Path::new(&root),
@@ -16,8 +27,14 @@ fn main() {
         CameraPair::Gray,
         FrameSelection::default(),
     )
-    .unwrap();
-    let gt = seq.ground_truth().unwrap().to_vec();
+    .unwrap_or_else(|e| {
+        eprintln!("tune: {root}: {e}");
+        std::process::exit(3);
+    });
+    let Some(gt) = seq.ground_truth().map(<[_]>::to_vec) else {
+        eprintln!("tune: {root}: sequence 06 has no ground truth (poses/06.txt)");
+        std::process::exit(3);
+    };
     let detectors: Vec<DetectorKind> = match std::env::var("TUNE_DETECTORS") {
         Ok(list) => list.split(',').map(|s| s.parse().unwrap()).collect(),
         Err(_) => DetectorKind::PAPER.to_vec(),
