@@ -552,7 +552,7 @@ fn the_shared_95_pair_excerpt_has_ground_truth_at_every_frame() {
         .iter()
         .map(|p| (p.translation.vector - start).norm())
         .fold(0.0, f64::max);
-    // The README: the MAV stands on the ground, the ground truth moves about 2 mm.
+    // docs/data.md: the MAV stands on the ground, the ground truth moves about 2 mm.
     assert!(furthest < 0.004, "{furthest}");
     assert!(seq.notes.is_empty(), "{:?}", seq.notes);
 }

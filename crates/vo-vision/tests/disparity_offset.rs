@@ -132,7 +132,7 @@ impl Rigs {
     /// exactly, plus [`APE_SPREAD_M`]. The plain ratio to the error-free APE is printed; it is
     /// not asserted at 1.2× alone because the realisation (the right image rendered 0.1 px
     /// elsewhere, the offset known exactly) moves a 20-frame APE of a few millimetres by up
-    /// to 1.5× (README, Learnt disparity offset).
+    /// to 1.5× (docs/odometry.md, Learnt disparity offset).
     pub fn check(&self, detector: DetectorKind) {
         let label = self.label;
         let t = Instant::now();

@@ -2,7 +2,7 @@
 //!
 //! Issue 3's bar on KITTI 06 frames 0–50, asserted for every paper detector with the defaults:
 //! per-frame relative translation error ≤ 1.2 cm, rotation ≤ 0.05°, end-point error ≤ 1.0 % of
-//! the path, APE RMSE after SE(3) alignment ≤ 0.10 m. Measured (see README): 0.89–1.02 cm,
+//! the path, APE RMSE after SE(3) alignment ≤ 0.10 m. Measured (docs/odometry.md): 0.89–1.02 cm,
 //! 0.0395–0.0412°, 0.68–0.73 %, 0.024–0.039 m. Without the learnt disparity offset the scale
 //! is 0.7 % long and the APE 0.11–0.13 m. XFeat, the learned detector beyond the paper, is held
 //! to the same bar.
