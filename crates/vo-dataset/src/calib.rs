@@ -158,7 +158,7 @@ impl KittiCalib {
         let (camera, k_inv, left_centre) = self.camera_and_centre(li)?;
         let right_centre = camera_centre(&k_inv, pr);
         let baseline = right_centre.x - left_centre.x;
-        if !(baseline > 0.0) {
+        if baseline.is_nan() || baseline <= 0.0 {
             return Err(invalid(format!(
                 "P{ri} is not to the right of P{li} (baseline {baseline} m)"
             )));

@@ -347,7 +347,7 @@ pub(crate) fn list_frames(
     let mut frames = Vec::new();
     let mut missing = Vec::new();
     for n in start..=end {
-        if (n - selection.first) % selection.step != 0 {
+        if !(n - selection.first).is_multiple_of(selection.step) {
             continue;
         }
         while listed.peek().is_some_and(|(m, _)| *m < n) {

@@ -179,7 +179,7 @@ pub(crate) fn select_frames(
         .into_iter()
         .enumerate()
         .filter(|(n, _)| *n >= selection.first && *n <= last)
-        .filter(|(n, _)| (n - selection.first) % selection.step == 0)
+        .filter(|(n, _)| (n - selection.first).is_multiple_of(selection.step))
         .unzip();
     if frames.is_empty() {
         return Err(DatasetError::Selection(format!(

@@ -932,10 +932,14 @@ fn numeric_fields(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f6
     }
 }
 
+/// A group's key columns as (column, value) pairs.
+type GroupKey = Vec<(String, String)>;
+/// Per-field running (sum, count), for a group's means.
+type FieldSums = BTreeMap<String, (f64, usize)>;
+
 /// Aggregates records (in the given order) into group means.
 pub fn summarize(run: &str, records: &[&Record]) -> Summary {
-    let mut groups: BTreeMap<Vec<(String, String)>, (usize, BTreeMap<String, (f64, usize)>)> =
-        BTreeMap::new();
+    let mut groups: BTreeMap<GroupKey, (usize, FieldSums)> = BTreeMap::new();
     for r in records {
         let (keys, measurement) = match r {
             Record::Image {

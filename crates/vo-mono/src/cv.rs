@@ -203,12 +203,12 @@ pub fn track(
     let (back, s2) = flow(&b, &a, &p1)?;
     let (w, h) = (f64::from(next.width), f64::from(next.height));
     let mut out = Vec::with_capacity(points.len());
-    for i in 0..points.len() {
+    for (i, &p) in points.iter().enumerate() {
         let ok = s1.get(i)? != 0 && s2.get(i)? != 0;
         let q = p1.get(i)?;
         let r = back.get(i)?;
         let q = Point2::new(f64::from(q.x), f64::from(q.y));
-        let fb = (Point2::new(f64::from(r.x), f64::from(r.y)) - points[i]).norm();
+        let fb = (Point2::new(f64::from(r.x), f64::from(r.y)) - p).norm();
         let inside = q.x >= 0.0 && q.y >= 0.0 && q.x <= w - 1.0 && q.y <= h - 1.0;
         out.push((ok && inside && fb <= params.max_forward_backward_px).then_some(q));
     }

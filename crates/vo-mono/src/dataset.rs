@@ -322,7 +322,7 @@ fn select(all: &[(usize, PathBuf)], s: FrameSelection) -> Result<Vec<usize>, Dat
     let picked: Vec<usize> = all
         .iter()
         .enumerate()
-        .filter(|(_, (n, _))| *n >= s.first && *n <= last && (n - s.first) % s.step == 0)
+        .filter(|(_, (n, _))| *n >= s.first && *n <= last && (n - s.first).is_multiple_of(s.step))
         .map(|(i, _)| i)
         .collect();
     if picked.is_empty() {

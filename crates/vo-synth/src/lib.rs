@@ -497,7 +497,7 @@ impl Scene {
             } else {
                 s - cam_s
             };
-            if !(2.0..VIEW_RANGE_M).contains(&ahead) && !(closed && ahead > path_len - 20.0) {
+            if !((2.0..VIEW_RANGE_M).contains(&ahead) || closed && ahead > path_len - 20.0) {
                 continue;
             }
             if let Some(g) = place(s) {

@@ -202,10 +202,10 @@ impl SpeedProfile {
             // at straight-road speed.
             let mut v = limits.max_speed;
             for probe in [si - PROFILE_STEP_M, si, si + PROFILE_STEP_M] {
-                if let Some(p) = piece_at(path, probe.clamp(0.0, path.length())) {
-                    if let Piece::Arc { radius, .. } = p {
-                        v = v.min((limits.max_lateral_accel * radius).sqrt());
-                    }
+                if let Some(Piece::Arc { radius, .. }) =
+                    piece_at(path, probe.clamp(0.0, path.length()))
+                {
+                    v = v.min((limits.max_lateral_accel * radius).sqrt());
                 }
             }
             v

@@ -483,8 +483,8 @@ fn moving_objects_change_their_pixels_only() {
             (&pa.right, &pb.right, &pb.right_moving),
         ] {
             let mut changed = 0;
-            for i in 0..mask.len() {
-                if mask[i] {
+            for (i, &moving) in mask.iter().enumerate() {
+                if moving {
                     moving_pixels += 1;
                     changed += usize::from(img_a.data[i] != img_b.data[i]);
                 } else {

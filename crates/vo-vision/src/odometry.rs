@@ -1001,7 +1001,7 @@ impl StereoOdometry {
             ));
         }
         let points: Vec<Point3<f64>> = matches.iter().map(|m| reference.points[m.query]).collect();
-        let solution = solve_pnp_ransac(&points, &pixels, &self.rig.camera, &self.config.pnp, None)
+        let solution = solve_pnp_ransac(&points, pixels, &self.rig.camera, &self.config.pnp, None)
             .map_err(|e| (LossCause::OpenCvError, format!("PnP failed: {e}")))?
             .ok_or_else(|| {
                 (
