@@ -6,9 +6,13 @@ use crate::Pose;
 /// A pinhole camera without distortion (the model of a rectified image).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PinholeCamera {
+    /// Horizontal focal length (pixels).
     pub fx: f64,
+    /// Vertical focal length (pixels).
     pub fy: f64,
+    /// Principal point's column (pixels).
     pub cx: f64,
+    /// Principal point's row (pixels).
     pub cy: f64,
 }
 
@@ -48,9 +52,13 @@ impl PinholeCamera {
 /// the raw one turned by R1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StereoRig {
+    /// The intrinsics both rectified cameras share.
     pub camera: PinholeCamera,
+    /// Distance from the left to the right camera centre along +x (metres).
     pub baseline: f64,
+    /// Image width (pixels).
     pub width: u32,
+    /// Image height (pixels).
     pub height: u32,
     /// Position of the left camera's centre in the camera-0 frame (metres).
     pub left_offset_in_cam0: [f64; 3],

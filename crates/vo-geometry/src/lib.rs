@@ -3,6 +3,8 @@
 //! Conventions follow KITTI: a camera frame has x right, y down, z forward; a pose `T_w_c`
 //! maps points from the camera frame into the world frame (the first camera-0 frame).
 
+#![warn(missing_docs)]
+
 mod camera;
 pub mod p3p;
 mod pose;

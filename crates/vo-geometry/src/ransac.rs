@@ -50,6 +50,7 @@ const MIN_DEPTH: f64 = 1e-9;
 pub const DEFAULT_RANSAC_SEED: u64 = 0x5EED_0F9A_45AC;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
+/// Settings of [`pnp_ransac`]'s sampling and inlier test.
 pub struct PnpRansacOptions {
     /// Upper bound on the number of samples drawn.
     pub max_iterations: usize,
@@ -77,15 +78,25 @@ impl Default for PnpRansacOptions {
 /// correspondences within the threshold under it (ascending).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PnpRansacSolution {
+    /// `T_cam_world`, Gauss–Newton-refined on the inliers unless that refinement failed.
     pub pose: Pose,
+    /// Indices of the inlier correspondences, ascending.
     pub inliers: Vec<usize>,
     /// Samples drawn.
     pub iterations: usize,
 }
 
 #[derive(Debug, Clone, PartialEq)]
+/// Why [`pnp_ransac`] could not run.
 pub enum PnpRansacError {
-    LengthMismatch { points: usize, pixels: usize },
+    /// `points` and `pixels` differ in length.
+    LengthMismatch {
+        /// Number of world points given.
+        points: usize,
+        /// Number of pixels given.
+        pixels: usize,
+    },
+    /// An option is out of range; the text names it and its value.
     InvalidOption(String),
 }
 
