@@ -10,6 +10,8 @@
 //! is judged only against a baseline figure that ran the same kernels; one without such a
 //! baseline gets its own verdict ([`RowVerdict::NoKernelBaseline`]), which does not fail.
 
+#![warn(missing_docs)]
+
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
@@ -23,9 +25,11 @@ pub const DEFAULT_MAX_SPREAD: f64 = 0.25;
 /// Summary of repeated measurements of one quantity (milliseconds).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Samples {
+    /// Median of the finite samples (milliseconds).
     pub median_ms: f64,
     /// Interquartile range over the median (0 for a single sample).
     pub spread: f64,
+    /// Number of finite samples.
     pub repeats: usize,
 }
 
@@ -71,6 +75,7 @@ pub struct Figure {
 /// The CPU a measurement ran on.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CpuInfo {
+    /// The CPU's model name (`/proc/cpuinfo`'s `model name`).
     pub model: String,
     /// Its vector-related feature flags (for example `avx2`, `avx512vpopcntdq`).
     pub features: Vec<String>,
@@ -80,15 +85,20 @@ pub struct CpuInfo {
 /// figure, keyed `detector/stage` (for example `fast/detect`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TimingReport {
+    /// The machine's description: CPU, core count and operating system.
     pub machine: String,
+    /// The CPU the measurement ran on.
     pub cpu: CpuInfo,
     /// The kernel level the run used (`avx512`, `avx2`, `scalar`): the set's name.
     pub kernel_level: String,
     /// Where the set came from, when it was not written by `--update` as it is (optional).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// Median time of the reference workload over the measurement.
     pub reference: Samples,
+    /// Frames of the sequence each stage was timed on.
     pub frames: usize,
+    /// Each stage's figure, keyed `detector/stage`.
     pub figures: BTreeMap<String, Figure>,
 }
 
@@ -98,7 +108,9 @@ pub const BASELINE_FORMAT: u32 = 2;
 /// A baseline file: one measurement per kernel level.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TimingBaselines {
+    /// The file's format number ([`BASELINE_FORMAT`] for this program).
     pub format: u32,
+    /// One measurement per kernel level, in level-name order.
     pub sets: Vec<TimingReport>,
 }
 
@@ -106,10 +118,16 @@ pub struct TimingBaselines {
 #[derive(Debug, thiserror::Error)]
 pub enum BaselineError {
     #[error("a timing baseline of the first format (no kernels recorded): its figures cannot be matched to kernels; write a new one with `vobench check-timings --update`")]
+    /// A file of the first format, which recorded no kernels.
     WithoutKernels,
     #[error("timing baseline format {found}, this program reads format {BASELINE_FORMAT}")]
-    Format { found: u32 },
+    /// A file of another format number.
+    Format {
+        /// The file's format number.
+        found: u32,
+    },
     #[error("not a timing baseline: {0}")]
+    /// Not JSON of a baseline file.
     Json(#[from] serde_json::Error),
 }
 
@@ -158,9 +176,13 @@ impl TimingBaselines {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// One figure's verdict against its baseline.
 pub enum RowVerdict {
+    /// Within tolerance of the baseline.
     Ok,
+    /// Faster than the baseline by more than the tolerance (ratio below 1 / (1 + tolerance)).
     Faster,
+    /// Slower than the tolerance allows (ratio above 1 + tolerance), with a spread within the bound.
     Regression,
     /// Out of tolerance, but the new measurement's spread is over the bound.
     Noisy,
@@ -173,16 +195,23 @@ pub enum RowVerdict {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One figure's line of the comparison.
 pub struct Row {
+    /// The figure's key, `detector/stage`.
     pub key: String,
     /// The kernels of the figure measured now (of the baseline's for a missing one).
     pub kernels: String,
     /// The level of the baseline set compared with.
     pub baseline_set: Option<String>,
+    /// The baseline's normalised figure.
     pub baseline: Option<f64>,
+    /// The normalised figure measured now.
     pub now: Option<f64>,
+    /// `now / baseline`.
     pub ratio: Option<f64>,
+    /// The spread of the figure measured now.
     pub spread: Option<f64>,
+    /// The figure's verdict.
     pub verdict: RowVerdict,
 }
 
@@ -194,6 +223,7 @@ pub enum Outcome {
     Regression,
     /// No clear regression, but some out-of-tolerance figure was too noisy to judge.
     TooNoisy,
+    /// No figure regressed and none out of tolerance was too noisy to judge.
     Pass,
 }
 
