@@ -9,49 +9,92 @@ pub enum XFeatError {
         path = path.display(),
         env = crate::WEIGHTS_ENV
     )]
-    WeightsMissing { path: PathBuf, why: String },
-    #[error("XFeat weights {path}: not a readable PyTorch state dict: {source}", path = path.display())]
-    WeightsUnreadable {
+    /// No weights file at the path.
+    WeightsMissing {
+        /// The weights file looked for.
         path: PathBuf,
+        /// Why it is not there: the operating system's error, or "not a file".
+        why: String,
+    },
+    #[error("XFeat weights {path}: not a readable PyTorch state dict: {source}", path = path.display())]
+    /// The weights file is not a PyTorch state dict.
+    WeightsUnreadable {
+        /// The weights file.
+        path: PathBuf,
+        /// The loader's error.
         #[source]
         source: Box<candle_core::Error>,
     },
     #[error("XFeat weights {path}: tensor {key:?} is missing", path = path.display())]
-    WeightMissing { path: PathBuf, key: String },
+    /// A tensor the model needs is absent.
+    WeightMissing {
+        /// The weights file.
+        path: PathBuf,
+        /// The state-dict key of the missing tensor.
+        key: String,
+    },
     #[error(
         "XFeat weights {path}: tensor {key:?} has shape {found:?}, the model needs {expected:?}",
         path = path.display()
     )]
+    /// A tensor has another shape than the model's layer.
     WeightShape {
+        /// The weights file.
         path: PathBuf,
+        /// The tensor's state-dict key.
         key: String,
+        /// The shape the layer needs.
         expected: Vec<usize>,
+        /// The shape in the file.
         found: Vec<usize>,
     },
     #[error("XFeat weights {path}: tensor {key:?} is not a float tensor: {source}", path = path.display())]
+    /// A tensor cannot be read as floats.
     WeightType {
+        /// The weights file.
         path: PathBuf,
+        /// The tensor's state-dict key.
         key: String,
+        /// The conversion's error.
         #[source]
         source: Box<candle_core::Error>,
     },
     #[error("XFeat needs an image of at least {min}x{min} pixels, got {width}x{height}")]
-    ImageTooSmall { width: u32, height: u32, min: u32 },
-    #[error("image buffer holds {len} bytes, {width}x{height} needs {expected}")]
-    ImageBuffer {
+    /// The image is smaller than the network's input alignment on a side.
+    ImageTooSmall {
+        /// Image width (pixels).
         width: u32,
+        /// Image height (pixels).
         height: u32,
+        /// Smallest side accepted (pixels).
+        min: u32,
+    },
+    #[error("image buffer holds {len} bytes, {width}x{height} needs {expected}")]
+    /// The image's pixel buffer does not match its size.
+    ImageBuffer {
+        /// Image width (pixels).
+        width: u32,
+        /// Image height (pixels).
+        height: u32,
+        /// Bytes in the buffer.
         len: usize,
+        /// Bytes `width × height` needs.
         expected: usize,
     },
     #[error("XFeat parameter {key} = {value}: {why}")]
+    /// A detection parameter is out of range.
     Parameter {
+        /// The parameter's name.
         key: &'static str,
+        /// Its value.
         value: String,
+        /// The range it must lie in.
         why: &'static str,
     },
+    /// The network failed while running.
     #[error("XFeat inference: {0}")]
     Inference(#[source] Box<candle_core::Error>),
+    /// XFeat's thread pool could not start.
     #[error("XFeat thread pool: {0}")]
     ThreadPool(#[from] rayon::ThreadPoolBuildError),
 }

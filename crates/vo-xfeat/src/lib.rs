@@ -8,6 +8,8 @@
 //! 5×5 non-maximum suppression, scores weighted by the reliability map, top-k, descriptors
 //! sampled at the keypoints and L2-normalised, and keypoints scaled back to the image.
 
+#![warn(missing_docs)]
+
 mod conv;
 mod detect;
 mod error;
@@ -32,8 +34,11 @@ pub const SIZE_MULTIPLE: u32 = 32;
 /// What `detect_and_compute` keeps; the defaults are the reference's (`vo_config::XFEAT_*`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DetectParams {
+    /// Most keypoints kept, the highest scored.
     pub top_k: usize,
+    /// Smallest keypoint-heatmap probability a peak needs, in (0, 1).
     pub detection_threshold: f32,
+    /// Side of the square non-maximum-suppression window on the heatmap (network-input pixels, odd).
     pub nms_kernel: usize,
 }
 
@@ -48,6 +53,7 @@ impl Default for DetectParams {
 }
 
 impl DetectParams {
+    /// Checks every parameter's range; the error names the key.
     pub fn check(&self) -> Result<(), XFeatError> {
         if self.top_k == 0 {
             return Err(XFeatError::Parameter {
@@ -78,15 +84,20 @@ impl DetectParams {
 /// A keypoint: position in the caller's image (px) and its score (heatmap × reliability).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Feature {
+    /// Column in the caller's image (pixels).
     pub x: f32,
+    /// Row in the caller's image (pixels).
     pub y: f32,
+    /// Heatmap probability times reliability.
     pub score: f32,
 }
 
 /// Keypoints by descending score and their descriptors, `DESCRIPTOR_DIMS` floats each.
 #[derive(Debug, Clone, Default)]
 pub struct Features {
+    /// The keypoints, by descending score.
     pub keypoints: Vec<Feature>,
+    /// Their descriptors, row-major, `DESCRIPTOR_DIMS` floats per keypoint.
     pub descriptors: Vec<f32>,
 }
 
@@ -151,6 +162,7 @@ impl XFeat {
         })
     }
 
+    /// The weights file it was loaded from.
     pub fn weights(&self) -> &Path {
         &self.weights
     }
