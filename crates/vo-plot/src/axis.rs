@@ -4,7 +4,9 @@
 /// How an axis maps values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scale {
+    /// Values as they are.
     Linear,
+    /// Base-10 logarithm of the values.
     Log10,
     /// Log when every value is positive and the largest is more than
     /// [`AUTO_LOG_SPAN`] times the smallest, linear otherwise.
@@ -18,12 +20,16 @@ pub const AUTO_LOG_SPAN: f64 = 10.0;
 /// whole numbers (frames, counts), which keeps its ticks on integers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Axis {
+    /// The title under or beside the axis, with its unit.
     pub label: String,
+    /// How values map onto it.
     pub scale: Scale,
+    /// Whether ticks stay on whole numbers.
     pub integer: bool,
 }
 
 impl Axis {
+    /// A linear, non-integer axis titled `label`.
     pub fn new(label: impl Into<String>) -> Self {
         Self {
             label: label.into(),

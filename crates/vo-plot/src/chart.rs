@@ -42,15 +42,20 @@ const AXIS_GREY: Rgb = [45, 45, 45];
 /// One named series of (x, y) points with its style.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
+    /// Legend text.
     pub name: String,
+    /// The (x, y) points in data units, in drawing order.
     pub points: Vec<(f64, f64)>,
+    /// Colour, line and marker.
     pub style: SeriesStyle,
 }
 
 /// A horizontal reference line across the whole x range (a budget, a threshold).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
+    /// Legend text.
     pub name: String,
+    /// Height of the line (data units).
     pub y: f64,
 }
 
@@ -60,46 +65,68 @@ pub struct Reference {
 /// rectangle (where a zoom panel looks).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chart {
+    /// Title; a second line after '\n' is drawn smaller.
     pub title: String,
+    /// The horizontal axis.
     pub x: Axis,
+    /// The vertical axis.
     pub y: Axis,
+    /// The series, drawn in order.
     pub series: Vec<Series>,
+    /// Horizontal reference lines.
     pub references: Vec<Reference>,
+    /// Category names for a categorical x axis (a point's x is its category's index).
     pub categories: Option<Vec<String>>,
+    /// Whether a unit is as long on x as on y (maps).
     pub equal_aspect: bool,
+    /// Fixed x range (data units), instead of one fitted to the data.
     pub x_range: Option<(f64, f64)>,
+    /// Fixed y range (data units), instead of one fitted to the data.
     pub y_range: Option<(f64, f64)>,
+    /// A rectangle outlined in black, as ((x0, x1), (y0, y1)) in data units.
     pub highlight: Option<((f64, f64), (f64, f64))>,
+    /// Size (logical pixels: the SVG's; the PNG is larger by `PNG_SCALE`).
     pub size: (u32, u32),
 }
 
 /// Bars per detector, grouped by category (Figs. 8–10).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BarChart {
+    /// Title; a second line after '\n' is drawn smaller.
     pub title: String,
     /// What the groups are ("scene", "image").
     pub group_label: String,
+    /// The value axis.
     pub y: Axis,
+    /// The group names, left to right.
     pub groups: Vec<String>,
     /// (legend name, colour, one value per group).
     pub bars: Vec<(String, Rgb, Vec<Option<f64>>)>,
+    /// Size (logical pixels).
     pub size: (u32, u32),
 }
 
 /// Charts side by side under one title (small multiples, a zoom beside the whole).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Panels {
+    /// Title above all panels.
     pub title: String,
+    /// Panels per row.
     pub columns: usize,
+    /// The panels, row by row.
     pub charts: Vec<Chart>,
+    /// Size of the whole figure (logical pixels).
     pub size: (u32, u32),
 }
 
 /// Anything that is written as one PNG and one SVG.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Figure {
+    /// A line or scatter chart.
     Chart(Chart),
+    /// A bar chart.
     Bars(BarChart),
+    /// Charts side by side.
     Panels(Panels),
 }
 
@@ -120,6 +147,7 @@ impl From<Panels> for Figure {
 }
 
 impl Chart {
+    /// An empty chart with its title and axis titles, linear axes and the default size.
     pub fn new(
         title: impl Into<String>,
         x_label: impl Into<String>,
@@ -140,6 +168,7 @@ impl Chart {
         }
     }
 
+    /// Adds a series drawn in `style`.
     pub fn series(
         mut self,
         name: impl Into<String>,
@@ -170,6 +199,7 @@ impl Chart {
         self.series("ground truth", points, SeriesStyle::ground_truth())
     }
 
+    /// Adds a horizontal reference line at `y` (data units), labelled `name`.
     pub fn reference(mut self, name: impl Into<String>, y: f64) -> Self {
         self.references.push(Reference {
             name: name.into(),
@@ -178,16 +208,19 @@ impl Chart {
         self
     }
 
+    /// Keeps the x ticks on whole numbers.
     pub fn x_integer(mut self) -> Self {
         self.x.integer = true;
         self
     }
 
+    /// Keeps the y ticks on whole numbers.
     pub fn y_integer(mut self) -> Self {
         self.y.integer = true;
         self
     }
 
+    /// Sets the y axis's scale.
     pub fn y_scale(mut self, scale: Scale) -> Self {
         self.y.scale = scale;
         self
@@ -199,6 +232,7 @@ impl Chart {
         self
     }
 
+    /// Makes a unit as long on x as on y.
     pub fn equal_aspect(mut self) -> Self {
         self.equal_aspect = true;
         self
@@ -211,6 +245,7 @@ impl Chart {
         self
     }
 
+    /// Sets the size (logical pixels).
     pub fn size(mut self, w: u32, h: u32) -> Self {
         self.size = (w, h);
         self
@@ -289,6 +324,7 @@ impl Chart {
 }
 
 impl BarChart {
+    /// An empty bar chart: its title, what the groups are, the value axis's title and the group names.
     pub fn new(
         title: impl Into<String>,
         group_label: impl Into<String>,
@@ -320,11 +356,13 @@ impl BarChart {
         self
     }
 
+    /// Sets the value axis's scale.
     pub fn y_scale(mut self, scale: Scale) -> Self {
         self.y.scale = scale;
         self
     }
 
+    /// Keeps the value ticks on whole numbers.
     pub fn y_integer(mut self) -> Self {
         self.y.integer = true;
         self
@@ -337,6 +375,7 @@ impl BarChart {
             .filter(|v| v.is_finite())
     }
 
+    /// Whether the value axis is drawn on a log scale (a [`Scale::Auto`] resolved on the values).
     pub fn y_is_log(&self) -> bool {
         axis::resolves_to_log(self.y.scale, self.values())
     }
@@ -908,6 +947,7 @@ fn draw_bars<DB: DrawingBackend>(
 }
 
 impl Figure {
+    /// The figure's title.
     pub fn title(&self) -> &str {
         match self {
             Figure::Chart(c) => &c.title,

@@ -5,6 +5,8 @@
 //!
 //! Text needs fontconfig and a system font (`scripts/setup.sh` installs DejaVu).
 
+#![warn(missing_docs)]
+
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
@@ -21,12 +23,24 @@ pub use chart::{
 pub use style::{detector_style, Dash, DetectorStyle, Marker, Rgb, SeriesStyle};
 
 #[derive(Debug, thiserror::Error)]
+/// Why a figure could not be drawn or written.
 pub enum PlotError {
     #[error("plot {title:?}: {message}")]
-    Draw { title: String, message: String },
+    /// Drawing or encoding failed.
+    Draw {
+        /// The figure's title.
+        title: String,
+        /// What failed.
+        message: String,
+    },
     #[error("plot {title:?}: no finite point to draw")]
-    NoData { title: String },
+    /// No series has a finite point.
+    NoData {
+        /// The figure's title.
+        title: String,
+    },
     #[error(transparent)]
+    /// Writing a file failed.
     Write(#[from] vo_dataset::DatasetError),
 }
 
@@ -80,10 +94,12 @@ impl Figure {
 }
 
 impl Chart {
+    /// The chart alone as SVG text (see [`Figure::render_svg`]).
     pub fn render_svg(&self) -> Result<String, PlotError> {
         Figure::Chart(self.clone()).render_svg()
     }
 
+    /// Writes the chart alone as `<stem>.png` and `<stem>.svg` (see [`Figure::write_png_svg`]).
     pub fn write_png_svg(&self, stem: &Path) -> Result<[PathBuf; 2], PlotError> {
         Figure::Chart(self.clone()).write_png_svg(stem)
     }

@@ -9,37 +9,55 @@
 /// An 8-bit sRGB colour.
 pub type Rgb = [u8; 3];
 
+/// The ground truth's colour.
 pub const BLACK: Rgb = [0, 0, 0];
 /// Okabe–Ito, in the palette's order after black.
 pub const ORANGE: Rgb = [230, 159, 0];
+/// Okabe–Ito sky blue.
 pub const SKY_BLUE: Rgb = [86, 180, 233];
+/// Okabe–Ito bluish green.
 pub const BLUISH_GREEN: Rgb = [0, 158, 115];
+/// Okabe–Ito yellow.
 pub const YELLOW: Rgb = [240, 228, 66];
+/// Okabe–Ito blue.
 pub const BLUE: Rgb = [0, 114, 178];
+/// Okabe–Ito vermillion.
 pub const VERMILLION: Rgb = [213, 94, 0];
+/// Okabe–Ito reddish purple.
 pub const REDDISH_PURPLE: Rgb = [204, 121, 167];
 /// Beyond the palette's seven hues: a dark grey for the eighth known detector, a lighter one
 /// for names without a slot and for estimates of no named detector, a mid grey for reference
 /// lines (budgets, thresholds).
 pub const DARK_GREY: Rgb = [85, 85, 85];
+/// Names without a slot, and estimates of no named detector.
 pub const FALLBACK_GREY: Rgb = [140, 140, 140];
+/// Reference lines (budgets, thresholds).
 pub const REFERENCE_GREY: Rgb = [110, 110, 110];
 
 /// A marker shape. Its outline (`Marker::outline`) is shared by the charts and the keypoint
 /// overlays, so a detector's keypoints are drawn in its marker's shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Marker {
+    /// A circle, drawn filled in charts.
     Circle,
+    /// A square, drawn filled in charts.
     Square,
+    /// A triangle pointing up, drawn filled in charts.
     TriangleUp,
+    /// A diamond, drawn filled in charts.
     Diamond,
+    /// A triangle pointing down, drawn filled in charts.
     TriangleDown,
+    /// A five-pointed star, drawn filled in charts.
     Star,
+    /// Two diagonal strokes.
     Cross,
+    /// A horizontal and a vertical stroke.
     Plus,
 }
 
 impl Marker {
+    /// Every shape, in the order names without a slot are hashed onto.
     pub const ALL: [Marker; 8] = [
         Marker::Circle,
         Marker::Square,
@@ -97,7 +115,9 @@ impl Marker {
 /// A detector's colour and marker.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DetectorStyle {
+    /// The detector's colour.
     pub colour: Rgb,
+    /// The detector's marker.
     pub marker: Marker,
 }
 
@@ -146,8 +166,11 @@ pub fn detector_style(name: &str) -> DetectorStyle {
 /// How a line is stroked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Dash {
+    /// A continuous line.
     Solid,
+    /// Dashes.
     Dashed,
+    /// Dots.
     Dotted,
 }
 
@@ -155,9 +178,11 @@ pub enum Dash {
 /// stagger markers of overlapping lines.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeriesStyle {
+    /// Line and marker colour.
     pub colour: Rgb,
     /// `None`: points only.
     pub dash: Option<Dash>,
+    /// Marker at each point; `None`: a line only.
     pub marker: Option<Marker>,
     /// Line width in logical pixels.
     pub width: f64,

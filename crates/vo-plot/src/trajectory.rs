@@ -12,6 +12,7 @@ pub struct Track {
     pub detector: Option<String>,
     /// Legend text.
     pub name: String,
+    /// The path's points in the plot's plane (units of its axis titles), one per frame.
     pub points: Vec<(f64, f64)>,
 }
 
