@@ -24,10 +24,12 @@ pub struct RunAccuracy {
     pub kitti: KittiErrors,
     /// The paper's drift D(N) at the last frame, unaligned (m).
     pub final_drift_m: f64,
+    /// Length of the ground-truth path (m).
     pub gt_path_length_m: f64,
 }
 
 impl RunAccuracy {
+    /// The figures of an estimate paired pose by pose with the ground truth (equal counts).
     pub fn compute(gt: &[Pose], est: &[Pose]) -> Result<Self, MetricsError> {
         if gt.len() != est.len() {
             return Err(MetricsError::CountMismatch {

@@ -18,6 +18,7 @@ pub const SIM3_MIN_POSES: usize = 3;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
+/// Which transform the estimate is aligned to the ground truth with.
 pub enum AlignMode {
     /// The estimate as given.
     None,
@@ -59,11 +60,15 @@ impl std::str::FromStr for AlignMode {
 /// ground truth.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Alignment {
+    /// The kind of alignment computed.
     pub mode: AlignMode,
     #[serde(serialize_with = "rows")]
+    /// The rotation.
     pub rotation: Matrix3<f64>,
     #[serde(serialize_with = "vector")]
+    /// The translation (ground-truth units).
     pub translation: Vector3<f64>,
+    /// The scale (1 for `None` and `Se3`).
     pub scale: f64,
     /// How many poses (from the first) the alignment was computed on.
     pub poses_used: usize,
@@ -81,6 +86,7 @@ fn vector<S: Serializer>(v: &Vector3<f64>, s: S) -> Result<S::Ok, S::Error> {
 }
 
 impl Alignment {
+    /// The identity transform, recorded as alignment `mode` on `poses_used` poses.
     pub fn identity(mode: AlignMode, poses_used: usize) -> Self {
         Self {
             mode,

@@ -6,12 +6,15 @@ use vo_geometry::Pose;
 use crate::{angle_deg, MetricsError, Stats};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
+/// Absolute pose error statistics and the per-frame errors they summarise.
 pub struct ApeResult {
     /// ‖t_est − t_gt‖ (m), evo's `translation_part`.
     pub translation_m: Stats,
     /// The angle of `R_estᵀ·R_gt` (degrees), evo's `angle_deg`.
     pub rotation_deg: Stats,
+    /// ‖t_est − t_gt‖ of each pair (m).
     pub per_frame_translation_m: Vec<f64>,
+    /// Rotation angle of each pair (degrees).
     pub per_frame_rotation_deg: Vec<f64>,
 }
 

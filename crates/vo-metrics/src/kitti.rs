@@ -13,38 +13,52 @@ pub const SEGMENT_START_STEP: usize = 10;
 /// The errors of one segment length.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LengthErrors {
+    /// Segment length (m).
     pub length_m: f64,
+    /// Number of segments of this length evaluated.
     pub segments: usize,
     /// Absent when no segment of this length fits in the trajectory.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub t_rel_percent: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    /// Mean rotation error per path length (degrees per 100 m); absent as `t_rel_percent` is.
     pub r_rel_deg_per_100m: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
+/// The devkit's segment errors of a run, or why none is defined.
 pub enum KittiErrors {
     /// Averages over all segments of all lengths pooled, as the devkit's summary.
     Segments {
+        /// Mean translation error over the segments (percent of segment length).
         t_rel_percent: f64,
+        /// Mean rotation error over the segments (degrees per 100 m).
         r_rel_deg_per_100m: f64,
+        /// Segments evaluated.
         segments: usize,
         /// Segments of the ground truth left out because the estimate lacks their first or last
         /// frame (0 for a complete estimate).
         segments_missing_frames: usize,
+        /// The errors of each segment length in [`SEGMENT_LENGTHS_M`].
         per_length: Vec<LengthErrors>,
     },
     /// The ground-truth path is shorter than the shortest segment (100 m): no error is defined.
-    NoSegment { path_length_m: f64 },
+    NoSegment {
+        /// Length of the ground-truth path (m).
+        path_length_m: f64,
+    },
     /// The ground truth has segments, but the estimate lacks the first or last frame of each.
     NoCompleteSegment {
+        /// Length of the ground-truth path (m).
         path_length_m: f64,
+        /// Ground-truth segments whose first or last frame the estimate lacks.
         segments_missing_frames: usize,
     },
 }
 
 impl KittiErrors {
+    /// The pooled translation error (percent), when segments were evaluated.
     pub fn t_rel_percent(&self) -> Option<f64> {
         match self {
             Self::Segments { t_rel_percent, .. } => Some(*t_rel_percent),
@@ -52,6 +66,7 @@ impl KittiErrors {
         }
     }
 
+    /// The pooled rotation error (degrees per 100 m), when segments were evaluated.
     pub fn r_rel_deg_per_100m(&self) -> Option<f64> {
         match self {
             Self::Segments {

@@ -12,6 +12,8 @@
 //!
 //! Poses are `T_w_c` (camera to world), KITTI camera convention: x right, y down, z forward.
 
+#![warn(missing_docs)]
+
 mod accuracy;
 mod align;
 mod ape;
@@ -58,9 +60,11 @@ pub fn angle_deg(q: &UnitQuaternion<f64>) -> f64 {
 /// What [`evaluate`] computes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EvalOptions {
+    /// How the estimate is aligned before APE and drift.
     pub align: AlignMode,
     /// Align on the first N paired poses only.
     pub align_first_n: Option<usize>,
+    /// The step of the relative pose error.
     pub delta: Delta,
     /// Pairing tolerance when both trajectories carry timestamps (seconds).
     pub stamp_tolerance_s: f64,
@@ -80,10 +84,15 @@ impl Default for EvalOptions {
 /// The drift figures: the paper's D(N) and the cumulative position error C(N), per frame.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DriftResult {
+    /// The drift formula as read ([`DRIFT_READING`]).
     pub reading: &'static str,
+    /// D(N) at the last frame (m).
     pub final_drift_m: f64,
+    /// C(N) at the last frame (m).
     pub final_cumulative_position_error_m: f64,
+    /// D(N) for every frame N (m).
     pub paper_drift_m: Vec<f64>,
+    /// C(N) for every frame N (m).
     pub cumulative_position_error_m: Vec<f64>,
 }
 
@@ -93,18 +102,28 @@ pub const DRIFT_READING: &str = "D(N) = sum over i=1..N of |(p_i - p_(i-1)) - (g
 /// Every metric of one estimate against its ground truth.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EvalReport {
+    /// How the poses were paired.
     pub pairing: Pairing,
     /// How the poses were paired, in words: "by frame index, 1589 of 1591 ground-truth frames
     /// (ground truth: line numbers; estimate: 13-column indices)".
     pub pairing_statement: String,
+    /// Poses in the ground-truth file.
     pub gt_poses: usize,
+    /// Poses in the estimate file.
     pub est_poses: usize,
+    /// Pairs evaluated.
     pub pairs: usize,
+    /// Length of the paired ground-truth path (m).
     pub gt_path_length_m: f64,
+    /// The alignment applied to the estimate.
     pub alignment: Alignment,
+    /// Absolute pose error.
     pub ape: ApeResult,
+    /// Relative pose error.
     pub rpe: RpeResult,
+    /// KITTI devkit segment errors.
     pub kitti: KittiErrors,
+    /// The drift figures.
     pub drift: DriftResult,
     /// Fallbacks and notes: degenerate alignment, unpaired poses, no RPE pair.
     pub warnings: Vec<String>,
@@ -112,6 +131,7 @@ pub struct EvalReport {
     #[serde(skip)]
     pub gt: Vec<Pose>,
     #[serde(skip)]
+    /// The estimate after alignment, paired with `gt` (for plots; not serialised).
     pub est_aligned: Vec<Pose>,
 }
 

@@ -19,7 +19,9 @@ pub enum Pairing {
     Index,
     /// Equal frame numbers: a 13-column file's first column, a file's line number otherwise.
     FrameIndex,
+    /// Nearest timestamps, within a tolerance.
     Timestamp {
+        /// Largest time difference allowed between paired stamps (s).
         tolerance_s: f64,
     },
 }
@@ -27,19 +29,25 @@ pub enum Pairing {
 /// Ground-truth and estimated poses of the same instants, in the same order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairedPoses {
+    /// The paired ground-truth poses.
     pub gt: Vec<Pose>,
+    /// The paired estimated poses, in the same order.
     pub est: Vec<Pose>,
-    /// For each pair, the index of the pose in the ground-truth and in the estimate file.
+    /// For each pair, the index of the pose in the ground-truth file.
     pub gt_indices: Vec<usize>,
+    /// For each pair, the index of the pose in the estimate file.
     pub est_indices: Vec<usize>,
+    /// How the poses were paired.
     pub pairing: Pairing,
 }
 
 impl PairedPoses {
+    /// Number of pairs.
     pub fn len(&self) -> usize {
         self.gt.len()
     }
 
+    /// Whether no pose was paired.
     pub fn is_empty(&self) -> bool {
         self.gt.is_empty()
     }

@@ -16,7 +16,9 @@ pub enum Delta {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
+/// Relative pose error statistics and the per-pair errors they summarise.
 pub struct RpeResult {
+    /// The step between the poses of a pair.
     pub delta: Delta,
     /// The (i, j) index pairs compared.
     pub pairs: Vec<(usize, usize)>,
@@ -26,7 +28,9 @@ pub struct RpeResult {
     /// angle(R_E) (degrees); absent when no pair fits in the trajectory.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rotation_deg: Option<Stats>,
+    /// ‖t_E‖ of each pair (m).
     pub per_pair_translation_m: Vec<f64>,
+    /// angle(R_E) of each pair (degrees).
     pub per_pair_rotation_deg: Vec<f64>,
 }
 

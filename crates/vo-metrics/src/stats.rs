@@ -7,13 +7,21 @@ use serde::Serialize;
 /// middle values of an even count, `sse` is the sum of squares.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Stats {
+    /// Root mean square.
     pub rmse: f64,
+    /// Arithmetic mean.
     pub mean: f64,
+    /// Middle value (mean of the two middle values of an even count).
     pub median: f64,
+    /// Population standard deviation.
     pub std: f64,
+    /// Smallest value.
     pub min: f64,
+    /// Largest value.
     pub max: f64,
+    /// Sum of squares.
     pub sse: f64,
+    /// Number of values.
     pub count: usize,
 }
 
