@@ -15,6 +15,7 @@ const INTRINSICS_MATCH_TOLERANCE_PX: f64 = 1e-3;
 /// The parsed contents of a `calib.txt`.
 #[derive(Debug, Clone)]
 pub struct KittiCalib {
+    /// The file it was read from.
     pub path: PathBuf,
     /// `P0` … `P3`, where present.
     pub projections: [Option<Matrix3x4<f64>>; 4],
@@ -23,6 +24,7 @@ pub struct KittiCalib {
 }
 
 impl KittiCalib {
+    /// Reads and parses a `calib.txt`.
     pub fn read(path: &Path) -> Result<Self, DatasetError> {
         let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
         Self::parse(&text, path)

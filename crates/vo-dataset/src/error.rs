@@ -4,61 +4,123 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     #[error("{path}: {source}")]
+    /// Reading or writing a file failed.
     Io {
+        /// The file.
         path: PathBuf,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
     #[error("{path}: sequence folder not found (expected the KITTI layout ROOT/sequences/NN/image_0/000000.png)")]
-    MissingSequence { path: PathBuf },
-    #[error("{path}: not found (expected {expected})")]
-    MissingLayout {
+    /// No KITTI sequence folder at the path.
+    MissingSequence {
+        /// The folder looked for.
         path: PathBuf,
+    },
+    #[error("{path}: not found (expected {expected})")]
+    /// A file or folder of a dataset's layout is absent.
+    MissingLayout {
+        /// The path looked for.
+        path: PathBuf,
+        /// The layout expected there.
         expected: &'static str,
     },
     #[error("{path}: key {key}: {message}")]
+    /// A key of a YAML file is missing or has a wrong value.
     Key {
+        /// The file.
         path: PathBuf,
+        /// The key's path.
         key: String,
+        /// What is wrong with it.
         message: String,
     },
     #[error("{path}: no images in this folder")]
-    NoFrames { path: PathBuf },
+    /// An image folder holds no image.
+    NoFrames {
+        /// The folder.
+        path: PathBuf,
+    },
     #[error("{path}: image missing (frames before and after it exist)")]
-    MissingImage { path: PathBuf },
+    /// A frame's image is absent between present ones.
+    MissingImage {
+        /// The image expected.
+        path: PathBuf,
+    },
     #[error("{path}: empty file (0 bytes), not an image")]
-    EmptyImage { path: PathBuf },
+    /// An image file has 0 bytes.
+    EmptyImage {
+        /// The image file.
+        path: PathBuf,
+    },
     #[error("{left}: left image has no right image {right}")]
-    MissingRightImage { left: PathBuf, right: PathBuf },
-    #[error("{left} is {left_size:?} but {right} is {right_size:?}: left and right images must have the same size")]
-    SizeMismatch {
+    /// A left image has no right counterpart.
+    MissingRightImage {
+        /// The left image.
         left: PathBuf,
+        /// The right image expected.
         right: PathBuf,
+    },
+    #[error("{left} is {left_size:?} but {right} is {right_size:?}: left and right images must have the same size")]
+    /// A stereo pair's images differ in size.
+    SizeMismatch {
+        /// The left image.
+        left: PathBuf,
+        /// The right image.
+        right: PathBuf,
+        /// The left image's (width, height) in pixels.
         left_size: (u32, u32),
+        /// The right image's (width, height) in pixels.
         right_size: (u32, u32),
     },
     #[error("{path}: frame is {found:?}, but the sequence's frames are {expected:?}")]
+    /// A frame's size differs from the sequence's.
     FrameSizeChanged {
+        /// The image.
         path: PathBuf,
+        /// Its (width, height) in pixels.
         found: (u32, u32),
+        /// The sequence's (width, height) in pixels.
         expected: (u32, u32),
     },
     #[error("{path}: unreadable image: {reason}")]
-    Image { path: PathBuf, reason: String },
-    #[error("{path}:{line}: {message}")]
-    Parse {
+    /// An image cannot be decoded or is not a supported format.
+    Image {
+        /// The image file.
         path: PathBuf,
+        /// The decoder's reason.
+        reason: String,
+    },
+    #[error("{path}:{line}: {message}")]
+    /// A line of a text file cannot be parsed.
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The line number (from 1).
         line: usize,
+        /// What is wrong with it.
         message: String,
     },
     #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
-    #[error("{path}: {found} poses for {expected} frames")]
-    TooFewPoses {
+    /// A file parses but its contents are not usable.
+    Invalid {
+        /// The file.
         path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    #[error("{path}: {found} poses for {expected} frames")]
+    /// A pose file has fewer poses than the sequence has frames.
+    TooFewPoses {
+        /// The pose file.
+        path: PathBuf,
+        /// Poses in it.
         found: usize,
+        /// Frames of the sequence.
         expected: usize,
     },
+    /// A frame selection (first, step, count) is invalid; the text says why.
     #[error("frame selection: {0}")]
     Selection(String),
 }

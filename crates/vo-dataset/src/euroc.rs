@@ -29,9 +29,11 @@ use crate::{DatasetError, FrameSelection};
 /// One camera's `sensor.yaml`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EurocCamera {
+    /// The camera's intrinsics, lens model and image size.
     pub camera: RawCamera,
     /// T_BS: the camera (sensor) frame in the body frame.
     pub body_from_camera: Pose,
+    /// The file's `rate_hz`: frames per second, when given.
     pub rate_hz: Option<f64>,
 }
 

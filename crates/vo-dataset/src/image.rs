@@ -6,8 +6,11 @@ use crate::DatasetError;
 /// An 8-bit grayscale image, row-major, `width × height` bytes.
 #[derive(Clone, PartialEq, Eq)]
 pub struct GrayImage {
+    /// Width (pixels).
     pub width: u32,
+    /// Height (pixels).
     pub height: u32,
+    /// The pixels, row by row.
     pub data: Vec<u8>,
 }
 
@@ -27,10 +30,12 @@ impl GrayImage {
         }
     }
 
+    /// (width, height) in pixels.
     pub fn size(&self) -> (u32, u32) {
         (self.width, self.height)
     }
 
+    /// The value at column `x`, row `y`; panics outside the image.
     pub fn get(&self, x: u32, y: u32) -> u8 {
         self.data[y as usize * self.width as usize + x as usize]
     }

@@ -128,10 +128,15 @@ fn stamp_name(path: &Path) -> Option<u64> {
 /// What a Kalibr rig is read from.
 #[derive(Debug, Clone)]
 pub struct KalibrInput {
+    /// The `camchain.yaml`.
     pub camchain: PathBuf,
+    /// The folder of left images (PNG).
     pub left: PathBuf,
+    /// The folder of right images (PNG).
     pub right: PathBuf,
+    /// Optional file of one time in seconds per pair (KITTI's `times.txt`).
     pub times: Option<PathBuf>,
+    /// Optional camera-0 ground truth, a TUM file.
     pub ground_truth: Option<PathBuf>,
 }
 

@@ -32,6 +32,7 @@ pub enum CameraPair {
 }
 
 impl CameraPair {
+    /// The (left, right) KITTI camera numbers of the pair.
     pub fn camera_indices(self) -> (usize, usize) {
         match self {
             Self::Gray => (0, 1),
@@ -54,9 +55,11 @@ impl std::str::FromStr for CameraPair {
 /// Which frames of a sequence to use: frame numbers `first ..= last`, every `step`-th.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FrameSelection {
+    /// The first frame number used.
     pub first: usize,
     /// `None`: up to the last frame of the sequence.
     pub last: Option<usize>,
+    /// Use every `step`-th frame (≥ 1).
     pub step: usize,
 }
 
@@ -80,8 +83,11 @@ const MAX_HOLES_PER_IMAGE: usize = 2;
 pub struct StereoFrame {
     /// The frame number in the sequence (the image file's number).
     pub frame: usize,
+    /// Time of the frame (s).
     pub timestamp: f64,
+    /// The left image.
     pub left: GrayImage,
+    /// The right image.
     pub right: GrayImage,
 }
 
@@ -89,14 +95,17 @@ pub struct StereoFrame {
 pub trait StereoDataset: Send + Sync {
     /// A short label, e.g. `kitti/06`.
     fn name(&self) -> String;
+    /// The rectified rig the frames were taken with.
     fn rig(&self) -> &StereoRig;
     /// Number of selected frames.
     fn len(&self) -> usize;
+    /// Whether no frame is selected.
     fn is_empty(&self) -> bool {
         self.len() == 0
     }
     /// The sequence frame number of the `i`-th selected frame.
     fn frame_number(&self, i: usize) -> usize;
+    /// Time of the `i`-th selected frame (s).
     fn timestamp(&self, i: usize) -> f64;
     /// Loads the `i`-th selected frame from disk.
     fn load(&self, i: usize) -> Result<StereoFrame, DatasetError>;
@@ -115,9 +124,13 @@ pub trait StereoDataset: Send + Sync {
 /// A KITTI odometry sequence.
 #[derive(Debug, Clone)]
 pub struct KittiSequence {
+    /// The dataset root (holding `sequences/NN`).
     pub root: PathBuf,
+    /// The sequence's name, e.g. `06`.
     pub sequence: String,
+    /// Which camera pair is read.
     pub pair: CameraPair,
+    /// The sequence's `calib.txt`.
     pub calib: KittiCalib,
     rig: StereoRig,
     /// (frame number, left path, right path) of the selected frames.
@@ -205,6 +218,7 @@ impl KittiSequence {
         })
     }
 
+    /// The ground-truth pose file read, when there is one.
     pub fn ground_truth_path(&self) -> Option<&Path> {
         self.ground_truth_path.as_deref()
     }

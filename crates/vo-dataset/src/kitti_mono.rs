@@ -72,11 +72,17 @@ impl std::fmt::Display for LeftCamera {
 /// One left camera of a KITTI sequence, images loaded on demand.
 #[derive(Debug, Clone)]
 pub struct KittiMonoSequence {
+    /// The dataset root (holding `sequences/NN`).
     pub root: PathBuf,
+    /// The sequence's name, e.g. `06`.
     pub sequence: String,
+    /// Which left camera is read.
     pub camera: LeftCamera,
+    /// The camera's intrinsics.
     pub intrinsics: PinholeCamera,
+    /// Image width (pixels).
     pub width: u32,
+    /// Image height (pixels).
     pub height: u32,
     /// The camera's centre in the camera-0 frame (metres), from `−K⁻¹ P[:, 3]`.
     pub offset_in_cam0: [f64; 3],
@@ -145,6 +151,7 @@ impl KittiMonoSequence {
         self.frames.len()
     }
 
+    /// Whether no frame is selected.
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
@@ -154,10 +161,12 @@ impl KittiMonoSequence {
         self.frames[i].0
     }
 
+    /// Time of the `i`-th selected frame (s).
     pub fn timestamp(&self, i: usize) -> f64 {
         self.timestamps[i]
     }
 
+    /// The image file of the `i`-th selected frame.
     pub fn image_path(&self, i: usize) -> &Path {
         &self.frames[i].1
     }
@@ -168,6 +177,7 @@ impl KittiMonoSequence {
         self.ground_truth.as_deref()
     }
 
+    /// The ground-truth pose file read, when there is one.
     pub fn ground_truth_path(&self) -> Option<&Path> {
         self.ground_truth_path.as_deref()
     }

@@ -12,6 +12,8 @@
 //!
 //! Every error names the file, and the line where there is one.
 
+#![warn(missing_docs)]
+
 mod atomic;
 pub mod calib;
 mod error;

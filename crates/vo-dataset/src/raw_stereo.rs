@@ -39,6 +39,7 @@ impl DistortionModel {
         }
     }
 
+    /// The canonical name, as written in configs and reports.
     pub fn name(self) -> &'static str {
         match self {
             Self::RadialTangential => "radial-tangential",
@@ -50,14 +51,21 @@ impl DistortionModel {
 /// One raw camera: pinhole intrinsics, a lens model and the image size it was calibrated at.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RawCamera {
+    /// Horizontal focal length (pixels).
     pub fx: f64,
+    /// Vertical focal length (pixels).
     pub fy: f64,
+    /// Principal point's column (pixels).
     pub cx: f64,
+    /// Principal point's row (pixels).
     pub cy: f64,
+    /// The lens distortion model.
     pub distortion_model: DistortionModel,
     /// [`DistortionModel::COEFFICIENTS`] values.
     pub distortion: Vec<f64>,
+    /// Calibrated image width (pixels).
     pub width: u32,
+    /// Calibrated image height (pixels).
     pub height: u32,
 }
 
@@ -76,8 +84,11 @@ impl RawCamera {
 /// right (camera 1) frame, OpenCV's (R, T) of `stereoRectify`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RawStereoRig {
+    /// The left camera (camera 0).
     pub left: RawCamera,
+    /// The right camera (camera 1).
     pub right: RawCamera,
+    /// Maps points of the left camera's frame into the right's.
     pub right_from_left: Pose,
 }
 
@@ -86,11 +97,14 @@ pub struct RawStereoRig {
 pub struct RawFrame {
     /// The pair's timestamp (nanoseconds, the dataset's clock).
     pub stamp_ns: u64,
+    /// The left image.
     pub left: PathBuf,
+    /// The right image.
     pub right: PathBuf,
 }
 
 impl RawFrame {
+    /// The timestamp in seconds.
     pub fn seconds(&self) -> f64 {
         stamp_seconds(self.stamp_ns)
     }
@@ -106,7 +120,9 @@ pub fn stamp_seconds(stamp_ns: u64) -> f64 {
 /// the ground truth's time span or across a gap in it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RawGroundTruth {
+    /// The ground-truth file.
     pub path: PathBuf,
+    /// One pose per selected frame; `None` where the ground truth has none.
     pub poses: Vec<Option<Pose>>,
 }
 
@@ -117,19 +133,25 @@ pub struct RawStereoSequence {
     pub name: String,
     /// The folder or file the sequence was read from.
     pub source: PathBuf,
+    /// The raw rig.
     pub rig: RawStereoRig,
     /// The selected pairs in time order; `frame_numbers[i]` is the pair's index among all pairs.
     pub frames: Vec<RawFrame>,
+    /// Each selected pair's index among all pairs.
     pub frame_numbers: Vec<usize>,
+    /// Ground truth of the selected pairs, when the sequence has it.
     pub ground_truth: Option<RawGroundTruth>,
+    /// Things a user should be told about how the data was read (defaults that were assumed).
     pub notes: Vec<String>,
 }
 
 impl RawStereoSequence {
+    /// Number of selected pairs.
     pub fn len(&self) -> usize {
         self.frames.len()
     }
 
+    /// Whether no pair is selected.
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
@@ -242,7 +264,9 @@ pub fn rigid_from_parts(r: &Matrix3<f64>, t: &Vector3<f64>) -> Result<Pose, Stri
 /// One sample of a ground-truth CSV: a body pose in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyPoseSample {
+    /// Time of the sample (nanoseconds, the dataset's clock).
     pub stamp_ns: u64,
+    /// The body's pose in the world frame.
     pub pose: Pose,
 }
 
@@ -358,8 +382,11 @@ pub const MAX_INTERPOLATION_GAP_NS: u64 = 100_000_000;
 /// Why a frame has no ground truth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NoGroundTruth {
+    /// The frame is before the first sample.
     BeforeSpan,
+    /// The frame is after the last sample.
     AfterSpan,
+    /// The frame falls between samples further apart than [`MAX_INTERPOLATION_GAP_NS`].
     Gap,
 }
 

@@ -16,6 +16,7 @@ const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+/// A pose file's layout.
 pub enum TrajectoryFormat {
     /// 12 numbers a line: a row-major 3×4 pose.
     Kitti,
@@ -109,6 +110,7 @@ const MAX_FRAME_INDEX: f64 = 9_007_199_254_740_992.0;
 /// index (13-column KITTI). A plain 12-column file has neither: line i is frame i.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
+    /// The poses, in file order.
     pub poses: Vec<Pose>,
     /// Seconds, one per pose, non-decreasing.
     pub stamps: Option<Vec<f64>>,
@@ -117,6 +119,7 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// Poses without timestamps or frame indices.
     pub fn new(poses: Vec<Pose>) -> Self {
         Self {
             poses,
@@ -166,10 +169,12 @@ impl Trajectory {
         Ok(())
     }
 
+    /// Number of poses.
     pub fn len(&self) -> usize {
         self.poses.len()
     }
 
+    /// Whether there is no pose.
     pub fn is_empty(&self) -> bool {
         self.poses.is_empty()
     }
