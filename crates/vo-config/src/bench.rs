@@ -16,10 +16,12 @@ pub const DEFAULT_BLUR_SIGMA: f64 = 3.0;
 /// Barrel distortion coefficients on the radius normalised by the half diagonal (the paper
 /// gives none).
 pub const DEFAULT_BARREL_K1: f64 = 0.2;
+/// See [`DEFAULT_BARREL_K1`].
 pub const DEFAULT_BARREL_K2: f64 = 0.05;
 /// Contrast gain about the image mean for "brightened" (contrast up) and "darkened"
 /// (contrast down), Section 3.1.3 "contrast enhancement and reduction".
 pub const DEFAULT_CONTRAST_UP_GAIN: f64 = 1.5;
+/// See [`DEFAULT_CONTRAST_UP_GAIN`].
 pub const DEFAULT_CONTRAST_DOWN_GAIN: f64 = 0.5;
 /// The paper's Table 4 resolutions (width, height).
 pub const PAPER_RESOLUTIONS: [(u32, u32); 6] = [
@@ -44,7 +46,9 @@ pub const PAPER_SCENES: [&str; 6] = [
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SceneSpec {
+    /// The scene's name in records and tables.
     pub label: String,
+    /// Its frame numbers.
     pub frames: Vec<usize>,
 }
 
@@ -65,10 +69,13 @@ pub struct DatasetSpec {
     pub name: Option<String>,
     /// KITTI root (relative: to the config file's folder).
     pub kitti_root: String,
+    /// KITTI sequence name, e.g. `06`.
     pub sequence: String,
     /// Frame range for the VO runs and, without scenes, for the per-image measurements.
     pub first: usize,
+    /// Last frame of the range; `None`: the sequence's last.
     pub last: Option<usize>,
+    /// Use every `step`-th frame of the range (≥ 1).
     pub step: usize,
     /// Per-image measurements run on the scenes' frames; without scenes on every frame of the
     /// range (scene label "all").
@@ -87,8 +94,11 @@ pub struct DatasetSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SynthRoute {
+    /// A closed loop through the street world.
     Loop,
+    /// A straight, a left turn and a straight.
     Turn,
+    /// One straight road.
     Straight,
 }
 
@@ -97,9 +107,11 @@ pub enum SynthRoute {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SyntheticSpec {
+    /// Which route is driven.
     pub route: SynthRoute,
     /// Frames to render; `None`: the route once.
     pub frames: Option<usize>,
+    /// Seed of vo-synth's random generator for the rendering.
     pub seed: u64,
 }
 
@@ -159,6 +171,7 @@ impl DatasetSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DetectorSpec {
+    /// The detector.
     pub detector: DetectorKind,
     /// Empty: the detector's default descriptor (ORB for FAST and GFTT, native otherwise).
     pub descriptors: Vec<DescriptorKind>,
@@ -177,6 +190,7 @@ impl Default for DetectorSpec {
 }
 
 impl DetectorSpec {
+    /// The descriptors it is paired with: those listed, or its default one.
     pub fn descriptor_list(&self) -> Vec<DescriptorKind> {
         if self.descriptors.is_empty() {
             vec![self.detector.default_descriptor()]
@@ -189,11 +203,19 @@ impl DetectorSpec {
 /// An image size: `"native"` or `"WIDTHxHEIGHT"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Resolution {
+    /// The dataset's own image size.
     Native,
-    Size { width: u32, height: u32 },
+    /// A fixed size.
+    Size {
+        /// Width (pixels).
+        width: u32,
+        /// Height (pixels).
+        height: u32,
+    },
 }
 
 impl Resolution {
+    /// The text form: `native` or `WIDTHxHEIGHT`.
     pub fn label(&self) -> String {
         match self {
             Self::Native => "native".into(),
@@ -244,14 +266,20 @@ impl<'de> Deserialize<'de> for Resolution {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Interpolation {
+    /// Nearest neighbour.
     Nearest,
+    /// Bilinear.
     Linear,
+    /// Bicubic.
     Cubic,
+    /// Pixel-area averaging (suited to shrinking).
     #[default]
     Area,
+    /// Lanczos over 8×8 pixels.
     Lanczos4,
 }
 
+/// Salt-and-pepper noise.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SaltPepperParams {
@@ -267,9 +295,11 @@ impl Default for SaltPepperParams {
     }
 }
 
+/// Gaussian blur.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BlurParams {
+    /// Standard deviation (pixels).
     pub sigma: f64,
     /// Odd kernel width; 0: 2·⌈3σ⌉ + 1.
     pub kernel_size: u32,
@@ -284,11 +314,13 @@ impl Default for BlurParams {
     }
 }
 
+/// Radial barrel distortion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BarrelParams {
     /// r_src = r·(1 + k1·r² + k2·r⁴), r normalised by the half diagonal, about the centre.
     pub k1: f64,
+    /// Coefficient of r⁴ (see `k1`).
     pub k2: f64,
 }
 
@@ -301,12 +333,14 @@ impl Default for BarrelParams {
     }
 }
 
+/// Contrast change about the image mean.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ContrastParams {
     /// v' = mean + gain·(v − mean) + offset, clamped to [0, 255]; mean = the image's mean.
     #[serde(default)]
     pub gain: Option<f64>,
+    /// Added after the gain (grey levels).
     #[serde(default)]
     pub offset: f64,
 }
@@ -318,8 +352,11 @@ pub struct ContrastParams {
 pub enum Degradation {
     /// The original image ("Original" in Table 5).
     None,
+    /// Salt-and-pepper noise ("noisy" in Table 5).
     SaltPepper(SaltPepperParams),
+    /// Gaussian blur ("blurred").
     Blur(BlurParams),
+    /// Barrel distortion ("distorted").
     Barrel(BarrelParams),
     /// "Brightened": contrast enhanced (default gain 1.5 about the mean).
     ContrastUp(ContrastParams),
@@ -394,7 +431,9 @@ impl Default for StereoEvalParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct VoRunSpec {
+    /// Whether full odometry runs are part of the sweep.
     pub enabled: bool,
+    /// The resolutions the runs are made at.
     pub resolutions: Vec<Resolution>,
 }
 
@@ -420,9 +459,11 @@ pub struct ExperimentSpec {
     pub datasets: Vec<String>,
     /// Scene labels of those datasets.
     pub scenes: Vec<String>,
+    /// Detectors (empty: every configured one).
     pub detectors: Vec<DetectorKind>,
     /// Descriptors for every detector; empty: each detector's configured list.
     pub descriptors: Vec<DescriptorKind>,
+    /// Resolutions (empty: every configured one).
     pub resolutions: Vec<Resolution>,
     /// Degradation labels (Table 5's: original, noisy, blurred, distorted, brightened,
     /// darkened) of the configured degradations.
@@ -456,15 +497,25 @@ pub struct BenchConfig {
     /// Run name: the results go to `<output>` (default `../results/<name>`, relative to the
     /// config file's folder).
     pub name: String,
+    /// Results folder (relative: to the config file's folder); `None`: `../results/<name>`.
     pub output: Option<String>,
+    /// Seed of the random degradations (salt-and-pepper noise).
     pub seed: u64,
+    /// Times each job is run.
     pub repeats: u32,
+    /// The datasets measured.
     pub datasets: Vec<DatasetSpec>,
+    /// The detectors, with their parameters and descriptors.
     pub detectors: Vec<DetectorSpec>,
+    /// Resolutions of the per-image measurements.
     pub resolutions: Vec<Resolution>,
+    /// Resampling filter of the resize.
     pub interpolation: Interpolation,
+    /// Degradations of the per-image measurements.
     pub degradations: Vec<Degradation>,
+    /// Stereo-match quality model of the per-image measurements.
     pub stereo: StereoEvalParams,
+    /// Full odometry runs.
     pub vo: VoRunSpec,
     /// Slices of the product to run (see [`ExperimentSpec`]); empty: the whole product.
     pub experiments: Vec<ExperimentSpec>,

@@ -4,6 +4,8 @@
 //! keys it names, and a misspelt key is an error. [`Validate`] checks ranges and names the key
 //! path (`odometry.stereo.ratio`) of the first value out of range.
 
+#![warn(missing_docs)]
+
 mod bench;
 mod detector;
 mod mono;

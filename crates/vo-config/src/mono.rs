@@ -48,8 +48,11 @@ pub struct BootstrapParams {
     /// Frames between the two bootstrap frames (6: frames 0 and 6). `None`: the dataset's
     /// report default (6 for KITTI and MALAGA, 4 for parking).
     pub baseline_frames: Option<usize>,
+    /// Lowe's ratio test of the bootstrap's SIFT matches.
     pub ratio: f64,
+    /// RANSAC confidence of the essential-matrix estimate, in (0, 1).
     pub essential_confidence: f64,
+    /// RANSAC inlier threshold of the essential-matrix estimate (pixels).
     pub essential_threshold_px: f64,
     /// Bootstrap landmarks must reproject within this (px) in both views.
     pub max_reprojection_px: f64,
@@ -93,6 +96,7 @@ impl Validate for BootstrapParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct KltParams {
+    /// Side of the square window tracked at each pyramid level (pixels).
     pub window_px: i32,
     /// Pyramid levels above the image (3: motions up to ~8× the window).
     pub max_level: i32,
@@ -128,7 +132,9 @@ impl Validate for KltParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MonoPnpParams {
+    /// RANSAC inlier threshold on the reprojection error (pixels).
     pub reprojection_threshold_px: f64,
+    /// RANSAC confidence, in (0, 1).
     pub confidence: f64,
     /// Upper bound on RANSAC iterations (OpenCV stops once `confidence` is reached).
     pub iterations: i32,
@@ -236,10 +242,15 @@ impl Validate for RecoveryParams {
 pub struct MonoConfig {
     /// §2.1.1: SIFT detector and descriptor (OpenCV defaults).
     pub sift: SiftParams,
+    /// Two-view initialisation.
     pub bootstrap: BootstrapParams,
+    /// KLT tracking.
     pub klt: KltParams,
+    /// Pose estimation.
     pub pnp: MonoPnpParams,
+    /// Candidate keypoints and their triangulation.
     pub candidates: CandidateParams,
+    /// Loss and re-initialisation.
     pub recovery: RecoveryParams,
 }
 

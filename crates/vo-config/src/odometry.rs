@@ -17,6 +17,7 @@ pub const TEMPORAL_RATIO: f64 = 0.9;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StereoMatchParams {
+    /// Lowe's ratio test: a match is kept when its distance is below this times the second best's.
     pub ratio: f64,
     /// Half-height of the epipolar band (px). Rectified KITTI rows agree to well under a pixel,
     /// but detectors quantise positions to a pixel and pyramid levels scale that.
@@ -118,10 +119,15 @@ impl Validate for TemporalMatchParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PnpMethod {
+    /// OpenCV's Levenberg–Marquardt (`SOLVEPNP_ITERATIVE`).
     Iterative,
+    /// OpenCV's EPnP (`SOLVEPNP_EPNP`).
     Epnp,
+    /// OpenCV's P3P (`SOLVEPNP_P3P`).
     P3p,
+    /// OpenCV's AP3P (`SOLVEPNP_AP3P`).
     Ap3p,
+    /// OpenCV's SQPnP (`SOLVEPNP_SQPNP`).
     Sqpnp,
     /// Not OpenCV: `vo_geometry::ransac` (Lambda Twist P3P samples, MSAC scoring, a fixed
     /// seed, Gauss–Newton on the winner's inliers), with the same iterations, threshold and
@@ -148,6 +154,7 @@ pub struct PnpParams {
     pub iterations: i32,
     /// Inlier threshold (px): feature positions on KITTI are good to about a pixel.
     pub reprojection_threshold_px: f64,
+    /// RANSAC's confidence that an all-inlier sample was drawn, in (0, 1].
     pub confidence: f64,
     /// Fewer inliers than this and the frame is declared lost.
     pub min_inliers: usize,
@@ -192,9 +199,13 @@ impl Validate for PnpParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BucketingParams {
+    /// Whether matches are bucketed.
     pub enabled: bool,
+    /// Grid cell width (pixels).
     pub cell_width_px: u32,
+    /// Grid cell height (pixels).
     pub cell_height_px: u32,
+    /// Most stereo matches kept per cell, the strongest.
     pub max_per_cell: usize,
 }
 
@@ -221,13 +232,19 @@ impl Validate for BucketingParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OdometryConfig {
+    /// The keypoint detector.
     pub detector: DetectorKind,
     /// `None`: the detector's default descriptor (ORB for FAST and GFTT, native otherwise).
     pub descriptor: Option<DescriptorKind>,
+    /// Parameters of every detector (each reads its own block).
     pub detector_params: DetectorParams,
+    /// Matching in the right image.
     pub stereo: StereoMatchParams,
+    /// Matching in time.
     pub temporal: TemporalMatchParams,
+    /// Motion estimation.
     pub pnp: PnpParams,
+    /// Feature bucketing.
     pub bucketing: BucketingParams,
     /// Detect and describe the left and right image on two threads at once (the pair's two
     /// extractions are independent), then match the pair on one thread while the other
@@ -252,6 +269,7 @@ impl Default for OdometryConfig {
 }
 
 impl OdometryConfig {
+    /// The default configuration with `detector`.
     pub fn with_detector(detector: DetectorKind) -> Self {
         Self {
             detector,
@@ -259,6 +277,7 @@ impl OdometryConfig {
         }
     }
 
+    /// The descriptor used: the chosen one, or the detector's default.
     pub fn descriptor(&self) -> DescriptorKind {
         self.descriptor
             .unwrap_or(self.detector.default_descriptor())

@@ -2,7 +2,9 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{path}: {message}")]
 pub struct ConfigError {
+    /// The dotted key path of the value, e.g. `odometry.stereo.ratio`.
     pub path: String,
+    /// What is wrong with it.
     pub message: String,
 }
 
@@ -13,11 +15,14 @@ pub struct Validator {
     errors: Vec<ConfigError>,
 }
 
+/// A configuration block that checks its values' ranges.
 pub trait Validate {
+    /// Records every out-of-range value of `self` in `v`.
     fn validate(&self, v: &mut Validator);
 }
 
 impl Validator {
+    /// A validator with no error, at the top-level key path.
     pub fn new() -> Self {
         Self::default()
     }
@@ -35,6 +40,7 @@ impl Validator {
         parts.join(".")
     }
 
+    /// Records an error at `key` under the current path.
     pub fn error(&mut self, key: &str, message: impl Into<String>) {
         let path = self.path(key);
         self.errors.push(ConfigError {
