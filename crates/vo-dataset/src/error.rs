@@ -3,8 +3,8 @@ use std::path::PathBuf;
 /// Everything that can go wrong reading a dataset or a pose file. Each variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
-    #[error("{path}: {source}")]
     /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -12,22 +12,22 @@ pub enum DatasetError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: sequence folder not found (expected the KITTI layout ROOT/sequences/NN/image_0/000000.png)")]
     /// No KITTI sequence folder at the path.
+    #[error("{path}: sequence folder not found (expected the KITTI layout ROOT/sequences/NN/image_0/000000.png)")]
     MissingSequence {
         /// The folder looked for.
         path: PathBuf,
     },
-    #[error("{path}: not found (expected {expected})")]
     /// A file or folder of a dataset's layout is absent.
+    #[error("{path}: not found (expected {expected})")]
     MissingLayout {
         /// The path looked for.
         path: PathBuf,
         /// The layout expected there.
         expected: &'static str,
     },
-    #[error("{path}: key {key}: {message}")]
     /// A key of a YAML file is missing or has a wrong value.
+    #[error("{path}: key {key}: {message}")]
     Key {
         /// The file.
         path: PathBuf,
@@ -36,34 +36,34 @@ pub enum DatasetError {
         /// What is wrong with it.
         message: String,
     },
-    #[error("{path}: no images in this folder")]
     /// An image folder holds no image.
+    #[error("{path}: no images in this folder")]
     NoFrames {
         /// The folder.
         path: PathBuf,
     },
-    #[error("{path}: image missing (frames before and after it exist)")]
     /// A frame's image is absent between present ones.
+    #[error("{path}: image missing (frames before and after it exist)")]
     MissingImage {
         /// The image expected.
         path: PathBuf,
     },
-    #[error("{path}: empty file (0 bytes), not an image")]
     /// An image file has 0 bytes.
+    #[error("{path}: empty file (0 bytes), not an image")]
     EmptyImage {
         /// The image file.
         path: PathBuf,
     },
-    #[error("{left}: left image has no right image {right}")]
     /// A left image has no right counterpart.
+    #[error("{left}: left image has no right image {right}")]
     MissingRightImage {
         /// The left image.
         left: PathBuf,
         /// The right image expected.
         right: PathBuf,
     },
-    #[error("{left} is {left_size:?} but {right} is {right_size:?}: left and right images must have the same size")]
     /// A stereo pair's images differ in size.
+    #[error("{left} is {left_size:?} but {right} is {right_size:?}: left and right images must have the same size")]
     SizeMismatch {
         /// The left image.
         left: PathBuf,
@@ -74,8 +74,8 @@ pub enum DatasetError {
         /// The right image's (width, height) in pixels.
         right_size: (u32, u32),
     },
-    #[error("{path}: frame is {found:?}, but the sequence's frames are {expected:?}")]
     /// A frame's size differs from the sequence's.
+    #[error("{path}: frame is {found:?}, but the sequence's frames are {expected:?}")]
     FrameSizeChanged {
         /// The image.
         path: PathBuf,
@@ -84,16 +84,16 @@ pub enum DatasetError {
         /// The sequence's (width, height) in pixels.
         expected: (u32, u32),
     },
-    #[error("{path}: unreadable image: {reason}")]
     /// An image cannot be decoded or is not a supported format.
+    #[error("{path}: unreadable image: {reason}")]
     Image {
         /// The image file.
         path: PathBuf,
         /// The decoder's reason.
         reason: String,
     },
-    #[error("{path}:{line}: {message}")]
     /// A line of a text file cannot be parsed.
+    #[error("{path}:{line}: {message}")]
     Parse {
         /// The file.
         path: PathBuf,
@@ -102,16 +102,16 @@ pub enum DatasetError {
         /// What is wrong with it.
         message: String,
     },
-    #[error("{path}: {message}")]
     /// A file parses but its contents are not usable.
+    #[error("{path}: {message}")]
     Invalid {
         /// The file.
         path: PathBuf,
         /// What is wrong with it.
         message: String,
     },
-    #[error("{path}: {found} poses for {expected} frames")]
     /// A pose file has fewer poses than the sequence has frames.
+    #[error("{path}: {found} poses for {expected} frames")]
     TooFewPoses {
         /// The pose file.
         path: PathBuf,

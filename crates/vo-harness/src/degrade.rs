@@ -22,7 +22,9 @@ pub fn splitmix64(state: &mut u64) -> u64 {
 /// Which image of the pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Side {
+    /// The left image.
     Left = 0,
+    /// The right image.
     Right = 1,
 }
 
@@ -104,14 +106,20 @@ pub fn gaussian_blur(image: &GrayImage, sigma: f64, kernel_size: u32) -> GrayIma
 /// from the centre ((w−1)/2, (h−1)/2) divided by the half diagonal.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BarrelModel {
+    /// Centre column (pixels).
     pub cx: f64,
+    /// Centre row (pixels).
     pub cy: f64,
+    /// The half diagonal (pixels) radii are divided by.
     pub norm: f64,
+    /// Coefficient of r².
     pub k1: f64,
+    /// Coefficient of r⁴.
     pub k2: f64,
 }
 
 impl BarrelModel {
+    /// The model of a `width` × `height` image.
     pub fn new(width: u32, height: u32, k1: f64, k2: f64) -> Self {
         let cx = (f64::from(width) - 1.0) / 2.0;
         let cy = (f64::from(height) - 1.0) / 2.0;

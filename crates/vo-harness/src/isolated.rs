@@ -27,6 +27,7 @@ use vo_vision::{FeatureExtractor, VisionError};
 use crate::measure::{prepare_pair, stereo_section, ImageJob};
 use crate::sysstat::{peak_memory_mb, reset_peak_memory, resident_memory_mb};
 
+/// Why a job's memory could not be measured alone.
 #[derive(Debug, thiserror::Error)]
 pub enum IsolatedError {
     /// The request names data that is not there.
@@ -36,6 +37,7 @@ pub enum IsolatedError {
     /// reset).
     #[error("{0}")]
     Unsupported(String),
+    /// The measured section failed.
     #[error(transparent)]
     Vision(#[from] VisionError),
     /// The child process could not be run, failed, or answered something else.
@@ -60,11 +62,15 @@ pub struct IsolatedMemory {
 /// What the child measures: one per-image job of a sweep, its frame found through the dataset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MemoryRequest {
+    /// The sweep's configuration.
     pub config: BenchConfig,
+    /// The job to measure.
     pub job: ImageJob,
+    /// The detector parameters it runs with.
     pub params: DetectorParams,
     /// The dataset's KITTI root (absolute) and sequence.
     pub kitti_root: PathBuf,
+    /// The sequence's name.
     pub sequence: String,
     /// Index of the frame in the whole sequence.
     pub frame_index: usize,
@@ -74,8 +80,11 @@ pub struct MemoryRequest {
 /// child measured the job it measured itself.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MemoryReport {
+    /// The memory measured.
     pub memory: IsolatedMemory,
+    /// Keypoints detected in the left image.
     pub keypoints_left: usize,
+    /// Keypoints detected in the right image.
     pub keypoints_right: usize,
 }
 
@@ -141,7 +150,9 @@ pub fn measure_here(request: &MemoryRequest) -> Result<MemoryReport, IsolatedErr
 /// non-zero with a message on stderr when it cannot.
 #[derive(Debug, Clone)]
 pub struct MemoryProbe {
+    /// The program to run.
     pub program: PathBuf,
+    /// Its arguments.
     pub args: Vec<String>,
     /// The jobs to measure so.
     pub select: fn(&ImageJob) -> bool,

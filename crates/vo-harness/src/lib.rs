@@ -4,6 +4,8 @@
 //! [`degrade`] and [`repeatability`] are plain Rust; OpenCV enters only through `vo-vision`
 //! and the resize in [`measure`].
 
+#![warn(missing_docs)]
+
 pub mod degrade;
 mod error;
 pub mod isolated;

@@ -55,14 +55,19 @@ pub fn resize(
 /// A dataset whose images (and rig) are resampled to another size, so VO runs at any
 /// resolution: the intrinsics scale with the image (`StereoRig::scaled_to`), the baseline not.
 pub struct ResizedDataset<'a> {
+    /// The dataset read.
     pub inner: &'a dyn StereoDataset,
+    /// Output image width (pixels).
     pub width: u32,
+    /// Output image height (pixels).
     pub height: u32,
+    /// Resampling filter.
     pub interpolation: Interpolation,
     rig: StereoRig,
 }
 
 impl<'a> ResizedDataset<'a> {
+    /// `inner` resampled to `width` × `height` with `interpolation`.
     pub fn new(
         inner: &'a dyn StereoDataset,
         width: u32,
@@ -130,24 +135,36 @@ pub enum Timing {
 /// What one per-image job identifies.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImageJob {
+    /// The dataset's name.
     pub dataset: String,
+    /// The scene's label.
     pub scene: String,
+    /// The frame number.
     pub frame: usize,
+    /// The detector.
     pub detector: DetectorKind,
+    /// The descriptor.
     pub descriptor: DescriptorKind,
+    /// The image size measured at.
     pub resolution: Resolution,
     /// Index into the config's degradations, and its label.
     pub degradation_index: usize,
+    /// The degradation's label.
     pub degradation: String,
+    /// Which repeat of the job (from 0).
     pub repeat: u32,
 }
 
 /// The measurements of one frame × detector × descriptor × resolution × degradation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImageMeasurement {
+    /// Image width measured at (pixels).
     pub width: u32,
+    /// Image height measured at (pixels).
     pub height: u32,
+    /// Keypoints detected in the left image.
     pub keypoints_left: usize,
+    /// Keypoints detected in the right image.
     pub keypoints_right: usize,
     /// Detection in both images (ms).
     pub detect_ms: f64,
@@ -155,8 +172,11 @@ pub struct ImageMeasurement {
     pub describe_ms: f64,
     /// Stereo matching (ms).
     pub match_ms: f64,
+    /// Left keypoints kept by the descriptor.
     pub described_left: usize,
+    /// Right keypoints kept by the descriptor.
     pub described_right: usize,
+    /// Stereo matches found.
     pub stereo_matches: usize,
     /// matches / left keypoints detected (the odometry's ratio).
     pub matched_ratio_detected_left: f64,
@@ -168,14 +188,18 @@ pub struct ImageMeasurement {
     /// Stereo matches consistent with the rectified model: |Δy| ≤ tolerance, and the SAD
     /// block-matching disparity within tolerance of the keypoint disparity.
     pub stereo_inliers: usize,
+    /// matches − inliers.
     pub stereo_outliers: usize,
     /// inliers / matches.
     pub precision: f64,
     /// Repeatability of the degraded left image's keypoints w.r.t. the clean native left image's
     /// (Mikolajczyk–Schmid, as OpenCV's evaluateFeatureDetector), under the ground-truth map.
     pub repeatability: Option<f64>,
+    /// Keypoint pairs whose regions overlap under the ground-truth map (the repeatability's numerator).
     pub correspondences: usize,
+    /// Mutual nearest-neighbour descriptor matches whose regions overlap, over the visible keypoints.
     pub matching_score: Option<f64>,
+    /// The matching score's numerator: correct mutual matches.
     pub correct_matches: usize,
     /// CPU time (user + system, this thread) / wall time × 100 over detection, description and
     /// matching.
@@ -192,8 +216,11 @@ pub struct ImageMeasurement {
 
 /// The clean native left image's features of one frame × detector × descriptor.
 pub struct CleanFeatures {
+    /// Keypoints detected.
     pub detected: Vec<Keypoint>,
+    /// Keypoints kept by the descriptor.
     pub described: Vec<Keypoint>,
+    /// Their descriptors.
     pub descriptors: vo_vision::Descriptors,
 }
 
@@ -471,40 +498,63 @@ pub fn measure_image(
 /// What one VO job identifies.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VoJob {
+    /// The dataset's name.
     pub dataset: String,
+    /// The detector.
     pub detector: DetectorKind,
+    /// The descriptor.
     pub descriptor: DescriptorKind,
+    /// The image size run at.
     pub resolution: Resolution,
+    /// Which repeat of the job (from 0).
     pub repeat: u32,
 }
 
 /// The trajectory metrics of a VO run (camera-0 poses vs the ground truth).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VoAccuracy {
+    /// Mean relative translation error, frame to frame (m).
     pub rpe_translation_mean_m: f64,
+    /// Mean relative rotation error, frame to frame (degrees).
     pub rpe_rotation_mean_deg: f64,
+    /// ‖p_N − g_N‖ at the last frame as a percentage of the ground-truth path length.
     pub end_point_error_percent: f64,
+    /// APE translation RMSE after SE(3) Umeyama alignment (m).
     pub ape_se3_rmse_m: f64,
+    /// KITTI devkit translation error (percent); `None` without a complete segment.
     pub kitti_t_rel_percent: Option<f64>,
+    /// KITTI devkit rotation error (degrees per 100 m); `None` without a complete segment.
     pub kitti_r_rel_deg_per_100m: Option<f64>,
     /// The paper's drift D(N) at the last frame (m).
     pub final_drift_m: f64,
+    /// Length of the ground-truth path (m).
     pub gt_path_length_m: f64,
 }
 
 /// A full VO run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VoMeasurement {
+    /// Image width run at (pixels).
     pub width: u32,
+    /// Image height run at (pixels).
     pub height: u32,
+    /// Frames processed.
     pub frames: usize,
+    /// Frames where tracking was lost.
     pub lost_frames: usize,
+    /// Mean keypoints detected in the left image per frame.
     pub mean_keypoints_left: f64,
+    /// Mean stereo matches per frame.
     pub mean_stereo_matches: f64,
+    /// Mean PnP inliers per frame.
     pub mean_pnp_inliers: f64,
+    /// Trajectory metrics; `None` without ground truth.
     pub accuracy: Option<VoAccuracy>,
+    /// Median time per frame (ms).
     pub median_frame_ms: f64,
+    /// CPU time / wall time × 100 over the run.
     pub cpu_percent: f64,
+    /// Peak resident memory of the process during the run (MB), where it can be read.
     pub peak_memory_mb: Option<f64>,
     /// Stage timings of every frame (ms).
     pub frame_timings: Vec<StageTimings>,
@@ -542,6 +592,7 @@ fn run_checkpointed(
 pub struct VoSeries {
     /// Estimated camera-0 positions (x, z), unaligned, as the paper plots them (Fig. 11).
     pub estimate_xz_m: Vec<[f64; 2]>,
+    /// Ground-truth camera-0 positions (x, z) in metres.
     pub ground_truth_xz_m: Vec<[f64; 2]>,
     /// The paper's drift D(N) per frame (Fig. 12; its change per frame is Fig. 13).
     pub drift_m: Vec<f64>,
@@ -550,6 +601,7 @@ pub struct VoSeries {
 }
 
 impl VoSeries {
+    /// The series of an estimate paired pose by pose with the ground truth.
     pub fn compute(gt: &[Pose], est: &[Pose]) -> Result<Self, vo_metrics::MetricsError> {
         let xz = |poses: &[Pose]| {
             poses

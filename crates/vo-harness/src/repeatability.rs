@@ -40,14 +40,18 @@ pub const FAST_GRID_SAMPLES: f64 = 25.0;
 
 /// A ground-truth mapping from image 1 to image 2.
 pub trait PointMap {
+    /// Where the point (x, y) of image 1 lands in image 2 (pixels).
     fn forward(&self, x: f64, y: f64) -> (f64, f64);
+    /// Where the point (x, y) of image 2 comes from in image 1 (pixels).
     fn backward(&self, x: f64, y: f64) -> (f64, f64);
 }
 
 /// A 3×3 homography (row-major) and its inverse.
 #[derive(Debug, Clone, Copy)]
 pub struct Homography {
+    /// Maps image-1 points to image 2.
     pub h: [[f64; 3]; 3],
+    /// The inverse of `h`.
     pub inv: [[f64; 3]; 3],
 }
 
@@ -124,8 +128,11 @@ pub fn parse_opencv_matrix_xml(text: &str) -> Option<[[f64; 3]; 3]> {
 /// A keypoint region: centre and diameter (OpenCV's `KeyPoint::size`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KeyRegion {
+    /// Centre column (pixels).
     pub x: f64,
+    /// Centre row (pixels).
     pub y: f64,
+    /// Diameter (pixels).
     pub size: f64,
 }
 
@@ -333,15 +340,18 @@ fn overlap(k1: &Ellipse, k2t: &Ellipse, min_overlap: f64, grid: f64) -> Option<f
 pub struct Evaluation {
     /// correspondences / min(visible1, visible2); `None` when either set is empty.
     pub repeatability: Option<f64>,
+    /// Candidate pairs kept one-to-one (the repeatability's numerator).
     pub correspondences: usize,
     /// Image-1 keypoints inside image 1, image-2 keypoints inside image 1 once mapped.
     pub visible1: usize,
+    /// Image-2 keypoints that land inside image 1.
     pub visible2: usize,
     /// Candidate pairs (overlap ≥ 0.6): (index in kps1, index in kps2, overlap).
     pub candidates: Vec<(usize, usize, f64)>,
     /// Kept image-1 keypoints (index, position) and kept image-2 keypoints (index, position
     /// mapped into image 1).
     pub kept1: Vec<(usize, (f64, f64))>,
+    /// Kept image-2 keypoints.
     pub kept2: Vec<(usize, (f64, f64))>,
 }
 
@@ -556,7 +566,9 @@ impl PointMap for Identity {
 /// Resampling by (sx, sy) with pixel centres: u' = (u + 0.5)·s − 0.5 (as OpenCV's resize).
 #[derive(Debug, Clone, Copy)]
 pub struct Scale {
+    /// Horizontal scale factor.
     pub sx: f64,
+    /// Vertical scale factor.
     pub sy: f64,
 }
 

@@ -23,21 +23,29 @@ pub const PLAN_FORMAT: u32 = 1;
 /// One planned job as listed (`sweep --plan`) and stored in `plan.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanEntry {
+    /// The job's id (its record's file name).
     pub id: String,
     /// `image` or `vo`.
     pub kind: String,
+    /// The dataset's name.
     pub dataset: String,
     /// Image jobs: the scene and frame number.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scene: Option<String>,
+    /// The frame number (image jobs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame: Option<usize>,
     /// Stereo pairs processed.
     pub frames: usize,
+    /// The detector.
     pub detector: vo_config::DetectorKind,
+    /// The descriptor.
     pub descriptor: DescriptorKind,
+    /// The image size's label.
     pub resolution: String,
+    /// The degradation's label.
     pub degradation: String,
+    /// Which repeat of the job (from 0).
     pub repeat: u32,
     /// Predicted seconds.
     pub cost_s: f64,
@@ -49,14 +57,18 @@ pub struct PlanEntry {
 /// A run folder's plan: every job in plan order, with its predicted cost and shard.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanFile {
+    /// Format number ([`PLAN_FORMAT`]).
     pub format: u32,
+    /// The run's name.
     pub run: String,
     /// The folder the config's relative paths resolve against.
     pub config_dir: PathBuf,
     /// Where the cost model's figures come from.
     pub costs: String,
+    /// Number of shards, when the plan is split.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shards: Option<usize>,
+    /// Every job, in plan order.
     pub jobs: Vec<PlanEntry>,
 }
 
@@ -86,21 +98,29 @@ impl PlanFile {
 /// `slurm status` list it; a rerun retries the job and removes it on success.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FailureRecord {
+    /// The failed job's id.
     pub job_id: String,
+    /// The shard that ran it, when the run was split.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<ShardSpec>,
     /// The data or the config is wrong (a rerun fails again), rather than the machine.
     pub bad_input: bool,
+    /// The error's message.
     pub error: String,
 }
 
 /// A planned job without a record, as the merge reports it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MissingJob {
+    /// The job's id.
     pub id: String,
+    /// The shard it is assigned to, when the plan is split.
     pub shard: Option<usize>,
+    /// `image` or `vo`.
     pub kind: String,
+    /// The dataset's name.
     pub dataset: String,
+    /// The detector.
     pub detector: vo_config::DetectorKind,
     /// The error of its last attempt, when it failed rather than never ran.
     pub failure: Option<String>,
@@ -333,8 +353,11 @@ pub fn read_run_files(out_dir: &Path) -> Result<(BenchConfig, PlanFile), Harness
 /// Where a run folder stands: each planned job's record, failure, or neither.
 #[derive(Debug, Clone)]
 pub struct RunProgress {
+    /// The run's configuration.
     pub config: BenchConfig,
+    /// The run's plan.
     pub plan: PlanFile,
+    /// Each job's record, by job id.
     pub done: BTreeMap<String, Record>,
     /// Planned jobs without a record (in plan order), failed or not yet run.
     pub missing: Vec<MissingJob>,
@@ -370,7 +393,9 @@ pub fn run_progress(out_dir: &Path) -> Result<RunProgress, HarnessError> {
 /// What a merge wrote.
 #[derive(Debug, Clone)]
 pub struct MergeOutcome {
+    /// The run folder.
     pub out_dir: PathBuf,
+    /// Records merged.
     pub records: usize,
 }
 

@@ -16,23 +16,43 @@ use crate::sweep::{JobSpec, PlannedJob, Record};
 /// A shard of a plan: `index` in `0..count`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ShardSpec {
+    /// This shard's number, from 0.
     pub index: usize,
+    /// Number of shards.
     pub count: usize,
 }
 
+/// Why a shard (`K/N`) cannot be used.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ShardSpecError {
+    /// Not of the form `K/N`.
     #[error("shard {text:?}: expected K/N with 0 ≤ K < N, for example 0/4")]
-    Syntax { text: String },
+    Syntax {
+        /// The text given.
+        text: String,
+    },
+    /// The index is not below the count.
     #[error(
         "shard {index}/{count}: the index must be below the count (shards are numbered from 0)"
     )]
-    IndexOutOfRange { index: usize, count: usize },
+    IndexOutOfRange {
+        /// The shard index.
+        index: usize,
+        /// The shard count.
+        count: usize,
+    },
+    /// The shard count is 0.
     #[error("shard {text:?}: the shard count must be at least 1")]
-    ZeroCount { text: String },
+    ZeroCount {
+        /// The text given.
+        text: String,
+    },
+    /// A Slurm job-array variable is not a whole number.
     #[error("{variable}={value:?} is not a whole number (from Slurm's job array environment)")]
     Environment {
+        /// The environment variable.
         variable: &'static str,
+        /// Its value.
         value: String,
     },
 }
@@ -62,6 +82,7 @@ impl std::fmt::Display for ShardSpec {
 }
 
 impl ShardSpec {
+    /// Shard `index` of `count`; an error when the count is 0 or the index not below it.
     pub fn new(index: usize, count: usize) -> Result<Self, ShardSpecError> {
         if count == 0 {
             return Err(ShardSpecError::ZeroCount {
@@ -109,7 +130,9 @@ impl ShardSpec {
 /// What a job's cost depends on: its kind and detector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct CostKey {
+    /// Whether the job is a VO run (else a per-image job).
     pub vo: bool,
+    /// The job's detector.
     pub detector: DetectorKind,
 }
 
@@ -150,25 +173,38 @@ fn key_name(key: CostKey) -> String {
     format!("{}/{}", if key.vo { "vo" } else { "image" }, key.detector)
 }
 
+/// Why a cost model cannot be fitted to a records file.
 #[derive(Debug, thiserror::Error)]
 pub enum CostsError {
+    /// The records file cannot be read.
     #[error("{path}: {source}")]
     Io {
+        /// The records file.
         path: PathBuf,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
+    /// A line is not a sweep record.
     #[error("{path}: line {line}: not a sweep record: {message}")]
     Record {
+        /// The records file.
         path: PathBuf,
+        /// The line number (from 1).
         line: usize,
+        /// The parser's message.
         message: String,
     },
+    /// No record carries its wall time.
     #[error("{path}: no record carries its wall time (records written before vobench kept it): nothing to fit a cost model to")]
-    Empty { path: PathBuf },
+    Empty {
+        /// The records file.
+        path: PathBuf,
+    },
 }
 
 impl CostModel {
+    /// The model with the built-in figures.
     pub fn built_in() -> Self {
         Self {
             per_megapixel_frame_s: BUILT_IN_COSTS
@@ -257,6 +293,7 @@ impl CostModel {
     }
 }
 
+/// What the cost of a job's spec depends on.
 pub fn cost_key(spec: &JobSpec) -> CostKey {
     match spec {
         JobSpec::Image(j) => CostKey {
@@ -333,8 +370,11 @@ impl Ord for OrdF64 {
 /// How well an assignment balances: each shard's predicted load against the ideal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Balance {
+    /// Number of shards.
     pub shards: usize,
+    /// Each shard's predicted load (s).
     pub loads_s: Vec<f64>,
+    /// Predicted load of all jobs together (s).
     pub total_s: f64,
     /// The largest shard's load: the predicted wall time of the whole run.
     pub makespan_s: f64,
@@ -342,10 +382,12 @@ pub struct Balance {
     pub ideal_s: f64,
     /// No assignment can beat max(sum / N, the largest job).
     pub bound_s: f64,
+    /// The costliest job's prediction (s).
     pub largest_job_s: f64,
 }
 
 impl Balance {
+    /// The balance of `costs` assigned to shards by `assignment`.
     pub fn of(costs: &[f64], assignment: &[usize], shards: usize) -> Self {
         let shards = shards.max(1);
         let mut loads_s = vec![0.0; shards];

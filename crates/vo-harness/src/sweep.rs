@@ -45,16 +45,22 @@ pub use crate::error::HarnessError;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum JobSpec {
+    /// A per-image measurement.
     Image(ImageJob),
+    /// A full odometry run.
     Vo(VoJob),
 }
 
 /// A job with its id and what it needs.
 #[derive(Debug, Clone)]
 pub struct PlannedJob {
+    /// Stable id from the job and everything its result depends on.
     pub id: String,
+    /// What the job measures.
     pub spec: JobSpec,
+    /// The detector parameters it runs with.
     pub params: DetectorParams,
+    /// Position of its dataset in the config's `datasets`.
     pub dataset_index: usize,
     /// Index of the frame in the dataset's full sequence (image jobs).
     pub frame_index: usize,
@@ -68,22 +74,33 @@ pub struct PlannedJob {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Record {
+    /// A per-image measurement's record.
     Image {
+        /// The job's id.
         job_id: String,
+        /// Whether the timed section ran alone or beside other jobs.
         timing: Timing,
         /// The job's wall time, reading the images included (ms; the cost model's input).
         /// `None` in records written before it existed.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         wall_ms: Option<f64>,
+        /// What the job measured.
         job: ImageJob,
+        /// The measurements.
         measurement: ImageMeasurement,
     },
+    /// A VO run's record.
     Vo {
+        /// The job's id.
         job_id: String,
+        /// Whether the timed section ran alone or beside other jobs.
         timing: Timing,
+        /// The job's wall time (ms); `None` in records written before it existed.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         wall_ms: Option<f64>,
+        /// What the job ran.
         job: VoJob,
+        /// The measurements.
         measurement: VoMeasurement,
     },
 }
@@ -97,12 +114,14 @@ impl Record {
         }
     }
 
+    /// The id of the job measured.
     pub fn job_id(&self) -> &str {
         match self {
             Self::Image { job_id, .. } | Self::Vo { job_id, .. } => job_id,
         }
     }
 
+    /// Sets the job's wall time (ms).
     pub fn set_wall_ms(&mut self, ms: f64) {
         match self {
             Self::Image { wall_ms, .. } | Self::Vo { wall_ms, .. } => *wall_ms = Some(ms),
@@ -133,6 +152,7 @@ struct Datasets {
 /// What planning needs to know of a dataset: its name, image size and frame numbers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DatasetShape {
+    /// The dataset's name.
     pub name: String,
     /// Width and height of its images.
     pub native_size: (u32, u32),
@@ -451,12 +471,14 @@ fn megapixels(resolution: vo_config::Resolution, native: (u32, u32)) -> f64 {
 pub struct SweepOptions {
     /// rayon workers (OpenCV at one thread each).
     pub jobs: usize,
+    /// Continue the run in the folder: skip the jobs that have a record.
     pub resume: bool,
     /// Timed sections one at a time.
     pub exclusive_timing: bool,
     /// The run folder; default from the config (`output`, or `../results/<name>` relative to
     /// the config file's folder).
     pub out_dir: Option<PathBuf>,
+    /// Show a progress bar.
     pub progress: bool,
     /// Run only this shard of the plan, as one task of a cluster run: it resumes (skips the
     /// jobs that have a record) and leaves `records.jsonl` and the summary to the merge.
@@ -472,13 +494,19 @@ pub struct SweepOptions {
 /// What a sweep did.
 #[derive(Debug, Clone)]
 pub struct SweepOutcome {
+    /// The run folder.
     pub out_dir: PathBuf,
+    /// Jobs in the plan.
     pub planned: usize,
     /// Jobs of this run's share of the plan (all of them without a shard).
     pub assigned: usize,
+    /// Jobs skipped because they already had a record.
     pub skipped: usize,
+    /// Jobs run.
     pub ran: usize,
+    /// (job id, error) of each job that failed.
     pub failed: Vec<(String, String)>,
+    /// Wall time of the sweep (s).
     pub wall_s: f64,
 }
 
@@ -784,7 +812,9 @@ pub fn run_sweep_with(
 /// Where a VO job keeps its checkpoint, and how often it writes it.
 #[derive(Debug, Clone)]
 pub struct VoCheckpointing {
+    /// The checkpoint file.
     pub path: PathBuf,
+    /// Frames between checkpoints.
     pub every: usize,
 }
 
@@ -892,16 +922,21 @@ fn measure_isolated(
 pub struct Group {
     /// type, dataset, scene ("*" = all scenes), detector, descriptor, resolution, degradation.
     pub key: BTreeMap<String, String>,
+    /// Records in the group.
     pub count: usize,
     /// Mean of every numeric field over the group's records that have it (nested fields as
     /// `accuracy.ape_se3_rmse_m`).
     pub means: BTreeMap<String, f64>,
 }
 
+/// Group means of a run's records.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
+    /// The run's name.
     pub run: String,
+    /// Records summarised.
     pub records: usize,
+    /// The groups, in key order.
     pub groups: Vec<Group>,
 }
 

@@ -31,6 +31,7 @@ pub struct ResourceMeter {
 }
 
 impl ResourceMeter {
+    /// Starts measuring on the calling thread.
     pub fn start() -> Self {
         Self {
             start: thread_cpu_seconds().map(|c| (Instant::now(), c)),
@@ -38,6 +39,7 @@ impl ResourceMeter {
         }
     }
 
+    /// Stops measuring; the figures cover start to stop.
     pub fn stop(&mut self) {
         if let (Some((t, c0)), Some(c1)) = (self.start, thread_cpu_seconds()) {
             self.wall_s = t.elapsed().as_secs_f64();

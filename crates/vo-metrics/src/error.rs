@@ -2,28 +2,28 @@
 /// file names it knows.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MetricsError {
-    #[error("the ground truth has {gt} poses but the estimate has {est}; without timestamps poses are paired by index, so the counts must be equal")]
     /// Poses paired by index, but the counts differ.
+    #[error("the ground truth has {gt} poses but the estimate has {est}; without timestamps poses are paired by index, so the counts must be equal")]
     CountMismatch {
         /// Ground-truth poses.
         gt: usize,
         /// Estimated poses.
         est: usize,
     },
-    #[error("{what} is empty")]
     /// A trajectory has no pose.
+    #[error("{what} is empty")]
     Empty {
         /// Which trajectory.
         what: &'static str,
     },
-    #[error("no timestamps of the estimate match the ground truth within {tolerance_s} s")]
     /// No timestamp pair lies within the tolerance.
+    #[error("no timestamps of the estimate match the ground truth within {tolerance_s} s")]
     NoMatchingStamps {
         /// The pairing tolerance (s).
         tolerance_s: f64,
     },
-    #[error("no frame is in both files: the ground truth has frames {gt_first}–{gt_last}, the estimate {est_first}–{est_last}")]
     /// The two files' frame indices do not overlap.
+    #[error("no frame is in both files: the ground truth has frames {gt_first}–{gt_last}, the estimate {est_first}–{est_last}")]
     NoCommonFrames {
         /// The ground truth's first frame index.
         gt_first: usize,
@@ -34,8 +34,8 @@ pub enum MetricsError {
         /// The estimate's last frame index.
         est_last: usize,
     },
-    #[error("{what} has {indices} frame indices for {poses} poses")]
     /// A trajectory has another number of frame indices than poses.
+    #[error("{what} has {indices} frame indices for {poses} poses")]
     FrameIndexCount {
         /// Which trajectory.
         what: &'static str,
@@ -44,16 +44,16 @@ pub enum MetricsError {
         /// Poses it has.
         poses: usize,
     },
-    #[error("{what}: the frame index of pose {position} is not greater than the one before")]
     /// A trajectory's frame indices are not strictly increasing.
+    #[error("{what}: the frame index of pose {position} is not greater than the one before")]
     FrameIndicesNotIncreasing {
         /// Which trajectory.
         what: &'static str,
         /// Position of the first pose whose index is not greater than its predecessor's.
         position: usize,
     },
-    #[error("{what} has {stamps} timestamps for {poses} poses")]
     /// A trajectory has another number of timestamps than poses.
+    #[error("{what} has {stamps} timestamps for {poses} poses")]
     StampCount {
         /// Which trajectory.
         what: &'static str,
@@ -62,16 +62,16 @@ pub enum MetricsError {
         /// Poses it has.
         poses: usize,
     },
-    #[error("{what}: pose {index} is not finite")]
     /// A pose has a non-finite entry.
+    #[error("{what}: pose {index} is not finite")]
     NonFinite {
         /// Which trajectory.
         what: &'static str,
         /// Position of the pose.
         index: usize,
     },
-    #[error("{mode} alignment needs at least {needed} poses, got {found}")]
     /// Too few poses for the chosen alignment.
+    #[error("{mode} alignment needs at least {needed} poses, got {found}")]
     TooFewForAlignment {
         /// The alignment's name.
         mode: &'static str,

@@ -25,22 +25,22 @@ pub use style::{detector_style, Dash, DetectorStyle, Marker, Rgb, SeriesStyle};
 #[derive(Debug, thiserror::Error)]
 /// Why a figure could not be drawn or written.
 pub enum PlotError {
-    #[error("plot {title:?}: {message}")]
     /// Drawing or encoding failed.
+    #[error("plot {title:?}: {message}")]
     Draw {
         /// The figure's title.
         title: String,
         /// What failed.
         message: String,
     },
-    #[error("plot {title:?}: no finite point to draw")]
     /// No series has a finite point.
+    #[error("plot {title:?}: no finite point to draw")]
     NoData {
         /// The figure's title.
         title: String,
     },
-    #[error(transparent)]
     /// Writing a file failed.
+    #[error(transparent)]
     Write(#[from] vo_dataset::DatasetError),
 }
 

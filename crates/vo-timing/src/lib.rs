@@ -117,17 +117,17 @@ pub struct TimingBaselines {
 /// A baseline file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum BaselineError {
-    #[error("a timing baseline of the first format (no kernels recorded): its figures cannot be matched to kernels; write a new one with `vobench check-timings --update`")]
     /// A file of the first format, which recorded no kernels.
+    #[error("a timing baseline of the first format (no kernels recorded): its figures cannot be matched to kernels; write a new one with `vobench check-timings --update`")]
     WithoutKernels,
-    #[error("timing baseline format {found}, this program reads format {BASELINE_FORMAT}")]
     /// A file of another format number.
+    #[error("timing baseline format {found}, this program reads format {BASELINE_FORMAT}")]
     Format {
         /// The file's format number.
         found: u32,
     },
-    #[error("not a timing baseline: {0}")]
     /// Not JSON of a baseline file.
+    #[error("not a timing baseline: {0}")]
     Json(#[from] serde_json::Error),
 }
 

@@ -3,21 +3,21 @@ use std::path::PathBuf;
 /// What can go wrong loading XFeat's weights or running it on an image.
 #[derive(Debug, thiserror::Error)]
 pub enum XFeatError {
+    /// No weights file at the path.
     #[error(
         "XFeat weights not found at {path} ({why}); run scripts/setup.sh to fetch them, or set \
          detector_params.xfeat.weights or ${env} to a copy of xfeat.pt",
         path = path.display(),
         env = crate::WEIGHTS_ENV
     )]
-    /// No weights file at the path.
     WeightsMissing {
         /// The weights file looked for.
         path: PathBuf,
         /// Why it is not there: the operating system's error, or "not a file".
         why: String,
     },
-    #[error("XFeat weights {path}: not a readable PyTorch state dict: {source}", path = path.display())]
     /// The weights file is not a PyTorch state dict.
+    #[error("XFeat weights {path}: not a readable PyTorch state dict: {source}", path = path.display())]
     WeightsUnreadable {
         /// The weights file.
         path: PathBuf,
@@ -25,19 +25,19 @@ pub enum XFeatError {
         #[source]
         source: Box<candle_core::Error>,
     },
-    #[error("XFeat weights {path}: tensor {key:?} is missing", path = path.display())]
     /// A tensor the model needs is absent.
+    #[error("XFeat weights {path}: tensor {key:?} is missing", path = path.display())]
     WeightMissing {
         /// The weights file.
         path: PathBuf,
         /// The state-dict key of the missing tensor.
         key: String,
     },
+    /// A tensor has another shape than the model's layer.
     #[error(
         "XFeat weights {path}: tensor {key:?} has shape {found:?}, the model needs {expected:?}",
         path = path.display()
     )]
-    /// A tensor has another shape than the model's layer.
     WeightShape {
         /// The weights file.
         path: PathBuf,
@@ -48,8 +48,8 @@ pub enum XFeatError {
         /// The shape in the file.
         found: Vec<usize>,
     },
-    #[error("XFeat weights {path}: tensor {key:?} is not a float tensor: {source}", path = path.display())]
     /// A tensor cannot be read as floats.
+    #[error("XFeat weights {path}: tensor {key:?} is not a float tensor: {source}", path = path.display())]
     WeightType {
         /// The weights file.
         path: PathBuf,
@@ -59,8 +59,8 @@ pub enum XFeatError {
         #[source]
         source: Box<candle_core::Error>,
     },
-    #[error("XFeat needs an image of at least {min}x{min} pixels, got {width}x{height}")]
     /// The image is smaller than the network's input alignment on a side.
+    #[error("XFeat needs an image of at least {min}x{min} pixels, got {width}x{height}")]
     ImageTooSmall {
         /// Image width (pixels).
         width: u32,
@@ -69,8 +69,8 @@ pub enum XFeatError {
         /// Smallest side accepted (pixels).
         min: u32,
     },
-    #[error("image buffer holds {len} bytes, {width}x{height} needs {expected}")]
     /// The image's pixel buffer does not match its size.
+    #[error("image buffer holds {len} bytes, {width}x{height} needs {expected}")]
     ImageBuffer {
         /// Image width (pixels).
         width: u32,
@@ -81,8 +81,8 @@ pub enum XFeatError {
         /// Bytes `width × height` needs.
         expected: usize,
     },
-    #[error("XFeat parameter {key} = {value}: {why}")]
     /// A detection parameter is out of range.
+    #[error("XFeat parameter {key} = {value}: {why}")]
     Parameter {
         /// The parameter's name.
         key: &'static str,
