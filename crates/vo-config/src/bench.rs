@@ -65,7 +65,7 @@ impl Default for SceneSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DatasetSpec {
-    /// Name in records; default "kitti<sequence>".
+    /// Name in records; default `kitti<sequence>`.
     pub name: Option<String>,
     /// KITTI root (relative: to the config file's folder).
     pub kitti_root: String,
@@ -455,7 +455,7 @@ impl Default for VoRunSpec {
 pub struct ExperimentSpec {
     /// What it reproduces (e.g. "Table 4"); for people and progress messages.
     pub name: String,
-    /// Dataset names (`datasets[].name`, default "kitti<sequence>").
+    /// Dataset names (`datasets[].name`, default `kitti<sequence>`).
     pub datasets: Vec<String>,
     /// Scene labels of those datasets.
     pub scenes: Vec<String>,

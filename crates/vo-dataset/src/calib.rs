@@ -136,7 +136,7 @@ impl KittiCalib {
     /// Derives the rectified stereo rig of a camera pair for images of `width`×`height`.
     ///
     /// KITTI writes `P_i = K [I | t_i]`, so camera i's centre in the camera-0 frame is
-    /// `−K⁻¹ P_i[:, 3]`; for the grayscale pair the baseline reduces to −P1[0][3]/P1[0][0].
+    /// `−K⁻¹ P_i[:, 3]`; for the grayscale pair the baseline reduces to `−P1[0][3]/P1[0][0]`.
     pub fn stereo_rig(
         &self,
         pair: CameraPair,
