@@ -13,6 +13,7 @@
 //! Entry points: [`write_sequence`] (a whole sequence on disk), [`Scene`] with
 //! [`render_frame`] / [`render_view`] (images in memory, for tests).
 
+pub mod highway;
 mod noise;
 mod render;
 pub mod route;
@@ -28,7 +29,7 @@ use vo_geometry::{pose_to_row_major_3x4, PinholeCamera, Pose, StereoRig};
 
 pub use render::VIEW_RANGE_M;
 pub use route::{Drive, DrivingLimits, GroundPose, Route};
-pub use world::{Material, SceneBox, World};
+pub use world::{Material, RoadProfile, SceneBox, World};
 
 use noise::{hash3, unit};
 use render::{render_camera, Finish, Surroundings};
@@ -50,8 +51,9 @@ pub const KITTI_COLOUR_BASELINE_M: f64 = 0.5323;
 pub const KITTI_CAMERA_HEIGHT_M: f64 = 1.65;
 /// KITTI's cameras record at about 10 Hz.
 pub const KITTI_FRAME_RATE_HZ: f64 = 10.0;
-/// Top speed on straights: below the 15 m/s of KITTI's fastest urban drives.
-pub const DEFAULT_MAX_SPEED: f64 = 14.0;
+/// Top speed on the town routes' straights: below the 15 m/s of KITTI's fastest urban drives.
+pub const DEFAULT_MAX_SPEED: f64 = route::TOWN_MAX_SPEED;
+pub use route::HIGHWAY_MAX_SPEED;
 /// Lateral acceleration a driver accepts in a turn (m/s²): 4.5 m/s through a 10 m corner.
 const MAX_LATERAL_ACCEL: f64 = 2.0;
 /// Comfortable acceleration and braking (m/s²).
@@ -154,8 +156,9 @@ pub struct SynthConfig {
     pub seed: u64,
     pub route: Route,
     pub camera: CameraConfig,
-    /// Top speed (m/s); turns are slower (lateral acceleration ≤ 2 m/s²).
-    pub max_speed: f64,
+    /// Top speed (m/s); turns are slower (lateral acceleration ≤ 2 m/s²). `None`: the route's
+    /// own ([`Route::default_max_speed`]: 14 m/s in town, 27 m/s on the highway).
+    pub max_speed: Option<f64>,
     /// Samples per pixel along each axis (1: one sample; 2: 2×2 …), 1 … 8.
     pub supersampling: u32,
     /// Gaussian sensor noise, σ in gray levels (0: none).
@@ -184,7 +187,7 @@ impl Default for SynthConfig {
             seed: 0,
             route: Route::Loop,
             camera: CameraConfig::default(),
-            max_speed: DEFAULT_MAX_SPEED,
+            max_speed: None,
             supersampling: 1,
             noise_sigma: DEFAULT_NOISE_SIGMA,
             exposure_variation: DEFAULT_EXPOSURE_VARIATION,
@@ -224,7 +227,7 @@ impl SynthConfig {
             ("baseline", c.baseline),
             ("camera height", c.height_above_road),
             ("frame rate", c.frame_rate_hz),
-            ("max speed", self.max_speed),
+            ("max speed", self.top_speed()),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} must be a positive number, got {v}"));
@@ -233,10 +236,10 @@ impl SynthConfig {
         if !(c.cx.is_finite() && c.cy.is_finite()) {
             return bad("principal point must be finite".into());
         }
-        if self.max_speed > 40.0 {
+        if self.top_speed() > 40.0 {
             return bad(format!(
                 "max speed {} m/s is beyond a street (≤ 40)",
-                self.max_speed
+                self.top_speed()
             ));
         }
         if c.height_above_road > 10.0 {
@@ -304,9 +307,15 @@ impl SynthConfig {
         }
     }
 
+    /// The top speed driven: the configured one, or the route's own.
+    pub fn top_speed(&self) -> f64 {
+        self.max_speed
+            .unwrap_or_else(|| self.route.default_max_speed())
+    }
+
     fn limits(&self) -> DrivingLimits {
         DrivingLimits {
-            max_speed: self.max_speed,
+            max_speed: self.top_speed(),
             max_lateral_accel: MAX_LATERAL_ACCEL,
             max_accel: MAX_ACCEL,
             max_decel: MAX_DECEL,
@@ -449,11 +458,15 @@ impl Scene {
         log_gain.exp()
     }
 
-    /// The moving cars at time `t` (empty when moving objects are off): one driving ahead in
-    /// the camera's lane, oncoming traffic, and cars crossing at intersections.
+    /// The moving cars at time `t` (empty when moving objects are off): in town one driving
+    /// ahead in the camera's lane, oncoming traffic, and cars crossing at intersections; on the
+    /// highway overtaking and oncoming traffic ([`highway::traffic`]).
     pub fn moving_boxes(&self, t: f64) -> Vec<SceneBox> {
         if !self.config.moving_objects {
             return Vec::new();
+        }
+        if self.config.route.is_highway() {
+            return highway::traffic(self, t);
         }
         /// Oncoming cars: this far apart along the route, at this speed.
         const ONCOMING_SPACING_M: f64 = 70.0;
@@ -583,7 +596,8 @@ pub fn render_view(scene: &Scene, eye: &GroundPose, time: f64, frame: usize) -> 
         scene.world.roads(),
         scene.world.road_grid(),
         config.seed,
-    );
+    )
+    .in_world(scene.world.profile, scene.world.hills);
     let gain = scene.exposure_gain(time);
     let colour = config.pair == CameraPair::Colour;
     let (left_index, _) = config.pair.camera_indices();

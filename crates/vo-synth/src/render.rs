@@ -9,11 +9,12 @@
 use rayon::prelude::*;
 use vo_dataset::GrayImage;
 
+use crate::highway::Hills;
 use crate::noise::{aa_band, fbm, floor, gaussian, hash3, trunc_small, unit, value2};
 use crate::route::GroundPose;
 use crate::world::{
-    Material, RoadGeom, RoadGrid, SceneBox, CURB_WIDTH_M, LANE_EDGE_M, ROAD_HALF_WIDTH_M,
-    SIDEWALK_WIDTH_M,
+    Material, RoadGeom, RoadGrid, RoadProfile, SceneBox, CURB_WIDTH_M, LANE_EDGE_M,
+    ROAD_HALF_WIDTH_M, SIDEWALK_WIDTH_M,
 };
 use crate::CameraConfig;
 
@@ -52,6 +53,8 @@ enum Surface {
     Sky,
     /// Index into `Surroundings::boxes`.
     Box(u32),
+    /// The distant hills (see [`crate::highway::Hills`]).
+    Hill,
 }
 
 /// A surface's colour as RGB factors with BT.601 luma 1, so the gray the reader makes of a
@@ -60,6 +63,8 @@ fn surface_tint(surface: Surface, surroundings: &Surroundings<'_>) -> [f64; 3] {
     let raw: (f64, f64, f64) = match surface {
         Surface::Ground => (1.02, 1.0, 0.96),
         Surface::Sky => (0.82, 0.97, 1.35),
+        // Green hills, blued by the haze.
+        Surface::Hill => (0.85, 1.08, 1.05),
         Surface::Box(i) => {
             let b = surroundings.boxes[i as usize].b;
             let pick = |palette: &[(f64, f64, f64)]| {
@@ -84,6 +89,7 @@ fn surface_tint(surface: Surface, surroundings: &Surroundings<'_>) -> [f64; 3] {
                 ]),
                 Material::Pole | Material::Flat(_) => (1.0, 1.0, 1.0),
                 Material::Trunk => (1.3, 0.95, 0.7),
+                Material::GuardRail => (0.97, 1.0, 1.06),
                 Material::Crown => (0.8, 1.15, 0.7),
             }
         }
@@ -151,6 +157,9 @@ pub struct Surroundings<'a> {
     pub roads: &'a [RoadGeom],
     pub grid: &'a RoadGrid,
     pub seed: u64,
+    /// How the ground between the roads' centre lines looks.
+    pub profile: RoadProfile,
+    pub hills: Option<Hills>,
 }
 
 impl<'a> Surroundings<'a> {
@@ -186,6 +195,17 @@ impl<'a> Surroundings<'a> {
             roads,
             grid,
             seed,
+            profile: RoadProfile::Street,
+            hills: None,
+        }
+    }
+
+    /// The world's road profile and hills (`near` assumes streets and no hills).
+    pub fn in_world(self, profile: RoadProfile, hills: Option<Hills>) -> Self {
+        Self {
+            profile,
+            hills,
+            ..self
         }
     }
 }
@@ -519,6 +539,17 @@ fn shade_sample(
     let ray_len = (a * a + s * s + 1.0).sqrt();
     // The size of a pixel at unit depth, facing the camera.
     let pixel = ray_len * columns.inv_fx;
+    // Hills stand beyond every box and beyond the ground as far as them.
+    if let Some(hills) = &surroundings.hills {
+        if best_hit.is_none() {
+            let depth = hills.depth(eye, dx, dz);
+            if ground_depth > depth {
+                let height = ground_y - s * depth;
+                let value = hills.shade(eye, (dx, dz), depth, height, depth * pixel, sky(glow, s));
+                return (value, Surface::Hill);
+            }
+        }
+    }
     // (The ground depth is infinite for rays at or above the horizon.)
     if s > 0.0 && ground_depth < best {
         let (x, z) = (eye.x + dx * ground_depth, eye.z + dz * ground_depth);
@@ -576,7 +607,7 @@ fn shade_sample(
 
 /// The sky: bright and smooth, brightest near the horizon (KITTI's sky is nearly saturated),
 /// brighter towards the sun (`glow`, from [`sun_glow`]).
-fn sky(glow: f64, s: f64) -> f64 {
+pub(crate) fn sky(glow: f64, s: f64) -> f64 {
     let elevation = (-s).max(0.0);
     (0.95 - 0.22 * elevation.min(1.0) + glow).clamp(0.0, 1.0)
 }
@@ -589,6 +620,9 @@ fn sun_glow(azimuth: f64) -> f64 {
 /// The ground at (x, z): asphalt with markings and manholes, curbs, paved sidewalks, and
 /// rough verges beyond.
 fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f64 {
+    if surroundings.profile == RoadProfile::Highway {
+        return crate::highway::ground(x, z, footprint, surroundings);
+    }
     let seed = surroundings.seed;
     // The nearest road and whether a second one is near (an intersection: no markings).
     let mut nearest = (f64::INFINITY, 0.0);
@@ -652,7 +686,7 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
 }
 
 /// Rectangular asphalt repairs on a 7 m grid, one in three cells: sharp corners at road level.
-fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
+pub(crate) fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
     const CELL: f64 = 7.0;
     let (i, j) = (floor(x * (1.0 / CELL)), floor(z * (1.0 / CELL)));
     let h = hash3(seed ^ 0x7e9a, i as i64, j as i64, 0);
@@ -722,6 +756,7 @@ fn side_albedo(prepared: &Prepared<'_>, f: &FaceSample) -> f64 {
             0.16 + 0.12 * (fbm(b.id, along * 3.0, height, 0.5, 2, fp_along.max(fp_v)) - 0.5)
         }
         Material::Crown => crown(b.id ^ u64::from(face), along, height, fp_along.max(fp_v)),
+        Material::GuardRail => crate::highway::guard_rail(b, along, height, fp_along, fp_v),
     }
 }
 

@@ -300,6 +300,11 @@ fn piece_at(path: &Path, s: f64) -> Option<&Piece> {
     path.pieces.last()
 }
 
+/// Top speed on town streets (m/s): below the 15 m/s of KITTI's fastest urban drives.
+pub const TOWN_MAX_SPEED: f64 = 14.0;
+/// Top speed on the motorway (m/s, 97 km/h): within the 25–30 m/s of a highway drive.
+pub const HIGHWAY_MAX_SPEED: f64 = 27.0;
+
 /// The named routes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Route {
@@ -312,16 +317,36 @@ pub enum Route {
     Turn,
     /// 1 km straight ahead, with cross streets.
     Straight,
+    /// 1 km of motorway (three lanes each way and a median) driven at highway speed: two
+    /// gentle curves (R = 600 m right, R = 450 m left) between straights.
+    Highway,
 }
 
 impl Route {
-    pub const ALL: [Route; 3] = [Route::Loop, Route::Turn, Route::Straight];
+    pub const ALL: [Route; 4] = [Route::Loop, Route::Turn, Route::Straight, Route::Highway];
 
     pub fn name(self) -> &'static str {
         match self {
             Route::Loop => "loop",
             Route::Turn => "turn",
             Route::Straight => "straight",
+            Route::Highway => "highway",
+        }
+    }
+
+    /// Whether the route is a motorway (its own world, cross-section and traffic) rather than
+    /// a town street.
+    pub fn is_highway(self) -> bool {
+        self == Route::Highway
+    }
+
+    /// The top speed a car drives on this route unless told otherwise (m/s): town speed on the
+    /// streets, highway speed on the motorway.
+    pub fn default_max_speed(self) -> f64 {
+        if self.is_highway() {
+            HIGHWAY_MAX_SPEED
+        } else {
+            TOWN_MAX_SPEED
         }
     }
 
@@ -369,6 +394,21 @@ impl Route {
             ]),
             Route::Turn => Path::new(vec![s(120.0), left, s(200.0)]),
             Route::Straight => Path::new(vec![s(1000.0)]),
+            // Motorway curves of several hundred metres radius (design radii for 100 km/h
+            // start near 450 m), each well below the lateral-acceleration limit at 27 m/s.
+            Route::Highway => Path::new(vec![
+                s(160.0),
+                Piece::Arc {
+                    radius: 600.0,
+                    angle: 0.3,
+                },
+                s(180.0),
+                Piece::Arc {
+                    radius: 450.0,
+                    angle: -0.4,
+                },
+                s(300.0),
+            ]),
         }
     }
 }
@@ -379,7 +419,7 @@ impl std::str::FromStr for Route {
         Route::ALL
             .into_iter()
             .find(|r| r.name() == s)
-            .ok_or_else(|| format!("unknown route {s:?} (loop, turn or straight)"))
+            .ok_or_else(|| format!("unknown route {s:?} (loop, turn, straight or highway)"))
     }
 }
 

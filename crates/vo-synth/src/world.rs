@@ -29,6 +29,8 @@ pub enum Material {
     Pole,
     Trunk,
     Crown,
+    /// A steel guard rail (W-beam) of a motorway.
+    GuardRail,
     /// One albedo, unlit and untextured (test markers).
     Flat(f64),
 }
@@ -131,13 +133,41 @@ pub struct RoadCoord {
 }
 
 impl RoadGeom {
-    fn line(start: (f64, f64), heading: f64, length: f64) -> Self {
+    pub(crate) fn line(start: (f64, f64), heading: f64, length: f64) -> Self {
         RoadGeom::Line {
             x0: start.0,
             z0: start.1,
             dx: heading.sin(),
             dz: heading.cos(),
             length,
+        }
+    }
+
+    /// The centre line of a road `left_m` metres left of a camera arc (radius, signed angle)
+    /// that starts at `g`.
+    pub(crate) fn arc_beside(g: &GroundPose, radius: f64, angle: f64, left_m: f64) -> Self {
+        let start = g.offset(-left_m);
+        let sign = angle.signum();
+        // Right turns: the centre line is on the outside of the camera's arc.
+        let road_radius = radius + left_m * sign;
+        let road_start = GroundPose {
+            x: start.0,
+            z: start.1,
+            heading: g.heading,
+        };
+        let (cx, cz) = road_start.offset(road_radius * sign);
+        let (r0x, r0z) = ((start.0 - cx) / road_radius, (start.1 - cz) / road_radius);
+        let (r1x, r1z) = rotate((r0x, r0z), angle);
+        RoadGeom::Arc {
+            cx,
+            cz,
+            radius: road_radius,
+            r0x,
+            r0z,
+            sweep: angle,
+            r1x,
+            r1z,
+            heading: g.heading,
         }
     }
 
@@ -233,7 +263,7 @@ pub struct RoadGrid {
 
 impl RoadGrid {
     /// Lists, per cell, every road whose centre line comes within `reach` of the cell.
-    fn build(roads: &[RoadGeom], reach: f64) -> Self {
+    pub(crate) fn build(roads: &[RoadGeom], reach: f64) -> Self {
         if roads.is_empty() {
             return Self::default();
         }
@@ -309,13 +339,26 @@ impl RoadGrid {
     }
 }
 
+/// What the ground between the boxes looks like.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RoadProfile {
+    /// Town streets: two lanes, parking strips, curbs and sidewalks.
+    #[default]
+    Street,
+    /// A motorway: a median, three lanes each way, hard shoulders and grass verges.
+    Highway,
+}
+
 /// The static world: roads and boxes.
 #[derive(Debug, Clone)]
 pub struct World {
-    roads: Vec<RoadGeom>,
-    grid: RoadGrid,
+    pub(crate) roads: Vec<RoadGeom>,
+    pub(crate) grid: RoadGrid,
     pub boxes: Vec<SceneBox>,
     pub crossings: Vec<Crossing>,
+    pub profile: RoadProfile,
+    /// Distant hills around the world (the highway's), drawn beyond every box.
+    pub hills: Option<crate::highway::Hills>,
 }
 
 impl World {
@@ -326,6 +369,8 @@ impl World {
             grid: RoadGrid::default(),
             boxes: Vec::new(),
             crossings: Vec::new(),
+            profile: RoadProfile::Street,
+            hills: None,
         }
     }
 
@@ -347,7 +392,11 @@ impl World {
     }
 
     /// Lays the streets of a route and lines them with buildings, trees, poles and parked cars.
+    /// The highway route gets a motorway instead ([`crate::highway`]).
     pub fn along_route(drive: &Drive, seed: u64) -> Self {
+        if drive.route.is_highway() {
+            return crate::highway::motorway_world(drive, seed);
+        }
         let mut world = World::empty();
         // The road centre line runs LANE_OFFSET_M left of the camera.
         let mut route_roads = Vec::new();
@@ -378,28 +427,8 @@ impl World {
                     }
                 }
                 Piece::Arc { radius, angle } => {
-                    let sign = angle.signum();
-                    // Right turns: the centre line is on the outside of the camera's arc.
-                    let road_radius = radius + LANE_OFFSET_M * sign;
-                    let road_start = GroundPose {
-                        x: start.0,
-                        z: start.1,
-                        heading: g.heading,
-                    };
-                    let (cx, cz) = road_start.offset(road_radius * sign);
-                    let (r0x, r0z) = ((start.0 - cx) / road_radius, (start.1 - cz) / road_radius);
-                    let (r1x, r1z) = rotate((r0x, r0z), angle);
-                    route_roads.push(RoadGeom::Arc {
-                        cx,
-                        cz,
-                        radius: road_radius,
-                        r0x,
-                        r0z,
-                        sweep: angle,
-                        r1x,
-                        r1z,
-                        heading: g.heading,
-                    });
+                    route_roads.push(RoadGeom::arc_beside(&g, radius, angle, LANE_OFFSET_M));
+                    let road_radius = radius + LANE_OFFSET_M * angle.signum();
                     if radius < INTERSECTION_MAX_RADIUS_M {
                         // The streets of the intersection go on: straight ahead, and back from
                         // the road turned into.
@@ -451,7 +480,12 @@ impl World {
     }
 
     /// Whether a box keeps `clearance` metres from every road centre line (except `except`).
-    fn clear_of_roads(&self, b: &SceneBox, clearance: f64, except: Option<usize>) -> bool {
+    pub(crate) fn clear_of_roads(
+        &self,
+        b: &SceneBox,
+        clearance: f64,
+        except: Option<usize>,
+    ) -> bool {
         b.corners_and_midpoints().iter().all(|&(x, z)| {
             self.roads
                 .iter()
@@ -620,7 +654,7 @@ pub fn car_box(x: f64, z: f64, heading: f64, length: f64, id: u64, moving: bool)
     }
 }
 
-fn road_length(road: &RoadGeom) -> f64 {
+pub(crate) fn road_length(road: &RoadGeom) -> f64 {
     match *road {
         RoadGeom::Line { length, .. } => length,
         RoadGeom::Arc { radius, sweep, .. } => radius * sweep.abs(),
@@ -628,7 +662,7 @@ fn road_length(road: &RoadGeom) -> f64 {
 }
 
 /// Position and driving direction on a road's centre line at arc length `at`.
-fn road_pose(road: &RoadGeom, at: f64) -> GroundPose {
+pub(crate) fn road_pose(road: &RoadGeom, at: f64) -> GroundPose {
     match *road {
         RoadGeom::Line { x0, z0, dx, dz, .. } => GroundPose {
             x: x0 + at * dx,
@@ -659,7 +693,7 @@ fn road_pose(road: &RoadGeom, at: f64) -> GroundPose {
 
 /// Rotates a ground vector by `angle` in the heading sense (positive: clockwise seen from
 /// above, like a right turn).
-fn rotate((x, z): (f64, f64), angle: f64) -> (f64, f64) {
+pub(crate) fn rotate((x, z): (f64, f64), angle: f64) -> (f64, f64) {
     let (s, c) = angle.sin_cos();
     (x * c + z * s, z * c - x * s)
 }

@@ -636,3 +636,104 @@ fn the_colour_pair_is_written_in_kittis_colour_layout_and_reads_as_its_luma() {
     assert!(gray.left_rgb.is_none());
     assert_ne!(gray.left, pair.left);
 }
+
+/// Lateral (camera x, right) and forward (camera z) position of a world ground point seen
+/// from a frame's camera.
+fn in_camera(scene: &Scene, frame: usize, x: f64, z: f64) -> (f64, f64) {
+    let p = scene.pose(frame).inverse() * Point3::new(x, 0.0, z);
+    (p.x, p.z)
+}
+
+#[test]
+fn highway_is_a_fast_motorway_with_few_near_features_and_overtaking_traffic() {
+    let config = SynthConfig {
+        route: Route::Highway,
+        moving_objects: true,
+        ..SynthConfig::default()
+    };
+    let scene = Scene::new(&config).unwrap();
+    let path = &scene.drive().path;
+    assert!((path.length() - 1000.0).abs() < 1.0, "{}", path.length());
+    let mut curves = 0;
+    for p in &path.pieces {
+        if let vo_synth::route::Piece::Arc { radius, angle } = *p {
+            assert!(radius >= 300.0 && angle.abs() < 0.6, "{p:?}");
+            curves += 1;
+        }
+    }
+    assert!(curves >= 2, "{curves} curves");
+    // Highway speed all the way (the curves are gentle enough not to slow down), town speed on
+    // the streets.
+    let poses = scene.poses();
+    for w in poses.windows(2) {
+        let v = (w[1].translation.vector - w[0].translation.vector).norm() * 10.0;
+        assert!((25.0..=30.0).contains(&v), "{v} m/s");
+    }
+    assert!((365..=375).contains(&scene.frames()), "{}", scene.frames());
+    assert_eq!(
+        Route::Straight.default_max_speed(),
+        vo_synth::DEFAULT_MAX_SPEED
+    );
+    let town = Scene::new(&small_config(Route::Straight, 20)).unwrap();
+    let v = (town.pose(19).translation.vector - town.pose(18).translation.vector).norm() * 10.0;
+    assert!((v - vo_synth::DEFAULT_MAX_SPEED).abs() < 1e-6, "{v}");
+
+    // Few near features: nothing but the guard rails' posts and beams and the median's lamp
+    // posts within 12 m of the camera; guard rails on both sides; hills beyond everything.
+    let world = scene.world();
+    assert!(world.hills.is_some());
+    let (mut rails_left, mut rails_right, mut near_other) = (0, 0, Vec::new());
+    for b in &world.boxes {
+        for frame in (0..scene.frames()).step_by(5) {
+            let (x, z) = in_camera(&scene, frame, b.centre_x, b.centre_z);
+            if z.abs() > 2.0 {
+                continue;
+            }
+            assert!(
+                x.abs() > 7.0,
+                "frame {frame}: {b:?} at {x:.1} m beside the camera"
+            );
+            if b.material == Material::GuardRail {
+                if x < 0.0 {
+                    rails_left += 1;
+                } else {
+                    rails_right += 1;
+                }
+            } else if x.abs() < 12.0 && b.material != Material::Pole {
+                near_other.push(*b);
+            }
+        }
+    }
+    assert!(
+        rails_left > 10 && rails_right > 10,
+        "{rails_left} {rails_right}"
+    );
+    assert!(near_other.is_empty(), "{near_other:?}");
+
+    // Cars overtake in the left lane, faster than the camera: from behind to ahead.
+    let mut overtaken = 0;
+    for frame in 0..scene.frames() - 10 {
+        let later = frame + 10;
+        for b in scene.moving_boxes(scene.time(frame)) {
+            let (x, z) = in_camera(&scene, frame, b.centre_x, b.centre_z);
+            if (x + 3.75).abs() > 0.1 || !(-5.0..0.0).contains(&z) {
+                continue;
+            }
+            // The same car a second later (its id is its own).
+            let same = scene
+                .moving_boxes(scene.time(later))
+                .into_iter()
+                .find(|c| c.id == b.id)
+                .unwrap();
+            let (x1, z1) = in_camera(&scene, later, same.centre_x, same.centre_z);
+            assert!((x1 + 3.75).abs() < 0.1 && z1 > z + 3.0, "{z} → {z1}");
+            overtaken += 1;
+            break;
+        }
+    }
+    assert!(overtaken >= 5, "{overtaken} overtaking frames");
+    // The first frames render and see the road, rails and hills: no empty view.
+    let pair = render_frame(&Scene::new(&small_config(Route::Highway, 2)).unwrap(), 1);
+    let mean = |d: &[u8]| d.iter().map(|&v| f64::from(v)).sum::<f64>() / d.len() as f64;
+    assert!((60.0..200.0).contains(&mean(&pair.left.data)));
+}

@@ -21,7 +21,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Route: loop (~2 km, left and right 90° turns, a gentle curve), turn (~300 frames,
-    /// one 90° left turn) or straight (1 km).
+    /// one 90° left turn), straight (1 km) or highway (1 km of motorway at 27 m/s, gentle
+    /// curves, overtaking traffic with --moving-objects).
     #[arg(long, default_value = "loop")]
     pub route: Route,
     /// Sequence name (the folder under sequences/ and the poses file).
@@ -39,12 +40,14 @@ pub struct Args {
     /// Add sudden exposure changes (±15–30 %, recovering in ~1.5 s).
     #[arg(long)]
     pub exposure_steps: bool,
-    /// Add moving cars (ahead, oncoming, crossing); their motion is not in the ground truth.
+    /// Add moving cars (town: ahead, oncoming, crossing; highway: overtaking, oncoming);
+    /// their motion is not in the ground truth.
     #[arg(long)]
     pub moving_objects: bool,
-    /// Top speed in m/s (turns are slower).
-    #[arg(long, default_value_t = vo_synth::DEFAULT_MAX_SPEED)]
-    pub max_speed: f64,
+    /// Top speed in m/s (turns are slower). Default: the route's own, 14 in town, 27 on the
+    /// highway.
+    #[arg(long)]
+    pub max_speed: Option<f64>,
     /// Image width and height (pixels). Default: KITTI's 1241×376.
     #[arg(long)]
     pub width: Option<u32>,
