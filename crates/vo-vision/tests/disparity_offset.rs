@@ -13,14 +13,15 @@
 //! (the error-free rig learns that much); at 2×2 it is below 0.01 px, so what the test measures
 //! is the estimator, not the renderer.
 
+mod common;
+
 use std::path::Path;
 use std::time::Instant;
 
 use vo_config::{DetectorKind, OdometryConfig};
-use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
+use vo_dataset::CameraPair;
 use vo_metrics::{align, ape, AlignMode};
-use vo_synth::{write_sequence, RigError, Route, SynthConfig};
-use vo_vision::runner::run_sequence;
+use vo_synth::{RigError, Route, SynthConfig};
 
 const FRAMES: usize = 20;
 /// The frame whose record must carry the recovered offset.
@@ -65,21 +66,12 @@ struct Run {
 /// (`stereo.disparity_offset_px`) and not learnt: the ideal the learnt offset is measured
 /// against.
 fn run(root: &Path, pair: CameraPair, detector: DetectorKind, known_offset_px: Option<f64>) -> Run {
-    let seq = KittiSequence::open(root, "00", pair, FrameSelection::default()).unwrap();
-    let gt = seq.ground_truth().unwrap().to_vec();
     let mut config = OdometryConfig::with_detector(detector);
     if let Some(offset) = known_offset_px {
         config.stereo.disparity_offset_px = offset;
         config.stereo.estimate_disparity_offset = false;
     }
-    let out = run_sequence(&seq, &config, |_, _| {}).unwrap();
-    let lost: Vec<usize> = out
-        .records
-        .iter()
-        .filter(|r| r.status.is_lost())
-        .map(|r| r.frame)
-        .collect();
-    assert!(lost.is_empty(), "{detector}: lost frames {lost:?}");
+    let common::Tracked { out, gt, .. } = common::track(root, pair, &config, &detector.to_string());
     let alignment = align(&out.poses_cam0, &gt, AlignMode::Se3, None).unwrap();
     let ape = ape(&gt, &alignment.apply(&out.poses_cam0)).unwrap();
     Run {
@@ -108,11 +100,7 @@ impl Rigs {
         let t = Instant::now();
         let dirs = std::iter::once(0.0)
             .chain(INJECTED_PX)
-            .map(|offset| {
-                let dir = tempfile::tempdir().unwrap();
-                write_sequence(&configure(offset), dir.path(), "00").unwrap();
-                (offset, dir)
-            })
+            .map(|offset| (offset, common::render(&configure(offset), label).0))
             .collect();
         eprintln!(
             "{label}: rendered 4 × {FRAMES} frames in {:.1} s",

@@ -13,15 +13,15 @@
 //! to 2.56°/frame within one frame (≈ 32 px at the image centre, beyond the 20 px window):
 //! the odometry's retry in the wide window is what keeps frame 103 tracked, with the defaults.
 
-use std::time::Instant;
+mod common;
 
 use vo_config::{DetectorKind, OdometryConfig};
-use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
+use vo_dataset::CameraPair;
 use vo_geometry::Pose;
 use vo_metrics::{align, ape, rpe, AlignMode, Delta};
-use vo_synth::{write_sequence, Route, SynthConfig};
+use vo_synth::{Route, SynthConfig};
 use vo_vision::odometry::FrameRecord;
-use vo_vision::runner::{run_sequence, RunSummary};
+use vo_vision::runner::RunSummary;
 
 const FRAMES: usize = 280;
 
@@ -42,7 +42,6 @@ struct Measured {
 }
 
 fn generate(moving_objects: bool, seed: u64) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
     let config = SynthConfig {
         frames: Some(FRAMES),
         seed,
@@ -50,35 +49,21 @@ fn generate(moving_objects: bool, seed: u64) -> tempfile::TempDir {
         moving_objects,
         ..SynthConfig::default()
     };
-    let t = Instant::now();
-    let summary = write_sequence(&config, dir.path(), "00").unwrap();
+    let (dir, summary) = common::render(&config, &format!("moving objects {moving_objects}"));
     assert_eq!(summary.frames, FRAMES);
-    eprintln!(
-        "synth (moving objects {moving_objects}): {} frames, {:.1} m in {:.1} s",
-        summary.frames,
-        summary.route_length_m,
-        t.elapsed().as_secs_f64()
-    );
     dir
 }
 
 fn run(root: &std::path::Path, detector: DetectorKind, label: &str) -> Measured {
-    let seq = KittiSequence::open(root, "00", CameraPair::Gray, FrameSelection::default()).unwrap();
-    let gt = seq.ground_truth().unwrap().to_vec();
-    assert_eq!(gt.len(), FRAMES);
     let config = OdometryConfig::with_detector(detector);
-    let t = Instant::now();
-    let out = run_sequence(&seq, &config, |_, _| {}).unwrap();
-    let seconds = t.elapsed().as_secs_f64();
+    let common::Tracked { out, gt, seconds } = common::track(
+        root,
+        CameraPair::Gray,
+        &config,
+        &format!("{label} {detector}"),
+    );
+    assert_eq!(gt.len(), FRAMES);
     let est = &out.poses_cam0;
-    assert_eq!(est.len(), FRAMES);
-    let lost: Vec<_> = out
-        .records
-        .iter()
-        .filter(|r| r.status.is_lost())
-        .map(|r| (r.frame, r.status.clone()))
-        .collect();
-    assert!(lost.is_empty(), "{label} {detector}: lost frames {lost:?}");
 
     let alignment = align(est, &gt, AlignMode::Se3, None).unwrap();
     let ape = ape(&gt, &alignment.apply(est)).unwrap();

@@ -1,0 +1,110 @@
+//! The stereo odometry on vo-synth's highway route (issue 23, item 5): 1 km of motorway at
+//! 27 m/s (2.7 m a frame at KITTI's 10 Hz), gentle curves of 600 m and 450 m radius, few near
+//! features (guard rails, lamp posts in the median, sparse trees beyond the verges), far
+//! buildings and hills, and cars overtaking in the left lane and oncoming beyond the median.
+//! The bar: KITTI's segment metric t_rel (the devkit's 100–800 m segments, `vo-metrics`)
+//! ≤ 1.0 % for FAST, GFTT and ORB, with the defaults and no frame lost.
+//!
+//! Rendering: KITTI's gray rig at full resolution (1241 × 376), 10 Hz, one sample per pixel,
+//! sensor noise σ = 2, ±8 % exposure drift, moving objects on: the route's defaults, nothing
+//! eased for the odometry. The sequence is rendered once per test binary and shared.
+
+mod common;
+
+use vo_config::{DetectorKind, OdometryConfig};
+use vo_dataset::CameraPair;
+use vo_metrics::RunAccuracy;
+use vo_synth::{Route, SynthConfig};
+use vo_vision::runner::RunSummary;
+
+/// The issue's bar on the highway.
+const T_REL_BOUND_PERCENT: f64 = 1.0;
+
+fn highway_config() -> SynthConfig {
+    SynthConfig {
+        route: Route::Highway,
+        moving_objects: true,
+        ..SynthConfig::default()
+    }
+}
+
+fn highway() -> &'static tempfile::TempDir {
+    static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| common::render(&highway_config(), "highway").0)
+}
+
+/// Runs `detector` on the highway and returns its accuracy (printed with the run's figures).
+fn measure(detector: DetectorKind) -> RunAccuracy {
+    let label = format!("highway {detector}");
+    let run = common::track(
+        highway().path(),
+        CameraPair::Gray,
+        &OdometryConfig::with_detector(detector),
+        &label,
+    );
+    let acc = RunAccuracy::compute(&run.gt, &run.out.poses_cam0).unwrap();
+    let s = RunSummary::from_records(&run.out.records);
+    eprintln!(
+        "{label:>13}: t_rel {:.3} %, r_rel {:.4} deg/100 m, APE {:.3} m, end {:.3} % of {:.0} m, per frame {:.2} cm {:.4} deg; kp {:.0} stereo {:.0} temporal {:.0} inliers {:.0}; {:.1} s",
+        acc.kitti.t_rel_percent().unwrap_or(f64::NAN),
+        acc.kitti.r_rel_deg_per_100m().unwrap_or(f64::NAN),
+        acc.ape_se3_rmse_m,
+        acc.end_point_error_percent,
+        acc.gt_path_length_m,
+        100.0 * acc.rpe_translation_mean_m,
+        acc.rpe_rotation_mean_deg,
+        s.mean_keypoints_left,
+        s.mean_stereo_matches,
+        s.mean_temporal_matches,
+        s.mean_pnp_inliers,
+        run.seconds
+    );
+    acc
+}
+
+fn check(detector: DetectorKind) {
+    let acc = measure(detector);
+    let t_rel = acc
+        .kitti
+        .t_rel_percent()
+        .unwrap_or_else(|| panic!("{detector}: no KITTI segment fits: {:?}", acc.kitti));
+    assert!(
+        acc.gt_path_length_m > 900.0,
+        "the route is {} m",
+        acc.gt_path_length_m
+    );
+    assert!(
+        t_rel <= T_REL_BOUND_PERCENT,
+        "{detector}: t_rel {t_rel:.3} % exceeds {T_REL_BOUND_PERCENT} % ({:?})",
+        acc.kitti
+    );
+}
+
+#[test]
+fn highway_t_rel_within_one_percent_fast() {
+    check(DetectorKind::Fast);
+}
+
+#[test]
+fn highway_t_rel_within_one_percent_gftt() {
+    check(DetectorKind::Gftt);
+}
+
+#[test]
+fn highway_t_rel_within_one_percent_orb() {
+    check(DetectorKind::Orb);
+}
+
+/// BRISK and KAZE are held to the same bar by hand (`--ignored`): KAZE alone takes minutes
+/// on the 371 frames, beyond what CI's budget gives this test.
+#[test]
+#[ignore = "slow; run by hand with --ignored"]
+fn highway_t_rel_within_one_percent_brisk() {
+    check(DetectorKind::Brisk);
+}
+
+#[test]
+#[ignore = "slow; run by hand with --ignored"]
+fn highway_t_rel_within_one_percent_kaze() {
+    check(DetectorKind::Kaze);
+}
