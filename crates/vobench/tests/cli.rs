@@ -523,6 +523,33 @@ fn synth_writes_a_sequence_that_info_reads_back() {
     assert_eq!(code, 2);
 }
 
+/// `--route highway` drives at its own highway speed unless `--max-speed` says otherwise.
+#[test]
+fn synth_highway_drives_at_highway_speed() {
+    let speed = |extra: &[&str]| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().to_str().unwrap();
+        let mut args = vec![
+            "synth", "--out", out, "--route", "highway", "--frames", "3", "--width", "160",
+            "--height", "48", "--fx", "90", "--fy", "90", "--cx", "80", "--cy", "24",
+        ];
+        args.extend_from_slice(extra);
+        let (code, stdout, stderr) = run(&args);
+        assert_eq!(code, 0, "{stderr}");
+        assert!(stdout.contains("route highway"), "{stdout}");
+        let poses = vo_dataset::Trajectory::read(&dir.path().join("poses/00.txt"), None).unwrap();
+        let p = &poses.poses;
+        (p[2].translation.vector - p[1].translation.vector).norm() * 10.0
+    };
+    let default = speed(&[]);
+    assert!(
+        (default - vo_synth::HIGHWAY_MAX_SPEED).abs() < 1e-6,
+        "{default}"
+    );
+    let slower = speed(&["--max-speed", "20"]);
+    assert!((slower - 20.0).abs() < 1e-6, "{slower}");
+}
+
 #[test]
 fn synth_rig_errors_keep_the_nominal_calibration_and_run_plots_the_learnt_offset() {
     let dir = tempfile::tempdir().unwrap();
