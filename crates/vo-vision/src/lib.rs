@@ -12,6 +12,7 @@ pub mod bench;
 pub mod convert;
 mod error;
 pub mod features;
+pub mod keypoint;
 pub mod klt;
 pub mod matching;
 pub mod odometry;
@@ -25,7 +26,8 @@ pub mod subpixel;
 pub mod timing;
 
 pub use error::VisionError;
-pub use features::{Descriptors, FeatureExtractor, Keypoint};
+pub use features::FeatureExtractor;
+pub use keypoint::{Descriptors, Keypoint};
 pub use odometry::{FrameRecord, FrameStatus, LossCause, StageTimings, StereoOdometry};
 
 /// Sets the thread count of OpenCV and of XFeat's inference (call once, before any parallel

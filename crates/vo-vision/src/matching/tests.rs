@@ -1,3 +1,4 @@
+use super::radius::*;
 use super::*;
 
 fn kp(x: f32, y: f32) -> Keypoint {
