@@ -1254,6 +1254,11 @@ fn bench_writes_a_row_per_detector_and_mode() {
 /// synthetic route): the whole reproduce pipeline in seconds.
 fn reduced_paper_config(dir: &std::path::Path) -> std::path::PathBuf {
     let kitti = vo_dataset::testdata::carried_kitti_root();
+    reduced_paper_config_reading(dir, &kitti.display().to_string())
+}
+
+/// [`reduced_paper_config`] with its KITTI data at `kitti_root` (relative: to `dir`).
+fn reduced_paper_config_reading(dir: &std::path::Path, kitti_root: &str) -> std::path::PathBuf {
     let text = format!(
         r#"{{
   "name": "reduced",
@@ -1273,11 +1278,79 @@ fn reduced_paper_config(dir: &std::path::Path) -> std::path::PathBuf {
     {{ "name": "drift", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true }}
   ]
 }}"#,
-        kitti.display()
+        kitti_root
     );
     let path = dir.join("reduced.json");
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// The README's main command in a fresh clone: the committed run folder was written in another
+/// checkout. Its paths are relative to the checkout, so the same study is recognised, set
+/// aside and measured again; another study's folder is still refused (exit 8).
+#[test]
+fn reproduce_runs_again_in_a_copy_of_the_checkout() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = dir.path().join("checkout-a");
+    vo_dataset::testdata::copy_tree(
+        &vo_dataset::testdata::carried_kitti_root(),
+        &first.join("kitti"),
+    )
+    .unwrap();
+    let config = reduced_paper_config_reading(&first, "kitti");
+    let reproduce = |checkout: &std::path::Path| {
+        run(&[
+            "reproduce",
+            "--config",
+            checkout.join("reduced.json").to_str().unwrap(),
+            "--out",
+            checkout.join("paper").to_str().unwrap(),
+            "--jobs",
+            "2",
+        ])
+    };
+    let (code, stdout, stderr) = reproduce(&first);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let written: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(first.join("paper/sweep/config.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(written["datasets"][0]["kitti_root"], "kitti");
+    assert_eq!(
+        written["datasets"][1]["kitti_root"],
+        "paper/cache/synthetic-turn-6"
+    );
+    assert_eq!(written["output"], "paper/sweep");
+    let records = |checkout: &std::path::Path| {
+        std::fs::read_to_string(checkout.join("paper/sweep/records.jsonl"))
+            .unwrap()
+            .lines()
+            .count()
+    };
+
+    let second = dir.path().join("checkout-b");
+    vo_dataset::testdata::copy_tree(&first, &second).unwrap();
+    let (code, stdout, stderr) = reproduce(&second);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(stdout.contains("earlier    run moved to"), "{stdout}");
+    assert!(
+        !second.join("paper/sweep.previous").exists(),
+        "the earlier run is removed once the new one has its records"
+    );
+    assert_eq!(records(&second), records(&first));
+    assert!(stdout.contains("0 resumed"), "measured afresh: {stdout}");
+
+    let other = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace(r#""name": "reduced""#, r#""name": "another-study""#);
+    std::fs::write(second.join("reduced.json"), other).unwrap();
+    let (code, stdout, stderr) = reproduce(&second);
+    assert_eq!(code, 8, "{stdout}\n{stderr}");
+    assert!(stderr.contains("another configuration's"), "{stderr}");
+    assert!(
+        second.join("paper/sweep/jobs").is_dir(),
+        "the refused folder is untouched"
+    );
 }
 
 fn assert_csv_is_rectangular(path: &std::path::Path) {
@@ -1484,10 +1557,8 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
     let first_image = out.join("cache/synthetic-turn-6/sequences/00/image_0/000000.png");
     let rendered_at = std::fs::metadata(&first_image).unwrap().modified().unwrap();
 
-    // A second run needs --resume; with it, nothing is redone and the cache is reused.
-    let (code, _, stderr) = run(&args);
-    assert_eq!(code, 3, "{stderr}");
-    assert!(stderr.contains("--resume"), "{stderr}");
+    // With --resume nothing is redone and the cache is reused (without it, the study is
+    // measured again: `reproduce_runs_again_in_a_copy_of_the_checkout`).
     let mut resumed = args.to_vec();
     resumed.push("--resume");
     let (code, stdout, stderr) = run(&resumed);

@@ -361,7 +361,7 @@ fn a_job_that_fails_on_bad_data_leaves_a_failure_record_the_merge_lists() {
     let tmp = tempfile::tempdir().unwrap();
     // The carried excerpt with frame 5's left image broken.
     let kitti = tmp.path().join("kitti");
-    copy_tree(&carried_kitti(), &kitti);
+    vo_dataset::testdata::copy_tree(&carried_kitti(), &kitti).unwrap();
     std::fs::write(kitti.join("sequences/06/image_0/000005.png"), b"not a png").unwrap();
     let config = small_config(tmp.path(), &kitti, 10);
     let out = tmp.path().join("run");
@@ -395,19 +395,6 @@ fn a_job_that_fails_on_bad_data_leaves_a_failure_record_the_merge_lists() {
         stdout.contains("15 done, 6 without a record (6 failed)"),
         "{stdout}"
     );
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).unwrap();
-        }
-    }
 }
 
 /// The checkout's `scripts/slurm-local.sh`.

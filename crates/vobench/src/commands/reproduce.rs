@@ -86,6 +86,50 @@ fn restrict_detectors(
     Ok(())
 }
 
+/// An absolute `path` relative to `base` when it lies inside it, else `path` as it is (a
+/// relative one already is relative to `base`: the sweep resolves it there).
+fn relative_inside(path: &str, base: &Path) -> anyhow::Result<String> {
+    if Path::new(path).is_relative() {
+        return Ok(path.to_string());
+    }
+    let base = std::path::absolute(base)?;
+    Ok(match Path::new(path).strip_prefix(&base) {
+        Ok(inside) if !inside.as_os_str().is_empty() => inside.display().to_string(),
+        _ => path.to_string(),
+    })
+}
+
+/// Moves an earlier run of the same study in `sweep_dir` aside, so that `reproduce` measures
+/// afresh (the committed results/paper included, in a fresh clone): the folder is renamed to
+/// `sweep.previous` and removed once the new run has its records. A folder holding another
+/// configuration's run is refused as the sweep refuses it (exit 8).
+fn set_earlier_run_aside(
+    sweep_dir: &Path,
+    config: &BenchConfig,
+) -> anyhow::Result<Option<PathBuf>> {
+    if !sweep_dir.join("jobs").is_dir() {
+        return Ok(None);
+    }
+    vo_harness::run_folder::check_run_folder(sweep_dir, config)
+        .map_err(super::sweep::harness_error)?;
+    let aside = sweep_dir.with_extension("previous");
+    if aside.exists() {
+        std::fs::remove_dir_all(&aside).with_context(|| format!("removing {}", aside.display()))?;
+    }
+    std::fs::rename(sweep_dir, &aside).with_context(|| {
+        format!(
+            "moving the earlier run {} to {}",
+            sweep_dir.display(),
+            aside.display()
+        )
+    })?;
+    println!(
+        "earlier    run moved to {} (removed when this run completes; --resume continues one instead)",
+        aside.display()
+    );
+    Ok(Some(aside))
+}
+
 /// The default output folder, relative to the checkout.
 const DEFAULT_OUT: &str = "results/paper";
 
@@ -100,10 +144,14 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(BenchConfig, Pat
             p.display().to_string(),
             super::sweep::config_folder(p),
         ),
+        // The built-in config's paths are the checkout's (where its run folder is committed).
         None => (
             PAPER_CONFIG.to_string(),
             "paper.json (built in)".to_string(),
-            std::env::current_dir()?,
+            match crate::workspace::find() {
+                Some(checkout) => checkout,
+                None => std::env::current_dir()?,
+            },
         ),
     };
     let mut config: BenchConfig = vo_config::from_json_str(&text, &source).map_err(bad_input)?;
@@ -180,6 +228,17 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(BenchConfig, Pat
         }
     }
     config.output = Some(out.join("sweep").display().to_string());
+    // Paths inside the config's folder (the checkout, for the built-in config) are kept
+    // relative to it, so a run folder reads the same from every clone: the committed
+    // results/paper/sweep is this run's, wherever the checkout is.
+    for d in &mut config.datasets {
+        d.kitti_root = relative_inside(&d.kitti_root, &config_dir)?;
+    }
+    config.output = config
+        .output
+        .as_deref()
+        .map(|o| relative_inside(o, &config_dir))
+        .transpose()?;
     let mut v = vo_config::Validator::new();
     vo_config::Validate::validate(&config, &mut v);
     v.finish(&source).map_err(bad_input)?;
@@ -344,6 +403,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // rather than exclusive execution in this process: here the allocator keeps memory that
     // earlier jobs freed, which would serve the job without the resident size growing.
     let probe = super::measure_memory::probe(tables::is_table7_job)?;
+    let earlier = if options.resume {
+        None
+    } else {
+        let sweep_dir = vo_harness::sweep::default_out_dir(&config, &config_dir);
+        set_earlier_run_aside(&sweep_dir, &config)?
+    };
     let outcome =
         super::sweep::run_sweep_reporting_with(&config, &config_dir, &options, Some(&probe))?;
     println!(
@@ -359,6 +424,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "{} job(s) failed (first: {id}: {e}); --resume retries them",
             outcome.failed.len()
         );
+    }
+    if let Some(aside) = earlier {
+        std::fs::remove_dir_all(&aside)
+            .with_context(|| format!("removing the earlier run {}", aside.display()))?;
     }
     let records = read_records(&outcome.out_dir.join("records.jsonl"))?;
     let timing = format!(
