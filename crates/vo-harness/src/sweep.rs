@@ -110,14 +110,14 @@ impl Record {
     }
 }
 
-/// FNV-1a 64, for stable job ids.
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+/// FNV-1a 64 of `bytes`: stable job ids (the same in every process and release).
+pub(crate) fn fnv1a64(bytes: &[&[u8]]) -> u64 {
+    use std::hash::Hasher;
+    let mut h = fnv::FnvHasher::default();
+    for b in bytes {
+        h.write(b);
     }
-    h
+    h.finish()
 }
 
 struct Datasets {
@@ -314,7 +314,7 @@ pub fn plan_jobs(
             &config.datasets,
             synthetic_stamps,
         ))?;
-        Ok(format!("{:016x}", fnv1a64(key.as_bytes())))
+        Ok(format!("{:016x}", fnv1a64(&[key.as_bytes()])))
     };
     let experiments = experiments_of(config);
     let in_list = |list: &[String], name: &str| list.is_empty() || list.iter().any(|n| n == name);
@@ -1053,4 +1053,22 @@ pub fn without_timings(summary: &Summary) -> Summary {
         g.means.retain(|k, _| !is_timing_field(k));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn job_ids_hash_with_fnv1a_64() {
+        // The published FNV-1a 64 test vectors: job ids in committed run folders depend on it.
+        assert_eq!(fnv1a64(&[]), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a64(&[b"a"]), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a64(&[b"foo"]), 0xdcb2_7518_fed9_d577);
+        assert_eq!(
+            fnv1a64(&[b"fo", b"o"]),
+            fnv1a64(&[b"foo"]),
+            "parts hash as one string"
+        );
+    }
 }

@@ -29,18 +29,11 @@ pub fn synth_config(spec: &SyntheticSpec) -> SynthConfig {
     }
 }
 
-fn fnv1a64(h: u64, bytes: &[u8]) -> u64 {
-    bytes.iter().fold(h, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
 /// What identifies a rendering: the configuration, the frame count and frame 0's pixels.
 pub fn stamp(config: &SynthConfig) -> Result<String, vo_synth::SynthError> {
     let scene = Scene::new(config)?;
     let pair = vo_synth::render_frame(&scene, 0);
-    let h = fnv1a64(0xcbf2_9ce4_8422_2325, &pair.left.data);
-    let h = fnv1a64(h, &pair.right.data);
+    let h = crate::sweep::fnv1a64(&[&pair.left.data, &pair.right.data]);
     Ok(format!(
         "{config:?}\nframes {}\nframe 0 fnv1a64 {h:016x}\n",
         scene.frames()

@@ -133,9 +133,9 @@ pub fn detector_style(name: &str) -> DetectorStyle {
         .map(|(_, s)| *s)
         .unwrap_or_else(|| {
             // FNV-1a: a fixed hash, unlike std's randomly seeded one.
-            let h = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-            });
+            let mut hasher = fnv::FnvHasher::default();
+            std::hash::Hasher::write(&mut hasher, key.as_bytes());
+            let h = std::hash::Hasher::finish(&hasher);
             style(
                 FALLBACK_GREY,
                 Marker::ALL[(h % Marker::ALL.len() as u64) as usize],
