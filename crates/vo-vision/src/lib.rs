@@ -24,7 +24,9 @@ pub mod timing;
 
 pub use error::VisionError;
 pub use features::{Descriptors, FeatureExtractor, Keypoint};
-pub use odometry::{FrameRecord, FrameStatus, LossCause, StageTimings, StereoOdometry};
+pub use odometry::{
+    FrameRecord, FrameStatus, FrameView, KeypointState, LossCause, StageTimings, StereoOdometry,
+};
 
 /// Sets the thread count of OpenCV and of XFeat's inference (call once, before any parallel
 /// sweep: one thread per rayon worker). 0 gives each library its default (one per core).

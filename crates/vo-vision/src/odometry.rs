@@ -340,6 +340,109 @@ struct TemporalSearch {
     ms: f64,
 }
 
+/// A frame's features with the temporal search done ahead of tracking, if any.
+struct Extraction {
+    features: StereoFeatures,
+    prefetched: Option<TemporalSearch>,
+}
+
+/// PnP's support of a motion: the counts a frame's record reports (also for a motion rejected
+/// after PnP).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Support {
+    inliers: usize,
+    outliers: usize,
+}
+
+impl Support {
+    fn of(inliers: usize, matches: usize) -> Self {
+        Self {
+            inliers,
+            outliers: matches - inliers,
+        }
+    }
+}
+
+/// One frame's estimate of the disparity offset (px) and its information, for the running one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct OffsetObservation {
+    offset_px: f64,
+    information: f64,
+}
+
+/// A motion estimated from the temporal matches.
+struct MotionEstimate {
+    t_cur_ref: Pose,
+    support: Support,
+    /// Indices (into the matches) of the inliers the pose was last refined on.
+    inliers: Vec<usize>,
+    /// What the frame teaches the running disparity offset, when it is learnt.
+    offset_update: Option<OffsetObservation>,
+}
+
+/// Why no motion was estimated, with the support PnP found before it was rejected.
+struct MotionFailure {
+    loss: Loss,
+    support: Support,
+}
+
+impl MotionFailure {
+    /// A failure before PnP found any support.
+    fn unsupported(loss: Loss) -> Self {
+        Self {
+            loss,
+            support: Support::default(),
+        }
+    }
+}
+
+/// One temporal search and the motion estimated from its matches.
+struct Attempt {
+    matches: Vec<RadiusMatch>,
+    motion: Result<MotionEstimate, MotionFailure>,
+}
+
+impl Attempt {
+    fn support(&self) -> Support {
+        match &self.motion {
+            Ok(m) => m.support,
+            Err(f) => f.support,
+        }
+    }
+}
+
+/// What tracking the reference gave: the reference's pose and frame, and the attempt kept.
+struct Tracking {
+    reference_pose: Pose,
+    reference_frame: usize,
+    attempt: Attempt,
+}
+
+/// What became of a left-image keypoint in its frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum KeypointState {
+    /// Detected, matched neither in stereo nor in time.
+    Unmatched,
+    /// Stereo-matched and triangulated, not matched to the reference: a new point.
+    StereoMatched,
+    /// Matched to the reference and supporting the estimated motion.
+    TemporalInlier,
+    /// Matched to the reference but rejected by PnP or the refinement (or the frame was lost).
+    TemporalOutlier,
+}
+
+/// What a viewer draws of one frame, filled by [`StereoOdometry::process_viewed`] only when
+/// asked for (reused from frame to frame).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameView {
+    /// Each left-image keypoint (pixel) with its state; empty when the frame had no features.
+    pub keypoints: Vec<(Point2<f64>, KeypointState)>,
+    /// The features kept as the next reference, triangulated, in the left camera's frame (m).
+    pub points_camera: Vec<Point3<f64>>,
+    /// The world pose of the left camera the frame was given.
+    pub pose: Pose,
+}
+
 /// Everything [`StereoOdometry`] carries from one frame to the next except the reference image,
 /// which is re-read from the dataset (its frame number is here). Serialised exactly (shortest
 /// round-trip floats; float descriptors as bits), a restored odometry continues bit for bit as
@@ -350,7 +453,6 @@ pub struct OdometryCheckpoint {
     velocity: Option<Pose>,
     last_tracked: bool,
     disparity_offset: OffsetEstimate,
-    frame_offset: Option<(f64, f64)>,
     last_frame: Option<usize>,
     last_image_hash: Option<u64>,
     pose: Pose,
@@ -403,9 +505,6 @@ pub struct StereoOdometry {
     last_tracked: bool,
     /// The disparity offset learnt from the sequence so far.
     disparity_offset: OffsetEstimate,
-    /// The offset the last motion estimate supported, with its information (set by
-    /// `estimate_motion`, which only borrows `self`).
-    frame_offset: std::cell::Cell<Option<(f64, f64)>>,
     last_frame: Option<usize>,
     last_image_hash: Option<u64>,
     pose: Pose,
@@ -437,7 +536,6 @@ impl StereoOdometry {
             velocity: None,
             last_tracked: false,
             disparity_offset,
-            frame_offset: std::cell::Cell::new(None),
             last_frame: None,
             last_image_hash: None,
             pose: Pose::identity(),
@@ -477,7 +575,6 @@ impl StereoOdometry {
             velocity: self.velocity,
             last_tracked: self.last_tracked,
             disparity_offset: self.disparity_offset,
-            frame_offset: self.frame_offset.get(),
             last_frame: self.last_frame,
             last_image_hash: self.last_image_hash,
             pose: self.pose,
@@ -536,7 +633,6 @@ impl StereoOdometry {
         odometry.velocity = checkpoint.velocity;
         odometry.last_tracked = checkpoint.last_tracked;
         odometry.disparity_offset = checkpoint.disparity_offset;
-        odometry.frame_offset.set(checkpoint.frame_offset);
         odometry.last_frame = checkpoint.last_frame;
         odometry.last_image_hash = checkpoint.last_image_hash;
         odometry.pose = checkpoint.pose;
@@ -551,138 +647,149 @@ impl StereoOdometry {
     /// frame's left camera) and the frame's record. Never fails on image content: an OpenCV
     /// error is reported as a lost frame.
     pub fn process(&mut self, frame: &StereoFrame) -> (Pose, FrameRecord) {
+        self.process_viewed(frame, None)
+    }
+
+    /// [`StereoOdometry::process`] that also fills `view` (when given) with what a viewer
+    /// draws of the frame; without one nothing is copied for it. The pose and record do not
+    /// depend on `view`.
+    pub fn process_viewed(
+        &mut self,
+        frame: &StereoFrame,
+        view: Option<&mut FrameView>,
+    ) -> (Pose, FrameRecord) {
         let start = Instant::now();
         let mut timings = StageTimings::default();
-        let hash = image_hash(&frame.left);
-        let duplicate = self.last_image_hash == Some(hash);
-        self.last_image_hash = Some(hash);
-
-        // With two-thread extraction the first temporal search runs beside stereo matching.
-        let mut first_search: Option<TemporalSearch> = None;
-        let uniform = uniform_value(&frame.left)
-            .map(|v| ("left", v))
-            .or_else(|| uniform_value(&frame.right).map(|v| ("right", v)));
-        let features: Result<StereoFeatures, Loss> = if let Some((side, value)) = uniform {
-            Err((
-                LossCause::UniformImage,
-                format!("the {side} image is uniform (every pixel {value})"),
-            ))
-        } else if duplicate {
-            Err((
-                LossCause::RepeatedImage,
-                "the left image repeats the previous frame's".to_string(),
-            ))
-        } else {
-            self.extract(frame, &mut timings, &mut first_search)
-                .map_err(|e| {
-                    (
-                        LossCause::OpenCvError,
-                        format!("feature extraction failed: {e}"),
-                    )
-                })
-        };
-
-        let mut record = FrameRecord::empty(frame.frame, frame.timestamp, FrameStatus::Ok);
-        record.disparity_offset_px = self.disparity_offset.value();
+        let offset_used_px = self.disparity_offset.value();
+        let extraction = self.screen_and_extract(frame, &mut timings);
         let first_frame = self.last_frame.is_none();
         let gap = self.advance_to(frame.frame);
-
-        let outcome = match &features {
-            Err(reason) => Err(reason.clone()),
-            Ok(f) => {
-                record.keypoints_left = f.left.len();
-                record.keypoints_right = f.keypoints_right;
-                record.stereo_matches = f.stereo_matches;
-                record.stereo_match_ratio = if f.left.is_empty() {
-                    0.0
-                } else {
-                    f.stereo_matches as f64 / f.left.len() as f64
-                };
-                record.reference_features = f.kept.len();
-                match &self.reference {
-                    None => Ok(None),
-                    Some(reference) => self
-                        .track(
-                            reference,
-                            f,
-                            &frame.left,
-                            first_search.take(),
-                            &mut record,
-                            &mut timings,
-                        )
-                        .map(Some),
-                }
-            }
+        let (features, prefetched) = match extraction {
+            Ok(e) => (Ok(e.features), e.prefetched),
+            Err(loss) => (Err(loss), None),
         };
-
-        match outcome {
-            Ok(None) => {
-                // No reference yet: this frame is the origin (or tracking restarts here).
-                record.status = if first_frame {
-                    FrameStatus::Initial
-                } else {
-                    FrameStatus::Lost {
-                        cause: LossCause::NoReference,
-                        reason: "no reference features to track from".into(),
-                        fallback: self.fallback_name().into(),
-                    }
-                };
-                if record.status.is_lost() {
-                    self.pose *= self.predicted_motion(gap).inverse();
-                }
-            }
-            Ok(Some((t_cur_ref, ref_pose, ref_frame))) => {
-                if let Some((offset, information)) = self.frame_offset.take() {
-                    self.disparity_offset.add(offset, information);
-                }
-                self.pose = ref_pose * t_cur_ref.inverse();
-                let frames = frame.frame.saturating_sub(ref_frame).max(1);
-                self.velocity = Some(if frames == 1 {
-                    t_cur_ref
-                } else {
-                    scale_motion(&t_cur_ref, 1.0 / frames as f64)
-                });
-                record.status = FrameStatus::Ok;
-            }
-            Err((cause, reason)) => {
-                record.status = FrameStatus::Lost {
-                    cause,
-                    reason,
-                    fallback: self.fallback_name().into(),
-                };
-                self.pose *= self.predicted_motion(gap).inverse();
-            }
+        let tracking = match (&features, &self.reference) {
+            (Err(loss), _) => Err(loss.clone()),
+            (Ok(_), None) => Ok(None),
+            (Ok(f), Some(reference)) => Ok(Some(self.track(
+                reference,
+                f,
+                &frame.left,
+                prefetched,
+                frame.frame,
+                &mut timings,
+            ))),
+        };
+        let status = self.conclude(frame.frame, first_frame, gap, &tracking);
+        self.last_tracked = !status.is_lost();
+        if let Some(view) = view {
+            fill_view(view, &features, &tracking, self.pose);
         }
-
-        self.last_tracked = !record.status.is_lost();
-
-        // The current frame becomes the reference when it has features to track from; a blank
-        // or repeated frame keeps the older reference so the next frame can still match it.
+        let mut record = frame_record(frame, offset_used_px, &features, &tracking, status);
         if let Ok(f) = features {
-            if f.kept.len() >= self.config.pnp.min_inliers {
-                let observations = f
-                    .kept
-                    .iter()
-                    .map(|&i| {
-                        (
-                            Point2::new(f64::from(f.left[i].x), f64::from(f.left[i].y)),
-                            f.right_x[i].unwrap_or(f64::NAN),
-                        )
-                    })
-                    .collect();
-                self.reference = Some(Reference {
-                    frame: frame.frame,
-                    pose: self.pose,
-                    descriptors: f.left_desc.select(&f.kept),
-                    points: f.points,
-                    observations,
-                    image: frame.left.clone(),
-                });
-            }
+            self.take_as_reference(frame, f);
         }
         timings.total_ms = ms_since(start);
         record.timings = timings;
         (self.pose, record)
+    }
+
+    /// The frame's features, unless its images show nothing to track (uniform, or the previous
+    /// frame's again) or extraction fails.
+    fn screen_and_extract(
+        &mut self,
+        frame: &StereoFrame,
+        timings: &mut StageTimings,
+    ) -> Result<Extraction, Loss> {
+        let hash = image_hash(&frame.left);
+        let duplicate = self.last_image_hash == Some(hash);
+        self.last_image_hash = Some(hash);
+        let uniform = uniform_value(&frame.left)
+            .map(|v| ("left", v))
+            .or_else(|| uniform_value(&frame.right).map(|v| ("right", v)));
+        if let Some((side, value)) = uniform {
+            return Err((
+                LossCause::UniformImage,
+                format!("the {side} image is uniform (every pixel {value})"),
+            ));
+        }
+        if duplicate {
+            return Err((
+                LossCause::RepeatedImage,
+                "the left image repeats the previous frame's".to_string(),
+            ));
+        }
+        self.extract(frame, timings).map_err(|e| {
+            (
+                LossCause::OpenCvError,
+                format!("feature extraction failed: {e}"),
+            )
+        })
+    }
+
+    /// Moves the trajectory on by the frame's outcome (the tracked motion, or the motion prior
+    /// over a loss) and learns from a tracked one; returns the frame's status.
+    fn conclude(
+        &mut self,
+        frame: usize,
+        first_frame: bool,
+        gap: usize,
+        tracking: &Result<Option<Tracking>, Loss>,
+    ) -> FrameStatus {
+        let loss = match tracking {
+            // No reference yet: this frame is the origin (or tracking restarts here).
+            Ok(None) if first_frame => return FrameStatus::Initial,
+            Ok(None) => (
+                LossCause::NoReference,
+                "no reference features to track from".to_string(),
+            ),
+            Ok(Some(t)) => match &t.attempt.motion {
+                Ok(motion) => {
+                    if let Some(o) = motion.offset_update {
+                        self.disparity_offset.add(o.offset_px, o.information);
+                    }
+                    self.pose = t.reference_pose * motion.t_cur_ref.inverse();
+                    let frames = frame.saturating_sub(t.reference_frame).max(1);
+                    self.velocity = Some(if frames == 1 {
+                        motion.t_cur_ref
+                    } else {
+                        scale_motion(&motion.t_cur_ref, 1.0 / frames as f64)
+                    });
+                    return FrameStatus::Ok;
+                }
+                Err(failure) => failure.loss.clone(),
+            },
+            Err(loss) => loss.clone(),
+        };
+        let (cause, reason) = loss;
+        let status = FrameStatus::Lost {
+            cause,
+            reason,
+            fallback: self.fallback_name().into(),
+        };
+        self.pose *= self.predicted_motion(gap).inverse();
+        status
+    }
+
+    /// The frame becomes the reference when it has features to track from; a blank or
+    /// repeated frame keeps the older reference so the next frame can still match it.
+    fn take_as_reference(&mut self, frame: &StereoFrame, f: StereoFeatures) {
+        if f.kept.len() < self.config.pnp.min_inliers {
+            return;
+        }
+        let observations = f
+            .kept
+            .iter()
+            .map(|&i| (keypoint_pixel(&f.left[i]), f.right_x[i].unwrap_or(f64::NAN)))
+            .collect();
+        self.reference = Some(Reference {
+            frame: frame.frame,
+            pose: self.pose,
+            descriptors: f.left_desc.select(&f.kept),
+            points: f.points,
+            observations,
+            image: frame.left.clone(),
+        });
     }
 
     /// Gives a pose to a frame that could not be read (a missing or corrupt image): the motion
@@ -738,13 +845,12 @@ impl StereoOdometry {
 
     /// Detects and describes both images, then matches them. With two-thread extraction and
     /// a reference to track, stereo matching goes to a second thread while this one does the
-    /// first temporal search (which needs the left features only); it lands in `first_search`.
+    /// first temporal search (which needs the left features only), returned as `prefetched`.
     fn extract(
         &mut self,
         frame: &StereoFrame,
         timings: &mut StageTimings,
-        first_search: &mut Option<TemporalSearch>,
-    ) -> Result<StereoFeatures, VisionError> {
+    ) -> Result<Extraction, VisionError> {
         let (left, left_desc, right, right_desc) = self.detect_both(frame, timings)?;
         let t = Instant::now();
         // What stereo matching reads of the odometry, which (holding OpenCV objects) cannot be
@@ -763,6 +869,7 @@ impl StereoOdometry {
                 &right_desc,
             )
         };
+        let mut prefetched = None;
         let stereo = match (&self.right_extractor, &self.reference) {
             (Some(_), Some(reference)) => {
                 let (prior, radius) = self.search_window(reference, frame.frame);
@@ -786,7 +893,7 @@ impl StereoOdometry {
                     };
                     (stereo.join(), search)
                 });
-                *first_search = Some(search);
+                prefetched = Some(search);
                 stereo.map_err(|_| {
                     VisionError::Unsupported("the stereo matching thread panicked".into())
                 })?
@@ -794,7 +901,7 @@ impl StereoOdometry {
             _ => match_in_stereo(),
         };
         timings.stereo_match_ms = ms_since(t);
-        Ok(StereoFeatures {
+        let features = StereoFeatures {
             keypoints_right: right.len(),
             left,
             left_desc,
@@ -802,6 +909,10 @@ impl StereoOdometry {
             kept: stereo.kept,
             points: stereo.points,
             stereo_matches: stereo.stereo_matches,
+        };
+        Ok(Extraction {
+            features,
+            prefetched,
         })
     }
 
@@ -839,69 +950,94 @@ impl StereoOdometry {
         Ok((left, left_desc, right, right_desc))
     }
 
-    /// Matches the reference into the current frame and estimates `T_cur_ref`.
+    /// Matches the reference into the current frame and estimates `T_cur_ref`. The prior can
+    /// be wrong without tracking being lost (a turn begins or ends, the road jolts): the window
+    /// then holds few true matches, and RANSAC fails or settles on a handful of look-alikes.
+    /// Either way, search once more in a window RETRY_RADIUS_FACTOR times larger and keep the
+    /// better-supported motion. Not the wide window at once: with hundreds of candidates per
+    /// feature the ratio test passes more look-alikes.
     fn track(
         &self,
         reference: &Reference,
         current: &StereoFeatures,
         frame_left: &GrayImage,
-        first_search: Option<TemporalSearch>,
-        record: &mut FrameRecord,
+        prefetched: Option<TemporalSearch>,
+        frame: usize,
         timings: &mut StageTimings,
-    ) -> Result<(Pose, Pose, usize), Loss> {
+    ) -> Tracking {
         let wide = self.config.temporal.search_radius_without_prior_px;
-        let (prior, radius) = self.search_window(reference, record.frame);
-        let mut first_search = first_search.filter(|s| s.radius == radius);
-        let mut attempt = |radius: f64, record: &mut FrameRecord, timings: &mut StageTimings| {
-            let (matches, refined) = match first_search.take() {
-                Some(search) => {
-                    timings.temporal_match_ms += search.ms;
-                    (search.matches, search.refined)
-                }
-                None => {
-                    let t = Instant::now();
-                    let found = self.match_in_time(
-                        reference,
-                        &current.left,
-                        &current.left_desc,
-                        frame_left,
-                        &prior,
-                        radius,
-                    );
-                    timings.temporal_match_ms += ms_since(t);
-                    found
-                }
-            };
-            record.temporal_matches = matches.len();
-            let t = Instant::now();
-            let result = self.estimate_motion(reference, current, &matches, &refined, record);
-            timings.pnp_ms += ms_since(t);
-            result
-        };
-        // The prior can be wrong without tracking being lost (a turn begins or ends, the road
-        // jolts): the window then holds few true matches, and RANSAC fails or settles on a
-        // handful of look-alikes. Either way, search once more in a window RETRY_RADIUS_FACTOR
-        // times larger and keep the better-supported motion. Not the wide window at once: with
-        // hundreds of candidates per feature the ratio test passes more look-alikes.
-        let result = attempt(radius, record, timings);
+        let (prior, radius) = self.search_window(reference, frame);
+        // A search done ahead serves only if it used this window.
+        let prefetched = prefetched.filter(|s| s.radius == radius);
+        let first = self.attempt(
+            reference, current, frame_left, &prior, radius, prefetched, timings,
+        );
         let weak_below = (WEAK_TRACKING_FRACTION * reference.points.len() as f64) as usize;
-        let weak = result.is_err() || record.pnp_inliers < weak_below;
-        let result = if weak && radius < wide {
-            let first = (result, record.clone());
-            let second = attempt((radius * RETRY_RADIUS_FACTOR).min(wide), record, timings);
-            let first_ok = first.0.is_ok();
-            if second.is_ok() && (!first_ok || record.pnp_inliers > first.1.pnp_inliers) {
+        let weak = first.motion.is_err() || first.support().inliers < weak_below;
+        let attempt = if weak && radius < wide {
+            let retry_radius = (radius * RETRY_RADIUS_FACTOR).min(wide);
+            let second = self.attempt(
+                reference,
+                current,
+                frame_left,
+                &prior,
+                retry_radius,
+                None,
+                timings,
+            );
+            let better =
+                first.motion.is_err() || second.support().inliers > first.support().inliers;
+            if second.motion.is_ok() && better {
                 second
             } else {
-                let timings_now = record.timings;
-                *record = first.1;
-                record.timings = timings_now;
-                first.0
+                first
             }
         } else {
-            result
+            first
         };
-        result.map(|pose| (pose, reference.pose, reference.frame))
+        Tracking {
+            reference_pose: reference.pose,
+            reference_frame: reference.frame,
+            attempt,
+        }
+    }
+
+    /// One temporal search in `radius` px around the reference predicted by `prior` (or the
+    /// search done ahead) and the motion estimated from its matches.
+    #[allow(clippy::too_many_arguments)]
+    fn attempt(
+        &self,
+        reference: &Reference,
+        current: &StereoFeatures,
+        frame_left: &GrayImage,
+        prior: &Pose,
+        radius: f64,
+        prefetched: Option<TemporalSearch>,
+        timings: &mut StageTimings,
+    ) -> Attempt {
+        let (matches, refined) = match prefetched {
+            Some(search) => {
+                timings.temporal_match_ms += search.ms;
+                (search.matches, search.refined)
+            }
+            None => {
+                let t = Instant::now();
+                let found = self.match_in_time(
+                    reference,
+                    &current.left,
+                    &current.left_desc,
+                    frame_left,
+                    prior,
+                    radius,
+                );
+                timings.temporal_match_ms += ms_since(t);
+                found
+            }
+        };
+        let t = Instant::now();
+        let motion = self.estimate_motion(reference, current, &matches, &refined);
+        timings.pnp_ms += ms_since(t);
+        Attempt { matches, motion }
     }
 
     /// The motion prior and search radius of the first temporal search of frame `frame`: the
@@ -989,143 +1125,251 @@ impl StereoOdometry {
         }
     }
 
+    /// `T_cur_ref` from temporal matches and their current pixels: RANSAC PnP, then the stereo
+    /// (or left-image) refinement, then a plausibility check.
     fn estimate_motion(
         &self,
         reference: &Reference,
         current: &StereoFeatures,
         matches: &[RadiusMatch],
         pixels: &[Point2<f64>],
-        record: &mut FrameRecord,
-    ) -> Result<Pose, Loss> {
+    ) -> Result<MotionEstimate, MotionFailure> {
         let min_inliers = self.config.pnp.min_inliers;
         if matches.len() < min_inliers {
-            return Err((
+            return Err(MotionFailure::unsupported((
                 LossCause::TooFewMatches,
                 format!(
                     "{} temporal matches, fewer than {min_inliers}",
                     matches.len()
                 ),
-            ));
+            )));
         }
         let points: Vec<Point3<f64>> = matches.iter().map(|m| reference.points[m.query]).collect();
-        let solution = solve_pnp_ransac(&points, &pixels, &self.rig.camera, &self.config.pnp, None)
-            .map_err(|e| (LossCause::OpenCvError, format!("PnP failed: {e}")))?
+        let solution = solve_pnp_ransac(&points, pixels, &self.rig.camera, &self.config.pnp, None)
+            .map_err(|e| {
+                MotionFailure::unsupported((LossCause::OpenCvError, format!("PnP failed: {e}")))
+            })?
             .ok_or_else(|| {
-                (
+                MotionFailure::unsupported((
                     LossCause::TooFewInliers,
                     "PnP RANSAC found no solution".to_string(),
-                )
+                ))
             })?;
-        record.pnp_inliers = solution.inliers.len();
-        record.pnp_outliers = matches.len() - solution.inliers.len();
+        let support = Support::of(solution.inliers.len(), matches.len());
         if solution.inliers.len() < min_inliers {
-            return Err((
-                LossCause::TooFewInliers,
-                format!(
-                    "{} PnP inliers, fewer than {min_inliers}",
-                    solution.inliers.len()
+            return Err(MotionFailure {
+                loss: (
+                    LossCause::TooFewInliers,
+                    format!(
+                        "{} PnP inliers, fewer than {min_inliers}",
+                        solution.inliers.len()
+                    ),
                 ),
-            ));
+                support,
+            });
         }
-        let pose = if self.config.pnp.stereo_refinement {
-            let observations: Vec<TwoFrameObservation> = matches
-                .iter()
-                .zip(pixels)
-                .map(|(m, px)| {
-                    let (ref_left, ref_right_x) = reference.observations[m.query];
-                    TwoFrameObservation {
-                        point: reference.points[m.query],
-                        ref_left,
-                        ref_right_x,
-                        cur_left: *px,
-                        // The right column moves with the KLT correction of the left one.
-                        cur_right_x: current.right_x[m.target]
-                            .map(|xr| xr + (px.x - f64::from(current.left[m.target].x))),
-                    }
-                })
-                .collect();
-            let inlier_obs: Vec<TwoFrameObservation> =
-                solution.inliers.iter().map(|&i| observations[i]).collect();
-            // The pose uses the sequence's offset as it stands (a frame's own estimate is
-            // noisier than the running one; during the warm-up δ is adjusted with it under the
-            // running estimate); one more Gauss–Newton step with δ free, at the converged pose
-            // and points, only teaches the running estimate.
-            let held = self.disparity_offset.held();
-            let first = refine_two_frame_with(
-                &solution.pose,
-                &inlier_obs,
-                &self.rig,
-                &TwoFrameOptions {
-                    offset_prior: held,
-                    max_iterations: RESELECTION_ITERATIONS,
-                    learn_offset: None,
-                    scale_by_residuals: true,
-                },
-            );
-            let offset = if held.is_some() {
-                first.disparity_offset_px
-            } else {
-                0.0
-            };
-            let first = first.pose;
-            // Re-select inliers under the refined pose (RANSAC chose them on the left image
-            // only, against unrefined points), then refine once more.
-            let reselected: Vec<TwoFrameObservation> = observations
-                .iter()
-                .filter(|o| {
-                    let s = StereoObservation {
-                        point: o.point,
-                        left: o.cur_left,
-                        right_x: o.cur_right_x.map(|x| x - offset),
-                    };
-                    residuals(&first, &s, &self.rig).is_some_and(|(r, _)| {
-                        r.x.hypot(r.y) < REFINED_INLIER_THRESHOLD_PX
-                            && r.z.abs() < REFINED_INLIER_THRESHOLD_PX
-                    })
-                })
-                .copied()
-                .collect();
-            if reselected.len() >= min_inliers {
-                record.pnp_inliers = reselected.len();
-                record.pnp_outliers = matches.len() - reselected.len();
-                let refined = refine_two_frame_with(
-                    &first,
-                    &reselected,
-                    &self.rig,
-                    &TwoFrameOptions {
-                        offset_prior: held,
-                        max_iterations: crate::refine::MAX_ITERATIONS,
-                        learn_offset: self.disparity_offset.prior(),
-                        scale_by_residuals: true,
-                    },
-                );
-                let pose = refined.pose;
-                if self.disparity_offset.enabled {
-                    self.frame_offset.set(Some((
-                        refined.disparity_offset_px,
-                        refined.disparity_offset_information,
-                    )));
-                }
-                pose
-            } else {
-                first
-            }
+        let estimate = if self.config.pnp.stereo_refinement {
+            self.refine_with_stereo(reference, current, matches, pixels, solution)
         } else {
             let pts: Vec<Point3<f64>> = solution.inliers.iter().map(|&i| points[i]).collect();
             let pxs: Vec<Point2<f64>> = solution.inliers.iter().map(|&i| pixels[i]).collect();
-            refine_lm(&pts, &pxs, &self.rig.camera, &solution.pose)
-                .map_err(|e| (LossCause::OpenCvError, format!("LM refinement failed: {e}")))?
-                .unwrap_or(solution.pose)
+            let t_cur_ref = refine_lm(&pts, &pxs, &self.rig.camera, &solution.pose)
+                .map_err(|e| MotionFailure {
+                    loss: (LossCause::OpenCvError, format!("LM refinement failed: {e}")),
+                    support,
+                })?
+                .unwrap_or(solution.pose);
+            MotionEstimate {
+                t_cur_ref,
+                support,
+                inliers: solution.inliers,
+                offset_update: None,
+            }
         };
-        let t = pose.translation.vector.norm();
+        let t = estimate.t_cur_ref.translation.vector.norm();
         if !t.is_finite() || t > MAX_TRANSLATION_PER_FRAME_M {
-            return Err((
-                LossCause::ImplausibleMotion,
-                format!("implausible motion of {t:.1} m in one frame"),
-            ));
+            return Err(MotionFailure {
+                loss: (
+                    LossCause::ImplausibleMotion,
+                    format!("implausible motion of {t:.1} m in one frame"),
+                ),
+                support: estimate.support,
+            });
         }
-        Ok(pose)
+        Ok(estimate)
     }
+
+    /// Refines RANSAC's pose on both images of both frames: a few Gauss–Newton steps on its
+    /// inliers, inliers re-selected under that pose (RANSAC chose them on the left image only,
+    /// against unrefined points), then the adjustment to convergence on them, which also gives
+    /// the frame's estimate of the disparity offset.
+    fn refine_with_stereo(
+        &self,
+        reference: &Reference,
+        current: &StereoFeatures,
+        matches: &[RadiusMatch],
+        pixels: &[Point2<f64>],
+        solution: crate::pnp::PnpSolution,
+    ) -> MotionEstimate {
+        let observations: Vec<TwoFrameObservation> = matches
+            .iter()
+            .zip(pixels)
+            .map(|(m, px)| {
+                let (ref_left, ref_right_x) = reference.observations[m.query];
+                TwoFrameObservation {
+                    point: reference.points[m.query],
+                    ref_left,
+                    ref_right_x,
+                    cur_left: *px,
+                    // The right column moves with the KLT correction of the left one.
+                    cur_right_x: current.right_x[m.target]
+                        .map(|xr| xr + (px.x - f64::from(current.left[m.target].x))),
+                }
+            })
+            .collect();
+        let inlier_obs: Vec<TwoFrameObservation> =
+            solution.inliers.iter().map(|&i| observations[i]).collect();
+        // The pose uses the sequence's offset as it stands (a frame's own estimate is noisier
+        // than the running one; during the warm-up δ is adjusted with it under the running
+        // estimate); one more Gauss–Newton step with δ free, at the converged pose and points,
+        // only teaches the running estimate.
+        let held = self.disparity_offset.held();
+        let first = refine_two_frame_with(
+            &solution.pose,
+            &inlier_obs,
+            &self.rig,
+            &TwoFrameOptions {
+                offset_prior: held,
+                max_iterations: RESELECTION_ITERATIONS,
+                learn_offset: None,
+                scale_by_residuals: true,
+            },
+        );
+        let offset = if held.is_some() {
+            first.disparity_offset_px
+        } else {
+            0.0
+        };
+        let first = first.pose;
+        let reselected: Vec<usize> = (0..observations.len())
+            .filter(|&i| {
+                let o = &observations[i];
+                let s = StereoObservation {
+                    point: o.point,
+                    left: o.cur_left,
+                    right_x: o.cur_right_x.map(|x| x - offset),
+                };
+                residuals(&first, &s, &self.rig).is_some_and(|(r, _)| {
+                    r.x.hypot(r.y) < REFINED_INLIER_THRESHOLD_PX
+                        && r.z.abs() < REFINED_INLIER_THRESHOLD_PX
+                })
+            })
+            .collect();
+        if reselected.len() < self.config.pnp.min_inliers {
+            return MotionEstimate {
+                t_cur_ref: first,
+                support: Support::of(solution.inliers.len(), matches.len()),
+                inliers: solution.inliers,
+                offset_update: None,
+            };
+        }
+        let reselected_obs: Vec<TwoFrameObservation> =
+            reselected.iter().map(|&i| observations[i]).collect();
+        let refined = refine_two_frame_with(
+            &first,
+            &reselected_obs,
+            &self.rig,
+            &TwoFrameOptions {
+                offset_prior: held,
+                max_iterations: crate::refine::MAX_ITERATIONS,
+                learn_offset: self.disparity_offset.prior(),
+                scale_by_residuals: true,
+            },
+        );
+        MotionEstimate {
+            t_cur_ref: refined.pose,
+            support: Support::of(reselected.len(), matches.len()),
+            inliers: reselected,
+            offset_update: self.disparity_offset.enabled.then_some(OffsetObservation {
+                offset_px: refined.disparity_offset_px,
+                information: refined.disparity_offset_information,
+            }),
+        }
+    }
+}
+
+/// The record of a frame: its feature counts, the counts of the temporal search and motion
+/// kept, and its status (timings are added by the caller).
+fn frame_record(
+    frame: &StereoFrame,
+    offset_used_px: f64,
+    features: &Result<StereoFeatures, Loss>,
+    tracking: &Result<Option<Tracking>, Loss>,
+    status: FrameStatus,
+) -> FrameRecord {
+    let mut record = FrameRecord::empty(frame.frame, frame.timestamp, status);
+    record.disparity_offset_px = offset_used_px;
+    if let Ok(f) = features {
+        record.keypoints_left = f.left.len();
+        record.keypoints_right = f.keypoints_right;
+        record.stereo_matches = f.stereo_matches;
+        record.stereo_match_ratio = if f.left.is_empty() {
+            0.0
+        } else {
+            f.stereo_matches as f64 / f.left.len() as f64
+        };
+        record.reference_features = f.kept.len();
+    }
+    if let Ok(Some(t)) = tracking {
+        let support = t.attempt.support();
+        record.temporal_matches = t.attempt.matches.len();
+        record.pnp_inliers = support.inliers;
+        record.pnp_outliers = support.outliers;
+    }
+    record
+}
+
+/// Fills `view` with the frame's keypoints by state, its triangulated points and its pose.
+fn fill_view(
+    view: &mut FrameView,
+    features: &Result<StereoFeatures, Loss>,
+    tracking: &Result<Option<Tracking>, Loss>,
+    pose: Pose,
+) {
+    view.keypoints.clear();
+    view.points_camera.clear();
+    view.pose = pose;
+    let Ok(f) = features else {
+        return;
+    };
+    let mut states: Vec<KeypointState> = f
+        .right_x
+        .iter()
+        .map(|x| {
+            if x.is_some() {
+                KeypointState::StereoMatched
+            } else {
+                KeypointState::Unmatched
+            }
+        })
+        .collect();
+    if let Ok(Some(t)) = tracking {
+        for m in &t.attempt.matches {
+            states[m.target] = KeypointState::TemporalOutlier;
+        }
+        if let Ok(motion) = &t.attempt.motion {
+            for &i in &motion.inliers {
+                states[t.attempt.matches[i].target] = KeypointState::TemporalInlier;
+            }
+        }
+    }
+    view.keypoints.extend(
+        f.left
+            .iter()
+            .zip(states)
+            .map(|(k, s)| (keypoint_pixel(k), s)),
+    );
+    view.points_camera.extend_from_slice(&f.points);
 }
 
 /// Stereo matches of the left keypoints, refined, triangulated and bucketed, from the

@@ -5,11 +5,11 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use vo_config::OdometryConfig;
-use vo_dataset::StereoDataset;
+use vo_dataset::{StereoDataset, StereoFrame};
 use vo_geometry::Pose;
 
 use crate::odometry::OdometryCheckpoint;
-use crate::{FrameRecord, FrameStatus, LossCause, StereoOdometry, VisionError};
+use crate::{FrameRecord, FrameStatus, FrameView, LossCause, StereoOdometry, VisionError};
 
 /// The outcome of a run: camera-0 poses (one per frame, comparable with KITTI ground truth)
 /// and the per-frame records.
@@ -109,9 +109,38 @@ pub fn run_sequence_checkpointed(
     config: &OdometryConfig,
     resume: Option<RunCheckpoint>,
     checkpoint_every: usize,
+    on_frame: impl FnMut(usize, &FrameRecord),
+    on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
+) -> Result<RunOutput, VisionError> {
+    run_sequence_viewed(
+        dataset,
+        config,
+        resume,
+        checkpoint_every,
+        on_frame,
+        on_checkpoint,
+        None,
+    )
+}
+
+/// What a viewer is handed of each frame that could be read: the images, the record and
+/// what the odometry saw (see [`FrameView`]); an error stops the run.
+pub type FrameViewer<'a> =
+    dyn FnMut(&StereoFrame, &FrameRecord, &FrameView) -> Result<(), VisionError> + 'a;
+
+/// [`run_sequence_checkpointed`] that, with a `viewer`, shows it each frame that could be
+/// read. Poses and records are the same with and without one.
+pub fn run_sequence_viewed(
+    dataset: &dyn StereoDataset,
+    config: &OdometryConfig,
+    resume: Option<RunCheckpoint>,
+    checkpoint_every: usize,
     mut on_frame: impl FnMut(usize, &FrameRecord),
     mut on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
+    mut viewer: Option<&mut FrameViewer<'_>>,
 ) -> Result<RunOutput, VisionError> {
+    // Reused from frame to frame; only filled when there is a viewer.
+    let mut view = FrameView::default();
     let rig = *dataset.rig();
     let frames: Vec<usize> = (0..dataset.len())
         .map(|i| dataset.frame_number(i))
@@ -153,8 +182,13 @@ pub fn run_sequence_checkpointed(
         let (pose, mut record) = match dataset.load(i) {
             Ok(frame) => {
                 let load_ms = t.elapsed().as_secs_f64() * 1e3;
-                let (pose, mut record) = odometry.process(&frame);
+                let wanted = viewer.is_some().then_some(&mut view);
+                let (pose, mut record) = odometry.process_viewed(&frame, wanted);
                 record.timings.load_ms = load_ms;
+                record.frame = dataset.frame_number(i);
+                if let Some(show) = viewer.as_mut() {
+                    show(&frame, &record, &view)?;
+                }
                 (pose, record)
             }
             Err(e) => odometry.skip_frame(
