@@ -22,9 +22,9 @@ const FLAT_RANGE_HALF_WIDTH: f64 = 1.0;
 const X_LABEL_AREA: f64 = 55.0;
 const Y_LABEL_AREA: f64 = 95.0;
 const MARGIN: f64 = 15.0;
-const TITLE_FONT: f64 = 24.0;
+pub(crate) const TITLE_FONT: f64 = 24.0;
 const SUBTITLE_FONT: f64 = 18.0;
-const PANEL_TITLE_FONT: f64 = 18.0;
+pub(crate) const PANEL_TITLE_FONT: f64 = 18.0;
 const TICK_FONT: f64 = 15.0;
 const AXIS_TITLE_FONT: f64 = 18.0;
 const LEGEND_FONT: f64 = 16.0;
@@ -71,6 +71,8 @@ pub struct Chart {
     pub y_range: Option<(f64, f64)>,
     pub highlight: Option<((f64, f64), (f64, f64))>,
     pub size: (u32, u32),
+    /// Radius of the points' markers (logical px): smaller for dense point clouds.
+    pub marker_radius: f64,
 }
 
 /// Bars per detector, grouped by category (Figs. 8–10).
@@ -137,7 +139,14 @@ impl Chart {
             y_range: None,
             highlight: None,
             size: DEFAULT_SIZE,
+            marker_radius: MARKER_RADIUS,
         }
+    }
+
+    /// Markers of this radius (logical px) instead of the default, for dense point clouds.
+    pub fn marker_radius(mut self, r: f64) -> Self {
+        self.marker_radius = r;
+        self
     }
 
     pub fn series(
@@ -380,7 +389,7 @@ impl Panels {
 
 type DrawResult<T = ()> = Result<T, String>;
 
-fn err<E: std::fmt::Display>(e: E) -> String {
+pub(crate) fn err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
@@ -392,12 +401,12 @@ fn px(v: f64, s: f64) -> u32 {
     (v * s).round().max(1.0) as u32
 }
 
-fn font(size: f64, s: f64) -> TextStyle<'static> {
+pub(crate) fn font(size: f64, s: f64) -> TextStyle<'static> {
     (FONT, size * s).into_font().color(&BLACK)
 }
 
 /// Draws the title lines (the first large, the rest smaller); returns the area below.
-fn titled<DB: DrawingBackend>(
+pub(crate) fn titled<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     first_size: f64,
@@ -412,7 +421,7 @@ fn titled<DB: DrawingBackend>(
 }
 
 /// A marker at `at` (in `area`'s coordinates), `r` logical px, filled where it is an area.
-fn draw_marker<DB: DrawingBackend, CT: CoordTranslate>(
+pub(crate) fn draw_marker<DB: DrawingBackend, CT: CoordTranslate>(
     area: &DrawingArea<DB, CT>,
     at: CT::From,
     marker: Marker,
@@ -537,7 +546,7 @@ fn draw_path<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>>(
 }
 
 /// What a legend entry shows.
-enum Sample {
+pub(crate) enum Sample {
     Line(SeriesStyle),
     Bar(Rgb),
 }
@@ -578,7 +587,7 @@ fn legend_height<DB: DrawingBackend>(
     Ok(((rows * LEGEND_ROW + 10.0) * s) as u32)
 }
 
-fn draw_legend<DB: DrawingBackend>(
+pub(crate) fn draw_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     entries: &[(String, Sample)],
     s: f64,
@@ -763,7 +772,7 @@ fn draw_axes<'a, DB: DrawingBackend>(
     Ok(plot)
 }
 
-fn draw_chart<DB: DrawingBackend>(
+pub(crate) fn draw_chart<DB: DrawingBackend>(
     chart: &Chart,
     area: &DrawingArea<DB, Shift>,
     title_size: f64,
@@ -842,7 +851,7 @@ fn draw_chart<DB: DrawingBackend>(
                     .collect()
             };
             for p in marked.iter().filter(|p| inside(p)) {
-                draw_marker(pa, *p, m, MARKER_RADIUS, series.style.colour, s)?;
+                draw_marker(pa, *p, m, chart.marker_radius, series.style.colour, s)?;
             }
         }
     }

@@ -11,6 +11,7 @@ use plotters::prelude::*;
 
 pub mod axis;
 mod chart;
+pub mod frame;
 pub mod style;
 pub mod trajectory;
 
@@ -18,6 +19,7 @@ pub use axis::{format_number, Axis, Scale};
 pub use chart::{
     clip_polyline, BarChart, Chart, Figure, Panels, Reference, Series, DEFAULT_SIZE, PNG_SCALE,
 };
+pub use frame::{FramePicture, ImageMarks};
 pub use style::{detector_style, Dash, DetectorStyle, Marker, Rgb, SeriesStyle};
 
 #[derive(Debug, thiserror::Error)]
