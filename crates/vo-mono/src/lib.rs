@@ -19,4 +19,4 @@ pub mod runner;
 
 pub use dataset::{MonoLayout, MonoSequence};
 pub use odometry::{MonoFrameRecord, MonoOdometry, MonoStatus, MonoTimings, ScaleSource};
-pub use runner::{run_mono, MonoRunOutput, MonoSummary};
+pub use runner::{run_mono, run_mono_viewed, MonoRunOutput, MonoSummary, MonoViewer};

@@ -210,6 +210,17 @@ impl MonoOdometry {
         self.poses
     }
 
+    /// The landmarks after the last frame: each one's pixel in that frame and its world
+    /// point; the frame's new ones (`MonoFrameRecord::new_landmarks`) come last.
+    pub fn landmarks(&self) -> impl ExactSizeIterator<Item = (Point2<f64>, Point3<f64>)> + '_ {
+        self.landmarks.iter().map(|l| (l.pixel, l.world))
+    }
+
+    /// The candidates' pixels in the last frame.
+    pub fn candidates(&self) -> impl ExactSizeIterator<Item = Point2<f64>> + '_ {
+        self.candidates.iter().map(|c| c.pixel)
+    }
+
     /// Bootstraps that succeeded (1 on a run that never lost track).
     pub fn bootstraps(&self) -> usize {
         self.bootstraps

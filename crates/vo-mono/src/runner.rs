@@ -4,6 +4,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 use vo_config::MonoConfig;
+use vo_dataset::GrayImage;
 use vo_geometry::Pose;
 use vo_vision::runner::mean;
 use vo_vision::VisionError;
@@ -47,7 +48,24 @@ pub fn run_mono(
     seq: &MonoSequence,
     config: &MonoConfig,
     gt_scale: bool,
+    on_frame: impl FnMut(usize, &MonoFrameRecord),
+) -> Result<MonoRunOutput, VisionError> {
+    run_mono_viewed(seq, config, gt_scale, on_frame, None)
+}
+
+/// What a viewer is handed of each frame that could be read: the image, the record and the
+/// odometry after it (its poses, landmarks and candidates); an error stops the run.
+pub type MonoViewer<'a> =
+    dyn FnMut(&GrayImage, &MonoFrameRecord, &MonoOdometry) -> Result<(), VisionError> + 'a;
+
+/// [`run_mono`] that, with a `viewer`, shows it each frame that could be read. Poses and
+/// records are the same with and without one.
+pub fn run_mono_viewed(
+    seq: &MonoSequence,
+    config: &MonoConfig,
+    gt_scale: bool,
     mut on_frame: impl FnMut(usize, &MonoFrameRecord),
+    mut viewer: Option<&mut MonoViewer<'_>>,
 ) -> Result<MonoRunOutput, VisionError> {
     let scale = if gt_scale {
         match seq.ground_truth() {
@@ -76,6 +94,10 @@ pub fn run_mono(
                 let load_ms = t.elapsed().as_secs_f64() * 1e3;
                 let mut r = vo.process(seq.frame_number(i), seq.timestamp(i), &image)?;
                 r.timings.load_ms = load_ms;
+                r.frame = seq.frame_number(i);
+                if let Some(show) = viewer.as_mut() {
+                    show(&image, &r, &vo)?;
+                }
                 r
             }
             Err(e) => vo.skip_frame(
