@@ -12,6 +12,7 @@ mod html;
 mod machine;
 mod paper;
 mod run_setup;
+mod viz;
 mod workspace;
 
 #[derive(Parser)]

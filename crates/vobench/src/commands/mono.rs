@@ -7,7 +7,7 @@ use serde::Serialize;
 use vo_config::MonoConfig;
 use vo_dataset::{LeftCamera, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
 use vo_metrics::{align, ape, rpe, AlignMode, Delta};
-use vo_mono::{run_mono, MonoFrameRecord, MonoSequence, MonoStatus, MonoSummary};
+use vo_mono::{run_mono_viewed, MonoFrameRecord, MonoSequence, MonoStatus, MonoSummary};
 
 use crate::dataset_args::{KittiArgs, RawRigArgs};
 use crate::exit::bad_input;
@@ -56,6 +56,16 @@ pub struct Args {
     /// OpenCV's thread count (1: timings free of OpenCV's own parallelism).
     #[arg(long, default_value_t = 1)]
     pub opencv_threads: i32,
+    /// Write one picture per frame into this folder (frame_NNNNNN.png, the VAMR report's
+    /// Fig. 6 layout): tracked landmarks, new landmarks and candidates on the image, the
+    /// landmarks and the last 20 frames from above, the whole trajectory (against the ground
+    /// truth with --gt-scale). The trajectory and records are the same as without it.
+    #[arg(long, value_name = "DIR")]
+    pub viz: Option<PathBuf>,
+    /// With --viz: also encode the pictures as DIR/viz.mp4 (H.264, 10 frames/s) with ffmpeg
+    /// (Debian package `ffmpeg`), which must be on PATH.
+    #[arg(long, requires = "viz")]
+    pub viz_video: bool,
 }
 
 /// Accuracy against ground truth.
@@ -131,16 +141,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .progress_chars("=> "),
     );
     bar.set_message(format!("{} mono", seq.name));
-    let output = run_mono(&seq, &config, args.gt_scale, |_, record| {
-        if let MonoStatus::Lost { reason, fallback } = &record.status {
-            bar.println(format!(
-                "frame {}: lost ({reason}); pose by {fallback}",
-                record.frame
-            ));
+    let mut viz = match &args.viz {
+        Some(dir) => Some(crate::viz::VizWriter::create(
+            dir,
+            format!("{}, monocular (SIFT, KLT)", seq.name),
+            "sift",
+            // Without the ground truth's scale the estimate's unit is the first baseline.
+            seq.ground_truth().filter(|_| args.gt_scale),
+            args.viz_video,
+        )?),
+        None => None,
+    };
+    let mut draw = viz.as_mut().map(|writer| {
+        move |image: &vo_dataset::GrayImage,
+              record: &MonoFrameRecord,
+              vo: &vo_mono::MonoOdometry| {
+            writer.mono_frame(image, record, vo, args.gt_scale)
         }
-        bar.inc(1);
-    })?;
+    });
+    let output = run_mono_viewed(
+        &seq,
+        &config,
+        args.gt_scale,
+        |_, record| {
+            if let MonoStatus::Lost { reason, fallback } = &record.status {
+                bar.println(format!(
+                    "frame {}: lost ({reason}); pose by {fallback}",
+                    record.frame
+                ));
+            }
+            bar.inc(1);
+        },
+        draw.as_mut().map(|d| d as &mut vo_mono::MonoViewer<'_>),
+    )?;
     bar.finish_and_clear();
+    drop(draw);
 
     Trajectory::new(output.poses.clone())
         .write(
@@ -218,6 +253,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("trajectory {}", args.out.display());
     if let Some(p) = &args.stats {
         println!("stats      {}", p.display());
+    }
+    if let (Some(writer), Some(dir)) = (&viz, &args.viz) {
+        println!(
+            "viz        {} ({} pictures)",
+            dir.display(),
+            writer.written()
+        );
+        if args.viz_video {
+            println!("video      {}", writer.write_video()?.display());
+        }
     }
     Ok(())
 }

@@ -5,7 +5,7 @@ use serde::Serialize;
 use vo_config::{DescriptorKind, DetectorKind, OdometryConfig};
 use vo_dataset::{StereoDataset, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
 use vo_metrics::RunAccuracy;
-use vo_vision::runner::{run_sequence_checkpointed, RunCheckpoint, RunSummary};
+use vo_vision::runner::{run_sequence_viewed, RunCheckpoint, RunSummary};
 use vo_vision::FrameRecord;
 
 use crate::dataset_args::{DatasetArgs, RawRigArgs, StereoInput};
@@ -65,6 +65,16 @@ pub struct Args {
     /// disparity offset per frame) as PNG and SVG into this folder, with an index.html of them.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
+    /// Write one picture per frame into this folder (frame_NNNNNN.png, the VAMR report's
+    /// Fig. 6 layout): the left image with stereo matches and temporal inliers and outliers by
+    /// colour, the frame's points and the last 20 frames from above, the whole trajectory
+    /// against the ground truth. The trajectory and records are the same as without it.
+    #[arg(long, value_name = "DIR")]
+    pub viz: Option<PathBuf>,
+    /// With --viz: also encode the pictures as DIR/viz.mp4 (H.264, 10 frames/s) with ffmpeg
+    /// (Debian package `ffmpeg`), which must be on PATH.
+    #[arg(long, requires = "viz")]
+    pub viz_video: bool,
 }
 
 /// Frames between checkpoints: a checkpoint holds every record so far, so writing it each frame
@@ -122,6 +132,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             out: args.out,
             stats: args.stats,
             opencv_threads: args.opencv_threads,
+            viz: args.viz,
+            viz_video: args.viz_video,
         });
     }
     let mut config: OdometryConfig = load_config(args.config.as_ref())?;
@@ -193,7 +205,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ));
         bar.set_position(c.next_index as u64);
     }
-    let output = run_sequence_checkpointed(
+    if args.viz.is_some() && resume.is_some() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--viz draws a run from its first frame: it cannot continue one with --resume"
+        )));
+    }
+    let mut viz = match &args.viz {
+        Some(dir) => Some(crate::viz::VizWriter::create(
+            dir,
+            format!(
+                "{}, {} detector, {} descriptor",
+                seq.name(),
+                config.detector.to_string().to_uppercase(),
+                config.descriptor().to_string().to_uppercase()
+            ),
+            config.detector.name(),
+            seq.ground_truth(),
+            args.viz_video,
+        )?),
+        None => None,
+    };
+    let rig = *seq.rig();
+    let mut draw = viz.as_mut().map(|writer| {
+        move |frame: &vo_dataset::StereoFrame, record: &FrameRecord, view: &vo_vision::FrameView| {
+            writer.stereo_frame(&rig, &frame.left, record, view)
+        }
+    });
+    let output = run_sequence_viewed(
         seq,
         &config,
         resume,
@@ -216,8 +254,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             vo_dataset::write_atomic(&checkpoint_path, &json)
                 .map_err(|e| vo_vision::VisionError::Output(format!("writing the checkpoint: {e}")))
         },
+        draw.as_mut()
+            .map(|d| d as &mut vo_vision::runner::FrameViewer<'_>),
     )?;
     bar.finish_and_clear();
+    drop(draw);
 
     Trajectory::new(output.poses_cam0.clone())
         .write(
@@ -299,6 +340,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             paired.as_ref(),
         )?;
         println!("plots      {}", index.display());
+    }
+    if let (Some(writer), Some(dir)) = (&viz, &args.viz) {
+        println!(
+            "viz        {} ({} pictures)",
+            dir.display(),
+            writer.written()
+        );
+        if args.viz_video {
+            println!("video      {}", writer.write_video()?.display());
+        }
     }
     Ok(())
 }
