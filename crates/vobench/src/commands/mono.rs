@@ -175,7 +175,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         draw.as_mut().map(|d| d as &mut vo_mono::MonoViewer<'_>),
     )?;
     bar.finish_and_clear();
-    drop(draw);
 
     Trajectory::new(output.poses.clone())
         .write(

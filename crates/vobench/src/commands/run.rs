@@ -258,7 +258,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map(|d| d as &mut vo_vision::runner::FrameViewer<'_>),
     )?;
     bar.finish_and_clear();
-    drop(draw);
 
     Trajectory::new(output.poses_cam0.clone())
         .write(
