@@ -220,7 +220,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 config.descriptor().to_string().to_uppercase()
             ),
             config.detector.name(),
-            seq.ground_truth(),
+            viz_ground_truth(seq).as_deref(),
             args.viz_video,
         )?),
         None => None,
@@ -591,6 +591,25 @@ fn accuracy_by_timestamp(
         gt_poses,
         est_poses,
     ))
+}
+
+/// The ground truth `--viz` draws, in the estimate's frame (the first frame's camera 0): by
+/// frame as it is (KITTI), or by time from the pose at the first frame's stamp (EuRoC, a
+/// camchain with --gt); none when the first frame has no ground-truth pose.
+fn viz_ground_truth(seq: &dyn StereoDataset) -> Option<Vec<vo_geometry::Pose>> {
+    if let Some(gt) = seq.ground_truth() {
+        return Some(gt.to_vec());
+    }
+    let gt = seq.timed_ground_truth()?;
+    let stamps = gt.stamps.as_ref()?;
+    let t0 = seq.timestamp(0);
+    let nearest = (0..stamps.len())
+        .min_by(|&a, &b| (stamps[a] - t0).abs().total_cmp(&(stamps[b] - t0).abs()))?;
+    if (stamps[nearest] - t0).abs() > vo_metrics::DEFAULT_STAMP_TOLERANCE_S {
+        return None;
+    }
+    let origin = gt.poses[nearest].inverse();
+    Some(gt.poses.iter().map(|p| origin * p).collect())
 }
 
 /// Where a run writing its trajectory to `out` keeps its checkpoint.
