@@ -90,6 +90,8 @@ pub enum SynthRoute {
     Loop,
     Turn,
     Straight,
+    /// A 1 km motorway driven at 27 m/s (vo-synth's `highway`).
+    Highway,
 }
 
 /// A synthetic sequence with exact ground truth, rendered with vo-synth's defaults otherwise

@@ -210,6 +210,17 @@ impl MonoOdometry {
         self.poses
     }
 
+    /// The landmarks after the last frame: each one's pixel in that frame and its world
+    /// point; the frame's new ones (`MonoFrameRecord::new_landmarks`) come last.
+    pub fn landmarks(&self) -> impl ExactSizeIterator<Item = (Point2<f64>, Point3<f64>)> + '_ {
+        self.landmarks.iter().map(|l| (l.pixel, l.world))
+    }
+
+    /// The candidates' pixels in the last frame.
+    pub fn candidates(&self) -> impl ExactSizeIterator<Item = Point2<f64>> + '_ {
+        self.candidates.iter().map(|c| c.pixel)
+    }
+
     /// Bootstraps that succeeded (1 on a run that never lost track).
     pub fn bootstraps(&self) -> usize {
         self.bootstraps
@@ -320,7 +331,7 @@ impl MonoOdometry {
         image: &GrayImage,
     ) -> Result<MonoFrameRecord, VisionError> {
         let Some(pending) = self.pending.as_ref() else {
-            return Err(VisionError::Input("no pending bootstrap".into()));
+            return Err(VisionError::MonoState("no pending bootstrap"));
         };
         let between_status = |initial: bool| MonoStatus::Bootstrap {
             stage: "between".into(),
@@ -348,7 +359,7 @@ impl MonoOdometry {
             Some(pose) => {
                 self.bootstraps += 1;
                 let Some(pending) = self.pending.take() else {
-                    return Err(VisionError::Input("no pending bootstrap".into()));
+                    return Err(VisionError::MonoState("no pending bootstrap"));
                 };
                 if pending.initial {
                     let first = self.poses[pending.first_index];
@@ -382,7 +393,7 @@ impl MonoOdometry {
             None => {
                 // Not enough: widen the baseline by a frame, or start over from here.
                 let Some(p) = self.pending.as_mut() else {
-                    return Err(VisionError::Input("no pending bootstrap".into()));
+                    return Err(VisionError::MonoState("no pending bootstrap"));
                 };
                 let initial = p.initial;
                 let give_up = index - p.first_index >= BOOTSTRAP_RETRY_FACTOR * p.baseline_frames;
@@ -561,9 +572,7 @@ impl MonoOdometry {
     ) -> Result<MonoFrameRecord, VisionError> {
         let mut timings = MonoTimings::default();
         let Some(prev) = self.prev_image.as_ref() else {
-            return Err(VisionError::Input(
-                "tracking without a previous image".into(),
-            ));
+            return Err(VisionError::MonoState("tracking without a previous image"));
         };
         // §2.2 and §2.4: KLT of landmarks and candidates from the previous frame, in one call.
         let t = Instant::now();

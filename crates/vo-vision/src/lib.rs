@@ -2,14 +2,17 @@
 //! rectify, detect in the left image, describe and match in the right image and triangulate,
 //! match in time where the motion prior predicts, estimate motion with PnP + RANSAC.
 //!
-//! OpenCV is used for what it is good at — detectors, descriptors, `solvePnPRansac`,
-//! rectification — and is converted at the edge ([`convert`]). Matching, sub-pixel disparity,
-//! bucketing and the stereo pose refinement are plain Rust on the crate's own types.
+//! OpenCV is used for what it is good at — detectors, descriptors, rectification — and is
+//! converted at the edge ([`convert`]). Matching, sub-pixel disparity, KLT, bucketing, the PnP
+//! RANSAC (by default `pnp.method: rust_p3p`, Lambda Twist P3P in `vo_geometry::ransac`; OpenCV's
+//! `solvePnPRansac` only when a config names one of its solvers) and the stereo pose refinement
+//! are plain Rust on the crate's own types. The pipeline stage by stage: docs/odometry.md.
 
 pub mod bench;
 pub mod convert;
 mod error;
 pub mod features;
+pub mod keypoint;
 pub mod klt;
 pub mod matching;
 pub mod odometry;
@@ -23,8 +26,11 @@ pub mod subpixel;
 pub mod timing;
 
 pub use error::VisionError;
-pub use features::{Descriptors, FeatureExtractor, Keypoint};
-pub use odometry::{FrameRecord, FrameStatus, LossCause, StageTimings, StereoOdometry};
+pub use features::FeatureExtractor;
+pub use keypoint::{Descriptors, Keypoint};
+pub use odometry::{
+    FrameRecord, FrameStatus, FrameView, KeypointState, LossCause, StageTimings, StereoOdometry,
+};
 
 /// Sets the thread count of OpenCV and of XFeat's inference (call once, before any parallel
 /// sweep: one thread per rayon worker). 0 gives each library its default (one per core).

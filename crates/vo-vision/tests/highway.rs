@@ -96,7 +96,7 @@ fn highway_t_rel_within_one_percent_orb() {
 }
 
 /// BRISK is held to the same bar by hand (`--ignored`: about a minute more). KAZE is not: it
-/// measured t_rel 1.39 % here (README, The highway), and the issue asks the bar of FAST, GFTT
+/// measured t_rel 1.39 % here (docs/odometry.md, The highway), and the issue asks the bar of FAST, GFTT
 /// and ORB only.
 #[test]
 #[ignore = "beyond the issue's three detectors; run by hand with --ignored"]
