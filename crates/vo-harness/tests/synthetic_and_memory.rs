@@ -33,6 +33,27 @@ fn renders_once_and_re_renders_when_the_stamp_differs() {
 }
 
 #[test]
+fn a_sweep_can_render_the_highway() {
+    let spec: SyntheticSpec = serde_json::from_str(r#"{"route": "highway", "frames": 2}"#).unwrap();
+    assert_eq!(spec.route, SynthRoute::Highway);
+    let config = vo_harness::synthetic::synth_config(&spec);
+    assert_eq!(config.route, vo_synth::Route::Highway);
+    let dir = tempfile::tempdir().unwrap();
+    ensure_rendered(&spec, dir.path(), "00", false).unwrap();
+    // The highway's own speed: 27 m/s at 10 Hz is 2.7 m between the two frames' positions.
+    let poses = std::fs::read_to_string(dir.path().join("poses/00.txt")).unwrap();
+    let second: Vec<f64> = poses
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let travelled = (second[3].powi(2) + second[7].powi(2) + second[11].powi(2)).sqrt();
+    assert!((travelled - 2.7).abs() < 0.05, "{travelled} m in one frame");
+}
+
+#[test]
 fn peak_memory_resets_to_the_current_size() {
     if !reset_peak_memory() {
         eprintln!("NOTE: /proc/self/clear_refs is not writable here; reset not tested");

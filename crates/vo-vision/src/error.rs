@@ -149,6 +149,13 @@ pub enum VisionError {
     },
 
     // Runs.
+    /// A frame viewer (`--viz`) could not draw or save a frame.
+    #[error("drawing frame {frame}: {source}")]
+    Viewer {
+        frame: usize,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     #[error("{sequence}: ground-truth scale asked for, but the sequence has no ground truth")]
     NoGroundTruth { sequence: String },
     #[error("degradation index {index} out of range")]
