@@ -23,7 +23,9 @@ const TITLE_HEIGHT: u32 = 60;
 pub struct ImageMarks {
     /// The legend's name (its count is appended).
     pub name: String,
+    /// The marks' colour.
     pub colour: Rgb,
+    /// The marks' shape (outlined).
     pub marker: Marker,
     /// Radius in image pixels.
     pub radius: f64,
@@ -34,9 +36,13 @@ pub struct ImageMarks {
 /// A frame's picture: a title, the image with marks, and charts in one row below it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FramePicture<'a> {
+    /// The title band's text.
     pub title: String,
+    /// The camera image, drawn at its own size.
     pub image: &'a GrayImage,
+    /// Keypoints drawn on the image, in order (later kinds on top).
     pub marks: Vec<ImageMarks>,
+    /// Charts in one row below the image, left to right.
     pub charts: Vec<Chart>,
 }
 
