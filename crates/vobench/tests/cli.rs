@@ -1,5 +1,7 @@
 //! The `vobench` binary end to end: subcommands, exit codes, messages.
 
+mod common;
+
 use std::process::Command;
 
 fn vobench() -> Command {
@@ -1277,44 +1279,15 @@ fn bench_writes_a_row_per_detector_and_mode() {
     assert!(stderr.contains("at least 2 frames"), "{stderr}");
 }
 
-/// A reduced paper config (two detectors, two scenes, one resize, one degradation, a 6-frame
-/// synthetic route): the whole reproduce pipeline in seconds.
-fn reduced_paper_config(dir: &std::path::Path) -> std::path::PathBuf {
-    let kitti = vo_dataset::testdata::carried_kitti_root();
-    reduced_paper_config_reading(dir, &kitti.display().to_string())
-}
-
-/// [`reduced_paper_config`] with its KITTI data at `kitti_root` (relative: to `dir`).
-fn reduced_paper_config_reading(dir: &std::path::Path, kitti_root: &str) -> std::path::PathBuf {
-    let text = format!(
-        r#"{{
-  "name": "reduced",
-  "datasets": [
-    {{ "name": "kitti", "kitti_root": "{}", "sequence": "06", "first": 0, "last": 2,
-      "scenes": [ {{ "label": "straight road", "frames": [0] }}, {{ "label": "houses", "frames": [2] }} ] }},
-    {{ "name": "synthetic", "kitti_root": "cache/synthetic-turn-6", "sequence": "00",
-      "synthetic": {{ "route": "turn", "frames": 6 }} }}
-  ],
-  "detectors": [ {{ "detector": "fast" }}, {{ "detector": "gftt" }} ],
-  "resolutions": ["native"],
-  "degradations": [ {{ "kind": "none" }}, {{ "kind": "salt_pepper" }} ],
-  "experiments": [
-    {{ "name": "scenes", "datasets": ["kitti"], "descriptors": ["orb", "brisk"], "degradations": ["original"] }},
-    {{ "name": "resolution", "datasets": ["kitti"], "scenes": ["straight road"], "resolutions": ["640x480"], "degradations": ["original"] }},
-    {{ "name": "degradations", "datasets": ["kitti"], "scenes": ["straight road"] }},
-    {{ "name": "drift", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true }}
-  ]
-}}"#,
-        kitti_root
-    );
-    let path = dir.join("reduced.json");
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
 /// The README's main command in a fresh clone: the committed run folder was written in another
 /// checkout. Its paths are relative to the checkout, so the same study is recognised, set
 /// aside and measured again; another study's folder is still refused (exit 8).
+/// The reduced paper config on the carried KITTI excerpt, with FAST and GFTT.
+fn reduced_paper_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    common::reduced_paper_config(dir, &kitti.to_string_lossy(), &["fast", "gftt"], 6)
+}
+
 #[test]
 fn reproduce_runs_again_in_a_copy_of_the_checkout() {
     let dir = tempfile::tempdir().unwrap();
@@ -1324,7 +1297,7 @@ fn reproduce_runs_again_in_a_copy_of_the_checkout() {
         &first.join("kitti"),
     )
     .unwrap();
-    let config = reduced_paper_config_reading(&first, "kitti");
+    let config = common::reduced_paper_config(&first, "kitti", &["fast", "gftt"], 6);
     let reproduce = |checkout: &std::path::Path| {
         run(&[
             "reproduce",
@@ -1930,6 +1903,10 @@ fn bench_and_check_timings_measure_xfeat() {
         "2",
         "--repeats",
         "1",
+        // Both files in the test's folder: without --out, bench.md would go to the
+        // checkout's results/bench.
+        "--out",
+        dir.path().to_str().unwrap(),
         "--json",
         json.to_str().unwrap(),
     ]);
