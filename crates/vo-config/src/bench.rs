@@ -367,10 +367,13 @@ pub enum Degradation {
 }
 
 impl Degradation {
+    /// The label of the undegraded images (`Degradation::None`), Table 5's first column.
+    pub const ORIGINAL_LABEL: &'static str = "original";
+
     /// The paper's Table 5 column name.
     pub fn label(&self) -> &'static str {
         match self {
-            Self::None => "original",
+            Self::None => Self::ORIGINAL_LABEL,
             Self::SaltPepper(_) => "noisy",
             Self::Blur(_) => "blurred",
             Self::Barrel(_) => "distorted",

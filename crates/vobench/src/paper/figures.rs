@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use vo_config::Degradation;
 use vo_harness::sweep::Record;
 use vo_plot::trajectory::{self, Track};
 use vo_plot::{BarChart, Chart, Figure, Scale};
@@ -155,7 +156,7 @@ pub fn write_all(
         ));
     }
     if let Some(t5) = find("table5_keypoints_vs_degradation") {
-        let place = scene_title(&r, titles, |j| j.degradation != "original");
+        let place = scene_title(&r, titles, |j| j.degradation != Degradation::ORIGINAL_LABEL);
         let bars = bars_by_columns(
             t5,
             format!("Fig. 8: keypoints in the original and the degraded images\n{place}"),
@@ -398,7 +399,7 @@ fn matches_per_scene(
     let selected = |j: &vo_harness::measure::ImageJob| {
         j.descriptor == descriptor
             && j.resolution == vo_config::Resolution::Native
-            && j.degradation == "original"
+            && j.degradation == Degradation::ORIGINAL_LABEL
     };
     let mut scenes: Vec<String> = Vec::new();
     let mut datasets: Vec<String> = Vec::new();

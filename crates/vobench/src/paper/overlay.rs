@@ -5,6 +5,7 @@
 use std::io::BufWriter;
 use std::path::Path;
 
+use vo_config::Degradation;
 use vo_dataset::GrayImage;
 
 /// An 8-bit RGB image, row-major.
@@ -222,7 +223,7 @@ pub fn write_all(
     let original = config
         .degradations
         .iter()
-        .position(|g| g.label() == "original");
+        .position(|g| matches!(g, Degradation::None));
     let mut jobs = Vec::new();
     for spec in &config.detectors {
         if let Some(o) = original {

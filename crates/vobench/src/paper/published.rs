@@ -4,6 +4,8 @@
 //! images), an Intel i5-7300HQ, OpenCV with the Table 1 parameters. Detector order everywhere:
 //! [`DETECTORS`].
 
+use vo_config::Degradation;
+
 /// The paper's detector order (its table columns).
 pub const DETECTORS: [&str; 5] = ["FAST", "GFTT", "ORB", "BRISK", "KAZE"];
 
@@ -48,7 +50,7 @@ pub const TABLE4_KEYPOINTS: [[f64; 6]; 5] = [
 
 /// Table 5 columns, as the degradations' labels.
 pub const TABLE5_DEGRADATIONS: [&str; 6] = [
-    "original",
+    Degradation::ORIGINAL_LABEL,
     "noisy",
     "blurred",
     "distorted",

@@ -6,6 +6,7 @@
 
 use std::collections::BTreeSet;
 
+use vo_config::Degradation;
 use vo_harness::measure::{ImageJob, ImageMeasurement, VoJob, VoMeasurement};
 use vo_harness::sweep::Record;
 
@@ -233,7 +234,7 @@ impl<'a> Records<'a> {
 }
 
 fn is_native_original(j: &ImageJob) -> bool {
-    j.resolution == vo_config::Resolution::Native && j.degradation == "original"
+    j.resolution == vo_config::Resolution::Native && j.degradation == Degradation::ORIGINAL_LABEL
 }
 
 /// The label of a detector's row or column: the paper's name for its five, and for any other
@@ -344,6 +345,30 @@ pub fn paper_keypoints_per_scene(right: bool) -> Grid {
     g
 }
 
+/// Tables 4 and 5's rows: per detector (its default descriptor), the mean left-image keypoint
+/// count of the image jobs `in_column` puts in each column.
+fn mean_keypoints_per_detector(
+    records: &Records,
+    columns: &[String],
+    in_column: impl Fn(&ImageJob, &str) -> bool,
+) -> Vec<(String, Vec<Option<f64>>)> {
+    let mut rows = Vec::new();
+    for d in &records.detector_labels() {
+        let Some(det) = detector_of(d) else { continue };
+        let cells = columns
+            .iter()
+            .map(|c| {
+                records.mean_image(
+                    |j| j.detector == det && default_descriptor(j) && in_column(j, c),
+                    |m| m.keypoints_left as f64,
+                )
+            })
+            .collect();
+        rows.push((d.to_string(), cells));
+    }
+    rows
+}
+
 /// Table 4: left-image keypoints per detector at each of the paper's resolutions.
 pub fn keypoints_vs_resolution(records: &Records) -> Grid {
     let columns: Vec<String> = paper::TABLE4_RESOLUTIONS
@@ -358,24 +383,9 @@ pub fn keypoints_vs_resolution(records: &Records) -> Grid {
         0,
     );
     let scenes = records.scenes_where(|j| j.resolution != vo_config::Resolution::Native);
-    for d in &records.detector_labels() {
-        let Some(det) = detector_of(d) else { continue };
-        let cells = columns
-            .iter()
-            .map(|c| {
-                records.mean_image(
-                    |j| {
-                        j.detector == det
-                            && j.degradation == "original"
-                            && default_descriptor(j)
-                            && j.resolution.label() == *c
-                    },
-                    |m| m.keypoints_left as f64,
-                )
-            })
-            .collect();
-        g.rows.push((d.to_string(), cells));
-    }
+    g.rows = mean_keypoints_per_detector(records, &columns, |j, column| {
+        j.degradation == Degradation::ORIGINAL_LABEL && j.resolution.label() == column
+    });
     g.notes.push(format!(
         "Scene(s): {}; resized from the native size with the configured interpolation \
          (the aspect ratio changes with the size).",
@@ -416,26 +426,12 @@ pub fn keypoints_vs_degradation(records: &Records) -> Grid {
         columns.clone(),
         0,
     );
-    let scenes = records.scenes_where(|j| j.degradation != "original");
-    for d in &records.detector_labels() {
-        let Some(det) = detector_of(d) else { continue };
-        let cells = columns
-            .iter()
-            .map(|c| {
-                records.mean_image(
-                    |j| {
-                        j.detector == det
-                            && j.resolution == vo_config::Resolution::Native
-                            && default_descriptor(j)
-                            && j.degradation == *c
-                            && scenes.contains(&j.scene)
-                    },
-                    |m| m.keypoints_left as f64,
-                )
-            })
-            .collect();
-        g.rows.push((d.to_string(), cells));
-    }
+    let scenes = records.scenes_where(|j| j.degradation != Degradation::ORIGINAL_LABEL);
+    g.rows = mean_keypoints_per_detector(records, &columns, |j, column| {
+        j.resolution == vo_config::Resolution::Native
+            && j.degradation == column
+            && scenes.contains(&j.scene)
+    });
     g.notes.push(format!(
         "Scene(s): {}; native resolution.",
         scenes.into_iter().collect::<Vec<_>>().join(", ")
