@@ -5,6 +5,8 @@
 //!
 //! Without Chromium (a fresh clone, no root) the test says so loudly and passes.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -106,34 +108,6 @@ window.addEventListener('load', function () {
 });
 </script>"#;
 
-fn reduced_config(dir: &Path) -> PathBuf {
-    let kitti = vo_dataset::testdata::carried_kitti_root();
-    let text = format!(
-        r#"{{
-  "name": "browser",
-  "datasets": [
-    {{ "name": "kitti", "kitti_root": "{}", "sequence": "06", "first": 0, "last": 2,
-      "scenes": [ {{ "label": "straight road", "frames": [0] }}, {{ "label": "houses", "frames": [2] }} ] }},
-    {{ "name": "synthetic", "kitti_root": "cache/synthetic-turn-5", "sequence": "00",
-      "synthetic": {{ "route": "turn", "frames": 5 }} }}
-  ],
-  "detectors": [ {{ "detector": "fast" }}, {{ "detector": "orb" }} ],
-  "resolutions": ["native"],
-  "degradations": [ {{ "kind": "none" }}, {{ "kind": "salt_pepper" }} ],
-  "experiments": [
-    {{ "name": "scenes", "datasets": ["kitti"], "descriptors": ["orb", "brisk"], "degradations": ["original"] }},
-    {{ "name": "resolution", "datasets": ["kitti"], "scenes": ["straight road"], "resolutions": ["640x480"], "degradations": ["original"] }},
-    {{ "name": "degradations", "datasets": ["kitti"], "scenes": ["straight road"] }},
-    {{ "name": "drift", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true }}
-  ]
-}}"#,
-        kitti.display()
-    );
-    let path = dir.join("browser.json");
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
 fn unescape(html: &str) -> String {
     html.replace("&lt;", "<")
         .replace("&gt;", ">")
@@ -151,7 +125,9 @@ fn report_html_renders_in_chromium_with_every_table_and_figure() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let config = reduced_config(dir.path());
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config =
+        common::reduced_paper_config(dir.path(), &kitti.to_string_lossy(), &["fast", "orb"], 5);
     let out = dir.path().join("paper");
     let run = Command::new(env!("CARGO_BIN_EXE_vobench"))
         .args(["reproduce", "--config"])

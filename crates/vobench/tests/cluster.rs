@@ -1,6 +1,8 @@
 //! Sweeps split into shards, merged, and run on a real single-node Slurm cluster
 //! (`scripts/slurm-local.sh`): plans, shard specs, merge, failures, cancel and requeue.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -562,7 +564,12 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     let (code, stdout, stderr) = output(
         vobench()
             .args(["reproduce", "--slurm", "--config"])
-            .arg(reduced_paper_config(tmp.path()))
+            .arg(common::reduced_paper_config(
+                tmp.path(),
+                &carried_kitti().to_string_lossy(),
+                &["fast", "gftt"],
+                6,
+            ))
             .args(["--out", s(&study), "--tasks", "2"])
             .env("SLURM_CONF", &conf),
     );
@@ -603,37 +610,15 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     drop(cluster);
 }
 
-/// The reduced paper config of the CLI tests: two detectors, three frames, a 6-frame synthetic
-/// route.
-fn reduced_paper_config(dir: &Path) -> PathBuf {
-    let text = serde_json::json!({
-        "name": "reduced",
-        "datasets": [
-            { "name": "kitti", "kitti_root": carried_kitti().to_string_lossy(), "sequence": "06",
-              "first": 0, "last": 2,
-              "scenes": [{ "label": "straight road", "frames": [0] }, { "label": "houses", "frames": [2] }] },
-            { "name": "synthetic", "kitti_root": "cache/synthetic-turn-6", "sequence": "00",
-              "synthetic": { "route": "turn", "frames": 6 } }
-        ],
-        "detectors": [{ "detector": "fast" }, { "detector": "gftt" }],
-        "resolutions": ["native"],
-        "degradations": [{ "kind": "none" }, { "kind": "salt_pepper" }],
-        "experiments": [
-            { "name": "scenes", "datasets": ["kitti"], "descriptors": ["orb", "brisk"], "degradations": ["original"] },
-            { "name": "resolution", "datasets": ["kitti"], "scenes": ["straight road"], "resolutions": ["640x480"], "degradations": ["original"] },
-            { "name": "degradations", "datasets": ["kitti"], "scenes": ["straight road"] },
-            { "name": "drift", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true }
-        ]
-    });
-    let path = dir.join("reduced.json");
-    std::fs::write(&path, text.to_string()).unwrap();
-    path
-}
-
 #[test]
 fn reproduce_builds_its_tables_from_a_sharded_run_and_submits_itself_to_slurm() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = reduced_paper_config(tmp.path());
+    let config = common::reduced_paper_config(
+        tmp.path(),
+        &carried_kitti().to_string_lossy(),
+        &["fast", "gftt"],
+        6,
+    );
     // The study run here, for reference.
     let here = tmp.path().join("here");
     let (code, _, stderr) = run(&[
