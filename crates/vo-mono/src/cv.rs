@@ -19,7 +19,9 @@ use vo_vision::{Descriptors, VisionError};
 /// the correspondences that passed RANSAC and the cheirality check.
 #[derive(Debug, Clone)]
 pub struct RelativeMotion {
+    /// The second view's pose in the first's frame, the translation of unit length.
     pub c1_from_c0: Pose,
+    /// Indices into the correspondences of those that passed RANSAC and cheirality.
     pub inliers: Vec<usize>,
 }
 

@@ -47,8 +47,11 @@ pub const PARKING_FRAME_INTERVAL_S: f64 = KITTI_DEFAULT_FRAME_INTERVAL_S;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MonoLayout {
+    /// One camera of a KITTI odometry sequence.
     Kitti,
+    /// The course's parking-garage sequence (`images/`, `K.txt`, `poses.txt`).
     Parking,
+    /// A MALAGA urban extract's left camera.
     Malaga,
     /// The rectified left camera of a raw EuRoC/ASL or Kalibr rig.
     Raw,
@@ -69,8 +72,11 @@ impl MonoLayout {
 /// A monocular sequence: one camera, images read one at a time.
 #[derive(Debug, Clone)]
 pub struct MonoSequence {
+    /// A name for reports: the dataset and sequence it was read as.
     pub name: String,
+    /// The layout it was read from.
     pub layout: MonoLayout,
+    /// The camera's intrinsics (the images are undistorted, or rectified for a raw rig).
     pub camera: PinholeCamera,
     /// (frame number, image path) of the selected frames.
     frames: Vec<(usize, PathBuf)>,
@@ -106,6 +112,7 @@ impl MonoSequence {
         Ok(Self::from_kitti(&seq))
     }
 
+    /// The frames, camera and ground truth of an opened KITTI single-camera sequence.
     pub fn from_kitti(seq: &KittiMonoSequence) -> Self {
         let n = seq.len();
         Self {
@@ -258,22 +265,27 @@ impl MonoSequence {
         })
     }
 
+    /// Number of selected frames.
     pub fn len(&self) -> usize {
         self.frames.len()
     }
 
+    /// Whether no frame is selected.
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }
 
+    /// The dataset's frame number of the `i`-th selected frame.
     pub fn frame_number(&self, i: usize) -> usize {
         self.frames[i].0
     }
 
+    /// The `i`-th selected frame's time (seconds).
     pub fn timestamp(&self, i: usize) -> f64 {
         self.timestamps[i]
     }
 
+    /// The `i`-th selected frame's image file.
     pub fn image_path(&self, i: usize) -> &Path {
         &self.frames[i].1
     }
@@ -283,6 +295,7 @@ impl MonoSequence {
         self.ground_truth.as_deref()
     }
 
+    /// What the reader assumed or changed while opening the sequence (for the run's report).
     pub fn notes(&self) -> &[String] {
         &self.notes
     }
@@ -343,6 +356,7 @@ pub fn read_k(path: &Path) -> Result<PinholeCamera, DatasetError> {
     parse_k(&text, path)
 }
 
+/// [`read_k`] on text already read; `path` names the file in errors.
 pub fn parse_k(text: &str, path: &Path) -> Result<PinholeCamera, DatasetError> {
     let mut values = Vec::new();
     for (line_no, line) in text.lines().enumerate() {

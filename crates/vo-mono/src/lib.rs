@@ -11,6 +11,8 @@
 //! Scale is unobservable: poses are up to one scale (the first baseline is 1) unless
 //! [`ScaleSource::GroundTruth`] is chosen.
 
+#![warn(missing_docs)]
+
 pub mod cv;
 pub mod dataset;
 pub mod geometry;

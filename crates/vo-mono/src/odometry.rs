@@ -25,10 +25,13 @@ pub const MAX_DEPTH_BASELINES: f64 = 300.0;
 /// Wall time of each stage of one frame, milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct MonoTimings {
+    /// Reading and decoding the image.
     pub load_ms: f64,
     /// KLT of landmarks and candidates, forward and backward.
     pub klt_ms: f64,
+    /// P3P RANSAC and the pose refinement.
     pub pnp_ms: f64,
+    /// Triangulating candidates past the bearing-angle threshold into landmarks.
     pub triangulate_ms: f64,
     /// SIFT detection and description (0 on frames without detection).
     pub detect_ms: f64,
@@ -47,14 +50,25 @@ pub enum MonoStatus {
     /// Part of a bootstrap pair: `stage` is `first` (its first frame), `between` (a frame
     /// inside the pair; its pose is `pose`) or `done` (the second frame, pose by two-view
     /// geometry).
-    Bootstrap { stage: String, pose: String },
+    Bootstrap {
+        /// `first`, `between` or `done`.
+        stage: String,
+        /// Where a `between` frame's pose came from.
+        pose: String,
+    },
     /// Tracked: pose by P3P RANSAC on the landmarks.
     Ok,
     /// Tracking failed; the pose came from `fallback`, and a bootstrap starts here.
-    Lost { reason: String, fallback: String },
+    Lost {
+        /// Why tracking failed.
+        reason: String,
+        /// Where the frame's pose came from instead.
+        fallback: String,
+    },
 }
 
 impl MonoStatus {
+    /// Whether tracking failed on the frame.
     pub fn is_lost(&self) -> bool {
         matches!(self, Self::Lost { .. })
     }
@@ -63,12 +77,16 @@ impl MonoStatus {
 /// The per-frame record of the monocular pipeline.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MonoFrameRecord {
+    /// The dataset's frame number.
     pub frame: usize,
+    /// The frame's time (seconds).
     pub timestamp: f64,
+    /// What the pipeline did with the frame.
     #[serde(flatten)]
     pub status: MonoStatus,
     /// Landmarks tracked into this frame by KLT (before PnP).
     pub tracked_landmarks: usize,
+    /// Inliers of the P3P RANSAC.
     pub pnp_inliers: usize,
     /// Landmarks in the state after this frame.
     pub landmarks: usize,
@@ -80,6 +98,7 @@ pub struct MonoFrameRecord {
     pub new_candidates: usize,
     /// SIFT keypoints detected in this frame (0 when it was not a detection frame).
     pub sift_keypoints: usize,
+    /// Wall time of each stage.
     pub timings: MonoTimings,
 }
 
@@ -206,6 +225,7 @@ impl MonoOdometry {
         &self.poses
     }
 
+    /// The estimated poses, consuming the state.
     pub fn into_poses(self) -> Vec<Pose> {
         self.poses
     }

@@ -17,7 +17,9 @@ pub const UNREADABLE_REASON: &str = "image unreadable";
 /// One pose per frame (`w_from_c`, the first frame the world) and the per-frame records.
 #[derive(Debug, Clone)]
 pub struct MonoRunOutput {
+    /// One pose per frame, `w_from_c`.
     pub poses: Vec<Pose>,
+    /// One record per frame.
     pub records: Vec<MonoFrameRecord>,
     /// Successful bootstraps (1: never re-bootstrapped).
     pub bootstraps: usize,
@@ -26,19 +28,29 @@ pub struct MonoRunOutput {
 /// Summary figures of a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MonoSummary {
+    /// Frames run.
     pub frames: usize,
+    /// Frames on which tracking failed.
     pub lost_frames: usize,
+    /// Successful bootstraps (1: never re-bootstrapped).
     pub bootstraps: usize,
+    /// Frames between SIFT detections of new candidates (the config's).
     pub detection_interval: usize,
     /// Whether bootstrap baselines took their length from the ground truth.
     pub gt_scale: bool,
+    /// Mean landmarks tracked into a frame by KLT, over the tracked (`ok`) frames.
     pub mean_tracked_landmarks: f64,
+    /// Mean P3P RANSAC inliers, over the tracked frames.
     pub mean_pnp_inliers: f64,
+    /// Mean candidates in the state after a frame, over the tracked frames.
     pub mean_candidates: f64,
     /// Mean wall time per frame after loading (ms), every frame counted.
     pub mean_frame_ms: f64,
+    /// Mean SIFT detection time per frame (ms), every frame counted.
     pub mean_detect_ms: f64,
+    /// Mean KLT time per frame (ms).
     pub mean_klt_ms: f64,
+    /// Mean P3P RANSAC and refinement time per frame (ms).
     pub mean_pnp_ms: f64,
 }
 
@@ -118,6 +130,7 @@ pub fn run_mono_viewed(
 }
 
 impl MonoSummary {
+    /// The summary of a run with `config`.
     pub fn new(out: &MonoRunOutput, config: &MonoConfig, gt_scale: bool) -> Self {
         let r = &out.records;
         let ok = || r.iter().filter(|r| r.status == MonoStatus::Ok);

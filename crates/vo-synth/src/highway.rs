@@ -16,12 +16,16 @@ use crate::world::{
 };
 use crate::Scene;
 
+/// Half the grass median's width, from the centre line (metres; cross-section distances are
+/// from the motorway's centre line).
 pub const MEDIAN_GRASS_HALF_WIDTH_M: f64 = 1.5;
 /// The inner edge of the left lane.
 pub const LANES_START_M: f64 = 2.25;
+/// A lane's width (metres).
 pub const LANE_WIDTH_M: f64 = 3.75;
 /// The outer edge of the right lane (three lanes).
 pub const LANES_END_M: f64 = LANES_START_M + 3.0 * LANE_WIDTH_M;
+/// The outer edge of the hard shoulder.
 pub const SHOULDER_END_M: f64 = LANES_END_M + 3.0;
 const GRAVEL_END_M: f64 = SHOULDER_END_M + 0.5;
 /// Lateral position of the verges' guard rails.
@@ -49,9 +53,13 @@ const HILLS_RADIUS_M: f64 = 2600.0;
 /// little parallax but at a finite, exact distance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hills {
+    /// The cylinder's axis, world x (metres).
     pub centre_x: f64,
+    /// The cylinder's axis, world z (metres).
     pub centre_z: f64,
+    /// The cylinder's radius (metres).
     pub radius: f64,
+    /// Seed of the ridge's height profile.
     pub seed: u64,
 }
 

@@ -13,6 +13,8 @@
 //! Entry points: [`write_sequence`] (a whole sequence on disk), [`Scene`] with
 //! [`render_frame`] / [`render_view`] (images in memory, for tests).
 
+#![warn(missing_docs)]
+
 pub mod highway;
 mod noise;
 mod render;
@@ -38,14 +40,20 @@ use world::{car_box, LANE_OFFSET_M};
 /// KITTI odometry's grayscale rig (sequences 00–02, `calib.txt` P0/P1): image size, focal
 /// length and principal point in pixels, baseline in metres (386.1448 / 718.856).
 pub const KITTI_WIDTH: u32 = 1241;
+/// KITTI's image height (px).
 pub const KITTI_HEIGHT: u32 = 376;
+/// KITTI's focal length, fx = fy (px).
 pub const KITTI_FOCAL_PX: f64 = 718.856;
+/// KITTI's principal point, column (px).
 pub const KITTI_CX_PX: f64 = 607.1928;
+/// KITTI's principal point, row (px).
 pub const KITTI_CY_PX: f64 = 185.2157;
+/// KITTI's gray baseline (metres).
 pub const KITTI_BASELINE_M: f64 = 0.5372;
 /// KITTI's colour pair (sequences 00–02, P2/P3): camera 2's centre is 0.0631 m left of
 /// camera 0 (P2[0][3] = 45.38 = −fx·x₂), camera 3 0.5323 m right of camera 2.
 pub const KITTI_COLOUR_LEFT_OFFSET_M: f64 = -0.0631;
+/// The colour pair's baseline, camera 2 to camera 3 (metres).
 pub const KITTI_COLOUR_BASELINE_M: f64 = 0.5323;
 /// KITTI's cameras sit about 1.65 m above the road (Geiger et al., IJRR 2013, sensor setup).
 pub const KITTI_CAMERA_HEIGHT_M: f64 = 1.65;
@@ -67,15 +75,23 @@ pub const DEFAULT_EXPOSURE_VARIATION: f64 = 0.08;
 /// The camera rig and its height above the road.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraConfig {
+    /// Image width (px).
     pub width: u32,
+    /// Image height (px).
     pub height: u32,
+    /// Focal length along x (px).
     pub fx: f64,
+    /// Focal length along y (px).
     pub fy: f64,
+    /// Principal point, column (px).
     pub cx: f64,
+    /// Principal point, row (px).
     pub cy: f64,
     /// Distance of the right camera along +x of the left one (metres).
     pub baseline: f64,
+    /// Height of the cameras' centres above the road (metres).
     pub height_above_road: f64,
+    /// Frames per second.
     pub frame_rate_hz: f64,
 }
 
@@ -153,8 +169,11 @@ pub struct SynthConfig {
     /// Number of frames. `None`: the route once (a loop: one lap). Fewer truncates; more is
     /// allowed for the loop only (it is driven again).
     pub frames: Option<usize>,
+    /// Seed of every hashed value (textures, placement, noise, traffic).
     pub seed: u64,
+    /// The route driven.
     pub route: Route,
+    /// The stereo rig.
     pub camera: CameraConfig,
     /// Top speed (m/s); turns are slower (lateral acceleration ≤ 2 m/s²). `None`: the route's
     /// own ([`Route::default_max_speed`]: 14 m/s in town, 27 m/s on the highway).
@@ -370,18 +389,22 @@ impl Scene {
         })
     }
 
+    /// The configuration the scene was built from.
     pub fn config(&self) -> &SynthConfig {
         &self.config
     }
 
+    /// The route and the speed profile along it.
     pub fn drive(&self) -> &Drive {
         &self.drive
     }
 
+    /// The static world.
     pub fn world(&self) -> &World {
         &self.world
     }
 
+    /// The static world, for tests that place objects of their own.
     pub fn world_mut(&mut self) -> &mut World {
         &mut self.world
     }
@@ -569,11 +592,15 @@ impl Scene {
 pub struct RenderedPair {
     /// Gray; from the colour pair, the demosaiced images as the reader makes them gray.
     pub left: GrayImage,
+    /// The right image, as `left`.
     pub right: GrayImage,
     /// The colour pair's demosaiced 8-bit RGB (interleaved); `None` for the gray pair.
     pub left_rgb: Option<Vec<u8>>,
+    /// The right camera's, as `left_rgb`.
     pub right_rgb: Option<Vec<u8>>,
+    /// Per pixel of the left image (row-major): whether it saw a moving object.
     pub left_moving: Vec<bool>,
+    /// Per pixel of the right image: whether it saw a moving object.
     pub right_moving: Vec<bool>,
 }
 
@@ -653,6 +680,7 @@ pub fn render_view(scene: &Scene, eye: &GroundPose, time: f64, frame: usize) -> 
 /// What [`write_sequence`] wrote.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SynthSummary {
+    /// Frames written.
     pub frames: usize,
     /// Distance the camera drove from the first to the last frame (metres).
     pub route_length_m: f64,
@@ -660,6 +688,7 @@ pub struct SynthSummary {
     pub duration_s: f64,
     /// Wall-clock time to render and write (seconds).
     pub seconds: f64,
+    /// Stereo pairs rendered and written per wall-clock second.
     pub pairs_per_second: f64,
     /// `DIR/sequences/NN`.
     pub sequence_dir: PathBuf,

@@ -217,20 +217,6 @@ mod tests {
     use super::*;
 
     #[test]
-    #[ignore = "timing, run by hand"]
-    fn value_noise_speed() {
-        let t = std::time::Instant::now();
-        let mut acc = 0.0;
-        for i in 0..10_000_000 {
-            acc += value2(5, i as f64 * 0.37, i as f64 * 0.011);
-        }
-        eprintln!(
-            "{:.1} ns per value2 ({acc})",
-            t.elapsed().as_secs_f64() * 100.0
-        );
-    }
-
-    #[test]
     fn gaussian_has_unit_variance() {
         let n = 200_000;
         let (mut s, mut s2) = (0.0, 0.0);

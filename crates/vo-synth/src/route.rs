@@ -10,17 +10,22 @@ use vo_geometry::Pose;
 /// One piece of a path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Piece {
+    /// A straight segment.
     Straight {
+        /// Its length (metres).
         length: f64,
     },
     /// A circular arc; `angle` > 0 turns right, < 0 turns left (radians).
     Arc {
+        /// The arc's radius (metres).
         radius: f64,
+        /// The heading change (radians).
         angle: f64,
     },
 }
 
 impl Piece {
+    /// Arc length of the piece (metres).
     pub fn length(&self) -> f64 {
         match *self {
             Piece::Straight { length } => length,
@@ -39,8 +44,11 @@ impl Piece {
 /// A 2D pose on the ground: position and heading.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroundPose {
+    /// World x (metres, to the right at the start).
     pub x: f64,
+    /// World z (metres, ahead at the start).
     pub z: f64,
+    /// Heading θ (radians): the direction (sin θ, cos θ), growing in a right turn.
     pub heading: f64,
 }
 
@@ -73,6 +81,7 @@ impl GroundPose {
 /// A chain of pieces starting at the origin, heading +z.
 #[derive(Debug, Clone)]
 pub struct Path {
+    /// The pieces, in driving order.
     pub pieces: Vec<Piece>,
     /// Arc length and ground pose at the start of each piece.
     starts: Vec<(f64, GroundPose)>,
@@ -80,6 +89,7 @@ pub struct Path {
 }
 
 impl Path {
+    /// The path of `pieces` driven one after the other from the origin.
     pub fn new(pieces: Vec<Piece>) -> Self {
         let mut starts = Vec::with_capacity(pieces.len());
         let mut s = 0.0;
@@ -100,6 +110,7 @@ impl Path {
         }
     }
 
+    /// Total arc length (metres).
     pub fn length(&self) -> f64 {
         self.length
     }
@@ -184,8 +195,9 @@ pub struct DrivingLimits {
     pub max_speed: f64,
     /// Lateral acceleration allowed in curves (m/s²); sets the turn speed v = sqrt(a·R).
     pub max_lateral_accel: f64,
-    /// Acceleration and braking (m/s², positive).
+    /// Acceleration (m/s², positive).
     pub max_accel: f64,
+    /// Braking (m/s², positive).
     pub max_decel: f64,
 }
 
@@ -231,10 +243,12 @@ impl SpeedProfile {
         self.t.last().copied().unwrap_or(0.0)
     }
 
+    /// Speed at the start (m/s).
     pub fn start_speed(&self) -> f64 {
         self.v.first().copied().unwrap_or(0.0)
     }
 
+    /// Speed at the end (m/s).
     pub fn end_speed(&self) -> f64 {
         self.v.last().copied().unwrap_or(0.0)
     }
@@ -323,8 +337,10 @@ pub enum Route {
 }
 
 impl Route {
+    /// Every route, in the order the CLI lists them.
     pub const ALL: [Route; 4] = [Route::Loop, Route::Turn, Route::Straight, Route::Highway];
 
+    /// The route's name on the command line and in configs.
     pub fn name(self) -> &'static str {
         match self {
             Route::Loop => "loop",
@@ -432,12 +448,16 @@ impl std::fmt::Display for Route {
 /// A route driven in time: the camera's ground pose at any instant.
 #[derive(Debug, Clone)]
 pub struct Drive {
+    /// The route driven.
     pub route: Route,
+    /// Its path on the ground.
     pub path: Path,
+    /// The speed along the path.
     pub profile: SpeedProfile,
 }
 
 impl Drive {
+    /// `route` driven within `limits`.
     pub fn new(route: Route, limits: &DrivingLimits) -> Self {
         let path = route.path();
         let profile = SpeedProfile::new(&path, limits);
@@ -468,6 +488,7 @@ impl Drive {
         }
     }
 
+    /// Ground pose at time `t` (seconds from the first frame).
     pub fn ground_at(&self, t: f64) -> GroundPose {
         self.ground_at_distance(self.distance_at(t))
     }

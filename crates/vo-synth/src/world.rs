@@ -12,7 +12,9 @@ pub const LANE_OFFSET_M: f64 = 1.75;
 pub const ROAD_HALF_WIDTH_M: f64 = 5.5;
 /// Lateral position of the line between lane and parking strip.
 pub const LANE_EDGE_M: f64 = 3.5;
+/// The curb's width between road and sidewalk (metres).
 pub const CURB_WIDTH_M: f64 = 0.2;
+/// The sidewalk's width (metres).
 pub const SIDEWALK_WIDTH_M: f64 = 3.0;
 /// Cross streets continue this far past an intersection.
 const STUB_LENGTH_M: f64 = 60.0;
@@ -24,10 +26,15 @@ const INTERSECTION_MAX_RADIUS_M: f64 = 30.0;
 /// What a surface looks like.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Material {
+    /// A building's front: floors of windows, shop fronts, doors.
     Facade,
+    /// A car's body (parked or moving).
     Car,
+    /// A street light's or a sign's pole.
     Pole,
+    /// A tree's trunk.
     Trunk,
+    /// A tree's crown.
     Crown,
     /// A steel guard rail (W-beam) of a motorway.
     GuardRail,
@@ -38,16 +45,21 @@ pub enum Material {
 /// An upright box: an oriented rectangle on the ground, between two heights.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneBox {
+    /// Centre of the footprint, world x (metres).
     pub centre_x: f64,
+    /// Centre of the footprint, world z (metres).
     pub centre_z: f64,
     /// Heading of the box's length axis (same convention as a route heading).
     pub heading: f64,
     /// Half length along the heading and half width across it (metres).
     pub half_length: f64,
+    /// Half width across the heading (metres).
     pub half_width: f64,
     /// Heights above the road (metres), bottom < top.
     pub bottom: f64,
+    /// Height of the top (metres).
     pub top: f64,
+    /// What the box's faces look like.
     pub material: Material,
     /// Seeds the box's own texture (window layout, car colour, …).
     pub id: u64,
@@ -100,23 +112,36 @@ impl SceneBox {
 /// dashes of the centre line).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RoadGeom {
+    /// A straight centre line.
     Line {
+        /// Start, world x (metres).
         x0: f64,
+        /// Start, world z (metres).
         z0: f64,
+        /// Unit direction, x.
         dx: f64,
+        /// Unit direction, z.
         dz: f64,
+        /// Length (metres).
         length: f64,
     },
+    /// A circular centre line.
     Arc {
+        /// Centre of the circle, world x (metres).
         cx: f64,
+        /// Centre of the circle, world z (metres).
         cz: f64,
+        /// Radius (metres).
         radius: f64,
-        /// Radial unit vector at the start, and the sweep (radians, > 0: a right turn).
+        /// Radial unit vector at the start, x.
         r0x: f64,
+        /// Radial unit vector at the start, z.
         r0z: f64,
+        /// The sweep (radians, > 0: a right turn).
         sweep: f64,
-        /// Radial unit vector at the end (the start's turned by the sweep).
+        /// Radial unit vector at the end (the start's turned by the sweep), x.
         r1x: f64,
+        /// Radial unit vector at the end, z.
         r1z: f64,
         /// Heading at the start.
         heading: f64,
@@ -236,8 +261,9 @@ impl RoadGeom {
 /// A place where a cross street meets the route, for crossing traffic.
 #[derive(Debug, Clone, Copy)]
 pub struct Crossing {
-    /// Where the cross street's centre line meets the route's road (ground point).
+    /// Where the cross street's centre line meets the route's road: world x (metres).
     pub x: f64,
+    /// World z of that point (metres).
     pub z: f64,
     /// Heading of the cross street.
     pub heading: f64,
@@ -354,8 +380,11 @@ pub enum RoadProfile {
 pub struct World {
     pub(crate) roads: Vec<RoadGeom>,
     pub(crate) grid: RoadGrid,
+    /// Every upright object: façades, cars, poles, trees, rails.
     pub boxes: Vec<SceneBox>,
+    /// Where cross streets meet the route (crossing traffic).
     pub crossings: Vec<Crossing>,
+    /// The roads' cross-section: a town street or the motorway.
     pub profile: RoadProfile,
     /// Distant hills around the world (the highway's), drawn beyond every box.
     pub hills: Option<crate::highway::Hills>,
@@ -379,6 +408,8 @@ impl World {
         &self.roads
     }
 
+    /// The roads near each cell of a coarse grid over the ground (which roads a ground point
+    /// can be on).
     pub fn road_grid(&self) -> &RoadGrid {
         &self.grid
     }
