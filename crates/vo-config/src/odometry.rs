@@ -12,6 +12,45 @@ pub const DEFAULT_RATIO: f64 = 0.8;
 /// The temporal matcher's ratio threshold (see [`TemporalMatchParams::ratio`]).
 pub const TEMPORAL_RATIO: f64 = 0.9;
 
+/// Default of [`TemporalMatchParams::retry_radius_factor`]: 20 px → 60 px, a yaw step of
+/// 5°/frame at the image centre.
+pub const DEFAULT_RETRY_RADIUS_FACTOR: f64 = 3.0;
+
+/// Default of [`TemporalMatchParams::weak_tracking_fraction`]: well tracked frames keep 30–60 %
+/// of the reference's features as inliers on KITTI and on synthetic streets
+/// (docs/performance.md).
+pub const DEFAULT_WEAK_TRACKING_FRACTION: f64 = 0.1;
+
+/// Default of [`PnpParams::max_translation_per_frame_m`]: 10 m in 0.1 s is 360 km/h.
+pub const DEFAULT_MAX_TRANSLATION_PER_FRAME_M: f64 = 10.0;
+
+/// Default of [`RefinementParams::huber_threshold_px`]: inlier feature noise on KITTI is about
+/// a pixel.
+pub const DEFAULT_HUBER_THRESHOLD_PX: f64 = 1.0;
+
+/// Default of [`RefinementParams::max_iterations`]: the PnP start is close, so a few suffice.
+pub const DEFAULT_REFINEMENT_MAX_ITERATIONS: usize = 10;
+
+/// Default of [`RefinementParams::reselection_iterations`]: 2 instead of running to
+/// convergence (about 6) leave the results unchanged at a fraction of the cost
+/// (docs/performance.md).
+pub const DEFAULT_RESELECTION_ITERATIONS: usize = 2;
+
+/// Default of [`RefinementParams::reselection_threshold_px`]: the RANSAC inlier threshold's
+/// 2 px, on both images.
+pub const DEFAULT_RESELECTION_THRESHOLD_PX: f64 = 2.0;
+
+/// Default of [`KltRefinementParams::max_correction_px`].
+pub const DEFAULT_KLT_MAX_CORRECTION_PX: f64 = 2.0;
+
+/// Default of [`KltRefinementParams::max_iterations`]: a lower cap saves little and costs accuracy (10
+/// iterations cut KLT's instructions by only 7 % and moved FAST's APE from 0.022 to 0.024 m;
+/// docs/performance.md).
+pub const DEFAULT_KLT_MAX_ITERATIONS: u32 = 20;
+
+/// Default of [`KltRefinementParams::converged_px`]: OpenCV's `calcOpticalFlowPyrLK` default criterion.
+pub const DEFAULT_KLT_CONVERGED_PX: f64 = 0.01;
+
 /// Stereo matching: the right-image candidates of a left keypoint lie in a band about its row,
 /// at a positive disparity below a maximum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -88,6 +127,27 @@ pub struct TemporalMatchParams {
     pub search_radius_without_prior_px: f64,
     /// Refine each match's current position to sub-pixel with KLT from the reference image.
     pub subpixel: bool,
+    /// When tracking with the prior's window fails or is weak, it is retried once in a window
+    /// this many times larger (capped at `search_radius_without_prior_px`); 1 retries in the
+    /// same window. Default [`DEFAULT_RETRY_RADIUS_FACTOR`] (3: 20 px → 60 px, a yaw step of
+    /// 5°/frame at the image centre). Not the wide window at once: with hundreds of candidates
+    /// per feature the ratio test passes more look-alikes. Written only when not the default.
+    #[serde(skip_serializing_if = "is_default_retry_radius_factor")]
+    pub retry_radius_factor: f64,
+    /// A motion supported by fewer inliers than this fraction of the reference's features is
+    /// suspect and is checked by the wider search, in [0, 1] (0: only a failed motion is
+    /// retried). Default [`DEFAULT_WEAK_TRACKING_FRACTION`] (0.1: well tracked frames keep
+    /// several times as many; docs/performance.md). Written only when not the default.
+    #[serde(skip_serializing_if = "is_default_weak_tracking_fraction")]
+    pub weak_tracking_fraction: f64,
+}
+
+fn is_default_retry_radius_factor(v: &f64) -> bool {
+    *v == DEFAULT_RETRY_RADIUS_FACTOR
+}
+
+fn is_default_weak_tracking_fraction(v: &f64) -> bool {
+    *v == DEFAULT_WEAK_TRACKING_FRACTION
 }
 
 impl Default for TemporalMatchParams {
@@ -97,6 +157,8 @@ impl Default for TemporalMatchParams {
             search_radius_px: 20.0,
             search_radius_without_prior_px: 200.0,
             subpixel: true,
+            retry_radius_factor: DEFAULT_RETRY_RADIUS_FACTOR,
+            weak_tracking_fraction: DEFAULT_WEAK_TRACKING_FRACTION,
         }
     }
 }
@@ -110,6 +172,13 @@ impl Validate for TemporalMatchParams {
             self.search_radius_without_prior_px,
             1.0,
             10_000.0,
+        );
+        v.range("retry_radius_factor", self.retry_radius_factor, 1.0, 100.0);
+        v.range(
+            "weak_tracking_fraction",
+            self.weak_tracking_fraction,
+            0.0,
+            1.0,
         );
     }
 }
@@ -161,6 +230,15 @@ pub struct PnpParams {
     /// Refine on the inliers by minimising the reprojection error in both current images
     /// (Gauss–Newton with a Huber loss); off: OpenCV's `solvePnPRefineLM` only.
     pub stereo_refinement: bool,
+    /// A frame-to-frame translation above this (m) is a failed estimate, not motion. Default
+    /// [`DEFAULT_MAX_TRANSLATION_PER_FRAME_M`] (10 m in 0.1 s is 360 km/h). Written only when
+    /// not the default.
+    #[serde(skip_serializing_if = "is_default_max_translation")]
+    pub max_translation_per_frame_m: f64,
+}
+
+fn is_default_max_translation(v: &f64) -> bool {
+    *v == DEFAULT_MAX_TRANSLATION_PER_FRAME_M
 }
 
 impl Default for PnpParams {
@@ -172,6 +250,7 @@ impl Default for PnpParams {
             confidence: 0.999,
             min_inliers: 12,
             stereo_refinement: true,
+            max_translation_per_frame_m: DEFAULT_MAX_TRANSLATION_PER_FRAME_M,
         }
     }
 }
@@ -187,6 +266,120 @@ impl Validate for PnpParams {
         );
         v.range("confidence", self.confidence, 0.5, 1.0);
         v.range("min_inliers", self.min_inliers, 4, 1_000_000);
+        v.range(
+            "max_translation_per_frame_m",
+            self.max_translation_per_frame_m,
+            1e-3,
+            1e6,
+        );
+    }
+}
+
+/// The stereo refinement of RANSAC's pose (`pnp.stereo_refinement`): Gauss–Newton with a Huber
+/// loss on both images of both frames, a few steps on RANSAC's inliers, inliers re-selected
+/// under that pose, then the adjustment on them. Omitted from written configs when all default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefinementParams {
+    /// Residuals beyond this (px) are down-weighted linearly (Huber). Default
+    /// [`DEFAULT_HUBER_THRESHOLD_PX`] (1: inlier feature noise on KITTI is about a pixel).
+    pub huber_threshold_px: f64,
+    /// Gauss–Newton iterations of the final adjustment at most (it also stops on convergence).
+    /// Default [`DEFAULT_REFINEMENT_MAX_ITERATIONS`] (10: the PnP start is close, so a few
+    /// suffice).
+    pub max_iterations: usize,
+    /// Gauss–Newton iterations of the adjustment whose pose only re-selects the inliers: that
+    /// pose needs to be good enough to choose inliers, not converged. Default
+    /// [`DEFAULT_RESELECTION_ITERATIONS`] (2 instead of about 6 leave the results unchanged at
+    /// a fraction of the cost; docs/performance.md).
+    pub reselection_iterations: usize,
+    /// After the first adjustment, correspondences are re-selected with this reprojection
+    /// bound (px, left image and disparity) and the pose refined once more on them. Default
+    /// [`DEFAULT_RESELECTION_THRESHOLD_PX`].
+    pub reselection_threshold_px: f64,
+}
+
+impl Default for RefinementParams {
+    fn default() -> Self {
+        Self {
+            huber_threshold_px: DEFAULT_HUBER_THRESHOLD_PX,
+            max_iterations: DEFAULT_REFINEMENT_MAX_ITERATIONS,
+            reselection_iterations: DEFAULT_RESELECTION_ITERATIONS,
+            reselection_threshold_px: DEFAULT_RESELECTION_THRESHOLD_PX,
+        }
+    }
+}
+
+impl RefinementParams {
+    /// Whether every value is the default (the block is then not written).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+impl Validate for RefinementParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("huber_threshold_px", self.huber_threshold_px, 1e-3, 1000.0);
+        v.range("max_iterations", self.max_iterations, 1, 1000);
+        v.range(
+            "reselection_iterations",
+            self.reselection_iterations,
+            1,
+            1000,
+        );
+        v.range(
+            "reselection_threshold_px",
+            self.reselection_threshold_px,
+            1e-3,
+            1000.0,
+        );
+    }
+}
+
+/// Lucas–Kanade refinement of the temporal matches (`temporal.subpixel`). The window is not
+/// here: it is the compile-time `vo_vision::klt::KLT_WINDOW_PX` (11 px), since the kernels'
+/// window rows are fixed-size arrays laid out in one AVX2 register of 16 i16 lanes. The
+/// minimum eigenvalue stays OpenCV's default `minEigThreshold`, which the agreement with
+/// OpenCV's `calcOpticalFlowPyrLK` is tested at. Omitted from written configs when all default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KltRefinementParams {
+    /// A refinement that moves the point further than this (px) from the matched keypoint has
+    /// locked onto something else; the match is dropped. Default
+    /// [`DEFAULT_KLT_MAX_CORRECTION_PX`].
+    pub max_correction_px: f64,
+    /// Lucas–Kanade stops after this many iterations or when a step is below `converged_px`.
+    /// Default [`DEFAULT_KLT_MAX_ITERATIONS`] (20: most points converge early and the rest
+    /// need the iterations, so a lower cap saves little and costs accuracy;
+    /// docs/performance.md).
+    pub max_iterations: u32,
+    /// A step shorter than this (px) ends the iterations. Default
+    /// [`DEFAULT_KLT_CONVERGED_PX`].
+    pub converged_px: f64,
+}
+
+impl Default for KltRefinementParams {
+    fn default() -> Self {
+        Self {
+            max_correction_px: DEFAULT_KLT_MAX_CORRECTION_PX,
+            max_iterations: DEFAULT_KLT_MAX_ITERATIONS,
+            converged_px: DEFAULT_KLT_CONVERGED_PX,
+        }
+    }
+}
+
+impl KltRefinementParams {
+    /// Whether every value is the default (the block is then not written).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+impl Validate for KltRefinementParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("max_correction_px", self.max_correction_px, 1e-3, 1000.0);
+        v.range("max_iterations", self.max_iterations, 1, 1000);
+        v.range("converged_px", self.converged_px, 1e-6, 10.0);
     }
 }
 
@@ -246,6 +439,12 @@ pub struct OdometryConfig {
     pub pnp: PnpParams,
     /// Feature bucketing.
     pub bucketing: BucketingParams,
+    /// The stereo refinement of the motion (written only when not all default).
+    #[serde(skip_serializing_if = "RefinementParams::is_default")]
+    pub refinement: RefinementParams,
+    /// Lucas–Kanade refinement of the temporal matches (written only when not all default).
+    #[serde(skip_serializing_if = "KltRefinementParams::is_default")]
+    pub klt: KltRefinementParams,
     /// Detect and describe the left and right image on two threads at once (the pair's two
     /// extractions are independent), then match the pair on one thread while the other
     /// searches the previous frame's features in the left image. The results are those of
@@ -263,6 +462,8 @@ impl Default for OdometryConfig {
             temporal: TemporalMatchParams::default(),
             pnp: PnpParams::default(),
             bucketing: BucketingParams::default(),
+            refinement: RefinementParams::default(),
+            klt: KltRefinementParams::default(),
             parallel_extraction: false,
         }
     }
@@ -291,6 +492,8 @@ impl Validate for OdometryConfig {
         v.nested("temporal", &self.temporal);
         v.nested("pnp", &self.pnp);
         v.nested("bucketing", &self.bucketing);
+        v.nested("refinement", &self.refinement);
+        v.nested("klt", &self.klt);
     }
 }
 
@@ -408,6 +611,115 @@ mod tests {
                 "{json}"
             );
         }
+    }
+
+    #[test]
+    fn tuned_values_default_to_the_former_constants() {
+        let c = OdometryConfig::default();
+        assert_eq!(c.temporal.retry_radius_factor, 3.0);
+        assert_eq!(c.temporal.weak_tracking_fraction, 0.1);
+        assert_eq!(c.pnp.max_translation_per_frame_m, 10.0);
+        let r = &c.refinement;
+        assert_eq!(
+            (
+                r.huber_threshold_px,
+                r.max_iterations,
+                r.reselection_iterations,
+                r.reselection_threshold_px
+            ),
+            (1.0, 10, 2, 2.0)
+        );
+        let k = &c.klt;
+        assert_eq!(
+            (k.max_correction_px, k.max_iterations, k.converged_px),
+            (2.0, 20, 0.01)
+        );
+    }
+
+    /// Default tuned values are not written, so configs, records and job ids hashed from
+    /// them read and write as before the keys existed; a changed one is written and reads back.
+    #[test]
+    fn default_tuned_values_are_not_written() {
+        let text = serde_json::to_string(&OdometryConfig::default()).unwrap();
+        for key in [
+            "retry_radius_factor",
+            "weak_tracking_fraction",
+            "max_translation_per_frame_m",
+            "refinement",
+            "klt",
+        ] {
+            let key = format!("\"{key}\":");
+            assert!(!text.contains(&key), "{key} in {text}");
+        }
+        let mut c = OdometryConfig::default();
+        c.temporal.retry_radius_factor = 1.0;
+        c.pnp.max_translation_per_frame_m = 5.0;
+        c.refinement.max_iterations = 1;
+        c.klt.converged_px = 0.1;
+        let text = serde_json::to_string(&c).unwrap();
+        assert!(text.contains(r#""retry_radius_factor":1.0"#), "{text}");
+        assert!(text.contains(r#""refinement":{"#), "{text}");
+        assert!(!text.contains("weak_tracking_fraction"), "{text}");
+        let back: OdometryConfig = from_json_str(&text, "c.json").unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn nonsensical_tuned_values_are_refused_naming_their_key() {
+        for (json, path) in [
+            (
+                r#"{"temporal": {"retry_radius_factor": 0.5}}"#,
+                "temporal.retry_radius_factor",
+            ),
+            (
+                r#"{"temporal": {"weak_tracking_fraction": 1.5}}"#,
+                "temporal.weak_tracking_fraction",
+            ),
+            (
+                r#"{"temporal": {"weak_tracking_fraction": -0.1}}"#,
+                "temporal.weak_tracking_fraction",
+            ),
+            (
+                r#"{"pnp": {"max_translation_per_frame_m": 0.0}}"#,
+                "pnp.max_translation_per_frame_m",
+            ),
+            (
+                r#"{"refinement": {"huber_threshold_px": -1.0}}"#,
+                "refinement.huber_threshold_px",
+            ),
+            (
+                r#"{"refinement": {"max_iterations": 0}}"#,
+                "refinement.max_iterations",
+            ),
+            (
+                r#"{"refinement": {"reselection_iterations": 0}}"#,
+                "refinement.reselection_iterations",
+            ),
+            (
+                r#"{"refinement": {"reselection_threshold_px": 0.0}}"#,
+                "refinement.reselection_threshold_px",
+            ),
+            (
+                r#"{"klt": {"max_correction_px": 0.0}}"#,
+                "klt.max_correction_px",
+            ),
+            (r#"{"klt": {"max_iterations": 0}}"#, "klt.max_iterations"),
+            (r#"{"klt": {"converged_px": 0.0}}"#, "klt.converged_px"),
+        ] {
+            let err = from_json_str::<OdometryConfig>(json, "c.json").unwrap_err();
+            assert_eq!(err.path, format!("c.json: {path}"), "{json}");
+            assert!(err.message.contains("out of range"), "{json}: {err}");
+        }
+        // NaN cannot be written in JSON; the validator refuses it all the same.
+        let mut c = OdometryConfig::default();
+        c.temporal.weak_tracking_fraction = f64::NAN;
+        let mut v = Validator::new();
+        c.validate(&mut v);
+        let err = v.finish("").unwrap_err();
+        assert_eq!(err.path, "temporal.weak_tracking_fraction");
+        let err =
+            from_json_str::<OdometryConfig>(r#"{"klt": {"window_px": 15}}"#, "c.json").unwrap_err();
+        assert!(err.to_string().contains("klt.window_px"), "{err}");
     }
 
     #[test]

@@ -17,20 +17,33 @@
 use nalgebra::Point2;
 use vo_dataset::GrayImage;
 
+use vo_config::KltRefinementParams;
+
 use crate::VisionError;
 
 /// Lucas–Kanade window (px): large enough for texture, small enough to stay on one surface;
 /// 11 rather than 15 costs about half as much for the same accuracy (docs/performance.md).
+///
+/// A compile-time constant, not a configuration key: it sizes the template's arrays
+/// (`[Row; SIDE]`), and each window row is one AVX2 register of `LANES` (16) i16 lanes in the
+/// `LANE_COLUMN` interleaving, with ROW_BYTES read per row. Another width needs another lane
+/// layout (more than 16 columns do not fit a register), so a run-time window would mean
+/// either a kernel instantiated per allowed width or loops that give up the register layout,
+/// and agreement with OpenCV retested for each.
 pub const KLT_WINDOW_PX: i32 = 11;
-/// A refinement that moves the point further than this (px) from the matched keypoint has
-/// locked onto something else; the match is dropped.
-pub const KLT_MAX_CORRECTION_PX: f64 = 2.0;
+/// The default of the odometry's `klt.max_correction_px`: a refinement that moves the point
+/// further than this (px) from the matched keypoint has locked onto something else; the match
+/// is dropped.
+pub const KLT_MAX_CORRECTION_PX: f64 = vo_config::DEFAULT_KLT_MAX_CORRECTION_PX;
 
-/// Lucas–Kanade stops after this many iterations or when a step is below KLT_CONVERGED_PX.
-/// Most points converge early and the rest need the iterations, so a lower cap saves little
-/// and costs accuracy (docs/performance.md).
-pub const KLT_MAX_ITERATIONS: i32 = 20;
-pub const KLT_CONVERGED_PX: f64 = 0.01;
+/// The default of the odometry's `klt.max_iterations`: Lucas–Kanade stops after this many
+/// iterations or when a step is below `klt.converged_px` ([`KLT_CONVERGED_PX`]). Most points
+/// converge early and the rest need the iterations, so a lower cap saves little and costs
+/// accuracy (docs/performance.md).
+pub const KLT_MAX_ITERATIONS: i32 = vo_config::DEFAULT_KLT_MAX_ITERATIONS as i32;
+/// The default of the odometry's `klt.converged_px`: a step below this (px) ends the
+/// iterations.
+pub const KLT_CONVERGED_PX: f64 = vo_config::DEFAULT_KLT_CONVERGED_PX;
 
 /// A window whose gradient matrix has a smaller eigenvalue than this per pixel (grey levels²
 /// per px²) has no texture to align: OpenCV's default `minEigThreshold` of 1e-4, which it
@@ -121,14 +134,34 @@ impl Kernel {
     }
 }
 
+/// The iteration bounds of `KltRefinementParams` in the kernels' units.
+#[derive(Clone, Copy, Debug)]
+struct Limits {
+    max_correction_px: f64,
+    max_iterations: i32,
+    /// The convergence step, squared (px²).
+    converged2: f32,
+}
+
+impl Limits {
+    fn of(params: &KltRefinementParams) -> Self {
+        Self {
+            max_correction_px: params.max_correction_px,
+            max_iterations: i32::try_from(params.max_iterations).unwrap_or(i32::MAX),
+            converged2: (params.converged_px * params.converged_px) as f32,
+        }
+    }
+}
+
 /// Refines `guesses` (current image) of the points `reference_points` (reference image).
 /// `None` where Lucas–Kanade failed (no texture, the window left the image) or moved the point
-/// implausibly far.
+/// further than `params.max_correction_px`.
 pub fn refine_matches(
     reference: &GrayImage,
     current: &GrayImage,
     reference_points: &[Point2<f64>],
     guesses: &[Point2<f64>],
+    params: &KltRefinementParams,
 ) -> Result<Vec<Option<Point2<f64>>>, VisionError> {
     refine_matches_with(
         Kernel::detect(),
@@ -136,6 +169,7 @@ pub fn refine_matches(
         current,
         reference_points,
         guesses,
+        Limits::of(params),
     )
 }
 
@@ -145,6 +179,7 @@ fn refine_matches_with(
     current: &GrayImage,
     reference_points: &[Point2<f64>],
     guesses: &[Point2<f64>],
+    limits: Limits,
 ) -> Result<Vec<Option<Point2<f64>>>, VisionError> {
     if reference_points.len() != guesses.len() {
         return Err(VisionError::KltPoints {
@@ -158,15 +193,27 @@ fn refine_matches_with(
     }
     let mut refined = Vec::with_capacity(guesses.len());
     match kernel {
-        Kernel::Portable => {
-            refine_all::<false>(reference, current, reference_points, guesses, &mut refined)
-        }
+        Kernel::Portable => refine_all::<false>(
+            reference,
+            current,
+            reference_points,
+            guesses,
+            limits,
+            &mut refined,
+        ),
         // SAFETY: Kernel::Avx2 is only chosen (Kernel::detect through the process's probe,
         // and tests that check the same) when the CPU has AVX2, the only feature
         // `refine_all_avx2` is compiled for.
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2 => unsafe {
-            refine_all_avx2(reference, current, reference_points, guesses, &mut refined)
+            refine_all_avx2(
+                reference,
+                current,
+                reference_points,
+                guesses,
+                limits,
+                &mut refined,
+            )
         },
     }
     Ok(refined)
@@ -180,9 +227,17 @@ unsafe fn refine_all_avx2(
     current: &GrayImage,
     reference_points: &[Point2<f64>],
     guesses: &[Point2<f64>],
+    limits: Limits,
     refined: &mut Vec<Option<Point2<f64>>>,
 ) {
-    refine_all::<true>(reference, current, reference_points, guesses, refined)
+    refine_all::<true>(
+        reference,
+        current,
+        reference_points,
+        guesses,
+        limits,
+        refined,
+    )
 }
 
 /// The per-point loop; `AVX2` selects the kernel and may only be true when the CPU has AVX2.
@@ -192,6 +247,7 @@ fn refine_all<const AVX2: bool>(
     current: &GrayImage,
     reference_points: &[Point2<f64>],
     guesses: &[Point2<f64>],
+    limits: Limits,
     refined: &mut Vec<Option<Point2<f64>>>,
 ) {
     // One template for all points, overwritten in place: a Template is 1 KB, which returning
@@ -201,11 +257,11 @@ fn refine_all<const AVX2: bool>(
         if !fill_template::<AVX2>(&mut template, reference, p.x as f32, p.y as f32) {
             return None;
         }
-        let (x, y) = track::<AVX2>(&template, current, g.x as f32, g.y as f32)?;
+        let (x, y) = track::<AVX2>(&template, current, g.x as f32, g.y as f32, &limits)?;
         let refined = Point2::new(f64::from(x), f64::from(y));
         (refined.x.is_finite()
             && refined.y.is_finite()
-            && (refined - g).norm() <= KLT_MAX_CORRECTION_PX)
+            && (refined - g).norm() <= limits.max_correction_px)
             .then_some(refined)
     }));
 }
@@ -518,16 +574,23 @@ unsafe fn store_row(row: &mut Row, v: std::arch::x86_64::__m256i) {
 }
 
 /// Aligns the template with `image` from the guess (x, y); the aligned position, or `None`
-/// when the window leaves the image. `AVX2` may only be true when the CPU has AVX2.
+/// when the window leaves the image; at most `limits.max_iterations` steps. `AVX2` may only be
+/// true when the CPU has AVX2.
 #[inline(always)]
-fn track<const AVX2: bool>(t: &Template, image: &GrayImage, x: f32, y: f32) -> Option<(f32, f32)> {
+fn track<const AVX2: bool>(
+    t: &Template,
+    image: &GrayImage,
+    x: f32,
+    y: f32,
+    limits: &Limits,
+) -> Option<(f32, f32)> {
     let (mut left, mut top) = (x - HALF, y - HALF);
     let mut result = (x, y);
     let width = image.width as usize;
     let (w, h) = (image.width as f32, image.height as f32);
     let mut previous = (0f32, 0f32);
-    let eps2 = (KLT_CONVERGED_PX * KLT_CONVERGED_PX) as f32;
-    for iteration in 0..KLT_MAX_ITERATIONS {
+    let eps2 = limits.converged2;
+    for iteration in 0..limits.max_iterations {
         if !(left.is_finite() && top.is_finite()) {
             return None;
         }
@@ -728,6 +791,10 @@ unsafe fn lane_sum(v: std::arch::x86_64::__m256i) -> i64 {
 mod tests {
     use super::*;
 
+    fn defaults() -> Limits {
+        Limits::of(&KltRefinementParams::default())
+    }
+
     /// A smooth texture and the same texture moved by (dx, dy), sampled analytically.
     fn shifted_pair(dx: f32, dy: f32) -> (GrayImage, GrayImage) {
         let (w, h) = (160u32, 90u32);
@@ -759,8 +826,8 @@ mod tests {
             .collect();
         // The kernel this CPU runs, and the portable one.
         for refined in [
-            refine_matches(&a, &b, &points, &guesses).unwrap(),
-            refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses).unwrap(),
+            refine_matches(&a, &b, &points, &guesses, &KltRefinementParams::default()).unwrap(),
+            refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses, defaults()).unwrap(),
         ] {
             for (p, r) in points.iter().zip(&refined) {
                 let r = r.expect("tracked");
@@ -776,7 +843,10 @@ mod tests {
     fn flat_patches_borders_and_far_corrections_are_refused() {
         let flat = GrayImage::filled(100, 60, 90);
         let p = [Point2::new(50.0, 30.0)];
-        assert_eq!(refine_matches(&flat, &flat, &p, &p).unwrap(), vec![None]);
+        assert_eq!(
+            refine_matches(&flat, &flat, &p, &p, &KltRefinementParams::default()).unwrap(),
+            vec![None]
+        );
         let (a, b) = shifted_pair(0.0, 0.0);
         // Windows (with the gradient's border) leaving the image, and non-finite input.
         let edge = [
@@ -785,18 +855,32 @@ mod tests {
             Point2::new(f64::NAN, 5.0),
         ];
         assert_eq!(
-            refine_matches(&a, &b, &edge, &edge).unwrap(),
+            refine_matches(&a, &b, &edge, &edge, &KltRefinementParams::default()).unwrap(),
             vec![None, None, None]
         );
         // The texture moved 3 px but the guess says 0: KLT finds it, beyond the allowed
         // correction from the matched keypoint.
         let (a, b) = shifted_pair(3.0, 0.0);
         let p = [Point2::new(80.0, 45.0)];
-        let moved = refine_matches(&a, &b, &p, &[Point2::new(82.0, 45.0)]).unwrap();
+        let moved = refine_matches(
+            &a,
+            &b,
+            &p,
+            &[Point2::new(82.0, 45.0)],
+            &KltRefinementParams::default(),
+        )
+        .unwrap();
         assert!(moved[0].is_some());
-        let far = refine_matches(&a, &b, &p, &[Point2::new(79.0, 45.0)]).unwrap();
+        let far = refine_matches(
+            &a,
+            &b,
+            &p,
+            &[Point2::new(79.0, 45.0)],
+            &KltRefinementParams::default(),
+        )
+        .unwrap();
         assert_eq!(far, vec![None]);
-        assert!(refine_matches(&a, &b, &p, &[]).is_err());
+        assert!(refine_matches(&a, &b, &p, &[], &KltRefinementParams::default()).is_err());
     }
 
     /// Deterministic pseudo-random numbers (a 64-bit LCG, Knuth's MMIX constants).
@@ -962,8 +1046,10 @@ mod tests {
         for (name, a, b) in test_images() {
             let (points, guesses) = test_points(&a, &mut rng);
             let portable =
-                refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses).unwrap();
-            let avx2 = refine_matches_with(Kernel::Avx2, &a, &b, &points, &guesses).unwrap();
+                refine_matches_with(Kernel::Portable, &a, &b, &points, &guesses, defaults())
+                    .unwrap();
+            let avx2 =
+                refine_matches_with(Kernel::Avx2, &a, &b, &points, &guesses, defaults()).unwrap();
             assert_eq!(portable, avx2, "{name}");
             let tracked = portable.iter().flatten().count();
             assert!(

@@ -18,26 +18,6 @@ use crate::refine::{
 use crate::subpixel::refine_disparity;
 use crate::{Descriptors, FeatureExtractor, Keypoint, VisionError};
 
-/// A frame-to-frame translation above this (m) is a failed estimate, not motion: 10 m in
-/// 0.1 s is 360 km/h.
-pub const MAX_TRANSLATION_PER_FRAME_M: f64 = 10.0;
-/// After the stereo refinement, correspondences are re-selected with this reprojection bound
-/// (px) and the pose refined once more on them.
-pub const REFINED_INLIER_THRESHOLD_PX: f64 = 2.0;
-/// Gauss–Newton iterations of the adjustment whose pose only re-selects the inliers: that pose
-/// needs to be good enough to choose inliers, not converged, so 2 instead of about 6 leave the
-/// results unchanged at a fraction of the cost (measured: docs/performance.md).
-pub const RESELECTION_ITERATIONS: usize = 2;
-
-/// When tracking fails with the prior's search window, it is retried once in a window this many
-/// times larger (20 px → 60 px: a yaw step of 5°/frame at the image centre).
-pub const RETRY_RADIUS_FACTOR: f64 = 3.0;
-
-/// A motion supported by fewer inliers than this fraction of the reference's features is
-/// suspect (well tracked frames keep several times as many; docs/performance.md) and is
-/// checked by a wider search.
-pub const WEAK_TRACKING_FRACTION: f64 = 0.1;
-
 /// Wall time of each stage of one frame, milliseconds, from a monotonic clock.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimings {
@@ -946,8 +926,8 @@ impl StereoOdometry {
     /// Matches the reference into the current frame and estimates `T_cur_ref`. The prior can
     /// be wrong without tracking being lost (a turn begins or ends, the road jolts): the window
     /// then holds few true matches, and RANSAC fails or settles on a handful of look-alikes.
-    /// Either way, search once more in a window RETRY_RADIUS_FACTOR times larger and keep the
-    /// better-supported motion. Not the wide window at once: with hundreds of candidates per
+    /// Either way, search once more in a window `temporal.retry_radius_factor` times larger
+    /// and keep the better-supported motion. Not the wide window at once: with hundreds of candidates per
     /// feature the ratio test passes more look-alikes.
     fn track(
         &self,
@@ -965,10 +945,11 @@ impl StereoOdometry {
         let first = self.attempt(
             reference, current, frame_left, &prior, radius, prefetched, timings,
         );
-        let weak_below = (WEAK_TRACKING_FRACTION * reference.points.len() as f64) as usize;
+        let temporal = &self.config.temporal;
+        let weak_below = (temporal.weak_tracking_fraction * reference.points.len() as f64) as usize;
         let weak = first.motion.is_err() || first.support().inliers < weak_below;
         let attempt = if weak && radius < wide {
-            let retry_radius = (radius * RETRY_RADIUS_FACTOR).min(wide);
+            let retry_radius = (radius * temporal.retry_radius_factor).min(wide);
             let second = self.attempt(
                 reference,
                 current,
@@ -1107,7 +1088,13 @@ impl StereoOdometry {
             .iter()
             .map(|m| keypoint_pixel(&left[m.target]))
             .collect();
-        match refine_matches(&reference.image, current_left, &ref_pts, &guesses) {
+        match refine_matches(
+            &reference.image,
+            current_left,
+            &ref_pts,
+            &guesses,
+            &self.config.klt,
+        ) {
             Ok(refined) => matches
                 .iter()
                 .zip(refined)
@@ -1180,7 +1167,7 @@ impl StereoOdometry {
             }
         };
         let t = estimate.t_cur_ref.translation.vector.norm();
-        if !t.is_finite() || t > MAX_TRANSLATION_PER_FRAME_M {
+        if !t.is_finite() || t > self.config.pnp.max_translation_per_frame_m {
             return Err(MotionFailure {
                 loss: (
                     LossCause::ImplausibleMotion,
@@ -1227,15 +1214,17 @@ impl StereoOdometry {
         // estimate); one more Gauss–Newton step with δ free, at the converged pose and points,
         // only teaches the running estimate.
         let held = self.disparity_offset.held();
+        let refinement = &self.config.refinement;
         let first = refine_two_frame_with(
             &solution.pose,
             &inlier_obs,
             &self.rig,
             &TwoFrameOptions {
                 offset_prior: held,
-                max_iterations: RESELECTION_ITERATIONS,
+                max_iterations: refinement.reselection_iterations,
                 learn_offset: None,
                 scale_by_residuals: true,
+                huber_threshold_px: refinement.huber_threshold_px,
             },
         );
         let offset = if held.is_some() {
@@ -1253,8 +1242,8 @@ impl StereoOdometry {
                     right_x: o.cur_right_x.map(|x| x - offset),
                 };
                 residuals(&first, &s, &self.rig).is_some_and(|(r, _)| {
-                    r.x.hypot(r.y) < REFINED_INLIER_THRESHOLD_PX
-                        && r.z.abs() < REFINED_INLIER_THRESHOLD_PX
+                    r.x.hypot(r.y) < refinement.reselection_threshold_px
+                        && r.z.abs() < refinement.reselection_threshold_px
                 })
             })
             .collect();
@@ -1274,9 +1263,10 @@ impl StereoOdometry {
             &self.rig,
             &TwoFrameOptions {
                 offset_prior: held,
-                max_iterations: crate::refine::MAX_ITERATIONS,
+                max_iterations: refinement.max_iterations,
                 learn_offset: self.disparity_offset.prior(),
                 scale_by_residuals: true,
+                huber_threshold_px: refinement.huber_threshold_px,
             },
         );
         MotionEstimate {

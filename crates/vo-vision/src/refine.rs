@@ -12,11 +12,12 @@ use nalgebra::{
 };
 use vo_geometry::{Pose, StereoRig};
 
-/// Residuals beyond this (px) are down-weighted linearly (Huber): inlier feature noise on KITTI
-/// is about a pixel.
-pub const HUBER_THRESHOLD_PX: f64 = 1.0;
-/// Gauss–Newton iterations; the PnP start is close, so a few suffice.
-pub const MAX_ITERATIONS: usize = 10;
+/// The default Huber threshold (px), the odometry's `refinement.huber_threshold_px`: residuals
+/// beyond it are down-weighted linearly; inlier feature noise on KITTI is about a pixel.
+pub const HUBER_THRESHOLD_PX: f64 = vo_config::DEFAULT_HUBER_THRESHOLD_PX;
+/// The default Gauss–Newton iterations (the odometry's `refinement.max_iterations`); the PnP
+/// start is close, so a few suffice.
+pub const MAX_ITERATIONS: usize = vo_config::DEFAULT_REFINEMENT_MAX_ITERATIONS;
 /// Stop when the update is below this (radians / metres / px): 10 µm per frame is three orders
 /// of magnitude below the per-frame error on KITTI (about a centimetre). The Huber reweighting
 /// converges linearly, so a tighter bound ran all MAX_ITERATIONS every time for nothing (steps
@@ -55,13 +56,21 @@ pub fn residuals(
     ))
 }
 
-fn huber_weight(r: f64) -> f64 {
+/// The Huber weight of residual `r` (px) at `threshold` (px).
+#[inline]
+fn huber_weight_at(r: f64, threshold: f64) -> f64 {
     let a = r.abs();
-    if a <= HUBER_THRESHOLD_PX {
+    if a <= threshold {
         1.0
     } else {
-        HUBER_THRESHOLD_PX / a
+        threshold / a
     }
+}
+
+/// The Huber weight at the default threshold, [`HUBER_THRESHOLD_PX`].
+#[cfg(test)]
+fn huber_weight(r: f64) -> f64 {
+    huber_weight_at(r, HUBER_THRESHOLD_PX)
 }
 
 /// One feature seen in both frames: in the reference pair (always stereo) and now.
@@ -124,6 +133,7 @@ fn refine_two_frame(
             max_iterations: MAX_ITERATIONS,
             learn_offset: None,
             scale_by_residuals: false,
+            huber_threshold_px: HUBER_THRESHOLD_PX,
         },
     )
 }
@@ -147,6 +157,9 @@ pub struct TwoFrameOptions {
     /// Matches are often far better than a pixel (a third of one on synthetic sequences): at
     /// 1 px the frame's offset evidence was undercounted about tenfold against the prior.
     pub scale_by_residuals: bool,
+    /// Residuals beyond this (px) are down-weighted linearly (Huber); the odometry's
+    /// `refinement.huber_threshold_px`, by default [`HUBER_THRESHOLD_PX`].
+    pub huber_threshold_px: f64,
 }
 
 /// The residual variance used with [`TwoFrameOptions::scale_by_residuals`] is at least this
@@ -197,7 +210,9 @@ struct PointBlock {
 /// reference right image's δ coupling) and Q the point's inverse information in camera
 /// coordinates, takes 4×4 algebra and one expansion by B, instead of the 7×3 coupling and
 /// rank-one 7×7 updates per residual. Same normal equations; the sums are ordered
-/// differently (agreement with the former implementation is tested to 1e-9).
+/// differently (agreement with the former implementation is tested to 1e-9). Residuals are
+/// weighted by Huber at `huber_threshold_px`.
+#[allow(clippy::too_many_arguments)]
 fn linearize(
     pose: &Pose,
     observations: &[TwoFrameObservation],
@@ -205,8 +220,10 @@ fn linearize(
     offset: f64,
     estimate_offset: bool,
     rig: &StereoRig,
+    huber_threshold_px: f64,
     blocks: &mut Vec<Option<PointBlock>>,
 ) -> Linearization {
+    let huber_weight = |r: f64| huber_weight_at(r, huber_threshold_px);
     let c = rig.camera;
     let b = rig.baseline;
     // d(u, v)/d(P) of a pinhole projection at P (camera frame), and d(u_right)/d(P).
@@ -502,6 +519,7 @@ pub fn refine_two_frame_with(
             offset,
             estimate_offset,
             rig,
+            options.huber_threshold_px,
             &mut blocks,
         );
         if lin.usable < 3 {
@@ -549,7 +567,16 @@ pub fn refine_two_frame_with(
         // Without a learning step the frame teaches nothing (information 0), whatever the
         // held prior's adjustment reported.
         solution.disparity_offset_information = 0.0;
-        let mut lin = linearize(&pose, observations, &points, offset, true, rig, &mut blocks);
+        let mut lin = linearize(
+            &pose,
+            observations,
+            &points,
+            offset,
+            true,
+            rig,
+            options.huber_threshold_px,
+            &mut blocks,
+        );
         if lin.usable >= 3 {
             let variance = data_variance(&lin, options.scale_by_residuals);
             let data_information = marginal_offset_information(&lin.s) / variance;
@@ -987,6 +1014,7 @@ mod tests {
                 max_iterations: MAX_ITERATIONS,
                 learn_offset: Some(learn),
                 scale_by_residuals: false,
+                huber_threshold_px: HUBER_THRESHOLD_PX,
             },
         );
         // Both see the 0.3 px (the prior pulls towards 0: 80 points are little evidence) and
@@ -1048,6 +1076,7 @@ mod tests {
                     max_iterations: MAX_ITERATIONS,
                     learn_offset: Some(learn),
                     scale_by_residuals,
+                    huber_threshold_px: HUBER_THRESHOLD_PX,
                 },
             )
         };
@@ -1107,6 +1136,7 @@ mod tests {
                     max_iterations,
                     learn_offset: None,
                     scale_by_residuals: false,
+                    huber_threshold_px: HUBER_THRESHOLD_PX,
                 },
             )
             .pose
@@ -1320,6 +1350,7 @@ mod tests {
             offset,
             true,
             &rig,
+            HUBER_THRESHOLD_PX,
             &mut blocks,
         );
         assert_eq!(lin.usable, observations.len(), "every point is usable");
@@ -1360,6 +1391,7 @@ mod tests {
             offset,
             false,
             &rig,
+            HUBER_THRESHOLD_PX,
             &mut blocks,
         );
         let at_zero = numerical_reduced_system(&pose, &points, 0.0, &observations, &rig);
@@ -1405,6 +1437,7 @@ mod tests {
                         max_iterations,
                         learn_offset,
                         scale_by_residuals: false,
+                        huber_threshold_px: HUBER_THRESHOLD_PX,
                     });
                 }
             }
@@ -1489,6 +1522,7 @@ mod tests {
                 sigma_px: 0.5,
             }),
             scale_by_residuals: false,
+            huber_threshold_px: HUBER_THRESHOLD_PX,
         };
         type Refine =
             fn(&Pose, &[TwoFrameObservation], &StereoRig, &TwoFrameOptions) -> TwoFrameSolution;

@@ -6,7 +6,7 @@
 use nalgebra::Point2;
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector, CV_8UC1};
 use opencv::prelude::*;
-use vo_config::{DetectorKind, OdometryConfig};
+use vo_config::{DetectorKind, KltRefinementParams, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;
 use vo_dataset::{CameraPair, FrameSelection, GrayImage, KittiSequence, StereoDataset};
 use vo_vision::klt::{
@@ -129,8 +129,14 @@ fn agrees_with_opencv_on_real_frames() {
     let mut differences = Vec::new();
     let (mut both, mut only_ours, mut only_opencv) = (0usize, 0usize, 0usize);
     for case in cases() {
-        let ours =
-            refine_matches(&case.reference, &case.current, &case.points, &case.guesses).unwrap();
+        let ours = refine_matches(
+            &case.reference,
+            &case.current,
+            &case.points,
+            &case.guesses,
+            &KltRefinementParams::default(),
+        )
+        .unwrap();
         let theirs = opencv_lk(&case.reference, &case.current, &case.points, &case.guesses);
         for (a, b) in ours.iter().zip(&theirs) {
             match (a, b) {
@@ -189,8 +195,14 @@ fn time_against_opencv() {
                 for c in &cases {
                     match which {
                         0 => drop(std::hint::black_box(
-                            refine_matches(&c.reference, &c.current, &c.points, &c.guesses)
-                                .unwrap(),
+                            refine_matches(
+                                &c.reference,
+                                &c.current,
+                                &c.points,
+                                &c.guesses,
+                                &KltRefinementParams::default(),
+                            )
+                            .unwrap(),
                         )),
                         1 => drop(std::hint::black_box(
                             f32_reference::refine_matches(

@@ -1,0 +1,157 @@
+//! The tuned values in `OdometryConfig` (`temporal.retry_radius_factor`,
+//! `temporal.weak_tracking_fraction`, `pnp.max_translation_per_frame_m`, `refinement.*`,
+//! `klt.*`) reach the odometry: on the carried KITTI 06 excerpt, their defaults give the default
+//! run and a changed value changes what it should.
+
+use vo_config::{DetectorKind, OdometryConfig};
+use vo_dataset::testdata::carried_kitti_root;
+use vo_dataset::{CameraPair, FrameSelection, KittiSequence};
+use vo_vision::runner::{run_sequence, RunOutput};
+use vo_vision::{FrameRecord, FrameStatus, LossCause, StageTimings};
+
+fn carried() -> KittiSequence {
+    KittiSequence::open(
+        &carried_kitti_root(),
+        "06",
+        CameraPair::Gray,
+        FrameSelection::default(),
+    )
+    .unwrap()
+}
+
+fn run(seq: &KittiSequence, config: &OdometryConfig) -> RunOutput {
+    run_sequence(seq, config, |_, _| {}).unwrap()
+}
+
+/// Records without their timings (which differ from run to run).
+fn counts(records: &[FrameRecord]) -> Vec<FrameRecord> {
+    records
+        .iter()
+        .map(|r| FrameRecord {
+            timings: StageTimings::default(),
+            ..r.clone()
+        })
+        .collect()
+}
+
+fn same(a: &RunOutput, b: &RunOutput) -> bool {
+    a.poses_cam0 == b.poses_cam0 && counts(&a.records) == counts(&b.records)
+}
+
+fn fast() -> OdometryConfig {
+    OdometryConfig::with_detector(DetectorKind::Fast)
+}
+
+#[test]
+fn the_defaults_written_out_are_the_default_run() {
+    let seq = carried();
+    let default = run(&seq, &fast());
+    let explicit: OdometryConfig = vo_config::from_json_str(
+        r#"{"detector": "fast",
+            "temporal": {"retry_radius_factor": 3.0, "weak_tracking_fraction": 0.1},
+            "pnp": {"max_translation_per_frame_m": 10.0},
+            "refinement": {"huber_threshold_px": 1.0, "max_iterations": 10,
+                           "reselection_iterations": 2, "reselection_threshold_px": 2.0},
+            "klt": {"max_correction_px": 2.0, "max_iterations": 20, "converged_px": 0.01}}"#,
+        "c.json",
+    )
+    .unwrap();
+    assert_eq!(explicit, fast());
+    assert!(same(&run(&seq, &explicit), &default));
+    assert!(default
+        .records
+        .iter()
+        .skip(1)
+        .all(|r| r.status == FrameStatus::Ok));
+}
+
+/// With every frame's motion taken as weak, the retry runs on every frame: in a window as
+/// large as the first (factor 1) it finds what the first search found, so the run is the one
+/// without retries; three times larger it finds better-supported motions somewhere.
+#[test]
+fn a_retry_factor_of_one_makes_the_retry_no_wider() {
+    let seq = carried();
+    let mut no_retry = fast();
+    no_retry.temporal.weak_tracking_fraction = 0.0;
+    let no_retry = run(&seq, &no_retry);
+
+    let mut same_window = fast();
+    same_window.temporal.weak_tracking_fraction = 1.0;
+    same_window.temporal.retry_radius_factor = 1.0;
+    assert!(same(&run(&seq, &same_window), &no_retry));
+
+    let mut wider = fast();
+    wider.temporal.weak_tracking_fraction = 1.0;
+    let wider = run(&seq, &wider);
+    assert!(!same(&wider, &no_retry), "the wider retry changed nothing");
+}
+
+#[test]
+fn fewer_iterations_change_the_refined_pose() {
+    let seq = carried();
+    let default = run(&seq, &fast());
+    let mut one = fast();
+    one.refinement.max_iterations = 1;
+    let one = run(&seq, &one);
+    assert_ne!(
+        one.poses_cam0, default.poses_cam0,
+        "refinement.max_iterations"
+    );
+    // The records count the same features: only the final adjustment changed.
+    assert_eq!(
+        one.records
+            .iter()
+            .map(|r| r.pnp_inliers)
+            .collect::<Vec<_>>(),
+        default
+            .records
+            .iter()
+            .map(|r| r.pnp_inliers)
+            .collect::<Vec<_>>()
+    );
+
+    let mut huber = fast();
+    huber.refinement.huber_threshold_px = 0.25;
+    assert_ne!(
+        run(&seq, &huber).poses_cam0,
+        default.poses_cam0,
+        "refinement.huber_threshold_px"
+    );
+
+    let mut klt = fast();
+    klt.klt.max_iterations = 1;
+    assert!(!same(&run(&seq, &klt), &default), "klt.max_iterations");
+
+    let mut correction = fast();
+    correction.klt.max_correction_px = 0.05;
+    let correction = run(&seq, &correction);
+    let matches = |o: &RunOutput| o.records.iter().map(|r| r.temporal_matches).sum::<usize>();
+    assert!(
+        matches(&correction) < matches(&default),
+        "klt.max_correction_px: {} vs {}",
+        matches(&correction),
+        matches(&default)
+    );
+}
+
+#[test]
+fn a_tiny_translation_bound_declares_every_motion_implausible() {
+    let seq = carried();
+    let mut config = fast();
+    config.pnp.max_translation_per_frame_m = 1e-3;
+    let out = run(&seq, &config);
+    for r in out.records.iter().skip(1) {
+        assert!(
+            matches!(
+                &r.status,
+                FrameStatus::Lost {
+                    cause: LossCause::ImplausibleMotion,
+                    ..
+                }
+            ),
+            "frame {}: {:?}",
+            r.frame,
+            r.status
+        );
+    }
+}
