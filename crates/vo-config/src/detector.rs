@@ -535,9 +535,43 @@ pub struct DetectorParams {
     pub sift: SiftParams,
     /// XFeat's parameters.
     pub xfeat: XfeatParams,
-    /// Debug knob for the timing-regression check: repeat detection this many times per call,
-    /// an artificial slowdown without a code edit. 1 in any real run.
-    pub debug_repeat_detection: u32,
+    /// Not a setting: the place of the former `debug_repeat_detection` key, which configs,
+    /// records and job ids written before it left the configuration carry as 1. It reads only
+    /// 1 and is written as 1, so they read, write and hash as before.
+    #[doc(hidden)]
+    #[serde(rename = "debug_repeat_detection")]
+    pub retired_repeat_detection: RetiredRepeatDetection,
+    /// Test-only, never read from or written to JSON: detection repeated this many times per
+    /// call, an artificial slowdown for the timing check's own test (`vobench check-timings`'
+    /// hidden `--repeat-detection`). 1 in any real run.
+    #[doc(hidden)]
+    #[serde(skip)]
+    pub repeat_detection: u32,
+}
+
+/// The retired `detector_params.debug_repeat_detection` key: it serialises as `1` and reads
+/// only `1` (another value is an error that names the flag that replaced it).
+#[doc(hidden)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RetiredRepeatDetection;
+
+impl Serialize for RetiredRepeatDetection {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u32(1)
+    }
+}
+
+impl<'de> Deserialize<'de> for RetiredRepeatDetection {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        match u32::deserialize(d)? {
+            1 => Ok(Self),
+            n => Err(serde::de::Error::custom(format!(
+                "{n}: debug_repeat_detection is no longer a configuration key (only the \
+                 former default 1 is read); the timing check's artificial slowdown is \
+                 `vobench check-timings --repeat-detection N`"
+            ))),
+        }
+    }
 }
 
 impl Default for DetectorParams {
@@ -551,7 +585,8 @@ impl Default for DetectorParams {
             akaze: AkazeParams::default(),
             sift: SiftParams::default(),
             xfeat: XfeatParams::default(),
-            debug_repeat_detection: 1,
+            retired_repeat_detection: RetiredRepeatDetection,
+            repeat_detection: 1,
         }
     }
 }
@@ -566,12 +601,7 @@ impl Validate for DetectorParams {
         v.nested("akaze", &self.akaze);
         v.nested("sift", &self.sift);
         v.nested("xfeat", &self.xfeat);
-        v.range(
-            "debug_repeat_detection",
-            self.debug_repeat_detection,
-            1,
-            100,
-        );
+        v.range("repeat_detection", self.repeat_detection, 1, 100);
     }
 }
 
@@ -637,5 +667,41 @@ impl Validate for SiftParams {
         v.range("contrast_threshold", self.contrast_threshold, 0.0, 1.0);
         v.range("edge_threshold", self.edge_threshold, 0.0, 1000.0);
         v.range("sigma", self.sigma, 0.1, 10.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{from_json_str, OdometryConfig};
+
+    /// `detector_params.debug_repeat_detection` left the configuration for a hidden flag of
+    /// `vobench check-timings`; configs written before carry its default 1, which still reads
+    /// and is still written (configs, records and job ids stay byte-identical).
+    #[test]
+    fn the_retired_repeat_knob_reads_only_its_default() {
+        let text = serde_json::to_string(&OdometryConfig::default()).unwrap();
+        assert!(text.contains(r#""debug_repeat_detection":1}"#), "{text}");
+        let c: OdometryConfig = from_json_str(
+            r#"{"detector_params": {"debug_repeat_detection": 1}}"#,
+            "c.json",
+        )
+        .unwrap();
+        assert_eq!(c, OdometryConfig::default());
+        assert_eq!(c.detector_params.repeat_detection, 1);
+        let err = from_json_str::<OdometryConfig>(
+            r#"{"detector_params": {"debug_repeat_detection": 4}}"#,
+            "c.json",
+        )
+        .unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("detector_params.debug_repeat_detection")
+                && err.to_string().contains("--repeat-detection"),
+            "{err}"
+        );
+        // The test-only repeat count is never written.
+        let mut slow = OdometryConfig::default();
+        slow.detector_params.repeat_detection = 4;
+        assert_eq!(serde_json::to_string(&slow).unwrap(), text);
     }
 }

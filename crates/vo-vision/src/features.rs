@@ -167,7 +167,7 @@ impl FeatureExtractor {
             descriptor_kind: descriptor,
             detector: detector_engine,
             descriptor: descriptor_engine,
-            repeat_detection: params.debug_repeat_detection.max(1),
+            repeat_detection: params.repeat_detection.max(1),
         })
     }
 

@@ -729,17 +729,11 @@ fn check_timings_catches_an_artificial_detection_slowdown() {
         baseline.to_str().unwrap(),
     ];
     write_timing_baseline(&common, &baseline, "fast/detect");
-    // Detection repeated 4 times through the debug knob (no code edit); the spread bound is
-    // lifted so a busy test machine cannot turn the verdict into "too noisy".
-    let slow = dir.path().join("slow.json");
-    std::fs::write(
-        &slow,
-        r#"{"detector_params": {"debug_repeat_detection": 4}}"#,
-    )
-    .unwrap();
+    // Detection repeated 4 times through the hidden test flag (no code edit); the spread
+    // bound is lifted so a busy test machine cannot turn the verdict into "too noisy".
     let (code, stdout, stderr) = run(&[
         &common[..],
-        &["--config", slow.to_str().unwrap(), "--max-spread", "100"],
+        &["--repeat-detection", "4", "--max-spread", "100"],
     ]
     .concat());
     assert_eq!(code, 1, "{stdout}{stderr}");

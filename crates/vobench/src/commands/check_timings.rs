@@ -41,10 +41,13 @@ pub struct Args {
     /// Detectors to time (comma-separated). Default: the paper's five.
     #[arg(long, value_delimiter = ',')]
     pub detectors: Option<Vec<DetectorKind>>,
-    /// Odometry configuration (JSON). Its `detector_params.debug_repeat_detection` knob slows
-    /// detection down on purpose, to show the check catches it.
+    /// Odometry configuration (JSON).
     #[arg(long, value_name = "JSON")]
     pub config: Option<PathBuf>,
+    /// Test-only: repeat each detection this many times (1–100), a deliberate slowdown
+    /// without a code edit, to show the check catches it. Hidden from --help.
+    #[arg(long, hide = true, default_value_t = 1)]
+    pub repeat_detection: u32,
     /// Write this run's figures into the baseline as the set of this run's kernel level
     /// (replacing that level's set; the other levels' sets stay).
     #[arg(long)]
@@ -69,7 +72,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--baseline FILE",
         )?,
     };
-    let base_config: vo_config::OdometryConfig = load_config(args.config.as_ref())?;
+    if !(1..=100).contains(&args.repeat_detection) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--repeat-detection must be in 1..=100, got {}",
+            args.repeat_detection
+        )));
+    }
+    let mut base_config: vo_config::OdometryConfig = load_config(args.config.as_ref())?;
+    base_config.detector_params.repeat_detection = args.repeat_detection;
     vo_vision::set_threads(1)?;
     let seq = args.dataset.open()?;
     let n = args.frames.min(seq.len());
