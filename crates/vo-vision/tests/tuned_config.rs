@@ -65,25 +65,32 @@ fn the_defaults_written_out_are_the_default_run() {
         .all(|r| r.status == FrameStatus::Ok));
 }
 
-/// With every frame's motion taken as weak, the retry runs on every frame: in a window as
-/// large as the first (factor 1) it finds what the first search found, so the run is the one
-/// without retries; three times larger it finds better-supported motions somewhere.
+/// A 2 px window about the prior leaves the motions weakly supported, so they are retried.
+/// With a factor of 1 the retry searches the same window and finds what the first search
+/// found: the run is the one that retries nothing (weak fraction 0: no frame fails here).
+/// With a factor of 10 (20 px, the default window) the retries find better-supported motions.
 #[test]
 fn a_retry_factor_of_one_makes_the_retry_no_wider() {
     let seq = carried();
-    let mut no_retry = fast();
-    no_retry.temporal.weak_tracking_fraction = 0.0;
-    let no_retry = run(&seq, &no_retry);
-
-    let mut same_window = fast();
-    same_window.temporal.weak_tracking_fraction = 1.0;
-    same_window.temporal.retry_radius_factor = 1.0;
-    assert!(same(&run(&seq, &same_window), &no_retry));
-
-    let mut wider = fast();
-    wider.temporal.weak_tracking_fraction = 1.0;
-    let wider = run(&seq, &wider);
-    assert!(!same(&wider, &no_retry), "the wider retry changed nothing");
+    let narrow = |fraction: f64, factor: f64| {
+        let mut c = fast();
+        c.temporal.search_radius_px = 2.0;
+        c.temporal.weak_tracking_fraction = fraction;
+        c.temporal.retry_radius_factor = factor;
+        run(&seq, &c)
+    };
+    let inliers = |o: &RunOutput| o.records.iter().map(|r| r.pnp_inliers).sum::<usize>();
+    let no_retry = narrow(0.0, 1.0);
+    assert!(no_retry.records.iter().skip(1).all(|r| !r.status.is_lost()));
+    let same_window = narrow(1.0, 1.0);
+    assert!(same(&same_window, &no_retry));
+    let wider = narrow(1.0, 10.0);
+    assert!(
+        inliers(&wider) > inliers(&same_window),
+        "the wider retry found no better motion: {} vs {} inliers",
+        inliers(&wider),
+        inliers(&same_window)
+    );
 }
 
 #[test]
