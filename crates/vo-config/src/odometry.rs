@@ -16,9 +16,8 @@ pub const TEMPORAL_RATIO: f64 = 0.9;
 /// 5°/frame at the image centre.
 pub const DEFAULT_RETRY_RADIUS_FACTOR: f64 = 3.0;
 
-/// Default of [`TemporalMatchParams::weak_tracking_fraction`]: well tracked frames keep 30–60 %
-/// of the reference's features as inliers on KITTI and on synthetic streets
-/// (docs/performance.md).
+/// Default of [`TemporalMatchParams::weak_tracking_fraction`]: well tracked frames keep several
+/// times as many of the reference's features as inliers (measured: docs/performance.md).
 pub const DEFAULT_WEAK_TRACKING_FRACTION: f64 = 0.1;
 
 /// Default of [`PnpParams::max_translation_per_frame_m`]: 10 m in 0.1 s is 360 km/h.
@@ -43,12 +42,13 @@ pub const DEFAULT_RESELECTION_THRESHOLD_PX: f64 = 2.0;
 /// Default of [`KltRefinementParams::max_correction_px`].
 pub const DEFAULT_KLT_MAX_CORRECTION_PX: f64 = 2.0;
 
-/// Default of [`KltRefinementParams::max_iterations`]: a lower cap saves little and costs accuracy (10
-/// iterations cut KLT's instructions by only 7 % and moved FAST's APE from 0.022 to 0.024 m;
+/// Default of [`KltRefinementParams::max_iterations`]: most points converge early and the rest
+/// need the iterations, so a lower cap saves little and costs accuracy (measured:
 /// docs/performance.md).
 pub const DEFAULT_KLT_MAX_ITERATIONS: u32 = 20;
 
-/// Default of [`KltRefinementParams::converged_px`]: OpenCV's `calcOpticalFlowPyrLK` default criterion.
+/// Default of [`KltRefinementParams::converged_px`]: OpenCV's `calcOpticalFlowPyrLK` default
+/// criterion.
 pub const DEFAULT_KLT_CONVERGED_PX: f64 = 0.01;
 
 /// Stereo matching: the right-image candidates of a left keypoint lie in a band about its row,

@@ -927,8 +927,8 @@ impl StereoOdometry {
     /// be wrong without tracking being lost (a turn begins or ends, the road jolts): the window
     /// then holds few true matches, and RANSAC fails or settles on a handful of look-alikes.
     /// Either way, search once more in a window `temporal.retry_radius_factor` times larger
-    /// and keep the better-supported motion. Not the wide window at once: with hundreds of candidates per
-    /// feature the ratio test passes more look-alikes.
+    /// and keep the better-supported motion. Not the wide window at once: with hundreds of
+    /// candidates per feature the ratio test passes more look-alikes.
     fn track(
         &self,
         reference: &Reference,
