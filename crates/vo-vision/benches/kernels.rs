@@ -14,7 +14,7 @@ use vo_geometry::{PinholeCamera, Pose, StereoRig};
 use vo_vision::convert::{keypoints_from_cv, keypoints_to_cv};
 use vo_vision::refine::{
     refine_two_frame_with, DisparityOffsetPrior, TwoFrameObservation, TwoFrameOptions,
-    MAX_ITERATIONS,
+    HUBER_THRESHOLD_PX, MAX_ITERATIONS,
 };
 use vo_vision::subpixel::refine_disparity;
 use vo_vision::Keypoint;
@@ -120,6 +120,7 @@ fn two_frame_adjustment(c: &mut Criterion) {
             sigma_px: 0.5,
         }),
         scale_by_residuals: false,
+        huber_threshold_px: HUBER_THRESHOLD_PX,
     };
     c.bench_function("refine_two_frame_with, 800 points", |b| {
         b.iter(|| {

@@ -10,6 +10,7 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use klt_cases::{cases, opencv_lk};
+use vo_config::KltRefinementParams;
 use vo_vision::klt::refine_matches;
 
 fn klt(c: &mut Criterion) {
@@ -22,8 +23,14 @@ fn klt(c: &mut Criterion) {
         b.iter(|| {
             for case in &cases {
                 black_box(
-                    refine_matches(&case.reference, &case.current, &case.points, &case.guesses)
-                        .expect("the cases' points and guesses pair up"),
+                    refine_matches(
+                        &case.reference,
+                        &case.current,
+                        &case.points,
+                        &case.guesses,
+                        &KltRefinementParams::default(),
+                    )
+                    .expect("the cases' points and guesses pair up"),
                 );
             }
         })

@@ -6,6 +6,7 @@
 mod klt_cases;
 
 use klt_cases::{cases, opencv_lk};
+use vo_config::KltRefinementParams;
 use vo_vision::klt::refine_matches;
 
 #[test]
@@ -13,8 +14,14 @@ fn agrees_with_opencv_on_real_frames() {
     let mut differences = Vec::new();
     let (mut both, mut only_ours, mut only_opencv) = (0usize, 0usize, 0usize);
     for case in cases() {
-        let ours =
-            refine_matches(&case.reference, &case.current, &case.points, &case.guesses).unwrap();
+        let ours = refine_matches(
+            &case.reference,
+            &case.current,
+            &case.points,
+            &case.guesses,
+            &KltRefinementParams::default(),
+        )
+        .unwrap();
         let theirs = opencv_lk(&case.reference, &case.current, &case.points, &case.guesses);
         for (a, b) in ours.iter().zip(&theirs) {
             match (a, b) {
