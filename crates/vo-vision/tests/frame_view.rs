@@ -1,21 +1,13 @@
 //! What `StereoOdometry::process_viewed` hands a viewer agrees with the frame's record, and
 //! asking for it changes neither the poses nor the records.
 
+mod common;
+
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
 use vo_vision::runner::{run_sequence, run_sequence_viewed};
-use vo_vision::{FrameRecord, FrameStatus, FrameView, KeypointState, StageTimings};
-
-fn without_timings(records: &[FrameRecord]) -> Vec<FrameRecord> {
-    records
-        .iter()
-        .map(|r| FrameRecord {
-            timings: StageTimings::default(),
-            ..r.clone()
-        })
-        .collect()
-}
+use vo_vision::{FrameRecord, FrameStatus, FrameView, KeypointState};
 
 fn count(view: &FrameView, state: KeypointState) -> usize {
     view.keypoints.iter().filter(|(_, s)| *s == state).count()
@@ -88,8 +80,8 @@ fn the_view_counts_what_the_record_counts_and_changes_nothing() {
         assert_eq!(seen, seq.len());
         assert_eq!(plain.poses_cam0, viewed.poses_cam0, "{detector}: poses");
         assert_eq!(
-            without_timings(&plain.records),
-            without_timings(&viewed.records),
+            common::without_timings(&plain.records),
+            common::without_timings(&viewed.records),
             "{detector}: records"
         );
     }

@@ -1,27 +1,18 @@
 //! A run continued from a checkpoint (serialised to JSON and read back, as `vobench run
 //! --resume` does) gives the same poses and records, timings aside, as an uninterrupted run.
 
+mod common;
+
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;
 use vo_dataset::{save_gray_png, CameraPair, FrameSelection, GrayImage, KittiSequence};
 use vo_vision::runner::{run_sequence, run_sequence_checkpointed, RunCheckpoint, RunOutput};
-use vo_vision::{FrameRecord, StageTimings};
-
-fn without_timings(records: &[FrameRecord]) -> Vec<FrameRecord> {
-    records
-        .iter()
-        .map(|r| FrameRecord {
-            timings: StageTimings::default(),
-            ..r.clone()
-        })
-        .collect()
-}
 
 fn assert_same_run(a: &RunOutput, b: &RunOutput, what: &str) {
     assert_eq!(a.poses_cam0, b.poses_cam0, "{what}: poses differ");
     assert_eq!(
-        without_timings(&a.records),
-        without_timings(&b.records),
+        common::without_timings(&a.records),
+        common::without_timings(&b.records),
         "{what}: records differ"
     );
 }

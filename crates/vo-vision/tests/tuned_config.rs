@@ -3,11 +3,13 @@
 //! `klt.*`) reach the odometry: on the carried KITTI 06 excerpt, their defaults give the default
 //! run and a changed value changes what it should.
 
+mod common;
+
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence};
 use vo_vision::runner::{run_sequence, RunOutput};
-use vo_vision::{FrameRecord, FrameStatus, LossCause, StageTimings};
+use vo_vision::{FrameStatus, LossCause};
 
 fn carried() -> KittiSequence {
     KittiSequence::open(
@@ -23,19 +25,9 @@ fn run(seq: &KittiSequence, config: &OdometryConfig) -> RunOutput {
     run_sequence(seq, config, |_, _| {}).unwrap()
 }
 
-/// Records without their timings (which differ from run to run).
-fn counts(records: &[FrameRecord]) -> Vec<FrameRecord> {
-    records
-        .iter()
-        .map(|r| FrameRecord {
-            timings: StageTimings::default(),
-            ..r.clone()
-        })
-        .collect()
-}
-
 fn same(a: &RunOutput, b: &RunOutput) -> bool {
-    a.poses_cam0 == b.poses_cam0 && counts(&a.records) == counts(&b.records)
+    a.poses_cam0 == b.poses_cam0
+        && common::without_timings(&a.records) == common::without_timings(&b.records)
 }
 
 fn fast() -> OdometryConfig {

@@ -12,6 +12,7 @@ use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
 use vo_geometry::Pose;
 use vo_synth::{write_sequence, SynthConfig, SynthSummary};
 use vo_vision::runner::{run_sequence, RunOutput};
+use vo_vision::{FrameRecord, StageTimings};
 
 /// Renders `config` as sequence 00 of a temporary KITTI root (printing how long it took).
 pub fn render(config: &SynthConfig, label: &str) -> (tempfile::TempDir, SynthSummary) {
@@ -51,4 +52,15 @@ pub fn track(root: &Path, pair: CameraPair, config: &OdometryConfig, label: &str
         .collect();
     assert!(lost.is_empty(), "{label}: lost frames {lost:?}");
     Tracked { out, gt, seconds }
+}
+
+/// Records without their timings (which differ from run to run), for comparing two runs.
+pub fn without_timings(records: &[FrameRecord]) -> Vec<FrameRecord> {
+    records
+        .iter()
+        .map(|r| FrameRecord {
+            timings: StageTimings::default(),
+            ..r.clone()
+        })
+        .collect()
 }
