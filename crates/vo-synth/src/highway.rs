@@ -12,7 +12,8 @@ use crate::noise::{aa_band, fbm, floor, hash3, uniform, unit};
 use crate::render::{repair_patches, Surroundings, VIEW_RANGE_M};
 use crate::route::{Drive, GroundPose, Piece};
 use crate::world::{
-    car_box, road_length, road_pose, Material, RoadGeom, RoadGrid, RoadProfile, SceneBox, World,
+    car_box, road_length, road_pose, tree, Material, RoadGeom, RoadGrid, RoadProfile, SceneBox,
+    World,
 };
 use crate::Scene;
 
@@ -272,29 +273,15 @@ impl World {
                 let g = road_pose(road, at);
                 let lateral = GUARD_RAIL_M + uniform(seed, k, 32, 4.0, 40.0);
                 let (x, z) = g.offset(side * lateral);
-                let crown_bottom = uniform(seed, k, 33, 2.0, 3.5);
-                let trunk = SceneBox {
-                    centre_x: x,
-                    centre_z: z,
-                    heading: g.heading + uniform(seed, k, 34, 0.0, 1.5),
-                    half_length: 0.22,
-                    half_width: 0.22,
-                    bottom: 0.0,
-                    top: crown_bottom + 0.5,
-                    material: Material::Trunk,
-                    id: next_id(),
-                    moving: false,
-                };
-                let crown_half = uniform(seed, k, 35, 1.5, 3.0);
-                let crown = SceneBox {
-                    half_length: crown_half,
-                    half_width: crown_half,
-                    bottom: crown_bottom,
-                    top: crown_bottom + uniform(seed, k, 36, 3.0, 7.0),
-                    material: Material::Crown,
-                    id: next_id(),
-                    ..trunk
-                };
+                let (trunk, crown) = tree(
+                    (x, z),
+                    g.heading + uniform(seed, k, 34, 0.0, 1.5),
+                    0.22,
+                    uniform(seed, k, 33, 2.0, 3.5),
+                    uniform(seed, k, 35, 1.5, 3.0),
+                    uniform(seed, k, 36, 3.0, 7.0),
+                    next_id,
+                );
                 if self.clear_of_roads(&crown, GUARD_RAIL_M + 1.0, None) {
                     self.boxes.push(trunk);
                     self.boxes.push(crown);

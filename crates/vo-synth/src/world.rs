@@ -616,29 +616,15 @@ impl World {
             if uniform(seed, k, 13, 0.0, 1.0) < 0.55 {
                 let g = road_pose(road, at);
                 let (x, z) = g.offset(side * (sidewalk_edge + 1.8));
-                let crown_bottom = uniform(seed, k, 14, 2.0, 2.8);
-                let trunk = SceneBox {
-                    centre_x: x,
-                    centre_z: z,
-                    heading: g.heading + uniform(seed, k, 15, 0.0, 1.5),
-                    half_length: 0.18,
-                    half_width: 0.18,
-                    bottom: 0.0,
-                    top: crown_bottom + 0.5,
-                    material: Material::Trunk,
-                    id: next_id(),
-                    moving: false,
-                };
-                let crown_half = uniform(seed, k, 16, 1.2, 1.9);
-                let crown = SceneBox {
-                    half_length: crown_half,
-                    half_width: crown_half,
-                    bottom: crown_bottom,
-                    top: crown_bottom + uniform(seed, k, 17, 2.5, 4.5),
-                    material: Material::Crown,
-                    id: next_id(),
-                    ..trunk
-                };
+                let (trunk, crown) = tree(
+                    (x, z),
+                    g.heading + uniform(seed, k, 15, 0.0, 1.5),
+                    0.18,
+                    uniform(seed, k, 14, 2.0, 2.8),
+                    uniform(seed, k, 16, 1.2, 1.9),
+                    uniform(seed, k, 17, 2.5, 4.5),
+                    next_id,
+                );
                 if self.clear_of_roads(&trunk, sidewalk_edge, None)
                     && self.clear_of_roads(&crown, LANE_EDGE_M + 1.0, None)
                 {
@@ -683,6 +669,42 @@ pub fn car_box(x: f64, z: f64, heading: f64, length: f64, id: u64, moving: bool)
         id,
         moving,
     }
+}
+
+/// A tree at ground point `(x, z)`: a square trunk of half width `trunk_half` up into a
+/// square crown of half width `crown_half` and height `crown_height` starting at
+/// `crown_bottom`. The trunk takes the first id.
+pub(crate) fn tree(
+    (x, z): (f64, f64),
+    heading: f64,
+    trunk_half: f64,
+    crown_bottom: f64,
+    crown_half: f64,
+    crown_height: f64,
+    next_id: &mut impl FnMut() -> u64,
+) -> (SceneBox, SceneBox) {
+    let trunk = SceneBox {
+        centre_x: x,
+        centre_z: z,
+        heading,
+        half_length: trunk_half,
+        half_width: trunk_half,
+        bottom: 0.0,
+        top: crown_bottom + 0.5,
+        material: Material::Trunk,
+        id: next_id(),
+        moving: false,
+    };
+    let crown = SceneBox {
+        half_length: crown_half,
+        half_width: crown_half,
+        bottom: crown_bottom,
+        top: crown_bottom + crown_height,
+        material: Material::Crown,
+        id: next_id(),
+        ..trunk
+    };
+    (trunk, crown)
 }
 
 pub(crate) fn road_length(road: &RoadGeom) -> f64 {
