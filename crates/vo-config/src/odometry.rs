@@ -51,6 +51,30 @@ pub const DEFAULT_KLT_MAX_ITERATIONS: u32 = 20;
 /// criterion.
 pub const DEFAULT_KLT_CONVERGED_PX: f64 = 0.01;
 
+/// Default of [`RefinementParams::converged_step`]: 10 µm per frame is three orders of magnitude
+/// below the per-frame error on KITTI (about a centimetre); a tighter bound ran every iteration
+/// for nothing (docs/performance.md).
+pub const DEFAULT_REFINEMENT_CONVERGED_STEP: f64 = 1e-5;
+
+/// Default of [`OffsetLearningParams::prior_sigma_px`]: a rectification off by more would show
+/// as visible row errors.
+pub const DEFAULT_OFFSET_PRIOR_SIGMA_PX: f64 = 0.2;
+
+/// Default of [`OffsetLearningParams::frame_sigma_px`]: weak, so the frame's data decides.
+pub const DEFAULT_OFFSET_FRAME_SIGMA_PX: f64 = 0.5;
+
+/// Default of [`OffsetLearningParams::held_sigma_px`]: practically fixed.
+pub const DEFAULT_OFFSET_HELD_SIGMA_PX: f64 = 1e-4;
+
+/// Default of [`OffsetLearningParams::forgetting`]: a memory of about 100 frames, so a slowly
+/// changing offset (temperature) is followed.
+pub const DEFAULT_OFFSET_FORGETTING: f64 = 0.99;
+
+/// Default of [`OffsetLearningParams::warmup_frames`]: by then the running σ (about 0.02 px on
+/// synthetic data) is well below a frame's own (about 0.06 px), and holding δ fixed costs the
+/// motion nothing.
+pub const DEFAULT_OFFSET_WARMUP_FRAMES: usize = 10;
+
 /// Stereo matching: the right-image candidates of a left keypoint lie in a band about its row,
 /// at a positive disparity below a maximum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -75,6 +99,9 @@ pub struct StereoMatchParams {
     /// Learn a further constant disparity offset from the sequence itself, jointly with the
     /// motion (two-frame bundle adjustment), and correct depths by it.
     pub estimate_disparity_offset: bool,
+    /// How the offset is learnt (written only when not all default).
+    #[serde(skip_serializing_if = "OffsetLearningParams::is_default")]
+    pub offset_learning: OffsetLearningParams,
 }
 
 impl Default for StereoMatchParams {
@@ -88,6 +115,7 @@ impl Default for StereoMatchParams {
             subpixel: true,
             disparity_offset_px: 0.0,
             estimate_disparity_offset: true,
+            offset_learning: OffsetLearningParams::default(),
         }
     }
 }
@@ -108,6 +136,60 @@ impl Validate for StereoMatchParams {
             self.min_disparity_px,
             10_000.0,
         );
+        v.nested("offset_learning", &self.offset_learning);
+    }
+}
+
+/// The learnt disparity offset (`stereo.estimate_disparity_offset`): the information-weighted
+/// mean of the frames' estimates and a prior at the configured `disparity_offset_px`, older
+/// frames fading out. During the first `warmup_frames` the motion is adjusted with δ free under
+/// the running estimate; afterwards δ is held at it. Omitted from written configs when all
+/// default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OffsetLearningParams {
+    /// σ (px) of the prior at the configured offset. Default [`DEFAULT_OFFSET_PRIOR_SIGMA_PX`].
+    pub prior_sigma_px: f64,
+    /// σ (px) that regularises each frame's own estimate towards the running one. Default
+    /// [`DEFAULT_OFFSET_FRAME_SIGMA_PX`].
+    pub frame_sigma_px: f64,
+    /// σ (px) that holds δ at the running value while a pose is estimated after the warm-up.
+    /// Default [`DEFAULT_OFFSET_HELD_SIGMA_PX`].
+    pub held_sigma_px: f64,
+    /// Per-frame decay of the accumulated evidence (1: never forget). Default
+    /// [`DEFAULT_OFFSET_FORGETTING`].
+    pub forgetting: f64,
+    /// Frames over which the pose is adjusted with δ free under the running estimate (0: no
+    /// warm start). Default [`DEFAULT_OFFSET_WARMUP_FRAMES`].
+    pub warmup_frames: usize,
+}
+
+impl Default for OffsetLearningParams {
+    fn default() -> Self {
+        Self {
+            prior_sigma_px: DEFAULT_OFFSET_PRIOR_SIGMA_PX,
+            frame_sigma_px: DEFAULT_OFFSET_FRAME_SIGMA_PX,
+            held_sigma_px: DEFAULT_OFFSET_HELD_SIGMA_PX,
+            forgetting: DEFAULT_OFFSET_FORGETTING,
+            warmup_frames: DEFAULT_OFFSET_WARMUP_FRAMES,
+        }
+    }
+}
+
+impl OffsetLearningParams {
+    /// Whether every value is the default (the block is then not written).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+impl Validate for OffsetLearningParams {
+    fn validate(&self, v: &mut Validator) {
+        v.range("prior_sigma_px", self.prior_sigma_px, 1e-6, 100.0);
+        v.range("frame_sigma_px", self.frame_sigma_px, 1e-6, 100.0);
+        v.range("held_sigma_px", self.held_sigma_px, 1e-9, 100.0);
+        v.range("forgetting", self.forgetting, 0.0, 1.0);
+        v.range("warmup_frames", self.warmup_frames, 0, 1_000_000);
     }
 }
 
@@ -297,6 +379,10 @@ pub struct RefinementParams {
     /// bound (px, left image and disparity) and the pose refined once more on them. Default
     /// [`DEFAULT_RESELECTION_THRESHOLD_PX`].
     pub reselection_threshold_px: f64,
+    /// An adjustment stops when its Gauss–Newton step is shorter than this (the norm over
+    /// rotation in rad, translation in m and the offset in px). Default
+    /// [`DEFAULT_REFINEMENT_CONVERGED_STEP`].
+    pub converged_step: f64,
 }
 
 impl Default for RefinementParams {
@@ -306,6 +392,7 @@ impl Default for RefinementParams {
             max_iterations: DEFAULT_REFINEMENT_MAX_ITERATIONS,
             reselection_iterations: DEFAULT_RESELECTION_ITERATIONS,
             reselection_threshold_px: DEFAULT_RESELECTION_THRESHOLD_PX,
+            converged_step: DEFAULT_REFINEMENT_CONVERGED_STEP,
         }
     }
 }
@@ -333,6 +420,7 @@ impl Validate for RefinementParams {
             1e-3,
             1000.0,
         );
+        v.range("converged_step", self.converged_step, 1e-12, 1.0);
     }
 }
 
@@ -629,6 +717,18 @@ mod tests {
             ),
             (1.0, 10, 2, 2.0)
         );
+        assert_eq!(r.converged_step, 1e-5);
+        let o = &c.stereo.offset_learning;
+        assert_eq!(
+            (
+                o.prior_sigma_px,
+                o.frame_sigma_px,
+                o.held_sigma_px,
+                o.forgetting,
+                o.warmup_frames
+            ),
+            (0.2, 0.5, 1e-4, 0.99, 10)
+        );
         let k = &c.klt;
         assert_eq!(
             (k.max_correction_px, k.max_iterations, k.converged_px),
@@ -647,6 +747,7 @@ mod tests {
             "max_translation_per_frame_m",
             "refinement",
             "klt",
+            "offset_learning",
         ] {
             let key = format!("\"{key}\":");
             assert!(!text.contains(&key), "{key} in {text}");
@@ -656,8 +757,10 @@ mod tests {
         c.pnp.max_translation_per_frame_m = 5.0;
         c.refinement.max_iterations = 1;
         c.klt.converged_px = 0.1;
+        c.stereo.offset_learning.warmup_frames = 3;
         let text = serde_json::to_string(&c).unwrap();
         assert!(text.contains(r#""retry_radius_factor":1.0"#), "{text}");
+        assert!(text.contains(r#""offset_learning":{"#), "{text}");
         assert!(text.contains(r#""refinement":{"#), "{text}");
         assert!(!text.contains("weak_tracking_fraction"), "{text}");
         let back: OdometryConfig = from_json_str(&text, "c.json").unwrap();
@@ -705,6 +808,26 @@ mod tests {
             ),
             (r#"{"klt": {"max_iterations": 0}}"#, "klt.max_iterations"),
             (r#"{"klt": {"converged_px": 0.0}}"#, "klt.converged_px"),
+            (
+                r#"{"refinement": {"converged_step": 0.0}}"#,
+                "refinement.converged_step",
+            ),
+            (
+                r#"{"stereo": {"offset_learning": {"prior_sigma_px": 0.0}}}"#,
+                "stereo.offset_learning.prior_sigma_px",
+            ),
+            (
+                r#"{"stereo": {"offset_learning": {"frame_sigma_px": -1.0}}}"#,
+                "stereo.offset_learning.frame_sigma_px",
+            ),
+            (
+                r#"{"stereo": {"offset_learning": {"held_sigma_px": 0.0}}}"#,
+                "stereo.offset_learning.held_sigma_px",
+            ),
+            (
+                r#"{"stereo": {"offset_learning": {"forgetting": 1.5}}}"#,
+                "stereo.offset_learning.forgetting",
+            ),
         ] {
             let err = from_json_str::<OdometryConfig>(json, "c.json").unwrap_err();
             assert_eq!(err.path, format!("c.json: {path}"), "{json}");

@@ -14,7 +14,7 @@ use vo_geometry::{PinholeCamera, Pose, StereoRig};
 use vo_vision::convert::{keypoints_from_cv, keypoints_to_cv};
 use vo_vision::refine::{
     refine_two_frame_with, DisparityOffsetPrior, TwoFrameObservation, TwoFrameOptions,
-    HUBER_THRESHOLD_PX, MAX_ITERATIONS,
+    CONVERGED_STEP, HUBER_THRESHOLD_PX, MAX_ITERATIONS,
 };
 use vo_vision::subpixel::refine_disparity;
 use vo_vision::Keypoint;
@@ -121,6 +121,7 @@ fn two_frame_adjustment(c: &mut Criterion) {
         }),
         scale_by_residuals: false,
         huber_threshold_px: HUBER_THRESHOLD_PX,
+        converged_step: CONVERGED_STEP,
     };
     c.bench_function("refine_two_frame_with, 800 points", |b| {
         b.iter(|| {

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
-use vo_config::OdometryConfig;
+use vo_config::{OdometryConfig, OffsetLearningParams};
 use vo_dataset::{GrayImage, StereoFrame};
 use vo_geometry::{Pose, StereoRig};
 
@@ -162,11 +162,11 @@ pub struct FrameRecord {
 }
 
 /// The disparity offset learnt along the sequence: the information-weighted mean of the
-/// frames' estimates and a prior at the configured value, older frames fading out. The
-/// frames' information is at the noise their residuals show, so a few frames outweigh the
-/// prior; during the first [`OFFSET_WARMUP_FRAMES`] the pose is adjusted jointly with δ under
-/// the running estimate (warm start), so the first motions already use the offset their own
-/// pairs show rather than the prior's.
+/// frames' estimates and a prior at the configured value, older frames fading out
+/// (`stereo.offset_learning`). The frames' information is at the noise their residuals show,
+/// so a few frames outweigh the prior; during the warm-up (`warmup_frames`) the pose is
+/// adjusted jointly with δ under the running estimate (warm start), so the first motions
+/// already use the offset their own pairs show rather than the prior's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct OffsetEstimate {
     enabled: bool,
@@ -177,34 +177,18 @@ struct OffsetEstimate {
     frames_learnt: usize,
 }
 
-/// A checkpoint written before the warm start existed continues without one.
+/// A checkpoint written before the warm start existed continues without one, whatever the
+/// configured warm-up.
 fn warm_checkpoint_frames() -> usize {
-    OFFSET_WARMUP_FRAMES
+    usize::MAX
 }
-
-/// Prior on the learnt disparity offset: centred on the configured correction, σ = 0.2 px (a
-/// rectification off by more would show as visible row errors).
-const OFFSET_PRIOR_SIGMA_PX: f64 = 0.2;
-/// Each frame's estimate is regularised towards the running one with this σ (px): weak, so the
-/// frame's data decides.
-const OFFSET_FRAME_SIGMA_PX: f64 = 0.5;
-/// σ (px) that holds the offset at the running value while a pose is estimated.
-const OFFSET_FIXED_SIGMA_PX: f64 = 1e-4;
-/// Per-frame decay of the accumulated evidence: a window of about 100 frames, so a slowly
-/// changing offset (temperature) is followed.
-const OFFSET_FORGETTING: f64 = 0.99;
-/// Frames over which the pose is adjusted with δ free under the running estimate: by then the
-/// running σ (about 0.02 px on synthetic data) is well below a frame's own (about 0.06 px),
-/// and holding δ fixed costs the motion nothing.
-const OFFSET_WARMUP_FRAMES: usize = 10;
 
 impl OffsetEstimate {
     fn new(params: &vo_config::StereoMatchParams) -> Self {
-        let prior_information = 1.0 / (OFFSET_PRIOR_SIGMA_PX * OFFSET_PRIOR_SIGMA_PX);
         Self {
             enabled: params.estimate_disparity_offset,
             weighted_sum: 0.0,
-            information: prior_information,
+            information: prior_information(&params.offset_learning),
             frames_learnt: 0,
         }
     }
@@ -220,39 +204,40 @@ impl OffsetEstimate {
 
     /// The prior δ is held to while a pose is estimated: during the warm-up the running
     /// estimate with its own σ (δ adjusted with the motion), then a (practically) fixed value.
-    fn held(&self) -> Option<DisparityOffsetPrior> {
+    fn held(&self, learning: &OffsetLearningParams) -> Option<DisparityOffsetPrior> {
         self.enabled.then(|| DisparityOffsetPrior {
             mean_px: self.value(),
-            sigma_px: if self.warming_up() {
+            sigma_px: if self.frames_learnt < learning.warmup_frames {
                 self.information.sqrt().recip()
             } else {
-                OFFSET_FIXED_SIGMA_PX
+                learning.held_sigma_px
             },
         })
     }
 
-    fn warming_up(&self) -> bool {
-        self.frames_learnt < OFFSET_WARMUP_FRAMES
-    }
-
-    fn prior(&self) -> Option<DisparityOffsetPrior> {
+    fn prior(&self, learning: &OffsetLearningParams) -> Option<DisparityOffsetPrior> {
         self.enabled.then(|| DisparityOffsetPrior {
             mean_px: self.value(),
-            sigma_px: OFFSET_FRAME_SIGMA_PX,
+            sigma_px: learning.frame_sigma_px,
         })
     }
 
-    fn add(&mut self, offset: f64, information: f64) {
+    fn add(&mut self, offset: f64, information: f64, learning: &OffsetLearningParams) {
         if !(offset.is_finite() && information.is_finite() && information > 0.0) {
             return;
         }
-        let prior_information = 1.0 / (OFFSET_PRIOR_SIGMA_PX * OFFSET_PRIOR_SIGMA_PX);
+        let prior_information = prior_information(learning);
         // Decay the data's share, never the prior's.
-        let data = (self.information - prior_information) * OFFSET_FORGETTING;
-        self.weighted_sum = self.weighted_sum * OFFSET_FORGETTING + offset * information;
+        let data = (self.information - prior_information) * learning.forgetting;
+        self.weighted_sum = self.weighted_sum * learning.forgetting + offset * information;
         self.information = prior_information + data + information;
         self.frames_learnt = self.frames_learnt.saturating_add(1);
     }
+}
+
+/// The information (1/px²) of the prior on the learnt offset.
+fn prior_information(learning: &OffsetLearningParams) -> f64 {
+    1.0 / (learning.prior_sigma_px * learning.prior_sigma_px)
 }
 
 impl FrameRecord {
@@ -719,7 +704,11 @@ impl StereoOdometry {
             Ok(Some(t)) => match &t.attempt.motion {
                 Ok(motion) => {
                     if let Some(o) = motion.offset_update {
-                        self.disparity_offset.add(o.offset_px, o.information);
+                        self.disparity_offset.add(
+                            o.offset_px,
+                            o.information,
+                            &self.config.stereo.offset_learning,
+                        );
                     }
                     self.pose = t.reference_pose * motion.t_cur_ref.inverse();
                     let frames = frame.saturating_sub(t.reference_frame).max(1);
@@ -1213,7 +1202,9 @@ impl StereoOdometry {
         // than the running one; during the warm-up δ is adjusted with it under the running
         // estimate); one more Gauss–Newton step with δ free, at the converged pose and points,
         // only teaches the running estimate.
-        let held = self.disparity_offset.held();
+        let held = self
+            .disparity_offset
+            .held(&self.config.stereo.offset_learning);
         let refinement = &self.config.refinement;
         let first = refine_two_frame_with(
             &solution.pose,
@@ -1225,6 +1216,7 @@ impl StereoOdometry {
                 learn_offset: None,
                 scale_by_residuals: true,
                 huber_threshold_px: refinement.huber_threshold_px,
+                converged_step: refinement.converged_step,
             },
         );
         let offset = if held.is_some() {
@@ -1264,9 +1256,12 @@ impl StereoOdometry {
             &TwoFrameOptions {
                 offset_prior: held,
                 max_iterations: refinement.max_iterations,
-                learn_offset: self.disparity_offset.prior(),
+                learn_offset: self
+                    .disparity_offset
+                    .prior(&self.config.stereo.offset_learning),
                 scale_by_residuals: true,
                 huber_threshold_px: refinement.huber_threshold_px,
+                converged_step: refinement.converged_step,
             },
         );
         MotionEstimate {

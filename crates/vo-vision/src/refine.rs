@@ -18,12 +18,10 @@ pub const HUBER_THRESHOLD_PX: f64 = vo_config::DEFAULT_HUBER_THRESHOLD_PX;
 /// The default Gauss–Newton iterations (the odometry's `refinement.max_iterations`); the PnP
 /// start is close, so a few suffice.
 pub const MAX_ITERATIONS: usize = vo_config::DEFAULT_REFINEMENT_MAX_ITERATIONS;
-/// Stop when the update is below this (radians / metres / px): 10 µm per frame is three orders
-/// of magnitude below the per-frame error on KITTI (about a centimetre). The Huber reweighting
-/// converges linearly, so a tighter bound ran all MAX_ITERATIONS every time for nothing (steps
-/// of 1e-7..1e-9 after the fourth iteration); 1e-5 rather than 1e-6 saves iterations at no
-/// visible cost in accuracy (measured: docs/performance.md).
-const CONVERGED_STEP: f64 = 1e-5;
+/// The default convergence bound of a Gauss–Newton step (radians / metres / px), the
+/// odometry's `refinement.converged_step`. The Huber reweighting converges linearly, so a
+/// tighter bound ran all iterations every time for nothing (docs/performance.md).
+pub const CONVERGED_STEP: f64 = vo_config::DEFAULT_REFINEMENT_CONVERGED_STEP;
 
 /// One correspondence: a reference-frame 3D point and where it is seen now.
 #[derive(Debug, Clone, Copy)]
@@ -134,6 +132,7 @@ fn refine_two_frame(
             learn_offset: None,
             scale_by_residuals: false,
             huber_threshold_px: HUBER_THRESHOLD_PX,
+            converged_step: CONVERGED_STEP,
         },
     )
 }
@@ -160,6 +159,9 @@ pub struct TwoFrameOptions {
     /// Residuals beyond this (px) are down-weighted linearly (Huber); the odometry's
     /// `refinement.huber_threshold_px`, by default [`HUBER_THRESHOLD_PX`].
     pub huber_threshold_px: f64,
+    /// The adjustment stops when a step is shorter than this; the odometry's
+    /// `refinement.converged_step`, by default [`CONVERGED_STEP`].
+    pub converged_step: f64,
 }
 
 /// The residual variance used with [`TwoFrameOptions::scale_by_residuals`] is at least this
@@ -554,7 +556,7 @@ pub fn refine_two_frame_with(
             estimate_offset,
         );
         information = data_offset_information;
-        if step.norm() < CONVERGED_STEP {
+        if step.norm() < options.converged_step {
             break;
         }
     }
@@ -637,7 +639,7 @@ fn apply_step(
 mod reference {
     use super::{
         huber_weight, marginal_offset_information, DisparityOffsetPrior, TwoFrameObservation,
-        TwoFrameOptions, TwoFrameSolution, CONVERGED_STEP, POINT_DAMPING,
+        TwoFrameOptions, TwoFrameSolution, POINT_DAMPING,
     };
     use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
     use vo_geometry::{Pose, StereoRig};
@@ -872,7 +874,7 @@ mod reference {
                 estimate_offset,
             );
             information = data_offset_information;
-            if step.norm() < CONVERGED_STEP {
+            if step.norm() < options.converged_step {
                 break;
             }
         }
@@ -1015,6 +1017,7 @@ mod tests {
                 learn_offset: Some(learn),
                 scale_by_residuals: false,
                 huber_threshold_px: HUBER_THRESHOLD_PX,
+                converged_step: CONVERGED_STEP,
             },
         );
         // Both see the 0.3 px (the prior pulls towards 0: 80 points are little evidence) and
@@ -1077,6 +1080,7 @@ mod tests {
                     learn_offset: Some(learn),
                     scale_by_residuals,
                     huber_threshold_px: HUBER_THRESHOLD_PX,
+                    converged_step: CONVERGED_STEP,
                 },
             )
         };
@@ -1137,6 +1141,7 @@ mod tests {
                     learn_offset: None,
                     scale_by_residuals: false,
                     huber_threshold_px: HUBER_THRESHOLD_PX,
+                    converged_step: CONVERGED_STEP,
                 },
             )
             .pose
@@ -1438,6 +1443,7 @@ mod tests {
                         learn_offset,
                         scale_by_residuals: false,
                         huber_threshold_px: HUBER_THRESHOLD_PX,
+                        converged_step: CONVERGED_STEP,
                     });
                 }
             }

@@ -1,6 +1,6 @@
 //! The tuned values in `OdometryConfig` (`temporal.retry_radius_factor`,
 //! `temporal.weak_tracking_fraction`, `pnp.max_translation_per_frame_m`, `refinement.*`,
-//! `klt.*`) reach the odometry: on the carried KITTI 06 excerpt, their defaults give the default
+//! `klt.*`, `stereo.offset_learning.*`) reach the odometry: on the carried KITTI 06 excerpt, their defaults give the default
 //! run and a changed value changes what it should.
 
 mod common;
@@ -43,7 +43,11 @@ fn the_defaults_written_out_are_the_default_run() {
             "temporal": {"retry_radius_factor": 3.0, "weak_tracking_fraction": 0.1},
             "pnp": {"max_translation_per_frame_m": 10.0},
             "refinement": {"huber_threshold_px": 1.0, "max_iterations": 10,
-                           "reselection_iterations": 2, "reselection_threshold_px": 2.0},
+                           "reselection_iterations": 2, "reselection_threshold_px": 2.0,
+                           "converged_step": 1e-5},
+            "stereo": {"offset_learning": {"prior_sigma_px": 0.2, "frame_sigma_px": 0.5,
+                                           "held_sigma_px": 1e-4, "forgetting": 0.99,
+                                           "warmup_frames": 10}},
             "klt": {"max_correction_px": 2.0, "max_iterations": 20, "converged_px": 0.01}}"#,
         "c.json",
     )
@@ -153,4 +157,62 @@ fn a_tiny_translation_bound_declares_every_motion_implausible() {
             r.status
         );
     }
+}
+
+/// One change to the default configuration.
+type Change = fn(&mut OdometryConfig);
+
+/// The learnt offset's keys: a tight prior keeps it at the configured zero, and every other
+/// key moves the poses it gives; a convergence bound of 1 stops each adjustment after its
+/// first step.
+#[test]
+fn offset_learning_and_convergence_keys_change_the_run() {
+    let seq = carried();
+    let default = run(&seq, &fast());
+    let offsets =
+        |o: &RunOutput| -> Vec<f64> { o.records.iter().map(|r| r.disparity_offset_px).collect() };
+    let largest = |o: &RunOutput| offsets(o).iter().fold(0.0_f64, |m, d| m.max(d.abs()));
+    assert!(
+        largest(&default) > 0.01,
+        "the default run learns no offset: {:?}",
+        offsets(&default)
+    );
+
+    let mut tight = fast();
+    tight.stereo.offset_learning.prior_sigma_px = 1e-4;
+    let tight = run(&seq, &tight);
+    assert!(
+        largest(&tight) < 1e-3,
+        "stereo.offset_learning.prior_sigma_px: {:?}",
+        offsets(&tight)
+    );
+
+    let variants: [(&str, Change); 4] = [
+        ("frame_sigma_px", |c| {
+            c.stereo.offset_learning.frame_sigma_px = 0.01
+        }),
+        ("forgetting", |c| c.stereo.offset_learning.forgetting = 0.0),
+        ("warmup_frames", |c| {
+            c.stereo.offset_learning.warmup_frames = 0
+        }),
+        ("refinement.converged_step", |c| {
+            c.refinement.converged_step = 1.0
+        }),
+    ];
+    for (key, change) in variants {
+        let mut config = fast();
+        change(&mut config);
+        let changed = run(&seq, &config);
+        assert_ne!(changed.poses_cam0, default.poses_cam0, "{key}");
+    }
+
+    // The held σ applies after the warm-up, which the carried 11 frames end only when it is
+    // shorter than the default 10.
+    let short_warmup = |held_sigma_px: f64| {
+        let mut c = fast();
+        c.stereo.offset_learning.warmup_frames = 2;
+        c.stereo.offset_learning.held_sigma_px = held_sigma_px;
+        run(&seq, &c).poses_cam0
+    };
+    assert_ne!(short_warmup(1.0), short_warmup(1e-4), "held_sigma_px");
 }
