@@ -23,10 +23,15 @@ pub struct RepeatTimes {
     pub floor_ms: f64,
     /// `frame_ms / floor_ms`.
     pub ratio: f64,
+    /// The odometry's detection ([`StageTimings::detect_ms`](crate::StageTimings::detect_ms)).
     pub detect_ms: f64,
+    /// The odometry's description.
     pub describe_ms: f64,
+    /// The odometry's stereo matching.
     pub stereo_match_ms: f64,
+    /// The odometry's temporal matching.
     pub temporal_match_ms: f64,
+    /// The odometry's motion estimation.
     pub pnp_ms: f64,
     /// What the stages leave of the frame: hashing, bucketing, bookkeeping.
     pub other_ms: f64,
@@ -35,6 +40,7 @@ pub struct RepeatTimes {
 /// All repeats of one configuration.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct BenchResult {
+    /// The figures of each repeat, in order.
     pub repeats: Vec<RepeatTimes>,
     /// Frames timed per repeat (the first frame of a repeat has nothing to track and is left
     /// out).

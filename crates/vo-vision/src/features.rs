@@ -56,7 +56,9 @@ impl Descriptors {
 /// One image's keypoints and descriptors, and what each step took (milliseconds).
 #[derive(Debug, Clone)]
 pub struct Extraction {
+    /// The keypoints the descriptor kept (it may drop some near the border).
     pub keypoints: Vec<Keypoint>,
+    /// One descriptor row per keypoint, in the same order.
     pub descriptors: Descriptors,
     /// Detection; with a native descriptor (one detect-and-compute call), both steps.
     pub detect_ms: f64,
@@ -150,6 +152,8 @@ pub struct FeatureExtractor {
 }
 
 impl FeatureExtractor {
+    /// An extractor of `detector` keypoints described by `descriptor`, with the detectors'
+    /// parameters from `params`; fails when OpenCV (or XFeat) cannot create either.
     pub fn new(
         detector: DetectorKind,
         descriptor: DescriptorKind,
@@ -171,10 +175,12 @@ impl FeatureExtractor {
         })
     }
 
+    /// The detector.
     pub fn detector_kind(&self) -> DetectorKind {
         self.detector_kind
     }
 
+    /// The descriptor.
     pub fn descriptor_kind(&self) -> DescriptorKind {
         self.descriptor_kind
     }

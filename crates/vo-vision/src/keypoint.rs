@@ -5,23 +5,45 @@
 /// A keypoint in plain Rust: position (px), scale and orientation as the detector gave them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Keypoint {
+    /// Column (px).
     pub x: f32,
+    /// Row (px).
     pub y: f32,
+    /// Diameter of the keypoint's neighbourhood (px), as OpenCV's `KeyPoint::size`.
     pub size: f32,
+    /// Orientation (degrees, clockwise in image coordinates; -1 when the detector gives none),
+    /// as OpenCV's `KeyPoint::angle`.
     pub angle: f32,
+    /// The detector's strength of the keypoint (XFeat's score): larger is stronger.
     pub response: f32,
+    /// The pyramid octave, as OpenCV's `KeyPoint::octave` (SIFT packs its layer in too; 0 for
+    /// XFeat).
     pub octave: i32,
+    /// OpenCV's `KeyPoint::class_id` (-1 unless the detector sets it).
     pub class_id: i32,
 }
 
 /// Descriptors, one row per keypoint: bytes compared by Hamming distance, or floats by L2.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Descriptors {
-    Binary { data: Vec<u8>, bytes_per_row: usize },
-    Float { data: Vec<f32>, dims: usize },
+    /// Binary descriptors (ORB, BRISK, AKAZE), compared by Hamming distance.
+    Binary {
+        /// The rows, one after the other.
+        data: Vec<u8>,
+        /// Bytes in one row.
+        bytes_per_row: usize,
+    },
+    /// Float descriptors (KAZE, SIFT, XFeat), compared by L2 distance.
+    Float {
+        /// The rows, one after the other.
+        data: Vec<f32>,
+        /// Values in one row.
+        dims: usize,
+    },
 }
 
 impl Descriptors {
+    /// The number of rows (descriptors).
     pub fn len(&self) -> usize {
         match self {
             Self::Binary {
@@ -32,6 +54,7 @@ impl Descriptors {
         }
     }
 
+    /// Whether there are no rows.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

@@ -8,6 +8,8 @@
 //! `solvePnPRansac` only when a config names one of its solvers) and the stereo pose refinement
 //! are plain Rust on the crate's own types. The pipeline stage by stage: docs/odometry.md.
 
+#![warn(missing_docs)]
+
 pub mod bench;
 pub mod convert;
 mod error;

@@ -21,13 +21,19 @@ use crate::{Descriptors, FeatureExtractor, Keypoint, VisionError};
 /// Wall time of each stage of one frame, milliseconds, from a monotonic clock.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimings {
+    /// Reading and decoding the frame's images.
     pub load_ms: f64,
     /// Detection in both images; for detectors with their native descriptor (one OpenCV
     /// `detectAndCompute` call per image) description is included here and `describe_ms` is 0.
     pub detect_ms: f64,
+    /// Description in both images, for a descriptor other than the detector's own.
     pub describe_ms: f64,
+    /// Matching the left image's features in the right image and triangulating them.
     pub stereo_match_ms: f64,
+    /// Matching in time and the KLT refinement of the matches, over every search of the frame.
     pub temporal_match_ms: f64,
+    /// Motion estimation (PnP RANSAC, the pose refinement, the plausibility check), over every
+    /// search of the frame.
     pub pnp_ms: f64,
     /// Everything after loading, bookkeeping included.
     pub total_ms: f64,
@@ -39,6 +45,7 @@ pub struct StageTimings {
 pub enum FrameStatus {
     /// The first frame: the origin of the trajectory.
     Initial,
+    /// Tracked: the pose was estimated from the frame's matches.
     Ok,
     /// Tracking failed; the pose came from `fallback` and tracking restarts.
     Lost {
@@ -46,6 +53,8 @@ pub enum FrameStatus {
         cause: LossCause,
         /// The failure in words (file names, counts).
         reason: String,
+        /// The motion the pose was carried on with: `constant_velocity` (the last tracked
+        /// motion) or `identity`.
         fallback: String,
     },
 }
@@ -132,6 +141,7 @@ impl LossCause {
 type Loss = (LossCause, String);
 
 impl FrameStatus {
+    /// Whether tracking failed in this frame.
     pub fn is_lost(&self) -> bool {
         matches!(self, Self::Lost { .. })
     }
@@ -140,9 +150,13 @@ impl FrameStatus {
 /// What happened in one frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameRecord {
+    /// The frame's number in its sequence.
     pub frame: usize,
+    /// The frame's time (s).
     pub timestamp: f64,
+    /// Keypoints detected in the left image.
     pub keypoints_left: usize,
+    /// Keypoints detected in the right image.
     pub keypoints_right: usize,
     /// Stereo matches (after the ratio test, left–right check and sub-pixel refinement).
     pub stereo_matches: usize,
@@ -150,14 +164,20 @@ pub struct FrameRecord {
     pub stereo_match_ratio: f64,
     /// Stereo features kept (after bucketing) as the next frame's reference.
     pub reference_features: usize,
+    /// Matches between the reference frame's features and this frame's, in the search whose
+    /// motion was taken.
     pub temporal_matches: usize,
+    /// Temporal matches that support the estimated motion.
     pub pnp_inliers: usize,
+    /// Temporal matches that do not (`temporal_matches - pnp_inliers`).
     pub pnp_outliers: usize,
     /// The learnt disparity offset this frame's depths were corrected by (px, beyond the
     /// configured `stereo.disparity_offset_px`).
     pub disparity_offset_px: f64,
+    /// Whether the frame was tracked, and if not, why.
     #[serde(flatten)]
     pub status: FrameStatus,
+    /// Wall time of each stage (ms).
     pub timings: StageTimings,
 }
 
@@ -475,6 +495,8 @@ pub struct StereoOdometry {
 }
 
 impl StereoOdometry {
+    /// An odometry for `rig` (rectified) with `config`, at the origin with no reference yet;
+    /// fails when the configured detector or descriptor cannot be created.
     pub fn new(config: OdometryConfig, rig: StereoRig) -> Result<Self, VisionError> {
         let extractor = FeatureExtractor::new(
             config.detector,
@@ -506,6 +528,7 @@ impl StereoOdometry {
         })
     }
 
+    /// The configuration the odometry runs with.
     pub fn config(&self) -> &OdometryConfig {
         &self.config
     }
@@ -597,6 +620,7 @@ impl StereoOdometry {
         Ok(odometry)
     }
 
+    /// The rectified rig the odometry runs on.
     pub fn rig(&self) -> &StereoRig {
         &self.rig
     }

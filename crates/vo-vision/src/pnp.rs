@@ -18,7 +18,9 @@ pub const MIN_PNP_CORRESPONDENCES: usize = 6;
 /// indices of the correspondences RANSAC kept.
 #[derive(Debug, Clone)]
 pub struct PnpSolution {
+    /// `T_cur_ref`.
     pub pose: Pose,
+    /// Indices of the inlier correspondences, into the points and pixels given.
     pub inliers: Vec<usize>,
 }
 
@@ -34,6 +36,7 @@ fn opencv_flag(method: PnpMethod) -> Option<i32> {
     }
 }
 
+/// The pinhole matrix K of `camera` as a 3×3 `f64` `Mat`, for OpenCV's solvers.
 pub fn camera_matrix(camera: &PinholeCamera) -> Result<Mat, VisionError> {
     Ok(Mat::from_slice_2d(&[
         [camera.fx, 0.0, camera.cx],

@@ -102,14 +102,17 @@ impl RectifiedSequence {
         })
     }
 
+    /// The raw sequence: its rig, frames and ground truth as read.
     pub fn raw(&self) -> &RawStereoSequence {
         &self.raw
     }
 
+    /// The rectification maps the frames are loaded through.
     pub fn rectifier(&self) -> &Rectifier {
         &self.rectifier
     }
 
+    /// The rectified pixels that hold image content in both cameras.
     pub fn valid_region(&self) -> ValidRegion {
         self.rectifier.valid_region()
     }

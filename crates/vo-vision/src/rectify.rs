@@ -128,15 +128,21 @@ fn valid_region(
 /// types, so a user can give it as JSON.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RawStereoCalibration {
+    /// The left camera's pinhole matrix K (px), row by row.
     pub k1: [[f64; 3]; 3],
     /// (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [τx τy]]]]), 0, 4, 5, 8, 12 or 14 values.
     pub d1: Vec<f64>,
+    /// The right camera's pinhole matrix K (px), row by row.
     pub k2: [[f64; 3]; 3],
+    /// The right camera's distortion coefficients, as `d1`.
     pub d2: Vec<f64>,
+    /// R of `X_right = R · X_left + T`, row by row.
     pub r: [[f64; 3]; 3],
     /// In the unit the baseline is wanted in (metres for odometry).
     pub t: [f64; 3],
+    /// Image width of both cameras (px).
     pub width: u32,
+    /// Image height of both cameras (px).
     pub height: u32,
     /// Absent in files written before fisheye rigs were read: pinhole.
     #[serde(default)]
@@ -203,7 +209,9 @@ impl RawStereoCalibration {
 /// Which camera of the rig.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Side {
+    /// The left camera (1 in OpenCV's numbering).
     Left,
+    /// The right camera (2).
     Right,
 }
 
@@ -211,9 +219,13 @@ pub enum Side {
 /// images (a rectangle `x0 ≤ x < x1`, `y0 ≤ y < y1` bounding them, and their share of the image).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ValidRegion {
+    /// First valid column (px).
     pub x0: u32,
+    /// First valid row (px).
     pub y0: u32,
+    /// One past the last valid column (px).
     pub x1: u32,
+    /// One past the last valid row (px).
     pub y1: u32,
     /// Valid pixels over all pixels (1 with `stereoRectify`'s alpha 0, which crops to content).
     pub valid_fraction: f64,
@@ -555,9 +567,11 @@ pub fn find_chessboard(
 /// A stereo calibration with its bookkeeping.
 #[derive(Debug, Clone)]
 pub struct StereoCalibrationResult {
+    /// The calibrated rig.
     pub calibration: RawStereoCalibration,
     /// `stereoCalibrate`'s RMS reprojection error over both cameras (pixels).
     pub rms_px: f64,
+    /// Pairs where the board was found in both images, which the calibration used.
     pub pairs_used: usize,
     /// Pairs where the board was not found in both images.
     pub pairs_skipped: usize,

@@ -26,7 +26,9 @@ pub const CONVERGED_STEP: f64 = vo_config::DEFAULT_REFINEMENT_CONVERGED_STEP;
 /// One correspondence: a reference-frame 3D point and where it is seen now.
 #[derive(Debug, Clone, Copy)]
 pub struct StereoObservation {
+    /// The point in the reference left camera's frame (m).
     pub point: Point3<f64>,
+    /// Where the point is seen in the current left image (px).
     pub left: Point2<f64>,
     /// The right-image column of the same feature, when it is stereo-matched in this frame.
     pub right_x: Option<f64>,
@@ -76,9 +78,13 @@ fn huber_weight(r: f64) -> f64 {
 pub struct TwoFrameObservation {
     /// Triangulated in the reference left camera frame: the starting value.
     pub point: Point3<f64>,
+    /// Where the feature is seen in the reference left image (px).
     pub ref_left: Point2<f64>,
+    /// The feature's column in the reference right image (px).
     pub ref_right_x: f64,
+    /// Where the feature is seen in the current left image (px).
     pub cur_left: Point2<f64>,
+    /// The feature's column in the current right image (px), when it is stereo-matched now.
     pub cur_right_x: Option<f64>,
 }
 
@@ -90,17 +96,21 @@ const POINT_DAMPING: f64 = 1e-6;
 /// standard deviation (px).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DisparityOffsetPrior {
+    /// The prior's mean (px).
     pub mean_px: f64,
+    /// The prior's standard deviation (px).
     pub sigma_px: f64,
 }
 
 /// The result of [`refine_two_frame_with`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TwoFrameSolution {
+    /// The refined motion `T_cur_ref`.
     pub pose: Pose,
     /// The disparity offset this frame pair supports (px; equals the prior's mean when not
     /// estimated) and its information (1/px², from the frame's data alone: 0 when not estimated).
     pub disparity_offset_px: f64,
+    /// The information of `disparity_offset_px` (1/px²).
     pub disparity_offset_information: f64,
 }
 
@@ -499,7 +509,9 @@ fn solve_step(lin: &Linearization) -> Option<nalgebra::SVector<f64, 7>> {
     step.iter().all(|v| v.is_finite()).then_some(step)
 }
 
-/// [`refine_two_frame`] with the iteration bound and the offset learning of `options`.
+/// Two-frame bundle adjustment of the motion `T_cur_ref` and the points, run as `options` says
+/// (iteration bound, offset prior and learning): the method is described at the test-only
+/// `refine_two_frame`, which runs it at the defaults.
 pub fn refine_two_frame_with(
     initial: &Pose,
     observations: &[TwoFrameObservation],

@@ -15,28 +15,43 @@ use crate::{FrameRecord, FrameStatus, FrameView, LossCause, StereoOdometry, Visi
 /// and the per-frame records.
 #[derive(Debug, Clone)]
 pub struct RunOutput {
+    /// World pose of camera 0 for each frame (world = camera 0 at the first frame).
     pub poses_cam0: Vec<Pose>,
+    /// One record per frame, in order.
     pub records: Vec<FrameRecord>,
 }
 
 /// Summary figures of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
+    /// Frames processed.
     pub frames: usize,
+    /// Frames lost, whatever the cause.
     pub lost_frames: usize,
     /// Lost frames whose images could not be read (missing, empty, corrupt, wrong size).
     pub unreadable_frames: usize,
     /// Lost frames counted by cause (only the causes that occurred).
     pub lost_by_cause: BTreeMap<LossCause, usize>,
+    /// Mean left-image keypoints of the frames not lost.
     pub mean_keypoints_left: f64,
+    /// Mean stereo matches of the frames not lost.
     pub mean_stereo_matches: f64,
+    /// Mean temporal matches of the frames not lost.
     pub mean_temporal_matches: f64,
+    /// Mean PnP inliers of the frames not lost.
     pub mean_pnp_inliers: f64,
+    /// Median of [`StageTimings::load_ms`](crate::StageTimings::load_ms) over all frames, lost
+    /// ones included (ms); the medians below likewise.
     pub median_load_ms: f64,
+    /// Median detection time (ms).
     pub median_detect_ms: f64,
+    /// Median description time (ms).
     pub median_describe_ms: f64,
+    /// Median stereo matching time (ms).
     pub median_stereo_match_ms: f64,
+    /// Median temporal matching time (ms).
     pub median_temporal_match_ms: f64,
+    /// Median motion estimation time (ms).
     pub median_pnp_ms: f64,
     /// Median of the per-frame time after loading.
     pub median_frame_ms: f64,
@@ -59,12 +74,17 @@ pub fn run_sequence(
 pub struct RunCheckpoint {
     /// What the run was: a checkpoint only continues the same run.
     pub dataset: String,
+    /// The sequence frame numbers of the dataset's selected frames.
     pub frames: Vec<usize>,
+    /// The run's configuration.
     pub config: OdometryConfig,
     /// Index (into the dataset's selected frames) of the next frame to process.
     pub next_index: usize,
+    /// World pose of the left camera for each frame processed.
     pub left_poses: Vec<Pose>,
+    /// The record of each frame processed.
     pub records: Vec<FrameRecord>,
+    /// The odometry's state after the last frame processed.
     pub odometry: OdometryCheckpoint,
 }
 
@@ -255,6 +275,7 @@ pub fn median(mut values: Vec<f64>) -> f64 {
 }
 
 impl RunSummary {
+    /// The summary of a run's records.
     pub fn from_records(records: &[FrameRecord]) -> Self {
         let med = |f: fn(&FrameRecord) -> f64| median(records.iter().map(f).collect());
         let tracked = || records.iter().filter(|r| !r.status.is_lost());

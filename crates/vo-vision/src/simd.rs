@@ -77,6 +77,7 @@ impl std::str::FromStr for Level {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{SIMD_ENV}={value:?} is not a kernel level (expected avx512, avx2 or scalar)")]
 pub struct SimdEnvError {
+    /// The variable's value.
     pub value: String,
 }
 
@@ -159,6 +160,7 @@ pub fn note_kernels_tested(test: &str, ran: &[Level]) {
 /// timing is comparable only with one measured on the same kernels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Kernels {
+    /// The kernel level the stages run at.
     pub level: Level,
 }
 

@@ -79,11 +79,15 @@ pub fn reference_workload_ms() -> Result<f64, VisionError> {
 /// Per-repeat medians (over frames) of each stage, milliseconds.
 #[derive(Debug, Clone, Default)]
 pub struct StageSamples {
+    /// Detection (all frames).
     pub detect: Vec<f64>,
     /// Empty for detectors that describe in the same call (native descriptors).
     pub describe: Vec<f64>,
+    /// Stereo matching (all frames).
     pub stereo_match: Vec<f64>,
+    /// Temporal matching (the first frame left out).
     pub temporal_match: Vec<f64>,
+    /// Motion estimation (the first frame left out).
     pub pnp: Vec<f64>,
     /// Whole frame after loading.
     pub vo_frame: Vec<f64>,

@@ -2,7 +2,7 @@
 //!
 //! Keypoints cross through the bindings' public accessors, or, with the default feature
 //! `raw-keypoint-layout`, by reading `std::vector<cv::KeyPoint>`'s storage directly where a
-//! probe finds the layout it expects ([`keypoint_layout`]): the bindings copy one boxed
+//! probe finds the layout it expects (module `keypoint_layout`): the bindings copy one boxed
 //! keypoint at a time, which costs about 0.5 ms for a KITTI frame's FAST corners
 //! (docs/performance.md).
 

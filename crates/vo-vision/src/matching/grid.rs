@@ -14,6 +14,8 @@ pub struct KeypointGrid {
 }
 
 impl KeypointGrid {
+    /// The grid of `points` (px) over a `width` × `height` px image, in square cells of side
+    /// `cell` px (at least 1). Points outside the image or not finite are left out.
     pub fn new(points: &[(f32, f32)], width: u32, height: u32, cell: f32) -> Self {
         let cell = cell.max(1.0);
         let cols = ((width as f32 / cell).ceil() as usize).max(1);

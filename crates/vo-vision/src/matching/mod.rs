@@ -6,14 +6,14 @@
 //! Both matchers copy the target keypoints' positions and descriptor rows, once per call, into
 //! the order their searches visit them, so each search reads contiguous runs; the two nearest
 //! candidates are kept branch-free as packed `(distance key, position)` words (see
-//! [`Nearest`]). The result is the same as offering the candidates one by one in visiting
+//! `Nearest`). The result is the same as offering the candidates one by one in visiting
 //! order: ties for the best go to the first visited, the second distance is the second
 //! smallest of all, and a right (target) keypoint's best query is the smallest index among
 //! equals. Binary descriptors take eight candidates a step where the CPU has AVX-512 with
 //! VPOPCNTQ or AVX2 (the process's kernel level, [`crate::simd`]); the plain loops are the
 //! fallback and the reference the kernels are tested against. There, stereo matching of binary
 //! rows of at most 64 bytes is organised by row tiles instead of per left keypoint
-//! ([`StereoTiles`]): it compares the same pairs with the same packed keys, so it returns the
+//! (`StereoTiles`): it compares the same pairs with the same packed keys, so it returns the
 //! same matches.
 
 use std::ops::Range;

@@ -5,8 +5,11 @@ use super::*;
 /// A correspondence between a query (a previous-frame feature) and a target keypoint.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RadiusMatch {
+    /// Index of the query.
     pub query: usize,
+    /// Index of the target keypoint.
     pub target: usize,
+    /// Descriptor distance (Hamming bits for binary descriptors, L2 for float ones).
     pub distance: f32,
 }
 

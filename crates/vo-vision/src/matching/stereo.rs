@@ -6,8 +6,11 @@ use super::*;
 /// A left–right correspondence.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StereoMatch {
+    /// Index of the left keypoint.
     pub left: usize,
+    /// Index of the right keypoint.
     pub right: usize,
+    /// Descriptor distance (Hamming bits for binary descriptors, L2 for float ones).
     pub distance: f32,
 }
 
@@ -15,7 +18,7 @@ pub struct StereoMatch {
 /// `max_row_difference_px` of the left row and at a disparity `x_l − x_r` in
 /// `[min_disparity_px, max_disparity_px]`; k = 2 ratio test, then an optional left–right check.
 /// A keypoint with a non-finite position or without a descriptor row is never matched; nor is
-/// a right keypoint beyond [`MAX_IMAGE_ROWS`].
+/// a right keypoint at row 2²⁰ or beyond (`MAX_IMAGE_ROWS`).
 pub fn stereo_match(
     left: &[Keypoint],
     left_desc: &Descriptors,
