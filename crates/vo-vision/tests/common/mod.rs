@@ -4,6 +4,8 @@
 // Each test binary uses its own part of this module.
 #![allow(dead_code)]
 
+pub mod offset_rigs;
+
 use std::path::Path;
 use std::time::Instant;
 
