@@ -1,8 +1,9 @@
 //! The learnt disparity offset on rigs with a known rectification error (issue 23): vo-synth
 //! renders the right camera with its principal point moved by 0.1, 0.2 and 0.3 px while
 //! `calib.txt` stays nominal, and the odometry must find the offset within 0.03 px by frame 10
-//! (on the colour rig: over what it learns on the error-free rig, the colour sensor's own
-//! bias of up to −0.04 px; every bias and error within ±0.06 px)
+//! (on the colour rig: over what it learns on the error-free rig of the same rendering, whose
+//! apparent offset of up to −0.04 px the injected rigs share; every bias and error within
+//! ±0.06 px)
 //! and track 20 frames with an APE within 1.2× of the error-free rig's (plus the spread of
 //! renderings, see [`Rigs::check`]), for all five detectors.
 //!
@@ -15,77 +16,38 @@
 
 mod common;
 
-use std::path::Path;
 use std::time::Instant;
 
-use vo_config::{DetectorKind, OdometryConfig};
+use common::offset_rigs::{
+    colour_rig_config, rig_config, run, CONVERGED_BY_FRAME, FRAMES, INJECTED_PX,
+};
+use vo_config::DetectorKind;
 use vo_dataset::CameraPair;
-use vo_metrics::{align, ape, AlignMode};
-use vo_synth::{RigError, Route, SynthConfig};
+use vo_synth::SynthConfig;
 
-const FRAMES: usize = 20;
-/// The frame whose record must carry the recovered offset.
-const CONVERGED_BY_FRAME: usize = 10;
 /// How far frame 10's offset may be from the injected one: on the gray rig the learnt value
-/// itself, on the colour rig the learnt value over the error-free rig's (the colour sensor's
-/// own bias, below, is in both).
+/// itself, on the colour rig the learnt value over the error-free rig's (the rendering's own
+/// apparent offset, below, is in both).
 const OFFSET_TOLERANCE_PX: f64 = 0.03;
-/// On the error-free rig the odometry learns its own measurement bias: ORB and KAZE about
-/// −0.04 px on the gray sensor, FAST and GFTT −0.02…−0.03 px on the colour one (the Bayer
-/// mosaic and its interpolation), the others within ±0.01 px. It must stay this small, and
-/// each injected rig's absolute value within this of the injected offset.
+/// On the error-free rig the odometry learns an apparent offset of the rendering's own: on
+/// this rendering (seed 0) ORB and KAZE about −0.04 px on the gray sensor, FAST, GFTT, ORB
+/// and KAZE −0.02…−0.04 px on the colour one. Over five renderings it spreads by 0.015–0.04 px
+/// (KAZE 0.08) about means within ±0.035 px, alike on both sensors (docs/odometry.md, Learnt
+/// disparity offset). It must stay this small, and each injected rig's absolute value
+/// within this of the injected offset.
 const ERROR_FREE_TOLERANCE_PX: f64 = 0.06;
 const APE_RATIO_BOUND: f64 = 1.2;
 /// Added to the APE bound: the spread of a 20-frame APE of a few millimetres between
 /// renderings of the same route (error-free rig against an injected rig with the offset known
 /// exactly: up to 3 mm). Not learning a 0.1 px offset costs 25 mm (FAST), far beyond it.
 const APE_SPREAD_M: f64 = 0.005;
-const INJECTED_PX: [f64; 3] = [0.1, 0.2, 0.3];
-
-/// The synthesis of one rig: the straight route at KITTI's rig and speed.
-pub fn rig_config(offset_px: f64) -> SynthConfig {
-    SynthConfig {
-        frames: Some(FRAMES),
-        route: Route::Straight,
-        supersampling: 2,
-        rig_error: RigError {
-            disparity_offset_px: offset_px,
-            ..RigError::default()
-        },
-        ..SynthConfig::default()
-    }
-}
-
-/// One run: the learnt offset each frame used, and the APE (SE(3) aligned, m).
-struct Run {
-    offsets: Vec<f64>,
-    ape_m: f64,
-}
-
-/// Runs `detector` on the sequence at `root`; with `known_offset_px`, the offset is configured
-/// (`stereo.disparity_offset_px`) and not learnt: the ideal the learnt offset is measured
-/// against.
-fn run(root: &Path, pair: CameraPair, detector: DetectorKind, known_offset_px: Option<f64>) -> Run {
-    let mut config = OdometryConfig::with_detector(detector);
-    if let Some(offset) = known_offset_px {
-        config.stereo.disparity_offset_px = offset;
-        config.stereo.estimate_disparity_offset = false;
-    }
-    let common::Tracked { out, gt, .. } = common::track(root, pair, &config, &detector.to_string());
-    let alignment = align(&out.poses_cam0, &gt, AlignMode::Se3, None).unwrap();
-    let ape = ape(&gt, &alignment.apply(&out.poses_cam0)).unwrap();
-    Run {
-        offsets: out.records.iter().map(|r| r.disparity_offset_px).collect(),
-        ape_m: ape.translation_m.rmse,
-    }
-}
 
 /// The four rigs of a test (error-free, then the injected offsets), rendered once per test
 /// binary and shared by the detectors' tests.
 pub struct Rigs {
     pub pair: CameraPair,
-    /// Measure the injected offset over the error-free rig's learnt value (a sensor with a
-    /// bias of its own) instead of from zero.
+    /// Measure the injected offset over the error-free rig's learnt value (the rendering's own
+    /// apparent offset, which the injected rigs share) instead of from zero.
     pub over_error_free: bool,
     pub label: &'static str,
     dirs: Vec<(f64, tempfile::TempDir)>,
@@ -199,15 +161,6 @@ fn gray_rig_offsets_are_learnt_by_frame_ten_brisk() {
 #[test]
 fn gray_rig_offsets_are_learnt_by_frame_ten_kaze() {
     gray_rigs().check(DetectorKind::Kaze);
-}
-
-/// The colour rig: KITTI's colour pair (camera 2 beside camera 0, 0.5323 m baseline) through
-/// the Bayer colour sensor, read as gray by the reader.
-pub fn colour_rig_config(offset_px: f64) -> SynthConfig {
-    SynthConfig {
-        pair: CameraPair::Colour,
-        ..rig_config(offset_px)
-    }
 }
 
 fn colour_rigs() -> &'static Rigs {
