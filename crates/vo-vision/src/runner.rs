@@ -40,8 +40,8 @@ pub struct RunSummary {
     pub mean_temporal_matches: f64,
     /// Mean PnP inliers of the frames not lost.
     pub mean_pnp_inliers: f64,
-    /// Median of [`StageTimings::load_ms`](crate::StageTimings::load_ms) over all frames, lost
-    /// ones included (ms); the medians below likewise.
+    /// Median of [`StageTimings::load_ms`](crate::StageTimings::load_ms) over the frames whose
+    /// images were read, lost ones included (ms); the medians below likewise.
     pub median_load_ms: f64,
     /// Median detection time (ms).
     pub median_detect_ms: f64,
@@ -277,15 +277,16 @@ pub fn median(mut values: Vec<f64>) -> f64 {
 impl RunSummary {
     /// The summary of a run's records.
     pub fn from_records(records: &[FrameRecord]) -> Self {
-        let med = |f: fn(&FrameRecord) -> f64| median(records.iter().map(f).collect());
+        let unreadable = |r: &FrameRecord| matches!(&r.status, FrameStatus::Lost { cause, .. } if cause.is_unreadable());
+        // A frame whose images could not be read did no work: its zero timings are left out.
+        let med = |f: fn(&FrameRecord) -> f64| {
+            median(records.iter().filter(|r| !unreadable(r)).map(f).collect())
+        };
         let tracked = || records.iter().filter(|r| !r.status.is_lost());
         Self {
             frames: records.len(),
             lost_frames: records.iter().filter(|r| r.status.is_lost()).count(),
-            unreadable_frames: records
-                .iter()
-                .filter(|r| matches!(&r.status, FrameStatus::Lost { cause, .. } if cause.is_unreadable()))
-                .count(),
+            unreadable_frames: records.iter().filter(|r| unreadable(r)).count(),
             lost_by_cause: records.iter().fold(BTreeMap::new(), |mut counts, r| {
                 if let FrameStatus::Lost { cause, .. } = &r.status {
                     *counts.entry(*cause).or_insert(0) += 1;

@@ -10,7 +10,7 @@ use vo_dataset::{
     save_gray_png, CameraPair, FrameSelection, GrayImage, KittiSequence, StereoDataset,
 };
 use vo_vision::runner::{run_sequence, RunSummary};
-use vo_vision::FrameStatus;
+use vo_vision::{FrameRecord, FrameStatus};
 
 fn copy_dir(from: &Path, to: &Path) {
     vo_dataset::testdata::copy_tree(from, to).unwrap();
@@ -231,6 +231,22 @@ fn every_kind_of_hole_gets_a_pose_a_cause_and_a_count() {
     }
     let summary = RunSummary::from_records(&out.records);
     assert_eq!((summary.lost_frames, summary.unreadable_frames), (7, 4));
+    // The unreadable frames did no work; the medians are over the seven that were read.
+    let read: Vec<&FrameRecord> = out
+        .records
+        .iter()
+        .filter(|r| !matches!(&r.status, FrameStatus::Lost { cause, .. } if cause.is_unreadable()))
+        .collect();
+    assert_eq!(read.len(), 7);
+    assert_eq!(
+        summary.median_frame_ms,
+        vo_vision::runner::median(read.iter().map(|r| r.timings.total_ms).collect())
+    );
+    assert_eq!(
+        summary.median_detect_ms,
+        vo_vision::runner::median(read.iter().map(|r| r.timings.detect_ms).collect())
+    );
+    assert!(summary.median_detect_ms > 0.0);
     let counts: Vec<(String, usize)> = summary
         .lost_by_cause
         .iter()
