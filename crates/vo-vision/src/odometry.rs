@@ -145,6 +145,11 @@ impl FrameStatus {
     pub fn is_lost(&self) -> bool {
         matches!(self, Self::Lost { .. })
     }
+
+    /// Whether this frame's images could not be read (a lost frame that did no work).
+    pub fn is_unreadable(&self) -> bool {
+        matches!(self, Self::Lost { cause, .. } if cause.is_unreadable())
+    }
 }
 
 /// What happened in one frame.

@@ -277,16 +277,21 @@ pub fn median(mut values: Vec<f64>) -> f64 {
 impl RunSummary {
     /// The summary of a run's records.
     pub fn from_records(records: &[FrameRecord]) -> Self {
-        let unreadable = |r: &FrameRecord| matches!(&r.status, FrameStatus::Lost { cause, .. } if cause.is_unreadable());
         // A frame whose images could not be read did no work: its zero timings are left out.
         let med = |f: fn(&FrameRecord) -> f64| {
-            median(records.iter().filter(|r| !unreadable(r)).map(f).collect())
+            median(
+                records
+                    .iter()
+                    .filter(|r| !r.status.is_unreadable())
+                    .map(f)
+                    .collect(),
+            )
         };
         let tracked = || records.iter().filter(|r| !r.status.is_lost());
         Self {
             frames: records.len(),
             lost_frames: records.iter().filter(|r| r.status.is_lost()).count(),
-            unreadable_frames: records.iter().filter(|r| unreadable(r)).count(),
+            unreadable_frames: records.iter().filter(|r| r.status.is_unreadable()).count(),
             lost_by_cause: records.iter().fold(BTreeMap::new(), |mut counts, r| {
                 if let FrameStatus::Lost { cause, .. } = &r.status {
                     *counts.entry(*cause).or_insert(0) += 1;

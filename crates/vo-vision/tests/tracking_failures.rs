@@ -235,7 +235,7 @@ fn every_kind_of_hole_gets_a_pose_a_cause_and_a_count() {
     let read: Vec<&FrameRecord> = out
         .records
         .iter()
-        .filter(|r| !matches!(&r.status, FrameStatus::Lost { cause, .. } if cause.is_unreadable()))
+        .filter(|r| !r.status.is_unreadable())
         .collect();
     assert_eq!(read.len(), 7);
     assert_eq!(
