@@ -64,6 +64,15 @@ impl DetectorKind {
         Self::PAPER.contains(&self)
     }
 
+    /// Whether the detector places its keypoints to sub-pixel precision itself, by fitting the
+    /// response about an extremum of a continuous scale space (SIFT: Lowe 2004, section 4;
+    /// KAZE and AKAZE: Alcantarilla et al. 2012 and 2013). Its keypoints sit at blob centres,
+    /// where a small block-matching patch sees little texture, so the stereo disparity of such
+    /// keypoints is best taken from the two detections.
+    pub fn localises_sub_pixel(self) -> bool {
+        matches!(self, Self::Kaze | Self::Akaze | Self::Sift)
+    }
+
     /// The descriptor used when none is chosen: the detector's own, or ORB for detectors without
     /// one (FAST, GFTT), as in the paper.
     pub fn default_descriptor(self) -> DescriptorKind {

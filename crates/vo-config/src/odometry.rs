@@ -91,8 +91,13 @@ pub struct StereoMatchParams {
     pub max_disparity_px: f64,
     /// Keep a match only if the left keypoint is also the best match of its right keypoint.
     pub left_right_check: bool,
-    /// Refine each disparity to sub-pixel precision by block matching along the row.
-    pub subpixel: bool,
+    /// Refine each disparity to sub-pixel precision by block matching along the row (`true`),
+    /// or take it from the matched keypoints' positions (`false`). Not set (the default, not
+    /// written): block matching unless the detector localises its keypoints to sub-pixel
+    /// itself ([`DetectorKind::localises_sub_pixel`]: KAZE, AKAZE, SIFT); see
+    /// [`OdometryConfig::refines_disparity_by_block_matching`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub subpixel: Option<bool>,
     /// Added to every measured disparity (px): a calibration correction for a rig whose
     /// rectification leaves a constant disparity error. 0 trusts the calibration.
     pub disparity_offset_px: f64,
@@ -112,7 +117,7 @@ impl Default for StereoMatchParams {
             min_disparity_px: 0.5,
             max_disparity_px: 250.0,
             left_right_check: true,
-            subpixel: true,
+            subpixel: None,
             disparity_offset_px: 0.0,
             estimate_disparity_offset: true,
             offset_learning: OffsetLearningParams::default(),
@@ -571,6 +576,17 @@ impl OdometryConfig {
         self.descriptor
             .unwrap_or(self.detector.default_descriptor())
     }
+
+    /// Whether stereo disparities are refined by block matching (`stereo.subpixel`, or by the
+    /// detector when it is not set): on fronto-parallel walls with exact disparities, block
+    /// matching is the better estimate for pixel- and pyramid-quantised keypoints, the two
+    /// detections' difference for keypoints the detector localised itself
+    /// (docs/odometry.md, Stereo matching and triangulation).
+    pub fn refines_disparity_by_block_matching(&self) -> bool {
+        self.stereo
+            .subpixel
+            .unwrap_or(!self.detector.localises_sub_pixel())
+    }
 }
 
 impl Validate for OdometryConfig {
@@ -636,6 +652,39 @@ mod tests {
         assert_eq!(c.detector_params.fast.kind, FastType::Type9_16);
         assert_eq!(c.stereo.ratio, 0.7);
         assert_eq!(c.stereo.max_disparity_px, 250.0);
+    }
+
+    #[test]
+    fn the_disparity_source_follows_the_detector_unless_set() {
+        for detector in DetectorKind::ALL {
+            let c = OdometryConfig::with_detector(detector);
+            assert_eq!(c.stereo.subpixel, None);
+            let by_detector = !matches!(
+                detector,
+                DetectorKind::Kaze | DetectorKind::Akaze | DetectorKind::Sift
+            );
+            assert_eq!(
+                c.refines_disparity_by_block_matching(),
+                by_detector,
+                "{detector}"
+            );
+            for set in [true, false] {
+                let mut c = c.clone();
+                c.stereo.subpixel = Some(set);
+                assert_eq!(c.refines_disparity_by_block_matching(), set, "{detector}");
+            }
+        }
+        // Written configs from before the choice (`"subpixel": true`) keep block matching.
+        let c: OdometryConfig = from_json_str(
+            r#"{"detector": "kaze", "stereo": {"subpixel": true}}"#,
+            "c.json",
+        )
+        .unwrap();
+        assert!(c.refines_disparity_by_block_matching());
+        // Not set is not written (the temporal block's own `subpixel` is).
+        let written = serde_json::to_value(OdometryConfig::default()).unwrap();
+        assert!(written["stereo"].get("subpixel").is_none(), "{written}");
+        assert_eq!(written["temporal"]["subpixel"], true);
     }
 
     #[test]

@@ -15,7 +15,7 @@ use crate::refine::{
     refine_two_frame_with, residuals, DisparityOffsetPrior, StereoObservation, TwoFrameObservation,
     TwoFrameOptions,
 };
-use crate::subpixel::refine_disparity;
+use crate::subpixel::match_disparity;
 use crate::{Descriptors, FeatureExtractor, Keypoint, VisionError};
 
 /// Wall time of each stage of one frame, milliseconds, from a monotonic clock.
@@ -1394,18 +1394,14 @@ fn stereo_matches(
 ) -> StereoMatches {
     let params = &config.stereo;
     let matches = stereo_match(left, left_desc, right, right_desc, params);
+    let block_matching = config.refines_disparity_by_block_matching();
     let mut right_x = vec![None; left.len()];
     let mut candidates = Vec::with_capacity(matches.len());
     for m in &matches {
         let (kl, kr) = (&left[m.left], &right[m.right]);
-        let coarse = kl.x - kr.x;
-        let measured = if params.subpixel {
-            match refine_disparity(&frame.left, &frame.right, kl.x, kl.y, coarse) {
-                Some(d) => d,
-                None => continue,
-            }
-        } else {
-            coarse
+        let Some(measured) = match_disparity(&frame.left, &frame.right, kl, kr, block_matching)
+        else {
+            continue;
         };
         // The observed right column keeps the configured correction only; the triangulated
         // depth also takes the offset learnt from the sequence.

@@ -12,6 +12,8 @@
 
 use vo_dataset::GrayImage;
 
+use crate::Keypoint;
+
 /// Half-size of the matched patch: 7×7 px.
 pub const PATCH_RADIUS: i32 = 3;
 const PATCH_SIDE: usize = (2 * PATCH_RADIUS + 1) as usize;
@@ -33,11 +35,32 @@ type BandRows = [u128; PATCH_SIDE];
 const PATCH_ROW_MASK: u64 = (1 << (8 * PATCH_SIDE)) - 1;
 const BAND_ROW_MASK: u128 = (1 << (8 * SEARCH_WIDTH)) - 1;
 
+/// The disparity of a stereo match of left keypoint `left_kp` and right keypoint `right_kp`:
+/// refined by [`refine_disparity`] with `block_matching` (`None` where it finds none), else
+/// the difference of the two keypoints' columns.
+pub fn match_disparity(
+    left: &GrayImage,
+    right: &GrayImage,
+    left_kp: &Keypoint,
+    right_kp: &Keypoint,
+    block_matching: bool,
+) -> Option<f32> {
+    let coarse = left_kp.x - right_kp.x;
+    if block_matching {
+        refine_disparity(left, right, left_kp.x, left_kp.y, coarse)
+    } else {
+        Some(coarse)
+    }
+}
+
 /// Refines the disparity of a left point (x, y) whose descriptor match gave `disparity`.
 ///
 /// Patches are compared at whole-pixel positions (the left patch about the nearest pixel, right
 /// patches at whole-pixel shifts): interpolating one side only would smooth it and pull the
-/// minimum towards whole disparities. The returned disparity is relative to `x` itself.
+/// minimum towards whole disparities. The returned disparity is the patch's, and it is the
+/// keypoint's own: where the disparity is locally constant the right image sees (x, y) at
+/// x − disparity, whatever x's fraction (adding x − x0 would put the keypoint's sub-pixel
+/// fraction into its depth).
 /// `None` when the patch leaves the image, the SAD minimum lies at the edge of the search
 /// window (the descriptor match was more than two pixels off: likely wrong), or the patch is
 /// flat.
@@ -75,7 +98,7 @@ pub fn refine_disparity(
     if !is_textured(&patch) {
         return None;
     }
-    disparity_from_costs(sads(&patch, &band), x, x0, d0)
+    disparity_from_costs(sads(&patch, &band), d0)
 }
 
 /// The `PATCH_SIDE` bytes at `offset` (`None` past the end of a malformed image).
@@ -173,7 +196,7 @@ fn sads(patch: &PatchRows, band: &BandRows) -> [u32; SEARCH_OFFSETS] {
 }
 
 /// The sub-pixel disparity from the SADs about d0 (`None`: minimum at the window's edge).
-fn disparity_from_costs(sads: [u32; SEARCH_OFFSETS], x: f32, x0: i64, d0: i64) -> Option<f32> {
+fn disparity_from_costs(sads: [u32; SEARCH_OFFSETS], d0: i64) -> Option<f32> {
     let s = i64::from(SEARCH_RADIUS);
     // Exact in f32 (≤ 49·255); the first of equal minima wins, as `min_by` picks it.
     let costs = sads.map(|c| c as f32);
@@ -190,9 +213,7 @@ fn disparity_from_costs(sads: [u32; SEARCH_OFFSETS], x: f32, x0: i64, d0: i64) -
     } else {
         0.0
     };
-    let disparity_at_x0 = (d0 + best as i64 - s) as f32 + offset.clamp(-0.5, 0.5);
-    // Right column of the match: x0 − d; relative to the keypoint's own column x.
-    Some(x - (x0 as f32 - disparity_at_x0))
+    Some((d0 + best as i64 - s) as f32 + offset.clamp(-0.5, 0.5))
 }
 
 /// Plain-Rust kernels: the path off x86-64, and the SSE2 kernels' check in the tests.
@@ -393,7 +414,7 @@ mod tests {
             0.0
         };
         let disparity_at_x0 = (d0 + best as i64 - s) as f32 + offset.clamp(-0.5, 0.5);
-        Some(x - (x0 as f32 - disparity_at_x0))
+        Some(disparity_at_x0)
     }
 
     /// xorshift64*: reproducible test data without a dependency.
@@ -471,6 +492,17 @@ mod tests {
         assert!((d - 12.3).abs() < 0.08, "{d}");
         let d = refine_disparity(&l, &r, 60.0, 20.0, 13.0).unwrap();
         assert!((d - 12.3).abs() < 0.08, "{d}");
+    }
+
+    #[test]
+    fn a_sub_pixel_keypoint_gets_its_surface_disparity() {
+        // ORB's pyramid levels, BRISK, KAZE and XFeat place keypoints between pixels; on a
+        // fronto-parallel surface each has the surface's disparity, not that plus its fraction.
+        let (l, r) = textured_pair(12.3);
+        for x in [59.6f32, 59.8, 60.2, 60.4, 60.49, 61.3] {
+            let d = refine_disparity(&l, &r, x, 20.25, 12.0).unwrap();
+            assert!((d - 12.3).abs() < 0.08, "x {x}: {d}");
+        }
     }
 
     #[test]

@@ -1,11 +1,11 @@
 //! The learnt disparity offset on rigs with a known rectification error (issue 23): vo-synth
 //! renders the right camera with its principal point moved by 0.1, 0.2 and 0.3 px while
 //! `calib.txt` stays nominal, and the odometry must find the offset within 0.03 px by frame 10
-//! (on the colour rig: over what it learns on the error-free rig of the same rendering, whose
-//! apparent offset of up to −0.04 px the injected rigs share; every bias and error within
-//! ±0.06 px)
-//! and track 20 frames with an APE within 1.2× of the error-free rig's (plus the spread of
-//! renderings, see [`Rigs::check`]), for all five detectors.
+//! over what it learns on the error-free rig of the same rendering (whose apparent offset of
+//! up to ±0.045 px the injected rigs share; every absolute value within ±0.06 px), and track
+//! 20 frames with an APE within 1.2× of the error-free rig's (plus the spread of renderings,
+//! see [`Rigs::check`]), for all five detectors. That the disparities themselves are unbiased
+//! where the truth is exact is tests/stereo_disparity.rs's.
 //!
 //! The same on the colour rig (KITTI's colour pair through vo-synth's Bayer sensor model).
 //!
@@ -25,16 +25,15 @@ use vo_config::DetectorKind;
 use vo_dataset::CameraPair;
 use vo_synth::SynthConfig;
 
-/// How far frame 10's offset may be from the injected one: on the gray rig the learnt value
-/// itself, on the colour rig the learnt value over the error-free rig's (the rendering's own
-/// apparent offset, below, is in both).
+/// How far frame 10's offset may be from the injected one, measured over the error-free rig's
+/// learnt value (the rendering's own apparent offset, below, which the injected rigs share).
 const OFFSET_TOLERANCE_PX: f64 = 0.03;
 /// On the error-free rig the odometry learns an apparent offset of the rendering's own: on
-/// this rendering (seed 0) ORB and KAZE about −0.04 px on the gray sensor, FAST, GFTT, ORB
-/// and KAZE −0.02…−0.04 px on the colour one. Over five renderings it spreads by 0.015–0.04 px
-/// (KAZE 0.08) about means within ±0.035 px, alike on both sensors (docs/odometry.md, Learnt
-/// disparity offset). It must stay this small, and each injected rig's absolute value
-/// within this of the injected offset.
+/// this rendering (seed 0) ORB and BRISK about −0.04 px on the gray sensor, while on
+/// fronto-parallel walls their disparities are unbiased to 0.01 px (tests/stereo_disparity.rs).
+/// Over five renderings it spreads by 0.015–0.04 px about means within ±0.035 px, alike on
+/// both sensors (docs/odometry.md, Learnt disparity offset). It must stay this small, and each
+/// injected rig's absolute value within this of the injected offset.
 const ERROR_FREE_TOLERANCE_PX: f64 = 0.06;
 const APE_RATIO_BOUND: f64 = 1.2;
 /// Added to the APE bound: the spread of a 20-frame APE of a few millimetres between
@@ -46,9 +45,6 @@ const APE_SPREAD_M: f64 = 0.005;
 /// binary and shared by the detectors' tests.
 pub struct Rigs {
     pub pair: CameraPair,
-    /// Measure the injected offset over the error-free rig's learnt value (the rendering's own
-    /// apparent offset, which the injected rigs share) instead of from zero.
-    pub over_error_free: bool,
     pub label: &'static str,
     dirs: Vec<(f64, tempfile::TempDir)>,
 }
@@ -68,12 +64,7 @@ impl Rigs {
             "{label}: rendered 4 × {FRAMES} frames in {:.1} s",
             t.elapsed().as_secs_f64()
         );
-        Self {
-            pair,
-            over_error_free: pair == CameraPair::Colour,
-            label,
-            dirs,
-        }
+        Self { pair, label, dirs }
     }
 
     /// Checks one detector on every rig: the offset each injected rig shows at frame 10, the
@@ -109,12 +100,9 @@ impl Rigs {
                 " | {injected:.1} px: error {error:+.3} px (to error-free {:+.3}), APE {:.4} m ({to_free:.2}× error-free, {to_known:.2}× known offset {:.4} m)",
                 recovered - injected, learnt.ape_m, known.ape_m
             );
-            let measured_error = if self.over_error_free {
-                recovered - injected
-            } else {
-                error
-            };
-            if measured_error.abs() > OFFSET_TOLERANCE_PX || error.abs() > ERROR_FREE_TOLERANCE_PX {
+            if (recovered - injected).abs() > OFFSET_TOLERANCE_PX
+                || error.abs() > ERROR_FREE_TOLERANCE_PX
+            {
                 failures.push(format!(
                     "{injected} px: offset {:.3} px at frame {CONVERGED_BY_FRAME}, {recovered:.3} px above the error-free rig's (offsets {:.3?})",
                     learnt.offsets[CONVERGED_BY_FRAME], learnt.offsets
