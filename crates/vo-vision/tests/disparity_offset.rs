@@ -31,8 +31,8 @@ const OFFSET_TOLERANCE_PX: f64 = 0.03;
 /// On the error-free rig the odometry learns an apparent offset of the rendering's own: on
 /// this rendering (seed 0) ORB and BRISK about −0.04 px on the gray sensor, while on
 /// fronto-parallel walls their disparities are unbiased to 0.01 px (tests/stereo_disparity.rs).
-/// Over five renderings it spreads by 0.015–0.04 px about means within ±0.035 px, alike on
-/// both sensors (docs/odometry.md, Learnt disparity offset). It must stay this small, and each
+/// Over five renderings it spreads by 0.01–0.03 px (KAZE 0.04–0.08) about means within
+/// ±0.04 px, alike on both sensors (docs/odometry.md, Learnt disparity offset). It must stay this small, and each
 /// injected rig's absolute value within this of the injected offset.
 const ERROR_FREE_TOLERANCE_PX: f64 = 0.06;
 const APE_RATIO_BOUND: f64 = 1.2;
