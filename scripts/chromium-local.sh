@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Headless Chromium for the browser test (crates/vobench/tests/browser.rs), which loads a
+# Headless Chromium for the browser test (crates/vobench/tests/it/browser.rs), which loads a
 # reduced reproduce run's report.html and checks its DOM, boxes, images and console:
 #
 #   scripts/chromium-local.sh install   installs Debian's chromium (and fonts) if missing

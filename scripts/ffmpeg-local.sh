@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# ffmpeg for the video test of `vobench run --viz-video` (crates/vobench/tests/viz.rs), which
+# ffmpeg for the video test of `vobench run --viz-video` (crates/vobench/tests/it/viz.rs), which
 # encodes the per-frame pictures as H.264 and counts the MP4's frames with ffprobe:
 #
 #   scripts/ffmpeg-local.sh install   installs Debian's ffmpeg if missing

@@ -2,7 +2,7 @@
 //!
 //! - [`align`]: Umeyama's closed form for SE(3), Sim(3) or scale only, on all poses or the first N.
 //! - [`ape`], [`rpe`]: absolute and relative pose errors with evo's definitions
-//!   (cross-checked against evo in `tests/evo_crosscheck.rs`).
+//!   (cross-checked against evo in `tests/it/evo_crosscheck.rs`).
 //! - [`pair`]: by frame index, line by line or by timestamp, as the evaluation tools pair.
 //! - [`kitti_segment_errors`]: the KITTI devkit's t_rel (%) and r_rel (deg/100 m);
 //!   [`kitti_segment_errors_at`] for an estimate of some frames only.

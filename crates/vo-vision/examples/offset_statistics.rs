@@ -1,5 +1,5 @@
 //! Measurements behind the learnt-offset tests (docs/odometry.md, Learnt disparity offset), on
-//! vo-synth's rigs of tests/disparity_offset.rs:
+//! vo-synth's rigs of tests/it/disparity_offset.rs:
 //!
 //! ```sh
 //! cargo run --release -p vo-vision --example offset_statistics -- renderings
@@ -11,7 +11,7 @@
 //! variables `OFFSET_STATS_SEEDS`, `OFFSET_STATS_RIGS` and `OFFSET_STATS_DETECTORS` choose
 //! what runs (comma-separated).
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/it/common/mod.rs"]
 mod common;
 
 use std::time::Instant;

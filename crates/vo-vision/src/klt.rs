@@ -11,7 +11,7 @@
 //! for this use: the gradients are computed only about the points, not over the whole reference
 //! image as OpenCV's Scharr pass does, and with AVX2 (detected at run time; a portable build
 //! gives the same integers) a window row is one register of 16 i16 lanes. It agrees with
-//! OpenCV exactly on the carried KITTI 06 frames (`tests/klt_agreement.rs`); its agreement and
+//! OpenCV exactly on the carried KITTI 06 frames (`tests/it/klt_agreement.rs`); its agreement and
 //! speed against OpenCV and the f32 version it replaced are in docs/performance.md.
 
 use nalgebra::Point2;

@@ -484,6 +484,7 @@ fn generated_route_and_tum_pairing_agree_with_evo() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): KITTI 00 and 04, 4812 poses"]
 fn kitti_ground_truth_agrees_with_evo() {
     let Some(python) = evo_python() else { return };
     let Some(shared) = vo_dataset::testdata::shared_data_dir() else {
@@ -526,67 +527,86 @@ fn align_flags(mode: AlignMode) -> &'static [&'static str] {
     }
 }
 
-/// The zip reader for `evo_ape --save_results`: each zip's statistics and error count.
-const EVO_ZIP_READER: &str = r#"
+/// Runs the `evo_ape` command's own entry point (`evo.cli.entry_points.ape`, what the
+/// console script calls) once per job with that job's argument list, all in one Python
+/// process: starting Python and importing evo took about 1.5 s a run, most of the test's time.
+/// Then reads each result zip's statistics and error count.
+const EVO_APE_DRIVER: &str = r#"
 import io, json, sys, zipfile
 import numpy as np
+from evo.cli.entry_points import ape
 out = []
-for path in sys.argv[1:]:
-    z = zipfile.ZipFile(path)
+for argv in json.load(open(sys.argv[1])):
+    sys.argv = ["evo_ape"] + argv
+    try:
+        ape()
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    if code != 0:
+        out.append({"exit": code})
+        continue
+    z = zipfile.ZipFile(argv[argv.index("--save_results") + 1])
     errors = np.load(io.BytesIO(z.read("error_array.npy")))
-    out.append({"stats": json.loads(z.read("stats.json")), "n": int(len(errors))})
-print(json.dumps(out))
+    out.append({"exit": 0, "stats": json.loads(z.read("stats.json")), "n": int(len(errors))})
+sys.__stdout__.write("\n" + json.dumps(out) + "\n")
 "#;
 
-/// Runs `evo_ape` once per job (HOME in `dir`, so evo's settings file lands there), then reads
-/// every result zip in one python call.
+/// Runs `evo_ape` on every job (HOME in `dir`, so evo's settings file lands there) and returns
+/// each run's statistics and error count.
 fn run_evo_ape(python: &Path, dir: &Path, jobs: &[CliJob]) -> Vec<serde_json::Value> {
-    let evo_ape = python.with_file_name("evo_ape");
-    let mut zips = Vec::new();
-    for (k, job) in jobs.iter().enumerate() {
-        let zip = dir.join(format!("ape_{k}.zip"));
-        let out = Command::new(&evo_ape)
-            .args(&job.args)
-            .args([
-                "-r",
-                if job.rotation {
-                    "angle_deg"
-                } else {
-                    "trans_part"
-                },
-            ])
-            .args(align_flags(job.align))
-            .arg("--save_results")
-            .arg(&zip)
-            .arg("--no_warnings")
-            .env("HOME", dir)
-            .env("MPLBACKEND", "Agg")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}: evo_ape {:?} failed:\n{}{}",
-            job.label,
-            job.args,
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        zips.push(zip);
-    }
-    let script = dir.join("read_zips.py");
-    std::fs::write(&script, EVO_ZIP_READER).unwrap();
+    let argvs: Vec<Vec<String>> = jobs
+        .iter()
+        .enumerate()
+        .map(|(k, job)| {
+            let mut argv = job.args.clone();
+            let part = if job.rotation {
+                "angle_deg"
+            } else {
+                "trans_part"
+            };
+            argv.extend(["-r".into(), part.into()]);
+            argv.extend(align_flags(job.align).iter().map(|f| f.to_string()));
+            let zip = dir.join(format!("ape_{k}.zip"));
+            argv.extend(["--save_results".into(), zip.display().to_string()]);
+            argv.push("--no_warnings".into());
+            argv
+        })
+        .collect();
+    let argv_path = dir.join("evo_ape_runs.json");
+    std::fs::write(&argv_path, serde_json::to_string(&argvs).unwrap()).unwrap();
+    let script = dir.join("evo_ape_driver.py");
+    std::fs::write(&script, EVO_APE_DRIVER).unwrap();
     let out = Command::new(python)
         .arg(&script)
-        .args(&zips)
+        .arg(&argv_path)
+        .env("HOME", dir)
+        .env("MPLBACKEND", "Agg")
         .output()
         .unwrap();
     assert!(
         out.status.success(),
-        "{}",
+        "the evo_ape driver failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    let parsed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    parsed.as_array().unwrap().clone()
+    // evo prints its results on stdout too; the driver's JSON is the last line.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().unwrap_or_default();
+    let parsed: serde_json::Value = serde_json::from_str(last)
+        .unwrap_or_else(|e| panic!("the driver's output is not JSON ({e}):\n{stdout}"));
+    let runs = parsed.as_array().unwrap().clone();
+    for (job, (run, argv)) in jobs.iter().zip(runs.iter().zip(&argvs)) {
+        assert_eq!(
+            run["exit"],
+            0,
+            "{}: evo_ape {argv:?} failed:\n{stdout}{}",
+            job.label,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(runs.len(), jobs.len());
+    runs
 }
 
 /// Our `evaluate` (which pairs the files itself) against each `evo_ape` run: pair count and

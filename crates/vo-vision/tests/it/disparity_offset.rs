@@ -5,7 +5,7 @@
 //! up to ±0.045 px the injected rigs share; every absolute value within ±0.06 px), and track
 //! 20 frames with an APE within 1.2× of the error-free rig's (plus the spread of renderings,
 //! see [`Rigs::check`]), for all five detectors. That the disparities themselves are unbiased
-//! where the truth is exact is tests/stereo_disparity.rs's.
+//! where the truth is exact is tests/it/stereo_disparity.rs's.
 //!
 //! The same on the colour rig (KITTI's colour pair through vo-synth's Bayer sensor model).
 //!
@@ -14,11 +14,11 @@
 //! (the error-free rig learns that much); at 2×2 it is below 0.01 px, so what the test measures
 //! is the estimator, not the renderer.
 
-mod common;
+use crate::common;
 
 use std::time::Instant;
 
-use common::offset_rigs::{
+use crate::common::offset_rigs::{
     colour_rig_config, rig_config, run, CONVERGED_BY_FRAME, FRAMES, INJECTED_PX,
 };
 use vo_config::DetectorKind;
@@ -30,7 +30,7 @@ use vo_synth::SynthConfig;
 const OFFSET_TOLERANCE_PX: f64 = 0.03;
 /// On the error-free rig the odometry learns an apparent offset of the rendering's own: on
 /// this rendering (seed 0) ORB and BRISK about −0.04 px on the gray sensor, while on
-/// fronto-parallel walls their disparities are unbiased to 0.01 px (tests/stereo_disparity.rs).
+/// fronto-parallel walls their disparities are unbiased to 0.01 px (tests/it/stereo_disparity.rs).
 /// Over five renderings it spreads by 0.01–0.03 px (KAZE 0.04–0.08) about means within
 /// ±0.04 px, alike on both sensors (docs/odometry.md, Learnt disparity offset). It must stay this small, and each
 /// injected rig's absolute value within this of the injected offset.
@@ -41,8 +41,8 @@ const APE_RATIO_BOUND: f64 = 1.2;
 /// exactly: up to 3 mm). Not learning a 0.1 px offset costs 25 mm (FAST), far beyond it.
 const APE_SPREAD_M: f64 = 0.005;
 
-/// The four rigs of a test (error-free, then the injected offsets), rendered once per test
-/// binary and shared by the detectors' tests.
+/// The rigs of a test (error-free, then the injected offsets), rendered once per test binary
+/// and shared by the detectors' tests.
 pub struct Rigs {
     pub pair: CameraPair,
     pub label: &'static str,
@@ -54,14 +54,16 @@ impl Rigs {
         configure: impl Fn(f64) -> SynthConfig,
         pair: CameraPair,
         label: &'static str,
+        injected: &[f64],
     ) -> Self {
         let t = Instant::now();
-        let dirs = std::iter::once(0.0)
-            .chain(INJECTED_PX)
+        let dirs: Vec<_> = std::iter::once(0.0)
+            .chain(injected.iter().copied())
             .map(|offset| (offset, common::render(&configure(offset), label).0))
             .collect();
         eprintln!(
-            "{label}: rendered 4 × {FRAMES} frames in {:.1} s",
+            "{label}: rendered {} × {FRAMES} frames in {:.1} s",
+            dirs.len(),
             t.elapsed().as_secs_f64()
         );
         Self { pair, label, dirs }
@@ -123,60 +125,84 @@ impl Rigs {
 
 fn gray_rigs() -> &'static Rigs {
     static RIGS: std::sync::OnceLock<Rigs> = std::sync::OnceLock::new();
-    RIGS.get_or_init(|| Rigs::render(rig_config, CameraPair::Gray, "gray"))
+    RIGS.get_or_init(|| Rigs::render(rig_config, CameraPair::Gray, "gray", &INJECTED_PX))
+}
+
+/// The quick check of README's test command: FAST, the error-free gray rig and the middle
+/// injected offset (two renderings instead of four); the slow tier checks every offset.
+#[test]
+fn gray_rig_offset_of_a_fifth_of_a_pixel_is_learnt_by_frame_ten_fast() {
+    Rigs::render(rig_config, CameraPair::Gray, "gray", &[INJECTED_PX[1]]).check(DetectorKind::Fast);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): every injected offset"]
 fn gray_rig_offsets_are_learnt_by_frame_ten_fast() {
     gray_rigs().check(DetectorKind::Fast);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn gray_rig_offsets_are_learnt_by_frame_ten_gftt() {
     gray_rigs().check(DetectorKind::Gftt);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn gray_rig_offsets_are_learnt_by_frame_ten_orb() {
     gray_rigs().check(DetectorKind::Orb);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn gray_rig_offsets_are_learnt_by_frame_ten_brisk() {
     gray_rigs().check(DetectorKind::Brisk);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn gray_rig_offsets_are_learnt_by_frame_ten_kaze() {
     gray_rigs().check(DetectorKind::Kaze);
 }
 
 fn colour_rigs() -> &'static Rigs {
     static RIGS: std::sync::OnceLock<Rigs> = std::sync::OnceLock::new();
-    RIGS.get_or_init(|| Rigs::render(colour_rig_config, CameraPair::Colour, "colour"))
+    RIGS.get_or_init(|| {
+        Rigs::render(
+            colour_rig_config,
+            CameraPair::Colour,
+            "colour",
+            &INJECTED_PX,
+        )
+    })
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn colour_rig_offsets_are_learnt_by_frame_ten_fast() {
     colour_rigs().check(DetectorKind::Fast);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn colour_rig_offsets_are_learnt_by_frame_ten_gftt() {
     colour_rigs().check(DetectorKind::Gftt);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn colour_rig_offsets_are_learnt_by_frame_ten_orb() {
     colour_rigs().check(DetectorKind::Orb);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn colour_rig_offsets_are_learnt_by_frame_ten_brisk() {
     colour_rigs().check(DetectorKind::Brisk);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the detector × rig matrix"]
 fn colour_rig_offsets_are_learnt_by_frame_ten_kaze() {
     colour_rigs().check(DetectorKind::Kaze);
 }

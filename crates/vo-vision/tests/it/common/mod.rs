@@ -1,7 +1,7 @@
 //! Scaffolding of the tests on vo-synth sequences: render a configuration into a temporary
 //! KITTI root, and run the odometry on it insisting that no frame is lost.
 
-// Each test binary uses its own part of this module.
+// The offset_statistics example includes this module too and uses only part of it.
 #![allow(dead_code)]
 
 pub mod offset_rigs;

@@ -1,6 +1,6 @@
 //! The `vobench` binary end to end: subcommands, exit codes, messages.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -215,15 +215,21 @@ const MAX_STANDING_ROTATION_DEG: f64 = 0.35;
 const MAX_TRANSLATION_ERROR_M: f64 = 0.003;
 
 #[test]
-fn standing_still_every_detector_reports_no_motion() {
-    let (dir, what) = match shared_euroc_dir() {
-        Some(d) => (d, "95 shared pairs"),
-        None => {
-            eprintln!("NOTE: ../shared/data/euroc not found: the carried 4 pairs only");
-            (carried_euroc_dir(), "4 carried pairs")
-        }
-    };
-    let seq = rectified(&dir);
+fn standing_still_every_detector_reports_no_motion_on_the_carried_pairs() {
+    standing_still_every_detector(&carried_euroc_dir(), "4 carried pairs");
+}
+
+#[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): 95 shared pairs"]
+fn standing_still_every_detector_reports_no_motion_on_the_shared_pairs() {
+    match shared_euroc_dir() {
+        Some(dir) => standing_still_every_detector(&dir, "95 shared pairs"),
+        None => eprintln!("NOTE: ../shared/data/euroc not found: the 95-pair run read nothing"),
+    }
+}
+
+fn standing_still_every_detector(dir: &std::path::Path, what: &str) {
+    let seq = rectified(dir);
     let gt = seq.timed_ground_truth().expect("ground truth");
     assert_eq!(gt.len(), seq.len());
     let gt_moved = gt.poses.last().unwrap().translation.vector.norm();

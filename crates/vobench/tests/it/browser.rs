@@ -5,7 +5,7 @@
 //!
 //! Without Chromium (a fresh clone, no root) the test says so loudly and passes.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

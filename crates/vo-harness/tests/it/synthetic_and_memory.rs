@@ -1,5 +1,6 @@
 //! Resources of a sweep that other tests in the library's binary must not compete with for
-//! CPU (the busy-loop CPU test): the synthetic-dataset cache and the peak-memory reset.
+//! CPU (the busy-loop CPU test): the synthetic-dataset cache and the peak-memory reset (which
+//! runs alone in a child process: the other integration tests share this one).
 
 use vo_config::{SynthRoute, SyntheticSpec};
 use vo_harness::synthetic::{ensure_rendered, STAMP_FILE};
@@ -53,8 +54,30 @@ fn a_sweep_can_render_the_highway() {
     assert!((travelled - 2.7).abs() < 0.05, "{travelled} m in one frame");
 }
 
+/// Set in the child process that runs the peak-memory test alone.
+const ALONE: &str = "VO_HARNESS_TEST_PEAK_MEMORY_ALONE";
+
 #[test]
 fn peak_memory_resets_to_the_current_size() {
+    // The peak is the whole process's, and this binary's other tests allocate (and reset it)
+    // beside this one: the test runs alone, in a child process of this test binary.
+    if std::env::var_os(ALONE).is_none() {
+        let name = "synthetic_and_memory::peak_memory_resets_to_the_current_size";
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", name, "--test-threads", "1", "--nocapture"])
+            .env(ALONE, "1")
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stdout}{stderr}");
+        assert!(
+            stdout.contains("1 passed"),
+            "the child ran no test: {stdout}"
+        );
+        eprint!("{stderr}");
+        return;
+    }
     if !reset_peak_memory() {
         eprintln!("NOTE: /proc/self/clear_refs is not writable here; reset not tested");
         return;

@@ -1,7 +1,7 @@
 //! Sweeps split into shards, merged, and run on a real single-node Slurm cluster
 //! (`scripts/slurm-local.sh`): plans, shard specs, merge, failures, cancel and requeue.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -45,9 +45,53 @@ fn run(root: &std::path::Path, detector: DetectorKind) -> RunAccuracy {
     acc
 }
 
+/// One test per detector, so the test threads run them side by side.
 #[test]
-fn carried_excerpt_every_detector_tracks() {
-    for d in detectors() {
+fn carried_excerpt_fast_tracks() {
+    carried_excerpt_tracks(DetectorKind::Fast);
+}
+
+#[test]
+fn carried_excerpt_gftt_tracks() {
+    carried_excerpt_tracks(DetectorKind::Gftt);
+}
+
+#[test]
+fn carried_excerpt_orb_tracks() {
+    carried_excerpt_tracks(DetectorKind::Orb);
+}
+
+#[test]
+fn carried_excerpt_brisk_tracks() {
+    carried_excerpt_tracks(DetectorKind::Brisk);
+}
+
+#[test]
+fn carried_excerpt_kaze_tracks() {
+    carried_excerpt_tracks(DetectorKind::Kaze);
+}
+
+#[test]
+fn carried_excerpt_xfeat_tracks() {
+    carried_excerpt_tracks(DetectorKind::Xfeat);
+}
+
+#[test]
+fn every_detector_has_its_carried_excerpt_test() {
+    // The tests above, by name: a detector added to the paper's list needs its own.
+    let tested = [
+        DetectorKind::Fast,
+        DetectorKind::Gftt,
+        DetectorKind::Orb,
+        DetectorKind::Brisk,
+        DetectorKind::Kaze,
+        DetectorKind::Xfeat,
+    ];
+    assert!(detectors().all(|d| tested.contains(&d)));
+}
+
+fn carried_excerpt_tracks(d: DetectorKind) {
+    {
         let acc = run(&carried_kitti_root(), d);
         // 11 frames, 12 m: the 51-frame translation bound. The ground truth's rotation jitters
         // by 0.1–0.15° a frame over these first frames (every detector sees the same), so the
@@ -66,6 +110,7 @@ fn carried_excerpt_every_detector_tracks() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): 51 shared frames"]
 fn shared_51_frames_accuracy() {
     let Some(data) = shared_data_dir() else {
         eprintln!("NOTE: ../shared/data absent; the 51-frame accuracy test reads nothing");

@@ -3,9 +3,7 @@
 //! frames the project carries: GFTT corners of frame k, started one pixel off (a detector's
 //! quantisation), tracked into frame k + 1. Their speeds: `cargo bench -p vo-vision --bench klt`.
 
-mod klt_cases;
-
-use klt_cases::{cases, opencv_lk};
+use crate::klt_cases::{cases, opencv_lk};
 use vo_config::KltRefinementParams;
 use vo_vision::klt::refine_matches;
 

@@ -13,7 +13,7 @@
 //! to 2.56°/frame within one frame (≈ 32 px at the image centre, beyond the 20 px window):
 //! the odometry's retry in the wide window is what keeps frame 103 tracked, with the defaults.
 
-mod common;
+use crate::common;
 
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::CameraPair;
@@ -132,14 +132,28 @@ fn check(m: &Measured, factor: f64, what: &str) {
     }
 }
 
+/// The static turn, rendered once per test binary and shared by the tests.
+fn static_turn() -> &'static tempfile::TempDir {
+    static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| generate(false, 0))
+}
+
+/// FAST on the static turn, run once and shared: its bounds and the moving-objects comparison.
+fn static_fast() -> &'static Measured {
+    static RUN: std::sync::OnceLock<Measured> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| run(static_turn().path(), DetectorKind::Fast, "static"))
+}
+
 /// FAST (the fastest) and GFTT on the static turn recover the exact ground truth.
 #[test]
-fn turn_route_recovers_the_ground_truth() {
-    let dir = generate(false, 0);
-    for d in [DetectorKind::Fast, DetectorKind::Gftt] {
-        let m = run(dir.path(), d, "static");
-        check(&m, 1.0, &format!("static {d}"));
-    }
+fn turn_route_recovers_the_ground_truth_fast() {
+    check(static_fast(), 1.0, "static FAST");
+}
+
+#[test]
+fn turn_route_recovers_the_ground_truth_gftt() {
+    let m = run(static_turn().path(), DetectorKind::Gftt, "static");
+    check(&m, 1.0, "static GFTT");
 }
 
 /// With cars driving ahead, oncoming and crossing, RANSAC keeps the pose: no frame lost and the
@@ -149,11 +163,9 @@ fn turn_route_recovers_the_ground_truth() {
 /// matches must be rejected as outliers than in the static run.
 #[test]
 fn turn_route_with_moving_objects_ransac_holds() {
-    let static_dir = generate(false, 0);
     let moving_dir = generate(true, 0);
     let d = DetectorKind::Fast;
-    let s = run(static_dir.path(), d, "static");
-    drop(static_dir);
+    let s = static_fast();
     let m = run(moving_dir.path(), d, "moving");
     check(&m, 1.5, &format!("moving objects {d}"));
     let fraction = |r: &[FrameRecord]| {

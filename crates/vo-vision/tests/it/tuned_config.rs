@@ -3,7 +3,7 @@
 //! `klt.*`, `stereo.offset_learning.*`) reach the odometry: on the carried KITTI 06 excerpt, their defaults give the default
 //! run and a changed value changes what it should.
 
-mod common;
+use crate::common;
 
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;

@@ -1,7 +1,7 @@
 //! A run continued from a checkpoint (serialised to JSON and read back, as `vobench run
 //! --resume` does) gives the same poses and records, timings aside, as an uninterrupted run.
 
-mod common;
+use crate::common;
 
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;

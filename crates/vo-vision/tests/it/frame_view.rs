@@ -1,7 +1,7 @@
 //! What `StereoOdometry::process_viewed` hands a viewer agrees with the frame's record, and
 //! asking for it changes neither the poses nor the records.
 
-mod common;
+use crate::common;
 
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;

@@ -8,8 +8,12 @@
 //! Rendering: KITTI's gray rig at full resolution (1241 × 376), 10 Hz, one sample per pixel,
 //! sensor noise σ = 2, ±8 % exposure drift, moving objects on: the route's defaults, nothing
 //! eased for the odometry. The sequence is rendered once per test binary and shared.
+//!
+//! The slow tier: a kilometre is what the segment metric needs, and rendering it is most of a
+//! minute. README's test command covers the odometry on synthetic routes with the turn
+//! (tests/it/synthetic.rs).
 
-mod common;
+use crate::common;
 
 use vo_config::{DetectorKind, OdometryConfig};
 use vo_dataset::CameraPair;
@@ -81,25 +85,28 @@ fn check(detector: DetectorKind) {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a 371-frame, 1 km route"]
 fn highway_t_rel_within_one_percent_fast() {
     check(DetectorKind::Fast);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a 371-frame, 1 km route"]
 fn highway_t_rel_within_one_percent_gftt() {
     check(DetectorKind::Gftt);
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a 371-frame, 1 km route"]
 fn highway_t_rel_within_one_percent_orb() {
     check(DetectorKind::Orb);
 }
 
-/// BRISK is held to the same bar by hand (`--ignored`: about a minute more). KAZE is not: it
-/// measured t_rel 1.39 % here (docs/odometry.md, The highway), and the issue asks the bar of FAST, GFTT
-/// and ORB only.
+/// BRISK is held to the same bar in the slow tier (about a minute more). KAZE is not: it
+/// measured t_rel 0.98 % here (docs/odometry.md, The highway), too near the bar to hold it,
+/// and the issue asks the bar of FAST, GFTT and ORB only.
 #[test]
-#[ignore = "beyond the issue's three detectors; run by hand with --ignored"]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): beyond the issue's three detectors"]
 fn highway_t_rel_within_one_percent_brisk() {
     check(DetectorKind::Brisk);
 }

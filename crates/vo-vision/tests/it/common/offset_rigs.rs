@@ -1,4 +1,4 @@
-//! The rigs of the learnt-offset tests (tests/disparity_offset.rs) and of their measurement
+//! The rigs of the learnt-offset tests (tests/it/disparity_offset.rs) and of their measurement
 //! example (examples/offset_statistics.rs): vo-synth's straight route at KITTI's rig and speed,
 //! error-free or with the right principal point moved, and one odometry run on such a rig.
 

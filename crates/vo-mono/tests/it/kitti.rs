@@ -62,6 +62,7 @@ fn carried_excerpt_bootstraps_and_tracks() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): 51 shared frames"]
 fn shared_kitti_bar_and_detection_intervals() {
     let Some(shared) = shared_data_dir()
         .map(|d| d.join("kitti"))
