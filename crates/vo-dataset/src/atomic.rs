@@ -61,7 +61,7 @@ pub fn check_writable(dir: &Path) -> Result<(), DatasetError> {
     let _ = std::fs::remove_file(&probe);
     result.map_err(|e| DatasetError::Io {
         path: dir.to_path_buf(),
-        source: std::io::Error::new(e.kind(), format!("cannot write output here: {e}")),
+        error: std::io::Error::new(e.kind(), format!("cannot write output here: {e}")),
     })
 }
 

@@ -3,14 +3,15 @@ use std::path::PathBuf;
 /// Everything that can go wrong reading a dataset or a pose file. Each variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
-    /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    /// Reading or writing a file failed. The message quotes the operating system's error, so
+    /// it is not also given as the source: an error reporter that prints the chain (anyhow's
+    /// `{:#}`, eyre) would print it twice.
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The operating system's error.
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// No KITTI sequence folder at the path.
     #[error("{path}: sequence folder not found (expected the KITTI layout ROOT/sequences/NN/image_0/000000.png)")]
@@ -126,10 +127,10 @@ pub enum DatasetError {
 }
 
 impl DatasetError {
-    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
-            source,
+            error,
         }
     }
 

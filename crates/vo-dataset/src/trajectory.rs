@@ -146,6 +146,22 @@ impl Trajectory {
         }
     }
 
+    /// The first pose (position, frame index) whose frame index `format` cannot keep: a
+    /// 12-column KITTI file has no index column, so line i reads back as frame i, and a
+    /// trajectory with skipped frames (or starting after frame 0) would change meaning. The
+    /// other formats keep the indices (kitti13 as a column; TUM and EuRoC as times).
+    pub fn frame_index_lost_in(&self, format: TrajectoryFormat) -> Option<(usize, usize)> {
+        if format != TrajectoryFormat::Kitti {
+            return None;
+        }
+        self.frame_indices
+            .as_ref()?
+            .iter()
+            .enumerate()
+            .find(|&(line, &frame)| line != frame)
+            .map(|(line, &frame)| (line, frame))
+    }
+
     /// Gives each pose the time of its frame from a KITTI `times.txt` (`times[frame]`, the frame
     /// being the 13-column index or the line number). `times_path` names the file in errors.
     pub fn set_stamps_from_times(
@@ -700,6 +716,35 @@ mod tests {
                 "{bad}: {err}"
             );
         }
+    }
+
+    #[test]
+    fn only_12_column_kitti_loses_frame_indices_that_are_not_the_line_numbers() {
+        let skipped =
+            Trajectory::parse(&kitti13_lines(&["0", "1", "5"]), Path::new("e"), None).unwrap();
+        assert_eq!(
+            skipped.frame_index_lost_in(TrajectoryFormat::Kitti),
+            Some((2, 5))
+        );
+        for kept in [
+            TrajectoryFormat::Kitti13,
+            TrajectoryFormat::Tum,
+            TrajectoryFormat::Euroc,
+        ] {
+            assert_eq!(skipped.frame_index_lost_in(kept), None, "{kept}");
+        }
+        // Starting after frame 0 moves every line too.
+        let late = Trajectory::parse(&kitti13_lines(&["3", "4"]), Path::new("e"), None).unwrap();
+        assert_eq!(
+            late.frame_index_lost_in(TrajectoryFormat::Kitti),
+            Some((0, 3))
+        );
+        // Indices 0, 1, 2 are what the lines say anyway; a 12-column file has none to lose.
+        let dense =
+            Trajectory::parse(&kitti13_lines(&["0", "1", "2"]), Path::new("e"), None).unwrap();
+        assert_eq!(dense.frame_index_lost_in(TrajectoryFormat::Kitti), None);
+        let plain = Trajectory::new(dense.poses.clone());
+        assert_eq!(plain.frame_index_lost_in(TrajectoryFormat::Kitti), None);
     }
 
     #[test]

@@ -319,10 +319,10 @@ impl MonoSequence {
     }
 }
 
-fn io(path: &Path, source: std::io::Error) -> DatasetError {
+fn io(path: &Path, error: std::io::Error) -> DatasetError {
     DatasetError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     }
 }
 

@@ -736,7 +736,7 @@ pub fn write_sequence_with_progress(
     for dir in &dirs {
         std::fs::create_dir_all(dir).map_err(|e| DatasetError::Io {
             path: dir.clone(),
-            source: e,
+            error: e,
         })?;
     }
     write_atomic(

@@ -96,7 +96,7 @@ impl LossCause {
         use vo_dataset::DatasetError as E;
         match error {
             E::MissingImage { .. } | E::MissingRightImage { .. } => Self::MissingImage,
-            E::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            E::Io { error, .. } if error.kind() == std::io::ErrorKind::NotFound => {
                 Self::MissingImage
             }
             E::EmptyImage { .. } => Self::EmptyImage,

@@ -130,30 +130,54 @@ mod tests {
 
     /// An error whose message quotes its source, as most of the project's do.
     fn in_file() -> anyhow::Error {
-        anyhow::Error::new(vo_dataset::DatasetError::Io {
+        anyhow::Error::new(vo_vision::VisionError::InFile {
             path: "calib.txt".into(),
-            source: std::io::Error::other("Is a directory"),
+            source: Box::new(vo_vision::VisionError::DegradationIndex { index: 3 }),
         })
     }
 
     #[test]
     fn a_cause_its_error_already_quotes_is_printed_once() {
-        assert_eq!(describe(&in_file()), "calib.txt: Is a directory");
+        assert_eq!(
+            describe(&in_file()),
+            "calib.txt: degradation index 3 out of range"
+        );
         assert_eq!(
             format!("{:#}", in_file()),
-            "calib.txt: Is a directory: Is a directory",
+            "calib.txt: degradation index 3 out of range: degradation index 3 out of range",
             "anyhow's own form repeats it (the reason for describe)"
         );
         assert_eq!(
             bad_input(in_file()).to_string(),
-            "calib.txt: Is a directory"
+            "calib.txt: degradation index 3 out of range"
+        );
+    }
+
+    /// A file's operating-system error is in its message and not also its source, so any
+    /// reporter of the chain prints it once.
+    #[test]
+    fn an_io_error_of_a_dataset_names_the_os_error_once() {
+        let missing =
+            vo_dataset::Trajectory::read(std::path::Path::new("/nonexistent/gt.txt"), None)
+                .unwrap_err();
+        let os = std::fs::read("/nonexistent/gt.txt")
+            .unwrap_err()
+            .to_string();
+        let anyhow_form = format!("{:#}", anyhow::Error::new(missing));
+        assert_eq!(anyhow_form.matches(&os).count(), 1, "{anyhow_form}");
+        assert!(
+            anyhow_form.starts_with("/nonexistent/gt.txt: "),
+            "{anyhow_form}"
         );
     }
 
     #[test]
     fn a_context_and_a_cause_it_does_not_quote_are_both_kept() {
         let e = in_file().context("opening the rig");
-        assert_eq!(describe(&e), "opening the rig: calib.txt: Is a directory");
+        assert_eq!(
+            describe(&e),
+            "opening the rig: calib.txt: degradation index 3 out of range"
+        );
         let coded_error = coded(EXIT_FAILURE, anyhow::anyhow!("outer"));
         assert_eq!(coded_error.to_string(), "outer");
     }

@@ -63,6 +63,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    end_quietly_on_a_closed_pipe();
     allocator::keep_large_blocks();
     let cli = Cli::parse();
     // A mistyped kernel cap would silently measure the wrong kernels.
@@ -85,4 +86,17 @@ fn main() -> ExitCode {
         Command::MeasureMemory(args) => commands::measure_memory::run(args),
     };
     exit::report(result)
+}
+
+/// A reader that closes the pipe early (`vobench sweep --plan | head`) ends the command as it
+/// ends `cat` or `ls`: killed by SIGPIPE at its next write, which a shell reports as exit
+/// status 141. Rust starts programs with SIGPIPE ignored, so the write fails instead and
+/// `println!` panics. Commands whose steps must not be cut apart print after them (`slurm
+/// submit`), and a killed command leaves its files whole, as after Ctrl-C (README, Outputs).
+fn end_quietly_on_a_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: restores the default disposition of one signal, before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
 }

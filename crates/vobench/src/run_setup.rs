@@ -23,13 +23,19 @@ where
     }
 }
 
-/// Sets OpenCV's thread count and creates the output folders, so a bad flag or an unwritable
-/// folder is reported before the work, not after it.
-pub fn prepare_outputs(opencv_threads: i32, outputs: &[Option<&Path>]) -> anyhow::Result<()> {
+/// Sets OpenCV's thread count (before anything runs OpenCV), refusing a negative one.
+pub fn set_opencv_threads(opencv_threads: i32) -> anyhow::Result<()> {
     if opencv_threads < 0 {
         return Err(bad_input(anyhow::anyhow!("--opencv-threads must be ≥ 0")));
     }
     vo_vision::set_threads(opencv_threads)?;
+    Ok(())
+}
+
+/// Creates the output files' folders and checks that they are writable: called once the data
+/// has opened (a mistyped dataset leaves no empty folder behind) and before the work (an
+/// unwritable folder is reported before the run, not after it).
+pub fn create_output_folders(outputs: &[Option<&Path>]) -> anyhow::Result<()> {
     for path in outputs.iter().flatten() {
         let dir = path
             .parent()

@@ -11,7 +11,7 @@ use vo_mono::{run_mono_viewed, MonoFrameRecord, MonoSequence, MonoStatus, MonoSu
 
 use crate::dataset_args::{KittiArgs, RawRigArgs};
 use crate::exit::bad_input;
-use crate::run_setup::{load_config, prepare_outputs};
+use crate::run_setup::{create_output_folders, load_config, set_opencv_threads};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -102,10 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         config.candidates.detection_interval = n;
     }
-    prepare_outputs(
-        args.opencv_threads,
-        &[Some(&args.out), args.stats.as_deref()],
-    )?;
+    set_opencv_threads(args.opencv_threads)?;
     let d = &args.dataset;
     let selection = d.selection();
     if args.raw.is_given() && (args.parking.is_some() || args.malaga.is_some()) {
@@ -129,6 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seq.name
         )));
     }
+    create_output_folders(&[Some(&args.out), args.stats.as_deref()])?;
     for note in seq.notes() {
         eprintln!("note: {note}");
     }

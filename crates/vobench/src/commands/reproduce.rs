@@ -56,6 +56,64 @@ pub struct Args {
     /// `--detectors fast,gftt,orb,brisk,kaze` leaves out XFeat, which is beyond the paper.
     #[arg(long, value_delimiter = ',', value_name = "LIST")]
     pub detectors: Option<Vec<vo_config::DetectorKind>>,
+    /// Write into the checkout's results/ although the tree has uncommitted changes (outside
+    /// the output folder). Without it that is refused: the report names the commit its numbers
+    /// came from, and a dirty tree's come from no commit anyone can check out.
+    #[arg(long)]
+    pub allow_dirty: bool,
+}
+
+/// The checkout's folder of committed results: what `reproduce` writes there is committed, with
+/// the report naming the commit that produced it.
+const RESULTS_DIR: &str = "results";
+
+/// Why writing to `out` must be refused, if it must: `out` lies in `results` (both absolute,
+/// symbolic links resolved) and the tree that would produce it is `commit` with uncommitted
+/// changes (`machine::git_commit`'s "-dirty").
+fn dirty_results_refusal(out: &Path, results: &Path, commit: &str) -> Option<String> {
+    let clean = commit.strip_suffix("-dirty")?;
+    out.starts_with(results).then(|| {
+        format!(
+            "{} is in the checkout's {RESULTS_DIR}/, and the tree has uncommitted changes \
+             outside it: the report would name commit {clean}, which did not produce it. \
+             Commit or stash the changes, write elsewhere with --out DIR, or pass --allow-dirty",
+            out.display()
+        )
+    })
+}
+
+/// Refuses (exit 3) to write into the checkout's results/ from a dirty tree, unless
+/// `allow_dirty`.
+fn refuse_dirty_results(out: &Path, allow_dirty: bool) -> anyhow::Result<()> {
+    let Some(checkout) = crate::workspace::find().filter(|_| !allow_dirty) else {
+        return Ok(());
+    };
+    let results = resolved(&checkout.join(RESULTS_DIR))?;
+    let out_resolved = resolved(out)?;
+    match dirty_results_refusal(&out_resolved, &results, &crate::machine::git_commit(out)) {
+        Some(why) => Err(bad_input(anyhow::anyhow!(why))),
+        None => Ok(()),
+    }
+}
+
+/// `path` absolute with its existing part's symbolic links and `..` resolved (an output folder
+/// need not exist yet).
+fn resolved(path: &Path) -> anyhow::Result<PathBuf> {
+    let absolute = super::slurm::absolute(path)?;
+    let mut existing = absolute.as_path();
+    let mut rest = Vec::new();
+    while !existing.exists() {
+        let (Some(parent), Some(name)) = (existing.parent(), existing.file_name()) else {
+            return Ok(absolute);
+        };
+        rest.push(name);
+        existing = parent;
+    }
+    let mut out = existing
+        .canonicalize()
+        .with_context(|| format!("resolving {}", existing.display()))?;
+    out.extend(rest.iter().rev());
+    Ok(out)
 }
 
 /// Keeps the configured detectors `--detectors` names; naming one the config lacks is an error.
@@ -305,6 +363,7 @@ fn submit_to_slurm(args: &Args) -> anyhow::Result<()> {
         args.out.as_ref(),
         Path::new(DEFAULT_OUT),
     )?)?;
+    refuse_dirty_results(&out, args.allow_dirty)?;
     let (config, config_dir) = effective_config(args, &out)?;
     let config = absolute_config(config, &config_dir)?;
     let run_dir = out.join("sweep");
@@ -353,6 +412,9 @@ fn submit_to_slurm(args: &Args) -> anyhow::Result<()> {
     if let Some(seq) = &args.sequence {
         final_command.extend(["--sequence".into(), seq.clone()]);
     }
+    if args.allow_dirty {
+        final_command.push("--allow-dirty".into());
+    }
     super::slurm::submit(&super::slurm::Submission {
         name: &config.name,
         run_dir: &run_dir,
@@ -373,6 +435,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let jobs = options.jobs;
     let started = std::time::Instant::now();
     let out = crate::workspace::output_dir(args.out.as_ref(), Path::new(DEFAULT_OUT))?;
+    refuse_dirty_results(&out, args.allow_dirty)?;
     if let Some(dir) = &args.from_sweep {
         super::sweep::merge_and_report(dir)?;
         let (config, plan) =
@@ -495,8 +558,10 @@ fn write_outputs(
     let out = out.to_path_buf();
     let set = tables::build_all(records);
     write_tables(&set, &out.join("tables"))?;
-    let figure_files =
-        figures::write_all(records, &set, &data_titles(config), &out.join("figures"))?;
+    let figure_set = figures::write_all(records, &set, &data_titles(config), &out.join("figures"))?;
+    for s in &figure_set.skipped {
+        println!("not drawn  {}: {}", s.stem, s.reason);
+    }
     let overlay_list = overlay::write_all(config, config_dir, &out.join("overlays"), jobs)?;
 
     let rel = |p: &Path| p.strip_prefix(&out).unwrap_or(p).display().to_string();
@@ -552,9 +617,15 @@ fn write_outputs(
                  timings and CPU % are the sweep's"
             .into(),
         command,
-        figures: figure_files
+        figures: figure_set
+            .written
             .iter()
             .map(|f| (rel(&f.stem), f.caption.clone()))
+            .collect(),
+        skipped_figures: figure_set
+            .skipped
+            .iter()
+            .map(|s| (s.stem.clone(), s.reason.clone()))
             .collect(),
         overlays: overlay_list,
     };
@@ -582,6 +653,34 @@ fn write_outputs(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_a_dirty_tree_writing_into_results_is_refused() {
+        let results = Path::new("/c/results");
+        let why = dirty_results_refusal(Path::new("/c/results/paper"), results, "abc1234-dirty");
+        assert!(why.is_some_and(|w| w.contains("commit abc1234,")));
+        for (out, commit) in [
+            ("/c/results/paper", "abc1234"),
+            ("/c/results/paper", "unknown"),
+            ("/c/elsewhere/paper", "abc1234-dirty"),
+            ("/c/results-old/paper", "abc1234-dirty"),
+        ] {
+            assert_eq!(
+                dirty_results_refusal(Path::new(out), results, commit),
+                None,
+                "{out} {commit}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_folder_that_does_not_exist_yet_resolves_through_its_existing_part() {
+        let dir = tempfile::tempdir().unwrap();
+        let real = dir.path().canonicalize().unwrap();
+        std::fs::create_dir(real.join("a")).unwrap();
+        let through_dots = real.join("a/../b/c");
+        assert_eq!(resolved(&through_dots).unwrap(), real.join("b/c"));
+    }
 
     fn committed() -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../results/paper")

@@ -10,7 +10,7 @@ use vo_vision::FrameRecord;
 
 use crate::dataset_args::{DatasetArgs, RawRigArgs, StereoInput};
 use crate::exit::bad_input;
-use crate::run_setup::{load_config, prepare_outputs};
+use crate::run_setup::{create_output_folders, load_config, set_opencv_threads};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -150,17 +150,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--gt-out is for --euroc and --camchain (KITTI's ground truth is a file already)"
         )));
     }
-    prepare_outputs(
-        args.opencv_threads,
-        &[
-            Some(&args.out),
-            args.stats.as_deref(),
-            tum_path.as_deref(),
-            args.gt_out.as_deref(),
-        ],
-    )?;
+    set_opencv_threads(args.opencv_threads)?;
     let input = StereoInput::open(&args.dataset, &args.raw)?;
     let seq = input.dataset();
+    create_output_folders(&[
+        Some(&args.out),
+        args.stats.as_deref(),
+        tum_path.as_deref(),
+        args.gt_out.as_deref(),
+    ])?;
     if let Some(path) = &args.gt_out {
         let gt = seq.timed_ground_truth().ok_or_else(|| {
             bad_input(anyhow::anyhow!(

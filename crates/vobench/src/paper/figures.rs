@@ -19,6 +19,28 @@ pub struct FigureFile {
     pub caption: String,
 }
 
+/// A figure the records give no data for (its experiment is not in the configuration): its
+/// stem and why it was not drawn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkippedFigure {
+    pub stem: String,
+    pub reason: String,
+}
+
+/// The figures written, in report order, and those the records gave no data for.
+#[derive(Debug, Default)]
+pub struct Figures {
+    pub written: Vec<FigureFile>,
+    pub skipped: Vec<SkippedFigure>,
+}
+
+/// A table with at least one measured cell.
+fn has_cells(grid: &Grid) -> bool {
+    grid.rows
+        .iter()
+        .any(|(_, cells)| cells.iter().any(Option::is_some))
+}
+
 /// What each dataset is, for titles ("KITTI 06, frames 0–10"), by dataset name.
 pub type DataTitles = BTreeMap<String, String>;
 
@@ -124,57 +146,78 @@ fn bars_by_columns(grid: &Grid, title: String, what: &str, y_label: &str) -> Bar
     chart
 }
 
-/// Writes every figure into `dir`; returns them in report order.
+/// Writes every figure the records give data for into `dir`; returns them in report order,
+/// with the figures that were not drawn and why (a configuration without a Table 4 experiment
+/// has no Fig. 5 to draw).
 pub fn write_all(
     records: &[Record],
     tables: &TableSet,
     titles: &DataTitles,
     dir: &Path,
-) -> anyhow::Result<Vec<FigureFile>> {
+) -> anyhow::Result<Figures> {
     std::fs::create_dir_all(dir)?;
     let mut figures: Vec<(String, Figure, String)> = Vec::new();
+    let mut skipped: Vec<SkippedFigure> = Vec::new();
+    let mut skip = |stem: &str, reason: String| {
+        skipped.push(SkippedFigure {
+            stem: stem.into(),
+            reason,
+        })
+    };
     let find = |id: &str| tables.pairs.iter().map(|(g, _)| g).find(|g| g.id == id);
     let r = Records::new(records);
 
-    if let Some(t4) = find("table4_keypoints_vs_resolution") {
-        let place = scene_title(&r, titles, |j| {
-            j.resolution != vo_config::Resolution::Native
-        });
-        let chart = keypoints_vs_resolution(t4, &place);
-        let log = if chart.y_is_log() {
-            " Log count axis: the counts span more than 10×."
-        } else {
-            ""
-        };
-        figures.push((
-            "fig05_keypoints_vs_resolution".into(),
-            chart.into(),
-            format!(
+    match find("table4_keypoints_vs_resolution").filter(|t4| has_cells(t4)) {
+        None => skip(
+            "fig05_keypoints_vs_resolution",
+            "no Table 4 measurements: no experiment measures resized images".into(),
+        ),
+        Some(t4) => {
+            let place = scene_title(&r, titles, |j| {
+                j.resolution != vo_config::Resolution::Native
+            });
+            let chart = keypoints_vs_resolution(t4, &place);
+            let log = if chart.y_is_log() {
+                " Log count axis: the counts span more than 10×."
+            } else {
+                ""
+            };
+            figures.push((
+                "fig05_keypoints_vs_resolution".into(),
+                chart.into(),
+                format!(
                 "Keypoints per detector at each Table 4 size, smallest image first (Table 4 in \
                  numbers).{log}"
             ),
-        ));
+            ));
+        }
     }
-    if let Some(t5) = find("table5_keypoints_vs_degradation") {
-        let place = scene_title(&r, titles, |j| j.degradation != Degradation::ORIGINAL_LABEL);
-        let bars = bars_by_columns(
-            t5,
-            format!("Fig. 8: keypoints in the original and the degraded images\n{place}"),
-            "image",
-            "keypoints in the left image (count)",
-        );
-        let log = if bars.y_is_log() {
-            " Log count axis."
-        } else {
-            ""
-        };
-        figures.push((
-            "fig08_keypoints_vs_degradation".into(),
-            bars.into(),
-            format!(
+    match find("table5_keypoints_vs_degradation").filter(|t5| has_cells(t5)) {
+        None => skip(
+            "fig08_keypoints_vs_degradation",
+            "no Table 5 measurements: no experiment measures degraded images".into(),
+        ),
+        Some(t5) => {
+            let place = scene_title(&r, titles, |j| j.degradation != Degradation::ORIGINAL_LABEL);
+            let bars = bars_by_columns(
+                t5,
+                format!("Fig. 8: keypoints in the original and the degraded images\n{place}"),
+                "image",
+                "keypoints in the left image (count)",
+            );
+            let log = if bars.y_is_log() {
+                " Log count axis."
+            } else {
+                ""
+            };
+            figures.push((
+                "fig08_keypoints_vs_degradation".into(),
+                bars.into(),
+                format!(
                 "Keypoints per detector in the original image and each degradation (Table 5).{log}"
             ),
-        ));
+            ));
+        }
     }
     for (id, stem, fig, descriptor) in [
         (
@@ -190,7 +233,21 @@ pub fn write_all(
             vo_config::DescriptorKind::Brisk,
         ),
     ] {
-        if find(id).is_some() {
+        let descriptor_name = descriptor.to_string().to_uppercase();
+        if find(id).is_none()
+            || !r
+                .image
+                .iter()
+                .any(|(j, _)| in_matches_per_scene(j, descriptor))
+        {
+            skip(
+                stem,
+                format!(
+                    "no Table 6 measurements with the {descriptor_name} descriptor at the native \
+                     size on original images"
+                ),
+            );
+        } else {
             let bars = matches_per_scene(&r, titles, descriptor, fig);
             let log = if bars.y_is_log() {
                 " Log count axis."
@@ -201,9 +258,8 @@ pub fn write_all(
                 stem.into(),
                 bars.into(),
                 format!(
-                    "Stereo matches per scene and detector with the {} descriptor, native size, \
-                     original images (Table 6).{log}",
-                    descriptor.to_string().to_uppercase()
+                    "Stereo matches per scene and detector with the {descriptor_name} \
+                     descriptor, native size, original images (Table 6).{log}"
                 ),
             ));
         }
@@ -214,6 +270,12 @@ pub fn write_all(
         if !datasets.contains(&j.dataset) {
             datasets.push(j.dataset.clone());
         }
+    }
+    if datasets.is_empty() {
+        skip(
+            "fig11_trajectories … fig15_frame_time",
+            "no VO run: no experiment runs the odometry (`\"vo\": true`)".into(),
+        );
     }
     for ds in &datasets {
         let place = data_title(titles, ds);
@@ -373,7 +435,7 @@ pub fn write_all(
 
     // Rendered in parallel: the PNGs' best compression is most of the cost.
     use rayon::prelude::*;
-    figures
+    let written = figures
         .par_iter()
         .with_max_len(1)
         .map(|(stem, figure, note)| {
@@ -386,7 +448,18 @@ pub fn write_all(
                 caption: format!("{}. {note}", figure.title().replace('\n', " — ")),
             })
         })
-        .collect()
+        .collect::<anyhow::Result<_>>()?;
+    Ok(Figures { written, skipped })
+}
+
+/// The image jobs Figs. 9 and 10 draw: native size, original images, one descriptor.
+fn in_matches_per_scene(
+    j: &vo_harness::measure::ImageJob,
+    descriptor: vo_config::DescriptorKind,
+) -> bool {
+    j.descriptor == descriptor
+        && j.resolution == vo_config::Resolution::Native
+        && j.degradation == Degradation::ORIGINAL_LABEL
 }
 
 /// Matches per scene (groups) per detector (bars) with one descriptor (Figs. 9–10).
@@ -396,11 +469,7 @@ fn matches_per_scene(
     descriptor: vo_config::DescriptorKind,
     title: &str,
 ) -> BarChart {
-    let selected = |j: &vo_harness::measure::ImageJob| {
-        j.descriptor == descriptor
-            && j.resolution == vo_config::Resolution::Native
-            && j.degradation == Degradation::ORIGINAL_LABEL
-    };
+    let selected = |j: &vo_harness::measure::ImageJob| in_matches_per_scene(j, descriptor);
     let mut scenes: Vec<String> = Vec::new();
     let mut datasets: Vec<String> = Vec::new();
     for (j, _) in r.image.iter().filter(|(j, _)| selected(j)) {

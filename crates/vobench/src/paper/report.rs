@@ -21,6 +21,8 @@ pub struct RunContext {
     pub command: String,
     /// The figures (stems relative to the output folder, captions) and the overlays.
     pub figures: Vec<(String, String)>,
+    /// The figures the records gave no data for (stems, why).
+    pub skipped_figures: Vec<(String, String)>,
     pub overlays: Vec<super::overlay::OverlayFile>,
 }
 
@@ -292,6 +294,9 @@ pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
     md.push_str("\n## Figures\n\n");
     for (f, caption) in &ctx.figures {
         md.push_str(&format!("- [{f}]({f}.png) ([SVG]({f}.svg)): {caption}\n"));
+    }
+    for (stem, why) in &ctx.skipped_figures {
+        md.push_str(&format!("- {stem}: not drawn, {why}.\n"));
     }
     md.push_str("\n## Keypoint overlays\n\n");
     for o in &ctx.overlays {

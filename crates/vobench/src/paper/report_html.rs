@@ -135,6 +135,13 @@ pub fn render(tables: &TableSet, ctx: &RunContext, out: &Path) -> anyhow::Result
             ],
         ));
     }
+    for (stem, why) in &ctx.skipped_figures {
+        b.push_str(&format!(
+            "<p class=\"note\">{}: not drawn, {}.</p>\n",
+            escape(stem),
+            escape(why)
+        ));
+    }
     b.push_str("<h2 id=\"overlays\">Keypoint overlays</h2>\n");
     for o in &ctx.overlays {
         let href = format!("overlays/{}", o.file);
@@ -202,6 +209,7 @@ mod tests {
             memory: "m".into(),
             command: "vobench reproduce".into(),
             figures: vec![("figures/fig12".into(), "Drift per frame".into())],
+            skipped_figures: vec![],
             overlays: vec![super::super::overlay::OverlayFile {
                 file: "fig02_fast.png".into(),
                 caption: "FAST on frame 0".into(),

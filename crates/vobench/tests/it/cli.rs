@@ -46,6 +46,64 @@ fn info_reads_the_carried_excerpt() {
     assert!(stdout.contains("0.1 s apart"), "{stdout}");
 }
 
+/// A reader that has gone (`vobench … | head`) ends the command as it ends `cat`: killed by
+/// SIGPIPE, which a shell reports as 141, and no panic message on stderr.
+#[test]
+fn a_closed_pipe_ends_a_command_quietly() {
+    use std::os::unix::net::UnixStream;
+    use std::os::unix::process::ExitStatusExt;
+    /// SIGPIPE's number on Linux.
+    const SIGPIPE: i32 = 13;
+    let dir = tempfile::tempdir().unwrap();
+    let gt = vo_dataset::testdata::carried_kitti_root().join("poses/06.txt");
+    let tum = dir.path().join("gt.tum");
+    let plan = common::reduced_paper_config(
+        dir.path(),
+        &vo_dataset::testdata::carried_kitti_root().to_string_lossy(),
+        &["fast"],
+        3,
+    );
+    let commands: [Vec<&str>; 4] = [
+        vec!["info"],
+        vec![
+            "eval",
+            "--gt",
+            gt.to_str().unwrap(),
+            "--est",
+            gt.to_str().unwrap(),
+        ],
+        vec![
+            "convert",
+            gt.to_str().unwrap(),
+            tum.to_str().unwrap(),
+            "--to",
+            "tum",
+        ],
+        vec!["sweep", plan.to_str().unwrap(), "--plan"],
+    ];
+    for args in commands {
+        // A connected socket whose other end is closed: the first write fails with EPIPE.
+        let (reader, writer) = UnixStream::pair().unwrap();
+        drop(reader);
+        let out = vobench()
+            .args(&args)
+            .stdout(std::process::Stdio::from(std::os::fd::OwnedFd::from(
+                writer,
+            )))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.signal(),
+            Some(SIGPIPE),
+            "{args:?}: {:?} {stderr}",
+            out.status
+        );
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+    assert!(tum.is_file(), "convert wrote its file before it printed");
+}
+
 #[test]
 fn bad_data_and_usage_errors_have_distinct_codes() {
     let (code, _, stderr) = run(&["info", "--kitti", "/nonexistent/root"]);
@@ -102,6 +160,69 @@ fn convert_kitti_to_tum_and_back() {
     ]);
     assert_eq!(code, 3);
     assert!(stderr.contains("bad.txt:1"), "{stderr}");
+}
+
+/// 13-column KITTI with skipped frames keeps its meaning only in a format that keeps the
+/// indices: written as 12-column KITTI, line i would read back as frame i.
+#[test]
+fn convert_refuses_to_drop_frame_indices_unless_told() {
+    let dir = tempfile::tempdir().unwrap();
+    let pose = " 1 0 0 0 0 1 0 0 0 0 1 0\n";
+    let skipped = dir.path().join("skipped.txt");
+    std::fs::write(&skipped, format!("0{pose}1{pose}5{pose}")).unwrap();
+    let out = dir.path().join("out.txt");
+    let (code, _, stderr) = run(&[
+        "convert",
+        skipped.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--to",
+        "kitti",
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("skipped.txt: pose 2 is frame 5")
+            && stderr.contains("--drop-frame-indices"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "nothing written");
+    // kitti13 and TUM keep them (TUM as frame × interval).
+    let (code, _, stderr) = run(&[
+        "convert",
+        skipped.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--to",
+        "tum",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let stamps: Vec<String> = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .map(|l| l.split(' ').next().unwrap().to_string())
+        .collect();
+    assert_eq!(stamps, ["0.000000", "0.100000", "0.500000"]);
+    // Told to, it drops them and says so.
+    let (code, _, stderr) = run(&[
+        "convert",
+        skipped.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--to",
+        "kitti",
+        "--drop-frame-indices",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("frame indices dropped"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&out).unwrap().lines().count(), 3);
+    // Frames 0, 1, 2 lose nothing: no flag needed.
+    let dense = dir.path().join("dense.txt");
+    std::fs::write(&dense, format!("0{pose}1{pose}2{pose}")).unwrap();
+    let (code, _, stderr) = run(&[
+        "convert",
+        dense.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--to",
+        "kitti",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
 }
 
 /// A curved 400 m route in 1 m steps as KITTI text, with positions scaled by `scale`.
@@ -905,6 +1026,36 @@ fn every_kernel_level_gives_the_same_trajectory_and_records() {
     );
 }
 
+/// A mistyped dataset is refused before anything is written: no empty output folder is left.
+#[test]
+fn mono_and_run_check_their_data_before_they_create_an_output_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    for command in ["mono", "run"] {
+        let out = dir.path().join(command).join("traj.txt");
+        let stats = dir
+            .path()
+            .join(format!("{command}-stats"))
+            .join("stats.json");
+        let (code, _, stderr) = run(&[
+            command,
+            "--kitti",
+            "/nonexistent/root",
+            "--out",
+            out.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 3, "{command}: {stderr}");
+        assert!(stderr.contains("/nonexistent/root"), "{command}: {stderr}");
+        assert!(
+            !out.parent().unwrap().exists(),
+            "{command} created {}",
+            out.display()
+        );
+        assert!(!stats.parent().unwrap().exists(), "{command}: stats folder");
+    }
+}
+
 #[test]
 fn mono_runs_on_the_carried_excerpt() {
     let dir = tempfile::tempdir().unwrap();
@@ -1567,6 +1718,134 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
         std::fs::read_to_string(out.join("sweep/records.jsonl")).unwrap(),
         records
     );
+}
+
+/// The committed results name the commit that produced them, so `reproduce` refuses to write
+/// into a checkout's results/ from a tree with uncommitted changes unless told.
+#[test]
+fn reproduce_refuses_to_write_results_from_a_dirty_tree() {
+    let dir = tempfile::tempdir().unwrap();
+    let checkout = dir.path().join("checkout");
+    vo_dataset::testdata::copy_tree(
+        &vo_dataset::testdata::carried_kitti_root(),
+        &checkout.join("crates/vo-dataset/testdata/kitti"),
+    )
+    .unwrap();
+    std::fs::write(checkout.join("Cargo.toml"), "[workspace]\n").unwrap();
+    let git = |args: &[&str]| {
+        let out = Command::new("git")
+            .args(["-c", "user.name=test", "-c", "user.email=test@example.org"])
+            .args(args)
+            .current_dir(&checkout)
+            .output()
+            .expect("git runs");
+        assert!(out.status.success(), "git {args:?}: {out:?}");
+    };
+    git(&["init", "-q"]);
+    git(&["add", "."]);
+    git(&["commit", "-q", "-m", "carried frames"]);
+    // An experiment file the config reader refuses (exit 3, naming its key): reaching that
+    // error shows the dirty-tree check let the run through, without running a study.
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"experiments": [{"scenes": ["crossroad"]}]}"#).unwrap();
+    let reproduce = |extra: &[&str]| {
+        let out = vobench()
+            .args(["reproduce", "--config", bad.to_str().unwrap()])
+            .args(extra)
+            .current_dir(&checkout)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (code, stderr) = reproduce(&[]);
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(
+        stderr.contains("experiments[0].scenes[0]"),
+        "clean tree: {stderr}"
+    );
+
+    std::fs::write(checkout.join("Cargo.toml"), "[workspace]\n# edited\n").unwrap();
+    let (code, stderr) = reproduce(&[]);
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(
+        stderr.contains("uncommitted changes") && stderr.contains("--allow-dirty"),
+        "{stderr}"
+    );
+    assert!(!checkout.join("results").exists(), "nothing written");
+    // Named explicitly inside results/ (through `..`) is refused too; elsewhere, or told, not.
+    let inside = checkout.join("crates/../results/mine");
+    let (code, stderr) = reproduce(&["--out", inside.to_str().unwrap()]);
+    assert!(
+        code == Some(3) && stderr.contains("uncommitted changes"),
+        "{stderr}"
+    );
+    let elsewhere = dir.path().join("elsewhere");
+    for extra in [
+        vec!["--out", elsewhere.to_str().unwrap()],
+        vec!["--allow-dirty"],
+    ] {
+        let (code, stderr) = reproduce(&extra);
+        assert_eq!(code, Some(3), "{extra:?}: {stderr}");
+        assert!(
+            stderr.contains("experiments[0].scenes[0]"),
+            "{extra:?}: {stderr}"
+        );
+    }
+}
+
+/// A study without Tables 4 and 5 (no resized or degraded images) and without VO runs still
+/// gets its other tables, Figs. 9–10 and the report; the figures it cannot draw are named.
+#[test]
+fn reproduce_draws_the_figures_its_experiments_allow_and_names_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("scenes-only.json");
+    let text = serde_json::json!({
+        "name": "scenes-only",
+        "datasets": [{ "name": "kitti", "kitti_root": vo_dataset::testdata::carried_kitti_root(),
+            "sequence": "06", "first": 0, "last": 2,
+            "scenes": [{ "label": "straight road", "frames": [0] }] }],
+        "detectors": [{ "detector": "fast" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "experiments": [{ "name": "scenes", "datasets": ["kitti"], "descriptors": ["orb"],
+            "degradations": ["original"] }]
+    });
+    std::fs::write(&config, text.to_string()).unwrap();
+    let out = dir.path().join("paper");
+    let (code, stdout, stderr) = run(&[
+        "reproduce",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(out
+        .join("figures/fig09_matches_per_scene_orb.png")
+        .is_file());
+    for (stem, why) in [
+        ("fig05_keypoints_vs_resolution", "no Table 4 measurements"),
+        ("fig08_keypoints_vs_degradation", "no Table 5 measurements"),
+        ("fig10_matches_per_scene_brisk", "BRISK descriptor"),
+        ("fig11_trajectories", "no VO run"),
+    ] {
+        assert!(!out.join(format!("figures/{stem}.png")).exists(), "{stem}");
+        assert!(
+            stdout
+                .lines()
+                .any(|l| l.starts_with("not drawn  ") && l.contains(stem) && l.contains(why)),
+            "{stem}: {stdout}"
+        );
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("fig05_keypoints_vs_resolution: not drawn, no Table 4"),
+        "{report}"
+    );
+    assert!(out.join("report.html").is_file());
 }
 
 #[test]
