@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use vo_vision::VisionError;
 
 use crate::isolated::IsolatedError;
-use crate::run_folder::MissingJob;
+use crate::job::MissingJob;
 use crate::shard::CostsError;
 
 /// Why a sweep, a merge or a measurement failed.

@@ -24,7 +24,9 @@ use vo_config::{BenchConfig, DetectorParams};
 use vo_dataset::{CameraPair, FrameSelection, KittiSequence, StereoDataset};
 use vo_vision::{FeatureExtractor, VisionError};
 
-use crate::measure::{prepare_pair, stereo_section, ImageJob};
+use crate::job::ImageJob;
+use crate::measure::{prepare_pair, stereo_section};
+pub use crate::record::IsolatedMemory;
 use crate::sysstat::{peak_memory_mb, reset_peak_memory, resident_memory_mb};
 
 /// Why a job's memory could not be measured alone.
@@ -43,20 +45,6 @@ pub enum IsolatedError {
     /// The child process could not be run, failed, or answered something else.
     #[error("{0}")]
     Child(String),
-}
-
-/// The memory of one job's timed section in a process of its own (MB).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct IsolatedMemory {
-    /// Resident size before the extractor is built: the program and the libraries loaded
-    /// (OpenCV's dependencies take most of it), the frame and the prepared image pair.
-    pub baseline_mb: f64,
-    /// Peak resident size from then to the end of the section (VmHWM, reset at the baseline).
-    pub peak_mb: f64,
-    /// peak − baseline: what building the extractor, detection, description and stereo
-    /// matching of the pair needed beyond the baseline (the library code they first touched
-    /// included).
-    pub increment_mb: f64,
 }
 
 /// What the child measures: one per-image job of a sweep, its frame found through the dataset.
@@ -203,7 +191,7 @@ impl MemoryProbe {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::measure::ImageMeasurement;
+    use crate::record::ImageMeasurement;
 
     #[test]
     fn records_without_the_figures_still_read_and_the_figures_are_resource_fields() {
@@ -233,9 +221,11 @@ mod tests {
             "isolated_memory.peak_mb",
             "isolated_memory.increment_mb",
         ] {
-            assert!(crate::sweep::is_timing_field(field), "{field}");
+            assert!(crate::summary::is_timing_field(field), "{field}");
         }
-        assert!(!crate::sweep::is_timing_field("accuracy.gt_path_length_m"));
+        assert!(!crate::summary::is_timing_field(
+            "accuracy.gt_path_length_m"
+        ));
     }
 
     #[test]

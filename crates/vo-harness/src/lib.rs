@@ -3,16 +3,31 @@
 //!
 //! [`degrade`] and [`repeatability`] are plain Rust; OpenCV enters only through `vo-vision`
 //! and the resize in [`measure`].
+//!
+//! The modules form a stack, each using only those listed before it (`vo-structure` checks
+//! that no two import each other, directly or through others):
+//! - [`job`] (the jobs, the planned job, job ids), [`degrade`], [`sysstat`];
+//! - [`record`] (what a job measured, as stored), [`repeatability`];
+//! - [`measure`] (one job's measurements);
+//! - [`isolated`] (memory measured alone), [`shard`] (costs and the split into shards),
+//!   [`summary`] (group means), [`synthetic`] (rendered datasets);
+//! - the crate's error, [`sweep::HarnessError`], built from the errors of those before it;
+//! - [`plan`] (the jobs of a config), [`run_folder`] (a run's files, the merge);
+//! - [`sweep`] (running a sweep), at the top.
 
 #![warn(missing_docs)]
 
 pub mod degrade;
 mod error;
 pub mod isolated;
+pub mod job;
 pub mod measure;
+pub mod plan;
+pub mod record;
 pub mod repeatability;
 pub mod run_folder;
 pub mod shard;
+pub mod summary;
 pub mod sweep;
 pub mod synthetic;
 pub mod sysstat;

@@ -1,21 +1,22 @@
 //! The measurements of one job: per-image (keypoints, timings, stereo matching, repeatability)
-//! and full VO runs. OpenCV enters only through `vo-vision` and the resize.
+//! and full VO runs. OpenCV enters only through `vo-vision` and the resize. The jobs and the
+//! measurements they give are defined below it ([`crate::job`], [`crate::record`]) and
+//! re-exported here.
 
+use std::path::PathBuf;
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
-use vo_config::{
-    BenchConfig, DescriptorKind, DetectorKind, DetectorParams, Interpolation, OdometryConfig,
-    Resolution,
-};
+use vo_config::{BenchConfig, DetectorParams, Interpolation, OdometryConfig};
 use vo_dataset::{DatasetError, GrayImage, StereoDataset, StereoFrame};
 use vo_geometry::{Pose, StereoRig};
 use vo_vision::convert::{gray_as_mat, mat_to_gray};
 use vo_vision::matching::{descriptor_distance, stereo_match};
 use vo_vision::subpixel::refine_disparity;
-use vo_vision::{FeatureExtractor, Keypoint, StageTimings, VisionError};
+use vo_vision::{FeatureExtractor, Keypoint, VisionError};
 
 use crate::degrade::{self, noise_key, BarrelModel, Side};
+pub use crate::job::{ImageJob, VoJob};
+pub use crate::record::{ImageMeasurement, Timing, VoAccuracy, VoMeasurement, VoSeries};
 use crate::repeatability::{
     evaluate_with_grid, matching_score, Identity, KeyRegion, PointMap, Scale, Then,
     FAST_GRID_SAMPLES,
@@ -120,98 +121,6 @@ impl StereoDataset for ResizedDataset<'_> {
     fn notes(&self) -> &[String] {
         self.inner.notes()
     }
-}
-
-/// How a record's timings were taken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Timing {
-    /// One timed measurement at a time (`--exclusive-timing`).
-    Exclusive,
-    /// Timed while other jobs ran on the other workers.
-    Concurrent,
-}
-
-/// What one per-image job identifies.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ImageJob {
-    /// The dataset's name.
-    pub dataset: String,
-    /// The scene's label.
-    pub scene: String,
-    /// The frame number.
-    pub frame: usize,
-    /// The detector.
-    pub detector: DetectorKind,
-    /// The descriptor.
-    pub descriptor: DescriptorKind,
-    /// The image size measured at.
-    pub resolution: Resolution,
-    /// Index into the config's degradations, and its label.
-    pub degradation_index: usize,
-    /// The degradation's label.
-    pub degradation: String,
-    /// Which repeat of the job (from 0).
-    pub repeat: u32,
-}
-
-/// The measurements of one frame × detector × descriptor × resolution × degradation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ImageMeasurement {
-    /// Image width measured at (pixels).
-    pub width: u32,
-    /// Image height measured at (pixels).
-    pub height: u32,
-    /// Keypoints detected in the left image.
-    pub keypoints_left: usize,
-    /// Keypoints detected in the right image.
-    pub keypoints_right: usize,
-    /// Detection in both images (ms).
-    pub detect_ms: f64,
-    /// Description in both images (ms; a separate call even for native descriptors).
-    pub describe_ms: f64,
-    /// Stereo matching (ms).
-    pub match_ms: f64,
-    /// Left keypoints kept by the descriptor.
-    pub described_left: usize,
-    /// Right keypoints kept by the descriptor.
-    pub described_right: usize,
-    /// Stereo matches found.
-    pub stereo_matches: usize,
-    /// matches / left keypoints detected (the odometry's ratio).
-    pub matched_ratio_detected_left: f64,
-    /// matches / right keypoints detected (the paper's Table 6 "% Matched Keypoints": its
-    /// values are the matches over the right image's count, here the smaller one).
-    pub matched_ratio_detected_right: f64,
-    /// matches / min(left, right) keypoints detected.
-    pub matched_ratio_min: f64,
-    /// Stereo matches consistent with the rectified model: |Δy| ≤ tolerance, and the SAD
-    /// block-matching disparity within tolerance of the keypoint disparity.
-    pub stereo_inliers: usize,
-    /// matches − inliers.
-    pub stereo_outliers: usize,
-    /// inliers / matches.
-    pub precision: f64,
-    /// Repeatability of the degraded left image's keypoints w.r.t. the clean native left image's
-    /// (Mikolajczyk–Schmid, as OpenCV's evaluateFeatureDetector), under the ground-truth map.
-    pub repeatability: Option<f64>,
-    /// Keypoint pairs whose regions overlap under the ground-truth map (the repeatability's numerator).
-    pub correspondences: usize,
-    /// Mutual nearest-neighbour descriptor matches whose regions overlap, over the visible keypoints.
-    pub matching_score: Option<f64>,
-    /// The matching score's numerator: correct mutual matches.
-    pub correct_matches: usize,
-    /// CPU time (user + system, this thread) / wall time × 100 over detection, description and
-    /// matching.
-    pub cpu_percent: f64,
-    /// Peak resident memory of the sweep's process during the measurement (VmHWM reset when it
-    /// starts, MB): process-wide, so jobs running on the other workers add to it.
-    pub peak_memory_mb: Option<f64>,
-    /// The job measured again alone, in a process of its own (building the extractor and the
-    /// timed section: [`crate::isolated`]), for the jobs a sweep isolates (`reproduce`: Table
-    /// 7's); `None` in other records and in records written before it existed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub isolated_memory: Option<crate::isolated::IsolatedMemory>,
 }
 
 /// The clean native left image's features of one frame × detector × descriptor.
@@ -495,72 +404,13 @@ pub fn measure_image(
     })
 }
 
-/// What one VO job identifies.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VoJob {
-    /// The dataset's name.
-    pub dataset: String,
-    /// The detector.
-    pub detector: DetectorKind,
-    /// The descriptor.
-    pub descriptor: DescriptorKind,
-    /// The image size run at.
-    pub resolution: Resolution,
-    /// Which repeat of the job (from 0).
-    pub repeat: u32,
-}
-
-/// The trajectory metrics of a VO run (camera-0 poses vs the ground truth).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VoAccuracy {
-    /// Mean relative translation error, frame to frame (m).
-    pub rpe_translation_mean_m: f64,
-    /// Mean relative rotation error, frame to frame (degrees).
-    pub rpe_rotation_mean_deg: f64,
-    /// ‖p_N − g_N‖ at the last frame as a percentage of the ground-truth path length.
-    pub end_point_error_percent: f64,
-    /// APE translation RMSE after SE(3) Umeyama alignment (m).
-    pub ape_se3_rmse_m: f64,
-    /// KITTI devkit translation error (percent); `None` without a complete segment.
-    pub kitti_t_rel_percent: Option<f64>,
-    /// KITTI devkit rotation error (degrees per 100 m); `None` without a complete segment.
-    pub kitti_r_rel_deg_per_100m: Option<f64>,
-    /// The paper's drift D(N) at the last frame (m).
-    pub final_drift_m: f64,
-    /// Length of the ground-truth path (m).
-    pub gt_path_length_m: f64,
-}
-
-/// A full VO run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VoMeasurement {
-    /// Image width run at (pixels).
-    pub width: u32,
-    /// Image height run at (pixels).
-    pub height: u32,
-    /// Frames processed.
-    pub frames: usize,
-    /// Frames where tracking was lost.
-    pub lost_frames: usize,
-    /// Mean keypoints detected in the left image per frame.
-    pub mean_keypoints_left: f64,
-    /// Mean stereo matches per frame.
-    pub mean_stereo_matches: f64,
-    /// Mean PnP inliers per frame.
-    pub mean_pnp_inliers: f64,
-    /// Trajectory metrics; `None` without ground truth.
-    pub accuracy: Option<VoAccuracy>,
-    /// Median time per frame (ms).
-    pub median_frame_ms: f64,
-    /// CPU time / wall time × 100 over the run.
-    pub cpu_percent: f64,
-    /// Peak resident memory of the process during the run (MB), where it can be read.
-    pub peak_memory_mb: Option<f64>,
-    /// Stage timings of every frame (ms).
-    pub frame_timings: Vec<StageTimings>,
-    /// Per-frame trajectory series for the paper's Figures 11–14 (with ground truth).
-    #[serde(default)]
-    pub series: Option<VoSeries>,
+/// Where a VO job keeps its checkpoint, and how often it writes it.
+#[derive(Debug, Clone)]
+pub struct VoCheckpointing {
+    /// The checkpoint file.
+    pub path: PathBuf,
+    /// Frames between checkpoints.
+    pub every: usize,
 }
 
 /// A VO run that writes a checkpoint every `c.every` frames and, when `c.path` holds one of
@@ -570,7 +420,7 @@ pub struct VoMeasurement {
 fn run_checkpointed(
     ds: &dyn StereoDataset,
     odo: &OdometryConfig,
-    c: &crate::sweep::VoCheckpointing,
+    c: &VoCheckpointing,
 ) -> Result<vo_vision::runner::RunOutput, VisionError> {
     let resume = std::fs::read_to_string(&c.path)
         .ok()
@@ -586,40 +436,6 @@ fn run_checkpointed(
     )
 }
 
-/// Per-frame series of a VO run against its ground truth, in the ground plane (x, z of the
-/// camera-0 frame; y points down).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VoSeries {
-    /// Estimated camera-0 positions (x, z), unaligned, as the paper plots them (Fig. 11).
-    pub estimate_xz_m: Vec<[f64; 2]>,
-    /// Ground-truth camera-0 positions (x, z) in metres.
-    pub ground_truth_xz_m: Vec<[f64; 2]>,
-    /// The paper's drift D(N) per frame (Fig. 12; its change per frame is Fig. 13).
-    pub drift_m: Vec<f64>,
-    /// Translational APE per frame after SE(3) Umeyama alignment (Fig. 14).
-    pub ape_se3_m: Vec<f64>,
-}
-
-impl VoSeries {
-    /// The series of an estimate paired pose by pose with the ground truth.
-    pub fn compute(gt: &[Pose], est: &[Pose]) -> Result<Self, vo_metrics::MetricsError> {
-        let xz = |poses: &[Pose]| {
-            poses
-                .iter()
-                .map(|p| [p.translation.vector.x, p.translation.vector.z])
-                .collect()
-        };
-        let alignment = vo_metrics::align(est, gt, vo_metrics::AlignMode::Se3, None)?;
-        let ape = vo_metrics::ape(gt, &alignment.apply(est))?;
-        Ok(Self {
-            estimate_xz_m: xz(est),
-            ground_truth_xz_m: xz(gt),
-            drift_m: vo_metrics::paper_drift(gt, est)?,
-            ape_se3_m: ape.per_frame_translation_m,
-        })
-    }
-}
-
 /// Runs the odometry over `dataset` at the job's resolution.
 pub fn measure_vo(
     config: &BenchConfig,
@@ -627,7 +443,7 @@ pub fn measure_vo(
     params: &DetectorParams,
     dataset: &dyn StereoDataset,
     timed: &dyn Fn(&mut dyn FnMut()),
-    checkpoint: Option<&crate::sweep::VoCheckpointing>,
+    checkpoint: Option<&VoCheckpointing>,
 ) -> Result<VoMeasurement, VisionError> {
     let rig = dataset.rig();
     let (w, h) = job.resolution.size_for((rig.width, rig.height));

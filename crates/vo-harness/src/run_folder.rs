@@ -10,8 +10,12 @@ use serde::{Deserialize, Serialize};
 use vo_config::{BenchConfig, DescriptorKind};
 use vo_dataset::write_atomic;
 
+use crate::error::HarnessError;
+pub use crate::job::MissingJob;
+use crate::job::{JobSpec, PlannedJob};
+use crate::record::Record;
 use crate::shard::{Balance, CostModel, ShardSpec};
-use crate::sweep::{summarize, summary_csv, HarnessError, JobSpec, PlannedJob, Record};
+use crate::summary::{summarize, summary_csv};
 
 /// The plan file of a run folder.
 pub const PLAN_FILE: &str = "plan.json";
@@ -107,41 +111,6 @@ pub struct FailureRecord {
     pub bad_input: bool,
     /// The error's message.
     pub error: String,
-}
-
-/// A planned job without a record, as the merge reports it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct MissingJob {
-    /// The job's id.
-    pub id: String,
-    /// The shard it is assigned to, when the plan is split.
-    pub shard: Option<usize>,
-    /// `image` or `vo`.
-    pub kind: String,
-    /// The dataset's name.
-    pub dataset: String,
-    /// The detector.
-    pub detector: vo_config::DetectorKind,
-    /// The error of its last attempt, when it failed rather than never ran.
-    pub failure: Option<String>,
-}
-
-impl std::fmt::Display for MissingJob {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let shard = self
-            .shard
-            .map(|s| format!("shard {s}"))
-            .unwrap_or_else(|| "no shard".into());
-        write!(
-            f,
-            "{} ({shard}, {} {} on {})",
-            self.id, self.kind, self.detector, self.dataset
-        )?;
-        match &self.failure {
-            Some(e) => write!(f, ": failed: {e}"),
-            None => write!(f, ": no record"),
-        }
-    }
 }
 
 fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry {

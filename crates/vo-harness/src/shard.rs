@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use vo_config::DetectorKind;
 
-use crate::sweep::{JobSpec, PlannedJob, Record};
+use crate::job::{JobSpec, PlannedJob};
+use crate::record::Record;
 
 /// A shard of a plan: `index` in `0..count`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

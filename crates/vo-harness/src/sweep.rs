@@ -1,6 +1,6 @@
-//! A sweep: plan the jobs of a [`BenchConfig`], run them on a rayon pool (all of them, or one
-//! shard of a cluster run: [`crate::shard`]), stream the records,
-//! resume after a kill, aggregate.
+//! A sweep: plan the jobs of a [`BenchConfig`] ([`crate::plan`]), run them on a rayon pool (all
+//! of them, or one shard of a cluster run: [`crate::shard`]), stream the records,
+//! resume after a kill, aggregate ([`crate::summary`]).
 //!
 //! Files in the run folder:
 //! - `jobs/<id>.json`: one record per finished job, written atomically (write, then rename):
@@ -18,126 +18,35 @@
 //!
 //! `--resume` skips the jobs whose record exists; the aggregates of a resumed run equal those
 //! of an uninterrupted run in every non-timing field (timings differ between any two runs).
+//!
+//! The sweep is the top of the crate: it uses every other module, and none uses it. The types
+//! and functions it re-exports are defined below it, where they arise.
 
-use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
-use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec};
+use vo_config::BenchConfig;
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 
+pub use crate::error::HarnessError;
 use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
-use crate::measure::{
-    measure_image, measure_vo, CleanCache, ImageJob, ImageMeasurement, Timing, VoJob, VoMeasurement,
-};
+use crate::job::ImageJob;
+pub use crate::job::{JobSpec, PlannedJob};
+pub use crate::measure::VoCheckpointing;
+use crate::measure::{measure_image, measure_vo, CleanCache};
+pub use crate::plan::{plan_jobs, DatasetShape, MAX_PLANNED_JOBS};
+pub use crate::record::Record;
+use crate::record::{ImageMeasurement, Timing};
 use crate::run_folder::{
     check_run_folder, failure_path, plan_file, read_records, write_aggregates, write_jsonl,
     write_run_files, FailureRecord, PlanFile,
 };
 use crate::shard::{CostModel, ShardSpec};
-
-pub use crate::error::HarnessError;
-
-/// One job of the plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum JobSpec {
-    /// A per-image measurement.
-    Image(ImageJob),
-    /// A full odometry run.
-    Vo(VoJob),
-}
-
-/// A job with its id and what it needs.
-#[derive(Debug, Clone)]
-pub struct PlannedJob {
-    /// Stable id from the job and everything its result depends on.
-    pub id: String,
-    /// What the job measures.
-    pub spec: JobSpec,
-    /// The detector parameters it runs with.
-    pub params: DetectorParams,
-    /// Position of its dataset in the config's `datasets`.
-    pub dataset_index: usize,
-    /// Index of the frame in the dataset's full sequence (image jobs).
-    pub frame_index: usize,
-    /// Stereo pairs the job processes: 1 for an image job, the run's frames for VO.
-    pub frames: usize,
-    /// Megapixels of each image at the job's resolution (for its predicted cost).
-    pub megapixels: f64,
-}
-
-/// One measurement as stored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum Record {
-    /// A per-image measurement's record.
-    Image {
-        /// The job's id.
-        job_id: String,
-        /// Whether the timed section ran alone or beside other jobs.
-        timing: Timing,
-        /// The job's wall time, reading the images included (ms; the cost model's input).
-        /// `None` in records written before it existed.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        wall_ms: Option<f64>,
-        /// What the job measured.
-        job: ImageJob,
-        /// The measurements.
-        measurement: ImageMeasurement,
-    },
-    /// A VO run's record.
-    Vo {
-        /// The job's id.
-        job_id: String,
-        /// Whether the timed section ran alone or beside other jobs.
-        timing: Timing,
-        /// The job's wall time (ms); `None` in records written before it existed.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        wall_ms: Option<f64>,
-        /// What the job ran.
-        job: VoJob,
-        /// The measurements.
-        measurement: VoMeasurement,
-    },
-}
-
-impl Record {
-    /// The detector the record measured.
-    pub fn detector(&self) -> vo_config::DetectorKind {
-        match self {
-            Self::Image { job, .. } => job.detector,
-            Self::Vo { job, .. } => job.detector,
-        }
-    }
-
-    /// The id of the job measured.
-    pub fn job_id(&self) -> &str {
-        match self {
-            Self::Image { job_id, .. } | Self::Vo { job_id, .. } => job_id,
-        }
-    }
-
-    /// Sets the job's wall time (ms).
-    pub fn set_wall_ms(&mut self, ms: f64) {
-        match self {
-            Self::Image { wall_ms, .. } | Self::Vo { wall_ms, .. } => *wall_ms = Some(ms),
-        }
-    }
-}
-
-/// FNV-1a 64 of `bytes`: stable job ids (the same in every process and release).
-pub(crate) fn fnv1a64(bytes: &[&[u8]]) -> u64 {
-    use std::hash::Hasher;
-    let mut h = fnv::FnvHasher::default();
-    for b in bytes {
-        h.write(b);
-    }
-    h.finish()
-}
+pub use crate::summary::{
+    is_timing_field, summarize, summary_csv, without_timings, Group, Summary,
+};
 
 struct Datasets {
     /// Every frame (per-image jobs), and the configured range (VO runs).
@@ -147,19 +56,6 @@ struct Datasets {
     /// The rendering stamps of the synthetic datasets (in job ids: a changed renderer makes
     /// new jobs, so `--resume` never reuses records of other images).
     synthetic_stamps: Vec<String>,
-}
-
-/// What planning needs to know of a dataset: its name, image size and frame numbers.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DatasetShape {
-    /// The dataset's name.
-    pub name: String,
-    /// Width and height of its images.
-    pub native_size: (u32, u32),
-    /// Frame numbers of the whole sequence (per-image scenes pick from these).
-    pub all_frames: Vec<usize>,
-    /// Frame numbers of the configured range (VO runs, and per-image jobs without scenes).
-    pub range_frames: Vec<usize>,
 }
 
 impl Datasets {
@@ -238,232 +134,6 @@ fn open_datasets(
         d.names.push(spec.display_name());
     }
     Ok(d)
-}
-
-/// The slices of the product a sweep runs: the experiments, or the whole product.
-fn experiments_of(config: &BenchConfig) -> Vec<ExperimentSpec> {
-    if config.experiments.is_empty() {
-        vec![ExperimentSpec {
-            name: "all".into(),
-            vo: config.vo.enabled,
-            ..ExperimentSpec::default()
-        }]
-    } else {
-        config.experiments.clone()
-    }
-}
-
-/// A sweep plans at most this many jobs. The paper's full sweep (6 scenes × 5 detectors × 6
-/// resolutions × 6 degradations) is about a thousand per repeat; a config whose lists multiply
-/// to far more is a mistake, and planning it would allocate without bound from a few lines.
-pub const MAX_PLANNED_JOBS: u64 = 1_000_000;
-
-/// An upper bound on the jobs `plan_jobs` would plan (before duplicates are dropped),
-/// saturating: the whole product once per experiment (an experiment is a slice of it).
-fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
-    let n = |len: usize| len as u64;
-    // An experiment may pair every detector with its own descriptor list.
-    let widest_experiment = config
-        .experiments
-        .iter()
-        .map(|e| e.descriptors.len())
-        .max()
-        .unwrap_or(0);
-    let pairings: u64 = config
-        .detectors
-        .iter()
-        .map(|d| n(d.descriptor_list().len().max(widest_experiment)))
-        .fold(0, u64::saturating_add);
-    let vo = if config.vo.enabled {
-        n(config.datasets.len())
-            .saturating_mul(pairings)
-            .saturating_mul(n(config.vo.resolutions.len()))
-    } else {
-        0
-    };
-    let frames: u64 = config
-        .datasets
-        .iter()
-        .enumerate()
-        .map(|(di, spec)| {
-            if spec.scenes.is_empty() {
-                n(shapes[di].range_frames.len())
-            } else {
-                spec.scenes.iter().map(|s| n(s.frames.len())).sum()
-            }
-        })
-        .fold(0, u64::saturating_add);
-    let image = frames
-        .saturating_mul(pairings)
-        .saturating_mul(n(config.resolutions.len()))
-        .saturating_mul(n(config.degradations.len()));
-    vo.saturating_add(image)
-        .saturating_mul(u64::from(config.repeats))
-        .saturating_mul(n(config.experiments.len().max(1)))
-}
-
-/// The jobs of a configuration, in a fixed order: VO runs first (the longest), then the
-/// per-image jobs, experiment by experiment; a job two experiments share is planned once.
-pub fn plan_jobs(
-    config: &BenchConfig,
-    shapes: &[DatasetShape],
-    synthetic_stamps: &[String],
-) -> Result<Vec<PlannedJob>, HarnessError> {
-    if shapes.len() != config.datasets.len() {
-        return Err(HarnessError::ShapeCount {
-            shapes: shapes.len(),
-            datasets: config.datasets.len(),
-        });
-    }
-    let count = planned_job_count(config, shapes);
-    if count > MAX_PLANNED_JOBS {
-        return Err(HarnessError::TooManyJobs {
-            count,
-            max: MAX_PLANNED_JOBS,
-        });
-    }
-    let mut jobs = Vec::new();
-    let id_of = |spec: &JobSpec, params: &DetectorParams| -> Result<String, HarnessError> {
-        let key = serde_json::to_string(&(
-            spec,
-            params,
-            config.seed,
-            &config.degradations,
-            config.interpolation,
-            &config.stereo,
-            &config.datasets,
-            synthetic_stamps,
-        ))?;
-        Ok(format!("{:016x}", fnv1a64(&[key.as_bytes()])))
-    };
-    let experiments = experiments_of(config);
-    let in_list = |list: &[String], name: &str| list.is_empty() || list.iter().any(|n| n == name);
-    let detectors_of =
-        |e: &ExperimentSpec| -> Vec<(&vo_config::DetectorSpec, Vec<DescriptorKind>)> {
-            config
-                .detectors
-                .iter()
-                .filter(|d| e.detectors.is_empty() || e.detectors.contains(&d.detector))
-                .map(|d| {
-                    let descriptors = if e.descriptors.is_empty() {
-                        d.descriptor_list()
-                    } else {
-                        e.descriptors.clone()
-                    };
-                    (d, descriptors)
-                })
-                .collect()
-        };
-    for repeat in 0..config.repeats {
-        for e in experiments.iter().filter(|e| e.vo) {
-            for (di, shape) in shapes.iter().enumerate() {
-                if !in_list(&e.datasets, &shape.name) {
-                    continue;
-                }
-                for (det, descriptors) in detectors_of(e) {
-                    for descriptor in descriptors {
-                        for &resolution in &config.vo.resolutions {
-                            let s = JobSpec::Vo(VoJob {
-                                dataset: shape.name.clone(),
-                                detector: det.detector,
-                                descriptor,
-                                resolution,
-                                repeat,
-                            });
-                            jobs.push(PlannedJob {
-                                id: id_of(&s, &det.params)?,
-                                spec: s,
-                                params: det.params.clone(),
-                                dataset_index: di,
-                                frame_index: 0,
-                                frames: shape.range_frames.len(),
-                                megapixels: megapixels(resolution, shape.native_size),
-                            });
-                        }
-                    }
-                }
-            }
-        }
-    }
-    for repeat in 0..config.repeats {
-        for e in experiments.iter().filter(|e| e.per_image) {
-            let resolutions = if e.resolutions.is_empty() {
-                &config.resolutions
-            } else {
-                &e.resolutions
-            };
-            for (di, spec) in config.datasets.iter().enumerate() {
-                let shape = &shapes[di];
-                if !in_list(&e.datasets, &shape.name) {
-                    continue;
-                }
-                let frames: Vec<(String, usize)> = if spec.scenes.is_empty() {
-                    shape
-                        .range_frames
-                        .iter()
-                        .map(|&f| ("all".to_string(), f))
-                        .collect()
-                } else {
-                    spec.scenes
-                        .iter()
-                        .filter(|s| in_list(&e.scenes, &s.label))
-                        .flat_map(|s| s.frames.iter().map(|&f| (s.label.clone(), f)))
-                        .collect()
-                };
-                for (scene, frame) in frames {
-                    let frame_index = shape
-                        .all_frames
-                        .iter()
-                        .position(|&f| f == frame)
-                        .ok_or_else(|| HarnessError::SceneFrame {
-                            index: di,
-                            scene: scene.clone(),
-                            frame,
-                            sequence: shape.name.clone(),
-                        })?;
-                    for (det, descriptors) in detectors_of(e) {
-                        for descriptor in descriptors {
-                            for &resolution in resolutions {
-                                for (gi, g) in config.degradations.iter().enumerate() {
-                                    if !in_list(&e.degradations, g.label()) {
-                                        continue;
-                                    }
-                                    let s = JobSpec::Image(ImageJob {
-                                        dataset: shape.name.clone(),
-                                        scene: scene.clone(),
-                                        frame,
-                                        detector: det.detector,
-                                        descriptor,
-                                        resolution,
-                                        degradation_index: gi,
-                                        degradation: g.label().to_string(),
-                                        repeat,
-                                    });
-                                    jobs.push(PlannedJob {
-                                        id: id_of(&s, &det.params)?,
-                                        spec: s,
-                                        params: det.params.clone(),
-                                        dataset_index: di,
-                                        frame_index,
-                                        frames: 1,
-                                        megapixels: megapixels(resolution, shape.native_size),
-                                    });
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-    let mut seen = HashSet::new();
-    jobs.retain(|j| seen.insert(j.id.clone()));
-    Ok(jobs)
-}
-
-fn megapixels(resolution: vo_config::Resolution, native: (u32, u32)) -> f64 {
-    let (w, h) = resolution.size_for(native);
-    f64::from(w) * f64::from(h) / 1e6
 }
 
 /// How to run a sweep.
@@ -809,15 +479,6 @@ pub fn run_sweep_with(
     })
 }
 
-/// Where a VO job keeps its checkpoint, and how often it writes it.
-#[derive(Debug, Clone)]
-pub struct VoCheckpointing {
-    /// The checkpoint file.
-    pub path: PathBuf,
-    /// Frames between checkpoints.
-    pub every: usize,
-}
-
 /// `isolate`: the probe for memory measured alone, and the folder the config's paths are
 /// relative to; `checkpoint`: where a VO job keeps its checkpoint.
 #[allow(clippy::too_many_arguments)]
@@ -915,199 +576,4 @@ fn measure_isolated(
         });
     }
     Ok(report.memory)
-}
-
-/// Means of one group of records.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Group {
-    /// type, dataset, scene ("*" = all scenes), detector, descriptor, resolution, degradation.
-    pub key: BTreeMap<String, String>,
-    /// Records in the group.
-    pub count: usize,
-    /// Mean of every numeric field over the group's records that have it (nested fields as
-    /// `accuracy.ape_se3_rmse_m`).
-    pub means: BTreeMap<String, f64>,
-}
-
-/// Group means of a run's records.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// The run's name.
-    pub run: String,
-    /// Records summarised.
-    pub records: usize,
-    /// The groups, in key order.
-    pub groups: Vec<Group>,
-}
-
-/// Fields that hold timings or resource use: they differ between runs. Every memory figure
-/// is in MB (`peak_memory_mb`, `isolated_memory.increment_mb`, …).
-pub fn is_timing_field(name: &str) -> bool {
-    name.ends_with("_ms") || name.ends_with("cpu_percent") || name.ends_with("_mb")
-}
-
-fn numeric_fields(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
-    match v {
-        serde_json::Value::Number(n) => {
-            if let Some(x) = n.as_f64() {
-                out.push((prefix.to_string(), x));
-            }
-        }
-        serde_json::Value::Object(map) => {
-            for (k, v) in map {
-                let name = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                numeric_fields(&name, v, out);
-            }
-        }
-        _ => {}
-    }
-}
-
-/// A group's key columns as (column, value) pairs.
-type GroupKey = Vec<(String, String)>;
-/// Per-field running (sum, count), for a group's means.
-type FieldSums = BTreeMap<String, (f64, usize)>;
-
-/// Aggregates records (in the given order) into group means.
-pub fn summarize(run: &str, records: &[&Record]) -> Summary {
-    let mut groups: BTreeMap<GroupKey, (usize, FieldSums)> = BTreeMap::new();
-    for r in records {
-        let (keys, measurement) = match r {
-            Record::Image {
-                job, measurement, ..
-            } => {
-                let base = |scene: &str| {
-                    vec![
-                        ("type".to_string(), "image".to_string()),
-                        ("dataset".into(), job.dataset.clone()),
-                        ("scene".into(), scene.to_string()),
-                        ("detector".into(), job.detector.to_string()),
-                        ("descriptor".into(), job.descriptor.to_string()),
-                        ("resolution".into(), job.resolution.label()),
-                        ("degradation".into(), job.degradation.clone()),
-                    ]
-                };
-                (
-                    vec![base(&job.scene), base("*")],
-                    serde_json::to_value(measurement).unwrap_or_default(),
-                )
-            }
-            Record::Vo {
-                job, measurement, ..
-            } => (
-                vec![vec![
-                    ("type".to_string(), "vo".to_string()),
-                    ("dataset".into(), job.dataset.clone()),
-                    ("scene".into(), "*".into()),
-                    ("detector".into(), job.detector.to_string()),
-                    ("descriptor".into(), job.descriptor.to_string()),
-                    ("resolution".into(), job.resolution.label()),
-                    ("degradation".into(), "original".into()),
-                ]],
-                serde_json::to_value(measurement).unwrap_or_default(),
-            ),
-        };
-        let mut fields = Vec::new();
-        numeric_fields("", &measurement, &mut fields);
-        let mut seen_keys = BTreeSet::new();
-        for key in keys {
-            if !seen_keys.insert(key.clone()) {
-                continue;
-            }
-            let g = groups.entry(key).or_default();
-            g.0 += 1;
-            for (name, x) in &fields {
-                let e = g.1.entry(name.clone()).or_insert((0.0, 0));
-                e.0 += x;
-                e.1 += 1;
-            }
-        }
-    }
-    Summary {
-        run: run.to_string(),
-        records: records.len(),
-        groups: groups
-            .into_iter()
-            .map(|(key, (count, sums))| Group {
-                key: key.into_iter().collect(),
-                count,
-                means: sums
-                    .into_iter()
-                    .map(|(k, (s, n))| (k, s / n as f64))
-                    .collect(),
-            })
-            .collect(),
-    }
-}
-
-const KEY_COLUMNS: [&str; 7] = [
-    "type",
-    "dataset",
-    "scene",
-    "detector",
-    "descriptor",
-    "resolution",
-    "degradation",
-];
-
-/// The summary as CSV: the key columns, the count, then one column per mean.
-pub fn summary_csv(summary: &Summary) -> String {
-    let fields: BTreeSet<&String> = summary.groups.iter().flat_map(|g| g.means.keys()).collect();
-    let quote = |s: &str| {
-        if s.contains([',', '"', '\n']) {
-            format!("\"{}\"", s.replace('"', "\"\""))
-        } else {
-            s.to_string()
-        }
-    };
-    let mut out = String::new();
-    let mut header: Vec<String> = KEY_COLUMNS.iter().map(|s| s.to_string()).collect();
-    header.push("count".into());
-    header.extend(fields.iter().map(|s| s.to_string()));
-    out.push_str(&header.join(","));
-    out.push('\n');
-    for g in &summary.groups {
-        let mut row: Vec<String> = KEY_COLUMNS
-            .iter()
-            .map(|k| quote(g.key.get(*k).map(String::as_str).unwrap_or("")))
-            .collect();
-        row.push(g.count.to_string());
-        for f in &fields {
-            row.push(g.means.get(*f).map(|v| format!("{v}")).unwrap_or_default());
-        }
-        out.push_str(&row.join(","));
-        out.push('\n');
-    }
-    out
-}
-
-/// The summary with the timing fields removed: what a resumed run must reproduce exactly.
-pub fn without_timings(summary: &Summary) -> Summary {
-    let mut s = summary.clone();
-    for g in &mut s.groups {
-        g.means.retain(|k, _| !is_timing_field(k));
-    }
-    s
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn job_ids_hash_with_fnv1a_64() {
-        // The published FNV-1a 64 test vectors: job ids in committed run folders depend on it.
-        assert_eq!(fnv1a64(&[]), 0xcbf2_9ce4_8422_2325);
-        assert_eq!(fnv1a64(&[b"a"]), 0xaf63_dc4c_8601_ec8c);
-        assert_eq!(fnv1a64(&[b"foo"]), 0xdcb2_7518_fed9_d577);
-        assert_eq!(
-            fnv1a64(&[b"fo", b"o"]),
-            fnv1a64(&[b"foo"]),
-            "parts hash as one string"
-        );
-    }
 }

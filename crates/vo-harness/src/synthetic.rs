@@ -34,7 +34,7 @@ pub fn synth_config(spec: &SyntheticSpec) -> SynthConfig {
 pub fn stamp(config: &SynthConfig) -> Result<String, vo_synth::SynthError> {
     let scene = Scene::new(config)?;
     let pair = vo_synth::render_frame(&scene, 0);
-    let h = crate::sweep::fnv1a64(&[&pair.left.data, &pair.right.data]);
+    let h = crate::job::fnv1a64(&[&pair.left.data, &pair.right.data]);
     Ok(format!(
         "{config:?}\nframes {}\nframe 0 fnv1a64 {h:016x}\n",
         scene.frames()

@@ -10,10 +10,6 @@ const KNOWN: &[&str] = &[
     "cycle crates/vo-dataset/src/calib.rs crates/vo-dataset/src/kitti.rs \
      crates/vo-dataset/src/kitti_mono.rs crates/vo-dataset/src/lib.rs \
      crates/vo-dataset/src/raw_stereo.rs crates/vo-dataset/src/trajectory.rs",
-    "cycle crates/vo-harness/src/error.rs crates/vo-harness/src/isolated.rs \
-     crates/vo-harness/src/measure.rs crates/vo-harness/src/run_folder.rs \
-     crates/vo-harness/src/shard.rs crates/vo-harness/src/sweep.rs \
-     crates/vo-harness/src/synthetic.rs",
     "cycle crates/vo-metrics/src/accuracy.rs crates/vo-metrics/src/ape.rs \
      crates/vo-metrics/src/kitti.rs crates/vo-metrics/src/lib.rs crates/vo-metrics/src/rpe.rs",
     "cycle crates/vo-plot/src/chart.rs crates/vo-plot/src/frame.rs crates/vo-plot/src/lib.rs",
@@ -25,7 +21,6 @@ const KNOWN: &[&str] = &[
      crates/vo-vision/src/matching/nearest.rs crates/vo-vision/src/matching/radius.rs \
      crates/vo-vision/src/matching/stereo.rs",
     "cycle crates/vo-xfeat/src/detect.rs crates/vo-xfeat/src/lib.rs",
-    "long crates/vo-harness/src/sweep.rs",
     "long crates/vo-plot/src/chart.rs",
     "long crates/vo-vision/src/odometry.rs",
 ];
