@@ -13,8 +13,6 @@ const KNOWN: &[&str] = &[
     "cycle crates/vo-metrics/src/accuracy.rs crates/vo-metrics/src/ape.rs \
      crates/vo-metrics/src/kitti.rs crates/vo-metrics/src/lib.rs crates/vo-metrics/src/rpe.rs",
     "cycle crates/vo-plot/src/chart.rs crates/vo-plot/src/frame.rs crates/vo-plot/src/lib.rs",
-    "cycle crates/vo-synth/src/highway.rs crates/vo-synth/src/lib.rs \
-     crates/vo-synth/src/render.rs crates/vo-synth/src/world.rs",
     "cycle crates/vo-vision/src/convert/keypoint_layout.rs crates/vo-vision/src/convert/mod.rs",
     "cycle crates/vo-vision/src/matching/avx2.rs crates/vo-vision/src/matching/avx512.rs \
      crates/vo-vision/src/matching/metric.rs crates/vo-vision/src/matching/mod.rs \

@@ -8,14 +8,13 @@
 //! median to 1.5, inner strip to 2.25, lanes of 3.75 m to 13.5, hard shoulder to 16.5, gravel
 //! to 17.0, the guard rail at 17.2, grass verge beyond. The camera drives in the middle lane.
 
-use crate::noise::{aa_band, fbm, floor, hash3, uniform, unit};
-use crate::render::{repair_patches, Surroundings, VIEW_RANGE_M};
+use crate::noise::{aa_band, fbm, floor, hash3, repair_patches, uniform, unit};
 use crate::route::{Drive, GroundPose, Piece};
+pub use crate::world::Hills;
 use crate::world::{
     car_box, road_length, road_pose, tree, Material, RoadGeom, RoadGrid, RoadProfile, SceneBox,
-    World,
+    World, VIEW_RANGE_M,
 };
-use crate::Scene;
 
 /// Half the grass median's width, from the centre line (metres; cross-section distances are
 /// from the motorway's centre line).
@@ -49,64 +48,6 @@ const LAMP_SPACING_M: f64 = 60.0;
 const LAMP_HEIGHT_M: f64 = 10.5;
 /// The hills stand on a circle of this radius around the middle of the route.
 const HILLS_RADIUS_M: f64 = 2600.0;
-
-/// Distant hills: a ridge on a vertical cylinder around the world, far enough that it shows
-/// little parallax but at a finite, exact distance.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hills {
-    /// The cylinder's axis, world x (metres).
-    pub centre_x: f64,
-    /// The cylinder's axis, world z (metres).
-    pub centre_z: f64,
-    /// The cylinder's radius (metres).
-    pub radius: f64,
-    /// Seed of the ridge's height profile.
-    pub seed: u64,
-}
-
-impl Hills {
-    /// Camera depth (the units of a column's ray direction `(dx, dz)` per unit depth) where the
-    /// ray from `eye` meets the cylinder; the eye is inside it.
-    #[inline]
-    pub fn depth(&self, eye: &GroundPose, dx: f64, dz: f64) -> f64 {
-        let (ox, oz) = (eye.x - self.centre_x, eye.z - self.centre_z);
-        let a = dx * dx + dz * dz;
-        let b = ox * dx + oz * dz;
-        let c = ox * ox + oz * oz - self.radius * self.radius;
-        (-b + (b * b - a * c).max(0.0).sqrt()) / a
-    }
-
-    /// Height of the ridge (metres above the road) at arc length `u` along the cylinder.
-    fn ridge(&self, u: f64, footprint: f64) -> f64 {
-        let n = fbm(self.seed ^ 0x41d6, u, 0.0, 900.0, 4, footprint);
-        25.0 + 260.0 * (n - 0.3).max(0.0)
-    }
-
-    /// Radiance of the ray that meets the cylinder at `depth`, `height` metres above the road:
-    /// fields and woods through the haze below the ridge, `sky` above it.
-    pub fn shade(
-        &self,
-        eye: &GroundPose,
-        (dx, dz): (f64, f64),
-        depth: f64,
-        height: f64,
-        footprint: f64,
-        sky: f64,
-    ) -> f64 {
-        let (x, z) = (eye.x + dx * depth, eye.z + dz * depth);
-        let u = self.radius * (x - self.centre_x).atan2(z - self.centre_z);
-        let cover = aa_band(-1e9, self.ridge(u, footprint), height, footprint);
-        if cover <= 0.0 {
-            return sky;
-        }
-        let fields = fbm(self.seed ^ 0x41d7, u, height, 150.0, 3, footprint);
-        let woods = fbm(self.seed ^ 0x41d8, u, height, 30.0, 2, footprint);
-        let albedo = 0.12 + 0.35 * fields + 0.25 * (woods - 0.5);
-        // Aerial perspective: at 2.6 km most of the light is the haze's.
-        let hill = 0.55 * sky + 0.45 * albedo;
-        sky + (hill - sky) * cover
-    }
-}
 
 /// The motorway world of a drive: roads along the route (with a lead-in and a run-out),
 /// guard rails, lamp posts, trees, far buildings and hills.
@@ -201,6 +142,15 @@ pub fn motorway_world(drive: &Drive, seed: u64) -> World {
 }
 
 impl World {
+    /// Lays the streets of a route and lines them with buildings, trees, poles and parked cars.
+    /// The highway route gets a motorway instead ([`motorway_world`]).
+    pub fn along_route(drive: &Drive, seed: u64) -> Self {
+        if drive.route.is_highway() {
+            return motorway_world(drive, seed);
+        }
+        World::streets_along_route(drive, seed)
+    }
+
     /// A guard rail `lateral` metres right of a road's centre line (negative: left), its beam
     /// `half_width` thick either side, on posts on its far side.
     fn lay_rail(
@@ -330,11 +280,17 @@ impl World {
 
 /// The motorway's ground at (x, z): asphalt with lane markings, hard shoulders, gravel and
 /// grass, by the distance from the nearest road's centre line.
-pub(crate) fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f64 {
-    let seed = surroundings.seed;
+pub(crate) fn ground(
+    x: f64,
+    z: f64,
+    footprint: f64,
+    seed: u64,
+    roads: &[RoadGeom],
+    grid: &RoadGrid,
+) -> f64 {
     let mut nearest = (f64::INFINITY, 0.0);
-    for &k in surroundings.grid.near(x, z) {
-        let c = surroundings.roads[k as usize].coord(x, z);
+    for &k in grid.near(x, z) {
+        let c = roads[k as usize].coord(x, z);
         if c.distance < nearest.0 {
             nearest = (c.distance, c.along);
         }
@@ -393,16 +349,15 @@ pub(crate) fn guard_rail(b: &SceneBox, along: f64, height: f64, fp_along: f64, f
 }
 
 /// Cars overtake the camera in the left lane, a few m/s faster, one about every 5 s; oncoming
-/// cars drive the far carriageway's two inner lanes at 30 m/s.
-pub(crate) fn traffic(scene: &Scene, t: f64) -> Vec<SceneBox> {
+/// cars drive the far carriageway's two inner lanes at 30 m/s. `seed` is the scene's, `duration`
+/// the time of its last frame (s).
+pub(crate) fn traffic(drive: &Drive, seed: u64, duration: f64, t: f64) -> Vec<SceneBox> {
     const OVERTAKE_INTERVAL_S: f64 = 5.0;
     const ONCOMING_SPACING_M: f64 = 90.0;
     const ONCOMING_SPEED: f64 = 30.0;
-    let seed = scene.config.seed ^ 0x0ea7;
-    let drive = &scene.drive;
+    let seed = seed ^ 0x0ea7;
     let cam_s = drive.distance_at(t);
     let mut out = Vec::new();
-    let duration = scene.time(scene.frames);
     let overtakers = (duration / OVERTAKE_INTERVAL_S).ceil() as i64 + 1;
     for j in 0..overtakers {
         // Level with the camera at t_j, faster by `excess`: behind it (unseen) before.

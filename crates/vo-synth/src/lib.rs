@@ -15,6 +15,7 @@
 
 #![warn(missing_docs)]
 
+mod camera;
 pub mod highway;
 mod noise;
 mod render;
@@ -27,38 +28,20 @@ use std::time::Instant;
 use vo_dataset::{
     encode_gray_png, encode_rgb_png, write_atomic, CameraPair, DatasetError, GrayImage,
 };
-use vo_geometry::{pose_to_row_major_3x4, PinholeCamera, Pose, StereoRig};
+use vo_geometry::{pose_to_row_major_3x4, Pose, StereoRig};
 
-pub use render::VIEW_RANGE_M;
+pub use camera::{
+    CameraConfig, KITTI_BASELINE_M, KITTI_CAMERA_HEIGHT_M, KITTI_COLOUR_BASELINE_M,
+    KITTI_COLOUR_LEFT_OFFSET_M, KITTI_CX_PX, KITTI_CY_PX, KITTI_FOCAL_PX, KITTI_FRAME_RATE_HZ,
+    KITTI_HEIGHT, KITTI_WIDTH,
+};
 pub use route::{Drive, DrivingLimits, GroundPose, Route};
-pub use world::{Material, RoadProfile, SceneBox, World};
+pub use world::{Material, RoadProfile, SceneBox, World, VIEW_RANGE_M};
 
 use noise::{hash3, unit};
 use render::{render_camera, Finish, Surroundings};
 use world::{car_box, LANE_OFFSET_M};
 
-/// KITTI odometry's grayscale rig (sequences 00–02, `calib.txt` P0/P1): image size, focal
-/// length and principal point in pixels, baseline in metres (386.1448 / 718.856).
-pub const KITTI_WIDTH: u32 = 1241;
-/// KITTI's image height (px).
-pub const KITTI_HEIGHT: u32 = 376;
-/// KITTI's focal length, fx = fy (px).
-pub const KITTI_FOCAL_PX: f64 = 718.856;
-/// KITTI's principal point, column (px).
-pub const KITTI_CX_PX: f64 = 607.1928;
-/// KITTI's principal point, row (px).
-pub const KITTI_CY_PX: f64 = 185.2157;
-/// KITTI's gray baseline (metres).
-pub const KITTI_BASELINE_M: f64 = 0.5372;
-/// KITTI's colour pair (sequences 00–02, P2/P3): camera 2's centre is 0.0631 m left of
-/// camera 0 (P2[0][3] = 45.38 = −fx·x₂), camera 3 0.5323 m right of camera 2.
-pub const KITTI_COLOUR_LEFT_OFFSET_M: f64 = -0.0631;
-/// The colour pair's baseline, camera 2 to camera 3 (metres).
-pub const KITTI_COLOUR_BASELINE_M: f64 = 0.5323;
-/// KITTI's cameras sit about 1.65 m above the road (Geiger et al., IJRR 2013, sensor setup).
-pub const KITTI_CAMERA_HEIGHT_M: f64 = 1.65;
-/// KITTI's cameras record at about 10 Hz.
-pub const KITTI_FRAME_RATE_HZ: f64 = 10.0;
 /// Top speed on the town routes' straights: below the 15 m/s of KITTI's fastest urban drives.
 pub const DEFAULT_MAX_SPEED: f64 = route::TOWN_MAX_SPEED;
 pub use route::HIGHWAY_MAX_SPEED;
@@ -71,64 +54,6 @@ const MAX_DECEL: f64 = 2.0;
 pub const DEFAULT_NOISE_SIGMA: f64 = 2.0;
 /// Slow exposure drift: ±8 % gain (auto-exposure breathing under changing light).
 pub const DEFAULT_EXPOSURE_VARIATION: f64 = 0.08;
-
-/// The camera rig and its height above the road.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CameraConfig {
-    /// Image width (px).
-    pub width: u32,
-    /// Image height (px).
-    pub height: u32,
-    /// Focal length along x (px).
-    pub fx: f64,
-    /// Focal length along y (px).
-    pub fy: f64,
-    /// Principal point, column (px).
-    pub cx: f64,
-    /// Principal point, row (px).
-    pub cy: f64,
-    /// Distance of the right camera along +x of the left one (metres).
-    pub baseline: f64,
-    /// Height of the cameras' centres above the road (metres).
-    pub height_above_road: f64,
-    /// Frames per second.
-    pub frame_rate_hz: f64,
-}
-
-impl Default for CameraConfig {
-    fn default() -> Self {
-        Self {
-            width: KITTI_WIDTH,
-            height: KITTI_HEIGHT,
-            fx: KITTI_FOCAL_PX,
-            fy: KITTI_FOCAL_PX,
-            cx: KITTI_CX_PX,
-            cy: KITTI_CY_PX,
-            baseline: KITTI_BASELINE_M,
-            height_above_road: KITTI_CAMERA_HEIGHT_M,
-            frame_rate_hz: KITTI_FRAME_RATE_HZ,
-        }
-    }
-}
-
-impl CameraConfig {
-    /// The rectified rig, as `KittiSequence` reads it back from `calib.txt`.
-    pub fn rig(&self) -> StereoRig {
-        StereoRig {
-            camera: PinholeCamera {
-                fx: self.fx,
-                fy: self.fy,
-                cx: self.cx,
-                cy: self.cy,
-            },
-            baseline: self.baseline,
-            width: self.width,
-            height: self.height,
-            left_offset_in_cam0: [0.0; 3],
-            left_rotation_in_cam0: vo_geometry::IDENTITY_ROWS,
-        }
-    }
-}
 
 /// A rectification error of the rendered rig that the calibration written does not know of
 /// (`calib.txt` stays the nominal rig, as a real calibration file would). `Default`: none.
@@ -489,7 +414,7 @@ impl Scene {
             return Vec::new();
         }
         if self.config.route.is_highway() {
-            return highway::traffic(self, t);
+            return highway::traffic(&self.drive, self.config.seed, self.time(self.frames), t);
         }
         /// Oncoming cars: this far apart along the route, at this speed.
         const ONCOMING_SPACING_M: f64 = 70.0;

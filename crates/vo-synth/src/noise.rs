@@ -212,6 +212,24 @@ pub fn aa_band(a: f64, b: f64, x: f64, w: f64) -> f64 {
     (step(a) - step(b)).max(0.0)
 }
 
+/// Rectangular asphalt repairs on a 7 m grid, one in three cells: sharp corners at road level
+/// (the town's and the motorway's asphalt alike).
+pub fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
+    const CELL: f64 = 7.0;
+    let (i, j) = (floor(x * (1.0 / CELL)), floor(z * (1.0 / CELL)));
+    let h = hash3(seed ^ 0x7e9a, i as i64, j as i64, 0);
+    if unit(h) > 0.33 {
+        return v;
+    }
+    let (lx, lz) = (x - i * CELL, z - j * CELL);
+    let r = |k: u32| unit(mix64(h.wrapping_add(u64::from(k))));
+    let (x0, z0) = (r(1) * 4.0, r(2) * 4.0);
+    let (x1, z1) = (x0 + 0.8 + r(3) * 2.0, z0 + 0.8 + r(4) * 2.5);
+    let cover = aa_band(x0, x1, lx, fp) * aa_band(z0, z1, lz, fp);
+    let tone = if r(5) < 0.5 { 0.12 } else { 0.30 };
+    v + (tone - v) * cover
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,18 +9,16 @@
 use rayon::prelude::*;
 use vo_dataset::GrayImage;
 
-use crate::highway::Hills;
-use crate::noise::{aa_band, fbm, floor, gaussian, hash3, trunc_small, unit, value2};
+use crate::camera::CameraConfig;
+use crate::noise::{
+    aa_band, fbm, floor, gaussian, hash3, repair_patches, trunc_small, unit, value2,
+};
 use crate::route::GroundPose;
 use crate::world::{
-    Material, RoadGeom, RoadGrid, RoadProfile, SceneBox, CURB_WIDTH_M, LANE_EDGE_M,
-    ROAD_HALF_WIDTH_M, SIDEWALK_WIDTH_M,
+    Hills, Material, RoadGeom, RoadGrid, RoadProfile, SceneBox, CURB_WIDTH_M, LANE_EDGE_M,
+    ROAD_HALF_WIDTH_M, SIDEWALK_WIDTH_M, VIEW_RANGE_M,
 };
-use crate::CameraConfig;
 
-/// Boxes and roads further than this from the camera are not drawn (metres). At KITTI's focal
-/// length a 10 m façade at this range is 29 pixels tall, small enough to appear without fuss.
-pub const VIEW_RANGE_M: f64 = 250.0;
 /// Nothing nearer than this is drawn (metres), so a box that reaches the camera is skipped.
 const NEAR_M: f64 = 0.3;
 /// Vertical faces are lit by a low sun from this horizontal direction (a heading) …
@@ -53,7 +51,7 @@ enum Surface {
     Sky,
     /// Index into `Surroundings::boxes`.
     Box(u32),
-    /// The distant hills (see [`crate::highway::Hills`]).
+    /// The distant hills (see [`crate::world::Hills`]).
     Hill,
 }
 
@@ -621,7 +619,14 @@ fn sun_glow(azimuth: f64) -> f64 {
 /// rough verges beyond.
 fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f64 {
     if surroundings.profile == RoadProfile::Highway {
-        return crate::highway::ground(x, z, footprint, surroundings);
+        return crate::highway::ground(
+            x,
+            z,
+            footprint,
+            surroundings.seed,
+            surroundings.roads,
+            surroundings.grid,
+        );
     }
     let seed = surroundings.seed;
     // The nearest road and whether a second one is near (an intersection: no markings).
@@ -683,23 +688,6 @@ fn ground(x: f64, z: f64, footprint: f64, surroundings: &Surroundings<'_>) -> f6
         let n = fbm(seed ^ 0x6a, x, z, 2.5, 2, fp);
         (0.26 + 0.45 * (n - 0.5)).clamp(0.02, 0.9)
     }
-}
-
-/// Rectangular asphalt repairs on a 7 m grid, one in three cells: sharp corners at road level.
-pub(crate) fn repair_patches(seed: u64, x: f64, z: f64, fp: f64, v: f64) -> f64 {
-    const CELL: f64 = 7.0;
-    let (i, j) = (floor(x * (1.0 / CELL)), floor(z * (1.0 / CELL)));
-    let h = hash3(seed ^ 0x7e9a, i as i64, j as i64, 0);
-    if unit(h) > 0.33 {
-        return v;
-    }
-    let (lx, lz) = (x - i * CELL, z - j * CELL);
-    let r = |k: u32| unit(crate::noise::mix64(h.wrapping_add(u64::from(k))));
-    let (x0, z0) = (r(1) * 4.0, r(2) * 4.0);
-    let (x1, z1) = (x0 + 0.8 + r(3) * 2.0, z0 + 0.8 + r(4) * 2.5);
-    let cover = aa_band(x0, x1, lx, fp) * aa_band(z0, z1, lz, fp);
-    let tone = if r(5) < 0.5 { 0.12 } else { 0.30 };
-    v + (tone - v) * cover
 }
 
 /// Manhole covers: round dark plates with a bright rim, one per 25 m cell at most (blobs).

@@ -2,8 +2,12 @@
 //! that move through it. Everything stands on a flat ground and is an upright box with an
 //! oriented rectangular footprint, which lets the renderer cast one 2D ray per image column.
 
-use crate::noise::{hash3, uniform};
+use crate::noise::{aa_band, fbm, hash3, uniform};
 use crate::route::{Drive, GroundPose, Piece};
+
+/// Boxes and roads further than this from the camera are not drawn (metres). At KITTI's focal
+/// length a 10 m façade at this range is 29 pixels tall, small enough to appear without fuss.
+pub const VIEW_RANGE_M: f64 = 250.0;
 
 /// The camera drives in the middle of the right lane: half a 3.5 m lane right of the centre
 /// line (KITTI drives on the right).
@@ -375,6 +379,64 @@ pub enum RoadProfile {
     Highway,
 }
 
+/// Distant hills: a ridge on a vertical cylinder around the world, far enough that it shows
+/// little parallax but at a finite, exact distance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hills {
+    /// The cylinder's axis, world x (metres).
+    pub centre_x: f64,
+    /// The cylinder's axis, world z (metres).
+    pub centre_z: f64,
+    /// The cylinder's radius (metres).
+    pub radius: f64,
+    /// Seed of the ridge's height profile.
+    pub seed: u64,
+}
+
+impl Hills {
+    /// Camera depth (the units of a column's ray direction `(dx, dz)` per unit depth) where the
+    /// ray from `eye` meets the cylinder; the eye is inside it.
+    #[inline]
+    pub fn depth(&self, eye: &GroundPose, dx: f64, dz: f64) -> f64 {
+        let (ox, oz) = (eye.x - self.centre_x, eye.z - self.centre_z);
+        let a = dx * dx + dz * dz;
+        let b = ox * dx + oz * dz;
+        let c = ox * ox + oz * oz - self.radius * self.radius;
+        (-b + (b * b - a * c).max(0.0).sqrt()) / a
+    }
+
+    /// Height of the ridge (metres above the road) at arc length `u` along the cylinder.
+    fn ridge(&self, u: f64, footprint: f64) -> f64 {
+        let n = fbm(self.seed ^ 0x41d6, u, 0.0, 900.0, 4, footprint);
+        25.0 + 260.0 * (n - 0.3).max(0.0)
+    }
+
+    /// Radiance of the ray that meets the cylinder at `depth`, `height` metres above the road:
+    /// fields and woods through the haze below the ridge, `sky` above it.
+    pub fn shade(
+        &self,
+        eye: &GroundPose,
+        (dx, dz): (f64, f64),
+        depth: f64,
+        height: f64,
+        footprint: f64,
+        sky: f64,
+    ) -> f64 {
+        let (x, z) = (eye.x + dx * depth, eye.z + dz * depth);
+        let u = self.radius * (x - self.centre_x).atan2(z - self.centre_z);
+        let cover = aa_band(-1e9, self.ridge(u, footprint), height, footprint);
+        if cover <= 0.0 {
+            return sky;
+        }
+        let fields = fbm(self.seed ^ 0x41d7, u, height, 150.0, 3, footprint);
+        let woods = fbm(self.seed ^ 0x41d8, u, height, 30.0, 2, footprint);
+        let albedo = 0.12 + 0.35 * fields + 0.25 * (woods - 0.5);
+        // Aerial perspective: at 2.6 km most of the light is the haze's.
+        let hill = 0.55 * sky + 0.45 * albedo;
+        sky + (hill - sky) * cover
+    }
+}
+
 /// The static world: roads and boxes.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -387,7 +449,7 @@ pub struct World {
     /// The roads' cross-section: a town street or the motorway.
     pub profile: RoadProfile,
     /// Distant hills around the world (the highway's), drawn beyond every box.
-    pub hills: Option<crate::highway::Hills>,
+    pub hills: Option<Hills>,
 }
 
 impl World {
@@ -422,12 +484,9 @@ impl World {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// Lays the streets of a route and lines them with buildings, trees, poles and parked cars.
-    /// The highway route gets a motorway instead ([`crate::highway`]).
-    pub fn along_route(drive: &Drive, seed: u64) -> Self {
-        if drive.route.is_highway() {
-            return crate::highway::motorway_world(drive, seed);
-        }
+    /// The streets of a route lined with buildings, trees, poles and parked cars: what
+    /// [`World::along_route`] lays for every route but the highway.
+    pub(crate) fn streets_along_route(drive: &Drive, seed: u64) -> Self {
         let mut world = World::empty();
         // The road centre line runs LANE_OFFSET_M left of the camera.
         let mut route_roads = Vec::new();
