@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Matrix3, Matrix3x4, Vector3};
 use vo_geometry::{PinholeCamera, StereoRig};
 
-use crate::kitti::CameraPair;
+use crate::selection::CameraPair;
 use crate::DatasetError;
 
 /// Projection matrices further than this from sharing intrinsics are not a rectified pair.

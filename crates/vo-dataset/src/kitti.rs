@@ -12,66 +12,13 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
 use vo_geometry::{Pose, StereoRig};
 
-use crate::{
-    load_gray_png, read_times, DatasetError, GrayImage, KittiCalib, Trajectory,
-    KITTI_DEFAULT_FRAME_INTERVAL_S,
-};
+use crate::selection::{CameraPair, FrameSelection};
+use crate::{load_gray_png, read_times, DatasetError, GrayImage, KittiCalib, Trajectory};
 
-/// Which of KITTI's two stereo pairs to read.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum CameraPair {
-    /// Cameras 0 (left) and 1 (right), grayscale.
-    #[default]
-    Gray,
-    /// Cameras 2 (left) and 3 (right), colour (read as grayscale).
-    Colour,
-}
-
-impl CameraPair {
-    /// The (left, right) KITTI camera numbers of the pair.
-    pub fn camera_indices(self) -> (usize, usize) {
-        match self {
-            Self::Gray => (0, 1),
-            Self::Colour => (2, 3),
-        }
-    }
-}
-
-impl std::str::FromStr for CameraPair {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "gray" | "grey" | "01" => Ok(Self::Gray),
-            "colour" | "color" | "23" => Ok(Self::Colour),
-            _ => Err(format!("unknown camera pair {s:?} (gray or colour)")),
-        }
-    }
-}
-
-/// Which frames of a sequence to use: frame numbers `first ..= last`, every `step`-th.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct FrameSelection {
-    /// The first frame number used.
-    pub first: usize,
-    /// `None`: up to the last frame of the sequence.
-    pub last: Option<usize>,
-    /// Use every `step`-th frame (≥ 1).
-    pub step: usize,
-}
-
-impl Default for FrameSelection {
-    fn default() -> Self {
-        Self {
-            first: 0,
-            last: None,
-            step: 1,
-        }
-    }
-}
+/// KITTI records at about 10 Hz; frames without `times.txt` are spaced by this (seconds).
+pub const KITTI_DEFAULT_FRAME_INTERVAL_S: f64 = 0.1;
 
 /// A sequence may miss at most this many frame numbers per image it has (and as many more):
 /// beyond that the numbering is not a sequence with holes, and filling it would list frames

@@ -23,6 +23,7 @@ pub mod kalibr;
 mod kitti;
 mod kitti_mono;
 pub mod raw_stereo;
+mod selection;
 pub mod testdata;
 mod times;
 pub mod trajectory;
@@ -34,13 +35,11 @@ pub use error::DatasetError;
 pub use image::{
     decode_gray_png, encode_gray_png, encode_rgb_png, load_gray_png, luma, save_gray_png, GrayImage,
 };
-pub use kitti::{CameraPair, FrameSelection, KittiSequence, StereoDataset, StereoFrame};
+pub use kitti::{KittiSequence, StereoDataset, StereoFrame, KITTI_DEFAULT_FRAME_INTERVAL_S};
 pub use kitti_mono::{KittiMonoSequence, LeftCamera};
 pub use raw_stereo::{
     DistortionModel, RawCamera, RawFrame, RawGroundTruth, RawStereoRig, RawStereoSequence,
 };
+pub use selection::{CameraPair, FrameSelection};
 pub use times::{parse_times, read_times};
 pub use trajectory::{Trajectory, TrajectoryFormat};
-
-/// KITTI records at about 10 Hz; frames without `times.txt` are spaced by this (seconds).
-pub const KITTI_DEFAULT_FRAME_INTERVAL_S: f64 = 0.1;
