@@ -3,7 +3,8 @@
 use serde::Serialize;
 use vo_geometry::Pose;
 
-use crate::{angle_deg, MetricsError, Stats};
+use crate::angle::angle_deg;
+use crate::{MetricsError, Stats};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 /// Absolute pose error statistics and the per-frame errors they summarise.

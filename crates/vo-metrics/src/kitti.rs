@@ -3,7 +3,8 @@
 use serde::Serialize;
 use vo_geometry::{relative_pose, Pose};
 
-use crate::{angle_rad, MetricsError};
+use crate::angle::angle_rad;
+use crate::MetricsError;
 
 /// The devkit's segment lengths (m).
 pub const SEGMENT_LENGTHS_M: [f64; 8] = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0];

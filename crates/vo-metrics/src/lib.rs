@@ -16,6 +16,7 @@
 
 mod accuracy;
 mod align;
+mod angle;
 mod ape;
 mod drift;
 mod error;
@@ -26,6 +27,7 @@ mod stats;
 
 pub use accuracy::RunAccuracy;
 pub use align::{align, check_finite, AlignMode, Alignment, SIM3_MIN_POSES};
+pub use angle::{angle_deg, angle_rad};
 pub use ape::{ape, ApeResult};
 pub use drift::{cumulative_position_error, paper_drift};
 pub use error::MetricsError;
@@ -40,22 +42,9 @@ pub use pairing::{
 pub use rpe::{delta_pairs, rpe, Delta, RpeResult};
 pub use stats::Stats;
 
-use nalgebra::UnitQuaternion;
 use serde::Serialize;
 use vo_dataset::Trajectory;
 use vo_geometry::Pose;
-
-/// The rotation angle in [0, π] radians, computed as 2·atan2(‖v‖, |w|): unlike 2·acos(|w|) it
-/// keeps full relative precision for the small angles that errors are made of.
-pub fn angle_rad(q: &UnitQuaternion<f64>) -> f64 {
-    let c = q.coords; // (i, j, k, w)
-    2.0 * c.xyz().norm().atan2(c.w.abs())
-}
-
-/// [`angle_rad`] in degrees.
-pub fn angle_deg(q: &UnitQuaternion<f64>) -> f64 {
-    angle_rad(q).to_degrees()
-}
 
 /// What [`evaluate`] computes.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -3,7 +3,8 @@
 use serde::Serialize;
 use vo_geometry::{relative_pose, Pose};
 
-use crate::{angle_deg, MetricsError, Stats};
+use crate::angle::angle_deg;
+use crate::{MetricsError, Stats};
 
 /// The step between the two poses of a pair.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

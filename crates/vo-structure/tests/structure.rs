@@ -7,8 +7,6 @@ use std::path::Path;
 /// that fixes it, and so kept from coming back: a violation not listed fails, and so does an
 /// entry no longer found. Keys as `Report::violation_keys` gives them.
 const KNOWN: &[&str] = &[
-    "cycle crates/vo-metrics/src/accuracy.rs crates/vo-metrics/src/ape.rs \
-     crates/vo-metrics/src/kitti.rs crates/vo-metrics/src/lib.rs crates/vo-metrics/src/rpe.rs",
     "cycle crates/vo-plot/src/chart.rs crates/vo-plot/src/frame.rs crates/vo-plot/src/lib.rs",
     "cycle crates/vo-vision/src/convert/keypoint_layout.rs crates/vo-vision/src/convert/mod.rs",
     "cycle crates/vo-vision/src/matching/avx2.rs crates/vo-vision/src/matching/avx512.rs \
