@@ -5,11 +5,10 @@
 use plotters::prelude::*;
 use vo_dataset::GrayImage;
 
-use crate::chart::{
-    draw_chart, draw_legend, draw_marker, err, titled, Sample, PANEL_TITLE_FONT, TITLE_FONT,
-};
+use crate::chart::{draw_chart, draw_legend, Chart, Sample, PANEL_TITLE_FONT, TITLE_FONT};
+use crate::draw::{draw_marker, err, titled};
+use crate::error::PlotError;
 use crate::style::{Marker, Rgb, SeriesStyle};
-use crate::{Chart, PlotError};
 
 /// Narrowest picture (px): below it the charts under a small image get too cramped.
 const MIN_WIDTH: u32 = 1200;

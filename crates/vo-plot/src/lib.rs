@@ -13,38 +13,18 @@ use plotters::prelude::*;
 
 pub mod axis;
 mod chart;
+mod draw;
+mod error;
 pub mod frame;
 pub mod style;
 pub mod trajectory;
 
 pub use axis::{format_number, Axis, Scale};
-pub use chart::{
-    clip_polyline, BarChart, Chart, Figure, Panels, Reference, Series, DEFAULT_SIZE, PNG_SCALE,
-};
+pub use chart::{BarChart, Chart, Figure, Panels, Reference, Series, DEFAULT_SIZE, PNG_SCALE};
+pub use draw::clip_polyline;
+pub use error::PlotError;
 pub use frame::{FramePicture, ImageMarks};
 pub use style::{detector_style, Dash, DetectorStyle, Marker, Rgb, SeriesStyle};
-
-#[derive(Debug, thiserror::Error)]
-/// Why a figure could not be drawn or written.
-pub enum PlotError {
-    /// Drawing or encoding failed.
-    #[error("plot {title:?}: {message}")]
-    Draw {
-        /// The figure's title.
-        title: String,
-        /// What failed.
-        message: String,
-    },
-    /// No series has a finite point.
-    #[error("plot {title:?}: no finite point to draw")]
-    NoData {
-        /// The figure's title.
-        title: String,
-    },
-    /// Writing a file failed.
-    #[error(transparent)]
-    Write(#[from] vo_dataset::DatasetError),
-}
 
 impl Figure {
     /// The figure as SVG text (logical size, text as `<text>`).

@@ -7,14 +7,12 @@ use std::path::Path;
 /// that fixes it, and so kept from coming back: a violation not listed fails, and so does an
 /// entry no longer found. Keys as `Report::violation_keys` gives them.
 const KNOWN: &[&str] = &[
-    "cycle crates/vo-plot/src/chart.rs crates/vo-plot/src/frame.rs crates/vo-plot/src/lib.rs",
     "cycle crates/vo-vision/src/convert/keypoint_layout.rs crates/vo-vision/src/convert/mod.rs",
     "cycle crates/vo-vision/src/matching/avx2.rs crates/vo-vision/src/matching/avx512.rs \
      crates/vo-vision/src/matching/metric.rs crates/vo-vision/src/matching/mod.rs \
      crates/vo-vision/src/matching/nearest.rs crates/vo-vision/src/matching/radius.rs \
      crates/vo-vision/src/matching/stereo.rs",
     "cycle crates/vo-xfeat/src/detect.rs crates/vo-xfeat/src/lib.rs",
-    "long crates/vo-plot/src/chart.rs",
     "long crates/vo-vision/src/odometry.rs",
 ];
 
