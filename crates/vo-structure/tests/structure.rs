@@ -12,7 +12,6 @@ const KNOWN: &[&str] = &[
      crates/vo-vision/src/matching/metric.rs crates/vo-vision/src/matching/mod.rs \
      crates/vo-vision/src/matching/nearest.rs crates/vo-vision/src/matching/radius.rs \
      crates/vo-vision/src/matching/stereo.rs",
-    "cycle crates/vo-xfeat/src/detect.rs crates/vo-xfeat/src/lib.rs",
     "long crates/vo-vision/src/odometry.rs",
 ];
 

@@ -4,9 +4,9 @@
 
 use rayon::prelude::*;
 
+use crate::feature::{Feature, DESCRIPTOR_DIMS};
 use crate::model::{NetOutput, CELL};
 use crate::sample::{bicubic_all, bilinear, nearest, normalize, source_coordinate, Map};
-use crate::{Feature, DESCRIPTOR_DIMS};
 
 /// Logits per cell: 64 pixel classes and a dustbin ("no keypoint in this cell").
 const CLASSES: usize = CELL * CELL + 1;

@@ -13,6 +13,7 @@
 mod conv;
 mod detect;
 mod error;
+mod feature;
 mod model;
 mod sample;
 mod weights;
@@ -20,10 +21,9 @@ mod weights;
 use std::path::{Path, PathBuf};
 
 pub use error::XFeatError;
+pub use feature::{Feature, Features, DESCRIPTOR_DIMS};
 use vo_dataset::GrayImage;
 
-/// Width of an XFeat descriptor (64 floats, unit L2 norm).
-pub const DESCRIPTOR_DIMS: usize = 64;
 /// The environment variable naming the weights file when the configuration does not.
 pub const WEIGHTS_ENV: &str = "VOBENCH_XFEAT_WEIGHTS";
 /// The PyPI package and version the weights come from (`scripts/setup.sh` fetches it).
@@ -79,26 +79,6 @@ impl DetectParams {
         }
         Ok(())
     }
-}
-
-/// A keypoint: position in the caller's image (px) and its score (heatmap × reliability).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Feature {
-    /// Column in the caller's image (pixels).
-    pub x: f32,
-    /// Row in the caller's image (pixels).
-    pub y: f32,
-    /// Heatmap probability times reliability.
-    pub score: f32,
-}
-
-/// Keypoints by descending score and their descriptors, `DESCRIPTOR_DIMS` floats each.
-#[derive(Debug, Clone, Default)]
-pub struct Features {
-    /// The keypoints, by descending score.
-    pub keypoints: Vec<Feature>,
-    /// Their descriptors, row-major, `DESCRIPTOR_DIMS` floats per keypoint.
-    pub descriptors: Vec<f32>,
 }
 
 /// The weights file to use: `configured` if given, else `$VOBENCH_XFEAT_WEIGHTS`, else the
