@@ -6,7 +6,7 @@ use std::io::Read;
 
 use anyhow::Context;
 use vo_harness::isolated::{measure_here, IsolatedError, MemoryProbe, MemoryRequest};
-use vo_harness::measure::ImageJob;
+use vo_harness::job::ImageJob;
 
 use crate::exit::bad_input;
 

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use vo_config::Degradation;
-use vo_harness::sweep::Record;
+use vo_harness::record::Record;
 use vo_plot::trajectory::{self, Track};
 use vo_plot::{BarChart, Chart, Figure, Scale};
 

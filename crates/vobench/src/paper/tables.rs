@@ -7,8 +7,8 @@
 use std::collections::BTreeSet;
 
 use vo_config::Degradation;
-use vo_harness::measure::{ImageJob, ImageMeasurement, VoJob, VoMeasurement};
-use vo_harness::sweep::Record;
+use vo_harness::job::{ImageJob, VoJob};
+use vo_harness::record::{ImageMeasurement, Record, VoMeasurement};
 
 use super::published as paper;
 
