@@ -10,7 +10,7 @@ use std::sync::OnceLock;
 use opencv::core::{KeyPoint, Vector};
 use opencv::prelude::*;
 
-use super::keypoint_via_accessors;
+use super::accessors::keypoint_via_accessors;
 use crate::Keypoint;
 
 /// `cv::KeyPoint`'s data members in declaration order (`Point2f pt; float size, angle,

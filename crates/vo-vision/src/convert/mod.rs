@@ -6,6 +6,7 @@
 //! keypoint at a time, which costs about 0.5 ms for a KITTI frame's FAST corners
 //! (docs/performance.md).
 
+mod accessors;
 mod keypoint_layout;
 
 use opencv::boxed_ref::BoxedRef;
@@ -14,6 +15,7 @@ use opencv::prelude::*;
 use vo_dataset::GrayImage;
 
 use crate::{Keypoint, VisionError};
+use accessors::keypoint_via_accessors;
 use keypoint_layout::{raw_elements, RawKeyPoint};
 
 /// Wraps a grayscale image as a `Mat` without copying.
@@ -57,20 +59,6 @@ pub fn mat_to_gray(mat: &impl MatTraitConst) -> Result<GrayImage, VisionError> {
         height: rows as u32,
         data,
     })
-}
-
-/// One keypoint read through the bindings' accessors (one FFI call per field).
-fn keypoint_via_accessors(k: &KeyPoint) -> Keypoint {
-    let pt = k.pt();
-    Keypoint {
-        x: pt.x,
-        y: pt.y,
-        size: k.size(),
-        angle: k.angle(),
-        response: k.response(),
-        octave: k.octave(),
-        class_id: k.class_id(),
-    }
 }
 
 /// Copies OpenCV keypoints into plain ones.

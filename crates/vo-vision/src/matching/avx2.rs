@@ -4,18 +4,20 @@
 //!
 //! AVX2 has no unsigned 64-bit minimum, so a lane holds a 32-bit packed word
 //! `distance << INDEX_BITS | index` (the distance is at most 512 bits; see
-//! [`super::avx2_limits`]): it orders as the scalar path's 64-bit `distance << 32 | index`
+//! `avx2_limits`): it orders as the scalar path's 64-bit `distance << 32 | index`
 //! does, so the same minima win. Same arithmetic as the scalar loops (IEEE single precision,
 //! no fused multiply-add), so the same candidates and keys.
 //!
-//! The callers pad every array the kernels read by [`super::LANE_PAD`] entries, so eight lanes
+//! The callers pad every array the kernels read by `LANE_PAD` entries, so eight lanes
 //! are always loaded in full; lanes past a run's end are masked out of every decision.
 
 use std::arch::x86_64::*;
 use std::ops::Range;
 
 use super::avx2_limits::{INDEX_BITS, MAX_INDEX};
-use super::{Circle, Nearest, RowBins, TileBounds, TileLeft, LANE_PAD, NONE};
+use super::lanes::{Circle, TileBounds, TileLeft, LANE_PAD};
+use super::nearest::{Nearest, NONE};
+use super::row_bins::RowBins;
 
 /// `INDEX_BITS` as the shift intrinsics take it.
 const SHIFT: i32 = INDEX_BITS as i32;
@@ -137,7 +139,7 @@ fn offer(state: &mut [__m256i; 2], candidate: __m256i) {
     state[0] = _mm256_min_epu32(state[0], candidate);
 }
 
-/// One group of the row tiles of [`super::StereoTiles`], as the AVX-512 kernel does it (see
+/// One group of the row tiles of [`StereoTiles`](super::stereo::StereoTiles), as the AVX-512 kernel does it (see
 /// there), with 32-bit lane words: `best_for_right` holds lane words too.
 ///
 /// # Safety
@@ -251,7 +253,7 @@ pub(super) unsafe fn stereo_tile_group<const N: usize>(
     }
 }
 
-/// The AVX2 [`super::Metric::offer_radius_run`] of binary rows.
+/// The AVX2 [`Metric::offer_radius_run`](super::metric::Metric::offer_radius_run) of binary rows.
 ///
 /// # Safety
 /// The CPU has AVX2; `run.end` is below [`MAX_INDEX`], `run.end + LANE_PAD` is at most

@@ -6,7 +6,9 @@
 use std::arch::x86_64::*;
 use std::ops::Range;
 
-use super::{Circle, Nearest, RowBins, TileBounds, TileLeft};
+use super::lanes::{Circle, TileBounds, TileLeft};
+use super::nearest::Nearest;
+use super::row_bins::RowBins;
 
 /// Lanes `0..n` (n ≤ 8) of a step.
 #[inline(always)]
@@ -68,7 +70,7 @@ fn with_high_dwords(low: __m512i, high: __m512i) -> __m512i {
     _mm512_mask_shuffle_epi32::<_MM_PERM_CAAA>(low, 0xaaaa, high)
 }
 
-/// One group of the row tiles of [`super::StereoTiles`] (`lefts`, sorted by column, their
+/// One group of the row tiles of [`StereoTiles`](super::stereo::StereoTiles) (`lefts`, sorted by column, their
 /// bands starting at right row `first_row`): for each right row of their bands, each run
 /// of up to eight positions of the row, the keypoints whose windows reach the run offer it
 /// as candidates (the lane mask tests each one's window and band), keeping their lane-wise
@@ -200,7 +202,7 @@ pub(super) unsafe fn stereo_tile_group<const N: usize>(
     }
 }
 
-/// The AVX-512 [`super::Metric::offer_radius_run`] of binary rows.
+/// The AVX-512 [`Metric::offer_radius_run`](super::metric::Metric::offer_radius_run) of binary rows.
 ///
 /// # Safety
 /// The CPU has avx512f, avx512vl and avx512vpopcntdq; `run.end` is at most `xs.len()`,

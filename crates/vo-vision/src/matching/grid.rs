@@ -1,6 +1,6 @@
 //! A uniform grid over keypoint positions for radius queries.
 
-use super::*;
+use std::ops::Range;
 
 /// A uniform grid over keypoint positions for radius queries: one array of point indices,
 /// cell by cell (row-major), each cell's in increasing index order.

@@ -1,7 +1,15 @@
 //! Descriptor distances as packed keys: the metric trait over binary words and float rows, and
 //! the choice of the fastest metric for a pair of descriptor sets.
 
-use super::*;
+use std::ops::Range;
+
+use super::avx2_limits;
+use super::lanes::{word_major, Circle, LANE_PAD};
+use super::nearest::{unless_not, Nearest, NO_DISTANCE};
+#[cfg(target_arch = "x86_64")]
+use super::{avx2, avx512};
+use crate::keypoint::Descriptors;
+use crate::simd::Level;
 
 /// Distance between row `i` of `a` and row `j` of `b` (Hamming for binary, L2 for float).
 /// Both sets must be of the same kind and width.
@@ -74,14 +82,6 @@ pub(super) fn row_count(d: &Descriptors) -> usize {
     }
 }
 
-/// Keypoint indices and search positions are packed into 32 bits (see [`Nearest`]): keypoints
-/// from this index on are never matched (no image holds that many).
-pub(super) const MAX_KEYPOINTS: usize = u32::MAX as usize;
-
-/// Distance key meaning "not comparable" (a float distance that is NaN or infinite): never a
-/// candidate, as no key is smaller than a real one's.
-pub(super) const NO_DISTANCE: u32 = u32::MAX;
-
 /// Distances between query rows and target rows, prepared once per matching call: query rows
 /// stay in their own order, target rows are copied into the order the search visits them
 /// (`target_rows[p]` is the descriptor row at position `p`), so a run of positions is one
@@ -139,14 +139,6 @@ pub(super) trait Metric {
 pub(super) struct StereoRun {
     pub(super) positions: Range<usize>,
     pub(super) band: Option<(f32, f32)>,
-}
-
-/// A search circle: centre and squared radius.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Circle {
-    pub(super) x: f32,
-    pub(super) y: f32,
-    pub(super) r2: f32,
 }
 
 pub(super) fn scalar_stereo_run<M: Metric>(
@@ -301,33 +293,6 @@ impl<const N: usize> Words<N> {
             level,
         }
     }
-}
-
-/// Zero words after each word block of [`word_major`] rows, and NaN columns after the
-/// positions the vector kernels read: a kernel loads eight lanes from any position without a
-/// bounds mask.
-pub(super) const LANE_PAD: usize = 8;
-
-/// Word-major rows for the vector kernels: word `k` of position `p` at `k * stride + p`, with
-/// `stride` = `positions + LANE_PAD` (the padding words zero).
-pub(super) fn word_major<const N: usize>(
-    positions: usize,
-    word: impl Fn(usize, usize) -> u64,
-) -> Vec<u64> {
-    let stride = positions + LANE_PAD;
-    let mut by_word = Vec::with_capacity(N * stride);
-    for k in 0..N {
-        by_word.extend((0..positions).map(|p| word(k, p)));
-        by_word.extend([0; LANE_PAD]);
-    }
-    by_word
-}
-
-/// `values` followed by [`LANE_PAD`] NaNs (never inside a window, band or circle).
-pub(super) fn lane_padded(values: impl IntoIterator<Item = f32>) -> Vec<f32> {
-    let mut v: Vec<f32> = values.into_iter().collect();
-    v.extend([f32::NAN; LANE_PAD]);
-    v
 }
 
 impl<const N: usize> Metric for Words<N> {

@@ -16,35 +16,24 @@
 //! (`StereoTiles`): it compares the same pairs with the same packed keys, so it returns the
 //! same matches.
 
-use std::ops::Range;
+// Imports go one way, up: `nearest`, `avx2_limits`, `lanes` and `grid` import no other module
+// of the matcher; `row_bins` takes `nearest`'s bounds; the kernels (`avx2`, `avx512`) take the
+// types of `lanes`, `nearest` and `row_bins`; `metric` dispatches to the kernels; `radius` and
+// `stereo` match through `metric`; this module only re-exports.
 
-use vo_config::StereoMatchParams;
-
-use crate::simd::Level;
-use crate::{Descriptors, Keypoint};
-
+mod avx2_limits;
 mod grid;
+mod lanes;
 mod metric;
 mod nearest;
 mod radius;
+mod row_bins;
 mod stereo;
 
 pub use grid::KeypointGrid;
-use metric::*;
 pub use metric::{compatible, descriptor_distance, hamming};
-use nearest::*;
 pub use radius::{radius_match, radius_match_at, RadiusMatch};
-use stereo::*;
 pub use stereo::{stereo_match, stereo_match_at, StereoMatch};
-
-/// The AVX2 kernels' packing of `(distance, index)` into 32-bit lanes, and its bounds (also
-/// where AVX2 is not compiled in, for the fallbacks' decisions).
-mod avx2_limits {
-    /// Index bits of a packed lane word; the distance (at most 512 bits) takes the rest.
-    pub(super) const INDEX_BITS: u32 = 22;
-    /// Positions and left indices the AVX2 kernels can pack.
-    pub(super) const MAX_INDEX: usize = 1 << INDEX_BITS;
-}
 
 /// AVX2: eight 32-bit packed lanes a step, popcounts by nibble table.
 #[cfg(target_arch = "x86_64")]

@@ -1,6 +1,11 @@
 //! Temporal matching: each query against the targets within a radius of its predicted position.
 
-use super::*;
+use super::grid::KeypointGrid;
+use super::lanes::{lane_padded, Circle};
+use super::metric::{compatible, row_count, with_metric, Metric, WithMetric};
+use super::nearest::{Nearest, MAX_KEYPOINTS, NONE};
+use crate::keypoint::{Descriptors, Keypoint};
+use crate::simd::Level;
 
 /// A correspondence between a query (a previous-frame feature) and a target keypoint.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -157,7 +162,7 @@ impl WithMetric for RadiusJob<'_> {
                 let run = run.start.min(positions)..run.end.min(positions);
                 metric.offer_radius_run(query, run, &xs, &ys, circle, &mut nn);
             }
-            if let Some((p, distance)) = nn.passes::<M>(ratio) {
+            if let Some((p, distance)) = nn.passes(ratio, M::distance) {
                 chosen[q] = Some((p, distance));
                 best_for_target[p] = best_for_target[p].min(nn.best >> 32 << 32 | q as u64);
             }

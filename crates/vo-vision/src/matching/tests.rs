@@ -1,5 +1,13 @@
+use vo_config::StereoMatchParams;
+
+use super::metric::*;
+use super::nearest::*;
 use super::radius::*;
+use super::row_bins::*;
+use super::stereo::*;
 use super::*;
+use crate::simd::Level;
+use crate::{Descriptors, Keypoint};
 
 fn kp(x: f32, y: f32) -> Keypoint {
     Keypoint {
