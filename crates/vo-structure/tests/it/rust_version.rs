@@ -118,13 +118,30 @@ fn the_declared_rust_version_is_what_the_dependencies_and_our_code_need() {
     );
 }
 
-/// Language features of our own sources newer than some dependency floor, each with the
-/// release that stabilised it and a test for its use in a source file.
-const LANGUAGE_FLOORS: [((u32, u32), &str, fn(&str) -> bool); 1] = [(
-    (1, 86),
-    "a safe #[target_feature] function (target_feature 1.1)",
-    safe_target_feature,
-)];
+/// A language feature of our own sources: the release that stabilised it, what it is, and a
+/// test for its use in a source file.
+type LanguageFloor = ((u32, u32), &'static str, fn(&str) -> bool);
+
+/// Language features of our own sources newer than some dependency floor. Clippy's
+/// `incompatible_msrv` lint (denied in CI) checks the standard library's items against the
+/// declared version too: it found the AVX-512 one.
+const LANGUAGE_FLOORS: [LanguageFloor; 2] = [
+    (
+        (1, 86),
+        "a safe #[target_feature] function (target_feature 1.1)",
+        safe_target_feature,
+    ),
+    (
+        (1, 89),
+        "AVX-512 intrinsics of std::arch (_mm512_*, __mmask8)",
+        avx512_intrinsics,
+    ),
+];
+
+/// A use of the AVX-512 intrinsics, stable since 1.89.
+fn avx512_intrinsics(source: &str) -> bool {
+    source.contains("_mm512_")
+}
 
 /// A `#[target_feature(…)]` attribute whose function is not `unsafe fn`.
 fn safe_target_feature(source: &str) -> bool {
