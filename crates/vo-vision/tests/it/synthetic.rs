@@ -162,6 +162,7 @@ fn turn_route_recovers_the_ground_truth_gftt() {
 /// Same seed as the static run, so the static world is the same and only the cars differ: more
 /// matches must be rejected as outliers than in the static run.
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a second 280-frame rendering"]
 fn turn_route_with_moving_objects_ransac_holds() {
     let moving_dir = generate(true, 0);
     let d = DetectorKind::Fast;

@@ -116,6 +116,7 @@ fn unescape(html: &str) -> String {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a reduced study and headless Chromium"]
 fn report_html_renders_in_chromium_with_every_table_and_figure() {
     let Some(browser) = chromium() else {
         eprintln!(

@@ -1442,7 +1442,8 @@ fn reproduce_runs_again_in_a_copy_of_the_checkout() {
         &first.join("kitti"),
     )
     .unwrap();
-    let config = common::reduced_paper_config(&first, "kitti", &["fast", "gftt"], 6);
+    // One detector: what is checked is the second run's handling of the first's folder.
+    let config = common::reduced_paper_config(&first, "kitti", &["fast"], 6);
     let reproduce = |checkout: &std::path::Path| {
         run(&[
             "reproduce",

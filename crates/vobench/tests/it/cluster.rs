@@ -440,6 +440,7 @@ fn wait_until(limit_s: u64, what: &str, mut done: impl FnMut() -> bool) {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a real Slurm cluster, five detectors' sweep"]
 fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     let state = PathBuf::from("/tmp/vobench-slurm-test");
     let (code, stdout, stderr) = slurm_local("start", &state);
@@ -611,6 +612,7 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a reduced study through Slurm"]
 fn reproduce_builds_its_tables_from_a_sharded_run_and_submits_itself_to_slurm() {
     let tmp = tempfile::tempdir().unwrap();
     let config = common::reduced_paper_config(
