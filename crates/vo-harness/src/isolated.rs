@@ -15,7 +15,6 @@
 //! = 45 MiB) before it sees an image. The images are before it: every detector needs them
 //! alike, and at the paper's size they are under 1 MB.
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
@@ -153,18 +152,19 @@ impl MemoryProbe {
             |what: String| IsolatedError::Child(format!("{}: {what}", self.program.display()));
         let input =
             serde_json::to_vec(request).map_err(|e| child_error(format!("request: {e}")))?;
-        let mut child = Command::new(&self.program)
+        // The request reaches the child's stdin from a file, not a pipe: vobench dies by
+        // SIGPIPE on a write to a closed pipe (so that `| head` ends it quietly), and a child
+        // that exits before reading would otherwise take the whole sweep with it. Its exit
+        // status and stderr say why it failed.
+        let request = request_file(&input)
+            .map_err(|e| child_error(format!("writing the request to a file: {e}")))?;
+        let child = Command::new(&self.program)
             .args(&self.args)
-            .stdin(Stdio::piped())
+            .stdin(request)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| child_error(format!("cannot start it: {e}")))?;
-        // A child that exits before reading closes the pipe: its exit status and stderr say
-        // why, so a failed write is not the error reported.
-        if let Some(mut stdin) = child.stdin.take() {
-            let _ = stdin.write_all(&input);
-        }
         let output = child
             .wait_with_output()
             .map_err(|e| child_error(format!("waiting for it: {e}")))?;
@@ -186,6 +186,21 @@ impl MemoryProbe {
             ))
         })
     }
+}
+
+/// `bytes` in an unnamed file open for reading from its start: created in the temporary folder,
+/// written, reopened and unlinked at once, so nothing is left behind.
+fn request_file(bytes: &[u8]) -> std::io::Result<std::fs::File> {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = std::env::temp_dir().join(format!(
+        "vobench-memory-request-{}-{n}.json",
+        std::process::id()
+    ));
+    std::fs::write(&path, bytes)?;
+    let file = std::fs::File::open(&path);
+    let _ = std::fs::remove_file(&path);
+    file
 }
 
 #[cfg(test)]
