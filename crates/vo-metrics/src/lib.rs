@@ -9,6 +9,11 @@
 //! - [`paper_drift`]: the drift D(N) of Budzan et al. (Sensors 2025) and, separately named,
 //!   [`cumulative_position_error`].
 //! - [`evaluate`]: all of it at once, as a serialisable [`EvalReport`].
+//! - [`comparison`]: which differences between methods benchmarked on the same units are real:
+//!   trials averaged within units and the variance split between seed and data, bootstrap
+//!   intervals, the Wilcoxon signed-rank test, Holm's correction, a verdict per pair with the
+//!   units it would need, and letter displays ([`compare_methods`]; cross-checked against
+//!   scipy in `tests/it/scipy_crosscheck.rs`).
 //!
 //! Poses are `T_w_c` (camera to world), KITTI camera convention: x right, y down, z forward.
 
@@ -18,6 +23,7 @@ mod accuracy;
 mod align;
 mod angle;
 mod ape;
+pub mod comparison;
 mod drift;
 mod error;
 mod kitti;
@@ -29,6 +35,11 @@ pub use accuracy::RunAccuracy;
 pub use align::{align, check_finite, AlignMode, Alignment, SIM3_MIN_POSES};
 pub use angle::{angle_deg, angle_rad};
 pub use ape::{ape, ApeResult};
+pub use comparison::{
+    bootstrap_mean_ci, compact_letters, compare_methods, holm, unit_means, units_needed, wilcoxon,
+    CellSummary, Comparison, ComparisonError, ComparisonOptions, MethodUnits, PairComparison,
+    VarianceComponents, Verdict,
+};
 pub use drift::{cumulative_position_error, paper_drift};
 pub use error::MetricsError;
 pub use kitti::{
