@@ -2,3 +2,4 @@
 //! a module (a binary per file linked OpenCV and the workspace once per file).
 
 mod evo_crosscheck;
+mod scipy_crosscheck;
