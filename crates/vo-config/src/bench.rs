@@ -440,6 +440,10 @@ pub struct VoRunSpec {
     pub enabled: bool,
     /// The resolutions the runs are made at.
     pub resolutions: Vec<Resolution>,
+    /// Cut each dataset's range into non-overlapping windows, each run on its own: the units a
+    /// comparison of detectors replicates over (`vobench compare`). `None`: one run per range.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub windows: Option<VoWindows>,
 }
 
 impl Default for VoRunSpec {
@@ -447,9 +451,26 @@ impl Default for VoRunSpec {
         Self {
             enabled: true,
             resolutions: vec![Resolution::Native],
+            windows: None,
         }
     }
 }
+
+/// Consecutive, non-overlapping windows of a range: frames `[0, L)`, `[L, 2L)`, …; frames left
+/// over after the last whole window are not run (the plan says how many). Windows share no
+/// frame, so their errors are as independent as stretches of one sequence can be; overlapping
+/// windows, which would share frames and look like more evidence than they are, cannot be
+/// asked for.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VoWindows {
+    /// Frames per window (at least [`MIN_WINDOW_FRAMES`]).
+    pub length_frames: usize,
+}
+
+/// The shortest window: an SE(3) alignment for the APE needs three poses, and a two-pose
+/// window would measure one motion.
+pub const MIN_WINDOW_FRAMES: usize = 3;
 
 /// One experiment of a sweep: a slice of the datasets × scenes × detectors × descriptors ×
 /// resolutions × degradations product (an empty list means every configured value). With
@@ -495,6 +516,10 @@ impl Default for ExperimentSpec {
     }
 }
 
+fn is_one(v: &u32) -> bool {
+    *v == 1
+}
+
 /// A benchmark sweep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -506,8 +531,13 @@ pub struct BenchConfig {
     pub output: Option<String>,
     /// Seed of the random degradations (salt-and-pepper noise).
     pub seed: u64,
-    /// Times each job is run.
+    /// Times each job is run: identical runs, re-timed (the timings' spread).
     pub repeats: u32,
+    /// Trials of each VO job: trial `t` runs with RANSAC seed
+    /// [`trial_seed`](crate::trial_seed)`(DEFAULT_PNP_SEED, t)`, so trials measure the spread a
+    /// seed causes, nested inside a unit of data (a window, a sequence). Written only when not 1.
+    #[serde(skip_serializing_if = "is_one")]
+    pub trials: u32,
     /// The datasets measured.
     pub datasets: Vec<DatasetSpec>,
     /// The detectors, with their parameters and descriptors.
@@ -535,6 +565,7 @@ impl Default for BenchConfig {
             output: None,
             seed: 1,
             repeats: 1,
+            trials: 1,
             datasets: vec![DatasetSpec {
                 // The carried excerpt's frames 0–10.
                 last: Some(10),
@@ -598,6 +629,18 @@ impl Validate for BenchConfig {
             );
         }
         v.range("repeats", self.repeats, 1, 1000);
+        v.range("trials", self.trials, 1, 1000);
+        if let Some(w) = &self.vo.windows {
+            if w.length_frames < MIN_WINDOW_FRAMES {
+                v.error(
+                    "vo.windows.length_frames",
+                    format!(
+                        "{}: a window needs at least {MIN_WINDOW_FRAMES} frames",
+                        w.length_frames
+                    ),
+                );
+            }
+        }
         if self.datasets.is_empty() {
             v.error("datasets", "at least one dataset");
         }
@@ -858,6 +901,18 @@ mod tests {
     fn errors_name_the_key_path() {
         let e = from_json_str::<BenchConfig>(r#"{"repeats": 0}"#, "b.json").unwrap_err();
         assert_eq!(e.path, "b.json: repeats", "{e}");
+        let e = from_json_str::<BenchConfig>(r#"{"trials": 0}"#, "b.json").unwrap_err();
+        assert_eq!(e.path, "b.json: trials", "{e}");
+        let e =
+            from_json_str::<BenchConfig>(r#"{"vo": {"windows": {"length_frames": 2}}}"#, "b.json")
+                .unwrap_err();
+        assert_eq!(e.path, "b.json: vo.windows.length_frames", "{e}");
+        let e = from_json_str::<BenchConfig>(
+            r#"{"vo": {"windows": {"length_frames": 10, "overlap": 5}}}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("overlap"), "{e}");
         let e = from_json_str::<BenchConfig>(r#"{"seeed": 1}"#, "b.json").unwrap_err();
         assert!(e.to_string().contains("seeed"), "{e}");
         let e = from_json_str::<BenchConfig>(

@@ -23,6 +23,25 @@ pub const DEFAULT_WEAK_TRACKING_FRACTION: f64 = 0.1;
 /// Default of [`PnpParams::max_translation_per_frame_m`]: 10 m in 0.1 s is 360 km/h.
 pub const DEFAULT_MAX_TRANSLATION_PER_FRAME_M: f64 = 10.0;
 
+/// The RANSAC seed of `pnp.seed` when a config gives none: `vo_geometry::ransac`'s own default
+/// (a test in vo-vision holds them equal), so runs without a seed are the runs made before the
+/// key existed.
+pub const DEFAULT_PNP_SEED: u64 = 0x5EED_0F9A_45AC;
+
+/// The seed of trial `trial` of a job whose base seed is `base`: trial 0 runs with `base` itself
+/// (a single-trial sweep is the run made before trials existed), later trials with a splitmix64
+/// finalisation of `base` and the trial index, so neighbouring trials get unrelated streams.
+pub fn trial_seed(base: u64, trial: u32) -> u64 {
+    if trial == 0 {
+        return base;
+    }
+    // splitmix64's increment and finaliser (Steele, Lea and Flood, OOPSLA 2014).
+    let mut z = base.wrapping_add(u64::from(trial).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
 /// Default of [`RefinementParams::huber_threshold_px`]: inlier feature noise on KITTI is about
 /// a pixel.
 pub const DEFAULT_HUBER_THRESHOLD_PX: f64 = 1.0;
@@ -322,6 +341,16 @@ pub struct PnpParams {
     /// not the default.
     #[serde(skip_serializing_if = "is_default_max_translation")]
     pub max_translation_per_frame_m: f64,
+    /// Seed of `rust_p3p`'s sample generator (the same seed, the same motion, bit for bit).
+    /// OpenCV's `solvePnPRansac` seeds its own generator and takes none, so a seed other than
+    /// the default with an OpenCV method is refused. Written only when not the default
+    /// [`DEFAULT_PNP_SEED`].
+    #[serde(skip_serializing_if = "is_default_pnp_seed")]
+    pub seed: u64,
+}
+
+fn is_default_pnp_seed(v: &u64) -> bool {
+    *v == DEFAULT_PNP_SEED
 }
 
 fn is_default_max_translation(v: &f64) -> bool {
@@ -338,6 +367,7 @@ impl Default for PnpParams {
             min_inliers: 12,
             stereo_refinement: true,
             max_translation_per_frame_m: DEFAULT_MAX_TRANSLATION_PER_FRAME_M,
+            seed: DEFAULT_PNP_SEED,
         }
     }
 }
@@ -359,6 +389,16 @@ impl Validate for PnpParams {
             1e-3,
             1e6,
         );
+        if self.seed != DEFAULT_PNP_SEED && self.method != PnpMethod::RustP3p {
+            v.error(
+                "seed",
+                format!(
+                    "{}: only the rust_p3p method takes a seed (OpenCV's solvePnPRansac seeds \
+                     its own generator)",
+                    self.seed
+                ),
+            );
+        }
     }
 }
 
@@ -605,6 +645,29 @@ impl Validate for OdometryConfig {
 mod tests {
     use super::*;
     use crate::{from_json_str, FastType};
+
+    #[test]
+    fn trial_zero_keeps_the_base_seed_and_later_trials_differ() {
+        assert_eq!(trial_seed(DEFAULT_PNP_SEED, 0), DEFAULT_PNP_SEED);
+        let seeds: std::collections::HashSet<u64> =
+            (0..1000).map(|t| trial_seed(DEFAULT_PNP_SEED, t)).collect();
+        assert_eq!(seeds.len(), 1000, "every trial has its own seed");
+        // Fixed forever: committed records name the seeds their trials ran with.
+        assert_eq!(trial_seed(0, 1), 0xe220_a839_7b1d_cdaf);
+    }
+
+    #[test]
+    fn a_seed_is_written_only_when_given_and_refused_with_opencvs_ransac() {
+        let text = serde_json::to_string(&PnpParams::default()).unwrap();
+        assert!(!text.contains("seed"), "{text}");
+        let c: OdometryConfig =
+            from_json_str(r#"{"pnp": {"seed": 7}}"#, "o.json").expect("rust_p3p takes a seed");
+        assert_eq!(c.pnp.seed, 7);
+        let e =
+            from_json_str::<OdometryConfig>(r#"{"pnp": {"method": "sqpnp", "seed": 7}}"#, "o.json")
+                .unwrap_err();
+        assert_eq!(e.path, "o.json: pnp.seed", "{e}");
+    }
 
     #[test]
     fn defaults_are_table_1() {

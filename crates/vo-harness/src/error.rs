@@ -52,6 +52,21 @@ pub enum HarnessError {
         /// The sequence's name.
         sequence: String,
     },
+    /// `vo.windows` asks for windows longer than a dataset's range.
+    #[error(
+        "vo.windows.length_frames: {length} frames is longer than datasets[{index}] ({dataset}), \
+         whose range has {frames}"
+    )]
+    WindowTooLong {
+        /// Position of the dataset in the config's `datasets`.
+        index: usize,
+        /// The dataset's name.
+        dataset: String,
+        /// The configured window length.
+        length: usize,
+        /// Frames in the dataset's range.
+        frames: usize,
+    },
     /// The config plans more jobs than accepted.
     #[error(
         "the config plans {count} jobs (frames × detector/descriptor pairs × resolutions × \
@@ -206,6 +221,7 @@ impl HarnessError {
             | HarnessError::DatasetRectify { .. }
             | HarnessError::SyntheticRender { .. }
             | HarnessError::SceneFrame { .. }
+            | HarnessError::WindowTooLong { .. }
             | HarnessError::TooManyJobs { .. }
             | HarnessError::Costs(_)
             | HarnessError::RunExists { .. }

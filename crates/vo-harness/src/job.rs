@@ -43,6 +43,43 @@ pub struct VoJob {
     pub resolution: Resolution,
     /// Which repeat of the job (from 0).
     pub repeat: u32,
+    /// Which trial (from 0): the seeds it runs with derive from it (`vo_config::trial_seed`).
+    /// Written only when not 0, so the ids of single-trial jobs are those made before trials.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub trial: u32,
+    /// The window of the range the job runs on (`vo.windows`); `None`: the whole range.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<FrameWindow>,
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
+}
+
+/// A window of a dataset's configured range, as a VO job runs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrameWindow {
+    /// Which window of the range (from 0).
+    pub index: usize,
+    /// Its first frame's number in the sequence.
+    pub first_frame: usize,
+    /// Its last frame's number in the sequence (inclusive).
+    pub last_frame: usize,
+    /// Position of its first frame in the range.
+    pub start: usize,
+    /// Frames in the window.
+    pub frames: usize,
+}
+
+impl VoJob {
+    /// The unit of data the job measured, for comparisons that replicate over units: the
+    /// dataset, and its window when it has one (`kitti06 frames 0–16`).
+    pub fn unit(&self) -> String {
+        match &self.window {
+            Some(w) => format!("{} frames {}–{}", self.dataset, w.first_frame, w.last_frame),
+            None => self.dataset.clone(),
+        }
+    }
 }
 
 /// One job of the plan.

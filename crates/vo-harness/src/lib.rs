@@ -10,7 +10,8 @@
 //! - [`record`] (what a job measured, as stored), [`repeatability`];
 //! - [`measure`] (one job's measurements);
 //! - [`isolated`] (memory measured alone), [`shard`] (costs and the split into shards),
-//!   [`summary`] (group means), [`synthetic`] (rendered datasets);
+//!   [`summary`] (group means), [`units`] (a metric over methods × units × trials, for
+//!   comparisons), [`synthetic`] (rendered datasets);
 //! - the crate's error, [`sweep::HarnessError`], built from the errors of those before it;
 //! - [`plan`] (the jobs of a config), [`run_folder`] (a run's files, the merge);
 //! - [`sweep`] (running a sweep), at the top.
@@ -31,3 +32,4 @@ pub mod summary;
 pub mod sweep;
 pub mod synthetic;
 pub mod sysstat;
+pub mod units;

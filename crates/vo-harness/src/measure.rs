@@ -16,7 +16,7 @@ use vo_vision::{FeatureExtractor, Keypoint, VisionError};
 
 use crate::degrade::{self, noise_key, BarrelModel, Side};
 pub use crate::job::{ImageJob, VoJob};
-pub use crate::record::{ImageMeasurement, Timing, VoAccuracy, VoMeasurement, VoSeries};
+pub use crate::record::{ImageMeasurement, RunSeeds, Timing, VoAccuracy, VoMeasurement, VoSeries};
 use crate::repeatability::{
     evaluate_with_grid, matching_score, Identity, KeyRegion, PointMap, Scale, Then,
     FAST_GRID_SAMPLES,
@@ -117,6 +117,82 @@ impl StereoDataset for ResizedDataset<'_> {
     }
     fn ground_truth(&self) -> Option<&[Pose]> {
         self.inner.ground_truth()
+    }
+    fn notes(&self) -> &[String] {
+        self.inner.notes()
+    }
+}
+
+/// Frames `[start, start + frames)` of a dataset as a dataset of their own, for a VO job on one
+/// window of a range.
+pub struct WindowedDataset<'a> {
+    inner: &'a dyn StereoDataset,
+    start: usize,
+    frames: usize,
+}
+
+impl<'a> WindowedDataset<'a> {
+    /// The window of `inner`, clamped to its length.
+    pub fn new(inner: &'a dyn StereoDataset, start: usize, frames: usize) -> Self {
+        let start = start.min(inner.len());
+        let frames = frames.min(inner.len() - start);
+        Self {
+            inner,
+            start,
+            frames,
+        }
+    }
+}
+
+/// A first ground-truth pose this close to the identity (metres, radians) is taken as it is:
+/// KITTI's frame 0 is the identity to 1e-10, and runs from it keep their numbers bit for bit.
+const IDENTITY_TOLERANCE: f64 = 1e-6;
+
+/// `poses` expressed in the frame of the first: the odometry's estimate starts at the identity,
+/// and the end-point error and the paper's drift compare it unaligned with a ground truth that
+/// must too ([`vo_metrics::RunAccuracy`]). A range or window starting after a sequence's frame
+/// 0 does not.
+fn from_first_pose(poses: &[Pose]) -> Vec<Pose> {
+    match poses.first() {
+        Some(first)
+            if first.translation.vector.norm() > IDENTITY_TOLERANCE
+                || first.rotation.angle() > IDENTITY_TOLERANCE =>
+        {
+            let origin = first.inverse();
+            poses.iter().map(|p| origin * p).collect()
+        }
+        _ => poses.to_vec(),
+    }
+}
+
+impl StereoDataset for WindowedDataset<'_> {
+    fn name(&self) -> String {
+        format!(
+            "{} frames {}–{}",
+            self.inner.name(),
+            self.frame_number(0),
+            self.frame_number(self.frames.saturating_sub(1))
+        )
+    }
+    fn rig(&self) -> &StereoRig {
+        self.inner.rig()
+    }
+    fn len(&self) -> usize {
+        self.frames
+    }
+    fn frame_number(&self, i: usize) -> usize {
+        self.inner.frame_number(self.start + i)
+    }
+    fn timestamp(&self, i: usize) -> f64 {
+        self.inner.timestamp(self.start + i)
+    }
+    fn load(&self, i: usize) -> Result<StereoFrame, DatasetError> {
+        self.inner.load(self.start + i)
+    }
+    fn ground_truth(&self) -> Option<&[Pose]> {
+        self.inner
+            .ground_truth()
+            .and_then(|gt| gt.get(self.start..self.start + self.frames))
     }
     fn notes(&self) -> &[String] {
         self.inner.notes()
@@ -445,6 +521,13 @@ pub fn measure_vo(
     timed: &dyn Fn(&mut dyn FnMut()),
     checkpoint: Option<&VoCheckpointing>,
 ) -> Result<VoMeasurement, VisionError> {
+    let windowed = job
+        .window
+        .map(|w| WindowedDataset::new(dataset, w.start, w.frames));
+    let dataset: &dyn StereoDataset = match &windowed {
+        Some(w) => w,
+        None => dataset,
+    };
     let rig = dataset.rig();
     let (w, h) = job.resolution.size_for((rig.width, rig.height));
     let resized = ResizedDataset::new(dataset, w, h, config.interpolation);
@@ -453,12 +536,13 @@ pub fn measure_vo(
     } else {
         &resized
     };
-    let odo = OdometryConfig {
+    let mut odo = OdometryConfig {
         detector: job.detector,
         descriptor: Some(job.descriptor),
         detector_params: params.clone(),
         ..OdometryConfig::default()
     };
+    odo.pnp.seed = vo_config::trial_seed(vo_config::DEFAULT_PNP_SEED, job.trial);
     let mut out = None;
     let mut meter = ResourceMeter::default();
     timed(&mut || {
@@ -472,13 +556,14 @@ pub fn measure_vo(
     });
     let output = out.unwrap_or_else(|| Err(VisionError::TimedSectionDidNotRun))?;
     let summary = vo_vision::runner::RunSummary::from_records(&output.records);
-    let series = match dataset.ground_truth() {
+    let ground_truth = dataset.ground_truth().map(from_first_pose);
+    let series = match &ground_truth {
         Some(gt) if gt.len() == output.poses_cam0.len() => {
             VoSeries::compute(gt, &output.poses_cam0).ok()
         }
         _ => None,
     };
-    let accuracy = match dataset.ground_truth() {
+    let accuracy = match &ground_truth {
         Some(gt) if gt.len() == output.poses_cam0.len() => {
             vo_metrics::RunAccuracy::compute(gt, &output.poses_cam0)
                 .ok()
@@ -509,5 +594,6 @@ pub fn measure_vo(
         peak_memory_mb: crate::sysstat::peak_memory_mb(),
         frame_timings: output.records.iter().map(|r| r.timings).collect(),
         series,
+        seeds: Some(RunSeeds::new(odo.pnp.seed)),
     })
 }

@@ -6,7 +6,7 @@ use std::collections::HashSet;
 use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec};
 
 use crate::error::HarnessError;
-use crate::job::{fnv1a64, ImageJob, JobSpec, PlannedJob, VoJob};
+use crate::job::{fnv1a64, FrameWindow, ImageJob, JobSpec, PlannedJob, VoJob};
 
 /// What planning needs to know of a dataset: its name, image size and frame numbers.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,9 +56,14 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
         .map(|d| n(d.descriptor_list().len().max(widest_experiment)))
         .fold(0, u64::saturating_add);
     let vo = if config.vo.enabled {
-        n(config.datasets.len())
+        let runs_per_detector: u64 = shapes
+            .iter()
+            .map(|s| n(vo_units(config, s).len().max(1)))
+            .fold(0, u64::saturating_add);
+        runs_per_detector
             .saturating_mul(pairings)
             .saturating_mul(n(config.vo.resolutions.len()))
+            .saturating_mul(u64::from(config.trials))
     } else {
         0
     };
@@ -83,6 +88,27 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
         .saturating_mul(n(config.experiments.len().max(1)))
 }
 
+/// The windows a dataset's VO runs cover: `vo.windows`' consecutive windows of its range, or
+/// `[None]` (the whole range) without them.
+fn vo_units(config: &BenchConfig, shape: &DatasetShape) -> Vec<Option<FrameWindow>> {
+    let Some(w) = &config.vo.windows else {
+        return vec![None];
+    };
+    let length = w.length_frames.max(1);
+    (0..shape.range_frames.len() / length)
+        .map(|index| {
+            let start = index * length;
+            Some(FrameWindow {
+                index,
+                first_frame: shape.range_frames[start],
+                last_frame: shape.range_frames[start + length - 1],
+                start,
+                frames: length,
+            })
+        })
+        .collect()
+}
+
 /// The jobs of a configuration, in a fixed order: VO runs first (the longest), then the
 /// per-image jobs, experiment by experiment; a job two experiments share is planned once.
 pub fn plan_jobs(
@@ -102,6 +128,23 @@ pub fn plan_jobs(
             count,
             max: MAX_PLANNED_JOBS,
         });
+    }
+    if let Some(w) = &config.vo.windows {
+        let experiments = experiments_of(config);
+        for (index, shape) in shapes.iter().enumerate() {
+            let runs_vo = config.vo.enabled
+                && experiments
+                    .iter()
+                    .any(|e| e.vo && (e.datasets.is_empty() || e.datasets.contains(&shape.name)));
+            if runs_vo && shape.range_frames.len() < w.length_frames {
+                return Err(HarnessError::WindowTooLong {
+                    index,
+                    dataset: shape.name.clone(),
+                    length: w.length_frames,
+                    frames: shape.range_frames.len(),
+                });
+            }
+        }
     }
     let mut jobs = Vec::new();
     let id_of = |spec: &JobSpec, params: &DetectorParams| -> Result<String, HarnessError> {
@@ -141,25 +184,33 @@ pub fn plan_jobs(
                 if !in_list(&e.datasets, &shape.name) {
                     continue;
                 }
+                let units = vo_units(config, shape);
                 for (det, descriptors) in detectors_of(e) {
                     for descriptor in descriptors {
                         for &resolution in &config.vo.resolutions {
-                            let s = JobSpec::Vo(VoJob {
-                                dataset: shape.name.clone(),
-                                detector: det.detector,
-                                descriptor,
-                                resolution,
-                                repeat,
-                            });
-                            jobs.push(PlannedJob {
-                                id: id_of(&s, &det.params)?,
-                                spec: s,
-                                params: det.params.clone(),
-                                dataset_index: di,
-                                frame_index: 0,
-                                frames: shape.range_frames.len(),
-                                megapixels: megapixels(resolution, shape.native_size),
-                            });
+                            for window in &units {
+                                for trial in 0..config.trials {
+                                    let s = JobSpec::Vo(VoJob {
+                                        dataset: shape.name.clone(),
+                                        detector: det.detector,
+                                        descriptor,
+                                        resolution,
+                                        repeat,
+                                        trial,
+                                        window: *window,
+                                    });
+                                    jobs.push(PlannedJob {
+                                        id: id_of(&s, &det.params)?,
+                                        spec: s,
+                                        params: det.params.clone(),
+                                        dataset_index: di,
+                                        frame_index: window.map_or(0, |w| w.start),
+                                        frames: window
+                                            .map_or(shape.range_frames.len(), |w| w.frames),
+                                        megapixels: megapixels(resolution, shape.native_size),
+                                    });
+                                }
+                            }
                         }
                     }
                 }

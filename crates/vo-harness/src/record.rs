@@ -142,6 +142,26 @@ pub struct VoMeasurement {
     /// Per-frame trajectory series for the paper's Figures 11–14 (with ground truth).
     #[serde(default)]
     pub series: Option<VoSeries>,
+    /// The seeds the run used; `None` in records written before they were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seeds: Option<RunSeeds>,
+}
+
+/// The seeds of a VO run, as hexadecimal text (64-bit values do not survive JSON readers that
+/// parse numbers as doubles, and a mean of seeds is no statistic).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunSeeds {
+    /// The RANSAC sample generator's (`odometry.pnp.seed`; `rust_p3p` only).
+    pub ransac: String,
+}
+
+impl RunSeeds {
+    /// The seeds as recorded.
+    pub fn new(ransac: u64) -> Self {
+        Self {
+            ransac: format!("{ransac:016x}"),
+        }
+    }
 }
 
 /// Per-frame series of a VO run against its ground truth, in the ground plane (x, z of the

@@ -6,7 +6,7 @@ use opencv::calib3d;
 use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
 use vo_config::{PnpMethod, PnpParams};
-use vo_geometry::ransac::{pnp_ransac, PnpRansacOptions, DEFAULT_RANSAC_SEED};
+use vo_geometry::ransac::{pnp_ransac, PnpRansacOptions};
 use vo_geometry::{PinholeCamera, Pose};
 
 use crate::VisionError;
@@ -126,8 +126,8 @@ pub fn solve_pnp_ransac(
     Ok(Some(PnpSolution { pose, inliers }))
 }
 
-/// `vo_geometry::ransac` with the configured iterations, threshold and confidence and a fixed
-/// seed (the same frame always gives the same motion).
+/// `vo_geometry::ransac` with the configured iterations, threshold, confidence and seed (the
+/// same frame and seed always give the same motion).
 fn solve_pnp_ransac_rust(
     points: &[Point3<f64>],
     pixels: &[Point2<f64>],
@@ -139,7 +139,7 @@ fn solve_pnp_ransac_rust(
         max_iterations: usize::try_from(params.iterations.max(1)).unwrap_or(1),
         threshold_px: params.reprojection_threshold_px,
         confidence: params.confidence,
-        seed: DEFAULT_RANSAC_SEED,
+        seed: params.seed,
     };
     let solution = pnp_ransac(points, pixels, camera, &options, guess)?;
     Ok(solution.map(|s| PnpSolution {
@@ -182,6 +182,16 @@ pub fn refine_lm(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_config_without_a_seed_runs_with_the_ransacs_own_default() {
+        // Runs made before `pnp.seed` existed used vo_geometry's default: the same numbers.
+        assert_eq!(
+            vo_config::DEFAULT_PNP_SEED,
+            vo_geometry::ransac::DEFAULT_RANSAC_SEED
+        );
+        assert_eq!(PnpParams::default().seed, vo_config::DEFAULT_PNP_SEED);
+    }
 
     const CAMERA: PinholeCamera = PinholeCamera {
         fx: 718.856,

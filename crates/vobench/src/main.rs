@@ -49,6 +49,9 @@ enum Command {
     Sweep(commands::sweep::Args),
     /// Merge a run folder filled by cluster tasks into records.jsonl and the summaries.
     Merge(commands::merge::Args),
+    /// Which detectors a sweep's VO runs tell apart: per detector the mean with a bootstrap
+    /// interval over units (windows, sequences), paired tests with Holm's correction, letters.
+    Compare(commands::compare::Args),
     /// Run a sweep on a Slurm cluster as an array job (submit), and follow it (status).
     Slurm(commands::slurm::Args),
     /// Time the stereo odometry per frame against OpenCV's detect + describe floor, per
@@ -80,6 +83,7 @@ fn main() -> ExitCode {
         Command::Synth(args) => commands::synth::run(args),
         Command::Sweep(args) => commands::sweep::run(args),
         Command::Merge(args) => commands::merge::run(args),
+        Command::Compare(args) => commands::compare::run(args),
         Command::Slurm(args) => commands::slurm::run(args),
         Command::Bench(args) => commands::bench::run(args),
         Command::Reproduce(args) => commands::reproduce::run(args),

@@ -18,6 +18,16 @@ fn committed_configs_parse_and_validate() {
             .unwrap_or_else(|e| panic!("{e}"));
         // Synthetic datasets are rendered into their root by the sweep.
         for d in c.datasets.iter().filter(|d| d.synthetic.is_none()) {
+            // Configs on the real data beside the checkout (../shared/data): a fresh clone
+            // without it still parses and validates them.
+            if d.kitti_root.starts_with("../../shared/") && !dir.join(&d.kitti_root).is_dir() {
+                eprintln!(
+                    "NOTE: {}: {} is not here; its dataset is not checked",
+                    path.display(),
+                    d.kitti_root
+                );
+                continue;
+            }
             assert!(
                 dir.join(&d.kitti_root)
                     .join("sequences")

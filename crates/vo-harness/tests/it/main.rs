@@ -6,3 +6,4 @@ mod euroc_sweep;
 mod graf_repeatability;
 mod shards;
 mod synthetic_and_memory;
+mod trials_and_windows;

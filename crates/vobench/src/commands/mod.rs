@@ -1,5 +1,6 @@
 pub mod bench;
 pub mod check_timings;
+pub mod compare;
 pub mod convert;
 pub mod eval;
 pub mod info;

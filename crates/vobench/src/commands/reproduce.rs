@@ -303,7 +303,7 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(BenchConfig, Pat
     Ok((config, config_dir))
 }
 
-fn read_records(path: &Path) -> anyhow::Result<Vec<Record>> {
+pub(crate) fn read_records(path: &Path) -> anyhow::Result<Vec<Record>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     text.lines()

@@ -885,6 +885,8 @@ mod tests {
                 descriptor: detector.default_descriptor(),
                 resolution: Resolution::Native,
                 repeat: 0,
+                trial: 0,
+                window: None,
             },
             measurement: VoMeasurement {
                 width: 100,
@@ -909,6 +911,7 @@ mod tests {
                 peak_memory_mb: None,
                 frame_timings: Vec::new(),
                 series: None,
+                seeds: None,
             },
         }
     }

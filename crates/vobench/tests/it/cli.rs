@@ -29,6 +29,7 @@ fn help_lists_the_subcommands() {
         "eval",
         "synth",
         "sweep",
+        "compare",
         "check-timings",
         "bench",
         "reproduce",
@@ -1205,7 +1206,9 @@ fn sweep_config(dir: &std::path::Path) -> std::path::PathBuf {
             "scenes": [{"label": "straight road", "frames": [0, 4]}, {"label": "houses", "frames": [8]}]
         }],
         "detectors": [{"detector": "fast"}, {"detector": "gftt"}],
-        "resolutions": ["native", "640x480"],
+        // One resolution: what is killed and resumed is the job list, not the sizes (the
+        // resize is tested on its own); 20 jobs keep the kill well inside the run.
+        "resolutions": ["native"],
         "degradations": [{"kind": "none"}, {"kind": "salt_pepper"}, {"kind": "barrel"}],
         "vo": {"enabled": true, "resolutions": ["native"]}
     });
@@ -1255,7 +1258,7 @@ fn sweep_killed_and_resumed_gives_the_same_aggregates() {
     ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(
-        stdout.contains("38 jobs (0 resumed, 38 run, 0 failed)"),
+        stdout.contains("20 jobs (0 resumed, 20 run, 0 failed)"),
         "{stdout}"
     );
 
@@ -1305,7 +1308,7 @@ fn sweep_killed_and_resumed_gives_the_same_aggregates() {
         })
         .count();
     assert!(
-        (4..38).contains(&finished),
+        (4..20).contains(&finished),
         "{finished} jobs finished before the kill"
     );
 
@@ -1326,8 +1329,8 @@ fn sweep_killed_and_resumed_gives_the_same_aggregates() {
     assert_eq!(code, 0, "{stderr}");
     assert!(
         stdout.contains(&format!(
-            "38 jobs ({finished} resumed, {} run",
-            38 - finished
+            "20 jobs ({finished} resumed, {} run",
+            20 - finished
         )),
         "{stdout}"
     );

@@ -5,6 +5,7 @@ mod browser;
 mod cli;
 mod cluster;
 mod common;
+mod compare;
 mod raw_rigs;
 mod robustness;
 mod table7_memory;

@@ -1,0 +1,180 @@
+//! Trials and windows: a VO study's units are non-overlapping windows of a range, every
+//! detector on the same ones, with trials nested inside them; a record names its seeds, and the
+//! same seeds give the same record.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::Path;
+
+use vo_config::{trial_seed, BenchConfig, DEFAULT_PNP_SEED};
+use vo_harness::sweep::{plan_config, run_sweep, HarnessError, Record, SweepOptions};
+use vo_harness::units::{unit_table, UnitMetric};
+
+/// VO only, FAST and ORB over the carried frames `first`–`last`.
+fn config(first: usize, last: usize, trials: u32, window: Option<usize>) -> BenchConfig {
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let mut vo = serde_json::json!({ "enabled": true, "resolutions": ["native"] });
+    if let Some(length) = window {
+        vo["windows"] = serde_json::json!({ "length_frames": length });
+    }
+    let text = serde_json::json!({
+        "name": "units-test",
+        "trials": trials,
+        "datasets": [{ "name": "kitti06", "kitti_root": kitti.to_string_lossy(), "sequence": "06",
+                       "first": first, "last": last }],
+        "detectors": [{ "detector": "fast" }, { "detector": "orb" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": vo,
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
+    })
+    .to_string();
+    vo_config::from_json_str(&text, "units-test").unwrap()
+}
+
+fn sweep(config: &BenchConfig, dir: &Path, out: &str) -> Vec<Record> {
+    let out = dir.join(out);
+    let options = SweepOptions {
+        jobs: 2,
+        out_dir: Some(out.clone()),
+        ..SweepOptions::default()
+    };
+    let outcome = run_sweep(config, dir, &options).unwrap();
+    assert!(outcome.failed.is_empty(), "{:?}", outcome.failed);
+    let text = std::fs::read_to_string(out.join("records.jsonl")).unwrap();
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A VO record without its timings: what the same job with the same seeds must reproduce.
+fn non_timing(r: &Record) -> serde_json::Value {
+    let Record::Vo {
+        job, measurement, ..
+    } = r
+    else {
+        panic!("not a VO record: {r:?}");
+    };
+    serde_json::json!({
+        "job": job, "frames": measurement.frames, "lost": measurement.lost_frames,
+        "keypoints": measurement.mean_keypoints_left, "matches": measurement.mean_stereo_matches,
+        "inliers": measurement.mean_pnp_inliers, "accuracy": measurement.accuracy,
+        "series": measurement.series, "seeds": measurement.seeds,
+    })
+}
+
+#[test]
+fn windows_and_trials_run_every_detector_on_the_same_units_with_named_seeds() {
+    let tmp = tempfile::tempdir().unwrap();
+    // 11 frames in windows of 3: frames 0–2, 3–5, 6–8; frames 9 and 10 fill no window.
+    let config = config(0, 10, 2, Some(3));
+    let plan = plan_config(&config, tmp.path(), None, None, false).unwrap();
+    assert_eq!(plan.jobs.len(), 2 * 3 * 2, "detectors × windows × trials");
+    let ids: HashSet<&str> = plan.jobs.iter().map(|j| j.id.as_str()).collect();
+    assert_eq!(ids.len(), plan.jobs.len(), "every job its own id");
+
+    let records = sweep(&config, tmp.path(), "a");
+    assert_eq!(records.len(), 12);
+    let mut windows = BTreeMap::new();
+    for r in &records {
+        let Record::Vo {
+            job, measurement, ..
+        } = r
+        else {
+            panic!("only VO runs were planned");
+        };
+        let w = job.window.expect("a windowed job");
+        windows.insert(w.index, (w.first_frame, w.last_frame));
+        assert_eq!(measurement.frames, 3, "{job:?}");
+        let seeds = measurement
+            .seeds
+            .as_ref()
+            .expect("a new record names its seeds");
+        assert_eq!(
+            seeds.ransac,
+            format!("{:016x}", trial_seed(DEFAULT_PNP_SEED, job.trial)),
+            "{job:?}"
+        );
+    }
+    assert_eq!(
+        windows.into_values().collect::<Vec<_>>(),
+        vec![(0, 2), (3, 5), (6, 8)]
+    );
+
+    // The table a comparison reads: both detectors on the same three units, two trials each.
+    let table = unit_table(&records, UnitMetric::Ape).unwrap();
+    assert_eq!(
+        table.units,
+        [
+            "kitti06 frames 0–2",
+            "kitti06 frames 3–5",
+            "kitti06 frames 6–8"
+        ]
+    );
+    assert_eq!(table.methods.len(), 2);
+    for m in &table.methods {
+        assert!(m.trials.iter().all(|t| t.len() == 2), "{m:?}");
+    }
+
+    // The same seeds, the same records, bit for bit (timings aside).
+    let again = sweep(&config, tmp.path(), "b");
+    let by_id = |rs: &[Record]| -> BTreeMap<String, serde_json::Value> {
+        rs.iter()
+            .map(|r| (r.job_id().to_string(), non_timing(r)))
+            .collect()
+    };
+    assert_eq!(by_id(&records), by_id(&again));
+
+    // A window is the run of its frames as a range of their own: the same estimate, and a
+    // ground truth that starts where the estimate does (frame 3's pose is not the identity).
+    let range = sweep(&config_range(3, 5), tmp.path(), "range");
+    let window_1_trial_0 = records
+        .iter()
+        .find(|r| match r {
+            Record::Vo { job, .. } => {
+                job.trial == 0
+                    && job.detector == vo_config::DetectorKind::Fast
+                    && job.window.is_some_and(|w| w.index == 1)
+            }
+            _ => false,
+        })
+        .unwrap();
+    let strip_job = |mut v: serde_json::Value| {
+        v.as_object_mut().unwrap().remove("job");
+        v
+    };
+    let fast_range = range
+        .iter()
+        .find(|r| r.detector() == vo_config::DetectorKind::Fast)
+        .unwrap();
+    assert_eq!(
+        strip_job(non_timing(window_1_trial_0)),
+        strip_job(non_timing(fast_range))
+    );
+    let Record::Vo { measurement, .. } = fast_range else {
+        unreachable!()
+    };
+    let accuracy = measurement.accuracy.as_ref().unwrap();
+    // 3 frames at about 1 m a frame: an end-point error of metres would mean the ground truth
+    // was left in frame 0's coordinates.
+    assert!(
+        accuracy.end_point_error_percent < 20.0,
+        "{}",
+        accuracy.end_point_error_percent
+    );
+}
+
+fn config_range(first: usize, last: usize) -> BenchConfig {
+    config(first, last, 1, None)
+}
+
+#[test]
+fn a_window_longer_than_the_range_is_refused_before_any_job_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = config(0, 10, 1, Some(12));
+    let e = plan_config(&config, tmp.path(), None, None, false).unwrap_err();
+    assert!(matches!(e, HarnessError::WindowTooLong { .. }), "{e:?}");
+    let message = e.to_string();
+    assert!(message.contains("vo.windows.length_frames"), "{message}");
+    assert!(message.contains("11"), "{message}");
+    assert!(e.is_bad_input());
+}

@@ -1,0 +1,113 @@
+//! `vobench compare`: a sweep's VO runs on three windows, as the three-window table
+//! was, cannot resolve any pair of detectors, and the command says so rather than ranking them.
+
+use std::path::Path;
+use std::process::Command;
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_vobench"))
+        .args(args)
+        .output()
+        .expect("vobench runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// FAST, GFTT and ORB on the carried frames 0–8 in three windows of three frames.
+fn windowed_sweep(dir: &Path) -> std::path::PathBuf {
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config = serde_json::json!({
+        "name": "compare-test",
+        "datasets": [{ "name": "kitti06", "kitti_root": kitti.to_string_lossy(), "sequence": "06",
+                       "first": 0, "last": 8 }],
+        "detectors": [{ "detector": "fast" }, { "detector": "gftt" }, { "detector": "orb" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"], "windows": { "length_frames": 3 } },
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
+    });
+    let path = dir.join("compare-test.json");
+    std::fs::write(&path, config.to_string()).unwrap();
+    let out = dir.join("run");
+    let (code, stdout, stderr) = run(&[
+        "sweep",
+        path.to_str().unwrap(),
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    out
+}
+
+#[test]
+fn three_windows_cannot_resolve_a_pair_and_the_tables_say_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = windowed_sweep(tmp.path());
+    let out = out.to_str().unwrap();
+
+    let (code, stdout, stderr) = run(&["compare", out, "--metric", "ape"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("3 methods on 3 units"), "{stdout}");
+    assert!(stdout.contains("kitti06 frames 3–5"), "{stdout}");
+    // Exact two-sided Wilcoxon on 3 units: at best p = 0.25, ×3 pairs under Holm.
+    assert_eq!(
+        stdout.matches("cannot be resolved with 3 units").count(),
+        3,
+        "{stdout}"
+    );
+    assert!(stdout.contains("0 of 3 pairs resolved"), "{stdout}");
+    assert!(stdout.contains("not more trials"), "{stdout}");
+
+    let (code, json, stderr) = run(&["compare", out, "--metric", "frame_ms", "--json"]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["metric"], "frame_ms");
+    assert_eq!(v["units"].as_array().unwrap().len(), 3);
+    let pairs = v["comparison"]["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 3);
+    for p in pairs {
+        assert_eq!(p["verdict"]["verdict"], "cannot_resolve", "{p}");
+    }
+    for c in v["cells"].as_array().unwrap() {
+        assert_eq!(c["summary"]["units"], 3, "{c}");
+        // A bootstrap interval of a mean lies within the values resampled (to the rounding
+        // of a mean of equal values).
+        let values: Vec<f64> = c["unit_values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let (min, max) = values
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        let ci = &c["summary"]["ci"];
+        let (low, high) = (ci["low"].as_f64().unwrap(), ci["high"].as_f64().unwrap());
+        let slack = 1e-12 * max.abs();
+        assert!(
+            min - slack <= low && low <= high && high <= max + slack,
+            "{c}"
+        );
+    }
+
+    // t_rel needs 100 m segments, which windows of 3 frames do not have: the error names the
+    // record, and exits as bad input.
+    let (code, _, stderr) = run(&["compare", out, "--metric", "t_rel"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("100 m segment"), "{stderr}");
+    let (code, _, stderr) = run(&["compare", out, "--metric", "speed"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("ape, t_rel, rpe, frame_ms, lost"),
+        "{stderr}"
+    );
+    let missing = tmp.path().join("nothing-here");
+    let (code, _, stderr) = run(&["compare", missing.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("nothing-here"), "{stderr}");
+}
