@@ -18,6 +18,8 @@ use vo_dataset::Trajectory;
 use vo_geometry::{pose_to_row_major_3x4, Pose};
 use vo_metrics::{align, ape, pair, rpe, AlignMode, Delta, Stats};
 
+use crate::common::{venv_python, SplitMix64};
+
 /// The agreement required between our statistics and evo's.
 const RELATIVE_TOLERANCE: f64 = 1e-9;
 /// Values smaller than this are compared absolutely (a relative difference of zeros is noise).
@@ -68,29 +70,7 @@ for job in jobs:
 print(json.dumps(out))
 "#;
 
-/// splitmix64: a tiny deterministic generator, so perturbations need no dependency and no file.
-struct SplitMix64(u64);
-
 impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// A standard normal sample (Box–Muller).
-    fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(f64::MIN_POSITIVE);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-
     fn vector(&mut self, sigma: f64) -> Vector3<f64> {
         Vector3::new(self.normal(), self.normal(), self.normal()) * sigma
     }
@@ -195,37 +175,9 @@ fn align_name(m: AlignMode) -> &'static str {
     }
 }
 
-fn workspace() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// The venv's python, or None (with a loud note) where python3 is absent.
+/// The venv's python with evo, or None where python3 is absent.
 fn evo_python() -> Option<PathBuf> {
-    let venv_python = workspace().join(".venv/bin/python");
-    let has_python3 = Command::new("python3")
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !has_python3 && !venv_python.exists() {
-        let note =
-            "SKIP evo cross-check: python3 is not installed on this machine, so evo cannot run; \
-                    the metrics are NOT cross-checked against evo here";
-        eprintln!("\n!!!!!!!! {note} !!!!!!!!\n");
-        println!("{note}");
-        return None;
-    }
-    let ok = Command::new(&venv_python)
-        .args(["-c", "import evo"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "evo is not installed in {}: run scripts/setup.sh",
-        venv_python.display()
-    );
-    Some(venv_python)
+    venv_python("evo", "the metrics are")
 }
 
 fn run_evo(python: &Path, dir: &Path, jobs: &[Job]) -> serde_json::Value {

@@ -16,6 +16,8 @@ use vo_metrics::comparison::{
     VarianceComponents, WilcoxonMethod,
 };
 
+use crate::common::{venv_python, workspace, SplitMix64};
+
 /// Agreement required of the deterministic statistics (Wilcoxon, variance components).
 const RELATIVE_TOLERANCE: f64 = 1e-9;
 /// Holm's adjustment is a few multiplications: it must agree to rounding.
@@ -96,36 +98,10 @@ for trials in cases["variance"]:
 print(json.dumps(out))
 "#;
 
-/// splitmix64: a tiny deterministic generator for the cases (as in evo_crosscheck.rs).
-struct SplitMix64(u64);
-
 impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// A standard normal sample (Box–Muller).
-    fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(f64::MIN_POSITIVE);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-
     fn below(&mut self, n: usize) -> usize {
         (self.uniform() * n as f64) as usize
     }
-}
-
-fn workspace() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// The scipy version scripts/setup.sh pins (`SCIPY_VERSION=`), the one these cases were
@@ -140,32 +116,9 @@ fn pinned_scipy() -> String {
         .to_string()
 }
 
-/// The venv's python, or None (with a loud note) where python3 is absent.
+/// The venv's python with scipy, or None where python3 is absent.
 fn scipy_python() -> Option<PathBuf> {
-    let venv_python = workspace().join(".venv/bin/python");
-    let has_python3 = Command::new("python3")
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !has_python3 && !venv_python.exists() {
-        let note = "SKIP scipy cross-check: python3 is not installed on this machine, so scipy \
-                    cannot run; the comparison statistics are NOT cross-checked against scipy here";
-        eprintln!("\n!!!!!!!! {note} !!!!!!!!\n");
-        println!("{note}");
-        return None;
-    }
-    let ok = Command::new(&venv_python)
-        .args(["-c", "import scipy"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "scipy is not installed in {}: run scripts/setup.sh",
-        venv_python.display()
-    );
-    Some(venv_python)
+    venv_python("scipy", "the comparison statistics are")
 }
 
 /// Differences for the exact test: continuous (no ties, no zeros), shifted so that the
