@@ -100,39 +100,32 @@ fn records_path(run: &Path) -> PathBuf {
 }
 
 fn compare(path: &Path, table: &UnitTable, options: &ComparisonOptions) -> anyhow::Result<Report> {
-    let mut cells = Vec::new();
-    let mut unit_values = Vec::new();
-    for m in &table.methods {
-        let summary = CellSummary::of(&m.trials, Some(&options.bootstrap))
-            .with_context(|| m.method.clone())?;
-        let variance = VarianceComponents::of(&m.trials).with_context(|| m.method.clone())?;
-        let values = vo_metrics::comparison::unit_means(&m.trials)?;
-        cells.push(Cell {
-            method: m.method.clone(),
-            unit_values: values.clone(),
-            summary,
-            variance,
-        });
-        unit_values.push(values);
-    }
-    let methods: Vec<MethodUnits> = table
-        .methods
-        .iter()
-        .zip(&unit_values)
-        .map(|(m, values)| MethodUnits {
-            name: &m.method,
-            unit_values: values,
-        })
-        .collect();
-    let comparison = if methods.len() >= 2 {
-        compare_methods(&methods, options)?
-    } else {
+    if let [only] = table.methods.as_slice() {
         anyhow::bail!(
             "{}: one method ({}) has VO runs: nothing to compare it with",
             path.display(),
-            table.methods[0].method
+            only.method
         );
-    };
+    }
+    let mut cells = Vec::new();
+    for m in &table.methods {
+        cells.push(Cell {
+            method: m.method.clone(),
+            unit_values: vo_metrics::comparison::unit_means(&m.trials)
+                .with_context(|| m.method.clone())?,
+            summary: CellSummary::of(&m.trials, Some(&options.bootstrap))
+                .with_context(|| m.method.clone())?,
+            variance: VarianceComponents::of(&m.trials).with_context(|| m.method.clone())?,
+        });
+    }
+    let methods: Vec<MethodUnits> = cells
+        .iter()
+        .map(|c| MethodUnits {
+            name: &c.method,
+            unit_values: &c.unit_values,
+        })
+        .collect();
+    let comparison = compare_methods(&methods, options)?;
     Ok(Report {
         records: path.display().to_string(),
         metric: table.metric.name(),
