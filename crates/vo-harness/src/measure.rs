@@ -4,6 +4,7 @@
 //! re-exported here.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use vo_config::{BenchConfig, DetectorParams, Interpolation, OdometryConfig};
@@ -11,6 +12,7 @@ use vo_dataset::{DatasetError, GrayImage, StereoDataset, StereoFrame};
 use vo_geometry::{Pose, StereoRig};
 use vo_vision::convert::{gray_as_mat, mat_to_gray};
 use vo_vision::matching::{descriptor_distance, stereo_match};
+use vo_vision::odometry::{ExtractionCache, SharedExtraction};
 use vo_vision::subpixel::refine_disparity;
 use vo_vision::{FeatureExtractor, Keypoint, VisionError};
 
@@ -489,6 +491,28 @@ pub struct VoCheckpointing {
     pub every: usize,
 }
 
+/// What names a VO job's images for the extraction cache ([`vo_vision::odometry::SharedExtraction`]):
+/// the job without what does not change its images — its trial (which changes only what
+/// follows extraction), its window (a window's frames are the range's), its detector and
+/// descriptor (the cache keys extractions by those itself) — with the dataset read and the
+/// resampling filter. Every other field of the job counts, so one added later that changes the
+/// images keeps their entries apart. Two jobs with the same source read the same images under
+/// the same frame numbers.
+pub(crate) fn extraction_source(config: &BenchConfig, job: &VoJob, dataset: &str) -> String {
+    let images = VoJob {
+        trial: 0,
+        window: None,
+        detector: vo_config::DetectorKind::Orb,
+        descriptor: vo_config::DescriptorKind::Orb,
+        ..job.clone()
+    };
+    format!(
+        "{}\n{dataset}\n{:?}",
+        serde_json::to_string(&images).unwrap_or_else(|_| format!("{images:?}")),
+        config.interpolation
+    )
+}
+
 /// A VO run that writes a checkpoint every `c.every` frames and, when `c.path` holds one of
 /// this very run (a task killed and run again), continues from it; the result is the
 /// uninterrupted run's. A checkpoint of another run (or unreadable) is ignored: it is only a
@@ -497,22 +521,19 @@ fn run_checkpointed(
     ds: &dyn StereoDataset,
     odo: &OdometryConfig,
     c: &VoCheckpointing,
+    shared: Option<&SharedExtraction>,
 ) -> Result<vo_vision::runner::RunOutput, VisionError> {
     let resume = std::fs::read_to_string(&c.path)
         .ok()
         .and_then(|t| serde_json::from_str::<vo_vision::runner::RunCheckpoint>(&t).ok())
         .filter(|cp| cp.mismatch(ds, odo).is_none());
-    vo_vision::runner::run_sequence_checkpointed(
-        ds,
-        odo,
-        resume,
-        c.every,
-        |_, _| {},
-        |cp| cp.save(&c.path),
-    )
+    vo_vision::runner::run_sequence_shared(ds, odo, resume, c.every, shared, |cp| cp.save(&c.path))
 }
 
-/// Runs the odometry over `dataset` at the job's resolution.
+/// Runs the odometry over `dataset` at the job's resolution; with `cache`, the frames'
+/// extractions are shared with the other jobs of the same images (the record is the same,
+/// timings aside).
+#[allow(clippy::too_many_arguments)]
 pub fn measure_vo(
     config: &BenchConfig,
     job: &VoJob,
@@ -520,7 +541,12 @@ pub fn measure_vo(
     dataset: &dyn StereoDataset,
     timed: &dyn Fn(&mut dyn FnMut()),
     checkpoint: Option<&VoCheckpointing>,
+    cache: Option<&Arc<ExtractionCache>>,
 ) -> Result<VoMeasurement, VisionError> {
+    let shared = cache.map(|cache| SharedExtraction {
+        cache: cache.clone(),
+        source: extraction_source(config, job, &dataset.name()),
+    });
     let windowed = job
         .window
         .map(|w| WindowedDataset::new(dataset, w.start, w.frames));
@@ -549,8 +575,12 @@ pub fn measure_vo(
         crate::sysstat::reset_peak_memory();
         meter = ResourceMeter::start();
         out = Some(match checkpoint {
-            None => vo_vision::runner::run_sequence(ds, &odo, |_, _| {}),
-            Some(c) => run_checkpointed(ds, &odo, c),
+            None => {
+                vo_vision::runner::run_sequence_shared(ds, &odo, None, 0, shared.as_ref(), |_| {
+                    Ok(())
+                })
+            }
+            Some(c) => run_checkpointed(ds, &odo, c, shared.as_ref()),
         });
         meter.stop();
     });

@@ -22,20 +22,22 @@
 //! The sweep is the top of the crate: it uses every other module, and none uses it. The types
 //! and functions it re-exports are defined below it, where they arise.
 
+use std::collections::HashSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 use vo_config::BenchConfig;
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
+use vo_vision::odometry::{ExtractionCache, ExtractionCacheStats};
 
 pub use crate::error::HarnessError;
 use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
 use crate::job::ImageJob;
 pub use crate::job::{JobSpec, PlannedJob};
 pub use crate::measure::VoCheckpointing;
-use crate::measure::{measure_image, measure_vo, CleanCache};
+use crate::measure::{extraction_source, measure_image, measure_vo, CleanCache};
 pub use crate::plan::{plan_jobs, DatasetShape, MAX_PLANNED_JOBS};
 pub use crate::record::Record;
 use crate::record::{ImageMeasurement, Timing};
@@ -159,7 +161,17 @@ pub struct SweepOptions {
     /// VO jobs write a checkpoint every this many frames under `checkpoints/` and a rerun
     /// continues from it (0: never).
     pub checkpoint_every: usize,
+    /// The extraction cache's budget in MB, shared by VO jobs that read the same images with
+    /// the same detector (trials): `None` gives [`DEFAULT_EXTRACTION_CACHE_MB`], 0 computes
+    /// every extraction. A sweep with no two such jobs keeps no cache.
+    pub extraction_cache_mb: Option<usize>,
 }
+
+/// The extraction cache's budget when a sweep names none (MB). A KITTI frame's shared
+/// extraction holds about 0.5 MB (FAST with ORB descriptors) to 2.5 MB (KAZE's floats), so
+/// this keeps a few hundred frames: the trials of a unit run one after another and reread
+/// only the latest.
+pub const DEFAULT_EXTRACTION_CACHE_MB: usize = 512;
 
 /// What a sweep did.
 #[derive(Debug, Clone)]
@@ -178,6 +190,8 @@ pub struct SweepOutcome {
     pub failed: Vec<(String, String)>,
     /// Wall time of the sweep (s).
     pub wall_s: f64,
+    /// How the extraction cache was used, when the sweep kept one.
+    pub extraction_cache: Option<ExtractionCacheStats>,
 }
 
 /// The cost model of `options.costs`, or the built-in one.
@@ -370,6 +384,7 @@ pub fn run_sweep_with(
             .get_or_insert(e);
     };
     let cache = CleanCache::default();
+    let extraction_cache = extraction_cache(config, &ds, &todo, options);
     pool.install(|| {
         todo.par_iter().with_max_len(1).for_each(|job| {
             if write_error
@@ -391,6 +406,7 @@ pub fn run_sweep_with(
                 job,
                 timing,
                 &cache,
+                extraction_cache.as_ref(),
                 &timed,
                 isolate,
                 checkpoint.as_ref(),
@@ -476,7 +492,36 @@ pub fn run_sweep_with(
         ran: todo.len() - failed.len(),
         failed,
         wall_s: start.elapsed().as_secs_f64(),
+        extraction_cache: extraction_cache.map(|c| c.stats()),
     })
+}
+
+/// The cache the sweep's VO jobs share their extractions through: only when two of `todo`
+/// read the same images with the same detector and parameters, so that a sweep with nothing
+/// to share (one job per detector, as `reproduce`) keeps nothing in memory.
+fn extraction_cache(
+    config: &BenchConfig,
+    ds: &Datasets,
+    todo: &[&PlannedJob],
+    options: &SweepOptions,
+) -> Option<Arc<ExtractionCache>> {
+    let mb = options
+        .extraction_cache_mb
+        .unwrap_or(DEFAULT_EXTRACTION_CACHE_MB);
+    let mut sources = HashSet::new();
+    let shares = todo
+        .iter()
+        .filter_map(|job| match &job.spec {
+            JobSpec::Vo(v) => Some((
+                extraction_source(config, v, &ds.range[job.dataset_index].name()),
+                v.detector,
+                v.descriptor,
+                serde_json::to_string(&job.params).unwrap_or_default(),
+            )),
+            JobSpec::Image(_) => None,
+        })
+        .any(|extraction| !sources.insert(extraction));
+    (mb > 0 && shares).then(|| Arc::new(ExtractionCache::new(mb << 20)))
 }
 
 /// `isolate`: the probe for memory measured alone, and the folder the config's paths are
@@ -488,6 +533,7 @@ fn run_job(
     job: &PlannedJob,
     timing: Timing,
     cache: &CleanCache,
+    extraction_cache: Option<&Arc<ExtractionCache>>,
     timed: &(dyn Fn(&mut dyn FnMut()) + Sync),
     isolate: Option<(&MemoryProbe, &Path)>,
     checkpoint: Option<&VoCheckpointing>,
@@ -518,6 +564,7 @@ fn run_job(
                 ds.range[job.dataset_index].as_ref(),
                 timed,
                 checkpoint,
+                extraction_cache,
             )?;
             Ok(Record::Vo {
                 job_id: job.id.clone(),

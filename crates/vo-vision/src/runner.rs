@@ -1,6 +1,7 @@
 //! Runs the stereo odometry over a whole dataset, one frame in memory at a time.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -8,7 +9,7 @@ use vo_config::OdometryConfig;
 use vo_dataset::{StereoDataset, StereoFrame};
 use vo_geometry::Pose;
 
-use crate::odometry::OdometryCheckpoint;
+use crate::odometry::{OdometryCheckpoint, SharedExtraction};
 use crate::{FrameRecord, FrameStatus, FrameView, LossCause, StereoOdometry, VisionError};
 
 /// The outcome of a run: camera-0 poses (one per frame, comparable with KITTI ground truth)
@@ -154,6 +155,28 @@ pub fn run_sequence_checkpointed(
     )
 }
 
+/// [`run_sequence_checkpointed`] whose frames' extractions are shared through `shared` (see
+/// [`StereoOdometry::sharing_extraction`]): the poses and records are the same, timings aside.
+pub fn run_sequence_shared(
+    dataset: &dyn StereoDataset,
+    config: &OdometryConfig,
+    resume: Option<RunCheckpoint>,
+    checkpoint_every: usize,
+    shared: Option<&SharedExtraction>,
+    on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
+) -> Result<RunOutput, VisionError> {
+    run_frames(
+        dataset,
+        config,
+        resume,
+        checkpoint_every,
+        |_, _| {},
+        on_checkpoint,
+        None,
+        shared,
+    )
+}
+
 /// What a viewer is handed of each frame that could be read: the images, the record and
 /// what the odometry saw (see [`FrameView`]); an error stops the run.
 pub type FrameViewer<'a> =
@@ -166,9 +189,33 @@ pub fn run_sequence_viewed(
     config: &OdometryConfig,
     resume: Option<RunCheckpoint>,
     checkpoint_every: usize,
+    on_frame: impl FnMut(usize, &FrameRecord),
+    on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
+    viewer: Option<&mut FrameViewer<'_>>,
+) -> Result<RunOutput, VisionError> {
+    run_frames(
+        dataset,
+        config,
+        resume,
+        checkpoint_every,
+        on_frame,
+        on_checkpoint,
+        viewer,
+        None,
+    )
+}
+
+/// The run behind every `run_sequence*` function.
+#[allow(clippy::too_many_arguments)]
+fn run_frames(
+    dataset: &dyn StereoDataset,
+    config: &OdometryConfig,
+    resume: Option<RunCheckpoint>,
+    checkpoint_every: usize,
     mut on_frame: impl FnMut(usize, &FrameRecord),
     mut on_checkpoint: impl FnMut(&RunCheckpoint) -> Result<(), VisionError>,
     mut viewer: Option<&mut FrameViewer<'_>>,
+    shared: Option<&SharedExtraction>,
 ) -> Result<RunOutput, VisionError> {
     // Reused from frame to frame; only filled when there is a viewer.
     let mut view = FrameView::default();
@@ -205,9 +252,16 @@ pub fn run_sequence_viewed(
             (odometry, c.left_poses, c.records, c.next_index)
         }
     };
+    if let Some(shared) = shared {
+        odometry = odometry.sharing_extraction(shared.clone());
+    }
     for i in start..dataset.len() {
         let t = Instant::now();
-        let (pose, mut record) = match dataset.load(i) {
+        let loaded = match shared {
+            Some(shared) => shared.load(dataset, i),
+            None => dataset.load(i).map(Arc::new),
+        };
+        let (pose, mut record) = match loaded {
             Ok(frame) => {
                 let load_ms = t.elapsed().as_secs_f64() * 1e3;
                 let wanted = viewer.is_some().then_some(&mut view);

@@ -6,7 +6,7 @@ use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
 use vo_config::{trial_seed, BenchConfig, DEFAULT_PNP_SEED};
-use vo_harness::sweep::{plan_config, run_sweep, HarnessError, Record, SweepOptions};
+use vo_harness::sweep::{plan_config, run_sweep, HarnessError, Record, SweepOptions, SweepOutcome};
 use vo_harness::units::{unit_table, UnitMetric};
 
 /// VO only, FAST and ORB over the carried frames `first`–`last`.
@@ -32,18 +32,46 @@ fn config(first: usize, last: usize, trials: u32, window: Option<usize>) -> Benc
 }
 
 fn sweep(config: &BenchConfig, dir: &Path, out: &str) -> Vec<Record> {
+    sweep_with_cache(config, dir, out, None).0
+}
+
+/// A sweep with an extraction cache of `cache_mb` (`None`: the default).
+fn sweep_with_cache(
+    config: &BenchConfig,
+    dir: &Path,
+    out: &str,
+    cache_mb: Option<usize>,
+) -> (Vec<Record>, SweepOutcome) {
     let out = dir.join(out);
     let options = SweepOptions {
         jobs: 2,
         out_dir: Some(out.clone()),
+        extraction_cache_mb: cache_mb,
         ..SweepOptions::default()
     };
     let outcome = run_sweep(config, dir, &options).unwrap();
     assert!(outcome.failed.is_empty(), "{:?}", outcome.failed);
     let text = std::fs::read_to_string(out.join("records.jsonl")).unwrap();
-    text.lines()
+    let records = text
+        .lines()
         .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+        .collect();
+    (records, outcome)
+}
+
+/// Frames of `records` whose extraction was read from the cache.
+fn shared_frames(records: &[Record]) -> usize {
+    records
+        .iter()
+        .map(|r| match r {
+            Record::Vo { measurement, .. } => measurement
+                .frame_timings
+                .iter()
+                .filter(|t| t.extraction_shared)
+                .count(),
+            _ => 0,
+        })
+        .sum()
 }
 
 /// A VO record without its timings: what the same job with the same seeds must reproduce.
@@ -72,8 +100,13 @@ fn windows_and_trials_run_every_detector_on_the_same_units_with_named_seeds() {
     let ids: HashSet<&str> = plan.jobs.iter().map(|j| j.id.as_str()).collect();
     assert_eq!(ids.len(), plan.jobs.len(), "every job its own id");
 
-    let records = sweep(&config, tmp.path(), "a");
+    let (records, outcome) = sweep_with_cache(&config, tmp.path(), "a", None);
     assert_eq!(records.len(), 12);
+    // Two trials of each detector × window: one computes each frame's extraction, the other
+    // reads it (the two may run at once, then one waits for the other).
+    let stats = outcome.extraction_cache.expect("trials share a cache");
+    assert_eq!((stats.hits, stats.misses), (18, 18), "{stats:?}");
+    assert_eq!(shared_frames(&records), 18);
     let mut windows = BTreeMap::new();
     for r in &records {
         let Record::Vo {
@@ -115,8 +148,11 @@ fn windows_and_trials_run_every_detector_on_the_same_units_with_named_seeds() {
         assert!(m.trials.iter().all(|t| t.len() == 2), "{m:?}");
     }
 
-    // The same seeds, the same records, bit for bit (timings aside).
-    let again = sweep(&config, tmp.path(), "b");
+    // The same seeds, the same records, bit for bit (timings aside), also when every
+    // extraction is computed: the cache changes nothing but the time.
+    let (again, outcome) = sweep_with_cache(&config, tmp.path(), "b", Some(0));
+    assert!(outcome.extraction_cache.is_none());
+    assert_eq!(shared_frames(&again), 0);
     let by_id = |rs: &[Record]| -> BTreeMap<String, serde_json::Value> {
         rs.iter()
             .map(|r| (r.job_id().to_string(), non_timing(r)))

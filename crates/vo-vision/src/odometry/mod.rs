@@ -8,9 +8,12 @@
 //! reported (`record`, `view`). Between frames it carries the tracking reference (`reference`)
 //! and a few values, which `checkpoint` serialises.
 //!
-//! Imports go one way, up: `record` and `disparity_offset` at the bottom, then `screening`,
-//! `stereo_frame`, `reference`, `motion`, `tracking`, `view` and `checkpoint`, each using only
-//! those below it, and this module over them all.
+//! A frame's images and extraction can be shared with other runs of the same frames
+//! (`extraction_cache`: trials differing only in what follows extraction).
+//!
+//! Imports go one way, up: `record`, `disparity_offset` and `extraction_cache` at the bottom,
+//! then `screening`, `stereo_frame`, `reference`, `motion`, `tracking`, `view` and
+//! `checkpoint`, each using only those below it, and this module over them all.
 
 use std::time::Instant;
 
@@ -23,6 +26,7 @@ use crate::VisionError;
 
 mod checkpoint;
 mod disparity_offset;
+mod extraction_cache;
 mod motion;
 mod record;
 mod reference;
@@ -34,6 +38,7 @@ mod view;
 pub use checkpoint::OdometryCheckpoint;
 use checkpoint::ReferenceCheckpoint;
 use disparity_offset::OffsetEstimate;
+pub use extraction_cache::{ExtractionCache, ExtractionCacheStats, SharedExtraction};
 use motion::MotionPrior;
 use record::{ms_since, Loss};
 pub use record::{FrameRecord, FrameStatus, LossCause, StageTimings};
@@ -55,6 +60,9 @@ pub struct StereoOdometry {
     last_frame: Option<usize>,
     last_image_hash: Option<u64>,
     pose: Pose,
+    /// The cache the frames' extractions are shared through, with this configuration's
+    /// extraction fingerprint.
+    shared: Option<(SharedExtraction, String)>,
 }
 
 impl StereoOdometry {
@@ -73,7 +81,17 @@ impl StereoOdometry {
             last_frame: None,
             last_image_hash: None,
             pose: Pose::identity(),
+            shared: None,
         })
+    }
+
+    /// The odometry reading its frames' extractions from `shared` where another run stored
+    /// them, and storing its own there: the poses and records are the ones it computes alone,
+    /// timings aside ([`StageTimings::extraction_shared`]).
+    pub fn sharing_extraction(mut self, shared: SharedExtraction) -> Self {
+        let fingerprint = extraction_cache::extraction_fingerprint(&self.config);
+        self.shared = Some((shared, fingerprint));
+        self
     }
 
     /// The configuration the odometry runs with.
@@ -169,7 +187,8 @@ impl StereoOdometry {
         if let Ok(f) = features {
             self.take_as_reference(frame, f);
         }
-        timings.total_ms = ms_since(start);
+        // Plus what a shared extraction carried in (`Extractors::extract`).
+        timings.total_ms += ms_since(start);
         record.timings = timings;
         (self.pose, record)
     }
@@ -193,6 +212,14 @@ impl StereoOdometry {
         timings: &mut StageTimings,
     ) -> Result<(StereoFeatures, Option<TemporalSearch>), Loss> {
         screening::screen(frame, &mut self.last_image_hash)?;
+        let key = self.shared.as_ref().map(|(shared, fingerprint)| {
+            format!(
+                "{}\nframe {} image {:016x}\n{fingerprint}",
+                shared.source,
+                frame.frame,
+                self.last_image_hash.unwrap_or(0)
+            )
+        });
         // The fields one by one, not `self.tracker()`: the extractors are borrowed mutably.
         let tracker = Tracker {
             config: &self.config,
@@ -213,6 +240,10 @@ impl StereoOdometry {
                 frame,
                 timings,
                 search_ahead,
+                self.shared
+                    .as_ref()
+                    .zip(key.as_deref())
+                    .map(|((shared, _), key)| (shared.cache.as_ref(), key)),
             )
             .map_err(|e| {
                 (

@@ -25,6 +25,11 @@ pub struct StageTimings {
     pub pnp_ms: f64,
     /// Everything after loading, bookkeeping included.
     pub total_ms: f64,
+    /// Whether detection, description and stereo matching were read from an extraction
+    /// another run of the process computed (`crate::odometry::ExtractionCache`): their times
+    /// above are then the ones measured there, and `total_ms` includes them.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub extraction_shared: bool,
 }
 
 /// Whether the frame was tracked.

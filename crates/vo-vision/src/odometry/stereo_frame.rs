@@ -2,6 +2,7 @@
 //! threads with `parallel_extraction`), the left ones matched along the rows of the right
 //! image, their disparities refined, triangulated and bucketed.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::{Point2, Point3};
@@ -9,6 +10,7 @@ use vo_config::OdometryConfig;
 use vo_dataset::StereoFrame;
 use vo_geometry::StereoRig;
 
+use super::extraction_cache::{ExtractionCache, MeasuredDisparity, MeasuredStereo};
 use super::record::{ms_since, StageTimings};
 use crate::features::FeatureExtractor;
 use crate::keypoint::{Descriptors, Keypoint};
@@ -70,7 +72,10 @@ impl Extractors {
     /// Detects and describes both images, then matches them. With two-thread extraction,
     /// stereo matching goes to a second thread while this one runs `alongside` on the left
     /// features (the first temporal search, which needs those only) and returns its result;
-    /// otherwise `alongside` is not run.
+    /// otherwise `alongside` is not run. With `shared`, the extraction is read from the cache
+    /// under its key when another run stored it (then `alongside` runs after it), and stored
+    /// there when not.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn extract<T>(
         &mut self,
         config: &OdometryConfig,
@@ -79,47 +84,89 @@ impl Extractors {
         frame: &StereoFrame,
         timings: &mut StageTimings,
         alongside: Option<impl FnOnce(&[Keypoint], &Descriptors) -> T>,
+        shared: Option<(&ExtractionCache, &str)>,
     ) -> Result<(StereoFeatures, Option<T>), VisionError> {
-        let (left, left_desc, right, right_desc) = self.detect_both(frame, timings)?;
-        let t = Instant::now();
-        let match_in_stereo = || {
-            stereo_matches(
-                config,
-                rig,
-                learnt_offset_px,
-                frame,
-                &left,
-                &left_desc,
-                &right,
-                &right_desc,
-            )
-        };
+        let mut alongside = alongside;
         let mut alongside_result = None;
-        let stereo = match (&self.right, alongside) {
-            (Some(_), Some(alongside)) => {
-                let (stereo, result) = std::thread::scope(|scope| {
-                    let stereo = scope.spawn(match_in_stereo);
-                    let result = alongside(&left, &left_desc);
-                    (stereo.join(), result)
-                });
-                alongside_result = Some(result);
-                stereo.map_err(|_| VisionError::WorkerPanicked {
-                    stage: "stereo matching",
-                })?
+        let (measured, hit) = match shared {
+            None => (
+                self.measure(config, frame, &mut alongside, &mut alongside_result)?,
+                false,
+            ),
+            Some((cache, key)) => {
+                let (m, hit) = cache.get_or_compute(key, || {
+                    self.measure(config, frame, &mut alongside, &mut alongside_result)
+                })?;
+                (Arc::unwrap_or_clone(m), hit)
             }
-            _ => match_in_stereo(),
         };
-        timings.stereo_match_ms = ms_since(t);
+        if let Some(alongside) = alongside.take() {
+            alongside_result = Some(alongside(&measured.left, &measured.left_desc));
+        }
+        let t = Instant::now();
+        let stereo = triangulate(config, rig, learnt_offset_px, &measured);
+        timings.detect_ms = measured.detect_ms;
+        timings.describe_ms = measured.describe_ms;
+        timings.stereo_match_ms = measured.match_ms + ms_since(t);
+        timings.extraction_shared = hit;
+        if hit {
+            // Work this run did not do but a run computing it would have: the frame's total
+            // (which its caller adds its own elapsed time to) includes it.
+            timings.total_ms += measured.detect_ms + measured.describe_ms + measured.match_ms;
+        }
         let features = StereoFeatures {
-            keypoints_right: right.len(),
-            left,
-            left_desc,
+            keypoints_right: measured.keypoints_right,
+            left: measured.left,
+            left_desc: measured.left_desc,
             right_x: stereo.right_x,
             kept: stereo.kept,
             points: stereo.points,
             stereo_matches: stereo.stereo_matches,
         };
         Ok((features, alongside_result))
+    }
+
+    /// The frame's keypoints, descriptors and measured stereo disparities; runs `alongside`
+    /// beside the disparity measurement with two-thread extraction (taking it out of the
+    /// option and leaving its result).
+    fn measure<A: FnOnce(&[Keypoint], &Descriptors) -> T, T>(
+        &mut self,
+        config: &OdometryConfig,
+        frame: &StereoFrame,
+        alongside: &mut Option<A>,
+        alongside_result: &mut Option<T>,
+    ) -> Result<MeasuredStereo, VisionError> {
+        let mut timings = StageTimings::default();
+        let (left, left_desc, right, right_desc) = self.detect_both(frame, &mut timings)?;
+        let t = Instant::now();
+        let measure_disparities =
+            || measure_disparities(config, frame, &left, &left_desc, &right, &right_desc);
+        let disparities = match (&self.right, alongside.take()) {
+            (Some(_), Some(alongside)) => {
+                let (disparities, result) = std::thread::scope(|scope| {
+                    let disparities = scope.spawn(measure_disparities);
+                    let result = alongside(&left, &left_desc);
+                    (disparities.join(), result)
+                });
+                *alongside_result = Some(result);
+                disparities.map_err(|_| VisionError::WorkerPanicked {
+                    stage: "stereo matching",
+                })?
+            }
+            (_, not_run) => {
+                *alongside = not_run;
+                measure_disparities()
+            }
+        };
+        Ok(MeasuredStereo {
+            keypoints_right: right.len(),
+            left,
+            left_desc,
+            disparities,
+            detect_ms: timings.detect_ms,
+            describe_ms: timings.describe_ms,
+            match_ms: ms_since(t),
+        })
     }
 
     /// Keypoints and descriptors of the left and the right image.
@@ -157,33 +204,49 @@ impl Extractors {
     }
 }
 
-/// Stereo matches of the left keypoints, refined, triangulated and bucketed, from the
-/// configuration, the rig and the offset learnt so far (px).
-#[allow(clippy::too_many_arguments)]
-fn stereo_matches(
+/// The left keypoints matched along the rows of the right image, with the disparity measured
+/// for each match where it can be (sub-pixel, or by block matching).
+fn measure_disparities(
     config: &OdometryConfig,
-    rig: &StereoRig,
-    learnt_offset_px: f64,
     frame: &StereoFrame,
     left: &[Keypoint],
     left_desc: &Descriptors,
     right: &[Keypoint],
     right_desc: &Descriptors,
+) -> Vec<MeasuredDisparity> {
+    let matches = stereo_match(left, left_desc, right, right_desc, &config.stereo);
+    let block_matching = config.refines_disparity_by_block_matching();
+    matches
+        .iter()
+        .filter_map(|m| {
+            let (kl, kr) = (&left[m.left], &right[m.right]);
+            match_disparity(&frame.left, &frame.right, kl, kr, block_matching).map(|d| {
+                MeasuredDisparity {
+                    left: m.left,
+                    disparity_px: d,
+                }
+            })
+        })
+        .collect()
+}
+
+/// The measured stereo matches triangulated with the configured correction and the offset
+/// learnt so far (px), and bucketed.
+fn triangulate(
+    config: &OdometryConfig,
+    rig: &StereoRig,
+    learnt_offset_px: f64,
+    measured: &MeasuredStereo,
 ) -> StereoMatches {
     let params = &config.stereo;
-    let matches = stereo_match(left, left_desc, right, right_desc, params);
-    let block_matching = config.refines_disparity_by_block_matching();
+    let left = &measured.left;
     let mut right_x = vec![None; left.len()];
-    let mut candidates = Vec::with_capacity(matches.len());
-    for m in &matches {
-        let (kl, kr) = (&left[m.left], &right[m.right]);
-        let Some(measured) = match_disparity(&frame.left, &frame.right, kl, kr, block_matching)
-        else {
-            continue;
-        };
+    let mut candidates = Vec::with_capacity(measured.disparities.len());
+    for m in &measured.disparities {
+        let kl = &left[m.left];
         // The observed right column keeps the configured correction only; the triangulated
         // depth also takes the offset learnt from the sequence.
-        let observed = measured + params.disparity_offset_px as f32;
+        let observed = m.disparity_px + params.disparity_offset_px as f32;
         let disparity = observed + learnt_offset_px as f32;
         if f64::from(disparity) < params.min_disparity_px
             || f64::from(disparity) > params.max_disparity_px

@@ -67,6 +67,7 @@ fn carried_excerpt_brisk_tracks() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): KAZE, about 1 s a frame, 21 s"]
 fn carried_excerpt_kaze_tracks() {
     carried_excerpt_tracks(DetectorKind::Kaze);
 }

@@ -1,7 +1,7 @@
 //! The plain-Rust Lucas–Kanade (`klt::refine_matches`) against OpenCV's `calcOpticalFlowPyrLK`
 //! at one pyramid level with the same window, criteria and thresholds, on the real KITTI 06
 //! frames the project carries: GFTT corners of frame k, started one pixel off (a detector's
-//! quantisation), tracked into frame k + 1. Their speeds: `cargo bench -p vo-vision --bench klt`.
+//! quantisation), tracked into frame k + 1. Their speeds: `cargo bench -p vo-benches --bench klt`.
 
 use crate::klt_cases::{cases, opencv_lk};
 use vo_config::KltRefinementParams;

@@ -151,3 +151,60 @@ fn a_checkpoint_of_another_run_is_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn runs_sharing_their_extractions_equal_the_runs_alone() {
+    use std::sync::Arc;
+    use vo_vision::odometry::{ExtractionCache, SharedExtraction};
+    use vo_vision::runner::run_sequence_shared;
+
+    let seq = KittiSequence::open(
+        &carried_kitti_root(),
+        "06",
+        CameraPair::Gray,
+        FrameSelection::default(),
+    )
+    .unwrap();
+    let frames = seq_len(&seq) as u64;
+    // Two trials (RANSAC seeds) of FAST, on two threads: the second trial's frames are all
+    // read from the first's extraction, and their first temporal search then runs after it,
+    // not beside stereo matching.
+    let mut first = OdometryConfig::with_detector(DetectorKind::Fast);
+    first.parallel_extraction = true;
+    let mut second = first.clone();
+    second.pnp.seed = vo_config::trial_seed(first.pnp.seed, 1);
+    let shared = SharedExtraction {
+        cache: Arc::new(ExtractionCache::new(256 << 20)),
+        source: "carried 06".into(),
+    };
+    let run_shared = |config: &OdometryConfig| {
+        run_sequence_shared(&seq, config, None, 0, Some(&shared), |_| Ok(())).unwrap()
+    };
+    let first_shared = run_shared(&first);
+    let second_shared = run_shared(&second);
+    let stats = shared.cache.stats();
+    assert_eq!((stats.hits, stats.misses), (frames, frames), "{stats:?}");
+    assert!(second_shared
+        .records
+        .iter()
+        .all(|r| r.timings.extraction_shared
+            && r.timings.total_ms >= r.timings.detect_ms + r.timings.stereo_match_ms));
+    assert!(first_shared
+        .records
+        .iter()
+        .all(|r| !r.timings.extraction_shared));
+    for (config, shared_run, what) in [
+        (&first, &first_shared, "the trial that extracted"),
+        (&second, &second_shared, "the trial that read"),
+    ] {
+        let alone = run_sequence(&seq, config, |_, _| {}).unwrap();
+        assert_same_run(&alone, shared_run, what);
+    }
+    assert_ne!(
+        first_shared.poses_cam0, second_shared.poses_cam0,
+        "the seeds should move the estimate a little"
+    );
+    // Another detector shares nothing with FAST's entries.
+    run_shared(&OdometryConfig::with_detector(DetectorKind::Orb));
+    assert_eq!(shared.cache.stats().misses, 2 * frames);
+}

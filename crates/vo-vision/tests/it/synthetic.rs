@@ -151,6 +151,7 @@ fn turn_route_recovers_the_ground_truth_fast() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): GFTT on the turn, 20 s (FAST on it stays in the command)"]
 fn turn_route_recovers_the_ground_truth_gftt() {
     let m = run(static_turn().path(), DetectorKind::Gftt, "static");
     check(&m, 1.0, "static GFTT");

@@ -101,6 +101,10 @@ pub struct RunControl {
     /// Time measurements one at a time, so concurrency does not inflate them.
     #[arg(long)]
     pub exclusive_timing: bool,
+    /// Memory for extractions shared between VO jobs that read the same images with the same
+    /// detector (the trials of a unit), in MB; 0 computes every extraction. Default: 512.
+    #[arg(long, value_name = "MB")]
+    pub extraction_cache_mb: Option<usize>,
 }
 
 impl RunControl {
@@ -112,8 +116,21 @@ impl RunControl {
             exclusive_timing: self.exclusive_timing,
             out_dir,
             progress: true,
+            extraction_cache_mb: self.extraction_cache_mb,
             ..SweepOptions::default()
         })
+    }
+}
+
+/// The extraction cache's line of a sweep's summary, when it kept one.
+pub fn print_extraction_cache(outcome: &SweepOutcome) {
+    if let Some(c) = &outcome.extraction_cache {
+        println!(
+            "extraction {} frames shared between jobs, {} computed; {:.1} MB held at the end",
+            c.hits,
+            c.misses,
+            c.bytes as f64 / (1 << 20) as f64
+        );
     }
 }
 
@@ -306,6 +323,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         outcome.wall_s,
         if args.control.exclusive_timing { "exclusive" } else { "concurrent" }
     );
+    print_extraction_cache(&outcome);
     if options.shard.is_some() {
         println!(
             "records    {} (merge them with `vobench merge {}` once every shard is done)",

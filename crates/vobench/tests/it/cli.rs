@@ -1437,6 +1437,7 @@ fn reduced_paper_config(dir: &std::path::Path) -> std::path::PathBuf {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): two reproduce runs, 19 s"]
 fn reproduce_runs_again_in_a_copy_of_the_checkout() {
     let dir = tempfile::tempdir().unwrap();
     let first = dir.path().join("checkout-a");
@@ -1869,6 +1870,7 @@ fn reproduce_rejects_a_bad_experiment_with_its_key_path() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a reproduce run over a whole sequence, 15 s"]
 fn reproduce_with_kitti_uses_the_whole_sequence_and_evenly_spaced_scenes() {
     let dir = tempfile::tempdir().unwrap();
     let config = reduced_paper_config(dir.path());

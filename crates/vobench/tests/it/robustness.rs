@@ -416,6 +416,7 @@ fn small_sweep_config(dir: &Path, out: &Path) -> PathBuf {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): sweeps into failing file systems, 19 s"]
 fn sweep_into_a_read_only_or_full_file_system_fails_clearly_keeping_earlier_results() {
     let dir = tempfile::tempdir().unwrap();
     // An earlier, complete sweep: its folder must come through untouched.

@@ -1,6 +1,6 @@
 //! Rendering cost of one stereo pair at KITTI's size (1241×376, one sample per pixel): the
 //! town loop and the highway, frame 40 of each (the camera well inside the world).
-//! `cargo bench -p vo-synth --bench render`; compare two builds with
+//! `cargo bench -p vo-benches --bench render`; compare two builds with
 //! `-- --save-baseline before` and then `-- --baseline before`.
 
 use std::hint::black_box;

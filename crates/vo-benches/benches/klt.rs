@@ -3,7 +3,7 @@
 //! carried KITTI 06 frames, GFTT corners started one pixel off. `cargo bench -p vo-vision
 //! --bench klt`. Method and figures: docs/performance.md.
 
-#[path = "../tests/it/klt_cases/mod.rs"]
+#[path = "../../vo-vision/tests/it/klt_cases/mod.rs"]
 mod klt_cases;
 
 use std::hint::black_box;
