@@ -5,24 +5,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{DescriptorKind, DetectorKind, DetectorParams, StereoMatchParams, Validate, Validator};
+use crate::{
+    Degradation, DescriptorKind, DetectorKind, DetectorParams, SeverityGrid, StereoMatchParams,
+    Validate, Validator,
+};
 
-/// Salt-and-pepper noise: fraction of pixels replaced (Budzan et al. 2025, Section 3.1.3:
-/// "Additive impulsive salt and pepper noise, 30%").
-pub const PAPER_SALT_PEPPER_FRACTION: f64 = 0.30;
-/// Gaussian blur σ (px). The paper (Section 3.1.3) names blurring without a strength; its
-/// Table 5 shows blur removing almost all FAST/ORB/BRISK keypoints, which takes a strong blur.
-pub const DEFAULT_BLUR_SIGMA: f64 = 3.0;
-/// Barrel distortion coefficients on the radius normalised by the half diagonal (the paper
-/// gives none).
-pub const DEFAULT_BARREL_K1: f64 = 0.2;
-/// See [`DEFAULT_BARREL_K1`].
-pub const DEFAULT_BARREL_K2: f64 = 0.05;
-/// Contrast gain about the image mean for "brightened" (contrast up) and "darkened"
-/// (contrast down), Section 3.1.3 "contrast enhancement and reduction".
-pub const DEFAULT_CONTRAST_UP_GAIN: f64 = 1.5;
-/// See [`DEFAULT_CONTRAST_UP_GAIN`].
-pub const DEFAULT_CONTRAST_DOWN_GAIN: f64 = 0.5;
 /// The paper's Table 4 resolutions (width, height).
 pub const PAPER_RESOLUTIONS: [(u32, u32); 6] = [
     (3840, 2160),
@@ -281,135 +268,6 @@ pub enum Interpolation {
     Lanczos4,
 }
 
-/// Salt-and-pepper noise.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SaltPepperParams {
-    /// Fraction of pixels replaced, half by 0 (pepper), half by 255 (salt).
-    pub fraction: f64,
-}
-
-impl Default for SaltPepperParams {
-    fn default() -> Self {
-        Self {
-            fraction: PAPER_SALT_PEPPER_FRACTION,
-        }
-    }
-}
-
-/// Gaussian blur.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct BlurParams {
-    /// Standard deviation (pixels).
-    pub sigma: f64,
-    /// Odd kernel width; 0: 2·⌈3σ⌉ + 1.
-    pub kernel_size: u32,
-}
-
-impl Default for BlurParams {
-    fn default() -> Self {
-        Self {
-            sigma: DEFAULT_BLUR_SIGMA,
-            kernel_size: 0,
-        }
-    }
-}
-
-/// Radial barrel distortion.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct BarrelParams {
-    /// r_src = r·(1 + k1·r² + k2·r⁴), r normalised by the half diagonal, about the centre.
-    pub k1: f64,
-    /// Coefficient of r⁴ (see `k1`).
-    pub k2: f64,
-}
-
-impl Default for BarrelParams {
-    fn default() -> Self {
-        Self {
-            k1: DEFAULT_BARREL_K1,
-            k2: DEFAULT_BARREL_K2,
-        }
-    }
-}
-
-/// Contrast change about the image mean.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ContrastParams {
-    /// v' = mean + gain·(v − mean) + offset, clamped to [0, 255]; mean = the image's mean.
-    #[serde(default)]
-    pub gain: Option<f64>,
-    /// Added after the gain (grey levels).
-    #[serde(default)]
-    pub offset: f64,
-}
-
-/// An image degradation (paper Section 3.1.3), applied with the same parameters and seed to the
-/// left and the right image.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum Degradation {
-    /// The original image ("Original" in Table 5).
-    None,
-    /// Salt-and-pepper noise ("noisy" in Table 5).
-    SaltPepper(SaltPepperParams),
-    /// Gaussian blur ("blurred").
-    Blur(BlurParams),
-    /// Barrel distortion ("distorted").
-    Barrel(BarrelParams),
-    /// "Brightened": contrast enhanced (default gain 1.5 about the mean).
-    ContrastUp(ContrastParams),
-    /// "Darkened": contrast reduced (default gain 0.5 about the mean).
-    ContrastDown(ContrastParams),
-}
-
-impl Degradation {
-    /// The label of the undegraded images (`Degradation::None`), Table 5's first column.
-    pub const ORIGINAL_LABEL: &'static str = "original";
-
-    /// The paper's Table 5 column name.
-    pub fn label(&self) -> &'static str {
-        match self {
-            Self::None => Self::ORIGINAL_LABEL,
-            Self::SaltPepper(_) => "noisy",
-            Self::Blur(_) => "blurred",
-            Self::Barrel(_) => "distorted",
-            Self::ContrastUp(_) => "brightened",
-            Self::ContrastDown(_) => "darkened",
-        }
-    }
-
-    /// The contrast gain in effect (the variant's default when not given).
-    pub fn contrast_gain(&self) -> Option<f64> {
-        match self {
-            Self::ContrastUp(p) => Some(p.gain.unwrap_or(DEFAULT_CONTRAST_UP_GAIN)),
-            Self::ContrastDown(p) => Some(p.gain.unwrap_or(DEFAULT_CONTRAST_DOWN_GAIN)),
-            _ => None,
-        }
-    }
-
-    /// The original plus the five degradations of Section 3.1.3 with the defaults above.
-    pub fn paper_set() -> Vec<Degradation> {
-        vec![
-            Self::None,
-            Self::SaltPepper(SaltPepperParams::default()),
-            Self::Blur(BlurParams::default()),
-            Self::Barrel(BarrelParams::default()),
-            Self::ContrastUp(ContrastParams {
-                gain: Some(DEFAULT_CONTRAST_UP_GAIN),
-                offset: 0.0,
-            }),
-            Self::ContrastDown(ContrastParams {
-                gain: Some(DEFAULT_CONTRAST_DOWN_GAIN),
-                offset: 0.0,
-            }),
-        ]
-    }
-}
-
 /// Stereo-match quality model of the per-image measurements.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -444,6 +302,10 @@ pub struct VoRunSpec {
     /// comparison of detectors replicates over (`vobench compare`). `None`: one run per range.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub windows: Option<VoWindows>,
+    /// Degradations at increasing severities, each level applied to whole runs beside the
+    /// clean ones (severity 0): the dose-response of every detector.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub dose_response: Vec<SeverityGrid>,
 }
 
 impl Default for VoRunSpec {
@@ -452,6 +314,7 @@ impl Default for VoRunSpec {
             enabled: true,
             resolutions: vec![Resolution::Native],
             windows: None,
+            dose_response: Vec::new(),
         }
     }
 }
@@ -641,6 +504,9 @@ impl Validate for BenchConfig {
                 );
             }
         }
+        for (i, grid) in self.vo.dose_response.iter().enumerate() {
+            v.nested(&format!("vo.dose_response[{i}]"), grid);
+        }
         if self.datasets.is_empty() {
             v.error("datasets", "at least one dataset");
         }
@@ -786,51 +652,6 @@ impl Validate for DetectorSpec {
     }
 }
 
-impl Validate for Degradation {
-    fn validate(&self, v: &mut Validator) {
-        match self {
-            Self::None => {}
-            Self::SaltPepper(p) => v.range("fraction", p.fraction, 0.0, 1.0),
-            Self::Blur(p) => {
-                v.range("sigma", p.sigma, 0.05, 100.0);
-                if p.kernel_size != 0 && (p.kernel_size % 2 == 0 || p.kernel_size > 601) {
-                    v.error(
-                        "kernel_size",
-                        format!("{} must be 0 or odd ≤ 601", p.kernel_size),
-                    );
-                }
-            }
-            Self::Barrel(p) => {
-                v.range("k1", p.k1, -0.5, 2.0);
-                v.range("k2", p.k2, -0.5, 2.0);
-                // r(1 + k1 r² + k2 r⁴) must grow with r on [0, 1] to be invertible.
-                let monotone = (0..=100).all(|i| {
-                    let r = f64::from(i) / 100.0;
-                    1.0 + 3.0 * p.k1 * r * r + 5.0 * p.k2 * r.powi(4) > 0.0
-                });
-                if !monotone {
-                    v.error(
-                        "k1",
-                        "the radial map is not monotone on [0, 1] with this k1, k2",
-                    );
-                }
-            }
-            Self::ContrastUp(p) => {
-                if let Some(g) = p.gain {
-                    v.range("gain", g, 1.0, 20.0);
-                }
-                v.range("offset", p.offset, -255.0, 255.0);
-            }
-            Self::ContrastDown(p) => {
-                if let Some(g) = p.gain {
-                    v.range("gain", g, 0.0, 1.0);
-                }
-                v.range("offset", p.offset, -255.0, 255.0);
-            }
-        }
-    }
-}
-
 impl Validate for StereoEvalParams {
     fn validate(&self, v: &mut Validator) {
         v.nested("matching", &self.matching);
@@ -853,6 +674,7 @@ impl Validate for StereoEvalParams {
 mod tests {
     use super::*;
     use crate::from_json_str;
+    use crate::{BarrelParams, SaltPepperParams};
 
     #[test]
     fn default_validates_and_round_trips() {

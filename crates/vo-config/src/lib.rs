@@ -7,13 +7,17 @@
 #![warn(missing_docs)]
 
 mod bench;
+mod degradation;
 mod detector;
+mod dose;
 mod mono;
 mod odometry;
 mod validate;
 
 pub use bench::*;
+pub use degradation::*;
 pub use detector::*;
+pub use dose::{SeverityGrid, SeverityKind};
 pub use mono::*;
 pub use odometry::*;
 pub use validate::{ConfigError, Validate, Validator};

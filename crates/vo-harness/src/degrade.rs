@@ -54,6 +54,54 @@ pub fn salt_pepper(image: &GrayImage, fraction: f64, key: u64) -> GrayImage {
     out
 }
 
+/// Adds zero-mean Gaussian noise of standard deviation `sigma` (grey levels) to every pixel,
+/// rounded and clamped to [0, 255]; the normal numbers come from splitmix64 by Box–Muller.
+pub fn gaussian_noise(image: &GrayImage, sigma: f64, key: u64) -> GrayImage {
+    let mut out = image.clone();
+    if sigma <= 0.0 {
+        return out;
+    }
+    let mut state = key;
+    // A uniform number in (0, 1]: the top 53 bits, shifted off 0 so the logarithm is finite.
+    let mut uniform = || ((splitmix64(&mut state) >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
+    for pair in out.data.chunks_mut(2) {
+        let radius = sigma * (-2.0 * uniform().ln()).sqrt();
+        let angle = std::f64::consts::TAU * uniform();
+        let noise = [radius * angle.cos(), radius * angle.sin()];
+        for (v, n) in pair.iter_mut().zip(noise) {
+            *v = (f64::from(*v) + n).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}
+
+/// Horizontal motion blur: each pixel the mean of the `length` pixels centred on it along its
+/// row (`length` odd; borders replicate the edge pixel), rounded.
+pub fn motion_blur(image: &GrayImage, length: u32) -> GrayImage {
+    let (w, h) = (image.width as usize, image.height as usize);
+    let half = (length / 2) as usize;
+    if w == 0 || h == 0 || half == 0 {
+        return image.clone();
+    }
+    let count = 2 * half + 1;
+    let mut out = image.clone();
+    let mut padded = vec![0u32; w + 2 * half];
+    for y in 0..h {
+        let row = &image.data[y * w..(y + 1) * w];
+        for (i, p) in padded.iter_mut().enumerate() {
+            *p = u32::from(row[i.saturating_sub(half).min(w - 1)]);
+        }
+        let mut sum: u32 = padded[..count].iter().sum();
+        for x in 0..w {
+            out.data[y * w + x] = ((sum + count as u32 / 2) / count as u32) as u8;
+            if x + count < padded.len() {
+                sum = sum + padded[x + count] - padded[x];
+            }
+        }
+    }
+    out
+}
+
 /// Kernel width for σ when not given: 2·⌈3σ⌉ + 1.
 pub fn blur_kernel_size(sigma: f64, kernel_size: u32) -> usize {
     if kernel_size > 0 {
@@ -237,12 +285,57 @@ pub fn apply(image: &GrayImage, degradation: &Degradation, key: u64) -> GrayImag
         Degradation::ContrastUp(p) | Degradation::ContrastDown(p) => {
             contrast(image, degradation.contrast_gain().unwrap_or(1.0), p.offset)
         }
+        Degradation::GaussianNoise(p) => gaussian_noise(image, p.sigma, key),
+        Degradation::MotionBlur(p) => motion_blur(image, p.length_px),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gaussian_noise_has_the_asked_spread_and_follows_its_key() {
+        let flat = GrayImage::filled(200, 100, 128);
+        let noisy = gaussian_noise(&flat, 10.0, 7);
+        let n = noisy.data.len() as f64;
+        let mean = noisy.data.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let sd = (noisy
+            .data
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        // 20 000 samples: the mean within 0.3 and the sd within 3 % of σ.
+        assert!((mean - 128.0).abs() < 0.3, "{mean}");
+        assert!((sd - 10.0).abs() < 0.3, "{sd}");
+        assert_eq!(noisy, gaussian_noise(&flat, 10.0, 7));
+        assert_ne!(noisy, gaussian_noise(&flat, 10.0, 8));
+        assert_eq!(gaussian_noise(&flat, 0.0, 7), flat);
+    }
+
+    #[test]
+    fn motion_blur_smears_along_rows_only() {
+        let mut impulse = GrayImage::filled(21, 5, 0);
+        impulse.data[2 * 21 + 10] = 250;
+        let blurred = motion_blur(&impulse, 5);
+        let row: Vec<u8> = blurred.data[2 * 21..3 * 21].to_vec();
+        assert_eq!(&row[8..13], &[50, 50, 50, 50, 50]);
+        assert_eq!(row[7], 0);
+        assert_eq!(row[13], 0);
+        assert!(
+            blurred.data[21..2 * 21].iter().all(|&v| v == 0),
+            "other rows untouched"
+        );
+        let flat = GrayImage::filled(9, 3, 77);
+        assert_eq!(
+            motion_blur(&flat, 7),
+            flat,
+            "a constant stays (borders replicate)"
+        );
+        assert_eq!(motion_blur(&impulse, 1), impulse);
+    }
 
     fn ramp(w: u32, h: u32) -> GrayImage {
         let mut img = GrayImage::filled(w, h, 0);

@@ -5,7 +5,7 @@
 //! summarising ([`crate::summary`]) build on these.
 
 use serde::{Deserialize, Serialize};
-use vo_config::{DescriptorKind, DetectorKind, DetectorParams, Resolution};
+use vo_config::{Degradation, DescriptorKind, DetectorKind, DetectorParams, Resolution};
 
 /// What one per-image job identifies.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,6 +50,10 @@ pub struct VoJob {
     /// The window of the range the job runs on (`vo.windows`); `None`: the whole range.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<FrameWindow>,
+    /// The degradation of every image of the run (a level of `vo.dose_response`); `None`: the
+    /// clean images. Written only when set, so the ids of clean runs are those made before.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub degradation: Option<Degradation>,
 }
 
 fn is_zero(v: &u32) -> bool {
@@ -153,6 +157,15 @@ impl std::fmt::Display for MissingJob {
             Some(e) => write!(f, ": failed: {e}"),
             None => write!(f, ": no record"),
         }
+    }
+}
+
+/// A degradation as a method label shows it: a severity grid's kind and level (`blur 2`,
+/// `salt_pepper 0.05`), or the degradation's Table 5 name.
+pub fn degradation_label(d: &Degradation) -> String {
+    match vo_config::SeverityKind::of(d) {
+        Some((kind, level)) => format!("{} {level}", kind.name()),
+        None => d.label().to_string(),
     }
 }
 

@@ -12,6 +12,7 @@
 //! - [`isolated`] (memory measured alone), [`shard`] (costs and the split into shards),
 //!   [`summary`] (group means), [`units`] (a metric over methods × units × trials, for
 //!   comparisons), [`synthetic`] (rendered datasets);
+//! - [`dose`] (dose-response curves over the units, above [`units`]);
 //! - the crate's error, [`sweep::HarnessError`], built from the errors of those before it;
 //! - [`plan`] (the jobs of a config), [`run_folder`] (a run's files, the merge);
 //! - [`sweep`] (running a sweep), at the top.
@@ -19,6 +20,7 @@
 #![warn(missing_docs)]
 
 pub mod degrade;
+pub mod dose;
 mod error;
 pub mod isolated;
 pub mod job;

@@ -125,6 +125,52 @@ impl StereoDataset for ResizedDataset<'_> {
     }
 }
 
+/// A dataset whose images are degraded as they are read (a VO job's `degradation`): both images
+/// of a frame with the same parameters and independent noise streams keyed on `seed` (the
+/// trial's), the frame number, the repeat and the side, as the per-image jobs are.
+pub struct DegradedDataset<'a> {
+    /// The dataset read.
+    pub inner: &'a dyn StereoDataset,
+    /// What is done to every image.
+    pub degradation: &'a vo_config::Degradation,
+    /// The noise streams' seed.
+    pub seed: u64,
+    /// The job's repeat, in the noise key.
+    pub repeat: u32,
+}
+
+impl StereoDataset for DegradedDataset<'_> {
+    fn name(&self) -> String {
+        format!("{} degraded", self.inner.name())
+    }
+    fn rig(&self) -> &StereoRig {
+        self.inner.rig()
+    }
+    fn len(&self) -> usize {
+        self.inner.len()
+    }
+    fn frame_number(&self, i: usize) -> usize {
+        self.inner.frame_number(i)
+    }
+    fn timestamp(&self, i: usize) -> f64 {
+        self.inner.timestamp(i)
+    }
+    fn load(&self, i: usize) -> Result<StereoFrame, DatasetError> {
+        let mut f = self.inner.load(i)?;
+        let frame = self.inner.frame_number(i);
+        let key = |side| noise_key(self.seed, frame, self.repeat, side);
+        f.left = degrade::apply(&f.left, self.degradation, key(Side::Left));
+        f.right = degrade::apply(&f.right, self.degradation, key(Side::Right));
+        Ok(f)
+    }
+    fn ground_truth(&self) -> Option<&[Pose]> {
+        self.inner.ground_truth()
+    }
+    fn notes(&self) -> &[String] {
+        self.inner.notes()
+    }
+}
+
 /// Frames `[start, start + frames)` of a dataset as a dataset of their own, for a VO job on one
 /// window of a range.
 pub struct WindowedDataset<'a> {
@@ -493,14 +539,19 @@ pub struct VoCheckpointing {
 
 /// What names a VO job's images for the extraction cache ([`vo_vision::odometry::SharedExtraction`]):
 /// the job without what does not change its images — its trial (which changes only what
-/// follows extraction), its window (a window's frames are the range's), its detector and
+/// follows extraction, unless the degradation is random), its window (a window's frames are the range's), its detector and
 /// descriptor (the cache keys extractions by those itself) — with the dataset read and the
 /// resampling filter. Every other field of the job counts, so one added later that changes the
 /// images keeps their entries apart. Two jobs with the same source read the same images under
 /// the same frame numbers.
 pub(crate) fn extraction_source(config: &BenchConfig, job: &VoJob, dataset: &str) -> String {
     let images = VoJob {
-        trial: 0,
+        // Random degradations draw their noise from the trial's seed: each trial its images.
+        trial: if job.degradation.as_ref().is_some_and(|d| d.is_random()) {
+            job.trial
+        } else {
+            0
+        },
         window: None,
         detector: vo_config::DetectorKind::Orb,
         descriptor: vo_config::DescriptorKind::Orb,
@@ -561,6 +612,17 @@ pub fn measure_vo(
         dataset
     } else {
         &resized
+    };
+    // Degraded at the run's size, as the per-image jobs are; the noise follows the trial.
+    let degraded = job.degradation.as_ref().map(|degradation| DegradedDataset {
+        inner: ds,
+        degradation,
+        seed: vo_config::trial_seed(config.seed, job.trial),
+        repeat: job.repeat,
+    });
+    let ds: &dyn StereoDataset = match &degraded {
+        Some(d) => d,
+        None => ds,
     };
     let mut odo = OdometryConfig {
         detector: job.detector,
@@ -624,6 +686,11 @@ pub fn measure_vo(
         peak_memory_mb: crate::sysstat::peak_memory_mb(),
         frame_timings: output.records.iter().map(|r| r.timings).collect(),
         series,
-        seeds: Some(RunSeeds::new(odo.pnp.seed)),
+        seeds: Some(
+            match degraded.as_ref().filter(|d| d.degradation.is_random()) {
+                Some(d) => RunSeeds::new(odo.pnp.seed).with_degradation_noise(d.seed),
+                None => RunSeeds::new(odo.pnp.seed),
+            },
+        ),
     })
 }

@@ -64,6 +64,7 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
             .saturating_mul(pairings)
             .saturating_mul(n(config.vo.resolutions.len()))
             .saturating_mul(u64::from(config.trials))
+            .saturating_mul(n(vo_degradations(config).len()))
     } else {
         0
     };
@@ -106,6 +107,20 @@ fn vo_units(config: &BenchConfig, shape: &DatasetShape) -> Vec<Option<FrameWindo
                 frames: length,
             })
         })
+        .collect()
+}
+
+/// The image degradations VO runs are made with: the clean images, then every level of every
+/// severity grid (`vo.dose_response`).
+fn vo_degradations(config: &BenchConfig) -> Vec<Option<vo_config::Degradation>> {
+    std::iter::once(None)
+        .chain(
+            config
+                .vo
+                .dose_response
+                .iter()
+                .flat_map(|grid| grid.degradations().map(Some)),
+        )
         .collect()
 }
 
@@ -178,6 +193,7 @@ pub fn plan_jobs(
                 })
                 .collect()
         };
+    let vo_degradations = vo_degradations(config);
     for repeat in 0..config.repeats {
         for e in experiments.iter().filter(|e| e.vo) {
             for (di, shape) in shapes.iter().enumerate() {
@@ -188,27 +204,30 @@ pub fn plan_jobs(
                 for (det, descriptors) in detectors_of(e) {
                     for descriptor in descriptors {
                         for &resolution in &config.vo.resolutions {
-                            for window in &units {
-                                for trial in 0..config.trials {
-                                    let s = JobSpec::Vo(VoJob {
-                                        dataset: shape.name.clone(),
-                                        detector: det.detector,
-                                        descriptor,
-                                        resolution,
-                                        repeat,
-                                        trial,
-                                        window: *window,
-                                    });
-                                    jobs.push(PlannedJob {
-                                        id: id_of(&s, &det.params)?,
-                                        spec: s,
-                                        params: det.params.clone(),
-                                        dataset_index: di,
-                                        frame_index: window.map_or(0, |w| w.start),
-                                        frames: window
-                                            .map_or(shape.range_frames.len(), |w| w.frames),
-                                        megapixels: megapixels(resolution, shape.native_size),
-                                    });
+                            for degradation in &vo_degradations {
+                                for window in &units {
+                                    for trial in 0..config.trials {
+                                        let s = JobSpec::Vo(VoJob {
+                                            dataset: shape.name.clone(),
+                                            detector: det.detector,
+                                            descriptor,
+                                            resolution,
+                                            repeat,
+                                            trial,
+                                            window: *window,
+                                            degradation: degradation.clone(),
+                                        });
+                                        jobs.push(PlannedJob {
+                                            id: id_of(&s, &det.params)?,
+                                            spec: s,
+                                            params: det.params.clone(),
+                                            dataset_index: di,
+                                            frame_index: window.map_or(0, |w| w.start),
+                                            frames: window
+                                                .map_or(shape.range_frames.len(), |w| w.frames),
+                                            megapixels: megapixels(resolution, shape.native_size),
+                                        });
+                                    }
                                 }
                             }
                         }

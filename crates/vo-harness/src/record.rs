@@ -153,6 +153,10 @@ pub struct VoMeasurement {
 pub struct RunSeeds {
     /// The RANSAC sample generator's (`odometry.pnp.seed`; `rust_p3p` only).
     pub ransac: String,
+    /// The degradation noise's, for a run with a random degradation (each image's stream is
+    /// keyed on it, the frame number, the repeat and the side).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub degradation_noise: Option<String>,
 }
 
 impl RunSeeds {
@@ -160,7 +164,14 @@ impl RunSeeds {
     pub fn new(ransac: u64) -> Self {
         Self {
             ransac: format!("{ransac:016x}"),
+            degradation_noise: None,
         }
+    }
+
+    /// With the degradation noise's seed.
+    pub fn with_degradation_noise(mut self, seed: u64) -> Self {
+        self.degradation_noise = Some(format!("{seed:016x}"));
+        self
     }
 }
 

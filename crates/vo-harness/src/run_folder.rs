@@ -140,7 +140,10 @@ fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry 
             detector: j.detector,
             descriptor: j.descriptor,
             resolution: j.resolution.label(),
-            degradation: "original".into(),
+            degradation: j
+                .degradation
+                .as_ref()
+                .map_or_else(|| "original".into(), crate::job::degradation_label),
             repeat: j.repeat,
             cost_s,
             shard,

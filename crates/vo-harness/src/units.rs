@@ -11,8 +11,9 @@ use vo_config::Resolution;
 use crate::job::VoJob;
 use crate::record::{Record, VoMeasurement};
 
-/// What is compared.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// What is compared (serialised by its [`UnitMetric::name`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum UnitMetric {
     /// APE translation RMSE after SE(3) Umeyama alignment (mm).
     Ape,
@@ -131,7 +132,8 @@ pub enum UnitTableError {
 }
 
 /// The method label of a VO job: the detector as the paper names it (FAST, ORB; XFeat), its
-/// descriptor after a slash when not its own, its resolution when not native.
+/// descriptor after a slash when not its own, its resolution when not native, its degradation
+/// when degraded.
 pub fn method_label(job: &VoJob) -> String {
     let upper = |name: &str| match name {
         "xfeat" => "XFeat".to_string(),
@@ -143,6 +145,9 @@ pub fn method_label(job: &VoJob) -> String {
     }
     if job.resolution != Resolution::Native {
         label = format!("{label} @{}", job.resolution.label());
+    }
+    if let Some(d) = &job.degradation {
+        label = format!("{label} {}", crate::job::degradation_label(d));
     }
     label
 }
@@ -226,7 +231,7 @@ pub fn unit_table(records: &[Record], metric: UnitMetric) -> Result<UnitTable, U
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::job::FrameWindow;
     use crate::record::{Timing, VoAccuracy};
@@ -239,8 +244,22 @@ mod tests {
         repeat: u32,
         ape_m: f64,
     ) -> Record {
+        vo_record(detector, window, trial, repeat, ape_m, None, 1)
+    }
+
+    /// A VO record of a 10-frame window with the given APE (m), degradation and lost frames
+    /// (also for the modules above this one).
+    pub(crate) fn vo_record(
+        detector: DetectorKind,
+        window: usize,
+        trial: u32,
+        repeat: u32,
+        ape_m: f64,
+        degradation: Option<vo_config::Degradation>,
+        lost_frames: usize,
+    ) -> Record {
         Record::Vo {
-            job_id: format!("{detector}-{window}-{trial}-{repeat}"),
+            job_id: format!("{detector}-{window}-{trial}-{repeat}-{degradation:?}"),
             timing: Timing::Concurrent,
             wall_ms: None,
             job: VoJob {
@@ -250,6 +269,7 @@ mod tests {
                 resolution: Resolution::Native,
                 repeat,
                 trial,
+                degradation,
                 window: Some(FrameWindow {
                     index: window,
                     first_frame: 10 * window,
@@ -262,7 +282,7 @@ mod tests {
                 width: 100,
                 height: 50,
                 frames: 10,
-                lost_frames: 1,
+                lost_frames,
                 mean_keypoints_left: 0.0,
                 mean_stereo_matches: 0.0,
                 mean_pnp_inliers: 0.0,
@@ -283,6 +303,16 @@ mod tests {
                 series: None,
                 seeds: None,
             },
+        }
+    }
+
+    #[test]
+    fn a_metric_serialises_as_its_name() {
+        for m in UnitMetric::ALL {
+            assert_eq!(
+                serde_json::to_string(&m).unwrap(),
+                format!("\"{}\"", m.name())
+            );
         }
     }
 

@@ -52,6 +52,9 @@ enum Command {
     /// Which detectors a sweep's VO runs tell apart: per detector the mean with a bootstrap
     /// interval over units (windows, sequences), paired tests with Holm's correction, letters.
     Compare(commands::compare::Args),
+    /// Each detector's metric against the severity of the degradations of a sweep's severity
+    /// grids (vo.dose_response): intervals over units, breakdown severities, robustness.
+    DoseResponse(commands::dose_response::Args),
     /// Run a sweep on a Slurm cluster as an array job (submit), and follow it (status).
     Slurm(commands::slurm::Args),
     /// Time the stereo odometry per frame against OpenCV's detect + describe floor, per
@@ -84,6 +87,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => commands::sweep::run(args),
         Command::Merge(args) => commands::merge::run(args),
         Command::Compare(args) => commands::compare::run(args),
+        Command::DoseResponse(args) => commands::dose_response::run(args),
         Command::Slurm(args) => commands::slurm::run(args),
         Command::Bench(args) => commands::bench::run(args),
         Command::Reproduce(args) => commands::reproduce::run(args),

@@ -214,3 +214,108 @@ fn a_window_longer_than_the_range_is_refused_before_any_job_runs() {
     assert!(message.contains("11"), "{message}");
     assert!(e.is_bad_input());
 }
+
+#[test]
+fn severity_grids_degrade_whole_runs_with_noise_that_follows_the_trial() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = config(0, 8, 2, Some(3));
+    config.detectors.truncate(1);
+    config.vo.dose_response = vec![
+        vo_config::SeverityGrid {
+            kind: vo_config::SeverityKind::Blur,
+            levels: vec![2.0, 6.0],
+        },
+        vo_config::SeverityGrid {
+            kind: vo_config::SeverityKind::GaussianNoise,
+            levels: vec![12.0],
+        },
+    ];
+    let plan = plan_config(&config, tmp.path(), None, None, false).unwrap();
+    assert_eq!(
+        plan.jobs.len(),
+        3 * 2 * 4,
+        "windows × trials × (clean + three levels)"
+    );
+    let (records, outcome) = sweep_with_cache(&config, tmp.path(), "cached", None);
+    assert_eq!(records.len(), 24);
+    // The second trial of each of the 3 clean and 6 blurred windows reads the first's
+    // extraction (9 × 3 frames); the noisy ones draw their noise per trial and share none.
+    let stats = outcome.extraction_cache.expect("trials share a cache");
+    assert_eq!(stats.hits, 9 * 3, "{stats:?}");
+
+    let find = |degradation: Option<&str>, window: usize, trial: u32| {
+        records
+            .iter()
+            .find_map(|r| match r {
+                Record::Vo {
+                    job, measurement, ..
+                } if job.trial == trial
+                    && job.window.is_some_and(|w| w.index == window)
+                    && job
+                        .degradation
+                        .as_ref()
+                        .map(vo_harness::job::degradation_label)
+                        .as_deref()
+                        == degradation =>
+                {
+                    Some(measurement.clone())
+                }
+                _ => None,
+            })
+            .unwrap()
+    };
+    for window in 0..3 {
+        let keypoints = |d| find(d, window, 0).mean_keypoints_left;
+        let (clean, mild, strong) = (
+            keypoints(None),
+            keypoints(Some("blur 2")),
+            keypoints(Some("blur 6")),
+        );
+        assert!(
+            clean > mild && mild > strong,
+            "window {window}: FAST keypoints {clean} > {mild} > {strong} with more blur"
+        );
+        // Noise is drawn from the trial's seed: the two trials see other images.
+        let (noisy_0, noisy_1) = (
+            find(Some("gaussian_noise 12"), window, 0),
+            find(Some("gaussian_noise 12"), window, 1),
+        );
+        assert_ne!(noisy_0.mean_keypoints_left, noisy_1.mean_keypoints_left);
+        let noise_seeds = |m: &vo_harness::record::VoMeasurement| {
+            m.seeds.as_ref().unwrap().degradation_noise.clone()
+        };
+        assert_eq!(
+            noise_seeds(&noisy_1),
+            Some(format!("{:016x}", trial_seed(config.seed, 1)))
+        );
+        assert_eq!(noise_seeds(&find(Some("blur 2"), window, 1)), None);
+    }
+    // The cache changes nothing but the time, noise or not.
+    let (uncached, _) = sweep_with_cache(&config, tmp.path(), "uncached", Some(0));
+    let by_id = |rs: &[Record]| -> BTreeMap<String, serde_json::Value> {
+        rs.iter()
+            .map(|r| (r.job_id().to_string(), non_timing(r)))
+            .collect()
+    };
+    assert_eq!(by_id(&records), by_id(&uncached));
+
+    // The curves: FAST under blur (0, 2, 6) and under noise (0, 12), on three units.
+    let curves =
+        vo_harness::dose::dose_response(&records, &vo_harness::dose::DoseOptions::default())
+            .unwrap();
+    let shape: Vec<(vo_config::SeverityKind, Vec<f64>)> = curves
+        .iter()
+        .map(|c| (c.kind, c.levels.iter().map(|l| l.level).collect()))
+        .collect();
+    assert_eq!(
+        shape,
+        [
+            (vo_config::SeverityKind::Blur, vec![0.0, 2.0, 6.0]),
+            (vo_config::SeverityKind::GaussianNoise, vec![0.0, 12.0]),
+        ]
+    );
+    assert!(curves.iter().all(|c| c
+        .levels
+        .iter()
+        .all(|l| l.value.units == 3 && l.value.trials == 6)));
+}

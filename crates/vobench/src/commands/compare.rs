@@ -37,7 +37,7 @@ pub struct Args {
     pub json: bool,
 }
 
-fn parse_metric(s: &str) -> Result<UnitMetric, String> {
+pub(crate) fn parse_metric(s: &str) -> Result<UnitMetric, String> {
     UnitMetric::from_name(s).ok_or_else(|| {
         let names: Vec<&str> = UnitMetric::ALL.iter().map(|m| m.name()).collect();
         format!("not a metric: {s:?} (one of {})", names.join(", "))
@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn records_path(run: &Path) -> PathBuf {
+pub(crate) fn records_path(run: &Path) -> PathBuf {
     if run.is_dir() {
         run.join("records.jsonl")
     } else {
@@ -138,7 +138,7 @@ fn compare(path: &Path, table: &UnitTable, options: &ComparisonOptions) -> anyho
 }
 
 /// A number for a table: three significant digits, no exponent for everyday magnitudes.
-fn num(x: f64) -> String {
+pub(crate) fn num(x: f64) -> String {
     if x == 0.0 || !x.is_finite() {
         return format!("{x}");
     }

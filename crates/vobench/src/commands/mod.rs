@@ -2,6 +2,7 @@ pub mod bench;
 pub mod check_timings;
 pub mod compare;
 pub mod convert;
+pub mod dose_response;
 pub mod eval;
 pub mod info;
 pub mod measure_memory;

@@ -886,6 +886,7 @@ mod tests {
                 resolution: Resolution::Native,
                 repeat: 0,
                 trial: 0,
+                degradation: None,
                 window: None,
             },
             measurement: VoMeasurement {

@@ -111,3 +111,57 @@ fn three_windows_cannot_resolve_a_pair_and_the_tables_say_so() {
     assert_eq!(code, 3, "{stderr}");
     assert!(stderr.contains("nothing-here"), "{stderr}");
 }
+
+#[test]
+fn dose_response_prints_each_detectors_curve_and_writes_its_csv() {
+    let tmp = tempfile::tempdir().unwrap();
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config = serde_json::json!({
+        "name": "dose-test",
+        "datasets": [{ "name": "kitti06", "kitti_root": kitti.to_string_lossy(), "sequence": "06",
+                       "first": 0, "last": 5 }],
+        "detectors": [{ "detector": "fast" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"], "windows": { "length_frames": 3 },
+                "dose_response": [{ "kind": "motion_blur", "levels": [9] }] },
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
+    });
+    let path = tmp.path().join("dose-test.json");
+    std::fs::write(&path, config.to_string()).unwrap();
+    let out = tmp.path().join("run");
+    let (code, stdout, stderr) = run(&[
+        "sweep",
+        path.to_str().unwrap(),
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let csv = tmp.path().join("dose.csv");
+    let (code, stdout, stderr) = run(&[
+        "dose-response",
+        out.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("## FAST under motion_blur"), "{stdout}");
+    assert!(stdout.contains("| 0 (clean) |"), "{stdout}");
+    assert!(stdout.contains("| 9 |"), "{stdout}");
+    assert!(stdout.contains("robustness"), "{stdout}");
+    let csv = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(
+        rows.len(),
+        3,
+        "a header, the clean level and one severity: {csv}"
+    );
+    assert!(rows[2].starts_with("\"FAST\",motion_blur,9,"), "{csv}");
+
+    // A share outside (0, 1] is bad input (exit 3).
+    let (code, _, stderr) = run(&["dose-response", out.to_str().unwrap(), "--lost-share", "0"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("--lost-share"), "{stderr}");
+}

@@ -1,0 +1,200 @@
+//! `vobench dose-response RUN_DIR`: each detector's metric against the severity of the
+//! degradations a sweep applied to whole VO runs (`vo.dose_response`), with intervals over
+//! units, the breakdown severity and a robustness score (`vo_harness::dose`).
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+use vo_harness::dose::{
+    dose_response, DoseCurve, DoseOptions, DEFAULT_BREAKDOWN_ERROR_MULTIPLE,
+    DEFAULT_BREAKDOWN_LOST_SHARE,
+};
+use vo_harness::units::UnitMetric;
+use vo_metrics::comparison::{BootstrapOptions, CiMethod, DEFAULT_RESAMPLES, DEFAULT_SEED};
+
+use super::compare::{num, parse_metric, records_path};
+use crate::exit::bad_input;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A sweep's run folder (its records.jsonl), or a records.jsonl file.
+    pub run: PathBuf,
+    /// The metric against severity: ape, t_rel, rpe, frame_ms, lost (lower is better).
+    #[arg(long, default_value = "ape", value_parser = parse_metric)]
+    pub metric: UnitMetric,
+    /// A level breaks the runs when they lose more than this share of their frames.
+    #[arg(long, default_value_t = DEFAULT_BREAKDOWN_LOST_SHARE)]
+    pub lost_share: f64,
+    /// … or when the metric exceeds this multiple of the clean runs'.
+    #[arg(long, default_value_t = DEFAULT_BREAKDOWN_ERROR_MULTIPLE)]
+    pub error_multiple: f64,
+    /// Bootstrap resamples of each interval.
+    #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
+    pub resamples: usize,
+    /// Seed of the bootstrap's resampling.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+    /// Also write the curves as CSV (one row per method, degradation and level).
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Print the curves as JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    records: String,
+    metric: &'static str,
+    caption: &'static str,
+    options: &'a DoseOptions,
+    curves: &'a [DoseCurve],
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.lost_share > 0.0 && args.lost_share <= 1.0) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--lost-share {}: a share in (0, 1]",
+            args.lost_share
+        )));
+    }
+    if !(args.error_multiple > 1.0 && args.error_multiple.is_finite()) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--error-multiple {}: a multiple above 1",
+            args.error_multiple
+        )));
+    }
+    let path = records_path(&args.run);
+    let records = super::reproduce::read_records(&path).map_err(bad_input)?;
+    let options = DoseOptions {
+        metric: args.metric,
+        lost_share: args.lost_share,
+        error_multiple: args.error_multiple,
+        bootstrap: BootstrapOptions {
+            resamples: args.resamples,
+            seed: args.seed,
+            method: CiMethod::Bca,
+            ..BootstrapOptions::default()
+        },
+    };
+    options
+        .bootstrap
+        .validate()
+        .map_err(|e| bad_input(anyhow::Error::new(e)))?;
+    let curves = dose_response(&records, &options)
+        .map_err(|e| bad_input(anyhow::Error::new(e).context(path.display().to_string())))?;
+    if let Some(csv) = &args.csv {
+        vo_dataset::write_atomic(csv, to_csv(&curves).as_bytes())
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", csv.display()))?;
+    }
+    let report = Report {
+        records: path.display().to_string(),
+        metric: args.metric.name(),
+        caption: args.metric.caption(),
+        options: &options,
+        curves: &curves,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", to_markdown(&report));
+    }
+    Ok(())
+}
+
+fn breakdown_text(c: &DoseCurve) -> String {
+    let by_trial: Vec<String> = c
+        .breakdown_by_trial
+        .iter()
+        .map(|b| b.map_or_else(|| "none".into(), |l| l.to_string()))
+        .collect();
+    let overall = c
+        .breakdown
+        .map_or_else(|| "none within the grid".into(), |l| l.to_string());
+    if by_trial.len() > 1 {
+        format!("{overall} (trials: {})", by_trial.join(", "))
+    } else {
+        overall
+    }
+}
+
+fn to_markdown(r: &Report) -> String {
+    let o = r.options;
+    let mut out = format!(
+        "# Dose-response: {}, lower is better\n\nrecords: {}. A level breaks the runs when \
+         they lose more than {} % of their frames or the metric exceeds {}× the clean runs'; \
+         robustness is the area under min(1, clean / value) over severity (0 from the breakdown \
+         on), over the largest severity.\n",
+        r.caption,
+        r.records,
+        100.0 * o.lost_share,
+        o.error_multiple
+    );
+    for c in r.curves {
+        out.push_str(&format!(
+            "\n## {} under {}\n\n| {} | mean [95 % CI] | trials × units | lost (%) | |\n|---|---|---|---|---|\n",
+            c.method,
+            c.kind.name(),
+            c.kind.level_name()
+        ));
+        for l in &c.levels {
+            let s = &l.value;
+            let ci =
+                s.ci.as_ref()
+                    .map(|ci| format!(" [{}, {}]", num(ci.low), num(ci.high)))
+                    .unwrap_or_default();
+            // Levels as configured (`9`, `0.05`), not rounded to significant digits.
+            let level = if l.level == 0.0 {
+                "0 (clean)".to_string()
+            } else {
+                l.level.to_string()
+            };
+            out.push_str(&format!(
+                "| {level} | {}{ci} | {} × {} | {} | {} |\n",
+                num(s.mean),
+                s.trials / s.units.max(1),
+                s.units,
+                num(l.lost_percent),
+                if l.broken { "broken" } else { "" }
+            ));
+        }
+        out.push_str(&format!(
+            "\nbreakdown: {}; robustness {:.3}\n",
+            breakdown_text(c),
+            c.robustness
+        ));
+    }
+    out
+}
+
+fn to_csv(curves: &[DoseCurve]) -> String {
+    let mut out = String::from(
+        "method,degradation,level,mean,ci_low,ci_high,units,trials,lost_percent,broken,breakdown,robustness\n",
+    );
+    let quote = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
+    for c in curves {
+        for l in &c.levels {
+            let (lo, hi) = l
+                .value
+                .ci
+                .as_ref()
+                .map_or((String::new(), String::new()), |ci| {
+                    (ci.low.to_string(), ci.high.to_string())
+                });
+            out.push_str(&format!(
+                "{},{},{},{},{lo},{hi},{},{},{},{},{},{}\n",
+                quote(&c.method),
+                c.kind.name(),
+                l.level,
+                l.value.mean,
+                l.value.units,
+                l.value.trials,
+                l.lost_percent,
+                l.broken,
+                c.breakdown.map(|b| b.to_string()).unwrap_or_default(),
+                c.robustness
+            ));
+        }
+    }
+    out
+}
