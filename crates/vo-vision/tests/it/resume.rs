@@ -44,19 +44,24 @@ fn resumed_from_every_checkpoint(seq: &KittiSequence, config: &OdometryConfig, e
     }
 }
 
+/// The carried KITTI 06 frames, all of them.
+fn carried_frames() -> KittiSequence {
+    KittiSequence::open(
+        &carried_kitti_root(),
+        "06",
+        CameraPair::Gray,
+        FrameSelection::default(),
+    )
+    .unwrap()
+}
+
 fn seq_len(seq: &KittiSequence) -> usize {
     vo_dataset::StereoDataset::len(seq)
 }
 
 #[test]
 fn resumed_runs_equal_the_uninterrupted_run() {
-    let seq = KittiSequence::open(
-        &carried_kitti_root(),
-        "06",
-        CameraPair::Gray,
-        FrameSelection::default(),
-    )
-    .unwrap();
+    let seq = carried_frames();
     // FAST+ORB (binary descriptors) on all frames, SIFT (float descriptors) on a few.
     resumed_from_every_checkpoint(&seq, &OdometryConfig::with_detector(DetectorKind::Fast), 3);
     let few = KittiSequence::open(
@@ -91,13 +96,7 @@ fn resumed_after_lost_frames_equals_the_uninterrupted_run() {
 
 #[test]
 fn a_checkpoint_of_another_run_is_refused() {
-    let seq = KittiSequence::open(
-        &carried_kitti_root(),
-        "06",
-        CameraPair::Gray,
-        FrameSelection::default(),
-    )
-    .unwrap();
+    let seq = carried_frames();
     let config = OdometryConfig::with_detector(DetectorKind::Fast);
     let mut first = None;
     run_sequence_checkpointed(
@@ -158,13 +157,7 @@ fn runs_sharing_their_extractions_equal_the_runs_alone() {
     use vo_vision::odometry::{ExtractionCache, SharedExtraction};
     use vo_vision::runner::run_sequence_shared;
 
-    let seq = KittiSequence::open(
-        &carried_kitti_root(),
-        "06",
-        CameraPair::Gray,
-        FrameSelection::default(),
-    )
-    .unwrap();
+    let seq = carried_frames();
     let frames = seq_len(&seq) as u64;
     // Two trials (RANSAC seeds) of FAST, on two threads: the second trial's frames are all
     // read from the first's extraction, and their first temporal search then runs after it,

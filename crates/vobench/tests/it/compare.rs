@@ -29,7 +29,13 @@ fn windowed_sweep(dir: &Path) -> std::path::PathBuf {
         "vo": { "enabled": true, "resolutions": ["native"], "windows": { "length_frames": 3 } },
         "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
     });
-    let path = dir.join("compare-test.json");
+    sweep(dir, &config)
+}
+
+/// Runs `vobench sweep` on `config` (written beside its run folder) with two workers; returns
+/// the run folder.
+fn sweep(dir: &Path, config: &serde_json::Value) -> std::path::PathBuf {
+    let path = dir.join("config.json");
     std::fs::write(&path, config.to_string()).unwrap();
     let out = dir.join("run");
     let (code, stdout, stderr) = run(&[
@@ -127,18 +133,7 @@ fn dose_response_prints_each_detectors_curve_and_writes_its_csv() {
                 "dose_response": [{ "kind": "motion_blur", "levels": [9] }] },
         "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
     });
-    let path = tmp.path().join("dose-test.json");
-    std::fs::write(&path, config.to_string()).unwrap();
-    let out = tmp.path().join("run");
-    let (code, stdout, stderr) = run(&[
-        "sweep",
-        path.to_str().unwrap(),
-        "--jobs",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let out = sweep(tmp.path(), &config);
     let csv = tmp.path().join("dose.csv");
     let (code, stdout, stderr) = run(&[
         "dose-response",
