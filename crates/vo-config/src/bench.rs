@@ -361,6 +361,26 @@ pub struct ExperimentSpec {
     pub per_image: bool,
     /// Full VO runs of the slice's datasets × detectors × descriptors at `vo.resolutions`.
     pub vo: bool,
+    /// This experiment's VO runs cut into windows, in place of `vo.windows`: one config can hold
+    /// whole runs (for tables of whole routes) and windowed ones (the units a comparison
+    /// replicates over). Windows of a range share their frames' extraction with its whole run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub windows: Option<VoWindows>,
+    /// Trials of this experiment's VO jobs, in place of `trials`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trials: Option<u32>,
+}
+
+impl ExperimentSpec {
+    /// The windows this experiment's VO runs are cut into: its own, else the config's.
+    pub fn vo_windows<'a>(&'a self, config: &'a BenchConfig) -> Option<&'a VoWindows> {
+        self.windows.as_ref().or(config.vo.windows.as_ref())
+    }
+
+    /// Trials of each of this experiment's VO jobs: its own, else the config's.
+    pub fn vo_trials(&self, config: &BenchConfig) -> u32 {
+        self.trials.unwrap_or(config.trials)
+    }
 }
 
 impl Default for ExperimentSpec {
@@ -375,6 +395,8 @@ impl Default for ExperimentSpec {
             degradations: Vec::new(),
             per_image: true,
             vo: false,
+            windows: None,
+            trials: None,
         }
     }
 }
@@ -493,15 +515,28 @@ impl Validate for BenchConfig {
         }
         v.range("repeats", self.repeats, 1, 1000);
         v.range("trials", self.trials, 1, 1000);
-        if let Some(w) = &self.vo.windows {
-            if w.length_frames < MIN_WINDOW_FRAMES {
-                v.error(
-                    "vo.windows.length_frames",
-                    format!(
-                        "{}: a window needs at least {MIN_WINDOW_FRAMES} frames",
-                        w.length_frames
-                    ),
-                );
+        let windows = |v: &mut Validator, key: &str, w: &Option<VoWindows>| {
+            if let Some(w) = w {
+                if w.length_frames < MIN_WINDOW_FRAMES {
+                    v.error(
+                        key,
+                        format!(
+                            "{}: a window needs at least {MIN_WINDOW_FRAMES} frames",
+                            w.length_frames
+                        ),
+                    );
+                }
+            }
+        };
+        windows(v, "vo.windows.length_frames", &self.vo.windows);
+        for (i, e) in self.experiments.iter().enumerate() {
+            windows(
+                v,
+                &format!("experiments[{i}].windows.length_frames"),
+                &e.windows,
+            );
+            if let Some(trials) = e.trials {
+                v.range(&format!("experiments[{i}].trials"), trials, 1, 1000);
             }
         }
         for (i, grid) in self.vo.dose_response.iter().enumerate() {
@@ -729,6 +764,21 @@ mod tests {
             from_json_str::<BenchConfig>(r#"{"vo": {"windows": {"length_frames": 2}}}"#, "b.json")
                 .unwrap_err();
         assert_eq!(e.path, "b.json: vo.windows.length_frames", "{e}");
+        let e = from_json_str::<BenchConfig>(
+            r#"{"experiments": [{"vo": true}, {"vo": true, "trials": 0}]}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert_eq!(e.path, "b.json: experiments[1].trials", "{e}");
+        let e = from_json_str::<BenchConfig>(
+            r#"{"experiments": [{"vo": true, "windows": {"length_frames": 1}}]}"#,
+            "b.json",
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.path, "b.json: experiments[0].windows.length_frames",
+            "{e}"
+        );
         let e = from_json_str::<BenchConfig>(
             r#"{"vo": {"windows": {"length_frames": 10, "overlap": 5}}}"#,
             "b.json",

@@ -52,12 +52,15 @@ pub enum HarnessError {
         /// The sequence's name.
         sequence: String,
     },
-    /// `vo.windows` asks for windows longer than a dataset's range.
+    /// `vo.windows` (or an experiment's `windows`) asks for windows longer than a dataset's
+    /// range.
     #[error(
-        "vo.windows.length_frames: {length} frames is longer than datasets[{index}] ({dataset}), \
-         whose range has {frames}"
+        "{key}: {length} frames is longer than datasets[{index}] ({dataset}), whose range has \
+         {frames}"
     )]
     WindowTooLong {
+        /// The config key that asks for the windows.
+        key: String,
         /// Position of the dataset in the config's `datasets`.
         index: usize,
         /// The dataset's name.

@@ -20,6 +20,7 @@
 #![warn(missing_docs)]
 
 pub mod degrade;
+pub mod dispatch;
 pub mod dose;
 mod error;
 pub mod isolated;

@@ -564,6 +564,36 @@ pub(crate) fn extraction_source(config: &BenchConfig, job: &VoJob, dataset: &str
     )
 }
 
+/// The odometry a VO job runs: the job's detector, descriptor and parameters, its trial's
+/// RANSAC seed, defaults otherwise.
+fn vo_odometry_config(job: &VoJob, params: &DetectorParams) -> OdometryConfig {
+    let mut odo = OdometryConfig {
+        detector: job.detector,
+        descriptor: Some(job.descriptor),
+        detector_params: params.clone(),
+        ..OdometryConfig::default()
+    };
+    odo.pnp.seed = vo_config::trial_seed(vo_config::DEFAULT_PNP_SEED, job.trial);
+    odo
+}
+
+/// What a VO job's frames are extracted from and with: its images' source and the extraction
+/// fingerprint of its odometry. Two jobs whose keys are equal compute the same extraction of
+/// every frame both run, so the sweep keeps a cache only when two such jobs share a frame.
+pub(crate) fn extraction_key(
+    config: &BenchConfig,
+    job: &VoJob,
+    params: &DetectorParams,
+    dataset: &str,
+) -> String {
+    format!(
+        "{}
+{}",
+        extraction_source(config, job, dataset),
+        vo_vision::odometry::extraction_fingerprint(&vo_odometry_config(job, params))
+    )
+}
+
 /// A VO run that writes a checkpoint every `c.every` frames and, when `c.path` holds one of
 /// this very run (a task killed and run again), continues from it; the result is the
 /// uninterrupted run's. A checkpoint of another run (or unreadable) is ignored: it is only a
@@ -624,13 +654,7 @@ pub fn measure_vo(
         Some(d) => d,
         None => ds,
     };
-    let mut odo = OdometryConfig {
-        detector: job.detector,
-        descriptor: Some(job.descriptor),
-        detector_params: params.clone(),
-        ..OdometryConfig::default()
-    };
-    odo.pnp.seed = vo_config::trial_seed(vo_config::DEFAULT_PNP_SEED, job.trial);
+    let odo = vo_odometry_config(job, params);
     let mut out = None;
     let mut meter = ResourceMeter::default();
     timed(&mut || {

@@ -3,7 +3,7 @@
 
 use std::collections::HashSet;
 
-use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec};
+use vo_config::{BenchConfig, DescriptorKind, DetectorParams, ExperimentSpec, VoWindows};
 
 use crate::error::HarnessError;
 use crate::job::{fnv1a64, FrameWindow, ImageJob, JobSpec, PlannedJob, VoJob};
@@ -56,14 +56,18 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
         .map(|d| n(d.descriptor_list().len().max(widest_experiment)))
         .fold(0, u64::saturating_add);
     let vo = if config.vo.enabled {
-        let runs_per_detector: u64 = shapes
-            .iter()
-            .map(|s| n(vo_units(config, s).len().max(1)))
-            .fold(0, u64::saturating_add);
+        let mut runs_per_detector: u64 = 0;
+        for e in experiments_of(config).iter().filter(|e| e.vo) {
+            let units = shapes
+                .iter()
+                .map(|s| n(vo_units(e.vo_windows(config), s).len().max(1)))
+                .fold(0, u64::saturating_add);
+            runs_per_detector = runs_per_detector
+                .saturating_add(units.saturating_mul(u64::from(e.vo_trials(config))));
+        }
         runs_per_detector
             .saturating_mul(pairings)
             .saturating_mul(n(config.vo.resolutions.len()))
-            .saturating_mul(u64::from(config.trials))
             .saturating_mul(n(vo_degradations(config).len()))
     } else {
         0
@@ -84,15 +88,14 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
         .saturating_mul(pairings)
         .saturating_mul(n(config.resolutions.len()))
         .saturating_mul(n(config.degradations.len()));
-    vo.saturating_add(image)
+    vo.saturating_add(image.saturating_mul(n(config.experiments.len().max(1))))
         .saturating_mul(u64::from(config.repeats))
-        .saturating_mul(n(config.experiments.len().max(1)))
 }
 
-/// The windows a dataset's VO runs cover: `vo.windows`' consecutive windows of its range, or
-/// `[None]` (the whole range) without them.
-fn vo_units(config: &BenchConfig, shape: &DatasetShape) -> Vec<Option<FrameWindow>> {
-    let Some(w) = &config.vo.windows else {
+/// The windows a dataset's VO runs cover: consecutive windows of its range, or `[None]` (the
+/// whole range) without them.
+fn vo_units(windows: Option<&VoWindows>, shape: &DatasetShape) -> Vec<Option<FrameWindow>> {
+    let Some(w) = windows else {
         return vec![None];
     };
     let length = w.length_frames.max(1);
@@ -144,15 +147,20 @@ pub fn plan_jobs(
             max: MAX_PLANNED_JOBS,
         });
     }
-    if let Some(w) = &config.vo.windows {
-        let experiments = experiments_of(config);
+    for (ei, e) in experiments_of(config).iter().enumerate() {
+        let Some(w) = e.vo_windows(config).filter(|_| config.vo.enabled && e.vo) else {
+            continue;
+        };
+        let key = if e.windows.is_some() {
+            format!("experiments[{ei}].windows.length_frames")
+        } else {
+            "vo.windows.length_frames".to_string()
+        };
         for (index, shape) in shapes.iter().enumerate() {
-            let runs_vo = config.vo.enabled
-                && experiments
-                    .iter()
-                    .any(|e| e.vo && (e.datasets.is_empty() || e.datasets.contains(&shape.name)));
+            let runs_vo = e.datasets.is_empty() || e.datasets.contains(&shape.name);
             if runs_vo && shape.range_frames.len() < w.length_frames {
                 return Err(HarnessError::WindowTooLong {
+                    key,
                     index,
                     dataset: shape.name.clone(),
                     length: w.length_frames,
@@ -200,13 +208,13 @@ pub fn plan_jobs(
                 if !in_list(&e.datasets, &shape.name) {
                     continue;
                 }
-                let units = vo_units(config, shape);
+                let units = vo_units(e.vo_windows(config), shape);
                 for (det, descriptors) in detectors_of(e) {
                     for descriptor in descriptors {
                         for &resolution in &config.vo.resolutions {
                             for degradation in &vo_degradations {
                                 for window in &units {
-                                    for trial in 0..config.trials {
+                                    for trial in 0..e.vo_trials(config) {
                                         let s = JobSpec::Vo(VoJob {
                                             dataset: shape.name.clone(),
                                             detector: det.detector,

@@ -22,7 +22,6 @@
 //! The sweep is the top of the crate: it uses every other module, and none uses it. The types
 //! and functions it re-exports are defined below it, where they arise.
 
-use std::collections::HashSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -32,12 +31,13 @@ use vo_config::BenchConfig;
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 use vo_vision::odometry::{ExtractionCache, ExtractionCacheStats};
 
+use crate::dispatch::{Dispatch, Extraction};
 pub use crate::error::HarnessError;
 use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
 use crate::job::ImageJob;
 pub use crate::job::{JobSpec, PlannedJob};
 pub use crate::measure::VoCheckpointing;
-use crate::measure::{extraction_source, measure_image, measure_vo, CleanCache};
+use crate::measure::{extraction_key, measure_image, measure_vo, CleanCache};
 pub use crate::plan::{plan_jobs, DatasetShape, MAX_PLANNED_JOBS};
 pub use crate::record::Record;
 use crate::record::{ImageMeasurement, Timing};
@@ -384,96 +384,102 @@ pub fn run_sweep_with(
             .get_or_insert(e);
     };
     let cache = CleanCache::default();
-    let extraction_cache = extraction_cache(config, &ds, &todo, options);
+    let dispatch = dispatch_of(config, &ds, &todo);
+    let extraction_cache = extraction_cache(&dispatch, options);
     pool.install(|| {
-        todo.par_iter().with_max_len(1).for_each(|job| {
-            if write_error
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .is_some()
-            {
-                return;
-            }
-            let isolate = probe.map(|p| (p, config_dir));
-            let checkpoint = (options.checkpoint_every > 0).then(|| VoCheckpointing {
-                path: checkpoints_dir.join(format!("{}.json", job.id)),
-                every: options.checkpoint_every,
-            });
-            let job_start = std::time::Instant::now();
-            let result = run_job(
-                config,
-                &ds,
-                job,
-                timing,
-                &cache,
-                extraction_cache.as_ref(),
-                &timed,
-                isolate,
-                checkpoint.as_ref(),
-            );
-            let wall_ms = job_start.elapsed().as_secs_f64() * 1e3;
-            match result {
-                Ok(mut record) => {
-                    record.set_wall_ms(wall_ms);
-                    let saved = serde_json::to_string(&record)
-                        .map_err(|e| e.to_string())
-                        .and_then(|json| {
-                            write_atomic(
-                                &jobs_dir.join(format!("{}.json", job.id)),
-                                json.as_bytes(),
-                            )
-                            .map_err(|e| e.to_string())?;
-                            if let Some(stream) = &stream {
-                                let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
-                                // A short write (disk full) is cut back off, so the stream
-                                // never ends in half a record.
-                                let before = f.metadata().map(|m| m.len()).ok();
-                                f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
-                                    if let Some(len) = before {
-                                        let _ = f.set_len(len);
-                                    }
-                                    format!("{}: {e}", records_path.display())
-                                })?;
+        // `par_bridge` asks the dispatch for a job whenever a worker is free.
+        std::iter::from_fn(|| dispatch.next_job())
+            .par_bridge()
+            .for_each(|index| {
+                let job = todo[index];
+                let _finished = Finished(&dispatch, index);
+                if write_error
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .is_some()
+                {
+                    return;
+                }
+                let isolate = probe.map(|p| (p, config_dir));
+                let checkpoint = (options.checkpoint_every > 0).then(|| VoCheckpointing {
+                    path: checkpoints_dir.join(format!("{}.json", job.id)),
+                    every: options.checkpoint_every,
+                });
+                let job_start = std::time::Instant::now();
+                let result = run_job(
+                    config,
+                    &ds,
+                    job,
+                    timing,
+                    &cache,
+                    extraction_cache.as_ref(),
+                    &timed,
+                    isolate,
+                    checkpoint.as_ref(),
+                );
+                let wall_ms = job_start.elapsed().as_secs_f64() * 1e3;
+                match result {
+                    Ok(mut record) => {
+                        record.set_wall_ms(wall_ms);
+                        let saved = serde_json::to_string(&record)
+                            .map_err(|e| e.to_string())
+                            .and_then(|json| {
+                                write_atomic(
+                                    &jobs_dir.join(format!("{}.json", job.id)),
+                                    json.as_bytes(),
+                                )
+                                .map_err(|e| e.to_string())?;
+                                if let Some(stream) = &stream {
+                                    let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
+                                    // A short write (disk full) is cut back off, so the stream
+                                    // never ends in half a record.
+                                    let before = f.metadata().map(|m| m.len()).ok();
+                                    f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
+                                        if let Some(len) = before {
+                                            let _ = f.set_len(len);
+                                        }
+                                        format!("{}: {e}", records_path.display())
+                                    })?;
+                                }
+                                Ok(())
+                            });
+                        match saved {
+                            Ok(()) => {
+                                // The record supersedes an earlier attempt's failure and the
+                                // run's checkpoint.
+                                let _ = std::fs::remove_file(failure_path(&jobs_dir, &job.id));
+                                if let Some(c) = &checkpoint {
+                                    let _ = std::fs::remove_file(&c.path);
+                                }
                             }
-                            Ok(())
-                        });
-                    match saved {
-                        Ok(()) => {
-                            // The record supersedes an earlier attempt's failure and the
-                            // run's checkpoint.
-                            let _ = std::fs::remove_file(failure_path(&jobs_dir, &job.id));
-                            if let Some(c) = &checkpoint {
-                                let _ = std::fs::remove_file(&c.path);
-                            }
+                            Err(e) => note_write_error(e),
                         }
-                        Err(e) => note_write_error(e),
+                    }
+                    Err(e) => {
+                        bar.println(format!("job {} failed: {e}", job.id));
+                        let failure = FailureRecord {
+                            job_id: job.id.clone(),
+                            shard: options.shard,
+                            bad_input: e.is_bad_input(),
+                            error: e.to_string(),
+                        };
+                        if let Err(w) = serde_json::to_vec_pretty(&failure)
+                            .map_err(|e| e.to_string())
+                            .and_then(|bytes| {
+                                write_atomic(&failure_path(&jobs_dir, &job.id), &bytes)
+                                    .map_err(|e| e.to_string())
+                            })
+                        {
+                            note_write_error(w);
+                        }
+                        failed
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .push((job.id.clone(), e.to_string()));
                     }
                 }
-                Err(e) => {
-                    bar.println(format!("job {} failed: {e}", job.id));
-                    let failure = FailureRecord {
-                        job_id: job.id.clone(),
-                        shard: options.shard,
-                        bad_input: e.is_bad_input(),
-                        error: e.to_string(),
-                    };
-                    if let Err(w) = serde_json::to_vec_pretty(&failure)
-                        .map_err(|e| e.to_string())
-                        .and_then(|bytes| {
-                            write_atomic(&failure_path(&jobs_dir, &job.id), &bytes)
-                                .map_err(|e| e.to_string())
-                        })
-                    {
-                        note_write_error(w);
-                    }
-                    failed
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .push((job.id.clone(), e.to_string()));
-                }
-            }
-            bar.inc(1);
-        })
+                bar.inc(1);
+            })
     });
     bar.finish_and_clear();
     if let Some(e) = write_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
@@ -496,32 +502,41 @@ pub fn run_sweep_with(
     })
 }
 
-/// The cache the sweep's VO jobs share their extractions through: only when two of `todo`
-/// read the same images with the same detector and parameters, so that a sweep with nothing
-/// to share (one job per detector, as `reproduce`) keeps nothing in memory.
-fn extraction_cache(
-    config: &BenchConfig,
-    ds: &Datasets,
-    todo: &[&PlannedJob],
-    options: &SweepOptions,
-) -> Option<Arc<ExtractionCache>> {
+/// The cache the sweep's VO jobs share their extractions through: only when some job of the
+/// dispatch follows another (reads frames another extracts alike), so that a sweep with
+/// nothing to share (one job per detector, as `reproduce`'s whole runs; one trial per window)
+/// keeps nothing in memory.
+fn extraction_cache(dispatch: &Dispatch, options: &SweepOptions) -> Option<Arc<ExtractionCache>> {
     let mb = options
         .extraction_cache_mb
         .unwrap_or(DEFAULT_EXTRACTION_CACHE_MB);
-    let mut sources = HashSet::new();
-    let shares = todo
+    (mb > 0 && dispatch.shares()).then(|| Arc::new(ExtractionCache::new(mb << 20)))
+}
+
+/// The dispatch of `todo`: each VO job's extraction key ([`extraction_key`]: same images,
+/// detector, parameters) and frames.
+fn dispatch_of(config: &BenchConfig, ds: &Datasets, todo: &[&PlannedJob]) -> Dispatch {
+    let jobs: Vec<Extraction> = todo
         .iter()
-        .filter_map(|job| match &job.spec {
+        .map(|job| match &job.spec {
             JobSpec::Vo(v) => Some((
-                extraction_source(config, v, &ds.range[job.dataset_index].name()),
-                v.detector,
-                v.descriptor,
-                serde_json::to_string(&job.params).unwrap_or_default(),
+                extraction_key(config, v, &job.params, &ds.range[job.dataset_index].name()),
+                job.frame_index,
+                job.frame_index + job.frames,
             )),
             JobSpec::Image(_) => None,
         })
-        .any(|extraction| !sources.insert(extraction));
-    (mb > 0 && shares).then(|| Arc::new(ExtractionCache::new(mb << 20)))
+        .collect();
+    Dispatch::new(&jobs)
+}
+
+/// Tells the dispatch a job is over when dropped, however the job ends.
+struct Finished<'a>(&'a Dispatch, usize);
+
+impl Drop for Finished<'_> {
+    fn drop(&mut self) {
+        self.0.finished(self.1);
+    }
 }
 
 /// `isolate`: the probe for memory measured alone, and the folder the config's paths are

@@ -12,6 +12,7 @@ mod html;
 mod machine;
 mod paper;
 mod run_setup;
+mod text_table;
 mod viz;
 mod workspace;
 

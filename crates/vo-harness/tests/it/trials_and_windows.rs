@@ -319,3 +319,69 @@ fn severity_grids_degrade_whole_runs_with_noise_that_follows_the_trial() {
         .iter()
         .all(|l| l.value.units == 3 && l.value.trials == 6)));
 }
+
+#[test]
+fn an_experiments_windows_and_trials_share_the_whole_runs_extraction() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = config(0, 8, 1, None);
+    config.detectors.truncate(1);
+    let experiment =
+        |text: &str| -> vo_config::ExperimentSpec { serde_json::from_str(text).unwrap() };
+    config.experiments = vec![
+        experiment(r#"{"name": "whole", "per_image": false, "vo": true}"#),
+        experiment(
+            r#"{"name": "units", "per_image": false, "vo": true,
+                "windows": {"length_frames": 3}, "trials": 2}"#,
+        ),
+    ];
+    let plan = plan_config(&config, tmp.path(), None, None, false).unwrap();
+    assert_eq!(
+        plan.jobs.len(),
+        1 + 3 * 2,
+        "the whole run, then windows × trials"
+    );
+    let (records, outcome) = sweep_with_cache(&config, tmp.path(), "mixed", None);
+    assert_eq!(records.len(), 7);
+    // Each of the 9 frames is extracted once: by the whole run or by a window's first trial,
+    // whichever asks first; the other two runs of that frame read it.
+    let stats = outcome
+        .extraction_cache
+        .expect("windows share the whole run's frames");
+    assert_eq!((stats.hits, stats.misses), (18, 9), "{stats:?}");
+    let whole: Vec<&Record> = records
+        .iter()
+        .filter(|r| matches!(r, Record::Vo { job, .. } if job.window.is_none()))
+        .collect();
+    assert_eq!(whole.len(), 1);
+    let Record::Vo { measurement, .. } = whole[0] else {
+        unreachable!()
+    };
+    assert_eq!(measurement.frames, 9);
+
+    // The windows are the runs a config of windows alone makes, bit for bit.
+    let mut alone = config.clone();
+    alone.experiments.remove(0);
+    let (windows, outcome) = sweep_with_cache(&alone, tmp.path(), "alone", None);
+    assert_eq!(outcome.extraction_cache.map(|s| s.misses), Some(9));
+    let by_id = |rs: &[Record]| -> BTreeMap<String, serde_json::Value> {
+        rs.iter()
+            .filter(|r| matches!(r, Record::Vo { job, .. } if job.window.is_some()))
+            .map(|r| (r.job_id().to_string(), non_timing(r)))
+            .collect()
+    };
+    assert_eq!(by_id(&records), by_id(&windows));
+
+    // One trial per window shares no frame: no cache is kept.
+    alone.experiments[0].trials = Some(1);
+    let (_, outcome) = sweep_with_cache(&alone, tmp.path(), "one-trial", None);
+    assert!(outcome.extraction_cache.is_none());
+
+    // An experiment's window longer than a dataset's range is refused under its own key.
+    alone.experiments[0].windows = Some(vo_config::VoWindows { length_frames: 10 });
+    let e = plan_config(&alone, tmp.path(), None, None, false).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("experiments[0].windows.length_frames: 10 frames"),
+        "{e}"
+    );
+}

@@ -53,7 +53,7 @@ impl SharedExtraction {
 /// that acts only after extraction (temporal matching, PnP, bucketing, the refinement, KLT)
 /// and the thread layout (which gives the same result) put back to their defaults. Reset
 /// rather than picked, so that a setting added later counts unless it is known not to.
-pub(crate) fn extraction_fingerprint(config: &OdometryConfig) -> String {
+pub fn extraction_fingerprint(config: &OdometryConfig) -> String {
     let defaults = OdometryConfig::default();
     let extraction_only = OdometryConfig {
         temporal: defaults.temporal,

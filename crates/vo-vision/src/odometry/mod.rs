@@ -38,7 +38,9 @@ mod view;
 pub use checkpoint::OdometryCheckpoint;
 use checkpoint::ReferenceCheckpoint;
 use disparity_offset::OffsetEstimate;
-pub use extraction_cache::{ExtractionCache, ExtractionCacheStats, SharedExtraction};
+pub use extraction_cache::{
+    extraction_fingerprint, ExtractionCache, ExtractionCacheStats, SharedExtraction,
+};
 use motion::MotionPrior;
 use record::{ms_since, Loss};
 pub use record::{FrameRecord, FrameStatus, LossCause, StageTimings};

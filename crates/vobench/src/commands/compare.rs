@@ -13,6 +13,7 @@ use vo_metrics::comparison::{
 };
 
 use crate::exit::bad_input;
+use crate::text_table::TextTable;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -46,24 +47,24 @@ pub(crate) fn parse_metric(s: &str) -> Result<UnitMetric, String> {
 
 /// One method's cell: its summary over units and its variance components.
 #[derive(Debug, Serialize)]
-struct Cell {
-    method: String,
+pub(crate) struct Cell {
+    pub(crate) method: String,
     /// The method's value on each unit (its trials averaged), in `units` order.
-    unit_values: Vec<f64>,
-    summary: CellSummary,
-    variance: VarianceComponents,
+    pub(crate) unit_values: Vec<f64>,
+    pub(crate) summary: CellSummary,
+    pub(crate) variance: VarianceComponents,
 }
 
 /// Everything `compare` found, as `--json` prints it.
 #[derive(Debug, Serialize)]
-struct Report {
-    records: String,
-    metric: &'static str,
-    caption: &'static str,
-    units: Vec<String>,
-    incomplete_units: Vec<String>,
-    cells: Vec<Cell>,
-    comparison: Comparison,
+pub(crate) struct Report {
+    pub(crate) records: String,
+    pub(crate) metric: &'static str,
+    pub(crate) caption: &'static str,
+    pub(crate) units: Vec<String>,
+    pub(crate) incomplete_units: Vec<String>,
+    pub(crate) cells: Vec<Cell>,
+    pub(crate) comparison: Comparison,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -71,24 +72,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let records = super::reproduce::read_records(&path).map_err(bad_input)?;
     let table = unit_table(&records, args.metric)
         .map_err(|e| bad_input(anyhow::Error::new(e).context(path.display().to_string())))?;
-    let bootstrap = BootstrapOptions {
-        resamples: args.resamples,
-        seed: args.seed,
-        method: CiMethod::Bca,
-        ..BootstrapOptions::default()
-    };
-    let options = ComparisonOptions {
-        alpha: args.alpha,
-        bootstrap,
-        ..ComparisonOptions::default()
-    };
-    let report = compare(&path, &table, &options).map_err(bad_input)?;
+    let options = options(args.alpha, args.resamples, args.seed);
+    let report = compare(&path.display().to_string(), &table, &options).map_err(bad_input)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", to_markdown(&report));
     }
     Ok(())
+}
+
+/// The comparison's settings: BCa intervals over units, Holm at `alpha`.
+pub(crate) fn options(alpha: f64, resamples: usize, seed: u64) -> ComparisonOptions {
+    ComparisonOptions {
+        alpha,
+        bootstrap: BootstrapOptions {
+            resamples,
+            seed,
+            method: CiMethod::Bca,
+            ..BootstrapOptions::default()
+        },
+        ..ComparisonOptions::default()
+    }
 }
 
 pub(crate) fn records_path(run: &Path) -> PathBuf {
@@ -99,11 +104,15 @@ pub(crate) fn records_path(run: &Path) -> PathBuf {
     }
 }
 
-fn compare(path: &Path, table: &UnitTable, options: &ComparisonOptions) -> anyhow::Result<Report> {
+/// The comparison of `table`'s methods; `records` names where the records came from.
+pub(crate) fn compare(
+    records: &str,
+    table: &UnitTable,
+    options: &ComparisonOptions,
+) -> anyhow::Result<Report> {
     if let [only] = table.methods.as_slice() {
         anyhow::bail!(
-            "{}: one method ({}) has VO runs: nothing to compare it with",
-            path.display(),
+            "{records}: one method ({}) has VO runs: nothing to compare it with",
             only.method
         );
     }
@@ -127,7 +136,7 @@ fn compare(path: &Path, table: &UnitTable, options: &ComparisonOptions) -> anyho
         .collect();
     let comparison = compare_methods(&methods, options)?;
     Ok(Report {
-        records: path.display().to_string(),
+        records: records.to_string(),
         metric: table.metric.name(),
         caption: table.metric.caption(),
         units: table.units.clone(),
@@ -162,11 +171,100 @@ fn trials_label(s: &CellSummary) -> String {
     }
 }
 
-fn to_markdown(r: &Report) -> String {
+/// The interval of a value, " [low, high]", or nothing.
+fn interval(ci: Option<&vo_metrics::comparison::ConfidenceInterval>) -> String {
+    ci.map(|ci| format!(" [{}, {}]", num(ci.low), num(ci.high)))
+        .unwrap_or_default()
+}
+
+/// The ranking: each method's mean with its interval, spread and letter group, best first.
+pub(crate) fn ranking_table(r: &Report) -> TextTable {
+    let mut t = TextTable::new(&[
+        "rank",
+        "method",
+        "mean [95 % CI]",
+        "median",
+        "sd over units",
+        "trials × units",
+        "sd within units (seed)",
+        "group",
+    ]);
+    let opt = |v: Option<f64>| v.map(num).unwrap_or_else(|| "–".into());
+    for (rank, m) in r.comparison.methods.iter().enumerate() {
+        let Some(cell) = r.cells.iter().find(|x| x.method == m.name) else {
+            continue;
+        };
+        let s = &cell.summary;
+        t.push(vec![
+            (rank + 1).to_string(),
+            m.name.clone(),
+            format!("{}{}", num(s.mean), interval(s.ci.as_ref())),
+            num(s.median),
+            opt(s.sd),
+            trials_label(s),
+            opt(cell.variance.within_unit_sd),
+            m.letters.clone(),
+        ]);
+    }
+    t
+}
+
+/// How the ranking's groups and the pairs were computed.
+pub(crate) fn method_note(r: &Report) -> String {
+    format!(
+        "Methods sharing a letter are not resolved apart. Pairs: Wilcoxon signed-rank test of \
+         the per-unit differences, Holm's correction over {} pairs, α = {}; intervals: \
+         bootstrap over units.",
+        r.comparison.pairs_compared, r.comparison.alpha
+    )
+}
+
+/// Every pair: the paired difference with its interval, the test and the verdict.
+pub(crate) fn pairs_table(r: &Report) -> TextTable {
+    let mut t = TextTable::new(&["A − B", "mean [95 % CI]", "p", "p (Holm)", "verdict"]);
+    for p in &r.comparison.pairs {
+        t.push(vec![
+            format!("{} − {}", p.a, p.b),
+            format!("{}{}", num(p.mean_difference), interval(p.ci.as_ref())),
+            p_value(p.wilcoxon.p_value),
+            p_value(p.p_holm),
+            p.to_string(),
+        ]);
+    }
+    t
+}
+
+/// How many pairs are resolved, and, when no outcome of so few units could resolve one, that.
+pub(crate) fn resolved_summary(r: &Report) -> String {
     let c = &r.comparison;
+    let resolved = c
+        .pairs
+        .iter()
+        .filter(|p| matches!(p.verdict, Verdict::ALower | Verdict::BLower))
+        .count();
+    let cannot = c
+        .pairs
+        .iter()
+        .filter(|p| matches!(p.verdict, Verdict::CannotResolve { .. }))
+        .count();
     let mut out = format!(
-        "# {}: lower is better\n\n{} methods on {} units ({}); records: {}\n",
-        r.caption,
+        "{resolved} of {} pairs resolved at α = {}.",
+        c.pairs_compared, c.alpha
+    );
+    if cannot == c.pairs_compared {
+        out.push_str(&format!(
+            " {} units cannot resolve any pair, whatever they measure: run more units (windows, \
+             sequences, renderings), not more trials.",
+            r.units.len()
+        ));
+    }
+    out
+}
+
+/// The units compared, and those left out of the paired design.
+pub(crate) fn units_line(r: &Report) -> String {
+    let mut out = format!(
+        "{} methods on {} units ({}); records: {}\n",
         r.cells.len(),
         r.units.len(),
         r.units.join("; "),
@@ -178,75 +276,17 @@ fn to_markdown(r: &Report) -> String {
             r.incomplete_units.join("; ")
         ));
     }
-    out.push_str(
-        "\n| rank | method | mean [95 % CI] | median | sd over units | trials × units | \
-         sd within units (seed) | group |\n|---|---|---|---|---|---|---|---|\n",
-    );
-    for (rank, m) in c.methods.iter().enumerate() {
-        let Some(cell) = r.cells.iter().find(|x| x.method == m.name) else {
-            continue;
-        };
-        let s = &cell.summary;
-        let ci =
-            s.ci.as_ref()
-                .map(|ci| format!(" [{}, {}]", num(ci.low), num(ci.high)))
-                .unwrap_or_default();
-        let opt = |v: Option<f64>| v.map(num).unwrap_or_else(|| "–".into());
-        out.push_str(&format!(
-            "| {} | {} | {}{ci} | {} | {} | {} | {} | {} |\n",
-            rank + 1,
-            m.name,
-            num(s.mean),
-            num(s.median),
-            opt(s.sd),
-            trials_label(s),
-            opt(cell.variance.within_unit_sd),
-            m.letters
-        ));
-    }
-    out.push_str(&format!(
-        "\nMethods sharing a letter are not resolved apart. Pairs: Wilcoxon signed-rank test of \
-         the per-unit differences, Holm's correction over {} pairs, α = {}; intervals: \
-         bootstrap over units.\n\n| A − B | mean [95 % CI] | p | p (Holm) | verdict |\n\
-         |---|---|---|---|---|\n",
-        c.pairs_compared, c.alpha
-    ));
-    for p in &c.pairs {
-        let ci =
-            p.ci.as_ref()
-                .map(|ci| format!(" [{}, {}]", num(ci.low), num(ci.high)))
-                .unwrap_or_default();
-        out.push_str(&format!(
-            "| {} − {} | {}{ci} | {} | {} | {} |\n",
-            p.a,
-            p.b,
-            num(p.mean_difference),
-            p_value(p.wilcoxon.p_value),
-            p_value(p.p_holm),
-            p
-        ));
-    }
-    let resolved = c
-        .pairs
-        .iter()
-        .filter(|p| matches!(p.verdict, Verdict::ALower | Verdict::BLower))
-        .count();
-    let cannot = c
-        .pairs
-        .iter()
-        .filter(|p| matches!(p.verdict, Verdict::CannotResolve { .. }))
-        .count();
-    out.push_str(&format!(
-        "\n{resolved} of {} pairs resolved at α = {}.",
-        c.pairs_compared, c.alpha
-    ));
-    if cannot == c.pairs_compared {
-        out.push_str(&format!(
-            " {} units cannot resolve any pair, whatever they measure: run more units (windows, \
-             sequences, renderings), not more trials.",
-            r.units.len()
-        ));
-    }
-    out.push('\n');
     out
+}
+
+pub(crate) fn to_markdown(r: &Report) -> String {
+    format!(
+        "# {}: lower is better\n\n{}\n{}\n{}\n\n{}\n{}\n",
+        r.caption,
+        units_line(r),
+        ranking_table(r).to_markdown(),
+        method_note(r),
+        pairs_table(r).to_markdown(),
+        resolved_summary(r)
+    )
 }

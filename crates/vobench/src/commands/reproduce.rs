@@ -18,6 +18,9 @@ pub const KITTI_DATASET: &str = "kitti";
 /// The default sequence with `--kitti`: 05 (2206 m) is the KITTI sequence with ground truth
 /// closest in length to the paper's 2299 m drift route.
 pub const DEFAULT_FULL_SEQUENCE: &str = "05";
+/// Frames per window of the comparison's units with `--kitti`: about 100 m of KITTI driving
+/// at 10 Hz (our choice), a dozen or more units per sequence with ground truth.
+pub const FULL_SEQUENCE_WINDOW_FRAMES: usize = 100;
 /// Frames of a full sequence used as scenes: evenly spaced (our choice; the paper gives no
 /// frame numbers).
 pub const FULL_SEQUENCE_SCENES: usize = 6;
@@ -279,6 +282,13 @@ fn effective_config(args: &Args, out: &Path) -> anyhow::Result<(BenchConfig, Pat
         config.datasets.retain(|d| d.synthetic.is_none());
         for e in &mut config.experiments {
             e.datasets.retain(|n| !synthetic.contains(n));
+            // A long route in windows as long as the carried one's would be hundreds of units
+            // of a few metres each; a sequence shorter than one window is one unit.
+            if e.windows.is_some() {
+                e.windows = Some(vo_config::VoWindows {
+                    length_frames: FULL_SEQUENCE_WINDOW_FRAMES.min(n),
+                });
+            }
             // Experiments on one named scene move to the first chosen frame.
             if !e.scenes.is_empty() && e.scenes.iter().all(|s| old_labels.contains(s)) {
                 e.scenes = vec![first_scene.clone()];
@@ -326,7 +336,29 @@ pub fn write_tables(set: &tables::TableSet, dir: &Path) -> anyhow::Result<()> {
         )?;
         vo_dataset::write_atomic(&dir.join(format!("{}.csv", g.id)), g.to_csv().as_bytes())?;
     }
+    for (name, text) in resolved_files(&set.resolved)? {
+        vo_dataset::write_atomic(&dir.join(name), text.as_bytes())?;
+    }
     Ok(())
+}
+
+/// The comparisons' files in `tables/`: `resolved_<metric>.md` as `vobench compare` prints it,
+/// and `.json` as `compare --json` does.
+pub fn resolved_files(
+    r: &crate::paper::resolved::Resolved,
+) -> anyhow::Result<Vec<(String, String)>> {
+    let mut files = Vec::new();
+    for c in &r.comparisons {
+        files.push((
+            format!("resolved_{}.md", c.metric),
+            super::compare::to_markdown(c),
+        ));
+        files.push((
+            format!("resolved_{}.json", c.metric),
+            serde_json::to_string_pretty(c)? + "\n",
+        ));
+    }
+    Ok(files)
 }
 
 /// The tables of a run folder, rebuilt from its `sweep/records.jsonl`.
@@ -718,6 +750,20 @@ mod tests {
                 );
             }
         }
+        let files = resolved_files(&set.resolved).unwrap();
+        assert_eq!(files.len(), 4, "APE and frame time, Markdown and JSON");
+        for (name, text) in files {
+            let path = out.join("tables").join(&name);
+            let committed = std::fs::read_to_string(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert_eq!(
+                committed,
+                text,
+                "{} differs from its records",
+                path.display()
+            );
+        }
+        assert!(report.contains(&crate::paper::resolved::reading(&set.resolved)));
     }
 
     /// Two deterministic keypoint counts re-measured on the carried images agree with the

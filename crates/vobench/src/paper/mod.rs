@@ -6,4 +6,5 @@ pub mod overlay;
 pub mod published;
 pub mod report;
 pub mod report_html;
+pub mod resolved;
 pub mod tables;

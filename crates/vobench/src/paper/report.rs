@@ -118,6 +118,41 @@ fn memory_reading(tables: &TableSet) -> String {
     )
 }
 
+/// The heading of the comparisons' section.
+pub const RESOLVED_TITLE: &str = "Which differences are resolved: detectors over windows";
+
+/// The words before the comparisons' tables.
+pub fn resolved_intro(r: &super::resolved::Resolved) -> String {
+    format!(
+        "The tables above are one run per detector and cannot say which differences are real. \
+         Here the same routes, cut into non-overlapping windows, are the units every detector \
+         ran on (a paired design), with trials nested inside them. Each comparison is also in \
+         `tables/` as Markdown and JSON (`resolved_<metric>`).{}",
+        r.skipped
+            .iter()
+            .map(|(m, why)| format!(" {}: not compared, {why}.", m.name()))
+            .collect::<String>()
+    )
+}
+
+/// The comparisons as report.md's section.
+fn resolved_markdown(r: &super::resolved::Resolved) -> String {
+    use crate::commands::compare;
+    let mut md = format!("\n## {RESOLVED_TITLE}\n\n{}\n", resolved_intro(r));
+    for c in &r.comparisons {
+        md.push_str(&format!(
+            "\n### {}: lower is better\n\n{}\n{}\n{}\n\n{}\n{}\n",
+            c.caption,
+            compare::units_line(c),
+            compare::ranking_table(c).to_markdown(),
+            compare::method_note(c),
+            compare::pairs_table(c).to_markdown(),
+            compare::resolved_summary(c)
+        ));
+    }
+    md
+}
+
 /// The report's title, in report.md and report.html alike.
 pub const TITLE: &str = "Reproduction of Budzan et al., Sensors 2025 (25, 6129): keypoint \
                          detectors for stereo visual odometry";
@@ -247,6 +282,7 @@ pub(crate) fn reading(tables: &TableSet) -> Vec<String> {
          sequence (`--kitti ROOT --sequence NN`) gives the long-route figure.",
         range("table_drift", &[], &["drift (% of route)"]),
     ));
+    out.push(super::resolved::reading(&tables.resolved));
     out
 }
 
@@ -291,6 +327,7 @@ pub fn render(tables: &TableSet, ctx: &RunContext) -> String {
             ),
         }
     }
+    md.push_str(&resolved_markdown(&tables.resolved));
     md.push_str("\n## Figures\n\n");
     for (f, caption) in &ctx.figures {
         md.push_str(&format!("- [{f}]({f}.png) ([SVG]({f}.svg)): {caption}\n"));
@@ -319,6 +356,7 @@ mod tests {
         let t7 = super::super::tables::timings(&Records::new(records));
         TableSet {
             pairs: vec![(t7, Some(paper_timings()))],
+            resolved: Default::default(),
         }
     }
 

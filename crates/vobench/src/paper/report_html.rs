@@ -50,6 +50,30 @@ pub fn grid_table(g: &Grid, ratios: bool) -> String {
     t
 }
 
+/// The comparisons' section: per metric, the ranking with its letter groups, then the pairs.
+fn resolved_html(r: &super::resolved::Resolved) -> String {
+    use crate::commands::compare;
+    let mut b = format!(
+        "<section id=\"resolved\">\n<h2>{}</h2>\n<p>{}</p>\n",
+        escape(super::report::RESOLVED_TITLE),
+        inline_markdown(&super::report::resolved_intro(r))
+    );
+    for c in &r.comparisons {
+        b.push_str(&format!(
+            "<h3>{}: lower is better</h3>\n<p class=\"note\">{}</p>\n{}<p class=\"note\">{}</p>\n{}\
+             <p>{}</p>\n",
+            escape(c.caption),
+            inline_markdown(&compare::units_line(c)),
+            compare::ranking_table(c).to_html(&format!("resolved_{}_ranking", c.metric)),
+            inline_markdown(&compare::method_note(c)),
+            compare::pairs_table(c).to_html(&format!("resolved_{}_pairs", c.metric)),
+            inline_markdown(&compare::resolved_summary(c)),
+        ));
+    }
+    b.push_str("</section>\n");
+    b
+}
+
 /// The page for the tables and the run context; the figures' SVGs are read from `out`.
 pub fn render(tables: &TableSet, ctx: &RunContext, out: &Path) -> anyhow::Result<String> {
     let mut b = format!("<h1>{}</h1>\n", escape(TITLE));
@@ -121,6 +145,7 @@ pub fn render(tables: &TableSet, ctx: &RunContext, out: &Path) -> anyhow::Result
         }
         b.push_str("</section>\n");
     }
+    b.push_str(&resolved_html(&tables.resolved));
     b.push_str("<h2 id=\"figures\">Figures</h2>\n");
     for (stem, caption) in &ctx.figures {
         let svg_path = out.join(format!("{stem}.svg"));
@@ -198,6 +223,7 @@ mod tests {
                 (grid("one", [1.0, 2.0]), Some(grid("one", [1.0, 1.0]))),
                 (grid("two", [1.0, 2.0]), None),
             ],
+            resolved: Default::default(),
         };
         let ctx = RunContext {
             cpu: "cpu".into(),

@@ -153,9 +153,14 @@ impl<'a> Records<'a> {
                 Record::Image {
                     job, measurement, ..
                 } => image.push((job, measurement)),
+                // The paper's tables and figures are of whole clean runs; windows and
+                // degraded runs are the comparisons' (`super::resolved`).
                 Record::Vo {
                     job, measurement, ..
-                } => vo.push((job, measurement)),
+                } if job.window.is_none() && job.degradation.is_none() => {
+                    vo.push((job, measurement))
+                }
+                Record::Vo { .. } => {}
             }
         }
         Self { image, vo }
@@ -785,6 +790,8 @@ pub fn paper_drift_like(ours: &Grid) -> Grid {
 /// Every table of the reproduction, ours then the paper's (same shape, for the report).
 pub struct TableSet {
     pub pairs: Vec<(Grid, Option<Grid>)>,
+    /// The windowed runs' comparisons: which differences are resolved.
+    pub resolved: super::resolved::Resolved,
 }
 
 pub fn build_all(records: &[Record]) -> TableSet {
@@ -810,11 +817,12 @@ pub fn build_all(records: &[Record]) -> TableSet {
             (t7, Some(paper_timings())),
             (td, Some(tdp)),
         ],
+        resolved: super::resolved::build(records),
     }
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use vo_config::{DescriptorKind, DetectorKind, Resolution};
     use vo_harness::isolated::IsolatedMemory;
@@ -874,7 +882,7 @@ mod tests {
         }
     }
 
-    fn vo(dataset: &str, detector: DetectorKind, drift: f64, length: f64) -> Record {
+    pub(crate) fn vo(dataset: &str, detector: DetectorKind, drift: f64, length: f64) -> Record {
         Record::Vo {
             job_id: format!("vo{dataset}{detector}"),
             timing: Timing::Concurrent,

@@ -1640,6 +1640,38 @@ fn reproduce_on_a_reduced_config_writes_every_table_figure_and_the_report() {
         );
     }
     assert!(html.contains("<table id=\"table2_left_keypoints_ratio\">"));
+    // The comparison over the windows: one of the KITTI frames 0–2, two of the 6-frame route.
+    // Three units cannot resolve the one pair, whatever they measure, and the report says so.
+    for metric in ["ape", "frame_ms"] {
+        let md = std::fs::read_to_string(out.join(format!("tables/resolved_{metric}.md"))).unwrap();
+        assert!(md.contains("2 methods on 3 units"), "{md}");
+        assert!(md.contains("| 2 × 3 |"), "two trials × three units: {md}");
+        assert!(
+            md.contains("3 units cannot resolve any pair, whatever they measure"),
+            "{md}"
+        );
+        assert!(
+            report.contains(md.lines().nth(4).unwrap()),
+            "report.md: {metric}"
+        );
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(format!("tables/resolved_{metric}.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            json["comparison"]["pairs"][0]["verdict"]["verdict"],
+            "cannot_resolve"
+        );
+        assert!(html.contains(&format!("<table id=\"resolved_{metric}_ranking\">")));
+        assert!(html.contains(&format!("<table id=\"resolved_{metric}_pairs\">")));
+    }
+    assert!(
+        report.contains("1 window of 3 frames of `kitti` and 2 windows of 3 frames of `synthetic`"),
+        "{report}"
+    );
+    // The drift table keeps one whole run per dataset and detector.
+    let drift = std::fs::read_to_string(out.join("tables/table_drift.csv")).unwrap();
+    assert_eq!(drift.lines().count(), 1 + 2 * 2, "{drift}");
     let svgs = html.matches("<svg class=\"figure\"").count();
     assert_eq!(svgs, figures.len());
     assert_eq!(

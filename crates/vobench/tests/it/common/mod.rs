@@ -4,7 +4,8 @@ use std::path::{Path, PathBuf};
 
 /// A reduced paper study: `detectors`, frames 0–2 of the KITTI excerpt at `kitti_root` (two
 /// scenes, one resize, one degradation, a 3-frame drift run) and a `synthetic_frames`-frame
-/// `turn` route: the whole reproduce pipeline in seconds. Written as `dir/reduced.json`; a
+/// `turn` route, both also in 3-frame windows with two trials each (the comparison's units):
+/// the whole reproduce pipeline in seconds. Written as `dir/reduced.json`; a
 /// relative `kitti_root` is read relative to `dir`.
 pub fn reduced_paper_config(
     dir: &Path,
@@ -31,7 +32,9 @@ pub fn reduced_paper_config(
             { "name": "scenes", "datasets": ["kitti"], "descriptors": ["orb", "brisk"], "degradations": ["original"] },
             { "name": "resolution", "datasets": ["kitti"], "scenes": ["straight road"], "resolutions": ["640x480"], "degradations": ["original"] },
             { "name": "degradations", "datasets": ["kitti"], "scenes": ["straight road"] },
-            { "name": "drift", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true }
+            { "name": "drift", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true },
+            { "name": "units", "datasets": ["synthetic", "kitti"], "per_image": false, "vo": true,
+              "windows": { "length_frames": 3 }, "trials": 2 }
         ]
     });
     let path = dir.join("reduced.json");
