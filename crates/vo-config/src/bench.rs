@@ -3,11 +3,13 @@
 //! Relative paths (`datasets[].kitti_root`, `output`) are resolved against the folder of the
 //! config file by the sweep, so a config runs from any working directory.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    Degradation, DescriptorKind, DetectorKind, DetectorParams, SeverityGrid, StereoMatchParams,
-    Validate, Validator,
+    grid_settings, Degradation, DescriptorKind, DetectorKind, DetectorParams, GridError, ParamGrid,
+    SeverityGrid, StereoMatchParams, Validate, Validator,
 };
 
 /// The paper's Table 4 resolutions (width, height).
@@ -166,6 +168,10 @@ pub struct DetectorSpec {
     pub descriptors: Vec<DescriptorKind>,
     /// Overrides of the paper's Table 1 parameters (only the keys named).
     pub params: DetectorParams,
+    /// Values of the detector's own parameters to sweep its VO runs over, every combination a
+    /// setting (`{"threshold": [10, 20, 40]}`); empty: `params` alone.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub grid: ParamGrid,
 }
 
 impl Default for DetectorSpec {
@@ -174,11 +180,24 @@ impl Default for DetectorSpec {
             detector: DetectorKind::Orb,
             descriptors: Vec::new(),
             params: DetectorParams::default(),
+            grid: ParamGrid::new(),
         }
     }
 }
 
 impl DetectorSpec {
+    /// The settings its VO runs are made with: each of the grid's, labelled, or `params`
+    /// unlabelled without a grid.
+    pub fn vo_settings(&self) -> Result<Vec<(Option<String>, DetectorParams)>, GridError> {
+        if self.grid.is_empty() {
+            return Ok(vec![(None, self.params.clone())]);
+        }
+        Ok(grid_settings(self.detector, &self.params, &self.grid)?
+            .into_iter()
+            .map(|s| (Some(s.label), s.params))
+            .collect())
+    }
+
     /// The descriptors it is paired with: those listed, or its default one.
     pub fn descriptor_list(&self) -> Vec<DescriptorKind> {
         if self.descriptors.is_empty() {
@@ -684,6 +703,14 @@ impl Validate for DatasetSpec {
 impl Validate for DetectorSpec {
     fn validate(&self, v: &mut Validator) {
         v.nested("params", &self.params);
+        if let Err(e) = self.vo_settings() {
+            let key = if e.key.is_empty() {
+                "grid".to_string()
+            } else {
+                format!("grid.{}", e.key)
+            };
+            v.error(&key, e.message);
+        }
     }
 }
 

@@ -59,6 +59,21 @@ impl DetectorKind {
         }
     }
 
+    /// The name as the paper writes it (FAST, GFTT, ORB, BRISK, KAZE) and as tables show it
+    /// (AKAZE, SIFT, XFeat).
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Fast => "FAST",
+            Self::Gftt => "GFTT",
+            Self::Orb => "ORB",
+            Self::Brisk => "BRISK",
+            Self::Kaze => "KAZE",
+            Self::Akaze => "AKAZE",
+            Self::Sift => "SIFT",
+            Self::Xfeat => "XFeat",
+        }
+    }
+
     /// Whether the paper (Budzan et al. 2025) measured this detector.
     pub fn in_paper(self) -> bool {
         Self::PAPER.contains(&self)

@@ -70,6 +70,16 @@ pub enum HarnessError {
         /// Frames in the dataset's range.
         frames: usize,
     },
+    /// A detector's parameter grid is not one its detector can run.
+    #[error("detectors: {detector}'s grid.{key}: {message}")]
+    Grid {
+        /// The detector.
+        detector: vo_config::DetectorKind,
+        /// The grid's key (and value index).
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// The config plans more jobs than accepted.
     #[error(
         "the config plans {count} jobs (frames × detector/descriptor pairs × resolutions × \
@@ -225,6 +235,7 @@ impl HarnessError {
             | HarnessError::SyntheticRender { .. }
             | HarnessError::SceneFrame { .. }
             | HarnessError::WindowTooLong { .. }
+            | HarnessError::Grid { .. }
             | HarnessError::TooManyJobs { .. }
             | HarnessError::Costs(_)
             | HarnessError::RunExists { .. }

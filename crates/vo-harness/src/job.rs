@@ -54,6 +54,10 @@ pub struct VoJob {
     /// clean images. Written only when set, so the ids of clean runs are those made before.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub degradation: Option<Degradation>,
+    /// The detector's setting of a parameter grid (`detectors[].grid`), as its label
+    /// (`threshold=20`); `None`: the configured parameters. Written only when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setting: Option<String>,
 }
 
 fn is_zero(v: &u32) -> bool {

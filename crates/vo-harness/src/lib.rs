@@ -26,6 +26,7 @@ mod error;
 pub mod isolated;
 pub mod job;
 pub mod measure;
+pub mod pareto;
 pub mod plan;
 pub mod record;
 pub mod repeatability;

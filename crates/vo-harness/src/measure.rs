@@ -55,23 +55,24 @@ pub fn resize(
     mat_to_gray(&dst)
 }
 
-/// A dataset whose images (and rig) are resampled to another size, so VO runs at any
-/// resolution: the intrinsics scale with the image (`StereoRig::scaled_to`), the baseline not.
-pub struct ResizedDataset<'a> {
-    /// The dataset read.
-    pub inner: &'a dyn StereoDataset,
-    /// Output image width (pixels).
-    pub width: u32,
-    /// Output image height (pixels).
-    pub height: u32,
-    /// Resampling filter.
-    pub interpolation: Interpolation,
-    rig: StereoRig,
+/// How a [`MappedDataset`] maps each image: from the frame number, the side and the image read.
+type ImageMap<'a> =
+    Box<dyn Fn(usize, Side, &GrayImage) -> Result<GrayImage, DatasetError> + Send + Sync + 'a>;
+
+/// A dataset whose images are mapped as they are read (resampled to another size, degraded);
+/// everything else is the inner dataset's, but the rig, which a resize scales.
+pub struct MappedDataset<'a> {
+    inner: &'a dyn StereoDataset,
+    name: String,
+    rig: Option<StereoRig>,
+    map: ImageMap<'a>,
 }
 
-impl<'a> ResizedDataset<'a> {
-    /// `inner` resampled to `width` × `height` with `interpolation`.
-    pub fn new(
+impl<'a> MappedDataset<'a> {
+    /// `inner` resampled to `width` × `height` with `interpolation`, so VO runs at any
+    /// resolution: the intrinsics scale with the image (`StereoRig::scaled_to`), the baseline
+    /// not.
+    pub fn resized(
         inner: &'a dyn StereoDataset,
         width: u32,
         height: u32,
@@ -79,72 +80,47 @@ impl<'a> ResizedDataset<'a> {
     ) -> Self {
         Self {
             inner,
-            width,
-            height,
-            interpolation,
-            rig: inner.rig().scaled_to(width, height),
+            name: format!("{} at {width}x{height}", inner.name()),
+            rig: Some(inner.rig().scaled_to(width, height)),
+            map: Box::new(move |_, _, img| {
+                resize(img, width, height, interpolation).map_err(|e| DatasetError::Invalid {
+                    path: std::path::PathBuf::from(inner.name()),
+                    message: format!("resize: {e}"),
+                })
+            }),
+        }
+    }
+
+    /// `inner` degraded as it is read (a VO job's `degradation`): both images of a frame with
+    /// the same parameters and independent noise streams keyed on `seed` (the trial's), the
+    /// frame number, `repeat` and the side, as the per-image jobs are.
+    pub fn degraded(
+        inner: &'a dyn StereoDataset,
+        degradation: &'a vo_config::Degradation,
+        seed: u64,
+        repeat: u32,
+    ) -> Self {
+        Self {
+            inner,
+            name: format!("{} degraded", inner.name()),
+            rig: None,
+            map: Box::new(move |frame, side, img| {
+                Ok(degrade::apply(
+                    img,
+                    degradation,
+                    noise_key(seed, frame, repeat, side),
+                ))
+            }),
         }
     }
 }
 
-impl StereoDataset for ResizedDataset<'_> {
+impl StereoDataset for MappedDataset<'_> {
     fn name(&self) -> String {
-        format!("{} at {}x{}", self.inner.name(), self.width, self.height)
+        self.name.clone()
     }
     fn rig(&self) -> &StereoRig {
-        &self.rig
-    }
-    fn len(&self) -> usize {
-        self.inner.len()
-    }
-    fn frame_number(&self, i: usize) -> usize {
-        self.inner.frame_number(i)
-    }
-    fn timestamp(&self, i: usize) -> f64 {
-        self.inner.timestamp(i)
-    }
-    fn load(&self, i: usize) -> Result<StereoFrame, DatasetError> {
-        let mut f = self.inner.load(i)?;
-        let rs = |img: &GrayImage| {
-            resize(img, self.width, self.height, self.interpolation).map_err(|e| {
-                DatasetError::Invalid {
-                    path: std::path::PathBuf::from(self.inner.name()),
-                    message: format!("resize: {e}"),
-                }
-            })
-        };
-        f.left = rs(&f.left)?;
-        f.right = rs(&f.right)?;
-        Ok(f)
-    }
-    fn ground_truth(&self) -> Option<&[Pose]> {
-        self.inner.ground_truth()
-    }
-    fn notes(&self) -> &[String] {
-        self.inner.notes()
-    }
-}
-
-/// A dataset whose images are degraded as they are read (a VO job's `degradation`): both images
-/// of a frame with the same parameters and independent noise streams keyed on `seed` (the
-/// trial's), the frame number, the repeat and the side, as the per-image jobs are.
-pub struct DegradedDataset<'a> {
-    /// The dataset read.
-    pub inner: &'a dyn StereoDataset,
-    /// What is done to every image.
-    pub degradation: &'a vo_config::Degradation,
-    /// The noise streams' seed.
-    pub seed: u64,
-    /// The job's repeat, in the noise key.
-    pub repeat: u32,
-}
-
-impl StereoDataset for DegradedDataset<'_> {
-    fn name(&self) -> String {
-        format!("{} degraded", self.inner.name())
-    }
-    fn rig(&self) -> &StereoRig {
-        self.inner.rig()
+        self.rig.as_ref().unwrap_or_else(|| self.inner.rig())
     }
     fn len(&self) -> usize {
         self.inner.len()
@@ -158,9 +134,8 @@ impl StereoDataset for DegradedDataset<'_> {
     fn load(&self, i: usize) -> Result<StereoFrame, DatasetError> {
         let mut f = self.inner.load(i)?;
         let frame = self.inner.frame_number(i);
-        let key = |side| noise_key(self.seed, frame, self.repeat, side);
-        f.left = degrade::apply(&f.left, self.degradation, key(Side::Left));
-        f.right = degrade::apply(&f.right, self.degradation, key(Side::Right));
+        f.left = (self.map)(frame, Side::Left, &f.left)?;
+        f.right = (self.map)(frame, Side::Right, &f.right)?;
         Ok(f)
     }
     fn ground_truth(&self) -> Option<&[Pose]> {
@@ -637,19 +612,18 @@ pub fn measure_vo(
     };
     let rig = dataset.rig();
     let (w, h) = job.resolution.size_for((rig.width, rig.height));
-    let resized = ResizedDataset::new(dataset, w, h, config.interpolation);
+    let resized = MappedDataset::resized(dataset, w, h, config.interpolation);
     let ds: &dyn StereoDataset = if (w, h) == (rig.width, rig.height) {
         dataset
     } else {
         &resized
     };
     // Degraded at the run's size, as the per-image jobs are; the noise follows the trial.
-    let degraded = job.degradation.as_ref().map(|degradation| DegradedDataset {
-        inner: ds,
-        degradation,
-        seed: vo_config::trial_seed(config.seed, job.trial),
-        repeat: job.repeat,
-    });
+    let noise_seed = vo_config::trial_seed(config.seed, job.trial);
+    let degraded = job
+        .degradation
+        .as_ref()
+        .map(|degradation| MappedDataset::degraded(ds, degradation, noise_seed, job.repeat));
     let ds: &dyn StereoDataset = match &degraded {
         Some(d) => d,
         None => ds,
@@ -710,11 +684,9 @@ pub fn measure_vo(
         peak_memory_mb: crate::sysstat::peak_memory_mb(),
         frame_timings: output.records.iter().map(|r| r.timings).collect(),
         series,
-        seeds: Some(
-            match degraded.as_ref().filter(|d| d.degradation.is_random()) {
-                Some(d) => RunSeeds::new(odo.pnp.seed).with_degradation_noise(d.seed),
-                None => RunSeeds::new(odo.pnp.seed),
-            },
-        ),
+        seeds: Some(match job.degradation.as_ref().filter(|d| d.is_random()) {
+            Some(_) => RunSeeds::new(odo.pnp.seed).with_degradation_noise(noise_seed),
+            None => RunSeeds::new(odo.pnp.seed),
+        }),
     })
 }

@@ -65,8 +65,20 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
             runs_per_detector = runs_per_detector
                 .saturating_add(units.saturating_mul(u64::from(e.vo_trials(config))));
         }
+        // A grid makes each of its settings a pairing of its own (VO runs only).
+        let vo_pairings: u64 = config
+            .detectors
+            .iter()
+            .map(|d| {
+                let settings = d
+                    .grid
+                    .values()
+                    .fold(1u64, |p, v| p.saturating_mul(n(v.len().max(1))));
+                n(d.descriptor_list().len().max(widest_experiment)).saturating_mul(settings)
+            })
+            .fold(0, u64::saturating_add);
         runs_per_detector
-            .saturating_mul(pairings)
+            .saturating_mul(vo_pairings)
             .saturating_mul(n(config.vo.resolutions.len()))
             .saturating_mul(n(vo_degradations(config).len()))
     } else {
@@ -210,7 +222,15 @@ pub fn plan_jobs(
                 }
                 let units = vo_units(e.vo_windows(config), shape);
                 for (det, descriptors) in detectors_of(e) {
-                    for descriptor in descriptors {
+                    let settings = det.vo_settings().map_err(|e| HarnessError::Grid {
+                        detector: det.detector,
+                        key: e.key,
+                        message: e.message,
+                    })?;
+                    for (descriptor, (setting, params)) in descriptors
+                        .iter()
+                        .flat_map(|d| settings.iter().map(move |s| (*d, s)))
+                    {
                         for &resolution in &config.vo.resolutions {
                             for degradation in &vo_degradations {
                                 for window in &units {
@@ -224,11 +244,12 @@ pub fn plan_jobs(
                                             trial,
                                             window: *window,
                                             degradation: degradation.clone(),
+                                            setting: setting.clone(),
                                         });
                                         jobs.push(PlannedJob {
-                                            id: id_of(&s, &det.params)?,
+                                            id: id_of(&s, params)?,
                                             spec: s,
-                                            params: det.params.clone(),
+                                            params: params.clone(),
                                             dataset_index: di,
                                             frame_index: window.map_or(0, |w| w.start),
                                             frames: window

@@ -139,7 +139,7 @@ pub fn method_label(job: &VoJob) -> String {
         "xfeat" => "XFeat".to_string(),
         n => n.to_ascii_uppercase(),
     };
-    let mut label = upper(job.detector.name());
+    let mut label = job.detector.label().to_string();
     if job.descriptor != job.detector.default_descriptor() {
         label = format!("{label}/{}", upper(job.descriptor.name()));
     }
@@ -148,6 +148,9 @@ pub fn method_label(job: &VoJob) -> String {
     }
     if let Some(d) = &job.degradation {
         label = format!("{label} {}", crate::job::degradation_label(d));
+    }
+    if let Some(s) = &job.setting {
+        label = format!("{label} {s}");
     }
     label
 }
@@ -270,6 +273,7 @@ pub(crate) mod tests {
                 repeat,
                 trial,
                 degradation,
+                setting: None,
                 window: Some(FrameWindow {
                     index: window,
                     first_frame: 10 * window,

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod allocator;
 mod commands;
+mod comparison;
 mod dataset_args;
 mod exit;
 mod html;
@@ -56,6 +57,9 @@ enum Command {
     /// Each detector's metric against the severity of the degradations of a sweep's severity
     /// grids (vo.dose_response): intervals over units, breakdown severities, robustness.
     DoseResponse(commands::dose_response::Args),
+    /// Accuracy against time over a sweep's detector settings (detectors[].grid): intervals
+    /// over units, each detector's Pareto front and the front over all; a figure.
+    Pareto(commands::pareto::Args),
     /// Run a sweep on a Slurm cluster as an array job (submit), and follow it (status).
     Slurm(commands::slurm::Args),
     /// Time the stereo odometry per frame against OpenCV's detect + describe floor, per
@@ -89,6 +93,7 @@ fn main() -> ExitCode {
         Command::Merge(args) => commands::merge::run(args),
         Command::Compare(args) => commands::compare::run(args),
         Command::DoseResponse(args) => commands::dose_response::run(args),
+        Command::Pareto(args) => commands::pareto::run(args),
         Command::Slurm(args) => commands::slurm::run(args),
         Command::Bench(args) => commands::bench::run(args),
         Command::Reproduce(args) => commands::reproduce::run(args),

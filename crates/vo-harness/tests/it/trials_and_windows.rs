@@ -385,3 +385,48 @@ fn an_experiments_windows_and_trials_share_the_whole_runs_extraction() {
         "{e}"
     );
 }
+
+#[test]
+fn a_parameter_grid_makes_each_setting_a_method_of_its_own() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = config(0, 8, 1, Some(3));
+    config.detectors.truncate(1);
+    config.detectors[0].grid =
+        serde_json::from_str(r#"{"threshold": [10, 30], "nonmax_suppression": [true, false]}"#)
+            .unwrap();
+    let plan = plan_config(&config, tmp.path(), None, None, false).unwrap();
+    assert_eq!(plan.jobs.len(), 4 * 3, "settings × windows");
+    let ids: HashSet<&str> = plan.jobs.iter().map(|j| j.id.as_str()).collect();
+    assert_eq!(ids.len(), 12, "every setting its own jobs");
+    let shape = vo_harness::plan::DatasetShape {
+        name: "kitti06".into(),
+        native_size: (1226, 370),
+        all_frames: (0..=8).collect(),
+        range_frames: (0..=8).collect(),
+    };
+    let jobs = vo_harness::plan::plan_jobs(&config, &[shape], &[String::new()]).unwrap();
+    let mut labels = BTreeMap::new();
+    for j in &jobs {
+        let vo_harness::job::JobSpec::Vo(v) = &j.spec else {
+            panic!("only VO jobs");
+        };
+        labels.insert(vo_harness::units::method_label(v), j.params.fast.clone());
+    }
+    assert_eq!(
+        labels.keys().map(String::as_str).collect::<Vec<_>>(),
+        [
+            "FAST nonmax_suppression=false, threshold=10",
+            "FAST nonmax_suppression=false, threshold=30",
+            "FAST nonmax_suppression=true, threshold=10",
+            "FAST nonmax_suppression=true, threshold=30",
+        ]
+    );
+    let p = &labels["FAST nonmax_suppression=false, threshold=30"];
+    assert_eq!((p.threshold, p.nonmax_suppression), (30, false));
+
+    // Set in code past the config's validation, a bad key is still refused by the plan.
+    config.detectors[0].grid = serde_json::from_str(r#"{"nfeatures": [100]}"#).unwrap();
+    let e = plan_config(&config, tmp.path(), None, None, false).unwrap_err();
+    assert!(e.is_bad_input(), "{e}");
+    assert!(e.to_string().contains("grid.nfeatures"), "{e}");
+}

@@ -10,9 +10,9 @@ use vo_harness::dose::{
     DEFAULT_BREAKDOWN_LOST_SHARE,
 };
 use vo_harness::units::UnitMetric;
-use vo_metrics::comparison::{BootstrapOptions, CiMethod, DEFAULT_RESAMPLES, DEFAULT_SEED};
 
-use super::compare::{num, parse_metric, records_path};
+use super::compare::{parse_metric, records_path};
+use crate::comparison::num;
 use crate::exit::bad_input;
 
 #[derive(clap::Args)]
@@ -28,12 +28,8 @@ pub struct Args {
     /// … or when the metric exceeds this multiple of the clean runs'.
     #[arg(long, default_value_t = DEFAULT_BREAKDOWN_ERROR_MULTIPLE)]
     pub error_multiple: f64,
-    /// Bootstrap resamples of each interval.
-    #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
-    pub resamples: usize,
-    /// Seed of the bootstrap's resampling.
-    #[arg(long, default_value_t = DEFAULT_SEED)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub bootstrap: super::compare::BootstrapArgs,
     /// Also write the curves as CSV (one row per method, degradation and level).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -70,12 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         metric: args.metric,
         lost_share: args.lost_share,
         error_multiple: args.error_multiple,
-        bootstrap: BootstrapOptions {
-            resamples: args.resamples,
-            seed: args.seed,
-            method: CiMethod::Bca,
-            ..BootstrapOptions::default()
-        },
+        bootstrap: crate::comparison::bootstrap(args.bootstrap.resamples, args.bootstrap.seed),
     };
     options
         .bootstrap
@@ -94,12 +85,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         options: &options,
         curves: &curves,
     };
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{}", to_markdown(&report));
-    }
-    Ok(())
+    crate::comparison::print(args.json, &report, to_markdown)
 }
 
 fn breakdown_text(c: &DoseCurve) -> String {

@@ -8,6 +8,7 @@ pub mod info;
 pub mod measure_memory;
 pub mod merge;
 pub mod mono;
+pub mod pareto;
 pub mod reproduce;
 pub mod run;
 pub mod slurm;

@@ -329,17 +329,21 @@ pub(crate) fn read_records(path: &Path) -> anyhow::Result<Vec<Record>> {
 /// Writes the tables (Markdown and CSV) into `dir`.
 pub fn write_tables(set: &tables::TableSet, dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
-    for (g, _) in &set.pairs {
-        vo_dataset::write_atomic(
-            &dir.join(format!("{}.md", g.id)),
-            g.to_markdown().as_bytes(),
-        )?;
-        vo_dataset::write_atomic(&dir.join(format!("{}.csv", g.id)), g.to_csv().as_bytes())?;
-    }
-    for (name, text) in resolved_files(&set.resolved)? {
+    for (name, text) in table_files(set)? {
         vo_dataset::write_atomic(&dir.join(name), text.as_bytes())?;
     }
     Ok(())
+}
+
+/// Every file of `tables/`: each table as Markdown and CSV, then the comparisons.
+pub fn table_files(set: &tables::TableSet) -> anyhow::Result<Vec<(String, String)>> {
+    let mut files = Vec::new();
+    for (g, _) in &set.pairs {
+        files.push((format!("{}.md", g.id), g.to_markdown()));
+        files.push((format!("{}.csv", g.id), g.to_csv()));
+    }
+    files.extend(resolved_files(&set.resolved)?);
+    Ok(files)
 }
 
 /// The comparisons' files in `tables/`: `resolved_<metric>.md` as `vobench compare` prints it,
@@ -351,7 +355,7 @@ pub fn resolved_files(
     for c in &r.comparisons {
         files.push((
             format!("resolved_{}.md", c.metric),
-            super::compare::to_markdown(c),
+            crate::comparison::to_markdown(c),
         ));
         files.push((
             format!("resolved_{}.json", c.metric),
@@ -725,18 +729,24 @@ mod tests {
         let out = committed();
         let set = tables_from_run(&out).unwrap();
         let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+        let files = table_files(&set).unwrap();
+        assert_eq!(
+            files.len(),
+            2 * set.pairs.len() + 4,
+            "each table as Markdown and CSV; APE and frame time compared, Markdown and JSON"
+        );
+        for (name, text) in files {
+            let path = out.join("tables").join(&name);
+            let committed = std::fs::read_to_string(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert_eq!(
+                committed,
+                text,
+                "{} differs from its records",
+                path.display()
+            );
+        }
         for (g, paper) in &set.pairs {
-            for (ext, text) in [("csv", g.to_csv()), ("md", g.to_markdown())] {
-                let path = out.join("tables").join(format!("{}.{ext}", g.id));
-                let committed = std::fs::read_to_string(&path)
-                    .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-                assert_eq!(
-                    committed,
-                    text,
-                    "{} differs from its records",
-                    path.display()
-                );
-            }
             assert!(
                 report.contains(&g.to_markdown_body()),
                 "report.md: {}",
@@ -749,19 +759,6 @@ mod tests {
                     g.id
                 );
             }
-        }
-        let files = resolved_files(&set.resolved).unwrap();
-        assert_eq!(files.len(), 4, "APE and frame time, Markdown and JSON");
-        for (name, text) in files {
-            let path = out.join("tables").join(&name);
-            let committed = std::fs::read_to_string(&path)
-                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            assert_eq!(
-                committed,
-                text,
-                "{} differs from its records",
-                path.display()
-            );
         }
         assert!(report.contains(&crate::paper::resolved::reading(&set.resolved)));
     }

@@ -137,7 +137,7 @@ pub fn resolved_intro(r: &super::resolved::Resolved) -> String {
 
 /// The comparisons as report.md's section.
 fn resolved_markdown(r: &super::resolved::Resolved) -> String {
-    use crate::commands::compare;
+    use crate::comparison as compare;
     let mut md = format!("\n## {RESOLVED_TITLE}\n\n{}\n", resolved_intro(r));
     for c in &r.comparisons {
         md.push_str(&format!(

@@ -52,7 +52,7 @@ pub fn grid_table(g: &Grid, ratios: bool) -> String {
 
 /// The comparisons' section: per metric, the ranking with its letter groups, then the pairs.
 fn resolved_html(r: &super::resolved::Resolved) -> String {
-    use crate::commands::compare;
+    use crate::comparison as compare;
     let mut b = format!(
         "<section id=\"resolved\">\n<h2>{}</h2>\n<p>{}</p>\n",
         escape(super::report::RESOLVED_TITLE),

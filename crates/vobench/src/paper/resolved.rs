@@ -8,7 +8,7 @@ use vo_harness::units::{unit_table, UnitMetric};
 use vo_metrics::comparison::{Verdict, DEFAULT_ALPHA, DEFAULT_RESAMPLES, DEFAULT_SEED};
 
 use super::published as paper;
-use crate::commands::compare::{self, num, Report};
+use crate::comparison::{self as compare, num, Report};
 
 /// The metrics the reproduction compares: accuracy and time, the paper's two axes.
 pub const METRICS: [UnitMetric; 2] = [UnitMetric::Ape, UnitMetric::FrameMs];

@@ -896,6 +896,7 @@ pub(crate) mod tests {
                 trial: 0,
                 degradation: None,
                 window: None,
+                setting: None,
             },
             measurement: VoMeasurement {
                 width: 100,

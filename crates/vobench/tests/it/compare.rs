@@ -160,3 +160,83 @@ fn dose_response_prints_each_detectors_curve_and_writes_its_csv() {
     assert_eq!(code, 3, "{stderr}");
     assert!(stderr.contains("--lost-share"), "{stderr}");
 }
+
+#[test]
+fn pareto_lists_each_detectors_front_with_the_table1_setting_marked_and_draws_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config = serde_json::json!({
+        "name": "pareto-test",
+        "datasets": [{ "name": "kitti06", "kitti_root": kitti.to_string_lossy(), "sequence": "06",
+                       "first": 0, "last": 5 }],
+        "detectors": [{ "detector": "fast", "grid": { "threshold": [10, 60] } },
+                      { "detector": "gftt" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"], "windows": { "length_frames": 3 } },
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
+    });
+    let out = sweep(tmp.path(), &config);
+    let stem = tmp.path().join("figures/pareto");
+    let csv = tmp.path().join("pareto.csv");
+    let (code, stdout, stderr) = run(&[
+        "pareto",
+        out.to_str().unwrap(),
+        "--figure",
+        stem.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("3 settings on 2 units"), "{stdout}");
+    // FAST's Table 1 threshold (10) is marked; a threshold of 60 keeps far fewer corners, so
+    // it is faster: it is on FAST's front whatever its accuracy.
+    let row = |setting: &str| {
+        stdout
+            .lines()
+            .find(|l| l.starts_with(&format!("| FAST | {setting} |")))
+            .unwrap_or_else(|| panic!("no FAST {setting} row: {stdout}"))
+            .to_string()
+    };
+    assert!(
+        row("threshold=10").ends_with("| yes |"),
+        "{}",
+        row("threshold=10")
+    );
+    let fast60 = row("threshold=60");
+    let fast60: Vec<&str> = fast60.split(" | ").map(str::trim).collect();
+    assert_eq!(fast60[4], "yes", "{fast60:?}");
+    assert!(stdout.contains("| GFTT | configured |"), "{stdout}");
+    let csv = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(
+        csv.contains("\"FAST threshold=60\",fast,\"threshold=60\","),
+        "{csv}"
+    );
+    let svg = std::fs::read_to_string(stem.with_extension("svg")).unwrap();
+    assert!(svg.contains("real-time budget 400 ms"), "the budget line");
+    assert!(svg.contains("30 Hz"), "the 30 Hz line");
+    assert!(
+        svg.contains("Table 1 setting"),
+        "the Table 1 mark in the legend"
+    );
+    assert!(stem.with_extension("png").is_file());
+
+    // Time is the other axis, not an accuracy.
+    let (code, _, stderr) = run(&["pareto", out.to_str().unwrap(), "--metric", "frame_ms"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("--metric frame_ms"), "{stderr}");
+
+    // A grid key the detector does not have is refused before any job runs, naming it.
+    let mut bad = config.clone();
+    bad["detectors"][1]["grid"] = serde_json::json!({ "threshold": [10] });
+    let path = tmp.path().join("bad.json");
+    std::fs::write(&path, bad.to_string()).unwrap();
+    let (code, _, stderr) = run(&["sweep", path.to_str().unwrap(), "--plan"]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("detectors[1].grid.threshold"), "{stderr}");
+    assert!(
+        stderr.contains("GFTT has no parameter \"threshold\""),
+        "{stderr}"
+    );
+}
