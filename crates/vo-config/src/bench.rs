@@ -186,13 +186,16 @@ impl Default for DetectorSpec {
 }
 
 impl DetectorSpec {
-    /// The settings its VO runs are made with: each of the grid's, labelled, or `params`
-    /// unlabelled without a grid.
-    pub fn vo_settings(&self) -> Result<Vec<(Option<String>, DetectorParams)>, GridError> {
-        if self.grid.is_empty() {
+    /// The settings its VO runs are made with under `grid`: each of the grid's, labelled, or
+    /// `params` unlabelled with an empty grid.
+    pub fn vo_settings(
+        &self,
+        grid: &ParamGrid,
+    ) -> Result<Vec<(Option<String>, DetectorParams)>, GridError> {
+        if grid.is_empty() {
             return Ok(vec![(None, self.params.clone())]);
         }
-        Ok(grid_settings(self.detector, &self.params, &self.grid)?
+        Ok(grid_settings(self.detector, &self.params, grid)?
             .into_iter()
             .map(|s| (Some(s.label), s.params))
             .collect())
@@ -388,6 +391,14 @@ pub struct ExperimentSpec {
     /// Trials of this experiment's VO jobs, in place of `trials`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trials: Option<u32>,
+    /// Severity grids of this experiment's VO runs, in place of `vo.dose_response` (`[]`: clean
+    /// runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dose_response: Option<Vec<SeverityGrid>>,
+    /// Parameter grids of this experiment's VO runs per detector, in place of each
+    /// `detectors[].grid` (a detector not named: its `params` alone).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grids: Option<BTreeMap<DetectorKind, ParamGrid>>,
 }
 
 impl ExperimentSpec {
@@ -399,6 +410,23 @@ impl ExperimentSpec {
     /// Trials of each of this experiment's VO jobs: its own, else the config's.
     pub fn vo_trials(&self, config: &BenchConfig) -> u32 {
         self.trials.unwrap_or(config.trials)
+    }
+
+    /// The severity grids of this experiment's VO runs: its own, else the config's.
+    pub fn vo_dose_response<'a>(&'a self, config: &'a BenchConfig) -> &'a [SeverityGrid] {
+        self.dose_response
+            .as_deref()
+            .unwrap_or(&config.vo.dose_response)
+    }
+
+    /// The parameter grid `detector`'s VO runs take in this experiment: its own entry, else
+    /// the detector's.
+    pub fn vo_grid<'a>(&'a self, detector: &'a DetectorSpec) -> &'a ParamGrid {
+        static NONE: ParamGrid = ParamGrid::new();
+        match &self.grids {
+            Some(grids) => grids.get(&detector.detector).unwrap_or(&NONE),
+            None => &detector.grid,
+        }
     }
 }
 
@@ -416,6 +444,8 @@ impl Default for ExperimentSpec {
             vo: false,
             windows: None,
             trials: None,
+            dose_response: None,
+            grids: None,
         }
     }
 }
@@ -556,6 +586,25 @@ impl Validate for BenchConfig {
             );
             if let Some(trials) = e.trials {
                 v.range(&format!("experiments[{i}].trials"), trials, 1, 1000);
+            }
+            for (j, grid) in e.dose_response.iter().flatten().enumerate() {
+                v.nested(&format!("experiments[{i}].dose_response[{j}]"), grid);
+            }
+            for (detector, grid) in e.grids.iter().flatten() {
+                let key = format!("experiments[{i}].grids.{detector}");
+                match self.detectors.iter().find(|d| d.detector == *detector) {
+                    None => v.error(&key, format!("{detector} is not one of `detectors`")),
+                    Some(d) => {
+                        if let Err(err) = d.vo_settings(grid) {
+                            let key = if err.key.is_empty() {
+                                key
+                            } else {
+                                format!("{key}.{}", err.key)
+                            };
+                            v.error(&key, err.message);
+                        }
+                    }
+                }
             }
         }
         for (i, grid) in self.vo.dose_response.iter().enumerate() {
@@ -703,7 +752,7 @@ impl Validate for DatasetSpec {
 impl Validate for DetectorSpec {
     fn validate(&self, v: &mut Validator) {
         v.nested("params", &self.params);
-        if let Err(e) = self.vo_settings() {
+        if let Err(e) = self.vo_settings(&self.grid) {
             let key = if e.key.is_empty() {
                 "grid".to_string()
             } else {

@@ -530,6 +530,8 @@ pub(crate) fn extraction_source(config: &BenchConfig, job: &VoJob, dataset: &str
         window: None,
         detector: vo_config::DetectorKind::Orb,
         descriptor: vo_config::DescriptorKind::Orb,
+        // A grid's setting changes the parameters, which the fingerprint holds, not the images.
+        setting: None,
         ..job.clone()
     };
     format!(

@@ -89,7 +89,12 @@ fn is_table1(detector: DetectorKind, setting: &str) -> bool {
         };
         match own.get(key) {
             Some(serde_json::Value::String(s)) => s == value,
-            Some(serde_json::Value::Number(n)) => value.parse::<f64>().ok() == n.as_f64(),
+            // f32 parameters (KAZE's threshold) come back widened: 0.001 as 0.0010000000474….
+            Some(serde_json::Value::Number(n)) => value
+                .parse::<f64>()
+                .ok()
+                .zip(n.as_f64())
+                .is_some_and(|(a, b)| a == b || a as f32 == b as f32),
             Some(serde_json::Value::Bool(b)) => value.parse::<bool>().ok() == Some(*b),
             _ => false,
         }
@@ -238,5 +243,21 @@ mod tests {
             ["FAST threshold=40", "FAST threshold=30", t1.as_str(), "ORB"]
         );
         assert!((by("FAST threshold=30").frame_ms.mean - 21.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn table1_values_are_recognised_whatever_their_type() {
+        assert!(is_table1(DetectorKind::Kaze, "threshold=0.001"), "an f32");
+        assert!(!is_table1(DetectorKind::Kaze, "threshold=0.004"));
+        assert!(is_table1(
+            DetectorKind::Fast,
+            "nonmax_suppression=true, threshold=10"
+        ));
+        assert!(!is_table1(
+            DetectorKind::Fast,
+            "nonmax_suppression=false, threshold=10"
+        ));
+        assert!(is_table1(DetectorKind::Fast, "type=TYPE_9_16"), "a string");
+        assert!(!is_table1(DetectorKind::Fast, "nfeatures=10"), "not FAST's");
     }
 }

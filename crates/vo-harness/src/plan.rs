@@ -56,31 +56,33 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
         .map(|d| n(d.descriptor_list().len().max(widest_experiment)))
         .fold(0, u64::saturating_add);
     let vo = if config.vo.enabled {
-        let mut runs_per_detector: u64 = 0;
+        let mut vo: u64 = 0;
         for e in experiments_of(config).iter().filter(|e| e.vo) {
             let units = shapes
                 .iter()
                 .map(|s| n(vo_units(e.vo_windows(config), s).len().max(1)))
                 .fold(0, u64::saturating_add);
-            runs_per_detector = runs_per_detector
-                .saturating_add(units.saturating_mul(u64::from(e.vo_trials(config))));
+            // A grid makes each of its settings a pairing of its own (VO runs only).
+            let pairings: u64 = config
+                .detectors
+                .iter()
+                .map(|d| {
+                    let settings = e
+                        .vo_grid(d)
+                        .values()
+                        .fold(1u64, |p, v| p.saturating_mul(n(v.len().max(1))));
+                    n(d.descriptor_list().len().max(widest_experiment)).saturating_mul(settings)
+                })
+                .fold(0, u64::saturating_add);
+            vo = vo.saturating_add(
+                units
+                    .saturating_mul(u64::from(e.vo_trials(config)))
+                    .saturating_mul(pairings)
+                    .saturating_mul(n(config.vo.resolutions.len()))
+                    .saturating_mul(n(vo_degradations(e.vo_dose_response(config)).len())),
+            );
         }
-        // A grid makes each of its settings a pairing of its own (VO runs only).
-        let vo_pairings: u64 = config
-            .detectors
-            .iter()
-            .map(|d| {
-                let settings = d
-                    .grid
-                    .values()
-                    .fold(1u64, |p, v| p.saturating_mul(n(v.len().max(1))));
-                n(d.descriptor_list().len().max(widest_experiment)).saturating_mul(settings)
-            })
-            .fold(0, u64::saturating_add);
-        runs_per_detector
-            .saturating_mul(vo_pairings)
-            .saturating_mul(n(config.vo.resolutions.len()))
-            .saturating_mul(n(vo_degradations(config).len()))
+        vo
     } else {
         0
     };
@@ -126,16 +128,10 @@ fn vo_units(windows: Option<&VoWindows>, shape: &DatasetShape) -> Vec<Option<Fra
 }
 
 /// The image degradations VO runs are made with: the clean images, then every level of every
-/// severity grid (`vo.dose_response`).
-fn vo_degradations(config: &BenchConfig) -> Vec<Option<vo_config::Degradation>> {
+/// severity grid (an experiment's `dose_response`, else `vo.dose_response`).
+fn vo_degradations(grids: &[vo_config::SeverityGrid]) -> Vec<Option<vo_config::Degradation>> {
     std::iter::once(None)
-        .chain(
-            config
-                .vo
-                .dose_response
-                .iter()
-                .flat_map(|grid| grid.degradations().map(Some)),
-        )
+        .chain(grids.iter().flat_map(|grid| grid.degradations().map(Some)))
         .collect()
 }
 
@@ -213,7 +209,6 @@ pub fn plan_jobs(
                 })
                 .collect()
         };
-    let vo_degradations = vo_degradations(config);
     for repeat in 0..config.repeats {
         for e in experiments.iter().filter(|e| e.vo) {
             for (di, shape) in shapes.iter().enumerate() {
@@ -221,12 +216,15 @@ pub fn plan_jobs(
                     continue;
                 }
                 let units = vo_units(e.vo_windows(config), shape);
+                let vo_degradations = vo_degradations(e.vo_dose_response(config));
                 for (det, descriptors) in detectors_of(e) {
-                    let settings = det.vo_settings().map_err(|e| HarnessError::Grid {
-                        detector: det.detector,
-                        key: e.key,
-                        message: e.message,
-                    })?;
+                    let settings =
+                        det.vo_settings(e.vo_grid(det))
+                            .map_err(|e| HarnessError::Grid {
+                                detector: det.detector,
+                                key: e.key,
+                                message: e.message,
+                            })?;
                     for (descriptor, (setting, params)) in descriptors
                         .iter()
                         .flat_map(|d| settings.iter().map(move |s| (*d, s)))

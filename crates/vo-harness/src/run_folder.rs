@@ -56,6 +56,9 @@ pub struct PlanEntry {
     /// The shard it is assigned to, when the plan is split.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<usize>,
+    /// VO jobs of a parameter grid: the setting's label (`threshold=20`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setting: Option<String>,
 }
 
 /// A run folder's plan: every job in plan order, with its predicted cost and shard.
@@ -129,6 +132,7 @@ fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry 
             repeat: j.repeat,
             cost_s,
             shard,
+            setting: None,
         },
         JobSpec::Vo(j) => PlanEntry {
             id: job.id.clone(),
@@ -147,6 +151,7 @@ fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry 
             repeat: j.repeat,
             cost_s,
             shard,
+            setting: j.setting.clone(),
         },
     }
 }

@@ -217,10 +217,13 @@ pub(crate) fn resolved_summary(r: &Report) -> String {
         c.pairs_compared, c.alpha
     );
     if cannot == c.pairs_compared {
+        let units = match r.units.len() {
+            1 => "1 unit".to_string(),
+            n => format!("{n} units"),
+        };
         out.push_str(&format!(
-            " {} units cannot resolve any pair, whatever they measure: run more units (windows, \
-             sequences, renderings), not more trials.",
-            r.units.len()
+            " {units} cannot resolve any pair, whatever they measure: run more units (windows, \
+             sequences, renderings), not more trials."
         ));
     }
     out

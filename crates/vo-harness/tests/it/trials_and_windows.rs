@@ -430,3 +430,74 @@ fn a_parameter_grid_makes_each_setting_a_method_of_its_own() {
     assert!(e.is_bad_input(), "{e}");
     assert!(e.to_string().contains("grid.nfeatures"), "{e}");
 }
+
+#[test]
+fn experiments_choose_their_own_grids_and_severities_and_a_grids_base_setting_shares_frames() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = config(0, 5, 1, Some(3));
+    config.detectors.truncate(1);
+    let experiment =
+        |text: &str| -> vo_config::ExperimentSpec { serde_json::from_str(text).unwrap() };
+    config.experiments = vec![
+        experiment(r#"{"name": "clean", "per_image": false, "vo": true}"#),
+        experiment(
+            r#"{"name": "time", "per_image": false, "vo": true,
+                "grids": {"fast": {"threshold": [10, 30]}}}"#,
+        ),
+        experiment(
+            r#"{"name": "dose", "per_image": false, "vo": true,
+                "dose_response": [{"kind": "blur", "levels": [2, 4]}]}"#,
+        ),
+    ];
+    let plan = plan_config(&config, tmp.path(), None, None, false).unwrap();
+    // 2 windows: clean 2; two settings 4; clean (planned once) and two blur levels 4.
+    assert_eq!(plan.jobs.len(), 2 + 4 + 4);
+    let (records, outcome) = sweep_with_cache(&config, tmp.path(), "experiments", None);
+    assert_eq!(records.len(), 10);
+    let settings: HashSet<Option<String>> = records
+        .iter()
+        .filter_map(|r| match r {
+            Record::Vo { job, .. } => Some(job.setting.clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        settings,
+        HashSet::from([
+            None,
+            Some("threshold=10".into()),
+            Some("threshold=30".into())
+        ])
+    );
+    // FAST's Table 1 threshold is the configured one: that setting reads the clean windows'
+    // 6 frames; threshold 30 and the blurred runs extract their own.
+    let stats = outcome
+        .extraction_cache
+        .expect("a setting shares the clean runs' frames");
+    assert_eq!(stats.hits, 6, "{stats:?}");
+
+    // Each wrong experiment-level key is refused with its path, before any job runs.
+    for (experiment, path) in [
+        (
+            serde_json::json!({ "vo": true, "grids": { "gftt": { "threshold": [1] } } }),
+            "experiments[0].grids.gftt.threshold",
+        ),
+        (
+            serde_json::json!({ "vo": true, "grids": { "orb": { "nfeatures": [500] } } }),
+            "experiments[0].grids.orb",
+        ),
+        (
+            serde_json::json!({ "vo": true,
+                                "dose_response": [{ "kind": "blur", "levels": [2, 1] }] }),
+            "experiments[0].dose_response[0].levels",
+        ),
+    ] {
+        let text = serde_json::json!({
+            "detectors": [{ "detector": "gftt" }],
+            "experiments": [experiment]
+        })
+        .to_string();
+        let e = vo_config::from_json_str::<BenchConfig>(&text, "b.json").unwrap_err();
+        assert!(e.path.starts_with(&format!("b.json: {path}")), "{e}");
+    }
+}

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use serde::Serialize;
+use vo_config::SeverityKind;
 use vo_harness::dose::{
     dose_response, DoseCurve, DoseOptions, DEFAULT_BREAKDOWN_ERROR_MULTIPLE,
     DEFAULT_BREAKDOWN_LOST_SHARE,
@@ -33,6 +34,10 @@ pub struct Args {
     /// Also write the curves as CSV (one row per method, degradation and level).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// Draw each degradation's curves, with their intervals and breakdowns, to
+    /// STEM_<degradation>.png and .svg.
+    #[arg(long, value_name = "STEM")]
+    pub figure: Option<PathBuf>,
     /// Print the curves as JSON instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -77,6 +82,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(csv) = &args.csv {
         vo_dataset::write_atomic(csv, to_csv(&curves).as_bytes())
             .map_err(|e| anyhow::anyhow!("writing {}: {e}", csv.display()))?;
+    }
+    if let Some(stem) = &args.figure {
+        for (kind, chart) in charts(&curves, args.metric) {
+            let path = PathBuf::from(format!("{}_{}", stem.display(), kind.name()));
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
+            }
+            chart
+                .write_png_svg(&path)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        }
     }
     let report = Report {
         records: path.display().to_string(),
@@ -183,4 +200,69 @@ fn to_csv(curves: &[DoseCurve]) -> String {
         }
     }
     out
+}
+
+/// One chart per degradation: each method's mean against severity in its detector's colour,
+/// its 95 % interval as dotted lines beside, its breakdown level marked.
+fn charts(curves: &[DoseCurve], metric: UnitMetric) -> Vec<(SeverityKind, vo_plot::Chart)> {
+    let mut kinds: Vec<SeverityKind> = Vec::new();
+    for c in curves {
+        if !kinds.contains(&c.kind) {
+            kinds.push(c.kind);
+        }
+    }
+    kinds
+        .into_iter()
+        .map(|kind| {
+            let mut chart = vo_plot::Chart::new(
+                format!("Dose-response: {}", kind.name().replace('_', " ")),
+                kind.level_name(),
+                metric.caption(),
+            );
+            for c in curves.iter().filter(|c| c.kind == kind) {
+                // The detector's colour: the method's first word (`FAST`, `ORB/BRISK` → grey).
+                let detector = c
+                    .method
+                    .split(' ')
+                    .next()
+                    .unwrap_or("")
+                    .to_ascii_lowercase();
+                let mean: Vec<(f64, f64)> =
+                    c.levels.iter().map(|l| (l.level, l.value.mean)).collect();
+                chart = chart.detector(&detector, c.method.clone(), mean);
+                let band = vo_plot::SeriesStyle {
+                    dash: Some(vo_plot::Dash::Dotted),
+                    marker: None,
+                    width: 1.0,
+                    ..vo_plot::SeriesStyle::detector(&detector)
+                };
+                for (name, bound) in [(format!("{} 95 % CI", c.method), 0), (String::new(), 1)] {
+                    let points: Vec<(f64, f64)> = c
+                        .levels
+                        .iter()
+                        .filter_map(|l| {
+                            let ci = l.value.ci.as_ref()?;
+                            Some((l.level, if bound == 0 { ci.low } else { ci.high }))
+                        })
+                        .collect();
+                    if !points.is_empty() {
+                        chart = chart.series(name, points, band);
+                    }
+                }
+                if let Some(b) = c.breakdown {
+                    if let Some(l) = c.levels.iter().find(|l| l.level == b) {
+                        chart = chart.series(
+                            format!("{} breaks down", c.method),
+                            vec![(l.level, l.value.mean)],
+                            vo_plot::SeriesStyle {
+                                marker: Some(vo_plot::Marker::Cross),
+                                ..vo_plot::SeriesStyle::detector_points(&detector)
+                            },
+                        );
+                    }
+                }
+            }
+            (kind, chart)
+        })
+        .collect()
 }

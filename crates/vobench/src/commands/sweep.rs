@@ -210,7 +210,7 @@ pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
         plan.costs
     );
     println!(
-        "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9} {:>5}",
+        "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9} {:>5} setting",
         "id",
         "kind",
         "dataset",
@@ -224,7 +224,7 @@ pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
     );
     for j in &plan.jobs {
         println!(
-            "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9.3} {:>5}",
+            "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9.3} {:>5} {}",
             j.id,
             j.kind,
             j.dataset,
@@ -234,7 +234,8 @@ pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
             j.resolution,
             j.degradation,
             j.cost_s,
-            j.shard.map(|s| s.to_string()).unwrap_or_else(|| "-".into())
+            j.shard.map(|s| s.to_string()).unwrap_or_else(|| "-".into()),
+            j.setting.as_deref().unwrap_or("-")
         );
     }
     if let Some(n) = shards {

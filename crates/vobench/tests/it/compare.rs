@@ -135,11 +135,14 @@ fn dose_response_prints_each_detectors_curve_and_writes_its_csv() {
     });
     let out = sweep(tmp.path(), &config);
     let csv = tmp.path().join("dose.csv");
+    let stem = tmp.path().join("figures/dose");
     let (code, stdout, stderr) = run(&[
         "dose-response",
         out.to_str().unwrap(),
         "--csv",
         csv.to_str().unwrap(),
+        "--figure",
+        stem.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("## FAST under motion_blur"), "{stdout}");
@@ -154,6 +157,11 @@ fn dose_response_prints_each_detectors_curve_and_writes_its_csv() {
         "a header, the clean level and one severity: {csv}"
     );
     assert!(rows[2].starts_with("\"FAST\",motion_blur,9,"), "{csv}");
+    // The figure: FAST's curve with its interval beside it.
+    let svg = std::fs::read_to_string(tmp.path().join("figures/dose_motion_blur.svg")).unwrap();
+    assert!(svg.contains("Dose-response: motion blur"), "{svg}");
+    assert!(svg.contains("FAST 95 % CI"), "the interval's legend entry");
+    assert!(tmp.path().join("figures/dose_motion_blur.png").is_file());
 
     // A share outside (0, 1] is bad input (exit 3).
     let (code, _, stderr) = run(&["dose-response", out.to_str().unwrap(), "--lost-share", "0"]);
@@ -239,4 +247,82 @@ fn pareto_lists_each_detectors_front_with_the_table1_setting_marked_and_draws_it
         stderr.contains("GFTT has no parameter \"threshold\""),
         "{stderr}"
     );
+}
+
+/// `n` renderings of the synthetic straight route, `frames` frames each, as datasets: each
+/// rendering seed a new world, so each rendering is a unit of its own.
+fn renderings(dir: &Path, n: u64, frames: usize) -> Vec<serde_json::Value> {
+    (1..=n)
+        .map(|seed| {
+            serde_json::json!({
+                "name": format!("straight-s{seed}"),
+                "kitti_root": dir.join(format!("straight-s{seed}")).to_string_lossy(),
+                "sequence": "00",
+                "synthetic": { "route": "straight", "frames": frames, "seed": seed }
+            })
+        })
+        .collect()
+}
+
+#[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): ten renderings, 15 s"]
+fn noise_injected_into_one_method_is_resolved_in_the_right_direction() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Ten renderings, FAST on clean images and under Gaussian noise of σ 24 grey levels: the
+    // noise must come out as a resolved difference, in the right direction. (On six, one
+    // rendering of six went the other way by a little: p = 0.0625, not resolved.)
+    let config = serde_json::json!({
+        "name": "injected",
+        "datasets": renderings(tmp.path(), 10, 6),
+        "detectors": [{ "detector": "fast" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"] },
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true,
+                          "dose_response": [{ "kind": "gaussian_noise", "levels": [24] }] }]
+    });
+    let out = sweep(tmp.path(), &config);
+    let (code, stdout, stderr) = run(&["compare", out.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{stderr}");
+    let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(report["units"].as_array().unwrap().len(), 10);
+    let pair = &report["comparison"]["pairs"][0];
+    assert_eq!(pair["a"], "FAST");
+    assert_eq!(pair["b"], "FAST gaussian_noise 24");
+    assert_eq!(pair["verdict"]["verdict"], "a_lower", "{pair}");
+}
+
+#[test]
+fn trials_of_one_run_resolve_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    // One run of each detector with eight RANSAC trials is one unit: nothing can be resolved,
+    // however far apart the trials put the detectors.
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config = serde_json::json!({
+        "name": "trials-only",
+        "trials": 8,
+        "datasets": [{ "name": "kitti06", "kitti_root": kitti.to_string_lossy(), "sequence": "06",
+                       "first": 0, "last": 4 }],
+        "detectors": [{ "detector": "fast" }, { "detector": "orb" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"] },
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
+    });
+    let trials_dir = tmp.path().join("trials");
+    std::fs::create_dir_all(&trials_dir).unwrap();
+    let out = sweep(&trials_dir, &config);
+    for metric in ["ape", "frame_ms"] {
+        let (code, stdout, stderr) = run(&["compare", out.to_str().unwrap(), "--metric", metric]);
+        assert_eq!(code, 0, "{stderr}");
+        assert!(
+            stdout.contains("| 8 × 1 |"),
+            "eight trials of one unit: {stdout}"
+        );
+        assert!(stdout.contains("0 of 1 pairs resolved"), "{stdout}");
+        assert!(
+            stdout.contains("1 unit cannot resolve any pair, whatever they measure"),
+            "{stdout}"
+        );
+    }
 }
