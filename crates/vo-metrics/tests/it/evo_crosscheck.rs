@@ -389,6 +389,7 @@ fn report(agreement: &Agreement, what: &str) {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a generated route through evo's metrics, 9 s (evo_ape's three formats stay in the command)"]
 fn generated_route_and_tum_pairing_agree_with_evo() {
     let Some(python) = evo_python() else { return };
     let dir = tempfile::tempdir().unwrap();

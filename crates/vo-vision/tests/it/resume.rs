@@ -60,6 +60,7 @@ fn seq_len(seq: &KittiSequence) -> usize {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): resumes at every frame of the excerpt, 10 s (the resume after lost frames stays in the command)"]
 fn resumed_runs_equal_the_uninterrupted_run() {
     let seq = carried_frames();
     // FAST+ORB (binary descriptors) on all frames, SIFT (float descriptors) on a few.

@@ -185,6 +185,7 @@ fn brisk_disparities_are_exact_to_a_tenth_of_a_pixel() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): KAZE's disparities, 9 s (the other detectors' stay in the command)"]
 fn kaze_disparities_are_exact_to_a_tenth_of_a_pixel() {
     check(DetectorKind::Kaze);
 }

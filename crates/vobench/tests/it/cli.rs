@@ -1058,6 +1058,7 @@ fn mono_and_run_check_their_data_before_they_create_an_output_folder() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the monocular pipeline over the excerpt, 11 s (mono on one camera stays in the command)"]
 fn mono_runs_on_the_carried_excerpt() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("mono/traj.txt");
@@ -1243,6 +1244,7 @@ fn sorted_job_ids(dir: &std::path::Path) -> Vec<String> {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a sweep killed, resumed and run again, 9 s"]
 fn sweep_killed_and_resumed_gives_the_same_aggregates() {
     let tmp = tempfile::tempdir().unwrap();
     let config = sweep_config(tmp.path());
@@ -2130,6 +2132,7 @@ fn run_with_xfeat_tracks_and_missing_weights_exit_3_naming_setup() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a second reduced reproduce run, 10 s (the reduced run stays in the command)"]
 fn reproduce_adds_xfeat_beside_the_papers_detectors_and_detectors_restricts() {
     let dir = tempfile::tempdir().unwrap();
     let kitti = vo_dataset::testdata::carried_kitti_root();

@@ -208,6 +208,7 @@ fn a_plan_lists_every_job_with_its_cost_and_splits_it_evenly() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a sweep run three ways, 16 s (the merge's failure and bad-shard paths stay in the command)"]
 fn shards_run_apart_and_their_merge_equals_a_local_sweep() {
     let tmp = tempfile::tempdir().unwrap();
     let config = small_config(tmp.path(), &carried_kitti(), 10);

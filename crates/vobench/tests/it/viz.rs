@@ -217,6 +217,7 @@ fn viz_video_has_one_frame_per_picture() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the monocular pipeline drawn, 7 s (the stereo drawing stays in the command)"]
 fn mono_viz_draws_landmarks_and_changes_no_figure() {
     let dir = tempfile::tempdir().unwrap();
     let viz = dir.path().join("viz");
