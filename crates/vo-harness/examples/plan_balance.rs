@@ -112,7 +112,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let (kitti, shapes) = full_kitti();
     let kitti_jobs = plan_jobs(&kitti, &shapes, &[])?;
-    let kitti_plan = plan_file(&kitti, Path::new("."), &kitti_jobs, &model, None);
+    let kitti_plan = plan_file(
+        &kitti,
+        Path::new("."),
+        &kitti_jobs,
+        &model,
+        None,
+        &vec![None; kitti_jobs.len()],
+    );
     println!(
         "{:<12} {:>7} {:>12} {:>12} {:>7} {:>10} {:>10} {:>9} {:>9}",
         "plan", "jobs", "sum_s", "largest_s", "shards", "makespan_s", "ideal_s", "/ideal", "/bound"

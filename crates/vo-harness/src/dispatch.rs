@@ -82,7 +82,7 @@ impl Dispatch {
 }
 
 /// Per job, its leader: the first earlier job with the same key and overlapping frames.
-fn leaders(jobs: &[Extraction]) -> Vec<Option<usize>> {
+pub fn leaders(jobs: &[Extraction]) -> Vec<Option<usize>> {
     let mut earlier: HashMap<&str, Vec<(usize, usize, usize)>> = HashMap::new();
     jobs.iter()
         .enumerate()
@@ -99,12 +99,48 @@ fn leaders(jobs: &[Extraction]) -> Vec<Option<usize>> {
         .collect()
 }
 
+/// Per job, its group (dense from 0, in order of first appearance): a job and every job that
+/// follows it, directly or through another follower. A group's jobs share extractions, so a
+/// split run keeps each group in one shard.
+pub fn groups(leaders: &[Option<usize>]) -> Vec<usize> {
+    let mut group: Vec<usize> = Vec::with_capacity(leaders.len());
+    let mut count = 0;
+    for l in leaders {
+        // A leader comes before its followers, so its group is already known.
+        match l.and_then(|l| group.get(l).copied()) {
+            Some(g) => group.push(g),
+            None => {
+                group.push(count);
+                count += 1;
+            }
+        }
+    }
+    group
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn job(key: &str, start: usize, end: usize) -> Extraction {
         Some((key.to_string(), start, end))
+    }
+
+    #[test]
+    fn a_follower_of_a_follower_joins_the_first_ones_group() {
+        let jobs = [
+            job("a", 0, 10),
+            job("b", 0, 10),
+            job("a", 0, 5),
+            None,
+            job("a", 3, 8),
+            job("b", 20, 30),
+        ];
+        let l = leaders(&jobs);
+        assert_eq!(l, [None, None, Some(0), None, Some(0), None]);
+        assert_eq!(groups(&l), [0, 1, 0, 2, 0, 3]);
+        // A chain through a follower: the third follows the second, which follows the first.
+        assert_eq!(groups(&[None, Some(0), Some(1), None]), [0, 0, 0, 1]);
     }
 
     #[test]

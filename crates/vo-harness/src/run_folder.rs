@@ -59,6 +59,10 @@ pub struct PlanEntry {
     /// VO jobs of a parameter grid: the setting's label (`threshold=20`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub setting: Option<String>,
+    /// The job whose extractions this VO job reads (the first earlier one of the same images,
+    /// detector and parameters): its cost is the rest, and a split keeps the two together.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub follows: Option<String>,
 }
 
 /// A run folder's plan: every job in plan order, with its predicted cost and shard.
@@ -82,22 +86,36 @@ pub struct PlanFile {
 impl PlanFile {
     /// The plan split into `shards`: the assignment every task of a cluster run computes.
     pub fn split(mut self, shards: usize) -> Self {
-        let costs: Vec<f64> = self.jobs.iter().map(|j| j.cost_s).collect();
-        for (j, s) in self
-            .jobs
-            .iter_mut()
-            .zip(crate::shard::assign(&costs, shards))
-        {
+        let assignment = self.assignment(shards);
+        for (j, s) in self.jobs.iter_mut().zip(assignment) {
             j.shard = Some(s);
         }
         self.shards = Some(shards);
         self
     }
 
+    /// Each job's shard of `shards`: jobs sharing extractions together, groups balanced by
+    /// their predicted costs.
+    fn assignment(&self, shards: usize) -> Vec<usize> {
+        let costs: Vec<f64> = self.jobs.iter().map(|j| j.cost_s).collect();
+        let index: BTreeMap<&str, usize> = self
+            .jobs
+            .iter()
+            .enumerate()
+            .map(|(i, j)| (j.id.as_str(), i))
+            .collect();
+        let leaders: Vec<Option<usize>> = self
+            .jobs
+            .iter()
+            .map(|j| j.follows.as_deref().and_then(|f| index.get(f).copied()))
+            .collect();
+        crate::shard::assign_groups(&costs, &crate::dispatch::groups(&leaders), shards)
+    }
+
     /// The predicted balance of the plan split into `shards`.
     pub fn balance(&self, shards: usize) -> Balance {
         let costs: Vec<f64> = self.jobs.iter().map(|j| j.cost_s).collect();
-        Balance::of(&costs, &crate::shard::assign(&costs, shards), shards)
+        Balance::of(&costs, &self.assignment(shards), shards)
     }
 }
 
@@ -116,7 +134,12 @@ pub struct FailureRecord {
     pub error: String,
 }
 
-fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry {
+fn plan_entry(
+    job: &PlannedJob,
+    cost_s: f64,
+    shard: Option<usize>,
+    follows: Option<String>,
+) -> PlanEntry {
     match &job.spec {
         JobSpec::Image(j) => PlanEntry {
             id: job.id.clone(),
@@ -133,6 +156,7 @@ fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry 
             cost_s,
             shard,
             setting: None,
+            follows,
         },
         JobSpec::Vo(j) => PlanEntry {
             id: job.id.clone(),
@@ -152,33 +176,49 @@ fn plan_entry(job: &PlannedJob, cost_s: f64, shard: Option<usize>) -> PlanEntry 
             cost_s,
             shard,
             setting: j.setting.clone(),
+            follows,
         },
     }
 }
 
-/// The plan file of `plan` under `model`, split into `shards` when given.
+/// The plan file of `plan` under `model`, split into `shards` when given. `leaders[j]`: the
+/// job whose extractions job `j` reads ([`crate::dispatch::leaders`]; all `None` when nothing
+/// is shared): such a job costs its frames less their extraction, and shares its leader's
+/// shard.
 pub fn plan_file(
     config: &BenchConfig,
     config_dir: &Path,
     plan: &[PlannedJob],
     model: &CostModel,
     shards: Option<usize>,
+    leaders: &[Option<usize>],
 ) -> PlanFile {
-    let costs: Vec<f64> = plan.iter().map(|j| model.job_cost(j)).collect();
-    let assignment = shards.map(|n| crate::shard::assign(&costs, n));
-    PlanFile {
+    let leader = |i: usize| leaders.get(i).copied().flatten();
+    let costs: Vec<f64> = plan
+        .iter()
+        .enumerate()
+        .map(|(i, j)| match leader(i) {
+            Some(_) => model.follower_cost(j),
+            None => model.job_cost(j),
+        })
+        .collect();
+    let mut file = PlanFile {
         format: PLAN_FORMAT,
         run: config.name.clone(),
         config_dir: std::path::absolute(config_dir).unwrap_or_else(|_| config_dir.to_path_buf()),
         costs: model.source.clone(),
-        shards,
+        shards: None,
         jobs: plan
             .iter()
             .zip(&costs)
             .enumerate()
-            .map(|(i, (j, &c))| plan_entry(j, c, assignment.as_ref().map(|a| a[i])))
+            .map(|(i, (j, &c))| plan_entry(j, c, None, leader(i).map(|l| plan[l].id.clone())))
             .collect(),
+    };
+    if let Some(n) = shards {
+        file = file.split(n);
     }
+    file
 }
 
 pub(crate) fn read_records(jobs_dir: &Path, ids: &[&str]) -> BTreeMap<String, Record> {

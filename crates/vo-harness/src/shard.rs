@@ -146,6 +146,10 @@ pub struct CostModel {
     pub per_megapixel_frame_s: BTreeMap<String, f64>,
     /// Seconds a job costs besides its frames (reading the images, starting).
     pub overhead_s: f64,
+    /// Per detector, the share of a VO frame's time that is its extraction (detection,
+    /// description, stereo matching): what a job reading another's extractions saves.
+    #[serde(default)]
+    pub extraction_share: BTreeMap<String, f64>,
     /// Where the figures come from.
     pub source: String,
 }
@@ -165,6 +169,22 @@ const BUILT_IN_COSTS: [(bool, DetectorKind, f64); 10] = [
     (true, DetectorKind::Orb, 0.093),
     (true, DetectorKind::Brisk, 0.29),
     (true, DetectorKind::Kaze, 2.1),
+];
+
+/// XFeat's VO figure, which the cluster records predate: the median over the clean VO runs of
+/// `results/paper/sweep/records.jsonl` (2026-12-24, b1b16dc), their frames' own times where a
+/// run read its extractions from another.
+const BUILT_IN_XFEAT_VO: f64 = 0.48;
+
+/// Per detector, the share of a clean VO frame's time spent extracting: the medians over the
+/// VO runs of `results/paper/sweep/records.jsonl` (b1b16dc; a test checks they follow).
+const BUILT_IN_EXTRACTION_SHARE: [(DetectorKind, f64); 6] = [
+    (DetectorKind::Fast, 0.85),
+    (DetectorKind::Gftt, 0.955),
+    (DetectorKind::Orb, 0.94),
+    (DetectorKind::Brisk, 0.984),
+    (DetectorKind::Kaze, 0.996),
+    (DetectorKind::Xfeat, 0.936),
 ];
 
 /// Seconds a job costs besides its frames: decoding the images and setting up.
@@ -211,8 +231,19 @@ impl CostModel {
             per_megapixel_frame_s: BUILT_IN_COSTS
                 .iter()
                 .map(|&(vo, detector, s)| (key_name(CostKey { vo, detector }), s))
+                .chain([(
+                    key_name(CostKey {
+                        vo: true,
+                        detector: DetectorKind::Xfeat,
+                    }),
+                    BUILT_IN_XFEAT_VO,
+                )])
                 .collect(),
             overhead_s: BUILT_IN_OVERHEAD_S,
+            extraction_share: BUILT_IN_EXTRACTION_SHARE
+                .iter()
+                .map(|&(d, share)| (d.name().to_string(), share))
+                .collect(),
             source: "built-in defaults".into(),
         }
     }
@@ -249,8 +280,12 @@ impl CostModel {
     /// [`Self::from_records_file`] on records in memory; `source` names them.
     pub fn fitted(records: &[Record], source: &str) -> Self {
         let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        let mut shares: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         let mut used = 0;
         for r in records {
+            if let Some((detector, share)) = extraction_share_of(r) {
+                shares.entry(detector).or_default().push(share);
+            }
             if let Some((key, seconds, frames, megapixels)) = observed(r) {
                 if frames > 0 && megapixels > 0.0 && seconds.is_finite() && seconds >= 0.0 {
                     let work = (seconds - BUILT_IN_OVERHEAD_S).max(0.0);
@@ -266,6 +301,10 @@ impl CostModel {
         for (key, mut v) in samples {
             v.sort_by(f64::total_cmp);
             model.per_megapixel_frame_s.insert(key, v[v.len() / 2]);
+        }
+        for (detector, mut v) in shares {
+            v.sort_by(f64::total_cmp);
+            model.extraction_share.insert(detector, v[v.len() / 2]);
         }
         model.source = format!("fitted to {source} ({used} records)");
         model
@@ -291,6 +330,24 @@ impl CostModel {
     /// Predicted seconds of a planned job.
     pub fn job_cost(&self, job: &PlannedJob) -> f64 {
         self.predict(cost_key(&job.spec), job.frames, job.megapixels)
+    }
+
+    /// Predicted seconds of a planned VO job that reads its frames' extractions from another
+    /// job's (a trial of a window after the first).
+    pub fn follower_cost(&self, job: &PlannedJob) -> f64 {
+        self.predict_follower(cost_key(&job.spec), job.frames, job.megapixels)
+    }
+
+    /// Predicted seconds of a job reading its extractions from another's: its frames less
+    /// their extraction share (none known: no saving).
+    pub fn predict_follower(&self, key: CostKey, frames: usize, megapixels: f64) -> f64 {
+        let share = self
+            .extraction_share
+            .get(key.detector.name())
+            .copied()
+            .unwrap_or(0.0);
+        let full = self.predict(key, frames, megapixels);
+        self.overhead_s + (full - self.overhead_s) * (1.0 - share)
     }
 }
 
@@ -324,7 +381,13 @@ fn observed(r: &Record) -> Option<(CostKey, f64, usize, f64)> {
             measurement: m,
             wall_ms,
             ..
-        } => (true, job.detector, *wall_ms, m.frames, (m.width, m.height)),
+        } => {
+            // A run that read its extractions from another job's took less than its frames'
+            // own times, which hold the extraction as first measured: the cost unshared.
+            let frames_ms: f64 = m.frame_timings.iter().map(|t| t.total_ms).sum();
+            let wall_ms = wall_ms.map(|w| w.max(frames_ms));
+            (true, job.detector, wall_ms, m.frames, (m.width, m.height))
+        }
     };
     Some((
         CostKey { vo, detector },
@@ -332,6 +395,43 @@ fn observed(r: &Record) -> Option<(CostKey, f64, usize, f64)> {
         frames,
         f64::from(width) * f64::from(height) / 1e6,
     ))
+}
+
+/// A clean VO record's detector and the share of its frames' time spent extracting.
+fn extraction_share_of(r: &Record) -> Option<(String, f64)> {
+    let Record::Vo {
+        job, measurement, ..
+    } = r
+    else {
+        return None;
+    };
+    if job.degradation.is_some() {
+        return None;
+    }
+    let (mut extraction, mut total) = (0.0, 0.0);
+    for t in &measurement.frame_timings {
+        extraction += t.load_ms + t.detect_ms + t.describe_ms + t.stereo_match_ms;
+        total += t.total_ms;
+    }
+    (total > 0.0).then(|| {
+        (
+            job.detector.name().to_string(),
+            (extraction / total).min(1.0),
+        )
+    })
+}
+
+/// [`assign`] over groups of jobs that must share a shard (`groups[j]`: job `j`'s group, dense
+/// from 0): a VO job reading another's extractions runs where that one does. Each group costs
+/// the sum of its jobs.
+pub fn assign_groups(costs: &[f64], groups: &[usize], shards: usize) -> Vec<usize> {
+    let count = groups.iter().max().map_or(0, |m| m + 1);
+    let mut totals = vec![0.0; count];
+    for (c, &g) in costs.iter().zip(groups) {
+        totals[g] += c;
+    }
+    let of_group = assign(&totals, shards);
+    groups.iter().map(|&g| of_group[g]).collect()
 }
 
 /// Assigns jobs of the given costs (in plan order) to `shards` shards: longest first, each
@@ -555,6 +655,54 @@ mod tests {
                 "{key}: built-in {b}, fitted {f}"
             );
         }
+    }
+
+    /// XFeat's VO figure and the extraction shares are the committed paper run's (its windows'
+    /// trials read their extractions from the whole runs).
+    #[test]
+    fn xfeat_and_extraction_shares_follow_the_committed_paper_records() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../results/paper/sweep/records.jsonl");
+        let fitted = CostModel::from_records_file(&path).unwrap();
+        let built_in = CostModel::built_in();
+        let (b, f) = (
+            built_in.per_megapixel_frame_s["vo/xfeat"],
+            fitted.per_megapixel_frame_s["vo/xfeat"],
+        );
+        assert!(
+            b / f > 1.0 / 1.5 && b / f < 1.5,
+            "vo/xfeat: built-in {b}, fitted {f}"
+        );
+        assert_eq!(built_in.extraction_share.len(), 6);
+        for (detector, &b) in &built_in.extraction_share {
+            let f = fitted.extraction_share[detector];
+            eprintln!("{detector}: built-in extraction share {b}, committed records {f:.3}");
+            assert!((b - f).abs() < 0.03, "{detector}: built-in {b}, fitted {f}");
+        }
+    }
+
+    #[test]
+    fn a_follower_costs_its_frames_less_their_extraction() {
+        let m = CostModel::built_in();
+        let key = CostKey {
+            vo: true,
+            detector: DetectorKind::Kaze,
+        };
+        let full = m.predict(key, 10, 0.47);
+        let rest = m.predict_follower(key, 10, 0.47) - m.overhead_s;
+        assert!(
+            (rest - (full - m.overhead_s) * (1.0 - 0.996)).abs() < 1e-12,
+            "{rest}"
+        );
+    }
+
+    #[test]
+    fn groups_share_a_shard_and_are_balanced_by_their_sums() {
+        // Jobs 0 and 2 form one group (5 + 1), job 1 its own (4), job 3 its own (3).
+        let a = assign_groups(&[5.0, 4.0, 1.0, 3.0], &[0, 1, 0, 2], 2);
+        assert_eq!(a[0], a[2]);
+        assert_ne!(a[1], a[0]);
+        assert_eq!(a[3], a[1], "the lighter shard takes the last group");
     }
 
     #[test]

@@ -31,7 +31,7 @@ use vo_config::BenchConfig;
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 use vo_vision::odometry::{ExtractionCache, ExtractionCacheStats};
 
-use crate::dispatch::{Dispatch, Extraction};
+use crate::dispatch::{leaders, Dispatch, Extraction};
 pub use crate::error::HarnessError;
 use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
 use crate::job::ImageJob;
@@ -213,12 +213,14 @@ pub fn plan_config(
 ) -> Result<PlanFile, HarnessError> {
     let ds = open_datasets(config, config_dir, progress)?;
     let plan = plan_jobs(config, &ds.shapes(), &ds.synthetic_stamps)?;
+    let all: Vec<&PlannedJob> = plan.iter().collect();
     Ok(plan_file(
         config,
         config_dir,
         &plan,
         &cost_model(costs)?,
         shards,
+        &leaders(&extractions(config, &ds, &all)),
     ))
 }
 
@@ -287,12 +289,14 @@ pub fn run_sweep_with(
     let model = cost_model(options.costs.as_deref())?;
     let ds = open_datasets(config, config_dir, options.progress)?;
     let plan = plan_jobs(config, &ds.shapes(), &ds.synthetic_stamps)?;
+    let all: Vec<&PlannedJob> = plan.iter().collect();
     let listing = plan_file(
         config,
         config_dir,
         &plan,
         &model,
         options.shard.map(|s| s.count),
+        &leaders(&extractions(config, &ds, &all)),
     );
     write_run_files(&out_dir, config, &listing)?;
     let ids: Vec<&str> = plan.iter().map(|j| j.id.as_str()).collect();
@@ -513,11 +517,15 @@ fn extraction_cache(dispatch: &Dispatch, options: &SweepOptions) -> Option<Arc<E
     (mb > 0 && dispatch.shares()).then(|| Arc::new(ExtractionCache::new(mb << 20)))
 }
 
-/// The dispatch of `todo`: each VO job's extraction key ([`extraction_key`]: same images,
-/// detector, parameters) and frames.
+/// The dispatch of `todo`.
 fn dispatch_of(config: &BenchConfig, ds: &Datasets, todo: &[&PlannedJob]) -> Dispatch {
-    let jobs: Vec<Extraction> = todo
-        .iter()
+    Dispatch::new(&extractions(config, ds, todo))
+}
+
+/// Each job's extraction key ([`extraction_key`]: same images, detector, parameters) and
+/// frames, for VO jobs.
+fn extractions(config: &BenchConfig, ds: &Datasets, jobs: &[&PlannedJob]) -> Vec<Extraction> {
+    jobs.iter()
         .map(|job| match &job.spec {
             JobSpec::Vo(v) => Some((
                 extraction_key(config, v, &job.params, &ds.range[job.dataset_index].name()),
@@ -526,8 +534,7 @@ fn dispatch_of(config: &BenchConfig, ds: &Datasets, todo: &[&PlannedJob]) -> Dis
             )),
             JobSpec::Image(_) => None,
         })
-        .collect();
-    Dispatch::new(&jobs)
+        .collect()
 }
 
 /// Tells the dispatch a job is over when dropped, however the job ends.

@@ -129,6 +129,17 @@ pub fn meta_list(items: &[(String, String)]) -> String {
     out
 }
 
+/// Writes `chart` as `stem.png` and `stem.svg`, creating the folder.
+pub fn write_chart(chart: &vo_plot::Chart, stem: &Path) -> anyhow::Result<()> {
+    if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    chart
+        .write_png_svg(stem)
+        .with_context(|| stem.display().to_string())?;
+    Ok(())
+}
+
 /// Writes each `(stem, figure, note)` as `dir/<stem>.{png,svg}` and returns the
 /// `(stem, caption)` pairs [`write_figure_index`] takes: the figure's title, then the note.
 pub fn write_figures(

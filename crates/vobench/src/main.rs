@@ -60,6 +60,10 @@ enum Command {
     /// Accuracy against time over a sweep's detector settings (detectors[].grid): intervals
     /// over units, each detector's Pareto front and the front over all; a figure.
     Pareto(commands::pareto::Args),
+    /// A sweep's statistical report: which detectors its clean runs tell apart per metric,
+    /// its dose-response curves and breakdowns, its Pareto fronts, its planned and measured
+    /// cost (report.md, report.html, tables/, figures/).
+    Report(commands::report::Args),
     /// Run a sweep on a Slurm cluster as an array job (submit), and follow it (status).
     Slurm(commands::slurm::Args),
     /// Time the stereo odometry per frame against OpenCV's detect + describe floor, per
@@ -94,6 +98,7 @@ fn main() -> ExitCode {
         Command::Compare(args) => commands::compare::run(args),
         Command::DoseResponse(args) => commands::dose_response::run(args),
         Command::Pareto(args) => commands::pareto::run(args),
+        Command::Report(args) => commands::report::run(args),
         Command::Slurm(args) => commands::slurm::run(args),
         Command::Bench(args) => commands::bench::run(args),
         Command::Reproduce(args) => commands::reproduce::run(args),

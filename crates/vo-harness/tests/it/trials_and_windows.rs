@@ -99,6 +99,36 @@ fn windows_and_trials_run_every_detector_on_the_same_units_with_named_seeds() {
     assert_eq!(plan.jobs.len(), 2 * 3 * 2, "detectors × windows × trials");
     let ids: HashSet<&str> = plan.jobs.iter().map(|j| j.id.as_str()).collect();
     assert_eq!(ids.len(), plan.jobs.len(), "every job its own id");
+    // A window's second trial reads the first's extractions: the plan names the job it
+    // follows, costs it the rest, and a split keeps the two in one shard.
+    let by_id: BTreeMap<&str, &vo_harness::run_folder::PlanEntry> =
+        plan.jobs.iter().map(|j| (j.id.as_str(), j)).collect();
+    let followers: Vec<_> = plan.jobs.iter().filter(|j| j.follows.is_some()).collect();
+    assert_eq!(followers.len(), 6, "one of each window's two trials");
+    for f in &followers {
+        let l = by_id[f.follows.as_deref().unwrap()];
+        assert_eq!(
+            (l.detector, l.frames, l.follows.as_ref()),
+            (f.detector, f.frames, None)
+        );
+        assert!(
+            f.cost_s < 0.5 * l.cost_s,
+            "{} s after {} s",
+            f.cost_s,
+            l.cost_s
+        );
+    }
+    let split = plan_config(&config, tmp.path(), None, Some(4), false).unwrap();
+    let shard: BTreeMap<&str, Option<usize>> = split
+        .jobs
+        .iter()
+        .map(|j| (j.id.as_str(), j.shard))
+        .collect();
+    for f in split.jobs.iter().filter(|j| j.follows.is_some()) {
+        assert_eq!(f.shard, shard[f.follows.as_deref().unwrap()], "{}", f.id);
+    }
+    let used: HashSet<Option<usize>> = split.jobs.iter().map(|j| j.shard).collect();
+    assert_eq!(used.len(), 4, "six pairs over four shards");
 
     let (records, outcome) = sweep_with_cache(&config, tmp.path(), "a", None);
     assert_eq!(records.len(), 12);

@@ -2,7 +2,7 @@
 //! degradations a sweep applied to whole VO runs (`vo.dose_response`), with intervals over
 //! units, the breakdown severity and a robustness score (`vo_harness::dose`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use vo_config::SeverityKind;
@@ -15,6 +15,8 @@ use vo_harness::units::UnitMetric;
 use super::compare::{parse_metric, records_path};
 use crate::comparison::num;
 use crate::exit::bad_input;
+use crate::html::write_chart;
+use crate::text_table::TextTable;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -84,16 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("writing {}: {e}", csv.display()))?;
     }
     if let Some(stem) = &args.figure {
-        for (kind, chart) in charts(&curves, args.metric) {
-            let path = PathBuf::from(format!("{}_{}", stem.display(), kind.name()));
-            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)
-                    .map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
-            }
-            chart
-                .write_png_svg(&path)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        }
+        write_charts(&curves, args.metric, stem)?;
     }
     let report = Report {
         records: path.display().to_string(),
@@ -105,7 +98,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     crate::comparison::print(args.json, &report, to_markdown)
 }
 
-fn breakdown_text(c: &DoseCurve) -> String {
+pub(crate) fn breakdown_text(c: &DoseCurve) -> String {
     let by_trial: Vec<String> = c
         .breakdown_by_trial
         .iter()
@@ -121,56 +114,92 @@ fn breakdown_text(c: &DoseCurve) -> String {
     }
 }
 
-fn to_markdown(r: &Report) -> String {
-    let o = r.options;
-    let mut out = format!(
-        "# Dose-response: {}, lower is better\n\nrecords: {}. A level breaks the runs when \
-         they lose more than {} % of their frames or the metric exceeds {}× the clean runs'; \
-         robustness is the area under min(1, clean / value) over severity (0 from the breakdown \
-         on), over the largest severity.\n",
-        r.caption,
-        r.records,
+/// How levels break and robustness is scored, in words.
+pub(crate) fn method_note(o: &DoseOptions) -> String {
+    format!(
+        "A level breaks the runs when they lose more than {} % of their frames or the metric \
+         exceeds {}× the clean runs'; robustness is the area under min(1, clean / value) over \
+         severity (0 from the breakdown on), over the largest severity.",
         100.0 * o.lost_share,
         o.error_multiple
+    )
+}
+
+/// One curve: each level's mean with its interval, lost frames and whether it broke.
+pub(crate) fn curve_table(c: &DoseCurve) -> TextTable {
+    let mut t = TextTable::new(&[
+        c.kind.level_name(),
+        "mean [95 % CI]",
+        "trials × units",
+        "lost (%)",
+        "",
+    ]);
+    for l in &c.levels {
+        let s = &l.value;
+        let ci =
+            s.ci.as_ref()
+                .map(|ci| format!(" [{}, {}]", num(ci.low), num(ci.high)))
+                .unwrap_or_default();
+        // Levels as configured (`9`, `0.05`), not rounded to significant digits.
+        let level = if l.level == 0.0 {
+            "0 (clean)".to_string()
+        } else {
+            l.level.to_string()
+        };
+        t.push(vec![
+            level,
+            format!("{}{ci}", num(s.mean)),
+            format!("{} × {}", s.trials / s.units.max(1), s.units),
+            num(l.lost_percent),
+            if l.broken { "broken" } else { "" }.to_string(),
+        ]);
+    }
+    t
+}
+
+/// The curve's breakdown and robustness, one line.
+pub(crate) fn curve_summary(c: &DoseCurve) -> String {
+    format!(
+        "breakdown: {}; robustness {:.3}",
+        breakdown_text(c),
+        c.robustness
+    )
+}
+
+/// Every method's breakdown level per degradation, and its robustness: the curves at a glance.
+pub(crate) fn breakdown_table(curves: &[DoseCurve]) -> TextTable {
+    let mut t = TextTable::new(&["method", "degradation", "breakdown", "robustness"]);
+    for c in curves {
+        t.push(vec![
+            c.method.clone(),
+            c.kind.name().to_string(),
+            breakdown_text(c),
+            format!("{:.3}", c.robustness),
+        ]);
+    }
+    t
+}
+
+fn to_markdown(r: &Report) -> String {
+    let mut out = format!(
+        "# Dose-response: {}, lower is better\n\nrecords: {}. {}\n",
+        r.caption,
+        r.records,
+        method_note(r.options)
     );
     for c in r.curves {
         out.push_str(&format!(
-            "\n## {} under {}\n\n| {} | mean [95 % CI] | trials × units | lost (%) | |\n|---|---|---|---|---|\n",
+            "\n## {} under {}\n\n{}\n{}\n",
             c.method,
             c.kind.name(),
-            c.kind.level_name()
-        ));
-        for l in &c.levels {
-            let s = &l.value;
-            let ci =
-                s.ci.as_ref()
-                    .map(|ci| format!(" [{}, {}]", num(ci.low), num(ci.high)))
-                    .unwrap_or_default();
-            // Levels as configured (`9`, `0.05`), not rounded to significant digits.
-            let level = if l.level == 0.0 {
-                "0 (clean)".to_string()
-            } else {
-                l.level.to_string()
-            };
-            out.push_str(&format!(
-                "| {level} | {}{ci} | {} × {} | {} | {} |\n",
-                num(s.mean),
-                s.trials / s.units.max(1),
-                s.units,
-                num(l.lost_percent),
-                if l.broken { "broken" } else { "" }
-            ));
-        }
-        out.push_str(&format!(
-            "\nbreakdown: {}; robustness {:.3}\n",
-            breakdown_text(c),
-            c.robustness
+            curve_table(c).to_markdown(),
+            curve_summary(c)
         ));
     }
     out
 }
 
-fn to_csv(curves: &[DoseCurve]) -> String {
+pub(crate) fn to_csv(curves: &[DoseCurve]) -> String {
     let mut out = String::from(
         "method,degradation,level,mean,ci_low,ci_high,units,trials,lost_percent,broken,breakdown,robustness\n",
     );
@@ -200,6 +229,23 @@ fn to_csv(curves: &[DoseCurve]) -> String {
         }
     }
     out
+}
+
+/// Each degradation's chart as `STEM_<degradation>.png` and `.svg`; returns the kinds drawn.
+pub(crate) fn write_charts(
+    curves: &[DoseCurve],
+    metric: UnitMetric,
+    stem: &Path,
+) -> anyhow::Result<Vec<SeverityKind>> {
+    let mut kinds = Vec::new();
+    for (kind, chart) in charts(curves, metric) {
+        write_chart(
+            &chart,
+            &PathBuf::from(format!("{}_{}", stem.display(), kind.name())),
+        )?;
+        kinds.push(kind);
+    }
+    Ok(kinds)
 }
 
 /// One chart per degradation: each method's mean against severity in its detector's colour,

@@ -9,6 +9,7 @@ pub mod measure_memory;
 pub mod merge;
 pub mod mono;
 pub mod pareto;
+pub mod report;
 pub mod reproduce;
 pub mod run;
 pub mod slurm;

@@ -13,6 +13,7 @@ use vo_plot::{Chart, Marker, Scale, SeriesStyle};
 use super::compare::{parse_metric, records_path};
 use crate::comparison::num;
 use crate::exit::bad_input;
+use crate::html::write_chart;
 use crate::paper::published::REAL_TIME_BUDGET_MS;
 use crate::text_table::TextTable;
 
@@ -70,13 +71,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("writing {}: {e}", csv.display()))?;
     }
     if let Some(stem) = &args.figure {
-        if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
-        }
-        chart(&p)
-            .write_png_svg(stem)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", stem.display()))?;
+        write_chart(&chart(&p), stem)?;
     }
     let report = Report {
         records: path.display().to_string(),
@@ -98,52 +93,64 @@ fn setting_text(p: &SettingPoint) -> String {
     p.setting.clone().unwrap_or_else(|| "configured".into())
 }
 
-fn to_markdown(r: &Report) -> String {
+/// Every setting: its frame time and accuracy with intervals, and which fronts it is on.
+pub(crate) fn settings_table(p: &Pareto, caption: &str) -> TextTable {
     let mut t = TextTable::new(&[
         "detector",
         "setting",
         "median frame (ms) [95 % CI]",
-        &format!("{} [95 % CI]", r.caption),
+        &format!("{caption} [95 % CI]"),
         "front",
         "front, all detectors",
         "Table 1",
     ]);
     let yes = |b: bool| if b { "yes" } else { "–" }.to_string();
-    for p in &r.pareto.points {
+    for x in &p.points {
         t.push(vec![
-            p.detector.label().to_string(),
-            setting_text(p),
-            with_ci(&p.frame_ms),
-            with_ci(&p.accuracy),
-            yes(p.on_front),
-            yes(p.on_overall_front),
-            yes(p.table1),
+            x.detector.label().to_string(),
+            setting_text(x),
+            with_ci(&x.frame_ms),
+            with_ci(&x.accuracy),
+            yes(x.on_front),
+            yes(x.on_overall_front),
+            yes(x.table1),
         ]);
     }
-    let overall: Vec<String> = r
-        .pareto
+    t
+}
+
+/// How the fronts are found, and the settings no other beats.
+pub(crate) fn front_note(p: &Pareto) -> String {
+    let overall: Vec<String> = p
         .points
         .iter()
-        .filter(|p| p.on_overall_front)
-        .map(|p| p.method.clone())
+        .filter(|x| x.on_overall_front)
+        .map(|x| x.method.clone())
         .collect();
     format!(
+        "A setting is on the front when no other setting has a lower or equal mean on both axes \
+         and a lower one on either; intervals: bootstrap over units. Table 1: the grid's values \
+         are the paper's (the other parameters are the config's). Non-dominated over all \
+         detectors: {}.",
+        overall.join("; ")
+    )
+}
+
+fn to_markdown(r: &Report) -> String {
+    format!(
         "# Accuracy against time: {}, lower is better\n\n{} settings on {} units ({}); \
-         records: {}\n\n{}\nA setting is on the front when no other setting has a lower or \
-         equal mean on both axes and a lower one on either; intervals: bootstrap over units. \
-         Table 1: the grid's values are the paper's (the other parameters are the config's).\n\n\
-         Non-dominated over all detectors: {}.\n",
+         records: {}\n\n{}\n{}\n",
         r.caption,
         r.pareto.points.len(),
         r.pareto.units.len(),
         r.pareto.units.join("; "),
         r.records,
-        t.to_markdown(),
-        overall.join("; ")
+        settings_table(r.pareto, r.caption).to_markdown(),
+        front_note(r.pareto)
     )
 }
 
-fn to_csv(p: &Pareto) -> String {
+pub(crate) fn to_csv(p: &Pareto) -> String {
     let mut out = String::from(
         "method,detector,setting,frame_ms_mean,frame_ms_ci_low,frame_ms_ci_high,accuracy_mean,\
          accuracy_ci_low,accuracy_ci_high,on_front,on_overall_front,table1\n",
@@ -172,7 +179,7 @@ fn to_csv(p: &Pareto) -> String {
 
 /// Accuracy across, frame time up (log): each detector's settings as points, its front as a
 /// line, the Table 1 settings crossed, the 400 ms budget and 30 Hz as reference lines.
-fn chart(p: &Pareto) -> Chart {
+pub(crate) fn chart(p: &Pareto) -> Chart {
     let mut chart = Chart::new(
         format!(
             "Accuracy against time per detector setting\n{} units",

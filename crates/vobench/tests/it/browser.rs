@@ -258,3 +258,96 @@ fn report_html_renders_in_chromium_with_every_table_and_figure() {
     assert_eq!((reader.info().width, reader.info().height), (1400, 2400));
     eprintln!("screenshot: {}", shot.display());
 }
+
+#[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a small study, its report and headless Chromium"]
+fn study_report_html_renders_in_chromium_with_every_table_and_figure() {
+    let Some(browser) = chromium() else {
+        eprintln!(
+            "NOTE: no Chromium found (VOBENCH_CHROMIUM or chromium on PATH): the study's \
+             report.html was NOT checked in a browser. `scripts/chromium-local.sh install` \
+             installs it."
+        );
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = common::small_study(dir.path());
+    let out = dir.path().join("study");
+    let run = Command::new(env!("CARGO_BIN_EXE_vobench"))
+        .arg("report")
+        .arg(&run_dir)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let report = out.join("report.html");
+    let html = std::fs::read_to_string(&report).unwrap();
+    let stems = |dir: &str, ext: &str| -> Vec<String> {
+        std::fs::read_dir(out.join(dir))
+            .unwrap()
+            .filter_map(|e| {
+                let p = e.unwrap().path();
+                (p.extension()? == ext)
+                    .then(|| p.file_stem().unwrap().to_string_lossy().into_owned())
+            })
+            .collect()
+    };
+    let (tables, figures) = (stems("tables", "md"), stems("figures", "svg"));
+    assert_eq!(
+        (tables.len(), figures.len()),
+        (12, 2),
+        "{tables:?} {figures:?}"
+    );
+
+    let probe_page = out.join("probe.html");
+    std::fs::write(
+        &probe_page,
+        html.replacen("<head>", &format!("<head>\n{PROBE}"), 1),
+    )
+    .unwrap();
+    let profile = dir.path().join("profile");
+    let (dom, log) = headless(&browser, &profile, &probe_page, &["--dump-dom"]);
+    let console: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("net::ERR") || l.contains("Uncaught"))
+        .collect();
+    assert!(console.is_empty(), "console output: {console:#?}");
+    let start = dom
+        .find("<pre id=\"probe\">")
+        .unwrap_or_else(|| panic!("the probe did not run:\n{log}"));
+    let end = start + dom[start..].find("</pre>").unwrap();
+    let json = unescape(&dom[start + "<pre id=\"probe\">".len()..end]);
+    let probe: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let ids: Vec<&str> = probe["tables"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    for t in &tables {
+        assert!(ids.contains(&t.as_str()), "{t} not in the DOM: {ids:?}");
+    }
+    let svgs = probe["svgs"].as_array().unwrap();
+    assert_eq!(svgs.len(), figures.len(), "every figure inlined");
+    for (i, b) in svgs.iter().enumerate() {
+        let (w, h) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap());
+        assert!(w > 100.0 && h > 100.0, "figure {i}: {w}x{h}");
+    }
+    assert_eq!(probe["captions"].as_u64().unwrap() as usize, figures.len());
+    let errors = probe["errors"].as_array().unwrap();
+    assert!(errors.is_empty(), "page errors: {errors:?}");
+    let h2: Vec<&str> = probe["h2"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(h2.len(), 4, "{h2:?}");
+    assert!(h2[0].starts_with("Which detector"), "{h2:?}");
+    assert_eq!(h2[3], "Planned and measured cost", "{h2:?}");
+}

@@ -326,3 +326,176 @@ fn trials_of_one_run_resolve_nothing() {
         );
     }
 }
+
+#[test]
+fn report_writes_each_sections_tables_and_figures_and_compares_only_the_configured_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run_dir = crate::common::small_study(tmp.path());
+    let out = tmp.path().join("report");
+    let (code, stdout, stderr) = run(&[
+        "report",
+        run_dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--resamples",
+        "500",
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let headings: Vec<&str> = md.lines().filter(|l| l.starts_with("## ")).collect();
+    assert_eq!(
+        headings,
+        [
+            "## Which detector: the clean runs at the configured parameters",
+            "## Dose-response: APE after SE(3) alignment, RMSE (mm)",
+            "## Accuracy against time: APE after SE(3) alignment, RMSE (mm)",
+            "## Planned and measured cost",
+        ],
+        "{md}"
+    );
+    // The comparison holds the two detectors' own runs only: not FAST's blurred runs nor
+    // GFTT's second setting, which have sections of their own.
+    let ape: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("tables/compare_ape.json")).unwrap(),
+    )
+    .unwrap();
+    let methods: Vec<&str> = ape["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(methods, ["FAST", "GFTT"], "{ape}");
+    assert_eq!(ape["units"].as_array().unwrap().len(), 3);
+    for c in ape["cells"].as_array().unwrap() {
+        assert_eq!(c["summary"]["trials"], 6, "2 trials × 3 units: {c}");
+    }
+    assert!(md.contains("3 units cannot resolve any pair"), "{md}");
+    // t_rel needs 100 m: said, not failed.
+    assert!(md.contains("not compared"), "{md}");
+    assert!(md.contains("100 m segment"), "{md}");
+    // The dose-response: FAST's clean and blurred levels, its breakdown; the front: GFTT's two
+    // settings and FAST's one.
+    assert!(md.contains("| FAST | motion_blur |"), "{md}");
+    let pareto = std::fs::read_to_string(out.join("tables/pareto.csv")).unwrap();
+    assert_eq!(pareto.lines().count(), 4, "{pareto}");
+    assert!(pareto.contains("\"GFTT max_corners=300\""), "{pareto}");
+    for f in ["dose_motion_blur", "pareto"] {
+        for ext in ["svg", "png"] {
+            let p = out.join(format!("figures/{f}.{ext}"));
+            assert!(p.is_file(), "{}", p.display());
+        }
+    }
+    // The cost: every record counted once, and the plan's prediction beside the measurement.
+    let records = std::fs::read_to_string(run_dir.join("records.jsonl"))
+        .unwrap()
+        .lines()
+        .count();
+    let all = md
+        .lines()
+        .find(|l| l.starts_with("| all |"))
+        .unwrap_or_else(|| panic!("no total row: {md}"));
+    let cells: Vec<&str> = all.split('|').map(str::trim).collect();
+    assert_eq!(cells[2], records.to_string(), "{all}");
+    let (planned, measured): (f64, f64) = (cells[3].parse().unwrap(), cells[4].parse().unwrap());
+    assert!(planned > 0.0 && measured > 0.0, "{all}");
+    // Every table is in tables/, and in the HTML page under its id, with both figures inlined.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let mut tables = 0;
+    for e in std::fs::read_dir(out.join("tables")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "md") {
+            let id = p.file_stem().unwrap().to_string_lossy().into_owned();
+            assert!(html.contains(&format!("<table id=\"{id}\">")), "{id}");
+            tables += 1;
+        }
+    }
+    // 4 metrics × (ranking, pairs); breakdowns and one curve; the settings; the cost.
+    assert_eq!(tables, 4 * 2 + 2 + 1 + 1);
+    assert_eq!(html.matches("<svg class=\"figure\"").count(), 2);
+    assert!(!html.contains("<script"));
+
+    // A folder without records names the file.
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let (code, _, stderr) = run(&["report", empty.to_str().unwrap()]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(stderr.contains("records.jsonl"), "{stderr}");
+}
+
+#[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): 800 runs on ten renderings, 235 s of CPU"]
+fn methods_that_do_not_differ_are_not_resolved_in_at_least_95_percent_of_studies() {
+    use vo_harness::sweep::Record;
+    use vo_harness::units::{unit_table, UnitMetric};
+    use vo_metrics::comparison::{compare_methods, ComparisonOptions, MethodUnits, Verdict};
+    // Whole studies repeated with fresh seeds: FAST on ten renderings, clean and under
+    // Gaussian noise of σ 8 (whose noise follows the trial), 2 × STUDIES trials each. Study s
+    // compares trial 2s with trial 2s + 1 of one method as two "methods" on the same units:
+    // they differ only by their seeds (RANSAC's, and the noise's), as two detectors that do
+    // not differ would, so each verdict is a draw under the null.
+    const STUDIES: usize = 20;
+    let tmp = tempfile::tempdir().unwrap();
+    let config = serde_json::json!({
+        "name": "null",
+        "trials": 2 * STUDIES,
+        "datasets": renderings(tmp.path(), 10, 6),
+        "detectors": [{ "detector": "fast" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"] },
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true,
+                          "dose_response": [{ "kind": "gaussian_noise", "levels": [8] }] }]
+    });
+    let out = sweep(tmp.path(), &config);
+    let records: Vec<Record> = std::fs::read_to_string(out.join("records.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let table = unit_table(&records, UnitMetric::Ape).unwrap();
+    assert_eq!(table.units.len(), 10);
+    let mut options = ComparisonOptions::default();
+    options.bootstrap.resamples = 999;
+    for method in &table.methods {
+        let trial = |t: usize| -> Vec<f64> { method.trials.iter().map(|u| u[t]).collect() };
+        let mut resolved = 0;
+        let mut differing = 0;
+        for s in 0..STUDIES {
+            let (a, b) = (trial(2 * s), trial(2 * s + 1));
+            differing += usize::from(a != b);
+            let c = compare_methods(
+                &[
+                    MethodUnits {
+                        name: "A",
+                        unit_values: &a,
+                    },
+                    MethodUnits {
+                        name: "B",
+                        unit_values: &b,
+                    },
+                ],
+                &options,
+            )
+            .unwrap();
+            resolved += usize::from(matches!(
+                c.pairs[0].verdict,
+                Verdict::ALower | Verdict::BLower
+            ));
+        }
+        eprintln!(
+            "{}: {resolved} of {STUDIES} null studies resolved ({differing} with differing trials)",
+            method.method
+        );
+        assert!(
+            resolved * 20 <= STUDIES,
+            "{}: {resolved} of {STUDIES} null studies resolved a difference",
+            method.method
+        );
+        if method.method.contains("gaussian_noise") {
+            // The noise's seeds follow the trial: its trials differ, so the null is tested,
+            // not passed for want of any difference.
+            assert_eq!(differing, STUDIES, "{}", method.method);
+        }
+    }
+}

@@ -41,3 +41,43 @@ pub fn reduced_paper_config(
     std::fs::write(&path, serde_json::to_string_pretty(&text).unwrap()).unwrap();
     path
 }
+
+/// A small study on the carried frames 0–8 in three 3-frame windows, two trials each: FAST and
+/// GFTT at their configured parameters, FAST under one motion blur level, GFTT at a second
+/// max_corners. Runs it with `vobench sweep` into `dir/run` and returns that folder.
+pub fn small_study(dir: &std::path::Path) -> std::path::PathBuf {
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config = serde_json::json!({
+        "name": "small-study",
+        "datasets": [{ "name": "kitti06", "kitti_root": kitti.to_string_lossy(), "sequence": "06",
+                       "first": 0, "last": 8 }],
+        "detectors": [{ "detector": "fast" }, { "detector": "gftt" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"] },
+        "experiments": [
+            { "name": "which", "per_image": false, "vo": true,
+              "windows": { "length_frames": 3 }, "trials": 2 },
+            { "name": "dose", "per_image": false, "vo": true, "detectors": ["fast"],
+              "windows": { "length_frames": 3 }, "trials": 2,
+              "dose_response": [{ "kind": "motion_blur", "levels": [9] }] },
+            { "name": "grid", "per_image": false, "vo": true, "detectors": ["gftt"],
+              "windows": { "length_frames": 3 },
+              "grids": { "gftt": { "max_corners": [300] } } }
+        ]
+    });
+    let path = dir.join("small-study.json");
+    std::fs::write(&path, config.to_string()).unwrap();
+    let out = dir.join("run");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_vobench"))
+        .args(["sweep", path.to_str().unwrap(), "--jobs", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    out
+}
