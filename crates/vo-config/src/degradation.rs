@@ -110,6 +110,39 @@ pub enum Degradation {
     /// Horizontal motion blur: a box of `length_px` pixels along the rows, the smear a camera
     /// panning or driving past close structure gives (not in the paper).
     MotionBlur(MotionBlurParams),
+    /// A gamma curve, v' = 255·(v / 255)^γ: γ > 1 darkens the mid-tones as an underexposed or
+    /// badly tone-mapped camera does (not in the paper).
+    Gamma(GammaParams),
+    /// Contrast divided by `factor` about the image mean (a dose-response's contrast axis; the
+    /// paper's "darkened" is a gain of 0.5).
+    LowContrast(LowContrastParams),
+    /// Shrunk by `factor` (an area average) and enlarged back to the image's size (bilinear):
+    /// the detail a lower-resolution sensor loses, at the same calibration (not in the paper).
+    Downscale(DownscaleParams),
+}
+
+/// A gamma curve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GammaParams {
+    /// The exponent (1 leaves the image as it is).
+    pub gamma: f64,
+}
+
+/// Contrast reduced about the mean.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LowContrastParams {
+    /// v' = mean + (v − mean) / factor, rounded; at least 1 (1 leaves the image as it is).
+    pub factor: f64,
+}
+
+/// Detail lost to a smaller image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DownscaleParams {
+    /// How many times smaller the intermediate image is, per axis; at least 1.
+    pub factor: f64,
 }
 
 /// Additive Gaussian noise.
@@ -143,6 +176,9 @@ impl Degradation {
             Self::ContrastDown(_) => "darkened",
             Self::GaussianNoise(_) => "gaussian_noise",
             Self::MotionBlur(_) => "motion_blurred",
+            Self::Gamma(_) => "gamma",
+            Self::LowContrast(_) => "low_contrast",
+            Self::Downscale(_) => "downscaled",
         }
     }
 
@@ -233,9 +269,15 @@ impl Validate for Degradation {
                     );
                 }
             }
+            Self::Gamma(p) => v.range("gamma", p.gamma, 0.05, 20.0),
+            Self::LowContrast(p) => v.range("factor", p.factor, 1.0, 255.0),
+            Self::Downscale(p) => v.range("factor", p.factor, 1.0, MAX_DOWNSCALE_FACTOR),
         }
     }
 }
+
+/// The largest downscale factor: a KITTI image becomes 78 × 24 pixels.
+pub const MAX_DOWNSCALE_FACTOR: f64 = 16.0;
 
 /// The longest horizontal motion blur (px): a fifth of a KITTI image's width.
 pub const MAX_MOTION_BLUR_PX: u32 = 249;

@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    BlurParams, Degradation, GaussianNoiseParams, MotionBlurParams, SaltPepperParams, Validate,
-    Validator,
+    BlurParams, Degradation, DownscaleParams, GammaParams, GaussianNoiseParams, LowContrastParams,
+    MotionBlurParams, SaltPepperParams, Validate, Validator,
 };
 
 /// What a severity grid degrades, and what its levels measure.
@@ -21,6 +21,12 @@ pub enum SeverityKind {
     GaussianNoise,
     /// Horizontal motion blur; a level is the box's length (px, an odd whole number).
     MotionBlur,
+    /// A gamma curve; a level is γ.
+    Gamma,
+    /// Reduced contrast; a level is the factor the contrast is divided by (≥ 1).
+    Contrast,
+    /// Detail lost to a smaller image; a level is the downscale factor (≥ 1).
+    Downscale,
 }
 
 impl SeverityKind {
@@ -31,6 +37,9 @@ impl SeverityKind {
             Self::SaltPepper => "salt_pepper",
             Self::GaussianNoise => "gaussian_noise",
             Self::MotionBlur => "motion_blur",
+            Self::Gamma => "gamma",
+            Self::Contrast => "contrast",
+            Self::Downscale => "downscale",
         }
     }
 
@@ -41,6 +50,9 @@ impl SeverityKind {
             Self::SaltPepper => "fraction of pixels",
             Self::GaussianNoise => "σ (grey levels)",
             Self::MotionBlur => "length (px)",
+            Self::Gamma => "γ",
+            Self::Contrast => "contrast divided by",
+            Self::Downscale => "downscale factor",
         }
     }
 
@@ -56,6 +68,9 @@ impl SeverityKind {
             Self::MotionBlur => Degradation::MotionBlur(MotionBlurParams {
                 length_px: level.round().clamp(0.0, f64::from(u32::MAX)) as u32,
             }),
+            Self::Gamma => Degradation::Gamma(GammaParams { gamma: level }),
+            Self::Contrast => Degradation::LowContrast(LowContrastParams { factor: level }),
+            Self::Downscale => Degradation::Downscale(DownscaleParams { factor: level }),
         }
     }
 
@@ -66,6 +81,9 @@ impl SeverityKind {
             Degradation::SaltPepper(p) => Some((Self::SaltPepper, p.fraction)),
             Degradation::GaussianNoise(p) => Some((Self::GaussianNoise, p.sigma)),
             Degradation::MotionBlur(p) => Some((Self::MotionBlur, f64::from(p.length_px))),
+            Degradation::Gamma(p) => Some((Self::Gamma, p.gamma)),
+            Degradation::LowContrast(p) => Some((Self::Contrast, p.factor)),
+            Degradation::Downscale(p) => Some((Self::Downscale, p.factor)),
             _ => None,
         }
     }
@@ -149,6 +167,26 @@ mod tests {
             Some((super::SeverityKind::MotionBlur, 9.0))
         );
         assert!(grids[1].degradations().all(|d| d.is_random()));
+        // Every kind's degradation maps back to its kind and level.
+        for kind in [
+            super::SeverityKind::Blur,
+            super::SeverityKind::SaltPepper,
+            super::SeverityKind::GaussianNoise,
+            super::SeverityKind::MotionBlur,
+            super::SeverityKind::Gamma,
+            super::SeverityKind::Contrast,
+            super::SeverityKind::Downscale,
+        ] {
+            let level = if kind == super::SeverityKind::SaltPepper {
+                0.25
+            } else {
+                3.0
+            };
+            assert_eq!(
+                super::SeverityKind::of(&kind.at(level)),
+                Some((kind, level))
+            );
+        }
     }
 
     #[test]
@@ -165,6 +203,12 @@ mod tests {
         assert!(e.contains("vo.dose_response[0].levels[0].length_px"), "{e}");
         let e = error_of(r#"{"kind": "motion_blur", "levels": [2.5]}"#);
         assert!(e.contains("whole pixels"), "{e}");
+        let e = error_of(r#"{"kind": "downscale", "levels": [2, 32]}"#);
+        assert!(e.contains("vo.dose_response[0].levels[1].factor"), "{e}");
+        let e = error_of(r#"{"kind": "contrast", "levels": [0.5]}"#);
+        assert!(e.contains("vo.dose_response[0].levels[0].factor"), "{e}");
+        let e = error_of(r#"{"kind": "gamma", "levels": [2, 1.5]}"#);
+        assert!(e.contains("must increase"), "{e}");
         let e = error_of(r#"{"kind": "blur", "levels": []}"#);
         assert!(e.contains("vo.dose_response[0].levels"), "{e}");
         let e = error_of(r#"{"kind": "fog", "levels": [1]}"#);

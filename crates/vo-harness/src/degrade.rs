@@ -275,6 +275,102 @@ pub fn contrast(image: &GrayImage, gain: f64, offset: f64) -> GrayImage {
     }
 }
 
+/// v' = 255·(v / 255)^γ, rounded.
+pub fn gamma(image: &GrayImage, gamma: f64) -> GrayImage {
+    let lut: Vec<u8> = (0..256)
+        .map(|v| (255.0 * (f64::from(v) / 255.0).powf(gamma)).round() as u8)
+        .collect();
+    GrayImage {
+        width: image.width,
+        height: image.height,
+        data: image.data.iter().map(|&v| lut[v as usize]).collect(),
+    }
+}
+
+/// Each output sample of `n_out` the mean of `src` over its span of `src.len() / n_out`
+/// samples, partly covered samples weighted by their cover: an area average.
+fn area_resample(src: &[f64], n_out: usize) -> Vec<f64> {
+    let scale = src.len() as f64 / n_out as f64;
+    (0..n_out)
+        .map(|k| {
+            let (a, b) = (k as f64 * scale, (k + 1) as f64 * scale);
+            let mut sum = 0.0;
+            let mut i = a.floor() as usize;
+            while (i as f64) < b && i < src.len() {
+                let cover = (b.min(i as f64 + 1.0) - a.max(i as f64)).max(0.0);
+                sum += cover * src[i];
+                i += 1;
+            }
+            sum / scale
+        })
+        .collect()
+}
+
+/// `src` sampled at `n_out` points spread as pixel centres over the same extent, linearly
+/// interpolated and held at the ends.
+fn linear_resample(src: &[f64], n_out: usize) -> Vec<f64> {
+    let scale = src.len() as f64 / n_out as f64;
+    let last = src.len() - 1;
+    (0..n_out)
+        .map(|k| {
+            let u = ((k as f64 + 0.5) * scale - 0.5).clamp(0.0, last as f64);
+            let i = u.floor() as usize;
+            let f = u - i as f64;
+            let j = (i + 1).min(last);
+            (1.0 - f) * src[i] + f * src[j]
+        })
+        .collect()
+}
+
+/// `resample` applied to every row, then to every column: `w × h` → `w_out × h_out`.
+fn resample_2d(
+    data: &[f64],
+    (w, h): (usize, usize),
+    (w_out, h_out): (usize, usize),
+    resample: fn(&[f64], usize) -> Vec<f64>,
+) -> Vec<f64> {
+    let rows: Vec<f64> = data
+        .chunks(w)
+        .flat_map(|row| resample(row, w_out))
+        .collect();
+    let mut out = vec![0.0; w_out * h_out];
+    let mut column = vec![0.0; h];
+    for x in 0..w_out {
+        for (y, c) in column.iter_mut().enumerate() {
+            *c = rows[y * w_out + x];
+        }
+        for (y, v) in resample(&column, h_out).into_iter().enumerate() {
+            out[y * w_out + x] = v;
+        }
+    }
+    out
+}
+
+/// Shrunk `factor` times per axis by an area average, then enlarged back to the image's size
+/// by bilinear interpolation: the image keeps its size and calibration, and loses the detail
+/// a sensor of fewer pixels would not see.
+pub fn downscale(image: &GrayImage, factor: f64) -> GrayImage {
+    let (w, h) = (image.width as usize, image.height as usize);
+    if w == 0 || h == 0 || factor <= 1.0 {
+        return image.clone();
+    }
+    let small = (
+        ((w as f64 / factor).round() as usize).max(1),
+        ((h as f64 / factor).round() as usize).max(1),
+    );
+    let data: Vec<f64> = image.data.iter().map(|&v| f64::from(v)).collect();
+    let shrunk = resample_2d(&data, (w, h), small, area_resample);
+    let back = resample_2d(&shrunk, small, (w, h), linear_resample);
+    GrayImage {
+        width: image.width,
+        height: image.height,
+        data: back
+            .into_iter()
+            .map(|v| v.round().clamp(0.0, 255.0) as u8)
+            .collect(),
+    }
+}
+
 /// Applies a configured degradation; `key` seeds the noise ([`noise_key`]).
 pub fn apply(image: &GrayImage, degradation: &Degradation, key: u64) -> GrayImage {
     match degradation {
@@ -287,6 +383,9 @@ pub fn apply(image: &GrayImage, degradation: &Degradation, key: u64) -> GrayImag
         }
         Degradation::GaussianNoise(p) => gaussian_noise(image, p.sigma, key),
         Degradation::MotionBlur(p) => motion_blur(image, p.length_px),
+        Degradation::Gamma(p) => gamma(image, p.gamma),
+        Degradation::LowContrast(p) => contrast(image, 1.0 / p.factor, 0.0),
+        Degradation::Downscale(p) => downscale(image, p.factor),
     }
 }
 
@@ -397,6 +496,62 @@ mod tests {
         assert_eq!(d, img);
         let d = barrel(&img, 0.3, 0.0);
         assert_ne!(d, img);
+    }
+
+    #[test]
+    fn gamma_keeps_the_ends_and_darkens_the_mid_tones() {
+        let img = GrayImage {
+            width: 3,
+            height: 1,
+            data: vec![0, 128, 255],
+        };
+        assert_eq!(gamma(&img, 1.0).data, img.data);
+        // 255 · (128 / 255)² = 64.25.
+        assert_eq!(gamma(&img, 2.0).data, [0, 64, 255]);
+        let low = apply(
+            &img,
+            &Degradation::LowContrast(vo_config::LowContrastParams { factor: 2.0 }),
+            0,
+        );
+        assert_eq!(low.data, contrast(&img, 0.5, 0.0).data);
+    }
+
+    #[test]
+    fn downscale_keeps_the_size_and_smooth_images_and_loses_fine_detail() {
+        let (w, h) = (64u32, 40u32);
+        let ramp = GrayImage {
+            width: w,
+            height: h,
+            data: (0..w * h)
+                .map(|i| (20 + 2 * (i % w) + i / w) as u8)
+                .collect(),
+        };
+        let down = downscale(&ramp, 4.0);
+        assert_eq!((down.width, down.height), (w, h));
+        assert_eq!(downscale(&ramp, 1.0), ramp);
+        // A linear ramp survives an area average and a linear enlargement, away from the ends
+        // (where the enlargement holds the last sample).
+        for y in 4..(h as usize - 4) {
+            for x in 4..(w as usize - 4) {
+                let (a, b) = (ramp.data[y * w as usize + x], down.data[y * w as usize + x]);
+                assert!(a.abs_diff(b) <= 1, "({x}, {y}): {a} → {b}");
+            }
+        }
+        // A one-pixel checkerboard averages out to its mean.
+        let checker = GrayImage {
+            width: w,
+            height: h,
+            data: (0..w * h)
+                .map(|i| if (i % w + i / w) % 2 == 0 { 0 } else { 254 })
+                .collect(),
+        };
+        let grey = downscale(&checker, 2.0);
+        assert!(grey.data.iter().all(|&v| v == 127), "{:?}", &grey.data[..8]);
+        // A factor that does not divide the size: every output pixel stays in range and the
+        // mean is kept.
+        let odd = downscale(&ramp, 3.3);
+        let mean = |i: &GrayImage| mean_level(i);
+        assert!((mean(&odd) - mean(&ramp)).abs() < 1.0);
     }
 
     #[test]

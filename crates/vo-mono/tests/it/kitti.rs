@@ -113,6 +113,7 @@ fn forced_losses_rebootstrap_and_every_frame_gets_a_pose() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a standing start on the excerpt, 7 s (the excerpt's bootstrap and forced losses stay in the command)"]
 fn a_standing_start_waits_for_parallax() {
     // The carried frames with frame 0 repeated three times in front: the car stands still.
     let src = carried_kitti_root()

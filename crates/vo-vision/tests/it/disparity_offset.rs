@@ -131,6 +131,7 @@ fn gray_rigs() -> &'static Rigs {
 /// The quick check of README's test command: FAST, the error-free gray rig and the middle
 /// injected offset (two renderings instead of four); the slow tier checks every offset.
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): two renderings with an injected offset, 11 s (the offset-learning keys' test stays in the command)"]
 fn gray_rig_offset_of_a_fifth_of_a_pixel_is_learnt_by_frame_ten_fast() {
     Rigs::render(rig_config, CameraPair::Gray, "gray", &[INJECTED_PX[1]]).check(DetectorKind::Fast);
 }

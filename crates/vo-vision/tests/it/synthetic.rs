@@ -146,12 +146,13 @@ fn static_fast() -> &'static Measured {
 
 /// FAST (the fastest) and GFTT on the static turn recover the exact ground truth.
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): the 280-frame turn rendered and run, 20 s (the carried KITTI frames' accuracy per detector stays in the command)"]
 fn turn_route_recovers_the_ground_truth_fast() {
     check(static_fast(), 1.0, "static FAST");
 }
 
 #[test]
-#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): GFTT on the turn, 20 s (FAST on it stays in the command)"]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): GFTT on the turn, 20 s"]
 fn turn_route_recovers_the_ground_truth_gftt() {
     let m = run(static_turn().path(), DetectorKind::Gftt, "static");
     check(&m, 1.0, "static GFTT");

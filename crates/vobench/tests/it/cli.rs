@@ -2206,6 +2206,7 @@ fn reproduce_adds_xfeat_beside_the_papers_detectors_and_detectors_restricts() {
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): XFeat benchmarked and checked, 7 s (the timing check's own tests stay in the command)"]
 fn bench_and_check_timings_measure_xfeat() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("bench.json");

@@ -360,6 +360,7 @@ fn bad_shards_foreign_folders_missing_slurm_and_empty_plans_have_their_own_codes
 }
 
 #[test]
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a shard run on bad data and its merge, 6 s (the merge's bad-shard and exit-code test stays in the command)"]
 fn a_job_that_fails_on_bad_data_leaves_a_failure_record_the_merge_lists() {
     let tmp = tempfile::tempdir().unwrap();
     // The carried excerpt with frame 5's left image broken.
