@@ -119,6 +119,17 @@ pub enum Degradation {
     /// Shrunk by `factor` (an area average) and enlarged back to the image's size (bilinear):
     /// the detail a lower-resolution sensor loses, at the same calibration (not in the paper).
     Downscale(DownscaleParams),
+    /// Encoded as a baseline JPEG at `quality` and decoded again: the 8 × 8 blocking and lost
+    /// high frequencies of a compressed stream (not in the paper).
+    Jpeg(JpegParams),
+}
+
+/// A JPEG round trip.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JpegParams {
+    /// The encoder's quality, 1 (worst) to 100 (libjpeg's scale).
+    pub quality: u32,
 }
 
 /// A gamma curve.
@@ -179,6 +190,7 @@ impl Degradation {
             Self::Gamma(_) => "gamma",
             Self::LowContrast(_) => "low_contrast",
             Self::Downscale(_) => "downscaled",
+            Self::Jpeg(_) => "jpeg",
         }
     }
 
@@ -272,6 +284,14 @@ impl Validate for Degradation {
             Self::Gamma(p) => v.range("gamma", p.gamma, 0.05, 20.0),
             Self::LowContrast(p) => v.range("factor", p.factor, 1.0, 255.0),
             Self::Downscale(p) => v.range("factor", p.factor, 1.0, MAX_DOWNSCALE_FACTOR),
+            Self::Jpeg(p) => {
+                if !(1..=100).contains(&p.quality) {
+                    v.error(
+                        "quality",
+                        format!("{} must be a whole number from 1 to 100", p.quality),
+                    );
+                }
+            }
         }
     }
 }

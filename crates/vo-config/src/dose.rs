@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    BlurParams, Degradation, DownscaleParams, GammaParams, GaussianNoiseParams, LowContrastParams,
-    MotionBlurParams, SaltPepperParams, Validate, Validator,
+    BlurParams, Degradation, DownscaleParams, GammaParams, GaussianNoiseParams, JpegParams,
+    LowContrastParams, MotionBlurParams, SaltPepperParams, Validate, Validator,
 };
 
 /// What a severity grid degrades, and what its levels measure.
@@ -27,6 +27,9 @@ pub enum SeverityKind {
     Contrast,
     /// Detail lost to a smaller image; a level is the downscale factor (≥ 1).
     Downscale,
+    /// A JPEG round trip; a level is the quality given up, 100 − quality (1–99), so that the
+    /// severity increases as the quality falls: level 90 is quality 10.
+    Jpeg,
 }
 
 impl SeverityKind {
@@ -40,6 +43,7 @@ impl SeverityKind {
             Self::Gamma => "gamma",
             Self::Contrast => "contrast",
             Self::Downscale => "downscale",
+            Self::Jpeg => "jpeg",
         }
     }
 
@@ -53,6 +57,7 @@ impl SeverityKind {
             Self::Gamma => "γ",
             Self::Contrast => "contrast divided by",
             Self::Downscale => "downscale factor",
+            Self::Jpeg => "100 − JPEG quality",
         }
     }
 
@@ -71,6 +76,9 @@ impl SeverityKind {
             Self::Gamma => Degradation::Gamma(GammaParams { gamma: level }),
             Self::Contrast => Degradation::LowContrast(LowContrastParams { factor: level }),
             Self::Downscale => Degradation::Downscale(DownscaleParams { factor: level }),
+            Self::Jpeg => Degradation::Jpeg(JpegParams {
+                quality: (100.0 - level.round()).clamp(0.0, 100.0) as u32,
+            }),
         }
     }
 
@@ -84,6 +92,7 @@ impl SeverityKind {
             Degradation::Gamma(p) => Some((Self::Gamma, p.gamma)),
             Degradation::LowContrast(p) => Some((Self::Contrast, p.factor)),
             Degradation::Downscale(p) => Some((Self::Downscale, p.factor)),
+            Degradation::Jpeg(p) => Some((Self::Jpeg, 100.0 - f64::from(p.quality))),
             _ => None,
         }
     }
@@ -135,6 +144,13 @@ impl Validate for SeverityGrid {
                 v.error(&key, format!("{level}: a length in whole pixels"));
                 continue;
             }
+            if self.kind == SeverityKind::Jpeg && (level.fract() != 0.0 || level >= 100.0) {
+                v.error(
+                    &key,
+                    format!("{level}: the quality given up is a whole number below 100"),
+                );
+                continue;
+            }
             v.nested(&key, &self.kind.at(level));
         }
     }
@@ -176,6 +192,7 @@ mod tests {
             super::SeverityKind::Gamma,
             super::SeverityKind::Contrast,
             super::SeverityKind::Downscale,
+            super::SeverityKind::Jpeg,
         ] {
             let level = if kind == super::SeverityKind::SaltPepper {
                 0.25
@@ -207,6 +224,9 @@ mod tests {
         assert!(e.contains("vo.dose_response[0].levels[1].factor"), "{e}");
         let e = error_of(r#"{"kind": "contrast", "levels": [0.5]}"#);
         assert!(e.contains("vo.dose_response[0].levels[0].factor"), "{e}");
+        let e = error_of(r#"{"kind": "jpeg", "levels": [50, 100]}"#);
+        assert!(e.contains("vo.dose_response[0].levels[1]"), "{e}");
+        assert!(e.contains("below 100"), "{e}");
         let e = error_of(r#"{"kind": "gamma", "levels": [2, 1.5]}"#);
         assert!(e.contains("must increase"), "{e}");
         let e = error_of(r#"{"kind": "blur", "levels": []}"#);

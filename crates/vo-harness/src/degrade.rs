@@ -1,5 +1,6 @@
-//! Image degradations of the paper's Section 3.1.3, in plain Rust on [`GrayImage`] (no OpenCV),
-//! deterministic under the seed.
+//! Image degradations of the paper's Section 3.1.3 and a dose-response's, in plain Rust on
+//! [`GrayImage`], deterministic under the seed; only the JPEG round trip goes through OpenCV's
+//! codec (`vo_vision::jpeg`).
 //!
 //! "Applied identically to left and right": both images get the same degradation with the same
 //! parameters; the salt-and-pepper pattern is drawn from the same seed but a stream keyed on
@@ -9,6 +10,7 @@
 
 use vo_config::Degradation;
 use vo_dataset::GrayImage;
+use vo_vision::VisionError;
 
 /// One step of the splitmix64 generator (Steele, Lea, Flood 2014).
 pub fn splitmix64(state: &mut u64) -> u64 {
@@ -371,9 +373,14 @@ pub fn downscale(image: &GrayImage, factor: f64) -> GrayImage {
     }
 }
 
-/// Applies a configured degradation; `key` seeds the noise ([`noise_key`]).
-pub fn apply(image: &GrayImage, degradation: &Degradation, key: u64) -> GrayImage {
-    match degradation {
+/// Applies a configured degradation; `key` seeds the noise ([`noise_key`]). Only the JPEG
+/// round trip can fail (its codec's error).
+pub fn apply(
+    image: &GrayImage,
+    degradation: &Degradation,
+    key: u64,
+) -> Result<GrayImage, VisionError> {
+    Ok(match degradation {
         Degradation::None => image.clone(),
         Degradation::SaltPepper(p) => salt_pepper(image, p.fraction, key),
         Degradation::Blur(p) => gaussian_blur(image, p.sigma, p.kernel_size),
@@ -386,7 +393,8 @@ pub fn apply(image: &GrayImage, degradation: &Degradation, key: u64) -> GrayImag
         Degradation::Gamma(p) => gamma(image, p.gamma),
         Degradation::LowContrast(p) => contrast(image, 1.0 / p.factor, 0.0),
         Degradation::Downscale(p) => downscale(image, p.factor),
-    }
+        Degradation::Jpeg(p) => vo_vision::jpeg::jpeg_round_trip(image, p.quality)?,
+    })
 }
 
 #[cfg(test)]
@@ -512,7 +520,8 @@ mod tests {
             &img,
             &Degradation::LowContrast(vo_config::LowContrastParams { factor: 2.0 }),
             0,
-        );
+        )
+        .expect("plain Rust");
         assert_eq!(low.data, contrast(&img, 0.5, 0.0).data);
     }
 

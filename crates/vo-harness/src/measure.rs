@@ -105,11 +105,12 @@ impl<'a> MappedDataset<'a> {
             name: format!("{} degraded", inner.name()),
             rig: None,
             map: Box::new(move |frame, side, img| {
-                Ok(degrade::apply(
-                    img,
-                    degradation,
-                    noise_key(seed, frame, repeat, side),
-                ))
+                degrade::apply(img, degradation, noise_key(seed, frame, repeat, side)).map_err(
+                    |e| DatasetError::Invalid {
+                        path: std::path::PathBuf::from(inner.name()),
+                        message: format!("{} at frame {frame}: {e}", degradation.label()),
+                    },
+                )
             }),
         }
     }
@@ -291,11 +292,11 @@ pub(crate) fn prepare_pair(
     let (w, h) = job.resolution.size_for(frame.left.size());
     let prepare = |img: &GrayImage, side: Side| -> Result<GrayImage, VisionError> {
         let r = resize(img, w, h, config.interpolation)?;
-        Ok(degrade::apply(
+        degrade::apply(
             &r,
             degradation,
             noise_key(config.seed, job.frame, job.repeat, side),
-        ))
+        )
     };
     Ok((
         prepare(&frame.left, Side::Left)?,

@@ -41,6 +41,16 @@ pub enum VisionError {
         /// The image's stated width and height (px).
         size: Size,
     },
+    /// An image codec refused an image or gave back one of another size.
+    #[error("{codec} round trip of a {}x{} image: {message}", size.0, size.1)]
+    Codec {
+        /// The codec and its setting, such as "JPEG at quality 20".
+        codec: String,
+        /// The image's width and height (px).
+        size: Size,
+        /// What went wrong.
+        message: String,
+    },
     /// A `Mat` to convert to a grayscale image is not 8-bit single-channel.
     #[error("expected an 8-bit gray Mat, got type {mat_type}")]
     NotGray8 {

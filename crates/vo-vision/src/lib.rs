@@ -14,6 +14,7 @@ pub mod bench;
 pub mod convert;
 mod error;
 pub mod features;
+pub mod jpeg;
 pub mod keypoint;
 pub mod klt;
 pub mod matching;

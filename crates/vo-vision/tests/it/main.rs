@@ -8,6 +8,7 @@ mod disparity_offset;
 mod euroc;
 mod frame_view;
 mod highway;
+mod jpeg;
 mod kitti_accuracy;
 mod klt_agreement;
 mod klt_cases;

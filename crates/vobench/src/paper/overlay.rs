@@ -292,7 +292,7 @@ pub fn write_all(
                         0,
                         vo_harness::degrade::Side::Left,
                     ),
-                );
+                )?;
                 let mut fx = vo_vision::FeatureExtractor::new(
                     job.detector,
                     job.detector.default_descriptor(),
