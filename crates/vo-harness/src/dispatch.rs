@@ -4,13 +4,20 @@
 //! of computing them. Run beside its leader it would wait for each frame while other work
 //! waits; long after it, it would find the leader's entries evicted. So a follower becomes
 //! ready when its leader has finished, and ready followers go before jobs not yet started.
-//! Uses nothing else of the crate.
+//!
+//! The other jobs go unit by unit (a window of a sequence, a rendering: what a comparison
+//! pairs over), every detector, setting and degradation of a unit before the next unit's: a
+//! machine whose speed changes during a sweep (a cloud VM's CPU credit running out, a
+//! neighbour starting) then slows every method of a unit alike, and the paired differences the
+//! comparisons test stay fair; in plan order, a parameter grid run after the clean runs would
+//! be timed on another machine. Uses nothing else of the crate.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::Mutex;
 
-/// Hands out job indices: followers whose leader has finished first, then the other jobs in
-/// plan order, then followers whose leader is still running (nothing else is left to do).
+/// Hands out job indices: followers whose leader has finished first, then the other jobs unit
+/// by unit (plan order within a unit), then followers whose leader is still running (nothing
+/// else is left to do).
 #[derive(Debug)]
 pub struct Dispatch {
     state: Mutex<State>,
@@ -18,7 +25,7 @@ pub struct Dispatch {
 
 #[derive(Debug)]
 struct State {
-    /// Jobs that follow none, in plan order.
+    /// Jobs that follow none, unit by unit.
     leaders: VecDeque<usize>,
     /// Followers not handed out yet, in plan order, with their leader.
     followers: Vec<(usize, usize)>,
@@ -33,15 +40,32 @@ impl Dispatch {
     /// The dispatch of jobs `0..jobs.len()` in plan order. A job's leader is the first earlier
     /// job with the same key whose frames overlap its own.
     pub fn new(jobs: &[Extraction]) -> Self {
+        Self::by_unit::<()>(jobs, &[])
+    }
+
+    /// As [`Dispatch::new`], the jobs not following another taken unit by unit: `units[i]` is
+    /// job `i`'s unit (any id; `None`, or past the slice's end, for a job of no unit), and a
+    /// unit's jobs go, in plan order, where the unit's first job stands in the plan.
+    pub fn by_unit<U: Eq + std::hash::Hash>(jobs: &[Extraction], units: &[Option<U>]) -> Self {
         let leader = leaders(jobs);
-        let mut leaders = VecDeque::new();
+        let mut first_of_unit: HashMap<&U, usize> = HashMap::new();
+        let rank: Vec<usize> = (0..jobs.len())
+            .map(|i| match units.get(i).and_then(Option::as_ref) {
+                Some(u) => *first_of_unit.entry(u).or_insert(i),
+                None => i,
+            })
+            .collect();
         let mut followers = Vec::new();
+        let mut fresh = Vec::new();
         for (i, l) in leader.iter().enumerate() {
             match l {
                 Some(l) => followers.push((i, *l)),
-                None => leaders.push_back(i),
+                None => fresh.push(i),
             }
         }
+        // Stable: plan order within a unit.
+        fresh.sort_by_key(|&i| rank[i]);
+        let leaders = VecDeque::from(fresh);
         Self {
             state: Mutex::new(State {
                 leaders,
@@ -176,6 +200,49 @@ mod tests {
         // Nothing else left: KAZE's window starts beside its leader.
         assert_eq!(d.next_job(), Some(5));
         assert_eq!(d.next_job(), None);
+    }
+
+    #[test]
+    fn jobs_go_unit_by_unit_in_plan_order_within_a_unit() {
+        // The plan: the clean runs of two units (A and B, two detectors), a per-image job,
+        // then a grid setting on each unit; unit A's second trial follows its first.
+        let jobs = [
+            job("fast A", 0, 10),
+            job("orb A", 0, 10),
+            job("fast B", 10, 20),
+            job("orb B", 10, 20),
+            None,
+            job("fast A t=40", 0, 10),
+            job("fast B t=40", 10, 20),
+            job("fast A", 0, 10),
+        ];
+        let units = [
+            Some("A"),
+            Some("A"),
+            Some("B"),
+            Some("B"),
+            None,
+            Some("A"),
+            Some("B"),
+            Some("A"),
+        ];
+        let d = Dispatch::by_unit(&jobs, &units);
+        let mut order = Vec::new();
+        while let Some(i) = d.next_job() {
+            d.finished(i);
+            order.push(i);
+        }
+        // Unit A's jobs (the follower once its leader is done) before B's; the per-image job,
+        // of no unit, keeps its place in the plan, after both units.
+        assert_eq!(order, [0, 7, 1, 5, 2, 3, 6, 4]);
+        // Without units, plan order.
+        let d = Dispatch::new(&jobs);
+        let mut order = Vec::new();
+        while let Some(i) = d.next_job() {
+            d.finished(i);
+            order.push(i);
+        }
+        assert_eq!(order, [0, 7, 1, 2, 3, 4, 5, 6]);
     }
 
     #[test]

@@ -517,9 +517,17 @@ fn extraction_cache(dispatch: &Dispatch, options: &SweepOptions) -> Option<Arc<E
     (mb > 0 && dispatch.shares()).then(|| Arc::new(ExtractionCache::new(mb << 20)))
 }
 
-/// The dispatch of `todo`.
+/// The dispatch of `todo`, unit by unit: a VO job's unit is its dataset and first frame (a
+/// window, or a whole run).
 fn dispatch_of(config: &BenchConfig, ds: &Datasets, todo: &[&PlannedJob]) -> Dispatch {
-    Dispatch::new(&extractions(config, ds, todo))
+    let units: Vec<Option<(usize, usize)>> = todo
+        .iter()
+        .map(|job| match job.spec {
+            JobSpec::Vo(_) => Some((job.dataset_index, job.frame_index)),
+            JobSpec::Image(_) => None,
+        })
+        .collect();
+    Dispatch::by_unit(&extractions(config, ds, todo), &units)
 }
 
 /// Each job's extraction key ([`extraction_key`]: same images, detector, parameters) and
