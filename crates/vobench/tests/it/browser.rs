@@ -115,6 +115,36 @@ fn unescape(html: &str) -> String {
         .replace("&amp;", "&")
 }
 
+/// The probe's JSON, read from the DOM Chromium dumped (`log`: its stderr, for the message).
+fn probe_of(dom: &str, log: &str) -> serde_json::Value {
+    let start = dom
+        .find("<pre id=\"probe\">")
+        .unwrap_or_else(|| panic!("the probe did not run:\n{log}"));
+    let end = start + dom[start..].find("</pre>").unwrap();
+    let json = unescape(&dom[start + "<pre id=\"probe\">".len()..end]);
+    serde_json::from_str(&json).unwrap()
+}
+
+/// The strings of one of the probe's lists (`tables`, `h2`).
+fn strings<'a>(probe: &'a serde_json::Value, key: &str) -> Vec<&'a str> {
+    probe[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect()
+}
+
+/// Every inlined figure has a real size.
+fn assert_figures_sized(probe: &serde_json::Value, figures: usize) {
+    let svgs = probe["svgs"].as_array().unwrap();
+    assert_eq!(svgs.len(), figures, "every figure inlined");
+    for (i, b) in svgs.iter().enumerate() {
+        let (w, h) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap());
+        assert!(w > 100.0 && h > 100.0, "figure {i}: {w}x{h}");
+    }
+}
+
 #[test]
 #[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a reduced study and headless Chromium"]
 fn report_html_renders_in_chromium_with_every_table_and_figure() {
@@ -191,18 +221,8 @@ fn report_html_renders_in_chromium_with_every_table_and_figure() {
     )
     .unwrap();
     let (dom, log) = headless(&browser, &profile, &probe_page, &["--dump-dom"]);
-    let start = dom
-        .find("<pre id=\"probe\">")
-        .unwrap_or_else(|| panic!("the probe did not run:\n{log}"));
-    let end = start + dom[start..].find("</pre>").unwrap();
-    let json = unescape(&dom[start + "<pre id=\"probe\">".len()..end]);
-    let probe: serde_json::Value = serde_json::from_str(&json).unwrap();
-    let ids: Vec<&str> = probe["tables"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let probe = probe_of(&dom, &log);
+    let ids = strings(&probe, "tables");
     for t in &tables {
         assert!(
             ids.contains(&t.as_str()),
@@ -210,12 +230,7 @@ fn report_html_renders_in_chromium_with_every_table_and_figure() {
         );
     }
     assert!(ids.iter().any(|i| i.ends_with("_ratio")), "{ids:?}");
-    let svgs = probe["svgs"].as_array().unwrap();
-    assert_eq!(svgs.len(), figures, "every figure inlined");
-    for (i, b) in svgs.iter().enumerate() {
-        let (w, h) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap());
-        assert!(w > 100.0 && h > 100.0, "figure {i}: {w}x{h}");
-    }
+    assert_figures_sized(&probe, figures);
     assert_eq!(
         probe["captions"].as_u64().unwrap() as usize,
         figures + overlays
@@ -230,12 +245,7 @@ fn report_html_renders_in_chromium_with_every_table_and_figure() {
     }
     let errors = probe["errors"].as_array().unwrap();
     assert!(errors.is_empty(), "page errors: {errors:?}");
-    let h2: Vec<&str> = probe["h2"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let h2 = strings(&probe, "h2");
     assert_eq!(h2.first(), Some(&"Machine and data"), "{h2:?}");
     assert_eq!(h2.last(), Some(&"Keypoint overlays"), "{h2:?}");
 
@@ -317,36 +327,16 @@ fn study_report_html_renders_in_chromium_with_every_table_and_figure() {
         .filter(|l| l.contains("net::ERR") || l.contains("Uncaught"))
         .collect();
     assert!(console.is_empty(), "console output: {console:#?}");
-    let start = dom
-        .find("<pre id=\"probe\">")
-        .unwrap_or_else(|| panic!("the probe did not run:\n{log}"));
-    let end = start + dom[start..].find("</pre>").unwrap();
-    let json = unescape(&dom[start + "<pre id=\"probe\">".len()..end]);
-    let probe: serde_json::Value = serde_json::from_str(&json).unwrap();
-    let ids: Vec<&str> = probe["tables"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let probe = probe_of(&dom, &log);
+    let ids = strings(&probe, "tables");
     for t in &tables {
         assert!(ids.contains(&t.as_str()), "{t} not in the DOM: {ids:?}");
     }
-    let svgs = probe["svgs"].as_array().unwrap();
-    assert_eq!(svgs.len(), figures.len(), "every figure inlined");
-    for (i, b) in svgs.iter().enumerate() {
-        let (w, h) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap());
-        assert!(w > 100.0 && h > 100.0, "figure {i}: {w}x{h}");
-    }
+    assert_figures_sized(&probe, figures.len());
     assert_eq!(probe["captions"].as_u64().unwrap() as usize, figures.len());
     let errors = probe["errors"].as_array().unwrap();
     assert!(errors.is_empty(), "page errors: {errors:?}");
-    let h2: Vec<&str> = probe["h2"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let h2 = strings(&probe, "h2");
     assert_eq!(h2.len(), 4, "{h2:?}");
     assert!(h2[0].starts_with("Which detector"), "{h2:?}");
     assert_eq!(h2[3], "Planned and measured cost", "{h2:?}");
