@@ -352,7 +352,16 @@ pub fn read_run_files(out_dir: &Path) -> Result<(BenchConfig, PlanFile), Harness
     };
     let (text, path) = read(CONFIG_FILE)?;
     let config: BenchConfig = vo_config::from_json_str(&text, &path.display().to_string())?;
-    let (text, path) = read(PLAN_FILE)?;
+    Ok((config, read_plan_file(out_dir)?))
+}
+
+/// Reads a run folder's `plan.json`, checking its format.
+pub fn read_plan_file(out_dir: &Path) -> Result<PlanFile, HarnessError> {
+    let path = out_dir.join(PLAN_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|source| HarnessError::RunFileRead {
+        path: path.clone(),
+        source,
+    })?;
     let plan: PlanFile = serde_json::from_str(&text).map_err(|source| HarnessError::PlanJson {
         path: path.clone(),
         source,
@@ -364,7 +373,7 @@ pub fn read_run_files(out_dir: &Path) -> Result<(BenchConfig, PlanFile), Harness
             expected: PLAN_FORMAT,
         });
     }
-    Ok((config, plan))
+    Ok(plan)
 }
 
 /// Where a run folder stands: each planned job's record, failure, or neither.

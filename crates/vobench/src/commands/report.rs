@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use vo_harness::dose::{dose_response, DoseOptions};
 use vo_harness::pareto::pareto;
-use vo_harness::run_folder::{PlanFile, PLAN_FILE};
+use vo_harness::run_folder::{read_plan_file, PlanFile, PLAN_FILE};
 use vo_harness::sweep::Record;
 use vo_harness::units::{unit_table, UnitMetric};
 use vo_metrics::comparison::DEFAULT_ALPHA;
@@ -164,9 +164,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(s) = pareto_section(&records, &args, &tables_dir, &figures_dir)? {
         sections.push(s);
     }
-    sections.push(cost_section(&records, &run_dir)?);
+    // The plan, read once: the run's name and the planned cost come from it.
+    let plan_path = run_dir.join(PLAN_FILE);
+    let plan = if plan_path.exists() {
+        Some(read_plan_file(&run_dir).map_err(|e| bad_input(anyhow::Error::new(e)))?)
+    } else {
+        None
+    };
+    sections.push(cost_section(&records, plan.as_ref(), &plan_path));
 
-    let title = format!("Study report: {}", run_name(&run_dir));
+    let title = format!("Study report: {}", run_name(&run_dir, plan.as_ref()));
     let intro = format!(
         "{} records ({vo} VO runs) from `{source}`. Every interval is a bootstrap over units \
          (windows of a sequence, renderings of a route: the paired design's replicates), the \
@@ -192,17 +199,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// The run's name: its config's, else its folder's.
-fn run_name(run_dir: &Path) -> String {
-    std::fs::read_to_string(run_dir.join(PLAN_FILE))
-        .ok()
-        .and_then(|t| serde_json::from_str::<PlanFile>(&t).ok())
-        .map(|p| p.run)
-        .unwrap_or_else(|| {
-            run_dir
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default()
-        })
+fn run_name(run_dir: &Path, plan: Option<&PlanFile>) -> String {
+    plan.map(|p| p.run.clone()).unwrap_or_else(|| {
+        run_dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    })
 }
 
 /// The detectors' own runs: clean and at the configured parameters (not a severity grid's
@@ -381,17 +384,17 @@ fn pareto_section(
 }
 
 /// The plan's predicted seconds against the jobs' measured wall times, per detector.
-fn cost_section(records: &[Record], run_dir: &Path) -> anyhow::Result<Section> {
+fn cost_section(records: &[Record], plan: Option<&PlanFile>, plan_path: &Path) -> Section {
     let mut s = Section::new("cost", "Planned and measured cost");
-    let plan_path = run_dir.join(PLAN_FILE);
-    let planned: BTreeMap<String, f64> = match std::fs::read_to_string(&plan_path) {
-        Ok(text) => {
-            let plan: PlanFile = serde_json::from_str(&text)
-                .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", plan_path.display())))?;
+    let planned: BTreeMap<&str, f64> = match plan {
+        Some(plan) => {
             s.paragraph(format!("Costs planned by: {}.", plan.costs));
-            plan.jobs.into_iter().map(|j| (j.id, j.cost_s)).collect()
+            plan.jobs
+                .iter()
+                .map(|j| (j.id.as_str(), j.cost_s))
+                .collect()
         }
-        Err(_) => {
+        None => {
             s.paragraph(format!(
                 "No {} beside the records: the measured cost only.",
                 plan_path.display()
@@ -449,7 +452,7 @@ fn cost_section(records: &[Record], run_dir: &Path) -> anyhow::Result<Section> {
          time is this over its workers, less the overlap). Jobs that shared another job's \
          extraction measure only their own part.",
     );
-    Ok(s)
+    s
 }
 
 fn ratio(measured: f64, planned: f64) -> String {
