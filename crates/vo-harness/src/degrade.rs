@@ -263,25 +263,21 @@ pub fn mean_level(image: &GrayImage) -> f64 {
 /// the paper's Table 5: the bright parts saturate), gain < 1 reduces it ("darkened").
 pub fn contrast(image: &GrayImage, gain: f64, offset: f64) -> GrayImage {
     let mean = mean_level(image);
-    let lut: Vec<u8> = (0..256)
-        .map(|v| {
-            (mean + gain * (f64::from(v) - mean) + offset)
-                .round()
-                .clamp(0.0, 255.0) as u8
-        })
-        .collect();
-    GrayImage {
-        width: image.width,
-        height: image.height,
-        data: image.data.iter().map(|&v| lut[v as usize]).collect(),
-    }
+    map_levels(image, |v| {
+        (mean + gain * (v - mean) + offset)
+            .round()
+            .clamp(0.0, 255.0) as u8
+    })
 }
 
 /// v' = 255·(v / 255)^γ, rounded.
 pub fn gamma(image: &GrayImage, gamma: f64) -> GrayImage {
-    let lut: Vec<u8> = (0..256)
-        .map(|v| (255.0 * (f64::from(v) / 255.0).powf(gamma)).round() as u8)
-        .collect();
+    map_levels(image, |v| (255.0 * (v / 255.0).powf(gamma)).round() as u8)
+}
+
+/// Every pixel's grey level mapped by `f`, through a table of its 256 values.
+fn map_levels(image: &GrayImage, f: impl Fn(f64) -> u8) -> GrayImage {
+    let lut: Vec<u8> = (0..=255u8).map(|v| f(f64::from(v))).collect();
     GrayImage {
         width: image.width,
         height: image.height,
