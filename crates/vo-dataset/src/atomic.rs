@@ -18,7 +18,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
             message: "not a file path".into(),
         })?
         .to_string_lossy();
-    let tmp = dir.join(format!(".{file_name}.tmp{}", unique_suffix()));
+    let tmp = dir.join(format!(".{file_name}{TEMPORARY_MARKER}{}", unique_suffix()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -45,24 +45,93 @@ fn unique_suffix() -> String {
     format!("{}-{nanos:09}-{n}", std::process::id())
 }
 
+/// What every temporary name this module makes holds, after a leading dot: a writer killed
+/// between creating its temporary and renaming or removing it leaves one behind, and
+/// [`remove_temporaries`] finds them by it.
+const TEMPORARY_MARKER: &str = ".tmp";
+
+/// Removes the temporaries that writers killed midway left in `dir` (a Slurm task cancelled
+/// while it wrote a record, say) and returns how many. Call it only when no writer can still
+/// be working in `dir`: a live writer's temporary would go too, and its rename would fail.
+pub fn remove_temporaries(dir: &Path) -> Result<usize, DatasetError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| DatasetError::io(dir, e))?;
+    let mut removed = 0;
+    for entry in entries {
+        let entry = entry.map_err(|e| DatasetError::io(dir, e))?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with('.') && name.contains(TEMPORARY_MARKER) {
+            let path = entry.path();
+            match std::fs::remove_file(&path) {
+                Ok(()) => removed += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(DatasetError::io(&path, e)),
+            }
+        }
+    }
+    Ok(removed)
+}
+
 /// Bytes written by [`check_writable`]: a file system block, so a full disk fails the check.
 const WRITE_PROBE_BYTES: usize = 4096;
 
 /// Checks that files can be written in `dir` before the work that will write them starts: a
 /// read-only folder or file system, a full disk, or missing permissions fail here, with the
-/// folder named, instead of after hours of work. Writes, syncs and removes a probe file.
+/// folder named, instead of after hours of work. Writes and syncs a probe file: an unnamed one
+/// (`O_TMPFILE`) where the file system has them, so a process killed during the check leaves
+/// nothing behind; elsewhere a named one, removed after.
 pub fn check_writable(dir: &Path) -> Result<(), DatasetError> {
-    let probe = dir.join(format!(".vobench-write-probe.tmp{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&probe)?;
+    let probe_block = |mut f: std::fs::File| -> std::io::Result<()> {
         f.write_all(&[0u8; WRITE_PROBE_BYTES])?;
         f.sync_all()
-    })();
-    let _ = std::fs::remove_file(&probe);
+    };
+    let result = match open_unnamed(dir) {
+        Some(Ok(f)) => probe_block(f),
+        Some(Err(e)) => Err(e),
+        None => {
+            let probe = dir.join(format!(
+                ".vobench-write-probe{TEMPORARY_MARKER}{}",
+                unique_suffix()
+            ));
+            let result = std::fs::File::create(&probe).and_then(probe_block);
+            let _ = std::fs::remove_file(&probe);
+            result
+        }
+    };
     result.map_err(|e| DatasetError::Io {
         path: dir.to_path_buf(),
         error: std::io::Error::new(e.kind(), format!("cannot write output here: {e}")),
     })
+}
+
+/// An unnamed file in `dir`, or `None` where the file system (NFS, some FUSE mounts) or the
+/// platform has no `O_TMPFILE`; a refusal for any other reason (read-only, no space, no
+/// permission) is the check's answer.
+#[cfg(target_os = "linux")]
+fn open_unnamed(dir: &Path) -> Option<std::io::Result<std::fs::File>> {
+    use std::os::unix::fs::OpenOptionsExt;
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .mode(0o600)
+        .custom_flags(libc::O_TMPFILE)
+        .open(dir)
+    {
+        Ok(f) => Some(Ok(f)),
+        Err(e)
+            if matches!(
+                e.raw_os_error(),
+                Some(libc::EOPNOTSUPP) | Some(libc::EISDIR) | Some(libc::EINVAL)
+            ) =>
+        {
+            None
+        }
+        Err(e) => Some(Err(e)),
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn open_unnamed(_dir: &Path) -> Option<std::io::Result<std::fs::File>> {
+    None
 }
 
 #[cfg(test)]
@@ -91,6 +160,24 @@ mod tests {
             err.contains("missing") && err.contains("cannot write output here"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn temporaries_of_killed_writers_are_removed_and_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        write_atomic(&dir.path().join("kept.json"), b"{}").unwrap();
+        std::fs::write(dir.path().join(".hidden-but-not-ours"), b"x").unwrap();
+        // What a writer killed before its rename, and the named probe, leave.
+        std::fs::write(dir.path().join(".kept.json.tmp123-000000001-0"), b"{").unwrap();
+        std::fs::write(dir.path().join(".vobench-write-probe.tmp77"), b"").unwrap();
+        assert_eq!(remove_temporaries(dir.path()).unwrap(), 2);
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, [".hidden-but-not-ours", "kept.json"]);
+        assert!(remove_temporaries(&dir.path().join("missing")).is_err());
     }
 
     #[test]

@@ -29,7 +29,7 @@ mod times;
 pub mod trajectory;
 mod yaml;
 
-pub use atomic::{check_writable, write_atomic};
+pub use atomic::{check_writable, remove_temporaries, write_atomic};
 pub use calib::KittiCalib;
 pub use error::DatasetError;
 pub use image::{

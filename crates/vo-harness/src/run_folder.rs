@@ -263,6 +263,8 @@ pub(crate) fn write_jsonl(
 
 /// `records.jsonl`, `summary.json` and `summary.csv` of a run folder, from its job records in
 /// plan order: what a local run writes at its end and the merge writes for a cluster run.
+/// Every job has ended by then, so the temporaries of writers killed midway (a cancelled Slurm
+/// task's half-written record) are removed from `jobs/` too.
 pub(crate) fn write_aggregates(
     out_dir: &Path,
     run: &str,
@@ -281,7 +283,12 @@ pub(crate) fn write_aggregates(
         &out_dir.join("summary.csv"),
         summary_csv(&summary).as_bytes(),
     )
-    .map_err(HarnessError::Write)
+    .map_err(HarnessError::Write)?;
+    let jobs_dir = out_dir.join("jobs");
+    if jobs_dir.is_dir() {
+        vo_dataset::remove_temporaries(&jobs_dir).map_err(HarnessError::Write)?;
+    }
+    Ok(())
 }
 
 /// A config as a run folder compares it: its `output` says where the run is, not what it is.

@@ -250,6 +250,15 @@ fn shards_run_apart_and_their_merge_equals_a_local_sweep() {
         run(&["sweep", s(&config), "--shard", "1/3", "--out", s(&sharded)]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("resumed, 0 run, 0 failed"), "{stdout}");
+    // What a task cancelled mid-write leaves (a record's temporary, a named write probe): the
+    // merge, which runs when every task has ended, removes them.
+    let jobs = sharded.join("jobs");
+    std::fs::write(
+        jobs.join(".0123456789abcdef.json.tmp4242-000000001-0"),
+        b"{",
+    )
+    .unwrap();
+    std::fs::write(jobs.join(".vobench-write-probe.tmp4242"), b"").unwrap();
 
     let (code, stdout, stderr) = run(&["sweep", s(&config), "--out", s(&sharded), "--merge"]);
     assert_eq!(code, 0, "{stderr}");
