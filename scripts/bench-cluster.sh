@@ -27,7 +27,7 @@ now() { date +%s.%N; }
 wait_gone() { while [ -n "$(squeue -h -j "$1")" ]; do sleep 0.2; done; }
 submit_and_wait() { # submit_and_wait OUTPUT-OF-SUBMIT → waits for its jobs
     local array merge
-    array=$(sed -n 's/^array job  \([0-9]*\).*/\1/p' <<<"$1")
+    array=$(sed -n 's/^array job  \([0-9]*\).*/\1/p' <<<"$1" | paste -sd, -)
     merge=$(sed -n 's/^merge job  \([0-9]*\).*/\1/p' <<<"$1")
     wait_gone "$array,$merge"
 }

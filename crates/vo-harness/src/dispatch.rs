@@ -11,67 +11,251 @@
 //! neighbour starting) then slows every method of a unit alike, and the paired differences the
 //! comparisons test stay fair; in plan order, a parameter grid run after the clean runs would
 //! be timed on another machine. Uses nothing else of the crate.
+//!
+//! Under a memory budget a job starts only while the running jobs' predicted memory and its
+//! own fit in it ([`Schedule`]). Units go longest first (their predicted seconds summed), and a
+//! unit's jobs longest first, so that large jobs do not wait until the end; when the first job
+//! in that order does not fit, a later one that fits may start in its place only if it ends
+//! before the first could start or leaves it room (backfilling that never delays the first). A
+//! job predicted above the whole budget runs alone.
 
-use std::collections::{HashMap, VecDeque};
-use std::sync::Mutex;
-
-/// Hands out job indices: followers whose leader has finished first, then the other jobs unit
-/// by unit (plan order within a unit), then followers whose leader is still running (nothing
-/// else is left to do).
-#[derive(Debug)]
-pub struct Dispatch {
-    state: Mutex<State>,
-}
-
-#[derive(Debug)]
-struct State {
-    /// Jobs that follow none, unit by unit.
-    leaders: VecDeque<usize>,
-    /// Followers not handed out yet, in plan order, with their leader.
-    followers: Vec<(usize, usize)>,
-    finished: Vec<bool>,
-}
+use std::collections::HashMap;
+use std::sync::{Condvar, Mutex};
+use std::time::Instant;
 
 /// What a dispatch needs to know of a job: the key of its extraction and the frames it runs
 /// (`[start, end)`); `None` for a job that extracts nothing to share.
 pub type Extraction = Option<(String, usize, usize)>;
 
-impl Dispatch {
-    /// The dispatch of jobs `0..jobs.len()` in plan order. A job's leader is the first earlier
-    /// job with the same key whose frames overlap its own.
-    pub fn new(jobs: &[Extraction]) -> Self {
-        Self::by_unit::<()>(jobs, &[])
-    }
+/// A job's predicted seconds and peak memory (MB).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Needs {
+    /// Predicted seconds.
+    pub seconds: f64,
+    /// Predicted peak memory (MB).
+    pub memory_mb: f64,
+}
 
-    /// As [`Dispatch::new`], the jobs not following another taken unit by unit: `units[i]` is
-    /// job `i`'s unit (any id; `None`, or past the slice's end, for a job of no unit), and a
-    /// unit's jobs go, in plan order, where the unit's first job stands in the plan.
-    pub fn by_unit<U: Eq + std::hash::Hash>(jobs: &[Extraction], units: &[Option<U>]) -> Self {
+/// What [`Schedule::next`] says a free worker should do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Next {
+    /// Start this job.
+    Start(usize),
+    /// Wait until a running job finishes: nothing that is left fits beside the running ones.
+    Wait,
+    /// Every job has been handed out.
+    Done,
+}
+
+/// The scheduling state, without a clock or threads: the caller says what time it is (seconds
+/// from any origin). [`Dispatch`] drives it from worker threads; a test from a simulation.
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    /// Jobs that follow none, in the order they go.
+    leaders: Vec<usize>,
+    /// Followers not handed out yet, in plan order, with their leader.
+    followers: Vec<(usize, usize)>,
+    finished: Vec<bool>,
+    needs: Vec<Needs>,
+    budget_mb: Option<f64>,
+    /// Running jobs and when they are predicted to end.
+    running: Vec<(usize, f64)>,
+    used_mb: f64,
+    largest_concurrent_mb: f64,
+}
+
+/// Where a candidate job waits: the position in `followers` or in `leaders`.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Follower(usize),
+    Leader(usize),
+}
+
+impl Schedule {
+    /// The schedule of jobs `0..jobs.len()` in plan order. A job's leader is the first earlier
+    /// job with the same key whose frames overlap its own. `units[i]` is job `i`'s unit (any id;
+    /// `None`, or past the slice's end, for a job of no unit, which is a unit of its own);
+    /// `needs[i]` its predicted seconds and memory (all zero past the slice's end: plan order,
+    /// unit by unit); `budget_mb` the memory the running jobs may hold together.
+    pub fn new<U: Eq + std::hash::Hash>(
+        jobs: &[Extraction],
+        units: &[Option<U>],
+        needs: &[Needs],
+        budget_mb: Option<f64>,
+    ) -> Self {
         let leader = leaders(jobs);
+        let need = |i: usize| needs.get(i).copied().unwrap_or_default();
+        // A unit is named by its first job; it weighs the seconds of its jobs that extract.
         let mut first_of_unit: HashMap<&U, usize> = HashMap::new();
-        let rank: Vec<usize> = (0..jobs.len())
+        let unit: Vec<usize> = (0..jobs.len())
             .map(|i| match units.get(i).and_then(Option::as_ref) {
                 Some(u) => *first_of_unit.entry(u).or_insert(i),
                 None => i,
             })
             .collect();
+        let mut unit_seconds: HashMap<usize, f64> = HashMap::new();
         let mut followers = Vec::new();
         let mut fresh = Vec::new();
         for (i, l) in leader.iter().enumerate() {
+            *unit_seconds.entry(unit[i]).or_default() += need(i).seconds;
             match l {
                 Some(l) => followers.push((i, *l)),
                 None => fresh.push(i),
             }
         }
-        // Stable: plan order within a unit.
-        fresh.sort_by_key(|&i| rank[i]);
-        let leaders = VecDeque::from(fresh);
+        // Longest unit first, a unit's longest job first; plan order among equals.
+        fresh.sort_by(|&a, &b| {
+            let (ua, ub) = (unit[a], unit[b]);
+            unit_seconds[&ub]
+                .total_cmp(&unit_seconds[&ua])
+                .then(ua.cmp(&ub))
+                .then(need(b).seconds.total_cmp(&need(a).seconds))
+                .then(a.cmp(&b))
+        });
         Self {
-            state: Mutex::new(State {
-                leaders,
-                followers,
-                finished: vec![false; jobs.len()],
-            }),
+            leaders: fresh,
+            followers,
+            finished: vec![false; jobs.len()],
+            needs: (0..jobs.len()).map(need).collect(),
+            budget_mb,
+            running: Vec::new(),
+            used_mb: 0.0,
+            largest_concurrent_mb: 0.0,
+        }
+    }
+
+    /// The next thing a free worker does at time `now_s`.
+    pub fn next(&mut self, now_s: f64) -> Next {
+        let candidates = self.candidates();
+        let Some(&head) = candidates.first() else {
+            return Next::Done;
+        };
+        let job = |slot: Slot| match slot {
+            Slot::Follower(k) => self.followers[k].0,
+            Slot::Leader(k) => self.leaders[k],
+        };
+        let chosen = match self.budget_mb {
+            None => Some(head),
+            Some(budget) => {
+                let fits = |i: usize| self.used_mb + self.needs[i].memory_mb <= budget;
+                if self.running.is_empty() || fits(job(head)) {
+                    Some(head)
+                } else {
+                    let (shadow_s, mut spare_mb) = self.reservation(job(head), budget);
+                    candidates[1..].iter().copied().find(|&slot| {
+                        let n = self.needs[job(slot)];
+                        let ends_in_time = now_s + n.seconds <= shadow_s;
+                        let ok = fits(job(slot)) && (ends_in_time || n.memory_mb <= spare_mb);
+                        if ok && !ends_in_time {
+                            spare_mb -= n.memory_mb;
+                        }
+                        ok
+                    })
+                }
+            }
+        };
+        let Some(slot) = chosen else {
+            return Next::Wait;
+        };
+        let i = match slot {
+            Slot::Follower(k) => self.followers.remove(k).0,
+            Slot::Leader(k) => self.leaders.remove(k),
+        };
+        self.running.push((i, now_s + self.needs[i].seconds));
+        self.used_mb += self.needs[i].memory_mb;
+        self.largest_concurrent_mb = self.largest_concurrent_mb.max(self.used_mb);
+        Next::Start(i)
+    }
+
+    /// Job `i` has finished (or failed: its followers compute what they need themselves).
+    pub fn finished(&mut self, i: usize) {
+        if let Some(f) = self.finished.get_mut(i) {
+            *f = true;
+        }
+        if let Some(k) = self.running.iter().position(|&(j, _)| j == i) {
+            self.running.swap_remove(k);
+            self.used_mb -= self.needs[i].memory_mb;
+            if self.running.is_empty() {
+                // No drift from summing and subtracting floats.
+                self.used_mb = 0.0;
+            }
+        }
+    }
+
+    /// The largest predicted memory the running jobs held together so far (MB).
+    pub fn largest_concurrent_mb(&self) -> f64 {
+        self.largest_concurrent_mb
+    }
+
+    /// The jobs that may start, in the order they should: followers whose leader has finished,
+    /// then the other jobs, then (when nothing else is left) followers whose leader still runs.
+    fn candidates(&self) -> Vec<Slot> {
+        let ready = |&(_, l): &(usize, usize)| self.finished[l];
+        let mut out: Vec<Slot> = (0..self.followers.len())
+            .filter(|&k| ready(&self.followers[k]))
+            .map(Slot::Follower)
+            .collect();
+        out.extend((0..self.leaders.len()).map(Slot::Leader));
+        if self.leaders.is_empty() {
+            out.extend(
+                (0..self.followers.len())
+                    .filter(|&k| !ready(&self.followers[k]))
+                    .map(Slot::Follower),
+            );
+        }
+        out
+    }
+
+    /// When job `head` can start at the earliest, if running jobs end as predicted, and the
+    /// memory then left beside it: jobs started meanwhile must end by then or fit in that.
+    fn reservation(&self, head: usize, budget: f64) -> (f64, f64) {
+        let mut ends: Vec<(f64, f64)> = self
+            .running
+            .iter()
+            .map(|&(j, end)| (end, self.needs[j].memory_mb))
+            .collect();
+        ends.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let need = self.needs[head].memory_mb;
+        let mut free = budget - self.used_mb;
+        for &(end, mb) in &ends {
+            free += mb;
+            if free >= need {
+                return (end, free - need);
+            }
+        }
+        // Above the whole budget: it runs alone, once every running job has ended.
+        (ends.last().map_or(0.0, |e| e.0), f64::NEG_INFINITY)
+    }
+}
+
+/// Hands out job indices to worker threads by a [`Schedule`], the clock started at creation: a
+/// worker that asks while nothing fits waits until a running job finishes.
+#[derive(Debug)]
+pub struct Dispatch {
+    state: Mutex<Schedule>,
+    changed: Condvar,
+    started: Instant,
+}
+
+impl Dispatch {
+    /// The dispatch of jobs `0..jobs.len()` in plan order (followers after their leader), with
+    /// no budget.
+    pub fn new(jobs: &[Extraction]) -> Self {
+        Self::by_unit::<()>(jobs, &[])
+    }
+
+    /// As [`Dispatch::new`], the jobs not following another taken unit by unit: a unit's jobs
+    /// go, in plan order, where the unit's first job stands in the plan.
+    pub fn by_unit<U: Eq + std::hash::Hash>(jobs: &[Extraction], units: &[Option<U>]) -> Self {
+        Self::scheduled(Schedule::new(jobs, units, &[], None))
+    }
+
+    /// The dispatch of a schedule.
+    pub fn scheduled(schedule: Schedule) -> Self {
+        Self {
+            state: Mutex::new(schedule),
+            changed: Condvar::new(),
+            started: Instant::now(),
         }
     }
 
@@ -80,27 +264,33 @@ impl Dispatch {
         !self.lock().followers.is_empty()
     }
 
-    /// The next job to start, `None` when every job has been handed out.
+    /// The next job to start, `None` when every job has been handed out; waits while nothing
+    /// left fits the memory budget beside the running jobs.
     pub fn next_job(&self) -> Option<usize> {
         let mut s = self.lock();
-        let ready = s.followers.iter().position(|&(_, l)| s.finished[l]);
-        if let Some(k) = ready {
-            return Some(s.followers.remove(k).0);
+        loop {
+            match s.next(self.started.elapsed().as_secs_f64()) {
+                Next::Start(i) => return Some(i),
+                Next::Done => return None,
+                Next::Wait => {
+                    s = self.changed.wait(s).unwrap_or_else(|p| p.into_inner());
+                }
+            }
         }
-        if let Some(i) = s.leaders.pop_front() {
-            return Some(i);
-        }
-        (!s.followers.is_empty()).then(|| s.followers.remove(0).0)
     }
 
-    /// Job `i` has finished (or failed: its followers compute what they need themselves).
+    /// Job `i` has finished (or failed): its memory is free, its followers are ready.
     pub fn finished(&self, i: usize) {
-        if let Some(f) = self.lock().finished.get_mut(i) {
-            *f = true;
-        }
+        self.lock().finished(i);
+        self.changed.notify_all();
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+    /// The largest predicted memory the running jobs held together so far (MB).
+    pub fn largest_concurrent_mb(&self) -> f64 {
+        self.lock().largest_concurrent_mb()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Schedule> {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
@@ -251,5 +441,157 @@ mod tests {
         assert!(!d.shares());
         let order: Vec<usize> = std::iter::from_fn(|| d.next_job()).collect();
         assert_eq!(order, [0, 1, 2, 3]);
+    }
+
+    /// Runs `schedule` on `workers` simulated workers, each job taking its predicted seconds
+    /// times `overrun(i)`; returns (job, start, end) in start order and checks, at every
+    /// start, that the running jobs' memory fits the budget unless the job runs alone.
+    fn simulate(
+        mut schedule: Schedule,
+        needs: &[Needs],
+        workers: usize,
+        budget: f64,
+        overrun: impl Fn(usize) -> f64,
+    ) -> Vec<(usize, f64, f64)> {
+        let mut now = 0.0;
+        let mut running: Vec<(usize, f64)> = Vec::new();
+        let mut out = Vec::new();
+        loop {
+            // Fill the free workers.
+            while running.len() < workers {
+                match schedule.next(now) {
+                    Next::Start(i) => {
+                        let end = now + needs[i].seconds * overrun(i);
+                        running.push((i, end));
+                        let held: f64 = running.iter().map(|&(j, _)| needs[j].memory_mb).sum();
+                        assert!(
+                            held <= budget + 1e-9 || running.len() == 1,
+                            "at {now} s job {i} makes {held} MB of {budget} beside others"
+                        );
+                        out.push((i, now, end));
+                    }
+                    Next::Wait => {
+                        assert!(!running.is_empty(), "waiting with nothing running");
+                        break;
+                    }
+                    Next::Done => break,
+                }
+            }
+            if running.is_empty() {
+                return out;
+            }
+            // The earliest end (the lowest job among equals) frees its worker.
+            running.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            let (i, end) = running.remove(0);
+            now = end;
+            schedule.finished(i);
+        }
+    }
+
+    #[test]
+    fn under_a_budget_the_running_memory_fits_a_large_job_runs_alone_and_the_order_repeats() {
+        // A deterministic mix like `reproduce`'s: many small jobs, a few large ones (KAZE at
+        // 4K), one above the whole budget.
+        let mut x: u64 = 11;
+        let mut needs: Vec<Needs> = (0..200)
+            .map(|_| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                Needs {
+                    seconds: 0.1 + 5.0 * u,
+                    memory_mb: 50.0 + 2500.0 * u * u * u * u,
+                }
+            })
+            .collect();
+        needs[150] = Needs {
+            seconds: 30.0,
+            memory_mb: 7000.0,
+        };
+        let jobs: Vec<Extraction> = vec![None; needs.len()];
+        let budget = 6000.0;
+        let schedule = || Schedule::new::<()>(&jobs, &[], &needs, Some(budget));
+        let exact = simulate(schedule(), &needs, 6, budget, |_| 1.0);
+        assert_eq!(exact.len(), needs.len(), "every job ran once");
+        let mut seen: Vec<usize> = exact.iter().map(|e| e.0).collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..needs.len()).collect::<Vec<_>>());
+        // The same needs give the same order.
+        assert_eq!(exact, simulate(schedule(), &needs, 6, budget, |_| 1.0));
+        // Jobs overrunning their prediction (1.0–2.9×) keep the budget too.
+        let late = simulate(schedule(), &needs, 6, budget, |i| {
+            1.0 + (i % 20) as f64 / 10.0
+        });
+        assert_eq!(late.len(), needs.len());
+        // The job above the budget ran with nothing beside it.
+        let (_, s, e) = exact.iter().copied().find(|j| j.0 == 150).unwrap();
+        assert!(
+            exact
+                .iter()
+                .all(|&(j, js, je)| j == 150 || je <= s + 1e-9 || js >= e - 1e-9),
+            "another job overlapped the one above the budget"
+        );
+        // Longest first: it starts first, and the large jobs are not left to the end.
+        assert_eq!(exact[0].0, 150);
+        let makespan = exact.iter().map(|e| e.2).fold(0.0, f64::max);
+        let large_last_start = exact
+            .iter()
+            .filter(|e| needs[e.0].memory_mb > 1500.0)
+            .map(|e| e.1)
+            .fold(0.0, f64::max);
+        assert!(
+            large_last_start < 0.6 * makespan,
+            "a large job started at {large_last_start} s of {makespan} s"
+        );
+        // Without the job above the budget (which must run alone), the budget costs little
+        // time against none: the large jobs start early and the small ones fill beside them.
+        let mut fitting = needs.clone();
+        fitting[150].memory_mb = 3000.0;
+        let makespan_of = |budget: Option<f64>| {
+            let s = Schedule::new::<()>(&jobs, &[], &fitting, budget);
+            simulate(s, &fitting, 6, budget.unwrap_or(f64::INFINITY), |_| 1.0)
+                .iter()
+                .map(|e| e.2)
+                .fold(0.0, f64::max)
+        };
+        let (held, free) = (makespan_of(Some(budget)), makespan_of(None));
+        assert!(
+            held < 1.10 * free,
+            "{held} s under the budget, {free} s without"
+        );
+    }
+
+    #[test]
+    fn a_job_that_does_not_fit_is_not_delayed_by_later_ones() {
+        let need = |seconds, memory_mb| Needs { seconds, memory_mb };
+        // Longest first: 0, 1, 2, 3, 4. Job 1 (5 GB) cannot start beside job 0 (3 GB) in 7 GB;
+        // it can when job 0 ends at 10 s, with 2 GB to spare.
+        let needs = [
+            need(10.0, 3000.0),
+            need(9.0, 5000.0),
+            need(8.0, 1000.0),
+            need(4.0, 2500.0),
+            need(1.0, 2500.0),
+        ];
+        let jobs: Vec<Extraction> = vec![None; needs.len()];
+        let mut s = Schedule::new::<()>(&jobs, &[], &needs, Some(7000.0));
+        assert_eq!(s.next(0.0), Next::Start(0));
+        // Job 2 ends (8 s) before job 1 could start: it goes in its place.
+        assert_eq!(s.next(0.0), Next::Start(2));
+        // At 7 s, job 3 would still hold 2.5 GB when job 1 could start, more than the 2 GB
+        // beside it: it waits. Job 4 ends at 8 s, in time.
+        assert_eq!(s.next(7.0), Next::Start(4));
+        assert_eq!(s.next(7.0), Next::Wait);
+        s.finished(4);
+        s.finished(2);
+        assert_eq!(s.next(8.0), Next::Wait, "job 3 would delay job 1");
+        s.finished(0);
+        assert_eq!(s.next(10.0), Next::Start(1));
+        assert_eq!(s.next(10.0), Next::Wait, "job 3 does not fit beside job 1");
+        s.finished(1);
+        assert_eq!(s.next(19.0), Next::Start(3));
+        assert_eq!(s.next(19.0), Next::Done);
+        assert_eq!(s.largest_concurrent_mb(), 6500.0);
     }
 }

@@ -173,6 +173,34 @@ pub fn degradation_label(d: &Degradation) -> String {
     }
 }
 
+/// What a job's cost and memory depend on: its kind and detector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct CostKey {
+    /// Whether the job is a VO run (else a per-image job).
+    pub vo: bool,
+    /// The job's detector.
+    pub detector: DetectorKind,
+}
+
+/// A kind and detector's name in cost and memory models: `vo/kaze`, `image/fast`.
+pub fn cost_key_name(key: CostKey) -> String {
+    format!("{}/{}", if key.vo { "vo" } else { "image" }, key.detector)
+}
+
+/// What the cost of a job's spec depends on.
+pub fn cost_key(spec: &JobSpec) -> CostKey {
+    match spec {
+        JobSpec::Image(j) => CostKey {
+            vo: false,
+            detector: j.detector,
+        },
+        JobSpec::Vo(j) => CostKey {
+            vo: true,
+            detector: j.detector,
+        },
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

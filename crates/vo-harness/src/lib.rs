@@ -6,10 +6,12 @@
 //!
 //! The modules form a stack, each using only those listed before it (`vo-structure` checks
 //! that no two import each other, directly or through others):
-//! - [`job`] (the jobs, the planned job, job ids), [`degrade`], [`sysstat`];
+//! - [`job`] (the jobs, the planned job, job ids), [`degrade`], [`sysstat`], [`budget`] (a
+//!   sweep's memory budget), [`dispatch`] (the order jobs start in);
 //! - [`record`] (what a job measured, as stored), [`repeatability`];
 //! - [`measure`] (one job's measurements);
-//! - [`isolated`] (memory measured alone), [`shard`] (costs and the split into shards),
+//! - [`isolated`] (memory measured alone), [`memory`] (a job's predicted memory), [`shard`]
+//!   (costs and the split into shards),
 //!   [`summary`] (group means), [`units`] (a metric over methods × units × trials, for
 //!   comparisons), [`synthetic`] (rendered datasets);
 //! - [`dose`] (dose-response curves over the units, above [`units`]);
@@ -19,6 +21,7 @@
 
 #![warn(missing_docs)]
 
+pub mod budget;
 pub mod degrade;
 pub mod dispatch;
 pub mod dose;
@@ -26,6 +29,7 @@ mod error;
 pub mod isolated;
 pub mod job;
 pub mod measure;
+pub mod memory;
 pub mod pareto;
 pub mod plan;
 pub mod record;

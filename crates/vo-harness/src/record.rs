@@ -223,6 +223,10 @@ pub enum Record {
         /// `None` in records written before it existed.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         wall_ms: Option<f64>,
+        /// The job's peak resident memory above the process's at its start (MB), measured in a
+        /// sweep of one worker (with more, the others' jobs would count); `None` otherwise.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        own_memory_mb: Option<f64>,
         /// What the job measured.
         job: ImageJob,
         /// The measurements.
@@ -237,6 +241,9 @@ pub enum Record {
         /// The job's wall time (ms); `None` in records written before it existed.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         wall_ms: Option<f64>,
+        /// As for per-image jobs: the run's own peak memory in a one-worker sweep (MB).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        own_memory_mb: Option<f64>,
         /// What the job ran.
         job: VoJob,
         /// The measurements.
@@ -264,6 +271,15 @@ impl Record {
     pub fn set_wall_ms(&mut self, ms: f64) {
         match self {
             Self::Image { wall_ms, .. } | Self::Vo { wall_ms, .. } => *wall_ms = Some(ms),
+        }
+    }
+
+    /// Sets the job's own peak memory (MB).
+    pub fn set_own_memory_mb(&mut self, mb: f64) {
+        match self {
+            Self::Image { own_memory_mb, .. } | Self::Vo { own_memory_mb, .. } => {
+                *own_memory_mb = Some(mb)
+            }
         }
     }
 }

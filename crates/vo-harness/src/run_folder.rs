@@ -53,6 +53,9 @@ pub struct PlanEntry {
     pub repeat: u32,
     /// Predicted seconds.
     pub cost_s: f64,
+    /// Predicted peak memory (MB); 0 in plans written before it was predicted.
+    #[serde(default)]
+    pub memory_mb: f64,
     /// The shard it is assigned to, when the plan is split.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<usize>,
@@ -94,10 +97,21 @@ impl PlanFile {
         self
     }
 
+    /// Whether the plan's split puts its large-memory jobs together
+    /// ([`crate::shard::assign_groups_by_memory`]).
+    pub fn split_by_memory(&self) -> bool {
+        self.shards.is_some_and(|n| self.assign(n).1)
+    }
+
     /// Each job's shard of `shards`: jobs sharing extractions together, groups balanced by
-    /// their predicted costs.
+    /// their predicted costs, large-memory jobs together where that costs little time.
     fn assignment(&self, shards: usize) -> Vec<usize> {
+        self.assign(shards).0
+    }
+
+    fn assign(&self, shards: usize) -> (Vec<usize>, bool) {
         let costs: Vec<f64> = self.jobs.iter().map(|j| j.cost_s).collect();
+        let memory: Vec<f64> = self.jobs.iter().map(|j| j.memory_mb).collect();
         let index: BTreeMap<&str, usize> = self
             .jobs
             .iter()
@@ -109,7 +123,23 @@ impl PlanFile {
             .iter()
             .map(|j| j.follows.as_deref().and_then(|f| index.get(f).copied()))
             .collect();
-        crate::shard::assign_groups(&costs, &crate::dispatch::groups(&leaders), shards)
+        crate::shard::assign_groups_by_memory(
+            &costs,
+            &memory,
+            &crate::dispatch::groups(&leaders),
+            shards,
+        )
+    }
+
+    /// Each shard's largest predicted job memory (MB), when the plan is split.
+    pub fn shard_memory_mb(&self) -> Vec<f64> {
+        let mut out = vec![0.0; self.shards.unwrap_or(0)];
+        for j in &self.jobs {
+            if let Some(m) = j.shard.and_then(|s| out.get_mut(s)) {
+                *m = f64::max(*m, j.memory_mb);
+            }
+        }
+        out
     }
 
     /// The predicted balance of the plan split into `shards`.
@@ -134,12 +164,7 @@ pub struct FailureRecord {
     pub error: String,
 }
 
-fn plan_entry(
-    job: &PlannedJob,
-    cost_s: f64,
-    shard: Option<usize>,
-    follows: Option<String>,
-) -> PlanEntry {
+fn plan_entry(job: &PlannedJob, cost_s: f64, memory_mb: f64, follows: Option<String>) -> PlanEntry {
     match &job.spec {
         JobSpec::Image(j) => PlanEntry {
             id: job.id.clone(),
@@ -154,7 +179,8 @@ fn plan_entry(
             degradation: j.degradation.clone(),
             repeat: j.repeat,
             cost_s,
-            shard,
+            memory_mb,
+            shard: None,
             setting: None,
             follows,
         },
@@ -174,7 +200,8 @@ fn plan_entry(
                 .map_or_else(|| "original".into(), crate::job::degradation_label),
             repeat: j.repeat,
             cost_s,
-            shard,
+            memory_mb,
+            shard: None,
             setting: j.setting.clone(),
             follows,
         },
@@ -212,7 +239,10 @@ pub fn plan_file(
             .iter()
             .zip(&costs)
             .enumerate()
-            .map(|(i, (j, &c))| plan_entry(j, c, None, leader(i).map(|l| plan[l].id.clone())))
+            .map(|(i, (j, &c))| {
+                let follows = leader(i).map(|l| plan[l].id.clone());
+                plan_entry(j, c, model.job_memory_mb(j), follows)
+            })
             .collect(),
     };
     if let Some(n) = shards {

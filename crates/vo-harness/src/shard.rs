@@ -11,7 +11,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use vo_config::DetectorKind;
 
-use crate::job::{JobSpec, PlannedJob};
+use crate::job::PlannedJob;
+pub use crate::job::{cost_key, cost_key_name, CostKey};
+use crate::memory::MemoryModel;
 use crate::record::Record;
 
 /// A shard of a plan: `index` in `0..count`.
@@ -128,15 +130,6 @@ impl ShardSpec {
     }
 }
 
-/// What a job's cost depends on: its kind and detector.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct CostKey {
-    /// Whether the job is a VO run (else a per-image job).
-    pub vo: bool,
-    /// The job's detector.
-    pub detector: DetectorKind,
-}
-
 /// Predicted seconds of a job: `overhead_s + per_megapixel_frame_s × frames × megapixels`,
 /// per job kind and detector. Detection and description dominate and grow with the pixel
 /// count; a VO run costs its frames.
@@ -150,6 +143,9 @@ pub struct CostModel {
     /// description, stereo matching): what a job reading another's extractions saves.
     #[serde(default)]
     pub extraction_share: BTreeMap<String, f64>,
+    /// Each job's predicted peak memory.
+    #[serde(default = "MemoryModel::built_in")]
+    pub memory: MemoryModel,
     /// Where the figures come from.
     pub source: String,
 }
@@ -190,10 +186,6 @@ const BUILT_IN_EXTRACTION_SHARE: [(DetectorKind, f64); 6] = [
 /// Seconds a job costs besides its frames: decoding the images and setting up.
 const BUILT_IN_OVERHEAD_S: f64 = 0.02;
 
-fn key_name(key: CostKey) -> String {
-    format!("{}/{}", if key.vo { "vo" } else { "image" }, key.detector)
-}
-
 /// Why a cost model cannot be fitted to a records file.
 #[derive(Debug, thiserror::Error)]
 pub enum CostsError {
@@ -230,9 +222,9 @@ impl CostModel {
         Self {
             per_megapixel_frame_s: BUILT_IN_COSTS
                 .iter()
-                .map(|&(vo, detector, s)| (key_name(CostKey { vo, detector }), s))
+                .map(|&(vo, detector, s)| (cost_key_name(CostKey { vo, detector }), s))
                 .chain([(
-                    key_name(CostKey {
+                    cost_key_name(CostKey {
                         vo: true,
                         detector: DetectorKind::Xfeat,
                     }),
@@ -244,6 +236,7 @@ impl CostModel {
                 .iter()
                 .map(|&(d, share)| (d.name().to_string(), share))
                 .collect(),
+            memory: MemoryModel::built_in(),
             source: "built-in defaults".into(),
         }
     }
@@ -290,7 +283,7 @@ impl CostModel {
                 if frames > 0 && megapixels > 0.0 && seconds.is_finite() && seconds >= 0.0 {
                     let work = (seconds - BUILT_IN_OVERHEAD_S).max(0.0);
                     samples
-                        .entry(key_name(key))
+                        .entry(cost_key_name(key))
                         .or_default()
                         .push(work / (frames as f64 * megapixels));
                     used += 1;
@@ -307,6 +300,7 @@ impl CostModel {
             model.extraction_share.insert(detector, v[v.len() / 2]);
         }
         model.source = format!("fitted to {source} ({used} records)");
+        model.memory = MemoryModel::fitted(records, source);
         model
     }
 
@@ -314,7 +308,7 @@ impl CostModel {
     pub fn predict(&self, key: CostKey, frames: usize, megapixels: f64) -> f64 {
         let unit = self
             .per_megapixel_frame_s
-            .get(&key_name(key))
+            .get(&cost_key_name(key))
             .copied()
             .unwrap_or_else(|| {
                 // A detector without a figure costs as much as the dearest known one: better
@@ -325,6 +319,11 @@ impl CostModel {
                     .fold(0.0, f64::max)
             });
         self.overhead_s + unit * frames as f64 * megapixels
+    }
+
+    /// Predicted peak memory of a planned job (MB).
+    pub fn job_memory_mb(&self, job: &PlannedJob) -> f64 {
+        self.memory.predict(cost_key(&job.spec), job.megapixels)
     }
 
     /// Predicted seconds of a planned job.
@@ -348,20 +347,6 @@ impl CostModel {
             .unwrap_or(0.0);
         let full = self.predict(key, frames, megapixels);
         self.overhead_s + (full - self.overhead_s) * (1.0 - share)
-    }
-}
-
-/// What the cost of a job's spec depends on.
-pub fn cost_key(spec: &JobSpec) -> CostKey {
-    match spec {
-        JobSpec::Image(j) => CostKey {
-            vo: false,
-            detector: j.detector,
-        },
-        JobSpec::Vo(j) => CostKey {
-            vo: true,
-            detector: j.detector,
-        },
     }
 }
 
@@ -432,6 +417,69 @@ pub fn assign_groups(costs: &[f64], groups: &[usize], shards: usize) -> Vec<usiz
     }
     let of_group = assign(&totals, shards);
     groups.iter().map(|&g| of_group[g]).collect()
+}
+
+/// How much a split by memory may lengthen the predicted makespan against [`assign_groups`]'s
+/// and still be taken: a few per cent of wall time for tasks that ask for less memory.
+pub const MEMORY_SPLIT_MAKESPAN_TOLERANCE: f64 = 1.05;
+/// How much less memory (the shards' largest jobs summed) a split by memory must ask for to
+/// be taken: below this saving the shards are balanced by time alone.
+pub const MEMORY_SPLIT_MIN_SAVING: f64 = 0.8;
+
+/// [`assign_groups`], with the large-memory jobs put together when that costs little time:
+/// groups ordered by their largest job's memory (`memory[j]`: job `j`'s) are cut into `shards`
+/// runs of about equal cost, so a few shards hold the large jobs and the rest small ones
+/// (a task asks for its shard's largest job). Taken only when the shards' largest jobs sum to
+/// at most [`MEMORY_SPLIT_MIN_SAVING`] of the time-balanced split's and the makespan stays
+/// within [`MEMORY_SPLIT_MAKESPAN_TOLERANCE`] of it; else the time-balanced split. Returns the
+/// assignment and whether it is the memory split.
+pub fn assign_groups_by_memory(
+    costs: &[f64],
+    memory: &[f64],
+    groups: &[usize],
+    shards: usize,
+) -> (Vec<usize>, bool) {
+    let by_time = assign_groups(costs, groups, shards);
+    let shards = shards.max(1);
+    let count = groups.iter().max().map_or(0, |m| m + 1);
+    let mut cost = vec![0.0; count];
+    let mut mem = vec![0.0f64; count];
+    for ((&c, &m), &g) in costs.iter().zip(memory).zip(groups) {
+        cost[g] += c;
+        mem[g] = mem[g].max(m);
+    }
+    let mut order: Vec<usize> = (0..count).collect();
+    order.sort_by(|&a, &b| mem[b].total_cmp(&mem[a]).then(a.cmp(&b)));
+    let total: f64 = cost.iter().sum();
+    let ideal = total / shards as f64;
+    let mut of_group = vec![0; count];
+    let mut before = 0.0;
+    for g in order {
+        // The shard whose share of the cumulative cost holds the group's midpoint.
+        let mid = before + cost[g] / 2.0;
+        of_group[g] = if ideal > 0.0 {
+            ((mid / ideal) as usize).min(shards - 1)
+        } else {
+            0
+        };
+        before += cost[g];
+    }
+    let by_memory: Vec<usize> = groups.iter().map(|&g| of_group[g]).collect();
+    let asked = |a: &[usize]| -> f64 {
+        let mut largest = vec![0.0f64; shards];
+        for (&m, &s) in memory.iter().zip(a) {
+            largest[s] = largest[s].max(m);
+        }
+        largest.iter().sum()
+    };
+    let makespan = |a: &[usize]| Balance::of(costs, a, shards).makespan_s;
+    let saves = asked(&by_memory) <= MEMORY_SPLIT_MIN_SAVING * asked(&by_time);
+    let in_time = makespan(&by_memory) <= MEMORY_SPLIT_MAKESPAN_TOLERANCE * makespan(&by_time);
+    if saves && in_time {
+        (by_memory, true)
+    } else {
+        (by_time, false)
+    }
 }
 
 /// Assigns jobs of the given costs (in plan order) to `shards` shards: longest first, each
@@ -693,6 +741,46 @@ mod tests {
         assert!(
             (rest - (full - m.overhead_s) * (1.0 - 0.996)).abs() < 1e-12,
             "{rest}"
+        );
+    }
+
+    #[test]
+    fn large_memory_jobs_share_few_shards_when_that_costs_little_time() {
+        // 400 small jobs (200 MB) and 8 large ones (4 GB) of like cost, in 8 shards.
+        let mut costs = vec![1.0; 408];
+        let mut memory = vec![200.0; 408];
+        for k in 0..8 {
+            costs[k * 50] = 2.0;
+            memory[k * 50] = 4000.0;
+        }
+        let groups: Vec<usize> = (0..408).collect();
+        let (a, grouped) = assign_groups_by_memory(&costs, &memory, &groups, 8);
+        assert!(grouped);
+        let large_shards: std::collections::BTreeSet<usize> = (0..8).map(|k| a[k * 50]).collect();
+        assert_eq!(large_shards.len(), 1, "the large jobs share one shard");
+        let by_time = assign_groups(&costs, &groups, 8);
+        let b = |a: &[usize]| Balance::of(&costs, a, 8).makespan_s;
+        assert!(b(&a) <= MEMORY_SPLIT_MAKESPAN_TOLERANCE * b(&by_time));
+        // Deterministic.
+        assert_eq!(a, assign_groups_by_memory(&costs, &memory, &groups, 8).0);
+        // Jobs alike in memory: the time-balanced split, unchanged.
+        let flat = vec![300.0; 408];
+        let (a, grouped) = assign_groups_by_memory(&costs, &flat, &groups, 8);
+        assert!(!grouped);
+        assert_eq!(a, by_time);
+        // One large job costing a shard's worth of time alone: grouping would lengthen the
+        // run, so the time-balanced split stays.
+        let mut costs = vec![1.0; 20];
+        costs[0] = 6.0;
+        let mut memory = vec![100.0; 20];
+        memory[0] = 5000.0;
+        memory[1] = 5000.0;
+        let groups: Vec<usize> = (0..20).collect();
+        let (a, _) = assign_groups_by_memory(&costs, &memory, &groups, 4);
+        assert!(
+            Balance::of(&costs, &a, 4).makespan_s
+                <= MEMORY_SPLIT_MAKESPAN_TOLERANCE
+                    * Balance::of(&costs, &assign_groups(&costs, &groups, 4), 4).makespan_s
         );
     }
 

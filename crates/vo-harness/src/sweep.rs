@@ -26,12 +26,12 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use rayon::prelude::*;
 use vo_config::BenchConfig;
 use vo_dataset::{write_atomic, CameraPair, FrameSelection, KittiSequence, StereoDataset};
 use vo_vision::odometry::{ExtractionCache, ExtractionCacheStats};
 
-use crate::dispatch::{leaders, Dispatch, Extraction};
+pub use crate::budget::MemoryBudget;
+use crate::dispatch::{leaders, Dispatch, Extraction, Needs, Schedule};
 pub use crate::error::HarnessError;
 use crate::isolated::{IsolatedError, MemoryProbe, MemoryRequest};
 use crate::job::ImageJob;
@@ -165,6 +165,10 @@ pub struct SweepOptions {
     /// the same detector (trials): `None` gives [`DEFAULT_EXTRACTION_CACHE_MB`], 0 computes
     /// every extraction. A sweep with no two such jobs keeps no cache.
     pub extraction_cache_mb: Option<usize>,
+    /// The memory the sweep may use: a job starts only while the running jobs' predicted
+    /// memory, its own, the process's resident size at the start and the extraction cache's
+    /// budget fit in it. `None`: no budget.
+    pub memory_budget: Option<MemoryBudget>,
 }
 
 /// The extraction cache's budget when a sweep names none (MB). A KITTI frame's shared
@@ -192,6 +196,26 @@ pub struct SweepOutcome {
     pub wall_s: f64,
     /// How the extraction cache was used, when the sweep kept one.
     pub extraction_cache: Option<ExtractionCacheStats>,
+    /// How the memory budget was kept, when the sweep had one.
+    pub memory: Option<MemoryUse>,
+}
+
+/// How a sweep kept its memory budget.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MemoryUse {
+    /// The budget.
+    pub budget: MemoryBudget,
+    /// The process's resident size when the workers started (MB): datasets, models, the
+    /// program.
+    pub process_mb: f64,
+    /// The extraction cache's budget (MB; 0 without a cache).
+    pub extraction_cache_mb: f64,
+    /// What is left for the jobs (MB).
+    pub jobs_mb: f64,
+    /// The largest predicted memory of jobs running together (MB).
+    pub largest_concurrent_mb: f64,
+    /// Jobs predicted above the jobs' share of the budget, which ran alone: (id, MB).
+    pub ran_alone: Vec<(String, f64)>,
 }
 
 /// The cost model of `options.costs`, or the built-in one.
@@ -388,104 +412,175 @@ pub fn run_sweep_with(
             .get_or_insert(e);
     };
     let cache = CleanCache::default();
-    let dispatch = dispatch_of(config, &ds, &todo);
-    let extraction_cache = extraction_cache(&dispatch, options);
-    pool.install(|| {
-        // `par_bridge` asks the dispatch for a job whenever a worker is free.
-        std::iter::from_fn(|| dispatch.next_job())
-            .par_bridge()
-            .for_each(|index| {
-                let job = todo[index];
-                let _finished = Finished(&dispatch, index);
-                if write_error
+    let todo_extractions = extractions(config, &ds, &todo);
+    let todo_leaders = leaders(&todo_extractions);
+    let extraction_cache = extraction_cache(todo_leaders.iter().any(Option::is_some), options);
+    let needs: Vec<Needs> = todo
+        .iter()
+        .zip(&todo_leaders)
+        .map(|(j, l)| Needs {
+            seconds: match l {
+                Some(_) => model.follower_cost(j),
+                None => model.job_cost(j),
+            },
+            memory_mb: model.job_memory_mb(j),
+        })
+        .collect();
+    let mut memory = options.memory_budget.as_ref().map(|budget| {
+        let process_mb = crate::sysstat::resident_memory_mb().unwrap_or(0.0);
+        let extraction_cache_mb = extraction_cache
+            .as_ref()
+            .map_or(0.0, |c| c.budget_bytes() as f64 / (1 << 20) as f64);
+        let jobs_mb = (budget.total_mb - process_mb - extraction_cache_mb).max(0.0);
+        let ran_alone = todo
+            .iter()
+            .zip(&needs)
+            .filter(|(_, n)| n.memory_mb > jobs_mb)
+            .map(|(j, n)| (j.id.clone(), n.memory_mb))
+            .collect();
+        MemoryUse {
+            budget: budget.clone(),
+            process_mb,
+            extraction_cache_mb,
+            jobs_mb,
+            largest_concurrent_mb: 0.0,
+            ran_alone,
+        }
+    });
+    if let Some(m) = &memory {
+        for (id, mb) in &m.ran_alone {
+            let job = todo.iter().find(|j| &j.id == id).map(|j| describe(j));
+            bar.println(format!(
+                "warning: job {id} ({}) is predicted to need {:.0} MB, more than the {:.0} MB \
+                 the budget leaves for jobs ({}): it runs alone",
+                job.unwrap_or_default(),
+                mb,
+                m.jobs_mb,
+                m.budget.source
+            ));
+        }
+    }
+    let dispatch = Dispatch::scheduled(Schedule::new(
+        &todo_extractions,
+        &units_of(&todo),
+        &needs,
+        memory.as_ref().map(|m| m.jobs_mb),
+    ));
+    let workers = options.jobs.max(1);
+    let run_one = |index: usize| {
+        let job = todo[index];
+        let _finished = Finished(&dispatch, index);
+        if write_error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .is_some()
+        {
+            return;
+        }
+        let isolate = probe.map(|p| (p, config_dir));
+        let checkpoint = (options.checkpoint_every > 0).then(|| VoCheckpointing {
+            path: checkpoints_dir.join(format!("{}.json", job.id)),
+            every: options.checkpoint_every,
+        });
+        // With one worker the process's growth during the job is the job's own.
+        let resident_before = if workers == 1 {
+            crate::sysstat::reset_peak_memory();
+            crate::sysstat::resident_memory_mb()
+        } else {
+            None
+        };
+        let job_start = std::time::Instant::now();
+        let result = run_job(
+            config,
+            &ds,
+            job,
+            timing,
+            &cache,
+            extraction_cache.as_ref(),
+            &timed,
+            isolate,
+            checkpoint.as_ref(),
+        );
+        let wall_ms = job_start.elapsed().as_secs_f64() * 1e3;
+        let own_memory_mb = resident_before
+            .zip(crate::sysstat::peak_memory_mb())
+            .map(|(before, peak)| (peak - before).max(0.0));
+        crate::sysstat::release_free_memory();
+        match result {
+            Ok(mut record) => {
+                record.set_wall_ms(wall_ms);
+                if let Some(mb) = own_memory_mb {
+                    record.set_own_memory_mb(mb);
+                }
+                let saved = serde_json::to_string(&record)
+                    .map_err(|e| e.to_string())
+                    .and_then(|json| {
+                        write_atomic(&jobs_dir.join(format!("{}.json", job.id)), json.as_bytes())
+                            .map_err(|e| e.to_string())?;
+                        if let Some(stream) = &stream {
+                            let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
+                            // A short write (disk full) is cut back off, so the stream
+                            // never ends in half a record.
+                            let before = f.metadata().map(|m| m.len()).ok();
+                            f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
+                                if let Some(len) = before {
+                                    let _ = f.set_len(len);
+                                }
+                                format!("{}: {e}", records_path.display())
+                            })?;
+                        }
+                        Ok(())
+                    });
+                match saved {
+                    Ok(()) => {
+                        // The record supersedes an earlier attempt's failure and the
+                        // run's checkpoint.
+                        let _ = std::fs::remove_file(failure_path(&jobs_dir, &job.id));
+                        if let Some(c) = &checkpoint {
+                            let _ = std::fs::remove_file(&c.path);
+                        }
+                    }
+                    Err(e) => note_write_error(e),
+                }
+            }
+            Err(e) => {
+                bar.println(format!("job {} failed: {e}", job.id));
+                let failure = FailureRecord {
+                    job_id: job.id.clone(),
+                    shard: options.shard,
+                    bad_input: e.is_bad_input(),
+                    error: e.to_string(),
+                };
+                if let Err(w) = serde_json::to_vec_pretty(&failure)
+                    .map_err(|e| e.to_string())
+                    .and_then(|bytes| {
+                        write_atomic(&failure_path(&jobs_dir, &job.id), &bytes)
+                            .map_err(|e| e.to_string())
+                    })
+                {
+                    note_write_error(w);
+                }
+                failed
                     .lock()
                     .unwrap_or_else(|p| p.into_inner())
-                    .is_some()
-                {
-                    return;
+                    .push((job.id.clone(), e.to_string()));
+            }
+        }
+        bar.inc(1);
+    };
+    pool.scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|_| {
+                while let Some(index) = dispatch.next_job() {
+                    run_one(index);
                 }
-                let isolate = probe.map(|p| (p, config_dir));
-                let checkpoint = (options.checkpoint_every > 0).then(|| VoCheckpointing {
-                    path: checkpoints_dir.join(format!("{}.json", job.id)),
-                    every: options.checkpoint_every,
-                });
-                let job_start = std::time::Instant::now();
-                let result = run_job(
-                    config,
-                    &ds,
-                    job,
-                    timing,
-                    &cache,
-                    extraction_cache.as_ref(),
-                    &timed,
-                    isolate,
-                    checkpoint.as_ref(),
-                );
-                let wall_ms = job_start.elapsed().as_secs_f64() * 1e3;
-                match result {
-                    Ok(mut record) => {
-                        record.set_wall_ms(wall_ms);
-                        let saved = serde_json::to_string(&record)
-                            .map_err(|e| e.to_string())
-                            .and_then(|json| {
-                                write_atomic(
-                                    &jobs_dir.join(format!("{}.json", job.id)),
-                                    json.as_bytes(),
-                                )
-                                .map_err(|e| e.to_string())?;
-                                if let Some(stream) = &stream {
-                                    let mut f = stream.lock().unwrap_or_else(|p| p.into_inner());
-                                    // A short write (disk full) is cut back off, so the stream
-                                    // never ends in half a record.
-                                    let before = f.metadata().map(|m| m.len()).ok();
-                                    f.write_all(format!("{json}\n").as_bytes()).map_err(|e| {
-                                        if let Some(len) = before {
-                                            let _ = f.set_len(len);
-                                        }
-                                        format!("{}: {e}", records_path.display())
-                                    })?;
-                                }
-                                Ok(())
-                            });
-                        match saved {
-                            Ok(()) => {
-                                // The record supersedes an earlier attempt's failure and the
-                                // run's checkpoint.
-                                let _ = std::fs::remove_file(failure_path(&jobs_dir, &job.id));
-                                if let Some(c) = &checkpoint {
-                                    let _ = std::fs::remove_file(&c.path);
-                                }
-                            }
-                            Err(e) => note_write_error(e),
-                        }
-                    }
-                    Err(e) => {
-                        bar.println(format!("job {} failed: {e}", job.id));
-                        let failure = FailureRecord {
-                            job_id: job.id.clone(),
-                            shard: options.shard,
-                            bad_input: e.is_bad_input(),
-                            error: e.to_string(),
-                        };
-                        if let Err(w) = serde_json::to_vec_pretty(&failure)
-                            .map_err(|e| e.to_string())
-                            .and_then(|bytes| {
-                                write_atomic(&failure_path(&jobs_dir, &job.id), &bytes)
-                                    .map_err(|e| e.to_string())
-                            })
-                        {
-                            note_write_error(w);
-                        }
-                        failed
-                            .lock()
-                            .unwrap_or_else(|p| p.into_inner())
-                            .push((job.id.clone(), e.to_string()));
-                    }
-                }
-                bar.inc(1);
-            })
+            });
+        }
     });
     bar.finish_and_clear();
+    if let Some(m) = &mut memory {
+        m.largest_concurrent_mb = dispatch.largest_concurrent_mb();
+    }
     if let Some(e) = write_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
         return Err(HarnessError::WriteStopped { message: e });
     }
@@ -503,31 +598,49 @@ pub fn run_sweep_with(
         failed,
         wall_s: start.elapsed().as_secs_f64(),
         extraction_cache: extraction_cache.map(|c| c.stats()),
+        memory,
     })
 }
 
-/// The cache the sweep's VO jobs share their extractions through: only when some job of the
-/// dispatch follows another (reads frames another extracts alike), so that a sweep with
-/// nothing to share (one job per detector, as `reproduce`'s whole runs; one trial per window)
-/// keeps nothing in memory.
-fn extraction_cache(dispatch: &Dispatch, options: &SweepOptions) -> Option<Arc<ExtractionCache>> {
+/// The cache the sweep's VO jobs share their extractions through: only when some job `shares`
+/// (reads frames another extracts alike), so that a sweep with nothing to share (one job per
+/// detector, as `reproduce`'s whole runs; one trial per window) keeps nothing in memory.
+fn extraction_cache(shares: bool, options: &SweepOptions) -> Option<Arc<ExtractionCache>> {
     let mb = options
         .extraction_cache_mb
         .unwrap_or(DEFAULT_EXTRACTION_CACHE_MB);
-    (mb > 0 && dispatch.shares()).then(|| Arc::new(ExtractionCache::new(mb << 20)))
+    (mb > 0 && shares).then(|| Arc::new(ExtractionCache::new(mb << 20)))
 }
 
-/// The dispatch of `todo`, unit by unit: a VO job's unit is its dataset and first frame (a
-/// window, or a whole run).
-fn dispatch_of(config: &BenchConfig, ds: &Datasets, todo: &[&PlannedJob]) -> Dispatch {
-    let units: Vec<Option<(usize, usize)>> = todo
-        .iter()
+/// Each job's unit for the dispatch: a VO job's is its dataset and first frame (a window, or a
+/// whole run); a per-image job is a unit of its own.
+fn units_of(todo: &[&PlannedJob]) -> Vec<Option<(usize, usize)>> {
+    todo.iter()
         .map(|job| match job.spec {
             JobSpec::Vo(_) => Some((job.dataset_index, job.frame_index)),
             JobSpec::Image(_) => None,
         })
-        .collect();
-    Dispatch::by_unit(&extractions(config, ds, todo), &units)
+        .collect()
+}
+
+/// A job in a few words, for warnings: kind, detector, resolution, dataset.
+fn describe(job: &PlannedJob) -> String {
+    match &job.spec {
+        JobSpec::Image(j) => format!(
+            "{} per-image at {} on {} frame {}",
+            j.detector,
+            j.resolution.label(),
+            j.dataset,
+            j.frame
+        ),
+        JobSpec::Vo(j) => format!(
+            "{} VO at {} on {}, {} frames",
+            j.detector,
+            j.resolution.label(),
+            j.dataset,
+            job.frames
+        ),
+    }
 }
 
 /// Each job's extraction key ([`extraction_key`]: same images, detector, parameters) and
@@ -582,6 +695,7 @@ fn run_job(
                 job_id: job.id.clone(),
                 timing,
                 wall_ms: None,
+                own_memory_mb: None,
                 job: j.clone(),
                 measurement: m,
             })
@@ -600,6 +714,7 @@ fn run_job(
                 job_id: job.id.clone(),
                 timing,
                 wall_ms: None,
+                own_memory_mb: None,
                 job: j.clone(),
                 measurement: m,
             })

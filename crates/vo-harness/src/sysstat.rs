@@ -63,6 +63,17 @@ pub fn reset_peak_memory() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
+/// Returns the memory the allocator holds free to the system (glibc's `malloc_trim`): a job
+/// that freed gigabytes (KAZE at 4K) would otherwise leave them resident, and the next jobs'
+/// memory, measured or budgeted, would sit on top of them.
+pub fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only walks and trims the allocator's own free lists.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 /// A `/proc/self/status` size field (`VmHWM:`, `VmRSS:`; kB there) in MB.
 fn status_mb(field: &str) -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;

@@ -265,6 +265,7 @@ pub(crate) mod tests {
             job_id: format!("{detector}-{window}-{trial}-{repeat}-{degradation:?}"),
             timing: Timing::Concurrent,
             wall_ms: None,
+            own_memory_mb: None,
             job: VoJob {
                 dataset: "kitti06".into(),
                 detector,

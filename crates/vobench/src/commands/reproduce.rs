@@ -518,6 +518,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         outcome.failed.len(),
         outcome.wall_s
     );
+    super::sweep::print_memory(&outcome);
     if let Some((id, e)) = outcome.failed.first() {
         anyhow::bail!(
             "{} job(s) failed (first: {id}: {e}); --resume retries them",

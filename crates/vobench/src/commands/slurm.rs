@@ -86,6 +86,12 @@ pub const DEFAULT_MAX_TASKS: usize = 32;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SubmissionRecord {
     pub array_job: String,
+    /// The arrays after the first, when shards ask for different memory (one array each).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more_array_jobs: Vec<String>,
+    /// Each shard's memory request (MB), when vobench set it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shard_memory_mb: Vec<u64>,
     pub merge_job: String,
     pub tasks: usize,
     pub max_running: Option<usize>,
@@ -197,42 +203,170 @@ fn sbatch_header(flags: &SubmitFlags, lines: &mut Vec<String>) {
     }
 }
 
-/// The array script and the merge script.
-fn scripts(s: &Submission, tasks: usize) -> (String, String) {
+/// What a task needs beside its largest job (MB): the program, OpenCV and XFeat's weights,
+/// the datasets' index, the extraction cache's default 512 MB.
+pub const TASK_BASE_MB: f64 = 1024.0;
+/// A task's request over its largest predicted job: predictions are envelopes of measured
+/// jobs, and another image can need more.
+pub const TASK_MARGIN_SHARE: f64 = 0.25;
+/// Memory requests are rounded up to a multiple of this (MB), so that shards of similar need
+/// share one array.
+pub const TASK_MEMORY_STEP_MB: u64 = 512;
+
+/// The memory a task asks for (MB) when its largest predicted job needs `largest_mb`: that job
+/// with the margin, and the task's base, within the share of its memory (cgroup) limit the
+/// task's sweep budgets for by default.
+pub fn task_memory_request_mb(largest_mb: f64) -> u64 {
+    let mb = (largest_mb.max(0.0) * (1.0 + TASK_MARGIN_SHARE) + TASK_BASE_MB)
+        / vo_harness::budget::DEFAULT_BUDGET_SHARE;
+    (mb / TASK_MEMORY_STEP_MB as f64).ceil() as u64 * TASK_MEMORY_STEP_MB
+}
+
+/// Shard indices as sbatch's `--array` list: `0-2,5,7-9`.
+fn index_list(indices: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut k = 0;
+    while k < indices.len() {
+        let start = indices[k];
+        let mut end = start;
+        while k + 1 < indices.len() && indices[k + 1] == end + 1 {
+            k += 1;
+            end = indices[k];
+        }
+        parts.push(if end > start {
+            format!("{start}-{end}")
+        } else {
+            start.to_string()
+        });
+        k += 1;
+    }
+    parts.join(",")
+}
+
+/// One array of a submission: the shards that ask for the same memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskArray {
+    /// Its shards.
+    pub shards: Vec<usize>,
+    /// What each of its tasks asks for (MB, sbatch --mem), when vobench sets it.
+    pub memory_mb: Option<u64>,
+}
+
+/// The arrays a plan is submitted as: with `--mem-per-cpu` one array of every shard (after
+/// checking each shard's largest job fits it); else one array per memory request, each shard
+/// asking for its largest predicted job plus the margin.
+pub fn task_arrays(plan: &PlanFile, flags: &SubmitFlags) -> anyhow::Result<Vec<TaskArray>> {
+    let tasks = plan.shards.unwrap_or(1);
+    let largest = plan.shard_memory_mb();
+    let largest_of = |k: usize| largest.get(k).copied().unwrap_or(0.0);
+    if let Some(per_cpu) = flags.mem_per_cpu {
+        let limit = per_cpu as f64 * flags.cpus_per_task as f64;
+        let short: Vec<String> = (0..tasks)
+            .filter(|&k| largest_of(k) + TASK_BASE_MB > limit)
+            .map(|k| {
+                let job = plan
+                    .jobs
+                    .iter()
+                    .filter(|j| j.shard == Some(k))
+                    .max_by(|a, b| a.memory_mb.total_cmp(&b.memory_mb));
+                format!(
+                    "shard {k} (its largest job {}: {} {} at {}, {:.0} MB predicted)",
+                    job.map_or("-", |j| j.id.as_str()),
+                    job.map_or(String::new(), |j| j.detector.to_string()),
+                    job.map_or("", |j| j.kind.as_str()),
+                    job.map_or("", |j| j.resolution.as_str()),
+                    largest_of(k)
+                )
+            })
+            .collect();
+        if !short.is_empty() {
+            return Err(bad_input(anyhow::anyhow!(
+                "--mem-per-cpu {per_cpu} gives each task {limit:.0} MB, less than {} need \
+                 beside the {TASK_BASE_MB:.0} MB a task holds: {}. Give more, or leave \
+                 --mem-per-cpu out and each task asks for what its shard needs",
+                if short.len() == 1 {
+                    "this shard's largest job would"
+                } else {
+                    "these shards' largest jobs would"
+                },
+                short.join("; ")
+            )));
+        }
+        return Ok(vec![TaskArray {
+            shards: (0..tasks).collect(),
+            memory_mb: None,
+        }]);
+    }
+    let mut by_request: std::collections::BTreeMap<u64, Vec<usize>> = Default::default();
+    for k in 0..tasks {
+        by_request
+            .entry(task_memory_request_mb(largest_of(k)))
+            .or_default()
+            .push(k);
+    }
+    // The largest requests first: those tasks wait longest for a node.
+    Ok(by_request
+        .into_iter()
+        .rev()
+        .map(|(mb, shards)| TaskArray {
+            shards,
+            memory_mb: Some(mb),
+        })
+        .collect())
+}
+
+/// The array scripts (one per [`TaskArray`]) and the merge script.
+fn scripts(s: &Submission, tasks: usize, arrays: &[TaskArray]) -> (Vec<String>, String) {
     let logs = s.slurm_dir.join("logs");
     let throttle = s
         .flags
         .max_running
         .map(|m| format!("%{m}"))
         .unwrap_or_default();
-    let mut array = vec![
-        "#!/bin/bash".to_string(),
-        format!(
-            "#SBATCH --job-name={}",
-            shell_word(&format!("vobench-{}", s.name))
-        ),
-        format!("#SBATCH --array=0-{}{throttle}", tasks - 1),
-        format!("#SBATCH --cpus-per-task={}", s.flags.cpus_per_task),
-        format!(
-            "#SBATCH --output={}",
-            shell_word(&logs.join("task-%A_%a.out").display().to_string())
-        ),
-        // A requeued task (preemption, scontrol requeue) appends to its log and continues:
-        // jobs with a record are skipped, a VO job resumes from its checkpoint.
-        "#SBATCH --open-mode=append".to_string(),
-        "#SBATCH --requeue".to_string(),
-    ];
-    sbatch_header(s.flags, &mut array);
-    array.extend([
-        String::new(),
-        format!(
-            "# Written by vobench slurm submit: shard $SLURM_ARRAY_TASK_ID of {tasks} of {}.",
-            s.run_dir.display()
-        ),
-        "set -eu".to_string(),
-        "echo \"vobench task $SLURM_ARRAY_TASK_ID of $SLURM_ARRAY_TASK_COUNT on $(hostname), restart ${SLURM_RESTART_COUNT:-0}, $(date -Is)\"".to_string(),
-        format!("exec {}", command_line(&s.task_command)),
-    ]);
+    let array_script = |a: &TaskArray| {
+        let mut lines = vec![
+            "#!/bin/bash".to_string(),
+            format!(
+                "#SBATCH --job-name={}",
+                shell_word(&format!("vobench-{}", s.name))
+            ),
+            format!("#SBATCH --array={}{throttle}", index_list(&a.shards)),
+            format!("#SBATCH --cpus-per-task={}", s.flags.cpus_per_task),
+            format!(
+                "#SBATCH --output={}",
+                shell_word(&logs.join("task-%A_%a.out").display().to_string())
+            ),
+            // A requeued task (preemption, scontrol requeue) appends to its log and continues:
+            // jobs with a record are skipped, a VO job resumes from its checkpoint.
+            "#SBATCH --open-mode=append".to_string(),
+            "#SBATCH --requeue".to_string(),
+        ];
+        sbatch_header(s.flags, &mut lines);
+        if let Some(mb) = a.memory_mb {
+            lines.push(format!("#SBATCH --mem={mb}"));
+        }
+        // The task index is the shard's (arrays of other memory hold the other shards). The
+        // task's sweep budgets by default for a share of its cgroup's limit, which is what it
+        // asked for (or what a rerun with more gives it).
+        let exec = format!(
+            "exec {} --shard \"$SLURM_ARRAY_TASK_ID/{tasks}\"",
+            command_line(&s.task_command)
+        );
+        lines.extend([
+            String::new(),
+            format!(
+                "# Written by vobench slurm submit: shard $SLURM_ARRAY_TASK_ID of {tasks} of {}{}.",
+                s.run_dir.display(),
+                a.memory_mb
+                    .map(|mb| format!(", asking {mb} MB for its largest predicted job and the margin"))
+                    .unwrap_or_default()
+            ),
+            "set -eu".to_string(),
+            "echo \"vobench task $SLURM_ARRAY_TASK_ID of $SLURM_ARRAY_TASK_COUNT on $(hostname), restart ${SLURM_RESTART_COUNT:-0}, $(date -Is)\"".to_string(),
+            exec,
+        ]);
+        lines.join("\n") + "\n"
+    };
     let mut merge = vec![
         "#!/bin/bash".to_string(),
         format!(
@@ -254,7 +388,10 @@ fn scripts(s: &Submission, tasks: usize) -> (String, String) {
         "set -eu".to_string(),
         format!("exec {}", command_line(&s.final_command)),
     ]);
-    (array.join("\n") + "\n", merge.join("\n") + "\n")
+    (
+        arrays.iter().map(array_script).collect(),
+        merge.join("\n") + "\n",
+    )
 }
 
 /// The job id `sbatch --parsable` printed (`id` or `id;cluster`).
@@ -323,13 +460,20 @@ pub fn submit(s: &Submission) -> anyhow::Result<()> {
         ));
     }
     let tasks = s.plan.shards.unwrap_or(1);
-    let (array, merge) = scripts(s, tasks);
-    let array_path = s.slurm_dir.join("array.sbatch");
+    let arrays = task_arrays(s.plan, s.flags)?;
+    let (array_scripts, merge) = scripts(s, tasks, &arrays);
+    let array_paths: Vec<PathBuf> = (0..arrays.len())
+        .map(|k| match k {
+            0 => s.slurm_dir.join("array.sbatch"),
+            k => s.slurm_dir.join(format!("array-{}.sbatch", k + 1)),
+        })
+        .collect();
     let merge_path = s.slurm_dir.join("merge.sbatch");
     let balance = s.plan.balance(tasks);
+    let memory = s.plan.shard_memory_mb();
     // Printed once everything is submitted: a reader that closes the pipe early (`| head`)
     // must not stop the submission between the array and its merge job.
-    let plan_line = format!(
+    let mut plan_lines = vec![format!(
         "plan       {}: {} jobs in {tasks} tasks, {:.0} s predicted in all; largest task {:.1} s ({:.2}× sum / N; costs: {})",
         s.name,
         s.plan.jobs.len(),
@@ -337,14 +481,40 @@ pub fn submit(s: &Submission) -> anyhow::Result<()> {
         balance.makespan_s,
         balance.ratio_to_ideal(),
         s.plan.costs
-    );
+    )];
+    for a in &arrays {
+        let largest = a
+            .shards
+            .iter()
+            .map(|&k| memory.get(k).copied().unwrap_or(0.0))
+            .fold(0.0, f64::max);
+        plan_lines.push(match a.memory_mb {
+            Some(mb) => format!(
+                "memory     shards {}: largest predicted job {largest:.0} MB, each task asks {mb} MB ((× {} + {TASK_BASE_MB:.0} MB) / {}, rounded up to {TASK_MEMORY_STEP_MB} MB)",
+                index_list(&a.shards),
+                1.0 + TASK_MARGIN_SHARE,
+                vo_harness::budget::DEFAULT_BUDGET_SHARE
+            ),
+            None => format!(
+                "memory     shards {}: largest predicted job {largest:.0} MB, within --mem-per-cpu",
+                index_list(&a.shards)
+            ),
+        });
+    }
+    let plan_text = plan_lines.join("\n");
+    let dependency = |ids: &[String]| format!("--dependency=afterany:{}", ids.join(":"));
     if s.flags.dry_run {
-        println!("{plan_line}");
-        println!("--- {} ---\n{array}", array_path.display());
+        println!("{plan_text}");
+        for (path, script) in array_paths.iter().zip(&array_scripts) {
+            println!("--- {} ---\n{script}", path.display());
+        }
         println!("--- {} ---\n{merge}", merge_path.display());
-        println!("would run: sbatch --parsable {}", array_path.display());
+        for path in &array_paths {
+            println!("would run: sbatch --parsable {}", path.display());
+        }
         println!(
-            "would run: sbatch --parsable --dependency=afterany:<array job> {}",
+            "would run: sbatch --parsable {} {}",
+            dependency(&vec!["<array job>".to_string(); arrays.len()]),
             merge_path.display()
         );
         return Ok(());
@@ -353,13 +523,41 @@ pub fn submit(s: &Submission) -> anyhow::Result<()> {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     write_run_files(s.run_dir, s.config, s.plan).map_err(super::sweep::harness_error)?;
-    vo_dataset::write_atomic(&array_path, array.as_bytes())?;
+    for (path, script) in array_paths.iter().zip(&array_scripts) {
+        vo_dataset::write_atomic(path, script.as_bytes())?;
+    }
     vo_dataset::write_atomic(&merge_path, merge.as_bytes())?;
-    let array_job = sbatch(&[], &array_path)?;
-    let merge_job = sbatch(&[format!("--dependency=afterany:{array_job}")], &merge_path)
-        .with_context(|| format!("the array job {array_job} is submitted; cancel it with scancel {array_job}, or merge by hand"))?;
+    let mut array_jobs: Vec<String> = Vec::new();
+    for path in &array_paths {
+        let id = sbatch(&[], path).map_err(|e| match array_jobs.is_empty() {
+            true => e,
+            false => e.context(format!(
+                "arrays {} are submitted; cancel them with scancel {}",
+                array_jobs.join(", "),
+                array_jobs.join(" ")
+            )),
+        })?;
+        array_jobs.push(id);
+    }
+    let merge_job = sbatch(&[dependency(&array_jobs)], &merge_path).with_context(|| {
+        format!(
+            "the array jobs {} are submitted; cancel them with scancel {}, or merge by hand",
+            array_jobs.join(", "),
+            array_jobs.join(" ")
+        )
+    })?;
     let record = SubmissionRecord {
-        array_job: array_job.clone(),
+        array_job: array_jobs[0].clone(),
+        more_array_jobs: array_jobs[1..].to_vec(),
+        shard_memory_mb: (0..tasks)
+            .map(|k| {
+                arrays
+                    .iter()
+                    .find(|a| a.shards.contains(&k))
+                    .and_then(|a| a.memory_mb)
+                    .unwrap_or(0)
+            })
+            .collect(),
         merge_job: merge_job.clone(),
         tasks,
         max_running: s.flags.max_running,
@@ -372,11 +570,15 @@ pub fn submit(s: &Submission) -> anyhow::Result<()> {
         &s.slurm_dir.join("submission.json"),
         &serde_json::to_vec_pretty(&record)?,
     )?;
-    println!("{plan_line}");
-    println!(
-        "array job  {array_job} ({tasks} tasks: {})",
-        array_path.display()
-    );
+    println!("{plan_text}");
+    for ((id, path), a) in array_jobs.iter().zip(&array_paths).zip(&arrays) {
+        println!(
+            "array job  {id} ({} tasks, shards {}: {})",
+            a.shards.len(),
+            index_list(&a.shards),
+            path.display()
+        );
+    }
     println!(
         "merge job  {merge_job} (after every task: {})",
         merge_path.display()
@@ -553,7 +755,10 @@ fn run_status(args: StatusArgs) -> anyhow::Result<()> {
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok());
     if let Some(s) = &submission {
-        let ids = format!("{},{}", s.array_job, s.merge_job);
+        let arrays: Vec<&str> = std::iter::once(s.array_job.as_str())
+            .chain(s.more_array_jobs.iter().map(String::as_str))
+            .collect();
+        let ids = format!("{},{}", arrays.join(","), s.merge_job);
         match query("squeue", &["-h", "-j", &ids, "-o", "%i %T %M %R"]) {
             Ok(text) if text.trim().is_empty() => {
                 println!("squeue     jobs {ids}: none queued or running")
@@ -572,6 +777,9 @@ fn run_status(args: StatusArgs) -> anyhow::Result<()> {
             Ok(text) => {
                 for line in text.lines().filter(|l| !l.trim().is_empty()) {
                     println!("sacct      {line}");
+                }
+                for (task, shard) in out_of_memory_tasks(&text, &arrays) {
+                    print_out_of_memory(&task, shard, s, &progress, &args.dir);
                 }
             }
             Err(why) => println!(
@@ -594,6 +802,56 @@ fn run_status(args: StatusArgs) -> anyhow::Result<()> {
     }
 }
 
+/// The array tasks sacct says Slurm killed for memory (state `OUT_OF_MEMORY`), with their
+/// shard (a task's array index is its shard): `JobID|State|ExitCode` lines, as `sacct -n -P
+/// -X -o JobID,State,ExitCode` prints them, of the jobs `arrays`.
+pub fn out_of_memory_tasks(sacct: &str, arrays: &[&str]) -> Vec<(String, usize)> {
+    sacct
+        .lines()
+        .filter_map(|line| {
+            let mut fields = line.trim().split('|');
+            let (task, state) = (fields.next()?, fields.next()?);
+            if !state.trim().starts_with("OUT_OF_ME") {
+                return None;
+            }
+            let (array, index) = task.split_once('_')?;
+            let shard = index.parse().ok()?;
+            arrays.contains(&array).then(|| (task.to_string(), shard))
+        })
+        .collect()
+}
+
+/// A task killed for memory: what it asked for, its jobs without a record, and how to run
+/// them again with more memory.
+fn print_out_of_memory(
+    task: &str,
+    shard: usize,
+    s: &SubmissionRecord,
+    progress: &vo_harness::run_folder::RunProgress,
+    dir: &Path,
+) {
+    let asked = s.shard_memory_mb.get(shard).copied().filter(|&mb| mb > 0);
+    let jobs: Vec<&str> = progress
+        .missing
+        .iter()
+        .filter(|m| m.shard == Some(shard))
+        .map(|m| m.id.as_str())
+        .collect();
+    println!(
+        "out of memory  task {task} (shard {shard}{}) was killed by Slurm for memory; {} of its jobs have no record: {}",
+        asked.map(|mb| format!(", which asked {mb} MB")).unwrap_or_default(),
+        jobs.len(),
+        if jobs.is_empty() { "-".to_string() } else { jobs.join(" ") }
+    );
+    let script = dir.join(SLURM_DIR).join("array.sbatch");
+    println!(
+        "rerun          sbatch --array={shard} --mem={} {} (jobs with a record are skipped), then vobench merge {}",
+        asked.map_or(8192, |mb| mb * 2),
+        script.display(),
+        dir.display()
+    );
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         SlurmCommand::Submit(a) => run_submit(a),
@@ -604,6 +862,37 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn out_of_memory_tasks_are_found_in_sacct_with_their_shard() {
+        let sacct = "41_0|COMPLETED|0:0\n41_3|OUT_OF_MEMORY|0:125\n42_5|OUT_OF_ME+|0:125\n\
+                     43|OUT_OF_MEMORY|0:125\n99_1|OUT_OF_MEMORY|0:125\n41_2|FAILED|1:0\n";
+        assert_eq!(
+            out_of_memory_tasks(sacct, &["41", "42"]),
+            [("41_3".to_string(), 3), ("42_5".to_string(), 5)]
+        );
+        assert!(out_of_memory_tasks("", &["41"]).is_empty());
+    }
+
+    #[test]
+    fn shards_are_listed_as_sbatch_array_ranges() {
+        assert_eq!(index_list(&[0, 1, 2]), "0-2");
+        assert_eq!(index_list(&[0, 1, 2, 5, 7, 8, 9]), "0-2,5,7-9");
+        assert_eq!(index_list(&[4]), "4");
+        assert_eq!(index_list(&[]), "");
+    }
+
+    #[test]
+    fn a_task_asks_for_its_largest_job_with_the_margin_in_whole_steps() {
+        // 1 024 / 0.75 = 1 365 → 1 536.
+        assert_eq!(task_memory_request_mb(0.0), 1536);
+        // (4 500 MB × 1.25 + 1 024) / 0.75 = 8 865 → 9 216.
+        assert_eq!(task_memory_request_mb(4500.0), 9216);
+        let r = task_memory_request_mb(1234.5);
+        assert_eq!(r % TASK_MEMORY_STEP_MB, 0);
+        // The task's default budget, less its base, holds the job with its margin.
+        assert!(r as f64 * 0.75 - TASK_BASE_MB >= 1234.5 * 1.25);
+    }
 
     #[test]
     fn script_words_are_quoted_where_needed() {

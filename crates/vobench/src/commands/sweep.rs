@@ -5,7 +5,9 @@ use vo_config::BenchConfig;
 use vo_harness::isolated::MemoryProbe;
 use vo_harness::run_folder::{check_run_folder, merge_run, PlanFile};
 use vo_harness::shard::ShardSpec;
-use vo_harness::sweep::{plan_config, run_sweep_with, HarnessError, SweepOptions, SweepOutcome};
+use vo_harness::sweep::{
+    plan_config, run_sweep_with, HarnessError, MemoryBudget, SweepOptions, SweepOutcome,
+};
 
 use crate::exit::{bad_input, coded, EXIT_BAD_SHARD, EXIT_FOREIGN_RUN, EXIT_INCOMPLETE};
 
@@ -105,6 +107,12 @@ pub struct RunControl {
     /// detector (the trials of a unit), in MB; 0 computes every extraction. Default: 512.
     #[arg(long, value_name = "MB")]
     pub extraction_cache_mb: Option<usize>,
+    /// Memory the run may use (6G, 512M, 1.5GiB; `none` for no limit): a job starts only
+    /// while the running jobs' predicted memory and its own fit beside the process and the
+    /// extraction cache. Default: 75 % of the available memory (MemAvailable, or the cgroup's
+    /// limit where lower, as in a Slurm task).
+    #[arg(long, value_name = "SIZE")]
+    pub memory_budget: Option<String>,
 }
 
 impl RunControl {
@@ -117,9 +125,42 @@ impl RunControl {
             out_dir,
             progress: true,
             extraction_cache_mb: self.extraction_cache_mb,
+            memory_budget: memory_budget(self.memory_budget.as_deref())?,
             ..SweepOptions::default()
         })
     }
+}
+
+/// `--memory-budget`: the size given, `none`, or the machine's default.
+pub fn memory_budget(flag: Option<&str>) -> anyhow::Result<Option<MemoryBudget>> {
+    let budget = match flag {
+        Some(t) if t.trim().eq_ignore_ascii_case("none") => return Ok(None),
+        Some(t) => MemoryBudget::given(t),
+        None => MemoryBudget::default_here(),
+    };
+    budget
+        .map(Some)
+        .map_err(|e| bad_input(anyhow::anyhow!("--memory-budget: {e}")))
+}
+
+/// The memory budget's line of a sweep's summary, when it had one.
+pub fn print_memory(outcome: &SweepOutcome) {
+    let Some(m) = &outcome.memory else {
+        return;
+    };
+    println!(
+        "memory     budget {:.2} GiB ({}): {:.2} GiB for jobs beside the process ({:.2} GiB) and the extraction cache ({:.2} GiB); largest predicted together {:.2} GiB{}",
+        m.budget.total_mb / 1024.0,
+        m.budget.source,
+        m.jobs_mb / 1024.0,
+        m.process_mb / 1024.0,
+        m.extraction_cache_mb / 1024.0,
+        m.largest_concurrent_mb / 1024.0,
+        match m.ran_alone.len() {
+            0 => String::new(),
+            n => format!("; {n} job(s) above it ran alone"),
+        }
+    );
 }
 
 /// The extraction cache's line of a sweep's summary, when it kept one.
@@ -203,14 +244,15 @@ fn out_dir(args: &Args, config: &BenchConfig, config_dir: &Path) -> PathBuf {
 /// Prints a plan: a line per job, then the balance over `shards` when given.
 pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
     println!(
-        "plan       {}: {} jobs, {:.0} s predicted in all (costs: {})",
+        "plan       {}: {} jobs, {:.0} s predicted in all, largest job {:.0} MB (costs: {})",
         plan.run,
         plan.jobs.len(),
         plan.jobs.iter().map(|j| j.cost_s).sum::<f64>(),
+        plan.jobs.iter().map(|j| j.memory_mb).fold(0.0, f64::max),
         plan.costs
     );
     println!(
-        "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9} {:>5} setting",
+        "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9} {:>7} {:>5} setting",
         "id",
         "kind",
         "dataset",
@@ -220,11 +262,12 @@ pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
         "resolution",
         "degradation",
         "cost_s",
+        "mem_mb",
         "shard"
     );
     for j in &plan.jobs {
         println!(
-            "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9.3} {:>5} {}",
+            "{:<16} {:<5} {:<10} {:>6} {:<6} {:<6} {:<10} {:<14} {:>9.3} {:>7.0} {:>5} {}",
             j.id,
             j.kind,
             j.dataset,
@@ -234,15 +277,20 @@ pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
             j.resolution,
             j.degradation,
             j.cost_s,
+            j.memory_mb,
             j.shard.map(|s| s.to_string()).unwrap_or_else(|| "-".into()),
             j.setting.as_deref().unwrap_or("-")
         );
     }
     if let Some(n) = shards {
         let b = plan.balance(n);
+        let memory = plan.shard_memory_mb();
         for (k, load) in b.loads_s.iter().enumerate() {
             let jobs = plan.jobs.iter().filter(|j| j.shard == Some(k)).count();
-            println!("shard {k:>4}  {jobs:>6} jobs  {load:>10.1} s predicted");
+            println!(
+                "shard {k:>4}  {jobs:>6} jobs  {load:>10.1} s predicted, largest job {:>6.0} MB",
+                memory.get(k).copied().unwrap_or(0.0)
+            );
         }
         println!(
             "balance    {n} shards: makespan {:.1} s, ideal (sum / N) {:.1} s: {:.3}×; largest job {:.1} s, so no split beats {:.1} s: {:.3}× that",
@@ -253,6 +301,12 @@ pub fn print_plan(plan: &PlanFile, shards: Option<usize>) {
             b.bound_s,
             b.ratio_to_bound()
         );
+        if plan.split_by_memory() {
+            println!(
+                "memory     the large-memory jobs share few shards (their tasks ask for more, the others for less), at {:.3}× the time-balanced split's makespan at most",
+                vo_harness::shard::MEMORY_SPLIT_MAKESPAN_TOLERANCE
+            );
+        }
     }
 }
 
@@ -325,6 +379,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.control.exclusive_timing { "exclusive" } else { "concurrent" }
     );
     print_extraction_cache(&outcome);
+    print_memory(&outcome);
     if options.shard.is_some() {
         println!(
             "records    {} (merge them with `vobench merge {}` once every shard is done)",

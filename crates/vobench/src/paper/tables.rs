@@ -843,6 +843,7 @@ pub(crate) mod tests {
             ),
             timing: Timing::Concurrent,
             wall_ms: None,
+            own_memory_mb: None,
             job: ImageJob {
                 dataset: "kitti".into(),
                 scene: scene.into(),
@@ -887,6 +888,7 @@ pub(crate) mod tests {
             job_id: format!("vo{dataset}{detector}"),
             timing: Timing::Concurrent,
             wall_ms: None,
+            own_memory_mb: None,
             job: VoJob {
                 dataset: dataset.into(),
                 detector,

@@ -6,6 +6,7 @@ mod cli;
 mod cluster;
 mod common;
 mod compare;
+mod memory_budget;
 mod raw_rigs;
 mod robustness;
 mod table7_memory;
