@@ -5,11 +5,12 @@ one after another in one session. For each run: the peak resident size of the wh
 tree (vobench and the children it starts to measure Table 7's memory alone), sampled every
 10 ms from /proc, and the wall time. Writes results/memory-budget/bench.json and summary.md.
 
-The peak is sampled rather than read from the kernel's high-water mark because the sweep
+Children are counted once they run their own program (see descendants()). The peak is
+sampled rather than read from the kernel's high-water mark because the sweep
 resets that mark at every job (to measure each job's own memory), so the process's VmHWM and
 its rusage ru_maxrss at exit hold only the last job's peak.
 
-Usage: scripts/bench-memory-budget.py [--jobs 6] [--budgets 6G,none,default]
+Usage: scripts/bench-memory-budget.py [--jobs 6] [--budgets none,6G,none,6G,default]
 """
 
 import argparse
@@ -25,8 +26,19 @@ ROOT = Path(__file__).resolve().parent.parent
 PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
+def cmdline(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read()
+    except OSError:
+        return None
+
+
 def descendants(pid):
-    """pid and every process below it, through /proc/*/task/*/children."""
+    """pid and every process below it, through /proc/*/task/*/children. A child that has not
+    yet called exec is left out: spawned with CLONE_VM (posix_spawn) it shares its parent's
+    memory, and /proc shows it the parent's resident size, which would count twice; it is
+    told by its command line, still the parent's."""
     out, todo = [], [pid]
     while todo:
         p = todo.pop()
@@ -34,15 +46,21 @@ def descendants(pid):
         try:
             for task in os.listdir(f"/proc/{p}/task"):
                 with open(f"/proc/{p}/task/{task}/children") as f:
-                    todo.extend(int(c) for c in f.read().split())
+                    for c in f.read().split():
+                        if cmdline(int(c)) != cmdline(p):
+                            todo.append(int(c))
         except OSError:
             pass
     return out
 
 
 def tree_rss_bytes(pid):
+    return tree_rss_bytes_of(descendants(pid))
+
+
+def tree_rss_bytes_of(pids):
     total = 0
-    for p in descendants(pid):
+    for p in pids:
         try:
             with open(f"/proc/{p}/statm") as f:
                 total += int(f.read().split()[1]) * PAGE
@@ -55,27 +73,28 @@ def run(vobench, jobs, budget, out_dir):
     cmd = [str(vobench), "reproduce", "--jobs", str(jobs), "--out", str(out_dir), "--allow-dirty"]
     if budget != "default":
         cmd += ["--memory-budget", budget]
+    log_path = Path(str(out_dir) + ".log")
     start = time.monotonic()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    peak = 0
-    lines = []
-    os.set_blocking(proc.stdout.fileno(), False)
-    while proc.poll() is None:
-        peak = max(peak, tree_rss_bytes(proc.pid))
-        chunk = proc.stdout.read()
-        if chunk:
-            lines.append(chunk)
-        time.sleep(0.01)
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        peak = 0
+        timeline = []
+        while proc.poll() is None:
+            rss = tree_rss_bytes(proc.pid)
+            main_rss = tree_rss_bytes_of([proc.pid])
+            peak = max(peak, rss)
+            t = time.monotonic() - start
+            if not timeline or t - timeline[-1][0] >= 0.25:
+                timeline.append((round(t, 2), round(main_rss / 2**20), round(rss / 2**20)))
+            time.sleep(0.01)
     wall = time.monotonic() - start
-    rest = proc.stdout.read()
-    if rest:
-        lines.append(rest)
-    text = "".join(lines)
+    text = log_path.read_text(errors="replace")
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{text[-3000:]}")
     memory_line = next((l for l in text.splitlines() if l.startswith("memory ")), None)
     sweep_line = next((l for l in text.splitlines() if l.startswith("sweep ")), None)
     return {
+        "timeline_s_main_mb_tree_mb": timeline,
         "budget": budget,
         "command": " ".join(cmd[1:]),
         "wall_s": round(wall, 1),
@@ -88,8 +107,9 @@ def run(vobench, jobs, budget, out_dir):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--jobs", type=int, default=6)
-    ap.add_argument("--budgets", default="6G,none,default")
+    ap.add_argument("--budgets", default="none,6G,none,6G,default")
     ap.add_argument("--out", default=str(ROOT / "results" / "memory-budget"))
+    ap.add_argument("--work", help="keep the runs' folders here (default: a temporary folder)")
     args = ap.parse_args()
     subprocess.run(["cargo", "build", "--release", "-q", "-p", "vobench"], cwd=ROOT, check=True)
     vobench = ROOT / "target" / "release" / "vobench"
@@ -101,11 +121,13 @@ def main():
         mem = {l.split(":")[0]: int(l.split()[1]) for l in f}
     runs = []
     with tempfile.TemporaryDirectory(prefix="vobench-bench-memory-") as tmp:
+        if args.work:
+            tmp = args.work
+            Path(tmp).mkdir(parents=True, exist_ok=True)
         for k, budget in enumerate(args.budgets.split(",")):
             r = run(vobench, args.jobs, budget, Path(tmp) / f"run-{k}")
-            print(json.dumps(r), flush=True)
+            print(json.dumps({k: v for k, v in r.items() if not k.startswith("timeline")}), flush=True)
             runs.append(r)
-    by = {r["budget"]: r for r in runs}
     result = {
         "machine": {
             "cpu": cpu,
@@ -119,28 +141,45 @@ def main():
         "jobs": args.jobs,
         "runs": runs,
     }
-    if "none" in by:
-        for r in runs:
-            r["wall_vs_no_budget"] = round(r["wall_s"] / by["none"]["wall_s"], 3)
+    # Repeated budgets (alternated, as in --budgets none,6G,none,6G: the machine's speed drifts
+    # over minutes) are compared by their mean wall time.
+    order = list(dict.fromkeys(r["budget"] for r in runs))
+    per_budget = {}
+    for b in order:
+        walls = [r["wall_s"] for r in runs if r["budget"] == b]
+        per_budget[b] = {
+            "runs": len(walls),
+            "wall_mean_s": round(sum(walls) / len(walls), 1),
+            "peak_rss_max_gib": max(r["peak_rss_gib"] for r in runs if r["budget"] == b),
+        }
+    if "none" in per_budget:
+        for b in per_budget.values():
+            b["wall_vs_no_budget"] = round(b["wall_mean_s"] / per_budget["none"]["wall_mean_s"], 3)
+    result["per_budget"] = per_budget
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(result, indent=2) + "\n")
     rows = [
-        "| budget | peak RSS of the process tree (GiB) | wall (s) | wall / no budget | vobench's memory line |",
+        "| budget | runs | peak RSS of the process tree, largest (GiB) | wall, mean (s) | wall / no budget |",
         "|---|---|---|---|---|",
     ]
-    for r in runs:
+    for b, v in per_budget.items():
         rows.append(
-            f"| {r['budget']} | {r['peak_rss_gib']:.2f} | {r['wall_s']:.1f} | "
-            f"{r.get('wall_vs_no_budget', float('nan')):.3f} | {r['memory_line'] or '-'} |"
+            f"| {b} | {v['runs']} | {v['peak_rss_max_gib']:.2f} | {v['wall_mean_s']:.1f} | "
+            f"{v.get('wall_vs_no_budget', float('nan')):.3f} |"
+        )
+    rows += ["", "| run | budget | peak RSS (GiB) | wall (s) | vobench's memory line |", "|---|---|---|---|---|"]
+    for k, r in enumerate(runs):
+        rows.append(
+            f"| {k + 1} | {r['budget']} | {r['peak_rss_gib']:.2f} | {r['wall_s']:.1f} | {r['memory_line'] or '-'} |"
         )
     m = result["machine"]
     (out / "summary.md").write_text(
         f"# `vobench reproduce --jobs {args.jobs}` under memory budgets\n\n"
         f"Measured by `scripts/bench-memory-budget.py` at {result['commit']} on {m['cpu']}, "
         f"{m['cores']} cores, {m['mem_total_gib']} GiB ({m['mem_available_gib']} GiB available). "
-        "Runs one after another; the peak is the process tree's resident size sampled every "
-        "10 ms.\n\n" + "\n".join(rows) + "\n"
+        "Runs one after another, in the order below; the peak is the process tree's resident "
+        "size sampled every 10 ms.\n\n" + "\n".join(rows) + "\n"
     )
     print((out / "summary.md").read_text())
 

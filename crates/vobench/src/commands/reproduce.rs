@@ -491,7 +491,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &config,
             &plan.config_dir,
             &records,
-            jobs,
+            &options,
             timing,
             started,
         );
@@ -545,7 +545,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &config,
         &config_dir,
         &records,
-        jobs,
+        &options,
         timing,
         started,
     )
@@ -588,7 +588,7 @@ fn write_outputs(
     config: &BenchConfig,
     config_dir: &Path,
     records: &[Record],
-    jobs: usize,
+    options: &vo_harness::sweep::SweepOptions,
     timing: String,
     started: std::time::Instant,
 ) -> anyhow::Result<()> {
@@ -599,7 +599,13 @@ fn write_outputs(
     for s in &figure_set.skipped {
         println!("not drawn  {}: {}", s.stem, s.reason);
     }
-    let overlay_list = overlay::write_all(config, config_dir, &out.join("overlays"), jobs)?;
+    let overlay_list = overlay::write_all(
+        config,
+        config_dir,
+        &out.join("overlays"),
+        options.jobs,
+        options.memory_budget.as_ref(),
+    )?;
 
     let rel = |p: &Path| p.strip_prefix(&out).unwrap_or(p).display().to_string();
     let data =

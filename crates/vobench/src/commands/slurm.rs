@@ -501,6 +501,25 @@ pub fn submit(s: &Submission) -> anyhow::Result<()> {
             ),
         });
     }
+    if s.flags.dry_run {
+        // Per task: what a dry run is for.
+        for k in 0..tasks {
+            let jobs = s.plan.jobs.iter().filter(|j| j.shard == Some(k)).count();
+            let asks = arrays
+                .iter()
+                .find(|a| a.shards.contains(&k))
+                .and_then(|a| a.memory_mb)
+                .map_or_else(
+                    || "within --mem-per-cpu".to_string(),
+                    |mb| format!("asks {mb} MB"),
+                );
+            plan_lines.push(format!(
+                "task {k:>4}  {jobs:>6} jobs  {:>10.1} s predicted, largest job {:>6.0} MB, {asks}",
+                balance.loads_s.get(k).copied().unwrap_or(0.0),
+                memory.get(k).copied().unwrap_or(0.0)
+            ));
+        }
+    }
     let plan_text = plan_lines.join("\n");
     let dependency = |ids: &[String]| format!("--dependency=afterany:{}", ids.join(":"));
     if s.flags.dry_run {

@@ -178,6 +178,15 @@ struct OverlayJob {
     degradation: usize,
 }
 
+/// Tells a dispatch its job is over when dropped.
+struct Done<'a>(&'a vo_harness::dispatch::Dispatch, usize);
+
+impl Drop for Done<'_> {
+    fn drop(&mut self) {
+        self.0.finished(self.1);
+    }
+}
+
 /// Writes the overlays of the paper's Figs. 2, 3, 4 and 7 into `dir`, for the first scene of
 /// the first recorded dataset: every detector at native size (Fig. 2), ORB and KAZE at every
 /// resolution the experiments use (Figs. 3–4), GFTT under every degradation (Fig. 7). The
@@ -187,8 +196,8 @@ pub fn write_all(
     config_dir: &Path,
     dir: &Path,
     threads: usize,
+    budget: Option<&vo_harness::budget::MemoryBudget>,
 ) -> anyhow::Result<Vec<OverlayFile>> {
-    use rayon::prelude::*;
     use vo_config::{DetectorKind, Resolution};
     use vo_dataset::StereoDataset;
 
@@ -270,63 +279,107 @@ pub fn write_all(
             });
         }
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
-        .build()?;
-    let lines: Vec<anyhow::Result<OverlayFile>> = pool.install(|| {
-        jobs.par_iter()
-            .with_max_len(1)
-            .map(|job| -> anyhow::Result<OverlayFile> {
-                let params = configured(job.detector)
-                    .map(|s| s.params.clone())
-                    .unwrap_or_default();
-                let (w, h) = job.resolution.size_for(frame.left.size());
-                let resized = vo_harness::measure::resize(&frame.left, w, h, config.interpolation)?;
-                let degradation = &config.degradations[job.degradation];
-                let image = vo_harness::degrade::apply(
-                    &resized,
-                    degradation,
-                    vo_harness::degrade::noise_key(
-                        config.seed,
-                        frame_number,
-                        0,
-                        vo_harness::degrade::Side::Left,
-                    ),
-                )?;
-                let mut fx = vo_vision::FeatureExtractor::new(
-                    job.detector,
-                    job.detector.default_descriptor(),
-                    &params,
-                )?;
-                let kps = fx.detect(&image)?;
-                let scale = (f64::from(MAX_DISPLAY_WIDTH) / f64::from(w)).min(1.0);
-                let shown = if scale < 1.0 {
-                    let dw = (f64::from(w) * scale).round() as u32;
-                    let dh = (f64::from(h) * scale).round() as u32;
-                    vo_harness::measure::resize(&image, dw, dh, vo_config::Interpolation::Area)?
+    // KAZE at 3840×2160 holds 4.2 GB: the overlays run under the sweep's memory budget, each
+    // predicted as a per-image job of its detector and size.
+    let memory = vo_harness::memory::MemoryModel::built_in();
+    let needs: Vec<vo_harness::dispatch::Needs> = jobs
+        .iter()
+        .map(|job| {
+            let (w, h) = job.resolution.size_for(frame.left.size());
+            let key = vo_harness::shard::CostKey {
+                vo: false,
+                detector: job.detector,
+            };
+            let memory_mb = memory.predict(key, f64::from(w) * f64::from(h) / 1e6);
+            // The largest first: their time grows with their memory.
+            vo_harness::dispatch::Needs {
+                seconds: memory_mb,
+                memory_mb,
+            }
+        })
+        .collect();
+    let budget_mb = budget
+        .map(|b| (b.total_mb - vo_harness::sysstat::resident_memory_mb().unwrap_or(0.0)).max(0.0));
+    let dispatch = vo_harness::dispatch::Dispatch::scheduled(
+        vo_harness::dispatch::Schedule::new::<()>(&vec![None; jobs.len()], &[], &needs, budget_mb),
+    );
+    let results: std::sync::Mutex<Vec<Option<anyhow::Result<OverlayFile>>>> =
+        std::sync::Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let draw = |job: &OverlayJob| -> anyhow::Result<OverlayFile> {
+        let params = configured(job.detector)
+            .map(|s| s.params.clone())
+            .unwrap_or_default();
+        let (w, h) = job.resolution.size_for(frame.left.size());
+        let resized = vo_harness::measure::resize(&frame.left, w, h, config.interpolation)?;
+        let degradation = &config.degradations[job.degradation];
+        let image = vo_harness::degrade::apply(
+            &resized,
+            degradation,
+            vo_harness::degrade::noise_key(
+                config.seed,
+                frame_number,
+                0,
+                vo_harness::degrade::Side::Left,
+            ),
+        )?;
+        let mut fx = vo_vision::FeatureExtractor::new(
+            job.detector,
+            job.detector.default_descriptor(),
+            &params,
+        )?;
+        let kps = fx.detect(&image)?;
+        let scale = (f64::from(MAX_DISPLAY_WIDTH) / f64::from(w)).min(1.0);
+        let shown = if scale < 1.0 {
+            let dw = (f64::from(w) * scale).round() as u32;
+            let dh = (f64::from(h) * scale).round() as u32;
+            vo_harness::measure::resize(&image, dw, dh, vo_config::Interpolation::Area)?
+        } else {
+            image.clone()
+        };
+        let points: Vec<(f32, f32, f32)> = kps.iter().map(|k| (k.x, k.y, k.size)).collect();
+        draw_keypoints(
+            &shown,
+            &points,
+            scale,
+            vo_plot::detector_style(job.detector.name()),
+        )
+        .save_png(&dir.join(&job.file))?;
+        Ok(OverlayFile {
+            file: job.file.clone(),
+            caption: format!(
+                "{det} on frame {frame_number} ({label}), {w}x{h}, {deg}: {n} keypoints{shown}",
+                det = super::tables::detector_label(job.detector),
+                label = scene.label,
+                deg = degradation.label(),
+                n = kps.len(),
+                shown = if scale < 1.0 {
+                    format!(" (shown at {}x{})", shown.width, shown.height)
                 } else {
-                    image.clone()
-                };
-                let points: Vec<(f32, f32, f32)> = kps.iter().map(|k| (k.x, k.y, k.size)).collect();
-                draw_keypoints(
-                    &shown,
-                    &points,
-                    scale,
-                    vo_plot::detector_style(job.detector.name()),
-                )
-                    .save_png(&dir.join(&job.file))?;
-                Ok(OverlayFile { file: job.file.clone(), caption: format!(
-                    "{det} on frame {frame_number} ({label}), {w}x{h}, {deg}: {n} keypoints{shown}",
-                    det = super::tables::detector_label(job.detector),
-                    label = scene.label,
-                    deg = degradation.label(),
-                    n = kps.len(),
-                    shown = if scale < 1.0 { format!(" (shown at {}x{})", shown.width, shown.height) } else { String::new() },
-                )})
-            })
-            .collect()
+                    String::new()
+                },
+            ),
+        })
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                while let Some(i) = dispatch.next_job() {
+                    // Its memory is free again however the drawing ends (a panic included), so
+                    // no other thread waits for it forever.
+                    let _done = Done(&dispatch, i);
+                    let result = draw(&jobs[i]);
+                    vo_harness::sysstat::release_free_memory();
+                    results.lock().unwrap_or_else(|p| p.into_inner())[i] = Some(result);
+                }
+            });
+        }
     });
-    lines.into_iter().collect()
+    results
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner())
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(anyhow::anyhow!("an overlay was not drawn"))))
+        .collect()
 }
 
 #[cfg(test)]

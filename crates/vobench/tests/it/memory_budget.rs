@@ -207,6 +207,14 @@ fn the_plan_shows_each_jobs_predicted_memory_and_each_shards_largest() {
         "{stdout}"
     );
     assert!(stdout.contains("each task asks"), "{stdout}");
+    let tasks: Vec<&str> = stdout.lines().filter(|l| l.starts_with("task ")).collect();
+    assert_eq!(tasks.len(), 2, "{stdout}");
+    assert!(
+        tasks
+            .iter()
+            .all(|l| l.contains("largest job") && l.contains("asks ")),
+        "{stdout}"
+    );
     // With --mem-per-cpu too small for a shard's largest job: refused, naming the shard.
     let out = vobench()
         .args([
