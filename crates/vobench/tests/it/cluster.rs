@@ -2,22 +2,10 @@
 //! (`scripts/slurm-local.sh`): plans, shard specs, merge, failures, cancel and requeue.
 
 use crate::common;
+use crate::common::vobench;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn vobench() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_vobench"));
-    // A test run inside a Slurm job must not take its array variables for a shard.
-    for v in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_MIN",
-    ] {
-        c.env_remove(v);
-    }
-    c
-}
 
 fn output(c: &mut Command) -> (i32, String, String) {
     let out = c.output().expect("vobench runs");

@@ -3,21 +3,11 @@
 //! and a bad budget is refused naming the flag.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
+
+use crate::common::vobench;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-
-fn vobench() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_vobench"));
-    for v in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_MIN",
-    ] {
-        c.env_remove(v);
-    }
-    c
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
@@ -91,7 +81,7 @@ fn sampled_sweep(config: &Path, out: &Path, budget: &str) -> (f64, String, Strin
 fn a_sweep_under_a_small_budget_stays_under_it() {
     let tmp = tempfile::tempdir().unwrap();
     let config = kaze_config(tmp.path());
-    let out = Command::new(env!("CARGO_BIN_EXE_vobench"))
+    let out = vobench()
         .args(["sweep", s(&config), "--plan", "--json"])
         .output()
         .unwrap();
@@ -188,17 +178,16 @@ fn the_plan_shows_each_jobs_predicted_memory_and_each_shards_largest() {
         "{stdout}"
     );
     // slurm submit --dry-run: every task asks for its shard's memory.
-    let out = vobench()
-        .args([
-            "slurm",
-            "submit",
-            s(&config),
-            "--out",
-            s(&tmp.path().join("c")),
-        ])
-        .args(["--tasks", "2", "--dry-run"])
-        .output()
-        .unwrap();
+    let dry_run = |more: &[&str]| {
+        vobench()
+            .args(["slurm", "submit", s(&config), "--out"])
+            .arg(tmp.path().join("c"))
+            .args(["--tasks", "2", "--dry-run"])
+            .args(more)
+            .output()
+            .unwrap()
+    };
+    let out = dry_run(&[]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}");
     assert!(stdout.contains("#SBATCH --mem="), "{stdout}");
@@ -216,17 +205,7 @@ fn the_plan_shows_each_jobs_predicted_memory_and_each_shards_largest() {
         "{stdout}"
     );
     // With --mem-per-cpu too small for a shard's largest job: refused, naming the shard.
-    let out = vobench()
-        .args([
-            "slurm",
-            "submit",
-            s(&config),
-            "--out",
-            s(&tmp.path().join("c")),
-        ])
-        .args(["--tasks", "2", "--dry-run", "--mem-per-cpu", "600"])
-        .output()
-        .unwrap();
+    let out = dry_run(&["--mem-per-cpu", "600"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{stderr}");
     assert!(

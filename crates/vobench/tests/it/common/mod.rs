@@ -2,6 +2,20 @@
 
 use std::path::{Path, PathBuf};
 
+/// The `vobench` binary, without Slurm's array variables: a test run inside a Slurm job must not
+/// take them for a shard.
+pub fn vobench() -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_vobench"));
+    for v in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_MIN",
+    ] {
+        c.env_remove(v);
+    }
+    c
+}
+
 /// A reduced paper study: `detectors`, frames 0–2 of the KITTI excerpt at `kitti_root` (two
 /// scenes, one resize, one degradation, a 3-frame drift run) and a `synthetic_frames`-frame
 /// `turn` route, both also in 3-frame windows with two trials each (the comparison's units):
