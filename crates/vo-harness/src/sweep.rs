@@ -450,14 +450,20 @@ pub fn run_sweep_with(
     if let Some(m) = &memory {
         for (id, mb) in &m.ran_alone {
             let job = todo.iter().find(|j| &j.id == id).map(|j| describe(j));
-            bar.println(format!(
+            let warning = format!(
                 "warning: job {id} ({}) is predicted to need {:.0} MB, more than the {:.0} MB \
                  the budget leaves for jobs ({}): it runs alone",
                 job.unwrap_or_default(),
                 mb,
                 m.jobs_mb,
                 m.budget.source
-            ));
+            );
+            // A hidden bar (no terminal: a Slurm task's log, a pipe) prints nothing.
+            if bar.is_hidden() {
+                eprintln!("{warning}");
+            } else {
+                bar.println(warning);
+            }
         }
     }
     let dispatch = Dispatch::scheduled(Schedule::new(

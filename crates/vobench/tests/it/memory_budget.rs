@@ -133,6 +133,40 @@ fn a_sweep_under_a_small_budget_stays_under_it() {
 }
 
 #[test]
+fn a_job_above_the_budget_runs_alone_with_a_warning_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("fast.json");
+    let text = std::fs::read_to_string(kaze_config(tmp.path()))
+        .unwrap()
+        .replace("\"kaze\"", "\"fast\"")
+        .replace("1280x720", "native");
+    std::fs::write(&config, text).unwrap();
+    // 1 MB: less than the process itself, so nothing is left for jobs.
+    let out = vobench()
+        .args(["sweep", s(&config), "--jobs", "2", "--memory-budget", "1M"])
+        .args(["--out", s(&tmp.path().join("run"))])
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stdout}{stderr}");
+    let warnings: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("runs alone"))
+        .collect();
+    assert_eq!(warnings.len(), 3, "one warning per job: {stderr}");
+    assert!(
+        warnings
+            .iter()
+            .all(|w| w.starts_with("warning: job ") && w.contains("fast per-image at native")),
+        "{stderr}"
+    );
+    assert!(stdout.contains("3 job(s) above it ran alone"), "{stdout}");
+}
+
+#[test]
 fn a_bad_budget_is_refused_naming_the_flag() {
     let tmp = tempfile::tempdir().unwrap();
     let config = kaze_config(tmp.path());
