@@ -290,8 +290,49 @@ impl Dispatch {
         self.lock().largest_concurrent_mb()
     }
 
+    /// Runs `job` for every job on `workers` threads, each taking the next job when it is
+    /// free; a job's end, its return or a panic, frees its memory and readies its followers.
+    /// A worker the system cannot start leaves the jobs to the others; none starting is the
+    /// error.
+    pub fn run_on(&self, workers: usize, job: impl Fn(usize) + Sync) -> std::io::Result<()> {
+        let job = &job;
+        std::thread::scope(|scope| {
+            let mut started = 0;
+            let mut first_error = None;
+            for k in 0..workers.max(1) {
+                let worker = std::thread::Builder::new()
+                    .name(format!("worker-{k}"))
+                    .spawn_scoped(scope, move || {
+                        while let Some(i) = self.next_job() {
+                            let _finished = Finished(self, i);
+                            job(i);
+                        }
+                    });
+                match worker {
+                    Ok(_) => started += 1,
+                    Err(e) => {
+                        first_error.get_or_insert(e);
+                    }
+                }
+            }
+            match (started, first_error) {
+                (0, Some(e)) => Err(e),
+                _ => Ok(()),
+            }
+        })
+    }
+
     fn lock(&self) -> std::sync::MutexGuard<'_, Schedule> {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// Tells a dispatch a job is over when dropped, however the job ends.
+struct Finished<'a>(&'a Dispatch, usize);
+
+impl Drop for Finished<'_> {
+    fn drop(&mut self) {
+        self.0.finished(self.1);
     }
 }
 
@@ -593,5 +634,36 @@ mod tests {
         assert_eq!(s.next(19.0), Next::Start(3));
         assert_eq!(s.next(19.0), Next::Done);
         assert_eq!(s.largest_concurrent_mb(), 6500.0);
+    }
+
+    #[test]
+    fn worker_threads_run_every_job_once_within_the_budget() {
+        let needs: Vec<Needs> = (0..40)
+            .map(|i| Needs {
+                seconds: 1.0,
+                memory_mb: if i % 4 == 0 { 600.0 } else { 100.0 },
+            })
+            .collect();
+        let jobs: Vec<Extraction> = vec![None; needs.len()];
+        let d = Dispatch::scheduled(Schedule::new::<()>(&jobs, &[], &needs, Some(1000.0)));
+        let held = std::sync::Mutex::new((0.0f64, 0.0f64));
+        let ran = std::sync::Mutex::new(Vec::new());
+        d.run_on(4, |i| {
+            {
+                let mut h = held.lock().unwrap();
+                h.0 += needs[i].memory_mb;
+                h.1 = h.1.max(h.0);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+            held.lock().unwrap().0 -= needs[i].memory_mb;
+            ran.lock().unwrap().push(i);
+        })
+        .unwrap();
+        let mut ran = ran.into_inner().unwrap();
+        ran.sort_unstable();
+        assert_eq!(ran, (0..40).collect::<Vec<_>>());
+        let largest = held.into_inner().unwrap().1;
+        assert!(largest <= 1000.0, "{largest} MB held at once");
+        assert!(d.largest_concurrent_mb() <= 1000.0);
     }
 }

@@ -184,9 +184,9 @@ pub enum HarnessError {
     /// The vision pipeline failed.
     #[error(transparent)]
     Vision(#[from] VisionError),
-    /// The sweep's thread pool could not start.
-    #[error("the sweep's thread pool: {0}")]
-    ThreadPool(#[from] rayon::ThreadPoolBuildError),
+    /// None of the sweep's worker threads could start.
+    #[error("the sweep's worker threads could not start: {0}")]
+    Workers(#[source] std::io::Error),
     /// Writing results failed, so the sweep stopped.
     #[error(
         "writing results failed, so the sweep stopped: {message} (the jobs saved before it are \
@@ -252,7 +252,7 @@ impl HarnessError {
             | HarnessError::Write(_)
             | HarnessError::Json(_)
             | HarnessError::Vision(_)
-            | HarnessError::ThreadPool(_)
+            | HarnessError::Workers(_)
             | HarnessError::WriteStopped { .. }
             | HarnessError::IsolatedMismatch { .. }
             | HarnessError::ShapeCount { .. }

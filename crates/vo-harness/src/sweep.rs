@@ -1,4 +1,4 @@
-//! A sweep: plan the jobs of a [`BenchConfig`] ([`crate::plan`]), run them on a rayon pool (all
+//! A sweep: plan the jobs of a [`BenchConfig`] ([`crate::plan`]), run them on worker threads (all
 //! of them, or one shard of a cluster run: [`crate::shard`]), stream the records,
 //! resume after a kill, aggregate ([`crate::summary`]).
 //!
@@ -141,7 +141,7 @@ fn open_datasets(
 /// How to run a sweep.
 #[derive(Debug, Clone, Default)]
 pub struct SweepOptions {
-    /// rayon workers (OpenCV at one thread each).
+    /// Worker threads (OpenCV at one thread each).
     pub jobs: usize,
     /// Continue the run in the folder: skip the jobs that have a record.
     pub resume: bool,
@@ -368,9 +368,6 @@ pub fn run_sweep_with(
     }
 
     vo_vision::set_threads(1)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.jobs.max(1))
-        .build()?;
     let bar = if options.progress {
         indicatif::ProgressBar::new(todo.len() as u64)
     } else {
@@ -475,7 +472,6 @@ pub fn run_sweep_with(
     let workers = options.jobs.max(1);
     let run_one = |index: usize| {
         let job = todo[index];
-        let _finished = Finished(&dispatch, index);
         if write_error
             .lock()
             .unwrap_or_else(|p| p.into_inner())
@@ -574,15 +570,9 @@ pub fn run_sweep_with(
         }
         bar.inc(1);
     };
-    pool.scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|_| {
-                while let Some(index) = dispatch.next_job() {
-                    run_one(index);
-                }
-            });
-        }
-    });
+    dispatch
+        .run_on(workers, run_one)
+        .map_err(HarnessError::Workers)?;
     bar.finish_and_clear();
     if let Some(m) = &mut memory {
         m.largest_concurrent_mb = dispatch.largest_concurrent_mb();
@@ -662,15 +652,6 @@ fn extractions(config: &BenchConfig, ds: &Datasets, jobs: &[&PlannedJob]) -> Vec
             JobSpec::Image(_) => None,
         })
         .collect()
-}
-
-/// Tells the dispatch a job is over when dropped, however the job ends.
-struct Finished<'a>(&'a Dispatch, usize);
-
-impl Drop for Finished<'_> {
-    fn drop(&mut self) {
-        self.0.finished(self.1);
-    }
 }
 
 /// `isolate`: the probe for memory measured alone, and the folder the config's paths are

@@ -94,7 +94,7 @@ impl ShardControl {
 /// How a sweep is run: the flags `sweep` and `reproduce` share.
 #[derive(clap::Args)]
 pub struct RunControl {
-    /// Parallel jobs (rayon workers, OpenCV at one thread each). Default: the number of cores.
+    /// Parallel jobs (worker threads, OpenCV at one thread each). Default: the number of cores.
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Continue an interrupted run: skip the jobs whose records exist in the run folder.

@@ -178,15 +178,6 @@ struct OverlayJob {
     degradation: usize,
 }
 
-/// Tells a dispatch its job is over when dropped.
-struct Done<'a>(&'a vo_harness::dispatch::Dispatch, usize);
-
-impl Drop for Done<'_> {
-    fn drop(&mut self) {
-        self.0.finished(self.1);
-    }
-}
-
 /// Writes the overlays of the paper's Figs. 2, 3, 4 and 7 into `dir`, for the first scene of
 /// the first recorded dataset: every detector at native size (Fig. 2), ORB and KAZE at every
 /// resolution the experiments use (Figs. 3–4), GFTT under every degradation (Fig. 7). The
@@ -360,20 +351,11 @@ pub fn write_all(
             ),
         })
     };
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| {
-                while let Some(i) = dispatch.next_job() {
-                    // Its memory is free again however the drawing ends (a panic included), so
-                    // no other thread waits for it forever.
-                    let _done = Done(&dispatch, i);
-                    let result = draw(&jobs[i]);
-                    vo_harness::sysstat::release_free_memory();
-                    results.lock().unwrap_or_else(|p| p.into_inner())[i] = Some(result);
-                }
-            });
-        }
-    });
+    dispatch.run_on(threads, |i| {
+        let result = draw(&jobs[i]);
+        vo_harness::sysstat::release_free_memory();
+        results.lock().unwrap_or_else(|p| p.into_inner())[i] = Some(result);
+    })?;
     results
         .into_inner()
         .unwrap_or_else(|p| p.into_inner())
