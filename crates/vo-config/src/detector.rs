@@ -5,11 +5,15 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::external::{
+    register, register_name, ExternalDescriptorKind, ExternalDetector, ExternalId, EXTERNAL_PREFIX,
+};
 use crate::{Validate, Validator};
 
-/// A keypoint detector.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+/// A keypoint detector. Configs and records name it by [`DetectorKind::name`]; an external
+/// detector also by its object (`{"detector": "external", "name": …, "command": …}`,
+/// [`crate::ExternalDetector`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum DetectorKind {
     /// FAST corners (Rosten & Drummond).
     Fast,
@@ -27,6 +31,9 @@ pub enum DetectorKind {
     Sift,
     /// XFeat (Potje et al., CVPR 2024), a learned detector: not in the paper.
     Xfeat,
+    /// A program speaking the detector protocol (`docs/external-detectors.md`): not in the
+    /// paper.
+    External(ExternalId),
 }
 
 impl DetectorKind {
@@ -56,6 +63,7 @@ impl DetectorKind {
             Self::Akaze => "akaze",
             Self::Sift => "sift",
             Self::Xfeat => "xfeat",
+            Self::External(id) => id.qualified_name(),
         }
     }
 
@@ -71,6 +79,7 @@ impl DetectorKind {
             Self::Akaze => "AKAZE",
             Self::Sift => "SIFT",
             Self::Xfeat => "XFeat",
+            Self::External(id) => id.label(),
         }
     }
 
@@ -98,6 +107,15 @@ impl DetectorKind {
             Self::Akaze => DescriptorKind::Akaze,
             Self::Sift => DescriptorKind::Sift,
             Self::Xfeat => DescriptorKind::Xfeat,
+            Self::External(id) => DescriptorKind::External(id),
+        }
+    }
+
+    /// The external detector's index, if it is one.
+    pub fn external(self) -> Option<ExternalId> {
+        match self {
+            Self::External(id) => Some(id),
+            _ => None,
         }
     }
 }
@@ -110,20 +128,56 @@ impl std::fmt::Display for DetectorKind {
 
 impl std::str::FromStr for DetectorKind {
     type Err = String;
+    /// A built-in detector's name, or `external:NAME` (registered by name when it is new).
     fn from_str(s: &str) -> Result<Self, String> {
+        if let Some(name) = s.strip_prefix(EXTERNAL_PREFIX) {
+            return register_name(name).map(Self::External);
+        }
         let lower = s.to_ascii_lowercase();
         Self::ALL
             .into_iter()
             .find(|d| d.name() == lower)
             .ok_or_else(|| {
-                format!("unknown detector {s:?} (fast, gftt, orb, brisk, kaze, akaze, sift, xfeat)")
+                format!("unknown detector {s:?} (fast, gftt, orb, brisk, kaze, akaze, sift, xfeat, external:NAME)")
             })
     }
 }
 
+impl Serialize for DetectorKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for DetectorKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Named;
+        impl<'de> serde::de::Visitor<'de> for Named {
+            type Value = DetectorKind;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a detector name, or an external detector's object")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<DetectorKind, E> {
+                v.parse().map_err(E::custom)
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<DetectorKind, A::Error> {
+                let spec = ExternalDetector::deserialize(
+                    serde::de::value::MapAccessDeserializer::new(map),
+                )?;
+                register(spec)
+                    .map(DetectorKind::External)
+                    .map_err(serde::de::Error::custom)
+            }
+        }
+        d.deserialize_any(Named)
+    }
+}
+
 /// A keypoint descriptor.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum DescriptorKind {
     /// ORB's rotated BRIEF (binary, 32 bytes).
     Orb,
@@ -137,6 +191,8 @@ pub enum DescriptorKind {
     Sift,
     /// XFeat's 64 L2-normalised floats.
     Xfeat,
+    /// An external detector's own descriptor (binary or float, as its handshake declares).
+    External(ExternalId),
 }
 
 impl DescriptorKind {
@@ -159,12 +215,19 @@ impl DescriptorKind {
             Self::Akaze => "akaze",
             Self::Sift => "sift",
             Self::Xfeat => "xfeat",
+            Self::External(id) => id.qualified_name(),
         }
     }
 
-    /// Binary descriptors compare by Hamming distance, the others by L2.
+    /// Binary descriptors compare by Hamming distance, the others by L2 (an external
+    /// descriptor as its config states or its handshake declared; float before either).
     pub fn is_binary(self) -> bool {
-        matches!(self, Self::Orb | Self::Brisk | Self::Akaze)
+        match self {
+            Self::External(id) => id
+                .descriptor()
+                .is_some_and(|d| d.kind == ExternalDescriptorKind::Binary),
+            _ => matches!(self, Self::Orb | Self::Brisk | Self::Akaze),
+        }
     }
 }
 
@@ -174,9 +237,26 @@ impl std::fmt::Display for DescriptorKind {
     }
 }
 
+impl Serialize for DescriptorKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for DescriptorKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = <std::borrow::Cow<'de, str>>::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 impl std::str::FromStr for DescriptorKind {
     type Err = String;
+    /// A built-in descriptor's name, or `external:NAME` (an external detector's own).
     fn from_str(s: &str) -> Result<Self, String> {
+        if let Some(name) = s.strip_prefix(EXTERNAL_PREFIX) {
+            return register_name(name).map(Self::External);
+        }
         let lower = s.to_ascii_lowercase();
         Self::ALL
             .into_iter()

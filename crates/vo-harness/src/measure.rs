@@ -316,6 +316,8 @@ pub(crate) struct StereoSection {
     pub detect_ms: f64,
     pub describe_ms: f64,
     pub match_ms: f64,
+    /// An external detector's own time, both images (ms).
+    pub external_detector_ms: Option<f64>,
 }
 
 /// The timed section: the same work whether measured in the sweep or alone in a process of
@@ -330,6 +332,7 @@ pub(crate) fn stereo_section(
     let kl = fx.detect(left)?;
     let kr = fx.detect(right)?;
     let detect_ms = ms(t);
+    let external_detector_ms = fx.take_external_detector_ms();
     let t = Instant::now();
     let (dl_kps, dl) = fx.describe(left, &kl)?;
     let (dr_kps, dr) = fx.describe(right, &kr)?;
@@ -347,6 +350,7 @@ pub(crate) fn stereo_section(
         detect_ms,
         describe_ms,
         match_ms,
+        external_detector_ms,
     })
 }
 
@@ -385,6 +389,7 @@ pub fn measure_image(
         detect_ms,
         describe_ms,
         match_ms,
+        external_detector_ms,
     } = result.unwrap_or_else(|| Err(VisionError::TimedSectionDidNotRun))?;
 
     let tol_y = config.stereo.inlier_row_tolerance_px as f32;
@@ -481,6 +486,7 @@ pub fn measure_image(
         detect_ms,
         describe_ms,
         match_ms,
+        external_detector_ms,
         described_left: dl_kps.len(),
         described_right: dr_kps.len(),
         stereo_matches: n_m,

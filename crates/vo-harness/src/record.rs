@@ -35,6 +35,10 @@ pub struct ImageMeasurement {
     pub describe_ms: f64,
     /// Stereo matching (ms).
     pub match_ms: f64,
+    /// An external detector's own time for both images, as it reported it (ms): `detect_ms`
+    /// minus this is the protocol's transport. Absent for the built-in detectors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external_detector_ms: Option<f64>,
     /// Left keypoints kept by the descriptor.
     pub described_left: usize,
     /// Right keypoints kept by the descriptor.

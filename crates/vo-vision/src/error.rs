@@ -109,6 +109,26 @@ pub enum VisionError {
         /// The detector asked for.
         detector: DetectorKind,
     },
+    /// An external detector could not start, broke the protocol, or failed on an image.
+    #[error("external detector {detector} ({command}), {image}: {problem}")]
+    External {
+        /// `external:NAME`.
+        detector: String,
+        /// Its command line.
+        command: String,
+        /// The image it was given ("image 3 (1241×376 gray)"), or "its start".
+        image: String,
+        /// What was wrong.
+        problem: String,
+    },
+    /// An external detector's descriptor was asked for keypoints of another detector.
+    #[error("{descriptor} describes only the keypoints it detected itself in the same image (asked for {detector}'s)")]
+    ExternalDescriptorAlone {
+        /// The descriptor.
+        descriptor: DescriptorKind,
+        /// The other detector.
+        detector: DetectorKind,
+    },
     /// A thread running part of a frame's work in parallel panicked.
     #[error("the {stage} thread panicked")]
     WorkerPanicked {

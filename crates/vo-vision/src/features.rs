@@ -13,6 +13,7 @@ use vo_config::{DescriptorKind, DetectorKind, DetectorParams, Diffusivity, FastT
 use vo_dataset::GrayImage;
 
 use crate::convert::{gray_as_mat, keypoints_from_cv, keypoints_to_cv};
+use crate::external::{self, ExternalDetectorProcess, ExternalReply};
 pub use crate::keypoint::{Descriptors, Keypoint};
 use crate::VisionError;
 
@@ -64,6 +65,9 @@ pub struct Extraction {
     pub detect_ms: f64,
     /// Description (and copying the result out); 0 with a native descriptor.
     pub describe_ms: f64,
+    /// An external detector's own time for the image, as it reported it (ms); the rest of
+    /// `detect_ms` is the protocol's transport. `None` for the built-in detectors.
+    pub external_detector_ms: Option<f64>,
 }
 
 fn ms_since(t: Instant) -> f64 {
@@ -85,17 +89,51 @@ fn xfeat_threads() -> usize {
     }
 }
 
-/// What runs a detector or descriptor: an OpenCV algorithm, or the XFeat network.
+/// What runs a detector or descriptor: an OpenCV algorithm, the XFeat network, or an external
+/// detector's process (`None` only while it is being handed back).
 enum Engine {
     OpenCv(Ptr<Feature2D>),
     Xfeat {
         net: Box<vo_xfeat::XFeat>,
         params: vo_xfeat::DetectParams,
     },
+    External(ExternalEngine),
+}
+
+/// An external detector's process, and its last replies: the protocol answers keypoints and
+/// descriptors at once, so describing the keypoints it just detected in an image (the
+/// harness's detect-then-describe sections) reads them from there.
+struct ExternalEngine {
+    /// `None` after a fault, until the next image starts a new process.
+    process: Option<ExternalDetectorProcess>,
+    recent: Vec<(GrayImage, ExternalReply)>,
+    /// The detector's own reported time since [`FeatureExtractor::take_external_detector_ms`]
+    /// last read it (ms).
+    reported_ms: f64,
+}
+
+/// Replies kept for describing: the left and the right image of a stereo pair.
+const EXTERNAL_REPLIES_KEPT: usize = 2;
+
+impl Drop for ExternalEngine {
+    /// A healthy external detector goes back to its thread for the next job.
+    fn drop(&mut self) {
+        if let Some(p) = self.process.take() {
+            external::checkin(p);
+        }
+    }
 }
 
 impl Engine {
     fn new(kind: DetectorKind, params: &DetectorParams) -> Result<Self, VisionError> {
+        if let DetectorKind::External(id) = kind {
+            // Started here, in the thread that creates the extractor (see external::checkin).
+            return Ok(Self::External(ExternalEngine {
+                process: Some(external::checkout(id)?),
+                recent: Vec::new(),
+                reported_ms: 0.0,
+            }));
+        }
         if kind != DetectorKind::Xfeat {
             return Ok(Self::OpenCv(create(kind, params)?));
         }
@@ -160,6 +198,12 @@ impl FeatureExtractor {
         params: &DetectorParams,
     ) -> Result<Self, VisionError> {
         let same_algorithm = detector.name() == descriptor.name();
+        if matches!(descriptor, DescriptorKind::External(_)) && !same_algorithm {
+            return Err(VisionError::ExternalDescriptorAlone {
+                descriptor,
+                detector,
+            });
+        }
         let detector_engine = Engine::new(detector, params)?;
         let descriptor_engine = if same_algorithm {
             None
@@ -185,6 +229,26 @@ impl FeatureExtractor {
         self.descriptor_kind
     }
 
+    /// An external detector's process id while one runs for this extractor (a process that
+    /// faulted is gone, and a new one starts at the next image).
+    pub fn external_process_id(&self) -> Option<u32> {
+        match &self.detector {
+            Engine::External(ExternalEngine {
+                process: Some(p), ..
+            }) => Some(p.pid()),
+            _ => None,
+        }
+    }
+
+    /// The external detector's own reported time since this was last called (ms); `None` for
+    /// the built-in detectors.
+    pub fn take_external_detector_ms(&mut self) -> Option<f64> {
+        match &mut self.detector {
+            Engine::External(e) => Some(std::mem::take(&mut e.reported_ms)),
+            _ => None,
+        }
+    }
+
     /// Detects keypoints in a grayscale image.
     pub fn detect(&mut self, image: &GrayImage) -> Result<Vec<Keypoint>, VisionError> {
         match &mut self.detector {
@@ -204,7 +268,44 @@ impl FeatureExtractor {
                 }
                 Ok(xfeat_keypoints(&features))
             }
+            Engine::External(_) => Ok(self.external_detect(image)?.keypoints),
         }
+    }
+
+    /// One image through the external detector; a process that faulted is dropped (killed),
+    /// so the next job starts a new one.
+    fn external_detect(&mut self, image: &GrayImage) -> Result<ExternalReply, VisionError> {
+        let Engine::External(engine) = &mut self.detector else {
+            return Err(VisionError::NotOpenCv {
+                detector: self.detector_kind,
+            });
+        };
+        let slot = &mut engine.process;
+        let process = match slot {
+            Some(p) => p,
+            None => slot.insert(external::checkout(match self.detector_kind {
+                DetectorKind::External(id) => id,
+                other => return Err(VisionError::NotOpenCv { detector: other }),
+            })?),
+        };
+        let mut reply = process.detect(image);
+        for _ in 1..self.repeat_detection {
+            if reply.is_err() {
+                break;
+            }
+            reply = process.detect(image);
+        }
+        match &reply {
+            Err(_) => *slot = None,
+            Ok(r) => {
+                engine.reported_ms += r.detector_ms;
+                if engine.recent.len() >= EXTERNAL_REPLIES_KEPT {
+                    engine.recent.remove(0);
+                }
+                engine.recent.push((image.clone(), r.clone()));
+            }
+        }
+        reply
     }
 
     /// Whether the descriptor is the detector's own algorithm (ORB, BRISK, KAZE, AKAZE, SIFT,
@@ -229,6 +330,16 @@ impl FeatureExtractor {
     /// the steps as a caller pays for them.
     pub fn extract(&mut self, image: &GrayImage) -> Result<Extraction, VisionError> {
         let start = Instant::now();
+        if matches!(self.detector, Engine::External(_)) && self.descriptor.is_none() {
+            let reply = self.external_detect(image)?;
+            return Ok(Extraction {
+                keypoints: reply.keypoints,
+                descriptors: reply.descriptors,
+                detect_ms: ms_since(start),
+                describe_ms: 0.0,
+                external_detector_ms: Some(reply.detector_ms),
+            });
+        }
         let (keypoints, descriptors, detect_ms) = self.extract_untimed(image)?;
         let total_ms = ms_since(start);
         let (detect_ms, describe_ms) = match detect_ms {
@@ -240,6 +351,7 @@ impl FeatureExtractor {
             descriptors,
             detect_ms,
             describe_ms,
+            external_detector_ms: None,
         })
     }
 
@@ -301,6 +413,10 @@ impl FeatureExtractor {
                 let descriptors = Descriptors::from_mat(&desc, self.descriptor_kind)?;
                 (keypoints, descriptors, Some(detect_ms))
             }
+            (Engine::External(_), false) => {
+                let reply = self.external_detect(image)?;
+                (reply.keypoints, reply.descriptors, None)
+            }
             (_, true) => {
                 let detected = self.detect(image)?;
                 let detect_ms = ms_since(start);
@@ -327,6 +443,16 @@ impl FeatureExtractor {
     ) -> Result<(Vec<Keypoint>, Descriptors), VisionError> {
         let engine = self.descriptor.as_mut().unwrap_or(&mut self.detector);
         match engine {
+            Engine::External(e) => e
+                .recent
+                .iter()
+                .rev()
+                .find(|(seen, reply)| seen == image && reply.keypoints == keypoints)
+                .map(|(_, reply)| (reply.keypoints.clone(), reply.descriptors.clone()))
+                .ok_or(VisionError::ExternalDescriptorAlone {
+                    descriptor: self.descriptor_kind,
+                    detector: self.detector_kind,
+                }),
             Engine::Xfeat { net, .. } => {
                 let points: Vec<(f32, f32)> = keypoints.iter().map(|k| (k.x, k.y)).collect();
                 let data = if points.is_empty() {
@@ -366,6 +492,7 @@ fn descriptor_as_detector(d: DescriptorKind) -> DetectorKind {
         DescriptorKind::Akaze => DetectorKind::Akaze,
         DescriptorKind::Sift => DetectorKind::Sift,
         DescriptorKind::Xfeat => DetectorKind::Xfeat,
+        DescriptorKind::External(id) => DetectorKind::External(id),
     }
 }
 
@@ -445,10 +572,8 @@ fn create(kind: DetectorKind, p: &DetectorParams) -> Result<Ptr<Feature2D>, Visi
             p.sift.sigma,
         )?
         .into(),
-        DetectorKind::Xfeat => {
-            return Err(VisionError::NotOpenCv {
-                detector: DetectorKind::Xfeat,
-            })
+        DetectorKind::Xfeat | DetectorKind::External(_) => {
+            return Err(VisionError::NotOpenCv { detector: kind })
         }
     })
 }

@@ -13,6 +13,7 @@
 pub mod bench;
 pub mod convert;
 mod error;
+pub mod external;
 pub mod features;
 pub mod jpeg;
 pub mod keypoint;

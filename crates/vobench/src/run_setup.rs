@@ -46,3 +46,31 @@ pub fn create_output_folders(outputs: &[Option<&Path>]) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Gives the external detector among `detectors` the command `--detector-command` names (split
+/// into words as a POSIX shell would, without running one); refuses the flag without exactly
+/// one external detector.
+pub fn attach_detector_command(
+    detectors: &[vo_config::DetectorKind],
+    command: Option<&str>,
+) -> anyhow::Result<()> {
+    let Some(command) = command else {
+        return Ok(());
+    };
+    let external: Vec<_> = detectors.iter().filter_map(|d| d.external()).collect();
+    let [id] = external[..] else {
+        return Err(bad_input(anyhow::anyhow!(
+            "--detector-command is for one external detector (--detector external:NAME); {} given",
+            external.len()
+        )));
+    };
+    let words = shell_words::split(command)
+        .map_err(|e| bad_input(anyhow::anyhow!("--detector-command {command:?}: {e}")))?;
+    if words.is_empty() {
+        return Err(bad_input(anyhow::anyhow!("--detector-command is empty")));
+    }
+    let mut spec = (*id.spec()).clone();
+    spec.command = words;
+    vo_config::register(spec).map_err(|e| bad_input(anyhow::anyhow!("--detector-command: {e}")))?;
+    Ok(())
+}

@@ -78,6 +78,8 @@ pub(crate) struct MeasuredStereo {
     pub(crate) disparities: Vec<MeasuredDisparity>,
     pub(crate) detect_ms: f64,
     pub(crate) describe_ms: f64,
+    /// An external detector's own time, both images.
+    pub(crate) external_detector_ms: Option<f64>,
     /// Stereo matching and the disparity measurement.
     pub(crate) match_ms: f64,
 }
@@ -336,6 +338,7 @@ mod tests {
                 .collect(),
             detect_ms: 1.0,
             describe_ms: 0.0,
+            external_detector_ms: None,
             match_ms: 2.0,
         }
     }

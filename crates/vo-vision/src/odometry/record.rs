@@ -14,6 +14,10 @@ pub struct StageTimings {
     /// Detection in both images; for detectors with their native descriptor (one OpenCV
     /// `detectAndCompute` call per image) description is included here and `describe_ms` is 0.
     pub detect_ms: f64,
+    /// An external detector's own time for both images, as it reported it (ms): `detect_ms`
+    /// minus this is the protocol's transport. Absent for the built-in detectors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external_detector_ms: Option<f64>,
     /// Description in both images, for a descriptor other than the detector's own.
     pub describe_ms: f64,
     /// Matching the left image's features in the right image and triangulating them.

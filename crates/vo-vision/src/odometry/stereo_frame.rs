@@ -107,6 +107,7 @@ impl Extractors {
         let stereo = triangulate(config, rig, learnt_offset_px, &measured);
         timings.detect_ms = measured.detect_ms;
         timings.describe_ms = measured.describe_ms;
+        timings.external_detector_ms = measured.external_detector_ms;
         timings.stereo_match_ms = measured.match_ms + ms_since(t);
         timings.extraction_shared = hit;
         if hit {
@@ -165,6 +166,7 @@ impl Extractors {
             disparities,
             detect_ms: timings.detect_ms,
             describe_ms: timings.describe_ms,
+            external_detector_ms: timings.external_detector_ms,
             match_ms: ms_since(t),
         })
     }
@@ -200,6 +202,12 @@ impl Extractors {
                 timings.describe_ms = l.describe_ms + r.describe_ms;
                 ((l.keypoints, l.descriptors), (r.keypoints, r.descriptors))
             };
+        let reported = [Some(&mut self.left), self.right.as_mut()]
+            .into_iter()
+            .flatten()
+            .filter_map(|x| x.take_external_detector_ms())
+            .reduce(|a, b| a + b);
+        timings.external_detector_ms = reported;
         Ok((left, left_desc, right, right_desc))
     }
 }

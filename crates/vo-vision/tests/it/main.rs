@@ -6,6 +6,7 @@ mod common;
 mod degenerate_geometry;
 mod disparity_offset;
 mod euroc;
+mod external;
 mod frame_view;
 mod highway;
 mod jpeg;

@@ -35,9 +35,13 @@ pub struct Args {
     /// Repeats per detector and mode; medians over repeats are reported.
     #[arg(long, default_value_t = 5)]
     pub repeats: usize,
-    /// Detectors (comma-separated). Default: the paper's five.
+    /// Detectors (comma-separated; external:NAME for a program speaking the detector
+    /// protocol). Default: the paper's five.
     #[arg(long, value_delimiter = ',')]
     pub detectors: Option<Vec<DetectorKind>>,
+    /// The external detector's command (split as a shell would, not run by one).
+    #[arg(long, value_name = "COMMAND")]
+    pub detector_command: Option<String>,
     /// Also time each detector with the left and right extraction on two threads
     /// (`parallel_extraction`).
     #[arg(long)]
@@ -146,6 +150,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .detectors
         .clone()
         .unwrap_or_else(|| DetectorKind::PAPER.to_vec());
+    crate::run_setup::attach_detector_command(&detectors, args.detector_command.as_deref())?;
     let modes: &[bool] = if args.parallel {
         &[false, true]
     } else {

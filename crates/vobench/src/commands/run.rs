@@ -18,9 +18,15 @@ pub struct Args {
     pub dataset: DatasetArgs,
     #[command(flatten)]
     pub raw: RawRigArgs,
-    /// Detector: fast, gftt, orb, brisk, kaze, akaze, sift or xfeat.
-    #[arg(long, default_value = "orb")]
-    pub detector: DetectorKind,
+    /// Detector: fast, gftt, orb, brisk, kaze, akaze, sift, xfeat, or external:NAME (a program
+    /// speaking the detector protocol: docs/external-detectors.md). Default: the config's
+    /// (ORB without one).
+    #[arg(long)]
+    pub detector: Option<DetectorKind>,
+    /// The external detector's command (program and arguments, split as a shell would, not
+    /// run by one), for --detector external:NAME; a config may name it instead.
+    #[arg(long, value_name = "COMMAND")]
+    pub detector_command: Option<String>,
     /// Descriptor: orb, brisk, kaze, akaze, sift or xfeat. Default: the detector's own, ORB for
     /// FAST and GFTT.
     #[arg(long)]
@@ -137,7 +143,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
     }
     let mut config: OdometryConfig = load_config(args.config.as_ref())?;
-    config.detector = args.detector;
+    if let Some(detector) = args.detector {
+        config.detector = detector;
+    }
+    crate::run_setup::attach_detector_command(
+        &[config.detector],
+        args.detector_command.as_deref(),
+    )?;
     if args.descriptor.is_some() {
         config.descriptor = args.descriptor;
     }
@@ -214,7 +226,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             format!(
                 "{}, {} detector, {} descriptor",
                 seq.name(),
-                config.detector.to_string().to_uppercase(),
+                config.detector.label(),
                 config.descriptor().to_string().to_uppercase()
             ),
             config.detector.name(),
@@ -384,7 +396,7 @@ fn write_plots(
     use vo_plot::{Chart, Figure, Scale, SeriesStyle};
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let detector = config.detector.name();
-    let label = config.detector.to_string().to_uppercase();
+    let label = config.detector.label().to_string();
     let subtitle = format!(
         "{name}, {} frames, {label} detector, {} descriptor",
         records.len(),

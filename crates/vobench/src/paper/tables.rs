@@ -863,6 +863,7 @@ pub(crate) mod tests {
                 detect_ms: 4.0,
                 describe_ms: 1.0,
                 match_ms: 3.0,
+                external_detector_ms: None,
                 described_left: left,
                 described_right: right,
                 stereo_matches: matches,
