@@ -323,9 +323,16 @@ def _ordered(rows: List[Dict[str, Any]], leading: List[str]) -> pd.DataFrame:
     for c in ("in_paper", "external"):
         if c in df.columns:
             df[c] = df[c].astype(bool)
-    for c in ("trial", "repeat"):
-        if c in df.columns and df[c].notna().all():
-            df[c] = df[c].astype("int64")
+    # Whole-number job fields stay integers; where some rows lack them (a per-image job has
+    # no trial, a VO job no frame) they are pandas' nullable Int64.
+    for c in ("frame", "degradation_index", "repeat", "trial", "window_index", "window_first_frame",
+              "window_last_frame", "window_start", "window_frames", "frame_index", "sequence_frame"):
+        if c in df.columns:
+            col = df[c]
+            try:
+                df[c] = col.astype("int64") if col.notna().all() else col.astype("Int64")
+            except (TypeError, ValueError):
+                pass
     return df
 
 

@@ -5,6 +5,7 @@
 - xy: Nx2 keypoints (defaults for size, angle, response, octave), binary 32
 - empty: no keypoints
 - raise: raises on any image whose first pixel is 255, else as binary
+- fail: raises on every image
 - badkp: a keypoint outside the image
 - print: as binary, but prints to stdout (Python and file-descriptor level) first
 """
@@ -50,6 +51,8 @@ def detect(image):
         os.write(1, b"a write to fd 1 from the detector\n")
     if MODE == "empty":
         return np.empty((0, 2)), None
+    if MODE == "fail":
+        raise RuntimeError("this detector always fails")
     if MODE == "raise" and int(image.flat[0]) == 255:
         raise RuntimeError(f"boom on a {image.shape} image")
     if MODE == "badkp":

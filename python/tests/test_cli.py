@@ -1,0 +1,111 @@
+"""The CLI wrappers against the real binary (VOBENCH), skipped loudly without it."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+import vobench
+from conftest import DETECTORS, EXAMPLES, REPO
+
+KITTI = REPO / "crates" / "vo-dataset" / "testdata" / "kitti"
+POSES = KITTI / "poses" / "06.txt"
+
+
+@pytest.mark.needs_binary
+def test_eval_carried_poses_against_themselves():
+    result = vobench.eval(POSES, POSES, align="se3")
+    assert result["pairs"] == 11
+    assert result["ape"]["translation_m"]["rmse"] == pytest.approx(0.0, abs=1e-9)
+    assert result["alignment"]["mode"] == "se3"
+
+
+@pytest.mark.needs_binary
+def test_eval_missing_file_raises(tmp_path):
+    with pytest.raises(vobench.VobenchError) as e:
+        vobench.eval(tmp_path / "missing.txt", POSES)
+    err = e.value
+    assert err.exit_code not in (None, 0)
+    assert "missing.txt" in str(err) and str(err).startswith("vobench eval: ")
+    assert "error:" in err.stderr
+
+
+@pytest.mark.needs_binary
+def test_run_builtin_detector(tmp_path):
+    stats = vobench.run(detector="fast", out=tmp_path / "traj.txt", kitti=KITTI, sequence="06", first=0, last=2)
+    assert stats["summary"]["frames"] == 3 and stats["summary"]["median_frame_ms"] > 0
+    assert len(stats["frames"]) == 3
+    assert (tmp_path / "traj.txt").read_text().count("\n") == 3
+    t = vobench.trajectory(tmp_path / "traj.txt")
+    assert t.poses.shape == (3, 4, 4)
+
+
+@pytest.mark.needs_binary
+def test_run_bad_detector_raises(tmp_path):
+    with pytest.raises(vobench.VobenchError) as e:
+        vobench.run(detector="bogus", out=tmp_path / "t.txt")
+    assert e.value.exit_code == 2 and "unknown detector" in str(e.value)
+
+
+@pytest.mark.needs_binary
+def test_sweep_tiny(tmp_path):
+    config = {
+        "name": "tiny",
+        "seed": 7,
+        "datasets": [{"kitti_root": str(KITTI), "sequence": "06", "first": 0, "last": 2,
+                      "scenes": [{"label": "straight road", "frames": [0]}]}],
+        "detectors": [{"detector": "fast"}],
+        "resolutions": ["native"],
+        "degradations": [{"kind": "none"}],
+        "vo": {"enabled": True, "resolutions": ["native"]},
+    }
+    (tmp_path / "configs").mkdir()
+    path = tmp_path / "configs" / "tiny.json"
+    path.write_text(json.dumps(config))
+    summary = vobench.sweep(path, out=tmp_path / "run", jobs=1)
+    assert summary["run"] == "tiny" and summary["records"] == 2
+    df = vobench.load(tmp_path / "run")
+    assert sorted(df["type"]) == ["image", "vo"] and (df["status"] == "ok").all()
+    # without out=: the CLI's default folder, read from its output
+    summary2 = vobench.sweep(path, jobs=1, cwd=tmp_path)
+    assert summary2["records"] == 2
+    assert (tmp_path / "results" / "tiny" / "summary.json").is_file()
+
+
+def test_missing_binary_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("VOBENCH", str(tmp_path / "nope"))
+    with pytest.raises(vobench.VobenchError, match="VOBENCH=.* is not an executable"):
+        vobench.find_binary()
+
+
+@pytest.mark.needs_external
+@pytest.mark.parametrize("script", ["tiny_detector.py", "orb_detector.py"])
+def test_run_external_example_detector(tmp_path, script):
+    if script == "orb_detector.py":
+        pytest.importorskip("cv2")
+    name = {"tiny_detector.py": "external:tiny", "orb_detector.py": "external:orb-python"}[script]
+    stats = vobench.run(
+        detector=name,
+        detector_command=[sys.executable, str(EXAMPLES / script)],
+        out=tmp_path / "traj.txt",
+        kitti=KITTI,
+        first=0,
+        last=3,
+    )
+    assert len(stats["frames"]) == 4
+
+
+@pytest.mark.needs_external
+def test_run_external_detector_failure_raises(tmp_path):
+    with pytest.raises(vobench.VobenchError) as e:
+        vobench.run(
+            detector="external:test-fail",
+            detector_command=[sys.executable, str(DETECTORS / "modes.py"), "fail"],
+            out=tmp_path / "traj.txt",
+            kitti=KITTI, first=0, last=1,
+        )
+    assert e.value.exit_code != 0
+    assert "always fails" in str(e.value)  # the detector's own status-1 message
