@@ -75,3 +75,20 @@ def env_with_package() -> dict:
     src = str(PYTHON / "src")
     env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     return env
+
+
+@pytest.fixture
+def fake_vobench(tmp_path, monkeypatch) -> Path:
+    """VOBENCH pointing to tests/detectors/fake_vobench.py: a stand-in harness for
+    `run --detector external:`, so the Python side is tested end to end before the Rust side
+    lands. The package is put on PYTHONPATH for the detectors it starts."""
+    import sys
+
+    wrapper = tmp_path / "fake-bin" / "vobench"
+    wrapper.parent.mkdir()
+    wrapper.write_text(f'#!/bin/sh\nexec "{sys.executable}" "{DETECTORS / "fake_vobench.py"}" "$@"\n')
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("VOBENCH", str(wrapper))
+    src = str(PYTHON / "src")
+    monkeypatch.setenv("PYTHONPATH", src + (os.pathsep + os.environ["PYTHONPATH"] if os.environ.get("PYTHONPATH") else ""))
+    return wrapper

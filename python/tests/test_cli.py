@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -109,3 +110,30 @@ def test_run_external_detector_failure_raises(tmp_path):
         )
     assert e.value.exit_code != 0
     assert "always fails" in str(e.value)  # the detector's own status-1 message
+
+
+# ---------------------------------------------------------------------------------------------
+# The external path end to end against a stand-in harness (tests/detectors/fake_vobench.py)
+
+
+def test_run_external_through_fake_harness(fake_vobench, tmp_path):
+    # a script path with a space: the list is joined with shlex.join and split back
+    spaced = tmp_path / "my detectors"
+    spaced.mkdir()
+    script = spaced / "tiny detector.py"
+    script.write_text((EXAMPLES / "tiny_detector.py").read_text())
+    assert vobench.cli.supports_external_detectors()
+    stats = vobench.run(detector="external:tiny", detector_command=[sys.executable, str(script)],
+                        out=tmp_path / "traj.txt", first=0, last=2)
+    assert stats["detector_command"] == [sys.executable, str(script)]
+    assert stats["summary"]["frames"] == 3 and stats["summary"]["mean_keypoints_left"] > 50
+    assert all(f["external_detector_ms"] > 0 for f in stats["frames"])
+
+
+def test_run_external_failure_through_fake_harness(fake_vobench, tmp_path):
+    with pytest.raises(vobench.VobenchError) as e:
+        vobench.run(detector="external:test-fail",
+                    detector_command=f"{shlex.quote(sys.executable)} {shlex.quote(str(DETECTORS / 'modes.py'))} fail",
+                    out=tmp_path / "traj.txt")
+    assert e.value.exit_code == 1
+    assert "RuntimeError: this detector always fails" in str(e.value)

@@ -22,15 +22,19 @@ from vobench import detector as vd
 class FakeHarness:
     """Starts a detector script and speaks the harness's side."""
 
-    def __init__(self, mode: str, env: dict):
+    def __init__(self, mode: str, env: dict, argv=None):
         self.proc = subprocess.Popen(
-            [sys.executable, str(DETECTORS / "modes.py"), mode],
+            argv or [sys.executable, str(DETECTORS / "modes.py"), mode],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             env={**env, "VOBENCH_DETECTOR_PROTOCOL": "1"},
         )
         self.sequence = 0
+
+    @classmethod
+    def for_script(cls, script, env: dict) -> "FakeHarness":
+        return cls("", env, [sys.executable, str(script)])
 
     def read(self, n: int) -> bytes:
         data = self.proc.stdout.read(n)
@@ -266,3 +270,34 @@ def test_protocol_cost_is_well_under_1_ms():
     assert size == 28 + 2000 * 24 + 2000 * 32
     print(f"\nprotocol cost per image (Python side, 1241x376 gray, 2000 kp, 32 B desc): {ms:.3f} ms")
     assert ms < 1.0, f"{ms:.3f} ms per image"
+
+
+# ---------------------------------------------------------------------------------------------
+# The examples, on a carried KITTI image, through the fake harness
+
+
+@pytest.mark.parametrize(
+    "script, name, kind, length",
+    [("tiny_detector.py", "tiny", "float", 64), ("orb_detector.py", "orb-python", "binary", 32)],
+)
+def test_example_detectors_answer_a_kitti_image(env_with_package, script, name, kind, length):
+    if script == "orb_detector.py":
+        pytest.importorskip("cv2")
+    from conftest import EXAMPLES, REPO
+    png = REPO / "crates" / "vo-dataset" / "testdata" / "kitti" / "sequences" / "06" / "image_0" / "000000.png"
+    cv2 = pytest.importorskip("cv2")
+    img = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    hx = FakeHarness.for_script(EXAMPLES / script, env_with_package)
+    hello = hx.handshake()
+    assert hello["name"] == name and hello["descriptor"]["kind"] == kind and hello["descriptor"]["length"] == length
+    hx.send(img)
+    r = hx.reply(length, 1 if kind == "binary" else 4)
+    assert r["status"] == 0, r.get("message")
+    assert 500 < r["n"] <= 10_000
+    h, w = img.shape
+    xy = np.array([k[:2] for k in r["keypoints"]])
+    assert (xy[:, 0] >= -0.5).all() and (xy[:, 0] <= w - 0.5).all() and (xy[:, 1] <= h - 0.5).all()
+    if kind == "float":
+        d = np.frombuffer(r["desc"], "<f4").reshape(r["n"], length)
+        assert np.allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-3)
+    assert hx.close()[0] == 0
