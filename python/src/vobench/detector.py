@@ -244,42 +244,47 @@ def keypoints_array(keypoints: Any) -> np.ndarray:
         )
     if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
         raise ValueError(f"keypoints must be numbers, got dtype {arr.dtype}")
-    out = np.empty((arr.shape[0], 6), dtype=np.float32)
-    out[:, :2] = arr[:, :2]
+    n = arr.shape[0]
     if arr.shape[1] == 2:
+        out = np.empty((n, 6), dtype=np.float32)
+        out[:, :2] = arr
         out[:, 2] = DEFAULT_SIZE
         out[:, 3] = DEFAULT_ANGLE
         out[:, 4] = DEFAULT_RESPONSE
         out.view(np.int32)[:, 5] = DEFAULT_OCTAVE
-    else:
-        out[:, 2:5] = arr[:, 2:5]
-        octave = arr[:, 5]
-        if octave.dtype.kind == "f":
-            if not np.all(np.isfinite(octave)):
-                raise ValueError("keypoint octaves must be finite")
-            octave = np.rint(octave)
-        if octave.size and (octave.min() < -(2**31) or octave.max() >= 2**31):
+        return out
+    out = np.array(arr, dtype=np.float32, order="C")  # a copy: the caller's array is left alone
+    octave = arr[:, 5]
+    if octave.dtype.kind in "iu":
+        if octave.min() < -(2**31) or octave.max() >= 2**31:
             raise ValueError("keypoint octaves must fit in int32")
-        out.view(np.int32)[:, 5] = octave.astype(np.int32)
+        out.view(np.int32)[:, 5] = octave
+    else:
+        with np.errstate(invalid="ignore"):
+            if not (np.abs(octave) < 2**31).all():  # NaN and infinities fail too
+                raise ValueError("keypoint octaves must be finite whole numbers that fit in int32")
+        out.view(np.int32)[:, 5] = np.rint(octave).astype(np.int32)
     return out
 
 
 def _keypoints_from_objects(seq: Sequence[Any]) -> np.ndarray:
-    n = len(seq)
-    floats = np.empty((n, 5), dtype=np.float64)
-    octave = np.empty(n, dtype=np.int64)
-    for i, k in enumerate(seq):
-        x, y = k.pt
-        floats[i, 0] = x
-        floats[i, 1] = y
-        floats[i, 2] = getattr(k, "size", DEFAULT_SIZE)
-        floats[i, 3] = getattr(k, "angle", DEFAULT_ANGLE)
-        floats[i, 4] = getattr(k, "response", DEFAULT_RESPONSE)
-        octave[i] = getattr(k, "octave", DEFAULT_OCTAVE)
-    out = np.empty((n, 6), dtype=np.float32)
-    out[:, :5] = floats
-    out.view(np.int32)[:, 5] = octave.astype(np.int32)
-    return out
+    first = seq[0]
+    if all(hasattr(first, a) for a in ("size", "angle", "response", "octave")):
+        # cv2.KeyPoint and alike: one pass, no per-attribute defaults
+        rows = [(k.pt[0], k.pt[1], k.size, k.angle, k.response, k.octave) for k in seq]
+    else:
+        rows = [
+            (
+                k.pt[0],
+                k.pt[1],
+                getattr(k, "size", DEFAULT_SIZE),
+                getattr(k, "angle", DEFAULT_ANGLE),
+                getattr(k, "response", DEFAULT_RESPONSE),
+                getattr(k, "octave", DEFAULT_OCTAVE),
+            )
+            for k in seq
+        ]
+    return keypoints_array(np.array(rows, dtype=np.float64))
 
 
 def _check_keypoints(kp: np.ndarray, width: int, height: int) -> None:
@@ -289,19 +294,27 @@ def _check_keypoints(kp: np.ndarray, width: int, height: int) -> None:
         raise ValueError(f"{n} keypoints: the protocol allows at most {MAX_KEYPOINTS}")
     if n == 0:
         return
-    f = kp[:, :5]
-    bad = ~np.isfinite(f).all(axis=1)
     x, y, size = kp[:, 0], kp[:, 1], kp[:, 2]
+    # Fast path: a few whole-array reductions (NaN fails every comparison).
     with np.errstate(invalid="ignore"):
+        if (
+            np.isfinite(kp[:, 2:5]).all()
+            and x.min() >= -0.5
+            and x.max() <= width - 0.5
+            and y.min() >= -0.5
+            and y.max() <= height - 0.5
+            and size.min() >= 0
+        ):
+            return
+        bad = ~np.isfinite(kp[:, :5]).all(axis=1)
         bad |= (x < -0.5) | (x > width - 0.5) | (y < -0.5) | (y > height - 0.5) | (size < 0)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        xi, yi, si, ai, ri = (float(v) for v in kp[i, :5])
-        raise ValueError(
-            f"keypoint {i} of {n} is invalid: x={xi}, y={yi}, size={si}, angle={ai}, "
-            f"response={ri} (x must be in [-0.5, {width - 0.5}], y in [-0.5, {height - 0.5}] "
-            "for this image, size finite and >= 0, angle and response finite)"
-        )
+    i = int(np.flatnonzero(bad)[0])
+    xi, yi, si, ai, ri = (float(v) for v in kp[i, :5])
+    raise ValueError(
+        f"keypoint {i} of {n} is invalid: x={xi}, y={yi}, size={si}, angle={ai}, "
+        f"response={ri} (x must be in [-0.5, {width - 0.5}], y in [-0.5, {height - 0.5}] "
+        "for this image, size finite and >= 0, angle and response finite)"
+    )
 
 
 def _descriptor_bytes(descriptors: Any, n: int, kind: str, length: int) -> bytes:
