@@ -8,8 +8,9 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    grid_settings, Degradation, DescriptorKind, DetectorKind, DetectorParams, GridError, ParamGrid,
-    SeverityGrid, StereoMatchParams, Validate, Validator,
+    grid_settings, register, Degradation, DescriptorKind, DetectorKind, DetectorParams,
+    ExternalDescriptor, ExternalDetector, GridError, ParamGrid, SeverityGrid, StereoMatchParams,
+    Validate, Validator, DEFAULT_EXTERNAL_STARTUP_TIMEOUT_MS, DEFAULT_EXTERNAL_TIMEOUT_MS,
 };
 
 /// The paper's Table 4 resolutions (width, height).
@@ -158,9 +159,12 @@ impl DatasetSpec {
     }
 }
 
-/// A detector, its parameter overrides and the descriptors to pair it with.
+/// A detector, its parameter overrides and the descriptors to pair it with. An external
+/// detector's entry names it with `"detector": "external"` and its keys beside the others
+/// (`name`, `command`, `descriptor`, `timeout_ms`, `startup_timeout_ms`:
+/// [`crate::ExternalDetector`]), and is written back the same way.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(try_from = "RawDetectorSpec", into = "RawDetectorSpec")]
 pub struct DetectorSpec {
     /// The detector.
     pub detector: DetectorKind,
@@ -172,6 +176,95 @@ pub struct DetectorSpec {
     /// setting (`{"threshold": [10, 20, 40]}`); empty: `params` alone.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub grid: ParamGrid,
+}
+
+/// [`DetectorSpec`] as JSON has it: the built-in detectors' keys, and an external detector's.
+#[derive(Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct RawDetectorSpec {
+    detector: String,
+    descriptors: Vec<DescriptorKind>,
+    params: DetectorParams,
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    grid: ParamGrid,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    name: Option<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    command: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    descriptor: Option<ExternalDescriptor>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    timeout_ms: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    startup_timeout_ms: Option<u64>,
+}
+
+impl Default for RawDetectorSpec {
+    fn default() -> Self {
+        DetectorSpec::default().into()
+    }
+}
+
+impl TryFrom<RawDetectorSpec> for DetectorSpec {
+    type Error = String;
+    fn try_from(raw: RawDetectorSpec) -> Result<Self, String> {
+        let external_keys = raw.name.is_some()
+            || !raw.command.is_empty()
+            || raw.descriptor.is_some()
+            || raw.timeout_ms.is_some()
+            || raw.startup_timeout_ms.is_some();
+        let detector = if raw.detector == "external" {
+            let name = raw
+                .name
+                .ok_or("an external detector (\"detector\": \"external\") needs \"name\"")?;
+            let mut spec = ExternalDetector::with_command(&name, raw.command);
+            spec.descriptor = raw.descriptor;
+            spec.timeout_ms = raw.timeout_ms.unwrap_or(DEFAULT_EXTERNAL_TIMEOUT_MS);
+            spec.startup_timeout_ms = raw
+                .startup_timeout_ms
+                .unwrap_or(DEFAULT_EXTERNAL_STARTUP_TIMEOUT_MS);
+            DetectorKind::External(register(spec)?)
+        } else if external_keys {
+            return Err(format!(
+                "name, command, descriptor, timeout_ms and startup_timeout_ms are for \"detector\": \"external\", not {:?}",
+                raw.detector
+            ));
+        } else {
+            raw.detector.parse()?
+        };
+        Ok(Self {
+            detector,
+            descriptors: raw.descriptors,
+            params: raw.params,
+            grid: raw.grid,
+        })
+    }
+}
+
+impl From<DetectorSpec> for RawDetectorSpec {
+    fn from(d: DetectorSpec) -> Self {
+        let external = d.detector.external().map(|id| id.spec());
+        let mut raw = Self {
+            detector: d.detector.name().to_string(),
+            descriptors: d.descriptors,
+            params: d.params,
+            grid: d.grid,
+            name: None,
+            command: Vec::new(),
+            descriptor: None,
+            timeout_ms: None,
+            startup_timeout_ms: None,
+        };
+        if let Some(spec) = external {
+            raw.detector = "external".into();
+            raw.name = Some(spec.name.clone());
+            raw.command = spec.command.clone();
+            raw.descriptor = spec.descriptor;
+            raw.timeout_ms = Some(spec.timeout_ms);
+            raw.startup_timeout_ms = Some(spec.startup_timeout_ms);
+        }
+        raw
+    }
 }
 
 impl Default for DetectorSpec {

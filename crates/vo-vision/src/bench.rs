@@ -78,6 +78,9 @@ pub fn bench_odometry(
         for (i, frame) in frames.iter().enumerate() {
             let f = floor_ms(&mut floor_extractor, &frame.left, &frame.right)?;
             let (_, record) = odometry.process(frame);
+            if let Some(fatal) = odometry.take_fatal_error() {
+                return Err(fatal);
+            }
             if i > 0 {
                 floor.push(f);
                 records.push(record);

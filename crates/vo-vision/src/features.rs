@@ -268,13 +268,19 @@ impl FeatureExtractor {
                 }
                 Ok(xfeat_keypoints(&features))
             }
-            Engine::External(_) => Ok(self.external_detect(image)?.keypoints),
+            Engine::External(_) => Ok(self.external_detect(image, true)?.keypoints),
         }
     }
 
     /// One image through the external detector; a process that faulted is dropped (killed),
     /// so the next job starts a new one.
-    fn external_detect(&mut self, image: &GrayImage) -> Result<ExternalReply, VisionError> {
+    /// With `keep_for_describe`, the reply is kept for [`Self::describe`] (a copy of the image
+    /// beside it: the detect-then-describe path only, not [`Self::extract`]'s).
+    fn external_detect(
+        &mut self,
+        image: &GrayImage,
+        keep_for_describe: bool,
+    ) -> Result<ExternalReply, VisionError> {
         let Engine::External(engine) = &mut self.detector else {
             return Err(VisionError::NotOpenCv {
                 detector: self.detector_kind,
@@ -297,6 +303,7 @@ impl FeatureExtractor {
         }
         match &reply {
             Err(_) => *slot = None,
+            Ok(r) if !keep_for_describe => engine.reported_ms += r.detector_ms,
             Ok(r) => {
                 engine.reported_ms += r.detector_ms;
                 if engine.recent.len() >= EXTERNAL_REPLIES_KEPT {
@@ -331,7 +338,7 @@ impl FeatureExtractor {
     pub fn extract(&mut self, image: &GrayImage) -> Result<Extraction, VisionError> {
         let start = Instant::now();
         if matches!(self.detector, Engine::External(_)) && self.descriptor.is_none() {
-            let reply = self.external_detect(image)?;
+            let reply = self.external_detect(image, false)?;
             return Ok(Extraction {
                 keypoints: reply.keypoints,
                 descriptors: reply.descriptors,
@@ -414,7 +421,7 @@ impl FeatureExtractor {
                 (keypoints, descriptors, Some(detect_ms))
             }
             (Engine::External(_), false) => {
-                let reply = self.external_detect(image)?;
+                let reply = self.external_detect(image, false)?;
                 (reply.keypoints, reply.descriptors, None)
             }
             (_, true) => {

@@ -266,6 +266,12 @@ fn run_frames(
                 let load_ms = t.elapsed().as_secs_f64() * 1e3;
                 let wanted = viewer.is_some().then_some(&mut view);
                 let (pose, mut record) = odometry.process_viewed(&frame, wanted);
+                if let Some(mut fatal) = odometry.take_fatal_error() {
+                    if let VisionError::External { image, .. } = &mut fatal {
+                        *image = format!("frame {}, {image}", dataset.frame_number(i));
+                    }
+                    return Err(fatal);
+                }
                 record.timings.load_ms = load_ms;
                 record.frame = dataset.frame_number(i);
                 if let Some(show) = viewer.as_mut() {

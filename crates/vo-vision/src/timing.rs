@@ -105,7 +105,13 @@ pub fn measure_stages(
     let mut out = StageSamples::default();
     for _ in 0..repeats {
         let mut odometry = StereoOdometry::new(config.clone(), *rig)?;
-        let records: Vec<_> = frames.iter().map(|f| odometry.process(f).1).collect();
+        let mut records = Vec::with_capacity(frames.len());
+        for f in frames {
+            records.push(odometry.process(f).1);
+            if let Some(fatal) = odometry.take_fatal_error() {
+                return Err(fatal);
+            }
+        }
         let all = |f: fn(&crate::StageTimings) -> f64| {
             median(records.iter().map(|r| f(&r.timings)).collect())
         };

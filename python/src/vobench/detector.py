@@ -260,9 +260,8 @@ def keypoints_array(keypoints: Any) -> np.ndarray:
             raise ValueError("keypoint octaves must fit in int32")
         out.view(np.int32)[:, 5] = octave
     else:
-        with np.errstate(invalid="ignore"):
-            if not (np.abs(octave) < 2**31).all():  # NaN and infinities fail too
-                raise ValueError("keypoint octaves must be finite whole numbers that fit in int32")
+        if not (np.abs(octave) < 2**31).all():  # NaN and infinities fail too
+            raise ValueError("keypoint octaves must be finite whole numbers that fit in int32")
         out.view(np.int32)[:, 5] = np.rint(octave).astype(np.int32)
     return out
 
@@ -295,17 +294,19 @@ def _check_keypoints(kp: np.ndarray, width: int, height: int) -> None:
     if n == 0:
         return
     x, y, size = kp[:, 0], kp[:, 1], kp[:, 2]
-    # Fast path: a few whole-array reductions (NaN fails every comparison).
+    # Fast path: a few whole-array reductions (NaN fails every comparison, and neither these
+    # reductions nor the comparisons warn on it, so no np.errstate: entering one costs more
+    # than the checks).
+    if (
+        x.min() >= -0.5
+        and x.max() <= width - 0.5
+        and y.min() >= -0.5
+        and y.max() <= height - 0.5
+        and size.min() >= 0
+        and np.isfinite(kp[:, 2:5]).all()
+    ):
+        return
     with np.errstate(invalid="ignore"):
-        if (
-            np.isfinite(kp[:, 2:5]).all()
-            and x.min() >= -0.5
-            and x.max() <= width - 0.5
-            and y.min() >= -0.5
-            and y.max() <= height - 0.5
-            and size.min() >= 0
-        ):
-            return
         bad = ~np.isfinite(kp[:, :5]).all(axis=1)
         bad |= (x < -0.5) | (x > width - 0.5) | (y < -0.5) | (y > height - 0.5) | (size < 0)
     i = int(np.flatnonzero(bad)[0])

@@ -133,14 +133,19 @@ impl ExternalDetectorProcess {
         }
         let counts =
             wire::parse_reply_counts(&counts, &self.descriptor).map_err(|p| fail(self, p))?;
-        let mut body = vec![0u8; counts.body_bytes(&self.descriptor)];
-        if let Err(e) = self.process.read_exact_by(&mut body, deadline) {
-            let problem = pipe_problem(&mut self.process, e, timeout_ms, "a reply's keypoints");
-            return Err(fail(self, problem));
+        let mut kp_bytes = vec![0u8; counts.keypoint_bytes()];
+        let mut desc_bytes = vec![0u8; counts.descriptor_bytes(&self.descriptor)];
+        for (buf, what) in [
+            (&mut kp_bytes, "a reply's keypoints"),
+            (&mut desc_bytes, "a reply's descriptors"),
+        ] {
+            if let Err(e) = self.process.read_exact_by(buf, deadline) {
+                let problem = pipe_problem(&mut self.process, e, timeout_ms, what);
+                return Err(fail(self, problem));
+            }
         }
         let n = counts.keypoints as usize;
-        let (kp_bytes, desc_bytes) = body.split_at(n * wire::KEYPOINT_BYTES);
-        let keypoints = wire::decode_keypoints(kp_bytes, n, image.width, image.height)
+        let keypoints = wire::decode_keypoints(&kp_bytes, n, image.width, image.height)
             .map_err(|p| fail(self, p))?;
         let descriptors =
             wire::decode_descriptors(desc_bytes, n, &self.descriptor).map_err(|p| fail(self, p))?;

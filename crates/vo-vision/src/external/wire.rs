@@ -147,14 +147,19 @@ pub struct ReplyCounts {
 }
 
 impl ReplyCounts {
-    /// Bytes of keypoints and descriptors that follow the header.
-    pub fn body_bytes(&self, descriptor: &ExternalDescriptor) -> usize {
+    /// Bytes of keypoints that follow the header.
+    pub fn keypoint_bytes(&self) -> usize {
+        self.keypoints as usize * KEYPOINT_BYTES
+    }
+
+    /// Bytes of descriptors that follow the keypoints.
+    pub fn descriptor_bytes(&self, descriptor: &ExternalDescriptor) -> usize {
         let row = self.descriptor_length as usize
             * match descriptor.kind {
                 ExternalDescriptorKind::Binary => 1,
                 ExternalDescriptorKind::Float => 4,
             };
-        self.keypoints as usize * (KEYPOINT_BYTES + row)
+        self.keypoints as usize * row
     }
 }
 
@@ -233,16 +238,19 @@ pub fn decode_keypoints(
 /// Decodes `count` descriptor rows of the handshake's kind and length (float rows must be
 /// finite).
 pub fn decode_descriptors(
-    b: &[u8],
+    mut b: Vec<u8>,
     count: usize,
     descriptor: &ExternalDescriptor,
 ) -> Result<Descriptors, String> {
     let length = descriptor.length as usize;
     match descriptor.kind {
-        ExternalDescriptorKind::Binary => Ok(Descriptors::Binary {
-            data: b[..count * length].to_vec(),
-            bytes_per_row: length,
-        }),
+        ExternalDescriptorKind::Binary => {
+            b.truncate(count * length);
+            Ok(Descriptors::Binary {
+                data: b,
+                bytes_per_row: length,
+            })
+        }
         ExternalDescriptorKind::Float => {
             let data: Vec<f32> = b[..count * length * 4]
                 .chunks_exact(4)
@@ -333,7 +341,10 @@ mod tests {
             parse_reply_counts(&b, &float64())
         };
         let ok = counts(10, 64, 1.5).unwrap();
-        assert_eq!(ok.body_bytes(&float64()), 10 * (24 + 256));
+        assert_eq!(
+            ok.keypoint_bytes() + ok.descriptor_bytes(&float64()),
+            10 * (24 + 256)
+        );
         assert!(counts(MAX_KEYPOINTS + 1, 64, 0.0)
             .unwrap_err()
             .contains("garbage"));
@@ -386,9 +397,9 @@ mod tests {
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        let e = decode_descriptors(&b, 2, &d).unwrap_err();
+        let e = decode_descriptors(b.clone(), 2, &d).unwrap_err();
         assert!(e.contains("descriptor 1") && e.contains("element 1"), "{e}");
-        let ok = decode_descriptors(&b[..8], 1, &d).unwrap();
+        let ok = decode_descriptors(b[..8].to_vec(), 1, &d).unwrap();
         assert_eq!(
             ok,
             Descriptors::Float {

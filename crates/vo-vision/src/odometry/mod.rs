@@ -65,6 +65,9 @@ pub struct StereoOdometry {
     /// The cache the frames' extractions are shared through, with this configuration's
     /// extraction fingerprint.
     shared: Option<(SharedExtraction, String)>,
+    /// An external detector's fault: unlike OpenCV's errors (a lost frame) it ends the run,
+    /// since a detector that broke the protocol has no answer for the next frame either.
+    fatal: Option<VisionError>,
 }
 
 impl StereoOdometry {
@@ -80,6 +83,7 @@ impl StereoOdometry {
             reference: None,
             prior: MotionPrior::default(),
             disparity_offset,
+            fatal: None,
             last_frame: None,
             last_image_hash: None,
             pose: Pose::identity(),
@@ -248,11 +252,21 @@ impl StereoOdometry {
                     .map(|((shared, _), key)| (shared.cache.as_ref(), key)),
             )
             .map_err(|e| {
-                (
+                let loss = (
                     LossCause::OpenCvError,
                     format!("feature extraction failed: {e}"),
-                )
+                );
+                if matches!(e, VisionError::External { .. }) {
+                    self.fatal = Some(e);
+                }
+                loss
             })
+    }
+
+    /// The fault that ends the run, if one happened (an external detector's): callers check
+    /// it after each frame and stop with it.
+    pub fn take_fatal_error(&mut self) -> Option<VisionError> {
+        self.fatal.take()
     }
 
     /// Moves the trajectory on by the frame's outcome (the tracked motion, or the motion prior

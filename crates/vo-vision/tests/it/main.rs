@@ -7,6 +7,7 @@ mod degenerate_geometry;
 mod disparity_offset;
 mod euroc;
 mod external;
+mod external_orb;
 mod frame_view;
 mod highway;
 mod jpeg;

@@ -167,16 +167,17 @@ impl<'a> Records<'a> {
     }
 
     /// Row or column labels of the detectors: the paper's five, then any other detector the
-    /// records hold (XFeat), in `DetectorKind::ALL` order.
+    /// records hold (XFeat, external ones), in `DetectorKind` order.
     pub fn detector_labels(&self) -> Vec<String> {
         let mut labels: Vec<String> = paper::DETECTORS.iter().map(|s| s.to_string()).collect();
-        for d in vo_config::DetectorKind::ALL {
-            let present = self.image.iter().any(|(j, _)| j.detector == d)
-                || self.vo.iter().any(|(j, _)| j.detector == d);
-            if present && !d.in_paper() {
-                labels.push(detector_label(d));
-            }
-        }
+        let present: std::collections::BTreeSet<vo_config::DetectorKind> = self
+            .image
+            .iter()
+            .map(|(j, _)| j.detector)
+            .chain(self.vo.iter().map(|(j, _)| j.detector))
+            .filter(|d| !d.in_paper())
+            .collect();
+        labels.extend(present.into_iter().map(detector_label));
         labels
     }
 
@@ -249,6 +250,8 @@ pub fn detector_label(d: vo_config::DetectorKind) -> String {
     match d {
         d if d.in_paper() => d.name().to_ascii_uppercase(),
         DetectorKind::Xfeat => format!("XFeat {BEYOND_THE_PAPER}"),
+        // external:NAME as it is: the label reads back as the detector (detector_of).
+        DetectorKind::External(_) => format!("{} {BEYOND_THE_PAPER}", d.name()),
         d => format!("{} {BEYOND_THE_PAPER}", d.name().to_ascii_uppercase()),
     }
 }
