@@ -99,4 +99,12 @@ CREDITS
     rm -rf "$tmp"
     trap - EXIT
 fi
+# The Python package (python/: external detectors' protocol loop, records as pandas tables) in
+# its own pinned venv (.venv-py; numpy 1.26 for opencv-python-headless 4.6, which the
+# Python-ORB comparison needs): README's test command runs its pytest suite and notebook.
+if command -v python3 >/dev/null 2>&1; then
+    "$(dirname "$0")/python-setup.sh"
+else
+    echo "setup: python3 not found; the Python package is not installed and its tests will skip" >&2
+fi
 echo "setup: done"

@@ -137,3 +137,19 @@ def test_run_external_failure_through_fake_harness(fake_vobench, tmp_path):
                     out=tmp_path / "traj.txt")
     assert e.value.exit_code == 1
     assert "RuntimeError: this detector always fails" in str(e.value)
+
+
+@pytest.mark.needs_external
+def test_a_detector_that_finds_nothing_loses_frames_and_the_run_goes_on(tmp_path):
+    pytest.importorskip("cv2")
+    # Frames 0-2 (images 0-5) tracked, frames 3-5 find nothing.
+    stats = vobench.run(
+        detector="external:orb-then-nothing",
+        detector_command=[sys.executable, str(DETECTORS / "orb_then_nothing.py"), "6"],
+        out=tmp_path / "traj.txt",
+        kitti=KITTI, first=0, last=5,
+    )
+    frames = stats["frames"]
+    assert [f["status"] for f in frames[:3]] == ["initial", "ok", "ok"]
+    assert all(f["status"] == "lost" and f["keypoints_left"] == 0 for f in frames[3:]), frames[3:]
+    assert len((tmp_path / "traj.txt").read_text().splitlines()) == 6

@@ -43,9 +43,10 @@ impl ExternalDetectorProcess {
         let spec = id.spec();
         let fail = |problem: String| external_error(&spec, "its start", problem);
         if spec.command.is_empty() {
-            return Err(fail(format!(
+            return Err(fail(
                 "no command is known for it: give one in the config (\"command\": [...]) or with --detector-command"
-            )));
+                    .to_string(),
+            ));
         }
         let mut process = DetectorProcess::spawn(&spec.command)
             .map_err(|e| fail(format!("cannot start {:?}: {e}", spec.command[0])))?;

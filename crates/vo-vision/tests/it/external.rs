@@ -51,13 +51,10 @@ fn image() -> GrayImage {
 }
 
 fn alive(pid: u32) -> bool {
-    // A zombie is dead for this purpose: it runs nothing.
+    // A zombie is dead for this purpose: it runs nothing. The state follows the command's
+    // closing parenthesis (a command may hold spaces).
     std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| {
-            !s.split_whitespace()
-                .nth(2)
-                .is_some_and(|state| state == "Z")
-        })
+        .map(|s| !s[s.rfind(')').map_or(0, |i| i + 2)..].starts_with('Z'))
         .unwrap_or(false)
 }
 
