@@ -250,7 +250,7 @@ fn an_external_descriptor_describes_only_its_own_detector() {
     .unwrap()
     .to_string();
     assert!(
-        err.contains("external:proto-own describes only its own"),
+        err.contains("external:proto-own describes only the keypoints it detected itself"),
         "{err}"
     );
     // Its keypoints with an OpenCV descriptor work.
