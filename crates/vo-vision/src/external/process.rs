@@ -147,8 +147,13 @@ impl DetectorProcess {
         self.child.id()
     }
 
-    /// Writes every buffer, in order, by the deadline.
+    /// Writes every buffer, in order, by the deadline. A detector that died gives
+    /// [`PipeError::Closed`], never a SIGPIPE (see [`without_sigpipe`]).
     pub fn write_all_by(&mut self, bufs: &[&[u8]], deadline: Instant) -> Result<(), PipeError> {
+        without_sigpipe(|| self.write_all_unguarded(bufs, deadline))
+    }
+
+    fn write_all_unguarded(&mut self, bufs: &[&[u8]], deadline: Instant) -> Result<(), PipeError> {
         let stdin = self.stdin.as_mut().ok_or(PipeError::Closed)?;
         let fd = stdin.as_raw_fd();
         for buf in bufs {
@@ -233,6 +238,39 @@ impl DetectorProcess {
         self.stdin = None;
         kill_group(self.child.id());
         let _ = self.child.wait();
+    }
+}
+
+/// Runs `f` with SIGPIPE blocked in this thread, so that a write to a detector that died fails
+/// with EPIPE instead of killing the process: `vobench` restores SIGPIPE's default action
+/// (so that `vobench … | head` ends quietly), and a pipe write raises SIGPIPE in the writing
+/// thread. A SIGPIPE the write left pending is taken off before the mask is restored; one that
+/// was pending before is left alone.
+fn without_sigpipe<T>(f: impl FnOnce() -> T) -> T {
+    // SAFETY: signal-set calls on local sigset_t values; the mask is this thread's and is
+    // restored before returning; sigtimedwait with a zero timeout only dequeues.
+    unsafe {
+        let mut pipe: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut pipe);
+        libc::sigaddset(&mut pipe, libc::SIGPIPE);
+        let pending_now = || {
+            let mut pending: libc::sigset_t = std::mem::zeroed();
+            libc::sigpending(&mut pending);
+            libc::sigismember(&pending, libc::SIGPIPE) == 1
+        };
+        let was_pending = pending_now();
+        let mut old: libc::sigset_t = std::mem::zeroed();
+        libc::pthread_sigmask(libc::SIG_BLOCK, &pipe, &mut old);
+        let out = f();
+        if !was_pending && pending_now() {
+            let zero = libc::timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            };
+            libc::sigtimedwait(&pipe, std::ptr::null_mut(), &zero);
+        }
+        libc::pthread_sigmask(libc::SIG_SETMASK, &old, std::ptr::null_mut());
+        out
     }
 }
 

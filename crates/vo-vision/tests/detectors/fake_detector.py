@@ -20,6 +20,8 @@ NAME, default "fake"); MODE makes it misbehave from image AFTER on (default 0):
   silent        no handshake at all (sleeps)
   spawn         starts a grandchild that sleeps and writes its pid to $FAKE_PIDFILE (to check
                 that nothing outlives the harness)
+  close-stdin   close its standard input, answer, then sleep (the harness's next write
+                meets a pipe nobody reads)
   sleep-ms=N    answer every image after N ms
 """
 
@@ -85,6 +87,8 @@ while True:
         sys.exit(0)
     bad = image >= AFTER
     image += 1
+    if bad and MODE == "close-stdin":
+        os.close(0)
     if bad and MODE == "exit":
         sys.stderr.write("fake detector: giving up on purpose\n")
         sys.stderr.flush()
@@ -118,3 +122,5 @@ while True:
     counts, rest = body
     out.write(struct.pack("<4sII", b"VBKP", seq, 0) + counts + struct.pack("<d", 0.0) + rest)
     out.flush()
+    if bad and MODE == "close-stdin":
+        time.sleep(3600)

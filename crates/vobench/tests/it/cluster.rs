@@ -607,6 +607,67 @@ fn a_real_slurm_cluster_runs_the_sweep_through_a_cancel_and_requeue() {
     ] {
         assert!(study.join("tables").join(table).is_file(), "{table}");
     }
+
+    // An external detector in a task that is cancelled: nothing it started outlives the task.
+    let marker = format!("slurm-hang-{}", std::process::id());
+    let fake = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../vo-vision/tests/detectors/fake_detector.py");
+    let hang = serde_json::json!({
+        "name": "external-cancel",
+        "datasets": [{ "kitti_root": carried_kitti().to_string_lossy(), "sequence": "06",
+                       "first": 0, "last": 3, "scenes": [{"label": "a", "frames": [0]}] }],
+        "detectors": [{ "detector": "external", "name": marker,
+                        "command": ["python3", fake.to_string_lossy(), "hang", "0", marker],
+                        "timeout_ms": 600000 }],
+        "resolutions": ["native"],
+        "degradations": [{"kind": "none"}],
+        "vo": {"enabled": false}
+    });
+    let hang_config = tmp.path().join("hang.json");
+    std::fs::write(&hang_config, hang.to_string()).unwrap();
+    let hang_out = tmp.path().join("hang");
+    let (code, stdout, stderr) = output(
+        vobench()
+            .args([
+                "slurm",
+                "submit",
+                s(&hang_config),
+                "--out",
+                s(&hang_out),
+                "--tasks",
+                "1",
+            ])
+            .args(["--time", "00:10:00"])
+            .env("SLURM_CONF", &conf),
+    );
+    assert_eq!(code, 0, "{stderr}");
+    let array = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("array job  "))
+        .and_then(|l| l.split_whitespace().next())
+        .unwrap()
+        .to_string();
+    let detectors = || {
+        let out = Command::new("pgrep")
+            .args(["-f", &marker])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .split_whitespace()
+            .count()
+    };
+    wait_until(60, "the task's external detector to start", || {
+        detectors() > 0
+    });
+    let (code, _, stderr) = slurm(&conf, "scancel", &[&array]);
+    assert_eq!(code, 0, "scancel {array}: {stderr}");
+    wait_until(60, "the cancelled task to end", || {
+        let (_, text, _) = slurm(&conf, "squeue", &["-h", "-j", &array]);
+        text.trim().is_empty()
+    });
+    wait_until(10, "the cancelled task's detector to be gone", || {
+        detectors() == 0
+    });
     drop(cluster);
 }
 

@@ -2,6 +2,7 @@
 //! on; a killed `vobench` leaves no detector behind; the flags refuse what they cannot use.
 
 use std::path::PathBuf;
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use crate::common::vobench;
@@ -261,4 +262,92 @@ fn reproduce_tabulates_an_external_detector_as_not_in_the_paper() {
         drift.contains("rep-fake"),
         "the drift figure has no external detector's curve"
     );
+}
+
+#[test]
+fn a_detector_killed_mid_sweep_fails_its_job_and_the_next_job_starts_a_new_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let name = format!("killed-{}", std::process::id());
+    let config = serde_json::json!({
+        "name": "killed",
+        "datasets": [{ "kitti_root": kitti.to_string_lossy(), "sequence": "06", "first": 0, "last": 3,
+                       "scenes": [{ "label": "a", "frames": [0] }, { "label": "b", "frames": [2] }] }],
+        "detectors": [fake(&name, "sleep-ms=100", 0)],
+        "resolutions": ["native", "640x480"],
+        "degradations": [{ "kind": "none" }, { "kind": "blur", "sigma": 2.0 }],
+        "vo": { "enabled": false }
+    });
+    let path = dir.path().join("killed.json");
+    std::fs::write(&path, config.to_string()).unwrap();
+    let run = dir.path().join("run");
+    let sweep = vobench()
+        .args([
+            "sweep",
+            path.to_str().unwrap(),
+            "--jobs",
+            "1",
+            "--out",
+            run.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let detectors = || children_of(sweep.id());
+    let until = Instant::now() + Duration::from_secs(20);
+    let first = loop {
+        if let Some(&d) = detectors().first() {
+            break d;
+        }
+        assert!(Instant::now() < until, "the detector never started");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    // Mid-job: the 100 ms answers make each job last 200 ms.
+    std::thread::sleep(Duration::from_millis(150));
+    // SAFETY: a signal to the detector this test's sweep started.
+    unsafe { libc::kill(first as i32, libc::SIGKILL) };
+    let out = sweep.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Not 141 (SIGPIPE): a write to the dead detector fails instead of killing vobench.
+    assert_eq!(out.status.code(), Some(4), "{stderr}");
+    assert!(stderr.contains("1 job(s) failed"), "{stderr}");
+    assert!(
+        stderr.contains("was killed by signal 9") || stderr.contains("closed its pipe"),
+        "{stderr}"
+    );
+    let records = std::fs::read_to_string(run.join("records.jsonl")).unwrap();
+    assert_eq!(
+        records.lines().count(),
+        7,
+        "the other jobs ran with a new detector"
+    );
+}
+
+#[test]
+fn a_detector_that_stops_reading_is_an_error_not_a_sigpipe() {
+    // vobench restores SIGPIPE's default (for `| head`); a write to a detector that closed its
+    // input must fail, not kill vobench with 141 (the build before the fix did).
+    let dir = tempfile::tempdir().unwrap();
+    let name = format!("closes-{}", std::process::id());
+    let command = format!("python3 {} close-stdin 1 {name}", fake_script());
+    let out = vobench()
+        .args([
+            "run",
+            "--detector",
+            &format!("external:{name}"),
+            "--detector-command",
+            &command,
+        ])
+        .args(["--out", dir.path().join("t.txt").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(4), "{stderr}");
+    assert!(
+        stderr.contains("image 2 (1226×370 gray): the detector closed its pipe while vobench waited for the image"),
+        "{stderr}"
+    );
+    let left = Command::new("pgrep").args(["-f", &name]).output().unwrap();
+    assert!(left.stdout.is_empty(), "the detector outlived the run");
 }
