@@ -105,56 +105,49 @@ impl ExternalDetectorProcess {
     pub fn detect(&mut self, image: &GrayImage) -> Result<ExternalReply, VisionError> {
         let sequence = self.sequence;
         self.sequence = self.sequence.wrapping_add(1);
-        let what = format!("image {sequence} ({}×{} gray)", image.width, image.height);
-        let fail = |s: &Self, problem: String| external_error(&s.spec, &what, problem);
-        let timeout_ms = self.spec.timeout_ms;
-        let deadline = Instant::now() + Duration::from_millis(timeout_ms);
+        self.exchange(image, sequence).map_err(|problem| {
+            let what = format!("image {sequence} ({}×{} gray)", image.width, image.height);
+            external_error(&self.spec, &what, problem)
+        })
+    }
+
+    /// One request and its checked reply; the error is what was wrong.
+    fn exchange(&mut self, image: &GrayImage, sequence: u32) -> Result<ExternalReply, String> {
+        let deadline = Instant::now() + Duration::from_millis(self.spec.timeout_ms);
         let header = wire::request_header(sequence, image.width, image.height, 1);
         if let Err(e) = self.process.write_all_by(&[&header, &image.data], deadline) {
-            let problem = pipe_problem(&mut self.process, e, timeout_ms, "the image");
-            return Err(fail(self, problem));
+            return Err(self.pipe_problem(e, "the image"));
         }
         let mut prefix = [0u8; REPLY_PREFIX_BYTES];
-        let read = self.process.read_exact_by(&mut prefix, deadline);
-        if let Err(e) = read {
-            let problem = pipe_problem(&mut self.process, e, timeout_ms, "a reply");
-            return Err(fail(self, problem));
-        }
-        match wire::parse_reply_prefix(&prefix, sequence).map_err(|p| fail(self, p))? {
-            ReplyStatus::Failed => {
-                let message = self.read_message(deadline).unwrap_or_else(|p| p);
-                return Err(fail(self, format!("the detector failed: {message}")));
-            }
-            ReplyStatus::Keypoints => {}
+        self.read(&mut prefix, deadline, "a reply")?;
+        if wire::parse_reply_prefix(&prefix, sequence)? == ReplyStatus::Failed {
+            let message = self.read_message(deadline).unwrap_or_else(|p| p);
+            return Err(format!("the detector failed: {message}"));
         }
         let mut counts = [0u8; REPLY_COUNTS_BYTES];
-        if let Err(e) = self.process.read_exact_by(&mut counts, deadline) {
-            let problem = pipe_problem(&mut self.process, e, timeout_ms, "a reply");
-            return Err(fail(self, problem));
-        }
-        let counts =
-            wire::parse_reply_counts(&counts, &self.descriptor).map_err(|p| fail(self, p))?;
+        self.read(&mut counts, deadline, "a reply")?;
+        let counts = wire::parse_reply_counts(&counts, &self.descriptor)?;
         let mut kp_bytes = vec![0u8; counts.keypoint_bytes()];
+        self.read(&mut kp_bytes, deadline, "a reply's keypoints")?;
         let mut desc_bytes = vec![0u8; counts.descriptor_bytes(&self.descriptor)];
-        for (buf, what) in [
-            (&mut kp_bytes, "a reply's keypoints"),
-            (&mut desc_bytes, "a reply's descriptors"),
-        ] {
-            if let Err(e) = self.process.read_exact_by(buf, deadline) {
-                let problem = pipe_problem(&mut self.process, e, timeout_ms, what);
-                return Err(fail(self, problem));
-            }
-        }
+        self.read(&mut desc_bytes, deadline, "a reply's descriptors")?;
         let n = counts.keypoints as usize;
-        let keypoints = wire::decode_keypoints(&kp_bytes, n, image.width, image.height)
-            .map_err(|p| fail(self, p))?;
-        let descriptors =
-            wire::decode_descriptors(desc_bytes, n, &self.descriptor).map_err(|p| fail(self, p))?;
         Ok(ExternalReply {
-            keypoints,
-            descriptors,
+            keypoints: wire::decode_keypoints(&kp_bytes, n, image.width, image.height)?,
+            descriptors: wire::decode_descriptors(desc_bytes, n, &self.descriptor)?,
             detector_ms: counts.detector_ms,
         })
+    }
+
+    /// Fills `buf` from the detector by the deadline, or says what went wrong.
+    fn read(&mut self, buf: &mut [u8], deadline: Instant, waiting_for: &str) -> Result<(), String> {
+        self.process
+            .read_exact_by(buf, deadline)
+            .map_err(|e| self.pipe_problem(e, waiting_for))
+    }
+
+    fn pipe_problem(&mut self, e: PipeError, waiting_for: &str) -> String {
+        pipe_problem(&mut self.process, e, self.spec.timeout_ms, waiting_for)
     }
 
     fn read_message(&mut self, deadline: Instant) -> Result<String, String> {

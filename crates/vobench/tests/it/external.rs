@@ -22,6 +22,24 @@ fn fake(name: &str, mode: &str, after: u32) -> serde_json::Value {
     })
 }
 
+/// Writes `config` into `dir` and returns `vobench sweep` of it on `jobs` workers into
+/// `dir/run`, with that folder.
+fn sweep_of(dir: &std::path::Path, config: &serde_json::Value, jobs: &str) -> (Command, PathBuf) {
+    let path = dir.join("sweep.json");
+    std::fs::write(&path, config.to_string()).unwrap();
+    let run = dir.join("run");
+    let mut command = vobench();
+    command.args([
+        "sweep",
+        path.to_str().unwrap(),
+        "--jobs",
+        jobs,
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    (command, run)
+}
+
 #[test]
 fn a_sweep_records_a_broken_detectors_failures_and_runs_the_rest() {
     let dir = tempfile::tempdir().unwrap();
@@ -35,20 +53,8 @@ fn a_sweep_records_a_broken_detectors_failures_and_runs_the_rest() {
         "degradations": [{ "kind": "none" }],
         "vo": { "enabled": true, "resolutions": ["native"] }
     });
-    let path = dir.path().join("external.json");
-    std::fs::write(&path, config.to_string()).unwrap();
-    let run = dir.path().join("run");
-    let out = vobench()
-        .args([
-            "sweep",
-            path.to_str().unwrap(),
-            "--jobs",
-            "2",
-            "--out",
-            run.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let (mut sweep, run) = sweep_of(dir.path(), &config, "2");
+    let out = sweep.output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     // Failed jobs make the exit code 4, after every other job ran.
     assert_eq!(out.status.code(), Some(4), "{stderr}");
@@ -278,18 +284,8 @@ fn a_detector_killed_mid_sweep_fails_its_job_and_the_next_job_starts_a_new_one()
         "degradations": [{ "kind": "none" }, { "kind": "blur", "sigma": 2.0 }],
         "vo": { "enabled": false }
     });
-    let path = dir.path().join("killed.json");
-    std::fs::write(&path, config.to_string()).unwrap();
-    let run = dir.path().join("run");
-    let sweep = vobench()
-        .args([
-            "sweep",
-            path.to_str().unwrap(),
-            "--jobs",
-            "1",
-            "--out",
-            run.to_str().unwrap(),
-        ])
+    let (mut sweep, run) = sweep_of(dir.path(), &config, "1");
+    let sweep = sweep
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
