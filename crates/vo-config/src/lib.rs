@@ -6,6 +6,7 @@
 
 #![warn(missing_docs)]
 
+mod backend;
 mod bench;
 mod degradation;
 mod detector;
@@ -16,6 +17,7 @@ mod mono;
 mod odometry;
 mod validate;
 
+pub use backend::*;
 pub use bench::*;
 pub use degradation::*;
 pub use detector::*;

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{DescriptorKind, DetectorKind, DetectorParams, Validate, Validator};
+use crate::{Backend, DescriptorKind, DetectorKind, DetectorParams, Validate, Validator};
 
 /// Lowe's ratio test threshold (Lowe 2004 uses 0.8: it rejects 90 % of false matches while
 /// losing under 5 % of correct ones).
@@ -583,6 +583,10 @@ pub struct OdometryConfig {
     /// searches the previous frame's features in the left image. The results are those of
     /// the sequential run. Off by default: a sweep already runs one job per core.
     pub parallel_extraction: bool,
+    /// What refines the front-end's poses: none (the paper's pipeline, the default, not
+    /// written) or a sliding-window bundle adjustment.
+    #[serde(skip_serializing_if = "Backend::is_none")]
+    pub backend: Backend,
 }
 
 impl Default for OdometryConfig {
@@ -598,6 +602,7 @@ impl Default for OdometryConfig {
             refinement: RefinementParams::default(),
             klt: KltRefinementParams::default(),
             parallel_extraction: false,
+            backend: Backend::None,
         }
     }
 }
@@ -638,6 +643,7 @@ impl Validate for OdometryConfig {
         v.nested("bucketing", &self.bucketing);
         v.nested("refinement", &self.refinement);
         v.nested("klt", &self.klt);
+        v.nested("backend", &self.backend);
     }
 }
 
@@ -645,6 +651,46 @@ impl Validate for OdometryConfig {
 mod tests {
     use super::*;
     use crate::{from_json_str, FastType};
+
+    #[test]
+    fn the_default_is_none_and_is_not_written() {
+        let c = OdometryConfig::default();
+        assert!(c.backend.is_none());
+        let text = serde_json::to_string(&c).unwrap();
+        assert!(!text.contains("backend"), "{text}");
+    }
+
+    #[test]
+    fn a_window_reads_with_defaults_for_the_keys_it_omits_and_writes_back_the_same() {
+        let c: OdometryConfig =
+            from_json_str(r#"{"backend": {"window": {"keyframes": 9}}}"#, "o.json").unwrap();
+        let w = c.backend.window().expect("a window");
+        assert_eq!(w.keyframes, 9);
+        assert_eq!(w.iterations, crate::DEFAULT_WINDOW_ITERATIONS);
+        let back: OdometryConfig =
+            from_json_str(&serde_json::to_string(&c).unwrap(), "w.json").unwrap();
+        assert_eq!(back, c);
+        let none: OdometryConfig = from_json_str(r#"{"backend": "none"}"#, "o.json").unwrap();
+        assert!(none.backend.is_none());
+    }
+
+    #[test]
+    fn bad_values_and_names_are_refused_naming_the_key() {
+        let e = from_json_str::<OdometryConfig>(
+            r#"{"backend": {"window": {"keyframes": 1}}}"#,
+            "o.json",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("backend.window.keyframes"), "{e}");
+        let e = from_json_str::<OdometryConfig>(r#"{"backend": "ba"}"#, "o.json").unwrap_err();
+        assert!(e.to_string().contains("backend"), "{e}");
+        let e = from_json_str::<OdometryConfig>(
+            r#"{"backend": {"window": {"keyframe": 5}}}"#,
+            "o.json",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("keyframe"), "{e}");
+    }
 
     #[test]
     fn trial_zero_keeps_the_base_seed_and_later_trials_differ() {

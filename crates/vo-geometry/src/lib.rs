@@ -9,6 +9,7 @@ mod camera;
 pub mod p3p;
 mod pose;
 pub mod ransac;
+pub mod window;
 
 pub use camera::{PinholeCamera, StereoRig, IDENTITY_ROWS};
 pub use pose::{

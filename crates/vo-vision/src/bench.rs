@@ -33,6 +33,9 @@ pub struct RepeatTimes {
     pub temporal_match_ms: f64,
     /// The odometry's motion estimation.
     pub pnp_ms: f64,
+    /// The sliding window's adjustment (0 without a back-end).
+    #[serde(default)]
+    pub window_ms: f64,
     /// What the stages leave of the frame: hashing, bucketing, bookkeeping.
     pub other_ms: f64,
 }
@@ -100,6 +103,7 @@ pub fn bench_odometry(
                         - t.stereo_match_ms
                         - t.temporal_match_ms
                         - t.pnp_ms
+                        - t.window_ms.unwrap_or(0.0)
                 })
                 .collect(),
         );
@@ -118,6 +122,7 @@ pub fn bench_odometry(
             stereo_match_ms: stage(|t| t.stereo_match_ms),
             temporal_match_ms: stage(|t| t.temporal_match_ms),
             pnp_ms: stage(|t| t.pnp_ms),
+            window_ms: stage(|t| t.window_ms.unwrap_or(0.0)),
             other_ms: other,
         });
     }

@@ -34,6 +34,7 @@ pub use features::FeatureExtractor;
 pub use keypoint::{Descriptors, Keypoint};
 pub use odometry::{
     FrameRecord, FrameStatus, FrameView, KeypointState, LossCause, StageTimings, StereoOdometry,
+    WindowFallback, WindowRecord, WindowStep,
 };
 
 /// Sets the thread count of OpenCV and of XFeat's inference (call once, before any parallel

@@ -8,6 +8,7 @@ use vo_geometry::Pose;
 
 use super::disparity_offset::OffsetEstimate;
 use super::reference::Reference;
+use super::window::{SlidingWindow, TrackId};
 use crate::keypoint::Descriptors;
 use crate::VisionError;
 
@@ -24,6 +25,9 @@ pub struct OdometryCheckpoint {
     pub(super) last_frame: Option<usize>,
     pub(super) last_image_hash: Option<u64>,
     pub(super) pose: Pose,
+    /// The sliding window, with `odometry.backend: window`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(super) window: Option<SlidingWindow>,
 }
 
 /// The tracking reference without its image.
@@ -35,6 +39,9 @@ pub(super) struct ReferenceCheckpoint {
     /// Left pixel and right column (`None` for NaN, which JSON cannot hold).
     observations: Vec<(Point2<f64>, Option<f64>)>,
     descriptors: DescriptorsCheckpoint,
+    /// Each point's track in the sliding window (empty without one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    tracks: Vec<TrackId>,
 }
 
 /// The reference's descriptors, exactly.
@@ -66,6 +73,7 @@ impl ReferenceCheckpoint {
             frame: r.frame,
             pose: r.pose,
             points: r.points.clone(),
+            tracks: r.tracks.clone(),
             observations: r
                 .observations
                 .iter()
@@ -91,7 +99,8 @@ impl ReferenceCheckpoint {
     pub(super) fn restore(self, image: Option<GrayImage>) -> Result<Reference, VisionError> {
         let r = self;
         let image = image.ok_or(VisionError::CheckpointImageMissing { frame: r.frame })?;
-        if r.points.len() != r.observations.len() {
+        let tracks_fit = r.tracks.is_empty() || r.tracks.len() == r.points.len();
+        if r.points.len() != r.observations.len() || !tracks_fit {
             return Err(VisionError::CheckpointShape);
         }
         Ok(Reference {
@@ -117,6 +126,7 @@ impl ReferenceCheckpoint {
                 },
             },
             image,
+            tracks: r.tracks,
         })
     }
 }

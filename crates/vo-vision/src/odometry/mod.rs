@@ -11,8 +11,11 @@
 //! A frame's images and extraction can be shared with other runs of the same frames
 //! (`extraction_cache`: trials differing only in what follows extraction).
 //!
+//! With `odometry.backend: window`, the tracked frame then goes through the sliding window
+//! (`window`: keyframes, landmarks from the tracks, the adjustment), whose pose it takes.
+//!
 //! Imports go one way, up: `record`, `disparity_offset` and `extraction_cache` at the bottom,
-//! then `screening`, `stereo_frame`, `reference`, `motion`, `tracking`, `view` and
+//! then `window`, `screening`, `stereo_frame`, `reference`, `motion`, `tracking`, `view` and
 //! `checkpoint`, each using only those below it, and this module over them all.
 
 use std::time::Instant;
@@ -34,6 +37,7 @@ mod screening;
 mod stereo_frame;
 mod tracking;
 mod view;
+mod window;
 
 pub use checkpoint::OdometryCheckpoint;
 use checkpoint::ReferenceCheckpoint;
@@ -43,11 +47,14 @@ pub use extraction_cache::{
 };
 use motion::MotionPrior;
 use record::{ms_since, Loss};
-pub use record::{FrameRecord, FrameStatus, LossCause, StageTimings};
+pub use record::{
+    FrameRecord, FrameStatus, LossCause, StageTimings, WindowFallback, WindowRecord, WindowStep,
+};
 use reference::Reference;
 use stereo_frame::{Extractors, StereoFeatures};
 use tracking::{TemporalSearch, Tracker, Tracking};
 pub use view::{FrameView, KeypointState};
+use window::{Sighting, SlidingWindow, TrackId};
 
 /// Stereo visual odometry: feed frames in order, get the left camera's world pose for each.
 pub struct StereoOdometry {
@@ -68,6 +75,8 @@ pub struct StereoOdometry {
     /// An external detector's fault: unlike OpenCV's errors (a lost frame) it ends the run,
     /// since a detector that broke the protocol has no answer for the next frame either.
     fatal: Option<VisionError>,
+    /// The sliding window behind the front-end (`odometry.backend: window`).
+    window: Option<SlidingWindow>,
 }
 
 impl StereoOdometry {
@@ -76,7 +85,9 @@ impl StereoOdometry {
     pub fn new(config: OdometryConfig, rig: StereoRig) -> Result<Self, VisionError> {
         let extractors = Extractors::new(&config)?;
         let disparity_offset = OffsetEstimate::new(&config.stereo);
+        let window = config.backend.window().map(|_| SlidingWindow::default());
         Ok(Self {
+            window,
             config,
             rig,
             extractors,
@@ -115,6 +126,7 @@ impl StereoOdometry {
             last_frame: self.last_frame,
             last_image_hash: self.last_image_hash,
             pose: self.pose,
+            window: self.window.clone(),
         }
     }
 
@@ -139,6 +151,9 @@ impl StereoOdometry {
         odometry.last_frame = checkpoint.last_frame;
         odometry.last_image_hash = checkpoint.last_image_hash;
         odometry.pose = checkpoint.pose;
+        if odometry.window.is_some() {
+            odometry.window = Some(checkpoint.window.unwrap_or_default());
+        }
         Ok(odometry)
     }
 
@@ -186,12 +201,22 @@ impl StereoOdometry {
         };
         let status = self.conclude(frame.frame, first_frame, gap, &tracking);
         self.prior.last_tracked = !status.is_lost();
+        let window_start = Instant::now();
+        let windowed =
+            self.adjust_in_window(frame.frame, offset_used_px, &features, &tracking, &status);
+        if windowed.is_some() {
+            timings.window_ms = Some(ms_since(window_start));
+        }
         if let Some(view) = view {
             view::fill_view(view, &features, &tracking, self.pose);
         }
         let mut record = frame_record(frame, offset_used_px, &features, &tracking, status);
+        let tracks = windowed.map(|(window_record, tracks)| {
+            record.window = Some(window_record);
+            tracks
+        });
         if let Ok(f) = features {
-            self.take_as_reference(frame, f);
+            self.take_as_reference(frame, f, tracks.unwrap_or_default());
         }
         // Plus what a shared extraction carried in (`Extractors::extract`).
         timings.total_ms += ms_since(start);
@@ -312,11 +337,84 @@ impl StereoOdometry {
 
     /// The frame becomes the reference when it has features to track from; a blank or
     /// repeated frame keeps the older reference so the next frame can still match it.
-    fn take_as_reference(&mut self, frame: &StereoFrame, f: StereoFeatures) {
+    fn take_as_reference(&mut self, frame: &StereoFrame, f: StereoFeatures, tracks: Vec<TrackId>) {
         if f.kept.len() < self.config.pnp.min_inliers {
             return;
         }
-        self.reference = Some(Reference::new(frame, self.pose, f));
+        self.reference = Some(Reference::new(frame, self.pose, f, tracks));
+    }
+
+    /// With a sliding window: the frame through it (its pose adjusted, or the front-end's kept
+    /// and why), and the tracks of the frame's kept features for when it becomes the
+    /// reference. A kept feature continues the track of the reference feature it was matched
+    /// to as a motion inlier, or starts one.
+    fn adjust_in_window(
+        &mut self,
+        frame: usize,
+        offset_used_px: f64,
+        features: &Result<StereoFeatures, Loss>,
+        tracking: &Result<Option<Tracking>, Loss>,
+        status: &FrameStatus,
+    ) -> Option<(WindowRecord, Vec<TrackId>)> {
+        let params = self.config.backend.window()?;
+        let window = self.window.as_mut()?;
+        let Ok(f) = features else {
+            return Some((window.lose(), Vec::new()));
+        };
+        // Observed right column = true + offset; the window is given the true ones.
+        let offset = self.config.stereo.disparity_offset_px + offset_used_px;
+        let mut by_left: std::collections::HashMap<usize, TrackId> = Default::default();
+        let mut tracked = Vec::new();
+        if let (FrameStatus::Ok, Ok(Some(t)), Some(reference)) = (status, tracking, &self.reference)
+        {
+            if let Ok(motion) = &t.attempt.motion {
+                for &i in &motion.inliers {
+                    let m = t.attempt.matches[i];
+                    let Some(&track) = reference.tracks.get(m.query) else {
+                        continue;
+                    };
+                    if by_left.insert(m.target, track).is_some() {
+                        continue;
+                    }
+                    let px = t.attempt.pixels[i];
+                    // The right column moves with the KLT correction of the left one.
+                    let shift = px.x - f64::from(f.left[m.target].x);
+                    tracked.push(Sighting {
+                        track,
+                        left: px,
+                        right_x: f.right_x[m.target].map(|x| x + shift - offset),
+                        start: reference.pose * reference.points[m.query],
+                    });
+                }
+            }
+        }
+        let mut fresh = Vec::new();
+        let tracks: Vec<TrackId> = f
+            .kept
+            .iter()
+            .zip(&f.points)
+            .map(|(&k, point)| match by_left.get(&k) {
+                Some(&track) => track,
+                None => {
+                    let track = window.new_track();
+                    fresh.push(Sighting {
+                        track,
+                        left: stereo_frame::keypoint_pixel(&f.left[k]),
+                        right_x: f.right_x[k].map(|x| x - offset),
+                        start: self.pose * point,
+                    });
+                    track
+                }
+            })
+            .collect();
+        let record = if status.is_lost() {
+            window.lose()
+        } else {
+            let outcome = window.step(frame, self.pose, &tracked, &fresh, params, &self.rig);
+            self.pose = outcome.pose;
+            outcome.record
+        };
+        Some((record, tracks))
     }
 
     /// Gives a pose to a frame that could not be read (a missing or corrupt image): the motion

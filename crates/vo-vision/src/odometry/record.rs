@@ -27,6 +27,10 @@ pub struct StageTimings {
     /// Motion estimation (PnP RANSAC, the pose refinement, the plausibility check), over every
     /// search of the frame.
     pub pnp_ms: f64,
+    /// The sliding window's adjustment or localisation (`odometry.backend: window`); absent
+    /// without a back-end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_ms: Option<f64>,
     /// Everything after loading, bookkeeping included.
     pub total_ms: f64,
     /// Whether detection, description and stereo matching were read from an extraction
@@ -181,6 +185,65 @@ pub struct FrameRecord {
     pub status: FrameStatus,
     /// Wall time of each stage (ms).
     pub timings: StageTimings,
+    /// What the sliding window did with the frame (`odometry.backend: window`); absent
+    /// without a back-end, so the paper's pipeline writes the records it always wrote.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<WindowRecord>,
+}
+
+/// What the sliding window did with a frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowRecord {
+    /// What the window did.
+    pub step: WindowStep,
+    /// Why the frame kept the front-end's pose, when `step` is `fallback`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<WindowFallback>,
+    /// The fallback in words (counts, bounds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Keyframes in the window after the frame.
+    pub keyframes: usize,
+    /// The window's landmarks the frame observed.
+    pub landmarks_seen: usize,
+    /// Observations the adjustment ran on (0 when it did not run).
+    pub observations: usize,
+    /// Levenberg–Marquardt iterations taken.
+    pub iterations: usize,
+    /// The adjustment's robust cost before and after (Σ Huber ρ, px²; 0 when it did not run).
+    pub initial_cost: f64,
+    /// See `initial_cost`.
+    pub final_cost: f64,
+    /// How far the window moved the frame's pose from the front-end's (m).
+    pub correction_m: f64,
+}
+
+/// What the sliding window did with a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WindowStep {
+    /// The window (re)starts here: the frame is its first keyframe, held at the front-end's
+    /// pose.
+    Anchor,
+    /// A new keyframe: the window adjusted its keyframes and landmarks.
+    Keyframe,
+    /// Not a keyframe: the frame's pose was adjusted against the window's landmarks.
+    Localised,
+    /// The frame kept the front-end's pose (`fallback` says why) and the window starts again
+    /// from the next tracked frame.
+    Fallback,
+}
+
+/// Why a frame kept the front-end's pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WindowFallback {
+    /// The front-end lost the frame: its tracks end there.
+    LostFrame,
+    /// The frame saw fewer of the window's landmarks than `min_landmarks`.
+    TooFewLandmarks,
+    /// The adjustment's cost rose, or its pose jumped from the front-end's beyond the bounds.
+    Diverged,
 }
 
 impl FrameRecord {
@@ -200,6 +263,7 @@ impl FrameRecord {
             disparity_offset_px: 0.0,
             status,
             timings: StageTimings::default(),
+            window: None,
         }
     }
 }

@@ -5,6 +5,7 @@ use vo_dataset::{GrayImage, StereoFrame};
 use vo_geometry::Pose;
 
 use super::stereo_frame::{keypoint_pixel, StereoFeatures};
+use super::window::TrackId;
 use crate::keypoint::Descriptors;
 
 /// The previous frame's triangulated features: where tracking continues from.
@@ -18,11 +19,19 @@ pub(super) struct Reference {
     pub(super) descriptors: Descriptors,
     /// The reference left image, for sub-pixel refinement of the matches (KLT).
     pub(super) image: GrayImage,
+    /// Each point's track in the sliding window (empty without one).
+    pub(super) tracks: Vec<TrackId>,
 }
 
 impl Reference {
-    /// The kept stereo features of `frame`, whose left camera is at `pose`.
-    pub(super) fn new(frame: &StereoFrame, pose: Pose, features: StereoFeatures) -> Self {
+    /// The kept stereo features of `frame`, whose left camera is at `pose`, with their tracks
+    /// (empty without a sliding window).
+    pub(super) fn new(
+        frame: &StereoFrame,
+        pose: Pose,
+        features: StereoFeatures,
+        tracks: Vec<TrackId>,
+    ) -> Self {
         let f = features;
         let observations = f
             .kept
@@ -36,6 +45,7 @@ impl Reference {
             points: f.points,
             observations,
             image: frame.left.clone(),
+            tracks,
         }
     }
 }

@@ -32,6 +32,8 @@ pub(super) struct TemporalSearch {
 /// One temporal search and the motion estimated from its matches.
 pub(super) struct Attempt {
     pub(super) matches: Vec<RadiusMatch>,
+    /// Each match's position in the current left image (KLT-refined when that is on).
+    pub(super) pixels: Vec<Point2<f64>>,
     pub(super) motion: Result<MotionEstimate, MotionFailure>,
 }
 
@@ -176,7 +178,11 @@ impl Tracker<'_> {
         };
         let motion = estimator.estimate_motion(reference, current, &matches, &refined);
         timings.pnp_ms += ms_since(t);
-        Attempt { matches, motion }
+        Attempt {
+            matches,
+            pixels: refined,
+            motion,
+        }
     }
 
     /// The motion prior and search radius of the first temporal search of frame `frame`: the

@@ -20,4 +20,5 @@ mod stereo_disparity;
 mod synthetic;
 mod tracking_failures;
 mod tuned_config;
+mod window;
 mod xfeat_pairing;

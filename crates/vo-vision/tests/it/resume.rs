@@ -93,6 +93,12 @@ fn resumed_after_lost_frames_equals_the_uninterrupted_run() {
     let seq =
         KittiSequence::open(&root, "06", CameraPair::Gray, FrameSelection::default()).unwrap();
     resumed_from_every_checkpoint(&seq, &OdometryConfig::with_detector(DetectorKind::Orb), 1);
+    // The sliding window and its tracks are in the checkpoint too.
+    let windowed = OdometryConfig {
+        backend: vo_config::Backend::Window(Default::default()),
+        ..OdometryConfig::with_detector(DetectorKind::Orb)
+    };
+    resumed_from_every_checkpoint(&seq, &windowed, 2);
 }
 
 #[test]

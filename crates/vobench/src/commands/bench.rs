@@ -46,6 +46,11 @@ pub struct Args {
     /// (`parallel_extraction`).
     #[arg(long)]
     pub parallel: bool,
+    /// Back-ends to time each detector with (comma-separated: none, window); with both, the
+    /// report gives the window's frame time against the front-end's alone, measured in the
+    /// same run. Default: the config's.
+    #[arg(long, value_delimiter = ',', value_enum)]
+    pub backends: Option<Vec<crate::commands::run::BackendArg>>,
     /// Odometry configuration (JSON) the detectors are applied to.
     #[arg(long, value_name = "JSON")]
     pub config: Option<PathBuf>,
@@ -65,6 +70,8 @@ struct DetectorRow {
     detector: DetectorKind,
     descriptor: String,
     parallel_extraction: bool,
+    /// `none` or `window`.
+    backend: &'static str,
     /// Medians over repeats.
     frame_ms: f64,
     floor_ms: f64,
@@ -74,6 +81,11 @@ struct DetectorRow {
     stereo_match_ms: f64,
     temporal_match_ms: f64,
     pnp_ms: f64,
+    window_ms: f64,
+    /// With a window and a row of the same detector and mode without one: `frame_ms` over
+    /// that row's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    frame_over_front_end: Option<f64>,
     other_ms: f64,
     repeats: Vec<RepeatTimes>,
     timed_frames: usize,
@@ -117,6 +129,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Err(bad_input(anyhow::anyhow!("--repeats must be at least 1")));
     }
     let base: OdometryConfig = load_config(args.config.as_ref())?;
+    // Each back-end asked for, the front-end alone first so the window's row can be set
+    // against it.
+    let mut backends: Vec<vo_config::Backend> = match &args.backends {
+        Some(list) => list.iter().map(|b| b.apply(&base.backend)).collect(),
+        None => vec![base.backend.clone()],
+    };
+    backends.sort_by_key(|b| !b.is_none());
+    backends.dedup();
     let out_dir = crate::workspace::output_dir(args.out.as_ref(), Path::new(DEFAULT_OUT))?;
     let json_path = args
         .json
@@ -157,7 +177,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &[false]
     };
 
-    let bar = indicatif::ProgressBar::new((detectors.len() * modes.len()) as u64);
+    let bar = indicatif::ProgressBar::new((detectors.len() * modes.len() * backends.len()) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("bench {msg} [{bar:30}] {pos}/{len}, ETA {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
@@ -166,13 +186,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for &d in &detectors {
         for &parallel in modes {
-            bar.set_message(format!("{d}{}", if parallel { " (parallel)" } else { "" }));
-            let mut config = base.clone();
-            config.detector = d;
-            config.parallel_extraction = parallel;
-            let result = bench_odometry(&frames, seq.rig(), &config, args.repeats)?;
-            rows.push(row(d, &config, parallel, result));
-            bar.inc(1);
+            let mut front_end_ms = None;
+            for backend in &backends {
+                bar.set_message(format!(
+                    "{d}{}{}",
+                    if parallel { " (parallel)" } else { "" },
+                    if backend.is_none() { "" } else { " + window" }
+                ));
+                let mut config = base.clone();
+                config.detector = d;
+                config.parallel_extraction = parallel;
+                config.backend = backend.clone();
+                let result = bench_odometry(&frames, seq.rig(), &config, args.repeats)?;
+                let mut r = row(d, &config, parallel, result);
+                if backend.is_none() {
+                    front_end_ms = Some(r.frame_ms);
+                } else {
+                    r.frame_over_front_end = front_end_ms.map(|f| r.frame_ms / f);
+                }
+                rows.push(r);
+                bar.inc(1);
+            }
         }
     }
     bar.finish_and_clear();
@@ -224,6 +258,7 @@ fn row(d: DetectorKind, config: &OdometryConfig, parallel: bool, r: BenchResult)
         detector: d,
         descriptor: config.descriptor().to_string(),
         parallel_extraction: parallel,
+        backend: config.backend.name(),
         frame_ms: r.median_of(|t| t.frame_ms),
         floor_ms: r.median_of(|t| t.floor_ms),
         ratio: r.median_of(|t| t.ratio),
@@ -232,6 +267,8 @@ fn row(d: DetectorKind, config: &OdometryConfig, parallel: bool, r: BenchResult)
         stereo_match_ms: r.median_of(|t| t.stereo_match_ms),
         temporal_match_ms: r.median_of(|t| t.temporal_match_ms),
         pnp_ms: r.median_of(|t| t.pnp_ms),
+        window_ms: r.median_of(|t| t.window_ms),
+        frame_over_front_end: None,
         other_ms: r.median_of(|t| t.other_ms),
         timed_frames: r.timed_frames,
         repeats: r.repeats,
@@ -303,27 +340,30 @@ fn render_markdown(r: &BenchReport) -> String {
     );
     let _ = writeln!(
         s,
-        "| detector | descriptor | extraction | VO frame (ms) | floor (ms) | frame / floor | detect | describe | stereo match | temporal match | PnP + refinement | other | within {PAPER_REAL_TIME_BUDGET_MS:.0} ms | kernels |"
+        "| detector | descriptor | extraction | back-end | VO frame (ms) | floor (ms) | frame / floor | frame / front-end | detect | describe | stereo match | temporal match | PnP + refinement | window | other | within {PAPER_REAL_TIME_BUDGET_MS:.0} ms | kernels |"
     );
     let _ = writeln!(
         s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for d in &r.detectors {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} |",
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.2} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} |",
             d.detector,
             d.descriptor,
             if d.parallel_extraction { "2 threads" } else { "1 thread" },
+            d.backend,
             d.frame_ms,
             d.floor_ms,
             d.ratio,
+            d.frame_over_front_end.map_or("—".to_string(), |r| format!("{r:.2}")),
             d.detect_ms,
             d.describe_ms,
             d.stereo_match_ms,
             d.temporal_match_ms,
             d.pnp_ms,
+            d.window_ms,
             d.other_ms,
             if d.frame_ms <= PAPER_REAL_TIME_BUDGET_MS { "yes" } else { "no" },
             d.kernels

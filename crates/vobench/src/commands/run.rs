@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Serialize;
-use vo_config::{DescriptorKind, DetectorKind, OdometryConfig};
+use vo_config::{Backend, DescriptorKind, DetectorKind, OdometryConfig};
 use vo_dataset::{StereoDataset, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
 use vo_metrics::RunAccuracy;
 use vo_vision::runner::{run_sequence_viewed, RunCheckpoint, RunSummary};
@@ -31,6 +31,11 @@ pub struct Args {
     /// FAST and GFTT.
     #[arg(long)]
     pub descriptor: Option<DescriptorKind>,
+    /// The back-end behind the front-end: none (the paper's pipeline) or window (a
+    /// sliding-window bundle adjustment, docs/odometry.md#the-sliding-window). Default: the
+    /// config's (none without one); window keeps a config's window parameters.
+    #[arg(long, value_enum)]
+    pub backend: Option<BackendArg>,
     /// Odometry configuration (JSON; overrides only the keys it names). --detector and
     /// --descriptor take precedence over the file.
     #[arg(long, value_name = "JSON")]
@@ -86,6 +91,24 @@ pub struct Args {
 /// Frames between checkpoints: a checkpoint holds every record so far, so writing it each frame
 /// would cost quadratic time on long runs; at 50 frames a kill loses a few seconds of work.
 pub const DEFAULT_CHECKPOINT_EVERY: usize = 50;
+
+/// `--backend`'s values.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendArg {
+    None,
+    Window,
+}
+
+impl BackendArg {
+    /// `configured` with this back-end: a window keeps the configured window's parameters.
+    pub fn apply(self, configured: &Backend) -> Backend {
+        match (self, configured) {
+            (BackendArg::None, _) => Backend::None,
+            (BackendArg::Window, Backend::Window(w)) => Backend::Window(w.clone()),
+            (BackendArg::Window, Backend::None) => Backend::Window(Default::default()),
+        }
+    }
+}
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pipeline {
@@ -152,6 +175,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     if args.descriptor.is_some() {
         config.descriptor = args.descriptor;
+    }
+    if let Some(backend) = args.backend {
+        config.backend = backend.apply(&config.backend);
     }
     let tum_path = args
         .tum

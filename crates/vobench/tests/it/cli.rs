@@ -746,6 +746,68 @@ fn synth_rig_errors_keep_the_nominal_calibration_and_run_plots_the_learnt_offset
 }
 
 #[test]
+fn run_with_the_window_back_end_records_it_in_the_config_and_every_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let traj = dir.path().join("traj.txt");
+    let stats = dir.path().join("stats.json");
+    let config = dir.path().join("window.json");
+    std::fs::write(&config, r#"{"backend": {"window": {"keyframes": 4}}}"#).unwrap();
+    let (code, stdout, stderr) = run(&[
+        "run",
+        "--detector",
+        "fast",
+        "--config",
+        config.to_str().unwrap(),
+        "--backend",
+        "window",
+        "--out",
+        traj.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("frames     11 (0 lost"), "{stdout}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(
+        json["config"]["backend"]["window"]["keyframes"], 4,
+        "--backend window keeps the config's window"
+    );
+    let frames = json["frames"].as_array().unwrap();
+    assert_eq!(frames[0]["window"]["step"], "anchor");
+    for f in &frames[1..] {
+        assert_eq!(f["window"]["step"], "keyframe", "{f}");
+        assert!(f["window"]["keyframes"].as_u64().unwrap() <= 4, "{f}");
+        assert!(f["timings"]["window_ms"].as_f64().unwrap() > 0.0, "{f}");
+    }
+    // --backend none overrides the config: the paper's pipeline, no window in the records.
+    let (code, _, stderr) = run(&[
+        "run",
+        "--detector",
+        "fast",
+        "--config",
+        config.to_str().unwrap(),
+        "--backend",
+        "none",
+        "--out",
+        traj.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let text = std::fs::read_to_string(&stats).unwrap();
+    assert!(!text.contains("window"), "no window in the records");
+    let (code, _, stderr) = run(&[
+        "run",
+        "--backend",
+        "bundle",
+        "--out",
+        traj.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+}
+
+#[test]
 fn run_writes_one_pose_per_frame_and_stats() {
     let dir = tempfile::tempdir().unwrap();
     let traj = dir.path().join("traj.txt");
@@ -1423,6 +1485,35 @@ fn bench_writes_a_row_per_detector_and_mode() {
         4
     );
     assert!(stdout.contains("frame / floor"));
+
+    // Both back-ends in one run: the window's row against the front-end's alone.
+    let (code, _, stderr) = run(&[
+        "bench",
+        "--detectors",
+        "fast",
+        "--backends",
+        "window,none",
+        "--frames",
+        "3",
+        "--repeats",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let rows = json["detectors"].as_array().unwrap();
+    let backends: Vec<&str> = rows
+        .iter()
+        .map(|r| r["backend"].as_str().unwrap())
+        .collect();
+    assert_eq!(backends, ["none", "window"], "the front-end alone first");
+    assert_eq!(rows[0]["window_ms"].as_f64(), Some(0.0));
+    assert!(rows[1]["window_ms"].as_f64().unwrap() > 0.0, "{}", rows[1]);
+    let over = rows[1]["frame_over_front_end"].as_f64().unwrap();
+    let expected = rows[1]["frame_ms"].as_f64().unwrap() / rows[0]["frame_ms"].as_f64().unwrap();
+    assert!((over - expected).abs() < 1e-9, "{over} {expected}");
 
     let (code, _, stderr) = run(&["bench", "--frames", "1", "--out", out.to_str().unwrap()]);
     assert_eq!(code, 3, "{stderr}");

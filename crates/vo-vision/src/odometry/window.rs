@@ -1,0 +1,791 @@
+//! The sliding window behind the front-end (`odometry.backend: window`): the last keyframes,
+//! the landmarks they observe, and a frame's pose adjusted against them
+//! ([`vo_geometry::window`] solves).
+//!
+//! Landmarks are the front-end's tracks: a kept stereo feature takes the track of the
+//! reference feature it was matched to as a motion inlier, or starts one. A frame becomes a
+//! keyframe by the rule of [`WindowParams`]; the window then adjusts every keyframe but the
+//! oldest and every landmark seen twice or more. Any other frame is localised: its pose
+//! alone is adjusted against the window's landmarks. A frame the window cannot serve keeps the
+//! front-end's pose and the window starts again from the next tracked frame.
+
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+
+use nalgebra::{Point2, Point3};
+use serde::{Deserialize, Serialize};
+use vo_config::WindowParams;
+use vo_geometry::window::{
+    solve_window, WindowObservation, WindowOptions, WindowProblem, WindowSolution,
+};
+use vo_geometry::{Pose, StereoRig};
+
+use super::record::{WindowFallback, WindowRecord, WindowStep};
+
+/// A track's identity: the same physical point across the frames that matched it.
+pub(super) type TrackId = u64;
+
+/// The window's adjustment stops when its largest step is below this (rad / m): far below
+/// what the reprojection noise resolves.
+const CONVERGED_STEP: f64 = 1e-6;
+
+/// A frame's sighting of a track: where it is seen (right column already corrected by the
+/// frame's disparity offset, observed = true + offset), and a position to start the landmark
+/// from when the window does not have it yet (world coordinates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Sighting {
+    pub(super) track: TrackId,
+    pub(super) left: Point2<f64>,
+    pub(super) right_x: Option<f64>,
+    pub(super) start: Point3<f64>,
+}
+
+/// A keyframe: where its left camera is (`T_cam_world`) and what it saw.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Keyframe {
+    frame: usize,
+    t_cam_world: Pose,
+    sightings: Vec<(TrackId, Point2<f64>, Option<f64>)>,
+}
+
+/// The window's state, carried between frames (and in checkpoints).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub(super) struct SlidingWindow {
+    keyframes: VecDeque<Keyframe>,
+    /// Each track's landmark (world, m). A BTreeMap: the problem's order, hence its sums, must
+    /// not depend on a hash seed.
+    landmarks: BTreeMap<TrackId, Point3<f64>>,
+    next_track: TrackId,
+}
+
+/// What the window made of a frame: its world pose (`T_world_cam`) and its record.
+pub(super) struct WindowOutcome {
+    pub(super) pose: Pose,
+    pub(super) record: WindowRecord,
+}
+
+impl SlidingWindow {
+    /// A new track's identity.
+    pub(super) fn new_track(&mut self) -> TrackId {
+        let id = self.next_track;
+        self.next_track += 1;
+        id
+    }
+
+    /// The front-end lost a frame: its tracks end, so the window ends with them.
+    pub(super) fn lose(&mut self) -> WindowRecord {
+        self.keyframes.clear();
+        self.landmarks.clear();
+        fallback_record(
+            WindowFallback::LostFrame,
+            "the front-end lost the frame".into(),
+            0,
+        )
+    }
+
+    /// Adjusts a tracked frame's pose: `front_end_pose` (`T_world_cam`) is the front-end's,
+    /// `tracked` the frame's sightings of tracks it continued, `fresh` those of tracks it
+    /// starts (as keyframe observations only).
+    pub(super) fn step(
+        &mut self,
+        frame: usize,
+        front_end_pose: Pose,
+        tracked: &[Sighting],
+        fresh: &[Sighting],
+        params: &WindowParams,
+        rig: &StereoRig,
+    ) -> WindowOutcome {
+        let t_cam_world = front_end_pose.inverse();
+        let Some(last) = self.keyframes.back() else {
+            self.restart(frame, t_cam_world, tracked, fresh);
+            return WindowOutcome {
+                pose: front_end_pose,
+                record: self.record(WindowStep::Anchor, 0),
+            };
+        };
+        let seen: Vec<&Sighting> = tracked
+            .iter()
+            .filter(|s| self.landmarks.contains_key(&s.track))
+            .collect();
+        if seen.len() < params.min_landmarks {
+            let reason = format!(
+                "the frame saw {} of the window's landmarks, fewer than {}",
+                seen.len(),
+                params.min_landmarks
+            );
+            self.restart(frame, t_cam_world, tracked, fresh);
+            return self.fall_back(front_end_pose, WindowFallback::TooFewLandmarks, reason, 0);
+        }
+        let moved = last.t_cam_world * front_end_pose;
+        let last_tracks: HashSet<TrackId> = last.sightings.iter().map(|s| s.0).collect();
+        let still_seen = seen
+            .iter()
+            .filter(|s| last_tracks.contains(&s.track))
+            .count();
+        let keyframe = moved.translation.vector.norm() >= params.keyframe_translation_m
+            || moved.rotation.angle().to_degrees() >= params.keyframe_rotation_deg
+            || (still_seen as f64) < params.keyframe_tracked_fraction * last_tracks.len() as f64;
+        let options = WindowOptions {
+            max_iterations: params.iterations,
+            huber_threshold_px: params.huber_threshold_px,
+            converged_step: CONVERGED_STEP,
+        };
+        if keyframe {
+            self.adjust_with_keyframe(frame, front_end_pose, tracked, fresh, params, rig, &options)
+        } else {
+            self.localise(
+                frame,
+                front_end_pose,
+                tracked,
+                fresh,
+                &seen,
+                params,
+                rig,
+                &options,
+            )
+        }
+    }
+
+    /// Adds the frame as a keyframe (dropping the oldest beyond `params.keyframes`) and adjusts
+    /// the window.
+    #[allow(clippy::too_many_arguments)]
+    fn adjust_with_keyframe(
+        &mut self,
+        frame: usize,
+        front_end_pose: Pose,
+        tracked: &[Sighting],
+        fresh: &[Sighting],
+        params: &WindowParams,
+        rig: &StereoRig,
+        options: &WindowOptions,
+    ) -> WindowOutcome {
+        let t_cam_world = front_end_pose.inverse();
+        self.push_keyframe(frame, t_cam_world, tracked, fresh);
+        while self.keyframes.len() > params.keyframes {
+            self.keyframes.pop_front();
+        }
+        self.forget_unobserved();
+        // Landmarks seen by one keyframe only constrain nothing yet. In track order, so the
+        // problem (and its sums) do not depend on a hash seed.
+        let mut all: Vec<TrackId> = self
+            .keyframes
+            .iter()
+            .flat_map(|k| k.sightings.iter().map(|s| s.0))
+            .collect();
+        all.sort_unstable();
+        // (count, track) of every landmark seen twice or more.
+        let mut seen_twice: Vec<(usize, TrackId)> = Vec::new();
+        for run in all.chunk_by(|a, b| a == b) {
+            if run.len() >= 2 {
+                seen_twice.push((run.len(), run[0]));
+            }
+        }
+        // At most `max_landmarks`, the longest tracks first (the oldest among equals): the
+        // cost is linear in the observations, and long tracks are what ties the window.
+        if seen_twice.len() > params.max_landmarks {
+            seen_twice.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+            seen_twice.truncate(params.max_landmarks);
+        }
+        let mut twice: Vec<TrackId> = seen_twice.into_iter().map(|(_, t)| t).collect();
+        twice.sort_unstable();
+        let index: HashMap<TrackId, usize> =
+            twice.iter().enumerate().map(|(i, &t)| (t, i)).collect();
+        let problem = WindowProblem {
+            poses: self.keyframes.iter().map(|k| k.t_cam_world).collect(),
+            landmarks: twice.iter().map(|t| self.landmarks[t]).collect(),
+            observations: self.observations(&index),
+            fixed_poses: 1,
+            disparity_offset_px: 0.0,
+            hold_landmarks: false,
+        };
+        let seen = tracked
+            .iter()
+            .filter(|s| index.contains_key(&s.track))
+            .count();
+        let solution = match solve_window(&problem, rig, options) {
+            Ok(s) => s,
+            Err(e) => {
+                self.restart(frame, t_cam_world, tracked, fresh);
+                return self.fall_back(
+                    front_end_pose,
+                    WindowFallback::Diverged,
+                    e.to_string(),
+                    seen,
+                );
+            }
+        };
+        let newest = *solution.poses.last().expect("the frame's keyframe");
+        if let Some(reason) = divergence(&solution, &newest, &t_cam_world, params) {
+            self.restart(frame, t_cam_world, tracked, fresh);
+            return self.fall_back(front_end_pose, WindowFallback::Diverged, reason, seen);
+        }
+        for (k, pose) in self.keyframes.iter_mut().zip(&solution.poses) {
+            k.t_cam_world = *pose;
+        }
+        for (t, x) in twice.iter().zip(&solution.landmarks) {
+            self.landmarks.insert(*t, *x);
+        }
+        // Landmarks the keyframe starts (seen once) take their place from the adjusted pose.
+        let moved = newest.inverse() * t_cam_world;
+        for s in tracked.iter().chain(fresh) {
+            if !index.contains_key(&s.track) {
+                if let Some(x) = self.landmarks.get_mut(&s.track) {
+                    *x = moved * *x;
+                }
+            }
+        }
+        self.adjusted(
+            WindowStep::Keyframe,
+            &solution,
+            newest,
+            &t_cam_world,
+            seen,
+            &problem,
+        )
+    }
+
+    /// Adjusts the frame's pose alone against the window's landmarks.
+    #[allow(clippy::too_many_arguments)]
+    fn localise(
+        &mut self,
+        frame: usize,
+        front_end_pose: Pose,
+        tracked: &[Sighting],
+        fresh: &[Sighting],
+        seen: &[&Sighting],
+        params: &WindowParams,
+        rig: &StereoRig,
+        options: &WindowOptions,
+    ) -> WindowOutcome {
+        let t_cam_world = front_end_pose.inverse();
+        let problem = WindowProblem {
+            poses: vec![t_cam_world],
+            landmarks: seen.iter().map(|s| self.landmarks[&s.track]).collect(),
+            observations: seen
+                .iter()
+                .enumerate()
+                .map(|(i, s)| WindowObservation {
+                    pose: 0,
+                    landmark: i,
+                    left: s.left,
+                    right_x: s.right_x,
+                })
+                .collect(),
+            fixed_poses: 0,
+            disparity_offset_px: 0.0,
+            hold_landmarks: true,
+        };
+        let solution = match solve_window(&problem, rig, options) {
+            Ok(s) => s,
+            Err(e) => {
+                self.restart(frame, t_cam_world, tracked, fresh);
+                return self.fall_back(
+                    front_end_pose,
+                    WindowFallback::Diverged,
+                    e.to_string(),
+                    seen.len(),
+                );
+            }
+        };
+        let pose = solution.poses[0];
+        if let Some(reason) = divergence(&solution, &pose, &t_cam_world, params) {
+            self.restart(frame, t_cam_world, tracked, fresh);
+            return self.fall_back(front_end_pose, WindowFallback::Diverged, reason, seen.len());
+        }
+        self.adjusted(
+            WindowStep::Localised,
+            &solution,
+            pose,
+            &t_cam_world,
+            seen.len(),
+            &problem,
+        )
+    }
+
+    /// The outcome of an accepted adjustment whose pose for the frame is `t_cam_world`.
+    fn adjusted(
+        &self,
+        step: WindowStep,
+        solution: &WindowSolution,
+        t_cam_world: Pose,
+        front_end: &Pose,
+        seen: usize,
+        problem: &WindowProblem,
+    ) -> WindowOutcome {
+        let pose = t_cam_world.inverse();
+        let mut record = self.record(step, seen);
+        record.observations = problem.observations.len();
+        record.iterations = solution.iterations;
+        record.initial_cost = solution.initial_cost;
+        record.final_cost = solution.final_cost;
+        record.correction_m =
+            (pose.translation.vector - front_end.inverse().translation.vector).norm();
+        WindowOutcome { pose, record }
+    }
+
+    /// The frame keeps the front-end's pose.
+    fn fall_back(
+        &self,
+        front_end_pose: Pose,
+        fallback: WindowFallback,
+        reason: String,
+        seen: usize,
+    ) -> WindowOutcome {
+        let mut record = fallback_record(fallback, reason, seen);
+        record.keyframes = self.keyframes.len();
+        WindowOutcome {
+            pose: front_end_pose,
+            record,
+        }
+    }
+
+    /// A record of `step` with the window's size.
+    fn record(&self, step: WindowStep, seen: usize) -> WindowRecord {
+        WindowRecord {
+            step,
+            fallback: None,
+            reason: None,
+            keyframes: self.keyframes.len(),
+            landmarks_seen: seen,
+            observations: 0,
+            iterations: 0,
+            initial_cost: 0.0,
+            final_cost: 0.0,
+            correction_m: 0.0,
+        }
+    }
+
+    /// The window starts again with the frame as its only (held) keyframe.
+    fn restart(
+        &mut self,
+        frame: usize,
+        t_cam_world: Pose,
+        tracked: &[Sighting],
+        fresh: &[Sighting],
+    ) {
+        self.keyframes.clear();
+        self.landmarks.clear();
+        self.push_keyframe(frame, t_cam_world, tracked, fresh);
+    }
+
+    /// Appends a keyframe and starts the landmarks it sees first.
+    fn push_keyframe(
+        &mut self,
+        frame: usize,
+        t_cam_world: Pose,
+        tracked: &[Sighting],
+        fresh: &[Sighting],
+    ) {
+        let mut sightings = Vec::with_capacity(tracked.len() + fresh.len());
+        for s in tracked.iter().chain(fresh) {
+            self.landmarks.entry(s.track).or_insert(s.start);
+            sightings.push((s.track, s.left, s.right_x));
+        }
+        self.keyframes.push_back(Keyframe {
+            frame,
+            t_cam_world,
+            sightings,
+        });
+    }
+
+    /// Drops the landmarks no keyframe in the window sees any more.
+    fn forget_unobserved(&mut self) {
+        let observed: HashSet<TrackId> = self
+            .keyframes
+            .iter()
+            .flat_map(|k| k.sightings.iter().map(|s| s.0))
+            .collect();
+        self.landmarks.retain(|t, _| observed.contains(t));
+    }
+
+    /// Every keyframe's sightings of the landmarks in `index`, as the problem's observations.
+    fn observations(&self, index: &HashMap<TrackId, usize>) -> Vec<WindowObservation> {
+        let mut out = Vec::new();
+        for (p, k) in self.keyframes.iter().enumerate() {
+            for &(track, left, right_x) in &k.sightings {
+                if let Some(&landmark) = index.get(&track) {
+                    out.push(WindowObservation {
+                        pose: p,
+                        landmark,
+                        left,
+                        right_x,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Why an adjustment is not taken: its cost rose or is not finite, or its pose for the frame
+/// lies beyond the configured bounds from the front-end's.
+fn divergence(
+    solution: &WindowSolution,
+    t_cam_world: &Pose,
+    front_end: &Pose,
+    params: &WindowParams,
+) -> Option<String> {
+    if !(solution.final_cost.is_finite() && solution.final_cost <= solution.initial_cost) {
+        return Some(format!(
+            "the adjustment's cost went from {:.3} to {:.3}",
+            solution.initial_cost, solution.final_cost
+        ));
+    }
+    let jump = t_cam_world.inverse() * front_end;
+    let metres = jump.translation.vector.norm();
+    let degrees = jump.rotation.angle().to_degrees();
+    let finite = metres.is_finite() && degrees.is_finite();
+    if !finite || metres > params.max_pose_jump_m || degrees > params.max_pose_jump_deg {
+        return Some(format!(
+            "the window put the frame {metres:.3} m and {degrees:.3}° from the front-end's pose \
+             (bounds {} m, {}°)",
+            params.max_pose_jump_m, params.max_pose_jump_deg
+        ));
+    }
+    None
+}
+
+/// The record of a frame that kept the front-end's pose.
+fn fallback_record(fallback: WindowFallback, reason: String, seen: usize) -> WindowRecord {
+    WindowRecord {
+        step: WindowStep::Fallback,
+        fallback: Some(fallback),
+        reason: Some(reason),
+        keyframes: 0,
+        landmarks_seen: seen,
+        observations: 0,
+        iterations: 0,
+        initial_cost: 0.0,
+        final_cost: 0.0,
+        correction_m: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+    use vo_geometry::{PinholeCamera, IDENTITY_ROWS};
+
+    fn rig() -> StereoRig {
+        StereoRig {
+            camera: PinholeCamera {
+                fx: 700.0,
+                fy: 700.0,
+                cx: 620.0,
+                cy: 188.0,
+            },
+            baseline: 0.54,
+            width: 1241,
+            height: 376,
+            left_offset_in_cam0: [0.0; 3],
+            left_rotation_in_cam0: IDENTITY_ROWS,
+        }
+    }
+
+    /// A grid of world points ahead of a car driving along z, 1 m a frame.
+    fn world() -> Vec<Point3<f64>> {
+        let mut points = Vec::new();
+        for i in 0..20 {
+            for j in 0..8 {
+                let z = 20.0 + 3.0 * i as f64;
+                points.push(Point3::new(
+                    -12.0 + 3.0 * j as f64 + 0.1 * i as f64,
+                    -2.0 + 0.5 * (j % 4) as f64,
+                    z,
+                ));
+            }
+        }
+        points
+    }
+
+    /// `T_world_cam` of frame `f`: 1 m forward a frame, turning slowly.
+    fn truth(f: usize) -> Pose {
+        Pose::from_parts(
+            Translation3::new(0.0, 0.0, f as f64),
+            UnitQuaternion::from_euler_angles(0.0, 0.002 * f as f64, 0.0),
+        )
+    }
+
+    /// Exact sightings of every world point (track = its index) from `pose`.
+    fn sightings(pose: &Pose, world: &[Point3<f64>], rig: &StereoRig) -> Vec<Sighting> {
+        world
+            .iter()
+            .enumerate()
+            .filter_map(|(i, x)| {
+                let y = pose.inverse() * x;
+                let left = rig.camera.project(&y)?;
+                Some(Sighting {
+                    track: i as TrackId,
+                    left: Point2::new(left.x, left.y),
+                    right_x: Some(rig.camera.fx * (y.x - rig.baseline) / y.z + rig.camera.cx),
+                    start: *x,
+                })
+            })
+            .collect()
+    }
+
+    fn error_m(a: &Pose, b: &Pose) -> f64 {
+        (a.translation.vector - b.translation.vector).norm()
+    }
+
+    #[test]
+    fn keyframes_pull_a_biased_front_end_back_to_the_observations() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams::default();
+        let mut window = SlidingWindow::default();
+        for f in 0..8 {
+            // The front-end is 5 cm off in x per frame since the first (drift).
+            let biased = truth(f) * Pose::translation(0.05 * f as f64, 0.0, 0.0);
+            let seen = sightings(&truth(f), &world, &rig);
+            let out = window.step(f, biased, &seen, &[], &params, &rig);
+            let expected = if f == 0 {
+                WindowStep::Anchor
+            } else {
+                WindowStep::Keyframe
+            };
+            assert_eq!(out.record.step, expected, "frame {f}: {:?}", out.record);
+            assert!(
+                error_m(&out.pose, &truth(f)) < 1e-3,
+                "frame {f}: {}",
+                error_m(&out.pose, &truth(f))
+            );
+            if f > 0 {
+                assert!(
+                    out.record.final_cost < out.record.initial_cost,
+                    "{:?}",
+                    out.record
+                );
+                assert!(
+                    out.record.correction_m > 0.04 * f as f64,
+                    "{:?}",
+                    out.record
+                );
+            }
+            assert!(out.record.keyframes <= params.keyframes);
+        }
+    }
+
+    #[test]
+    fn a_frame_that_hardly_moves_is_localised_against_the_window() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams::default();
+        let mut window = SlidingWindow::default();
+        let still = truth(0);
+        window.step(
+            0,
+            still,
+            &sightings(&still, &world, &rig),
+            &[],
+            &params,
+            &rig,
+        );
+        for f in 1..5 {
+            let nudged = still * Pose::translation(0.0, 0.01 * f as f64, 0.0);
+            let out = window.step(
+                f,
+                nudged,
+                &sightings(&still, &world, &rig),
+                &[],
+                &params,
+                &rig,
+            );
+            assert_eq!(out.record.step, WindowStep::Localised, "{:?}", out.record);
+            assert!(
+                error_m(&out.pose, &still) < 1e-6,
+                "{}",
+                error_m(&out.pose, &still)
+            );
+            assert_eq!(out.record.keyframes, 1);
+        }
+    }
+
+    #[test]
+    fn a_lost_frame_ends_the_window_and_the_next_tracked_frame_anchors_it_again() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams::default();
+        let mut window = SlidingWindow::default();
+        for f in 0..3 {
+            window.step(
+                f,
+                truth(f),
+                &sightings(&truth(f), &world, &rig),
+                &[],
+                &params,
+                &rig,
+            );
+        }
+        let lost = window.lose();
+        assert_eq!(
+            (lost.step, lost.fallback),
+            (WindowStep::Fallback, Some(WindowFallback::LostFrame))
+        );
+        let off = truth(4) * Pose::translation(0.2, 0.0, 0.0);
+        let out = window.step(
+            4,
+            off,
+            &sightings(&truth(4), &world, &rig),
+            &[],
+            &params,
+            &rig,
+        );
+        assert_eq!(out.record.step, WindowStep::Anchor);
+        assert_eq!(out.pose, off, "the anchor keeps the front-end's pose");
+    }
+
+    #[test]
+    fn too_few_landmarks_keep_the_front_end_pose_and_restart_the_window() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams::default();
+        let mut window = SlidingWindow::default();
+        window.step(
+            0,
+            truth(0),
+            &sightings(&truth(0), &world, &rig),
+            &[],
+            &params,
+            &rig,
+        );
+        let few: Vec<Sighting> = sightings(&truth(1), &world, &rig)
+            .into_iter()
+            .take(params.min_landmarks - 1)
+            .collect();
+        let front_end = truth(1) * Pose::translation(0.1, 0.0, 0.0);
+        let out = window.step(1, front_end, &few, &[], &params, &rig);
+        assert_eq!(
+            out.record.fallback,
+            Some(WindowFallback::TooFewLandmarks),
+            "{:?}",
+            out.record
+        );
+        assert_eq!(out.pose, front_end);
+        assert!(
+            out.record
+                .reason
+                .as_deref()
+                .is_some_and(|r| r.contains("fewer than 20")),
+            "{:?}",
+            out.record
+        );
+        assert_eq!(
+            out.record.keyframes, 1,
+            "the window starts again from the frame"
+        );
+        assert_eq!(
+            window.landmarks.len(),
+            params.min_landmarks - 1,
+            "its landmarks only"
+        );
+    }
+
+    #[test]
+    fn a_window_that_jumps_beyond_the_bound_keeps_the_front_end_pose() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams::default();
+        let mut window = SlidingWindow::default();
+        window.step(
+            0,
+            truth(0),
+            &sightings(&truth(0), &world, &rig),
+            &[],
+            &params,
+            &rig,
+        );
+        // The observations say frame 1 is where the truth is; the front-end is 2 m off.
+        let front_end = truth(1) * Pose::translation(2.0, 0.0, 0.0);
+        let out = window.step(
+            1,
+            front_end,
+            &sightings(&truth(1), &world, &rig),
+            &[],
+            &params,
+            &rig,
+        );
+        assert_eq!(
+            out.record.fallback,
+            Some(WindowFallback::Diverged),
+            "{:?}",
+            out.record
+        );
+        assert_eq!(out.pose, front_end);
+        assert!(
+            out.record
+                .reason
+                .as_deref()
+                .is_some_and(|r| r.contains("bounds 0.5 m")),
+            "{:?}",
+            out.record
+        );
+        assert!(out.pose.translation.vector.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn non_finite_sightings_fall_back_instead_of_writing_nan() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams::default();
+        let mut window = SlidingWindow::default();
+        window.step(
+            0,
+            truth(0),
+            &sightings(&truth(0), &world, &rig),
+            &[],
+            &params,
+            &rig,
+        );
+        let mut seen = sightings(&truth(1), &world, &rig);
+        seen[3].left.x = f64::NAN;
+        let out = window.step(1, truth(1), &seen, &[], &params, &rig);
+        assert_eq!(
+            out.record.fallback,
+            Some(WindowFallback::Diverged),
+            "{:?}",
+            out.record
+        );
+        assert!(
+            out.record
+                .reason
+                .as_deref()
+                .is_some_and(|r| r.contains("not finite")),
+            "{:?}",
+            out.record
+        );
+        assert_eq!(out.pose, truth(1));
+        let text = serde_json::to_string(&out.record).unwrap();
+        assert!(!text.contains("NaN") && !text.contains("null"), "{text}");
+    }
+
+    #[test]
+    fn the_oldest_keyframes_leave_and_their_landmarks_with_them() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams {
+            keyframes: 3,
+            ..WindowParams::default()
+        };
+        let mut window = SlidingWindow::default();
+        for f in 0..6 {
+            let out = window.step(
+                f,
+                truth(f),
+                &sightings(&truth(f), &world, &rig),
+                &[],
+                &params,
+                &rig,
+            );
+            assert!(out.record.keyframes <= 3);
+        }
+        assert_eq!(window.keyframes.len(), 3);
+        assert_eq!(window.keyframes.front().map(|k| k.frame), Some(3));
+        let seen: HashSet<TrackId> = window
+            .keyframes
+            .iter()
+            .flat_map(|k| k.sightings.iter().map(|s| s.0))
+            .collect();
+        assert!(window.landmarks.keys().all(|t| seen.contains(t)));
+    }
+}
