@@ -252,6 +252,11 @@ pub struct MonoConfig {
     pub candidates: CandidateParams,
     /// Loss and re-initialisation.
     pub recovery: RecoveryParams,
+    /// What refines the tracked poses and the map: none (the report's pipeline, the default,
+    /// not written) or a sliding-window bundle adjustment (its two oldest keyframes held,
+    /// which also holds the map's scale; distances in the map's units).
+    #[serde(skip_serializing_if = "crate::Backend::is_none")]
+    pub backend: crate::Backend,
 }
 
 impl Validate for MonoConfig {
@@ -262,6 +267,7 @@ impl Validate for MonoConfig {
         v.nested("pnp", &self.pnp);
         v.nested("candidates", &self.candidates);
         v.nested("recovery", &self.recovery);
+        v.nested("backend", &self.backend);
     }
 }
 

@@ -7,10 +7,11 @@ use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 use vo_config::{DescriptorKind, DetectorKind, DetectorParams, MonoConfig, PnpMethod, PnpParams};
 use vo_dataset::GrayImage;
-use vo_geometry::{PinholeCamera, Pose};
+use vo_geometry::{PinholeCamera, Pose, StereoRig, IDENTITY_ROWS};
 use vo_vision::matching::KeypointGrid;
+use vo_vision::odometry::window::{Sighting, SlidingWindow, TrackId};
 use vo_vision::pnp::{refine_lm, solve_pnp_ransac};
-use vo_vision::{Descriptors, FeatureExtractor, Keypoint, VisionError};
+use vo_vision::{Descriptors, FeatureExtractor, Keypoint, VisionError, WindowRecord};
 
 use crate::cv::{ratio_match, relative_motion, track};
 use crate::geometry::{interpolate, reprojection_error, triangulate, world_bearing};
@@ -39,6 +40,9 @@ pub struct MonoTimings {
     pub match_ms: f64,
     /// Two-view initialisation (matching, essential matrix, triangulation).
     pub bootstrap_ms: f64,
+    /// The sliding window's adjustment (`mono.backend: window`); absent without a back-end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_ms: Option<f64>,
     /// Everything after loading.
     pub total_ms: f64,
 }
@@ -100,6 +104,10 @@ pub struct MonoFrameRecord {
     pub sift_keypoints: usize,
     /// Wall time of each stage.
     pub timings: MonoTimings,
+    /// What the sliding window did with a tracked frame (`mono.backend: window`); absent
+    /// without a back-end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<WindowRecord>,
 }
 
 impl MonoFrameRecord {
@@ -116,6 +124,7 @@ impl MonoFrameRecord {
             new_candidates: 0,
             sift_keypoints: 0,
             timings: MonoTimings::default(),
+            window: None,
         }
     }
 }
@@ -125,6 +134,8 @@ impl MonoFrameRecord {
 struct Landmark {
     pixel: Point2<f64>,
     world: Point3<f64>,
+    /// Its track in the sliding window (numbered when the landmark enters the state).
+    track: TrackId,
 }
 
 /// A candidate keypoint: where it is now, and its first observation (pixel and camera pose).
@@ -180,6 +191,10 @@ pub struct MonoOdometry {
     frames_since_detection: usize,
     bootstraps: usize,
     count: usize,
+    /// The sliding window behind the tracking (`mono.backend: window`).
+    window: Option<SlidingWindow>,
+    /// Numbers the landmarks' tracks (with or without a window, so both run the same code).
+    window_tracks: SlidingWindow,
 }
 
 impl MonoOdometry {
@@ -201,6 +216,7 @@ impl MonoOdometry {
             .baseline_frames
             .unwrap_or(default_baseline_frames)
             .max(1);
+        let window = config.backend.window().map(|_| SlidingWindow::monocular());
         Ok(Self {
             config,
             camera,
@@ -217,6 +233,8 @@ impl MonoOdometry {
             frames_since_detection: 0,
             bootstraps: 0,
             count: 0,
+            window,
+            window_tracks: SlidingWindow::monocular(),
         })
     }
 
@@ -498,7 +516,11 @@ impl MonoOdometry {
                     .is_some_and(|e| e <= params.max_reprojection_px)
             }) && (c0_from_w * x).z < MAX_DEPTH_BASELINES * scale;
             if ok {
-                landmarks.push(Landmark { pixel: b, world: x });
+                landmarks.push(Landmark {
+                    pixel: b,
+                    world: x,
+                    track: 0,
+                });
                 used[matches[i].0] = true;
             }
         }
@@ -522,6 +544,9 @@ impl MonoOdometry {
             return Ok(None);
         }
         self.landmarks = landmarks;
+        for l in self.landmarks.iter_mut() {
+            l.track = self.window_tracks.new_track();
+        }
         // The second frame's other features start as candidates (§2.4).
         self.candidates.clear();
         let grid_pts: Vec<(f32, f32)> = self
@@ -603,10 +628,7 @@ impl MonoOdometry {
         let mut landmarks = Vec::with_capacity(n_land);
         for (l, p) in self.landmarks.iter().zip(&tracked[..n_land]) {
             if let Some(p) = p {
-                landmarks.push(Landmark {
-                    pixel: *p,
-                    world: l.world,
-                });
+                landmarks.push(Landmark { pixel: *p, ..*l });
             }
         }
         let mut candidates = Vec::with_capacity(self.candidates.len());
@@ -651,6 +673,7 @@ impl MonoOdometry {
             r.tracked_landmarks = tracked_landmarks;
             timings.detect_ms = ms.unwrap_or(0.0);
             r.timings = timings;
+            r.window = self.window.as_mut().map(SlidingWindow::lose);
             return Ok(r);
         };
         let inlier_world: Vec<Point3<f64>> = solution.inliers.iter().map(|&i| world[i]).collect();
@@ -674,13 +697,48 @@ impl MonoOdometry {
         let w_from_c = c_from_w.inverse();
         timings.pnp_ms = t.elapsed().as_secs_f64() * 1e3;
 
+        // The sliding window: the pose and the map adjusted over the last keyframes.
+        let mut landmarks = landmarks;
+        let mut window_record = None;
+        let (c_from_w, w_from_c) = match (&mut self.window, self.config.backend.window()) {
+            (Some(window), Some(params)) => {
+                let t = Instant::now();
+                let sightings: Vec<Sighting> = landmarks
+                    .iter()
+                    .map(|l| Sighting {
+                        track: l.track,
+                        left: l.pixel,
+                        right_x: None,
+                        start: l.world,
+                    })
+                    .collect();
+                let camera = StereoRig {
+                    camera: self.camera,
+                    baseline: 0.0,
+                    width: image.width,
+                    height: image.height,
+                    left_offset_in_cam0: [0.0; 3],
+                    left_rotation_in_cam0: IDENTITY_ROWS,
+                };
+                let outcome = window.step(index, w_from_c, &sightings, &[], params, &camera);
+                for l in &mut landmarks {
+                    if let Some(x) = window.landmark(l.track) {
+                        l.world = x;
+                    }
+                }
+                timings.window_ms = Some(t.elapsed().as_secs_f64() * 1e3);
+                window_record = Some(outcome.record);
+                (outcome.pose.inverse(), outcome.pose)
+            }
+            _ => (c_from_w, w_from_c),
+        };
+
         // §2.4: candidates whose bearing turned by more than α become landmarks.
         let t = Instant::now();
         let alpha = self.config.candidates.triangulation_angle_deg.to_radians();
         let max_err = self.config.candidates.max_reprojection_px;
         let mut kept = Vec::with_capacity(candidates.len());
         let mut new_landmarks = 0;
-        let mut landmarks = landmarks;
         for c in candidates {
             let a = world_bearing(&self.camera, &c.first_w_from_c, &c.first_pixel);
             let b = world_bearing(&self.camera, &w_from_c, &c.pixel);
@@ -709,6 +767,7 @@ impl MonoOdometry {
                 landmarks.push(Landmark {
                     pixel: c.pixel,
                     world: x,
+                    track: self.window_tracks.new_track(),
                 });
                 new_landmarks += 1;
             }
@@ -763,6 +822,7 @@ impl MonoOdometry {
         r.new_candidates = new_candidates;
         r.sift_keypoints = sift_keypoints;
         r.timings = timings;
+        r.window = window_record;
         Ok(r)
     }
 }

@@ -74,3 +74,22 @@ pub fn attach_detector_command(
     vo_config::register(spec).map_err(|e| bad_input(anyhow::anyhow!("--detector-command: {e}")))?;
     Ok(())
 }
+
+/// `--backend`'s values.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendArg {
+    None,
+    Window,
+}
+
+impl BackendArg {
+    /// `configured` with this back-end: a window keeps the configured window's parameters.
+    pub fn apply(self, configured: &vo_config::Backend) -> vo_config::Backend {
+        use vo_config::Backend;
+        match (self, configured) {
+            (BackendArg::None, _) => Backend::None,
+            (BackendArg::Window, Backend::Window(w)) => Backend::Window(w.clone()),
+            (BackendArg::Window, Backend::None) => Backend::Window(Default::default()),
+        }
+    }
+}

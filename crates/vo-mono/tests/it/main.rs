@@ -4,3 +4,4 @@
 mod kitti;
 mod readers;
 mod synthetic;
+mod window;

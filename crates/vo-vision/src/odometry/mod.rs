@@ -37,7 +37,7 @@ mod screening;
 mod stereo_frame;
 mod tracking;
 mod view;
-mod window;
+pub mod window;
 
 pub use checkpoint::OdometryCheckpoint;
 use checkpoint::ReferenceCheckpoint;
@@ -85,7 +85,7 @@ impl StereoOdometry {
     pub fn new(config: OdometryConfig, rig: StereoRig) -> Result<Self, VisionError> {
         let extractors = Extractors::new(&config)?;
         let disparity_offset = OffsetEstimate::new(&config.stereo);
-        let window = config.backend.window().map(|_| SlidingWindow::default());
+        let window = config.backend.window().map(|_| SlidingWindow::stereo());
         Ok(Self {
             window,
             config,
@@ -152,7 +152,7 @@ impl StereoOdometry {
         odometry.last_image_hash = checkpoint.last_image_hash;
         odometry.pose = checkpoint.pose;
         if odometry.window.is_some() {
-            odometry.window = Some(checkpoint.window.unwrap_or_default());
+            odometry.window = Some(checkpoint.window.unwrap_or_else(SlidingWindow::stereo));
         }
         Ok(odometry)
     }
@@ -373,8 +373,12 @@ impl StereoOdometry {
                     let Some(&track) = reference.tracks.get(m.query) else {
                         continue;
                     };
-                    if by_left.insert(m.target, track).is_some() {
-                        continue;
+                    // Two matches on one current feature: the first keeps it.
+                    match by_left.entry(m.target) {
+                        std::collections::hash_map::Entry::Occupied(_) => continue,
+                        std::collections::hash_map::Entry::Vacant(v) => {
+                            v.insert(track);
+                        }
                     }
                     let px = t.attempt.pixels[i];
                     // The right column moves with the KLT correction of the left one.

@@ -22,7 +22,7 @@ use vo_geometry::{Pose, StereoRig};
 use super::record::{WindowFallback, WindowRecord, WindowStep};
 
 /// A track's identity: the same physical point across the frames that matched it.
-pub(super) type TrackId = u64;
+pub type TrackId = u64;
 
 /// The window's adjustment stops when its largest step is below this (rad / m): far below
 /// what the reprojection noise resolves.
@@ -32,11 +32,16 @@ const CONVERGED_STEP: f64 = 1e-6;
 /// frame's disparity offset, observed = true + offset), and a position to start the landmark
 /// from when the window does not have it yet (world coordinates).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct Sighting {
-    pub(super) track: TrackId,
-    pub(super) left: Point2<f64>,
-    pub(super) right_x: Option<f64>,
-    pub(super) start: Point3<f64>,
+pub struct Sighting {
+    /// The track.
+    pub track: TrackId,
+    /// Where it is seen in the left image (px).
+    pub left: Point2<f64>,
+    /// Its right-image column, corrected by the frame's disparity offset (`None`: not
+    /// stereo-matched, or a monocular camera).
+    pub right_x: Option<f64>,
+    /// Where the landmark starts when the window does not have it yet (world, m).
+    pub start: Point3<f64>,
 }
 
 /// A keyframe: where its left camera is (`T_cam_world`) and what it saw.
@@ -48,31 +53,65 @@ struct Keyframe {
 }
 
 /// The window's state, carried between frames (and in checkpoints).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub(super) struct SlidingWindow {
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SlidingWindow {
     keyframes: VecDeque<Keyframe>,
     /// Each track's landmark (world, m). A BTreeMap: the problem's order, hence its sums, must
     /// not depend on a hash seed.
     landmarks: BTreeMap<TrackId, Point3<f64>>,
     next_track: TrackId,
+    /// The oldest keyframes held (the gauge): 1 for stereo, whose baseline gives the scale;
+    /// 2 for a monocular window, where they also hold the scale.
+    #[serde(default = "one")]
+    held_keyframes: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// What the window made of a frame: its world pose (`T_world_cam`) and its record.
-pub(super) struct WindowOutcome {
-    pub(super) pose: Pose,
-    pub(super) record: WindowRecord,
+pub struct WindowOutcome {
+    /// The frame's pose (`T_world_cam`): the window's, or the front-end's on a fallback.
+    pub pose: Pose,
+    /// What the window did.
+    pub record: WindowRecord,
 }
 
 impl SlidingWindow {
+    /// An empty window for a stereo rig (the oldest keyframe held).
+    pub fn stereo() -> Self {
+        Self {
+            keyframes: VecDeque::new(),
+            landmarks: BTreeMap::new(),
+            next_track: 0,
+            held_keyframes: 1,
+        }
+    }
+
+    /// An empty window for a monocular camera (the two oldest keyframes held: they fix the
+    /// scale too).
+    pub fn monocular() -> Self {
+        Self {
+            held_keyframes: 2,
+            ..Self::stereo()
+        }
+    }
+
+    /// The landmark of `track` in the window (world), when the window has it.
+    pub fn landmark(&self, track: TrackId) -> Option<Point3<f64>> {
+        self.landmarks.get(&track).copied()
+    }
+
     /// A new track's identity.
-    pub(super) fn new_track(&mut self) -> TrackId {
+    pub fn new_track(&mut self) -> TrackId {
         let id = self.next_track;
         self.next_track += 1;
         id
     }
 
     /// The front-end lost a frame: its tracks end, so the window ends with them.
-    pub(super) fn lose(&mut self) -> WindowRecord {
+    pub fn lose(&mut self) -> WindowRecord {
         self.keyframes.clear();
         self.landmarks.clear();
         fallback_record(
@@ -85,7 +124,7 @@ impl SlidingWindow {
     /// Adjusts a tracked frame's pose: `front_end_pose` (`T_world_cam`) is the front-end's,
     /// `tracked` the frame's sightings of tracks it continued, `fresh` those of tracks it
     /// starts (as keyframe observations only).
-    pub(super) fn step(
+    pub fn step(
         &mut self,
         frame: usize,
         front_end_pose: Pose,
@@ -193,7 +232,7 @@ impl SlidingWindow {
             poses: self.keyframes.iter().map(|k| k.t_cam_world).collect(),
             landmarks: twice.iter().map(|t| self.landmarks[t]).collect(),
             observations: self.observations(&index),
-            fixed_poses: 1,
+            fixed_poses: self.held_keyframes,
             disparity_offset_px: 0.0,
             hold_landmarks: false,
         };
@@ -533,7 +572,7 @@ mod tests {
         let rig = rig();
         let world = world();
         let params = WindowParams::default();
-        let mut window = SlidingWindow::default();
+        let mut window = SlidingWindow::stereo();
         for f in 0..8 {
             // The front-end is 5 cm off in x per frame since the first (drift).
             let biased = truth(f) * Pose::translation(0.05 * f as f64, 0.0, 0.0);
@@ -571,7 +610,7 @@ mod tests {
         let rig = rig();
         let world = world();
         let params = WindowParams::default();
-        let mut window = SlidingWindow::default();
+        let mut window = SlidingWindow::stereo();
         let still = truth(0);
         window.step(
             0,
@@ -606,7 +645,7 @@ mod tests {
         let rig = rig();
         let world = world();
         let params = WindowParams::default();
-        let mut window = SlidingWindow::default();
+        let mut window = SlidingWindow::stereo();
         for f in 0..3 {
             window.step(
                 f,
@@ -640,7 +679,7 @@ mod tests {
         let rig = rig();
         let world = world();
         let params = WindowParams::default();
-        let mut window = SlidingWindow::default();
+        let mut window = SlidingWindow::stereo();
         window.step(
             0,
             truth(0),
@@ -686,7 +725,7 @@ mod tests {
         let rig = rig();
         let world = world();
         let params = WindowParams::default();
-        let mut window = SlidingWindow::default();
+        let mut window = SlidingWindow::stereo();
         window.step(
             0,
             truth(0),
@@ -728,7 +767,7 @@ mod tests {
         let rig = rig();
         let world = world();
         let params = WindowParams::default();
-        let mut window = SlidingWindow::default();
+        let mut window = SlidingWindow::stereo();
         window.step(
             0,
             truth(0),
@@ -767,7 +806,7 @@ mod tests {
             keyframes: 3,
             ..WindowParams::default()
         };
-        let mut window = SlidingWindow::default();
+        let mut window = SlidingWindow::stereo();
         for f in 0..6 {
             let out = window.step(
                 f,

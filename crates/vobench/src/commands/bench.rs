@@ -50,7 +50,7 @@ pub struct Args {
     /// report gives the window's frame time against the front-end's alone, measured in the
     /// same run. Default: the config's.
     #[arg(long, value_delimiter = ',', value_enum)]
-    pub backends: Option<Vec<crate::commands::run::BackendArg>>,
+    pub backends: Option<Vec<crate::run_setup::BackendArg>>,
     /// Odometry configuration (JSON) the detectors are applied to.
     #[arg(long, value_name = "JSON")]
     pub config: Option<PathBuf>,

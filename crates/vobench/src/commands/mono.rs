@@ -39,6 +39,11 @@ pub struct Args {
     /// Monocular configuration (JSON; overrides only the keys it names).
     #[arg(long, value_name = "JSON")]
     pub config: Option<PathBuf>,
+    /// The back-end behind the tracking: none (the report's pipeline) or window (a
+    /// sliding-window bundle adjustment of the poses and the map, its two oldest keyframes
+    /// held, docs/odometry.md#the-sliding-window). Default: the config's (none without one).
+    #[arg(long, value_enum)]
+    pub backend: Option<crate::run_setup::BackendArg>,
     /// Run SIFT for new candidates every N frames (the report: 1).
     #[arg(long, value_name = "N")]
     pub detection_interval: Option<usize>,
@@ -94,6 +99,9 @@ struct Stats<'a> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut config: MonoConfig = load_config(args.config.as_ref())?;
+    if let Some(backend) = args.backend {
+        config.backend = backend.apply(&config.backend);
+    }
     if let Some(n) = args.detection_interval {
         if n == 0 {
             return Err(bad_input(anyhow::anyhow!(

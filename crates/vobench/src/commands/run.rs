@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Serialize;
-use vo_config::{Backend, DescriptorKind, DetectorKind, OdometryConfig};
+use vo_config::{DescriptorKind, DetectorKind, OdometryConfig};
 use vo_dataset::{StereoDataset, Trajectory, TrajectoryFormat, KITTI_DEFAULT_FRAME_INTERVAL_S};
 use vo_metrics::RunAccuracy;
 use vo_vision::runner::{run_sequence_viewed, RunCheckpoint, RunSummary};
@@ -10,7 +10,7 @@ use vo_vision::FrameRecord;
 
 use crate::dataset_args::{DatasetArgs, RawRigArgs, StereoInput};
 use crate::exit::bad_input;
-use crate::run_setup::{create_output_folders, load_config, set_opencv_threads};
+use crate::run_setup::{create_output_folders, load_config, set_opencv_threads, BackendArg};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -92,24 +92,6 @@ pub struct Args {
 /// would cost quadratic time on long runs; at 50 frames a kill loses a few seconds of work.
 pub const DEFAULT_CHECKPOINT_EVERY: usize = 50;
 
-/// `--backend`'s values.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BackendArg {
-    None,
-    Window,
-}
-
-impl BackendArg {
-    /// `configured` with this back-end: a window keeps the configured window's parameters.
-    pub fn apply(self, configured: &Backend) -> Backend {
-        match (self, configured) {
-            (BackendArg::None, _) => Backend::None,
-            (BackendArg::Window, Backend::Window(w)) => Backend::Window(w.clone()),
-            (BackendArg::Window, Backend::None) => Backend::Window(Default::default()),
-        }
-    }
-}
-
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pipeline {
     Stereo,
@@ -156,6 +138,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             parking: None,
             malaga: None,
             config: args.config,
+            backend: args.backend,
             detection_interval: None,
             gt_scale: false,
             out: args.out,

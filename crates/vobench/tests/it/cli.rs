@@ -746,6 +746,37 @@ fn synth_rig_errors_keep_the_nominal_calibration_and_run_plots_the_learnt_offset
 }
 
 #[test]
+fn mono_with_the_window_back_end_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let traj = dir.path().join("traj.txt");
+    let stats = dir.path().join("stats.json");
+    let (code, _, stderr) = run(&[
+        "mono",
+        "--backend",
+        "window",
+        "--out",
+        traj.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert!(
+        json["config"]["backend"]["window"].is_object(),
+        "{}",
+        json["config"]
+    );
+    let frames = json["frames"].as_array().unwrap();
+    let windowed = frames.iter().filter(|f| f["window"].is_object()).count();
+    let tracked = frames.iter().filter(|f| f["status"] == "ok").count();
+    assert!(
+        tracked > 0 && windowed == tracked,
+        "{windowed} of {tracked}"
+    );
+}
+
+#[test]
 fn run_with_the_window_back_end_records_it_in_the_config_and_every_frame() {
     let dir = tempfile::tempdir().unwrap();
     let traj = dir.path().join("traj.txt");
