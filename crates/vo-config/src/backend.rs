@@ -13,8 +13,9 @@ pub enum Backend {
     /// The front-end's poses as they are: the paper's pipeline (the default).
     #[default]
     None,
-    /// A sliding-window bundle adjustment over the last keyframes.
-    Window(WindowParams),
+    /// A sliding-window bundle adjustment over the last keyframes (boxed: every job record
+    /// holds a back-end, most of them `None`).
+    Window(Box<WindowParams>),
 }
 
 impl Backend {
@@ -28,7 +29,7 @@ impl Backend {
     pub fn window(&self) -> Option<&WindowParams> {
         match self {
             Backend::None => None,
-            Backend::Window(w) => Some(w),
+            Backend::Window(w) => Some(w.as_ref()),
         }
     }
 
@@ -136,7 +137,7 @@ impl Validate for WindowParams {
 impl Validate for Backend {
     fn validate(&self, v: &mut Validator) {
         if let Backend::Window(w) = self {
-            v.nested("window", w);
+            v.nested("window", w.as_ref());
         }
     }
 }

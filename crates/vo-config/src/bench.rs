@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    grid_settings, register, Degradation, DescriptorKind, DetectorKind, DetectorParams,
+    grid_settings, register, Backend, Degradation, DescriptorKind, DetectorKind, DetectorParams,
     ExternalDescriptor, ExternalDetector, GridError, ParamGrid, SeverityGrid, StereoMatchParams,
     Validate, Validator, DEFAULT_EXTERNAL_STARTUP_TIMEOUT_MS, DEFAULT_EXTERNAL_TIMEOUT_MS,
 };
@@ -421,6 +421,15 @@ pub struct VoRunSpec {
     /// clean ones (severity 0): the dose-response of every detector.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub dose_response: Vec<SeverityGrid>,
+    /// The back-ends every run is made with (`"none"`, `{"window": {…}}`): an axis of the
+    /// study, so one sweep compares detectors with and without the sliding window. Default:
+    /// the paper's pipeline alone (not written).
+    #[serde(skip_serializing_if = "is_front_end_only")]
+    pub backends: Vec<Backend>,
+}
+
+fn is_front_end_only(backends: &Vec<Backend>) -> bool {
+    *backends == [Backend::None]
 }
 
 impl Default for VoRunSpec {
@@ -430,6 +439,7 @@ impl Default for VoRunSpec {
             resolutions: vec![Resolution::Native],
             windows: None,
             dose_response: Vec::new(),
+            backends: vec![Backend::None],
         }
     }
 }
@@ -671,6 +681,18 @@ impl Validate for BenchConfig {
             }
         };
         windows(v, "vo.windows.length_frames", &self.vo.windows);
+        if self.vo.backends.is_empty() {
+            v.error(
+                "vo.backends",
+                "names no back-end (\"none\" is the paper's pipeline)",
+            );
+        }
+        for (i, b) in self.vo.backends.iter().enumerate() {
+            v.nested(&format!("vo.backends[{i}]"), b);
+            if self.vo.backends[..i].contains(b) {
+                v.error(&format!("vo.backends[{i}]"), "is listed twice");
+            }
+        }
         for (i, e) in self.experiments.iter().enumerate() {
             windows(
                 v,

@@ -5,7 +5,7 @@
 //! summarising ([`crate::summary`]) build on these.
 
 use serde::{Deserialize, Serialize};
-use vo_config::{Degradation, DescriptorKind, DetectorKind, DetectorParams, Resolution};
+use vo_config::{Backend, Degradation, DescriptorKind, DetectorKind, DetectorParams, Resolution};
 
 /// What one per-image job identifies.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,6 +58,10 @@ pub struct VoJob {
     /// (`threshold=20`); `None`: the configured parameters. Written only when set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub setting: Option<String>,
+    /// The back-end behind the front-end (`vo.backends`). Written only when not `none`, so
+    /// the ids of the paper's pipeline are those made before.
+    #[serde(default, skip_serializing_if = "Backend::is_none")]
+    pub backend: Backend,
 }
 
 fn is_zero(v: &u32) -> bool {

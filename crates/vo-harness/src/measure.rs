@@ -539,6 +539,8 @@ pub(crate) fn extraction_source(config: &BenchConfig, job: &VoJob, dataset: &str
         descriptor: vo_config::DescriptorKind::Orb,
         // A grid's setting changes the parameters, which the fingerprint holds, not the images.
         setting: None,
+        // The back-end changes nothing of a frame's extraction.
+        backend: vo_config::Backend::None,
         ..job.clone()
     };
     format!(
@@ -555,6 +557,7 @@ fn vo_odometry_config(job: &VoJob, params: &DetectorParams) -> OdometryConfig {
         detector: job.detector,
         descriptor: Some(job.descriptor),
         detector_params: params.clone(),
+        backend: job.backend.clone(),
         ..OdometryConfig::default()
     };
     odo.pnp.seed = vo_config::trial_seed(vo_config::DEFAULT_PNP_SEED, job.trial);

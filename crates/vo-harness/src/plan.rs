@@ -231,7 +231,10 @@ pub fn plan_jobs(
                     {
                         for &resolution in &config.vo.resolutions {
                             for degradation in &vo_degradations {
-                                for window in &units {
+                                for (window, backend) in units
+                                    .iter()
+                                    .flat_map(|w| config.vo.backends.iter().map(move |b| (w, b)))
+                                {
                                     for trial in 0..e.vo_trials(config) {
                                         let s = JobSpec::Vo(VoJob {
                                             dataset: shape.name.clone(),
@@ -243,6 +246,7 @@ pub fn plan_jobs(
                                             window: *window,
                                             degradation: degradation.clone(),
                                             setting: setting.clone(),
+                                            backend: backend.clone(),
                                         });
                                         jobs.push(PlannedJob {
                                             id: id_of(&s, params)?,

@@ -152,6 +152,9 @@ pub fn method_label(job: &VoJob) -> String {
     if let Some(s) = &job.setting {
         label = format!("{label} {s}");
     }
+    if !job.backend.is_none() {
+        label = format!("{label} + {}", job.backend.name());
+    }
     label
 }
 
@@ -275,6 +278,7 @@ pub(crate) mod tests {
                 trial,
                 degradation,
                 setting: None,
+                backend: Default::default(),
                 window: Some(FrameWindow {
                     index: window,
                     first_frame: 10 * window,

@@ -3,7 +3,7 @@
 //! the map's scale where the report's pipeline drifts. The carried excerpt always; the town
 //! drive (rendered by vo-synth) in the slow tier.
 
-use vo_config::{Backend, MonoConfig, WindowParams};
+use vo_config::{Backend, MonoConfig};
 use vo_dataset::testdata::{carried_kitti_root, CARRIED_KITTI_SEQUENCE};
 use vo_dataset::{FrameSelection, LeftCamera};
 use vo_metrics::{align, ape, AlignMode};
@@ -12,7 +12,7 @@ use vo_vision::{WindowFallback, WindowStep};
 
 fn windowed() -> MonoConfig {
     MonoConfig {
-        backend: Backend::Window(WindowParams::default()),
+        backend: Backend::Window(Box::default()),
         ..MonoConfig::default()
     }
 }

@@ -62,6 +62,8 @@ pub fn extraction_fingerprint(config: &OdometryConfig) -> String {
         refinement: defaults.refinement,
         klt: defaults.klt,
         parallel_extraction: defaults.parallel_extraction,
+        // The back-end works on what extraction gave; it changes none of it.
+        backend: defaults.backend,
         ..config.clone()
     };
     // Serialising a configuration of plain values does not fail; the debug form would do too.

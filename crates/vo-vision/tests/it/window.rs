@@ -6,7 +6,7 @@
 
 use crate::common;
 
-use vo_config::{Backend, DetectorKind, OdometryConfig, WindowParams};
+use vo_config::{Backend, DetectorKind, OdometryConfig};
 use vo_dataset::testdata::carried_kitti_root;
 use vo_dataset::{
     save_gray_png, CameraPair, FrameSelection, GrayImage, KittiSequence, StereoDataset,
@@ -17,7 +17,7 @@ use vo_vision::{WindowFallback, WindowStep};
 
 fn windowed(detector: DetectorKind) -> OdometryConfig {
     OdometryConfig {
-        backend: Backend::Window(WindowParams::default()),
+        backend: Backend::Window(Box::default()),
         ..OdometryConfig::with_detector(detector)
     }
 }

@@ -284,30 +284,38 @@ pub fn write_all(
                 .filter(|(j, _)| &j.dataset == ds)
                 .map(|(j, _)| tables::detector_label(j.detector)),
         );
+        // (legend, detector, whether a back-end ran behind it, run): each detector's run of
+        // the paper's pipeline, then its run with each other back-end, drawn dashed beside it.
+        let backends = r.backends();
         let runs: Vec<_> = detectors
             .iter()
-            .filter_map(|d| {
+            .flat_map(|d| backends.iter().map(move |b| (d, b)))
+            .filter_map(|(d, b)| {
                 r.vo.iter()
                     .find(|(j, _)| {
                         &j.dataset == ds
                             && tables::detector_label(j.detector) == *d
                             && j.descriptor == j.detector.default_descriptor()
+                            && &j.backend == b
                     })
-                    .map(|(_, m)| (d.clone(), *m))
+                    .map(|(_, m)| {
+                        let legend = format!("{d}{}", tables::backend_suffix(b));
+                        (legend, d.clone(), !b.is_none(), *m)
+                    })
             })
             .collect();
         let with_series: Vec<_> = runs
             .iter()
-            .filter_map(|(d, m)| m.series.as_ref().map(|s| (d, s)))
+            .filter_map(|(legend, d, behind, m)| m.series.as_ref().map(|s| (legend, d, *behind, s)))
             .collect();
-        if let Some((_, first)) = with_series.first() {
+        if let Some((_, _, _, first)) = with_series.first() {
             let xz = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
             let gt = xz(&first.ground_truth_xz_m);
             let tracks: Vec<Track> = with_series
                 .iter()
-                .map(|(d, s)| Track {
+                .map(|(legend, d, _, s)| Track {
                     detector: Some(d.to_lowercase()),
-                    name: d.to_string(),
+                    name: legend.to_string(),
                     points: xz(&s.estimate_xz_m),
                 })
                 .collect();
@@ -341,12 +349,16 @@ pub fn write_all(
             let per_frame =
                 |title: String, y: &str, f: &dyn Fn(&vo_harness::measure::VoSeries) -> Vec<f64>| {
                     let mut chart = Chart::new(title, "frame", y).x_integer();
-                    for (d, s) in &with_series {
+                    for (legend, d, behind, s) in &with_series {
                         let v = f(s);
-                        chart = chart.detector(
-                            d,
-                            d.as_str(),
+                        let mut style = vo_plot::SeriesStyle::detector(d);
+                        if *behind {
+                            style.dash = Some(vo_plot::Dash::Dashed);
+                        }
+                        chart = chart.series(
+                            legend.as_str(),
                             v.iter().enumerate().map(|(i, y)| (i as f64, *y)).collect(),
+                            style,
                         );
                     }
                     chart
@@ -392,7 +404,7 @@ pub fn write_all(
             )
             .x_integer()
             .y_scale(Scale::Log10);
-            for (d, m) in &runs {
+            for (legend, d, _, m) in &runs {
                 let mut times: Vec<f64> = m.frame_timings.iter().map(|t| t.total_ms).collect();
                 times.sort_by(f64::total_cmp);
                 let median = times
@@ -407,7 +419,7 @@ pub fn write_all(
                     .unwrap_or(f64::NAN);
                 chart = chart.detector(
                     d,
-                    format!("{d} (median {} ms)", vo_plot::format_number(median, 1)),
+                    format!("{legend} (median {} ms)", vo_plot::format_number(median, 1)),
                     m.frame_timings
                         .iter()
                         .enumerate()

@@ -181,6 +181,18 @@ impl<'a> Records<'a> {
         labels
     }
 
+    /// The back-ends the VO records were made with: the paper's pipeline (`none`) first, then
+    /// the others in record order.
+    pub fn backends(&self) -> Vec<vo_config::Backend> {
+        let mut seen = vec![vo_config::Backend::None];
+        for (j, _) in &self.vo {
+            if !seen.contains(&j.backend) {
+                seen.push(j.backend.clone());
+            }
+        }
+        seen
+    }
+
     /// Scenes in the paper's order first, then the others in record order.
     fn scenes(&self) -> Vec<String> {
         let mut seen: Vec<String> = Vec::new();
@@ -696,8 +708,18 @@ const DRIFT_COLUMNS: [&str; 9] = [
     "median frame (ms)",
 ];
 
-/// The drift at the last frame per dataset × detector (Section 3.2.1), with APE and KITTI
-/// errors beside.
+/// How a row or series names a back-end after the detector: nothing for the paper's
+/// pipeline, ` + window` for the sliding window.
+pub fn backend_suffix(backend: &vo_config::Backend) -> String {
+    if backend.is_none() {
+        String::new()
+    } else {
+        format!(" + {}", backend.name())
+    }
+}
+
+/// The drift at the last frame per dataset × detector × back-end (Section 3.2.1), with APE and
+/// KITTI errors beside.
 pub fn drift(records: &Records) -> Grid {
     let columns: Vec<String> = DRIFT_COLUMNS.iter().map(|s| s.to_string()).collect();
     let mut g = Grid::new(
@@ -718,18 +740,23 @@ pub fn drift(records: &Records) -> Grid {
         }
     }
     let labels = records.detector_labels();
+    let backends = records.backends();
     for ds in &datasets {
-        for d in &labels {
+        for (d, backend) in labels
+            .iter()
+            .flat_map(|d| backends.iter().map(move |b| (d, b)))
+        {
             let Some((_, m)) = records.vo.iter().find(|(j, _)| {
                 &j.dataset == ds
                     && Some(j.detector) == detector_of(d)
                     && j.descriptor == j.detector.default_descriptor()
+                    && &j.backend == backend
             }) else {
                 continue;
             };
             let a = m.accuracy.as_ref();
             g.rows.push((
-                format!("{ds} / {d}"),
+                format!("{ds} / {d}{}", backend_suffix(backend)),
                 vec![
                     Some(m.frames as f64),
                     a.map(|a| a.gt_path_length_m),
@@ -903,6 +930,7 @@ pub(crate) mod tests {
                 degradation: None,
                 window: None,
                 setting: None,
+                backend: Default::default(),
             },
             measurement: VoMeasurement {
                 width: 100,
@@ -1160,6 +1188,24 @@ pub(crate) mod tests {
             Some(2.0 / pct)
         );
         assert_eq!(ratio.cell("synthetic / GFTT", "final drift D (m)"), None);
+    }
+
+    #[test]
+    fn the_drift_table_has_a_row_per_back_end_the_records_hold() {
+        let mut recs = vec![vo("synthetic", Dk::Gftt, 20.0, 1000.0)];
+        let mut windowed = vo("synthetic", Dk::Gftt, 10.0, 1000.0);
+        if let Record::Vo { job, .. } = &mut windowed {
+            job.backend = vo_config::Backend::Window(Default::default());
+        }
+        recs.push(windowed);
+        let d = drift(&Records::new(&recs));
+        let rows: Vec<&str> = d.rows.iter().map(|r| r.0.as_str()).collect();
+        assert_eq!(rows, ["synthetic / GFTT", "synthetic / GFTT + window"]);
+        assert_eq!(d.cell("synthetic / GFTT", "drift (% of route)"), Some(2.0));
+        assert_eq!(
+            d.cell("synthetic / GFTT + window", "drift (% of route)"),
+            Some(1.0)
+        );
     }
 
     #[test]

@@ -499,3 +499,65 @@ fn methods_that_do_not_differ_are_not_resolved_in_at_least_95_percent_of_studies
         }
     }
 }
+
+#[test]
+fn a_sweep_with_both_back_ends_compares_each_detector_with_and_without_the_window() {
+    let tmp = tempfile::tempdir().unwrap();
+    let kitti = vo_dataset::testdata::carried_kitti_root();
+    let config = serde_json::json!({
+        "name": "backends",
+        "datasets": [{ "name": "kitti06", "kitti_root": kitti.to_string_lossy(), "sequence": "06",
+                       "first": 0, "last": 8 }],
+        "detectors": [{ "detector": "fast" }, { "detector": "orb" }],
+        "resolutions": ["native"],
+        "degradations": [{ "kind": "none" }],
+        "vo": { "enabled": true, "resolutions": ["native"], "windows": { "length_frames": 3 },
+                "backends": ["none", { "window": { "keyframes": 3 } }] },
+        "experiments": [{ "name": "vo", "per_image": false, "vo": true }]
+    });
+    let out = sweep(tmp.path(), &config);
+    let records: Vec<serde_json::Value> = std::fs::read_to_string(out.join("records.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // 2 detectors × 3 windows × 2 back-ends.
+    assert_eq!(records.len(), 12);
+    let windowed: Vec<_> = records
+        .iter()
+        .filter(|r| r["job"]["backend"]["window"]["keyframes"] == 3)
+        .collect();
+    assert_eq!(windowed.len(), 6);
+    // The paper's pipeline writes its jobs as before (no back-end key: the same ids).
+    assert!(records
+        .iter()
+        .filter(|r| r["job"].get("backend").is_none())
+        .all(|r| !r["job_id"].as_str().unwrap().is_empty()));
+    let (code, stdout, stderr) = run(&["compare", out.to_str().unwrap(), "--metric", "ape"]);
+    assert_eq!(code, 0, "{stderr}");
+    for method in ["FAST", "FAST + window", "ORB", "ORB + window"] {
+        assert!(
+            stdout.contains(&format!("| {method} |")),
+            "{method}: {stdout}"
+        );
+    }
+    // The same sweep without the axis plans the paper's jobs under the same ids.
+    let mut plain = config.clone();
+    plain["vo"].as_object_mut().unwrap().remove("backends");
+    plain["name"] = "plain".into();
+    let plain_dir = tmp.path().join("plain");
+    std::fs::create_dir_all(&plain_dir).unwrap();
+    let plain_out = sweep(&plain_dir, &plain);
+    let ids = |dir: &Path, window: bool| {
+        let mut v: Vec<String> = std::fs::read_to_string(dir.join("records.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .filter(|r| r["job"].get("backend").is_some() == window)
+            .map(|r| r["job_id"].as_str().unwrap().to_string())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(ids(&out, false), ids(&plain_out, false));
+}
