@@ -79,7 +79,8 @@ fn planned_job_count(config: &BenchConfig, shapes: &[DatasetShape]) -> u64 {
                     .saturating_mul(u64::from(e.vo_trials(config)))
                     .saturating_mul(pairings)
                     .saturating_mul(n(config.vo.resolutions.len()))
-                    .saturating_mul(n(vo_degradations(e.vo_dose_response(config)).len())),
+                    .saturating_mul(n(vo_degradations(e.vo_dose_response(config)).len()))
+                    .saturating_mul(n(config.vo.backends.len().max(1))),
             );
         }
         vo

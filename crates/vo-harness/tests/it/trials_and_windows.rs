@@ -531,3 +531,38 @@ fn experiments_choose_their_own_grids_and_severities_and_a_grids_base_setting_sh
         assert!(e.path.starts_with(&format!("b.json: {path}")), "{e}");
     }
 }
+
+#[test]
+fn back_ends_multiply_the_jobs_and_their_count_is_bounded_before_planning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = config(0, 8, 1, Some(3));
+    config.vo.backends = vec![
+        vo_config::Backend::None,
+        vo_config::Backend::Window(Box::default()),
+    ];
+    let plan = plan_config(&config, tmp.path(), None, None, false).unwrap();
+    assert_eq!(
+        plan.jobs.len(),
+        2 * 3 * 2,
+        "detectors × windows × back-ends"
+    );
+    // 2 detectors × 3 windows × 1000 trials × 245 back-ends: refused by the bound, not
+    // planned (which would allocate 1.5 million jobs first).
+    config.trials = 1000;
+    config.vo.backends = (2..=50)
+        .flat_map(|keyframes| {
+            (1..=5).map(move |iterations| {
+                vo_config::Backend::Window(Box::new(vo_config::WindowParams {
+                    keyframes,
+                    iterations,
+                    ..Default::default()
+                }))
+            })
+        })
+        .collect();
+    let e = plan_config(&config, tmp.path(), None, None, false).unwrap_err();
+    assert!(
+        e.to_string().contains("more than the 1000000 accepted"),
+        "{e}"
+    );
+}
