@@ -193,8 +193,9 @@ pub struct MonoOdometry {
     count: usize,
     /// The sliding window behind the tracking (`mono.backend: window`).
     window: Option<SlidingWindow>,
-    /// Numbers the landmarks' tracks (with or without a window, so both run the same code).
-    window_tracks: SlidingWindow,
+    /// The next landmark's track (numbered with or without a window, so both run the same
+    /// code).
+    next_track: TrackId,
 }
 
 impl MonoOdometry {
@@ -234,7 +235,7 @@ impl MonoOdometry {
             bootstraps: 0,
             count: 0,
             window,
-            window_tracks: SlidingWindow::monocular(),
+            next_track: 0,
         })
     }
 
@@ -262,6 +263,12 @@ impl MonoOdometry {
     /// Bootstraps that succeeded (1 on a run that never lost track).
     pub fn bootstraps(&self) -> usize {
         self.bootstraps
+    }
+
+    /// A new landmark's track.
+    fn new_track(&mut self) -> TrackId {
+        self.next_track += 1;
+        self.next_track - 1
     }
 
     fn constant_velocity(&self) -> Pose {
@@ -544,8 +551,8 @@ impl MonoOdometry {
             return Ok(None);
         }
         self.landmarks = landmarks;
-        for l in self.landmarks.iter_mut() {
-            l.track = self.window_tracks.new_track();
+        for i in 0..self.landmarks.len() {
+            self.landmarks[i].track = self.new_track();
         }
         // The second frame's other features start as candidates (§2.4).
         self.candidates.clear();
@@ -767,7 +774,7 @@ impl MonoOdometry {
                 landmarks.push(Landmark {
                     pixel: c.pixel,
                     world: x,
-                    track: self.window_tracks.new_track(),
+                    track: self.new_track(),
                 });
                 new_landmarks += 1;
             }

@@ -114,7 +114,7 @@ impl SlidingWindow {
     pub fn lose(&mut self) -> WindowRecord {
         self.keyframes.clear();
         self.landmarks.clear();
-        fallback_record(
+        self.fallback_record(
             WindowFallback::LostFrame,
             "the front-end lost the frame".into(),
             0,
@@ -369,11 +369,9 @@ impl SlidingWindow {
         reason: String,
         seen: usize,
     ) -> WindowOutcome {
-        let mut record = fallback_record(fallback, reason, seen);
-        record.keyframes = self.keyframes.len();
         WindowOutcome {
             pose: front_end_pose,
-            record,
+            record: self.fallback_record(fallback, reason, seen),
         }
     }
 
@@ -390,6 +388,20 @@ impl SlidingWindow {
             initial_cost: 0.0,
             final_cost: 0.0,
             correction_m: 0.0,
+        }
+    }
+
+    /// The record of a frame that kept the front-end's pose.
+    fn fallback_record(
+        &self,
+        fallback: WindowFallback,
+        reason: String,
+        seen: usize,
+    ) -> WindowRecord {
+        WindowRecord {
+            fallback: Some(fallback),
+            reason: Some(reason),
+            ..self.record(WindowStep::Fallback, seen)
         }
     }
 
@@ -481,22 +493,6 @@ fn divergence(
         ));
     }
     None
-}
-
-/// The record of a frame that kept the front-end's pose.
-fn fallback_record(fallback: WindowFallback, reason: String, seen: usize) -> WindowRecord {
-    WindowRecord {
-        step: WindowStep::Fallback,
-        fallback: Some(fallback),
-        reason: Some(reason),
-        keyframes: 0,
-        landmarks_seen: seen,
-        observations: 0,
-        iterations: 0,
-        initial_cost: 0.0,
-        final_cost: 0.0,
-        correction_m: 0.0,
-    }
 }
 
 #[cfg(test)]
