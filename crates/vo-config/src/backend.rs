@@ -45,6 +45,10 @@ impl Backend {
 /// The default Huber threshold of the window (px): the two-frame refinement's
 /// (`refinement.huber_threshold_px`), as inlier feature noise on KITTI is about a pixel.
 pub const DEFAULT_WINDOW_HUBER_THRESHOLD_PX: f64 = 1.0;
+/// The default outlier threshold of the window (px): an observation the adjusted window
+/// leaves further off takes its track out. ORB-SLAM's local bundle adjustment drops stereo
+/// observations beyond χ²(3 dof, 95 %) = 7.815 at 1 px noise, √7.815 ≈ 2.8 px.
+pub const DEFAULT_WINDOW_OUTLIER_THRESHOLD_PX: f64 = 3.0;
 /// The default number of keyframes in the window.
 pub const DEFAULT_WINDOW_KEYFRAMES: usize = 5;
 /// The default Levenberg–Marquardt iterations of the window per keyframe.
@@ -68,6 +72,11 @@ pub struct WindowParams {
     pub iterations: usize,
     /// Residuals beyond this (px) are down-weighted linearly (Huber).
     pub huber_threshold_px: f64,
+    /// A track one of whose observations the adjusted window leaves further off than this
+    /// (px, largest of left u, v and right column) is taken out of the window: it follows no
+    /// static point (a moving object, a wrong match). Default
+    /// [`DEFAULT_WINDOW_OUTLIER_THRESHOLD_PX`].
+    pub outlier_threshold_px: f64,
     /// A new keyframe after this much translation from the last one (m).
     pub keyframe_translation_m: f64,
     /// … or this much rotation (degrees).
@@ -93,6 +102,7 @@ impl Default for WindowParams {
             keyframes: DEFAULT_WINDOW_KEYFRAMES,
             iterations: DEFAULT_WINDOW_ITERATIONS,
             huber_threshold_px: DEFAULT_WINDOW_HUBER_THRESHOLD_PX,
+            outlier_threshold_px: DEFAULT_WINDOW_OUTLIER_THRESHOLD_PX,
             keyframe_translation_m: 0.5,
             keyframe_rotation_deg: 3.0,
             keyframe_tracked_fraction: 0.6,
@@ -109,6 +119,7 @@ impl Validate for WindowParams {
         v.range("keyframes", self.keyframes, 2, 50);
         v.range("iterations", self.iterations, 1, 100);
         v.range("huber_threshold_px", self.huber_threshold_px, 1e-3, 1000.0);
+        v.range("outlier_threshold_px", self.outlier_threshold_px, 0.1, 1e6);
         v.range(
             "keyframe_translation_m",
             self.keyframe_translation_m,

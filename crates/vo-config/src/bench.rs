@@ -95,7 +95,7 @@ pub enum SynthRoute {
 }
 
 /// A synthetic sequence with exact ground truth, rendered with vo-synth's defaults otherwise
-/// (KITTI rig, noise, exposure drift, no moving objects).
+/// (KITTI rig, noise, exposure drift).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SyntheticSpec {
@@ -105,6 +105,11 @@ pub struct SyntheticSpec {
     pub frames: Option<usize>,
     /// Seed of vo-synth's random generator for the rendering.
     pub seed: u64,
+    /// Cars that move (town: ahead, oncoming, crossing; highway: overtaking, oncoming); their
+    /// motion is not in the ground truth (`vobench synth --moving-objects`). Default false,
+    /// not written.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub moving_objects: bool,
 }
 
 impl Default for SyntheticSpec {
@@ -113,6 +118,7 @@ impl Default for SyntheticSpec {
             route: SynthRoute::Turn,
             frames: None,
             seed: 0,
+            moving_objects: false,
         }
     }
 }
@@ -1042,7 +1048,8 @@ mod tests {
             Some(SyntheticSpec {
                 route: SynthRoute::Turn,
                 frames: Some(40),
-                seed: 0
+                seed: 0,
+                moving_objects: false,
             })
         );
         let bad = |json: &str| from_json_str::<BenchConfig>(json, "p.json").unwrap_err();

@@ -20,6 +20,7 @@ pub fn synth_config(spec: &SyntheticSpec) -> SynthConfig {
     SynthConfig {
         frames: spec.frames,
         seed: spec.seed,
+        moving_objects: spec.moving_objects,
         route: match spec.route {
             SynthRoute::Loop => Route::Loop,
             SynthRoute::Turn => Route::Turn,

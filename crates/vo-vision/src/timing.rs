@@ -91,6 +91,8 @@ pub struct StageSamples {
     pub pnp: Vec<f64>,
     /// Whole frame after loading.
     pub vo_frame: Vec<f64>,
+    /// The sliding window's stage (the first frame left out; empty without a window).
+    pub window: Vec<f64>,
 }
 
 /// Runs the odometry over `frames` `repeats` times (a fresh state each time) and records the
@@ -126,19 +128,23 @@ pub fn measure_stages(
         out.temporal_match.push(tracked(|t| t.temporal_match_ms));
         out.pnp.push(tracked(|t| t.pnp_ms));
         out.vo_frame.push(tracked(|t| t.total_ms));
+        if config.backend.window().is_some() {
+            out.window
+                .push(tracked(|t| t.window_ms.unwrap_or_default()));
+        }
     }
     Ok(out)
 }
 
 /// The vector kernels of ours a stage's time depends on, for timing baselines: `opencv` for
-/// detection and description (OpenCV's own dispatch), `rust` for PnP (no vector kernels),
-/// and `name=kernel` pairs joined by `+` for the matching stages and the whole frame.
+/// detection and description (OpenCV's own dispatch), `rust` for PnP and the sliding window
+/// (no vector kernels), and `name=kernel` pairs joined by `+` for the matching stages and the whole frame.
 pub fn stage_kernels(config: &OdometryConfig, stage: &str) -> String {
     let k = crate::simd::Kernels::active();
     let matcher = k.matcher(config.descriptor().is_binary());
     match stage {
         "detect" | "describe" => "opencv".into(),
-        "pnp" => "rust".into(),
+        "pnp" | "window" => "rust".into(),
         "stereo_match" => format!("match={matcher}+subpixel={}", k.subpixel()),
         "temporal_match" => format!("match={matcher}+klt={}", k.klt()),
         _ => format!("match={matcher}+subpixel={}+klt={}", k.subpixel(), k.klt()),

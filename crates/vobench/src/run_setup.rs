@@ -83,6 +83,15 @@ pub enum BackendArg {
 }
 
 impl BackendArg {
+    /// Whether `backend` is this back-end (a window with any parameters is `window`).
+    pub fn is(self, backend: &vo_config::Backend) -> bool {
+        use vo_config::Backend;
+        matches!(
+            (self, backend),
+            (BackendArg::None, Backend::None) | (BackendArg::Window, Backend::Window(_))
+        )
+    }
+
     /// `configured` with this back-end: a window keeps the configured window's parameters.
     pub fn apply(self, configured: &vo_config::Backend) -> vo_config::Backend {
         use vo_config::Backend;

@@ -290,6 +290,20 @@ pub fn solve_window(
             }
         }
     }
+    let errors_px = problem
+        .observations
+        .iter()
+        .map(|o| {
+            residuals(
+                &poses[o.pose],
+                &landmarks[o.landmark],
+                o,
+                rig,
+                problem.disparity_offset_px,
+            )
+            .map(|(r, _)| r.amax())
+        })
+        .collect();
     Ok(WindowSolution {
         poses,
         landmarks,
@@ -297,6 +311,7 @@ pub fn solve_window(
         final_cost: current,
         iterations,
         used_observations: used,
+        errors_px,
     })
 }
 

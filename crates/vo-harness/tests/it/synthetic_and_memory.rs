@@ -13,6 +13,7 @@ fn renders_once_and_re_renders_when_the_stamp_differs() {
         route: SynthRoute::Straight,
         frames: Some(2),
         seed: 3,
+        moving_objects: false,
     };
     let (rendered, stamp) = ensure_rendered(&spec, dir.path(), "00", false).unwrap();
     assert!(rendered);
@@ -28,6 +29,20 @@ fn renders_once_and_re_renders_when_the_stamp_differs() {
     let (rendered, other_stamp) = ensure_rendered(&other, dir.path(), "00", false).unwrap();
     assert!(rendered);
     assert_ne!(other_stamp, stamp);
+    // So is one with moving objects; a spec without the key has none (and does not write it).
+    let traffic = SyntheticSpec {
+        moving_objects: true,
+        ..other.clone()
+    };
+    assert!(vo_harness::synthetic::synth_config(&traffic).moving_objects);
+    let (rendered, traffic_stamp) = ensure_rendered(&traffic, dir.path(), "00", false).unwrap();
+    assert!(rendered);
+    assert_ne!(traffic_stamp, other_stamp);
+    let written = serde_json::to_string(&other).unwrap();
+    assert!(!written.contains("moving_objects"), "{written}");
+    let read: SyntheticSpec = serde_json::from_str(&written).unwrap();
+    assert!(!read.moving_objects);
+    assert!(ensure_rendered(&other, dir.path(), "00", false).unwrap().0);
     // A stale stamp (e.g. written by another renderer) is not trusted.
     std::fs::write(dir.path().join(STAMP_FILE), "old renderer").unwrap();
     assert!(ensure_rendered(&other, dir.path(), "00", false).unwrap().0);

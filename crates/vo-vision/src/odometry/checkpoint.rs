@@ -8,7 +8,7 @@ use vo_geometry::Pose;
 
 use super::disparity_offset::OffsetEstimate;
 use super::reference::Reference;
-use super::window::{SlidingWindow, TrackId};
+use super::window::{SlidingWindow, TrackPoint};
 use crate::keypoint::Descriptors;
 use crate::VisionError;
 
@@ -41,7 +41,7 @@ pub(super) struct ReferenceCheckpoint {
     descriptors: DescriptorsCheckpoint,
     /// Each point's track in the sliding window (empty without one).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    tracks: Vec<TrackId>,
+    tracks: Vec<TrackPoint>,
 }
 
 /// The reference's descriptors, exactly.

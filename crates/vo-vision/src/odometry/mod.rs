@@ -54,7 +54,7 @@ use reference::Reference;
 use stereo_frame::{Extractors, StereoFeatures};
 use tracking::{TemporalSearch, Tracker, Tracking};
 pub use view::{FrameView, KeypointState};
-use window::{Sighting, SlidingWindow, TrackId};
+use window::{Sighting, SlidingWindow, TrackPoint};
 
 /// Stereo visual odometry: feed frames in order, get the left camera's world pose for each.
 pub struct StereoOdometry {
@@ -337,7 +337,12 @@ impl StereoOdometry {
 
     /// The frame becomes the reference when it has features to track from; a blank or
     /// repeated frame keeps the older reference so the next frame can still match it.
-    fn take_as_reference(&mut self, frame: &StereoFrame, f: StereoFeatures, tracks: Vec<TrackId>) {
+    fn take_as_reference(
+        &mut self,
+        frame: &StereoFrame,
+        f: StereoFeatures,
+        tracks: Vec<TrackPoint>,
+    ) {
         if f.kept.len() < self.config.pnp.min_inliers {
             return;
         }
@@ -355,7 +360,7 @@ impl StereoOdometry {
         features: &Result<StereoFeatures, Loss>,
         tracking: &Result<Option<Tracking>, Loss>,
         status: &FrameStatus,
-    ) -> Option<(WindowRecord, Vec<TrackId>)> {
+    ) -> Option<(WindowRecord, Vec<TrackPoint>)> {
         let params = self.config.backend.window()?;
         let window = self.window.as_mut()?;
         let Ok(f) = features else {
@@ -363,29 +368,36 @@ impl StereoOdometry {
         };
         // Observed right column = true + offset; the window is given the true ones.
         let offset = self.config.stereo.disparity_offset_px + offset_used_px;
-        let mut by_left: std::collections::HashMap<usize, TrackId> = Default::default();
+        let mut by_left: std::collections::HashMap<usize, TrackPoint> = Default::default();
         let mut tracked = Vec::new();
         if let (FrameStatus::Ok, Ok(Some(t)), Some(reference)) = (status, tracking, &self.reference)
         {
             if let Ok(motion) = &t.attempt.motion {
                 for &i in &motion.inliers {
                     let m = t.attempt.matches[i];
-                    let Some(&track) = reference.tracks.get(m.query) else {
+                    let Some(&TrackPoint { track, offset_px }) = reference.tracks.get(m.query)
+                    else {
                         continue;
                     };
+                    // KLT found where the reference's feature went; the track's point lies
+                    // `offset_px` from it.
+                    let anchor = t.attempt.pixels[i] + offset_px;
+                    let detected = stereo_frame::keypoint_pixel(&f.left[m.target]);
                     // Two matches on one current feature: the first keeps it.
                     match by_left.entry(m.target) {
                         std::collections::hash_map::Entry::Occupied(_) => continue,
                         std::collections::hash_map::Entry::Vacant(v) => {
-                            v.insert(track);
+                            v.insert(TrackPoint {
+                                track,
+                                offset_px: anchor - detected,
+                            });
                         }
                     }
-                    let px = t.attempt.pixels[i];
-                    // The right column moves with the KLT correction of the left one.
-                    let shift = px.x - f64::from(f.left[m.target].x);
+                    // The right column moves with the left one's offset from the feature.
+                    let shift = anchor.x - detected.x;
                     tracked.push(Sighting {
                         track,
-                        left: px,
+                        left: anchor,
                         right_x: f.right_x[m.target].map(|x| x + shift - offset),
                         start: reference.pose * reference.points[m.query],
                     });
@@ -393,7 +405,7 @@ impl StereoOdometry {
             }
         }
         let mut fresh = Vec::new();
-        let tracks: Vec<TrackId> = f
+        let tracks: Vec<TrackPoint> = f
             .kept
             .iter()
             .zip(&f.points)
@@ -407,7 +419,10 @@ impl StereoOdometry {
                         right_x: f.right_x[k].map(|x| x - offset),
                         start: self.pose * point,
                     });
-                    track
+                    TrackPoint {
+                        track,
+                        offset_px: nalgebra::Vector2::zeros(),
+                    }
                 }
             })
             .collect();

@@ -216,6 +216,10 @@ pub struct WindowRecord {
     pub final_cost: f64,
     /// How far the window moved the frame's pose from the front-end's (m).
     pub correction_m: f64,
+    /// Tracks the adjustment took out of the window as outliers
+    /// (`backend.window.outlier_threshold_px`).
+    #[serde(default)]
+    pub rejected_tracks: usize,
 }
 
 /// What the sliding window did with a frame.

@@ -5,7 +5,7 @@ use vo_dataset::{GrayImage, StereoFrame};
 use vo_geometry::Pose;
 
 use super::stereo_frame::{keypoint_pixel, StereoFeatures};
-use super::window::TrackId;
+use super::window::TrackPoint;
 use crate::keypoint::Descriptors;
 
 /// The previous frame's triangulated features: where tracking continues from.
@@ -20,7 +20,7 @@ pub(super) struct Reference {
     /// The reference left image, for sub-pixel refinement of the matches (KLT).
     pub(super) image: GrayImage,
     /// Each point's track in the sliding window (empty without one).
-    pub(super) tracks: Vec<TrackId>,
+    pub(super) tracks: Vec<TrackPoint>,
 }
 
 impl Reference {
@@ -30,7 +30,7 @@ impl Reference {
         frame: &StereoFrame,
         pose: Pose,
         features: StereoFeatures,
-        tracks: Vec<TrackId>,
+        tracks: Vec<TrackPoint>,
     ) -> Self {
         let f = features;
         let observations = f

@@ -9,7 +9,7 @@
 //! alone is adjusted against the window's landmarks. A frame the window cannot serve keeps the
 //! front-end's pose and the window starts again from the next tracked frame.
 
-use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
 
 use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
@@ -23,6 +23,19 @@ use super::record::{WindowFallback, WindowRecord, WindowStep};
 
 /// A track's identity: the same physical point across the frames that matched it.
 pub type TrackId = u64;
+
+/// A feature's place on its track: the track, and where the track's point lies from the
+/// feature in the left image (px). A track follows the point its first sighting saw; KLT
+/// follows the feature detected in the frame before, which lies a little off that point, so
+/// the offset carries the difference from frame to frame and the window's observations of a
+/// track stay on one point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrackPoint {
+    /// The track.
+    pub track: TrackId,
+    /// The track's point minus the feature's (px).
+    pub offset_px: nalgebra::Vector2<f64>,
+}
 
 /// The window's adjustment stops when its largest step is below this (rad / m): far below
 /// what the reprojection noise resolves.
@@ -49,7 +62,15 @@ pub struct Sighting {
 struct Keyframe {
     frame: usize,
     t_cam_world: Pose,
-    sightings: Vec<(TrackId, Point2<f64>, Option<f64>)>,
+    sightings: Vec<KeyframeSighting>,
+}
+
+/// What a keyframe keeps of a [`Sighting`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct KeyframeSighting {
+    track: TrackId,
+    left: Point2<f64>,
+    right_x: Option<f64>,
 }
 
 /// The window's state, carried between frames (and in checkpoints).
@@ -60,6 +81,10 @@ pub struct SlidingWindow {
     /// not depend on a hash seed.
     landmarks: BTreeMap<TrackId, Point3<f64>>,
     next_track: TrackId,
+    /// Tracks an adjustment found off their landmark (a moving object, a wrong match): their
+    /// later sightings are ignored. Only tracks the last frame continued are kept here.
+    #[serde(default)]
+    rejected: BTreeSet<TrackId>,
     /// The oldest keyframes held (the gauge): 1 for stereo, whose baseline gives the scale;
     /// 2 for a monocular window, where they also hold the scale.
     #[serde(default = "one")]
@@ -85,6 +110,7 @@ impl SlidingWindow {
             keyframes: VecDeque::new(),
             landmarks: BTreeMap::new(),
             next_track: 0,
+            rejected: BTreeSet::new(),
             held_keyframes: 1,
         }
     }
@@ -134,6 +160,20 @@ impl SlidingWindow {
         rig: &StereoRig,
     ) -> WindowOutcome {
         let t_cam_world = front_end_pose.inverse();
+        // A rejected track stays rejected while the front-end continues it.
+        let continued: BTreeSet<TrackId> = tracked.iter().map(|s| s.track).collect();
+        self.rejected.retain(|t| continued.contains(t));
+        let kept: Vec<Sighting>;
+        let tracked = if self.rejected.is_empty() {
+            tracked
+        } else {
+            kept = tracked
+                .iter()
+                .filter(|s| !self.rejected.contains(&s.track))
+                .copied()
+                .collect();
+            &kept
+        };
         let Some(last) = self.keyframes.back() else {
             self.restart(frame, t_cam_world, tracked, fresh);
             return WindowOutcome {
@@ -155,7 +195,7 @@ impl SlidingWindow {
             return self.fall_back(front_end_pose, WindowFallback::TooFewLandmarks, reason, 0);
         }
         let moved = last.t_cam_world * front_end_pose;
-        let last_tracks: HashSet<TrackId> = last.sightings.iter().map(|s| s.0).collect();
+        let last_tracks: HashSet<TrackId> = last.sightings.iter().map(|s| s.track).collect();
         let still_seen = seen
             .iter()
             .filter(|s| last_tracks.contains(&s.track))
@@ -208,7 +248,7 @@ impl SlidingWindow {
         let mut all: Vec<TrackId> = self
             .keyframes
             .iter()
-            .flat_map(|k| k.sightings.iter().map(|s| s.0))
+            .flat_map(|k| k.sightings.iter().map(|s| s.track))
             .collect();
         all.sort_unstable();
         // (count, track) of every landmark seen twice or more.
@@ -240,29 +280,43 @@ impl SlidingWindow {
             .iter()
             .filter(|s| index.contains_key(&s.track))
             .count();
-        let solution = match solve_window(&problem, rig, options) {
-            Ok(s) => s,
-            Err(e) => {
-                self.restart(frame, t_cam_world, tracked, fresh);
-                return self.fall_back(
-                    front_end_pose,
-                    WindowFallback::Diverged,
-                    e.to_string(),
-                    seen,
-                );
+        let attempt = |problem: &WindowProblem| -> Result<(WindowSolution, Pose), String> {
+            let solution = solve_window(problem, rig, options).map_err(|e| e.to_string())?;
+            let newest = *solution.poses.last().expect("the frame's keyframe");
+            match divergence(&solution, &newest, &t_cam_world, params) {
+                Some(reason) => Err(reason),
+                None => Ok((solution, newest)),
             }
         };
-        let newest = *solution.poses.last().expect("the frame's keyframe");
-        if let Some(reason) = divergence(&solution, &newest, &t_cam_world, params) {
-            self.restart(frame, t_cam_world, tracked, fresh);
-            return self.fall_back(front_end_pose, WindowFallback::Diverged, reason, seen);
+        // An adjustment that found outliers is made again without them, from the same start:
+        // the first one's poses were pulled by them.
+        let mut problem = problem;
+        let mut outcome = attempt(&problem);
+        let mut outliers = BTreeSet::new();
+        if let Ok((solution, _)) = &outcome {
+            outliers = outlier_tracks(&problem, solution, &twice, params.outlier_threshold_px);
+            if !outliers.is_empty() {
+                problem
+                    .observations
+                    .retain(|o| !outliers.contains(&twice[o.landmark]));
+                outcome = attempt(&problem);
+            }
         }
+        let (solution, newest) = match outcome {
+            Ok(adjusted) => adjusted,
+            Err(reason) => {
+                self.restart(frame, t_cam_world, tracked, fresh);
+                return self.fall_back(front_end_pose, WindowFallback::Diverged, reason, seen);
+            }
+        };
         for (k, pose) in self.keyframes.iter_mut().zip(&solution.poses) {
             k.t_cam_world = *pose;
         }
         for (t, x) in twice.iter().zip(&solution.landmarks) {
             self.landmarks.insert(*t, *x);
         }
+        let rejected = outliers.len();
+        self.take_out(outliers);
         // Landmarks the keyframe starts (seen once) take their place from the adjusted pose.
         let moved = newest.inverse() * t_cam_world;
         for s in tracked.iter().chain(fresh) {
@@ -272,14 +326,16 @@ impl SlidingWindow {
                 }
             }
         }
-        self.adjusted(
+        let mut outcome = self.adjusted(
             WindowStep::Keyframe,
             &solution,
             newest,
             &t_cam_world,
             seen,
             &problem,
-        )
+        );
+        outcome.record.rejected_tracks = rejected;
+        outcome
     }
 
     /// Adjusts the frame's pose alone against the window's landmarks.
@@ -388,6 +444,7 @@ impl SlidingWindow {
             initial_cost: 0.0,
             final_cost: 0.0,
             correction_m: 0.0,
+            rejected_tracks: 0,
         }
     }
 
@@ -429,7 +486,11 @@ impl SlidingWindow {
         let mut sightings = Vec::with_capacity(tracked.len() + fresh.len());
         for s in tracked.iter().chain(fresh) {
             self.landmarks.entry(s.track).or_insert(s.start);
-            sightings.push((s.track, s.left, s.right_x));
+            sightings.push(KeyframeSighting {
+                track: s.track,
+                left: s.left,
+                right_x: s.right_x,
+            });
         }
         self.keyframes.push_back(Keyframe {
             frame,
@@ -438,12 +499,26 @@ impl SlidingWindow {
         });
     }
 
+    /// Takes `tracks` out of the window; their later sightings are ignored.
+    fn take_out(&mut self, tracks: BTreeSet<TrackId>) {
+        if tracks.is_empty() {
+            return;
+        }
+        for k in &mut self.keyframes {
+            k.sightings.retain(|s| !tracks.contains(&s.track));
+        }
+        for t in &tracks {
+            self.landmarks.remove(t);
+        }
+        self.rejected.extend(tracks);
+    }
+
     /// Drops the landmarks no keyframe in the window sees any more.
     fn forget_unobserved(&mut self) {
         let observed: HashSet<TrackId> = self
             .keyframes
             .iter()
-            .flat_map(|k| k.sightings.iter().map(|s| s.0))
+            .flat_map(|k| k.sightings.iter().map(|s| s.track))
             .collect();
         self.landmarks.retain(|t, _| observed.contains(t));
     }
@@ -452,19 +527,37 @@ impl SlidingWindow {
     fn observations(&self, index: &HashMap<TrackId, usize>) -> Vec<WindowObservation> {
         let mut out = Vec::new();
         for (p, k) in self.keyframes.iter().enumerate() {
-            for &(track, left, right_x) in &k.sightings {
-                if let Some(&landmark) = index.get(&track) {
+            for s in &k.sightings {
+                if let Some(&landmark) = index.get(&s.track) {
                     out.push(WindowObservation {
                         pose: p,
                         landmark,
-                        left,
-                        right_x,
+                        left: s.left,
+                        right_x: s.right_x,
                     });
                 }
             }
         }
         out
     }
+}
+
+/// The tracks (`tracks[landmark]`) an observation of which `solution` leaves more than
+/// `threshold_px` off, or behind its camera: they follow something else than one static point.
+fn outlier_tracks(
+    problem: &WindowProblem,
+    solution: &WindowSolution,
+    tracks: &[TrackId],
+    threshold_px: f64,
+) -> BTreeSet<TrackId> {
+    problem
+        .observations
+        .iter()
+        .zip(&solution.errors_px)
+        // NaN is an outlier too.
+        .filter(|(_, error)| error.is_none_or(|e| e.is_nan() || e > threshold_px))
+        .map(|(o, _)| tracks[o.landmark])
+        .collect()
 }
 
 /// Why an adjustment is not taken: its cost rose or is not finite, or its pose for the frame
@@ -599,6 +692,51 @@ mod tests {
             }
             assert!(out.record.keyframes <= params.keyframes);
         }
+    }
+
+    /// Points on a car changing lanes at 0.3 m a frame, sighted as tracks like the static ones
+    /// (the front-end's RANSAC let them through): the adjustment finds them off their
+    /// landmarks, takes their tracks out and keeps them out while they are continued.
+    #[test]
+    fn tracks_on_a_moving_object_are_taken_out_and_stay_out() {
+        let rig = rig();
+        let world = world();
+        let params = WindowParams::default();
+        let car: Vec<Point3<f64>> = (0..12)
+            .map(|i| Point3::new(3.0 + 0.3 * (i % 4) as f64, 0.5, 15.0 + 0.5 * (i / 4) as f64))
+            .collect();
+        let car_track = |i: usize| (world.len() + i) as TrackId;
+        let mut window = SlidingWindow::stereo();
+        let mut rejected = 0;
+        for f in 0..8 {
+            let mut seen = sightings(&truth(f), &world, &rig);
+            let moved: Vec<Point3<f64>> = car
+                .iter()
+                .map(|x| x + nalgebra::Vector3::new(0.3 * f as f64, 0.0, 0.0))
+                .collect();
+            for (mut s, i) in sightings(&truth(f), &moved, &rig).into_iter().zip(0..) {
+                s.track = car_track(i);
+                seen.push(s);
+            }
+            let out = window.step(f, truth(f), &seen, &[], &params, &rig);
+            assert!(out.record.fallback.is_none(), "frame {f}: {:?}", out.record);
+            rejected += out.record.rejected_tracks;
+            // The first adjustment with the car in it (frame 1) finds its tracks and is made
+            // again without them: without that second pass frame 1 was 0.197 m off.
+            assert!(
+                error_m(&out.pose, &truth(f)) < 1e-3,
+                "frame {f}: {}",
+                error_m(&out.pose, &truth(f))
+            );
+            if f >= 1 {
+                assert!(
+                    (0..car.len()).all(|i| window.landmark(car_track(i)).is_none()),
+                    "frame {f}: the car's tracks are out"
+                );
+            }
+        }
+        assert_eq!(rejected, car.len(), "each car track is taken out once");
+        assert!(window.landmark(0).is_some(), "static points stay");
     }
 
     #[test]
@@ -819,7 +957,7 @@ mod tests {
         let seen: HashSet<TrackId> = window
             .keyframes
             .iter()
-            .flat_map(|k| k.sightings.iter().map(|s| s.0))
+            .flat_map(|k| k.sightings.iter().map(|s| s.track))
             .collect();
         assert!(window.landmarks.keys().all(|t| seen.contains(t)));
     }

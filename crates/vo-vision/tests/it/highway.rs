@@ -111,53 +111,55 @@ fn highway_t_rel_within_one_percent_brisk() {
     check(DetectorKind::Brisk);
 }
 
-/// The sliding window behind FAST on the highway (issue 34): every frame goes through it
-/// without a fallback, and the drift stays within the issue-23 bar and near the front-end's.
-/// Measured here (moving objects on): t_rel 0.349 % → 0.373 %, end point 1.083 % → 1.153 %,
-/// r_rel 0.211 → 0.204 deg/100 m; the window does not yet improve on the two-frame adjustment
-/// on this route (docs/odometry.md, The sliding window). The bound fails a window that drifts
-/// or diverges.
+/// The sliding window on the highway (issue 34), moving objects on: every frame goes through
+/// it without a fallback; FAST's drift stays the front-end's and GFTT's falls. Measured here:
+/// FAST t_rel 0.349 % → 0.351 %, GFTT 0.364 % → 0.306 % (docs/odometry.md, The sliding
+/// window). The bounds fail a window that drifts, diverges, or lets GFTT's gain go.
 #[test]
-#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a 371-frame, 1 km route, twice"]
-fn the_window_keeps_fasts_drift_on_the_highway() {
-    let front_end = measure(DetectorKind::Fast);
-    let label = "highway fast+window";
-    let config = OdometryConfig {
-        backend: vo_config::Backend::Window(Default::default()),
-        ..OdometryConfig::with_detector(DetectorKind::Fast)
-    };
-    let run = common::track(highway().path(), CameraPair::Gray, &config, label);
-    let window = RunAccuracy::compute(&run.gt, &run.out.poses_cam0).unwrap();
-    let steps: Vec<_> = run
-        .out
-        .records
-        .iter()
-        .filter_map(|r| r.window.as_ref())
-        .collect();
-    assert_eq!(
-        steps.len(),
-        run.out.records.len(),
-        "every frame has its window record"
-    );
-    let fallbacks = steps.iter().filter(|w| w.fallback.is_some()).count();
-    let t_rel = |a: &RunAccuracy| a.kitti.t_rel_percent().unwrap_or(f64::NAN);
-    eprintln!(
-        "{label}: t_rel {:.3} %, r_rel {:.4} deg/100 m, end {:.3} %, APE {:.3} m; {fallbacks} fallbacks",
-        t_rel(&window),
-        window.kitti.r_rel_deg_per_100m().unwrap_or(f64::NAN),
-        window.end_point_error_percent,
-        window.ape_se3_rmse_m,
-    );
-    assert_eq!(fallbacks, 0);
-    assert!(
-        t_rel(&window) <= T_REL_BOUND_PERCENT,
-        "t_rel {:.3} %",
-        t_rel(&window)
-    );
-    assert!(
-        t_rel(&window) < 1.25 * t_rel(&front_end),
-        "t_rel {:.3} % with the window, {:.3} % without",
-        t_rel(&window),
-        t_rel(&front_end)
-    );
+#[ignore = "slow tier (.ci/run runs it: cargo test --release -- --ignored): a 371-frame, 1 km route, four times"]
+fn the_window_keeps_fasts_drift_and_lowers_gftts_on_the_highway() {
+    for (detector, max_ratio) in [(DetectorKind::Fast, 1.05), (DetectorKind::Gftt, 0.92)] {
+        let front_end = measure(detector);
+        let label = format!("highway {detector}+window");
+        let config = OdometryConfig {
+            backend: vo_config::Backend::Window(Default::default()),
+            ..OdometryConfig::with_detector(detector)
+        };
+        let run = common::track(highway().path(), CameraPair::Gray, &config, &label);
+        let window = RunAccuracy::compute(&run.gt, &run.out.poses_cam0).unwrap();
+        let steps: Vec<_> = run
+            .out
+            .records
+            .iter()
+            .filter_map(|r| r.window.as_ref())
+            .collect();
+        assert_eq!(
+            steps.len(),
+            run.out.records.len(),
+            "every frame has its window record"
+        );
+        let fallbacks = steps.iter().filter(|w| w.fallback.is_some()).count();
+        let rejected: usize = steps.iter().map(|w| w.rejected_tracks).sum();
+        let t_rel = |a: &RunAccuracy| a.kitti.t_rel_percent().unwrap_or(f64::NAN);
+        eprintln!(
+            "{label}: t_rel {:.3} %, r_rel {:.4} deg/100 m, end {:.3} %, APE {:.3} m; \
+             {fallbacks} fallbacks, {rejected} tracks taken out",
+            t_rel(&window),
+            window.kitti.r_rel_deg_per_100m().unwrap_or(f64::NAN),
+            window.end_point_error_percent,
+            window.ape_se3_rmse_m,
+        );
+        assert_eq!(fallbacks, 0, "{label}");
+        assert!(
+            t_rel(&window) <= T_REL_BOUND_PERCENT,
+            "{label}: t_rel {:.3} %",
+            t_rel(&window)
+        );
+        assert!(
+            t_rel(&window) < max_ratio * t_rel(&front_end),
+            "{label}: t_rel {:.3} % with the window, {:.3} % without",
+            t_rel(&window),
+            t_rel(&front_end)
+        );
+    }
 }

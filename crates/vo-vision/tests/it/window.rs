@@ -15,6 +15,10 @@ use vo_metrics::RunAccuracy;
 use vo_vision::runner::run_sequence;
 use vo_vision::{WindowFallback, WindowStep};
 
+/// Between what anchored tracks fit to on the carried frames (0.047 px²) and what tracks
+/// that drift with each frame's detected feature fit to (0.091 px²).
+const MAX_MEDIAN_COST_PER_OBSERVATION: f64 = 0.065;
+
 fn windowed(detector: DetectorKind) -> OdometryConfig {
     OdometryConfig {
         backend: Backend::Window(Box::default()),
@@ -62,6 +66,22 @@ fn every_frame_goes_through_the_window_and_the_accuracy_holds() {
         );
         assert!(r.timings.window_ms.is_some_and(|ms| ms > 0.0));
     }
+    // A track's observations stay on the point its first sighting saw (TrackPoint): the
+    // adjusted window fits them to 0.047 px² per observation (median). Tracks that followed
+    // each frame's detected feature instead drifted off it and fitted to 0.091.
+    let mut per_observation: Vec<f64> = out.records[1..]
+        .iter()
+        .map(|r| {
+            let w = r.window.as_ref().unwrap();
+            w.final_cost / w.observations as f64
+        })
+        .collect();
+    per_observation.sort_by(f64::total_cmp);
+    let median = per_observation[per_observation.len() / 2];
+    assert!(
+        median < MAX_MEDIAN_COST_PER_OBSERVATION,
+        "median robust cost {median:.4} px² per observation"
+    );
     let a = RunAccuracy::compute(&gt, &plain.poses_cam0).unwrap();
     let b = RunAccuracy::compute(&gt, &out.poses_cam0).unwrap();
     eprintln!(

@@ -91,8 +91,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .detectors
         .clone()
         .unwrap_or_else(|| DetectorKind::PAPER.to_vec());
+    // Each detector's front-end, and FAST's with the sliding window behind it (the issue-34
+    // speed target is FAST's): its figures are `fast+window/…`.
+    let mut runs: Vec<(String, vo_config::OdometryConfig)> = detectors
+        .iter()
+        .map(|&d| {
+            let mut config = base_config.clone();
+            config.detector = d;
+            (d.to_string(), config)
+        })
+        .collect();
+    if detectors.contains(&DetectorKind::Fast) {
+        let mut config = base_config.clone();
+        config.detector = DetectorKind::Fast;
+        if config.backend.window().is_none() {
+            config.backend = vo_config::Backend::Window(Default::default());
+        }
+        runs.push((format!("{}+window", DetectorKind::Fast), config));
+    }
 
-    let bar = indicatif::ProgressBar::new((args.repeats * detectors.len()) as u64);
+    let bar = indicatif::ProgressBar::new((args.repeats * runs.len()) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("timing {msg} [{bar:30}] {pos}/{len}, ETA {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
@@ -105,12 +123,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut raw: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut kernels: BTreeMap<String, String> = BTreeMap::new();
     for repeat in 0..args.repeats {
-        for d in &detectors {
+        for (d, config) in &runs {
             bar.set_message(format!("{d} (repeat {})", repeat + 1));
             let ref_before = reference_workload_ms()?;
-            let mut config = base_config.clone();
-            config.detector = *d;
-            let s = measure_stages(&frames, seq.rig(), &config, 1)?;
+            let s = measure_stages(&frames, seq.rig(), config, 1)?;
             let ref_after = reference_workload_ms()?;
             let local_reference = 0.5 * (ref_before + ref_after);
             reference.extend([ref_before, ref_after]);
@@ -121,11 +137,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ("temporal_match", &s.temporal_match),
                 ("pnp", &s.pnp),
                 ("vo_frame", &s.vo_frame),
+                ("window", &s.window),
             ] {
                 let key = format!("{d}/{stage}");
                 kernels
                     .entry(key.clone())
-                    .or_insert_with(|| stage_kernels(&config, stage));
+                    .or_insert_with(|| stage_kernels(config, stage));
                 for v in values {
                     normalized
                         .entry(key.clone())

@@ -7,8 +7,12 @@ use std::path::{Path, PathBuf};
 use vo_harness::units::{unit_table, UnitMetric};
 use vo_metrics::comparison::{DEFAULT_ALPHA, DEFAULT_RESAMPLES, DEFAULT_SEED};
 
+use clap::ValueEnum;
+use vo_harness::record::Record;
+
 use crate::comparison::{compare, options, to_markdown};
 use crate::exit::bad_input;
+use crate::run_setup::BackendArg;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -24,6 +28,10 @@ pub struct Args {
     pub alpha: f64,
     #[command(flatten)]
     pub bootstrap: BootstrapArgs,
+    /// Compare only the runs of this back-end (a sweep over `vo.backends` holds both). Default:
+    /// every run, each back-end a method of its own ("FAST + window").
+    #[arg(long, value_enum)]
+    pub backend: Option<BackendArg>,
     /// Print the comparison as JSON instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -49,7 +57,22 @@ pub(crate) fn parse_metric(s: &str) -> Result<UnitMetric, String> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let path = records_path(&args.run);
-    let records = super::reproduce::read_records(&path).map_err(bad_input)?;
+    let mut records = super::reproduce::read_records(&path).map_err(bad_input)?;
+    if let Some(backend) = args.backend {
+        records.retain(|r| match r {
+            Record::Vo { job, .. } => backend.is(&job.backend),
+            _ => true,
+        });
+        if !records.iter().any(|r| matches!(r, Record::Vo { .. })) {
+            return Err(bad_input(anyhow::anyhow!(
+                "{}: no VO runs with the back-end {}",
+                path.display(),
+                backend
+                    .to_possible_value()
+                    .map_or("?".into(), |v| v.get_name().to_string())
+            )));
+        }
+    }
     let table = unit_table(&records, args.metric)
         .map_err(|e| bad_input(anyhow::Error::new(e).context(path.display().to_string())))?;
     let options = options(args.alpha, args.bootstrap.resamples, args.bootstrap.seed);

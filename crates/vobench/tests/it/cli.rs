@@ -918,14 +918,16 @@ fn run_rejects_a_bad_config_with_its_key_path() {
     assert!(!traj.exists());
 }
 
-/// `check-timings ARGS --update`, then the baseline it wrote holds `figure`.
-fn write_timing_baseline(args: &[&str], baseline: &std::path::Path, figure: &str) {
+/// `check-timings ARGS --update`, then the baseline it wrote holds `figures`.
+fn write_timing_baseline(args: &[&str], baseline: &std::path::Path, figures: &[&str]) {
     let (code, _, stderr) = run(&[args, &["--update"]].concat());
     assert_eq!(code, 0, "{stderr}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(baseline).unwrap()).unwrap();
-    let normalized = json["sets"][0]["figures"][figure]["normalized"].as_f64();
-    assert!(normalized.is_some_and(|v| v > 0.0), "{figure}: {json}");
+    for figure in figures {
+        let normalized = json["sets"][0]["figures"][figure]["normalized"].as_f64();
+        assert!(normalized.is_some_and(|v| v > 0.0), "{figure}: {json}");
+    }
 }
 
 #[test]
@@ -943,7 +945,12 @@ fn check_timings_catches_an_artificial_detection_slowdown() {
         "--baseline",
         baseline.to_str().unwrap(),
     ];
-    write_timing_baseline(&common, &baseline, "fast/detect");
+    // FAST's front-end, and its sliding window as a stage of its own.
+    write_timing_baseline(
+        &common,
+        &baseline,
+        &["fast/detect", "fast+window/window", "fast+window/vo_frame"],
+    );
     // Detection repeated 4 times through the hidden test flag (no code edit); the spread
     // bound is lifted so a busy test machine cannot turn the verdict into "too noisy".
     let (code, stdout, stderr) = run(&[
@@ -2370,7 +2377,7 @@ fn bench_and_check_timings_measure_xfeat() {
         "--baseline",
         baseline.to_str().unwrap(),
     ];
-    write_timing_baseline(&common, &baseline, "xfeat/detect");
+    write_timing_baseline(&common, &baseline, &["xfeat/detect"]);
     // A verdict, whichever: this machine's load may move a timing between the two runs.
     let (code, stdout, stderr) = run(&common);
     assert!(matches!(code, 0 | 1 | 5), "{stdout}{stderr}");

@@ -541,6 +541,31 @@ fn a_sweep_with_both_back_ends_compares_each_detector_with_and_without_the_windo
             "{method}: {stdout}"
         );
     }
+    // One back-end's runs alone: its two detectors, on the same three units.
+    for (backend, kept, left_out) in [
+        ("window", ["FAST + window", "ORB + window"], ["FAST", "ORB"]),
+        ("none", ["FAST", "ORB"], ["FAST + window", "ORB + window"]),
+    ] {
+        let (code, stdout, stderr) = run(&[
+            "compare",
+            out.to_str().unwrap(),
+            "--backend",
+            backend,
+            "--json",
+        ]);
+        assert_eq!(code, 0, "{stderr}");
+        let json: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+        let methods: Vec<&str> = json["cells"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["method"].as_str().unwrap())
+            .collect();
+        assert_eq!(methods.len(), 2, "{methods:?}");
+        assert!(kept.iter().all(|m| methods.contains(m)), "{methods:?}");
+        assert!(left_out.iter().all(|m| !methods.contains(m)), "{methods:?}");
+        assert_eq!(json["units"].as_array().unwrap().len(), 3);
+    }
     // The same sweep without the axis plans the paper's jobs under the same ids.
     let mut plain = config.clone();
     plain["vo"].as_object_mut().unwrap().remove("backends");
@@ -560,4 +585,16 @@ fn a_sweep_with_both_back_ends_compares_each_detector_with_and_without_the_windo
         v
     };
     assert_eq!(ids(&out, false), ids(&plain_out, false));
+    // A back-end the sweep did not run is named.
+    let (code, _, stderr) = run(&[
+        "compare",
+        plain_out.to_str().unwrap(),
+        "--backend",
+        "window",
+    ]);
+    assert_eq!(code, 3, "{stderr}");
+    assert!(
+        stderr.contains("no VO runs with the back-end window"),
+        "{stderr}"
+    );
 }
