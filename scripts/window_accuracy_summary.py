@@ -17,7 +17,15 @@ DETECTORS = ["fast", "gftt", "orb", "brisk", "kaze"]
 BACKENDS = ["none", "window"]
 
 
-def row(stats):
+def moved_m(trajectory):
+    """How far the last estimated pose is from the first (KITTI 12-column poses): what a rig
+    standing still must keep near zero."""
+    rows = [list(map(float, line.split())) for line in trajectory.read_text().splitlines() if line]
+    (a, b) = (rows[0], rows[-1])
+    return sum((b[i] - a[i]) ** 2 for i in (3, 7, 11)) ** 0.5
+
+
+def row(stats, trajectory):
     acc = stats["accuracy"]
     kitti = acc.get("kitti") or {}
     windows = [f["window"] for f in stats["frames"] if f.get("window")]
@@ -28,6 +36,7 @@ def row(stats):
         "end_point_error_percent": acc.get("end_point_error_percent"),
         "final_drift_m": acc.get("final_drift_m"),
         "rpe_translation_mean_m": acc.get("rpe_translation_mean_m"),
+        "moved_m": moved_m(trajectory) if trajectory.exists() else None,
         "median_frame_ms": stats["summary"].get("median_frame_ms"),
         "lost_frames": stats["summary"].get("lost_frames"),
         "window_fallbacks": sum(1 for w in windows if w.get("fallback")) if windows else None,
@@ -47,28 +56,35 @@ def main():
     lines = ["# The sliding window per detector and back-end", "",
              "One run each (`scripts/window-accuracy.sh`). Frame times are medians of runs "
              "that shared two cores two at a time: the bench table of docs/performance.md "
-             "times the back-ends in one quiet run.", ""]
+             "times the back-ends in one quiet run. End point: the last pose's error against "
+             "the ground truth's; moved: the last pose's distance from the first (a rig "
+             "standing still should not move).", ""]
     for key, title in DATA:
         rows = {}
         for det in DETECTORS:
             for backend in BACKENDS:
                 path = out / "runs" / f"{key}-{det}-{backend}.json"
                 if path.exists():
-                    rows[f"{det}-{backend}"] = row(json.loads(path.read_text()))
+                    rows[f"{det}-{backend}"] = row(
+                        json.loads(path.read_text()), path.with_suffix(".txt")
+                    )
         if not rows:
             continue
         summary[key] = rows
         lines += [f"## {title}", "",
                   "| detector | back-end | t_rel (%) | r_rel (deg/100 m) | APE SE(3) (m) | "
-                  "end point (%) | end point (m) | frame (ms) | lost | window fallbacks | "
-                  "tracks taken out |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "end point (%) | end point (m) | " + ("moved (mm) | " if key == "euroc" else "")
+                  + "frame (ms) | lost | window fallbacks | tracks taken out |",
+                  "|---" * (12 if key == "euroc" else 11) + "|"]
         for name, r in rows.items():
             det, backend = name.rsplit("-", 1)
             lines.append(
                 f"| {det.upper()} | {backend} | {fmt(r['t_rel_percent'], 3)} | "
                 f"{fmt(r['r_rel_deg_per_100m'], 3)} | {fmt(r['ape_se3_rmse_m'], 4)} | "
                 f"{fmt(r['end_point_error_percent'], 3)} | {fmt(r['final_drift_m'], 4)} | "
+                + (f"{fmt(None if r['moved_m'] is None else 1e3 * r['moved_m'], 1)} | "
+                   if key == "euroc" else "")
+                + 
                 f"{fmt(r['median_frame_ms'], 1)} | {r['lost_frames']} | "
                 f"{'—' if r['window_fallbacks'] is None else r['window_fallbacks']} | "
                 f"{'—' if r['window_rejected_tracks'] is None else r['window_rejected_tracks']} |")

@@ -1029,16 +1029,27 @@ fn timing_baselines_compare_only_figures_of_the_same_kernels() {
             .unwrap_or_else(|| panic!("no {key} row in:\n{text}"))
             .to_string()
     };
-    for key in ["fast/stereo_match", "fast/temporal_match", "fast/vo_frame"] {
+    // FAST's front-end and FAST with the window behind it (check-timings times both).
+    for key in [
+        "fast/stereo_match",
+        "fast/temporal_match",
+        "fast/vo_frame",
+        "fast+window/stereo_match",
+        "fast+window/temporal_match",
+        "fast+window/vo_frame",
+    ] {
         let r = row(&text, key);
         assert!(r.ends_with("NO BASELINE FOR THIS KERNEL SET"), "{r}");
         assert!(r.contains("match=avx2"), "{r}");
     }
+    // The window's own stage has no vector kernels: compared with the scalar set's.
+    let r = row(&text, "fast+window/window");
+    assert!(r.ends_with("ok"), "{r}");
     let r = row(&text, "fast/detect");
     let fields: Vec<&str> = r.split_whitespace().collect();
     assert_eq!(fields[5..7], ["scalar", "opencv"], "{r}");
     assert!(
-        text.contains("NOTE: 3 figure(s) have NO BASELINE FOR THIS KERNEL SET (avx2)"),
+        text.contains("NOTE: 6 figure(s) have NO BASELINE FOR THIS KERNEL SET (avx2)"),
         "{text}"
     );
     // --update adds the AVX2 set beside the scalar one, and each level then compares with its
