@@ -138,7 +138,8 @@ pub fn measure_stages(
 
 /// The vector kernels of ours a stage's time depends on, for timing baselines: `opencv` for
 /// detection and description (OpenCV's own dispatch), `rust` for PnP and the sliding window
-/// (no vector kernels), and `name=kernel` pairs joined by `+` for the matching stages and the whole frame.
+/// (no vector kernels), and `name=kernel` pairs joined by `+` for the matching stages and the
+/// whole frame.
 pub fn stage_kernels(config: &OdometryConfig, stage: &str) -> String {
     let k = crate::simd::Kernels::active();
     let matcher = k.matcher(config.descriptor().is_binary());

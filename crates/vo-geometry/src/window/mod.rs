@@ -16,4 +16,4 @@ mod problem;
 mod solve;
 
 pub use problem::{WindowError, WindowObservation, WindowOptions, WindowProblem, WindowSolution};
-pub use solve::solve_window;
+pub use solve::{observation_errors, solve_window};

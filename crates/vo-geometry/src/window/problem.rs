@@ -63,9 +63,6 @@ pub struct WindowSolution {
     pub iterations: usize,
     /// Observations in front of their camera at the end (the others are left out).
     pub used_observations: usize,
-    /// Each observation's largest residual at the end (px: left u, v or right column;
-    /// `None` behind its camera), in the problem's order.
-    pub errors_px: Vec<Option<f64>>,
 }
 
 /// Why [`solve_window`] could not run.

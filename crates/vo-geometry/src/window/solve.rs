@@ -290,20 +290,6 @@ pub fn solve_window(
             }
         }
     }
-    let errors_px = problem
-        .observations
-        .iter()
-        .map(|o| {
-            residuals(
-                &poses[o.pose],
-                &landmarks[o.landmark],
-                o,
-                rig,
-                problem.disparity_offset_px,
-            )
-            .map(|(r, _)| r.amax())
-        })
-        .collect();
     Ok(WindowSolution {
         poses,
         landmarks,
@@ -311,8 +297,31 @@ pub fn solve_window(
         final_cost: current,
         iterations,
         used_observations: used,
-        errors_px,
     })
+}
+
+/// Each of `problem`'s observations' largest residual under `solution` (px: left u, v or the
+/// right column; `None` behind its camera), in the problem's order. Computed on demand: only
+/// a caller looking for outliers needs it.
+pub fn observation_errors(
+    problem: &WindowProblem,
+    solution: &WindowSolution,
+    rig: &StereoRig,
+) -> Vec<Option<f64>> {
+    problem
+        .observations
+        .iter()
+        .map(|o| {
+            residuals(
+                &solution.poses[o.pose],
+                &solution.landmarks[o.landmark],
+                o,
+                rig,
+                problem.disparity_offset_px,
+            )
+            .map(|(r, _)| r.amax())
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -538,6 +547,38 @@ mod tests {
                 index: 3
             }
         );
+    }
+
+    /// At the truth every observation's error is zero but the one moved, whose error is its
+    /// move; a landmark put behind a camera has none there.
+    #[test]
+    fn observation_errors_name_the_observation_that_is_off() {
+        let mut rng = Lcg(11);
+        let mut problem = scene(3, true, &mut rng);
+        problem.observations[5].left.y += 2.5;
+        let at_truth = WindowSolution {
+            poses: problem.poses.clone(),
+            landmarks: problem.landmarks.clone(),
+            initial_cost: 0.0,
+            final_cost: 0.0,
+            iterations: 0,
+            used_observations: problem.observations.len(),
+        };
+        let errors = observation_errors(&problem, &at_truth, &rig());
+        assert_eq!(errors.len(), problem.observations.len());
+        for (i, e) in errors.iter().enumerate() {
+            let expected = if i == 5 { 2.5 } else { 0.0 };
+            assert!(
+                e.is_some_and(|e| (e - expected).abs() < 1e-6),
+                "observation {i}: {e:?}"
+            );
+        }
+        let mut behind = at_truth;
+        let first = problem.observations[0];
+        let camera = behind.poses[first.pose];
+        behind.landmarks[first.landmark] = camera.inverse() * Point3::new(0.0, 0.0, -5.0);
+        let errors = observation_errors(&problem, &behind, &rig());
+        assert_eq!(errors[0], None);
     }
 
     #[test]

@@ -15,7 +15,8 @@ use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 use vo_config::WindowParams;
 use vo_geometry::window::{
-    solve_window, WindowObservation, WindowOptions, WindowProblem, WindowSolution,
+    observation_errors, solve_window, WindowObservation, WindowOptions, WindowProblem,
+    WindowSolution,
 };
 use vo_geometry::{Pose, StereoRig};
 
@@ -161,8 +162,10 @@ impl SlidingWindow {
     ) -> WindowOutcome {
         let t_cam_world = front_end_pose.inverse();
         // A rejected track stays rejected while the front-end continues it.
-        let continued: BTreeSet<TrackId> = tracked.iter().map(|s| s.track).collect();
-        self.rejected.retain(|t| continued.contains(t));
+        if !self.rejected.is_empty() {
+            let continued: HashSet<TrackId> = tracked.iter().map(|s| s.track).collect();
+            self.rejected.retain(|t| continued.contains(t));
+        }
         let kept: Vec<Sighting>;
         let tracked = if self.rejected.is_empty() {
             tracked
@@ -294,7 +297,12 @@ impl SlidingWindow {
         let mut outcome = attempt(&problem);
         let mut outliers = BTreeSet::new();
         if let Ok((solution, _)) = &outcome {
-            outliers = outlier_tracks(&problem, solution, &twice, params.outlier_threshold_px);
+            outliers = outlier_tracks(
+                &problem,
+                &observation_errors(&problem, solution, rig),
+                &twice,
+                params.outlier_threshold_px,
+            );
             if !outliers.is_empty() {
                 problem
                     .observations
@@ -542,18 +550,19 @@ impl SlidingWindow {
     }
 }
 
-/// The tracks (`tracks[landmark]`) an observation of which `solution` leaves more than
-/// `threshold_px` off, or behind its camera: they follow something else than one static point.
+/// The tracks (`tracks[landmark]`) an observation of which is `errors_px` more than
+/// `threshold_px` off, or behind its camera (`None`): they follow something else than one
+/// static point.
 fn outlier_tracks(
     problem: &WindowProblem,
-    solution: &WindowSolution,
+    errors_px: &[Option<f64>],
     tracks: &[TrackId],
     threshold_px: f64,
 ) -> BTreeSet<TrackId> {
     problem
         .observations
         .iter()
-        .zip(&solution.errors_px)
+        .zip(errors_px)
         // NaN is an outlier too.
         .filter(|(_, error)| error.is_none_or(|e| e.is_nan() || e > threshold_px))
         .map(|(o, _)| tracks[o.landmark])
